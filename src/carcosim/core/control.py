@@ -1,0 +1,265 @@
+"""Dynamic feedback linearization and integral sliding mode control, equations (12)-(28), corrected.
+
+Standard library only (bundled into the FMUs). The controller works in the new time ``sigma`` of (12):
+its own states are ``w1``, ``dw1 = dw1/dsigma`` (the dynamic extension) and the integral term ``Z`` of (25);
+the inputs applied to the car are ``u = w * sigma_dot`` (12).
+
+Sampled-data semantics (shared by the IsmcController FMU and the reference simulation): at a communication
+point t_n the controller reads the pose q(t_n), evaluates the law once and outputs ``u(t_n)``; that output is held
+by the plant over [t_n, t_n+1]. Over the same step the controller's states are advanced *with the values of that
+same evaluation held* (``W1``, ``v_c`` and the frozen ``zeta``), exactly in sigma over ``dsigma = sigma(t_n+1) -
+sigma(t_n)``. Re-evaluating the discontinuous law inside the step would integrate a ``Z`` that disagrees with
+the input the plant actually received, and ``s`` would drift away from 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .planner import flat_output, time_scaling
+
+__all__ = [
+    "error_state",
+    "drift",
+    "decoupling_matrix",
+    "linearizing_feedback",
+    "continuous_control",
+    "sliding_surface",
+    "integral_rate",
+    "discontinuous_control",
+    "ControlEvaluation",
+    "evaluate_control",
+    "advance_controller_state",
+    "initial_controller_state",
+    "IsmcControllerModel",
+    "SingularControl",
+]
+
+
+class SingularControl(ArithmeticError):
+    """The linearizing feedback (18) is singular: ``w1 = 0`` (the car stands still in sigma-time)."""
+
+
+def error_state(q, w1: float, dw1: float, sigma: float, p: float, dp: float, d2p: float, L: float):
+    """The state ``zeta`` of (13) for the reference ``x_r = sigma``, ``y_r = p(sigma)``.
+
+    Since ``x_r = sigma``, ``dx_r/dsigma = 1`` and ``d2x_r/dsigma2 = 0``. Returns a 6-tuple.
+    """
+    x, y, theta, phi = q
+    c = math.cos(theta)
+    s = math.sin(theta)
+    k = math.tan(phi) / L * w1 * w1
+    return (
+        x - sigma,
+        w1 * c - 1.0,
+        dw1 * c - s * k,
+        y - p,
+        w1 * s - dp,
+        dw1 * s + c * k - d2p,
+    )
+
+
+def drift(theta: float, phi: float, w1: float, dw1: float, L: float):
+    """The drift ``phi(zeta, w~1)`` of (14): the part of ``d3e/dsigma3`` that does not depend on ``W``."""
+    c = math.cos(theta)
+    s = math.sin(theta)
+    r = math.tan(phi) / L
+    a = 3.0 * r * w1 * dw1
+    b = r * r * w1 * w1 * w1
+    return -s * a - c * b, c * a - s * b
+
+
+def decoupling_matrix(theta: float, phi: float, w1: float, L: float):
+    """The matrix ``gamma(zeta)`` of (14), row-major ``((g11, g12), (g21, g22))``; ``det = w1^2 / (L cos^2 phi)``."""
+    c = math.cos(theta)
+    s = math.sin(theta)
+    m = w1 * w1 / (L * math.cos(phi) ** 2)
+    return (c, -s * m), (s, c * m)
+
+
+def linearizing_feedback(theta: float, phi: float, w1: float, dw1: float, v1: float, v2: float, L: float):
+    """The dynamic linearizing feedback (18), corrected: ``W = gamma^-1 (v - phi)`` = ``(d2w1/dsigma2, w2)``.
+
+    ``d2w1/dsigma2 = v1 cos(theta) + v2 sin(theta) + w1^3 (tan(phi)/L)^2``,
+    ``w2 = (L cos^2(phi) / w1^2) (v2 cos(theta) - v1 sin(theta) - 3 w1 dw1 tan(phi) / L)``.
+    Raises :class:`SingularControl` when ``w1 == 0``.
+    """
+    if w1 == 0.0:
+        raise SingularControl("the linearizing feedback (18) is singular at w1 = 0")
+    c = math.cos(theta)
+    s = math.sin(theta)
+    r = math.tan(phi) / L
+    W1 = v1 * c + v2 * s + w1 * w1 * w1 * r * r
+    w2 = L * math.cos(phi) ** 2 / (w1 * w1) * (v2 * c - v1 * s - 3.0 * w1 * dw1 * r)
+    return W1, w2
+
+
+def continuous_control(zeta, k1: float, k2: float, k3: float):
+    """``v_c = -K zeta`` of (21), the same gains on both axes."""
+    return (
+        -k1 * zeta[2] - k2 * zeta[1] - k3 * zeta[0],
+        -k1 * zeta[5] - k2 * zeta[4] - k3 * zeta[3],
+    )
+
+
+def sliding_surface(zeta, Z, lambda1: float, lambda2: float):
+    """``s0`` of (23) and ``s = s0 + Z`` of (22). Returns ``(s0_1, s0_2, s_1, s_2)``."""
+    s01 = zeta[2] + lambda2 * zeta[1] + lambda1 * zeta[0]
+    s02 = zeta[5] + lambda2 * zeta[4] + lambda1 * zeta[3]
+    return s01, s02, s01 + Z[0], s02 + Z[1]
+
+
+def integral_rate(zeta, vc, lambda1: float, lambda2: float):
+    """``dZ/dsigma`` of (25), using ``phi + gamma W_c = v_c``: ``-(lambda1 zeta2 + lambda2 zeta3 + v_c1, ...)``."""
+    return (
+        -(lambda1 * zeta[1] + lambda2 * zeta[2] + vc[0]),
+        -(lambda1 * zeta[4] + lambda2 * zeta[5] + vc[1]),
+    )
+
+
+def discontinuous_control(s1: float, s2: float, M1: float, M2: float, boundary_layer: float):
+    """``v_disc = -M sign(s)`` of (27); with ``boundary_layer > 0``, ``-M sat(s / boundary_layer)``."""
+    if boundary_layer > 0.0:
+        a = s1 / boundary_layer
+        b = s2 / boundary_layer
+        a = 1.0 if a > 1.0 else (-1.0 if a < -1.0 else a)
+        b = 1.0 if b > 1.0 else (-1.0 if b < -1.0 else b)
+    else:
+        a = 1.0 if s1 > 0.0 else (-1.0 if s1 < 0.0 else 0.0)
+        b = 1.0 if s2 > 0.0 else (-1.0 if s2 < 0.0 else 0.0)
+    return -M1 * a, -M2 * b
+
+
+class ControlEvaluation:
+    """One evaluation of the control law (28) at a sampling instant: everything the step and the outputs need."""
+
+    __slots__ = (
+        "t", "sigma", "sigma_dot", "u1", "u2", "W1", "w2", "zeta", "v", "vc", "Z", "s", "dZ",
+        "x_r", "y_r", "theta_r", "phi_r",
+    )
+
+
+def evaluate_control(t: float, q, w1: float, dw1: float, Z, params, initialize: bool = False):
+    """Evaluate the control law (19)-(28) at time t for the measured pose q and the controller states.
+
+    With ``initialize`` (the first sample, t = t0) the integral term is set to ``Z(t0) = -s0(zeta(t0))`` of (25),
+    so that ``s(t0) = 0`` exactly. ``params`` is a :class:`~carcosim.core.params.ControllerParams`.
+    Returns a :class:`ControlEvaluation`.
+    """
+    path = params.path
+    L = params.L
+    sigma, sigma_dot, _ = time_scaling(t, path)
+    p, dp, d2p, d3p = flat_output(sigma, path)
+    zeta = error_state(q, w1, dw1, sigma, p, dp, d2p, L)
+    vc = continuous_control(zeta, params.k1, params.k2, params.k3)
+    s01, s02, s1, s2 = sliding_surface(zeta, Z, params.lambda1, params.lambda2)
+    if initialize:
+        Z = (-s01, -s02)
+        s1 = s01 + Z[0]
+        s2 = s02 + Z[1]
+    v1, v2 = vc
+    if params.ismc:
+        d1, d2 = discontinuous_control(s1, s2, params.M1, params.M2, params.boundary_layer)
+        v1 += d1
+        v2 += d2
+    if params.feedforward:
+        v2 += d3p  # d3x_r/dsigma3 = 0
+    theta, phi = q[2], q[3]
+    W1, w2 = linearizing_feedback(theta, phi, w1, dw1, v1, v2, L)
+    ev = ControlEvaluation()
+    ev.t = t
+    ev.sigma = sigma
+    ev.sigma_dot = sigma_dot
+    ev.u1 = w1 * sigma_dot
+    ev.u2 = w2 * sigma_dot
+    ev.W1 = W1
+    ev.w2 = w2
+    ev.zeta = zeta
+    ev.v = (v1, v2)
+    ev.vc = vc
+    ev.Z = Z
+    ev.s = (s1, s2)
+    ev.dZ = integral_rate(zeta, vc, params.lambda1, params.lambda2)
+    ev.x_r = sigma
+    ev.y_r = p
+    g = 1.0 + dp * dp
+    ev.theta_r = math.atan(dp)
+    ev.phi_r = math.atan(L * d2p / (g * math.sqrt(g)))
+    return ev
+
+
+def advance_controller_state(w1: float, dw1: float, ev: ControlEvaluation, dsigma: float):
+    """Advance ``(w1, dw1, Z)`` over one step of ``dsigma`` with the evaluation ``ev`` held.
+
+    ``d2w1/dsigma2 = W1`` is constant over the step, so ``w1`` and ``dw1`` are advanced exactly;
+    ``Z`` integrates the held ``dZ/dsigma`` of the same evaluation (its ``v_c`` is the one applied).
+    Returns ``(w1, dw1, Z)``.
+    """
+    W1 = ev.W1
+    return (
+        w1 + dsigma * (dw1 + 0.5 * W1 * dsigma),
+        dw1 + W1 * dsigma,
+        (ev.Z[0] + ev.dZ[0] * dsigma, ev.Z[1] + ev.dZ[1] * dsigma),
+    )
+
+
+def initial_controller_state(params):
+    """The controller's own states at t0, on the reference: ``w1 = sqrt(1 + p'^2)``, ``dw1 = p' p'' / w1``, Z = 0.
+
+    (Z is then set to ``-s0(zeta(t0))`` at the first evaluation.)
+    """
+    sigma, _, _ = time_scaling(params.path.t0, params.path)
+    _, dp, d2p, _ = flat_output(sigma, params.path)
+    w1 = math.sqrt(1.0 + dp * dp)
+    return w1, dp * d2p / w1, (0.0, 0.0)
+
+
+class IsmcControllerModel:
+    """The controller as a discrete-time block: the one object the IsmcController FMU and the reference step.
+
+    ``q`` is the last pose set as input; ``time`` the instant its outputs belong to. ``evaluation()`` evaluates
+    the law for the current inputs (cached until an input or the state changes); ``step(t, h)`` advances the
+    states over [t, t + h] with that evaluation held, after which ``time = t + h`` and the outputs are
+    re-evaluated with the inputs last set (stale until the master sets the pose of t + h).
+    """
+
+    __slots__ = ("params", "q", "time", "w1", "dw1", "Z", "started", "_ev")
+
+    def __init__(self, params, t0=None):
+        self.params = params
+        self.q = (params.path.x_start, params.path.y_start, 0.0, 0.0)
+        self.time = params.path.t0 if t0 is None else t0
+        self.w1, self.dw1, self.Z = initial_controller_state(params)
+        self.started = False
+        self._ev = None
+
+    def set_pose(self, q):
+        self.q = q
+        self._ev = None
+
+    def evaluation(self) -> ControlEvaluation:
+        ev = self._ev
+        if ev is None:
+            ev = evaluate_control(self.time, self.q, self.w1, self.dw1, self.Z, self.params,
+                                  initialize=not self.started)
+            self._ev = ev
+        return ev
+
+    def step(self, t: float, h: float):
+        ev = self.evaluation()
+        t_end = t + h
+        sigma_end = time_scaling(t_end, self.params.path)[0]
+        self.w1, self.dw1, self.Z = advance_controller_state(self.w1, self.dw1, ev, sigma_end - ev.sigma)
+        self.started = True
+        self.time = t_end
+        self._ev = None
+
+    def get_state(self):
+        return [self.time, self.w1, self.dw1, self.Z[0], self.Z[1], self.started, list(self.q)]
+
+    def set_state(self, state):
+        self.time, self.w1, self.dw1 = float(state[0]), float(state[1]), float(state[2])
+        self.Z = (float(state[3]), float(state[4]))
+        self.started = bool(state[5])
+        self.q = tuple(float(v) for v in state[6])
+        self._ev = None

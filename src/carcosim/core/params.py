@@ -1,0 +1,299 @@
+"""Validated parameter sets of the car-like robot, its planner and its controller.
+
+Standard library only: this module is bundled into the FMUs, which run on a bare Python.
+Every dataclass is frozen and validated on construction; a bad value raises
+:class:`InvalidParameter`, whose message names the parameter and the value.
+Defaults are the paper's Table 1 and the project's documented choices (docs/equations.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+__all__ = [
+    "InvalidParameter",
+    "Perturbation",
+    "PlantParams",
+    "PathParams",
+    "ControllerParams",
+    "is_hurwitz_cubic",
+    "is_hurwitz_quadratic",
+    "with_values",
+    "PLANT_VARIABLES",
+    "CONTROLLER_VARIABLES",
+    "plant_params_from_values",
+    "plant_params_to_values",
+    "controller_params_from_values",
+    "controller_params_to_values",
+]
+
+HALF_PI = 0.5 * math.pi
+
+
+class InvalidParameter(ValueError):
+    """A parameter outside its domain. ``name`` is the parameter, ``value`` the offending value."""
+
+    def __init__(self, name: str, value, reason: str):
+        self.name = name
+        self.value = value
+        self.reason = reason
+        super().__init__(f"{name} {reason}, got {value!r}")
+
+
+def _finite(prefix: str, obj) -> None:
+    """Refuse any non-finite float field (NaN, +-inf) and any bool/number of the wrong kind."""
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        name = prefix + f.name
+        if f.type in ("float", float):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InvalidParameter(name, value, "must be a real number")
+            if not math.isfinite(value):
+                raise InvalidParameter(name, value, "must be finite")
+        elif f.type in ("bool", bool):
+            if not isinstance(value, bool):
+                raise InvalidParameter(name, value, "must be a boolean")
+        elif f.type in ("int", int):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise InvalidParameter(name, value, "must be an integer")
+
+
+def _positive(name: str, value: float) -> None:
+    if not value > 0.0:
+        raise InvalidParameter(name, value, "must be > 0")
+
+
+def _nonnegative(name: str, value: float) -> None:
+    if not value >= 0.0:
+        raise InvalidParameter(name, value, "must be >= 0")
+
+
+def _open_half_pi(name: str, value: float) -> None:
+    if not abs(value) < HALF_PI:
+        raise InvalidParameter(name, value, "must lie in (-pi/2, pi/2) rad")
+
+
+def is_hurwitz_cubic(a: float, b: float, c: float) -> bool:
+    """True when ``p^3 + a p^2 + b p + c`` has all roots in the open left half-plane (Routh-Hurwitz)."""
+    return a > 0.0 and b > 0.0 and c > 0.0 and a * b > c
+
+
+def is_hurwitz_quadratic(a: float, b: float) -> bool:
+    """True when ``p^2 + a p + b`` has both roots in the open left half-plane."""
+    return a > 0.0 and b > 0.0
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """Additive perturbation ``P(q, t)`` of (4), in the form of the paper's (36).
+
+    ``P1 = a1 sin(f1 t + ph1) sin(theta) cos(theta)``, ``P2 = a2 cos(f2 t + ph2) cos(theta) sin(theta)``,
+    ``P3 = a3 sin(f3 t + ph3)``, ``P4 = a4 sin(f4 t + ph4)``; amplitudes in m/s, m/s, rad/s, rad/s,
+    frequencies in rad/s, phases in rad. ``enabled`` switches all of it, ``on1..on4`` each component.
+    """
+
+    enabled: bool = True
+    on1: bool = True
+    on2: bool = True
+    on3: bool = True
+    on4: bool = True
+    a1: float = 1.5
+    f1: float = 5.0
+    ph1: float = 0.0
+    a2: float = 1.5
+    f2: float = 5.0
+    ph2: float = 0.0
+    a3: float = 0.1
+    f3: float = 20.0
+    ph3: float = 0.0
+    a4: float = 0.01
+    f4: float = 10.0
+    ph4: float = 0.0
+
+    def __post_init__(self):
+        _finite("perturbation.", self)
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """The perturbed kinematic car (4): wheelbase, initial pose, perturbation, RK4 sub-steps per step."""
+
+    L: float = 1.0
+    x0: float = 2.0
+    y0: float = 2.0
+    theta0: float = math.radians(10.0)
+    phi0: float = 0.0
+    substeps: int = 4
+    perturbation: Perturbation = field(default_factory=Perturbation)
+
+    def __post_init__(self):
+        _finite("plant.", self)
+        _positive("plant.L", self.L)
+        _open_half_pi("plant.theta0", self.theta0)
+        _open_half_pi("plant.phi0", self.phi0)
+        if self.substeps < 1:
+            raise InvalidParameter("plant.substeps", self.substeps, "must be >= 1")
+        if not isinstance(self.perturbation, Perturbation):
+            raise InvalidParameter("plant.perturbation", self.perturbation, "must be a Perturbation")
+
+
+@dataclass(frozen=True)
+class PathParams:
+    """The planned rest-to-rest path (10)-(11): from (x_start, y_start) at t0 to (x_final, y_final) at tf."""
+
+    t0: float = 0.0
+    tf: float = 20.0
+    x_start: float = 0.0
+    y_start: float = 0.0
+    x_final: float = 20.0
+    y_final: float = 10.0
+
+    def __post_init__(self):
+        _finite("path.", self)
+        if not self.tf > self.t0:
+            raise InvalidParameter("path.tf", self.tf, f"must be > t0 = {self.t0!r}")
+        if self.x_final == self.x_start:
+            raise InvalidParameter(
+                "path.x_final", self.x_final,
+                f"must differ from x_start = {self.x_start!r} (the path is parameterised as y = p(x))",
+            )
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Gains and options of the flatness-based controller with ISMC (13)-(28).
+
+    ``k1, k2, k3``: ``p^3 + k1 p^2 + k2 p + k3`` (21), the same on both axes; ``lambda1, lambda2``:
+    ``p^2 + lambda2 p + lambda1`` of s0 (23); ``M1, M2``: the switching gains (27);
+    ``ismc``: False gives v_c alone; ``boundary_layer``: width of the saturation that replaces sign
+    (0 means sign, the paper's law); ``feedforward``: add the reference's third derivative to v.
+    """
+
+    L: float = 1.0
+    path: PathParams = field(default_factory=PathParams)
+    k1: float = 26.5
+    k2: float = 105.5
+    k3: float = 90.0
+    lambda1: float = 25.0
+    lambda2: float = 9.0
+    M1: float = 50.0
+    M2: float = 10.0
+    ismc: bool = True
+    boundary_layer: float = 0.0
+    feedforward: bool = False
+
+    def __post_init__(self):
+        _finite("controller.", self)
+        _positive("controller.L", self.L)
+        for name in ("k1", "k2", "k3", "lambda1", "lambda2", "M1", "M2", "boundary_layer"):
+            _nonnegative("controller." + name, getattr(self, name))
+        if not is_hurwitz_cubic(self.k1, self.k2, self.k3):
+            raise InvalidParameter(
+                "controller.k1,k2,k3", (self.k1, self.k2, self.k3),
+                "must make p^3 + k1 p^2 + k2 p + k3 Hurwitz (k1, k2, k3 > 0 and k1*k2 > k3)",
+            )
+        if not is_hurwitz_quadratic(self.lambda2, self.lambda1):
+            raise InvalidParameter(
+                "controller.lambda1,lambda2", (self.lambda1, self.lambda2),
+                "must make p^2 + lambda2 p + lambda1 Hurwitz (both > 0)",
+            )
+        if not isinstance(self.path, PathParams):
+            raise InvalidParameter("controller.path", self.path, "must be a PathParams")
+        from .planner import check_path
+
+        check_path(self.path, self.L)
+
+
+def with_values(obj, **values):
+    """A copy of a frozen parameter set with some fields replaced (and validated again)."""
+    return replace(obj, **values)
+
+
+# --- flat parameter tables -------------------------------------------------------------------------------
+# One row per FMU parameter: (name, type, unit, description). The FMU slaves register exactly these, the SSP
+# parameter sets bind exactly these, and the two converters below map them to and from the dataclasses.
+
+PERTURBATION_VARIABLES = (
+    ("perturbation", "Boolean", "", "apply the perturbation P(q, t) of (36)"),
+    ("on1", "Boolean", "", "apply the component P1 of (36)"),
+    ("on2", "Boolean", "", "apply the component P2 of (36)"),
+    ("on3", "Boolean", "", "apply the component P3 of (36)"),
+    ("on4", "Boolean", "", "apply the component P4 of (36)"),
+    ("a1", "Real", "m/s", "amplitude of P1 = a1 sin(f1 t + ph1) sin(theta) cos(theta)"),
+    ("f1", "Real", "rad/s", "angular frequency of P1"),
+    ("ph1", "Real", "rad", "phase of P1"),
+    ("a2", "Real", "m/s", "amplitude of P2 = a2 cos(f2 t + ph2) cos(theta) sin(theta)"),
+    ("f2", "Real", "rad/s", "angular frequency of P2"),
+    ("ph2", "Real", "rad", "phase of P2"),
+    ("a3", "Real", "rad/s", "amplitude of P3 = a3 sin(f3 t + ph3)"),
+    ("f3", "Real", "rad/s", "angular frequency of P3"),
+    ("ph3", "Real", "rad", "phase of P3"),
+    ("a4", "Real", "rad/s", "amplitude of P4 = a4 sin(f4 t + ph4)"),
+    ("f4", "Real", "rad/s", "angular frequency of P4"),
+    ("ph4", "Real", "rad", "phase of P4"),
+)
+
+PLANT_VARIABLES = (
+    ("L", "Real", "m", "wheelbase: distance between the rear and front axles"),
+    ("x0", "Real", "m", "initial x of the rear-axle midpoint"),
+    ("y0", "Real", "m", "initial y of the rear-axle midpoint"),
+    ("theta0", "Real", "rad", "initial heading, in (-pi/2, pi/2)"),
+    ("phi0", "Real", "rad", "initial steering angle, in (-pi/2, pi/2)"),
+    ("substeps", "Integer", "", "RK4 sub-steps per communication step (input held)"),
+) + PERTURBATION_VARIABLES
+
+CONTROLLER_VARIABLES = (
+    ("L", "Real", "m", "wheelbase assumed by the controller and the planner"),
+    ("t0", "Real", "s", "start time of the planned trajectory"),
+    ("tf", "Real", "s", "end time of the planned trajectory (> t0)"),
+    ("x_start", "Real", "m", "x of the planned start point"),
+    ("y_start", "Real", "m", "y of the planned start point"),
+    ("x_final", "Real", "m", "x of the planned goal (!= x_start)"),
+    ("y_final", "Real", "m", "y of the planned goal"),
+    ("k1", "Real", "1/m", "gain of zeta3 in v_c (21); p^3 + k1 p^2 + k2 p + k3 Hurwitz"),
+    ("k2", "Real", "1/m2", "gain of zeta2 in v_c (21)"),
+    ("k3", "Real", "1/m3", "gain of zeta1 in v_c (21)"),
+    ("lambda1", "Real", "1/m2", "coefficient of zeta1 in s0 (23); p^2 + lambda2 p + lambda1 Hurwitz"),
+    ("lambda2", "Real", "1/m", "coefficient of zeta2 in s0 (23)"),
+    ("M1", "Real", "1/m2", "switching gain of s1 (27)"),
+    ("M2", "Real", "1/m2", "switching gain of s2 (27)"),
+    ("ismc", "Boolean", "", "add the integral sliding mode term v_disc (false: v_c alone)"),
+    ("boundary_layer", "Real", "1/m", "width of the saturation replacing sign(s); 0 = sign (the paper)"),
+    ("feedforward", "Boolean", "", "add the reference's third sigma-derivative to v (off reproduces the paper)"),
+)
+
+_PATH_FIELDS = ("t0", "tf", "x_start", "y_start", "x_final", "y_final")
+_PERTURBATION_FIELDS = tuple(n for n, *_ in PERTURBATION_VARIABLES if n != "perturbation")
+
+
+def plant_params_from_values(values) -> PlantParams:
+    """Build (and validate) :class:`PlantParams` from a mapping of the flat names of ``PLANT_VARIABLES``."""
+    pert = Perturbation(enabled=values["perturbation"], **{n: values[n] for n in _PERTURBATION_FIELDS})
+    return PlantParams(
+        L=values["L"], x0=values["x0"], y0=values["y0"], theta0=values["theta0"], phi0=values["phi0"],
+        substeps=values["substeps"], perturbation=pert,
+    )
+
+
+def plant_params_to_values(p: PlantParams) -> dict:
+    """The flat names of ``PLANT_VARIABLES`` and their values for ``p``."""
+    out = {n: getattr(p, n) for n in ("L", "x0", "y0", "theta0", "phi0", "substeps")}
+    out["perturbation"] = p.perturbation.enabled
+    out.update({n: getattr(p.perturbation, n) for n in _PERTURBATION_FIELDS})
+    return out
+
+
+def controller_params_from_values(values) -> ControllerParams:
+    """Build (and validate) :class:`ControllerParams` from the flat names of ``CONTROLLER_VARIABLES``."""
+    path = PathParams(**{n: values[n] for n in _PATH_FIELDS})
+    rest = {n: values[n] for n, *_ in CONTROLLER_VARIABLES if n not in _PATH_FIELDS}
+    return ControllerParams(path=path, **rest)
+
+
+def controller_params_to_values(c: ControllerParams) -> dict:
+    """The flat names of ``CONTROLLER_VARIABLES`` and their values for ``c``."""
+    out = {}
+    for n, *_ in CONTROLLER_VARIABLES:
+        out[n] = getattr(c.path, n) if n in _PATH_FIELDS else getattr(c, n)
+    return out

@@ -1,0 +1,122 @@
+"""Flatness-based trajectory planning, equations (6)-(11) of the paper, corrected.
+
+Standard library only (bundled into the FMUs). The flat output is z = (x, y); the reference is
+parameterised as ``x_r = sigma(t)``, ``y_r = p(sigma)`` with the quintic ``s(tau) = tau^3 (10 - 15 tau + 6 tau^2)``
+(the print of (10)-(11) drops the 15), so that sigma, p and their first two derivatives take the rest-to-rest
+boundary values at t0 and tf.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = [
+    "quintic",
+    "time_scaling",
+    "flat_output",
+    "curvature",
+    "reference_state",
+    "check_path",
+]
+
+
+def quintic(tau: float):
+    """``s(tau) = tau^3 (10 - 15 tau + 6 tau^2)`` and its first three derivatives, clamped outside [0, 1].
+
+    Returns ``(s, ds, d2s, d3s)``. Outside [0, 1] the curve is at rest: s = 0 or 1, derivatives 0.
+    """
+    if tau <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    if tau >= 1.0:
+        return 1.0, 0.0, 0.0, 0.0
+    t2 = tau * tau
+    s = t2 * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
+    ds = 30.0 * t2 * (1.0 - tau) * (1.0 - tau)
+    d2s = 60.0 * tau * (1.0 + tau * (-3.0 + 2.0 * tau))
+    d3s = 60.0 + tau * (-360.0 + 360.0 * tau)
+    return s, ds, d2s, d3s
+
+
+def time_scaling(t: float, path):
+    """The time law ``sigma(t)`` of (10) and its time derivatives: ``(sigma, sigma_dot, sigma_ddot)``.
+
+    ``sigma(t) = x_start + (x_final - x_start) s((t - t0) / (tf - t0))``; at rest before t0 and after tf.
+    """
+    T = path.tf - path.t0
+    dx = path.x_final - path.x_start
+    s, ds, d2s, _ = quintic((t - path.t0) / T)
+    return path.x_start + dx * s, dx * ds / T, dx * d2s / (T * T)
+
+
+def flat_output(sigma: float, path):
+    """The planned curve ``y = p(sigma)`` of (11) and its sigma-derivatives: ``(p, p', p'', p''')``.
+
+    ``p(sigma) = y_start + (y_final - y_start) s(xi)``, ``xi = (sigma - x_start) / (x_final - x_start)``.
+    """
+    dx = path.x_final - path.x_start
+    dy = path.y_final - path.y_start
+    s, ds, d2s, d3s = quintic((sigma - path.x_start) / dx)
+    r = dy / dx
+    return path.y_start + dy * s, r * ds, r * d2s / dx, r * d3s / (dx * dx)
+
+
+def curvature(dp: float, d2p: float, d3p: float):
+    """Curvature ``chi = p'' / (1 + p'^2)^(3/2)`` of (9) and its sigma-derivative ``chi'``."""
+    g = 1.0 + dp * dp
+    chi = d2p / (g * math.sqrt(g))
+    dchi = d3p / (g * math.sqrt(g)) - 3.0 * dp * d2p * d2p / (g * g * math.sqrt(g))
+    return chi, dchi
+
+
+def reference_state(t: float, path, L: float):
+    """Reference states and inputs at time t, (8)-(9) and (12).
+
+    Returns a dict with ``sigma, sigma_dot, x_r, y_r, theta_r, phi_r, w1_r, w2_r, u1_r, u2_r`` and the
+    flat-output derivatives ``dp, d2p, d3p``. ``w`` are the inputs in sigma-time (12), ``u = w * sigma_dot``.
+    """
+    sigma, sigma_dot, _ = time_scaling(t, path)
+    p, dp, d2p, d3p = flat_output(sigma, path)
+    chi, dchi = curvature(dp, d2p, d3p)
+    w1 = math.sqrt(1.0 + dp * dp)
+    w2 = L * dchi / (1.0 + L * L * chi * chi)
+    return {
+        "sigma": sigma,
+        "sigma_dot": sigma_dot,
+        "x_r": sigma,
+        "y_r": p,
+        "theta_r": math.atan(dp),
+        "phi_r": math.atan(L * chi),
+        "w1_r": w1,
+        "w2_r": w2,
+        "u1_r": w1 * sigma_dot,
+        "u2_r": w2 * sigma_dot,
+        "dp": dp,
+        "d2p": d2p,
+        "d3p": d3p,
+    }
+
+
+def check_path(path, L: float, samples: int = 401):
+    """Refuse a planned path whose heading or steering reaches +-pi/2 (or stops being finite).
+
+    The parameterisation ``y = p(x)`` of (10)-(11) is valid only while ``|theta_r|, |phi_r| < pi/2``.
+    Raises :class:`~carcosim.core.params.InvalidParameter` naming the path. Returns the largest
+    ``|theta_r|`` and ``|phi_r|`` found.
+    """
+    from .params import InvalidParameter
+
+    worst_theta = worst_phi = 0.0
+    for i in range(samples):
+        t = path.t0 + (path.tf - path.t0) * i / (samples - 1)
+        ref = reference_state(t, path, L)
+        th, ph = ref["theta_r"], ref["phi_r"]
+        if not (math.isfinite(th) and math.isfinite(ph)):
+            raise InvalidParameter("controller.path", path, f"gives a non-finite reference at t = {t!r}")
+        worst_theta = max(worst_theta, abs(th))
+        worst_phi = max(worst_phi, abs(ph))
+    limit = 0.5 * math.pi * (1.0 - 1e-9)
+    if worst_theta >= limit:
+        raise InvalidParameter("controller.path", path, "needs |theta_r| < pi/2 along the planned path")
+    if worst_phi >= limit:
+        raise InvalidParameter("controller.path", path, "needs |phi_r| < pi/2 along the planned path")
+    return worst_theta, worst_phi

@@ -1,0 +1,57 @@
+"""The exceptions of carcosim. Each names its culprit; the CLI turns them into one line and a non-zero exit."""
+
+from __future__ import annotations
+
+from .core.control import SingularControl
+from .core.params import InvalidParameter
+
+__all__ = [
+    "CarcosimError",
+    "InvalidParameter",
+    "SingularControl",
+    "ScenarioError",
+    "SspError",
+    "OverrideError",
+    "SimulationError",
+    "ResultError",
+]
+
+
+class CarcosimError(Exception):
+    """Base class of carcosim's own errors (InvalidParameter and SingularControl come from the pure core)."""
+
+
+class ScenarioError(CarcosimError):
+    """An unknown scenario name or a malformed scenario file."""
+
+
+class SspError(CarcosimError):
+    """A malformed SSP archive or system structure: names the file and the element."""
+
+
+class OverrideError(CarcosimError):
+    """A ``--set INSTANCE.PARAM=VALUE`` override naming an unknown instance or variable, or of the wrong type."""
+
+
+class SimulationError(CarcosimError):
+    """An FMU call failed during a co-simulation.
+
+    Attributes: ``instance`` (the component), ``call`` (the FMI function), ``time`` (the communication point),
+    ``log`` (the messages the FMU logged, oldest first).
+    """
+
+    def __init__(self, instance: str, call: str, time: float, detail: str = "", log=()):
+        self.instance = instance
+        self.call = call
+        self.time = time
+        self.log = list(log)
+        msg = f"{instance}: {call} failed at t = {time!r} s"
+        if detail:
+            msg += f": {detail}"
+        if self.log:
+            msg += "\n  FMU log:\n" + "\n".join("    " + line for line in self.log[-20:])
+        super().__init__(msg)
+
+
+class ResultError(CarcosimError):
+    """A results folder or file that is missing or malformed."""

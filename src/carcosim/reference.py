@@ -1,0 +1,125 @@
+"""The monolithic reference simulation: the closed loop without any FMU, in-process.
+
+:func:`simulate_sampled` has exactly the sampled-data semantics of the Gauss-Seidel co-simulation: at every
+communication point ``t_n = t0 + n h`` the controller samples the plant's pose, its output ``u(t_n)`` is held by
+the plant over ``[t_n, t_n+1]``; both blocks are the same :class:`CarPlantModel` and
+:class:`IsmcControllerModel` objects the FMUs wrap. :func:`simulate_continuous` integrates the same equations as
+one continuous-time system with scipy's ``solve_ivp``; it needs a smooth law (v_c alone or a boundary layer), or,
+for ISMC with ``sign`` on the unperturbed car, it follows the ideal sliding motion (equivalent control).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .core.control import IsmcControllerModel, evaluate_control, initial_controller_state
+from .core.plant import CarPlantModel, car_rhs
+from .core.planner import flat_output, time_scaling
+from .errors import CarcosimError
+from .results import COLUMNS, ResultWriter
+
+__all__ = ["simulate_sampled", "simulate_continuous", "make_row", "rows_to_columns"]
+
+
+def make_row(t, q_plant, u_plant, q_ctrl, ev):
+    """One results row (the layout of :data:`~carcosim.results.COLUMNS`)."""
+    return (
+        t, q_plant[0], q_plant[1], q_plant[2], q_plant[3], u_plant[0], u_plant[1],
+        q_ctrl[0], q_ctrl[1], q_ctrl[2], q_ctrl[3],
+        ev.u1, ev.u2, ev.x_r, ev.y_r, ev.theta_r, ev.phi_r,
+        q_ctrl[0] - ev.x_r, q_ctrl[1] - ev.y_r, ev.s[0], ev.s[1],
+    )
+
+
+def rows_to_columns(rows) -> dict:
+    a = np.asarray(rows, dtype=float)
+    return {name: a[:, i] for i, name in enumerate(COLUMNS)}
+
+
+def simulate_sampled(scenario, out_dir=None, progress=None) -> dict:
+    """Run ``scenario`` as a sampled-data loop (zero-delay, controller before plant). Returns the columns.
+
+    With ``out_dir`` the rows are also streamed to ``out_dir/results.csv``. ``progress``, if given, is called
+    with the number of steps done every 1000 steps.
+    """
+    plant = CarPlantModel(scenario.plant)
+    ctrl = IsmcControllerModel(scenario.controller)
+    t0, h, N = scenario.start, scenario.step, scenario.n_steps
+    rows = []
+    writer = ResultWriter(out_dir) if out_dir is not None else None
+    try:
+        for n in range(N + 1):
+            t = t0 + n * h
+            ctrl.set_pose(plant.q)
+            ev = ctrl.evaluation()
+            plant.u = (ev.u1, ev.u2)
+            row = make_row(t, plant.q, plant.u, ctrl.q, ev)
+            rows.append(row)
+            if writer is not None:
+                writer.write(row)
+            if n == N:
+                break
+            ctrl.step(t, h)
+            plant.step(t, h)
+            if progress is not None and (n + 1) % 1000 == 0:
+                progress(n + 1)
+    except BaseException:
+        if writer is not None:
+            writer.close(complete=False)
+        raise
+    if writer is not None:
+        writer.close(complete=True)
+    return rows_to_columns(rows)
+
+
+def simulate_continuous(scenario, rtol=1e-10, atol=1e-12) -> dict:
+    """Integrate the closed loop in continuous time (no sampling) and return it at the points ``t0 + n h``.
+
+    State ``(x, y, theta, phi, w1, dw1, Z1, Z2)``; ``dw1/dt = dw1 sigma_dot``, ``d(dw1)/dt = W1 sigma_dot``,
+    ``dZ/dt = dZ/dsigma * sigma_dot``. For ISMC with sign switching (boundary_layer = 0) a classical solution
+    does not exist; on an unperturbed car the ideal sliding motion is followed instead (``v_disc`` replaced by its
+    equivalent value ``z_r'''``, or 0 with feed-forward), and a perturbed one is refused.
+    """
+    from dataclasses import replace
+
+    from scipy.integrate import solve_ivp
+
+    cp = scenario.controller
+    pp = scenario.plant
+    if cp.ismc and cp.boundary_layer == 0.0:
+        if pp.perturbation.enabled:
+            raise CarcosimError(
+                f"scenario {scenario.name!r}: the continuous-time reference needs a smooth law; ISMC with sign "
+                "switching on a perturbed car has no classical solution (use v_c alone or boundary_layer > 0)")
+        # ideal sliding: ds/dsigma = v_disc - z_r''' = 0  ->  v_disc = z_r''' = feed-forward
+        cp = replace(cp, ismc=False, feedforward=True)
+    ctrl_params = cp
+    t0, h, N = scenario.start, scenario.step, scenario.n_steps
+    w1_0, dw1_0, _ = initial_controller_state(ctrl_params)
+    q0 = (pp.x0, pp.y0, pp.theta0, pp.phi0)
+    ev0 = evaluate_control(t0, q0, w1_0, dw1_0, (0.0, 0.0), ctrl_params, initialize=True)
+    X0 = [*q0, w1_0, dw1_0, ev0.Z[0], ev0.Z[1]]
+    pert, L = pp.perturbation, pp.L
+
+    def rhs(t, X):
+        q = (X[0], X[1], X[2], X[3])
+        ev = evaluate_control(t, q, X[4], X[5], (X[6], X[7]), ctrl_params)
+        dq = car_rhs(t, q, (ev.u1, ev.u2), L, pert)
+        sd = ev.sigma_dot
+        return [dq[0], dq[1], dq[2], dq[3], X[5] * sd, ev.W1 * sd, ev.dZ[0] * sd, ev.dZ[1] * sd]
+
+    times = t0 + np.arange(N + 1) * h
+    sol = solve_ivp(rhs, (t0, times[-1]), X0, method="DOP853", t_eval=times, rtol=rtol, atol=atol)
+    if not sol.success:
+        raise CarcosimError(f"scenario {scenario.name!r}: continuous-time integration failed: {sol.message}")
+    rows = []
+    for i, t in enumerate(times):
+        X = sol.y[:, i]
+        q = (X[0], X[1], X[2], X[3])
+        ev = evaluate_control(float(t), q, X[4], X[5], (X[6], X[7]), scenario.controller)
+        ev_used = evaluate_control(float(t), q, X[4], X[5], (X[6], X[7]), ctrl_params)
+        ev.u1, ev.u2 = ev_used.u1, ev_used.u2
+        rows.append(make_row(float(t), q, (ev.u1, ev.u2), q, ev))
+    return rows_to_columns(rows)

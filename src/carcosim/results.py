@@ -1,0 +1,97 @@
+"""Result files: the column layout shared by ``carcosim reference`` and ``carcosim run``, streaming writer, reader.
+
+``results.csv`` has a ``time`` column and one column per connector, ``INSTANCE.VARIABLE``, one row per
+communication point ``t_n = t0 + n h``. Floats are written with Python's shortest round-trip ``repr``, so a file
+reads back bit-exactly and two identical runs write identical bytes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ResultError
+
+__all__ = ["COLUMNS", "PLANT_OUTPUTS", "CONTROLLER_OUTPUTS", "ResultWriter", "read_results", "write_json_atomic"]
+
+PLANT_OUTPUTS = ("x", "y", "theta", "phi")
+PLANT_INPUTS = ("u1", "u2")
+CONTROLLER_INPUTS = PLANT_OUTPUTS
+CONTROLLER_OUTPUTS = ("u1", "u2", "x_r", "y_r", "theta_r", "phi_r", "e_x", "e_y", "s1", "s2")
+
+COLUMNS = (
+    ("time",)
+    + tuple("plant." + n for n in PLANT_OUTPUTS + PLANT_INPUTS)
+    + tuple("controller." + n for n in CONTROLLER_INPUTS + CONTROLLER_OUTPUTS)
+)
+
+INCOMPLETE_NAME = "results.incomplete.csv"
+
+
+class ResultWriter:
+    """Stream rows to ``DIR/results.csv``: written to a partial file as computed, renamed when complete.
+
+    On :meth:`close` with ``complete=False`` the rows computed so far are kept as ``results.incomplete.csv``.
+    """
+
+    def __init__(self, out_dir, columns=COLUMNS, name="results.csv"):
+        self.dir = Path(out_dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.final = self.dir / name
+        self.partial = self.dir / (name + ".part")
+        self.columns = tuple(columns)
+        self._f = open(self.partial, "w", encoding="ascii", newline="\n")
+        self._f.write(",".join(self.columns) + "\n")
+        self.rows = 0
+
+    def write(self, row) -> None:
+        self._f.write(",".join(map(repr, row)) + "\n")
+        self.rows += 1
+
+    def close(self, complete: bool) -> Path:
+        self._f.close()
+        for stale in (self.final, self.dir / INCOMPLETE_NAME):
+            if stale.exists():
+                stale.unlink()
+        target = self.final if complete else self.dir / INCOMPLETE_NAME
+        os.replace(self.partial, target)
+        return target
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if not self._f.closed:
+            self.close(complete=exc_type is None)
+        return False
+
+
+def read_results(path) -> dict:
+    """Read a results.csv (or a folder holding one) into ``{column: numpy array}``."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "results.csv"
+    if not path.is_file():
+        raise ResultError(f"no results file at {str(path)!r}")
+    with open(path, encoding="ascii") as f:
+        header = f.readline().strip().split(",")
+    if not header or header[0] != "time":
+        raise ResultError(f"{path}: the first column must be 'time', got {header[:1]}")
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as e:
+        raise ResultError(f"{path}: malformed results file: {e}") from None
+    if data.shape[1] != len(header):
+        raise ResultError(f"{path}: {data.shape[1]} values per row for {len(header)} columns")
+    return {name: data[:, i] for i, name in enumerate(header)}
+
+
+def write_json_atomic(path, obj) -> None:
+    """Write JSON to ``path`` through a temporary file, so a reader never sees half a file."""
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".part")
+    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, allow_nan=True) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
