@@ -62,6 +62,59 @@ def cmd_reference(args) -> int:
     return 0
 
 
+def cmd_build(args) -> int:
+    from .fmus import build_fmus
+    from .ssp import write_ssp
+
+    out = Path(args.out)
+    paths = build_fmus(out)
+    ssp = write_ssp(out / "CarIsmc.ssp", paths)
+    for p in list(paths.values()) + [ssp]:
+        print(f"carcosim: wrote {p}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from .fmus import validate_fmu
+
+    failed = 0
+    for f in args.files:
+        problems = validate_fmu(f, smoke=not args.no_smoke)
+        if problems:
+            failed += 1
+            for p in problems:
+                print(p)
+        else:
+            print(f"{f}: OK")
+    return 1 if failed else 0
+
+
+def _default_ssp(args) -> Path:
+    if args.ssp:
+        return Path(args.ssp)
+    ssp = Path("build") / "CarIsmc.ssp"
+    if not ssp.is_file():
+        from .errors import SspError
+
+        raise SspError(f"{ssp} does not exist: run 'carcosim build' first, or pass --ssp FILE")
+    return ssp
+
+
+def cmd_run(args) -> int:
+    from .master import RunSettings, run_scenario
+
+    sc = _scenario(args)
+    ssp = _default_ssp(args)
+    out = Path(args.out)
+    res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet))
+    print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
+          f"{res.wall_time:.2f} s)")
+    from .analysis import evaluate_run
+
+    ok = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok)
+    return 0 if ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="carcosim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -80,6 +133,22 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--continuous", action="store_true",
                     help="integrate in continuous time with solve_ivp instead of the sampled-data loop")
     sp.set_defaults(func=cmd_reference)
+
+    sp = sub.add_parser("build", help="build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp")
+    sp.add_argument("--out", default="build", help="output folder (default build)")
+    sp.set_defaults(func=cmd_build)
+
+    sp = sub.add_parser("validate", help="validate FMUs (fmpy's checks and a smoke simulation)")
+    sp.add_argument("files", nargs="+", metavar="FILE")
+    sp.add_argument("--no-smoke", action="store_true", help="only fmpy's static validation")
+    sp.set_defaults(func=cmd_validate)
+
+    sp = sub.add_parser("run", help="co-simulate a scenario on the FMUs with carcosim's master")
+    scenario_args(sp, "out/run")
+    sp.add_argument("--ssp", help="the SSP archive (default build/CarIsmc.ssp)")
+    sp.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=cmd_run)
     return p
 
 

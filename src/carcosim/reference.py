@@ -27,9 +27,9 @@ def make_row(t, q_plant, u_plant, q_ctrl, ev):
     """One results row (the layout of :data:`~carcosim.results.COLUMNS`)."""
     return (
         t, q_plant[0], q_plant[1], q_plant[2], q_plant[3], u_plant[0], u_plant[1],
-        q_ctrl[0], q_ctrl[1], q_ctrl[2], q_ctrl[3],
         ev.u1, ev.u2, ev.x_r, ev.y_r, ev.theta_r, ev.phi_r,
         q_ctrl[0] - ev.x_r, q_ctrl[1] - ev.y_r, ev.s[0], ev.s[1],
+        q_ctrl[0], q_ctrl[1], q_ctrl[2], q_ctrl[3],
     )
 
 

@@ -22,10 +22,11 @@ PLANT_INPUTS = ("u1", "u2")
 CONTROLLER_INPUTS = PLANT_OUTPUTS
 CONTROLLER_OUTPUTS = ("u1", "u2", "x_r", "y_r", "theta_r", "phi_r", "e_x", "e_y", "s1", "s2")
 
+# per component: outputs, then inputs (the order in which the master records the connectors)
 COLUMNS = (
     ("time",)
     + tuple("plant." + n for n in PLANT_OUTPUTS + PLANT_INPUTS)
-    + tuple("controller." + n for n in CONTROLLER_INPUTS + CONTROLLER_OUTPUTS)
+    + tuple("controller." + n for n in CONTROLLER_OUTPUTS + CONTROLLER_INPUTS)
 )
 
 INCOMPLETE_NAME = "results.incomplete.csv"

@@ -1,0 +1,177 @@
+"""IsmcController: flatness planner + dynamic feedback linearization + ISMC as an FMI 2.0 co-simulation slave.
+
+A thin adapter: FMI variables map onto :class:`IsmcControllerModel` of carcosim's pure core, which the build
+bundles into this FMU as the package ``ismccontroller_core``. Standard library only at run time.
+
+Outputs at a communication point are computed from the inputs last set (direct feed-through): after
+initialization, from the pose set during initialization; after ``doStep(t, h)``, they belong to ``t + h`` but use
+the pose of ``t`` until the master sets the pose of ``t + h``. Zero-delay sampled-data loop (Gauss-Seidel): set the
+pose, get ``u``, give it to the plant, then step both. Jacobi: the plant gets the controller's output computed with
+the pose of the previous communication point (a one-step delay in the measurement).
+"""
+
+import math
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
+
+from ismccontroller_core.control import IsmcControllerModel, SingularControl
+from ismccontroller_core.params import (
+    CONTROLLER_VARIABLES, ControllerParams, InvalidParameter, controller_params_from_values,
+    controller_params_to_values,
+)
+
+_KINDS = {"Real": Real, "Boolean": Boolean}
+INPUTS = (
+    ("x", "m", "measured x of the rear-axle midpoint"),
+    ("y", "m", "measured y of the rear-axle midpoint"),
+    ("theta", "rad", "measured heading"),
+    ("phi", "rad", "measured steering angle"),
+)
+OUTPUTS = (
+    ("u1", "m/s", "rear-axle speed command u1 = w1 sigma_dot (12)"),
+    ("u2", "rad/s", "steering rate command u2 = w2 sigma_dot (12)"),
+    ("x_r", "m", "reference x_r = sigma(t) (10)"),
+    ("y_r", "m", "reference y_r = p(sigma(t)) (11)"),
+    ("theta_r", "rad", "reference heading (8)"),
+    ("phi_r", "rad", "reference steering angle (8)"),
+    ("e_x", "m", "position error x - x_r"),
+    ("e_y", "m", "position error y - y_r"),
+    ("s1", "1/m", "sliding variable s1 = s0_1 + Z1 (22)"),
+    ("s2", "1/m", "sliding variable s2 = s0_2 + Z2 (22)"),
+)
+PARAMETER_NAMES = tuple(n for n, *_ in CONTROLLER_VARIABLES)
+INPUT_NAMES = tuple(n for n, *_ in INPUTS)
+
+
+def _outputs_of(ev, q):
+    return (ev.u1, ev.u2, ev.x_r, ev.y_r, ev.theta_r, ev.phi_r, q[0] - ev.x_r, q[1] - ev.y_r, ev.s[0], ev.s[1])
+
+
+class IsmcController(Fmi2Slave):
+    author = "carcosim"
+    description = ("Flatness-based trajectory planning (10)-(11), dynamic feedback linearization (18) and integral "
+                   "sliding mode control (22)-(28) of a car-like robot; sampled-data, output held over a step")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.001)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        defaults = controller_params_to_values(ControllerParams())
+        for name, kind, _unit, desc in CONTROLLER_VARIABLES:
+            setattr(self, name, defaults[name])
+            self.register_variable(_KINDS[kind](name, causality=Fmi2Causality.parameter,
+                                                variability=Fmi2Variability.fixed, description=desc,
+                                                setter=self._param_setter(name)))
+        for name, _unit, desc in INPUTS:
+            setattr(self, name, 0.0)
+            self.register_variable(Real(name, causality=Fmi2Causality.input, description=desc,
+                                        setter=self._input_setter(name)))
+        for i, (name, _unit, desc) in enumerate(OUTPUTS):
+            self.register_variable(Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
+                                        description=desc, getter=self._output_getter(i)))
+        self.model = None
+        self.error = None
+        self.start_time = defaults["t0"]
+        self.last_outputs = (0.0,) * len(OUTPUTS)
+        self.input_error = None
+        self.fresh = False
+
+    # -- parameters -> model --------------------------------------------------------------------------------
+    def _param_setter(self, name):
+        def setter(value):
+            setattr(self, name, value)
+            self.model = None
+        return setter
+
+    def _input_setter(self, name):
+        def setter(value):
+            setattr(self, name, value)
+            self.fresh = False  # the outputs belong to the previous inputs
+        return setter
+
+    def _ensure_model(self):
+        if self.model is None:
+            try:
+                params = controller_params_from_values({n: getattr(self, n) for n in PARAMETER_NAMES})
+            except InvalidParameter as e:
+                self.error = f"invalid parameter {e.name.split('.')[-1]} = {e.value!r}: {e}"
+                self.log(self.error, Fmi2Status.error)
+                return None
+            self.model = IsmcControllerModel(params, t0=self.start_time)
+            self.error = None
+            self.fresh = False
+        return self.model
+
+    def _output_getter(self, i):
+        def getter():
+            return self._outputs()[i]
+        return getter
+
+    def _outputs(self):
+        """Outputs for the current inputs; on a non-finite input or a singular law, the last finite outputs."""
+        model = self._ensure_model()
+        if model is None:
+            return self.last_outputs
+        if not self.fresh:
+            q = (self.x, self.y, self.theta, self.phi)
+            bad = [f"{n} = {v!r}" for n, v in zip(INPUT_NAMES, q) if not math.isfinite(v)]
+            if bad:
+                self.input_error = f"non-finite input {', '.join(bad)} at t = {model.time!r}"
+                return self.last_outputs
+            model.set_pose(q)
+            try:
+                out = _outputs_of(model.evaluation(), q)
+            except (SingularControl, ZeroDivisionError, OverflowError, ValueError) as e:
+                self.input_error = f"the control law cannot be evaluated at t = {model.time!r}: {e}"
+                return self.last_outputs
+            if not all(math.isfinite(v) for v in out):
+                self.input_error = f"the control law gave a non-finite output at t = {model.time!r}"
+                return self.last_outputs
+            self.input_error = None
+            self.last_outputs = out
+            self.fresh = True
+        return self.last_outputs
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self.start_time = start_time
+        self.model = None
+
+    def enter_initialization_mode(self):
+        if self._ensure_model() is None:
+            raise ValueError(self.error)
+
+    def exit_initialization_mode(self):
+        if self._ensure_model() is None:
+            raise ValueError(self.error)
+
+    # -- stepping -------------------------------------------------------------------------------------------
+    def do_step(self, current_time, step_size):
+        model = self._ensure_model()
+        if model is None:
+            return False
+        self._outputs()
+        if self.input_error is not None:
+            self.log(self.input_error + "; step refused", Fmi2Status.discard)
+            return False
+        model.step(current_time, step_size)
+        self.fresh = False
+        return True
+
+    # -- FMU state: parameters, inputs and the hidden controller states ---------------------------------------
+    def _get_fmu_state(self):
+        state = {name: getattr(self, name) for name in PARAMETER_NAMES + INPUT_NAMES}
+        state["__start__"] = self.start_time
+        state["__last__"] = list(self.last_outputs)
+        state["__model__"] = self.model.get_state() if self.model is not None else None
+        return state
+
+    def _set_fmu_state(self, state):
+        for name in PARAMETER_NAMES + INPUT_NAMES:
+            setattr(self, name, state[name])
+        self.start_time = state["__start__"]
+        self.last_outputs = tuple(state["__last__"])
+        self.model = None
+        if state["__model__"] is not None:
+            self._ensure_model().set_state(state["__model__"])
+        self.fresh = False

@@ -1,0 +1,294 @@
+"""Building and validating the two FMUs: CarPlant.fmu and IsmcController.fmu.
+
+:func:`build_fmus` stages each slave of ``fmu_src/`` next to a copy of :mod:`carcosim.core` renamed to a package
+unique to that FMU (``carplant_core``, ``ismccontroller_core``), runs ``pythonfmu build`` in a subprocess (so
+this process never imports the staged modules), then post-processes the archive where pythonfmu falls short:
+units, ``ModelStructure`` (Outputs with their dependencies, InitialUnknowns), exact start values, a GUID derived
+from the content, and a reproducible zip (sorted entries, fixed timestamps). Building twice gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import html
+import io
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from .core.params import (
+    CONTROLLER_VARIABLES, PLANT_VARIABLES, ControllerParams, PlantParams, controller_params_to_values,
+    plant_params_to_values,
+)
+from .errors import CarcosimError
+
+__all__ = ["FmuSpec", "FMUS", "build_fmus", "stage_sources", "validate_fmu", "find_fmu_src", "UNITS"]
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+# unit name -> SI base-unit exponents (FMI 2.0 BaseUnit attributes)
+UNITS = {
+    "m": {"m": "1"},
+    "s": {"s": "1"},
+    "rad": {"rad": "1"},
+    "m/s": {"m": "1", "s": "-1"},
+    "rad/s": {"rad": "1", "s": "-1"},
+    "1/m": {"m": "-1"},
+    "1/m2": {"m": "-2"},
+    "1/m3": {"m": "-3"},
+}
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """Where a slave's source lives, its model name, the name of its bundled core, and its variable tables."""
+
+    folder: str
+    model: str
+    core_name: str
+    parameters: tuple
+    inputs: tuple  # (name, unit, description, start)
+    outputs: tuple  # (name, unit, feed-through: depends on the inputs)
+    defaults: dict
+
+
+def _specs():
+    plant_inputs = tuple((n, u, 0.0) for n, u in (("u1", "m/s"), ("u2", "rad/s"), ("d_x", "m/s"), ("d_y", "m/s"),
+                                                  ("d_theta", "rad/s"), ("d_phi", "rad/s")))
+    ctrl_inputs = tuple((n, u, 0.0) for n, u in (("x", "m"), ("y", "m"), ("theta", "rad"), ("phi", "rad")))
+    plant_outputs = tuple((n, u, False) for n, u in (("x", "m"), ("y", "m"), ("theta", "rad"), ("phi", "rad")))
+    ctrl_outputs = tuple((n, u, True) for n, u in (
+        ("u1", "m/s"), ("u2", "rad/s"), ("x_r", "m"), ("y_r", "m"), ("theta_r", "rad"), ("phi_r", "rad"),
+        ("e_x", "m"), ("e_y", "m"), ("s1", "1/m"), ("s2", "1/m")))
+    return {
+        "CarPlant": FmuSpec("car_plant", "CarPlant", "carplant_core", PLANT_VARIABLES, plant_inputs,
+                            plant_outputs, plant_params_to_values(PlantParams())),
+        "IsmcController": FmuSpec("ismc_controller", "IsmcController", "ismccontroller_core",
+                                  CONTROLLER_VARIABLES, ctrl_inputs, ctrl_outputs,
+                                  controller_params_to_values(ControllerParams())),
+    }
+
+
+FMUS = _specs()
+
+
+def find_fmu_src() -> Path:
+    """The ``fmu_src`` folder: next to the package in a source checkout, or shipped inside it."""
+    for cand in (PACKAGE_DIR.parent.parent / "fmu_src", PACKAGE_DIR / "fmu_src"):
+        if (cand / "car_plant").is_dir():
+            return cand
+    raise CarcosimError("cannot find the FMU sources (fmu_src/); run carcosim from a source checkout")
+
+
+def stage_sources(spec: FmuSpec, dest: Path) -> Path:
+    """Lay out a slave's run-time files in ``dest``: the script and the core renamed to ``spec.core_name``.
+
+    Returns the script's path. The core has only relative imports, so the renamed copy runs unchanged.
+    """
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    src = find_fmu_src() / spec.folder
+    script = dest / f"{spec.model}.py"
+    shutil.copyfile(src / f"{spec.model}.py", script)
+    core_dest = dest / spec.core_name
+    if core_dest.exists():
+        shutil.rmtree(core_dest)
+    core_dest.mkdir()
+    for f in sorted((PACKAGE_DIR / "core").glob("*.py")):
+        shutil.copyfile(f, core_dest / f.name)
+    return script
+
+
+def _fmt_start(kind: str, value) -> str:
+    if kind == "Boolean":
+        return "true" if value else "false"
+    if kind == "Integer":
+        return str(int(value))
+    return repr(float(value))
+
+
+def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -> bytes:
+    root = ET.fromstring(xml_bytes)
+    root.set("guid", guid)
+    root.attrib.pop("generationDateAndTime", None)
+    root.set("version", _version())
+
+    units_used = set()
+    param_units = {n: u for n, _k, u, _d in spec.parameters}
+    param_kinds = {n: k for n, k, _u, _d in spec.parameters}
+    io_units = {n: u for n, u, *_ in spec.inputs + spec.outputs}
+    index = {}
+    variables = root.find("ModelVariables")
+    for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
+        name = sv.get("name")
+        index[name] = i
+        causality = sv.get("causality")
+        unit = param_units.get(name) if causality == "parameter" else io_units.get(name)
+        typ = sv[0]
+        if typ.tag == "Real" and unit:
+            typ.set("unit", unit)
+            units_used.add(unit)
+        if causality == "parameter":
+            typ.set("start", _fmt_start(param_kinds[name], spec.defaults[name]))
+        elif causality == "input":
+            typ.set("start", "0.0")
+        elif causality == "output":
+            sv.set("initial", "calculated")
+            typ.attrib.pop("start", None)
+    # UnitDefinitions go before LogCategories/DefaultExperiment/ModelVariables (schema order)
+    unit_defs = ET.Element("UnitDefinitions")
+    for u in sorted(units_used):
+        ue = ET.SubElement(unit_defs, "Unit", name=u)
+        ET.SubElement(ue, "BaseUnit", UNITS[u])
+    children = list(root)
+    pos = next(i for i, c in enumerate(children) if c.tag not in ("CoSimulation", "ModelExchange"))
+    root.insert(pos, unit_defs)
+
+    structure = root.find("ModelStructure")
+    for child in list(structure):
+        structure.remove(child)
+    outputs = ET.SubElement(structure, "Outputs")
+    input_idx = " ".join(str(index[n]) for n, *_ in spec.inputs)
+    for name, _unit, feedthrough in spec.outputs:  # direct feed-through on every input, or on none
+        ET.SubElement(outputs, "Unknown", {"index": str(index[name]), "dependencies": input_idx if feedthrough else ""})
+    init = ET.SubElement(structure, "InitialUnknowns")
+    for name, _unit, _ft in spec.outputs:
+        ET.SubElement(init, "Unknown", {"index": str(index[name])})
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="UTF-8", xml_declaration=False) + b"\n"
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _readme_html(md_text: str, title: str) -> str:
+    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title></head>"
+            f"<body><pre>{html.escape(md_text)}</pre></body></html>\n")
+
+
+def _rezip(built: Path, dest: Path, spec: FmuSpec) -> None:
+    """Rewrite pythonfmu's archive reproducibly, with the post-processed model description and documentation."""
+    with zipfile.ZipFile(built) as zin:
+        entries = {i.filename: zin.read(i) for i in zin.infolist()
+                   if not i.is_dir() and "__pycache__" not in i.filename}
+    md_name = "modelDescription.xml"
+    readme = (find_fmu_src() / spec.folder / "readme.md").read_text(encoding="utf-8")
+    entries["documentation/readme.md"] = readme.encode("utf-8")
+    entries["documentation/index.html"] = _readme_html(readme, spec.model).encode("utf-8")
+    placeholder = "{00000000-0000-0000-0000-000000000000}"
+    entries[md_name] = _postprocess_model_description(entries[md_name], spec, placeholder)
+    digest = hashlib.sha256()  # the GUID is a digest of the whole content, so equal builds get equal GUIDs
+    for name in sorted(entries):
+        digest.update(name.encode() + b"\0" + entries[name] + b"\0")
+    h = digest.hexdigest()
+    guid = "{%s-%s-%s-%s-%s}" % (h[0:8], h[8:12], h[12:16], h[16:20], h[20:32])
+    entries[md_name] = entries[md_name].replace(placeholder.encode(), guid.encode())
+    tmp = dest.with_suffix(".fmu.part")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
+            zout.writestr(info, entries[name])
+    os.replace(tmp, dest)
+
+
+def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dest = out_dir / f"{spec.model}.fmu"
+    with tempfile.TemporaryDirectory(prefix="carcosim-build-") as tmp:
+        stage = Path(tmp) / "stage"
+        script = stage_sources(spec, stage)
+        built_dir = Path(tmp) / "out"
+        built_dir.mkdir()
+        cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(built_dir),
+               "--handle-state", "--serialize-state", "--no-external-tool", str(stage / spec.core_name)]
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
+        proc = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True)
+        built = built_dir / f"{spec.model}.fmu"
+        if proc.returncode != 0 or not built.is_file():
+            raise CarcosimError(f"pythonfmu could not build {spec.model}.fmu:\n{proc.stdout}{proc.stderr}")
+        _rezip(built, dest, spec)
+    return dest
+
+
+def build_fmus(out_dir="build") -> dict:
+    """Build both FMUs into ``out_dir``; returns ``{model name: path}``."""
+    return {name: build_fmu(spec, Path(out_dir)) for name, spec in FMUS.items()}
+
+
+def validate_fmu(path, smoke: bool = True) -> list:
+    """Problems found in an FMU: fmpy's validation, then a short smoke simulation. An empty list means none."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu as fmpy_validate
+
+    path = Path(path)
+    if not path.is_file():
+        return [f"{path}: no such file"]
+    if not zipfile.is_zipfile(path):
+        return [f"{path}: not an FMU (not a zip archive)"]
+    try:
+        problems = [f"{path.name}: {p}" for p in fmpy_validate(str(path))]
+    except Exception as e:  # fmpy raises on unreadable model descriptions
+        return [f"{path.name}: fmpy could not read it: {e}"]
+    if problems or not smoke:
+        return problems
+    try:
+        md = read_model_description(str(path))
+    except Exception as e:
+        return [f"{path.name}: fmpy could not read it: {e}"]
+    problems.extend(_smoke(path, md))
+    return problems
+
+
+def _smoke(path: Path, md) -> list:
+    """Instantiate, initialize and step the FMU 100 times by itself; every output must stay finite."""
+    import math
+
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    problems = []
+    unzipdir = extract(str(path))
+    fmu = None
+    try:
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName="smoke")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        outs = [v for v in md.modelVariables if v.causality == "output"]
+        vrs = [v.valueReference for v in outs]
+        t, h = 0.0, 1e-3
+        for n in range(100):
+            values = fmu.getReal(vrs)
+            bad = [f"{v.name} = {x!r}" for v, x in zip(outs, values) if not math.isfinite(x)]
+            if bad:
+                problems.append(f"{path.name}: smoke run: non-finite output {', '.join(bad)} at t = {t!r}")
+                break
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            t = (n + 1) * h
+        fmu.terminate()
+    except Exception as e:
+        problems.append(f"{path.name}: smoke run failed: {e}")
+    finally:
+        if fmu is not None:
+            try:
+                fmu.freeInstance()
+            except Exception:
+                pass
+        shutil.rmtree(unzipdir, ignore_errors=True)
+    return problems

@@ -1,0 +1,321 @@
+"""The system ``CarIsmc`` as SSP 1.0: SystemStructure.ssd, parameter sets (.ssv) and the .ssp archive.
+
+Written for fmpy, libcosim and ecos alike: literal prefixes ``ssd:``/``ssc:``/``ssv:``, ``version="1.0"``, a type
+element on every connector, one parameter binding per component (the same ParameterSet name on each), and the OSP
+fixed-step annotation inside DefaultExperiment. :func:`read_system` reads an .ssp back (fmpy's ``read_ssd`` with
+schema validation, plus the parts it ignores) and checks it, raising :class:`SspError` naming the culprit.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from .errors import SspError
+from .fmus import FMUS, UNITS
+
+__all__ = ["SYSTEM_NAME", "COMPONENTS", "CONNECTIONS", "ssd_text", "ssv_text", "write_ssp", "write_sources",
+           "read_ssv", "read_system", "System", "Component"]
+
+SYSTEM_NAME = "CarIsmc"
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+# instance name -> FMU model; listed in the order of the results columns
+COMPONENTS = (("plant", "CarPlant"), ("controller", "IsmcController"))
+CONNECTIONS = tuple(("plant", n, "controller", n) for n in ("x", "y", "theta", "phi")) + tuple(
+    ("controller", n, "plant", n) for n in ("u1", "u2"))
+
+
+def _esc(text: str) -> str:
+    return (text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;"))
+
+
+def _connectors(model: str):
+    """The connectors of a component: the connected inputs and every output, with their units."""
+    spec = FMUS[model]
+    connected = {(e, c) for s, _, e, c in CONNECTIONS} | {(s, c) for s, c, _, _ in CONNECTIONS}
+    inst = next(i for i, m in COMPONENTS if m == model)
+    ins = [(n, "input", u) for n, u, _ in spec.inputs if (inst, n) in connected]
+    outs = [(n, "output", u) for n, u, _ in spec.outputs]
+    return outs + ins if model == "CarPlant" else ins + outs
+
+
+def _value_element(kind: str, value) -> str:
+    if kind == "Boolean":
+        return f'<ssv:Boolean value="{"true" if value else "false"}"/>'
+    if kind == "Integer":
+        return f'<ssv:Integer value="{int(value)}"/>'
+    return f'<ssv:Real value="{float(value)!r}"/>'
+
+
+def ssv_text(parameter_set: str, instance: str, values: dict) -> str:
+    """An SSP parameter set for one component: names relative to the component."""
+    model = dict(COMPONENTS)[instance]
+    kinds = {n: k for n, k, *_ in FMUS[model].parameters}
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+             f'<ssv:ParameterSet xmlns:ssv="{NS["ssv"]}" xmlns:ssc="{NS["ssc"]}" version="1.0" '
+             f'name="{_esc(parameter_set)}">',
+             "  <ssv:Parameters>"]
+    for name, kind, *_ in FMUS[model].parameters:
+        lines.append(f'    <ssv:Parameter name="{name}">{_value_element(kinds[name], values[name])}</ssv:Parameter>')
+    lines += ["  </ssv:Parameters>", "</ssv:ParameterSet>", ""]
+    return "\n".join(lines)
+
+
+def ssv_name(parameter_set: str, instance: str) -> str:
+    return f"{parameter_set}.{instance}.ssv"
+
+
+def ssd_text(parameter_set: str = "paper-ismc", step: float = 1e-3, start: float = 0.0, stop: float = 20.0) -> str:
+    """SystemStructure.ssd of ``CarIsmc``, binding the parameter set ``parameter_set`` on each component."""
+    units = set()
+    out = ['<?xml version="1.0" encoding="UTF-8"?>',
+           f'<ssd:SystemStructureDescription xmlns:ssd="{NS["ssd"]}" xmlns:ssc="{NS["ssc"]}" '
+           f'xmlns:ssv="{NS["ssv"]}" xmlns:osp="{NS["osp"]}" version="1.0" name="{SYSTEM_NAME}">',
+           f'  <ssd:System name="{SYSTEM_NAME}" description="car-like robot (CarPlant) in closed loop with the '
+           'flatness-based ISMC controller (IsmcController)">',
+           "    <ssd:Elements>"]
+    for inst, model in COMPONENTS:
+        out.append(f'      <ssd:Component name="{inst}" source="resources/{model}.fmu" '
+                   'type="application/x-fmu-sharedlibrary">')
+        out.append("        <ssd:Connectors>")
+        for name, kind, unit in _connectors(model):
+            units.add(unit)
+            out.append(f'          <ssd:Connector name="{name}" kind="{kind}"><ssc:Real unit="{unit}"/>'
+                       "</ssd:Connector>")
+        out.append("        </ssd:Connectors>")
+        out.append("        <ssd:ParameterBindings>")
+        out.append(f'          <ssd:ParameterBinding source="resources/{ssv_name(parameter_set, inst)}"/>')
+        out.append("        </ssd:ParameterBindings>")
+        out.append("      </ssd:Component>")
+    out.append("    </ssd:Elements>")
+    out.append("    <ssd:Connections>")
+    for s, sc, e, ec in CONNECTIONS:
+        out.append(f'      <ssd:Connection startElement="{s}" startConnector="{sc}" endElement="{e}" '
+                   f'endConnector="{ec}"/>')
+    out.append("    </ssd:Connections>")
+    out.append("  </ssd:System>")
+    out.append("  <ssd:Units>")
+    for u in sorted(units):
+        base = " ".join(f'{k}="{v}"' for k, v in UNITS[u].items())
+        out.append(f'    <ssc:Unit name="{u}"><ssc:BaseUnit {base}/></ssc:Unit>')
+    out.append("  </ssd:Units>")
+    out.append(f'  <ssd:DefaultExperiment startTime="{start!r}" stopTime="{stop!r}">')
+    out.append("    <ssd:Annotations>")
+    out.append('      <ssc:Annotation type="com.opensimulationplatform">')
+    out.append(f'        <osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="{step!r}"/></osp:Algorithm>')
+    out.append("      </ssc:Annotation>")
+    out.append("    </ssd:Annotations>")
+    out.append("  </ssd:DefaultExperiment>")
+    out.append("</ssd:SystemStructureDescription>")
+    return "\n".join(out) + "\n"
+
+
+def source_files() -> dict:
+    """The committed contents of ``ssp/``: the .ssd and one .ssv per scenario and component."""
+    from .scenarios import BUILTIN
+
+    files = {"SystemStructure.ssd": ssd_text()}
+    for name, sc in BUILTIN.items():
+        values = sc.values()
+        for inst, _model in COMPONENTS:
+            files[f"parameters/{ssv_name(name, inst)}"] = ssv_text(name, inst, values[inst])
+    return files
+
+
+def write_sources(folder) -> list:
+    """Write ``ssp/`` (SystemStructure.ssd and parameters/*.ssv) from the scenario definitions."""
+    folder = Path(folder)
+    written = []
+    for rel, text in source_files().items():
+        p = folder / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text, encoding="utf-8")
+        written.append(p)
+    return written
+
+
+def write_ssp(path, fmu_paths: dict, parameter_set: str = "paper-ismc") -> Path:
+    """Write the .ssp archive: SystemStructure.ssd at the root, FMUs and every parameter set under resources/."""
+    path = Path(path)
+    files = source_files()
+    files["SystemStructure.ssd"] = ssd_text(parameter_set)
+    tmp = path.with_suffix(".ssp.part")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        def add(name, data):
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            z.writestr(info, data)
+        add("SystemStructure.ssd", files.pop("SystemStructure.ssd"))
+        for _inst, model in COMPONENTS:
+            add(f"resources/{model}.fmu", Path(fmu_paths[model]).read_bytes())
+        for rel in sorted(files):
+            add("resources/" + rel.split("/", 1)[1], files[rel])
+    os.replace(tmp, path)
+    return path
+
+
+# --- reading ---------------------------------------------------------------------------------------------------
+
+def read_ssv(path_or_bytes, origin: str = "") -> dict:
+    """Parameter values of an .ssv file: ``{name: value}`` with Python bool/int/float values."""
+    try:
+        if isinstance(path_or_bytes, (bytes, bytearray)):
+            root = ET.fromstring(path_or_bytes)
+        else:
+            origin = origin or str(path_or_bytes)
+            root = ET.parse(path_or_bytes).getroot()
+    except (ET.ParseError, OSError) as e:
+        raise SspError(f"{origin}: not a readable parameter set (.ssv): {e}") from None
+    if root.tag != f"{{{NS['ssv']}}}ParameterSet":
+        raise SspError(f"{origin}: root element must be ssv:ParameterSet, got {root.tag}")
+    values = {}
+    for p in root.iter(f"{{{NS['ssv']}}}Parameter"):
+        name = p.get("name")
+        if not name or len(p) == 0:
+            raise SspError(f"{origin}: a parameter without a name or a value")
+        v = p[0]
+        tag = v.tag.split("}")[-1]
+        raw = v.get("value")
+        try:
+            if tag == "Real":
+                values[name] = float(raw)
+            elif tag == "Integer":
+                values[name] = int(raw)
+            elif tag == "Boolean":
+                if raw not in ("true", "false", "1", "0"):
+                    raise ValueError(raw)
+                values[name] = raw in ("true", "1")
+            else:
+                raise SspError(f"{origin}: parameter {name!r} has the unsupported type {tag}")
+        except (TypeError, ValueError):
+            raise SspError(f"{origin}: parameter {name!r} has the invalid {tag} value {raw!r}") from None
+    return values
+
+
+@dataclass
+class Component:
+    name: str
+    fmu: Path  # extracted .fmu file
+    connectors: list  # (name, kind, type)
+    parameters: dict  # values bound by the SSP
+
+
+@dataclass
+class System:
+    """An .ssp read back: components (with their FMUs unpacked in ``workdir``), connections and experiment."""
+
+    name: str
+    components: list
+    connections: list  # (start element, start connector, end element, end connector)
+    start: float
+    stop: float
+    step: float | None
+    workdir: tempfile.TemporaryDirectory
+
+    def component(self, name) -> Component:
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise SspError(f"the system has no component {name!r}")
+
+    def close(self):
+        self.workdir.cleanup()
+
+
+def read_system(ssp_path) -> System:
+    """Read and check an .ssp archive. Raises :class:`SspError` naming the file and the culprit."""
+    from fmpy.ssp.ssd import read_ssd
+
+    ssp_path = Path(ssp_path)
+    if not ssp_path.is_file():
+        raise SspError(f"{ssp_path}: no such SSP file")
+    if not zipfile.is_zipfile(ssp_path):
+        raise SspError(f"{ssp_path}: not an SSP archive (not a zip file)")
+    with zipfile.ZipFile(ssp_path) as z:
+        names = set(z.namelist())
+        if "SystemStructure.ssd" not in names:
+            raise SspError(f"{ssp_path}: no SystemStructure.ssd at the root of the archive")
+        ssd_bytes = z.read("SystemStructure.ssd")
+        try:
+            ssd = read_ssd(str(ssp_path), validate=True)
+        except Exception as e:  # fmpy raises plain exceptions (schema, XML)
+            raise SspError(f"{ssp_path}: SystemStructure.ssd is not valid SSP 1.0: {e}") from None
+        root = ET.fromstring(ssd_bytes)
+        start, stop, step = 0.0, None, None
+        de = root.find("ssd:DefaultExperiment", NS)
+        if de is not None:
+            start = float(de.get("startTime", "0"))
+            stop = float(de.get("stopTime")) if de.get("stopTime") is not None else None
+            fs = de.find(".//osp:FixedStepAlgorithm", NS)
+            if fs is not None and fs.get("baseStepSize"):
+                step = float(fs.get("baseStepSize"))
+        workdir = tempfile.TemporaryDirectory(prefix="carcosim-ssp-")
+        components = []
+        try:
+            for el in ssd.system.elements:
+                src = el.source
+                if src is None or src not in names:
+                    raise SspError(f"{ssp_path}: component {el.name!r}: FMU {src!r} is missing from the archive")
+                fmu_file = Path(workdir.name) / f"{el.name}.fmu"
+                fmu_file.write_bytes(z.read(src))
+                connectors = []
+                for c in el.connectors:
+                    connectors.append((c.name, c.kind, _connector_type(root, el.name, c.name)))
+                params = {}
+                for b in el.parameterBindings or []:
+                    if b.source:
+                        ref = b.source
+                        if ref not in names:
+                            raise SspError(f"{ssp_path}: component {el.name!r}: parameter set {ref!r} is missing")
+                        params.update(read_ssv(z.read(ref), origin=f"{ssp_path}!{ref}"))
+                    elif b.parameterValues is not None:
+                        for p in b.parameterValues.parameters:
+                            params[p.name] = p.value
+                components.append(Component(el.name, fmu_file, connectors, params))
+        except BaseException:
+            workdir.cleanup()
+            raise
+    connections = [(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections]
+    system = System(ssd.system.name or ssp_path.stem, components, connections, start,
+                    stop if stop is not None else 20.0, step, workdir)
+    try:
+        _check_connections(ssp_path, system)
+    except BaseException:
+        system.close()
+        raise
+    return system
+
+
+def _connector_type(root, element: str, connector: str) -> str | None:
+    for comp in root.iterfind(".//ssd:Component", NS):
+        if comp.get("name") == element:
+            for con in comp.iterfind("ssd:Connectors/ssd:Connector", NS):
+                if con.get("name") == connector:
+                    return con[0].tag.split("}")[-1] if len(con) else None
+    return None
+
+
+def _check_connections(ssp_path, system: System) -> None:
+    by_name = {c.name: {n: (k, t) for n, k, t in c.connectors} for c in system.components}
+    for s, sc, e, ec in system.connections:
+        for elem, con, role in ((s, sc, "start"), (e, ec, "end")):
+            if elem not in by_name:
+                raise SspError(f"{ssp_path}: connection {s}.{sc} -> {e}.{ec}: unknown {role} element {elem!r}")
+            if con not in by_name[elem]:
+                raise SspError(f"{ssp_path}: connection {s}.{sc} -> {e}.{ec}: {elem!r} has no connector {con!r}")
+        (sk, st), (ek, et) = by_name[s][sc], by_name[e][ec]
+        if st != et:
+            raise SspError(f"{ssp_path}: connection {s}.{sc} -> {e}.{ec}: type mismatch ({st} -> {et})")
+        if sk not in ("output", "calculatedParameter") or ek != "input":
+            raise SspError(f"{ssp_path}: connection {s}.{sc} -> {e}.{ec} must go from an output ({sk}) to an "
+                           f"input ({ek})")
