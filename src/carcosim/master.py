@@ -68,6 +68,7 @@ class Slave:
         self.unzipdir = extract(str(fmu_path))
         self._instantiated = False
         self._initialized = False
+        self._fatal = False
 
         def logger(_component, _instance, status, category, message):
             label = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"][status] if 0 <= status <= 5 else "?"
@@ -98,6 +99,8 @@ class Slave:
         try:
             return fn(*args)
         except FMICallException as e:
+            if e.status == 4:  # fmi2Fatal: the FMU may no longer be called, not even to free it
+                self._fatal = True
             self._fail(call, str(e))
         except SimulationError:
             raise
@@ -177,12 +180,14 @@ class Slave:
         if self.n_in:
             status = self._set_real(self.component, self.in_vr, self.n_in, self.in_val)
             if status > 1:
+                self._fatal = status == 4
                 self._fail("fmi2SetReal", f"status {status}")
 
     def pull(self):
         if self.n_out:
             status = self._get_real(self.component, self.out_vr, self.n_out, self.out_val)
             if status > 1:
+                self._fatal = status == 4
                 self._fail("fmi2GetReal", f"status {status}")
             for i in range(self.n_out):
                 if not math.isfinite(self.out_val[i]):
@@ -192,12 +197,16 @@ class Slave:
         self.time = t
         status = self._do_step(self.component, t, h, 1)
         if status > 1:
+            self._fatal = status == 4
             self._fail("fmi2DoStep", f"status {status} over [{t!r}, {t + h!r}]")
 
     def close(self):
-        """Terminate (if initialized) and free the instance; never raises."""
+        """Terminate (if initialized) and free the instance; never raises.
+
+        After fmi2Fatal nothing may be called (FMI 2.0, 2.1.3): the instance is abandoned, its library kept loaded.
+        """
         try:
-            if self._instantiated:
+            if self._instantiated and not self._fatal:
                 try:
                     if self._initialized:
                         self.fmu.terminate()

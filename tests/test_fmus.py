@@ -1,0 +1,317 @@
+"""Tiers 2 and 3: the slaves instantiated directly, and the built FMUs loaded by fmpy and libcosim."""
+
+import importlib
+import math
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+
+from carcosim.core.params import Perturbation, PlantParams
+from carcosim.core.plant import plant_step
+from carcosim.fmus import FMUS, build_fmus, stage_sources, validate_fmu
+from carcosim.master import Slave
+from carcosim.reference import simulate_sampled
+from carcosim.scenarios import BUILTIN
+
+HERE = Path(__file__).parent
+
+
+def test_fmpy_validation_reports_no_problem(built):
+    from fmpy.validation import validate_fmu as fmpy_validate
+
+    for name in ("CarPlant", "IsmcController"):
+        assert fmpy_validate(str(built[name])) == []
+        assert validate_fmu(built[name]) == []
+
+
+def test_model_description_has_units_and_structure(built):
+    for name in ("CarPlant", "IsmcController"):
+        md = read_model_description(str(built[name]))
+        reals = [v for v in md.modelVariables if v.type == "Real"]
+        assert all(v.description for v in md.modelVariables)
+        assert all(v.unit for v in reals), [v.name for v in reals if not v.unit]
+        assert md.defaultExperiment.stopTime == "20.0" and md.defaultExperiment.stepSize == "0.001"
+        assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+        outs = {u.variable.name: u.dependencies for u in md.outputs}
+        if name == "CarPlant":
+            assert all(d == [] for d in outs.values())  # no direct feed-through
+        else:
+            assert all({v.name for v in d} == {"x", "y", "theta", "phi"} for d in outs.values())
+
+
+def test_build_is_reproducible(tmp_path, built):
+    again = build_fmus(tmp_path)
+    for name in ("CarPlant", "IsmcController"):
+        assert Path(again[name]).read_bytes() == Path(built[name]).read_bytes()
+
+
+def test_fmu_bundles_core_under_unique_names(built):
+    for name, spec in FMUS.items():
+        files = zipfile.ZipFile(built[name]).namelist()
+        assert f"resources/{spec.core_name}/control.py" in files
+        assert not any(f.startswith("resources/carcosim") for f in files)
+
+
+# --- tier 2: the slave class instantiated directly ---------------------------------------------------------------
+
+@pytest.fixture
+def staged_plant(tmp_path):
+    spec = FMUS["CarPlant"]
+    stage_sources(spec, tmp_path)
+    sys.path.insert(0, str(tmp_path))
+    try:
+        mod = importlib.import_module(spec.model)
+        yield mod.CarPlant
+    finally:
+        sys.path.remove(str(tmp_path))
+        for m in [m for m in sys.modules if m == spec.model or m.split(".")[0] == spec.core_name]:
+            del sys.modules[m]
+
+
+def test_plant_slave_steps_like_the_library(staged_plant):
+    slave = staged_plant(instance_name="direct")
+    vr = {v.name: v.value_reference for v in slave.vars.values()}
+    slave.set_real([vr["L"], vr["x0"]], [1.5, 3.0])
+    slave.set_integer([vr["substeps"]], [2])
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    slave.set_real([vr["u1"], vr["u2"], vr["d_y"]], [1.2, -0.3, 0.05])
+    p = PlantParams(L=1.5, x0=3.0, substeps=2)
+    q = (p.x0, p.y0, p.theta0, p.phi0)
+    for n in range(50):
+        t = n * 0.01
+        assert slave.do_step(t, 0.01)
+        q = plant_step(t, 0.01, q, (1.2, -0.3), 1.5, Perturbation(), 2, (0.0, 0.05, 0.0, 0.0))
+        assert tuple(slave.get_real([vr[k] for k in ("x", "y", "theta", "phi")])) == q
+
+
+# --- tier 3: built FMUs -------------------------------------------------------------------------------------------
+
+def test_fmus_reproduce_reference_in_a_process_without_carcosim(built, tmp_path):
+    out = tmp_path / "loop.csv"
+    n = BUILTIN["paper-ismc"].n_steps
+    proc = subprocess.run([sys.executable, str(HERE / "fmpy_loop.py"), str(built["CarPlant"]),
+                           str(built["IsmcController"]), str(out), str(n)], capture_output=True, text=True,
+                          cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    got = np.loadtxt(out, delimiter=",", skiprows=1)
+    ref = simulate_sampled(BUILTIN["paper-ismc"])
+    assert got.shape[0] == n + 1
+    assert np.max(np.abs(got[:, 1] - ref["plant.x"])) <= 1e-9
+    assert np.max(np.abs(got[:, 2] - ref["plant.y"])) <= 1e-9
+
+
+def _load(path, name):
+    md = read_model_description(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=name)
+    fmu.instantiate()
+    return fmu, {v.name: v.valueReference for v in md.modelVariables}
+
+
+class Loop:
+    """A zero-delay closed loop over two fmpy FMU instances (used to interleave several loops)."""
+
+    def __init__(self, built, tag, ctrl_bools=None, plant_reals=None):
+        self.plant, self.pv = _load(built["CarPlant"], f"plant{tag}")
+        self.ctrl, self.cv = _load(built["IsmcController"], f"ctrl{tag}")
+        for k, v in (plant_reals or {}).items():
+            self.plant.setReal([self.pv[k]], [v])
+        for k, v in (ctrl_bools or {}).items():
+            self.ctrl.setBoolean([self.cv[k]], [v])
+        for f in (self.plant, self.ctrl):
+            f.setupExperiment(startTime=0.0)
+            f.enterInitializationMode()
+            f.exitInitializationMode()
+        self.q_out = [self.pv[n] for n in ("x", "y", "theta", "phi")]
+        self.q_in = [self.cv[n] for n in ("x", "y", "theta", "phi")]
+        self.xs = []
+
+    def step(self, n, h=1e-3):
+        t = n * h
+        q = self.plant.getReal(self.q_out)
+        self.ctrl.setReal(self.q_in, q)
+        self.plant.setReal([self.pv["u1"], self.pv["u2"]], self.ctrl.getReal([self.cv["u1"], self.cv["u2"]]))
+        self.xs.append(q[:2])
+        self.ctrl.doStep(t, h)
+        self.plant.doStep(t, h)
+
+    def close(self):
+        for f in (self.plant, self.ctrl):
+            f.terminate()
+            f.freeInstance()
+
+
+def test_two_instances_of_each_fmu_in_one_process_fmpy(built):
+    a = Loop(built, "A")
+    b = Loop(built, "B", ctrl_bools={"ismc": False})
+    n = 3000
+    for k in range(n):
+        a.step(k)
+        b.step(k)
+    a.close()
+    b.close()
+    ra = simulate_sampled(BUILTIN["paper-ismc"].with_settings(stop=3.0))
+    rb = simulate_sampled(BUILTIN["paper-vc"].with_settings(stop=3.0))
+    xa, xb = np.array(a.xs), np.array(b.xs)
+    assert np.max(np.abs(xa[:, 0] - ra["plant.x"][:n])) <= 1e-12
+    assert np.max(np.abs(xb[:, 0] - rb["plant.x"][:n])) <= 1e-12
+    assert np.max(np.abs(xa - xb)) > 1e-3  # the two loops really differ
+
+
+def test_two_instances_of_each_fmu_in_one_process_libcosim(built, tmp_path):
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    from carcosim.master import RunSettings, run_scenario
+
+    log_output_level(CosimLogLevel.ERROR)
+    runs = {}
+    for name in ("paper-ismc", "paper-vc"):
+        ex = CosimExecution.from_ssp_file(str(built["ssp"]))
+        obs = CosimObserver.create_last_value()
+        ex.add_observer(obs)
+        ci = ex.slave_index_from_instance_name("controller")
+        pi = ex.slave_index_from_instance_name("plant")
+        cvr = {v.name.decode(): v.reference for v in ex.slave_variables(ci)}
+        pvr = {v.name.decode(): v.reference for v in ex.slave_variables(pi)}
+        if name == "paper-vc":
+            ex.boolean_initial_value(ci, cvr["ismc"], False)
+        runs[name] = (ex, obs, pi, [pvr["x"], pvr["y"]], [])
+    n = 2000
+    for _ in range(n):
+        for ex, obs, pi, vrs, xs in runs.values():
+            assert ex.step(1)
+            xs.append(obs.last_real_values(pi, vrs))
+    for name, (_ex, _obs, _pi, _vrs, xs) in runs.items():
+        ours = run_scenario(BUILTIN[name], built["ssp"], tmp_path / name, RunSettings(coupling="jacobi", stop=2.0))
+        from carcosim.results import read_results
+
+        r = read_results(ours.results_path)
+        got = np.array(xs)
+        assert np.max(np.abs(got[:, 0] - r["plant.x"][1:n + 1])) <= 1e-9
+        assert np.max(np.abs(got[:, 1] - r["plant.y"][1:n + 1])) <= 1e-9
+    assert np.max(np.abs(np.array(runs["paper-ismc"][4]) - np.array(runs["paper-vc"][4]))) > 1e-3
+
+
+@pytest.mark.parametrize("serialize", [False, True])
+def test_state_rollback_is_bit_identical(built, serialize):
+    loop = Loop(built, "S")
+    for k in range(100):
+        loop.step(k)
+    states = []
+    for f in (loop.plant, loop.ctrl):
+        s = f.getFMUstate()
+        if serialize:
+            blob = f.serializeFMUstate(s)
+            f.freeFMUstate(s)
+            s = f.deSerializeFMUstate(blob)
+        states.append(s)
+    first = []
+    for k in range(100, 200):
+        loop.step(k)
+        first.append(loop.ctrl.getReal([loop.cv[n] for n in ("u1", "u2", "s1", "s2")]))
+    for f, s in zip((loop.plant, loop.ctrl), states):
+        f.setFMUstate(s)
+    loop.xs = []
+    second = []
+    for k in range(100, 200):
+        loop.step(k)
+        second.append(loop.ctrl.getReal([loop.cv[n] for n in ("u1", "u2", "s1", "s2")]))
+    loop.close()
+    assert first == second
+
+
+def _rss_mb():
+    import psutil
+
+    return psutil.Process().memory_info().rss / 2**20
+
+
+@pytest.mark.parametrize("model", ["CarPlant", "IsmcController"])
+def test_repeated_lifecycles_do_not_leak(built, model):
+    path = built[model]
+    md = read_model_description(str(path))
+    unzipped = extract(str(path))
+
+    def cycle():
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=model, instanceName="cycle")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        for k in range(10):
+            fmu.doStep(k * 1e-3, 1e-3)
+        fmu.terminate()
+        fmu.freeInstance()
+
+    for _ in range(20):
+        cycle()
+    before = _rss_mb()
+    for _ in range(200):
+        cycle()
+    assert _rss_mb() - before <= 10.0
+
+
+BAD = [
+    ("CarPlant", "L", 0.0), ("CarPlant", "L", -1.0), ("CarPlant", "x0", math.nan), ("CarPlant", "a1", math.inf),
+    ("CarPlant", "phi0", 2.0), ("IsmcController", "L", 0.0), ("IsmcController", "tf", -1.0),
+    ("IsmcController", "x_final", 0.0), ("IsmcController", "k1", -1.0), ("IsmcController", "M1", -5.0),
+    ("IsmcController", "lambda2", math.nan), ("IsmcController", "boundary_layer", -0.1),
+]
+
+
+@pytest.mark.parametrize("model,name,value", BAD)
+def test_bad_parameter_is_refused_and_named(built, model, name, value):
+    s = Slave("bad", Path(built[model]))
+    try:
+        s.instantiate()
+        s.set_parameters({name: value})
+        with pytest.raises(Exception):
+            s.enter_initialization(0.0, 20.0)
+        assert any(f"invalid parameter {name} = " in line for line in s.log), s.log
+    finally:
+        s.close()
+
+
+def test_non_finite_input_is_discarded_and_never_passed_on(built):
+    s = Slave("ctrl", Path(built["IsmcController"]))
+    try:
+        s.instantiate()
+        s.enter_initialization(0.0, 20.0)
+        s.exit_initialization()
+        vr = {n: s.vr(n) for n in ("x", "y", "theta", "phi", "u1", "u2")}
+        s.fmu.setReal([vr["x"], vr["y"]], [2.0, 2.0])
+        good = s.fmu.getReal([vr["u1"], vr["u2"]])
+        s.fmu.doStep(0.0, 1e-3)
+        s.fmu.setReal([vr["x"]], [math.nan])
+        out = s.fmu.getReal([vr["u1"], vr["u2"]])
+        assert all(math.isfinite(v) for v in out)
+        with pytest.raises(FMICallException) as e:
+            s.fmu.doStep(1e-3, 1e-3)
+        assert e.value.status == 2  # fmi2Discard
+        assert any("x = nan" in line for line in s.log)
+        assert good is not None
+    finally:
+        s.close()
+    p = Slave("plant", Path(built["CarPlant"]))
+    try:
+        p.instantiate()
+        p.enter_initialization(0.0, 20.0)
+        p.exit_initialization()
+        p.fmu.setReal([p.vr("u1")], [math.inf])
+        with pytest.raises(FMICallException):
+            p.fmu.doStep(0.0, 1e-3)
+        assert any("u1 = inf" in line for line in p.log)
+        assert all(math.isfinite(v) for v in p.fmu.getReal([p.vr("x"), p.vr("y")]))
+    finally:
+        p.close()

@@ -1,0 +1,162 @@
+"""The master and the SSP: equality with the reference, agreement with libcosim, clock, errors, determinism."""
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from carcosim.master import RunSettings, run_scenario
+from carcosim.reference import simulate_sampled
+from carcosim.results import read_results
+from carcosim.scenarios import BUILTIN
+from carcosim.ssp import source_files
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def gs_run(built, tmp_path_factory):
+    out = tmp_path_factory.mktemp("gs")
+    res = run_scenario(BUILTIN["paper-ismc"], built["ssp"], out)
+    return res, read_results(out)
+
+
+def test_gauss_seidel_equals_reference(gs_run):
+    _res, r = gs_run
+    ref = simulate_sampled(BUILTIN["paper-ismc"])
+    assert list(r) == list(ref)
+    assert np.max(np.abs(r["plant.x"] - ref["plant.x"])) <= 1e-9
+    assert np.max(np.abs(r["plant.y"] - ref["plant.y"])) <= 1e-9
+
+
+def test_clock_ends_exactly_at_stop_time(gs_run):
+    _res, r = gs_run
+    assert len(r["time"]) == 20001
+    assert r["time"][-1] == 20.0
+    assert np.array_equal(r["time"], np.arange(20001) * 1e-3)
+
+
+def test_two_runs_write_identical_files(built, tmp_path, gs_run):
+    res, _ = gs_run
+    run_scenario(BUILTIN["paper-ismc"], built["ssp"], tmp_path)
+    assert (tmp_path / "results.csv").read_bytes() == res.results_path.read_bytes()
+
+
+def test_libcosim_runs_the_ssp_as_is_and_agrees_with_jacobi(built, tmp_path, gs_run):
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_ssp_file(str(built["ssp"]))
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    pi = ex.slave_index_from_instance_name("plant")
+    vr = {v.name.decode(): v.reference for v in ex.slave_variables(pi)}
+    xy = []
+    for _ in range(20000):
+        assert ex.step(1)
+        xy.append(obs.last_real_values(pi, [vr["x"], vr["y"]]))
+    xy = np.array(xy)
+    run_scenario(BUILTIN["paper-ismc"], built["ssp"], tmp_path, RunSettings(coupling="jacobi"))
+    j = read_results(tmp_path)
+    assert np.max(np.abs(xy[:, 0] - j["plant.x"][1:])) <= 1e-9
+    assert np.max(np.abs(xy[:, 1] - j["plant.y"][1:])) <= 1e-9
+    _res, gs = gs_run
+    # Gauss-Seidel and Jacobi are different sampled-data loops: the difference is real (reported, not hidden)
+    assert np.max(np.abs(gs["plant.y"] - j["plant.y"])) > 1e-6
+
+
+def test_fmpy_read_ssd_validates_the_ssd_and_the_ssp(built, tmp_path):
+    from fmpy.ssp.ssd import read_ssd
+
+    ssd = read_ssd(str(built["ssp"]), validate=True)
+    assert {e.name for e in ssd.system.elements} == {"controller", "plant"}
+    assert len(ssd.system.connections) == 6
+    # read_ssd opens archives only; the committed .ssd and .ssv files go through the same schema validation
+    from fmpy.ssp.ssd import validate_tree
+    from lxml import etree
+
+    validate_tree(etree.parse(str(ROOT / "ssp" / "SystemStructure.ssd")).getroot(), "SystemStructureDescription.xsd")
+    for ssv in sorted((ROOT / "ssp" / "parameters").glob("*.ssv")):
+        validate_tree(etree.parse(str(ssv)).getroot(), "SystemStructureParameterValues.xsd")
+
+
+def test_committed_ssp_sources_match_the_scenarios():
+    for rel, text in source_files().items():
+        assert (ROOT / "ssp" / rel).read_text(encoding="utf-8") == text, rel
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "carcosim.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def _rewrite(src, dst, edit=None, drop=None):
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            if item.filename == drop:
+                continue
+            data = zin.read(item)
+            if edit and item.filename == "SystemStructure.ssd":
+                data = edit(data.decode()).encode()
+            zout.writestr(item, data)
+    return dst
+
+
+@pytest.mark.parametrize("case,make,expect", [
+    ("not-a-zip", lambda s, d: (d.write_text("hello"), d)[1], "not an SSP archive"),
+    ("no-ssd", lambda s, d: _rewrite(s, d, drop="SystemStructure.ssd"), "no SystemStructure.ssd"),
+    ("missing-fmu", lambda s, d: _rewrite(s, d, drop="resources/CarPlant.fmu"), "resources/CarPlant.fmu"),
+    ("unknown-connector", lambda s, d: _rewrite(s, d, edit=lambda t: t.replace(
+        'endElement="controller" endConnector="theta"', 'endElement="controller" endConnector="heading"')),
+        "no connector 'heading'"),
+    ("type-mismatch", lambda s, d: _rewrite(s, d, edit=lambda t: t.replace(
+        '<ssd:Connector name="u1" kind="input"><ssc:Real unit="m/s"/>',
+        '<ssd:Connector name="u1" kind="input"><ssc:Integer/>')), "type mismatch"),
+])
+def test_malformed_ssp_gets_a_clear_error(built, tmp_path, case, make, expect):
+    bad = make(built["ssp"], tmp_path / f"{case}.ssp")
+    out = tmp_path / "out"
+    proc = _cli("run", "paper-ismc", "--ssp", str(bad), "--out", str(out), "--quiet")
+    assert proc.returncode == 2
+    assert expect in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (out / "results.csv").exists()
+
+
+@pytest.mark.parametrize("override,expect", [
+    ("robot.L=1", "unknown instance 'robot'"),
+    ("plant.wheelbase=1", "plant has no parameter 'wheelbase'"),
+    ("controller.ismc=maybe", "is a Boolean"),
+    ("plant.substeps=2.5", "is an Integer"),
+    ("plant.L=abc", "is a Real"),
+    ("plant.L=0", "plant.L must be > 0"),
+    ("controller.tf=-1", "tf must be > t0"),
+    ("plantL", "INSTANCE.PARAM=VALUE"),
+])
+def test_bad_override_gets_a_clear_error(built, tmp_path, override, expect):
+    proc = _cli("run", "paper-ismc", "--ssp", str(built["ssp"]), "--out", str(tmp_path), "--set", override, "--quiet")
+    assert proc.returncode == 2, proc.stderr
+    assert expect in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "results.csv").exists()
+
+
+def test_failure_keeps_partial_results_marked_incomplete(built, tmp_path):
+    """A controller whose law becomes singular mid-run: the error names the instance, call and time; the rows
+    computed so far are kept as results.incomplete.csv."""
+    from carcosim.errors import SimulationError
+    from carcosim.scenarios import apply_overrides
+
+    sc = apply_overrides(BUILTIN["paper-ismc"], [("plant", "a3", 1e6)])
+    with pytest.raises(SimulationError) as e:
+        run_scenario(sc, built["ssp"], tmp_path)
+    assert e.value.instance in ("plant", "controller")
+    assert "fmi2" in str(e.value) and "t = " in str(e.value)
+    assert not (tmp_path / "results.csv").exists()
+    partial = read_results(tmp_path / "results.incomplete.csv")
+    assert 0 < len(partial["time"]) < 20001
