@@ -115,6 +115,52 @@ def cmd_run(args) -> int:
     return 0 if ok else 1
 
 
+def cmd_check(args) -> int:
+    from .analysis import check_dir
+
+    result = check_dir(args.dir)
+    for c in result:
+        print(f"{'PASS' if c['pass'] else 'FAIL'} {c['name']}: value {c['value']!r}, threshold {c['threshold']!r}")
+    return 0 if all(c["pass"] for c in result) else 1
+
+
+def cmd_plot(args) -> int:
+    from .analysis import plot_dir
+
+    for f in plot_dir(args.dir):
+        print(f"carcosim: wrote {f}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .analysis import evaluate_run, plot_dir, write_report
+    from .fmus import build_fmus
+    from .master import RunSettings, run_scenario
+    from .scenarios import BUILTIN
+    from .ssp import write_ssp
+
+    build = Path(args.build)
+    ssp = build / "CarIsmc.ssp"
+    if args.rebuild or not ssp.is_file():
+        print(f"carcosim: building the FMUs into {build}/")
+        write_ssp(ssp, build_fmus(build))
+    out = Path(args.out)
+    runs, all_ok = {}, True
+    for name in ("paper-vc", "paper-ismc", "nominal"):
+        folder = out / name
+        res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=not args.quiet))
+        ok = evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok)
+        all_ok &= ok
+        plot_dir(folder, title=name)
+        runs[name] = folder
+        print(f"carcosim: {name}: {res.wall_time:.1f} s, checks {'pass' if ok else 'FAIL'}, files in {folder}/")
+    md, html_path, rows = write_report(out, runs)
+    for claim, _measured, verdict in rows:
+        print(f"  {verdict:>15}  {claim}")
+    print(f"carcosim: wrote {md} and {html_path}")
+    return 0 if all_ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="carcosim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -149,6 +195,21 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_run)
+
+    sp = sub.add_parser("check", help="re-evaluate the checks of a saved result folder")
+    sp.add_argument("dir", metavar="DIR")
+    sp.set_defaults(func=cmd_check)
+
+    sp = sub.add_parser("plot", help="draw the paper's figures from a saved result folder")
+    sp.add_argument("dir", metavar="DIR")
+    sp.set_defaults(func=cmd_plot)
+
+    sp = sub.add_parser("demo", help="build if needed, run the three scenarios, write plots and report.md")
+    sp.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
+    sp.add_argument("--build", default="build", help="where the FMUs and the .ssp are (default build)")
+    sp.add_argument("--rebuild", action="store_true", help="rebuild the FMUs even if they exist")
+    sp.add_argument("--quiet", action="store_true", help="no progress bars")
+    sp.set_defaults(func=cmd_demo)
     return p
 
 

@@ -23,12 +23,16 @@ from .results import COLUMNS, ResultWriter
 __all__ = ["simulate_sampled", "simulate_continuous", "make_row", "rows_to_columns"]
 
 
-def make_row(t, q_plant, u_plant, q_ctrl, ev):
-    """One results row (the layout of :data:`~carcosim.results.COLUMNS`)."""
+def make_row(t, q_plant, u_plant, q_ctrl, ev, q_seen=None):
+    """One results row (the layout of :data:`~carcosim.results.COLUMNS`).
+
+    ``q_ctrl`` is the controller's input at t; ``q_seen`` the pose the evaluation ``ev`` used (default q_ctrl).
+    """
+    q_seen = q_ctrl if q_seen is None else q_seen
     return (
         t, q_plant[0], q_plant[1], q_plant[2], q_plant[3], u_plant[0], u_plant[1],
         ev.u1, ev.u2, ev.x_r, ev.y_r, ev.theta_r, ev.phi_r,
-        q_ctrl[0] - ev.x_r, q_ctrl[1] - ev.y_r, ev.s[0], ev.s[1],
+        q_seen[0] - ev.x_r, q_seen[1] - ev.y_r, ev.s[0], ev.s[1],
         q_ctrl[0], q_ctrl[1], q_ctrl[2], q_ctrl[3],
     )
 
@@ -38,12 +42,15 @@ def rows_to_columns(rows) -> dict:
     return {name: a[:, i] for i, name in enumerate(COLUMNS)}
 
 
-def simulate_sampled(scenario, out_dir=None, progress=None) -> dict:
-    """Run ``scenario`` as a sampled-data loop (zero-delay, controller before plant). Returns the columns.
+def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seidel") -> dict:
+    """Run ``scenario`` as a sampled-data loop. Returns the columns.
 
-    With ``out_dir`` the rows are also streamed to ``out_dir/results.csv``. ``progress``, if given, is called
-    with the number of steps done every 1000 steps.
+    ``gauss-seidel``: zero delay, controller before plant (the default). ``jacobi``: the plant receives the
+    controller's output computed with the pose of the previous communication point, exactly as in a Jacobi
+    co-simulation of the FMUs. With ``out_dir`` the rows are also streamed to ``out_dir/results.csv``.
+    ``progress``, if given, is called with the number of steps done every 1000 steps.
     """
+    jacobi = coupling == "jacobi"
     plant = CarPlantModel(scenario.plant)
     ctrl = IsmcControllerModel(scenario.controller)
     t0, h, N = scenario.start, scenario.step, scenario.n_steps
@@ -52,10 +59,17 @@ def simulate_sampled(scenario, out_dir=None, progress=None) -> dict:
     try:
         for n in range(N + 1):
             t = t0 + n * h
-            ctrl.set_pose(plant.q)
-            ev = ctrl.evaluation()
-            plant.u = (ev.u1, ev.u2)
-            row = make_row(t, plant.q, plant.u, ctrl.q, ev)
+            if jacobi and n > 0:
+                q_seen = ctrl.q
+                ev_out = ctrl.evaluation()  # the output read after the previous step, stale pose
+                ctrl.set_pose(plant.q)
+                ctrl.evaluation()
+            else:
+                ctrl.set_pose(plant.q)
+                ev_out = ctrl.evaluation()
+                q_seen = ctrl.q
+            plant.u = (ev_out.u1, ev_out.u2)
+            row = make_row(t, plant.q, plant.u, ctrl.q, ev_out, q_seen)
             rows.append(row)
             if writer is not None:
                 writer.write(row)

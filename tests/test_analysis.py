@@ -1,0 +1,76 @@
+"""Checks that can fail, scenario files, and the CLI's result commands."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from carcosim.results import read_results
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "carcosim.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_check_passes_on_untouched_and_fails_on_perturbed_result(built, tmp_path):
+    out = tmp_path / "run"
+    proc = _cli("run", "nominal", "--ssp", str(built["ssp"]), "--out", str(out), "--quiet", "--stop", "10")
+    assert proc.returncode == 0, proc.stderr
+    checks = json.loads((out / "checks.json").read_text())
+    assert all(c["pass"] for c in checks)
+    assert _cli("check", str(out)).returncode == 0
+    text = (out / "results.csv").read_text().splitlines()
+    header = text[0].split(",")
+    ix = header.index("plant.x")
+    row = text[5000].split(",")
+    row[ix] = repr(float(row[ix]) + 1e-4)
+    text[5000] = ",".join(row)
+    (out / "results.csv").write_text("\n".join(text) + "\n")
+    proc = _cli("check", str(out))
+    assert proc.returncode == 1
+    assert "FAIL agrees_with_reference" in proc.stdout
+
+
+def test_scenario_file_with_override_differs_where_it_should(built, tmp_path):
+    spec = tmp_path / "heavy.toml"
+    spec.write_text('base = "paper-ismc"\nstop = 10.0\n[set]\n"plant.a3" = 0.3\n')
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert _cli("run", str(spec), "--ssp", str(built["ssp"]), "--out", str(a), "--quiet").returncode == 0
+    assert _cli("run", "paper-ismc", "--stop", "10", "--ssp", str(built["ssp"]), "--out", str(b),
+                "--quiet").returncode == 0
+    ra, rb = read_results(a), read_results(b)
+    assert np.array_equal(ra["controller.x_r"], rb["controller.x_r"])  # same plan
+    assert np.max(np.abs(ra["plant.theta"] - rb["plant.theta"])) > 1e-3  # stronger heading perturbation
+
+
+def test_bad_scenario_name_and_file(tmp_path):
+    proc = _cli("reference", "paper-ismcc", "--out", str(tmp_path))
+    assert proc.returncode == 2 and "unknown scenario 'paper-ismcc'" in proc.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text('base = "paper-ismc"\n[set]\n"plant.L" = 0.0\n')
+    proc = _cli("reference", str(bad), "--out", str(tmp_path))
+    assert proc.returncode == 2 and "plant.L must be > 0" in proc.stderr and "Traceback" not in proc.stderr
+    proc = _cli("reference", str(tmp_path / "missing.toml"), "--out", str(tmp_path))
+    assert proc.returncode == 2 and "does not exist" in proc.stderr
+    assert not (tmp_path / "results.csv").exists()
+
+
+def test_demo_writes_plots_metrics_checks_and_a_verdict_per_claim(built, tmp_path):
+    from carcosim.analysis import CLAIMS
+
+    build = tmp_path / "build"
+    build.mkdir()
+    for k in ("CarPlant", "IsmcController", "ssp"):
+        (build / built[k].name).write_bytes(built[k].read_bytes())
+    proc = _cli("demo", "--out", str(tmp_path / "demo"), "--build", str(build), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    report = (tmp_path / "demo" / "report.md").read_text()
+    for claim in CLAIMS:
+        line = next(l for l in report.splitlines() if l.startswith(f"| {claim}"))
+        assert any(v in line for v in ("**reproduced**", "**partly**", "**not reproduced**"))
+    for name in ("paper-vc", "paper-ismc", "nominal"):
+        for f in ("results.csv", "metrics.json", "checks.json", "path.png", "states.png", "error.png",
+                  "inputs.png", "sliding.png"):
+            assert (tmp_path / "demo" / name / f).is_file()
+    assert (tmp_path / "demo" / "report.html").is_file()
