@@ -18,30 +18,14 @@ from pythonfmu.enums import Fmi2Status
 
 from ismccontroller_core.control import IsmcControllerModel, SingularControl
 from ismccontroller_core.params import (
-    CONTROLLER_VARIABLES, ControllerParams, InvalidParameter, controller_params_from_values,
-    controller_params_to_values,
+    CONTROLLER_INPUT_VARIABLES as INPUTS, CONTROLLER_OUTPUT_VARIABLES as OUTPUTS, CONTROLLER_VARIABLES,
+    ControllerParams, controller_params_from_values, controller_params_to_values,
+)
+from ismccontroller_core.slave_support import (
+    ensure_model, register_parameters, require_model, restore_state, save_state,
 )
 
 _KINDS = {"Real": Real, "Boolean": Boolean}
-INPUTS = (
-    ("x", "m", "measured x of the rear-axle midpoint"),
-    ("y", "m", "measured y of the rear-axle midpoint"),
-    ("theta", "rad", "measured heading"),
-    ("phi", "rad", "measured steering angle"),
-)
-OUTPUTS = (
-    ("u1", "m/s", "rear-axle speed command u1 = w1 sigma_dot (12)"),
-    ("u2", "rad/s", "steering rate command u2 = w2 sigma_dot (12)"),
-    ("x_r", "m", "reference x_r = sigma(t) (10)"),
-    ("y_r", "m", "reference y_r = p(sigma(t)) (11)"),
-    ("theta_r", "rad", "reference heading (8)"),
-    ("phi_r", "rad", "reference steering angle (8)"),
-    ("e_x", "m", "position error x - x_r"),
-    ("e_y", "m", "position error y - y_r"),
-    ("s1", "1/m", "sliding variable s1 = s0_1 + Z1 (22)"),
-    ("s2", "1/m", "sliding variable s2 = s0_2 + Z2 (22)"),
-)
-PARAMETER_NAMES = tuple(n for n, *_ in CONTROLLER_VARIABLES)
 INPUT_NAMES = tuple(n for n, *_ in INPUTS)
 
 
@@ -57,12 +41,11 @@ class IsmcController(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self.model = None
+        self.error = None
         defaults = controller_params_to_values(ControllerParams())
-        for name, kind, _unit, desc in CONTROLLER_VARIABLES:
-            setattr(self, name, defaults[name])
-            self.register_variable(_KINDS[kind](name, causality=Fmi2Causality.parameter,
-                                                variability=Fmi2Variability.fixed, description=desc,
-                                                setter=self._param_setter(name)))
+        self.parameter_names = register_parameters(self, CONTROLLER_VARIABLES, defaults, _KINDS,
+                                                   Fmi2Causality.parameter, Fmi2Variability.fixed)
         for name, _unit, desc in INPUTS:
             setattr(self, name, 0.0)
             self.register_variable(Real(name, causality=Fmi2Causality.input, description=desc,
@@ -70,38 +53,22 @@ class IsmcController(Fmi2Slave):
         for i, (name, _unit, desc) in enumerate(OUTPUTS):
             self.register_variable(Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
                                         description=desc, getter=self._output_getter(i)))
-        self.model = None
-        self.error = None
         self.start_time = defaults["t0"]
         self.last_outputs = (0.0,) * len(OUTPUTS)
         self.input_error = None
-        self.fresh = False
-
-    # -- parameters -> model --------------------------------------------------------------------------------
-    def _param_setter(self, name):
-        def setter(value):
-            setattr(self, name, value)
-            self.model = None
-        return setter
+        self.fresh = False  # last_outputs belong to the current inputs and model state
 
     def _input_setter(self, name):
         def setter(value):
             setattr(self, name, value)
-            self.fresh = False  # the outputs belong to the previous inputs
+            self.fresh = False
         return setter
 
     def _ensure_model(self):
         if self.model is None:
-            try:
-                params = controller_params_from_values({n: getattr(self, n) for n in PARAMETER_NAMES})
-            except InvalidParameter as e:
-                self.error = f"invalid parameter {e.name.split('.')[-1]} = {e.value!r}: {e}"
-                self.log(self.error, Fmi2Status.error)
-                return None
-            self.model = IsmcControllerModel(params, t0=self.start_time)
-            self.error = None
-            self.fresh = False
-        return self.model
+            self.fresh = False  # a new model: the outputs must be evaluated again
+        return ensure_model(self, self.parameter_names, controller_params_from_values,
+                            lambda p: IsmcControllerModel(p, t0=self.start_time), Fmi2Status.error)
 
     def _output_getter(self, i):
         def getter():
@@ -138,12 +105,10 @@ class IsmcController(Fmi2Slave):
         self.model = None
 
     def enter_initialization_mode(self):
-        if self._ensure_model() is None:
-            raise ValueError(self.error)
+        require_model(self._ensure_model(), self)
 
     def exit_initialization_mode(self):
-        if self._ensure_model() is None:
-            raise ValueError(self.error)
+        require_model(self._ensure_model(), self)
 
     # -- stepping -------------------------------------------------------------------------------------------
     def do_step(self, current_time, step_size):
@@ -158,20 +123,15 @@ class IsmcController(Fmi2Slave):
         self.fresh = False
         return True
 
-    # -- FMU state: parameters, inputs and the hidden controller states ---------------------------------------
+    # -- FMU state: parameters, inputs, the hidden controller states and the last finite outputs -------------
     def _get_fmu_state(self):
-        state = {name: getattr(self, name) for name in PARAMETER_NAMES + INPUT_NAMES}
+        state = save_state(self, self.parameter_names + INPUT_NAMES)
         state["__start__"] = self.start_time
         state["__last__"] = list(self.last_outputs)
-        state["__model__"] = self.model.get_state() if self.model is not None else None
         return state
 
     def _set_fmu_state(self, state):
-        for name in PARAMETER_NAMES + INPUT_NAMES:
-            setattr(self, name, state[name])
         self.start_time = state["__start__"]
         self.last_outputs = tuple(state["__last__"])
-        self.model = None
-        if state["__model__"] is not None:
-            self._ensure_model().set_state(state["__model__"])
+        restore_state(self, state, self.parameter_names + INPUT_NAMES, self._ensure_model)
         self.fresh = False

@@ -23,7 +23,8 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .core.params import (
-    CONTROLLER_VARIABLES, PLANT_VARIABLES, ControllerParams, PlantParams, controller_params_to_values,
+    CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, CONTROLLER_VARIABLES, PLANT_INPUT_VARIABLES,
+    PLANT_OUTPUT_VARIABLES, PLANT_VARIABLES, ControllerParams, PlantParams, controller_params_to_values,
     plant_params_to_values,
 )
 from .errors import CarcosimError
@@ -48,30 +49,28 @@ UNITS = {
 
 @dataclass(frozen=True)
 class FmuSpec:
-    """Where a slave's source lives, its model name, the name of its bundled core, and its variable tables."""
+    """Where a slave's source lives, its model name, the name of its bundled core, and its variable tables.
+
+    ``inputs`` and ``outputs`` are (name, unit, description) rows of :mod:`carcosim.core.params`;
+    ``feedthrough``: every output depends directly on every input (else on none).
+    """
 
     folder: str
     model: str
     core_name: str
     parameters: tuple
-    inputs: tuple  # (name, unit, description, start)
-    outputs: tuple  # (name, unit, feed-through: depends on the inputs)
+    inputs: tuple
+    outputs: tuple
+    feedthrough: bool
     defaults: dict
 
 
 def _specs():
-    plant_inputs = tuple((n, u, 0.0) for n, u in (("u1", "m/s"), ("u2", "rad/s"), ("d_x", "m/s"), ("d_y", "m/s"),
-                                                  ("d_theta", "rad/s"), ("d_phi", "rad/s")))
-    ctrl_inputs = tuple((n, u, 0.0) for n, u in (("x", "m"), ("y", "m"), ("theta", "rad"), ("phi", "rad")))
-    plant_outputs = tuple((n, u, False) for n, u in (("x", "m"), ("y", "m"), ("theta", "rad"), ("phi", "rad")))
-    ctrl_outputs = tuple((n, u, True) for n, u in (
-        ("u1", "m/s"), ("u2", "rad/s"), ("x_r", "m"), ("y_r", "m"), ("theta_r", "rad"), ("phi_r", "rad"),
-        ("e_x", "m"), ("e_y", "m"), ("s1", "1/m"), ("s2", "1/m")))
     return {
-        "CarPlant": FmuSpec("car_plant", "CarPlant", "carplant_core", PLANT_VARIABLES, plant_inputs,
-                            plant_outputs, plant_params_to_values(PlantParams())),
+        "CarPlant": FmuSpec("car_plant", "CarPlant", "carplant_core", PLANT_VARIABLES, PLANT_INPUT_VARIABLES,
+                            PLANT_OUTPUT_VARIABLES, False, plant_params_to_values(PlantParams())),
         "IsmcController": FmuSpec("ismc_controller", "IsmcController", "ismccontroller_core",
-                                  CONTROLLER_VARIABLES, ctrl_inputs, ctrl_outputs,
+                                  CONTROLLER_VARIABLES, CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, True,
                                   controller_params_to_values(ControllerParams())),
     }
 
@@ -155,11 +154,11 @@ def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -
     for child in list(structure):
         structure.remove(child)
     outputs = ET.SubElement(structure, "Outputs")
-    input_idx = " ".join(str(index[n]) for n, *_ in spec.inputs)
-    for name, _unit, feedthrough in spec.outputs:  # direct feed-through on every input, or on none
-        ET.SubElement(outputs, "Unknown", {"index": str(index[name]), "dependencies": input_idx if feedthrough else ""})
+    deps = " ".join(str(index[n]) for n, *_ in spec.inputs) if spec.feedthrough else ""
+    for name, *_ in spec.outputs:
+        ET.SubElement(outputs, "Unknown", {"index": str(index[name]), "dependencies": deps})
     init = ET.SubElement(structure, "InitialUnknowns")
-    for name, _unit, _ft in spec.outputs:
+    for name, *_ in spec.outputs:
         ET.SubElement(init, "Unknown", {"index": str(index[name])})
     ET.indent(root, space="  ")
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="UTF-8", xml_declaration=False) + b"\n"

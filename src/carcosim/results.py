@@ -13,14 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .core.params import CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, PLANT_OUTPUT_VARIABLES
 from .errors import ResultError
 
 __all__ = ["COLUMNS", "PLANT_OUTPUTS", "CONTROLLER_OUTPUTS", "ResultWriter", "read_results", "write_json_atomic"]
 
-PLANT_OUTPUTS = ("x", "y", "theta", "phi")
-PLANT_INPUTS = ("u1", "u2")
-CONTROLLER_INPUTS = PLANT_OUTPUTS
-CONTROLLER_OUTPUTS = ("u1", "u2", "x_r", "y_r", "theta_r", "phi_r", "e_x", "e_y", "s1", "s2")
+PLANT_OUTPUTS = tuple(n for n, *_ in PLANT_OUTPUT_VARIABLES)
+PLANT_INPUTS = ("u1", "u2")  # the connected ones; the disturbance inputs are not recorded
+CONTROLLER_INPUTS = tuple(n for n, *_ in CONTROLLER_INPUT_VARIABLES)
+CONTROLLER_OUTPUTS = tuple(n for n, *_ in CONTROLLER_OUTPUT_VARIABLES)
 
 # per component: outputs, then inputs (the order in which the master records the connectors)
 COLUMNS = (

@@ -22,6 +22,10 @@ __all__ = [
     "with_values",
     "PLANT_VARIABLES",
     "CONTROLLER_VARIABLES",
+    "PLANT_INPUT_VARIABLES",
+    "PLANT_OUTPUT_VARIABLES",
+    "CONTROLLER_INPUT_VARIABLES",
+    "CONTROLLER_OUTPUT_VARIABLES",
     "plant_params_from_values",
     "plant_params_to_values",
     "controller_params_from_values",
@@ -261,6 +265,41 @@ CONTROLLER_VARIABLES = (
     ("ismc", "Boolean", "", "add the integral sliding mode term v_disc (false: v_c alone)"),
     ("boundary_layer", "Real", "1/m", "width of the saturation replacing sign(s); 0 = sign (the paper)"),
     ("feedforward", "Boolean", "", "add the reference's third sigma-derivative to v (off reproduces the paper)"),
+)
+
+# Inputs and outputs of the FMUs: (name, unit, description). The slaves register these, the build writes their
+# units, the SSP declares them as connectors and the results files name their columns after them.
+PLANT_INPUT_VARIABLES = (
+    ("u1", "m/s", "rear-axle speed u1 (held over the step)"),
+    ("u2", "rad/s", "steering rate u2 (held over the step)"),
+    ("d_x", "m/s", "external additive disturbance on dx/dt (default 0)"),
+    ("d_y", "m/s", "external additive disturbance on dy/dt (default 0)"),
+    ("d_theta", "rad/s", "external additive disturbance on dtheta/dt (default 0)"),
+    ("d_phi", "rad/s", "external additive disturbance on dphi/dt (default 0)"),
+)
+PLANT_OUTPUT_VARIABLES = (
+    ("x", "m", "x of the rear-axle midpoint"),
+    ("y", "m", "y of the rear-axle midpoint"),
+    ("theta", "rad", "heading"),
+    ("phi", "rad", "steering angle"),
+)
+CONTROLLER_INPUT_VARIABLES = (
+    ("x", "m", "measured x of the rear-axle midpoint"),
+    ("y", "m", "measured y of the rear-axle midpoint"),
+    ("theta", "rad", "measured heading"),
+    ("phi", "rad", "measured steering angle"),
+)
+CONTROLLER_OUTPUT_VARIABLES = (
+    ("u1", "m/s", "rear-axle speed command u1 = w1 sigma_dot (12)"),
+    ("u2", "rad/s", "steering rate command u2 = w2 sigma_dot (12)"),
+    ("x_r", "m", "reference x_r = sigma(t) (10)"),
+    ("y_r", "m", "reference y_r = p(sigma(t)) (11)"),
+    ("theta_r", "rad", "reference heading (8)"),
+    ("phi_r", "rad", "reference steering angle (8)"),
+    ("e_x", "m", "position error x - x_r"),
+    ("e_y", "m", "position error y - y_r"),
+    ("s1", "1/m", "sliding variable s1 = s0_1 + Z1 (22)"),
+    ("s2", "1/m", "sliding variable s2 = s0_2 + Z2 (22)"),
 )
 
 _PATH_FIELDS = ("t0", "tf", "x_start", "y_start", "x_final", "y_final")
