@@ -6,10 +6,6 @@ import pytest
 @pytest.fixture(scope="session")
 def built(tmp_path_factory):
     """``{"CarPlant": path, "IsmcController": path, "ssp": path}`` built by carcosim's own build."""
-    from carcosim.fmus import build_fmus
-    from carcosim.ssp import write_ssp
+    from carcosim.ssp import build_system
 
-    out = tmp_path_factory.mktemp("build")
-    paths = build_fmus(out)
-    paths["ssp"] = write_ssp(out / "CarIsmc.ssp", paths)
-    return paths
+    return build_system(tmp_path_factory.mktemp("build"))

@@ -194,27 +194,19 @@ def plot_dir(out_dir, title=None) -> list:
     ax.legend()
     save(fig, "error.png")
 
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-    axes[0].plot(t, c["controller.u1"], label="u1")
-    axes[0].set_ylabel("u1 [m/s]")
-    axes[1].plot(t, c["controller.u2"], label="u2", color="tab:orange")
-    axes[1].set_ylabel("u2 [rad/s]")
-    axes[1].set_xlabel("t [s]")
-    axes[0].set_title(f"{name}: control inputs (Fig. 11)")
-    for ax in axes:
-        ax.legend()
-    save(fig, "inputs.png")
+    def two_panels(top, bottom, title, fname):
+        """Two stacked signals of the controller: (column, label, unit) each."""
+        fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+        for ax, (col, label, unit), color in zip(axes, (top, bottom), ("tab:blue", "tab:orange")):
+            ax.plot(t, c[f"controller.{col}"], label=label, color=color)
+            ax.set_ylabel(f"{label} [{unit}]")
+            ax.legend()
+        axes[1].set_xlabel("t [s]")
+        axes[0].set_title(f"{name}: {title}")
+        save(fig, fname)
 
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-    axes[0].plot(t, c["controller.s1"], label="s1")
-    axes[0].set_ylabel("s1 [1/m]")
-    axes[1].plot(t, c["controller.s2"], label="s2", color="tab:orange")
-    axes[1].set_ylabel("s2 [1/m]")
-    axes[1].set_xlabel("t [s]")
-    axes[0].set_title(f"{name}: sliding variables (Fig. 12)")
-    for ax in axes:
-        ax.legend()
-    save(fig, "sliding.png")
+    two_panels(("u1", "u1", "m/s"), ("u2", "u2", "rad/s"), "control inputs (Fig. 11)", "inputs.png")
+    two_panels(("s1", "s1", "1/m"), ("s2", "s2", "1/m"), "sliding variables (Fig. 12)", "sliding.png")
     return files
 
 

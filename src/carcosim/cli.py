@@ -63,13 +63,9 @@ def cmd_reference(args) -> int:
 
 
 def cmd_build(args) -> int:
-    from .fmus import build_fmus
-    from .ssp import write_ssp
+    from .ssp import build_system
 
-    out = Path(args.out)
-    paths = build_fmus(out)
-    ssp = write_ssp(out / "CarIsmc.ssp", paths)
-    for p in list(paths.values()) + [ssp]:
+    for p in build_system(args.out).values():
         print(f"carcosim: wrote {p}")
     return 0
 
@@ -134,16 +130,15 @@ def cmd_plot(args) -> int:
 
 def cmd_demo(args) -> int:
     from .analysis import evaluate_run, plot_dir, write_report
-    from .fmus import build_fmus
     from .master import RunSettings, run_scenario
     from .scenarios import BUILTIN
-    from .ssp import write_ssp
+    from .ssp import build_system
 
     build = Path(args.build)
     ssp = build / "CarIsmc.ssp"
     if args.rebuild or not ssp.is_file():
         print(f"carcosim: building the FMUs into {build}/")
-        write_ssp(ssp, build_fmus(build))
+        ssp = build_system(build)["ssp"]
     out = Path(args.out)
     runs, all_ok = {}, True
     for name in ("paper-vc", "paper-ismc", "nominal"):

@@ -90,7 +90,9 @@ class Slave:
         self._set_real, self._get_real, self._do_step = f["fmi2SetReal"], f["fmi2GetReal"], f["fmi2DoStep"]
 
     # -- checked calls ------------------------------------------------------------------------------------------
-    def _fail(self, call, detail=""):
+    def _fail(self, call, detail="", status=None):
+        if status == 4:  # fmi2Fatal: the FMU may no longer be called, not even to free it
+            self._fatal = True
         raise SimulationError(self.name, call, self.time, detail, self.log)
 
     def call(self, call: str, fn, *args):
@@ -99,9 +101,7 @@ class Slave:
         try:
             return fn(*args)
         except FMICallException as e:
-            if e.status == 4:  # fmi2Fatal: the FMU may no longer be called, not even to free it
-                self._fatal = True
-            self._fail(call, str(e))
+            self._fail(call, str(e), e.status)
         except SimulationError:
             raise
         except Exception as e:
@@ -180,15 +180,13 @@ class Slave:
         if self.n_in:
             status = self._set_real(self.component, self.in_vr, self.n_in, self.in_val)
             if status > 1:
-                self._fatal = status == 4
-                self._fail("fmi2SetReal", f"status {status}")
+                self._fail("fmi2SetReal", f"status {status}", status)
 
     def pull(self):
         if self.n_out:
             status = self._get_real(self.component, self.out_vr, self.n_out, self.out_val)
             if status > 1:
-                self._fatal = status == 4
-                self._fail("fmi2GetReal", f"status {status}")
+                self._fail("fmi2GetReal", f"status {status}", status)
             for i in range(self.n_out):
                 if not math.isfinite(self.out_val[i]):
                     self._fail("fmi2GetReal", f"output {self.out_names[i]} = {self.out_val[i]!r} is not finite")
@@ -197,8 +195,7 @@ class Slave:
         self.time = t
         status = self._do_step(self.component, t, h, 1)
         if status > 1:
-            self._fatal = status == 4
-            self._fail("fmi2DoStep", f"status {status} over [{t!r}, {t + h!r}]")
+            self._fail("fmi2DoStep", f"status {status} over [{t!r}, {t + h!r}]", status)
 
     def close(self):
         """Terminate (if initialized) and free the instance; never raises.
@@ -312,8 +309,10 @@ class Execution:
             for s in self.slaves:
                 s.enter_initialization(start, stop)
             for s in order:
-                for a, i, j in incoming[s.name]:
+                inc = incoming[s.name]
+                for a in dict.fromkeys(a for a, _i, _j in inc):  # each source read once
                     a.pull()
+                for a, i, j in inc:
                     s.in_val[j] = a.out_val[i]
                 s.push()
                 s.pull()
@@ -388,11 +387,6 @@ class RunResult:
     fmi_calls_ok: bool
 
 
-def scenario_parameters(scenario) -> dict:
-    """The complete parameter set of a scenario per instance (replacing the SSP's bindings)."""
-    return scenario.values()
-
-
 def run_scenario(scenario, ssp_path, out_dir, settings: RunSettings = RunSettings()) -> RunResult:
     """Run ``scenario`` on the FMUs of ``ssp_path`` with carcosim's master; write ``out_dir/results.csv``.
 
@@ -412,7 +406,7 @@ def run_scenario(scenario, ssp_path, out_dir, settings: RunSettings = RunSetting
             bar = tqdm(total=sc.n_steps, unit="step", desc=f"{sc.name} ({settings.coupling})", leave=False)
         t0 = _time.perf_counter()
         try:
-            ex.run(scenario_parameters(sc), sc.start, sc.step, sc.n_steps, progress=bar.update if bar else None)
+            ex.run(sc.values(), sc.start, sc.step, sc.n_steps, progress=bar.update if bar else None)
         finally:
             if bar is not None:
                 bar.close()

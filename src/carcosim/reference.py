@@ -109,7 +109,7 @@ def simulate_continuous(scenario, rtol=1e-10, atol=1e-12) -> dict:
                 "switching on a perturbed car has no classical solution (use v_c alone or boundary_layer > 0)")
         # ideal sliding: ds/dsigma = v_disc - z_r''' = 0  ->  v_disc = z_r''' = feed-forward
         cp = replace(cp, ismc=False, feedforward=True)
-    ctrl_params = cp
+    ctrl_params = cp  # the law integrated; differs from scenario.controller only for ideal sliding
     t0, h, N = scenario.start, scenario.step, scenario.n_steps
     w1_0, dw1_0, _ = initial_controller_state(ctrl_params)
     q0 = (pp.x0, pp.y0, pp.theta0, pp.phi0)
@@ -133,7 +133,8 @@ def simulate_continuous(scenario, rtol=1e-10, atol=1e-12) -> dict:
         X = sol.y[:, i]
         q = (X[0], X[1], X[2], X[3])
         ev = evaluate_control(float(t), q, X[4], X[5], (X[6], X[7]), scenario.controller)
-        ev_used = evaluate_control(float(t), q, X[4], X[5], (X[6], X[7]), ctrl_params)
-        ev.u1, ev.u2 = ev_used.u1, ev_used.u2
+        if ctrl_params is not scenario.controller:  # ideal sliding: u of the equivalent control, s of the ISMC
+            ev_used = evaluate_control(float(t), q, X[4], X[5], (X[6], X[7]), ctrl_params)
+            ev.u1, ev.u2 = ev_used.u1, ev_used.u2
         rows.append(make_row(float(t), q, (ev.u1, ev.u2), q, ev))
     return rows_to_columns(rows)

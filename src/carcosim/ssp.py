@@ -19,6 +19,7 @@ from .errors import SspError
 from .fmus import FMUS, UNITS
 
 __all__ = ["SYSTEM_NAME", "COMPONENTS", "CONNECTIONS", "ssd_text", "ssv_text", "write_ssp", "write_sources",
+           "build_system",
            "read_ssv", "read_system", "System", "Component"]
 
 SYSTEM_NAME = "CarIsmc"
@@ -162,6 +163,15 @@ def write_ssp(path, fmu_paths: dict, parameter_set: str = "paper-ismc") -> Path:
             add("resources/" + rel.split("/", 1)[1], files[rel])
     os.replace(tmp, path)
     return path
+
+
+def build_system(out_dir) -> dict:
+    """Build both FMUs and ``CarIsmc.ssp`` into ``out_dir``: ``{"CarPlant": .., "IsmcController": .., "ssp": ..}``."""
+    from .fmus import build_fmus
+
+    paths = build_fmus(out_dir)
+    paths["ssp"] = write_ssp(Path(out_dir) / f"{SYSTEM_NAME}.ssp", paths)
+    return paths
 
 
 # --- reading ---------------------------------------------------------------------------------------------------
