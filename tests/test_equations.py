@@ -311,3 +311,41 @@ def test_clock_is_t0_plus_n_h():
     assert len(res["time"]) == 1001
     assert np.array_equal(res["time"], 0.0 + np.arange(1001) * 1e-3)
     assert res["time"][-1] == 1.0
+
+
+def test_plant_step_is_classical_rk4_of_car_rhs():
+    """The fast stepper (shared time factors, unpacked stages) is textbook RK4 on car_rhs, to rounding."""
+    pert = Perturbation(a1=0.7, f1=3.0, ph1=0.2, a2=-0.4, f2=2.0, a3=0.3, f3=7.0, a4=0.05, f4=11.0, ph4=1.0)
+    u, L, ext = (1.1, -0.4), 1.3, (0.01, 0.02, -0.03, 0.04)
+
+    def f(t, q):
+        return np.array(plant.car_rhs(t, tuple(q), u, L, pert, ext))
+
+    for substeps in (1, 3):
+        t, h = 0.7, 0.02
+        q = np.array([0.3, -0.2, 0.4, 0.1])
+        dt = h / substeps
+        for k in range(substeps):
+            tk = t + k * dt
+            a = f(tk, q)
+            b = f(tk + dt / 2, q + dt / 2 * a)
+            c = f(tk + dt / 2, q + dt / 2 * b)
+            d = f(tk + dt, q + dt * c)
+            q = q + dt / 6 * (a + 2 * b + 2 * c + d)
+        fast = plant.plant_step(t, h, (0.3, -0.2, 0.4, 0.1), u, L, pert, substeps, ext)
+        assert np.max(np.abs(np.array(fast) - q)) <= 1e-14
+
+
+def test_plant_step_converges_at_fourth_order():
+    pert = Perturbation()
+    u, L, q0 = (1.0, 0.3), 1.0, (0.0, 0.0, 0.2, 0.1)
+
+    def run(n):
+        q = q0
+        for i in range(n):
+            q = plant.plant_step(i * (1.0 / n), 1.0 / n, q, u, L, pert, 1)
+        return np.array(q)
+
+    exact = run(4096)
+    e1, e2 = np.max(np.abs(run(16) - exact)), np.max(np.abs(run(32) - exact))
+    assert 3.7 < math.log2(e1 / e2) < 4.3

@@ -147,12 +147,12 @@ def test_bad_override_gets_a_clear_error(built, tmp_path, override, expect):
 
 
 def test_failure_keeps_partial_results_marked_incomplete(built, tmp_path):
-    """A controller whose law becomes singular mid-run: the error names the instance, call and time; the rows
-    computed so far are kept as results.incomplete.csv."""
+    """A perturbation so large that the control law overflows a few steps in: the error names the instance, call
+    and time; the rows computed so far are kept as results.incomplete.csv."""
     from carcosim.errors import SimulationError
     from carcosim.scenarios import apply_overrides
 
-    sc = apply_overrides(BUILTIN["paper-ismc"], [("plant", "a3", 1e6)])
+    sc = apply_overrides(BUILTIN["paper-ismc"], [("plant", "a1", 1e250), ("plant", "f1", 1.0)])
     with pytest.raises(SimulationError) as e:
         run_scenario(sc, built["ssp"], tmp_path)
     assert e.value.instance in ("plant", "controller")
@@ -160,3 +160,18 @@ def test_failure_keeps_partial_results_marked_incomplete(built, tmp_path):
     assert not (tmp_path / "results.csv").exists()
     partial = read_results(tmp_path / "results.incomplete.csv")
     assert 0 < len(partial["time"]) < 20001
+
+
+def test_memory_run_equals_the_csv_run_and_timing_counts_every_call(built, gs_run):
+    _res, csv_cols = gs_run
+    res = run_scenario(BUILTIN["paper-ismc"], built["ssp"], None, RunSettings(timed=True))
+    assert res.results_path is None
+    assert list(res.columns) == list(csv_cols)
+    for name, values in csv_cols.items():
+        assert np.array_equal(res.columns[name], values), name
+    n = BUILTIN["paper-ismc"].n_steps
+    for inst in ("plant", "controller"):
+        assert res.call_times[(inst, "fmi2DoStep")][1] == n
+        assert res.call_times[(inst, "fmi2SetReal")][1] >= n + 1
+        assert res.call_times[(inst, "fmi2GetReal")][1] >= n + 1
+    assert 0 < res.time_in_fmus < res.loop_time <= res.wall_time

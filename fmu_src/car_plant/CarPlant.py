@@ -38,6 +38,11 @@ class CarPlant(Fmi2Slave):
         for i, (name, _unit, desc) in enumerate(OUTPUTS):
             self.register_variable(Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
                                         description=desc, getter=self._output_getter(i)))
+        # the fast paths of get_real / set_real: value references resolved once
+        by_name = {v.name: vr for vr, v in self.vars.items()}
+        self._output_vrs = [by_name[n] for n, *_ in OUTPUTS]
+        self._input_of = {by_name[n]: n for n in INPUT_NAMES}
+        self._input_sets = {}  # tuple of value references -> their input names, for the inputs-only writes
 
     def _ensure_model(self):
         return ensure_model(self, self.parameter_names, plant_params_from_values, CarPlantModel, Fmi2Status.error)
@@ -48,6 +53,22 @@ class CarPlant(Fmi2Slave):
             return model.q[i] if model is not None else math.nan
         return getter
 
+    def get_real(self, vrs):
+        if vrs == self._output_vrs and self.model is not None:  # the master's batched read of the pose
+            return list(self.model.q)
+        return super().get_real(vrs)
+
+    def set_real(self, vrs, values):
+        key = tuple(vrs)
+        names = self._input_sets.get(key)
+        if names is None and all(vr in self._input_of for vr in key):
+            names = self._input_sets[key] = tuple(self._input_of[vr] for vr in key)
+        if names is None:  # parameters among them: the generic path (invalidates the model)
+            super().set_real(vrs, values)
+            return
+        for name, value in zip(names, values):
+            setattr(self, name, value)
+
     def enter_initialization_mode(self):
         require_model(self._ensure_model(), self)
 
@@ -55,20 +76,21 @@ class CarPlant(Fmi2Slave):
         require_model(self._ensure_model(), self)
 
     def do_step(self, current_time, step_size):
-        model = self._ensure_model()
+        model = self.model if self.model is not None else self._ensure_model()
         if model is None:
             return False
         u = (self.u1, self.u2)
         ext = (self.d_x, self.d_y, self.d_theta, self.d_phi)
-        for name, value in zip(INPUT_NAMES, u + ext):
-            if not math.isfinite(value):
-                self.log(f"input {name} = {value!r} is not finite at t = {current_time!r}; step refused",
-                         Fmi2Status.discard)
-                return False
+        if not math.isfinite(u[0] + u[1] + ext[0] + ext[1] + ext[2] + ext[3]):  # a nan, an inf (or an overflow)
+            for name, value in zip(INPUT_NAMES, u + ext):
+                if not math.isfinite(value):
+                    self.log(f"input {name} = {value!r} is not finite at t = {current_time!r}; step refused",
+                             Fmi2Status.discard)
+                    return False
         previous = model.q
         model.u, model.ext = u, ext
         q = model.step(current_time, step_size)
-        if not all(math.isfinite(v) for v in q):
+        if not (math.isfinite(q[0]) and math.isfinite(q[1]) and math.isfinite(q[2]) and math.isfinite(q[3])):
             model.q = previous
             self.log(f"the state became non-finite over [{current_time!r}, {current_time + step_size!r}]; "
                      "step refused", Fmi2Status.discard)

@@ -53,6 +53,10 @@ class IsmcController(Fmi2Slave):
         for i, (name, _unit, desc) in enumerate(OUTPUTS):
             self.register_variable(Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
                                         description=desc, getter=self._output_getter(i)))
+        # the fast paths of get_real / set_real: value references resolved once
+        by_name = {v.name: vr for vr, v in self.vars.items()}
+        self._output_vrs = [by_name[n] for n, *_ in OUTPUTS]
+        self._input_vrs = [by_name[n] for n in INPUT_NAMES]
         self.start_time = defaults["t0"]
         self.last_outputs = (0.0,) * len(OUTPUTS)
         self.input_error = None
@@ -63,6 +67,18 @@ class IsmcController(Fmi2Slave):
             setattr(self, name, value)
             self.fresh = False
         return setter
+
+    def get_real(self, vrs):
+        if vrs == self._output_vrs:  # the master's batched read of every output
+            return list(self._outputs())
+        return super().get_real(vrs)
+
+    def set_real(self, vrs, values):
+        if vrs == self._input_vrs:  # the master's batched write of the pose
+            self.x, self.y, self.theta, self.phi = values
+            self.fresh = False
+            return
+        super().set_real(vrs, values)
 
     def _ensure_model(self):
         if self.model is None:
@@ -77,22 +93,25 @@ class IsmcController(Fmi2Slave):
 
     def _outputs(self):
         """Outputs for the current inputs; on a non-finite input or a singular law, the last finite outputs."""
-        model = self._ensure_model()
+        model = self.model
         if model is None:
-            return self.last_outputs
+            model = self._ensure_model()
+            if model is None:
+                return self.last_outputs
         if not self.fresh:
             q = (self.x, self.y, self.theta, self.phi)
-            bad = [f"{n} = {v!r}" for n, v in zip(INPUT_NAMES, q) if not math.isfinite(v)]
-            if bad:
-                self.input_error = f"non-finite input {', '.join(bad)} at t = {model.time!r}"
-                return self.last_outputs
+            if not math.isfinite(q[0] + q[1] + q[2] + q[3]):  # a nan or an inf among them (or an overflowing sum)
+                bad = [f"{n} = {v!r}" for n, v in zip(INPUT_NAMES, q) if not math.isfinite(v)]
+                if bad:
+                    self.input_error = f"non-finite input {', '.join(bad)} at t = {model.time!r}"
+                    return self.last_outputs
             model.set_pose(q)
             try:
                 out = _outputs_of(model.evaluation(), q)
             except (SingularControl, ZeroDivisionError, OverflowError, ValueError) as e:
                 self.input_error = f"the control law cannot be evaluated at t = {model.time!r}: {e}"
                 return self.last_outputs
-            if not all(math.isfinite(v) for v in out):
+            if not math.isfinite(sum(out)) and not all(math.isfinite(v) for v in out):
                 self.input_error = f"the control law gave a non-finite output at t = {model.time!r}"
                 return self.last_outputs
             self.input_error = None
@@ -112,10 +131,11 @@ class IsmcController(Fmi2Slave):
 
     # -- stepping -------------------------------------------------------------------------------------------
     def do_step(self, current_time, step_size):
-        model = self._ensure_model()
+        model = self.model if self.model is not None else self._ensure_model()
         if model is None:
             return False
-        self._outputs()
+        if not self.fresh:
+            self._outputs()
         if self.input_error is not None:
             self.log(self.input_error + "; step refused", Fmi2Status.discard)
             return False

@@ -12,7 +12,9 @@ its observers (:class:`CsvObserver` streams every connector to results.csv as it
   zero-delay sampled-data loop. ``jacobi``: every slave gets the values exchanged after the previous step (what
   libcosim and ecos do): a one-step delay through the controller's measurement.
 - Value references are resolved by name; get/set are batched per FMU through fmpy's raw functions with
-  preallocated arrays. Any FMI status above warning raises :class:`SimulationError` naming the instance, the
+  preallocated arrays, which are views into the execution's current row (time, then each slave's outputs and
+  inputs): recording a communication point is one memmove into a block that observers receive every
+  :data:`BLOCK_ROWS` rows. With ``timed=True`` every FMI call of the step loop is timed, per slave and per call. Any FMI status above warning raises :class:`SimulationError` naming the instance, the
   call and the time, with the FMU's log. The FMUs are always terminated and freed.
 """
 
@@ -27,9 +29,11 @@ from pathlib import Path
 
 from .errors import CarcosimError, OverrideError, SimulationError, SspError
 
-__all__ = ["RunSettings", "Slave", "Execution", "CsvObserver", "run_scenario", "COUPLINGS"]
+__all__ = ["RunSettings", "Slave", "Execution", "CsvObserver", "MemoryObserver", "run_scenario", "COUPLINGS"]
 
 COUPLINGS = ("gauss-seidel", "jacobi")
+BLOCK_ROWS = 2048
+_CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,7 @@ class RunSettings:
     step: float | None = None
     stop: float | None = None
     progress: bool = False
+    timed: bool = False  # time every FMI call of the step loop (RunResult.call_times)
 
     def __post_init__(self):
         if self.coupling not in COUPLINGS:
@@ -86,8 +91,13 @@ class Slave:
             pass
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        f = self.fmu._functions
-        self._set_real, self._get_real, self._do_step = f["fmi2SetReal"], f["fmi2GetReal"], f["fmi2DoStep"]
+        # the step loop's three calls: own function objects from the same library, arguments prepared in bind()
+        # as ctypes objects (no per-call argument conversion)
+        lib = ctypes.CDLL(self.fmu.dll._name)
+        self._set_real, self._get_real, self._do_step = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
+        for fn in (self._set_real, self._get_real, self._do_step):
+            fn.restype = ctypes.c_int
+        self._do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
 
     # -- checked calls ------------------------------------------------------------------------------------------
     def _fail(self, call, detail="", status=None):
@@ -164,32 +174,68 @@ class Slave:
         return False
 
     # -- the hot path: preallocated arrays, raw functions ----------------------------------------------------------
-    def bind(self, inputs, outputs):
-        """Prepare batched access to the Real inputs and outputs that the execution exchanges and records."""
+    def bind(self, inputs, outputs, row=None, at=0):
+        """Prepare batched access to the Real inputs and outputs that the execution exchanges and records.
+
+        With ``row`` (a ctypes double array), ``out_val`` and ``in_val`` are views into it: the outputs at
+        ``row[at:]``, the inputs right after them.
+        """
         from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
         self.in_names, self.out_names = list(inputs), list(outputs)
         self.n_in, self.n_out = len(self.in_names), len(self.out_names)
         self.in_vr = (fmi2ValueReference * max(1, self.n_in))(*[self.vr(n) for n in self.in_names])
         self.out_vr = (fmi2ValueReference * max(1, self.n_out))(*[self.vr(n) for n in self.out_names])
-        self.in_val = (fmi2Real * max(1, self.n_in))()
-        self.out_val = (fmi2Real * max(1, self.n_out))()
+
+        def view(n, offset):
+            if row is None or n == 0:
+                return (fmi2Real * max(1, n))()
+            return (fmi2Real * n).from_buffer(row, ctypes.sizeof(fmi2Real) * offset)
+
+        self.out_val = view(self.n_out, at)
+        self.in_val = view(self.n_in, at + self.n_out)
         self.component = self.fmu.component
+        handle = ctypes.c_void_p(self.component)
+        self._set_args = (handle, self.in_vr, ctypes.c_size_t(self.n_in), self.in_val)
+        self._get_args = (handle, self.out_vr, ctypes.c_size_t(self.n_out), self.out_val)
+
+    def time_calls(self):
+        """Time every later push, pull and step: ``self.call_time[call]`` (s) and ``self.call_count[call]``."""
+        clock = _time.perf_counter
+        self.call_time = dict.fromkeys(_CALLS, 0.0)
+        self.call_count = dict.fromkeys(_CALLS, 0)
+
+        def timed(call, fn):
+            def run(*args):
+                t0 = clock()
+                status = fn(*args)
+                self.call_time[call] += clock() - t0
+                self.call_count[call] += 1
+                return status
+            return run
+
+        self._set_real = timed("fmi2SetReal", self._set_real)
+        self._get_real = timed("fmi2GetReal", self._get_real)
+        self._do_step = timed("fmi2DoStep", self._do_step)
 
     def push(self):
         if self.n_in:
-            status = self._set_real(self.component, self.in_vr, self.n_in, self.in_val)
+            status = self._set_real(*self._set_args)
             if status > 1:
                 self._fail("fmi2SetReal", f"status {status}", status)
 
     def pull(self):
         if self.n_out:
-            status = self._get_real(self.component, self.out_vr, self.n_out, self.out_val)
+            status = self._get_real(*self._get_args)
             if status > 1:
                 self._fail("fmi2GetReal", f"status {status}", status)
-            for i in range(self.n_out):
-                if not math.isfinite(self.out_val[i]):
-                    self._fail("fmi2GetReal", f"output {self.out_names[i]} = {self.out_val[i]!r} is not finite")
+            if not math.isfinite(sum(self.out_val)):  # a nan or an inf among them (or an overflowing sum)
+                self.check_finite()
+
+    def check_finite(self):
+        for i in range(self.n_out):
+            if not math.isfinite(self.out_val[i]):
+                self._fail("fmi2GetReal", f"output {self.out_names[i]} = {self.out_val[i]!r} is not finite")
 
     def step(self, t: float, h: float):
         self.time = t
@@ -216,36 +262,65 @@ class Slave:
 
 
 class CsvObserver:
-    """Streams every recorded variable to ``DIR/results.csv`` (partial while running, incomplete on failure)."""
+    """Writes every recorded variable to ``DIR/results.csv`` (partial while running, incomplete on failure)."""
 
     def __init__(self, out_dir):
         self.out_dir = out_dir
         self.writer = None
+        self.path = None
 
     def start(self, columns):
         from .results import ResultWriter
 
         self.writer = ResultWriter(self.out_dir, columns=columns)
 
-    def record(self, row):
-        self.writer.write(row)
+    def record(self, block):
+        """``block``: a (rows, columns) array, valid during the call only."""
+        self.writer.write_rows(block.tolist())
 
     def finish(self, complete: bool):
         if self.writer is not None:
             self.path = self.writer.close(complete)
 
 
+class MemoryObserver:
+    """Keeps every recorded row in memory; :meth:`columns` gives ``{column: array}`` like :func:`read_results`."""
+
+    def __init__(self):
+        self.names = ()
+        self.blocks = []
+        self.complete = False
+
+    def start(self, columns):
+        self.names = tuple(columns)
+        self.blocks = []
+
+    def record(self, block):
+        self.blocks.append(block.copy())
+
+    def finish(self, complete: bool):
+        self.complete = complete
+
+    def columns(self) -> dict:
+        import numpy as np
+
+        data = np.concatenate(self.blocks) if self.blocks else np.zeros((0, len(self.names)))
+        return {name: data[:, i] for i, name in enumerate(self.names)}
+
+
 class Execution:
     """Slaves of an SSP system, their connections and a fixed-step loop with the chosen coupling."""
 
-    def __init__(self, system, coupling="gauss-seidel"):
+    def __init__(self, system, coupling="gauss-seidel", timed=False):
         self.system = system
         self.coupling = coupling
+        self.timed = timed
         self.slaves = []
         self.observers = []
         self.fmi_calls_ok = False
         self.steps_done = 0
-        self.time_in_fmus = 0.0
+        self.loop_time = 0.0  # wall time of the step loop (s)
+        self.call_times = {}  # with timed=True: {(instance, call): (seconds, count)}
 
     def add_observer(self, observer):
         self.observers.append(observer)
@@ -272,6 +347,92 @@ class Execution:
                 done.add(s.name)
         return order
 
+    def _loop(self, row, ncols, order, links, incoming, start, step, n_steps, progress):
+        """The fixed-step loop: exchange, record, step; observers get a block every BLOCK_ROWS rows.
+
+        The FMI calls are made inline on prepared arguments (the loop body is what every step pays).
+        """
+        import numpy as np
+
+        gs = self.coupling == "gauss-seidel"
+        through = {s.name: s.feedthrough() for s in self.slaves}
+
+        def copies(links_in):  # (target array, index, source array, index)
+            return tuple((b.in_val, j, a.out_val, i) for a, i, b, j in links_in)
+
+        def reader(s):
+            return (s, s._get_real, s._get_args, s.out_val) if s.n_out else None
+
+        # Gauss-Seidel, in evaluation order: copy a slave's inputs, set them, read a feed-through slave again
+        exchange = [(copies([(a, i, s, j) for a, i, j in incoming[s.name]]), s, s._set_real, s._set_args,
+                     reader(s) if through[s.name] else None)
+                    for s in order if incoming[s.name] and s.n_in]
+        if not gs:  # Jacobi: every copy from the snapshot of the previous step, then every set
+            exchange = [(copies(links), None, None, None, None)] + [
+                ((), s, s._set_real, s._set_args, None) for s in self.slaves if s.n_in]
+        # after a step: in Gauss-Seidel a feed-through slave is read again once its new inputs are set
+        readers = [reader(s) for s in self.slaves
+                   if s.n_out and not (gs and through[s.name] and incoming[s.name])]
+        steppers = [(s, s._do_step, s._set_args[0]) for s in self.slaves]
+        block = np.zeros((BLOCK_ROWS, ncols))
+        rowbytes = ctypes.sizeof(row)
+        base, src = block.ctypes.data, ctypes.addressof(row)
+        memmove, isfinite = ctypes.memmove, math.isfinite
+        observers = self.observers
+        k = 0
+        clock = _time.perf_counter
+        t_begin = clock()
+
+        def read(r):
+            s, get, args, ov = r
+            status = get(*args)
+            if status > 1:
+                s._fail("fmi2GetReal", f"status {status}", status)
+            if not isfinite(sum(ov)):
+                s.check_finite()
+
+        try:
+            for n in range(n_steps + 1):
+                t = start + n * step
+                row[0] = t
+                for cp, s, set_, args, r in exchange:
+                    for dst, j, src_, i in cp:
+                        dst[j] = src_[i]
+                    if s is not None:
+                        status = set_(*args)
+                        if status > 1:
+                            s._fail("fmi2SetReal", f"status {status}", status)
+                        if r is not None:
+                            read(r)
+                memmove(base + k * rowbytes, src, rowbytes)
+                k += 1
+                if k == BLOCK_ROWS:
+                    for obs in observers:
+                        obs.record(block)
+                    k = 0
+                if n == n_steps:
+                    break
+                for s, do_step, handle in steppers:
+                    status = do_step(handle, t, step, 1)
+                    if status > 1:
+                        s.time = t
+                        s._fail("fmi2DoStep", f"status {status} over [{t!r}, {t + step!r}]", status)
+                for r in readers:
+                    read(r)
+                self.steps_done = n + 1
+                if progress is not None and n % 500 == 499:
+                    progress(500)
+        finally:
+            self.loop_time = clock() - t_begin
+            for s in self.slaves:
+                s.time = start + self.steps_done * step
+            if k:
+                for obs in observers:
+                    obs.record(block[:k])
+            if self.timed:
+                self.call_times = {(s.name, c): (s.call_time[c], s.call_count[c]) for s in self.slaves
+                                   for c in _CALLS}
+
     def run(self, parameters: dict, start: float, step: float, n_steps: int, progress=None):
         """Instantiate, initialize and step every slave ``n_steps`` times; observers see each ``t_n``."""
         system = self.system
@@ -291,20 +452,25 @@ class Execution:
             # connections as (source slave, source index, target slave, target index)
             recorded = {c.name: ([n for n, k, _ in c.connectors if k == "input"],
                                  [n for n, k, _ in c.connectors if k == "output"]) for c in system.components}
+            # the current row: time, then each slave's outputs and inputs (the recorded columns)
+            columns = ["time"]
             for s in self.slaves:
-                s.bind(*recorded[s.name])
+                ins, outs = recorded[s.name]
+                columns += [f"{s.name}.{n}" for n in outs] + [f"{s.name}.{n}" for n in ins]
+            ncols = len(columns)
+            row = (ctypes.c_double * ncols)()
+            at = 1
+            for s in self.slaves:
+                s.bind(*recorded[s.name], row=row, at=at)
+                at += s.n_out + s.n_in
+                if self.timed:
+                    s.time_calls()
             links = []
             for src, sc, dst, dc in system.connections:
                 a, b = by_name[src], by_name[dst]
                 links.append((a, a.out_names.index(sc), b, b.in_names.index(dc)))
             order = self._order()
             incoming = {s.name: [(a, i, j) for a, i, b, j in links if b is s] for s in self.slaves}
-            columns = ["time"]
-            for s in self.slaves:
-                for n in recorded[s.name][1]:
-                    columns.append(f"{s.name}.{n}")
-                for n in recorded[s.name][0]:
-                    columns.append(f"{s.name}.{n}")
             # initialization, outputs propagated in dependency order
             for s in self.slaves:
                 s.enter_initialization(start, stop)
@@ -322,50 +488,7 @@ class Execution:
                 s.pull()
             for obs in self.observers:
                 obs.start(columns)
-            gs = self.coupling == "gauss-seidel"
-            through = {s.name: s.feedthrough() for s in self.slaves}
-            # after a step: in Gauss-Seidel a feed-through slave is read again once its new inputs are set
-            after_step = [s for s in self.slaves if not (gs and through[s.name] and incoming[s.name])]
-            rec = [(s.out_val, s.n_out, s.in_val, s.n_in) for s in self.slaves]
-            clock = _time.perf_counter
-            fmu_time = 0.0
-            for n in range(n_steps + 1):
-                t = start + n * step
-                c0 = clock()
-                if gs:
-                    for s in order:
-                        inc = incoming[s.name]
-                        if inc:
-                            iv = s.in_val
-                            for a, i, j in inc:
-                                iv[j] = a.out_val[i]
-                            s.push()
-                            if through[s.name]:
-                                s.pull()
-                else:
-                    for a, i, b, j in links:  # all from the snapshot exchanged after the previous step
-                        b.in_val[j] = a.out_val[i]
-                    for s in self.slaves:
-                        s.push()
-                c1 = clock()
-                row = [t]
-                for ov, no, iv, ni in rec:
-                    row.extend(ov[:no])
-                    row.extend(iv[:ni])
-                for obs in self.observers:
-                    obs.record(row)
-                if n == n_steps:
-                    break
-                c2 = clock()
-                for s in self.slaves:
-                    s.step(t, step)
-                for s in after_step:
-                    s.pull()
-                fmu_time += (c1 - c0) + (clock() - c2)
-                self.steps_done = n + 1
-                if progress is not None and (n + 1) % 500 == 0:
-                    progress(500)
-            self.time_in_fmus = fmu_time
+            self._loop(row, ncols, order, links, incoming, start, step, n_steps, progress)
             self.fmi_calls_ok = True
             complete = True
         finally:
@@ -378,27 +501,43 @@ class Execution:
 
 @dataclass
 class RunResult:
+    """What a run did: where its results are (or the columns, for a run kept in memory) and how long it took.
+
+    ``wall_time`` covers loading, initialization, the step loop and writing; ``loop_time`` the step loop only;
+    ``call_times`` (with ``RunSettings(timed=True)``) maps ``(instance, call)`` to ``(seconds, calls)``.
+    """
+
     scenario: object
     settings: RunSettings
-    results_path: Path
+    results_path: Path | None
     wall_time: float
-    time_in_fmus: float
+    loop_time: float
     steps: int
     fmi_calls_ok: bool
+    call_times: dict
+    columns: dict | None = None
+
+    @property
+    def time_in_fmus(self) -> float | None:
+        """Seconds spent inside FMI calls of the step loop (timed runs only)."""
+        return sum(t for t, _n in self.call_times.values()) if self.call_times else None
 
 
-def run_scenario(scenario, ssp_path, out_dir, settings: RunSettings = RunSettings()) -> RunResult:
-    """Run ``scenario`` on the FMUs of ``ssp_path`` with carcosim's master; write ``out_dir/results.csv``.
+def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSettings()) -> RunResult:
+    """Run ``scenario`` on the FMUs of ``ssp_path`` with carcosim's master.
 
-    The scenario's full parameter set (user overrides included) is applied on top of the SSP's bindings.
+    With ``out_dir`` the results go to ``out_dir/results.csv``; without, they are kept in memory
+    (``RunResult.columns``). The scenario's full parameter set (user overrides included) is applied on top of
+    the SSP's bindings.
     """
     from .ssp import read_system
 
     sc = scenario.with_settings(step=settings.step, stop=settings.stop)
     system = read_system(ssp_path)
     try:
-        ex = Execution(system, settings.coupling)
-        ex.add_observer(CsvObserver(out_dir))
+        ex = Execution(system, settings.coupling, timed=settings.timed)
+        observer = CsvObserver(out_dir) if out_dir is not None else MemoryObserver()
+        ex.add_observer(observer)
         bar = None
         if settings.progress:
             from tqdm import tqdm
@@ -413,5 +552,6 @@ def run_scenario(scenario, ssp_path, out_dir, settings: RunSettings = RunSetting
         wall = _time.perf_counter() - t0
     finally:
         system.close()
-    return RunResult(sc, settings, Path(out_dir) / "results.csv", wall, ex.time_in_fmus, ex.steps_done,
-                     ex.fmi_calls_ok)
+    return RunResult(sc, settings, Path(out_dir) / "results.csv" if out_dir is not None else None, wall,
+                     ex.loop_time, ex.steps_done, ex.fmi_calls_ok, ex.call_times,
+                     observer.columns() if out_dir is None else None)

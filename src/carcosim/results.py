@@ -53,6 +53,11 @@ class ResultWriter:
         self._f.write(",".join(map(repr, row)) + "\n")
         self.rows += 1
 
+    def write_rows(self, rows) -> None:
+        """Write many rows (sequences of floats) at once."""
+        self._f.write("".join([",".join(map(repr, r)) + "\n" for r in rows]))
+        self.rows += len(rows)
+
     def close(self, complete: bool) -> Path:
         self._f.close()
         for stale in (self.final, self.dir / INCOMPLETE_NAME):

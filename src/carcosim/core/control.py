@@ -139,16 +139,17 @@ class ControlEvaluation:
     )
 
 
-def evaluate_control(t: float, q, w1: float, dw1: float, Z, params, initialize: bool = False):
+def evaluate_control(t: float, q, w1: float, dw1: float, Z, params, initialize: bool = False, scaling=None):
     """Evaluate the control law (19)-(28) at time t for the measured pose q and the controller states.
 
     With ``initialize`` (the first sample, t = t0) the integral term is set to ``Z(t0) = -s0(zeta(t0))`` of (25),
-    so that ``s(t0) = 0`` exactly. ``params`` is a :class:`~carcosim.core.params.ControllerParams`.
+    so that ``s(t0) = 0`` exactly. ``params`` is a :class:`~carcosim.core.params.ControllerParams`;
+    ``scaling`` is ``time_scaling(t, params.path)`` when the caller already has it.
     Returns a :class:`ControlEvaluation`.
     """
     path = params.path
     L = params.L
-    sigma, sigma_dot, _ = time_scaling(t, path)
+    sigma, sigma_dot, _ = time_scaling(t, path) if scaling is None else scaling
     p, dp, d2p, d3p = flat_output(sigma, path)
     zeta = error_state(q, w1, dw1, sigma, p, dp, d2p, L)
     vc = continuous_control(zeta, params.k1, params.k2, params.k3)
@@ -223,7 +224,7 @@ class IsmcControllerModel:
     re-evaluated with the inputs last set (stale until the master sets the pose of t + h).
     """
 
-    __slots__ = ("params", "q", "time", "w1", "dw1", "Z", "started", "_ev")
+    __slots__ = ("params", "q", "time", "w1", "dw1", "Z", "started", "_ev", "_scaling")
 
     def __init__(self, params, t0=None):
         self.params = params
@@ -232,6 +233,7 @@ class IsmcControllerModel:
         self.w1, self.dw1, self.Z = initial_controller_state(params)
         self.started = False
         self._ev = None
+        self._scaling = None  # (time, time_scaling(time)) kept from the last step
 
     def set_pose(self, q):
         self.q = q
@@ -240,16 +242,19 @@ class IsmcControllerModel:
     def evaluation(self) -> ControlEvaluation:
         ev = self._ev
         if ev is None:
+            sc = self._scaling
             ev = evaluate_control(self.time, self.q, self.w1, self.dw1, self.Z, self.params,
-                                  initialize=not self.started)
+                                  initialize=not self.started,
+                                  scaling=sc[1] if sc is not None and sc[0] == self.time else None)
             self._ev = ev
         return ev
 
     def step(self, t: float, h: float):
         ev = self.evaluation()
         t_end = t + h
-        sigma_end = time_scaling(t_end, self.params.path)[0]
-        self.w1, self.dw1, self.Z = advance_controller_state(self.w1, self.dw1, ev, sigma_end - ev.sigma)
+        scaling = time_scaling(t_end, self.params.path)
+        self.w1, self.dw1, self.Z = advance_controller_state(self.w1, self.dw1, ev, scaling[0] - ev.sigma)
+        self._scaling = (t_end, scaling)
         self.started = True
         self.time = t_end
         self._ev = None
@@ -263,3 +268,4 @@ class IsmcControllerModel:
         self.started = bool(state[5])
         self.q = tuple(float(v) for v in state[6])
         self._ev = None
+        self._scaling = None

@@ -128,7 +128,7 @@ class PlantParams:
     y0: float = 2.0
     theta0: float = math.radians(10.0)
     phi0: float = 0.0
-    substeps: int = 4
+    substeps: int = 1
     perturbation: Perturbation = field(default_factory=Perturbation)
 
     def __post_init__(self):

@@ -8,62 +8,86 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["perturbation", "car_rhs", "plant_step", "CarPlantModel"]
+__all__ = ["perturbation_terms", "perturbation", "car_rhs_at", "car_rhs", "plant_step", "CarPlantModel"]
+
+_NO_PERTURBATION = (0.0, 0.0, 0.0, 0.0)
+
+
+def perturbation_terms(t: float, pert):
+    """The time factors of the perturbation (36) at real time t: ``(A1, A2, P3, P4)``.
+
+    ``P1 = A1 sin(theta) cos(theta)`` with ``A1 = a1 sin(f1 t + ph1)``, ``P2 = A2 sin(theta) cos(theta)`` with
+    ``A2 = a2 cos(f2 t + ph2)``, ``P3 = a3 sin(f3 t + ph3)``, ``P4 = a4 sin(f4 t + ph4)``. ``pert`` is a
+    :class:`~carcosim.core.params.Perturbation`; a disabled one (or component) gives 0. Split from the state so a
+    step evaluates them once per distinct time.
+    """
+    if not pert.enabled:
+        return _NO_PERTURBATION
+    return (
+        pert.a1 * math.sin(pert.f1 * t + pert.ph1) if pert.on1 else 0.0,
+        pert.a2 * math.cos(pert.f2 * t + pert.ph2) if pert.on2 else 0.0,
+        pert.a3 * math.sin(pert.f3 * t + pert.ph3) if pert.on3 else 0.0,
+        pert.a4 * math.sin(pert.f4 * t + pert.ph4) if pert.on4 else 0.0,
+    )
 
 
 def perturbation(t: float, theta: float, pert):
-    """The perturbation ``P(q, t)`` of (36) at real time t, as a tuple (P1, P2, P3, P4).
-
-    ``pert`` is a :class:`~carcosim.core.params.Perturbation`; a disabled one (or component) gives 0.
-    """
-    if not pert.enabled:
-        return 0.0, 0.0, 0.0, 0.0
+    """The perturbation ``P(q, t)`` of (36) at real time t, as a tuple (P1, P2, P3, P4)."""
+    a1, a2, p3, p4 = perturbation_terms(t, pert)
     sc = math.sin(theta) * math.cos(theta)
-    p1 = pert.a1 * math.sin(pert.f1 * t + pert.ph1) * sc if pert.on1 else 0.0
-    p2 = pert.a2 * math.cos(pert.f2 * t + pert.ph2) * sc if pert.on2 else 0.0
-    p3 = pert.a3 * math.sin(pert.f3 * t + pert.ph3) if pert.on3 else 0.0
-    p4 = pert.a4 * math.sin(pert.f4 * t + pert.ph4) if pert.on4 else 0.0
-    return p1, p2, p3, p4
+    return a1 * sc, a2 * sc, p3, p4
+
+
+def car_rhs_at(x: float, y: float, theta: float, phi: float, u1: float, u2: float, L: float, terms, ext):
+    """Right-hand side of (4) for the perturbation factors ``terms`` of :func:`perturbation_terms`.
+
+    ``g(q) u = (u1 cos theta, u1 sin theta, u1 tan(phi) / L, u2)`` is the nominal model (3), plus ``P`` and ``ext``.
+    """
+    c = math.cos(theta)
+    s = math.sin(theta)
+    sc = s * c
+    return (
+        u1 * c + terms[0] * sc + ext[0],
+        u1 * s + terms[1] * sc + ext[1],
+        u1 * math.tan(phi) / L + terms[2] + ext[2],
+        u2 + terms[3] + ext[3],
+    )
 
 
 def car_rhs(t: float, q, u, L: float, pert, ext=(0.0, 0.0, 0.0, 0.0)):
     """Right-hand side of (4): ``dq/dt = g(q) u + P(q, t) + ext``.
 
-    ``g(q) u = (u1 cos theta, u1 sin theta, u1 tan(phi) / L, u2)`` is the nominal model (3);
     ``ext`` is an optional external additive term (the FMU's disturbance inputs).
     """
     x, y, theta, phi = q
     u1, u2 = u
-    p1, p2, p3, p4 = perturbation(t, theta, pert)
-    return (
-        u1 * math.cos(theta) + p1 + ext[0],
-        u1 * math.sin(theta) + p2 + ext[1],
-        u1 * math.tan(phi) / L + p3 + ext[2],
-        u2 + p4 + ext[3],
-    )
+    return car_rhs_at(x, y, theta, phi, u1, u2, L, perturbation_terms(t, pert), ext)
 
 
 def plant_step(t: float, h: float, q, u, L: float, pert, substeps: int, ext=(0.0, 0.0, 0.0, 0.0)):
     """Advance (4) from t to t + h with the input ``u`` (and ``ext``) held, by ``substeps`` classical RK4 steps.
 
-    Sub-step k starts at ``t + k * (h / substeps)``. Returns the new state as a tuple.
+    Sub-step k starts at ``t + k * (h / substeps)``; its two mid-point stages share one evaluation of the
+    perturbation's time factors. Returns the new state as a tuple.
     """
     dt = h / substeps
     half = 0.5 * dt
+    sixth = dt / 6.0
     x, y, th, ph = q
     u1, u2 = u
-    e0, e1, e2, e3 = ext
+    rhs = car_rhs_at
     for k in range(substeps):
         tk = t + k * dt
-        a = car_rhs(tk, (x, y, th, ph), u, L, pert, ext)
-        b = car_rhs(tk + half, (x + half * a[0], y + half * a[1], th + half * a[2], ph + half * a[3]), u, L, pert, ext)
-        c = car_rhs(tk + half, (x + half * b[0], y + half * b[1], th + half * b[2], ph + half * b[3]), u, L, pert, ext)
-        d = car_rhs(tk + dt, (x + dt * c[0], y + dt * c[1], th + dt * c[2], ph + dt * c[3]), u, L, pert, ext)
-        s = dt / 6.0
-        x += s * (a[0] + 2.0 * (b[0] + c[0]) + d[0])
-        y += s * (a[1] + 2.0 * (b[1] + c[1]) + d[1])
-        th += s * (a[2] + 2.0 * (b[2] + c[2]) + d[2])
-        ph += s * (a[3] + 2.0 * (b[3] + c[3]) + d[3])
+        mid = perturbation_terms(tk + half, pert)
+        a0, a1, a2, a3 = rhs(x, y, th, ph, u1, u2, L, perturbation_terms(tk, pert), ext)
+        b0, b1, b2, b3 = rhs(x + half * a0, y + half * a1, th + half * a2, ph + half * a3, u1, u2, L, mid, ext)
+        c0, c1, c2, c3 = rhs(x + half * b0, y + half * b1, th + half * b2, ph + half * b3, u1, u2, L, mid, ext)
+        d0, d1, d2, d3 = rhs(x + dt * c0, y + dt * c1, th + dt * c2, ph + dt * c3, u1, u2, L,
+                             perturbation_terms(tk + dt, pert), ext)
+        x += sixth * (a0 + 2.0 * (b0 + c0) + d0)
+        y += sixth * (a1 + 2.0 * (b1 + c1) + d1)
+        th += sixth * (a2 + 2.0 * (b2 + c2) + d2)
+        ph += sixth * (a3 + 2.0 * (b3 + c3) + d3)
     return x, y, th, ph
 
 
