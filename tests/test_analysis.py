@@ -63,9 +63,14 @@ def test_demo_writes_plots_metrics_checks_and_a_verdict_per_claim(built, tmp_pat
     build.mkdir()
     for k in ("CarPlant", "IsmcController", "ssp"):
         (build / built[k].name).write_bytes(built[k].read_bytes())
-    proc = _cli("demo", "--out", str(tmp_path / "demo"), "--build", str(build), "--quiet")
+    spec = tmp_path / "tiny.toml"
+    spec.write_text('name = "tiny"\nstop = 1.0\n[vary]\n"plant.a1" = { grid = [1.0, 2.0] }\n'
+                    '[modes.vc]\n"controller.ismc" = false\n[modes.ismc]\n"controller.ismc" = true\n')
+    proc = _cli("demo", "--out", str(tmp_path / "demo"), "--build", str(build), "--quiet", "--sweep", str(spec))
     assert proc.returncode == 0, proc.stderr
     report = (tmp_path / "demo" / "report.md").read_text()
+    assert "## Sweep `tiny`: 4 runs" in report and "(sweep-tiny/runs.csv)" in report
+    assert (tmp_path / "demo" / "sweep-tiny" / "boxplots.png").is_file()
     for claim in CLAIMS:
         line = next(l for l in report.splitlines() if l.startswith(f"| {claim}"))
         assert any(v in line for v in ("**reproduced**", "**partly**", "**not reproduced**"))
@@ -74,3 +79,15 @@ def test_demo_writes_plots_metrics_checks_and_a_verdict_per_claim(built, tmp_pat
                   "inputs.png", "sliding.png"):
             assert (tmp_path / "demo" / name / f).is_file()
     assert (tmp_path / "demo" / "report.html").is_file()
+
+
+def test_declared_metric_and_check_names_are_what_a_run_produces(tmp_path):
+    from carcosim.analysis import CHECK_NAMES, METRIC_NAMES, checks, metrics
+    from carcosim.reference import simulate_sampled
+    from carcosim.scenarios import BUILTIN
+
+    for name in ("nominal", "paper-vc"):
+        sc = BUILTIN[name].with_settings(stop=2.0)
+        cols = simulate_sampled(sc)
+        assert tuple(metrics(cols)) == METRIC_NAMES
+        assert {c["name"] for c in checks(cols, sc, reference=cols)} <= set(CHECK_NAMES)

@@ -20,7 +20,7 @@ import numpy as np
 from .errors import ResultError
 from .results import read_results, write_json_atomic
 
-__all__ = ["STEADY_FROM", "metrics", "checks", "evaluate_run", "check_dir", "plot_dir", "write_report", "CLAIMS"]
+__all__ = ["STEADY_FROM", "METRIC_NAMES", "CHECK_NAMES", "metrics", "checks", "evaluate_run", "check_dir", "plot_dir", "write_report", "CLAIMS"]
 
 STEADY_FROM = 8.0
 SMOOTH_STEPS = 25
@@ -75,6 +75,17 @@ def metrics(cols) -> dict:
         "peak_abs_u1_mps": float(np.max(np.abs(u1))),
         "peak_abs_u2_radps": float(np.max(np.abs(u2))),
     }
+
+
+METRIC_NAMES = (
+    "steady_window_from_s", "rms_position_error_m", "peak_position_error_m", "final_position_error_m",
+    "peak_position_error_whole_run_m", "peak_abs_s1", "peak_abs_s2", "peak_abs_s1_whole_run",
+    "peak_abs_s2_whole_run", "s_at_t0", "chattering_u1_per_s", "chattering_u2_per_s", "control_effort",
+    "peak_abs_u1_mps", "peak_abs_u2_radps",
+)
+# every check a run can have (the last two apply to ISMC and to the nominal scenario only)
+CHECK_NAMES = ("fmi_calls_ok", "all_values_finite", "agrees_with_reference", "sliding_variable_starts_at_zero",
+               "nominal_error_within_1mm")
 
 
 def _check(name, passed, value, threshold, note=""):
@@ -251,8 +262,11 @@ def verdicts(m_vc, m_ismc, m_nom, ismc_band) -> list:
     return rows
 
 
-def write_report(out_dir, runs: dict, notes=()) -> tuple:
-    """Write report.md and report.html in ``out_dir`` from ``{scenario: folder}``; returns their paths."""
+def write_report(out_dir, runs: dict, notes=(), sweep=None) -> tuple:
+    """Write report.md and report.html in ``out_dir`` from ``{scenario: folder}``; returns their paths.
+
+    ``sweep``: an optional ``(folder, summary)`` of :func:`carcosim.sweep.summarize`, reported with its figures.
+    """
     import html
 
     from .scenarios import BUILTIN
@@ -287,6 +301,19 @@ def write_report(out_dir, runs: dict, notes=()) -> tuple:
         for f in ("path", "states", "error", "inputs", "sliding"):
             lines.append(f"![{k} {f}]({rel.as_posix()}/{f}.png)")
         lines.append("")
+    sweep_rel = None
+    if sweep is not None:
+        from .sweep import summary_markdown
+
+        folder, summary = sweep
+        sweep_rel = (Path(folder).relative_to(out_dir) if Path(folder).is_relative_to(out_dir)
+                     else Path(folder)).as_posix()
+        lines += ["## Robustness", "", summary_markdown(summary, image_prefix=f"{sweep_rel}/"),
+                  f"Every run's row: [{sweep_rel}/runs.csv]({sweep_rel}/runs.csv); "
+                  f"summary: [{sweep_rel}/summary.md]({sweep_rel}/summary.md).", ""]
+    else:
+        lines += ["## Robustness", "", "No sweep in this report: `carcosim demo --sweep sweeps/paper-robustness.toml` "
+                  "adds v_c alone against ISMC over 200 realizations of the perturbation and the initial error.", ""]
     lines += list(notes)
     md = "\n".join(lines) + "\n"
     md_path = out_dir / "report.md"
@@ -303,6 +330,10 @@ def write_report(out_dir, runs: dict, notes=()) -> tuple:
         body.append(f"<h3>{k}</h3>")
         body += [f"<img src='{rel.as_posix()}/{f}.png' width='480'>" for f in ("path", "states", "error", "inputs",
                                                                                "sliding")]
+    if sweep_rel is not None:
+        body.append(f"<h2>Robustness sweep</h2><p><a href='{sweep_rel}/summary.md'>summary</a>, "
+                    f"<a href='{sweep_rel}/runs.csv'>every run</a></p>")
+        body += [f"<img src='{sweep_rel}/{f}' width='900'>" for f in ("boxplots.png", "scatter.png")]
     body.append(f"<h2>Full report</h2><pre>{html.escape(md)}</pre></body></html>")
     html_path = out_dir / "report.html"
     html_path.write_text("\n".join(body), encoding="utf-8")

@@ -149,11 +149,53 @@ def cmd_demo(args) -> int:
         plot_dir(folder, title=name)
         runs[name] = folder
         print(f"carcosim: {name}: {res.wall_time:.1f} s, checks {'pass' if ok else 'FAIL'}, files in {folder}/")
-    md, html_path, rows = write_report(out, runs)
+    sweep = None
+    if args.sweep:
+        from .sweep import load_spec, run_sweep
+
+        spec = load_spec(args.sweep)
+        folder = out / f"sweep-{spec.name}"
+        print(f"carcosim: sweep {spec.name} ({len(spec.modes)} x {spec.realizations} runs, {args.workers} worker(s)) "
+              f"into {folder}/ (resumes if interrupted)")
+        res = run_sweep(spec, ssp, folder, workers=args.workers, progress=not args.quiet)
+        print(f"carcosim: sweep: {res.ran} run(s) in {res.wall_time:.0f} s, {res.skipped} already done, "
+              f"{res.failed} failed")
+        sweep = (folder, res.summary)
+    md, html_path, rows = write_report(out, runs, sweep=sweep)
     for claim, _measured, verdict in rows:
         print(f"  {verdict:>15}  {claim}")
     print(f"carcosim: wrote {md} and {html_path}")
     return 0 if all_ok else 1
+
+
+def _workers(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import load_spec, run_sweep, summary_markdown
+
+    spec = load_spec(args.spec)
+    ssp = _default_ssp(args)
+    out = Path(args.out) if args.out else Path("out") / f"sweep-{spec.name}"
+    where = (f"Dask scheduler {args.scheduler}" if args.scheduler else
+             f"a Dask LocalCluster of {args.workers}" if args.dask_local else f"{args.workers} local process(es)")
+    print(f"carcosim: sweep {spec.name}: {len(spec.modes)} mode(s) x {spec.realizations} realization(s) on {where}, "
+          f"rows in {out / 'runs.csv'}")
+    res = run_sweep(spec, ssp, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local,
+                    progress=not args.quiet)
+    rate = res.ran / res.wall_time if res.wall_time > 0 and res.ran else 0.0
+    print(f"carcosim: {res.ran} run(s) in {res.wall_time:.1f} s ({rate:.2f} runs/s), {res.skipped} already done, "
+          f"{res.failed} failed")
+    print(summary_markdown(res.summary))
+    print(f"carcosim: wrote {out / 'runs.csv'}, {out / 'summary.md'}, {out / 'boxplots.png'}, {out / 'scatter.png'}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -199,10 +241,24 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("dir", metavar="DIR")
     sp.set_defaults(func=cmd_plot)
 
+    sp = sub.add_parser("sweep", help="Monte Carlo / grid robustness study of the FMUs (local processes or Dask)")
+    sp.add_argument("spec", metavar="SPEC", help="the sweep specification (TOML), e.g. sweeps/paper-robustness.toml")
+    sp.add_argument("--out", help="output folder (default out/sweep-NAME); re-running into it resumes")
+    sp.add_argument("--ssp", help="the SSP archive (default build/CarIsmc.ssp)")
+    sp.add_argument("--workers", type=_workers, default=1, help="local worker processes (default 1)")
+    where = sp.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
+    where.add_argument("--dask-local", action="store_true", help="run on a Dask LocalCluster of --workers")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=cmd_sweep)
+
     sp = sub.add_parser("demo", help="build if needed, run the three scenarios, write plots and report.md")
     sp.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
     sp.add_argument("--build", default="build", help="where the FMUs and the .ssp are (default build)")
     sp.add_argument("--rebuild", action="store_true", help="rebuild the FMUs even if they exist")
+    sp.add_argument("--sweep", metavar="SPEC", help="also run this sweep and report it, e.g. "
+                    "sweeps/paper-robustness.toml")
+    sp.add_argument("--workers", type=_workers, default=2, help="local worker processes of the sweep (default 2)")
     sp.add_argument("--quiet", action="store_true", help="no progress bars")
     sp.set_defaults(func=cmd_demo)
     return p

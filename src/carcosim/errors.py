@@ -14,6 +14,7 @@ __all__ = [
     "OverrideError",
     "SimulationError",
     "ResultError",
+    "SweepError",
 ]
 
 
@@ -55,3 +56,7 @@ class SimulationError(CarcosimError):
 
 class ResultError(CarcosimError):
     """A results folder or file that is missing or malformed."""
+
+
+class SweepError(CarcosimError):
+    """A malformed sweep specification, or an output folder that holds a different sweep."""

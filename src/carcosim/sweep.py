@@ -1,0 +1,624 @@
+"""Robustness sweeps: Monte Carlo and grid studies of the FMUs, on local processes or a Dask cluster, resumable.
+
+A sweep specification (TOML)::
+
+    name = "paper-robustness"       # optional (default: the file's stem)
+    base = "paper-ismc"             # a built-in scenario or a scenario file
+    samples = 200                   # random draws (per grid point, if there are grids)
+    seed = 2026
+    step = 0.001                    # optional, s
+    stop = 20.0                     # optional, s
+    coupling = "gauss-seidel"       # optional
+
+    [vary]                          # INSTANCE.PARAM = one distribution
+    "plant.ph1" = { uniform = [0.0, 6.283185307179586] }
+    "plant.a1" = { normal = [1.5, 0.3] }          # mean, standard deviation
+    "plant.L" = { grid = [0.9, 1.0, 1.1] }        # every value (a product over all grids)
+
+    [modes.vc]                      # optional: controller modes compared on the same samples
+    "controller.ismc" = false
+    [modes.ismc]
+    "controller.ismc" = true
+
+Realization ``r`` draws its values from ``numpy.random.default_rng([seed, r])``, in the order of ``[vary]``, so a
+run's values depend on the spec and r only: never on the executor, the worker count or the order of completion.
+Each run is a full co-simulation of the FMUs by carcosim's master (results kept in memory), then the metrics and
+checks of ``carcosim run``. One row per run in ``DIR/runs.csv``; a run that fails (a sampled value outside the
+FMU's domain, a failed FMU call) is a row with ``status = failed`` and its message.
+
+Rows are appended as runs finish (one ``write`` of a whole line each); a re-run into the same folder skips the
+runs already there, drops a torn last line, and refuses a folder holding a different sweep. When every run is
+done, runs.csv is rewritten in run order (atomically), and the summary (``summary.md``, ``summary.json``,
+``boxplots.png``, ``scatter.png``) is written next to it. Every column except ``wall_time_s`` is identical
+whatever the executor.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import tempfile
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import CarcosimError, InvalidParameter, SingularControl, SweepError
+
+__all__ = ["SweepSpec", "Run", "load_spec", "plan_runs", "run_one", "run_sweep", "read_rows", "summarize",
+           "RUNS_FILE"]
+
+RUNS_FILE = "runs.csv"
+DISTRIBUTIONS = ("uniform", "normal", "grid")
+FIXED_COLUMNS = ("run", "realization", "mode", "status", "error", "wall_time_s")
+SUMMARY_METRICS = ("rms_position_error_m", "peak_position_error_m", "chattering_u1_per_s", "chattering_u2_per_s")
+
+
+@dataclass(frozen=True)
+class Varied:
+    """One varied parameter: ``kind`` in uniform / normal / grid and its arguments."""
+
+    name: str  # INSTANCE.PARAM
+    kind: str
+    args: tuple
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    name: str
+    base: str
+    samples: int
+    seed: int
+    varied: tuple
+    modes: tuple = (("base", ()),)  # (mode name, ((instance, param, value), ...)) in spec order
+    step: float | None = None
+    stop: float | None = None
+    coupling: str = "gauss-seidel"
+    source: dict = field(default_factory=dict, compare=False)  # the parsed TOML, for the folder's record
+
+    @property
+    def grid_points(self) -> list:
+        grids = [v for v in self.varied if v.kind == "grid"]
+        return [dict(zip((g.name for g in grids), combo)) for combo in itertools.product(*(g.args for g in grids))]
+
+    @property
+    def realizations(self) -> int:
+        return self.samples * len(self.grid_points)
+
+    def fingerprint(self) -> str:
+        text = json.dumps(self.source, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def load_spec(path) -> SweepSpec:
+    """Read and check a sweep specification; every problem names the file and the key."""
+    from .scenarios import get_scenario, parse_override
+    from .master import COUPLINGS
+
+    path = Path(path)
+    if not path.is_file():
+        raise SweepError(f"sweep specification {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SweepError(f"{path}: not a valid TOML sweep specification: {e}") from None
+    allowed = {"name", "base", "samples", "seed", "step", "stop", "coupling", "vary", "modes"}
+    unknown = set(data) - allowed
+    if unknown:
+        raise SweepError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; expected {', '.join(sorted(allowed))}")
+
+    def bad(msg):
+        return SweepError(f"{path}: {msg}")
+
+    base = data.get("base", "paper-ismc")
+    try:
+        base_scenario = get_scenario(base)
+    except CarcosimError as e:
+        raise bad(f"base: {e}") from None
+    samples = data.get("samples", 1)
+    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+        raise bad(f"samples must be an integer >= 1, got {samples!r}")
+    seed = data.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise bad(f"seed must be an integer >= 0, got {seed!r}")
+    for key in ("step", "stop"):
+        if key in data and not (_number(data[key]) and data[key] > 0):
+            raise bad(f"{key} must be a positive number, got {data[key]!r}")
+    coupling = data.get("coupling", "gauss-seidel")
+    if coupling not in COUPLINGS:
+        raise bad(f"coupling must be one of {', '.join(COUPLINGS)}, got {coupling!r}")
+    vary = data.get("vary", {})
+    if not isinstance(vary, dict):
+        raise bad('[vary] must be a table of "INSTANCE.PARAM" = { uniform | normal | grid = [...] }')
+    varied = []
+    for name, dist in vary.items():
+        inst, param, _ = parse_override(f"{name}=")
+        _check_parameter(inst, param, path)
+        if not isinstance(dist, dict) or len(dist) != 1 or next(iter(dist)) not in DISTRIBUTIONS:
+            raise bad(f"vary.{name} must be exactly one of {{ uniform = [lo, hi] }}, {{ normal = [mean, sd] }}, "
+                      f"{{ grid = [v1, v2, ...] }}; got {dist!r}")
+        kind, args = next(iter(dist.items()))
+        if not isinstance(args, list) or not all(_number(a) for a in args):
+            raise bad(f"vary.{name}.{kind} must be a list of finite numbers, got {args!r}")
+        if kind == "uniform" and not (len(args) == 2 and args[0] <= args[1]):
+            raise bad(f"vary.{name}.uniform must be [lo, hi] with lo <= hi, got {args!r}")
+        if kind == "normal" and not (len(args) == 2 and args[1] >= 0):
+            raise bad(f"vary.{name}.normal must be [mean, sd] with sd >= 0, got {args!r}")
+        if kind == "grid" and not args:
+            raise bad(f"vary.{name}.grid must not be empty")
+        varied.append(Varied(name, kind, tuple(args)))
+    if not varied and samples > 1:
+        raise bad("samples > 1 with nothing in [vary]: every run would be the same")
+    modes_table = data.get("modes")
+    modes = (("base", ()),)
+    if modes_table is not None:
+        if not isinstance(modes_table, dict) or not modes_table:
+            raise bad('[modes] must hold one table per mode, e.g. [modes.ismc] "controller.ismc" = true')
+        modes = []
+        for mode, table in modes_table.items():
+            if not isinstance(table, dict):
+                raise bad(f"modes.{mode} must be a table of \"INSTANCE.PARAM\" = value")
+            ov = []
+            for key, value in table.items():
+                inst, param, _ = parse_override(f"{key}=")
+                _check_parameter(inst, param, path)
+                ov.append((inst, param, value))
+            modes.append((mode, tuple(ov)))
+        modes = tuple(modes)
+    spec = SweepSpec(name=str(data.get("name", path.stem)), base=str(base), samples=samples, seed=seed,
+                     varied=tuple(varied), modes=modes, step=data.get("step"), stop=data.get("stop"),
+                     coupling=coupling, source=data)
+    # the fixed part must be valid: a bad step or stop is the spec's fault, not a failed run
+    try:
+        base_scenario.with_settings(step=spec.step, stop=spec.stop)
+    except InvalidParameter as e:
+        raise bad(str(e)) from None
+    return spec
+
+
+def _check_parameter(inst, param, path):
+    from .scenarios import VARIABLE_TYPES
+
+    if inst not in VARIABLE_TYPES or param not in VARIABLE_TYPES[inst]:
+        known = ", ".join(VARIABLE_TYPES.get(inst, {})) or "instances: " + ", ".join(VARIABLE_TYPES)
+        raise SweepError(f"{path}: unknown parameter {inst}.{param} ({known})")
+
+
+# --- the runs ---------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Run:
+    """One co-simulation of a sweep: realization ``r`` in ``mode``, with the sampled ``values``."""
+
+    run: str
+    realization: int
+    mode: str
+    values: tuple  # ((INSTANCE.PARAM, value), ...) in [vary] order
+    mode_overrides: tuple
+
+
+def sample_values(spec: SweepSpec, r: int) -> tuple:
+    """The varied values of realization ``r``: deterministic in (spec, r)."""
+    import numpy as np
+
+    rng = np.random.default_rng([spec.seed, r])
+    grid = spec.grid_points[r // spec.samples]
+    out = []
+    for v in spec.varied:
+        if v.kind == "grid":
+            out.append((v.name, grid[v.name]))
+        elif v.kind == "uniform":
+            out.append((v.name, float(rng.uniform(v.args[0], v.args[1]))))
+        else:
+            out.append((v.name, float(rng.normal(v.args[0], v.args[1]))))
+    return tuple(out)
+
+
+def plan_runs(spec: SweepSpec) -> list:
+    """Every run of the sweep, in run order (realization, then mode in spec order)."""
+    runs = []
+    width = max(4, len(str(spec.realizations - 1)))
+    for r in range(spec.realizations):
+        values = sample_values(spec, r)
+        for mode, ov in spec.modes:
+            runs.append(Run(f"{r:0{width}d}-{mode}", r, mode, values, ov))
+    return runs
+
+
+def _ssp_file(ssp_path, ssp_bytes):
+    """The .ssp to load on this worker: the path when it exists here, else the shipped bytes (cached by hash)."""
+    if ssp_bytes is None:
+        return Path(ssp_path)
+    digest = hashlib.sha256(ssp_bytes).hexdigest()[:16]
+    cached = Path(tempfile.gettempdir()) / f"carcosim-{digest}.ssp"
+    if not cached.is_file():
+        tmp = cached.with_suffix(f".{os.getpid()}.part")
+        tmp.write_bytes(ssp_bytes)
+        os.replace(tmp, cached)
+    return cached
+
+
+def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
+    """Co-simulate one run and evaluate it; never raises: a failure is a row with its message.
+
+    ``base`` is the base :class:`~carcosim.scenarios.Scenario` (step and stop applied), ``settings`` a
+    :class:`~carcosim.master.RunSettings`.
+    """
+    from .analysis import checks, metrics
+    from .master import run_scenario
+    from .scenarios import apply_overrides
+
+    row = {"run": run.run, "realization": run.realization, "mode": run.mode, "status": "ok", "error": ""}
+    row.update(dict(run.values))
+    t0 = time.perf_counter()
+    try:
+        overrides = [tuple(name.split(".", 1)) + (value,) for name, value in run.values]
+        sc = apply_overrides(base, list(run.mode_overrides) + overrides)
+        res = run_scenario(sc, _ssp_file(ssp_path, ssp_bytes), None, settings)
+        cols = res.columns
+        for key, value in metrics(cols).items():
+            if isinstance(value, list):
+                for i, x in enumerate(value, 1):
+                    row[f"{key}_{i}"] = x
+            else:
+                row[key] = value
+        result = checks(cols, sc, settings.coupling, res.fmi_calls_ok)
+        for c in result:
+            row[f"check_{c['name']}"] = "pass" if c["pass"] else "fail"
+        row["checks_pass"] = all(c["pass"] for c in result)
+    except (CarcosimError, InvalidParameter, SingularControl) as e:
+        row.update(status="failed", error=str(e).splitlines()[0])
+    except Exception as e:  # noqa: BLE001 - a sweep records every failure instead of dying on it
+        row.update(status="failed", error=f"{type(e).__name__}: {e}".splitlines()[0])
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def columns_of(spec: SweepSpec) -> tuple:
+    from .analysis import CHECK_NAMES, METRIC_NAMES
+
+    metric_cols = []
+    for m in METRIC_NAMES:
+        metric_cols += [f"{m}_1", f"{m}_2"] if m == "s_at_t0" else [m]
+    return (FIXED_COLUMNS + tuple(v.name for v in spec.varied) + tuple(metric_cols)
+            + tuple(f"check_{c}" for c in CHECK_NAMES) + ("checks_pass",))
+
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    text = str(value)
+    if any(ch in text for ch in ',"\n\r'):
+        return '"' + text.replace('"', '""').replace("\n", " ").replace("\r", " ") + '"'
+    return text
+
+
+def _line(columns, row) -> str:
+    return ",".join(_cell(row.get(c)) for c in columns) + "\n"
+
+
+def read_rows(path) -> list:
+    """The rows of a runs.csv as dicts of strings (a torn last line is ignored)."""
+    import csv
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / RUNS_FILE
+    if not path.is_file():
+        raise SweepError(f"no sweep rows at {str(path)!r}")
+    text = path.read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    return list(csv.DictReader(text.splitlines()))
+
+
+class RowLog:
+    """runs.csv, appended one whole line per ``write``; on open, resumes what an earlier (killed) run wrote."""
+
+    def __init__(self, out_dir: Path, columns: tuple):
+        self.path = out_dir / RUNS_FILE
+        self.columns = columns
+        header = ",".join(columns) + "\n"
+        self.done = {}
+        if self.path.is_file():
+            raw = self.path.read_bytes()
+            keep = raw[: raw.rfind(b"\n") + 1]  # a torn last line (killed mid-write) is dropped
+            if keep and not keep.startswith(header.encode()):
+                raise SweepError(f"{self.path} has other columns than this sweep; use another --out folder")
+            if len(keep) != len(raw):
+                with open(self.path, "r+b") as f:
+                    f.truncate(len(keep))
+            if not keep:
+                self.path.write_text(header, encoding="utf-8")
+            for row in read_rows(self.path):
+                self.done.setdefault(row["run"], row)
+        else:
+            self.path.write_text(header, encoding="utf-8")
+        self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+
+    def write(self, row: dict):
+        os.write(self.fd, _line(self.columns, row).encode("utf-8"))
+        self.done[row["run"]] = {c: _cell(row.get(c)) for c in self.columns}
+
+    def close(self):
+        os.close(self.fd)
+
+    def rewrite_in_order(self, runs):
+        """All runs done: rewrite runs.csv in run order (each run once), atomically."""
+        tmp = self.path.with_suffix(".csv.part")
+        with open(tmp, "w", encoding="utf-8", newline="\n") as f:
+            f.write(",".join(self.columns) + "\n")
+            for r in runs:
+                f.write(",".join(_cell_raw(self.done[r.run].get(c, "")) for c in self.columns) + "\n")
+        os.replace(tmp, self.path)
+
+
+def _cell_raw(text: str) -> str:
+    """Re-quote a cell read back from runs.csv."""
+    if any(ch in text for ch in ',"\n\r'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+# --- executors ----------------------------------------------------------------------------------------------------
+
+def _local_results(todo, args, workers):
+    if workers == 1:
+        for run in todo:
+            yield run_one(run, *args)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # spawn: a worker starts clean (no FMU, thread or lock inherited from the parent)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(run_one, run, *args) for run in todo]
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+
+def _dask_results(todo, args, workers, scheduler):
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise SweepError("Dask is not installed: pip install 'carcosim[dask]'") from None
+    base, settings, ssp_path = args
+    cluster = None
+    try:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as e:
+                raise SweepError(f"cannot reach the Dask scheduler {scheduler!r}: {e}") from None
+        else:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        try:
+            # the workers may not see this machine's files: the .ssp travels once, by value
+            ssp_bytes = client.scatter(Path(ssp_path).read_bytes(), broadcast=True)
+            futures = [client.submit(run_one, run, base, settings, str(ssp_path), ssp_bytes, pure=False)
+                       for run in todo]
+            try:
+                for fut in as_completed(futures):
+                    yield fut.result()
+            finally:
+                client.cancel(futures)
+        finally:
+            client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+@dataclass
+class SweepResult:
+    out_dir: Path
+    runs: int
+    ran: int
+    skipped: int
+    failed: int
+    wall_time: float  # of the runs (not the summary)
+    summary: dict
+
+
+def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: str | None = None,
+              dask_local: bool = False, progress: bool = True) -> SweepResult:
+    """Run every run of ``spec`` not already in ``out_dir``; then write runs.csv in order and the summary."""
+    from .master import RunSettings
+    from .scenarios import get_scenario
+
+    if not isinstance(workers, int) or workers < 1:
+        raise SweepError(f"--workers must be >= 1, got {workers!r}")
+    if scheduler and dask_local:
+        raise SweepError("--scheduler and --dask-local exclude each other")
+    ssp_path = Path(ssp_path)
+    if not ssp_path.is_file():
+        raise SweepError(f"{ssp_path} does not exist: run 'carcosim build' first, or pass --ssp FILE")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    record = {"spec": spec.source, "fingerprint": spec.fingerprint(), "name": spec.name}
+    record_path = out_dir / "sweep.json"
+    if record_path.is_file():
+        try:
+            old = json.loads(record_path.read_text())
+        except ValueError:
+            old = {}
+        if old.get("fingerprint") != record["fingerprint"]:
+            raise SweepError(f"{out_dir} holds another sweep ({old.get('name', '?')}); use another --out folder")
+    else:
+        from .results import write_json_atomic
+
+        write_json_atomic(record_path, record)
+    runs = plan_runs(spec)
+    base = get_scenario(spec.base).with_settings(step=spec.step, stop=spec.stop)
+    settings = RunSettings(coupling=spec.coupling)
+    log = RowLog(out_dir, columns_of(spec))
+    planned = {r.run for r in runs}
+    todo = [r for r in runs if r.run not in log.done]
+    skipped = len(runs) - len(todo)
+    stray = set(log.done) - planned
+    if stray:
+        log.close()
+        raise SweepError(f"{log.path} holds runs this sweep does not plan ({sorted(stray)[:3]}...)")
+    failed = 0
+    bar = None
+    t0 = time.perf_counter()
+    if progress and todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), unit="run", desc=spec.name)
+        if skipped:
+            bar.write(f"carcosim: {skipped} of {len(runs)} runs already in {log.path}; running the other {len(todo)}")
+    args = (base, settings, ssp_path)
+    try:
+        results = (_dask_results(todo, args, workers, scheduler) if (scheduler or dask_local)
+                   else _local_results(todo, args, workers))
+        for row in results:
+            log.write(row)
+            failed += row["status"] != "ok"
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(failed=failed, refresh=False)
+    finally:
+        if bar is not None:
+            bar.close()
+        log.close()
+    wall = time.perf_counter() - t0
+    log.rewrite_in_order(runs)
+    summary = summarize(out_dir, spec)
+    return SweepResult(out_dir, len(runs), len(todo), skipped, failed, wall, summary)
+
+
+# --- the summary ------------------------------------------------------------------------------------------------
+
+def _float(text):
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def summarize(out_dir, spec: SweepSpec) -> dict:
+    """Per mode: counts and the distribution of the errors and chattering; the most influential parameter.
+
+    Influence of a varied parameter: the largest |Spearman rank correlation| between it and the RMS position
+    error over the successful runs of any mode. Writes summary.json, summary.md, boxplots.png, scatter.png.
+    """
+    import numpy as np
+
+    out_dir = Path(out_dir)
+    rows = read_rows(out_dir)
+    modes = [m for m, _ in spec.modes]
+    summary = {"sweep": spec.name, "runs": len(rows), "modes": {}, "influence": {}}
+    ok = {m: [r for r in rows if r["mode"] == m and r["status"] == "ok"] for m in modes}
+    for m in modes:
+        mine = [r for r in rows if r["mode"] == m]
+        entry = {"runs": len(mine), "ok": len(ok[m]), "failed": len(mine) - len(ok[m]),
+                 "checks_pass": sum(r.get("checks_pass") == "true" for r in ok[m])}
+        for key in SUMMARY_METRICS:
+            x = np.array([_float(r[key]) for r in ok[m]])
+            x = x[np.isfinite(x)]
+            entry[key] = ({"min": float(x.min()), "p5": float(np.percentile(x, 5)),
+                           "median": float(np.median(x)), "mean": float(x.mean()),
+                           "p95": float(np.percentile(x, 95)), "max": float(x.max())} if len(x) else None)
+        summary["modes"][m] = entry
+    for v in spec.varied:
+        best = 0.0
+        for m in modes:
+            pv = np.array([_float(r[v.name]) for r in ok[m]])
+            ev = np.array([_float(r["rms_position_error_m"]) for r in ok[m]])
+            good = np.isfinite(pv) & np.isfinite(ev)
+            if good.sum() >= 3 and np.ptp(pv[good]) > 0 and np.ptp(ev[good]) > 0:
+                best = max(best, abs(_spearman(pv[good], ev[good])))
+        summary["influence"][v.name] = best
+    summary["most_influential"] = (max(summary["influence"], key=summary["influence"].get)
+                                   if summary["influence"] else None)
+    from .results import write_json_atomic
+
+    write_json_atomic(out_dir / "summary.json", summary)
+    _plots(out_dir, spec, ok, summary)
+    (out_dir / "summary.md").write_text(summary_markdown(summary), encoding="utf-8")
+    return summary
+
+
+def _spearman(a, b) -> float:
+    import numpy as np
+
+    ra = np.argsort(np.argsort(a)).astype(float)
+    rb = np.argsort(np.argsort(b)).astype(float)
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def summary_markdown(summary, image_prefix="") -> str:
+    lines = [f"## Sweep `{summary['sweep']}`: {summary['runs']} runs", "",
+             "| mode | runs | ok | failed | checks pass | RMS error median [m] | RMS p95 [m] | peak error median [m] "
+             "| peak p95 [m] | chattering u1 median [m/s^2] | chattering u2 median [rad/s^2] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def q(entry, key, stat):
+        return f"{entry[key][stat]:.4g}" if entry.get(key) else "-"
+
+    for m, e in summary["modes"].items():
+        lines.append(f"| {m} | {e['runs']} | {e['ok']} | {e['failed']} | {e['checks_pass']} | "
+                     f"{q(e, 'rms_position_error_m', 'median')} | {q(e, 'rms_position_error_m', 'p95')} | "
+                     f"{q(e, 'peak_position_error_m', 'median')} | {q(e, 'peak_position_error_m', 'p95')} | "
+                     f"{q(e, 'chattering_u1_per_s', 'median')} | {q(e, 'chattering_u2_per_s', 'median')} |")
+    if summary["influence"]:
+        lines += ["", "Influence on the RMS error (|Spearman rank correlation|): "
+                  + ", ".join(f"`{k}` {v:.2f}" for k, v in sorted(summary["influence"].items(),
+                                                                  key=lambda kv: -kv[1])), ""]
+    lines += [f"![box plots]({image_prefix}boxplots.png)", "",
+              f"![RMS error against {summary['most_influential']}]({image_prefix}scatter.png)", ""]
+    return "\n".join(lines)
+
+
+def _plots(out_dir, spec, ok, summary):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    modes = list(ok)
+    labels = {"rms_position_error_m": "RMS position error [m]", "peak_position_error_m": "peak position error [m]",
+              "chattering_u1_per_s": "chattering u1 [m/s^2]", "chattering_u2_per_s": "chattering u2 [rad/s^2]"}
+    fig, axes = plt.subplots(1, len(SUMMARY_METRICS), figsize=(4 * len(SUMMARY_METRICS), 4))
+    for ax, key in zip(axes, SUMMARY_METRICS):
+        data = [np.array([_float(r[key]) for r in ok[m]]) for m in modes]
+        data = [d[np.isfinite(d)] if len(d) else np.array([np.nan]) for d in data]
+        ax.boxplot(data)
+        ax.set_xticks(range(1, len(modes) + 1), modes)
+        ax.set(title=labels[key], ylabel=labels[key])
+    fig.suptitle(f"sweep {spec.name}: steady window (t >= 8 s), successful runs")
+    fig.tight_layout()
+    fig.savefig(out_dir / "boxplots.png", dpi=100)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    p = summary["most_influential"]
+    for m in modes:
+        if p is not None:
+            ax.plot([_float(r[p]) for r in ok[m]], [_float(r["rms_position_error_m"]) for r in ok[m]], "o",
+                    ms=3, label=m)
+    ax.set(xlabel=p or "(nothing varied)", ylabel="RMS position error [m]",
+           title=f"sweep {spec.name}: RMS error against the most influential parameter")
+    if modes and p is not None:
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / "scatter.png", dpi=100)
+    plt.close(fig)

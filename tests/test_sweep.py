@@ -1,0 +1,141 @@
+"""Sweeps: the same rows whatever the executor, resumable after a kill, failed runs recorded, clear spec errors."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+
+import pytest
+
+from carcosim.sweep import load_spec, plan_runs, read_rows, run_sweep
+
+SPEC_8 = """
+name = "eight"
+base = "paper-ismc"
+samples = 4
+seed = 11
+stop = 3.0
+[vary]
+"plant.ph1" = { uniform = [0.0, 6.283185307179586] }
+"plant.a1" = { normal = [1.5, 0.3] }
+"plant.y0" = { uniform = [1.5, 2.5] }
+"plant.L" = { uniform = [0.9, 1.1] }
+[modes.vc]
+"controller.ismc" = false
+[modes.ismc]
+"controller.ismc" = true
+"""
+
+
+def _spec(tmp_path, text, name="spec.toml"):
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _without_wall_time(rows):
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+
+def test_rows_are_identical_with_1_and_2_workers_and_a_dask_local_cluster(built, tmp_path):
+    pytest.importorskip("dask.distributed")
+    spec = load_spec(_spec(tmp_path, SPEC_8))
+    assert len(plan_runs(spec)) == 8
+    rows = {}
+    for label, kw in (("one", dict(workers=1)), ("two", dict(workers=2)), ("dask", dict(workers=2, dask_local=True))):
+        res = run_sweep(spec, built["ssp"], tmp_path / label, progress=False, **kw)
+        assert (res.ran, res.failed) == (8, 0)
+        rows[label] = read_rows(tmp_path / label)
+    assert [r["run"] for r in rows["one"]] == [r.run for r in plan_runs(spec)]
+    assert _without_wall_time(rows["one"]) == _without_wall_time(rows["two"]) == _without_wall_time(rows["dask"])
+    # the modes saw the same samples, and the metrics are real numbers that differ between the modes
+    by = {(r["realization"], r["mode"]): r for r in rows["one"]}
+    for i in range(4):
+        vc, ismc = by[(str(i), "vc")], by[(str(i), "ismc")]
+        assert vc["plant.ph1"] == ismc["plant.ph1"] and vc["plant.L"] == ismc["plant.L"]
+        assert float(vc["peak_abs_u2_radps"]) != float(ismc["peak_abs_u2_radps"])
+        assert ismc["check_sliding_variable_starts_at_zero"] == "pass"
+        assert vc["checks_pass"] == ismc["checks_pass"] == "true"
+    for f in ("summary.md", "summary.json", "boxplots.png", "scatter.png"):
+        assert (tmp_path / "one" / f).stat().st_size > 0
+
+
+def test_killed_sweep_restarted_completes_every_run_exactly_once(built, tmp_path):
+    spec_path = _spec(tmp_path, SPEC_8.replace("samples = 4", "samples = 8"))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec_path), "--ssp", str(built["ssp"]),
+           "--out", str(out), "--workers", "2", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    runs_csv = out / "runs.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if runs_csv.is_file() and runs_csv.read_text().count("\n") >= 4:  # header + 3 runs
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the sweep finished before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = read_rows(out)
+    assert 3 <= len(before) < 16
+    with open(runs_csv, "a", encoding="utf-8") as f:  # what a kill in the middle of a write would leave
+        f.write("0007-ismc,7,ismc,ok,,0.5,1.0")
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert f"{len(before)} already done" in done.stdout
+    after = read_rows(out)
+    counts = Counter(r["run"] for r in after)
+    assert sorted(counts) == sorted(r.run for r in plan_runs(load_spec(spec_path)))
+    assert set(counts.values()) == {1}
+    kept = {r["run"]: r for r in after}
+    for r in before:  # finished runs were kept as they were, not run again
+        assert kept[r["run"]] == r
+    assert all(r["status"] == "ok" for r in after)
+
+
+def test_a_sampled_wheelbase_at_or_below_zero_is_a_failed_run_with_its_message(built, tmp_path):
+    spec = load_spec(_spec(tmp_path, """
+base = "nominal"
+stop = 1.0
+[vary]
+"plant.L" = { grid = [1.0, 0.0, -0.5] }
+"""))
+    res = run_sweep(spec, built["ssp"], tmp_path / "out", progress=False)
+    rows = {r["plant.L"]: r for r in read_rows(tmp_path / "out")}
+    assert (res.ran, res.failed) == (3, 2)
+    assert rows["1.0"]["status"] == "ok" and rows["1.0"]["checks_pass"] == "true"
+    for bad in ("0.0", "-0.5"):
+        assert rows[bad]["status"] == "failed"
+        assert "plant.L must be > 0" in rows[bad]["error"]
+        assert rows[bad]["rms_position_error_m"] == ""
+
+
+@pytest.mark.parametrize("text,expect", [
+    ('samples = 0\n[vary]\n"plant.a1" = { uniform = [0, 1] }', "samples must be an integer >= 1"),
+    ('[vary]\n"plant.a9" = { uniform = [0, 1] }', "unknown parameter plant.a9"),
+    ('[vary]\n"plant.a1" = { uniform = [1, 0] }', "lo <= hi"),
+    ('[vary]\n"plant.a1" = { normal = [1, -1] }', "sd >= 0"),
+    ('[vary]\n"plant.a1" = { poisson = [1] }', "exactly one of"),
+    ('[vary]\n"plant.a1" = { uniform = [0, nan] }', "finite numbers"),
+    ('base = "paper-ismx"', "unknown scenario"),
+    ('stop = -1.0', "stop must be a positive number"),
+    ('seeds = 3', "unknown key(s) seeds"),
+])
+def test_bad_sweep_spec_gets_a_clear_error(built, tmp_path, text, expect):
+    path = _spec(tmp_path, text)
+    proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "sweep", str(path), "--ssp", str(built["ssp"]),
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    assert expect in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out" / "runs.csv").exists()
+
+
+def test_a_folder_holding_another_sweep_is_refused(built, tmp_path):
+    a = load_spec(_spec(tmp_path, 'stop = 0.5\n[vary]\n"plant.a1" = { grid = [1.0] }', "a.toml"))
+    b = load_spec(_spec(tmp_path, 'stop = 0.5\n[vary]\n"plant.a1" = { grid = [2.0] }', "b.toml"))
+    run_sweep(a, built["ssp"], tmp_path / "out", progress=False)
+    from carcosim.errors import SweepError
+
+    with pytest.raises(SweepError, match="holds another sweep"):
+        run_sweep(b, built["ssp"], tmp_path / "out", progress=False)
