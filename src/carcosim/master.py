@@ -20,7 +20,9 @@ its observers (:class:`CsvObserver` streams every connector to results.csv as it
 
 from __future__ import annotations
 
+import atexit
 import ctypes
+import hashlib
 import math
 import shutil
 import time as _time
@@ -51,11 +53,35 @@ class RunSettings:
             raise CarcosimError(f"unknown coupling {self.coupling!r}: expected one of {', '.join(COUPLINGS)}")
 
 
+_EXTRACTED = {}  # sha-256 of an .fmu -> its extraction folder: one copy of each FMU's library per process
+
+
+def _extracted(fmu_path) -> str:
+    """The folder an .fmu is extracted to, shared by every instance of the same FMU in this process.
+
+    Loading one library per FMU (not one per run) keeps a long-lived process (a sweep worker) from accumulating
+    hundreds of copies of the same shared library and Python module state.
+    """
+    from fmpy import extract
+
+    key = hashlib.sha256(Path(fmu_path).read_bytes()).hexdigest()
+    folder = _EXTRACTED.get(key)
+    if folder is None or not Path(folder).is_dir():
+        folder = _EXTRACTED[key] = extract(str(fmu_path))
+    return folder
+
+
+@atexit.register
+def _remove_extracted():
+    for folder in _EXTRACTED.values():
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 class Slave:
     """One FMU instance of an execution, driven through fmpy's raw FMI 2.0 functions."""
 
     def __init__(self, name: str, fmu_path: Path):
-        from fmpy import extract, read_model_description
+        from fmpy import read_model_description
         from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
         from fmpy.fmi1 import calloc, free
@@ -70,7 +96,7 @@ class Slave:
         if self.md.coSimulation is None:
             raise SspError(f"component {name!r}: {fmu_path.name} is not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.unzipdir = extract(str(fmu_path))
+        self.unzipdir = _extracted(fmu_path)
         self._instantiated = False
         self._initialized = False
         self._fatal = False
@@ -258,7 +284,6 @@ class Slave:
         except Exception:
             pass
         self._instantiated = self._initialized = False
-        shutil.rmtree(self.unzipdir, ignore_errors=True)
 
 
 class CsvObserver:

@@ -1,0 +1,326 @@
+"""carcosim benchmarks: the master against libcosim, ecos and fmpy on the same FMUs; the floor; accuracy versus h.
+
+    python benchmarks/run.py [--repeats 5] [--build build] [--skip-accuracy] [--skip-sweep]
+
+Prints tables and writes benchmarks/results.md and benchmarks/accuracy.png. Every figure is measured in this
+one run, with the tools interleaved repeat by repeat, so the machine's noise hits all alike. Nothing here is
+asserted: the targets are printed next to the measurements, met or missed.
+
+Wall times are of paper-ismc (20 000 steps of 1 ms) over build/CarPlant.fmu, build/IsmcController.fmu and
+build/CarIsmc.ssp, the stepping only (instantiation and initialization excluded), except fmpy's simulate_ssp,
+which cannot be split and is timed whole. carcosim's runs keep their results in memory; writing results.csv is
+timed separately.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+STEPS_H = (0.010, 0.005, 0.002, 0.001, 0.0005, 0.00025)
+TARGETS = {"vs_libcosim": 0.25, "vs_ecos": 0.25, "overhead_us": 5.0, "vs_floor": 3.0}
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
+            f"Python {platform.python_version()}")
+
+
+# --- one measurement each -------------------------------------------------------------------------------------
+
+def carcosim_run(ssp, coupling, timed=False, out_dir=None):
+    from carcosim.master import RunSettings, run_scenario
+    from carcosim.scenarios import BUILTIN
+
+    return run_scenario(BUILTIN["paper-ismc"], ssp, out_dir, RunSettings(coupling=coupling, timed=timed))
+
+
+def floor_run():
+    from carcosim.reference import simulate_sampled
+    from carcosim.scenarios import BUILTIN
+
+    t0 = time.perf_counter()
+    simulate_sampled(BUILTIN["paper-ismc"])
+    return time.perf_counter() - t0
+
+
+def libcosim_run(ssp):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_ssp_file(str(ssp))
+    t0 = time.perf_counter()
+    ok = ex.simulate_until(int(20e9))
+    wall = time.perf_counter() - t0
+    if not ok:
+        raise RuntimeError("libcosim: simulate_until failed")
+    del ex
+    return wall
+
+
+def ecos_run(ssp):
+    from ecospy import EcosSimulation
+
+    sim = EcosSimulation(step_size=0.001, ssp_path=str(ssp))
+    sim.init(parameter_set="paper-ismc")
+    t0 = time.perf_counter()
+    sim.step_until(20.0)
+    wall = time.perf_counter() - t0
+    x = sim.get_real("plant::x")
+    if not math.isfinite(x):
+        raise RuntimeError("ecos: non-finite result")
+    sim.terminate()
+    return wall
+
+
+def fmpy_ssp_run(ssp):
+    from fmpy.ssp.simulation import simulate_ssp
+
+    t0 = time.perf_counter()
+    simulate_ssp(str(ssp), stop_time=20.0, step_size=0.001)
+    return time.perf_counter() - t0
+
+
+# --- the tables -----------------------------------------------------------------------------------------------
+
+def wall_times(ssp, repeats):
+    """Interleaved repeats of every master; returns {label: [seconds]} and the timed carcosim runs."""
+    tools = [
+        ("carcosim Gauss-Seidel", lambda: carcosim_run(ssp, "gauss-seidel").loop_time),
+        ("carcosim Jacobi", lambda: carcosim_run(ssp, "jacobi").loop_time),
+        ("libcosim (simulate_until)", lambda: libcosim_run(ssp)),
+        ("ecos (step_until)", lambda: ecos_run(ssp)),
+        ("fmpy simulate_ssp (whole run)", lambda: fmpy_ssp_run(ssp)),
+        ("in-process reference (floor, no FMU)", floor_run),
+    ]
+    times = {label: [] for label, _ in tools}
+    missing = {}
+    timed = {"gauss-seidel": [], "jacobi": []}
+    csv = []
+    for r in range(repeats):
+        for label, fn in tools:
+            if label in missing:
+                continue
+            try:
+                times[label].append(fn())
+            except ImportError as e:
+                missing[label] = f"not installed ({e.name})"
+            print(f"  repeat {r + 1}/{repeats}: {label}: "
+                  + (f"{times[label][-1]:.3f} s" if label not in missing else missing[label]), flush=True)
+        for coupling in timed:
+            timed[coupling].append(carcosim_run(ssp, coupling, timed=True))
+        with tempfile.TemporaryDirectory() as d:
+            res = carcosim_run(ssp, "gauss-seidel", out_dir=d)
+            csv.append(res.loop_time)
+    return times, missing, timed, csv
+
+
+def per_call(timed_runs):
+    """Median per-call cost in µs of each (instance, call), and the master's own time per step."""
+    out = {}
+    for key in timed_runs[0].call_times:
+        out[key] = statistics.median(1e6 * r.call_times[key][0] / max(1, r.call_times[key][1]) for r in timed_runs)
+    overhead = statistics.median(1e6 * (r.loop_time - r.time_in_fmus) / r.steps for r in timed_runs)
+    return out, overhead
+
+
+def untimed_overhead(loop_times, timed_runs):
+    """The untimed loop minus the time inside FMU calls of the timed runs, per step (the timers' own cost removed)."""
+    steps = timed_runs[0].steps
+    return 1e6 * (min(loop_times) - min(r.time_in_fmus for r in timed_runs)) / steps
+
+
+def sweep_rates(ssp, runs=8):
+    """Runs per second of a paper-ismc sweep (random phases) with 1 and 2 local workers."""
+    from carcosim.sweep import load_spec, run_sweep
+
+    rates = {}
+    with tempfile.TemporaryDirectory() as d:
+        spec_path = Path(d) / "rate.toml"
+        spec_path.write_text(f'name = "rate"\nbase = "paper-ismc"\nsamples = {runs}\nseed = 1\n'
+                             '[vary]\n"plant.ph1" = { uniform = [0.0, 6.283185307179586] }\n')
+        spec = load_spec(spec_path)
+        for workers in (1, 2):
+            res = run_sweep(spec, ssp, Path(d) / f"w{workers}", workers=workers, progress=False)
+            rates[workers] = res.ran / res.wall_time
+            print(f"  sweep of {runs} paper-ismc runs, {workers} worker(s): {rates[workers]:.3f} runs/s", flush=True)
+    return rates
+
+
+def accuracy(ssp):
+    """Max position error of the co-simulation against the continuous-time reference, for each h."""
+    from carcosim.reference import simulate_continuous
+    from carcosim.scenarios import BUILTIN
+
+    h_min = min(STEPS_H)
+    table = {}
+    for name in ("nominal", "paper-vc"):
+        cont = simulate_continuous(BUILTIN[name].with_settings(step=h_min))
+        for h in STEPS_H:
+            stride = int(round(h / h_min))
+            ref_x, ref_y = cont["plant.x"][::stride], cont["plant.y"][::stride]
+            cols = {}
+            for coupling in ("gauss-seidel", "jacobi"):
+                from carcosim.master import RunSettings, run_scenario
+
+                res = run_scenario(BUILTIN[name], ssp, None, RunSettings(coupling=coupling, step=h))
+                cols[coupling] = res.columns
+            err = {c: float(np.max(np.hypot(v["plant.x"] - ref_x, v["plant.y"] - ref_y))) for c, v in cols.items()}
+            gs_j = float(np.max(np.hypot(cols["gauss-seidel"]["plant.x"] - cols["jacobi"]["plant.x"],
+                                         cols["gauss-seidel"]["plant.y"] - cols["jacobi"]["plant.y"])))
+            table[(name, h)] = (err["gauss-seidel"], err["jacobi"], gs_j)
+            print(f"  accuracy {name} h = {1e3 * h:g} ms: GS {err['gauss-seidel']:.3e} m, "
+                  f"Jacobi {err['jacobi']:.3e} m, GS-Jacobi {gs_j:.3e} m", flush=True)
+    return table
+
+
+def order(table, name, col):
+    """Observed order between consecutive step sizes: log(e(h1)/e(h2)) / log(h1/h2)."""
+    out = []
+    for h1, h2 in zip(STEPS_H, STEPS_H[1:]):
+        e1, e2 = table[(name, h1)][col], table[(name, h2)][col]
+        out.append(math.log(e1 / e2) / math.log(h1 / h2) if e1 > 0 and e2 > 0 else float("nan"))
+    return out
+
+
+def plot_accuracy(table, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    hs = np.array(STEPS_H)
+    for name, marker in (("nominal", "o"), ("paper-vc", "s")):
+        for col, label, style in ((0, "Gauss-Seidel", "-"), (1, "Jacobi", "--")):
+            ax.loglog(1e3 * hs, [table[(name, h)][col] for h in STEPS_H], style + marker,
+                      label=f"{name}, {label}")
+    e_ref = table[("paper-vc", STEPS_H[0])][1]
+    ax.loglog(1e3 * hs, e_ref * hs / hs[0], "k:", label="slope 1")
+    ax.set(xlabel="communication step h [ms]", ylabel="max position error vs continuous time [m]",
+           title="co-simulation error against the continuous-time reference")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--build", default=str(ROOT / "build"), help="folder of the built FMUs and .ssp")
+    ap.add_argument("--skip-accuracy", action="store_true")
+    ap.add_argument("--skip-sweep", action="store_true")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.md"))
+    args = ap.parse_args(argv)
+    if args.repeats < 1:
+        ap.error("--repeats must be >= 1")
+    build = Path(args.build)
+    ssp = build / "CarIsmc.ssp"
+    if not ssp.is_file():
+        from carcosim.ssp import build_system
+
+        print(f"building the FMUs into {build}/", flush=True)
+        build_system(build)
+    print(f"machine: {machine()}", flush=True)
+    print("wall times (paper-ismc, 20 000 steps of 1 ms):", flush=True)
+    times, missing, timed, csv = wall_times(ssp, args.repeats)
+    calls_gs, over_gs = per_call(timed["gauss-seidel"])
+    _calls_j, over_j = per_call(timed["jacobi"])
+    over_gs_untimed = untimed_overhead(times["carcosim Gauss-Seidel"], timed["gauss-seidel"])
+    over_j_untimed = untimed_overhead(times["carcosim Jacobi"], timed["jacobi"])
+    rates = {} if args.skip_sweep else sweep_rates(ssp)
+    acc = {} if args.skip_accuracy else accuracy(ssp)
+
+    def stat(label):
+        v = times[label]
+        return (min(v), statistics.median(v)) if v else (float("nan"), float("nan"))
+
+    gs = stat("carcosim Gauss-Seidel")[0]
+    lines = ["# carcosim benchmarks", "",
+             f"Measured {time.strftime('%Y-%m-%d')} by `python benchmarks/run.py --repeats {args.repeats}` on: "
+             f"{machine()}. Every tool stepped the same build/CarIsmc.ssp in one run, interleaved repeat by repeat.",
+             "", "## Wall time, paper-ismc (20 000 steps of 1 ms)", "",
+             "| master | min [s] | median [s] | carcosim GS / this (min) |", "|---|---|---|---|"]
+    for label in times:
+        if label in missing:
+            lines.append(f"| {label} | {missing[label]} | | |")
+            continue
+        mn, md = stat(label)
+        lines.append(f"| {label} | {mn:.3f} | {md:.3f} | {gs / mn:.2f} |")
+    lines.append(f"| carcosim Gauss-Seidel, writing results.csv | {min(csv):.3f} | {statistics.median(csv):.3f} "
+                 f"| {gs / min(csv):.2f} |")
+    checks = []
+
+    def target(name, value, limit, unit=""):
+        ok = value <= limit
+        checks.append(f"| {name} | {value:.3g}{unit} | <= {limit:g}{unit} | {'met' if ok else '**missed**'} |")
+
+    if "libcosim (simulate_until)" not in missing:
+        target("carcosim GS / libcosim", gs / stat("libcosim (simulate_until)")[0], TARGETS["vs_libcosim"])
+    if "ecos (step_until)" not in missing:
+        target("carcosim GS / ecos", gs / stat("ecos (step_until)")[0], TARGETS["vs_ecos"])
+    target("carcosim GS / in-process floor", gs / stat("in-process reference (floor, no FMU)")[0],
+           TARGETS["vs_floor"])
+    target("master's own time per step, GS (loop - time in FMU calls, timed run)", over_gs, TARGETS["overhead_us"],
+           " µs")
+    target("the same, untimed loop - time in FMU calls", over_gs_untimed, TARGETS["overhead_us"], " µs")
+    lines += ["", "## Targets", "", "| figure | measured | target | |", "|---|---|---|---|"] + checks
+    lines += ["", f"Jacobi: own time per step {over_j:.2f} µs (timed run), {over_j_untimed:.2f} µs (untimed loop).",
+              "", "## Cost of one FMI call in the Gauss-Seidel loop (median of the timed runs)", "",
+              "| instance | fmi2SetReal [µs] | fmi2GetReal [µs] | fmi2DoStep [µs] |", "|---|---|---|---|"]
+    for inst in ("plant", "controller"):
+        lines.append(f"| {inst} | {calls_gs[(inst, 'fmi2SetReal')]:.2f} | {calls_gs[(inst, 'fmi2GetReal')]:.2f} | "
+                     f"{calls_gs[(inst, 'fmi2DoStep')]:.2f} |")
+    lines += ["", "In Gauss-Seidel the controller's law is evaluated inside its fmi2GetReal (the outputs for the pose "
+              "just set); its fmi2DoStep only advances its states."]
+    if rates:
+        lines += ["", "## Sweep throughput (8 full paper-ismc runs, each co-simulated and checked)", "",
+                  "| local workers | runs/s |", "|---|---|"]
+        lines += [f"| {w} | {r:.3f} |" for w, r in rates.items()]
+        lines += ["", f"Speed-up with 2 workers: {rates[2] / rates[1]:.2f}x. Each run includes its checks, among them "
+                  "the in-process reference of the same scenario."]
+    if acc:
+        plot_accuracy(acc, ROOT / "benchmarks" / "accuracy.png")
+        lines += ["", "## Accuracy against the continuous-time reference", "",
+                  "Max position error over the run, co-simulation by carcosim's master against solve_ivp (DOP853, "
+                  "rtol 1e-10) of the continuous closed loop; observed order between consecutive h.", "",
+                  "| scenario | h [ms] | GS error [m] | GS order | Jacobi error [m] | Jacobi order | GS - Jacobi [m] |",
+                  "|---|---|---|---|---|---|---|"]
+        for name in ("nominal", "paper-vc"):
+            o_gs, o_j = [float("nan")] + order(acc, name, 0), [float("nan")] + order(acc, name, 1)
+            for i, h in enumerate(STEPS_H):
+                e_gs, e_j, d = acc[(name, h)]
+                lines.append(f"| {name} | {1e3 * h:g} | {e_gs:.3e} | {o_gs[i]:.2f} | {e_j:.3e} | {o_j[i]:.2f} | "
+                             f"{d:.3e} |")
+        lines += ["", "![accuracy](accuracy.png)"]
+    text = "\n".join(lines) + "\n"
+    Path(args.out).write_text(text, encoding="utf-8")
+    print()
+    print(text)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
