@@ -172,25 +172,32 @@ def accuracy(ssp):
     from carcosim.scenarios import BUILTIN
 
     h_min = min(STEPS_H)
-    table = {}
+    table, failures = {}, {}
     for name in ("nominal", "paper-vc"):
         cont = simulate_continuous(BUILTIN[name].with_settings(step=h_min))
         for h in STEPS_H:
             stride = int(round(h / h_min))
             ref_x, ref_y = cont["plant.x"][::stride], cont["plant.y"][::stride]
-            cols = {}
+            cols, err = {}, {}
             for coupling in ("gauss-seidel", "jacobi"):
+                from carcosim.errors import SimulationError
                 from carcosim.master import RunSettings, run_scenario
 
-                res = run_scenario(BUILTIN[name], ssp, None, RunSettings(coupling=coupling, step=h))
-                cols[coupling] = res.columns
-            err = {c: float(np.max(np.hypot(v["plant.x"] - ref_x, v["plant.y"] - ref_y))) for c, v in cols.items()}
-            gs_j = float(np.max(np.hypot(cols["gauss-seidel"]["plant.x"] - cols["jacobi"]["plant.x"],
-                                         cols["gauss-seidel"]["plant.y"] - cols["jacobi"]["plant.y"])))
+                try:
+                    res = run_scenario(BUILTIN[name], ssp, None, RunSettings(coupling=coupling, step=h))
+                except SimulationError as e:  # a diverging sampled-data loop is a measurement, not a crash
+                    failures[(name, h, coupling)] = str(e).splitlines()[0]
+                    err[coupling] = float("nan")
+                    continue
+                cols[coupling] = v = res.columns
+                err[coupling] = float(np.max(np.hypot(v["plant.x"] - ref_x, v["plant.y"] - ref_y)))
+            gs_j = (float(np.max(np.hypot(cols["gauss-seidel"]["plant.x"] - cols["jacobi"]["plant.x"],
+                                          cols["gauss-seidel"]["plant.y"] - cols["jacobi"]["plant.y"])))
+                    if len(cols) == 2 else float("nan"))
             table[(name, h)] = (err["gauss-seidel"], err["jacobi"], gs_j)
             print(f"  accuracy {name} h = {1e3 * h:g} ms: GS {err['gauss-seidel']:.3e} m, "
                   f"Jacobi {err['jacobi']:.3e} m, GS-Jacobi {gs_j:.3e} m", flush=True)
-    return table
+    return table, failures
 
 
 def order(table, name, col):
@@ -198,7 +205,8 @@ def order(table, name, col):
     out = []
     for h1, h2 in zip(STEPS_H, STEPS_H[1:]):
         e1, e2 = table[(name, h1)][col], table[(name, h2)][col]
-        out.append(math.log(e1 / e2) / math.log(h1 / h2) if e1 > 0 and e2 > 0 else float("nan"))
+        good = e1 > 0 and e2 > 0 and math.isfinite(e1) and math.isfinite(e2)
+        out.append(math.log(e1 / e2) / math.log(h1 / h2) if good else float("nan"))
     return out
 
 
@@ -214,8 +222,8 @@ def plot_accuracy(table, path):
         for col, label, style in ((0, "Gauss-Seidel", "-"), (1, "Jacobi", "--")):
             ax.loglog(1e3 * hs, [table[(name, h)][col] for h in STEPS_H], style + marker,
                       label=f"{name}, {label}")
-    e_ref = table[("paper-vc", STEPS_H[0])][1]
-    ax.loglog(1e3 * hs, e_ref * hs / hs[0], "k:", label="slope 1")
+    e_ref = table[("paper-vc", STEPS_H[-1])][0]
+    ax.loglog(1e3 * hs, e_ref * hs / hs[-1], "k:", label="slope 1")
     ax.set(xlabel="communication step h [ms]", ylabel="max position error vs continuous time [m]",
            title="co-simulation error against the continuous-time reference")
     ax.grid(True, which="both", alpha=0.3)
@@ -250,7 +258,7 @@ def main(argv=None):
     over_gs_untimed = untimed_overhead(times["carcosim Gauss-Seidel"], timed["gauss-seidel"])
     over_j_untimed = untimed_overhead(times["carcosim Jacobi"], timed["jacobi"])
     rates = {} if args.skip_sweep else sweep_rates(ssp)
-    acc = {} if args.skip_accuracy else accuracy(ssp)
+    acc, failures = ({}, {}) if args.skip_accuracy else accuracy(ssp)
 
     def stat(label):
         v = times[label]
@@ -313,6 +321,9 @@ def main(argv=None):
                 e_gs, e_j, d = acc[(name, h)]
                 lines.append(f"| {name} | {1e3 * h:g} | {e_gs:.3e} | {o_gs[i]:.2f} | {e_j:.3e} | {o_j[i]:.2f} | "
                              f"{d:.3e} |")
+        if failures:
+            lines += ["", "Runs that failed (no error figure):", ""]
+            lines += [f"- {n}, h = {1e3 * h:g} ms, {c}: {msg}" for (n, h, c), msg in failures.items()]
         lines += ["", "![accuracy](accuracy.png)"]
     text = "\n".join(lines) + "\n"
     Path(args.out).write_text(text, encoding="utf-8")

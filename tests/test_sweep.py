@@ -107,7 +107,7 @@ stop = 1.0
     assert rows["1.0"]["status"] == "ok" and rows["1.0"]["checks_pass"] == "true"
     for bad in ("0.0", "-0.5"):
         assert rows[bad]["status"] == "failed"
-        assert "plant.L must be > 0" in rows[bad]["error"]
+        assert rows[bad]["error"].startswith("plant.L must be > 0, got")  # read back unquoted, whole
         assert rows[bad]["rms_position_error_m"] == ""
 
 

@@ -291,17 +291,25 @@ def columns_of(spec: SweepSpec) -> tuple:
             + tuple(f"check_{c}" for c in CHECK_NAMES) + ("checks_pass",))
 
 
-def _cell(value) -> str:
+def _text(value) -> str:
+    """A cell's text (unquoted): floats as repr, booleans as true/false, missing as empty, one line."""
     if value is None:
         return ""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
         return repr(value)
-    text = str(value)
-    if any(ch in text for ch in ',"\n\r'):
-        return '"' + text.replace('"', '""').replace("\n", " ").replace("\r", " ") + '"'
+    return str(value).replace("\r", " ").replace("\n", " ")
+
+
+def _quote(text: str) -> str:
+    if any(ch in text for ch in ',"'):
+        return '"' + text.replace('"', '""') + '"'
     return text
+
+
+def _cell(value) -> str:
+    return _quote(_text(value))
 
 
 def _line(columns, row) -> str:
@@ -349,7 +357,7 @@ class RowLog:
 
     def write(self, row: dict):
         os.write(self.fd, _line(self.columns, row).encode("utf-8"))
-        self.done[row["run"]] = {c: _cell(row.get(c)) for c in self.columns}
+        self.done[row["run"]] = {c: _text(row.get(c)) for c in self.columns}
 
     def close(self):
         os.close(self.fd)
@@ -360,15 +368,8 @@ class RowLog:
         with open(tmp, "w", encoding="utf-8", newline="\n") as f:
             f.write(",".join(self.columns) + "\n")
             for r in runs:
-                f.write(",".join(_cell_raw(self.done[r.run].get(c, "")) for c in self.columns) + "\n")
+                f.write(",".join(_quote(self.done[r.run].get(c, "")) for c in self.columns) + "\n")
         os.replace(tmp, self.path)
-
-
-def _cell_raw(text: str) -> str:
-    """Re-quote a cell read back from runs.csv."""
-    if any(ch in text for ch in ',"\n\r'):
-        return '"' + text.replace('"', '""') + '"'
-    return text
 
 
 # --- executors ----------------------------------------------------------------------------------------------------
