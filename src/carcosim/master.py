@@ -2,7 +2,8 @@
 
 Vocabulary after libcosim: an :class:`Execution` holds :class:`Slave` objects (one FMU instance each, loaded and
 instantiated with fmpy) and the connections between their variables, and reports each communication point to
-its observers (:class:`CsvObserver` streams every connector to results.csv as it is computed).
+its observers in blocks of rows (:class:`CsvObserver` streams them to results.csv, :class:`MemoryObserver` keeps
+them in memory).
 
 - The clock is ``t_n = t0 + n h`` (integer step count, never ``t += h``).
 - Initialization: the outputs are propagated to the connected inputs in dependency order (direct feed-through read
@@ -11,11 +12,13 @@ its observers (:class:`CsvObserver` streams every connector to results.csv as it
   inputs set from the outputs just computed; the feed-through controller is evaluated before the plant, giving the
   zero-delay sampled-data loop. ``jacobi``: every slave gets the values exchanged after the previous step (what
   libcosim and ecos do): a one-step delay through the controller's measurement.
-- Value references are resolved by name; get/set are batched per FMU through fmpy's raw functions with
-  preallocated arrays, which are views into the execution's current row (time, then each slave's outputs and
-  inputs): recording a communication point is one memmove into a block that observers receive every
-  :data:`BLOCK_ROWS` rows. With ``timed=True`` every FMI call of the step loop is timed, per slave and per call. Any FMI status above warning raises :class:`SimulationError` naming the instance, the
-  call and the time, with the FMU's log. The FMUs are always terminated and freed.
+- Value references are resolved by name; get/set are batched per FMU through the FMU library's own functions
+  (called on prepared ctypes arguments) with preallocated arrays, which are views into the execution's current
+  row (time, then each slave's outputs and inputs): recording a communication point is one memmove into a block
+  that observers receive every :data:`BLOCK_ROWS` rows. With ``timed=True`` every FMI call of the step loop is
+  timed, per slave and per call.
+- Any FMI status above warning raises :class:`SimulationError` naming the instance, the call and the time, with
+  the FMU's log. The FMUs are always terminated and freed; each .fmu is extracted once per process.
 """
 
 from __future__ import annotations
