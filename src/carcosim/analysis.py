@@ -20,7 +20,8 @@ import numpy as np
 from .errors import ResultError
 from .results import read_results, write_json_atomic
 
-__all__ = ["STEADY_FROM", "METRIC_NAMES", "CHECK_NAMES", "metrics", "checks", "evaluate_run", "check_dir", "plot_dir", "write_report", "CLAIMS"]
+__all__ = ["STEADY_FROM", "METRIC_NAMES", "CHECK_NAMES", "metrics", "checks", "evaluate_run", "check_dir",
+           "plot_dir", "write_report", "CLAIMS"]
 
 STEADY_FROM = 8.0
 SMOOTH_STEPS = 25

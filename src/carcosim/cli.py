@@ -151,16 +151,11 @@ def cmd_demo(args) -> int:
         print(f"carcosim: {name}: {res.wall_time:.1f} s, checks {'pass' if ok else 'FAIL'}, files in {folder}/")
     sweep = None
     if args.sweep:
-        from .sweep import load_spec, run_sweep
+        from .sweep import load_spec
 
         spec = load_spec(args.sweep)
         folder = out / f"sweep-{spec.name}"
-        print(f"carcosim: sweep {spec.name} ({len(spec.modes)} x {spec.realizations} runs, {args.workers} worker(s)) "
-              f"into {folder}/ (resumes if interrupted)")
-        res = run_sweep(spec, ssp, folder, workers=args.workers, progress=not args.quiet)
-        print(f"carcosim: sweep: {res.ran} run(s) in {res.wall_time:.0f} s, {res.skipped} already done, "
-              f"{res.failed} failed")
-        sweep = (folder, res.summary)
+        sweep = (folder, _sweep(spec, ssp, folder, args.workers, quiet=args.quiet).summary)
     md, html_path, rows = write_report(out, runs, sweep=sweep)
     for claim, _measured, verdict in rows:
         print(f"  {verdict:>15}  {claim}")
@@ -178,21 +173,28 @@ def _workers(text: str) -> int:
     return n
 
 
+def _sweep(spec, ssp, out, workers, scheduler=None, dask_local=False, quiet=False):
+    """Run a sweep, saying where it runs and writes, and how it went; returns the SweepResult."""
+    from .sweep import run_sweep
+
+    where = (f"Dask scheduler {scheduler}" if scheduler else
+             f"a Dask LocalCluster of {workers}" if dask_local else f"{workers} local process(es)")
+    print(f"carcosim: sweep {spec.name}: {len(spec.modes)} mode(s) x {spec.realizations} realization(s) on {where}, "
+          f"rows in {out / 'runs.csv'} (re-running resumes)")
+    res = run_sweep(spec, ssp, out, workers=workers, scheduler=scheduler, dask_local=dask_local, progress=not quiet)
+    rate = res.ran / res.wall_time if res.wall_time > 0 and res.ran else 0.0
+    print(f"carcosim: {res.ran} run(s) in {res.wall_time:.1f} s ({rate:.2f} runs/s), {res.skipped} already done, "
+          f"{res.failed} failed")
+    return res
+
+
 def cmd_sweep(args) -> int:
-    from .sweep import load_spec, run_sweep, summary_markdown
+    from .sweep import load_spec, summary_markdown
 
     spec = load_spec(args.spec)
     ssp = _default_ssp(args)
     out = Path(args.out) if args.out else Path("out") / f"sweep-{spec.name}"
-    where = (f"Dask scheduler {args.scheduler}" if args.scheduler else
-             f"a Dask LocalCluster of {args.workers}" if args.dask_local else f"{args.workers} local process(es)")
-    print(f"carcosim: sweep {spec.name}: {len(spec.modes)} mode(s) x {spec.realizations} realization(s) on {where}, "
-          f"rows in {out / 'runs.csv'}")
-    res = run_sweep(spec, ssp, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local,
-                    progress=not args.quiet)
-    rate = res.ran / res.wall_time if res.wall_time > 0 and res.ran else 0.0
-    print(f"carcosim: {res.ran} run(s) in {res.wall_time:.1f} s ({rate:.2f} runs/s), {res.skipped} already done, "
-          f"{res.failed} failed")
+    res = _sweep(spec, ssp, out, args.workers, args.scheduler, args.dask_local, args.quiet)
     print(summary_markdown(res.summary))
     print(f"carcosim: wrote {out / 'runs.csv'}, {out / 'summary.md'}, {out / 'boxplots.png'}, {out / 'scatter.png'}")
     return 0

@@ -224,9 +224,9 @@ class Slave:
         self.out_val = view(self.n_out, at)
         self.in_val = view(self.n_in, at + self.n_out)
         self.component = self.fmu.component
-        handle = ctypes.c_void_p(self.component)
-        self._set_args = (handle, self.in_vr, ctypes.c_size_t(self.n_in), self.in_val)
-        self._get_args = (handle, self.out_vr, ctypes.c_size_t(self.n_out), self.out_val)
+        self._handle = ctypes.c_void_p(self.component)
+        self._set_args = (self._handle, self.in_vr, ctypes.c_size_t(self.n_in), self.in_val)
+        self._get_args = (self._handle, self.out_vr, ctypes.c_size_t(self.n_out), self.out_val)
 
     def time_calls(self):
         """Time every later push, pull and step: ``self.call_time[call]`` (s) and ``self.call_count[call]``."""
@@ -259,16 +259,13 @@ class Slave:
             if status > 1:
                 self._fail("fmi2GetReal", f"status {status}", status)
             if not math.isfinite(sum(self.out_val)):  # a nan or an inf among them (or an overflowing sum)
-                self.check_finite()
-
-    def check_finite(self):
-        for i in range(self.n_out):
-            if not math.isfinite(self.out_val[i]):
-                self._fail("fmi2GetReal", f"output {self.out_names[i]} = {self.out_val[i]!r} is not finite")
+                for i in range(self.n_out):
+                    if not math.isfinite(self.out_val[i]):
+                        self._fail("fmi2GetReal", f"output {self.out_names[i]} = {self.out_val[i]!r} is not finite")
 
     def step(self, t: float, h: float):
         self.time = t
-        status = self._do_step(self.component, t, h, 1)
+        status = self._do_step(self._handle, t, h, 1)
         if status > 1:
             self._fail("fmi2DoStep", f"status {status} over [{t!r}, {t + h!r}]", status)
 
@@ -375,11 +372,8 @@ class Execution:
                 done.add(s.name)
         return order
 
-    def _loop(self, row, ncols, order, links, incoming, start, step, n_steps, progress):
-        """The fixed-step loop: exchange, record, step; observers get a block every BLOCK_ROWS rows.
-
-        The FMI calls are made inline on prepared arguments (the loop body is what every step pays).
-        """
+    def _loop(self, row, order, links, incoming, start, step, n_steps, progress):
+        """The fixed-step loop: exchange, record, step; observers get a block every BLOCK_ROWS rows."""
         import numpy as np
 
         gs = self.coupling == "gauss-seidel"
@@ -388,50 +382,36 @@ class Execution:
         def copies(links_in):  # (target array, index, source array, index)
             return tuple((b.in_val, j, a.out_val, i) for a, i, b, j in links_in)
 
-        def reader(s):
-            return (s, s._get_real, s._get_args, s.out_val) if s.n_out else None
-
-        # Gauss-Seidel, in evaluation order: copy a slave's inputs, set them, read a feed-through slave again
-        exchange = [(copies([(a, i, s, j) for a, i, j in incoming[s.name]]), s, s._set_real, s._set_args,
-                     reader(s) if through[s.name] else None)
-                    for s in order if incoming[s.name] and s.n_in]
-        if not gs:  # Jacobi: every copy from the snapshot of the previous step, then every set
-            exchange = [(copies(links), None, None, None, None)] + [
-                ((), s, s._set_real, s._set_args, None) for s in self.slaves if s.n_in]
-        # after a step: in Gauss-Seidel a feed-through slave is read again once its new inputs are set
-        readers = [reader(s) for s in self.slaves
-                   if s.n_out and not (gs and through[s.name] and incoming[s.name])]
-        steppers = [(s, s._do_step, s._set_args[0]) for s in self.slaves]
-        block = np.zeros((BLOCK_ROWS, ncols))
+        # (copies, slave to push or None, read it again after the push). Gauss-Seidel, in evaluation order: a
+        # slave's inputs from the outputs just computed, a feed-through slave read again once they are set.
+        # Jacobi: every copy from the snapshot of the previous step, then every push.
+        if gs:
+            exchange = [(copies([(a, i, s, j) for a, i, j in incoming[s.name]]), s, through[s.name])
+                        for s in order if incoming[s.name]]
+        else:
+            exchange = [(copies(links), None, False)] + [((), s, False) for s in self.slaves]
+        # after a step, every slave not read again in the exchange
+        after_step = [s for s in self.slaves if not (gs and through[s.name] and incoming[s.name])]
+        slaves = self.slaves
+        block = np.zeros((BLOCK_ROWS, len(row)))
         rowbytes = ctypes.sizeof(row)
         base, src = block.ctypes.data, ctypes.addressof(row)
-        memmove, isfinite = ctypes.memmove, math.isfinite
+        memmove = ctypes.memmove
         observers = self.observers
         k = 0
         clock = _time.perf_counter
         t_begin = clock()
-
-        def read(r):
-            s, get, args, ov = r
-            status = get(*args)
-            if status > 1:
-                s._fail("fmi2GetReal", f"status {status}", status)
-            if not isfinite(sum(ov)):
-                s.check_finite()
-
         try:
             for n in range(n_steps + 1):
                 t = start + n * step
                 row[0] = t
-                for cp, s, set_, args, r in exchange:
+                for cp, s, read_again in exchange:
                     for dst, j, src_, i in cp:
                         dst[j] = src_[i]
                     if s is not None:
-                        status = set_(*args)
-                        if status > 1:
-                            s._fail("fmi2SetReal", f"status {status}", status)
-                        if r is not None:
-                            read(r)
+                        s.push()
+                        if read_again:
+                            s.pull()
                 memmove(base + k * rowbytes, src, rowbytes)
                 k += 1
                 if k == BLOCK_ROWS:
@@ -440,20 +420,15 @@ class Execution:
                     k = 0
                 if n == n_steps:
                     break
-                for s, do_step, handle in steppers:
-                    status = do_step(handle, t, step, 1)
-                    if status > 1:
-                        s.time = t
-                        s._fail("fmi2DoStep", f"status {status} over [{t!r}, {t + step!r}]", status)
-                for r in readers:
-                    read(r)
+                for s in slaves:
+                    s.step(t, step)
+                for s in after_step:
+                    s.pull()
                 self.steps_done = n + 1
                 if progress is not None and n % 500 == 499:
                     progress(500)
         finally:
             self.loop_time = clock() - t_begin
-            for s in self.slaves:
-                s.time = start + self.steps_done * step
             if k:
                 for obs in observers:
                     obs.record(block[:k])
@@ -485,8 +460,7 @@ class Execution:
             for s in self.slaves:
                 ins, outs = recorded[s.name]
                 columns += [f"{s.name}.{n}" for n in outs] + [f"{s.name}.{n}" for n in ins]
-            ncols = len(columns)
-            row = (ctypes.c_double * ncols)()
+            row = (ctypes.c_double * len(columns))()
             at = 1
             for s in self.slaves:
                 s.bind(*recorded[s.name], row=row, at=at)
@@ -516,7 +490,7 @@ class Execution:
                 s.pull()
             for obs in self.observers:
                 obs.start(columns)
-            self._loop(row, ncols, order, links, incoming, start, step, n_steps, progress)
+            self._loop(row, order, links, incoming, start, step, n_steps, progress)
             self.fmi_calls_ok = True
             complete = True
         finally:

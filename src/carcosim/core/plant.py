@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["perturbation_terms", "perturbation", "car_rhs_at", "car_rhs", "plant_step", "CarPlantModel"]
+__all__ = ["perturbation_terms", "car_rhs_at", "car_rhs", "plant_step", "CarPlantModel"]
 
 _NO_PERTURBATION = (0.0, 0.0, 0.0, 0.0)
 
@@ -29,13 +29,6 @@ def perturbation_terms(t: float, pert):
         pert.a3 * math.sin(pert.f3 * t + pert.ph3) if pert.on3 else 0.0,
         pert.a4 * math.sin(pert.f4 * t + pert.ph4) if pert.on4 else 0.0,
     )
-
-
-def perturbation(t: float, theta: float, pert):
-    """The perturbation ``P(q, t)`` of (36) at real time t, as a tuple (P1, P2, P3, P4)."""
-    a1, a2, p3, p4 = perturbation_terms(t, pert)
-    sc = math.sin(theta) * math.cos(theta)
-    return a1 * sc, a2 * sc, p3, p4
 
 
 def car_rhs_at(x: float, y: float, theta: float, phi: float, u1: float, u2: float, L: float, terms, ext):
