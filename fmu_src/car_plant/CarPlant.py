@@ -41,8 +41,7 @@ class CarPlant(Fmi2Slave):
         # the fast paths of get_real / set_real: value references resolved once
         by_name = {v.name: vr for vr, v in self.vars.items()}
         self._output_vrs = [by_name[n] for n, *_ in OUTPUTS]
-        self._input_of = {by_name[n]: n for n in INPUT_NAMES}
-        self._input_sets = {}  # tuple of value references -> their input names, for the inputs-only writes
+        self._u_vrs = [by_name["u1"], by_name["u2"]]
 
     def _ensure_model(self):
         return ensure_model(self, self.parameter_names, plant_params_from_values, CarPlantModel, Fmi2Status.error)
@@ -59,15 +58,10 @@ class CarPlant(Fmi2Slave):
         return super().get_real(vrs)
 
     def set_real(self, vrs, values):
-        key = tuple(vrs)
-        names = self._input_sets.get(key)
-        if names is None and all(vr in self._input_of for vr in key):
-            names = self._input_sets[key] = tuple(self._input_of[vr] for vr in key)
-        if names is None:  # parameters among them: the generic path (invalidates the model)
-            super().set_real(vrs, values)
+        if vrs == self._u_vrs:  # the master's batched write of the connected inputs
+            self.u1, self.u2 = values
             return
-        for name, value in zip(names, values):
-            setattr(self, name, value)
+        super().set_real(vrs, values)
 
     def enter_initialization_mode(self):
         require_model(self._ensure_model(), self)
