@@ -33,11 +33,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import CarcosimError, OverrideError, SimulationError, SspError
+from .kernel import COPY, GET, SET, STEP
 
 __all__ = ["RunSettings", "Slave", "Execution", "CsvObserver", "MemoryObserver", "run_scenario", "COUPLINGS"]
 
 COUPLINGS = ("gauss-seidel", "jacobi")
+ENGINES = ("auto", "c", "python")  # the step loop in the C kernel, in Python, or in C when it is built
 BLOCK_ROWS = 2048
+_CHUNK = 512  # steps per call of the step loop: progress is reported (and Ctrl-C seen) at least this often
 _CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
 
 
@@ -50,10 +53,13 @@ class RunSettings:
     stop: float | None = None
     progress: bool = False
     timed: bool = False  # time every FMI call of the step loop (RunResult.call_times)
+    engine: str = "auto"  # the step loop in C ("c", the default when built) or in Python ("python")
 
     def __post_init__(self):
         if self.coupling not in COUPLINGS:
             raise CarcosimError(f"unknown coupling {self.coupling!r}: expected one of {', '.join(COUPLINGS)}")
+        if self.engine not in ENGINES:
+            raise CarcosimError(f"unknown engine {self.engine!r}: expected one of {', '.join(ENGINES)}")
 
 
 _EXTRACTED = {}  # sha-256 of an .fmu -> its extraction folder: one copy of each FMU's library per process
@@ -127,12 +133,17 @@ class Slave:
         for fn in (self._set_real, self._get_real, self._do_step):
             fn.restype = ctypes.c_int
         self._do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+        # the same three functions as addresses, for the C step kernel
+        self.functions = tuple(ctypes.cast(fn, ctypes.c_void_p).value
+                               for fn in (self._set_real, self._get_real, self._do_step))
+        # an FMU whose code runs in this Python (pythonfmu's) needs the Python lock for all its work
+        self.runs_python = (self.md.generationTool or "").startswith("PythonFMU")
 
     # -- checked calls ------------------------------------------------------------------------------------------
-    def _fail(self, call, detail="", status=None):
+    def _fail(self, call, detail="", status=None, time=None):
         if status == 4:  # fmi2Fatal: the FMU may no longer be called, not even to free it
             self._fatal = True
-        raise SimulationError(self.name, call, self.time, detail, self.log)
+        raise SimulationError(self.name, call, self.time if time is None else time, detail, self.log)
 
     def call(self, call: str, fn, *args):
         from fmpy.fmi1 import FMICallException
@@ -221,8 +232,9 @@ class Slave:
                 return (fmi2Real * max(1, n))()
             return (fmi2Real * n).from_buffer(row, ctypes.sizeof(fmi2Real) * offset)
 
-        self.out_val = view(self.n_out, at)
-        self.in_val = view(self.n_in, at + self.n_out)
+        self.out_at, self.in_at = at, at + self.n_out
+        self.out_val = view(self.n_out, self.out_at)
+        self.in_val = view(self.n_in, self.in_at)
         self.component = self.fmu.component
         self._handle = ctypes.c_void_p(self.component)
         self._set_args = (self._handle, self.in_vr, ctypes.c_size_t(self.n_in), self.in_val)
@@ -247,27 +259,40 @@ class Slave:
         self._get_real = timed("fmi2GetReal", self._get_real)
         self._do_step = timed("fmi2DoStep", self._do_step)
 
-    def push(self):
+    # The three calls of the step loop. ``t`` is the communication point the values belong to (for a step, its
+    # start); a failure raises SimulationError through failed(), which the C kernel's failures go through too.
+    def push(self, t=None):
         if self.n_in:
             status = self._set_real(*self._set_args)
             if status > 1:
-                self._fail("fmi2SetReal", f"status {status}", status)
+                self.failed(SET, status, t)
 
-    def pull(self):
+    def pull(self, t=None):
         if self.n_out:
             status = self._get_real(*self._get_args)
             if status > 1:
-                self._fail("fmi2GetReal", f"status {status}", status)
+                self.failed(GET, status, t)
             if not math.isfinite(sum(self.out_val)):  # a nan or an inf among them (or an overflowing sum)
-                for i in range(self.n_out):
-                    if not math.isfinite(self.out_val[i]):
-                        self._fail("fmi2GetReal", f"output {self.out_names[i]} = {self.out_val[i]!r} is not finite")
+                self.failed(GET, -1, t)
 
     def step(self, t: float, h: float):
-        self.time = t
         status = self._do_step(self._handle, t, h, 1)
         if status > 1:
-            self._fail("fmi2DoStep", f"status {status} over [{t!r}, {t + h!r}]", status)
+            self.failed(STEP, status, t, h)
+
+    def failed(self, kind, status, t, h=None):
+        """Raise the SimulationError of a failed call: a status above warning, or (``status == -1``, a read)
+        a non-finite output; returns if every output is finite after all (their sum overflowed)."""
+        if kind == SET:
+            self._fail("fmi2SetReal", f"status {status}", status, t)
+        if kind == STEP:
+            self._fail("fmi2DoStep", f"status {status} over [{t!r}, {t + h!r}]", status, t)
+        if status != -1:
+            self._fail("fmi2GetReal", f"status {status}", status, t)
+        for i in range(self.n_out):
+            if not math.isfinite(self.out_val[i]):
+                self._fail("fmi2GetReal", f"output {self.out_names[i]} = {self.out_val[i]!r} is not finite",
+                           time=t)
 
     def close(self):
         """Terminate (if initialized) and free the instance; never raises.
@@ -336,10 +361,16 @@ class MemoryObserver:
 class Execution:
     """Slaves of an SSP system, their connections and a fixed-step loop with the chosen coupling."""
 
-    def __init__(self, system, coupling="gauss-seidel", timed=False):
+    def __init__(self, system, coupling="gauss-seidel", timed=False, engine="auto"):
+        if engine not in ENGINES:
+            raise CarcosimError(f"unknown engine {engine!r}: expected one of {', '.join(ENGINES)}")
         self.system = system
         self.coupling = coupling
         self.timed = timed
+        self.engine = engine
+        self.engine_used = None  # "c" or "python" once the loop has started
+        self._failed_rows = None
+        self._op_times = ((), ())
         self.slaves = []
         self.observers = []
         self.fmi_calls_ok = False
@@ -372,69 +403,158 @@ class Execution:
                 done.add(s.name)
         return order
 
-    def _loop(self, row, order, links, incoming, start, step, n_steps, progress):
-        """The fixed-step loop: exchange, record, step; observers get a block every BLOCK_ROWS rows."""
-        import numpy as np
+    def _plan(self, order, links, incoming):
+        """One communication step as ``(pre, post)``, lists of ``(kind, slave index, a, b)`` (see kernel.py).
 
+        Gauss-Seidel, in evaluation order: a slave's inputs copied from the outputs just computed, set, and a
+        feed-through slave read again once they are. Jacobi: every copy from the values of the previous step,
+        then every set. After the step (``post``): every doStep, then a read of every slave not read in ``pre``.
+        """
         gs = self.coupling == "gauss-seidel"
+        index = {s.name: k for k, s in enumerate(self.slaves)}
         through = {s.name: s.feedthrough() for s in self.slaves}
 
-        def copies(links_in):  # (target array, index, source array, index)
-            return tuple((b.in_val, j, a.out_val, i) for a, i, b, j in links_in)
+        def copy(a, i, b, j):  # output i of a -> input j of b
+            return (COPY, -1, b.in_at + j, a.out_at + i)
 
-        # (copies, slave to push or None, read it again after the push). Gauss-Seidel, in evaluation order: a
-        # slave's inputs from the outputs just computed, a feed-through slave read again once they are set.
-        # Jacobi: every copy from the snapshot of the previous step, then every push.
+        pre = []
         if gs:
-            exchange = [(copies([(a, i, s, j) for a, i, j in incoming[s.name]]), s, through[s.name])
-                        for s in order if incoming[s.name]]
+            for s in order:
+                if incoming[s.name]:
+                    pre += [copy(a, i, s, j) for a, i, j in incoming[s.name]]
+                    pre.append((SET, index[s.name], 0, 0))
+                    if through[s.name] and s.n_out:
+                        pre.append((GET, index[s.name], 0, 0))
         else:
-            exchange = [(copies(links), None, False)] + [((), s, False) for s in self.slaves]
-        # after a step, every slave not read again in the exchange
-        after_step = [s for s in self.slaves if not (gs and through[s.name] and incoming[s.name])]
-        slaves = self.slaves
+            pre += [copy(*link) for link in links]
+            pre += [(SET, index[s.name], 0, 0) for s in self.slaves if s.n_in]
+        read = {k for kind, k, _a, _b in pre if kind == GET}
+        post = [(STEP, k, 0, 0) for k in range(len(self.slaves))]
+        post += [(GET, k, 0, 0) for k, s in enumerate(self.slaves) if k not in read and s.n_out]
+        return pre, post
+
+    def _loop(self, row, plan, start, step, n_steps, progress):
+        """The fixed-step loop, in C or in Python; observers get a block every BLOCK_ROWS rows."""
+        import numpy as np
+
+        from . import kernel as _kernel
+
+        kernel = _kernel.load() if self.engine != "python" else None
+        if kernel is None and self.engine == "c":
+            raise CarcosimError("engine 'c': carcosim's C step kernel is not built (reinstall with a C compiler)")
+        self.engine_used = "c" if kernel is not None else "python"
         block = np.zeros((BLOCK_ROWS, len(row)))
-        rowbytes = ctypes.sizeof(row)
-        base, src = block.ctypes.data, ctypes.addressof(row)
-        memmove = ctypes.memmove
+        k = 0  # rows in the block
+        run_chunk = self._chunk_c(kernel, row, plan, start, step, n_steps) if kernel is not None else \
+            self._chunk_python(row, plan, start, step, n_steps)
         observers = self.observers
-        k = 0
         clock = _time.perf_counter
         t_begin = clock()
+        n = 0
         try:
-            for n in range(n_steps + 1):
-                t = start + n * step
-                row[0] = t
-                for cp, s, read_again in exchange:
-                    for dst, j, src_, i in cp:
-                        dst[j] = src_[i]
-                    if s is not None:
-                        s.push()
-                        if read_again:
-                            s.pull()
-                memmove(base + k * rowbytes, src, rowbytes)
-                k += 1
+            while n <= n_steps:
+                n_to = min(n + _CHUNK, n_steps + 1, n + BLOCK_ROWS - k)
+                k = run_chunk(block, k, n, n_to)  # raises on failure, the rows so far in the block
+                self.steps_done = min(n_to, n_steps)
+                if progress is not None:
+                    progress(self.steps_done - min(n, n_steps))
+                n = n_to
                 if k == BLOCK_ROWS:
                     for obs in observers:
                         obs.record(block)
                     k = 0
-                if n == n_steps:
-                    break
-                for s in slaves:
-                    s.step(t, step)
-                for s in after_step:
-                    s.pull()
-                self.steps_done = n + 1
-                if progress is not None and n % 500 == 499:
-                    progress(500)
         finally:
             self.loop_time = clock() - t_begin
+            if self._failed_rows is not None:
+                k, self._failed_rows = self._failed_rows, None
             if k:
                 for obs in observers:
                     obs.record(block[:k])
             if self.timed:
                 self.call_times = {(s.name, c): (s.call_time[c], s.call_count[c]) for s in self.slaves
                                    for c in _CALLS}
+                for (kind, i, _a, _b), seconds, count in zip(plan[0] + plan[1], *self._op_times):
+                    if kind != COPY:
+                        key = (self.slaves[i].name, _CALLS[kind - 1])
+                        t, c = self.call_times[key]
+                        self.call_times[key] = (t + seconds, c + count)
+
+    def _chunk_python(self, row, plan, start, step, n_steps):
+        """Steps n .. n_to - 1 of the plan in Python: ``run(block, k, n, n_to)`` -> rows in the block."""
+        memmove = ctypes.memmove
+        rowbytes = ctypes.sizeof(row)
+        src = ctypes.addressof(row)
+        slaves = self.slaves
+        # the operations as (kind, slave, a, b) with the Slave object; the reads after the step are at t + h
+        pre = [(kind, slaves[i] if i >= 0 else None, a, b) for kind, i, a, b in plan[0]]
+        post = [(kind, slaves[i], a, b) for kind, i, a, b in plan[1]]
+        self._op_times = ((), ())
+
+        def run(block, k, n, n_to):
+            base = block.ctypes.data
+            try:
+                for n in range(n, n_to):
+                    t = start + n * step
+                    row[0] = t
+                    for kind, s, a, b in pre:
+                        if kind == COPY:
+                            row[a] = row[b]
+                        elif kind == SET:
+                            s.push(t)
+                        else:
+                            s.pull(t)
+                    memmove(base + k * rowbytes, src, rowbytes)
+                    k += 1
+                    if n == n_steps:
+                        break
+                    for kind, s, _a, _b in post:
+                        if kind == STEP:
+                            s.step(t, step)
+                        else:
+                            s.pull(t + step)
+            except BaseException:
+                self._failed_rows, self.steps_done = k, n
+                raise
+            return k
+        return run
+
+    def _chunk_c(self, kernel, row, plan, start, step, n_steps):
+        """Steps n .. n_to - 1 of the plan in the C kernel: ``run(block, k, n, n_to)`` -> rows in the block."""
+        from .kernel import COp, CResult, CSlave
+
+        slaves = self.slaves
+        c_slaves = (CSlave * len(slaves))(*[
+            CSlave(s.component, *s.functions, ctypes.addressof(s.in_vr), ctypes.addressof(s.out_vr),
+                   s.n_in, s.n_out, s.in_at, s.out_at) for s in slaves])
+        pre, post = ((COp * max(1, len(ops)))(*[COp(*op) for op in ops]) for ops in plan)
+        n_pre, n_post = len(plan[0]), len(plan[1])
+        ops = plan[0] + plan[1]
+        if self.timed:
+            op_time, op_count = (ctypes.c_double * len(ops))(), (ctypes.c_int64 * len(ops))()
+            self._op_times = (op_time, op_count)
+            timers = (ctypes.addressof(op_time), ctypes.addressof(op_count))
+        else:
+            self._op_times = ((), ())
+            timers = (None, None)
+        # an FMU running Python takes the Python lock at every call: keep it across the chunk, unless some FMU
+        # is compiled code that may run long without it
+        fn = kernel.hold if all(s.runs_python for s in slaves) else kernel.release
+        res = CResult()
+        keep = (c_slaves, pre, post)  # referenced by the closure: alive as long as it is
+        row_address, width = ctypes.addressof(row), len(row)
+
+        def run(block, k, n, n_to):
+            base = block.ctypes.data + 8 * k * width
+            failed = fn(keep[0], keep[1], n_pre, keep[2], n_post, row_address, width, base, start, step, n, n_to,
+                        n_steps, *timers, ctypes.byref(res))
+            if failed:
+                self._failed_rows, self.steps_done = k + res.rows, res.n
+                kind, i = ops[res.op][:2]
+                t = start + res.n * step
+                slaves[i].failed(kind, res.status, t + step if res.op >= n_pre and kind == GET else t, step)
+                raise AssertionError("the step kernel reported a failure that is none")  # never reached
+            return k + res.rows
+        return run
 
     def run(self, parameters: dict, start: float, step: float, n_steps: int, progress=None):
         """Instantiate, initialize and step every slave ``n_steps`` times; observers see each ``t_n``."""
@@ -490,7 +610,7 @@ class Execution:
                 s.pull()
             for obs in self.observers:
                 obs.start(columns)
-            self._loop(row, order, links, incoming, start, step, n_steps, progress)
+            self._loop(row, self._plan(order, links, incoming), start, step, n_steps, progress)
             self.fmi_calls_ok = True
             complete = True
         finally:
@@ -506,7 +626,8 @@ class RunResult:
     """What a run did: where its results are (or the columns, for a run kept in memory) and how long it took.
 
     ``wall_time`` covers loading, initialization, the step loop and writing; ``loop_time`` the step loop only;
-    ``call_times`` (with ``RunSettings(timed=True)``) maps ``(instance, call)`` to ``(seconds, calls)``.
+    ``call_times`` (with ``RunSettings(timed=True)``) maps ``(instance, call)`` to ``(seconds, calls)``;
+    ``engine`` says which step loop ran ("c" or "python").
     """
 
     scenario: object
@@ -518,6 +639,7 @@ class RunResult:
     fmi_calls_ok: bool
     call_times: dict
     columns: dict | None = None
+    engine: str | None = None  # the step loop that ran: "c" or "python"
 
     @property
     def time_in_fmus(self) -> float | None:
@@ -537,7 +659,7 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
     sc = scenario.with_settings(step=settings.step, stop=settings.stop)
     system = read_system(ssp_path)
     try:
-        ex = Execution(system, settings.coupling, timed=settings.timed)
+        ex = Execution(system, settings.coupling, timed=settings.timed, engine=settings.engine)
         observer = CsvObserver(out_dir) if out_dir is not None else MemoryObserver()
         ex.add_observer(observer)
         bar = None
@@ -556,4 +678,4 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
         system.close()
     return RunResult(sc, settings, Path(out_dir) / "results.csv" if out_dir is not None else None, wall,
                      ex.loop_time, ex.steps_done, ex.fmi_calls_ok, ex.call_times,
-                     observer.columns() if out_dir is None else None)
+                     observer.columns() if out_dir is None else None, ex.engine_used)

@@ -1,0 +1,163 @@
+/* carcosim's step kernel: the master's fixed-step loop over FMI 2.0 co-simulation slaves, in C.
+ *
+ * The master (carcosim/master.py) loads the FMUs with fmpy, instantiates and initializes them, and compiles the
+ * exchange of one step into a plan: a list of operations on one row of doubles (the time, then each slave's
+ * outputs and inputs). This kernel executes that plan for a range of steps, calling the FMUs' own fmi2SetReal,
+ * fmi2GetReal and fmi2DoStep through the function pointers fmpy's library handle gives, and copies the row of
+ * every communication point into the caller's block. It allocates nothing, and returns at the first failed call
+ * or non-finite output with enough to name the culprit; Python raises the error. master.py holds a loop in
+ * Python with the same semantics, used when this file could not be compiled.
+ *
+ * Called through ctypes; the only Python API used is the module init that makes the file importable.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+#include <time.h>
+
+typedef int (*cc_set_real)(void *, const unsigned int *, size_t, const double *);
+typedef int (*cc_get_real)(void *, const unsigned int *, size_t, double *);
+typedef int (*cc_do_step)(void *, double, double, int);
+
+/* one slave: its instance, its three functions, the value references it exchanges and where they sit in the row */
+typedef struct {
+    void *component;
+    cc_set_real set_real;
+    cc_get_real get_real;
+    cc_do_step do_step;
+    const unsigned int *in_vr;
+    const unsigned int *out_vr;
+    int64_t n_in, n_out;
+    int64_t in_off, out_off;
+} cc_slave;
+
+enum { CC_COPY = 0, CC_SET = 1, CC_GET = 2, CC_STEP = 3 };
+
+/* one operation: COPY row[a] = row[b]; SET, GET, STEP act on slaves[slave] */
+typedef struct {
+    int64_t kind, slave, a, b;
+} cc_op;
+
+/* where a range of steps ended */
+typedef struct {
+    int64_t rows;    /* rows copied into the block */
+    int64_t n;       /* the step index of the failure (or the next index to run) */
+    int64_t op;      /* failed operation: index into pre (< n_pre) or n_pre + index into post; -1 if none */
+    int64_t status;  /* the FMI status it returned, or -1 for a non-finite output */
+    int64_t bad;     /* with status -1: the output's index in that slave's outputs */
+} cc_result;
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* returns 0, or 1 with res->op, res->status (and res->bad) set */
+static int run_op(const cc_slave *slaves, const cc_op *op, double *row, double t, double h, cc_result *res)
+{
+    const cc_slave *s;
+    int status;
+    switch (op->kind) {
+    case CC_COPY:
+        row[op->a] = row[op->b];
+        return 0;
+    case CC_SET:
+        s = slaves + op->slave;
+        status = s->set_real(s->component, s->in_vr, (size_t)s->n_in, row + s->in_off);
+        break;
+    case CC_GET:
+        s = slaves + op->slave;
+        status = s->get_real(s->component, s->out_vr, (size_t)s->n_out, row + s->out_off);
+        if (status <= 1) {
+            for (int64_t i = 0; i < s->n_out; i++) {
+                if (!isfinite(row[s->out_off + i])) {
+                    res->status = -1;
+                    res->bad = i;
+                    return 1;
+                }
+            }
+        }
+        break;
+    case CC_STEP:
+        s = slaves + op->slave;
+        status = s->do_step(s->component, t, h, 1);
+        break;
+    default:
+        status = 3;
+    }
+    if (status > 1) { /* fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending */
+        res->status = status;
+        return 1;
+    }
+    return 0;
+}
+
+/* Steps n = n_from .. n_to - 1 (n_to <= n_steps + 1): at t_n = start + n * step, run pre (the exchange), copy the
+ * row into block (row_len doubles a row), then, unless n == n_steps, run post (doStep of each slave over
+ * [t_n, t_n + step], then the reads) with t_n. With op_time and op_count (n_pre + n_post each), the seconds
+ * spent in each FMI call, and the calls, are added to them (copies are not timed). Returns 0, or 1 at the first failure (res says where). */
+int carcosim_run_steps(const cc_slave *slaves, const cc_op *pre, int64_t n_pre, const cc_op *post, int64_t n_post,
+                       double *row, int64_t row_len, double *block, double start, double step, int64_t n_from,
+                       int64_t n_to, int64_t n_steps, double *op_time, int64_t *op_count, cc_result *res)
+{
+    res->rows = 0;
+    res->op = -1;
+    res->status = 0;
+    res->bad = -1;
+    for (int64_t n = n_from; n < n_to; n++) {
+        const double t = start + (double)n * step;
+        res->n = n;
+        row[0] = t;
+        for (int64_t i = 0; i < n_pre; i++) {
+            int failed;
+            if (op_time != NULL && pre[i].kind != CC_COPY) {
+                const double t0 = now();
+                failed = run_op(slaves, pre + i, row, t, step, res);
+                op_time[i] += now() - t0;
+                op_count[i]++;
+            } else {
+                failed = run_op(slaves, pre + i, row, t, step, res);
+            }
+            if (failed) {
+                res->op = i;
+                return 1;
+            }
+        }
+        memcpy(block + res->rows * row_len, row, (size_t)row_len * sizeof(double));
+        res->rows++;
+        if (n == n_steps) {
+            continue;
+        }
+        for (int64_t i = 0; i < n_post; i++) {
+            int failed;
+            if (op_time != NULL) {
+                const double t0 = now();
+                failed = run_op(slaves, post + i, row, t, step, res);
+                op_time[n_pre + i] += now() - t0;
+                op_count[n_pre + i]++;
+            } else {
+                failed = run_op(slaves, post + i, row, t, step, res);
+            }
+            if (failed) {
+                res->op = n_pre + i;
+                return 1;
+            }
+        }
+    }
+    res->n = n_to;
+    return 0;
+}
+
+/* the layout of the structures above; master.py refuses a kernel built from another version of this file */
+int carcosim_kernel_abi(void) { return 1; }
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_steploop",
+                                    "carcosim's step kernel, called through ctypes (carcosim_run_steps).", -1, NULL};
+
+PyMODINIT_FUNC PyInit__steploop(void) { return PyModule_Create(&module); }

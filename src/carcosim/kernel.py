@@ -1,0 +1,76 @@
+"""The master's C step kernel (``_steploop.c``), loaded through ctypes, and the plan it executes.
+
+A plan is what one communication step does, as two lists of operations ``(kind, slave index, a, b)`` on the
+execution's row (time, then each slave's outputs and inputs): ``pre`` at ``t_n`` (copies ``row[a] = row[b]`` and
+the slaves' fmi2SetReal / fmi2GetReal), then the row is recorded, then ``post`` over ``[t_n, t_n + h]`` (each
+slave's fmi2DoStep, then the reads). :class:`~carcosim.master.Execution` runs a plan either here, in C, or in its
+Python loop; both give the same results to the bit.
+
+The kernel is an optional extension built by ``pip install`` (setup.py); without a C compiler it is absent and
+:func:`load` returns None.
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+__all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "Kernel", "load"]
+
+COPY, SET, GET, STEP = 0, 1, 2, 3
+ABI = 1  # carcosim_kernel_abi() of the _steploop.c this module was written for
+
+_i64 = ctypes.c_int64
+
+
+class CSlave(ctypes.Structure):
+    _fields_ = [("component", ctypes.c_void_p), ("set_real", ctypes.c_void_p), ("get_real", ctypes.c_void_p),
+                ("do_step", ctypes.c_void_p), ("in_vr", ctypes.c_void_p), ("out_vr", ctypes.c_void_p),
+                ("n_in", _i64), ("n_out", _i64), ("in_off", _i64), ("out_off", _i64)]
+
+
+class COp(ctypes.Structure):
+    _fields_ = [("kind", _i64), ("slave", _i64), ("a", _i64), ("b", _i64)]
+
+
+class CResult(ctypes.Structure):
+    _fields_ = [("rows", _i64), ("n", _i64), ("op", _i64), ("status", _i64), ("bad", _i64)]
+
+
+class Kernel:
+    """``carcosim_run_steps`` twice: holding the Python lock (for FMUs that run Python, as pythonfmu's do) and
+    releasing it (for FMUs of compiled code, so other Python threads run while they step)."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.hold, self.release = (self._function(ctypes.PyDLL(path)), self._function(ctypes.CDLL(path)))
+        abi = ctypes.CDLL(path).carcosim_kernel_abi
+        abi.restype = ctypes.c_int
+        self.abi = abi()
+
+    @staticmethod
+    def _function(lib):
+        fn = lib.carcosim_run_steps
+        fn.restype = ctypes.c_int
+        p = ctypes.c_void_p
+        fn.argtypes = (p, p, _i64, p, _i64, p, _i64, p, ctypes.c_double, ctypes.c_double, _i64, _i64, _i64, p, p,
+                       ctypes.POINTER(CResult))
+        return fn
+
+
+_KERNEL = []  # [Kernel or None] once loaded
+
+
+def load() -> Kernel | None:
+    """The kernel, or None if it was not built (or was built from another version of _steploop.c)."""
+    if not _KERNEL:
+        kernel = None
+        try:
+            from . import _steploop
+
+            kernel = Kernel(_steploop.__file__)
+            if kernel.abi != ABI:
+                kernel = None
+        except (ImportError, OSError, AttributeError):
+            kernel = None
+        _KERNEL.append(kernel)
+    return _KERNEL[0]

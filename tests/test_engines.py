@@ -1,0 +1,152 @@
+"""The master's two step loops, the C kernel and the Python loop: the same plan, the same results, the same errors."""
+
+import subprocess
+import sys
+import tempfile
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from carcosim import kernel
+from carcosim.errors import SimulationError
+from carcosim.master import Execution, MemoryObserver, RunSettings, run_scenario
+from carcosim.scenarios import BUILTIN, apply_overrides
+from carcosim.ssp import Component, System
+
+ENGINES = ("c", "python")
+
+
+def test_the_c_kernel_is_built_and_used_by_default(built):
+    assert kernel.load() is not None, "carcosim._steploop was not built: pip install needs a C compiler"
+    res = run_scenario(BUILTIN["nominal"].with_settings(stop=0.1), built["ssp"])
+    assert res.engine == "c"
+
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("scenario", ["paper-ismc", "paper-vc"])
+def test_both_engines_give_the_same_results_bit_for_bit(built, coupling, scenario):
+    runs = {e: run_scenario(BUILTIN[scenario], built["ssp"], None, RunSettings(coupling=coupling, engine=e))
+            for e in ENGINES}
+    assert [r.engine for r in runs.values()] == list(ENGINES)
+    c, py = runs["c"].columns, runs["python"].columns
+    assert list(c) == list(py) and len(c["time"]) == 20001
+    for name in c:
+        assert np.array_equal(c[name], py[name]), name
+
+
+def test_timed_runs_count_the_same_calls_in_both_engines(built):
+    sc = BUILTIN["paper-ismc"].with_settings(stop=0.5)
+    counts = {e: {k: n for k, (_t, n) in run_scenario(sc, built["ssp"], None,
+                                                       RunSettings(timed=True, engine=e)).call_times.items()}
+              for e in ENGINES}
+    assert counts["c"] == counts["python"]
+    assert counts["c"][("plant", "fmi2DoStep")] == sc.n_steps
+
+
+def test_a_failing_call_gives_the_same_error_and_rows_in_both_engines(built):
+    """A perturbation so large that the law overflows a few steps in (fmi2Discard from an FMU)."""
+    sc = apply_overrides(BUILTIN["paper-ismc"], [("plant", "a1", 1e250), ("plant", "f1", 1.0)])
+    seen = {}
+    for e in ENGINES:
+        ex = Execution(_read(built["ssp"]), engine=e)
+        obs = MemoryObserver()
+        ex.add_observer(obs)
+        with pytest.raises(SimulationError) as err:
+            ex.run(sc.values(), sc.start, sc.step, sc.n_steps)
+        ex.system.close()
+        seen[e] = (str(err.value), err.value.instance, err.value.call, err.value.time, ex.steps_done, obs.columns())
+    (msg_c, *rest_c, cols_c), (msg_py, *rest_py, cols_py) = seen["c"], seen["python"]
+    assert msg_c == msg_py and rest_c == rest_py
+    assert "fmi2" in msg_c and 0 < rest_c[3] < sc.n_steps
+    assert list(cols_c) == list(cols_py) and 0 < len(cols_c["time"]) <= rest_c[3] + 1
+    for name in cols_c:
+        assert np.array_equal(cols_c[name], cols_py[name]), name
+
+
+SPIKE = '''
+import math
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class Spike(Fmi2Slave):
+    """y = u + 1 after each step, or NaN once the step ends at or after t_bad."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.u, self.y, self.t_bad = 0.0, 0.0, 1e9
+        self.register_variable(Real("u", causality=Fmi2Causality.input))
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+        self.register_variable(Real("t_bad", causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.tunable))
+
+    def do_step(self, current_time, step_size):
+        self.y = math.nan if current_time + step_size >= self.t_bad else self.u + 1.0
+        return True
+'''
+
+
+@pytest.fixture(scope="module")
+def spike_fmu(tmp_path_factory):
+    """A third FMU, built by pythonfmu here, whose output turns NaN at a chosen time."""
+    folder = tmp_path_factory.mktemp("spike")
+    script = folder / "Spike.py"
+    script.write_text(textwrap.dedent(SPIKE))
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(folder)],
+                   check=True, capture_output=True, cwd=folder)
+    return folder / "Spike.fmu"
+
+
+def _read(ssp):
+    from carcosim.ssp import read_system
+
+    return read_system(ssp)
+
+
+def _spike_system(fmu):
+    io = [("u", "input", "Real"), ("y", "output", "Real")]
+    comps = [Component("a", fmu, io, {}), Component("b", fmu, io, {})]
+    return System("spikes", comps, [("a", "y", "b", "u")], 0.0, 0.02, 1e-3, tempfile.TemporaryDirectory())
+
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("culprit", ["a", "b"])
+def test_a_non_finite_output_is_named_at_its_time_in_both_engines(spike_fmu, culprit, coupling):
+    """The step over [0.005, 0.006] makes the culprit's output NaN: the master stops at t = 0.006 naming it.
+
+    In Gauss-Seidel, b (fed by a, feed-through by default) is read at each t_n before the step and a after it; in
+    Jacobi both after it: the check runs on either read.
+    """
+    seen = {}
+    for e in ENGINES:
+        ex = Execution(_spike_system(spike_fmu), coupling, engine=e)
+        obs = MemoryObserver()
+        ex.add_observer(obs)
+        with pytest.raises(SimulationError) as err:
+            ex.run({culprit: {"t_bad": 0.0055}}, 0.0, 1e-3, 20)
+        ex.system.close()
+        seen[e] = (str(err.value), ex.steps_done, obs.columns())
+        assert err.value.instance == culprit and err.value.call == "fmi2GetReal"
+        assert "output y = nan is not finite" in str(err.value)
+        assert err.value.time == pytest.approx(0.006, abs=1e-15)
+        rows = obs.columns()
+        assert np.all(np.isfinite(rows[f"{culprit}.y"]))  # the NaN never reaches the results
+        assert rows["time"][-1] == pytest.approx(0.005, abs=1e-15)  # the rows up to the last good point
+    assert seen["c"][:2] == seen["python"][:2]
+    for name, values in seen["c"][2].items():
+        assert np.array_equal(values, seen["python"][2][name]), name
+
+
+def test_unknown_engine_is_refused():
+    from carcosim.errors import CarcosimError
+
+    with pytest.raises(CarcosimError, match="unknown engine 'fortran'"):
+        RunSettings(engine="fortran")
+
+
+def test_the_kernel_source_is_what_was_built():
+    """An editable install keeps the kernel built from an older _steploop.c: its ABI number must match."""
+    src = Path(kernel.__file__).with_name("_steploop.c").read_text()
+    assert f"int carcosim_kernel_abi(void) {{ return {kernel.ABI}; }}" in src
+    assert kernel.load().abi == kernel.ABI
