@@ -102,9 +102,10 @@ def cmd_run(args) -> int:
     sc = _scenario(args)
     ssp = _default_ssp(args)
     out = Path(args.out)
-    res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet))
+    res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet,
+                                                 engine=args.engine))
     print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
-          f"{res.wall_time:.2f} s)")
+          f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
     from .analysis import evaluate_run
 
     ok = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok)
@@ -232,6 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
     scenario_args(sp, "out/run")
     sp.add_argument("--ssp", help="the SSP archive (default build/CarIsmc.ssp)")
     sp.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    sp.add_argument("--engine", choices=("auto", "c", "python"), default="auto",
+                    help="the step loop: the C kernel (auto: when built) or Python; same results")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_run)
 

@@ -13,12 +13,18 @@ them in memory).
   zero-delay sampled-data loop. ``jacobi``: every slave gets the values exchanged after the previous step (what
   libcosim and ecos do): a one-step delay through the controller's measurement.
 - Value references are resolved by name; get/set are batched per FMU through the FMU library's own functions
-  (called on prepared ctypes arguments) with preallocated arrays, which are views into the execution's current
-  row (time, then each slave's outputs and inputs): recording a communication point is one memmove into a block
-  that observers receive every :data:`BLOCK_ROWS` rows. With ``timed=True`` every FMI call of the step loop is
-  timed, per slave and per call.
-- Any FMI status above warning raises :class:`SimulationError` naming the instance, the call and the time, with
-  the FMU's log. The FMUs are always terminated and freed; each .fmu is extracted once per process.
+  with preallocated arrays, which are views into the execution's current row (time, then each slave's outputs
+  and inputs). One step is compiled into a plan (:meth:`Execution._plan`: copies within the row, fmi2SetReal,
+  fmi2GetReal, fmi2DoStep), which the C step kernel (:mod:`carcosim.kernel`, an optional extension built at
+  install) runs for chunks of :data:`_CHUNK` steps, calling the FMUs' function pointers directly; without the
+  kernel (or with ``engine="python"``) a Python loop runs the same plan, to the same bits. The kernel keeps the
+  Python lock across a chunk when every FMU runs Python (pythonfmu's do, and take the lock at every call), and
+  releases it otherwise. Recording a communication point is one copy of the row into a block that observers
+  receive every :data:`BLOCK_ROWS` rows. With ``timed=True`` every FMI call of the step loop is timed, per
+  slave and per call.
+- Any FMI status above warning, and any non-finite output, raises :class:`SimulationError` naming the instance,
+  the call and the communication point of the values (a doStep: its start), with the FMU's log; the rows before
+  it reach the observers. The FMUs are always terminated and freed; each .fmu is extracted once per process.
 """
 
 from __future__ import annotations
