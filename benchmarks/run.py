@@ -46,11 +46,12 @@ def machine() -> str:
 
 # --- one measurement each -------------------------------------------------------------------------------------
 
-def carcosim_run(ssp, coupling, timed=False, out_dir=None):
+def carcosim_run(ssp, coupling, timed=False, out_dir=None, engine="c"):
     from carcosim.master import RunSettings, run_scenario
     from carcosim.scenarios import BUILTIN
 
-    return run_scenario(BUILTIN["paper-ismc"], ssp, out_dir, RunSettings(coupling=coupling, timed=timed))
+    return run_scenario(BUILTIN["paper-ismc"], ssp, out_dir, RunSettings(coupling=coupling, timed=timed,
+                                                                         engine=engine))
 
 
 def floor_run():
@@ -107,6 +108,7 @@ def wall_times(ssp, repeats):
     tools = [
         ("carcosim Gauss-Seidel", lambda: carcosim_run(ssp, "gauss-seidel").loop_time),
         ("carcosim Jacobi", lambda: carcosim_run(ssp, "jacobi").loop_time),
+        ("carcosim Gauss-Seidel, Python loop", lambda: carcosim_run(ssp, "gauss-seidel", engine="python").loop_time),
         ("libcosim (simulate_until)", lambda: libcosim_run(ssp)),
         ("ecos (step_until)", lambda: ecos_run(ssp)),
         ("fmpy simulate_ssp (whole run)", lambda: fmpy_ssp_run(ssp)),
@@ -114,7 +116,7 @@ def wall_times(ssp, repeats):
     ]
     times = {label: [] for label, _ in tools}
     missing = {}
-    timed = {"gauss-seidel": [], "jacobi": []}
+    timed = {"gauss-seidel": [], "jacobi": [], "python": []}
     csv = []
     for r in range(repeats):
         for label, fn in tools:
@@ -126,8 +128,9 @@ def wall_times(ssp, repeats):
                 missing[label] = f"not installed ({e.name})"
             print(f"  repeat {r + 1}/{repeats}: {label}: "
                   + (f"{times[label][-1]:.3f} s" if label not in missing else missing[label]), flush=True)
-        for coupling in timed:
+        for coupling in ("gauss-seidel", "jacobi"):
             timed[coupling].append(carcosim_run(ssp, coupling, timed=True))
+        timed["python"].append(carcosim_run(ssp, "gauss-seidel", timed=True, engine="python"))
         with tempfile.TemporaryDirectory() as d:
             res = carcosim_run(ssp, "gauss-seidel", out_dir=d)
             csv.append(res.loop_time)
@@ -255,8 +258,10 @@ def main(argv=None):
     times, missing, timed, csv = wall_times(ssp, args.repeats)
     calls_gs, over_gs = per_call(timed["gauss-seidel"])
     _calls_j, over_j = per_call(timed["jacobi"])
+    calls_py, over_py = per_call(timed["python"])
     over_gs_untimed = untimed_overhead(times["carcosim Gauss-Seidel"], timed["gauss-seidel"])
     over_j_untimed = untimed_overhead(times["carcosim Jacobi"], timed["jacobi"])
+    over_py_untimed = untimed_overhead(times["carcosim Gauss-Seidel, Python loop"], timed["python"])
     rates = {} if args.skip_sweep else sweep_rates(ssp)
     acc, failures = ({}, {}) if args.skip_accuracy else accuracy(ssp)
 
@@ -267,7 +272,9 @@ def main(argv=None):
     gs = stat("carcosim Gauss-Seidel")[0]
     lines = ["# carcosim benchmarks", "",
              f"Measured {time.strftime('%Y-%m-%d')} by `python benchmarks/run.py --repeats {args.repeats}` on: "
-             f"{machine()}. Every tool stepped the same build/CarIsmc.ssp in one run, interleaved repeat by repeat.",
+             f"{machine()}. Every tool stepped the same build/CarIsmc.ssp in one run, interleaved repeat by repeat. "
+             "carcosim's rows run the step loop in its C kernel, except the one marked Python loop (the fallback "
+             "without a C compiler; same results to the bit).",
              "", "## Wall time, paper-ismc (20 000 steps of 1 ms)", "",
              "| master | min [s] | median [s] | carcosim GS / this (min) |", "|---|---|---|---|"]
     for label in times:
@@ -290,18 +297,24 @@ def main(argv=None):
         target("carcosim GS / ecos", gs / stat("ecos (step_until)")[0], TARGETS["vs_ecos"])
     target("carcosim GS / in-process floor", gs / stat("in-process reference (floor, no FMU)")[0],
            TARGETS["vs_floor"])
-    target("master's own time per step, GS (loop - time in FMU calls, timed run)", over_gs, TARGETS["overhead_us"],
-           " µs")
-    target("the same, untimed loop - time in FMU calls", over_gs_untimed, TARGETS["overhead_us"], " µs")
+    target("master's own time per step, GS (timed run: loop - time inside FMU calls; counts part of the timers)",
+           over_gs, TARGETS["overhead_us"], " µs")
+    target("the same, untimed loop - time inside FMU calls of the timed run (a lower bound: the timers inflate "
+           "the latter, so it can fall below 0)", over_gs_untimed, TARGETS["overhead_us"], " µs")
     lines += ["", "## Targets", "", "| figure | measured | target | |", "|---|---|---|---|"] + checks
-    lines += ["", f"Jacobi: own time per step {over_j:.2f} µs (timed run), {over_j_untimed:.2f} µs (untimed loop).",
+    lines += ["", f"Jacobi: own time per step {over_j:.2f} µs (timed run), {over_j_untimed:.2f} µs (untimed loop). "
+              f"Gauss-Seidel with the Python loop: {over_py:.2f} µs (timed run), {over_py_untimed:.2f} µs "
+              "(untimed loop).",
               "", "## Cost of one FMI call in the Gauss-Seidel loop (median of the timed runs)", "",
-              "| instance | fmi2SetReal [µs] | fmi2GetReal [µs] | fmi2DoStep [µs] |", "|---|---|---|---|"]
+              "| instance | step loop | fmi2SetReal [µs] | fmi2GetReal [µs] | fmi2DoStep [µs] |",
+              "|---|---|---|---|---|"]
     for inst in ("plant", "controller"):
-        lines.append(f"| {inst} | {calls_gs[(inst, 'fmi2SetReal')]:.2f} | {calls_gs[(inst, 'fmi2GetReal')]:.2f} | "
-                     f"{calls_gs[(inst, 'fmi2DoStep')]:.2f} |")
+        for loop, calls in (("C kernel", calls_gs), ("Python (ctypes)", calls_py)):
+            lines.append(f"| {inst} | {loop} | {calls[(inst, 'fmi2SetReal')]:.2f} | "
+                         f"{calls[(inst, 'fmi2GetReal')]:.2f} | {calls[(inst, 'fmi2DoStep')]:.2f} |")
     lines += ["", "In Gauss-Seidel the controller's law is evaluated inside its fmi2GetReal (the outputs for the pose "
-              "just set); its fmi2DoStep only advances its states."]
+              "just set); its fmi2DoStep only advances its states. A call from the Python loop also pays ctypes and "
+              "a hand-over of the Python lock, which the C kernel keeps across its chunk of steps."]
     if rates:
         lines += ["", "## Sweep throughput (8 full paper-ismc runs, each co-simulated and checked)", "",
                   "| local workers | runs/s |", "|---|---|"]
