@@ -150,3 +150,30 @@ def test_the_kernel_source_is_what_was_built():
     src = Path(kernel.__file__).with_name("_steploop.c").read_text()
     assert f"int carcosim_kernel_abi(void) {{ return {kernel.ABI}; }}" in src
     assert kernel.load().abi == kernel.ABI
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_ctrl_c_stops_the_run_cleanly_and_keeps_the_rows(built, tmp_path, engine):
+    """SIGINT mid-run: exit status 130, one line, the rows so far kept as results.incomplete.csv (pythonfmu would
+    turn a KeyboardInterrupt raised inside an FMU into fmi2Fatal; the master holds the signal until a chunk ends)."""
+    import signal
+    import time
+
+    from carcosim.results import read_results
+
+    cmd = [sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--step", "0.0001", "--ssp", str(built["ssp"]),
+           "--out", str(tmp_path), "--quiet", "--engine", engine]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,  # SIGINT not ignored
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 60
+    while not (tmp_path / "results.csv.part").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip() == "carcosim: interrupted"
+    assert not (tmp_path / "results.csv").exists()
+    rows = read_results(tmp_path / "results.incomplete.csv")
+    assert 1 < len(rows["time"]) < 200001
+    assert np.array_equal(rows["time"], np.arange(len(rows["time"])) * 1e-4)

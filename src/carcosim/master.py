@@ -34,6 +34,8 @@ import ctypes
 import hashlib
 import math
 import shutil
+import signal
+import threading
 import time as _time
 from dataclasses import dataclass
 from pathlib import Path
@@ -364,6 +366,41 @@ class MemoryObserver:
         return {name: data[:, i] for i, name in enumerate(self.names)}
 
 
+class _HeldInterrupt:
+    """Hold SIGINT while the FMUs run and deliver it between chunks of steps.
+
+    pythonfmu turns a KeyboardInterrupt raised inside an FMU's Python code into fmi2Fatal, after which the FMU may
+    not even be freed. In the main thread, the step loop therefore only notes the signal, and :meth:`deliver`
+    hands it to the handler it replaced (Python's default raises KeyboardInterrupt) at a point outside the FMUs.
+    """
+
+    def __enter__(self):
+        self.pending = None
+        self.previous = None
+        # only the main thread may set handlers; None: a handler installed outside Python, left alone
+        if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is not None:
+            self.previous = signal.signal(signal.SIGINT, self._note)
+        return self
+
+    def _note(self, signum, _frame):
+        self.pending = signum
+
+    def deliver(self):
+        if self.pending is None:
+            return
+        self.pending = None
+        signal.signal(signal.SIGINT, self.previous)
+        signal.raise_signal(signal.SIGINT)  # the previous handler runs now (raises, ignores or terminates)
+        signal.signal(signal.SIGINT, self._note)
+
+    def __exit__(self, *_exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+            if self.pending is not None:  # arrived after the last chunk's delivery
+                signal.raise_signal(signal.SIGINT)
+        return False
+
+
 class Execution:
     """Slaves of an SSP system, their connections and a fixed-step loop with the chosen coupling."""
 
@@ -458,17 +495,19 @@ class Execution:
         t_begin = clock()
         n = 0
         try:
-            while n <= n_steps:
-                n_to = min(n + _CHUNK, n_steps + 1, n + BLOCK_ROWS - k)
-                k = run_chunk(block, k, n, n_to)  # raises on failure, the rows so far in the block
-                self.steps_done = min(n_to, n_steps)
-                if progress is not None:
-                    progress(self.steps_done - min(n, n_steps))
-                n = n_to
-                if k == BLOCK_ROWS:
-                    for obs in observers:
-                        obs.record(block)
-                    k = 0
+            with _HeldInterrupt() as interrupt:
+                while n <= n_steps:
+                    n_to = min(n + _CHUNK, n_steps + 1, n + BLOCK_ROWS - k)
+                    k = run_chunk(block, k, n, n_to)  # raises on failure, the rows so far in the block
+                    self.steps_done = min(n_to, n_steps)
+                    if progress is not None:
+                        progress(self.steps_done - min(n, n_steps))
+                    n = n_to
+                    if k == BLOCK_ROWS:
+                        for obs in observers:
+                            obs.record(block)
+                        k = 0
+                    interrupt.deliver()  # a Ctrl-C during the chunk: KeyboardInterrupt here, not in an FMU
         finally:
             self.loop_time = clock() - t_begin
             if self._failed_rows is not None:
