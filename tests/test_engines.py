@@ -177,3 +177,18 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_the_rows(built, tmp_path, engine
     rows = read_results(tmp_path / "results.incomplete.csv")
     assert 1 < len(rows["time"]) < 200001
     assert np.array_equal(rows["time"], np.arange(len(rows["time"])) * 1e-4)
+
+
+def test_a_stale_kernel_is_not_used_and_says_so(built, monkeypatch):
+    """A kernel built from another version of _steploop.c (an editable install not rebuilt): a warning, the Python
+    loop for engine 'auto', a clear error for engine 'c'."""
+    from carcosim.errors import CarcosimError
+
+    monkeypatch.setattr(kernel, "ABI", kernel.ABI + 1)
+    monkeypatch.setattr(kernel, "_KERNEL", [])
+    with pytest.warns(RuntimeWarning, match="another version of _steploop.c"):
+        assert kernel.load() is None
+    sc = BUILTIN["nominal"].with_settings(stop=0.05)
+    assert run_scenario(sc, built["ssp"]).engine == "python"
+    with pytest.raises(CarcosimError, match=r"engine 'c': .*run 'pip install -e \.' again"):
+        run_scenario(sc, built["ssp"], None, RunSettings(engine="c"))

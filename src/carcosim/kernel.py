@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import ctypes
 
-__all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "Kernel", "load"]
+__all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "Kernel", "load", "unavailable"]
 
 COPY, SET, GET, STEP = 0, 1, 2, 3
 ABI = 1  # carcosim_kernel_abi() of the _steploop.c this module was written for
@@ -57,20 +57,32 @@ class Kernel:
         return fn
 
 
-_KERNEL = []  # [Kernel or None] once loaded
+_KERNEL = []  # [Kernel or None, why not] once loaded
 
 
 def load() -> Kernel | None:
-    """The kernel, or None if it was not built (or was built from another version of _steploop.c)."""
+    """The kernel, or None if it was not built (or was built from another version of _steploop.c): see
+    :func:`unavailable`. A stale kernel is reported once as a warning."""
     if not _KERNEL:
-        kernel = None
+        kernel, why = None, None
         try:
             from . import _steploop
 
             kernel = Kernel(_steploop.__file__)
-            if kernel.abi != ABI:
-                kernel = None
-        except (ImportError, OSError, AttributeError):
+        except (ImportError, OSError, AttributeError) as e:
+            why = f"carcosim's C step kernel is not built ({type(e).__name__}: {e}); reinstall with a C compiler"
+        if kernel is not None and kernel.abi != ABI:
+            why = (f"carcosim's C step kernel at {kernel.path} was built from another version of _steploop.c "
+                   f"(ABI {kernel.abi}, expected {ABI}); run 'pip install -e .' again")
             kernel = None
-        _KERNEL.append(kernel)
+            import warnings
+
+            warnings.warn(why + "; the master steps in Python meanwhile", RuntimeWarning, stacklevel=2)
+        _KERNEL[:] = [kernel, why]
     return _KERNEL[0]
+
+
+def unavailable() -> str | None:
+    """Why :func:`load` returns None (None when the kernel is loaded)."""
+    load()
+    return _KERNEL[1]

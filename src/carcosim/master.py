@@ -484,7 +484,7 @@ class Execution:
 
         kernel = _kernel.load() if self.engine != "python" else None
         if kernel is None and self.engine == "c":
-            raise CarcosimError("engine 'c': carcosim's C step kernel is not built (reinstall with a C compiler)")
+            raise CarcosimError(f"engine 'c': {_kernel.unavailable()}")
         self.engine_used = "c" if kernel is not None else "python"
         block = np.zeros((BLOCK_ROWS, len(row)))
         k = 0  # rows in the block
