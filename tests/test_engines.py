@@ -22,6 +22,10 @@ def test_the_c_kernel_is_built_and_used_by_default(built):
     assert kernel.load() is not None, "carcosim._steploop was not built: pip install needs a C compiler"
     res = run_scenario(BUILTIN["nominal"].with_settings(stop=0.1), built["ssp"])
     assert res.engine == "c"
+    ex = Execution(_read(built["ssp"]))
+    ex.run({}, 0.0, 1e-3, 10)
+    ex.system.close()
+    assert ex.holds_python_lock is True  # both FMUs run Python (pythonfmu's)
 
 
 @pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
@@ -192,3 +196,50 @@ def test_a_stale_kernel_is_not_used_and_says_so(built, monkeypatch):
     assert run_scenario(sc, built["ssp"]).engine == "python"
     with pytest.raises(CarcosimError, match=r"engine 'c': .*run 'pip install -e \.' again"):
         run_scenario(sc, built["ssp"], None, RunSettings(engine="c"))
+
+
+@pytest.fixture(scope="module")
+def c_fmu(tmp_path_factory):
+    """A co-simulation FMU of compiled C (tests/data/integrator: x' = u, explicit Euler), built here with cc."""
+    import os
+    import zipfile
+
+    import fmpy
+
+    src = Path(__file__).parent / "data" / "integrator"
+    folder = tmp_path_factory.mktemp("integrator")
+    lib = folder / "Integrator.so"
+    subprocess.run([os.environ.get("CC", "cc"), "-shared", "-fPIC", "-O2", "-ffp-contract=off",
+                    "-I", str(Path(fmpy.__file__).parent / "c-code"), str(src / "Integrator.c"), "-o", str(lib)],
+                   check=True, capture_output=True)
+    fmu = folder / "Integrator.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.write(src / "modelDescription.xml", "modelDescription.xml")
+        z.write(lib, "binaries/linux64/Integrator.so")
+    return fmu
+
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+def test_a_compiled_fmu_beside_a_pythonfmu_one(spike_fmu, c_fmu, coupling):
+    """A loop of a pythonfmu FMU (a: y = u + 1 at each step's end) and a C one (i: x += h u): the kernel releases
+    the Python lock (i may run long without it), and both engines give the values of the recurrence
+    y_{n+1} = x_n + 1, x_{n+1} = x_n + h y_n, from x_0 = y_0 = 0, exactly."""
+    io = [("u", "input", "Real"), ("y", "output", "Real")]
+    h, n = 0.01, 50
+    x, y = [0.0], [0.0]
+    for _ in range(n):
+        x, y = x + [x[-1] + h * y[-1]], y + [x[-1] + 1.0]
+    for e in ENGINES:
+        system = System("mixed", [Component("a", spike_fmu, io, {}),
+                                  Component("i", c_fmu, [("x", "output", "Real"), ("u", "input", "Real")], {})],
+                        [("a", "y", "i", "u"), ("i", "x", "a", "u")], 0.0, n * h, h, tempfile.TemporaryDirectory())
+        ex = Execution(system, coupling, engine=e)
+        obs = MemoryObserver()
+        ex.add_observer(obs)
+        ex.run({}, 0.0, h, n)
+        system.close()
+        cols = obs.columns()
+        assert ex.engine_used == e and ex.holds_python_lock is (False if e == "c" else None)
+        assert list(cols) == ["time", "a.y", "a.u", "i.x", "i.u"]
+        assert cols["a.y"].tolist() == y and cols["i.u"].tolist() == y
+        assert cols["i.x"].tolist() == x and cols["a.u"].tolist() == x

@@ -412,6 +412,7 @@ class Execution:
         self.timed = timed
         self.engine = engine
         self.engine_used = None  # "c" or "python" once the loop has started
+        self.holds_python_lock = None  # with the C kernel: whether it kept the Python lock across its chunks
         self._failed_rows = None
         self._op_times = ((), ())
         self.slaves = []
@@ -583,7 +584,8 @@ class Execution:
             timers = (None, None)
         # an FMU running Python takes the Python lock at every call: keep it across the chunk, unless some FMU
         # is compiled code that may run long without it
-        fn = kernel.hold if all(s.runs_python for s in slaves) else kernel.release
+        self.holds_python_lock = all(s.runs_python for s in slaves)
+        fn = kernel.hold if self.holds_python_lock else kernel.release
         res = CResult()
         keep = (c_slaves, pre, post)  # referenced by the closure: alive as long as it is
         row_address, width = ctypes.addressof(row), len(row)
