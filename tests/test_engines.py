@@ -149,11 +149,11 @@ def test_unknown_engine_is_refused():
         RunSettings(engine="fortran")
 
 
-def test_the_kernel_source_is_what_was_built():
-    """An editable install keeps the kernel built from an older _steploop.c: its ABI number must match."""
+def test_the_kernel_loaded_was_built_from_the_source_here():
     src = Path(kernel.__file__).with_name("_steploop.c").read_text()
     assert f"int carcosim_kernel_abi(void) {{ return {kernel.ABI}; }}" in src
-    assert kernel.load().abi == kernel.ABI
+    k = kernel.load()
+    assert k.abi == kernel.ABI and k.source == kernel.source_digest() and len(k.source) == 64
 
 
 @pytest.mark.parametrize("engine", ENGINES)
@@ -183,12 +183,16 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_the_rows(built, tmp_path, engine
     assert np.array_equal(rows["time"], np.arange(len(rows["time"])) * 1e-4)
 
 
-def test_a_stale_kernel_is_not_used_and_says_so(built, monkeypatch):
-    """A kernel built from another version of _steploop.c (an editable install not rebuilt): a warning, the Python
-    loop for engine 'auto', a clear error for engine 'c'."""
+@pytest.mark.parametrize("change", ["source", "abi"])
+def test_a_stale_kernel_is_not_used_and_says_so(built, monkeypatch, change):
+    """A kernel built from another version of _steploop.c (an editable install not rebuilt since the source
+    changed): a warning, the Python loop for engine 'auto', a clear error for engine 'c'."""
     from carcosim.errors import CarcosimError
 
-    monkeypatch.setattr(kernel, "ABI", kernel.ABI + 1)
+    if change == "abi":
+        monkeypatch.setattr(kernel, "ABI", kernel.ABI + 1)
+    else:
+        monkeypatch.setattr(kernel, "source_digest", lambda: "0" * 64)
     monkeypatch.setattr(kernel, "_KERNEL", [])
     with pytest.warns(RuntimeWarning, match="another version of _steploop.c"):
         assert kernel.load() is None

@@ -157,6 +157,12 @@ int carcosim_run_steps(const cc_slave *slaves, const cc_op *pre, int64_t n_pre, 
 /* the layout of the structures above; master.py refuses a kernel built from another version of this file */
 int carcosim_kernel_abi(void) { return 1; }
 
+/* the SHA-256 of this file as built (setup.py defines it), so that a stale build is recognised */
+#ifndef CARCOSIM_KERNEL_SOURCE
+#define CARCOSIM_KERNEL_SOURCE "unknown"
+#endif
+const char *carcosim_kernel_source(void) { return CARCOSIM_KERNEL_SOURCE; }
+
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_steploop",
                                     "carcosim's step kernel, called through ctypes (carcosim_run_steps).", -1, NULL};
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import ctypes
 
-__all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "Kernel", "load", "unavailable"]
+__all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "Kernel", "load", "source_digest", "unavailable"]
 
 COPY, SET, GET, STEP = 0, 1, 2, 3
 ABI = 1  # carcosim_kernel_abi() of the _steploop.c this module was written for
@@ -43,9 +43,11 @@ class Kernel:
     def __init__(self, path: str):
         self.path = path
         self.hold, self.release = (self._function(ctypes.PyDLL(path)), self._function(ctypes.CDLL(path)))
-        abi = ctypes.CDLL(path).carcosim_kernel_abi
-        abi.restype = ctypes.c_int
-        self.abi = abi()
+        lib = ctypes.CDLL(path)
+        lib.carcosim_kernel_abi.restype = ctypes.c_int
+        lib.carcosim_kernel_source.restype = ctypes.c_char_p
+        self.abi = lib.carcosim_kernel_abi()
+        self.source = lib.carcosim_kernel_source().decode("ascii")  # SHA-256 of the _steploop.c built
 
     @staticmethod
     def _function(lib):
@@ -65,21 +67,35 @@ def load() -> Kernel | None:
     :func:`unavailable`. A stale kernel is reported once as a warning."""
     if not _KERNEL:
         kernel, why = None, None
+        stale = None
         try:
             from . import _steploop
 
             kernel = Kernel(_steploop.__file__)
-        except (ImportError, OSError, AttributeError) as e:
+            if kernel.abi != ABI or kernel.source not in (source_digest(), None):
+                stale = f"ABI {kernel.abi}, expected {ABI}; source {kernel.source[:12]}, here {source_digest()[:12]}"
+        except (ImportError, OSError) as e:
             why = f"carcosim's C step kernel is not built ({type(e).__name__}: {e}); reinstall with a C compiler"
-        if kernel is not None and kernel.abi != ABI:
-            why = (f"carcosim's C step kernel at {kernel.path} was built from another version of _steploop.c "
-                   f"(ABI {kernel.abi}, expected {ABI}); run 'pip install -e .' again")
+        except AttributeError as e:  # built, but lacks a function this module calls
+            stale = str(e)
+        if stale is not None:
+            why = (f"carcosim's C step kernel was built from another version of _steploop.c ({stale}); "
+                   "run 'pip install -e .' again")
             kernel = None
             import warnings
 
             warnings.warn(why + "; the master steps in Python meanwhile", RuntimeWarning, stacklevel=2)
         _KERNEL[:] = [kernel, why]
     return _KERNEL[0]
+
+
+def source_digest() -> str | None:
+    """SHA-256 of the _steploop.c beside this module (None if it is not installed), as setup.py computes it."""
+    import hashlib
+    from pathlib import Path
+
+    source = Path(__file__).with_name("_steploop.c")
+    return hashlib.sha256(source.read_bytes()).hexdigest() if source.is_file() else None
 
 
 def unavailable() -> str | None:
