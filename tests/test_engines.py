@@ -42,11 +42,13 @@ def test_both_engines_give_the_same_results_bit_for_bit(built, coupling, scenari
 
 def test_timed_runs_count_the_same_calls_in_both_engines(built):
     sc = BUILTIN["paper-ismc"].with_settings(stop=0.5)
-    counts = {e: {k: n for k, (_t, n) in run_scenario(sc, built["ssp"], None,
-                                                       RunSettings(timed=True, engine=e)).call_times.items()}
-              for e in ENGINES}
+    runs = {e: run_scenario(sc, built["ssp"], None, RunSettings(timed=True, engine=e)) for e in ENGINES}
+    counts = {e: {k: n for k, (_t, n) in r.call_times.items()} for e, r in runs.items()}
     assert counts["c"] == counts["python"]
     assert counts["c"][("plant", "fmi2DoStep")] == sc.n_steps
+    for r in runs.values():  # every call took some time, and all of them less than the run
+        assert all(t > 0 for t, _n in r.call_times.values())
+        assert 0 < r.time_in_fmus < r.wall_time
 
 
 def test_a_failing_call_gives_the_same_error_and_rows_in_both_engines(built):
