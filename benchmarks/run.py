@@ -257,7 +257,7 @@ def main(argv=None):
     print("wall times (paper-ismc, 20 000 steps of 1 ms):", flush=True)
     times, missing, timed, csv = wall_times(ssp, args.repeats)
     calls_gs, over_gs = per_call(timed["gauss-seidel"])
-    _calls_j, over_j = per_call(timed["jacobi"])
+    calls_j, over_j = per_call(timed["jacobi"])
     calls_py, over_py = per_call(timed["python"])
     over_gs_untimed = untimed_overhead(times["carcosim Gauss-Seidel"], timed["gauss-seidel"])
     over_j_untimed = untimed_overhead(times["carcosim Jacobi"], timed["jacobi"])
@@ -305,16 +305,19 @@ def main(argv=None):
     lines += ["", f"Jacobi: own time per step {over_j:.2f} µs (timed run), {over_j_untimed:.2f} µs (untimed loop). "
               f"Gauss-Seidel with the Python loop: {over_py:.2f} µs (timed run), {over_py_untimed:.2f} µs "
               "(untimed loop).",
-              "", "## Cost of one FMI call in the Gauss-Seidel loop (median of the timed runs)", "",
-              "| instance | step loop | fmi2SetReal [µs] | fmi2GetReal [µs] | fmi2DoStep [µs] |",
+              "", "## Cost of one FMI call (median of the timed runs)", "",
+              "| instance | loop | fmi2SetReal [µs] | fmi2GetReal [µs] | fmi2DoStep [µs] |",
               "|---|---|---|---|---|"]
     for inst in ("plant", "controller"):
-        for loop, calls in (("C kernel", calls_gs), ("Python (ctypes)", calls_py)):
+        for loop, calls in (("GS, C kernel", calls_gs), ("GS, Python (ctypes)", calls_py),
+                            ("Jacobi, C kernel", calls_j)):
             lines.append(f"| {inst} | {loop} | {calls[(inst, 'fmi2SetReal')]:.2f} | "
                          f"{calls[(inst, 'fmi2GetReal')]:.2f} | {calls[(inst, 'fmi2DoStep')]:.2f} |")
     lines += ["", "In Gauss-Seidel the controller's law is evaluated inside its fmi2GetReal (the outputs for the pose "
-              "just set); its fmi2DoStep only advances its states. A call from the Python loop also pays ctypes and "
-              "a hand-over of the Python lock, which the C kernel keeps across its chunk of steps."]
+              "just set); its fmi2DoStep only advances its states. In Jacobi the law is evaluated twice a step: in "
+              "fmi2GetReal after the step (the outputs with the previous pose, which is what Jacobi exchanges) and "
+              "in fmi2DoStep (the pose set since). A call from the Python loop also pays ctypes and a hand-over of "
+              "the Python lock, which the C kernel keeps across its chunk of steps."]
     if rates:
         lines += ["", "## Sweep throughput (8 full paper-ismc runs, each co-simulated and checked)", "",
                   "| local workers | runs/s |", "|---|---|"]

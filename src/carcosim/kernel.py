@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import ctypes
 
-__all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "Kernel", "load", "source_digest", "unavailable"]
+__all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "Kernel", "load", "source_digest",
+           "unavailable"]
 
 COPY, SET, GET, STEP = 0, 1, 2, 3
 ABI = 1  # carcosim_kernel_abi() of the _steploop.c this module was written for
