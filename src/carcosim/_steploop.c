@@ -164,6 +164,7 @@ int carcosim_kernel_abi(void) { return 1; }
 const char *carcosim_kernel_source(void) { return CARCOSIM_KERNEL_SOURCE; }
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_steploop",
-                                    "carcosim's step kernel, called through ctypes (carcosim_run_steps).", -1, NULL};
+                                    "carcosim's step kernel, called through ctypes (carcosim_run_steps).", -1, NULL,
+                                    NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__steploop(void) { return PyModule_Create(&module); }
