@@ -297,14 +297,15 @@ def main(argv=None):
         target("carcosim GS / ecos", gs / stat("ecos (step_until)")[0], TARGETS["vs_ecos"])
     target("carcosim GS / in-process floor", gs / stat("in-process reference (floor, no FMU)")[0],
            TARGETS["vs_floor"])
-    target("master's own time per step, GS (timed run: loop - time inside FMU calls; counts part of the timers)",
-           over_gs, TARGETS["overhead_us"], " µs")
-    target("the same, untimed loop - time inside FMU calls of the timed run (a lower bound: the timers inflate "
-           "the latter, so it can fall below 0)", over_gs_untimed, TARGETS["overhead_us"], " µs")
+    target("master's own time per step, GS (timed run: loop - time inside FMU calls)", over_gs,
+           TARGETS["overhead_us"], " µs")
     lines += ["", "## Targets", "", "| figure | measured | target | |", "|---|---|---|---|"] + checks
-    lines += ["", f"Jacobi: own time per step {over_j:.2f} µs (timed run), {over_j_untimed:.2f} µs (untimed loop). "
-              f"Gauss-Seidel with the Python loop: {over_py:.2f} µs (timed run), {over_py_untimed:.2f} µs "
-              "(untimed loop).",
+    below = " (below 0: the timers cost more than the master)" if over_gs_untimed < 0 else ""
+    lines += ["", "The timed run's figure is an upper bound: it counts part of the timers' own cost. The untimed "
+              "loop minus the timed run's time inside FMU calls is a lower bound (the timers inflate the latter): "
+              f"{over_gs_untimed:.2f} µs for Gauss-Seidel{below}. "
+              f"Jacobi: {over_j:.2f} µs (timed run), {over_j_untimed:.2f} µs (lower bound). Gauss-Seidel with the "
+              f"Python loop: {over_py:.2f} µs (timed run), {over_py_untimed:.2f} µs (lower bound).",
               "", "## Cost of one FMI call (median of the timed runs)", "",
               "| instance | loop | fmi2SetReal [µs] | fmi2GetReal [µs] | fmi2DoStep [µs] |",
               "|---|---|---|---|---|"]
