@@ -47,8 +47,7 @@ typedef struct {
     int64_t rows;    /* rows copied into the block */
     int64_t n;       /* the step index of the failure (or the next index to run) */
     int64_t op;      /* failed operation: index into pre (< n_pre) or n_pre + index into post; -1 if none */
-    int64_t status;  /* the FMI status it returned, or -1 for a non-finite output */
-    int64_t bad;     /* with status -1: the output's index in that slave's outputs */
+    int64_t status;  /* the FMI status it returned, or -1 for a non-finite output (Python finds which) */
 } cc_result;
 
 static double now(void)
@@ -58,7 +57,7 @@ static double now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* returns 0, or 1 with res->op, res->status (and res->bad) set */
+/* returns 0, or 1 with res->status set */
 static int run_op(const cc_slave *slaves, const cc_op *op, double *row, double t, double h, cc_result *res)
 {
     const cc_slave *s;
@@ -78,7 +77,6 @@ static int run_op(const cc_slave *slaves, const cc_op *op, double *row, double t
             for (int64_t i = 0; i < s->n_out; i++) {
                 if (!isfinite(row[s->out_off + i])) {
                     res->status = -1;
-                    res->bad = i;
                     return 1;
                 }
             }
@@ -98,56 +96,61 @@ static int run_op(const cc_slave *slaves, const cc_op *op, double *row, double t
     return 0;
 }
 
+/* Run ops[0 .. n_ops - 1] at t over [t, t + h], each FMI call timed into op_time / op_count when they are given
+ * (copies are not timed). Returns the index of the first failed operation, or -1. */
+static int64_t run_ops(const cc_slave *slaves, const cc_op *ops, int64_t n_ops, double *row, double t, double h,
+                       double *op_time, int64_t *op_count, cc_result *res)
+{
+    for (int64_t i = 0; i < n_ops; i++) {
+        int failed;
+        if (op_time != NULL && ops[i].kind != CC_COPY) {
+            const double t0 = now();
+            failed = run_op(slaves, ops + i, row, t, h, res);
+            op_time[i] += now() - t0;
+            op_count[i]++;
+        } else {
+            failed = run_op(slaves, ops + i, row, t, h, res);
+        }
+        if (failed) {
+            return i;
+        }
+    }
+    return -1;
+}
+
 /* Steps n = n_from .. n_to - 1 (n_to <= n_steps + 1): at t_n = start + n * step, run pre (the exchange), copy the
  * row into block (row_len doubles a row), then, unless n == n_steps, run post (doStep of each slave over
- * [t_n, t_n + step], then the reads) with t_n. With op_time and op_count (n_pre + n_post each), the seconds
- * spent in each FMI call, and the calls, are added to them (copies are not timed). Returns 0, or 1 at the first failure (res says where). */
+ * [t_n, t_n + step], then the reads) with t_n. With op_time and op_count (n_pre + n_post each, pre's first), the
+ * seconds spent in each FMI call, and the calls, are added to them. Returns 0, or 1 at the first failure (res
+ * says where). */
 int carcosim_run_steps(const cc_slave *slaves, const cc_op *pre, int64_t n_pre, const cc_op *post, int64_t n_post,
                        double *row, int64_t row_len, double *block, double start, double step, int64_t n_from,
                        int64_t n_to, int64_t n_steps, double *op_time, int64_t *op_count, cc_result *res)
 {
+    double *post_time = op_time != NULL ? op_time + n_pre : NULL;
+    int64_t *post_count = op_count != NULL ? op_count + n_pre : NULL;
     res->rows = 0;
     res->op = -1;
     res->status = 0;
-    res->bad = -1;
     for (int64_t n = n_from; n < n_to; n++) {
         const double t = start + (double)n * step;
+        int64_t failed;
         res->n = n;
         row[0] = t;
-        for (int64_t i = 0; i < n_pre; i++) {
-            int failed;
-            if (op_time != NULL && pre[i].kind != CC_COPY) {
-                const double t0 = now();
-                failed = run_op(slaves, pre + i, row, t, step, res);
-                op_time[i] += now() - t0;
-                op_count[i]++;
-            } else {
-                failed = run_op(slaves, pre + i, row, t, step, res);
-            }
-            if (failed) {
-                res->op = i;
-                return 1;
-            }
+        failed = run_ops(slaves, pre, n_pre, row, t, step, op_time, op_count, res);
+        if (failed >= 0) {
+            res->op = failed;
+            return 1;
         }
         memcpy(block + res->rows * row_len, row, (size_t)row_len * sizeof(double));
         res->rows++;
         if (n == n_steps) {
             continue;
         }
-        for (int64_t i = 0; i < n_post; i++) {
-            int failed;
-            if (op_time != NULL) {
-                const double t0 = now();
-                failed = run_op(slaves, post + i, row, t, step, res);
-                op_time[n_pre + i] += now() - t0;
-                op_count[n_pre + i]++;
-            } else {
-                failed = run_op(slaves, post + i, row, t, step, res);
-            }
-            if (failed) {
-                res->op = n_pre + i;
-                return 1;
-            }
+        failed = run_ops(slaves, post, n_post, row, t, step, post_time, post_count, res);
+        if (failed >= 0) {
+            res->op = n_pre + failed;
+            return 1;
         }
     }
     res->n = n_to;
@@ -155,7 +158,7 @@ int carcosim_run_steps(const cc_slave *slaves, const cc_op *pre, int64_t n_pre, 
 }
 
 /* the layout of the structures above; master.py refuses a kernel built from another version of this file */
-int carcosim_kernel_abi(void) { return 1; }
+int carcosim_kernel_abi(void) { return 2; }
 
 /* the SHA-256 of this file as built (setup.py defines it), so that a stale build is recognised */
 #ifndef CARCOSIM_KERNEL_SOURCE

@@ -18,7 +18,7 @@ __all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "Ker
            "unavailable"]
 
 COPY, SET, GET, STEP = 0, 1, 2, 3
-ABI = 1  # carcosim_kernel_abi() of the _steploop.c this module was written for
+ABI = 2  # carcosim_kernel_abi() of the _steploop.c this module was written for
 
 _i64 = ctypes.c_int64
 
@@ -34,7 +34,7 @@ class COp(ctypes.Structure):
 
 
 class CResult(ctypes.Structure):
-    _fields_ = [("rows", _i64), ("n", _i64), ("op", _i64), ("status", _i64), ("bad", _i64)]
+    _fields_ = [("rows", _i64), ("n", _i64), ("op", _i64), ("status", _i64)]
 
 
 class Kernel:
@@ -43,8 +43,8 @@ class Kernel:
 
     def __init__(self, path: str):
         self.path = path
-        self.hold, self.release = (self._function(ctypes.PyDLL(path)), self._function(ctypes.CDLL(path)))
         lib = ctypes.CDLL(path)
+        self.hold, self.release = self._function(ctypes.PyDLL(path)), self._function(lib)
         lib.carcosim_kernel_abi.restype = ctypes.c_int
         lib.carcosim_kernel_source.restype = ctypes.c_char_p
         self.abi = lib.carcosim_kernel_abi()
