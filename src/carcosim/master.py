@@ -40,6 +40,7 @@ import time as _time
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import kernel as _kernel
 from .errors import CarcosimError, OverrideError, SimulationError, SspError
 from .kernel import COPY, GET, SET, STEP
 
@@ -50,6 +51,11 @@ ENGINES = ("auto", "c", "python")  # the step loop in the C kernel, in Python, o
 BLOCK_ROWS = 2048
 _CHUNK = 512  # steps per call of the step loop: progress is reported (and Ctrl-C seen) at least this often
 _CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
+
+
+def _check_choice(what: str, value, choices) -> None:
+    if value not in choices:
+        raise CarcosimError(f"unknown {what} {value!r}: expected one of {', '.join(choices)}")
 
 
 @dataclass(frozen=True)
@@ -64,10 +70,8 @@ class RunSettings:
     engine: str = "auto"  # the step loop in C ("c", the default when built) or in Python ("python")
 
     def __post_init__(self):
-        if self.coupling not in COUPLINGS:
-            raise CarcosimError(f"unknown coupling {self.coupling!r}: expected one of {', '.join(COUPLINGS)}")
-        if self.engine not in ENGINES:
-            raise CarcosimError(f"unknown engine {self.engine!r}: expected one of {', '.join(ENGINES)}")
+        _check_choice("coupling", self.coupling, COUPLINGS)
+        _check_choice("engine", self.engine, ENGINES)
 
 
 _EXTRACTED = {}  # sha-256 of an .fmu -> its extraction folder: one copy of each FMU's library per process
@@ -405,8 +409,7 @@ class Execution:
     """Slaves of an SSP system, their connections and a fixed-step loop with the chosen coupling."""
 
     def __init__(self, system, coupling="gauss-seidel", timed=False, engine="auto"):
-        if engine not in ENGINES:
-            raise CarcosimError(f"unknown engine {engine!r}: expected one of {', '.join(ENGINES)}")
+        _check_choice("engine", engine, ENGINES)
         self.system = system
         self.coupling = coupling
         self.timed = timed
@@ -414,7 +417,7 @@ class Execution:
         self.engine_used = None  # "c" or "python" once the loop has started
         self.holds_python_lock = None  # with the C kernel: whether it kept the Python lock across its chunks
         self._failed_rows = None
-        self._op_times = ((), ())
+        self._op_times = ((), ())  # the C kernel's (op_time, op_count) in a timed run
         self.slaves = []
         self.observers = []
         self.fmi_calls_ok = False
@@ -481,8 +484,6 @@ class Execution:
         """The fixed-step loop, in C or in Python; observers get a block every BLOCK_ROWS rows."""
         import numpy as np
 
-        from . import kernel as _kernel
-
         kernel = _kernel.load() if self.engine != "python" else None
         if kernel is None and self.engine == "c":
             raise CarcosimError(f"engine 'c': {_kernel.unavailable()}")
@@ -534,7 +535,6 @@ class Execution:
         # the operations as (kind, slave, a, b) with the Slave object; the reads after the step are at t + h
         pre = [(kind, slaves[i] if i >= 0 else None, a, b) for kind, i, a, b in plan[0]]
         post = [(kind, slaves[i], a, b) for kind, i, a, b in plan[1]]
-        self._op_times = ((), ())
 
         def run(block, k, n, n_to):
             base = block.ctypes.data
@@ -566,13 +566,11 @@ class Execution:
 
     def _chunk_c(self, kernel, row, plan, start, step, n_steps):
         """Steps n .. n_to - 1 of the plan in the C kernel: ``run(block, k, n, n_to)`` -> rows in the block."""
-        from .kernel import COp, CResult, CSlave
-
         slaves = self.slaves
-        c_slaves = (CSlave * len(slaves))(*[
-            CSlave(s.component, *s.functions, ctypes.addressof(s.in_vr), ctypes.addressof(s.out_vr),
+        c_slaves = (_kernel.CSlave * len(slaves))(*[
+            _kernel.CSlave(s.component, *s.functions, ctypes.addressof(s.in_vr), ctypes.addressof(s.out_vr),
                    s.n_in, s.n_out, s.in_at, s.out_at) for s in slaves])
-        pre, post = ((COp * max(1, len(ops)))(*[COp(*op) for op in ops]) for ops in plan)
+        pre, post = ((_kernel.COp * max(1, len(ops)))(*[_kernel.COp(*op) for op in ops]) for ops in plan)
         n_pre, n_post = len(plan[0]), len(plan[1])
         ops = plan[0] + plan[1]
         if self.timed:
@@ -580,13 +578,12 @@ class Execution:
             self._op_times = (op_time, op_count)
             timers = (ctypes.addressof(op_time), ctypes.addressof(op_count))
         else:
-            self._op_times = ((), ())
             timers = (None, None)
         # an FMU running Python takes the Python lock at every call: keep it across the chunk, unless some FMU
         # is compiled code that may run long without it
         self.holds_python_lock = all(s.runs_python for s in slaves)
         fn = kernel.hold if self.holds_python_lock else kernel.release
-        res = CResult()
+        res = _kernel.CResult()
         keep = (c_slaves, pre, post)  # referenced by the closure: alive as long as it is
         row_address, width = ctypes.addressof(row), len(row)
 
