@@ -13,7 +13,7 @@ from carcosim import kernel
 from carcosim.errors import SimulationError
 from carcosim.master import Execution, MemoryObserver, RunSettings, run_scenario
 from carcosim.scenarios import BUILTIN, apply_overrides
-from carcosim.ssp import Component, System
+from carcosim.ssp import Component, System, read_system
 
 ENGINES = ("c", "python")
 
@@ -22,7 +22,7 @@ def test_the_c_kernel_is_built_and_used_by_default(built):
     assert kernel.load() is not None, "carcosim._steploop was not built: pip install needs a C compiler"
     res = run_scenario(BUILTIN["nominal"].with_settings(stop=0.1), built["ssp"])
     assert res.engine == "c"
-    ex = Execution(_read(built["ssp"]))
+    ex = Execution(read_system(built["ssp"]))
     ex.run({}, 0.0, 1e-3, 10)
     ex.system.close()
     assert ex.holds_python_lock is True  # both FMUs run Python (pythonfmu's)
@@ -56,7 +56,7 @@ def test_a_failing_call_gives_the_same_error_and_rows_in_both_engines(built):
     sc = apply_overrides(BUILTIN["paper-ismc"], [("plant", "a1", 1e250), ("plant", "f1", 1.0)])
     seen = {}
     for e in ENGINES:
-        ex = Execution(_read(built["ssp"]), engine=e)
+        ex = Execution(read_system(built["ssp"]), engine=e)
         obs = MemoryObserver()
         ex.add_observer(obs)
         with pytest.raises(SimulationError) as err:
@@ -102,12 +102,6 @@ def spike_fmu(tmp_path_factory):
     subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(folder)],
                    check=True, capture_output=True, cwd=folder)
     return folder / "Spike.fmu"
-
-
-def _read(ssp):
-    from carcosim.ssp import read_system
-
-    return read_system(ssp)
 
 
 def _spike_system(fmu):
