@@ -16,6 +16,7 @@ from fmpy.fmi2 import FMU2Slave
 from carcosim.core.params import Perturbation, PlantParams
 from carcosim.core.plant import plant_step
 from carcosim.fmus import FMUS, build_fmus, stage_sources, validate_fmu
+from carcosim.errors import SimulationError
 from carcosim.master import Slave
 from carcosim.reference import simulate_sampled
 from carcosim.scenarios import BUILTIN
@@ -270,15 +271,32 @@ BAD = [
 ]
 
 
+# values refused by the fmi2Set* call itself (outside the parameter's domain), and sets refused at initialization
+# (conditions between parameters: tf > t0 with t0 = 0, x_final != x_start = 0)
+CROSS = {("IsmcController", "tf", -1.0), ("IsmcController", "x_final", 0.0)}
+
+
 @pytest.mark.parametrize("model,name,value", BAD)
 def test_bad_parameter_is_refused_and_named(built, model, name, value):
+    """fmi2Error (never fmi2Fatal) naming the variable and the value, and the instance stays usable."""
     s = Slave("bad", Path(built[model]))
     try:
         s.instantiate()
-        s.set_parameters({name: value})
-        with pytest.raises(Exception):
-            s.enter_initialization(0.0, 20.0)
-        assert any(f"invalid parameter {name} = " in line for line in s.log), s.log
+        good = FMUS[model].defaults[name]
+        if (model, name, value) in CROSS:
+            s.set_parameters({name: value})
+            with pytest.raises(SimulationError) as e:
+                s.enter_initialization(0.0, 20.0)
+            assert e.value.call == "fmi2EnterInitializationMode"
+        else:
+            with pytest.raises(SimulationError) as e:
+                s.set_parameters({name: value})
+            assert e.value.call == "fmi2SetReal"
+        assert not s._fatal
+        assert any(f"[ERROR]" in line and f"invalid parameter {name} = " in line for line in s.log), s.log
+        s.set_parameters({name: good})  # usable: a good value, then a normal initialization
+        s.enter_initialization(0.0, 20.0)
+        s.exit_initialization()
     finally:
         s.close()
 

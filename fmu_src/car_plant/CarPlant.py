@@ -11,11 +11,11 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from carplant_core.params import (
-    PLANT_INPUT_VARIABLES as INPUTS, PLANT_OUTPUT_VARIABLES as OUTPUTS, PLANT_VARIABLES, PlantParams,
+    PLANT_DOMAINS, PLANT_INPUT_VARIABLES as INPUTS, PLANT_OUTPUT_VARIABLES as OUTPUTS, PLANT_VARIABLES, PlantParams,
     plant_params_from_values, plant_params_to_values,
 )
 from carplant_core.plant import CarPlantModel
-from carplant_core.slave_support import ensure_model, register_parameters, require_model, restore_state, save_state
+from carplant_core.slave_support import ensure_model, register_parameters, restore_state, save_state
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 INPUT_NAMES = tuple(n for n, *_ in INPUTS)
@@ -29,9 +29,9 @@ class CarPlant(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.model = None
-        self.error = None
-        self.parameter_names = register_parameters(self, PLANT_VARIABLES, plant_params_to_values(PlantParams()),
-                                                   _KINDS, Fmi2Causality.parameter, Fmi2Variability.fixed)
+        self.parameter_names = register_parameters(self, PLANT_VARIABLES, PLANT_DOMAINS,
+                                                   plant_params_to_values(PlantParams()), _KINDS,
+                                                   Fmi2Causality.parameter, Fmi2Variability.fixed)
         for name, _unit, desc in INPUTS:
             setattr(self, name, 0.0)
             self.register_variable(Real(name, causality=Fmi2Causality.input, description=desc))
@@ -44,12 +44,11 @@ class CarPlant(Fmi2Slave):
         self._u_vrs = [by_name["u1"], by_name["u2"]]
 
     def _ensure_model(self):
-        return ensure_model(self, self.parameter_names, plant_params_from_values, CarPlantModel, Fmi2Status.error)
+        return ensure_model(self, self.parameter_names, plant_params_from_values, CarPlantModel)
 
     def _output_getter(self, i):
         def getter():
-            model = self._ensure_model()
-            return model.q[i] if model is not None else math.nan
+            return self._ensure_model().q[i]
         return getter
 
     def get_real(self, vrs):
@@ -64,15 +63,13 @@ class CarPlant(Fmi2Slave):
         super().set_real(vrs, values)
 
     def enter_initialization_mode(self):
-        require_model(self._ensure_model(), self)
+        self._ensure_model()
 
     def exit_initialization_mode(self):
-        require_model(self._ensure_model(), self)
+        self._ensure_model()
 
     def do_step(self, current_time, step_size):
         model = self.model if self.model is not None else self._ensure_model()
-        if model is None:
-            return False
         u = (self.u1, self.u2)
         ext = (self.d_x, self.d_y, self.d_theta, self.d_phi)
         if not math.isfinite(u[0] + u[1] + ext[0] + ext[1] + ext[2] + ext[3]):  # a nan, an inf (or an overflow)

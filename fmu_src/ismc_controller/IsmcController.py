@@ -18,12 +18,10 @@ from pythonfmu.enums import Fmi2Status
 
 from ismccontroller_core.control import IsmcControllerModel, SingularControl
 from ismccontroller_core.params import (
-    CONTROLLER_INPUT_VARIABLES as INPUTS, CONTROLLER_OUTPUT_VARIABLES as OUTPUTS, CONTROLLER_VARIABLES,
+    CONTROLLER_DOMAINS, CONTROLLER_INPUT_VARIABLES as INPUTS, CONTROLLER_OUTPUT_VARIABLES as OUTPUTS, CONTROLLER_VARIABLES,
     ControllerParams, controller_params_from_values, controller_params_to_values,
 )
-from ismccontroller_core.slave_support import (
-    ensure_model, register_parameters, require_model, restore_state, save_state,
-)
+from ismccontroller_core.slave_support import ensure_model, register_parameters, restore_state, save_state
 
 _KINDS = {"Real": Real, "Boolean": Boolean}
 INPUT_NAMES = tuple(n for n, *_ in INPUTS)
@@ -42,10 +40,9 @@ class IsmcController(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.model = None
-        self.error = None
         defaults = controller_params_to_values(ControllerParams())
-        self.parameter_names = register_parameters(self, CONTROLLER_VARIABLES, defaults, _KINDS,
-                                                   Fmi2Causality.parameter, Fmi2Variability.fixed)
+        self.parameter_names = register_parameters(self, CONTROLLER_VARIABLES, CONTROLLER_DOMAINS, defaults,
+                                                   _KINDS, Fmi2Causality.parameter, Fmi2Variability.fixed)
         for name, _unit, desc in INPUTS:
             setattr(self, name, 0.0)
             self.register_variable(Real(name, causality=Fmi2Causality.input, description=desc,
@@ -84,7 +81,7 @@ class IsmcController(Fmi2Slave):
         if self.model is None:
             self.fresh = False  # a new model: the outputs must be evaluated again
         return ensure_model(self, self.parameter_names, controller_params_from_values,
-                            lambda p: IsmcControllerModel(p, t0=self.start_time), Fmi2Status.error)
+                            lambda p: IsmcControllerModel(p, t0=self.start_time))
 
     def _output_getter(self, i):
         def getter():
@@ -93,11 +90,7 @@ class IsmcController(Fmi2Slave):
 
     def _outputs(self):
         """Outputs for the current inputs; on a non-finite input or a singular law, the last finite outputs."""
-        model = self.model
-        if model is None:
-            model = self._ensure_model()
-            if model is None:
-                return self.last_outputs
+        model = self.model if self.model is not None else self._ensure_model()
         if not self.fresh:
             q = (self.x, self.y, self.theta, self.phi)
             if not math.isfinite(q[0] + q[1] + q[2] + q[3]):  # a nan or an inf among them (or an overflowing sum)
@@ -124,16 +117,14 @@ class IsmcController(Fmi2Slave):
         self.model = None
 
     def enter_initialization_mode(self):
-        require_model(self._ensure_model(), self)
+        self._ensure_model()
 
     def exit_initialization_mode(self):
-        require_model(self._ensure_model(), self)
+        self._ensure_model()
 
     # -- stepping -------------------------------------------------------------------------------------------
     def do_step(self, current_time, step_size):
         model = self.model if self.model is not None else self._ensure_model()
-        if model is None:
-            return False
         if not self.fresh:
             self._outputs()
         if self.input_error is not None:

@@ -42,6 +42,7 @@ from pathlib import Path
 
 from . import kernel as _kernel
 from .errors import CarcosimError, OverrideError, SimulationError, SspError
+from .fmus import guard_pythonfmu_exit
 from .kernel import COPY, GET, SET, STEP
 
 __all__ = ["RunSettings", "Slave", "Execution", "CsvObserver", "MemoryObserver", "run_scenario", "COUPLINGS"]
@@ -141,6 +142,7 @@ class Slave:
         # the step loop's three calls: own function objects from the same library, arguments prepared in bind()
         # as ctypes objects (no per-call argument conversion)
         lib = ctypes.CDLL(self.fmu.dll._name)
+        guard_pythonfmu_exit(lib)
         self._set_real, self._get_real, self._do_step = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
         for fn in (self._set_real, self._get_real, self._do_step):
             fn.restype = ctypes.c_int

@@ -13,6 +13,12 @@ from dataclasses import dataclass, field, fields, replace
 
 __all__ = [
     "InvalidParameter",
+    "Domain",
+    "check_kind",
+    "check_parameter",
+    "PLANT_DOMAINS",
+    "PLANT_INITIAL_DEPENDENCIES",
+    "CONTROLLER_DOMAINS",
     "Perturbation",
     "PlantParams",
     "PathParams",
@@ -45,37 +51,77 @@ class InvalidParameter(ValueError):
         super().__init__(f"{name} {reason}, got {value!r}")
 
 
+def check_kind(kind: str, name: str, value) -> None:
+    """Refuse a value that is not of the FMI type ``kind``: a finite real ("Real"; NaN and +-inf refused), an
+    integer in fmi2Integer's range ("Integer"; a bool refused), a bool ("Boolean")."""
+    if kind == "Real":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InvalidParameter(name, value, "must be a real number")
+        if not math.isfinite(value):
+            raise InvalidParameter(name, value, "must be finite")
+    elif kind == "Boolean":
+        if not isinstance(value, bool):
+            raise InvalidParameter(name, value, "must be a boolean")
+    elif kind == "Integer":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InvalidParameter(name, value, "must be an integer")
+        if not INT32_MIN <= value <= INT32_MAX:
+            raise InvalidParameter(name, value, f"must lie in the range of a 32-bit integer [{INT32_MIN}, {INT32_MAX}]")
+
+
+_KIND_OF_FIELD_TYPE = {"float": "Real", float: "Real", "bool": "Boolean", bool: "Boolean", "int": "Integer",
+                       int: "Integer"}
+
+
 def _finite(prefix: str, obj) -> None:
     """Refuse any non-finite float field (NaN, +-inf) and any bool/number of the wrong kind."""
     for f in fields(obj):
-        value = getattr(obj, f.name)
-        name = prefix + f.name
-        if f.type in ("float", float):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise InvalidParameter(name, value, "must be a real number")
-            if not math.isfinite(value):
-                raise InvalidParameter(name, value, "must be finite")
-        elif f.type in ("bool", bool):
-            if not isinstance(value, bool):
-                raise InvalidParameter(name, value, "must be a boolean")
-        elif f.type in ("int", int):
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise InvalidParameter(name, value, "must be an integer")
+        kind = _KIND_OF_FIELD_TYPE.get(f.type)
+        if kind is not None:
+            check_kind(kind, prefix + f.name, getattr(obj, f.name))
 
 
-def _positive(name: str, value: float) -> None:
-    if not value > 0.0:
-        raise InvalidParameter(name, value, "must be > 0")
+@dataclass(frozen=True)
+class Domain:
+    """The interval a parameter must lie in; ``None`` leaves an end unbounded, ``*_open`` excludes it.
+
+    ``reason`` is the message of a value outside it. :attr:`fmi_min` and :attr:`fmi_max` are the inclusive bounds
+    the model descriptions declare (an open end as the nearest double inside it), so an importer refuses exactly
+    the values this check refuses.
+    """
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    reason: str = ""
+
+    def check(self, name: str, value) -> None:
+        """Raise :class:`InvalidParameter` naming ``name`` when ``value`` lies outside the interval."""
+        ok = ((self.lo is None or (value > self.lo if self.lo_open else value >= self.lo))
+              and (self.hi is None or (value < self.hi if self.hi_open else value <= self.hi)))
+        if not ok:
+            raise InvalidParameter(name, value, self.reason)
+
+    @property
+    def fmi_min(self):
+        if self.lo is None:
+            return None
+        return math.nextafter(self.lo, math.inf) if self.lo_open else self.lo
+
+    @property
+    def fmi_max(self):
+        if self.hi is None:
+            return None
+        return math.nextafter(self.hi, -math.inf) if self.hi_open else self.hi
 
 
-def _nonnegative(name: str, value: float) -> None:
-    if not value >= 0.0:
-        raise InvalidParameter(name, value, "must be >= 0")
-
-
-def _open_half_pi(name: str, value: float) -> None:
-    if not abs(value) < HALF_PI:
-        raise InvalidParameter(name, value, "must lie in (-pi/2, pi/2) rad")
+INT32_MIN, INT32_MAX = -2**31, 2**31 - 1
+MAX_SUBSTEPS = 10000
+POSITIVE = Domain(lo=0.0, lo_open=True, reason="must be > 0")
+NONNEGATIVE = Domain(lo=0.0, reason="must be >= 0")
+OPEN_HALF_PI = Domain(-HALF_PI, HALF_PI, True, True, "must lie in (-pi/2, pi/2) rad")
+SUBSTEPS = Domain(1, MAX_SUBSTEPS, reason=f"must lie in [1, {MAX_SUBSTEPS}]")
 
 
 def is_hurwitz_cubic(a: float, b: float, c: float) -> bool:
@@ -133,11 +179,7 @@ class PlantParams:
 
     def __post_init__(self):
         _finite("plant.", self)
-        _positive("plant.L", self.L)
-        _open_half_pi("plant.theta0", self.theta0)
-        _open_half_pi("plant.phi0", self.phi0)
-        if self.substeps < 1:
-            raise InvalidParameter("plant.substeps", self.substeps, "must be >= 1")
+        _check_domains("plant.", self, PLANT_DOMAINS)
         if not isinstance(self.perturbation, Perturbation):
             raise InvalidParameter("plant.perturbation", self.perturbation, "must be a Perturbation")
 
@@ -189,9 +231,7 @@ class ControllerParams:
 
     def __post_init__(self):
         _finite("controller.", self)
-        _positive("controller.L", self.L)
-        for name in ("k1", "k2", "k3", "lambda1", "lambda2", "M1", "M2", "boundary_layer"):
-            _nonnegative("controller." + name, getattr(self, name))
+        _check_domains("controller.", self, CONTROLLER_DOMAINS)
         if not is_hurwitz_cubic(self.k1, self.k2, self.k3):
             raise InvalidParameter(
                 "controller.k1,k2,k3", (self.k1, self.k2, self.k3),
@@ -207,6 +247,11 @@ class ControllerParams:
         from .planner import check_path
 
         check_path(self.path, self.L)
+
+
+def _check_domains(prefix: str, obj, domains) -> None:
+    for name, domain in domains.items():
+        domain.check(prefix + name, getattr(obj, name))
 
 
 def with_values(obj, **values):
@@ -267,6 +312,27 @@ CONTROLLER_VARIABLES = (
     ("feedforward", "Boolean", "", "add the reference's third sigma-derivative to v (off reproduces the paper)"),
 )
 
+# The interval of each parameter whose domain is one (the others: any finite value of their type). The checks of the
+# dataclasses above, the FMUs' refusal of a value at fmi2Set*, and the min/max of the model descriptions all read
+# these. Conditions between parameters (k1 k2 > k3, tf > t0, x_final != x_start, the path's curvature) are checked
+# when a whole set is built, which the FMUs do when they enter and leave initialization.
+PLANT_DOMAINS = {"L": POSITIVE, "theta0": OPEN_HALF_PI, "phi0": OPEN_HALF_PI, "substeps": SUBSTEPS}
+CONTROLLER_DOMAINS = {
+    "L": POSITIVE, "k1": POSITIVE, "k2": POSITIVE, "k3": POSITIVE, "lambda1": POSITIVE, "lambda2": POSITIVE,
+    "M1": NONNEGATIVE, "M2": NONNEGATIVE, "boundary_layer": NONNEGATIVE,
+}
+
+
+def check_parameter(table, domains, name: str, value) -> None:
+    """Refuse one value of the parameter ``name`` of ``table`` (its kind, then its domain), naming it."""
+    kind = next((k for n, k, *_ in table if n == name), None)
+    if kind is None:
+        raise InvalidParameter(name, value, "is not a parameter")
+    check_kind(kind, name, value)
+    if name in domains:
+        domains[name].check(name, value)
+
+
 # Inputs and outputs of the FMUs: (name, unit, description). The slaves register these, the build writes their
 # units, the SSP declares them as connectors and the results files name their columns after them.
 PLANT_INPUT_VARIABLES = (
@@ -283,6 +349,9 @@ PLANT_OUTPUT_VARIABLES = (
     ("theta", "rad", "heading"),
     ("phi", "rad", "steering angle"),
 )
+# At initialization the plant's outputs are its initial pose: each depends on one parameter and on no input (the
+# model descriptions' InitialUnknowns say so, so that importers see no loop through u1, u2).
+PLANT_INITIAL_DEPENDENCIES = {"x": ("x0",), "y": ("y0",), "theta": ("theta0",), "phi": ("phi0",)}
 CONTROLLER_INPUT_VARIABLES = (
     ("x", "m", "measured x of the rear-axle midpoint"),
     ("y", "m", "measured y of the rear-axle midpoint"),

@@ -2,58 +2,68 @@
 
 Standard library only (bundled into the FMUs with the rest of the core). pythonfmu's classes are passed in by
 the slave, so this module never imports pythonfmu. A slave using these helpers keeps its model in
-``slave.model`` (None until the parameters have been validated) and its last error in ``slave.error``.
+``slave.model`` (None until the parameters have been validated as a whole).
+
+Refusals are :class:`SlaveError`: carcosim's FMU runtime (fmu_src/python_runtime) returns its ``fmi2_status``
+(fmi2Error) from the FMI call and logs its message; the instance stays usable. A value outside its parameter's
+domain is refused by the fmi2Set* call that sets it; conditions between parameters (tf > t0, Hurwitz gains, ...)
+when the set is next used, at fmi2EnterInitializationMode or fmi2ExitInitializationMode at the latest.
 """
 
 from __future__ import annotations
 
-from .params import InvalidParameter
+from .params import InvalidParameter, check_parameter
 
-__all__ = ["register_parameters", "ensure_model", "require_model", "save_state", "restore_state"]
+__all__ = ["SlaveError", "register_parameters", "ensure_model", "save_state", "restore_state"]
+
+FMI2_ERROR = 3
 
 
-def register_parameters(slave, table, defaults, kinds, causality, variability) -> tuple:
+class SlaveError(ValueError):
+    """A refused call or value; the FMU returns ``fmi2_status`` (fmi2Error), logs the message, stays usable."""
+
+    fmi2_status = FMI2_ERROR
+
+
+def register_parameters(slave, table, domains, defaults, kinds, causality, variability) -> tuple:
     """Register every row ``(name, kind, unit, description)`` of ``table`` as a parameter of ``slave``.
 
-    ``kinds`` maps "Real"/"Integer"/"Boolean" to pythonfmu's variable classes. Setting a parameter discards the
-    model, which :func:`ensure_model` rebuilds (and validates) before it is next used. Returns the names.
+    ``kinds`` maps "Real"/"Integer"/"Boolean" to pythonfmu's variable classes, ``domains`` the names to their
+    :class:`~.params.Domain`. Setting a parameter checks the value (kind and domain; a bad one is refused with a
+    :class:`SlaveError` naming the variable and the value) and discards the model, which :func:`ensure_model`
+    rebuilds (and validates as a whole) before it is next used. Returns the names.
     """
     for name, kind, _unit, desc in table:
         setattr(slave, name, defaults[name])
         slave.register_variable(kinds[kind](name, causality=causality, variability=variability, description=desc,
-                                            setter=_invalidating_setter(slave, name)))
+                                            setter=_validating_setter(slave, table, domains, name)))
     return tuple(name for name, *_ in table)
 
 
-def _invalidating_setter(slave, name):
+def _validating_setter(slave, table, domains, name):
     def setter(value):
+        try:
+            check_parameter(table, domains, name, value)
+        except InvalidParameter as e:
+            raise SlaveError(f"invalid parameter {name} = {value!r}: {e}") from None
         setattr(slave, name, value)
         slave.model = None
     return setter
 
 
-def ensure_model(slave, names, make_params, make_model, error_status):
-    """``slave.model``, built from the parameters ``names`` if needed; None (and a logged error) if invalid.
+def ensure_model(slave, names, make_params, make_model):
+    """``slave.model``, built from the parameters ``names`` if needed.
 
-    ``make_params(values)`` validates (raising :class:`InvalidParameter`), ``make_model(params)`` builds.
-    The logged message names the variable and the value.
+    ``make_params(values)`` validates (raising :class:`InvalidParameter`), ``make_model(params)`` builds. An
+    invalid set raises :class:`SlaveError` whose message names the variable and the value.
     """
     if slave.model is None:
         try:
             params = make_params({n: getattr(slave, n) for n in names})
         except InvalidParameter as e:
-            slave.error = f"invalid parameter {e.name.split('.')[-1]} = {e.value!r}: {e}"
-            slave.log(slave.error, error_status)
-            return None
+            raise SlaveError(f"invalid parameter {e.name.split('.')[-1]} = {e.value!r}: {e}") from None
         slave.model = make_model(params)
-        slave.error = None
     return slave.model
-
-
-def require_model(model, slave) -> None:
-    """Fail (initialization) when the parameters did not validate; the error was logged by :func:`ensure_model`."""
-    if model is None:
-        raise ValueError(slave.error)
 
 
 def save_state(slave, names) -> dict:
