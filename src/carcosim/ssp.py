@@ -28,6 +28,7 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 # instance name -> FMU model; listed in the order of the results columns
 COMPONENTS = (("plant", "CarPlant"), ("controller", "IsmcController"))
@@ -80,7 +81,8 @@ def ssd_text(parameter_set: str = "paper-ismc", step: float = 1e-3, start: float
     units = set()
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<ssd:SystemStructureDescription xmlns:ssd="{NS["ssd"]}" xmlns:ssc="{NS["ssc"]}" '
-           f'xmlns:ssv="{NS["ssv"]}" xmlns:osp="{NS["osp"]}" version="1.0" name="{SYSTEM_NAME}">',
+           f'xmlns:ssv="{NS["ssv"]}" xmlns:osp="{NS["osp"]}" xmlns:oms="{NS["oms"]}" version="1.0" '
+           f'name="{SYSTEM_NAME}">',
            f'  <ssd:System name="{SYSTEM_NAME}" description="car-like robot (CarPlant) in closed loop with the '
            'flatness-based ISMC controller (IsmcController)">',
            "    <ssd:Elements>"]
@@ -103,6 +105,15 @@ def ssd_text(parameter_set: str = "paper-ismc", step: float = 1e-3, start: float
         out.append(f'      <ssd:Connection startElement="{s}" startConnector="{sc}" endElement="{e}" '
                    f'endConnector="{ec}"/>')
     out.append("    </ssd:Connections>")
+    # OMSimulator's command line runs an .ssp only with its own master named here (a plain one: "[NewSystem]
+    # internal error"); fmpy, libcosim and ecos ignore it
+    out.append("    <ssd:Annotations>")
+    out.append('      <ssc:Annotation type="org.openmodelica">')
+    out.append("        <oms:Annotations><oms:SimulationInformation>")
+    out.append(f'          <oms:FixedStepMaster description="oms-ma" stepSize="{step!r}" relativeTolerance="0.0001"/>')
+    out.append("        </oms:SimulationInformation></oms:Annotations>")
+    out.append("      </ssc:Annotation>")
+    out.append("    </ssd:Annotations>")
     out.append("  </ssd:System>")
     out.append("  <ssd:Units>")
     for u in sorted(units):
