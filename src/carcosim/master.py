@@ -35,12 +35,14 @@ import hashlib
 import math
 import shutil
 import signal
+import tempfile
 import threading
 import time as _time
 from dataclasses import dataclass
 from pathlib import Path
 
 from . import kernel as _kernel
+from .archives import extract_archive
 from .errors import CarcosimError, OverrideError, SimulationError, SspError
 from .fmus import guard_pythonfmu_exit
 from .kernel import COPY, GET, SET, STEP
@@ -84,12 +86,14 @@ def _extracted(fmu_path) -> str:
     Loading one library per FMU (not one per run) keeps a long-lived process (a sweep worker) from accumulating
     hundreds of copies of the same shared library and Python module state.
     """
-    from fmpy import extract
-
-    key = hashlib.sha256(Path(fmu_path).read_bytes()).hexdigest()
+    with open(fmu_path, "rb") as f:
+        key = hashlib.file_digest(f, "sha256").hexdigest()
     folder = _EXTRACTED.get(key)
     if folder is None or not Path(folder).is_dir():
-        folder = _EXTRACTED[key] = extract(str(fmu_path))
+        # a private folder; the archive is checked member by member and streamed with limits
+        folder = tempfile.mkdtemp(prefix="carcosim-fmu-")
+        extract_archive(fmu_path, folder, "an FMU")
+        _EXTRACTED[key] = folder
     return folder
 
 

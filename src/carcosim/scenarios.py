@@ -51,6 +51,9 @@ VARIABLE_TYPES = {
 }
 
 
+MAX_STEPS = 5_000_000  # communication points of one run (results.csv grows by about 300 bytes a step)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One closed-loop run: parameters of both blocks, the communication step ``step`` and the stop time.
@@ -76,7 +79,14 @@ class Scenario:
         if self.stop is not None and not self.stop > self.start:
             raise InvalidParameter("stop", self.stop, f"must be > the start time {self.start!r}")
         n = (self.stop_time - self.start) / self.step
-        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        if not math.isfinite(n) or n > MAX_STEPS + 0.5:
+            raise InvalidParameter("step", self.step, f"gives more than {MAX_STEPS} steps over the run [{self.start!r}, "
+                                   f"{self.stop_time!r}] s; use a larger step or a shorter run")
+        if round(n) < 1:
+            raise InvalidParameter("step", self.step, f"is longer than the run [{self.start!r}, {self.stop_time!r}] s")
+        # whole steps: t0 + N h must land on the stop, to 1e-9 of a step beyond the rounding of the clock itself
+        tolerance = max(1e-9 * self.step, 8 * math.ulp(max(abs(self.start), abs(self.stop_time))))
+        if abs(self.start + round(n) * self.step - self.stop_time) > tolerance:
             raise InvalidParameter(
                 "step", self.step, f"must divide the run [{self.start!r}, {self.stop_time!r}] s into whole steps")
 

@@ -9,12 +9,14 @@ schema validation, plus the parts it ignores) and checks it, raising :class:`Ssp
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from .archives import copy_member, open_archive, read_member
 from .errors import SspError
 from .fmus import FMUS, UNITS
 
@@ -30,6 +32,7 @@ NS = {
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
     "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
+COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 # instance name -> FMU model; listed in the order of the results columns
 COMPONENTS = (("plant", "CarPlant"), ("controller", "IsmcController"))
 CONNECTIONS = tuple(("plant", n, "controller", n) for n in ("x", "y", "theta", "phi")) + tuple(
@@ -258,15 +261,11 @@ def read_system(ssp_path) -> System:
     from fmpy.ssp.ssd import read_ssd
 
     ssp_path = Path(ssp_path)
-    if not ssp_path.is_file():
-        raise SspError(f"{ssp_path}: no such SSP file")
-    if not zipfile.is_zipfile(ssp_path):
-        raise SspError(f"{ssp_path}: not an SSP archive (not a zip file)")
-    with zipfile.ZipFile(ssp_path) as z:
+    with open_archive(ssp_path, "an SSP archive") as z:
         names = set(z.namelist())
         if "SystemStructure.ssd" not in names:
             raise SspError(f"{ssp_path}: no SystemStructure.ssd at the root of the archive")
-        ssd_bytes = z.read("SystemStructure.ssd")
+        ssd_bytes = read_member(z, "SystemStructure.ssd", ssp_path)  # bounded before fmpy reads it whole
         try:
             ssd = read_ssd(str(ssp_path), validate=True)
         except Exception as e:  # fmpy raises plain exceptions (schema, XML)
@@ -283,12 +282,19 @@ def read_system(ssp_path) -> System:
         workdir = tempfile.TemporaryDirectory(prefix="carcosim-ssp-")
         components = []
         try:
-            for el in ssd.system.elements:
+            seen = set()
+            for i, el in enumerate(ssd.system.elements):
+                if not isinstance(el.name, str) or not COMPONENT_NAME.fullmatch(el.name):
+                    raise SspError(f"{ssp_path}: component name {el.name!r} must be an identifier (a letter or _, "
+                                   "then letters, digits or _; carcosim names columns and parameters INSTANCE.NAME)")
+                if el.name in seen:
+                    raise SspError(f"{ssp_path}: two components are named {el.name!r}")
+                seen.add(el.name)
                 src = el.source
                 if src is None or src not in names:
                     raise SspError(f"{ssp_path}: component {el.name!r}: FMU {src!r} is missing from the archive")
-                fmu_file = Path(workdir.name) / f"{el.name}.fmu"
-                fmu_file.write_bytes(z.read(src))
+                fmu_file = Path(workdir.name) / f"component{i}-{el.name}.fmu"  # a name checked above, never a path
+                copy_member(z, src, fmu_file, ssp_path)
                 connectors = []
                 for c in el.connectors:
                     connectors.append((c.name, c.kind, _connector_type(root, el.name, c.name)))
@@ -298,7 +304,7 @@ def read_system(ssp_path) -> System:
                         ref = b.source
                         if ref not in names:
                             raise SspError(f"{ssp_path}: component {el.name!r}: parameter set {ref!r} is missing")
-                        params.update(read_ssv(z.read(ref), origin=f"{ssp_path}!{ref}"))
+                        params.update(read_ssv(read_member(z, ref, ssp_path), origin=f"{ssp_path}!{ref}"))
                     elif b.parameterValues is not None:
                         for p in b.parameterValues.parameters:
                             params[p.name] = p.value

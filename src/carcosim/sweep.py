@@ -35,11 +35,14 @@ whatever the executor.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import itertools
 import json
 import math
 import os
+import re
+import shutil
 import tempfile
 import time
 import tomllib
@@ -52,6 +55,7 @@ __all__ = ["SweepSpec", "Run", "load_spec", "plan_runs", "run_one", "run_sweep",
            "RUNS_FILE"]
 
 RUNS_FILE = "runs.csv"
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")  # a sweep or mode name: a file name, never a path
 DISTRIBUTIONS = ("uniform", "normal", "grid")
 FIXED_COLUMNS = ("run", "realization", "mode", "status", "error", "wall_time_s")
 SUMMARY_METRICS = ("rms_position_error_m", "peak_position_error_m", "chattering_u1_per_s", "chattering_u2_per_s")
@@ -172,7 +176,14 @@ def load_spec(path) -> SweepSpec:
                 ov.append((inst, param, value))
             modes.append((mode, tuple(ov)))
         modes = tuple(modes)
-    spec = SweepSpec(name=str(data.get("name", path.stem)), base=str(base), samples=samples, seed=seed,
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not SAFE_NAME.fullmatch(name):
+        raise bad(f"name must be 1-100 letters, digits, '_', '-' or '.', starting with a letter or digit (it names the "
+                  f"output folder sweep-NAME); got {name!r}")
+    for mode, _ov in modes:
+        if not SAFE_NAME.fullmatch(str(mode)):
+            raise bad(f"mode name {mode!r} must be 1-100 letters, digits, '_', '-' or '.' (it names runs)")
+    spec = SweepSpec(name=name, base=str(base), samples=samples, seed=seed,
                      varied=tuple(varied), modes=modes, step=data.get("step"), stop=data.get("stop"),
                      coupling=coupling, source=data)
     # the fixed part must be valid: a bad step or stop is the spec's fault, not a failed run
@@ -232,16 +243,25 @@ def plan_runs(spec: SweepSpec) -> list:
     return runs
 
 
+_SHIPPED = {}  # sha-256 of shipped .ssp bytes -> its file in this process's private folder
+
+
 def _ssp_file(ssp_path, ssp_bytes):
-    """The .ssp to load on this worker: the path when it exists here, else the shipped bytes (cached by hash)."""
+    """The .ssp to load on this worker: the path when it exists here, else the shipped bytes, written once per
+    process into a private folder (mkdtemp, mode 0700: no other user can plant or change the file) and removed
+    at exit."""
     if ssp_bytes is None:
         return Path(ssp_path)
-    digest = hashlib.sha256(ssp_bytes).hexdigest()[:16]
-    cached = Path(tempfile.gettempdir()) / f"carcosim-{digest}.ssp"
-    if not cached.is_file():
-        tmp = cached.with_suffix(f".{os.getpid()}.part")
-        tmp.write_bytes(ssp_bytes)
-        os.replace(tmp, cached)
+    digest = hashlib.sha256(ssp_bytes).hexdigest()
+    cached = _SHIPPED.get(digest)
+    if cached is None or not cached.is_file():
+        folder = Path(tempfile.mkdtemp(prefix="carcosim-ssp-"))
+        atexit.register(shutil.rmtree, folder, True)
+        cached = folder / "shipped.ssp"
+        fd = os.open(cached, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "wb") as f:
+            f.write(ssp_bytes)
+        _SHIPPED[digest] = cached
     return cached
 
 

@@ -1,0 +1,126 @@
+"""Reading the zip archives that come from outside (.ssp, .fmu) as hostile input.
+
+Every member name is checked before anything is written (no absolute path, no ``..``, no backslash or drive,
+no NUL), the number of members is bounded, and members are streamed with a byte limit that counts what is really
+decompressed (a header that lies about the size changes nothing): a zip bomb is refused after at most the limit,
+in bounded memory, and a folder being extracted into is removed again on any error. Errors are
+:class:`~carcosim.errors.SspError` naming the archive and the member.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from .errors import SspError
+
+__all__ = ["MAX_MEMBERS", "MAX_XML_BYTES", "MAX_MEMBER_BYTES", "MAX_TOTAL_BYTES", "open_archive", "read_member",
+           "copy_member", "extract_archive", "check_member_name"]
+
+MAX_MEMBERS = 10_000  # an .ssp or .fmu with more members is refused
+MAX_XML_BYTES = 64 << 20  # SystemStructure.ssd, an .ssv, a modelDescription.xml
+MAX_MEMBER_BYTES = 1 << 30  # any other member (an FMU inside an .ssp, a shared library)
+MAX_TOTAL_BYTES = 4 << 30  # everything extracted from one archive
+_CHUNK = 1 << 20
+
+
+def check_member_name(archive, name: str) -> str:
+    """``name`` if it is a relative path that stays inside the archive's folder; else :class:`SspError`."""
+    parts = PurePosixPath(name).parts
+    bad = (not name or "\0" in name or "\\" in name or name.startswith("/") or (len(name) > 1 and name[1] == ":")
+           or any(p == ".." for p in parts))
+    if bad:
+        raise SspError(f"{archive}: member {name!r} is not a relative path inside the archive; refused")
+    return name
+
+
+def open_archive(path, what: str = "an archive") -> zipfile.ZipFile:
+    """Open a zip archive after checking that it is one, its member count and every member's name.
+
+    ``what`` names the kind of file in messages, with its article ("an SSP archive", "an FMU")."""
+    path = Path(path)
+    if not path.is_file():
+        raise SspError(f"{path}: no such file ({what} was expected)")
+    try:
+        z = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as e:
+        raise SspError(f"{path}: not {what} (not a readable zip archive: {e})") from None
+    infos = z.infolist()
+    if len(infos) > MAX_MEMBERS:
+        z.close()
+        raise SspError(f"{path}: {len(infos)} members, more than the {MAX_MEMBERS} allowed; refused")
+    try:
+        for info in infos:
+            check_member_name(path, info.filename)
+    except SspError:
+        z.close()
+        raise
+    return z
+
+
+def _stream(z: zipfile.ZipFile, name: str, limit: int, archive, sink) -> int:
+    try:
+        info = z.getinfo(name)
+    except KeyError:
+        raise SspError(f"{archive}: no member {name!r}") from None
+    if info.file_size > limit:
+        raise SspError(f"{archive}: member {name!r} is {info.file_size} bytes, more than the {limit} allowed")
+    total = 0
+    try:
+        with z.open(info) as f:
+            while True:
+                chunk = f.read(_CHUNK)
+                if not chunk:
+                    return total
+                total += len(chunk)
+                if total > limit:
+                    raise SspError(f"{archive}: member {name!r} decompresses to more than the {limit} bytes "
+                                   "allowed; refused")
+                sink(chunk)
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, NotImplementedError) as e:
+        raise SspError(f"{archive}: member {name!r} cannot be read: {e}") from None
+
+
+def read_member(z: zipfile.ZipFile, name: str, archive, limit: int = MAX_XML_BYTES) -> bytes:
+    """The bytes of member ``name``, read with at most ``limit`` bytes in memory."""
+    parts = []
+    _stream(z, name, limit, archive, parts.append)
+    return b"".join(parts)
+
+
+def copy_member(z: zipfile.ZipFile, name: str, dest: Path, archive, limit: int = MAX_MEMBER_BYTES) -> int:
+    """Stream member ``name`` into the new file ``dest`` (created exclusively, private); returns its size."""
+    fd = os.open(dest, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    try:
+        with os.fdopen(fd, "wb") as out:
+            return _stream(z, name, limit, archive, out.write)
+    except BaseException:
+        Path(dest).unlink(missing_ok=True)
+        raise
+
+
+def extract_archive(path, dest, what: str = "an FMU") -> Path:
+    """Extract every member of ``path`` into ``dest`` (an empty folder, made private if new, such as one from
+    :func:`tempfile.mkdtemp`) with the limits above; returns ``dest``, removed again on any error."""
+    dest = Path(dest)
+    dest.mkdir(mode=0o700, exist_ok=True)
+    if any(dest.iterdir()):
+        raise SspError(f"{dest}: not an empty folder to extract {path} into")
+    try:
+        with open_archive(path, what) as z:
+            total = 0
+            for info in z.infolist():
+                target = dest.joinpath(*PurePosixPath(info.filename).parts)
+                if info.is_dir():
+                    target.mkdir(parents=True, exist_ok=True)
+                    continue
+                target.parent.mkdir(parents=True, exist_ok=True)
+                total += copy_member(z, info.filename, target, path, min(MAX_MEMBER_BYTES, MAX_TOTAL_BYTES - total))
+                if info.external_attr >> 16 & 0o111:
+                    target.chmod(0o700)
+    except BaseException:
+        shutil.rmtree(dest, ignore_errors=True)
+        raise
+    return dest

@@ -1,0 +1,192 @@
+"""Hostile and clumsy input: names that would become paths, archive bombs, numbers outside their domain.
+
+Each test tries several variants of its class; the file that must not be written is not written, the run that
+must not start does not start, the message names the culprit, and the CLI exits 2 without a traceback.
+"""
+
+import os
+import subprocess
+import sys
+import textwrap
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from carcosim.archives import MAX_MEMBERS, MAX_XML_BYTES, extract_archive
+from carcosim.errors import CarcosimError, SspError
+from carcosim.ssp import read_system
+
+
+def _rewrite_ssp(src, dest, ssd_edit=None, extra=()):
+    """A copy of the .ssp ``src`` with its SystemStructure.ssd edited and ``extra`` (name, bytes) members added."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == "SystemStructure.ssd" and ssd_edit:
+                data = ssd_edit(data.decode()).encode()
+            zout.writestr(item, data)
+        for name, data in extra:
+            zout.writestr(name, data)
+    return dest
+
+
+@pytest.mark.parametrize("name", ["../../escaped", "/tmp/carcosim-absolute-escape", "sub/dir", "plant.x", "",
+                                  "a b"])
+def test_component_name_never_becomes_a_path(built, tmp_path, name):
+    victim = tmp_path / "victim"
+    victim.mkdir()
+    bad_name = name.replace("/tmp/", str(tmp_path) + "/")
+    ssp = _rewrite_ssp(built["ssp"], tmp_path / "bad.ssp",
+                       lambda t: t.replace('Component name="plant"', f'Component name="{bad_name}"')
+                       .replace('startElement="plant"', f'startElement="{bad_name}"')
+                       .replace('endElement="plant"', f'endElement="{bad_name}"'))
+    before = {p for p in tmp_path.rglob("*")}
+    cwd = os.getcwd()
+    os.chdir(victim)
+    try:
+        with pytest.raises(SspError) as e:
+            read_system(ssp)
+    finally:
+        os.chdir(cwd)
+    assert repr(bad_name) in str(e.value) or "not valid SSP" in str(e.value)
+    assert {p for p in tmp_path.rglob("*")} == before  # nothing written anywhere under the test's folder
+    assert not Path(str(tmp_path) + "/carcosim-absolute-escape.fmu").exists()
+
+
+def test_two_components_with_one_name_are_refused(built, tmp_path):
+    ssp = _rewrite_ssp(built["ssp"], tmp_path / "dup.ssp",
+                       lambda t: t.replace('Component name="controller"', 'Component name="plant"'))
+    with pytest.raises(SspError):
+        read_system(ssp)
+
+
+@pytest.mark.parametrize("member", ["../outside.txt", "/abs/outside.txt", "resources/../../outside.txt",
+                                    "C:/outside.txt", "back\\slash.txt"])
+def test_fmu_member_outside_its_folder_is_refused_and_nothing_extracted(tmp_path, member):
+    fmu = tmp_path / "evil.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", "<x/>")
+        z.writestr(member, "pwned")
+    dest = tmp_path / "x" / "unzipped"
+    dest.parent.mkdir()
+    with pytest.raises(SspError) as e:
+        extract_archive(fmu, dest)
+    assert repr(member) in str(e.value)
+    assert not dest.exists()
+    assert not any(p.name == "outside.txt" for p in tmp_path.rglob("*"))
+
+
+BOMB_READER = textwrap.dedent('''
+    import resource, sys, time
+    from carcosim.errors import SspError
+    from carcosim.ssp import read_system
+    from carcosim.archives import extract_archive
+    t = time.perf_counter()
+    try:
+        if sys.argv[2] == "ssp":
+            read_system(sys.argv[1])
+        else:
+            extract_archive(sys.argv[1], sys.argv[3])
+    except SspError as e:
+        print("refused:", e)
+    print("seconds", time.perf_counter() - t)
+    print("maxrss_mb", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+''')
+
+
+def _zeros_member(z, name, size):
+    info = zipfile.ZipInfo(name)
+    info.compress_type = zipfile.ZIP_DEFLATED
+    with z.open(info, "w", force_zip64=True) as f:
+        block = bytes(1 << 20)
+        for _ in range(size >> 20):
+            f.write(block)
+
+
+def _run_bomb(tmp_path, archive, kind):
+    script = tmp_path / "bomb.py"
+    script.write_text(BOMB_READER)
+    proc = subprocess.run([sys.executable, str(script), str(archive), kind, str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    fields = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if " " in line)
+    return fields, float(fields["seconds"]), float(fields["maxrss_mb"])
+
+
+@pytest.mark.parametrize("kind", ["huge-ssd", "huge-ssv", "many-members"])
+def test_ssp_bombs_are_refused_in_bounded_time_and_memory(built, tmp_path, kind):
+    bomb = tmp_path / f"{kind}.ssp"
+    if kind == "many-members":
+        _rewrite_ssp(built["ssp"], bomb, extra=[(f"resources/junk{i}.txt", b"") for i in range(MAX_MEMBERS + 1)])
+    else:
+        with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as zout:
+            target = "SystemStructure.ssd" if kind == "huge-ssd" else "resources/paper-ismc.plant.ssv"
+            for item in zin.infolist():
+                if item.filename != target:
+                    zout.writestr(item, zin.read(item))
+            _zeros_member(zout, target, MAX_XML_BYTES + (16 << 20))
+    assert bomb.stat().st_size < 8 << 20  # a small file that would decompress to more than the limit
+    fields, seconds, rss = _run_bomb(tmp_path, bomb, "ssp")
+    assert "refused:" in fields, fields
+    assert seconds < 20 and rss < 400, (seconds, rss)
+
+
+def test_fmu_bomb_is_refused_in_bounded_time_and_memory(tmp_path):
+    bomb = tmp_path / "bomb.fmu"
+    with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", "<x/>")
+        _zeros_member(z, "binaries/linux64/bomb.so", (1 << 30) + (1 << 20))
+    fields, seconds, rss = _run_bomb(tmp_path, bomb, "fmu")
+    assert "refused:" in fields and "more than" in fields["refused:"], fields
+    assert seconds < 20 and rss < 400, (seconds, rss)
+    assert not (tmp_path / "out").exists()
+
+
+# --- the CLI: bad numbers and names are refused before anything runs --------------------------------------------
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "carcosim.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+@pytest.mark.parametrize("args,culprit", [
+    (["--step", "1e7", "--stop", "2"], "step"),
+    (["--stop", "1e18"], "step"),
+    (["--stop", "1e308"], "step"),
+    (["--step", "1e-300"], "step"),
+    (["--step", "0.0007"], "whole steps"),
+    (["--stop", "20.0000001"], "whole steps"),
+    (["--set", "plant.substeps=4294967299"], "plant.substeps"),
+    (["--set", "plant.substeps=100000"], "plant.substeps"),
+    (["--set", "plant.substeps=0"], "plant.substeps"),
+])
+def test_numbers_outside_their_domain_are_refused_before_the_run(built, tmp_path, args, culprit):
+    out = tmp_path / "out"
+    proc = _cli("run", "paper-ismc", "--ssp", str(built["ssp"]), "--out", str(out), *args, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert culprit in proc.stderr and "Traceback" not in proc.stderr
+    assert not (out / "results.csv").exists() and not (out / "results.incomplete.csv").exists()
+
+
+@pytest.mark.parametrize("name", ["../escaped", "/tmp/abs", "a/b", "..", ".hidden", ""])
+def test_sweep_name_never_leaves_the_output_folder(built, tmp_path, name):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(f'name = "{name}"\nbase = "paper-ismc"\nsamples = 1\nstop = 0.01\n')
+    before = set(tmp_path.parent.iterdir())
+    proc = _cli("sweep", str(spec), "--ssp", str(built["ssp"]), cwd=tmp_path)
+    assert proc.returncode == 2 and "name" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert set(tmp_path.parent.iterdir()) == before and not (tmp_path / "out").exists()
+
+
+def test_shipped_ssp_is_private_to_the_worker_and_never_a_planted_file(tmp_path, built):
+    from carcosim import sweep
+
+    data = Path(built["ssp"]).read_bytes()
+    path = sweep._ssp_file(None, data)
+    assert path.read_bytes() == data
+    assert (path.parent.stat().st_mode & 0o777) == 0o700 and (path.stat().st_mode & 0o777) == 0o600
+    assert sweep._ssp_file(None, data) == path  # one copy per process
+    other = sweep._ssp_file(None, data + b"\0")
+    assert other != path and other.read_bytes() == data + b"\0"
