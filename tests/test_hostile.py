@@ -190,3 +190,99 @@ def test_shipped_ssp_is_private_to_the_worker_and_never_a_planted_file(tmp_path,
     assert sweep._ssp_file(None, data) == path  # one copy per process
     other = sweep._ssp_file(None, data + b"\0")
     assert other != path and other.read_bytes() == data + b"\0"
+
+
+# --- silent corruption: a sweep's rows never mix two models, damaged rows are redone, bad modes refused ---------
+
+SMALL = """
+name = "small"
+base = "{base}"
+samples = 2
+seed = 3
+stop = 0.02
+[vary]
+"plant.a1" = {{ uniform = [1.0, 2.0] }}
+"""
+
+
+def test_a_sweep_does_not_resume_over_another_model(built, tmp_path):
+    from carcosim.errors import SweepError
+    from carcosim.sweep import load_spec, run_sweep
+
+    base = tmp_path / "base.toml"
+    base.write_text('base = "paper-ismc"\n[set]\n"controller.M1" = 60.0\n')
+    spec_path = tmp_path / "spec.toml"
+    spec_path.write_text(SMALL.format(base=base))
+    out = tmp_path / "out"
+    res = run_sweep(load_spec(spec_path), built["ssp"], out, progress=False)
+    assert (res.ran, res.failed) == (2, 0)
+    assert run_sweep(load_spec(spec_path), built["ssp"], out, progress=False).skipped == 2  # same inputs: resumes
+    base.write_text('base = "paper-ismc"\n[set]\n"controller.M1" = 70.0\n')  # the base scenario changed
+    with pytest.raises(SweepError, match="base scenario file"):
+        run_sweep(load_spec(spec_path), built["ssp"], out, progress=False)
+    base.write_text('base = "paper-ismc"\n[set]\n"controller.M1" = 60.0\n')
+    other_ssp = tmp_path / "other.ssp"
+    _rewrite_ssp(built["ssp"], other_ssp, extra=[("resources/extra.txt", b"another build")])
+    with pytest.raises(SweepError, match="SSP file"):  # the FMUs (the .ssp) changed
+        run_sweep(load_spec(spec_path), other_ssp, out, progress=False)
+
+
+@pytest.mark.parametrize("damage", ["cut", "extra cell", "bad status"])
+def test_a_damaged_middle_row_is_done_again(built, tmp_path, damage, capsys):
+    from carcosim.sweep import load_spec, read_rows, run_sweep
+
+    spec_path = tmp_path / "spec.toml"
+    spec_path.write_text(SMALL.format(base="paper-ismc").replace("samples = 2", "samples = 3"))
+    out = tmp_path / "out"
+    run_sweep(load_spec(spec_path), built["ssp"], out, progress=False)
+    lines = (out / "runs.csv").read_text().splitlines(keepends=True)
+    middle = lines[2]
+    lines[2] = {"cut": middle[: len(middle) // 2] + "\n", "extra cell": middle.rstrip("\n") + ",x,y\n",
+                "bad status": middle.replace(",ok,", ",maybe,", 1)}[damage]
+    (out / "runs.csv").write_text("".join(lines))
+    res = run_sweep(load_spec(spec_path), built["ssp"], out, progress=False)
+    assert (res.ran, res.skipped) == (1, 2)
+    assert "line 3 is damaged" in capsys.readouterr().err
+    rows = read_rows(out)
+    assert [r["run"] for r in rows] == sorted({r["run"] for r in rows}) and len(rows) == 3
+    assert all(r["status"] == "ok" for r in rows)
+
+
+@pytest.mark.parametrize("mode_line,culprit", [('"controller.ismc" = "maybe"', "controller.ismc"),
+                                               ('"plant.L" = 0.0', "plant.L"),
+                                               ('"plant.substeps" = 1.5', "plant.substeps")])
+def test_a_mode_with_a_bad_value_is_refused_at_load(built, tmp_path, mode_line, culprit):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(f'name = "m"\nbase = "paper-ismc"\nsamples = 1\nstop = 0.01\n[modes.bad]\n{mode_line}\n')
+    proc = _cli("sweep", str(spec), "--ssp", str(built["ssp"]), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert proc.returncode == 2 and culprit in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert not (tmp_path / "out" / "runs.csv").exists()
+
+
+@pytest.mark.parametrize("edit,culprit", [
+    (lambda t: t.replace('<ssd:Connection startElement="controller" startConnector="u2" endElement="plant" '
+                         'endConnector="u2"/>',
+                         '<ssd:Connection startElement="controller" startConnector="u2" endElement="plant" '
+                         'endConnector="u2"/><ssd:Connection startElement="controller" startConnector="u1" '
+                         'endElement="plant" endConnector="u2"/>'), "two drivers"),
+])
+def test_an_input_with_two_drivers_is_refused(built, tmp_path, edit, culprit):
+    with pytest.raises(SspError, match=culprit):
+        read_system(_rewrite_ssp(built["ssp"], tmp_path / "bad.ssp", edit))
+
+
+@pytest.mark.parametrize("param,value,culprit", [("L", "0.0", "plant.L"), ("substeps", "0", "plant.substeps"),
+                                                 ("theta0", "2.0", "plant.theta0"), ("L", "NaN", "plant.L"), ("a1", "INF", "plant.a1")])
+def test_parameter_sets_inside_an_ssp_are_validated_at_load(built, tmp_path, param, value, culprit):
+    with zipfile.ZipFile(built["ssp"]) as z:
+        ssv = z.read("resources/paper-ismc.plant.ssv").decode()
+    import re
+
+    ssv = re.sub(rf'(<ssv:Parameter name="{param}"><ssv:\w+ value=")[^"]*', rf"\g<1>{value}", ssv)
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(bad, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            zout.writestr(item, ssv.encode() if item.filename == "resources/paper-ismc.plant.ssv" else data)
+    with pytest.raises(SspError, match=culprit):
+        read_system(bad)

@@ -17,6 +17,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .archives import copy_member, open_archive, read_member
+from .core.params import InvalidParameter, check_parameter
 from .errors import SspError
 from .fmus import FMUS, UNITS
 
@@ -208,22 +209,24 @@ def read_ssv(path_or_bytes, origin: str = "") -> dict:
         if not name or len(p) == 0:
             raise SspError(f"{origin}: a parameter without a name or a value")
         v = p[0]
-        tag = v.tag.split("}")[-1]
-        raw = v.get("value")
-        try:
-            if tag == "Real":
-                values[name] = float(raw)
-            elif tag == "Integer":
-                values[name] = int(raw)
-            elif tag == "Boolean":
-                if raw not in ("true", "false", "1", "0"):
-                    raise ValueError(raw)
-                values[name] = raw in ("true", "1")
-            else:
-                raise SspError(f"{origin}: parameter {name!r} has the unsupported type {tag}")
-        except (TypeError, ValueError):
-            raise SspError(f"{origin}: parameter {name!r} has the invalid {tag} value {raw!r}") from None
+        values[name] = _ssv_value(v.tag.split("}")[-1], v.get("value"), name, origin)
     return values
+
+
+def _ssv_value(tag: str, raw, name: str, origin):
+    """An SSP parameter value (text) of type ``tag`` as a Python bool/int/float."""
+    try:
+        if tag == "Real":
+            return float(raw)
+        if tag == "Integer":
+            return int(raw)
+        if tag == "Boolean":
+            if raw not in ("true", "false", "1", "0"):
+                raise ValueError(raw)
+            return raw in ("true", "1")
+    except (TypeError, ValueError):
+        raise SspError(f"{origin}: parameter {name!r} has the invalid {tag} value {raw!r}") from None
+    raise SspError(f"{origin}: parameter {name!r} has the unsupported type {tag}")
 
 
 @dataclass
@@ -307,7 +310,7 @@ def read_system(ssp_path) -> System:
                         params.update(read_ssv(read_member(z, ref, ssp_path), origin=f"{ssp_path}!{ref}"))
                     elif b.parameterValues is not None:
                         for p in b.parameterValues.parameters:
-                            params[p.name] = p.value
+                            params[p.name] = _ssv_value(p.type, p.value, p.name, f"{ssp_path}: {el.name}")
                 components.append(Component(el.name, fmu_file, connectors, params))
         except BaseException:
             workdir.cleanup()
@@ -317,10 +320,35 @@ def read_system(ssp_path) -> System:
                     stop if stop is not None else 20.0, step, workdir)
     try:
         _check_connections(ssp_path, system)
+        for c in system.components:
+            _check_bindings(ssp_path, c)
     except BaseException:
         system.close()
         raise
     return system
+
+
+def _model_name(fmu: Path) -> str | None:
+    """The modelName of an FMU's model description (read with the archive limits), None when unreadable."""
+    try:
+        with open_archive(fmu, "an FMU") as z:
+            root = ET.fromstring(read_member(z, "modelDescription.xml", fmu))
+    except (SspError, ET.ParseError):
+        return None
+    return root.get("modelName")
+
+
+def _check_bindings(ssp_path, component: Component) -> None:
+    """The parameter values an .ssp binds on one of carcosim's FMUs: known names, values in their domains."""
+    spec = FMUS.get(_model_name(component.fmu) or "")
+    if spec is None or not component.parameters:
+        return
+    for name, value in component.parameters.items():
+        try:
+            check_parameter(spec.parameters, spec.domains, name, value)
+        except InvalidParameter as e:
+            raise SspError(f"{ssp_path}: component {component.name!r} binds {component.name}.{name} = {value!r}: "
+                           f"{e.reason}") from None
 
 
 def _connector_type(root, element: str, connector: str) -> str | None:
@@ -334,7 +362,12 @@ def _connector_type(root, element: str, connector: str) -> str | None:
 
 def _check_connections(ssp_path, system: System) -> None:
     by_name = {c.name: {n: (k, t) for n, k, t in c.connectors} for c in system.components}
+    drivers = {}
     for s, sc, e, ec in system.connections:
+        if (e, ec) in drivers:
+            raise SspError(f"{ssp_path}: input {e}.{ec} has two drivers ({drivers[e, ec]} and {s}.{sc}); an input "
+                           "takes its value from one output")
+        drivers[e, ec] = f"{s}.{sc}"
         for elem, con, role in ((s, sc, "start"), (e, ec, "end")):
             if elem not in by_name:
                 raise SspError(f"{ssp_path}: connection {s}.{sc} -> {e}.{ec}: unknown {role} element {elem!r}")

@@ -43,6 +43,7 @@ import math
 import os
 import re
 import shutil
+import sys
 import tempfile
 import time
 import tomllib
@@ -103,7 +104,7 @@ def _number(x) -> bool:
 
 def load_spec(path) -> SweepSpec:
     """Read and check a sweep specification; every problem names the file and the key."""
-    from .scenarios import get_scenario, parse_override
+    from .scenarios import apply_overrides, get_scenario, parse_override
     from .master import COUPLINGS
 
     path = Path(path)
@@ -174,6 +175,10 @@ def load_spec(path) -> SweepSpec:
                 inst, param, _ = parse_override(f"{key}=")
                 _check_parameter(inst, param, path)
                 ov.append((inst, param, value))
+            try:  # a value of the wrong kind or outside its domain is the spec's fault, not a failed run
+                apply_overrides(base_scenario, ov)
+            except (InvalidParameter, CarcosimError) as e:
+                raise bad(f"modes.{mode}: {e}") from None
             modes.append((mode, tuple(ov)))
         modes = tuple(modes)
     name = data.get("name", path.stem)
@@ -351,6 +356,19 @@ def read_rows(path) -> list:
     return list(csv.DictReader(text.splitlines()))
 
 
+def _damaged(row: dict, columns) -> bool:
+    """A row that is not a whole record of a finished run: missing or extra cells, an unknown status."""
+    if None in row or any(row.get(c) is None for c in columns):
+        return True
+    if row["status"] not in ("ok", "failed") or not row["realization"].isdigit():
+        return True
+    try:
+        float(row["wall_time_s"])
+    except ValueError:
+        return True
+    return False
+
+
 class RowLog:
     """runs.csv, appended one whole line per ``write``; on open, resumes what an earlier (killed) run wrote."""
 
@@ -369,7 +387,11 @@ class RowLog:
                     f.truncate(len(keep))
             if not keep:
                 self.path.write_text(header, encoding="utf-8")
-            for row in read_rows(self.path):
+            for n, row in enumerate(read_rows(self.path), start=2):
+                if _damaged(row, columns):
+                    print(f"carcosim: warning: {self.path} line {n} is damaged; its run will be done again",
+                          file=sys.stderr)
+                    continue
                 self.done.setdefault(row["run"], row)
         else:
             self.path.write_text(header, encoding="utf-8")
@@ -458,6 +480,21 @@ class SweepResult:
     summary: dict
 
 
+def _file_digest(path) -> str:
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def _input_digests(spec: SweepSpec, ssp_path) -> dict:
+    """What a sweep's rows depend on besides its spec: the .ssp (the FMUs) and a base scenario file's content."""
+    from .scenarios import BUILTIN
+
+    inputs = {"SSP file": _file_digest(ssp_path)}
+    if spec.base not in BUILTIN:
+        inputs["base scenario file"] = _file_digest(spec.base)
+    return inputs
+
+
 def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: str | None = None,
               dask_local: bool = False, progress: bool = True) -> SweepResult:
     """Run every run of ``spec`` not already in ``out_dir``; then write runs.csv in order and the summary."""
@@ -473,7 +510,8 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
         raise SweepError(f"{ssp_path} does not exist: run 'carcosim build' first, or pass --ssp FILE")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    record = {"spec": spec.source, "fingerprint": spec.fingerprint(), "name": spec.name}
+    record = {"spec": spec.source, "fingerprint": spec.fingerprint(), "name": spec.name,
+              "inputs": _input_digests(spec, ssp_path)}
     record_path = out_dir / "sweep.json"
     if record_path.is_file():
         try:
@@ -482,6 +520,11 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
             old = {}
         if old.get("fingerprint") != record["fingerprint"]:
             raise SweepError(f"{out_dir} holds another sweep ({old.get('name', '?')}); use another --out folder")
+        changed = [k for k, v in record["inputs"].items() if (old.get("inputs") or {}).get(k) != v]
+        if changed:
+            raise SweepError(f"{out_dir} holds runs of this sweep made with another {' and '.join(changed)} "
+                             "(changed since, or not recorded); its rows would mix two models: use another --out "
+                             "folder, or remove it to start again")
     else:
         from .results import write_json_atomic
 
