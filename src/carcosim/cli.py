@@ -7,10 +7,23 @@ stderr with exit status 2 (bad input) or 1 (a failed simulation or check); no tr
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
-from .errors import CarcosimError, InvalidParameter, SingularControl
+from .errors import CarcosimError, InvalidParameter, SingularControl, Terminated
+
+
+def _stop(signum, _frame):
+    """SIGINT and SIGTERM: unwind (clean up, keep the rows) with KeyboardInterrupt or :class:`Terminated`."""
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+if __name__ == "__main__":  # python -m carcosim.cli: handle the signals from the start (the console script
+    for _signum in (signal.SIGINT, signal.SIGTERM):  # imports this module as its first carcosim code, then main())
+        signal.signal(_signum, _stop)
 
 __all__ = ["main"]
 
@@ -102,14 +115,30 @@ def cmd_run(args) -> int:
     sc = _scenario(args)
     ssp = _default_ssp(args)
     out = Path(args.out)
-    res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet,
-                                                 engine=args.engine))
-    print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
-          f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
     from .analysis import evaluate_run
 
-    ok = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok)
+    try:
+        res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet,
+                                                     engine=args.engine))
+        print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
+              f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
+        ok = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok)
+    except KeyboardInterrupt:
+        _unfinished(out)
+        raise
     return 0 if ok else 1
+
+
+def _unfinished(out: Path) -> None:
+    """A run stopped by a signal, perhaps after its rows were complete (while it closed or evaluated them): what
+    was written must not look like a finished run, so the analysis files go and results.csv becomes
+    results.incomplete.csv."""
+    from .results import INCOMPLETE_NAME, RESULTS_NAME
+
+    for name in ("metrics.json", "checks.json", "run.json"):
+        (out / name).unlink(missing_ok=True)
+    if (out / RESULTS_NAME).is_file():
+        (out / RESULTS_NAME).replace(out / INCOMPLETE_NAME)
 
 
 def cmd_check(args) -> int:
@@ -270,18 +299,60 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """The ``carcosim`` command. Exit status: 0 done, 1 a failed simulation or check, 2 bad input, 130 Ctrl-C,
+    143 SIGTERM. Set ``CARCOSIM_DEBUG=1`` to see the traceback behind an error."""
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = {}
+    status = 130
+    try:
+        if in_main_thread:
+            previous = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        status = _main(argv)
+    except KeyboardInterrupt as e:  # outside the command's own handling (argument parsing, start-up)
+        status = 143 if isinstance(e, Terminated) else 130
+    finally:
+        if previous:  # the command is over: a late signal no longer changes its result
+            _restore(previous, ignore=argv is None)
+    return status
+
+
+def _restore(previous: dict, ignore: bool) -> None:
+    """Put the handlers back (or ignore the signals, as the process exits), even if a signal lands meanwhile."""
+    held = set(previous)
+    while True:
+        try:
+            signal.pthread_sigmask(signal.SIG_BLOCK, held)
+            for s, handler in previous.items():
+                signal.signal(s, signal.SIG_IGN if ignore else handler)
+            break
+        except KeyboardInterrupt:  # one that was already on its way: the next round finishes the job
+            continue
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
+
+
+def _main(argv) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    debug = os.environ.get("CARCOSIM_DEBUG") == "1"
     try:
         return args.func(args)
     except (InvalidParameter, CarcosimError, SingularControl) as e:
+        if debug:
+            raise
         from .errors import SimulationError
 
         print(f"carcosim: error: {e}", file=sys.stderr)
         return 1 if isinstance(e, SimulationError) else 2
-    except KeyboardInterrupt:
-        print("carcosim: interrupted", file=sys.stderr)
-        return 130
+    except OSError as e:  # an output folder that is a file, unwritable, a full disk: the environment, not a defect
+        if debug:
+            raise
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"carcosim: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as e:
+        terminated = isinstance(e, Terminated)
+        print("carcosim: terminated" if terminated else "carcosim: interrupted", file=sys.stderr)
+        return 143 if terminated else 130
 
 
 if __name__ == "__main__":

@@ -60,3 +60,8 @@ class ResultError(CarcosimError):
 
 class SweepError(CarcosimError):
     """A malformed sweep specification, or an output folder that holds a different sweep."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised by carcosim's command line where Python would die without cleaning up; handled like Ctrl-C
+    (the rows so far kept as results.incomplete.csv), with exit status 143."""

@@ -32,6 +32,7 @@ from __future__ import annotations
 import atexit
 import ctypes
 import hashlib
+import itertools
 import math
 import shutil
 import signal
@@ -103,13 +104,53 @@ def _remove_extracted():
         shutil.rmtree(folder, ignore_errors=True)
 
 
+_LOGS = {}  # componentEnvironment of a slave's instance -> its log
+_LOG_KEYS = itertools.count(1)
+_LOGGER = []  # [the logger function pointer for fmi2CallbackFunctions], made once
+
+
+def _dispatch_log(env, instance, status, category, message):
+    label = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"][status] if 0 <= status <= 5 else "?"
+    log = _LOGS.get(env or 0)
+    if log is not None:
+        log.append(f"[{label}] {message.decode('utf-8', 'replace')}")
+    else:  # an instance that is not a slave's (fmpy's own default callbacks route here too): print, as fmpy does
+        from fmpy.fmi2 import printLogMessage
+
+        printLogMessage(env, instance, status, category, message)
+
+
+def _logger_function():
+    """The logger of every slave: one function for the process, which finds the slave by componentEnvironment.
+
+    fmpy's printf-formatting proxy (``fmpy.logging.addLoggerProxy``) keeps a single process-wide pointer to the
+    Python function it forwards to, replaced by each call. One logger per slave therefore sent every FMU's
+    messages to the newest slave, and to freed memory once that slave was gone (a segfault at the next
+    message). Here the proxy forwards to one function that lives as long as the process.
+    """
+    if not _LOGGER:
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        template = fmi2CallbackFunctions()
+        template._dispatch = fmi2CallbackLoggerTYPE(_dispatch_log)
+        template.logger = template._dispatch
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(template))  # template.logger is now the formatting proxy
+        except Exception:  # formatting of printf-style messages is a convenience
+            pass
+        _LOGGER.extend([template.logger, template])  # both kept for the life of the process
+    return _LOGGER[0]
+
+
 class Slave:
     """One FMU instance of an execution, driven through fmpy's raw FMI 2.0 functions."""
 
     def __init__(self, name: str, fmu_path: Path):
         from fmpy import read_model_description
         from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+                               fmi2CallbackFunctions)
         from fmpy.fmi1 import calloc, free
 
         self.name = name
@@ -127,20 +168,14 @@ class Slave:
         self._initialized = False
         self._fatal = False
 
-        def logger(_component, _instance, status, category, message):
-            label = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"][status] if 0 <= status <= 5 else "?"
-            self.log.append(f"[{label}] {message.decode('utf-8', 'replace')}")
-
+        # the FMU's messages reach this slave's log through one process-wide logger (see _logger_function)
+        self._log_key = next(_LOG_KEYS)
+        _LOGS[self._log_key] = self.log
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self._callbacks.logger = _logger_function()
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(self._callbacks))
-        except Exception:  # formatting of printf-style messages is a convenience
-            pass
+        self._callbacks.componentEnvironment = self._log_key
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         # the step loop's three calls: own function objects from the same library, arguments prepared in bind()
@@ -327,6 +362,7 @@ class Slave:
         except Exception:
             pass
         self._instantiated = self._initialized = False
+        _LOGS.pop(self._log_key, None)
 
 
 class CsvObserver:
@@ -376,38 +412,49 @@ class MemoryObserver:
         return {name: data[:, i] for i, name in enumerate(self.names)}
 
 
-class _HeldInterrupt:
-    """Hold SIGINT while the FMUs run and deliver it between chunks of steps.
+_HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    pythonfmu turns a KeyboardInterrupt raised inside an FMU's Python code into fmi2Fatal, after which the FMU may
-    not even be freed. In the main thread, the step loop therefore only notes the signal, and :meth:`deliver`
-    hands it to the handler it replaced (Python's default raises KeyboardInterrupt) at a point outside the FMUs.
+
+class _HeldInterrupt:
+    """Hold SIGINT and SIGTERM while the FMUs are loaded and running; deliver them between FMI calls.
+
+    A signal handler's exception raised inside an FMU's Python code would abandon that FMU in the middle of a call
+    (pythonfmu's wrapper even made it fmi2Fatal). In the main thread, an execution therefore only notes a signal
+    during its FMU calls, and :meth:`deliver` hands it to the handler it replaced (Python's default raises
+    KeyboardInterrupt, carcosim's CLI raises :class:`~carcosim.errors.Terminated` for SIGTERM) at a point where
+    no FMU is running: between instantiations, after initialization and between chunks of steps. Nested holds
+    hand the signal to the outermost one.
     """
 
     def __enter__(self):
         self.pending = None
-        self.previous = None
+        self.previous = {}
         # only the main thread may set handlers; None: a handler installed outside Python, left alone
-        if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is not None:
-            self.previous = signal.signal(signal.SIGINT, self._note)
+        if threading.current_thread() is threading.main_thread():
+            for signum in _HELD_SIGNALS:
+                if signal.getsignal(signum) is not None:
+                    self.previous[signum] = signal.signal(signum, self._note)
         return self
 
     def _note(self, signum, _frame):
-        self.pending = signum
+        if self.pending is None:
+            self.pending = signum
 
     def deliver(self):
-        if self.pending is None:
+        signum, self.pending = self.pending, None
+        if signum is None or signum not in self.previous:
             return
-        self.pending = None
-        signal.signal(signal.SIGINT, self.previous)
-        signal.raise_signal(signal.SIGINT)  # the previous handler runs now (raises, ignores or terminates)
-        signal.signal(signal.SIGINT, self._note)
+        signal.signal(signum, self.previous[signum])
+        try:
+            signal.raise_signal(signum)  # the previous handler runs now (raises, ignores or terminates)
+        finally:
+            signal.signal(signum, self._note)
 
     def __exit__(self, *_exc):
-        if self.previous is not None:
-            signal.signal(signal.SIGINT, self.previous)
-            if self.pending is not None:  # arrived after the last chunk's delivery
-                signal.raise_signal(signal.SIGINT)
+        for signum, handler in self.previous.items():
+            signal.signal(signum, handler)
+        if self.pending is not None and self.pending in self.previous:  # arrived after the last delivery
+            signal.raise_signal(self.pending)
         return False
 
 
@@ -423,6 +470,7 @@ class Execution:
         self.engine_used = None  # "c" or "python" once the loop has started
         self.holds_python_lock = None  # with the C kernel: whether it kept the Python lock across its chunks
         self._failed_rows = None
+        self._interrupt = None  # the signal hold of a running run()
         self._op_times = ((), ())  # the C kernel's (op_time, op_count) in a timed run
         self.slaves = []
         self.observers = []
@@ -502,20 +550,20 @@ class Execution:
         clock = _time.perf_counter
         t_begin = clock()
         n = 0
+        interrupt = self._interrupt  # held by run(): a signal is delivered between chunks
         try:
-            with _HeldInterrupt() as interrupt:
-                while n <= n_steps:
-                    n_to = min(n + _CHUNK, n_steps + 1, n + BLOCK_ROWS - k)
-                    k = run_chunk(block, k, n, n_to)  # raises on failure, the rows so far in the block
-                    self.steps_done = min(n_to, n_steps)
-                    if progress is not None:
-                        progress(self.steps_done - min(n, n_steps))
-                    n = n_to
-                    if k == BLOCK_ROWS:
-                        for obs in observers:
-                            obs.record(block)
-                        k = 0
-                    interrupt.deliver()  # a Ctrl-C during the chunk: KeyboardInterrupt here, not in an FMU
+            while n <= n_steps:
+                n_to = min(n + _CHUNK, n_steps + 1, n + BLOCK_ROWS - k)
+                k = run_chunk(block, k, n, n_to)  # raises on failure, the rows so far in the block
+                self.steps_done = min(n_to, n_steps)
+                if progress is not None:
+                    progress(self.steps_done - min(n, n_steps))
+                n = n_to
+                if k == BLOCK_ROWS:
+                    for obs in observers:
+                        obs.record(block)
+                    k = 0
+                interrupt.deliver()  # a Ctrl-C during the chunk: KeyboardInterrupt here, not in an FMU
         finally:
             self.loop_time = clock() - t_begin
             if self._failed_rows is not None:
@@ -607,68 +655,80 @@ class Execution:
         return run
 
     def run(self, parameters: dict, start: float, step: float, n_steps: int, progress=None):
-        """Instantiate, initialize and step every slave ``n_steps`` times; observers see each ``t_n``."""
-        system = self.system
+        """Instantiate, initialize and step every slave ``n_steps`` times; observers see each ``t_n``.
+
+        SIGINT and SIGTERM are held for the whole run and delivered between FMI calls (:class:`_HeldInterrupt`);
+        the observers are finished and the slaves freed whatever happens."""
         stop = start + n_steps * step
         complete = False
-        try:
-            for comp in system.components:
-                self.slaves.append(Slave(comp.name, comp.fmu))
-            by_name = {s.name: s for s in self.slaves}
-            for name in parameters:
-                if name not in by_name:
-                    raise OverrideError(f"unknown instance {name!r}: the system has {', '.join(by_name)}")
-            for s in self.slaves:
-                s.instantiate()
-                comp = system.component(s.name)
-                s.set_parameters({**comp.parameters, **parameters.get(s.name, {})})
-            # connections as (source slave, source index, target slave, target index)
-            recorded = {c.name: ([n for n, k, _ in c.connectors if k == "input"],
-                                 [n for n, k, _ in c.connectors if k == "output"]) for c in system.components}
-            # the current row: time, then each slave's outputs and inputs (the recorded columns)
-            columns = ["time"]
-            for s in self.slaves:
-                ins, outs = recorded[s.name]
-                columns += [f"{s.name}.{n}" for n in outs] + [f"{s.name}.{n}" for n in ins]
-            row = (ctypes.c_double * len(columns))()
-            at = 1
-            for s in self.slaves:
-                s.bind(*recorded[s.name], row=row, at=at)
-                at += s.n_out + s.n_in
-                if self.timed:
-                    s.time_calls()
-            links = []
-            for src, sc, dst, dc in system.connections:
-                a, b = by_name[src], by_name[dst]
-                links.append((a, a.out_names.index(sc), b, b.in_names.index(dc)))
-            order = self._order()
-            incoming = {s.name: [(a, i, j) for a, i, b, j in links if b is s] for s in self.slaves}
-            # initialization, outputs propagated in dependency order
-            for s in self.slaves:
-                s.enter_initialization(start, stop)
-            for s in order:
-                inc = incoming[s.name]
-                for a in dict.fromkeys(a for a, _i, _j in inc):  # each source read once
-                    a.pull()
-                for a, i, j in inc:
-                    s.in_val[j] = a.out_val[i]
-                s.push()
-                s.pull()
-            for s in self.slaves:
-                s.exit_initialization()
-            for s in self.slaves:
-                s.pull()
-            for obs in self.observers:
-                obs.start(columns)
-            self._loop(row, self._plan(order, links, incoming), start, step, n_steps, progress)
-            self.fmi_calls_ok = True
-            complete = True
-        finally:
-            for obs in self.observers:
-                obs.finish(complete)
-            for s in self.slaves:
-                s.close()
+        with _HeldInterrupt() as self._interrupt:
+            try:
+                self._run(parameters, start, step, n_steps, stop, progress)
+                complete = True
+            finally:
+                for obs in self.observers:
+                    obs.finish(complete)
+                for s in self.slaves:
+                    s.close()
+                self._interrupt = None
         return self
+
+    def _run(self, parameters, start, step, n_steps, stop, progress):
+        """:meth:`run` under its signal hold: load, bind, initialize, then the step loop."""
+        system = self.system
+        interrupt = self._interrupt
+        for comp in system.components:
+            self.slaves.append(Slave(comp.name, comp.fmu))
+        by_name = {s.name: s for s in self.slaves}
+        for name in parameters:
+            if name not in by_name:
+                raise OverrideError(f"unknown instance {name!r}: the system has {', '.join(by_name)}")
+        for s in self.slaves:
+            s.instantiate()
+            interrupt.deliver()
+            comp = system.component(s.name)
+            s.set_parameters({**comp.parameters, **parameters.get(s.name, {})})
+        # connections as (source slave, source index, target slave, target index)
+        recorded = {c.name: ([n for n, k, _ in c.connectors if k == "input"],
+                             [n for n, k, _ in c.connectors if k == "output"]) for c in system.components}
+        # the current row: time, then each slave's outputs and inputs (the recorded columns)
+        columns = ["time"]
+        for s in self.slaves:
+            ins, outs = recorded[s.name]
+            columns += [f"{s.name}.{n}" for n in outs] + [f"{s.name}.{n}" for n in ins]
+        row = (ctypes.c_double * len(columns))()
+        at = 1
+        for s in self.slaves:
+            s.bind(*recorded[s.name], row=row, at=at)
+            at += s.n_out + s.n_in
+            if self.timed:
+                s.time_calls()
+        links = []
+        for src, sc, dst, dc in system.connections:
+            a, b = by_name[src], by_name[dst]
+            links.append((a, a.out_names.index(sc), b, b.in_names.index(dc)))
+        order = self._order()
+        incoming = {s.name: [(a, i, j) for a, i, b, j in links if b is s] for s in self.slaves}
+        # initialization, outputs propagated in dependency order
+        for s in self.slaves:
+            s.enter_initialization(start, stop)
+        for s in order:
+            inc = incoming[s.name]
+            for a in dict.fromkeys(a for a, _i, _j in inc):  # each source read once
+                a.pull()
+            for a, i, j in inc:
+                s.in_val[j] = a.out_val[i]
+            s.push()
+            s.pull()
+        for s in self.slaves:
+            s.exit_initialization()
+        for s in self.slaves:
+            s.pull()
+        interrupt.deliver()
+        for obs in self.observers:
+            obs.start(columns)
+        self._loop(row, self._plan(order, links, incoming), start, step, n_steps, progress)
+        self.fmi_calls_ok = True
 
 
 @dataclass

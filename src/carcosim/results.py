@@ -30,6 +30,7 @@ COLUMNS = (
     + tuple("controller." + n for n in CONTROLLER_OUTPUTS + CONTROLLER_INPUTS)
 )
 
+RESULTS_NAME = "results.csv"
 INCOMPLETE_NAME = "results.incomplete.csv"
 
 

@@ -424,15 +424,53 @@ def _local_results(todo, args, workers):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    from concurrent.futures.process import BrokenProcessPool
+
     # spawn: a worker starts clean (no FMU, thread or lock inherited from the parent)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    scratch, pool, futures, finished = None, None, [], False
+    try:
+        scratch = tempfile.mkdtemp(prefix="carcosim-workers-")  # the workers' temporary files, removed at the end
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_worker_init, initargs=(scratch,))
         futures = [pool.submit(run_one, run, *args) for run in todo]
+        for fut in as_completed(futures):
+            try:
+                row = fut.result()
+            except BrokenProcessPool:
+                raise SweepError("a worker process died (killed, or out of memory) while running a run; the finished "
+                                 "runs are kept: run the same command again to resume") from None
+            yield row
+        finished = True
+    finally:
+        for fut in futures:
+            fut.cancel()
         try:
-            for fut in as_completed(futures):
-                yield fut.result()
+            if pool is not None:
+                if not finished:  # interrupted, terminated or broken: the workers stop now, not after their runs
+                    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                        proc.kill()
+                pool.shutdown(wait=True, cancel_futures=True)
         finally:
-            for fut in futures:
-                fut.cancel()
+            if scratch is not None:
+                shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _worker_init(scratch):
+    """A local worker: Ctrl-C is the parent's to handle (it stops the workers), and a worker dies with its parent
+    (SIGKILL or SIGTERM of the parent no longer leaves workers running)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    tempfile.tempdir = scratch
+    try:
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # not Linux: the parent's clean-up still stops the workers
+        pass
+    if os.getppid() == 1:  # the parent died before the line above
+        os._exit(1)
 
 
 def _dask_results(todo, args, workers, scheduler):

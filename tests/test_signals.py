@@ -1,0 +1,99 @@
+"""Ctrl-C and SIGTERM stop any command at any moment: exit 130 / 143 (or 0 with complete results when the work
+was already done), never a traceback or a death by signal, no failed row that was not a real failure, no worker
+left running, no temporary folder left behind."""
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from carcosim.sweep import read_rows
+
+SWEEP = """
+name = "signals"
+base = "paper-ismc"
+samples = {samples}
+seed = 5
+stop = 0.4
+[vary]
+"plant.a1" = {{ uniform = [1.0, 2.0] }}
+"""
+
+
+def _try(cmd, tmp, delay, signum):
+    """Run ``cmd`` with a private TMPDIR, send ``signum`` after ``delay`` s; return (sent, rc, stderr, children)."""
+    env = dict(os.environ, TMPDIR=str(tmp))
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    time.sleep(delay)
+    children = []
+    sent = proc.poll() is None
+    if sent:
+        try:
+            children = psutil.Process(proc.pid).children(recursive=True)
+        except psutil.NoSuchProcess:
+            pass
+        proc.send_signal(signum)
+    _out, err = proc.communicate(timeout=120)
+    return sent, proc.returncode, err, children
+
+
+def _check_common(sent, rc, err, children, tmp, signum):
+    expected = {signal.SIGINT: 130, signal.SIGTERM: 143}[signum]
+    assert rc in ((expected, 0) if sent else (0,)), (rc, err[-2000:])
+    assert "Traceback" not in err, err[-3000:]
+    deadline = time.time() + 10
+    while time.time() < deadline and any(c.is_running() and c.status() != psutil.STATUS_ZOMBIE for c in children):
+        time.sleep(0.1)
+    alive = [c for c in children if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
+    assert not alive, f"orphaned processes: {alive}"
+    assert list(Path(tmp).iterdir()) == [], f"left in TMPDIR: {list(Path(tmp).iterdir())}"
+    return expected
+
+
+@pytest.mark.slow
+def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
+    rng = random.Random(2026)
+    spec2 = tmp_path / "two.toml"
+    spec2.write_text(SWEEP.format(samples=8))
+    tries = []
+    # (from 0.15 s on: before that Python itself is starting, and the signal's default action is the
+    # interpreter's, before any carcosim code runs)
+    # run: start-up, loading, instantiation, initialization, stepping, writing and analysis all take part of
+    # the ~1 s of the 20 s scenario; sweep: between runs and inside them, with 1 and 2 workers (~1.5 s)
+    for k in range(24):
+        tries.append(("run", None, rng.uniform(0.15, 1.0), rng.choice([signal.SIGINT, signal.SIGTERM])))
+    for k in range(26):
+        tries.append(("sweep", 1 + k % 2, rng.uniform(0.2, 1.4), rng.choice([signal.SIGINT, signal.SIGTERM])))
+    outcomes = {"stopped": 0, "finished": 0}
+    for k, (kind, workers, delay, signum) in enumerate(tries):
+        tmp = tmp_path / f"tmp{k}"
+        tmp.mkdir()
+        out = tmp_path / f"out{k}"
+        if kind == "run":
+            cmd = [sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--ssp", str(built["ssp"]),
+                   "--out", str(out)]
+        else:
+            cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec2), "--ssp", str(built["ssp"]),
+                   "--out", str(out), "--workers", str(workers)]
+        sent, rc, err, children = _try(cmd, tmp, delay, signum)
+        _check_common(sent, rc, err, children, tmp, signum)
+        if rc == 0:
+            outcomes["finished"] += 1
+            if kind == "run":
+                assert (out / "results.csv").is_file() and not (out / "results.incomplete.csv").exists()
+            else:
+                assert len(read_rows(out)) == 8
+        else:
+            outcomes["stopped"] += 1
+            if kind == "run":
+                assert not (out / "results.csv").exists()  # a stopped run never looks complete
+        if kind == "sweep" and (out / "runs.csv").is_file():
+            rows = read_rows(out)
+            assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows if r["status"] != "ok"]
+    assert outcomes["stopped"] >= 25, outcomes  # the signals really landed in the middle of the work
