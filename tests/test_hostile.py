@@ -286,3 +286,46 @@ def test_parameter_sets_inside_an_ssp_are_validated_at_load(built, tmp_path, par
             zout.writestr(item, ssv.encode() if item.filename == "resources/paper-ismc.plant.ssv" else data)
     with pytest.raises(SspError, match=culprit):
         read_system(bad)
+
+
+# --- crashes and tracebacks: one line and exit 2 instead --------------------------------------------------------
+
+def _bad_fmu(src, dest, kind):
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if kind == "no-binary" and item.filename.startswith("binaries/linux64/"):
+                continue
+            if kind == "no-resources" and item.filename.startswith("resources/"):
+                continue
+            if kind.startswith("identifier") and item.filename == "modelDescription.xml":
+                bad = {"identifier-path": "../../../tmp/x", "identifier-abs": "/tmp/x"}[kind]
+                data = data.replace(b'modelIdentifier="CarPlant"', f'modelIdentifier="{bad}"'.encode())
+            zout.writestr(item, data)
+    return dest
+
+
+@pytest.mark.parametrize("kind,culprit", [("no-binary", "no binary for this platform"),
+                                          ("identifier-path", "not a C identifier"),
+                                          ("identifier-abs", "not a C identifier"),
+                                          ("no-resources", "plant")])
+def test_a_broken_fmu_in_an_ssp_is_one_line_not_a_crash(built, tmp_path, kind, culprit):
+    fmu = _bad_fmu(built["CarPlant"], tmp_path / "CarPlant.fmu", kind)
+    ssp = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(ssp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            zout.writestr(item, fmu.read_bytes() if item.filename == "resources/CarPlant.fmu" else zin.read(item))
+    proc = _cli("run", "paper-ismc", "--ssp", str(ssp), "--out", str(tmp_path / "out"), "--stop", "0.01",
+                cwd=tmp_path)
+    assert proc.returncode in (1, 2) and culprit in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and proc.returncode > 0
+    proc = _cli("validate", str(fmu), cwd=tmp_path)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr + proc.stdout
+
+
+@pytest.mark.parametrize("out", ["a-file", "/proc/carcosim-cannot-write-here"])
+def test_an_output_folder_that_cannot_be_one_is_one_line(built, tmp_path, out):
+    (tmp_path / "a-file").write_text("not a folder")
+    proc = _cli("run", "paper-ismc", "--ssp", str(built["ssp"]), "--out", out, "--stop", "0.01", cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and out in proc.stderr, proc.stderr
+    assert (tmp_path / "a-file").read_text() == "not a folder"

@@ -126,6 +126,23 @@ def _finalize_pythonfmu_wrappers() -> None:
     _PYTHONFMU_WRAPPERS.clear()
 
 
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def binary_path(unzipdir, model_identifier):
+    """The linux64 library of an extracted FMU, or a message (str) saying why there is none to load.
+
+    The modelIdentifier names a file: a hostile one (``../../x``) would load a library from anywhere.
+    """
+    if not isinstance(model_identifier, str) or not _IDENTIFIER.fullmatch(model_identifier):
+        return f"modelIdentifier {model_identifier!r} is not a C identifier (it names the FMU's library); refused"
+    library = Path(unzipdir) / "binaries" / "linux64" / f"{model_identifier}.so"
+    if not library.is_file():
+        return (f"no binary for this platform (binaries/linux64/{model_identifier}.so is missing; a source-only "
+                "FMU must be compiled first)")
+    return library
+
+
 def find_fmu_src() -> Path:
     """The ``fmu_src`` folder: next to the package in a source checkout, or shipped inside it."""
     for cand in (PACKAGE_DIR.parent.parent / "fmu_src", PACKAGE_DIR / "fmu_src"):
@@ -420,13 +437,18 @@ def _smoke(path: Path, md) -> list:
     """Instantiate, initialize and step the FMU 100 times by itself; every output must stay finite."""
     import math
 
-    from fmpy import extract
     from fmpy.fmi2 import FMU2Slave
 
+    from .archives import extract_archive
+
     problems = []
-    unzipdir = extract(str(path))
+    unzipdir = tempfile.mkdtemp(prefix="carcosim-validate-")
     fmu = None
     try:
+        extract_archive(path, unzipdir)
+        library = binary_path(unzipdir, md.coSimulation.modelIdentifier if md.coSimulation else None)
+        if isinstance(library, str):
+            return [f"{path.name}: {library}"]
         fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                         instanceName="smoke")
         guard_pythonfmu_exit(fmu.dll)

@@ -45,7 +45,7 @@ from pathlib import Path
 from . import kernel as _kernel
 from .archives import extract_archive
 from .errors import CarcosimError, OverrideError, SimulationError, SspError
-from .fmus import guard_pythonfmu_exit
+from .fmus import binary_path, guard_pythonfmu_exit
 from .kernel import COPY, GET, SET, STEP
 
 __all__ = ["RunSettings", "Slave", "Execution", "CsvObserver", "MemoryObserver", "run_scenario", "COUPLINGS"]
@@ -164,6 +164,9 @@ class Slave:
             raise SspError(f"component {name!r}: {fmu_path.name} is not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.unzipdir = _extracted(fmu_path)
+        library = binary_path(self.unzipdir, self.md.coSimulation.modelIdentifier)
+        if isinstance(library, str):
+            raise SspError(f"component {name!r}: {fmu_path.name}: {library}")
         self._instantiated = False
         self._initialized = False
         self._fatal = False
