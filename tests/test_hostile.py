@@ -329,3 +329,30 @@ def test_an_output_folder_that_cannot_be_one_is_one_line(built, tmp_path, out):
     proc = _cli("run", "paper-ismc", "--ssp", str(built["ssp"]), "--out", out, "--stop", "0.01", cwd=tmp_path)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr and out in proc.stderr, proc.stderr
     assert (tmp_path / "a-file").read_text() == "not a folder"
+
+
+# --- a misspelt choice is refused at every entry point ----------------------------------------------------------
+
+@pytest.mark.parametrize("bad", ["gauss_seidel", "Jacobi", "", "gs"])
+def test_a_misspelt_coupling_is_refused_everywhere(built, tmp_path, bad):
+    from carcosim.master import Execution, RunSettings
+    from carcosim.reference import simulate_sampled
+    from carcosim.scenarios import BUILTIN
+
+    with pytest.raises(CarcosimError, match="coupling"):
+        RunSettings(coupling=bad)
+    system = read_system(built["ssp"])
+    try:
+        with pytest.raises(CarcosimError, match="coupling"):
+            Execution(system, bad)
+    finally:
+        system.close()
+    with pytest.raises(CarcosimError, match="coupling"):
+        simulate_sampled(BUILTIN["paper-ismc"].with_settings(stop=0.01), coupling=bad)
+    proc = _cli("run", "paper-ismc", "--ssp", str(built["ssp"]), "--coupling", bad, "--out", str(tmp_path / "o"),
+                cwd=tmp_path)
+    assert proc.returncode == 2 and "coupling" in proc.stderr and "Traceback" not in proc.stderr
+    spec = tmp_path / "spec.toml"
+    spec.write_text(f'name = "c"\nbase = "paper-ismc"\nsamples = 1\nstop = 0.01\ncoupling = "{bad}"\n')
+    proc = _cli("sweep", str(spec), "--ssp", str(built["ssp"]), "--out", str(tmp_path / "s"), cwd=tmp_path)
+    assert proc.returncode == 2 and "coupling" in proc.stderr and "Traceback" not in proc.stderr

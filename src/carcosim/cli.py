@@ -14,6 +14,7 @@ import threading
 from pathlib import Path
 
 from .errors import CarcosimError, InvalidParameter, SingularControl, Terminated
+from .options import Coupling, Engine
 
 
 def _stop(signum, _frame):
@@ -261,8 +262,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("run", help="co-simulate a scenario on the FMUs with carcosim's master")
     scenario_args(sp, "out/run")
     sp.add_argument("--ssp", help="the SSP archive (default build/CarIsmc.ssp)")
-    sp.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
-    sp.add_argument("--engine", choices=("auto", "c", "python"), default="auto",
+    sp.add_argument("--coupling", choices=[c.value for c in Coupling], default=Coupling.GAUSS_SEIDEL.value,
+                    help="gauss-seidel: the controller sees the pose just computed (zero delay, the default); jacobi: "
+                         "every FMU sees the values of the previous step (what libcosim and ecos do)")
+    sp.add_argument("--engine", choices=[e.value for e in Engine], default=Engine.AUTO.value,
                     help="the step loop: the C kernel (auto: when built) or Python; same results")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_run)

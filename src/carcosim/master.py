@@ -47,35 +47,31 @@ from .archives import extract_archive
 from .errors import CarcosimError, OverrideError, SimulationError, SspError
 from .fmus import binary_path, guard_pythonfmu_exit
 from .kernel import COPY, GET, SET, STEP
+from .options import Coupling, Engine, choice
 
 __all__ = ["RunSettings", "Slave", "Execution", "CsvObserver", "MemoryObserver", "run_scenario", "COUPLINGS"]
 
-COUPLINGS = ("gauss-seidel", "jacobi")
-ENGINES = ("auto", "c", "python")  # the step loop in the C kernel, in Python, or in C when it is built
+COUPLINGS = tuple(Coupling)
+ENGINES = tuple(Engine)  # the step loop in the C kernel, in Python, or in C when it is built
 BLOCK_ROWS = 2048
 _CHUNK = 512  # steps per call of the step loop: progress is reported (and Ctrl-C seen) at least this often
 _CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
-
-
-def _check_choice(what: str, value, choices) -> None:
-    if value not in choices:
-        raise CarcosimError(f"unknown {what} {value!r}: expected one of {', '.join(choices)}")
 
 
 @dataclass(frozen=True)
 class RunSettings:
     """How to run: coupling, step and stop time (None: the scenario's), progress bar."""
 
-    coupling: str = "gauss-seidel"
+    coupling: Coupling = Coupling.GAUSS_SEIDEL
     step: float | None = None
     stop: float | None = None
     progress: bool = False
     timed: bool = False  # time every FMI call of the step loop (RunResult.call_times)
-    engine: str = "auto"  # the step loop in C ("c", the default when built) or in Python ("python")
+    engine: Engine = Engine.AUTO  # the step loop in C ("c", the default when built) or in Python ("python")
 
     def __post_init__(self):
-        _check_choice("coupling", self.coupling, COUPLINGS)
-        _check_choice("engine", self.engine, ENGINES)
+        object.__setattr__(self, "coupling", choice(Coupling, self.coupling, "coupling"))
+        object.__setattr__(self, "engine", choice(Engine, self.engine, "engine"))
 
 
 _EXTRACTED = {}  # sha-256 of an .fmu -> its extraction folder: one copy of each FMU's library per process
@@ -464,10 +460,10 @@ class _HeldInterrupt:
 class Execution:
     """Slaves of an SSP system, their connections and a fixed-step loop with the chosen coupling."""
 
-    def __init__(self, system, coupling="gauss-seidel", timed=False, engine="auto"):
-        _check_choice("engine", engine, ENGINES)
+    def __init__(self, system, coupling=Coupling.GAUSS_SEIDEL, timed=False, engine=Engine.AUTO):
+        engine = choice(Engine, engine, "engine")
         self.system = system
-        self.coupling = coupling
+        self.coupling = choice(Coupling, coupling, "coupling")
         self.timed = timed
         self.engine = engine
         self.engine_used = None  # "c" or "python" once the loop has started
@@ -514,7 +510,7 @@ class Execution:
         feed-through slave read again once they are. Jacobi: every copy from the values of the previous step,
         then every set. After the step (``post``): every doStep, then a read of every slave not read in ``pre``.
         """
-        gs = self.coupling == "gauss-seidel"
+        gs = self.coupling is Coupling.GAUSS_SEIDEL
         index = {s.name: k for k, s in enumerate(self.slaves)}
         through = {s.name: s.feedthrough() for s in self.slaves}
 

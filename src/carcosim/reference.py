@@ -18,6 +18,7 @@ from .core.control import IsmcControllerModel, evaluate_control, initial_control
 from .core.plant import CarPlantModel, car_rhs
 from .core.planner import flat_output, time_scaling
 from .errors import CarcosimError
+from .options import Coupling, choice
 from .results import COLUMNS, ResultWriter
 
 __all__ = ["simulate_sampled", "simulate_continuous", "make_row", "rows_to_columns"]
@@ -50,7 +51,7 @@ def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seid
     co-simulation of the FMUs. With ``out_dir`` the rows are also streamed to ``out_dir/results.csv``.
     ``progress``, if given, is called with the number of steps done every 1000 steps.
     """
-    jacobi = coupling == "jacobi"
+    jacobi = choice(Coupling, coupling, "coupling") is Coupling.JACOBI
     plant = CarPlantModel(scenario.plant)
     ctrl = IsmcControllerModel(scenario.controller)
     t0, h, N = scenario.start, scenario.step, scenario.n_steps
