@@ -206,7 +206,7 @@ def accuracy(ssp):
 def order(table, name, col):
     """Observed order between consecutive step sizes: log(e(h1)/e(h2)) / log(h1/h2)."""
     out = []
-    for h1, h2 in zip(STEPS_H, STEPS_H[1:]):
+    for h1, h2 in zip(STEPS_H, STEPS_H[1:], strict=False):
         e1, e2 = table[(name, h1)][col], table[(name, h2)][col]
         good = e1 > 0 and e2 > 0 and math.isfinite(e1) and math.isfinite(e2)
         out.append(math.log(e1 / e2) / math.log(h1 / h2) if good else float("nan"))
@@ -249,7 +249,7 @@ def main(argv=None):
     build = Path(args.build)
     ssp = build / "CarIsmc.ssp"
     if not ssp.is_file():
-        from carcosim.ssp import build_system
+        from carcosim.system import build_system
 
         print(f"building the FMUs into {build}/", flush=True)
         build_system(build)

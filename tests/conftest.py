@@ -6,6 +6,6 @@ import pytest
 @pytest.fixture(scope="session")
 def built(tmp_path_factory):
     """``{"CarPlant": path, "IsmcController": path, "ssp": path}`` built by carcosim's own build."""
-    from carcosim.ssp import build_system
+    from carcosim.system import build_system
 
     return build_system(tmp_path_factory.mktemp("build"))

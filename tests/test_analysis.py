@@ -1,5 +1,6 @@
 """Checks that can fail, scenario files, and the CLI's result commands."""
 
+import pytest
 import json
 import subprocess
 import sys
@@ -13,6 +14,7 @@ def _cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "carcosim.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_check_passes_on_untouched_and_fails_on_perturbed_result(built, tmp_path):
     out = tmp_path / "run"
     proc = _cli("run", "nominal", "--ssp", str(built["ssp"]), "--out", str(out), "--quiet", "--stop", "10")
@@ -32,6 +34,7 @@ def test_check_passes_on_untouched_and_fails_on_perturbed_result(built, tmp_path
     assert "FAIL agrees_with_reference" in proc.stdout
 
 
+@pytest.mark.slow
 def test_scenario_file_with_override_differs_where_it_should(built, tmp_path):
     spec = tmp_path / "heavy.toml"
     spec.write_text('base = "paper-ismc"\nstop = 10.0\n[set]\n"plant.a3" = 0.3\n')
@@ -56,6 +59,7 @@ def test_bad_scenario_name_and_file(tmp_path):
     assert not (tmp_path / "results.csv").exists()
 
 
+@pytest.mark.slow
 def test_demo_writes_plots_metrics_checks_and_a_verdict_per_claim(built, tmp_path):
     from carcosim.analysis import CLAIMS
 
@@ -72,7 +76,7 @@ def test_demo_writes_plots_metrics_checks_and_a_verdict_per_claim(built, tmp_pat
     assert "## Sweep `tiny`: 4 runs" in report and "(sweep-tiny/runs.csv)" in report
     assert (tmp_path / "demo" / "sweep-tiny" / "boxplots.png").is_file()
     for claim in CLAIMS:
-        line = next(l for l in report.splitlines() if l.startswith(f"| {claim}"))
+        line = next(text for text in report.splitlines() if text.startswith(f"| {claim}"))
         assert any(v in line for v in ("**reproduced**", "**partly**", "**not reproduced**"))
     for name in ("paper-vc", "paper-ismc", "nominal"):
         for f in ("results.csv", "metrics.json", "checks.json", "path.png", "states.png", "error.png",

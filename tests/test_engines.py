@@ -152,6 +152,7 @@ def test_the_kernel_loaded_was_built_from_the_source_here():
     assert k.abi == kernel.ABI and k.source == kernel.source_digest() and len(k.source) == 64
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("engine", ENGINES)
 def test_ctrl_c_stops_the_run_cleanly_and_keeps_the_rows(built, tmp_path, engine):
     """SIGINT mid-run: exit status 130, one line, the rows so far kept as results.incomplete.csv (pythonfmu would

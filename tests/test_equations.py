@@ -37,7 +37,8 @@ def test_quintic_derivatives_match_finite_differences():
         assert (d2sp - d2sm) / (2 * h) == pytest.approx(d3s, abs=1e-5)
 
 
-@pytest.mark.parametrize("path", [PATH, PathParams(t0=1.0, tf=7.0, x_start=3.0, y_start=-2.0, x_final=-5.0, y_final=4.0)])
+@pytest.mark.parametrize("path", [PATH, PathParams(t0=1.0, tf=7.0, x_start=3.0, y_start=-2.0, x_final=-5.0,
+                                                   y_final=4.0)])
 def test_planner_boundary_conditions(path):
     for t, xb, yb in ((path.t0, path.x_start, path.y_start), (path.tf, path.x_final, path.y_final)):
         sigma, sd, sdd = planner.time_scaling(t, path)
@@ -119,7 +120,7 @@ def test_third_derivative_of_error_equals_v_by_finite_differences():
         X0 = np.array([*q, w1, dw1])
         h = 1e-4 / (1.0 + abs(w2) / 10.0)  # fourth-order central differences, truncation O(h^4)
 
-        def zeta_at(ds):
+        def zeta_at(ds, X0=X0, W1=W1, w2=w2, LL=LL, sigma0=sigma0):
             X = X0
             for _ in range(4):
                 X = _rk4(X, ds / 4, W1, w2, LL)
@@ -246,6 +247,7 @@ def test_nominal_sliding_variable_stays_within_M_h_and_scales_with_h():
     assert 1.5 < s1b / s1a < 2.5
 
 
+@pytest.mark.slow
 def test_reevaluating_the_law_inside_the_step_makes_s_drift():
     """The counter-example the design avoids: RK4 on the controller states with the law (sign included)
     re-evaluated at every stage, while the plant holds the input of the sample. Z then disagrees with the
@@ -287,6 +289,7 @@ def test_nominal_position_error_below_1mm():
     assert np.max(e) <= 1e-3
 
 
+@pytest.mark.slow
 def test_paper_vc_sampled_and_continuous_agree_within_1mm():
     sampled = simulate_sampled(BUILTIN["paper-vc"])
     cont = simulate_continuous(BUILTIN["paper-vc"])

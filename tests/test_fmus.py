@@ -47,6 +47,7 @@ def test_model_description_has_units_and_structure(built):
             assert all({v.name for v in d} == {"x", "y", "theta", "phi"} for d in outs.values())
 
 
+@pytest.mark.slow
 def test_build_is_reproducible(tmp_path, built):
     again = build_fmus(tmp_path)
     for name in ("CarPlant", "IsmcController"):
@@ -95,6 +96,7 @@ def test_plant_slave_steps_like_the_library(staged_plant):
 
 # --- tier 3: built FMUs -------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_fmus_reproduce_reference_in_a_process_without_carcosim(built, tmp_path):
     out = tmp_path / "loop.csv"
     n = BUILTIN["paper-ismc"].n_steps
@@ -167,6 +169,7 @@ def test_two_instances_of_each_fmu_in_one_process_fmpy(built):
     assert np.max(np.abs(xa - xb)) > 1e-3  # the two loops really differ
 
 
+@pytest.mark.slow
 def test_two_instances_of_each_fmu_in_one_process_libcosim(built, tmp_path):
     pytest.importorskip("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
@@ -221,7 +224,7 @@ def test_state_rollback_is_bit_identical(built, serialize):
     for k in range(100, 200):
         loop.step(k)
         first.append(loop.ctrl.getReal([loop.cv[n] for n in ("u1", "u2", "s1", "s2")]))
-    for f, s in zip((loop.plant, loop.ctrl), states):
+    for f, s in zip((loop.plant, loop.ctrl), states, strict=True):
         f.setFMUstate(s)
     loop.xs = []
     second = []
@@ -293,7 +296,7 @@ def test_bad_parameter_is_refused_and_named(built, model, name, value):
                 s.set_parameters({name: value})
             assert e.value.call == "fmi2SetReal"
         assert not s._fatal
-        assert any(f"[ERROR]" in line and f"invalid parameter {name} = " in line for line in s.log), s.log
+        assert any("[ERROR]" in line and f"invalid parameter {name} = " in line for line in s.log), s.log
         s.set_parameters({name: good})  # usable: a good value, then a normal initialization
         s.enter_initialization(0.0, 20.0)
         s.exit_initialization()

@@ -8,7 +8,6 @@ import os
 import subprocess
 import sys
 import textwrap
-import time
 import zipfile
 from pathlib import Path
 
@@ -133,6 +132,7 @@ def test_ssp_bombs_are_refused_in_bounded_time_and_memory(built, tmp_path, kind)
     assert seconds < 20 and rss < 400, (seconds, rss)
 
 
+@pytest.mark.slow
 def test_fmu_bomb_is_refused_in_bounded_time_and_memory(tmp_path):
     bomb = tmp_path / "bomb.fmu"
     with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:
@@ -205,6 +205,7 @@ stop = 0.02
 """
 
 
+@pytest.mark.slow
 def test_a_sweep_does_not_resume_over_another_model(built, tmp_path):
     from carcosim.errors import SweepError
     from carcosim.sweep import load_spec, run_sweep
@@ -227,6 +228,7 @@ def test_a_sweep_does_not_resume_over_another_model(built, tmp_path):
         run_sweep(load_spec(spec_path), other_ssp, out, progress=False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["cut", "extra cell", "bad status"])
 def test_a_damaged_middle_row_is_done_again(built, tmp_path, damage, capsys):
     from carcosim.sweep import load_spec, read_rows, run_sweep
@@ -272,7 +274,8 @@ def test_an_input_with_two_drivers_is_refused(built, tmp_path, edit, culprit):
 
 
 @pytest.mark.parametrize("param,value,culprit", [("L", "0.0", "plant.L"), ("substeps", "0", "plant.substeps"),
-                                                 ("theta0", "2.0", "plant.theta0"), ("L", "NaN", "plant.L"), ("a1", "INF", "plant.a1")])
+                                                 ("theta0", "2.0", "plant.theta0"), ("L", "NaN", "plant.L"),
+                                                 ("a1", "INF", "plant.a1")])
 def test_parameter_sets_inside_an_ssp_are_validated_at_load(built, tmp_path, param, value, culprit):
     with zipfile.ZipFile(built["ssp"]) as z:
         ssv = z.read("resources/paper-ismc.plant.ssv").decode()

@@ -13,6 +13,7 @@ from carcosim.reference import simulate_sampled
 from carcosim.results import read_results
 from carcosim.scenarios import BUILTIN
 from carcosim.ssp import source_files
+from carcosim.system import parameter_sets
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -45,6 +46,7 @@ def test_two_runs_write_identical_files(built, tmp_path, gs_run):
     assert (tmp_path / "results.csv").read_bytes() == res.results_path.read_bytes()
 
 
+@pytest.mark.slow
 def test_libcosim_runs_the_ssp_as_is_and_agrees_with_jacobi(built, tmp_path, gs_run):
     pytest.importorskip("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
@@ -87,7 +89,7 @@ def test_fmpy_read_ssd_validates_the_ssd_and_the_ssp(built, tmp_path):
 
 
 def test_committed_ssp_sources_match_the_scenarios():
-    for rel, text in source_files().items():
+    for rel, text in source_files(parameter_sets()).items():
         assert (ROOT / "ssp" / rel).read_text(encoding="utf-8") == text, rel
 
 

@@ -344,6 +344,7 @@ STANDALONE = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.slow
 def test_plain_fmpy_scripts_exit_zero(built, tmp_path):
     script = tmp_path / "plain.py"
     script.write_text(STANDALONE)

@@ -66,7 +66,7 @@ def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
     # interpreter's, before any carcosim code runs)
     # run: start-up, loading, instantiation, initialization, stepping, writing and analysis all take part of
     # the ~1 s of the 20 s scenario; sweep: between runs and inside them, with 1 and 2 workers (~1.5 s)
-    for k in range(24):
+    for _ in range(24):
         tries.append(("run", None, rng.uniform(0.15, 1.0), rng.choice([signal.SIGINT, signal.SIGTERM])))
     for k in range(26):
         tries.append(("sweep", 1 + k % 2, rng.uniform(0.2, 1.4), rng.choice([signal.SIGINT, signal.SIGTERM])))

@@ -39,6 +39,7 @@ def _without_wall_time(rows):
     return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
 
 
+@pytest.mark.slow
 def test_rows_are_identical_with_1_and_2_workers_and_a_dask_local_cluster(built, tmp_path):
     pytest.importorskip("dask.distributed")
     spec = load_spec(_spec(tmp_path, SPEC_8))
@@ -62,6 +63,7 @@ def test_rows_are_identical_with_1_and_2_workers_and_a_dask_local_cluster(built,
         assert (tmp_path / "one" / f).stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_killed_sweep_restarted_completes_every_run_exactly_once(built, tmp_path):
     spec_path = _spec(tmp_path, SPEC_8.replace("samples = 4", "samples = 8"))
     out = tmp_path / "out"

@@ -12,7 +12,6 @@ Declared once, here, before any result was looked at:
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -190,7 +189,7 @@ def plot_dir(out_dir, title=None) -> list:
 
     fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
     for ax, (var, ref, unit) in zip(axes, (("x", "x_r", "m"), ("y", "y_r", "m"), ("theta", "theta_r", "rad"),
-                                           ("phi", "phi_r", "rad"))):
+                                           ("phi", "phi_r", "rad")), strict=True):
         ax.plot(t, c[f"plant.{var}"], "b-", label=var)
         ax.plot(t, c[f"controller.{ref}"], "r:", label=ref)
         ax.set_ylabel(f"{var} [{unit}]")
@@ -209,7 +208,7 @@ def plot_dir(out_dir, title=None) -> list:
     def two_panels(top, bottom, title, fname):
         """Two stacked signals of the controller: (column, label, unit) each."""
         fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-        for ax, (col, label, unit), color in zip(axes, (top, bottom), ("tab:blue", "tab:orange")):
+        for ax, (col, label, unit), color in zip(axes, (top, bottom), ("tab:blue", "tab:orange"), strict=True):
             ax.plot(t, c[f"controller.{col}"], label=label, color=color)
             ax.set_ylabel(f"{label} [{unit}]")
             ax.legend()
@@ -304,8 +303,6 @@ def write_report(out_dir, runs: dict, notes=(), sweep=None) -> tuple:
         lines.append("")
     sweep_rel = None
     if sweep is not None:
-        from .sweep import summary_markdown
-
         folder, summary = sweep
         sweep_rel = (Path(folder).relative_to(out_dir) if Path(folder).is_relative_to(out_dir)
                      else Path(folder)).as_posix()
@@ -339,3 +336,28 @@ def write_report(out_dir, runs: dict, notes=(), sweep=None) -> tuple:
     html_path = out_dir / "report.html"
     html_path.write_text("\n".join(body), encoding="utf-8")
     return md_path, html_path, rows
+
+
+def summary_markdown(summary, image_prefix="") -> str:
+    """A sweep's summary (:func:`carcosim.sweep.summarize`) as markdown: the table per mode, the influence
+    of each varied parameter, the figures (under ``image_prefix``)."""
+    lines = [f"## Sweep `{summary['sweep']}`: {summary['runs']} runs", "",
+             "| mode | runs | ok | failed | checks pass | RMS error median [m] | RMS p95 [m] | peak error median [m] "
+             "| peak p95 [m] | chattering u1 median [m/s^2] | chattering u2 median [rad/s^2] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def q(entry, key, stat):
+        return f"{entry[key][stat]:.4g}" if entry.get(key) else "-"
+
+    for m, e in summary["modes"].items():
+        lines.append(f"| {m} | {e['runs']} | {e['ok']} | {e['failed']} | {e['checks_pass']} | "
+                     f"{q(e, 'rms_position_error_m', 'median')} | {q(e, 'rms_position_error_m', 'p95')} | "
+                     f"{q(e, 'peak_position_error_m', 'median')} | {q(e, 'peak_position_error_m', 'p95')} | "
+                     f"{q(e, 'chattering_u1_per_s', 'median')} | {q(e, 'chattering_u2_per_s', 'median')} |")
+    if summary["influence"]:
+        lines += ["", "Influence on the RMS error (|Spearman rank correlation|): "
+                  + ", ".join(f"`{k}` {v:.2f}" for k, v in sorted(summary["influence"].items(),
+                                                                  key=lambda kv: -kv[1])), ""]
+    lines += [f"![box plots]({image_prefix}boxplots.png)", "",
+              f"![RMS error against {summary['most_influential']}]({image_prefix}scatter.png)", ""]
+    return "\n".join(lines)

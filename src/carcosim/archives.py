@@ -85,7 +85,7 @@ def _stream(z: zipfile.ZipFile, name: str, limit: int, archive, sink) -> int:
 
 def read_member(z: zipfile.ZipFile, name: str, archive, limit: int = MAX_XML_BYTES) -> bytes:
     """The bytes of member ``name``, read with at most ``limit`` bytes in memory."""
-    parts = []
+    parts: list[bytes] = []
     _stream(z, name, limit, archive, parts.append)
     return b"".join(parts)
 

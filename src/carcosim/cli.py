@@ -13,7 +13,7 @@ import sys
 import threading
 from pathlib import Path
 
-from .errors import CarcosimError, InvalidParameter, SingularControl, Terminated
+from .errors import CarcosimError, Terminated
 from .options import Coupling, Engine
 
 
@@ -68,7 +68,7 @@ def cmd_reference(args) -> int:
     if args.continuous:
         cols = simulate_continuous(sc)
         with ResultWriter(out) as w:
-            for row in zip(*cols.values()):
+            for row in zip(*cols.values(), strict=True):
                 w.write(tuple(float(v) for v in row))
     else:
         simulate_sampled(sc, out_dir=out)
@@ -77,7 +77,7 @@ def cmd_reference(args) -> int:
 
 
 def cmd_build(args) -> int:
-    from .ssp import build_system
+    from .system import build_system
 
     for p in build_system(args.out).values():
         print(f"carcosim: wrote {p}")
@@ -163,7 +163,7 @@ def cmd_demo(args) -> int:
     from .analysis import evaluate_run, plot_dir, write_report
     from .master import RunSettings, run_scenario
     from .scenarios import BUILTIN
-    from .ssp import build_system
+    from .system import build_system
 
     build = Path(args.build)
     ssp = build / "CarIsmc.ssp"
@@ -220,7 +220,8 @@ def _sweep(spec, ssp, out, workers, scheduler=None, dask_local=False, quiet=Fals
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import load_spec, summary_markdown
+    from .analysis import summary_markdown
+    from .sweep import load_spec
 
     spec = load_spec(args.spec)
     ssp = _default_ssp(args)
@@ -339,7 +340,7 @@ def _main(argv) -> int:
     debug = os.environ.get("CARCOSIM_DEBUG") == "1"
     try:
         return args.func(args)
-    except (InvalidParameter, CarcosimError, SingularControl) as e:
+    except CarcosimError as e:
         if debug:
             raise
         from .errors import SimulationError

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from .core.control import SingularControl
-from .core.params import InvalidParameter
+from .core.errors import CarcosimError, InvalidParameter, SingularControl
 
 __all__ = [
     "CarcosimError",
@@ -18,8 +17,8 @@ __all__ = [
 ]
 
 
-class CarcosimError(Exception):
-    """Base class of carcosim's own errors (InvalidParameter and SingularControl come from the pure core)."""
+# CarcosimError is defined in the pure core, so that InvalidParameter and SingularControl (raised there) belong to
+# the same hierarchy: catching CarcosimError catches every error carcosim raises on purpose.
 
 
 class ScenarioError(CarcosimError):

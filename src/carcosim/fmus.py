@@ -94,7 +94,7 @@ def _specs():
 FMUS = _specs()
 
 
-_PYTHONFMU_WRAPPERS = {}  # library path -> ctypes handle of a pythonfmu 0.7 C++ wrapper loaded in this process
+_PYTHONFMU_WRAPPERS: dict = {}  # library path -> ctypes handle of a pythonfmu 0.7 C++ wrapper loaded in this process
 
 
 def guard_pythonfmu_exit(library) -> None:
@@ -111,9 +111,9 @@ def guard_pythonfmu_exit(library) -> None:
     """
     import ctypes
 
-    lib = ctypes.CDLL(library) if isinstance(library, (str, os.PathLike)) else library
+    lib = ctypes.CDLL(os.fspath(library)) if isinstance(library, (str, os.PathLike)) else library
     try:
-        lib.finalizePythonInterpreter
+        _ = lib.finalizePythonInterpreter  # the symbol of pythonfmu's wrapper
     except AttributeError:
         return
     _PYTHONFMU_WRAPPERS.setdefault(lib._name, lib)
@@ -190,6 +190,8 @@ def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -
     io_units = {n: u for n, u, *_ in spec.inputs + spec.outputs}
     index = {}
     variables = root.find("ModelVariables")
+    if variables is None:
+        raise CarcosimError(f"{spec.model}: pythonfmu wrote no ModelVariables")
     for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
         name = sv.get("name")
         index[name] = i
@@ -220,6 +222,8 @@ def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -
     root.insert(pos, unit_defs)
 
     structure = root.find("ModelStructure")
+    if structure is None:
+        structure = ET.SubElement(root, "ModelStructure")
     for child in list(structure):
         structure.remove(child)
     outputs = ET.SubElement(structure, "Outputs")
@@ -233,7 +237,8 @@ def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -
         deps = " ".join(str(i) for i in sorted(index[k] for k in knowns))
         ET.SubElement(init, "Unknown", {"index": str(index[name]), "dependencies": deps})
     ET.indent(root, space="  ")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="UTF-8", xml_declaration=False) + b"\n"
+    body = ET.tostring(root, encoding="UTF-8", xml_declaration=False)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + body + b"\n"
 
 
 def _version() -> str:
@@ -316,7 +321,8 @@ def binary_requirements(path: Path) -> dict:
     data = Path(path).read_bytes()
 
     def highest(prefix: bytes):
-        found = {tuple(int(x) for x in m.group(1).split(b".")) for m in re.finditer(prefix + rb"_([0-9]+(?:\.[0-9]+)+)", data)}
+        pattern = prefix + rb"_([0-9]+(?:\.[0-9]+)+)"
+        found = {tuple(int(x) for x in m.group(1).split(b".")) for m in re.finditer(pattern, data)}
         return ".".join(map(str, max(found))) if found else None
 
     needed, rpath = [], None
@@ -356,7 +362,8 @@ def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonR
     model description and the documentation."""
     with zipfile.ZipFile(built) as zin:
         entries = {i.filename: zin.read(i) for i in zin.infolist()
-                   if not i.is_dir() and "__pycache__" not in i.filename and not i.filename.startswith("binaries/linux")}
+                   if not i.is_dir() and "__pycache__" not in i.filename
+                   and not i.filename.startswith("binaries/linux")}
     entries[f"binaries/linux64/{spec.model}.so"] = binary.read_bytes()
     md_name = "modelDescription.xml"
     readme = (find_fmu_src() / spec.folder / "readme.md").read_text(encoding="utf-8")
@@ -461,7 +468,7 @@ def _smoke(path: Path, md) -> list:
         t, h = 0.0, 1e-3
         for n in range(100):
             values = fmu.getReal(vrs)
-            bad = [f"{v.name} = {x!r}" for v, x in zip(outs, values) if not math.isfinite(x)]
+            bad = [f"{v.name} = {x!r}" for v, x in zip(outs, values, strict=True) if not math.isfinite(x)]
             if bad:
                 problems.append(f"{path.name}: smoke run: non-finite output {', '.join(bad)} at t = {t!r}")
                 break

@@ -60,7 +60,7 @@ class Kernel:
         return fn
 
 
-_KERNEL = []  # [Kernel or None, why not] once loaded
+_KERNEL: list = []  # [Kernel or None, why not] once loaded
 
 
 def load() -> Kernel | None:
@@ -70,11 +70,12 @@ def load() -> Kernel | None:
         kernel, why = None, None
         stale = None
         try:
-            from . import _steploop
+            from . import _steploop  # type: ignore[attr-defined]  # the optional extension
 
             kernel = Kernel(_steploop.__file__)
             if kernel.abi != ABI or kernel.source not in (source_digest(), None):
-                stale = f"ABI {kernel.abi}, expected {ABI}; source {kernel.source[:12]}, here {source_digest()[:12]}"
+                stale = (f"ABI {kernel.abi}, expected {ABI}; source {(kernel.source or '')[:12]}, "
+                         f"here {(source_digest() or '')[:12]}")
         except (ImportError, OSError) as e:
             why = f"carcosim's C step kernel is not built ({type(e).__name__}: {e}); reinstall with a C compiler"
         except AttributeError as e:  # built, but lacks a function this module calls

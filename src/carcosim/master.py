@@ -74,7 +74,8 @@ class RunSettings:
         object.__setattr__(self, "engine", choice(Engine, self.engine, "engine"))
 
 
-_EXTRACTED = {}  # sha-256 of an .fmu -> its extraction folder: one copy of each FMU's library per process
+# sha-256 of an .fmu -> its extraction folder: one copy of each FMU's library per process
+_EXTRACTED: dict[str, str] = {}
 
 
 def _extracted(fmu_path) -> str:
@@ -100,9 +101,9 @@ def _remove_extracted():
         shutil.rmtree(folder, ignore_errors=True)
 
 
-_LOGS = {}  # componentEnvironment of a slave's instance -> its log
+_LOGS: dict[int, list[str]] = {}  # componentEnvironment of a slave's instance -> its log
 _LOG_KEYS = itertools.count(1)
-_LOGGER = []  # [the logger function pointer for fmi2CallbackFunctions], made once
+_LOGGER: list = []  # [the logger function pointer for fmi2CallbackFunctions], made once
 
 
 def _dispatch_log(env, instance, status, category, message):
@@ -150,7 +151,7 @@ class Slave:
         from fmpy.fmi1 import calloc, free
 
         self.name = name
-        self.log = []
+        self.log: list[str] = []
         self.time = 0.0
         try:
             self.md = read_model_description(str(fmu_path))
@@ -221,7 +222,9 @@ class Slave:
 
     def set_parameters(self, values: dict):
         """Set start values by name, type-checked against the model description."""
-        reals, ints, bools = ([], []), ([], []), ([], [])
+        reals: tuple[list, list] = ([], [])
+        ints: tuple[list, list] = ([], [])
+        bools: tuple[list, list] = ([], [])
         for name, value in values.items():
             v = self.variables.get(name)
             if v is None:
@@ -573,7 +576,7 @@ class Execution:
             if self.timed:
                 self.call_times = {(s.name, c): (s.call_time[c], s.call_count[c]) for s in self.slaves
                                    for c in _CALLS}
-                for (kind, i, _a, _b), seconds, count in zip(plan[0] + plan[1], *self._op_times):
+                for (kind, i, _a, _b), seconds, count in zip(plan[0] + plan[1], *self._op_times, strict=False):
                     if kind != COPY:
                         key = (self.slaves[i].name, _CALLS[kind - 1])
                         t, c = self.call_times[key]
@@ -589,10 +592,11 @@ class Execution:
         pre = [(kind, slaves[i] if i >= 0 else None, a, b) for kind, i, a, b in plan[0]]
         post = [(kind, slaves[i], a, b) for kind, i, a, b in plan[1]]
 
-        def run(block, k, n, n_to):
+        def run(block, k, n0, n_to):
             base = block.ctypes.data
+            n = n0
             try:
-                for n in range(n, n_to):
+                for n in range(n0, n_to):
                     t = start + n * step
                     row[0] = t
                     for kind, s, a, b in pre:
@@ -769,7 +773,7 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
     system = read_system(ssp_path)
     try:
         ex = Execution(system, settings.coupling, timed=settings.timed, engine=settings.engine)
-        observer = CsvObserver(out_dir) if out_dir is not None else MemoryObserver()
+        observer: CsvObserver | MemoryObserver = CsvObserver(out_dir) if out_dir is not None else MemoryObserver()
         ex.add_observer(observer)
         bar = None
         if settings.progress:
@@ -787,4 +791,4 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
         system.close()
     return RunResult(sc, settings, Path(out_dir) / "results.csv" if out_dir is not None else None, wall,
                      ex.loop_time, ex.steps_done, ex.fmi_calls_ok, ex.call_times,
-                     observer.columns() if out_dir is None else None, ex.engine_used)
+                     observer.columns() if isinstance(observer, MemoryObserver) else None, ex.engine_used)

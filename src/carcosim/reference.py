@@ -10,13 +10,11 @@ for ISMC with ``sign`` on the unperturbed car, it follows the ideal sliding moti
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from .core.control import IsmcControllerModel, evaluate_control, initial_controller_state
 from .core.plant import CarPlantModel, car_rhs
-from .core.planner import flat_output, time_scaling
 from .errors import CarcosimError
 from .options import Coupling, choice
 from .results import COLUMNS, ResultWriter

@@ -40,6 +40,7 @@ from .core.params import (
     plant_params_to_values,
 )
 from .errors import OverrideError, ScenarioError
+from .ssp import read_ssv
 
 __all__ = ["Scenario", "BUILTIN", "get_scenario", "load_scenario", "apply_overrides", "parse_override",
            "INSTANCES", "VARIABLE_TYPES"]
@@ -80,8 +81,8 @@ class Scenario:
             raise InvalidParameter("stop", self.stop, f"must be > the start time {self.start!r}")
         n = (self.stop_time - self.start) / self.step
         if not math.isfinite(n) or n > MAX_STEPS + 0.5:
-            raise InvalidParameter("step", self.step, f"gives more than {MAX_STEPS} steps over the run [{self.start!r}, "
-                                   f"{self.stop_time!r}] s; use a larger step or a shorter run")
+            raise InvalidParameter("step", self.step, f"gives more than {MAX_STEPS} steps over the run "
+                                   f"[{self.start!r}, {self.stop_time!r}] s; use a larger step or a shorter run")
         if round(n) < 1:
             raise InvalidParameter("step", self.step, f"is longer than the run [{self.start!r}, {self.stop_time!r}] s")
         # whole steps: t0 + N h must land on the stop, to 1e-9 of a step beyond the rounding of the clock itself
@@ -204,8 +205,6 @@ def load_scenario(path) -> Scenario:
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     if path.suffix.lower() == ".ssv":
-        from .ssp import read_ssv
-
         values = read_ssv(path)
         overrides = []
         for full, v in values.items():
@@ -227,7 +226,8 @@ def load_scenario(path) -> Scenario:
                             "expected base, name, step, stop and a [set] table")
     base_name = data.get("base", "paper-ismc")
     if base_name not in BUILTIN:
-        raise ScenarioError(f"{path}: unknown base scenario {base_name!r}: expected one of {', '.join(sorted(BUILTIN))}")
+        raise ScenarioError(f"{path}: unknown base scenario {base_name!r}: expected one of "
+                            f"{', '.join(sorted(BUILTIN))}")
     table = data.get("set", {})
     if not isinstance(table, dict):
         raise ScenarioError(f"{path}: [set] must be a table of \"INSTANCE.PARAM\" = value")

@@ -21,8 +21,7 @@ from .core.params import InvalidParameter, check_parameter
 from .errors import SspError
 from .fmus import FMUS, UNITS
 
-__all__ = ["SYSTEM_NAME", "COMPONENTS", "CONNECTIONS", "ssd_text", "ssv_text", "write_ssp", "write_sources",
-           "build_system",
+__all__ = ["SYSTEM_NAME", "COMPONENTS", "CONNECTIONS", "ssd_text", "ssv_text", "source_files", "write_ssp",
            "read_ssv", "read_system", "System", "Component"]
 
 SYSTEM_NAME = "CarIsmc"
@@ -70,7 +69,7 @@ def ssv_text(parameter_set: str, instance: str, values: dict) -> str:
              f'<ssv:ParameterSet xmlns:ssv="{NS["ssv"]}" xmlns:ssc="{NS["ssc"]}" version="1.0" '
              f'name="{_esc(parameter_set)}">',
              "  <ssv:Parameters>"]
-    for name, kind, *_ in FMUS[model].parameters:
+    for name, _kind, *_ in FMUS[model].parameters:
         lines.append(f'    <ssv:Parameter name="{name}">{_value_element(kinds[name], values[name])}</ssv:Parameter>')
     lines += ["  </ssv:Parameters>", "</ssv:ParameterSet>", ""]
     return "\n".join(lines)
@@ -135,34 +134,23 @@ def ssd_text(parameter_set: str = "paper-ismc", step: float = 1e-3, start: float
     return "\n".join(out) + "\n"
 
 
-def source_files() -> dict:
-    """The committed contents of ``ssp/``: the .ssd and one .ssv per scenario and component."""
-    from .scenarios import BUILTIN
+def source_files(parameter_sets: dict) -> dict:
+    """The files of ``ssp/``: the .ssd and one .ssv per parameter set and component.
 
+    ``parameter_sets`` maps a set's name to ``{instance: {parameter: value}}`` (a scenario's ``values()``).
+    """
     files = {"SystemStructure.ssd": ssd_text()}
-    for name, sc in BUILTIN.items():
-        values = sc.values()
+    for name, values in parameter_sets.items():
         for inst, _model in COMPONENTS:
             files[f"parameters/{ssv_name(name, inst)}"] = ssv_text(name, inst, values[inst])
     return files
 
 
-def write_sources(folder) -> list:
-    """Write ``ssp/`` (SystemStructure.ssd and parameters/*.ssv) from the scenario definitions."""
-    folder = Path(folder)
-    written = []
-    for rel, text in source_files().items():
-        p = folder / rel
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(text, encoding="utf-8")
-        written.append(p)
-    return written
-
-
-def write_ssp(path, fmu_paths: dict, parameter_set: str = "paper-ismc") -> Path:
-    """Write the .ssp archive: SystemStructure.ssd at the root, FMUs and every parameter set under resources/."""
+def write_ssp(path, fmu_paths: dict, parameter_sets: dict, parameter_set: str = "paper-ismc") -> Path:
+    """Write the .ssp archive: SystemStructure.ssd at the root (binding ``parameter_set``), the FMUs and every
+    parameter set under resources/, reproducibly (sorted entries, fixed timestamps)."""
     path = Path(path)
-    files = source_files()
+    files = source_files(parameter_sets)
     files["SystemStructure.ssd"] = ssd_text(parameter_set)
     tmp = path.with_suffix(".ssp.part")
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
@@ -178,15 +166,6 @@ def write_ssp(path, fmu_paths: dict, parameter_set: str = "paper-ismc") -> Path:
             add("resources/" + rel.split("/", 1)[1], files[rel])
     os.replace(tmp, path)
     return path
-
-
-def build_system(out_dir) -> dict:
-    """Build both FMUs and ``CarIsmc.ssp`` into ``out_dir``: ``{"CarPlant": .., "IsmcController": .., "ssp": ..}``."""
-    from .fmus import build_fmus
-
-    paths = build_fmus(out_dir)
-    paths["ssp"] = write_ssp(Path(out_dir) / f"{SYSTEM_NAME}.ssp", paths)
-    return paths
 
 
 # --- reading ---------------------------------------------------------------------------------------------------
@@ -278,10 +257,12 @@ def read_system(ssp_path) -> System:
         de = root.find("ssd:DefaultExperiment", NS)
         if de is not None:
             start = float(de.get("startTime", "0"))
-            stop = float(de.get("stopTime")) if de.get("stopTime") is not None else None
+            stop_text = de.get("stopTime")
+            stop = float(stop_text) if stop_text is not None else None
             fs = de.find(".//osp:FixedStepAlgorithm", NS)
-            if fs is not None and fs.get("baseStepSize"):
-                step = float(fs.get("baseStepSize"))
+            step_text = fs.get("baseStepSize") if fs is not None else None
+            if step_text:
+                step = float(step_text)
         workdir = tempfile.TemporaryDirectory(prefix="carcosim-ssp-")
         components = []
         try:
@@ -362,7 +343,7 @@ def _connector_type(root, element: str, connector: str) -> str | None:
 
 def _check_connections(ssp_path, system: System) -> None:
     by_name = {c.name: {n: (k, t) for n, k, t in c.connectors} for c in system.components}
-    drivers = {}
+    drivers: dict[tuple[str, str], str] = {}
     for s, sc, e, ec in system.connections:
         if (e, ec) in drivers:
             raise SspError(f"{ssp_path}: input {e}.{ec} has two drivers ({drivers[e, ec]} and {s}.{sc}); an input "

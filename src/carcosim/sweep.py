@@ -50,7 +50,9 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import CarcosimError, InvalidParameter, SingularControl, SweepError
+from .analysis import summary_markdown
+from .errors import CarcosimError, InvalidParameter, SweepError
+from .options import Coupling, choice
 
 __all__ = ["SweepSpec", "Run", "load_spec", "plan_runs", "run_one", "run_sweep", "read_rows", "summarize",
            "RUNS_FILE"]
@@ -81,13 +83,14 @@ class SweepSpec:
     modes: tuple = (("base", ()),)  # (mode name, ((instance, param, value), ...)) in spec order
     step: float | None = None
     stop: float | None = None
-    coupling: str = "gauss-seidel"
+    coupling: Coupling = Coupling.GAUSS_SEIDEL
     source: dict = field(default_factory=dict, compare=False)  # the parsed TOML, for the folder's record
 
     @property
     def grid_points(self) -> list:
         grids = [v for v in self.varied if v.kind == "grid"]
-        return [dict(zip((g.name for g in grids), combo)) for combo in itertools.product(*(g.args for g in grids))]
+        names = [g.name for g in grids]
+        return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(g.args for g in grids))]
 
     @property
     def realizations(self) -> int:
@@ -105,7 +108,6 @@ def _number(x) -> bool:
 def load_spec(path) -> SweepSpec:
     """Read and check a sweep specification; every problem names the file and the key."""
     from .scenarios import apply_overrides, get_scenario, parse_override
-    from .master import COUPLINGS
 
     path = Path(path)
     if not path.is_file():
@@ -136,9 +138,10 @@ def load_spec(path) -> SweepSpec:
     for key in ("step", "stop"):
         if key in data and not (_number(data[key]) and data[key] > 0):
             raise bad(f"{key} must be a positive number, got {data[key]!r}")
-    coupling = data.get("coupling", "gauss-seidel")
-    if coupling not in COUPLINGS:
-        raise bad(f"coupling must be one of {', '.join(COUPLINGS)}, got {coupling!r}")
+    try:
+        coupling = choice(Coupling, data.get("coupling", Coupling.GAUSS_SEIDEL.value), "coupling")
+    except CarcosimError as e:
+        raise bad(str(e)) from None
     vary = data.get("vary", {})
     if not isinstance(vary, dict):
         raise bad('[vary] must be a table of "INSTANCE.PARAM" = { uniform | normal | grid = [...] }')
@@ -162,11 +165,11 @@ def load_spec(path) -> SweepSpec:
     if not varied and samples > 1:
         raise bad("samples > 1 with nothing in [vary]: every run would be the same")
     modes_table = data.get("modes")
-    modes = (("base", ()),)
+    modes: tuple = (("base", ()),)
     if modes_table is not None:
         if not isinstance(modes_table, dict) or not modes_table:
             raise bad('[modes] must hold one table per mode, e.g. [modes.ismc] "controller.ismc" = true')
-        modes = []
+        listed = []
         for mode, table in modes_table.items():
             if not isinstance(table, dict):
                 raise bad(f"modes.{mode} must be a table of \"INSTANCE.PARAM\" = value")
@@ -177,10 +180,10 @@ def load_spec(path) -> SweepSpec:
                 ov.append((inst, param, value))
             try:  # a value of the wrong kind or outside its domain is the spec's fault, not a failed run
                 apply_overrides(base_scenario, ov)
-            except (InvalidParameter, CarcosimError) as e:
+            except CarcosimError as e:
                 raise bad(f"modes.{mode}: {e}") from None
-            modes.append((mode, tuple(ov)))
-        modes = tuple(modes)
+            listed.append((mode, tuple(ov)))
+        modes = tuple(listed)
     name = data.get("name", path.stem)
     if not isinstance(name, str) or not SAFE_NAME.fullmatch(name):
         raise bad(f"name must be 1-100 letters, digits, '_', '-' or '.', starting with a letter or digit (it names the "
@@ -248,7 +251,7 @@ def plan_runs(spec: SweepSpec) -> list:
     return runs
 
 
-_SHIPPED = {}  # sha-256 of shipped .ssp bytes -> its file in this process's private folder
+_SHIPPED: dict[str, Path] = {}  # sha-256 of shipped .ssp bytes -> its file in this process's private folder
 
 
 def _ssp_file(ssp_path, ssp_bytes):
@@ -298,7 +301,7 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
         for c in result:
             row[f"check_{c['name']}"] = "pass" if c["pass"] else "fail"
         row["checks_pass"] = all(c["pass"] for c in result)
-    except (CarcosimError, InvalidParameter, SingularControl) as e:
+    except CarcosimError as e:
         row.update(status="failed", error=str(e).splitlines()[0])
     except Exception as e:  # noqa: BLE001 - a sweep records every failure instead of dying on it
         row.update(status="failed", error=f"{type(e).__name__}: {e}".splitlines()[0])
@@ -376,7 +379,7 @@ class RowLog:
         self.path = out_dir / RUNS_FILE
         self.columns = columns
         header = ",".join(columns) + "\n"
-        self.done = {}
+        self.done: dict[str, dict] = {}
         if self.path.is_file():
             raw = self.path.read_bytes()
             keep = raw[: raw.rfind(b"\n") + 1]  # a torn last line (killed mid-write) is dropped
@@ -548,8 +551,8 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
         raise SweepError(f"{ssp_path} does not exist: run 'carcosim build' first, or pass --ssp FILE")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    record = {"spec": spec.source, "fingerprint": spec.fingerprint(), "name": spec.name,
-              "inputs": _input_digests(spec, ssp_path)}
+    inputs = _input_digests(spec, ssp_path)
+    record = {"spec": spec.source, "fingerprint": spec.fingerprint(), "name": spec.name, "inputs": inputs}
     record_path = out_dir / "sweep.json"
     if record_path.is_file():
         try:
@@ -558,7 +561,7 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
             old = {}
         if old.get("fingerprint") != record["fingerprint"]:
             raise SweepError(f"{out_dir} holds another sweep ({old.get('name', '?')}); use another --out folder")
-        changed = [k for k, v in record["inputs"].items() if (old.get("inputs") or {}).get(k) != v]
+        changed = [k for k, v in inputs.items() if (old.get("inputs") or {}).get(k) != v]
         if changed:
             raise SweepError(f"{out_dir} holds runs of this sweep made with another {' and '.join(changed)} "
                              "(changed since, or not recorded); its rows would mix two models: use another --out "
@@ -627,7 +630,7 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
     out_dir = Path(out_dir)
     rows = read_rows(out_dir)
     modes = [m for m, _ in spec.modes]
-    summary = {"sweep": spec.name, "runs": len(rows), "modes": {}, "influence": {}}
+    summary: dict = {"sweep": spec.name, "runs": len(rows), "modes": {}, "influence": {}}
     ok = {m: [r for r in rows if r["mode"] == m and r["status"] == "ok"] for m in modes}
     for m in modes:
         mine = [r for r in rows if r["mode"] == m]
@@ -667,29 +670,6 @@ def _spearman(a, b) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def summary_markdown(summary, image_prefix="") -> str:
-    lines = [f"## Sweep `{summary['sweep']}`: {summary['runs']} runs", "",
-             "| mode | runs | ok | failed | checks pass | RMS error median [m] | RMS p95 [m] | peak error median [m] "
-             "| peak p95 [m] | chattering u1 median [m/s^2] | chattering u2 median [rad/s^2] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-
-    def q(entry, key, stat):
-        return f"{entry[key][stat]:.4g}" if entry.get(key) else "-"
-
-    for m, e in summary["modes"].items():
-        lines.append(f"| {m} | {e['runs']} | {e['ok']} | {e['failed']} | {e['checks_pass']} | "
-                     f"{q(e, 'rms_position_error_m', 'median')} | {q(e, 'rms_position_error_m', 'p95')} | "
-                     f"{q(e, 'peak_position_error_m', 'median')} | {q(e, 'peak_position_error_m', 'p95')} | "
-                     f"{q(e, 'chattering_u1_per_s', 'median')} | {q(e, 'chattering_u2_per_s', 'median')} |")
-    if summary["influence"]:
-        lines += ["", "Influence on the RMS error (|Spearman rank correlation|): "
-                  + ", ".join(f"`{k}` {v:.2f}" for k, v in sorted(summary["influence"].items(),
-                                                                  key=lambda kv: -kv[1])), ""]
-    lines += [f"![box plots]({image_prefix}boxplots.png)", "",
-              f"![RMS error against {summary['most_influential']}]({image_prefix}scatter.png)", ""]
-    return "\n".join(lines)
-
-
 def _plots(out_dir, spec, ok, summary):
     import matplotlib
 
@@ -701,7 +681,7 @@ def _plots(out_dir, spec, ok, summary):
     labels = {"rms_position_error_m": "RMS position error [m]", "peak_position_error_m": "peak position error [m]",
               "chattering_u1_per_s": "chattering u1 [m/s^2]", "chattering_u2_per_s": "chattering u2 [rad/s^2]"}
     fig, axes = plt.subplots(1, len(SUMMARY_METRICS), figsize=(4 * len(SUMMARY_METRICS), 4))
-    for ax, key in zip(axes, SUMMARY_METRICS):
+    for ax, key in zip(axes, SUMMARY_METRICS, strict=True):
         data = [np.array([_float(r[key]) for r in ok[m]]) for m in modes]
         data = [d[np.isfinite(d)] if len(d) else np.array([np.nan]) for d in data]
         ax.boxplot(data)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 
+from .errors import SingularControl
 from .planner import flat_output, time_scaling
 
 __all__ = [
@@ -34,10 +35,6 @@ __all__ = [
     "IsmcControllerModel",
     "SingularControl",
 ]
-
-
-class SingularControl(ArithmeticError):
-    """The linearizing feedback (18) is singular: ``w1 = 0`` (the car stands still in sigma-time)."""
 
 
 def error_state(q, w1: float, dw1: float, sigma: float, p: float, dp: float, d2p: float, L: float):
@@ -137,6 +134,23 @@ class ControlEvaluation:
         "t", "sigma", "sigma_dot", "u1", "u2", "W1", "w2", "zeta", "v", "vc", "Z", "s", "dZ",
         "x_r", "y_r", "theta_r", "phi_r",
     )
+    t: float
+    sigma: float
+    sigma_dot: float
+    u1: float
+    u2: float
+    W1: float
+    w2: float
+    zeta: tuple
+    v: tuple
+    vc: tuple
+    Z: tuple
+    s: tuple
+    dZ: tuple
+    x_r: float
+    y_r: float
+    theta_r: float
+    phi_r: float
 
 
 def evaluate_control(t: float, q, w1: float, dw1: float, Z, params, initialize: bool = False, scaling=None):

@@ -11,6 +11,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
+from .errors import InvalidParameter
+from .planner import check_path
+
 __all__ = [
     "InvalidParameter",
     "Domain",
@@ -39,16 +42,6 @@ __all__ = [
 ]
 
 HALF_PI = 0.5 * math.pi
-
-
-class InvalidParameter(ValueError):
-    """A parameter outside its domain. ``name`` is the parameter, ``value`` the offending value."""
-
-    def __init__(self, name: str, value, reason: str):
-        self.name = name
-        self.value = value
-        self.reason = reason
-        super().__init__(f"{name} {reason}, got {value!r}")
 
 
 def check_kind(kind: str, name: str, value) -> None:
@@ -244,8 +237,6 @@ class ControllerParams:
             )
         if not isinstance(self.path, PathParams):
             raise InvalidParameter("controller.path", self.path, "must be a PathParams")
-        from .planner import check_path
-
         check_path(self.path, self.L)
 
 

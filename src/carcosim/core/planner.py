@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+from .errors import InvalidParameter
+
 __all__ = [
     "quintic",
     "time_scaling",
@@ -103,8 +105,6 @@ def check_path(path, L: float, samples: int = 401):
     Raises :class:`~carcosim.core.params.InvalidParameter` naming the path. Returns the largest
     ``|theta_r|`` and ``|phi_r|`` found.
     """
-    from .params import InvalidParameter
-
     worst_theta = worst_phi = 0.0
     for i in range(samples):
         t = path.t0 + (path.tf - path.t0) * i / (samples - 1)

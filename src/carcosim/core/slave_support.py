@@ -12,14 +12,15 @@ when the set is next used, at fmi2EnterInitializationMode or fmi2ExitInitializat
 
 from __future__ import annotations
 
-from .params import InvalidParameter, check_parameter
+from .errors import CarcosimError, InvalidParameter
+from .params import check_parameter
 
 __all__ = ["SlaveError", "register_parameters", "ensure_model", "save_state", "restore_state"]
 
 FMI2_ERROR = 3
 
 
-class SlaveError(ValueError):
+class SlaveError(CarcosimError, ValueError):
     """A refused call or value; the FMU returns ``fmi2_status`` (fmi2Error), logs the message, stays usable."""
 
     fmi2_status = FMI2_ERROR

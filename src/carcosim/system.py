@@ -1,0 +1,39 @@
+"""The system CarIsmc as carcosim ships it: both FMUs and the .ssp with the built-in scenarios' parameter sets.
+
+The one place where the FMUs (:mod:`carcosim.fmus`), the SSP writer (:mod:`carcosim.ssp`, data in, files out) and
+the scenarios (:mod:`carcosim.scenarios`) meet, so that none of the three imports another above it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .fmus import build_fmus
+from .scenarios import BUILTIN
+from .ssp import SYSTEM_NAME, source_files, write_ssp
+
+__all__ = ["parameter_sets", "build_system", "write_sources"]
+
+
+def parameter_sets() -> dict:
+    """``{scenario name: {instance: {parameter: value}}}`` of the built-in scenarios, as the .ssp carries them."""
+    return {name: sc.values() for name, sc in BUILTIN.items()}
+
+
+def build_system(out_dir) -> dict:
+    """Build both FMUs and ``CarIsmc.ssp`` into ``out_dir``: ``{"CarPlant": .., "IsmcController": .., "ssp": ..}``."""
+    paths = build_fmus(out_dir)
+    paths["ssp"] = write_ssp(Path(out_dir) / f"{SYSTEM_NAME}.ssp", paths, parameter_sets())
+    return paths
+
+
+def write_sources(folder) -> list:
+    """Write ``ssp/`` (SystemStructure.ssd and parameters/*.ssv), the committed sources of the .ssp."""
+    folder = Path(folder)
+    written = []
+    for rel, text in source_files(parameter_sets()).items():
+        path = folder / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+        written.append(path)
+    return written
