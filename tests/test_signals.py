@@ -97,3 +97,47 @@ def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
             rows = read_rows(out)
             assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows if r["status"] != "ok"]
     assert outcomes["stopped"] >= 25, outcomes  # the signals really landed in the middle of the work
+
+
+def _workers_of(proc, n, timeout=60):
+    """The worker processes of a sweep (children running Python), once ``n`` are up."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            kids = [c for c in psutil.Process(proc.pid).children(recursive=True)
+                    if "python" in c.name().lower() and "resource_tracker" not in " ".join(c.cmdline())]
+        except psutil.NoSuchProcess:
+            return []
+        if len(kids) >= n:
+            return kids
+        time.sleep(0.05)
+    return []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("victim", ["worker", "parent"])
+def test_a_killed_worker_or_parent_leaves_no_process_and_the_sweep_resumes(built, tmp_path, victim):
+    """SIGKILL of a worker: one line naming what happened, no traceback, the finished runs kept. SIGKILL of the
+    parent: its workers die with it. Either way, the same command afterwards completes every run exactly once."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SWEEP.format(samples=12).replace("stop = 0.4", "stop = 2.0"))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec), "--ssp", str(built["ssp"]), "--out", str(out),
+           "--workers", "2", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    workers = _workers_of(proc, 2)
+    assert len(workers) >= 2, "the sweep's workers did not start"
+    time.sleep(0.5)
+    (workers[0] if victim == "worker" else psutil.Process(proc.pid)).kill()
+    _out, err = proc.communicate(timeout=120)
+    if victim == "worker":
+        assert proc.returncode == 1 and "worker process died" in err and "Traceback" not in err, err[-2000:]
+    else:
+        assert proc.returncode == -signal.SIGKILL
+    gone, alive = psutil.wait_procs(workers, timeout=10)
+    assert not alive, f"orphaned workers: {alive}"
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    rows = read_rows(out)
+    assert sorted(r["run"] for r in rows) == sorted({r["run"] for r in rows}) and len(rows) == 12
+    assert all(r["status"] == "ok" for r in rows)

@@ -14,6 +14,8 @@ __all__ = [
     "SimulationError",
     "ResultError",
     "SweepError",
+    "WorkerDied",
+    "Terminated",
 ]
 
 
@@ -59,6 +61,14 @@ class ResultError(CarcosimError):
 
 class SweepError(CarcosimError):
     """A malformed sweep specification, or an output folder that holds a different sweep."""
+
+
+class WorkerDied(SimulationError):
+    """A sweep's worker process died (killed, out of memory): not bad input, so exit status 1."""
+
+    def __init__(self, message: str):
+        CarcosimError.__init__(self, message)
+        self.instance, self.call, self.time, self.log = "sweep", "worker", float("nan"), []
 
 
 class Terminated(KeyboardInterrupt):

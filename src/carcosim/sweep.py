@@ -51,7 +51,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .analysis import summary_markdown
-from .errors import CarcosimError, InvalidParameter, SweepError
+from .errors import CarcosimError, InvalidParameter, SweepError, WorkerDied
 from .options import Coupling, choice
 
 __all__ = ["SweepSpec", "Run", "load_spec", "plan_runs", "run_one", "run_sweep", "read_rows", "summarize",
@@ -440,8 +440,8 @@ def _local_results(todo, args, workers):
             try:
                 row = fut.result()
             except BrokenProcessPool:
-                raise SweepError("a worker process died (killed, or out of memory) while running a run; the finished "
-                                 "runs are kept: run the same command again to resume") from None
+                raise WorkerDied("a worker process died (killed, or out of memory) while running a run; the "
+                                 "finished runs are kept: run the same command again to resume") from None
             yield row
         finished = True
     finally:
