@@ -359,3 +359,22 @@ def test_a_misspelt_coupling_is_refused_everywhere(built, tmp_path, bad):
     spec.write_text(f'name = "c"\nbase = "paper-ismc"\nsamples = 1\nstop = 0.01\ncoupling = "{bad}"\n')
     proc = _cli("sweep", str(spec), "--ssp", str(built["ssp"]), "--out", str(tmp_path / "s"), cwd=tmp_path)
     assert proc.returncode == 2 and "coupling" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("text,culprit", [
+    ('samples = 2000000\n[vary]\n"plant.a1" = { uniform = [1.0, 2.0] }\n', "runs, more than"),
+    ('samples = 1000\n[vary]\n"plant.a1" = { grid = [' + ", ".join(["1.0"] * 1001) + "] }\n", "runs, more than"),
+])
+def test_a_sweep_planning_too_many_runs_is_refused(built, tmp_path, text, culprit):
+    spec = tmp_path / "spec.toml"
+    spec.write_text('name = "big"\nbase = "paper-ismc"\nstop = 0.01\n' + text)
+    proc = _cli("sweep", str(spec), "--ssp", str(built["ssp"]), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert proc.returncode == 2 and culprit in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("workers", ["0", "100000", "-3", "two"])
+def test_a_number_of_workers_outside_its_range_is_refused(built, tmp_path, workers):
+    spec = tmp_path / "spec.toml"
+    spec.write_text('name = "w"\nbase = "paper-ismc"\nsamples = 1\nstop = 0.01\n')
+    proc = _cli("sweep", str(spec), "--ssp", str(built["ssp"]), "--workers", workers, cwd=tmp_path)
+    assert proc.returncode == 2 and "--workers" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

@@ -194,13 +194,16 @@ def cmd_demo(args) -> int:
     return 0 if all_ok else 1
 
 
+MAX_WORKERS = 256  # local worker processes of a sweep (each loads its own copy of the FMUs)
+
+
 def _workers(text: str) -> int:
     try:
         n = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    if not 1 <= n <= MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"must lie in [1, {MAX_WORKERS}], got {n}")
     return n
 
 

@@ -58,6 +58,7 @@ __all__ = ["SweepSpec", "Run", "load_spec", "plan_runs", "run_one", "run_sweep",
            "RUNS_FILE"]
 
 RUNS_FILE = "runs.csv"
+MAX_RUNS = 1_000_000  # runs one sweep may plan (each a row in memory and in runs.csv)
 SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")  # a sweep or mode name: a file name, never a path
 DISTRIBUTIONS = ("uniform", "normal", "grid")
 FIXED_COLUMNS = ("run", "realization", "mode", "status", "error", "wall_time_s")
@@ -191,6 +192,10 @@ def load_spec(path) -> SweepSpec:
     for mode, _ov in modes:
         if not SAFE_NAME.fullmatch(str(mode)):
             raise bad(f"mode name {mode!r} must be 1-100 letters, digits, '_', '-' or '.' (it names runs)")
+    n_grid = math.prod(len(v.args) for v in varied if v.kind == "grid")
+    if samples * n_grid * len(modes) > MAX_RUNS:
+        raise bad(f"{samples} samples x {n_grid} grid points x {len(modes)} modes = {samples * n_grid * len(modes)} "
+                  f"runs, more than the {MAX_RUNS} a sweep may plan")
     spec = SweepSpec(name=name, base=str(base), samples=samples, seed=seed,
                      varied=tuple(varied), modes=modes, step=data.get("step"), stop=data.get("stop"),
                      coupling=coupling, source=data)
