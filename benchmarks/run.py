@@ -47,7 +47,7 @@ def machine() -> str:
 # --- one measurement each -------------------------------------------------------------------------------------
 
 def carcosim_run(ssp, coupling, timed=False, out_dir=None, engine="c"):
-    from carcosim.master import RunSettings, run_scenario
+    from carcosim.cosim import RunSettings, run_scenario
     from carcosim.scenarios import BUILTIN
 
     return run_scenario(BUILTIN["paper-ismc"], ssp, out_dir, RunSettings(coupling=coupling, timed=timed,
@@ -184,7 +184,7 @@ def accuracy(ssp):
             cols, err = {}, {}
             for coupling in ("gauss-seidel", "jacobi"):
                 from carcosim.errors import SimulationError
-                from carcosim.master import RunSettings, run_scenario
+                from carcosim.cosim import RunSettings, run_scenario
 
                 try:
                     res = run_scenario(BUILTIN[name], ssp, None, RunSettings(coupling=coupling, step=h))

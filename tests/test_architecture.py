@@ -35,7 +35,11 @@ def import_graph():
                 names = [a.name for a in node.names]
             else:
                 continue
-            graph[m] |= {n for n in names if n in mods and n != m}
+            if isinstance(node, ast.ImportFrom):  # "from pkg import mod": the module, not pkg/__init__
+                modules = [n for n in names[1:] if n in mods]
+                names = modules if modules else names[:1]
+            # a module importing its own package (``from . import x`` of a non-module x) is no dependency on it
+            graph[m] |= {n for n in names if n in mods and n != m and not m.startswith(n + ".")}
     return graph
 
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carcosim import kernel
+from carcosim.cosim import kernel
 from carcosim.errors import SimulationError
-from carcosim.master import Execution, MemoryObserver, RunSettings, run_scenario
+from carcosim.cosim import Execution, MemoryObserver, RunSettings, run_scenario
 from carcosim.scenarios import BUILTIN, apply_overrides
 from carcosim.ssp import Component, System, read_system
 

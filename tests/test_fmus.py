@@ -17,7 +17,7 @@ from carcosim.core.params import Perturbation, PlantParams
 from carcosim.core.plant import plant_step
 from carcosim.fmus import FMUS, build_fmus, stage_sources, validate_fmu
 from carcosim.errors import SimulationError
-from carcosim.master import Slave
+from carcosim.cosim import Slave
 from carcosim.reference import simulate_sampled
 from carcosim.scenarios import BUILTIN
 
@@ -176,7 +176,7 @@ def test_two_instances_of_each_fmu_in_one_process_libcosim(built, tmp_path):
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
-    from carcosim.master import RunSettings, run_scenario
+    from carcosim.cosim import RunSettings, run_scenario
 
     log_output_level(CosimLogLevel.ERROR)
     runs = {}

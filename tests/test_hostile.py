@@ -338,7 +338,7 @@ def test_an_output_folder_that_cannot_be_one_is_one_line(built, tmp_path, out):
 
 @pytest.mark.parametrize("bad", ["gauss_seidel", "Jacobi", "", "gs"])
 def test_a_misspelt_coupling_is_refused_everywhere(built, tmp_path, bad):
-    from carcosim.master import Execution, RunSettings
+    from carcosim.cosim import Execution, RunSettings
     from carcosim.reference import simulate_sampled
     from carcosim.scenarios import BUILTIN
 

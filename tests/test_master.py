@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carcosim.master import RunSettings, run_scenario
+from carcosim.cosim import RunSettings, run_scenario
 from carcosim.reference import simulate_sampled
 from carcosim.results import read_results
 from carcosim.scenarios import BUILTIN

@@ -55,7 +55,7 @@ from pathlib import Path
 import numpy, scipy.linalg  # libgfortran and OpenBLAS in the process, as in the test suite
 from fmpy import simulate_fmu
 
-from carcosim.master import RunSettings, Slave, run_scenario
+from carcosim.cosim import RunSettings, Slave, run_scenario
 from carcosim.scenarios import BUILTIN
 
 plant, ctrl, gain, ssp, out = map(Path, sys.argv[1:6])

@@ -111,7 +111,7 @@ def _default_ssp(args) -> Path:
 
 
 def cmd_run(args) -> int:
-    from .master import RunSettings, run_scenario
+    from .cosim import RunSettings, run_scenario
 
     sc = _scenario(args)
     ssp = _default_ssp(args)
@@ -161,7 +161,7 @@ def cmd_plot(args) -> int:
 
 def cmd_demo(args) -> int:
     from .analysis import evaluate_run, plot_dir, write_report
-    from .master import RunSettings, run_scenario
+    from .cosim import RunSettings, run_scenario
     from .scenarios import BUILTIN
     from .system import build_system
 

@@ -282,10 +282,10 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
     """Co-simulate one run and evaluate it; never raises: a failure is a row with its message.
 
     ``base`` is the base :class:`~carcosim.scenarios.Scenario` (step and stop applied), ``settings`` a
-    :class:`~carcosim.master.RunSettings`.
+    :class:`~carcosim.cosim.RunSettings`.
     """
     from .analysis import checks, metrics
-    from .master import run_scenario
+    from .cosim import run_scenario
     from .scenarios import apply_overrides
 
     row = {"run": run.run, "realization": run.realization, "mode": run.mode, "status": "ok", "error": ""}
@@ -544,7 +544,7 @@ def _input_digests(spec: SweepSpec, ssp_path) -> dict:
 def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: str | None = None,
               dask_local: bool = False, progress: bool = True) -> SweepResult:
     """Run every run of ``spec`` not already in ``out_dir``; then write runs.csv in order and the summary."""
-    from .master import RunSettings
+    from .cosim import RunSettings
     from .scenarios import get_scenario
 
     if not isinstance(workers, int) or workers < 1:

@@ -1,11 +1,11 @@
 /* carcosim's step kernel: the master's fixed-step loop over FMI 2.0 co-simulation slaves, in C.
  *
- * The master (carcosim/master.py) loads the FMUs with fmpy, instantiates and initializes them, and compiles the
+ * The master (carcosim/cosim/execution.py) loads the FMUs with fmpy, instantiates and initializes them, and compiles the
  * exchange of one step into a plan: a list of operations on one row of doubles (the time, then each slave's
  * outputs and inputs). This kernel executes that plan for a range of steps, calling the FMUs' own fmi2SetReal,
  * fmi2GetReal and fmi2DoStep through the function pointers fmpy's library handle gives, and copies the row of
  * every communication point into the caller's block. It allocates nothing, and returns at the first failed call
- * or non-finite output with enough to name the culprit; Python raises the error. master.py holds a loop in
+ * or non-finite output with enough to name the culprit; Python raises the error. cosim/execution.py holds a loop in
  * Python with the same semantics, used when this file could not be compiled.
  *
  * Called through ctypes; the only Python API used is the module init that makes the file importable.
@@ -157,7 +157,7 @@ int carcosim_run_steps(const cc_slave *slaves, const cc_op *pre, int64_t n_pre, 
     return 0;
 }
 
-/* the layout of the structures above; master.py refuses a kernel built from another version of this file */
+/* the layout of the structures above; cosim/kernel.py refuses a kernel built from another version of this file */
 int carcosim_kernel_abi(void) { return 2; }
 
 /* the SHA-256 of this file as built (setup.py defines it), so that a stale build is recognised */

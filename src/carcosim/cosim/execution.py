@@ -1,0 +1,367 @@
+"""The execution: the slaves of an SSP system, their connections and a fixed-step loop (the master algorithm).
+
+Vocabulary after libcosim: an :class:`Execution` holds :class:`Slave` objects (one FMU instance each, loaded and
+instantiated with fmpy) and the connections between their variables, and reports each communication point to
+its observers in blocks of rows (:class:`CsvObserver` streams them to results.csv, :class:`MemoryObserver` keeps
+them in memory).
+
+- The clock is ``t_n = t0 + n h`` (integer step count, never ``t += h``).
+- Initialization: the outputs are propagated to the connected inputs in dependency order (direct feed-through read
+  from each FMU's ModelStructure), so every FMU leaves initialization with consistent inputs.
+- Coupling ``gauss-seidel`` (default): at each ``t_n`` the slaves are visited in dependency order, each one's
+  inputs set from the outputs just computed; the feed-through controller is evaluated before the plant, giving the
+  zero-delay sampled-data loop. ``jacobi``: every slave gets the values exchanged after the previous step (what
+  libcosim and ecos do): a one-step delay through the controller's measurement.
+- Value references are resolved by name; get/set are batched per FMU through the FMU library's own functions
+  with preallocated arrays, which are views into the execution's current row (time, then each slave's outputs
+  and inputs). One step is compiled into a plan (:meth:`Execution._plan`: copies within the row, fmi2SetReal,
+  fmi2GetReal, fmi2DoStep), which the C step kernel (:mod:`carcosim.cosim.kernel`, an optional extension built at
+  install) runs for chunks of :data:`_CHUNK` steps, calling the FMUs' function pointers directly; without the
+  kernel (or with ``engine="python"``) a Python loop runs the same plan, to the same bits. The kernel keeps the
+  Python lock across a chunk when every FMU runs Python (pythonfmu's do, and take the lock at every call), and
+  releases it otherwise. Recording a communication point is one copy of the row into a block that observers
+  receive every :data:`BLOCK_ROWS` rows. With ``timed=True`` every FMI call of the step loop is timed, per
+  slave and per call.
+- Any FMI status above warning, and any non-finite output, raises :class:`SimulationError` naming the instance,
+  the call and the communication point of the values (a doStep: its start), with the FMU's log; the rows before
+  it reach the observers. The FMUs are always terminated and freed; each .fmu is extracted once per process.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import signal
+import threading
+import time as _time
+
+import numpy as np
+
+from ..errors import CarcosimError, OverrideError, SspError
+from ..options import Coupling, Engine, choice
+from . import kernel as _kernel
+from .kernel import COPY, GET, SET, STEP
+from .observers import BLOCK_ROWS
+from .slave import CALLS, Slave
+
+__all__ = ["Execution"]
+
+_CHUNK = 512  # steps per call of the step loop: progress is reported (and Ctrl-C seen) at least this often
+
+
+_HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _HeldInterrupt:
+    """Hold SIGINT and SIGTERM while the FMUs are loaded and running; deliver them between FMI calls.
+
+    A signal handler's exception raised inside an FMU's Python code would abandon that FMU in the middle of a call
+    (pythonfmu's wrapper even made it fmi2Fatal). In the main thread, an execution therefore only notes a signal
+    during its FMU calls, and :meth:`deliver` hands it to the handler it replaced (Python's default raises
+    KeyboardInterrupt, carcosim's CLI raises :class:`~carcosim.errors.Terminated` for SIGTERM) at a point where
+    no FMU is running: between instantiations, after initialization and between chunks of steps. Nested holds
+    hand the signal to the outermost one.
+    """
+
+    def __enter__(self):
+        self.pending = None
+        self.previous = {}
+        # only the main thread may set handlers; None: a handler installed outside Python, left alone
+        if threading.current_thread() is threading.main_thread():
+            for signum in _HELD_SIGNALS:
+                if signal.getsignal(signum) is not None:
+                    self.previous[signum] = signal.signal(signum, self._note)
+        return self
+
+    def _note(self, signum, _frame):
+        if self.pending is None:
+            self.pending = signum
+
+    def deliver(self):
+        signum, self.pending = self.pending, None
+        if signum is None or signum not in self.previous:
+            return
+        signal.signal(signum, self.previous[signum])
+        try:
+            signal.raise_signal(signum)  # the previous handler runs now (raises, ignores or terminates)
+        finally:
+            signal.signal(signum, self._note)
+
+    def __exit__(self, *_exc):
+        for signum, handler in self.previous.items():
+            signal.signal(signum, handler)
+        if self.pending is not None and self.pending in self.previous:  # arrived after the last delivery
+            signal.raise_signal(self.pending)
+        return False
+
+
+class Execution:
+    """Slaves of an SSP system, their connections and a fixed-step loop with the chosen coupling."""
+
+    def __init__(self, system, coupling=Coupling.GAUSS_SEIDEL, timed=False, engine=Engine.AUTO):
+        engine = choice(Engine, engine, "engine")
+        self.system = system
+        self.coupling = choice(Coupling, coupling, "coupling")
+        self.timed = timed
+        self.engine = engine
+        self.engine_used = None  # "c" or "python" once the loop has started
+        self.holds_python_lock = None  # with the C kernel: whether it kept the Python lock across its chunks
+        self._failed_rows = None
+        self._interrupt = None  # the signal hold of a running run()
+        self._op_times = ((), ())  # the C kernel's (op_time, op_count) in a timed run
+        self.slaves = []
+        self.observers = []
+        self.fmi_calls_ok = False
+        self.steps_done = 0
+        self.loop_time = 0.0  # wall time of the step loop (s)
+        self.call_times = {}  # with timed=True: {(instance, call): (seconds, count)}
+
+    def add_observer(self, observer):
+        self.observers.append(observer)
+
+    def _order(self):
+        """Slaves in evaluation order: a slave after every feed-through slave that feeds it.
+
+        The outputs of a slave without direct feed-through are known at t_n once it has stepped; those of a
+        feed-through slave only once its inputs of t_n are set, so its consumers must wait for it.
+        """
+        by_name = {s.name: s for s in self.slaves}
+        deps = {s.name: set() for s in self.slaves}
+        for s, _sc, e, _ec in self.system.connections:
+            if by_name[s].feedthrough():
+                deps[e].add(s)
+        order, done = [], set()
+        while len(order) < len(self.slaves):
+            ready = [s for s in self.slaves if s.name not in done and deps[s.name] <= done]
+            if not ready:
+                raise SspError("the system has an algebraic loop through direct feed-through: "
+                               + ", ".join(sorted(set(deps) - done)))
+            for s in ready:
+                order.append(s)
+                done.add(s.name)
+        return order
+
+    def _plan(self, order, links, incoming):
+        """One communication step as ``(pre, post)``, lists of ``(kind, slave index, a, b)`` (see kernel.py).
+
+        Gauss-Seidel, in evaluation order: a slave's inputs copied from the outputs just computed, set, and a
+        feed-through slave read again once they are. Jacobi: every copy from the values of the previous step,
+        then every set. After the step (``post``): every doStep, then a read of every slave not read in ``pre``.
+        """
+        gs = self.coupling is Coupling.GAUSS_SEIDEL
+        index = {s.name: k for k, s in enumerate(self.slaves)}
+        through = {s.name: s.feedthrough() for s in self.slaves}
+
+        def copy(a, i, b, j):  # output i of a -> input j of b
+            return (COPY, -1, b.in_at + j, a.out_at + i)
+
+        pre = []
+        if gs:
+            for s in order:
+                if incoming[s.name]:
+                    pre += [copy(a, i, s, j) for a, i, j in incoming[s.name]]
+                    pre.append((SET, index[s.name], 0, 0))
+                    if through[s.name] and s.n_out:
+                        pre.append((GET, index[s.name], 0, 0))
+        else:
+            pre += [copy(*link) for link in links]
+            pre += [(SET, index[s.name], 0, 0) for s in self.slaves if s.n_in]
+        read = {k for kind, k, _a, _b in pre if kind == GET}
+        post = [(STEP, k, 0, 0) for k in range(len(self.slaves))]
+        post += [(GET, k, 0, 0) for k, s in enumerate(self.slaves) if k not in read and s.n_out]
+        return pre, post
+
+    def _loop(self, row, plan, start, step, n_steps, progress):
+        """The fixed-step loop, in C or in Python; observers get a block every BLOCK_ROWS rows."""
+
+        kernel = _kernel.load() if self.engine != "python" else None
+        if kernel is None and self.engine == "c":
+            raise CarcosimError(f"engine 'c': {_kernel.unavailable()}")
+        self.engine_used = "c" if kernel is not None else "python"
+        block = np.zeros((BLOCK_ROWS, len(row)))
+        k = 0  # rows in the block
+        run_chunk = self._chunk_c(kernel, row, plan, start, step, n_steps) if kernel is not None else \
+            self._chunk_python(row, plan, start, step, n_steps)
+        observers = self.observers
+        clock = _time.perf_counter
+        t_begin = clock()
+        n = 0
+        interrupt = self._interrupt  # held by run(): a signal is delivered between chunks
+        try:
+            while n <= n_steps:
+                n_to = min(n + _CHUNK, n_steps + 1, n + BLOCK_ROWS - k)
+                k = run_chunk(block, k, n, n_to)  # raises on failure, the rows so far in the block
+                self.steps_done = min(n_to, n_steps)
+                if progress is not None:
+                    progress(self.steps_done - min(n, n_steps))
+                n = n_to
+                if k == BLOCK_ROWS:
+                    for obs in observers:
+                        obs.record(block)
+                    k = 0
+                interrupt.deliver()  # a Ctrl-C during the chunk: KeyboardInterrupt here, not in an FMU
+        finally:
+            self.loop_time = clock() - t_begin
+            if self._failed_rows is not None:
+                k, self._failed_rows = self._failed_rows, None
+            if k:
+                for obs in observers:
+                    obs.record(block[:k])
+            if self.timed:
+                self.call_times = {(s.name, c): (s.call_time[c], s.call_count[c]) for s in self.slaves
+                                   for c in CALLS}
+                for (kind, i, _a, _b), seconds, count in zip(plan[0] + plan[1], *self._op_times, strict=False):
+                    if kind != COPY:
+                        key = (self.slaves[i].name, CALLS[kind - 1])
+                        t, c = self.call_times[key]
+                        self.call_times[key] = (t + seconds, c + count)
+
+    def _chunk_python(self, row, plan, start, step, n_steps):
+        """Steps n .. n_to - 1 of the plan in Python: ``run(block, k, n, n_to)`` -> rows in the block."""
+        memmove = ctypes.memmove
+        rowbytes = ctypes.sizeof(row)
+        src = ctypes.addressof(row)
+        slaves = self.slaves
+        # the operations as (kind, slave, a, b) with the Slave object; the reads after the step are at t + h
+        pre = [(kind, slaves[i] if i >= 0 else None, a, b) for kind, i, a, b in plan[0]]
+        post = [(kind, slaves[i], a, b) for kind, i, a, b in plan[1]]
+
+        def run(block, k, n0, n_to):
+            base = block.ctypes.data
+            n = n0
+            try:
+                for n in range(n0, n_to):
+                    t = start + n * step
+                    row[0] = t
+                    for kind, s, a, b in pre:
+                        if kind == COPY:
+                            row[a] = row[b]
+                        elif kind == SET:
+                            s.push(t)
+                        else:
+                            s.pull(t)
+                    memmove(base + k * rowbytes, src, rowbytes)
+                    k += 1
+                    if n == n_steps:
+                        break
+                    for kind, s, _a, _b in post:
+                        if kind == STEP:
+                            s.step(t, step)
+                        else:
+                            s.pull(t + step)
+            except BaseException:
+                self._failed_rows, self.steps_done = k, n
+                raise
+            return k
+        return run
+
+    def _chunk_c(self, kernel, row, plan, start, step, n_steps):
+        """Steps n .. n_to - 1 of the plan in the C kernel: ``run(block, k, n, n_to)`` -> rows in the block."""
+        slaves = self.slaves
+        c_slaves = (_kernel.CSlave * len(slaves))(*[
+            _kernel.CSlave(s.component, *s.functions, ctypes.addressof(s.in_vr), ctypes.addressof(s.out_vr),
+                   s.n_in, s.n_out, s.in_at, s.out_at) for s in slaves])
+        pre, post = ((_kernel.COp * max(1, len(ops)))(*[_kernel.COp(*op) for op in ops]) for ops in plan)
+        n_pre, n_post = len(plan[0]), len(plan[1])
+        ops = plan[0] + plan[1]
+        if self.timed:
+            op_time, op_count = (ctypes.c_double * len(ops))(), (ctypes.c_int64 * len(ops))()
+            self._op_times = (op_time, op_count)
+            timers = (ctypes.addressof(op_time), ctypes.addressof(op_count))
+        else:
+            timers = (None, None)
+        # an FMU running Python takes the Python lock at every call: keep it across the chunk, unless some FMU
+        # is compiled code that may run long without it
+        self.holds_python_lock = all(s.runs_python for s in slaves)
+        fn = kernel.hold if self.holds_python_lock else kernel.release
+        res = _kernel.CResult()
+        keep = (c_slaves, pre, post)  # referenced by the closure: alive as long as it is
+        row_address, width = ctypes.addressof(row), len(row)
+
+        def run(block, k, n, n_to):
+            base = block.ctypes.data + 8 * k * width
+            failed = fn(keep[0], keep[1], n_pre, keep[2], n_post, row_address, width, base, start, step, n, n_to,
+                        n_steps, *timers, ctypes.byref(res))
+            if failed:
+                self._failed_rows, self.steps_done = k + res.rows, res.n
+                kind, i = ops[res.op][:2]
+                t = start + res.n * step
+                slaves[i].failed(kind, res.status, t + step if res.op >= n_pre and kind == GET else t, step)
+                raise AssertionError("the step kernel reported a failure that is none")  # never reached
+            return k + res.rows
+        return run
+
+    def run(self, parameters: dict, start: float, step: float, n_steps: int, progress=None):
+        """Instantiate, initialize and step every slave ``n_steps`` times; observers see each ``t_n``.
+
+        SIGINT and SIGTERM are held for the whole run and delivered between FMI calls (:class:`_HeldInterrupt`);
+        the observers are finished and the slaves freed whatever happens."""
+        stop = start + n_steps * step
+        complete = False
+        with _HeldInterrupt() as self._interrupt:
+            try:
+                self._run(parameters, start, step, n_steps, stop, progress)
+                complete = True
+            finally:
+                for obs in self.observers:
+                    obs.finish(complete)
+                for s in self.slaves:
+                    s.close()
+                self._interrupt = None
+        return self
+
+    def _run(self, parameters, start, step, n_steps, stop, progress):
+        """:meth:`run` under its signal hold: load, bind, initialize, then the step loop."""
+        system = self.system
+        interrupt = self._interrupt
+        for comp in system.components:
+            self.slaves.append(Slave(comp.name, comp.fmu))
+        by_name = {s.name: s for s in self.slaves}
+        for name in parameters:
+            if name not in by_name:
+                raise OverrideError(f"unknown instance {name!r}: the system has {', '.join(by_name)}")
+        for s in self.slaves:
+            s.instantiate()
+            interrupt.deliver()
+            comp = system.component(s.name)
+            s.set_parameters({**comp.parameters, **parameters.get(s.name, {})})
+        # connections as (source slave, source index, target slave, target index)
+        recorded = {c.name: ([n for n, k, _ in c.connectors if k == "input"],
+                             [n for n, k, _ in c.connectors if k == "output"]) for c in system.components}
+        # the current row: time, then each slave's outputs and inputs (the recorded columns)
+        columns = ["time"]
+        for s in self.slaves:
+            ins, outs = recorded[s.name]
+            columns += [f"{s.name}.{n}" for n in outs] + [f"{s.name}.{n}" for n in ins]
+        row = (ctypes.c_double * len(columns))()
+        at = 1
+        for s in self.slaves:
+            s.bind(*recorded[s.name], row=row, at=at)
+            at += s.n_out + s.n_in
+            if self.timed:
+                s.time_calls()
+        links = []
+        for src, sc, dst, dc in system.connections:
+            a, b = by_name[src], by_name[dst]
+            links.append((a, a.out_names.index(sc), b, b.in_names.index(dc)))
+        order = self._order()
+        incoming = {s.name: [(a, i, j) for a, i, b, j in links if b is s] for s in self.slaves}
+        # initialization, outputs propagated in dependency order
+        for s in self.slaves:
+            s.enter_initialization(start, stop)
+        for s in order:
+            inc = incoming[s.name]
+            for a in dict.fromkeys(a for a, _i, _j in inc):  # each source read once
+                a.pull()
+            for a, i, j in inc:
+                s.in_val[j] = a.out_val[i]
+            s.push()
+            s.pull()
+        for s in self.slaves:
+            s.exit_initialization()
+        for s in self.slaves:
+            s.pull()
+        interrupt.deliver()
+        for obs in self.observers:
+            obs.start(columns)
+        self._loop(row, self._plan(order, links, incoming), start, step, n_steps, progress)
+        self.fmi_calls_ok = True

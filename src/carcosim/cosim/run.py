@@ -1,0 +1,89 @@
+"""One run of a scenario through an .ssp: :class:`RunSettings` in, :class:`RunResult` out (:func:`run_scenario`)."""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..options import Coupling, Engine, choice
+from .execution import Execution
+from .observers import CsvObserver, MemoryObserver
+
+__all__ = ["RunSettings", "RunResult", "run_scenario"]
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How to run: coupling, step and stop time (None: the scenario's), progress bar."""
+
+    coupling: Coupling = Coupling.GAUSS_SEIDEL
+    step: float | None = None
+    stop: float | None = None
+    progress: bool = False
+    timed: bool = False  # time every FMI call of the step loop (RunResult.call_times)
+    engine: Engine = Engine.AUTO  # the step loop in C ("c", the default when built) or in Python ("python")
+
+    def __post_init__(self):
+        object.__setattr__(self, "coupling", choice(Coupling, self.coupling, "coupling"))
+        object.__setattr__(self, "engine", choice(Engine, self.engine, "engine"))
+
+
+@dataclass
+class RunResult:
+    """What a run did: where its results are (or the columns, for a run kept in memory) and how long it took.
+
+    ``wall_time`` covers loading, initialization, the step loop and writing; ``loop_time`` the step loop only;
+    ``call_times`` (with ``RunSettings(timed=True)``) maps ``(instance, call)`` to ``(seconds, calls)``;
+    ``engine`` says which step loop ran ("c" or "python").
+    """
+
+    scenario: object
+    settings: RunSettings
+    results_path: Path | None
+    wall_time: float
+    loop_time: float
+    steps: int
+    fmi_calls_ok: bool
+    call_times: dict
+    columns: dict | None = None
+    engine: str | None = None  # the step loop that ran: "c" or "python"
+
+    @property
+    def time_in_fmus(self) -> float | None:
+        """Seconds spent inside FMI calls of the step loop (timed runs only)."""
+        return sum(t for t, _n in self.call_times.values()) if self.call_times else None
+
+
+def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSettings()) -> RunResult:
+    """Run ``scenario`` on the FMUs of ``ssp_path`` with carcosim's master.
+
+    With ``out_dir`` the results go to ``out_dir/results.csv``; without, they are kept in memory
+    (``RunResult.columns``). The scenario's full parameter set (user overrides included) is applied on top of
+    the SSP's bindings.
+    """
+    from ..ssp import read_system
+
+    sc = scenario.with_settings(step=settings.step, stop=settings.stop)
+    system = read_system(ssp_path)
+    try:
+        ex = Execution(system, settings.coupling, timed=settings.timed, engine=settings.engine)
+        observer: CsvObserver | MemoryObserver = CsvObserver(out_dir) if out_dir is not None else MemoryObserver()
+        ex.add_observer(observer)
+        bar = None
+        if settings.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=sc.n_steps, unit="step", desc=f"{sc.name} ({settings.coupling})", leave=False)
+        t0 = _time.perf_counter()
+        try:
+            ex.run(sc.values(), sc.start, sc.step, sc.n_steps, progress=bar.update if bar else None)
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = _time.perf_counter() - t0
+    finally:
+        system.close()
+    return RunResult(sc, settings, Path(out_dir) / "results.csv" if out_dir is not None else None, wall,
+                     ex.loop_time, ex.steps_done, ex.fmi_calls_ok, ex.call_times,
+                     observer.columns() if isinstance(observer, MemoryObserver) else None, ex.engine_used)

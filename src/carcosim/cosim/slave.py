@@ -1,0 +1,315 @@
+"""One FMU instance of an execution (:class:`Slave`), driven through fmpy's raw FMI 2.0 functions; each .fmu is
+extracted once per process, and the FMUs' messages reach their slave's log through one process-wide logger."""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import hashlib
+import itertools
+import math
+import shutil
+import tempfile
+import time as _time
+from pathlib import Path
+
+from ..archives import extract_archive
+from ..errors import OverrideError, SimulationError, SspError
+from ..fmus import binary_path, guard_pythonfmu_exit
+from .kernel import GET, SET, STEP
+
+__all__ = ["Slave", "CALLS"]
+
+CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")  # the step loop's calls, timed per slave
+
+
+_EXTRACTED: dict[str, str] = {}
+
+
+def _extracted(fmu_path) -> str:
+    """The folder an .fmu is extracted to, shared by every instance of the same FMU in this process.
+
+    Loading one library per FMU (not one per run) keeps a long-lived process (a sweep worker) from accumulating
+    hundreds of copies of the same shared library and Python module state.
+    """
+    with open(fmu_path, "rb") as f:
+        key = hashlib.file_digest(f, "sha256").hexdigest()
+    folder = _EXTRACTED.get(key)
+    if folder is None or not Path(folder).is_dir():
+        # a private folder; the archive is checked member by member and streamed with limits
+        folder = tempfile.mkdtemp(prefix="carcosim-fmu-")
+        extract_archive(fmu_path, folder, "an FMU")
+        _EXTRACTED[key] = folder
+    return folder
+
+
+@atexit.register
+def _remove_extracted():
+    for folder in _EXTRACTED.values():
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+_LOGS: dict[int, list[str]] = {}  # componentEnvironment of a slave's instance -> its log
+_LOG_KEYS = itertools.count(1)
+_LOGGER: list = []  # [the logger function pointer for fmi2CallbackFunctions], made once
+
+
+def _dispatch_log(env, instance, status, category, message):
+    label = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"][status] if 0 <= status <= 5 else "?"
+    log = _LOGS.get(env or 0)
+    if log is not None:
+        log.append(f"[{label}] {message.decode('utf-8', 'replace')}")
+    else:  # an instance that is not a slave's (fmpy's own default callbacks route here too): print, as fmpy does
+        from fmpy.fmi2 import printLogMessage
+
+        printLogMessage(env, instance, status, category, message)
+
+
+def _logger_function():
+    """The logger of every slave: one function for the process, which finds the slave by componentEnvironment.
+
+    fmpy's printf-formatting proxy (``fmpy.logging.addLoggerProxy``) keeps a single process-wide pointer to the
+    Python function it forwards to, replaced by each call. One logger per slave therefore sent every FMU's
+    messages to the newest slave, and to freed memory once that slave was gone (a segfault at the next
+    message). Here the proxy forwards to one function that lives as long as the process.
+    """
+    if not _LOGGER:
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        template = fmi2CallbackFunctions()
+        template._dispatch = fmi2CallbackLoggerTYPE(_dispatch_log)
+        template.logger = template._dispatch
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(template))  # template.logger is now the formatting proxy
+        except Exception:  # formatting of printf-style messages is a convenience
+            pass
+        _LOGGER.extend([template.logger, template])  # both kept for the life of the process
+    return _LOGGER[0]
+
+
+class Slave:
+    """One FMU instance of an execution, driven through fmpy's raw FMI 2.0 functions."""
+
+    def __init__(self, name: str, fmu_path: Path):
+        from fmpy import read_model_description
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions)
+        from fmpy.fmi1 import calloc, free
+
+        self.name = name
+        self.log: list[str] = []
+        self.time = 0.0
+        try:
+            self.md = read_model_description(str(fmu_path))
+        except Exception as e:
+            raise SspError(f"component {name!r}: cannot read the FMU {fmu_path.name}: {e}") from None
+        if self.md.coSimulation is None:
+            raise SspError(f"component {name!r}: {fmu_path.name} is not a co-simulation FMU")
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.unzipdir = _extracted(fmu_path)
+        library = binary_path(self.unzipdir, self.md.coSimulation.modelIdentifier)
+        if isinstance(library, str):
+            raise SspError(f"component {name!r}: {fmu_path.name}: {library}")
+        self._instantiated = False
+        self._initialized = False
+        self._fatal = False
+
+        # the FMU's messages reach this slave's log through one process-wide logger (see _logger_function)
+        self._log_key = next(_LOG_KEYS)
+        _LOGS[self._log_key] = self.log
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = _logger_function()
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks.componentEnvironment = self._log_key
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        # the step loop's three calls: own function objects from the same library, arguments prepared in bind()
+        # as ctypes objects (no per-call argument conversion)
+        lib = ctypes.CDLL(self.fmu.dll._name)
+        guard_pythonfmu_exit(lib)
+        self._set_real, self._get_real, self._do_step = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
+        for fn in (self._set_real, self._get_real, self._do_step):
+            fn.restype = ctypes.c_int
+        self._do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+        # the same three functions as addresses, for the C step kernel
+        self.functions = tuple(ctypes.cast(fn, ctypes.c_void_p).value
+                               for fn in (self._set_real, self._get_real, self._do_step))
+        # an FMU whose code runs in this Python (pythonfmu's) needs the Python lock for all its work
+        self.runs_python = (self.md.generationTool or "").startswith("PythonFMU")
+
+    # -- checked calls ------------------------------------------------------------------------------------------
+    def _fail(self, call, detail="", status=None, time=None):
+        if status == 4:  # fmi2Fatal: the FMU may no longer be called, not even to free it
+            self._fatal = True
+        raise SimulationError(self.name, call, self.time if time is None else time, detail, self.log)
+
+    def call(self, call: str, fn, *args):
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return fn(*args)
+        except FMICallException as e:
+            self._fail(call, str(e), e.status)
+        except SimulationError:
+            raise
+        except Exception as e:
+            self._fail(call, f"{type(e).__name__}: {e}")
+
+    def vr(self, name: str) -> int:
+        v = self.variables.get(name)
+        if v is None:
+            raise OverrideError(f"{self.name} has no variable {name!r}")
+        return v.valueReference
+
+    def instantiate(self):
+        self.call("fmi2Instantiate", self.fmu.instantiate, False, self._callbacks, True)
+        self._instantiated = True
+
+    def set_parameters(self, values: dict):
+        """Set start values by name, type-checked against the model description."""
+        reals: tuple[list, list] = ([], [])
+        ints: tuple[list, list] = ([], [])
+        bools: tuple[list, list] = ([], [])
+        for name, value in values.items():
+            v = self.variables.get(name)
+            if v is None:
+                raise OverrideError(f"{self.name} has no variable {name!r}")
+            if v.causality not in ("parameter", "input"):
+                raise OverrideError(f"{self.name}.{name} is an {v.causality}, not a parameter")
+            bucket = {"Real": reals, "Integer": ints, "Boolean": bools}.get(v.type)
+            if bucket is None:
+                raise OverrideError(f"{self.name}.{name} has the unsupported type {v.type}")
+            if v.type == "Boolean" and not isinstance(value, bool):
+                raise OverrideError(f"{self.name}.{name} is a Boolean; got {value!r}")
+            if v.type == "Integer" and (isinstance(value, bool) or int(value) != value):
+                raise OverrideError(f"{self.name}.{name} is an Integer; got {value!r}")
+            if v.type == "Real" and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise OverrideError(f"{self.name}.{name} is a Real; got {value!r}")
+            bucket[0].append(v.valueReference)
+            bucket[1].append(value)
+        if reals[0]:
+            self.call("fmi2SetReal", self.fmu.setReal, reals[0], [float(x) for x in reals[1]])
+        if ints[0]:
+            self.call("fmi2SetInteger", self.fmu.setInteger, ints[0], [int(x) for x in ints[1]])
+        if bools[0]:
+            self.call("fmi2SetBoolean", self.fmu.setBoolean, bools[0], bools[1])
+
+    def enter_initialization(self, start: float, stop: float):
+        self.time = start
+        self.call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start, stop)
+        self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+
+    def exit_initialization(self):
+        self.call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+        self._initialized = True
+
+    def feedthrough(self) -> bool:
+        """True when some output depends directly on an input (ModelStructure/Outputs dependencies)."""
+        for unknown in self.md.outputs:
+            deps = unknown.dependencies
+            if deps is None:  # no attribute: may depend on everything
+                return any(v.causality == "input" for v in self.md.modelVariables)
+            if any(d.causality == "input" for d in deps):
+                return True
+        return False
+
+    # -- the hot path: preallocated arrays, raw functions ----------------------------------------------------------
+    def bind(self, inputs, outputs, row=None, at=0):
+        """Prepare batched access to the Real inputs and outputs that the execution exchanges and records.
+
+        With ``row`` (a ctypes double array), ``out_val`` and ``in_val`` are views into it: the outputs at
+        ``row[at:]``, the inputs right after them.
+        """
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+        self.in_names, self.out_names = list(inputs), list(outputs)
+        self.n_in, self.n_out = len(self.in_names), len(self.out_names)
+        self.in_vr = (fmi2ValueReference * max(1, self.n_in))(*[self.vr(n) for n in self.in_names])
+        self.out_vr = (fmi2ValueReference * max(1, self.n_out))(*[self.vr(n) for n in self.out_names])
+
+        def view(n, offset):
+            if row is None or n == 0:
+                return (fmi2Real * max(1, n))()
+            return (fmi2Real * n).from_buffer(row, ctypes.sizeof(fmi2Real) * offset)
+
+        self.out_at, self.in_at = at, at + self.n_out
+        self.out_val = view(self.n_out, self.out_at)
+        self.in_val = view(self.n_in, self.in_at)
+        self.component = self.fmu.component
+        self._handle = ctypes.c_void_p(self.component)
+        self._set_args = (self._handle, self.in_vr, ctypes.c_size_t(self.n_in), self.in_val)
+        self._get_args = (self._handle, self.out_vr, ctypes.c_size_t(self.n_out), self.out_val)
+
+    def time_calls(self):
+        """Time every later push, pull and step: ``self.call_time[call]`` (s) and ``self.call_count[call]``."""
+        clock = _time.perf_counter
+        self.call_time = dict.fromkeys(CALLS, 0.0)
+        self.call_count = dict.fromkeys(CALLS, 0)
+
+        def timed(call, fn):
+            def run(*args):
+                t0 = clock()
+                status = fn(*args)
+                self.call_time[call] += clock() - t0
+                self.call_count[call] += 1
+                return status
+            return run
+
+        self._set_real = timed("fmi2SetReal", self._set_real)
+        self._get_real = timed("fmi2GetReal", self._get_real)
+        self._do_step = timed("fmi2DoStep", self._do_step)
+
+    # The three calls of the step loop. ``t`` is the communication point the values belong to (for a step, its
+    # start); a failure raises SimulationError through failed(), which the C kernel's failures go through too.
+    def push(self, t=None):
+        if self.n_in:
+            status = self._set_real(*self._set_args)
+            if status > 1:
+                self.failed(SET, status, t)
+
+    def pull(self, t=None):
+        if self.n_out:
+            status = self._get_real(*self._get_args)
+            if status > 1:
+                self.failed(GET, status, t)
+            if not math.isfinite(sum(self.out_val)):  # a nan or an inf among them (or an overflowing sum)
+                self.failed(GET, -1, t)
+
+    def step(self, t: float, h: float):
+        status = self._do_step(self._handle, t, h, 1)
+        if status > 1:
+            self.failed(STEP, status, t, h)
+
+    def failed(self, kind, status, t, h=None):
+        """Raise the SimulationError of a failed call: a status above warning, or (``status == -1``, a read)
+        a non-finite output; returns if every output is finite after all (their sum overflowed)."""
+        if kind == SET:
+            self._fail("fmi2SetReal", f"status {status}", status, t)
+        if kind == STEP:
+            self._fail("fmi2DoStep", f"status {status} over [{t!r}, {t + h!r}]", status, t)
+        if status != -1:
+            self._fail("fmi2GetReal", f"status {status}", status, t)
+        for i in range(self.n_out):
+            if not math.isfinite(self.out_val[i]):
+                self._fail("fmi2GetReal", f"output {self.out_names[i]} = {self.out_val[i]!r} is not finite",
+                           time=t)
+
+    def close(self):
+        """Terminate (if initialized) and free the instance; never raises.
+
+        After fmi2Fatal nothing may be called (FMI 2.0, 2.1.3): the instance is abandoned, its library kept loaded.
+        """
+        try:
+            if self._instantiated and not self._fatal:
+                try:
+                    if self._initialized:
+                        self.fmu.terminate()
+                finally:
+                    self.fmu.freeInstance()
+        except Exception:
+            pass
+        self._instantiated = self._initialized = False
+        _LOGS.pop(self._log_key, None)
