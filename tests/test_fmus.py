@@ -15,7 +15,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from carcosim.core.params import Perturbation, PlantParams
 from carcosim.core.plant import plant_step
-from carcosim.fmus import FMUS, build_fmus, stage_sources, validate_fmu
+from carcosim.fmu import FMUS, build_fmus, stage_sources, validate_fmu
 from carcosim.errors import SimulationError
 from carcosim.cosim import Slave
 from carcosim.reference import simulate_sampled

@@ -19,7 +19,7 @@ from fmpy.fmi2 import FMU2Slave
 from carcosim.core.params import (
     CONTROLLER_DOMAINS, CONTROLLER_VARIABLES, PLANT_DOMAINS, PLANT_INITIAL_DEPENDENCIES, PLANT_VARIABLES,
 )
-from carcosim.fmus import FMUS, PythonRuntime, binary_requirements, compile_python_runtime
+from carcosim.fmu import FMUS, PythonRuntime, binary_requirements, compile_python_runtime
 
 HERE = Path(__file__).parent
 FMI_HEADERS = Path(__import__("fmpy").__file__).parent / "c-code"

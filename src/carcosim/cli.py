@@ -85,7 +85,7 @@ def cmd_build(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .fmus import validate_fmu
+    from .fmu import validate_fmu
 
     failed = 0
     for f in args.files:

@@ -1,6 +1,6 @@
 """The system CarIsmc as carcosim ships it: both FMUs and the .ssp with the built-in scenarios' parameter sets.
 
-The one place where the FMUs (:mod:`carcosim.fmus`), the SSP writer (:mod:`carcosim.ssp`, data in, files out) and
+The one place where the FMUs (:mod:`carcosim.fmu`), the SSP writer (:mod:`carcosim.ssp`, data in, files out) and
 the scenarios (:mod:`carcosim.scenarios`) meet, so that none of the three imports another above it.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .fmus import build_fmus
+from .fmu import build_fmus
 from .scenarios import BUILTIN
 from .ssp import SYSTEM_NAME, source_files, write_ssp
 

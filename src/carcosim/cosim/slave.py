@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..archives import extract_archive
 from ..errors import OverrideError, SimulationError, SspError
-from ..fmus import binary_path, guard_pythonfmu_exit
+from ..fmu import binary_path, guard_pythonfmu_exit
 from .kernel import GET, SET, STEP
 
 __all__ = ["Slave", "CALLS"]

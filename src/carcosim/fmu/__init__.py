@@ -1,0 +1,29 @@
+"""Building and validating the two FMUs: CarPlant.fmu and IsmcController.fmu.
+
+:func:`build_fmus` stages each slave of ``fmu_src/`` next to a copy of :mod:`carcosim.core` renamed to a package
+unique to that FMU (``carplant_core``, ``ismccontroller_core``), runs ``pythonfmu build`` in a subprocess (so
+this process never imports the staged modules), then post-processes the archive where pythonfmu falls short:
+units, ``ModelStructure`` (Outputs and InitialUnknowns with their dependencies), min/max of the parameters whose
+domain is an interval, exact start values, a GUID derived from the content, and a reproducible zip (sorted
+entries, fixed timestamps). Building twice gives the same bytes.
+
+The linux64 binary is not pythonfmu's C++ wrapper but carcosim's runtime (fmu_src/python_runtime/fmi2_python.c),
+compiled here with the machine's C compiler against the FMI 2.0 headers that fmpy ships and this Python's headers:
+it links this Python's libpython by name and path and starts that Python itself in a host without one (see the
+runtime's readme). pythonfmu bundles its own package under ``resources/``, so the FMUs need no pythonfmu
+installed where they run. The requirements of the binary (glibc symbol versions, libraries) are measured from it
+and written into the FMU's documentation.
+
+Modules: :mod:`~carcosim.fmu.specs` (what each FMU is: model, variable tables, sources), :mod:`~carcosim.fmu.build`
+(pythonfmu, post-processing, reproducible archive), :mod:`~carcosim.fmu.runtime` (compiling and measuring the
+FMI runtime binary), :mod:`~carcosim.fmu.library` (loading an FMU's library safely), :mod:`~carcosim.fmu.validate`.
+"""
+
+from .build import build_fmu, build_fmus
+from .library import binary_path, guard_pythonfmu_exit
+from .runtime import PythonRuntime, binary_requirements, compile_python_runtime
+from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, stage_sources
+from .validate import validate_fmu
+
+__all__ = ["FmuSpec", "FMUS", "build_fmu", "build_fmus", "stage_sources", "validate_fmu", "find_fmu_src", "UNITS",
+           "guard_pythonfmu_exit", "binary_path", "compile_python_runtime", "binary_requirements", "PythonRuntime"]

@@ -1,0 +1,179 @@
+"""Building CarPlant.fmu and IsmcController.fmu: pythonfmu, then the post-processing where it falls short, and a
+reproducible archive (sorted entries, fixed timestamps, a GUID derived from the content)."""
+
+from __future__ import annotations
+
+import hashlib
+import html
+import os
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from ..errors import CarcosimError
+from .runtime import PythonRuntime, binary_requirements, compile_python_runtime, version
+from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, stage_sources
+
+__all__ = ["build_fmu", "build_fmus"]
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def _fmt_start(kind: str, value) -> str:
+    if kind == "Boolean":
+        return "true" if value else "false"
+    if kind == "Integer":
+        return str(int(value))
+    return repr(float(value))
+
+
+def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -> bytes:
+    root = ET.fromstring(xml_bytes)
+    root.set("guid", guid)
+    root.attrib.pop("generationDateAndTime", None)
+    root.set("version", version())
+
+    units_used = set()
+    param_units = {n: u for n, _k, u, _d in spec.parameters}
+    param_kinds = {n: k for n, k, _u, _d in spec.parameters}
+    io_units = {n: u for n, u, *_ in spec.inputs + spec.outputs}
+    index = {}
+    variables = root.find("ModelVariables")
+    if variables is None:
+        raise CarcosimError(f"{spec.model}: pythonfmu wrote no ModelVariables")
+    for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
+        name = sv.get("name")
+        index[name] = i
+        causality = sv.get("causality")
+        unit = param_units.get(name) if causality == "parameter" else io_units.get(name)
+        typ = sv[0]
+        if typ.tag == "Real" and unit:
+            typ.set("unit", unit)
+            units_used.add(unit)
+        if causality == "parameter":
+            typ.set("start", _fmt_start(param_kinds[name], spec.defaults[name]))
+            domain = spec.domains.get(name)
+            for attr, bound in (("min", domain.fmi_min), ("max", domain.fmi_max)) if domain else ():
+                if bound is not None:
+                    typ.set(attr, _fmt_start(param_kinds[name], bound))
+        elif causality == "input":
+            typ.set("start", "0.0")
+        elif causality == "output":
+            sv.set("initial", "calculated")
+            typ.attrib.pop("start", None)
+    # UnitDefinitions go before LogCategories/DefaultExperiment/ModelVariables (schema order)
+    unit_defs = ET.Element("UnitDefinitions")
+    for u in sorted(units_used):
+        ue = ET.SubElement(unit_defs, "Unit", name=u)
+        ET.SubElement(ue, "BaseUnit", UNITS[u])
+    children = list(root)
+    pos = next(i for i, c in enumerate(children) if c.tag not in ("CoSimulation", "ModelExchange"))
+    root.insert(pos, unit_defs)
+
+    structure = root.find("ModelStructure")
+    if structure is None:
+        structure = ET.SubElement(root, "ModelStructure")
+    for child in list(structure):
+        structure.remove(child)
+    outputs = ET.SubElement(structure, "Outputs")
+    deps = " ".join(str(index[n]) for n, *_ in spec.inputs) if spec.feedthrough else ""
+    for name, *_ in spec.outputs:
+        ET.SubElement(outputs, "Unknown", {"index": str(index[name]), "dependencies": deps})
+    init = ET.SubElement(structure, "InitialUnknowns")
+    everything = [n for n, *_ in spec.inputs] + [n for n, *_ in spec.parameters]
+    for name, *_ in spec.outputs:
+        knowns = spec.initial_dependencies[name] if spec.initial_dependencies is not None else everything
+        deps = " ".join(str(i) for i in sorted(index[k] for k in knowns))
+        ET.SubElement(init, "Unknown", {"index": str(index[name]), "dependencies": deps})
+    ET.indent(root, space="  ")
+    body = ET.tostring(root, encoding="UTF-8", xml_declaration=False)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + body + b"\n"
+
+
+def _readme_html(md_text: str, title: str) -> str:
+    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title></head>"
+            f"<body><pre>{html.escape(md_text)}</pre></body></html>\n")
+
+
+def _requirements_text(spec: FmuSpec, entries: dict, python: PythonRuntime, req: dict) -> str:
+    lines = [
+        "", "## Run-time requirements (measured from the binaries at build time)", "",
+        f"- `binaries/linux64/{spec.model}.so`: carcosim's FMI 2.0 runtime {version()} (not pythonfmu's C++ "
+        "wrapper): no exit handler, the FMI state machine enforced, refused values as fmi2Error.",
+        f"- Python {python.version}, installed at `{python.home}`: the binary links "
+        + (f"`{python.library.name}` from `{req['rpath']}` (found by the binary itself: nothing to preload, no "
+           "environment variable); a C host needs that Python installed there, and no Python of its own in the "
+           "process. " if python.library else "no libpython (that Python has none): it loads in Python hosts only. ")
+        + "A Python host must run the same Python minor version.",
+        f"- glibc >= {req['glibc']} (the highest symbol version the binary uses); "
+        + (f"libstdc++ with GLIBCXX_{req['glibcxx']}" if req["glibcxx"] else "no libstdc++") + ".",
+        f"- Libraries it loads: {', '.join(req['needed']) or 'unknown (no readelf at build time)'}.",
+        "- At run time only the Python standard library: the slave, its equations and pythonfmu's slave classes "
+        "are under `resources/`.",
+    ]
+    if any(name.startswith("binaries/win64/") for name in entries):
+        lines.append("- `binaries/win64`: pythonfmu 0.7.0's own wrapper, as pythonfmu ships it; carcosim does not "
+                     "build or test it (it lacks the state machine and reports refused values as fmi2Fatal).")
+    return "\n".join(lines) + "\n"
+
+
+def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonRuntime) -> None:
+    """Rewrite pythonfmu's archive reproducibly, with carcosim's runtime as the linux64 binary, the post-processed
+    model description and the documentation."""
+    with zipfile.ZipFile(built) as zin:
+        entries = {i.filename: zin.read(i) for i in zin.infolist()
+                   if not i.is_dir() and "__pycache__" not in i.filename
+                   and not i.filename.startswith("binaries/linux")}
+    entries[f"binaries/linux64/{spec.model}.so"] = binary.read_bytes()
+    md_name = "modelDescription.xml"
+    readme = (find_fmu_src() / spec.folder / "readme.md").read_text(encoding="utf-8")
+    readme += _requirements_text(spec, entries, python, binary_requirements(binary))
+    entries["documentation/readme.md"] = readme.encode("utf-8")
+    entries["documentation/index.html"] = _readme_html(readme, spec.model).encode("utf-8")
+    placeholder = "{00000000-0000-0000-0000-000000000000}"
+    entries[md_name] = _postprocess_model_description(entries[md_name], spec, placeholder)
+    digest = hashlib.sha256()  # the GUID is a digest of the whole content, so equal builds get equal GUIDs
+    for name in sorted(entries):
+        digest.update(name.encode() + b"\0" + entries[name] + b"\0")
+    h = digest.hexdigest()
+    guid = "{%s-%s-%s-%s-%s}" % (h[0:8], h[8:12], h[12:16], h[16:20], h[20:32])
+    entries[md_name] = entries[md_name].replace(placeholder.encode(), guid.encode())
+    tmp = dest.with_suffix(".fmu.part")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
+            zout.writestr(info, entries[name])
+    os.replace(tmp, dest)
+
+
+def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dest = out_dir / f"{spec.model}.fmu"
+    python = PythonRuntime.current()
+    with tempfile.TemporaryDirectory(prefix="carcosim-build-") as tmp:
+        stage = Path(tmp) / "stage"
+        script = stage_sources(spec, stage)
+        built_dir = Path(tmp) / "out"
+        built_dir.mkdir()
+        cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(built_dir),
+               "--handle-state", "--serialize-state", "--no-external-tool", str(stage / spec.core_name)]
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
+        proc = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True)
+        built = built_dir / f"{spec.model}.fmu"
+        if proc.returncode != 0 or not built.is_file():
+            raise CarcosimError(f"pythonfmu could not build {spec.model}.fmu:\n{proc.stdout}{proc.stderr}")
+        binary = compile_python_runtime(Path(tmp) / f"{spec.model}.so", python)
+        _rezip(built, dest, spec, binary, python)
+    return dest
+
+
+def build_fmus(out_dir="build") -> dict:
+    """Build both FMUs into ``out_dir``; returns ``{model name: path}``."""
+    return {name: build_fmu(spec, Path(out_dir)) for name, spec in FMUS.items()}

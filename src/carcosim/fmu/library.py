@@ -1,0 +1,57 @@
+"""Loading an FMU's library safely: the file its modelIdentifier names, and pythonfmu's exit-time defect."""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import os
+import re
+from pathlib import Path
+
+__all__ = ["binary_path", "guard_pythonfmu_exit"]
+
+_PYTHONFMU_WRAPPERS: dict = {}  # library path -> ctypes handle of a pythonfmu 0.7 C++ wrapper loaded in this process
+
+
+def guard_pythonfmu_exit(library) -> None:
+    """Make a process that loaded a third-party pythonfmu FMU exit cleanly.
+
+    pythonfmu 0.7.0's C++ wrapper keeps its interpreter state in a global ``std::shared_ptr`` and resets it from an
+    ``__attribute__((destructor))``. At ``exit()`` the C++ static destructors run first and free it, then
+    ``_dl_fini`` runs that destructor on freed memory: heap corruption, and an abort at exit ("corrupted
+    double-linked list") in about a third of long-lived processes. The wrapper exports the same reset as
+    ``finalizePythonInterpreter``; calling it from an :mod:`atexit` handler, while everything is still whole,
+    releases the state in the safe order, and the two exit-time destructors then find nothing to release.
+    ``library`` is the ctypes handle (or path) of a loaded FMU library; libraries without that symbol (carcosim's
+    own runtime, C FMUs) are left alone. Carcosim's master and ``validate`` call this for every FMU they load.
+    """
+    lib = ctypes.CDLL(os.fspath(library)) if isinstance(library, (str, os.PathLike)) else library
+    try:
+        _ = lib.finalizePythonInterpreter  # the symbol of pythonfmu's wrapper
+    except AttributeError:
+        return
+    _PYTHONFMU_WRAPPERS.setdefault(lib._name, lib)
+
+
+@atexit.register
+def _finalize_pythonfmu_wrappers() -> None:
+    for lib in _PYTHONFMU_WRAPPERS.values():
+        lib.finalizePythonInterpreter()
+    _PYTHONFMU_WRAPPERS.clear()
+
+
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def binary_path(unzipdir, model_identifier):
+    """The linux64 library of an extracted FMU, or a message (str) saying why there is none to load.
+
+    The modelIdentifier names a file: a hostile one (``../../x``) would load a library from anywhere.
+    """
+    if not isinstance(model_identifier, str) or not _IDENTIFIER.fullmatch(model_identifier):
+        return f"modelIdentifier {model_identifier!r} is not a C identifier (it names the FMU's library); refused"
+    library = Path(unzipdir) / "binaries" / "linux64" / f"{model_identifier}.so"
+    if not library.is_file():
+        return (f"no binary for this platform (binaries/linux64/{model_identifier}.so is missing; a source-only "
+                "FMU must be compiled first)")
+    return library
