@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from carcosim.results import read_results
+from carcosim.io.results import read_results
 
 
 def _cli(*args, cwd=None):

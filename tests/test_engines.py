@@ -160,7 +160,7 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_the_rows(built, tmp_path, engine
     import signal
     import time
 
-    from carcosim.results import read_results
+    from carcosim.io.results import read_results
 
     cmd = [sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--step", "0.0001", "--ssp", str(built["ssp"]),
            "--out", str(tmp_path), "--quiet", "--engine", engine]

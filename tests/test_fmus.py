@@ -198,7 +198,7 @@ def test_two_instances_of_each_fmu_in_one_process_libcosim(built, tmp_path):
             xs.append(obs.last_real_values(pi, vrs))
     for name, (_ex, _obs, _pi, _vrs, xs) in runs.items():
         ours = run_scenario(BUILTIN[name], built["ssp"], tmp_path / name, RunSettings(coupling="jacobi", stop=2.0))
-        from carcosim.results import read_results
+        from carcosim.io.results import read_results
 
         r = read_results(ours.results_path)
         got = np.array(xs)

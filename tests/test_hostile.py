@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from carcosim.archives import MAX_MEMBERS, MAX_XML_BYTES, extract_archive
+from carcosim.io.archives import MAX_MEMBERS, MAX_XML_BYTES, extract_archive
 from carcosim.errors import CarcosimError, SspError
 from carcosim.ssp import read_system
 
@@ -81,7 +81,7 @@ BOMB_READER = textwrap.dedent('''
     import resource, sys, time
     from carcosim.errors import SspError
     from carcosim.ssp import read_system
-    from carcosim.archives import extract_archive
+    from carcosim.io.archives import extract_archive
     t = time.perf_counter()
     try:
         if sys.argv[2] == "ssp":

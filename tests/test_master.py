@@ -10,7 +10,7 @@ import pytest
 
 from carcosim.cosim import RunSettings, run_scenario
 from carcosim.reference import simulate_sampled
-from carcosim.results import read_results
+from carcosim.io.results import read_results
 from carcosim.scenarios import BUILTIN
 from carcosim.ssp import source_files
 from carcosim.system import parameter_sets

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ResultError
-from .results import read_results, write_json_atomic
+from .io.results import read_results, write_json_atomic
 
 __all__ = ["STEADY_FROM", "METRIC_NAMES", "CHECK_NAMES", "metrics", "checks", "evaluate_run", "check_dir",
            "plot_dir", "write_report", "CLAIMS"]

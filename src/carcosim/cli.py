@@ -61,7 +61,7 @@ def _scenario(args):
 
 def cmd_reference(args) -> int:
     from .reference import simulate_continuous, simulate_sampled
-    from .results import ResultWriter
+    from .io.results import ResultWriter
 
     sc = _scenario(args)
     out = Path(args.out)
@@ -134,7 +134,7 @@ def _unfinished(out: Path) -> None:
     """A run stopped by a signal, perhaps after its rows were complete (while it closed or evaluated them): what
     was written must not look like a finished run, so the analysis files go and results.csv becomes
     results.incomplete.csv."""
-    from .results import INCOMPLETE_NAME, RESULTS_NAME
+    from .io.results import INCOMPLETE_NAME, RESULTS_NAME
 
     for name in ("metrics.json", "checks.json", "run.json"):
         (out / name).unlink(missing_ok=True)

@@ -17,7 +17,7 @@ from .core.control import IsmcControllerModel, evaluate_control, initial_control
 from .core.plant import CarPlantModel, car_rhs
 from .errors import CarcosimError
 from .options import Coupling, choice
-from .results import COLUMNS, ResultWriter
+from .io.results import COLUMNS, ResultWriter
 
 __all__ = ["simulate_sampled", "simulate_continuous", "make_row", "rows_to_columns"]
 

@@ -52,6 +52,7 @@ from pathlib import Path
 
 from .analysis import summary_markdown
 from .errors import CarcosimError, InvalidParameter, SweepError, WorkerDied
+from .io.atomic import atomic_file
 from .options import Coupling, choice
 
 __all__ = ["SweepSpec", "Run", "load_spec", "plan_runs", "run_one", "run_sweep", "read_rows", "summarize",
@@ -414,12 +415,10 @@ class RowLog:
 
     def rewrite_in_order(self, runs):
         """All runs done: rewrite runs.csv in run order (each run once), atomically."""
-        tmp = self.path.with_suffix(".csv.part")
-        with open(tmp, "w", encoding="utf-8", newline="\n") as f:
+        with atomic_file(self.path, "w", encoding="utf-8", newline="\n") as f:
             f.write(",".join(self.columns) + "\n")
             for r in runs:
                 f.write(",".join(_quote(self.done[r.run].get(c, "")) for c in self.columns) + "\n")
-        os.replace(tmp, self.path)
 
 
 # --- executors ----------------------------------------------------------------------------------------------------
@@ -572,7 +571,7 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
                              "(changed since, or not recorded); its rows would mix two models: use another --out "
                              "folder, or remove it to start again")
     else:
-        from .results import write_json_atomic
+        from .io.results import write_json_atomic
 
         write_json_atomic(record_path, record)
     runs = plan_runs(spec)
@@ -659,7 +658,7 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
         summary["influence"][v.name] = best
     summary["most_influential"] = (max(summary["influence"], key=summary["influence"].get)
                                    if summary["influence"] else None)
-    from .results import write_json_atomic
+    from .io.results import write_json_atomic
 
     write_json_atomic(out_dir / "summary.json", summary)
     _plots(out_dir, spec, ok, summary)

@@ -7,7 +7,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..results import ResultWriter
+from ..io.results import ResultWriter
 
 __all__ = ["Observer", "CsvObserver", "MemoryObserver", "BLOCK_ROWS"]
 

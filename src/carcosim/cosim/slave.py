@@ -13,7 +13,7 @@ import tempfile
 import time as _time
 from pathlib import Path
 
-from ..archives import extract_archive
+from ..io.archives import extract_archive
 from ..errors import OverrideError, SimulationError, SspError
 from ..fmu import binary_path, guard_pythonfmu_exit
 from .kernel import GET, SET, STEP

@@ -14,6 +14,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from ..errors import CarcosimError
+from ..io.atomic import atomic_file
 from .runtime import PythonRuntime, binary_requirements, compile_python_runtime, version
 from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, stage_sources
 
@@ -141,14 +142,12 @@ def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonR
     h = digest.hexdigest()
     guid = "{%s-%s-%s-%s-%s}" % (h[0:8], h[8:12], h[12:16], h[16:20], h[20:32])
     entries[md_name] = entries[md_name].replace(placeholder.encode(), guid.encode())
-    tmp = dest.with_suffix(".fmu.part")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+    with atomic_file(dest, "wb") as raw, zipfile.ZipFile(raw, "w", compression=zipfile.ZIP_DEFLATED) as zout:
         for name in sorted(entries):
             info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
             zout.writestr(info, entries[name])
-    os.replace(tmp, dest)
 
 
 def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:

@@ -8,7 +8,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from ..archives import extract_archive
+from ..io.archives import extract_archive
 from .library import binary_path, guard_pythonfmu_exit
 
 __all__ = ["validate_fmu"]

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from ..archives import copy_member, open_archive, read_member
+from ..io.archives import copy_member, open_archive, read_member
 from ..core.params import InvalidParameter, check_parameter
 from ..errors import SspError
 from ..fmu import FMUS

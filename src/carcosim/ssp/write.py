@@ -3,11 +3,11 @@ the reproducible .ssp archive."""
 
 from __future__ import annotations
 
-import os
 import zipfile
 from pathlib import Path
 
 from ..fmu import FMUS, UNITS
+from ..io.atomic import atomic_file
 
 __all__ = ["SYSTEM_NAME", "NS", "COMPONENTS", "CONNECTIONS", "ssd_text", "ssv_text", "ssv_name", "source_files",
            "write_ssp"]
@@ -140,8 +140,7 @@ def write_ssp(path, fmu_paths: dict, parameter_sets: dict, parameter_set: str = 
     path = Path(path)
     files = source_files(parameter_sets)
     files["SystemStructure.ssd"] = ssd_text(parameter_set)
-    tmp = path.with_suffix(".ssp.part")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
+    with atomic_file(path, "wb") as raw, zipfile.ZipFile(raw, "w", compression=zipfile.ZIP_DEFLATED) as z:
         def add(name, data):
             info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
@@ -152,5 +151,4 @@ def write_ssp(path, fmu_paths: dict, parameter_sets: dict, parameter_set: str = 
             add(f"resources/{model}.fmu", Path(fmu_paths[model]).read_bytes())
         for rel in sorted(files):
             add("resources/" + rel.split("/", 1)[1], files[rel])
-    os.replace(tmp, path)
     return path

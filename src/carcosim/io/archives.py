@@ -14,7 +14,7 @@ import shutil
 import zipfile
 from pathlib import Path, PurePosixPath
 
-from .errors import SspError
+from ..errors import SspError
 
 __all__ = ["MAX_MEMBERS", "MAX_XML_BYTES", "MAX_MEMBER_BYTES", "MAX_TOTAL_BYTES", "open_archive", "read_member",
            "copy_member", "extract_archive", "check_member_name"]

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.params import CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, PLANT_OUTPUT_VARIABLES
-from .errors import ResultError
+from ..core.params import CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, PLANT_OUTPUT_VARIABLES
+from ..errors import ResultError
+from .atomic import atomic_file
 
 __all__ = ["COLUMNS", "PLANT_OUTPUTS", "CONTROLLER_OUTPUTS", "ResultWriter", "read_results", "write_json_atomic"]
 
@@ -99,7 +100,5 @@ def read_results(path) -> dict:
 
 def write_json_atomic(path, obj) -> None:
     """Write JSON to ``path`` through a temporary file, so a reader never sees half a file."""
-    path = Path(path)
-    tmp = path.with_suffix(path.suffix + ".part")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, allow_nan=True) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    with atomic_file(path, "w", encoding="utf-8") as f:
+        f.write(json.dumps(obj, indent=2, sort_keys=True, allow_nan=True) + "\n")
