@@ -1,5 +1,6 @@
 """The master and the SSP: equality with the reference, agreement with libcosim, clock, errors, determinism."""
 
+import json
 import subprocess
 import sys
 import zipfile
@@ -177,3 +178,13 @@ def test_memory_run_equals_the_csv_run_and_timing_counts_every_call(built, gs_ru
         assert res.call_times[(inst, "fmi2SetReal")][1] >= n + 1
         assert res.call_times[(inst, "fmi2GetReal")][1] >= n + 1
     assert 0 < res.time_in_fmus < res.loop_time <= res.wall_time
+
+
+def test_a_run_made_through_the_library_can_be_checked(built, tmp_path):
+    from carcosim.analysis import check_dir
+
+    run_scenario(BUILTIN["paper-ismc"], built["ssp"], tmp_path / "lib", RunSettings(stop=2.0, coupling="jacobi"))
+    checks = check_dir(tmp_path / "lib")
+    assert checks and {c["name"] for c in checks} >= {"fmi_calls_ok"}
+    meta = json.loads((tmp_path / "lib" / "run.json").read_text())
+    assert (meta["coupling"], meta["stop"]) == ("jacobi", 2.0)

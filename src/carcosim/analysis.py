@@ -131,11 +131,9 @@ def _scenario_of(out_dir):
 
 
 def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, quiet=False) -> bool:
-    """Write run.json, metrics.json and checks.json next to results.csv; print failed checks; True if all pass."""
+    """Write metrics.json and checks.json next to the results.csv and run.json of a run
+    (:func:`~carcosim.cosim.run_scenario`); print failed checks; True if all pass."""
     out_dir = Path(out_dir)
-    write_json_atomic(out_dir / "run.json", {
-        "scenario": scenario.name, "coupling": coupling, "step": scenario.step,
-        "stop": scenario.stop_time, "parameters": scenario.values(), "fmi_calls_ok": fmi_calls_ok})
     cols = read_results(out_dir)
     write_json_atomic(out_dir / "metrics.json", metrics(cols))
     result = checks(cols, scenario, coupling, fmi_calls_ok)

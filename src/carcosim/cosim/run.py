@@ -6,7 +6,9 @@ import time as _time
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..io.results import write_run_record
 from ..options import Coupling, Engine, choice
+from ..ssp import read_system
 from .execution import Execution
 from .observers import CsvObserver, MemoryObserver
 
@@ -58,11 +60,10 @@ class RunResult:
 def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSettings()) -> RunResult:
     """Run ``scenario`` on the FMUs of ``ssp_path`` with carcosim's master.
 
-    With ``out_dir`` the results go to ``out_dir/results.csv``; without, they are kept in memory
-    (``RunResult.columns``). The scenario's full parameter set (user overrides included) is applied on top of
-    the SSP's bindings.
+    With ``out_dir`` the results go to ``out_dir/results.csv`` and the run's record (scenario, coupling, step,
+    stop, every parameter) to ``out_dir/run.json``; without, they are kept in memory (``RunResult.columns``).
+    The scenario's full parameter set (user overrides included) is applied on top of the SSP's bindings.
     """
-    from ..ssp import read_system
 
     sc = scenario.with_settings(step=settings.step, stop=settings.stop)
     system = read_system(ssp_path)
@@ -84,6 +85,8 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
         wall = _time.perf_counter() - t0
     finally:
         system.close()
+    if out_dir is not None:  # what 'carcosim check' needs to evaluate the folder again, however the run was made
+        write_run_record(out_dir, sc, settings.coupling, ex.fmi_calls_ok)
     return RunResult(sc, settings, Path(out_dir) / "results.csv" if out_dir is not None else None, wall,
                      ex.loop_time, ex.steps_done, ex.fmi_calls_ok, ex.call_times,
                      observer.columns() if isinstance(observer, MemoryObserver) else None, ex.engine_used)

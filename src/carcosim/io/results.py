@@ -98,6 +98,14 @@ def read_results(path) -> dict:
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
+def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool) -> None:
+    """``out_dir/run.json``: what a run was (scenario, coupling, step, stop, every parameter value), so that its
+    folder can be checked again (``carcosim check``)."""
+    write_json_atomic(Path(out_dir) / "run.json", {
+        "scenario": scenario.name, "coupling": str(coupling), "step": scenario.step,
+        "stop": scenario.stop_time, "parameters": scenario.values(), "fmi_calls_ok": fmi_calls_ok})
+
+
 def write_json_atomic(path, obj) -> None:
     """Write JSON to ``path`` through a temporary file, so a reader never sees half a file."""
     with atomic_file(path, "w", encoding="utf-8") as f:
