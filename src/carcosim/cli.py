@@ -237,6 +237,8 @@ def cmd_sweep(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="carcosim", description=__doc__.splitlines()[0])
+    p.add_argument("--debug", action="store_true",
+                   help="show the traceback behind an error message (also: CARCOSIM_DEBUG=1)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def scenario_args(sp, default_out):
@@ -340,7 +342,7 @@ def _restore(previous: dict, ignore: bool) -> None:
 def _main(argv) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    debug = os.environ.get("CARCOSIM_DEBUG") == "1"
+    debug = args.debug or os.environ.get("CARCOSIM_DEBUG") == "1"
     try:
         return args.func(args)
     except CarcosimError as e:
