@@ -138,27 +138,40 @@ def get_scenario(name_or_path) -> Scenario:
         f"unknown scenario {key!r}: expected one of {', '.join(sorted(BUILTIN))} or a .toml/.ssv scenario file")
 
 
+def split_name(name: str, what: str = "parameter") -> tuple[str, str]:
+    """``INSTANCE.PARAM`` as ``(instance, param)``: the one parser of carcosim's parameter names (CLI, scenario
+    files, .ssv files, sweeps). Raises :class:`OverrideError` naming ``what`` when there is no instance."""
+    name = str(name).strip()
+    inst, dot, param = name.partition(".")
+    if not dot or not inst or not param:
+        raise OverrideError(f"{what} {name!r} must be named INSTANCE.PARAM (instances: {', '.join(INSTANCES)})")
+    return inst, param
+
+
+def check_name(instance: str, param: str) -> str:
+    """The FMI type of ``instance.param``; :class:`OverrideError` naming it (and what exists) if there is none."""
+    if instance not in VARIABLE_TYPES:
+        raise OverrideError(f"unknown instance {instance!r} in {instance}.{param}: "
+                            f"expected one of {', '.join(INSTANCES)}")
+    types = VARIABLE_TYPES[instance]
+    if param not in types:
+        raise OverrideError(f"unknown parameter {instance}.{param}: {instance} has no parameter {param!r}; its "
+                            f"parameters: {', '.join(types)}")
+    return types[param]
+
+
 def parse_override(text: str):
     """Split ``INSTANCE.PARAM=VALUE`` into ``(instance, param, raw_value)``."""
     if "=" not in text:
         raise OverrideError(f"override {text!r} must have the form INSTANCE.PARAM=VALUE")
     lhs, raw = text.split("=", 1)
-    lhs = lhs.strip()
-    if "." not in lhs:
-        raise OverrideError(f"override {text!r} must name INSTANCE.PARAM (instances: {', '.join(INSTANCES)})")
-    inst, param = lhs.split(".", 1)
+    inst, param = split_name(lhs, "override")
     return inst, param, raw.strip()
 
 
 def coerce_value(instance: str, param: str, value):
     """Check that ``instance.param`` exists and convert ``value`` (a string or a number) to its FMI type."""
-    if instance not in VARIABLE_TYPES:
-        raise OverrideError(f"unknown instance {instance!r} in override of {instance}.{param}: "
-                            f"expected one of {', '.join(INSTANCES)}")
-    types = VARIABLE_TYPES[instance]
-    if param not in types:
-        raise OverrideError(f"{instance} has no parameter {param!r}; its parameters: {', '.join(types)}")
-    kind = types[param]
+    kind = check_name(instance, param)
     name = f"{instance}.{param}"
     if kind == "Boolean":
         if isinstance(value, bool):
@@ -207,12 +220,8 @@ def load_scenario(path) -> Scenario:
     if path.suffix.lower() == ".ssv":
         values = read_ssv(path)
         overrides = []
-        for full, v in values.items():
-            if "." not in full:
-                raise ScenarioError(f"{path}: parameter {full!r} must be named INSTANCE.PARAM")
-            inst, param = full.split(".", 1)
-            overrides.append((inst, param, v))
         try:
+            overrides = [split_name(full) + (v,) for full, v in values.items()]
             return apply_overrides(BUILTIN["paper-ismc"], overrides, name=path.stem)
         except OverrideError as e:
             raise ScenarioError(f"{path}: {e}") from None
@@ -236,8 +245,7 @@ def load_scenario(path) -> Scenario:
         if isinstance(v, dict):  # [set.plant] a1 = 3.0 style
             overrides.extend((key, p, pv) for p, pv in v.items())
         else:
-            inst, param, _ = parse_override(f"{key}=")
-            overrides.append((inst, param, v))
+            overrides.append(split_name(key) + (v,))
     try:
         sc = apply_overrides(BUILTIN[base_name], overrides, name=str(data.get("name", path.stem)))
     except OverrideError as e:

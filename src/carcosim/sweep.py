@@ -54,6 +54,7 @@ from .analysis import summary_markdown
 from .errors import CarcosimError, InvalidParameter, SweepError, WorkerDied
 from .io.atomic import atomic_file
 from .options import Coupling, choice
+from .scenarios import BUILTIN, apply_overrides, check_name, get_scenario, split_name
 
 __all__ = ["SweepSpec", "Run", "load_spec", "plan_runs", "run_one", "run_sweep", "read_rows", "summarize",
            "RUNS_FILE"]
@@ -109,8 +110,6 @@ def _number(x) -> bool:
 
 def load_spec(path) -> SweepSpec:
     """Read and check a sweep specification; every problem names the file and the key."""
-    from .scenarios import apply_overrides, get_scenario, parse_override
-
     path = Path(path)
     if not path.is_file():
         raise SweepError(f"sweep specification {str(path)!r} does not exist")
@@ -149,8 +148,10 @@ def load_spec(path) -> SweepSpec:
         raise bad('[vary] must be a table of "INSTANCE.PARAM" = { uniform | normal | grid = [...] }')
     varied = []
     for name, dist in vary.items():
-        inst, param, _ = parse_override(f"{name}=")
-        _check_parameter(inst, param, path)
+        try:
+            check_name(*split_name(name))
+        except CarcosimError as e:
+            raise bad(f"vary: {e}") from None
         if not isinstance(dist, dict) or len(dist) != 1 or next(iter(dist)) not in DISTRIBUTIONS:
             raise bad(f"vary.{name} must be exactly one of {{ uniform = [lo, hi] }}, {{ normal = [mean, sd] }}, "
                       f"{{ grid = [v1, v2, ...] }}; got {dist!r}")
@@ -177,8 +178,11 @@ def load_spec(path) -> SweepSpec:
                 raise bad(f"modes.{mode} must be a table of \"INSTANCE.PARAM\" = value")
             ov = []
             for key, value in table.items():
-                inst, param, _ = parse_override(f"{key}=")
-                _check_parameter(inst, param, path)
+                try:
+                    inst, param = split_name(key)
+                    check_name(inst, param)
+                except CarcosimError as e:
+                    raise bad(f"modes.{mode}: {e}") from None
                 ov.append((inst, param, value))
             try:  # a value of the wrong kind or outside its domain is the spec's fault, not a failed run
                 apply_overrides(base_scenario, ov)
@@ -206,14 +210,6 @@ def load_spec(path) -> SweepSpec:
     except InvalidParameter as e:
         raise bad(str(e)) from None
     return spec
-
-
-def _check_parameter(inst, param, path):
-    from .scenarios import VARIABLE_TYPES
-
-    if inst not in VARIABLE_TYPES or param not in VARIABLE_TYPES[inst]:
-        known = ", ".join(VARIABLE_TYPES.get(inst, {})) or "instances: " + ", ".join(VARIABLE_TYPES)
-        raise SweepError(f"{path}: unknown parameter {inst}.{param} ({known})")
 
 
 # --- the runs ---------------------------------------------------------------------------------------------------
@@ -287,13 +283,11 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
     """
     from .analysis import checks, metrics
     from .cosim import run_scenario
-    from .scenarios import apply_overrides
-
     row = {"run": run.run, "realization": run.realization, "mode": run.mode, "status": "ok", "error": ""}
     row.update(dict(run.values))
     t0 = time.perf_counter()
     try:
-        overrides = [tuple(name.split(".", 1)) + (value,) for name, value in run.values]
+        overrides = [split_name(name) + (value,) for name, value in run.values]
         sc = apply_overrides(base, list(run.mode_overrides) + overrides)
         res = run_scenario(sc, _ssp_file(ssp_path, ssp_bytes), None, settings)
         cols = res.columns
@@ -532,8 +526,6 @@ def _file_digest(path) -> str:
 
 def _input_digests(spec: SweepSpec, ssp_path) -> dict:
     """What a sweep's rows depend on besides its spec: the .ssp (the FMUs) and a base scenario file's content."""
-    from .scenarios import BUILTIN
-
     inputs = {"SSP file": _file_digest(ssp_path)}
     if spec.base not in BUILTIN:
         inputs["base scenario file"] = _file_digest(spec.base)
@@ -544,8 +536,6 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
               dask_local: bool = False, progress: bool = True) -> SweepResult:
     """Run every run of ``spec`` not already in ``out_dir``; then write runs.csv in order and the summary."""
     from .cosim import RunSettings
-    from .scenarios import get_scenario
-
     if not isinstance(workers, int) or workers < 1:
         raise SweepError(f"--workers must be >= 1, got {workers!r}")
     if scheduler and dask_local:

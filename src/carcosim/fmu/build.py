@@ -14,22 +14,11 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from ..errors import CarcosimError
-from ..io.atomic import atomic_file
+from ..io.archives import write_zip
 from .runtime import PythonRuntime, binary_requirements, compile_python_runtime, version
-from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, stage_sources
+from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, fmi_text, stage_sources
 
 __all__ = ["build_fmu", "build_fmus"]
-
-ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-
-
-def _fmt_start(kind: str, value) -> str:
-    if kind == "Boolean":
-        return "true" if value else "false"
-    if kind == "Integer":
-        return str(int(value))
-    return repr(float(value))
-
 
 def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -> bytes:
     root = ET.fromstring(xml_bytes)
@@ -55,11 +44,11 @@ def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -
             typ.set("unit", unit)
             units_used.add(unit)
         if causality == "parameter":
-            typ.set("start", _fmt_start(param_kinds[name], spec.defaults[name]))
+            typ.set("start", fmi_text(param_kinds[name], spec.defaults[name]))
             domain = spec.domains.get(name)
             for attr, bound in (("min", domain.fmi_min), ("max", domain.fmi_max)) if domain else ():
                 if bound is not None:
-                    typ.set(attr, _fmt_start(param_kinds[name], bound))
+                    typ.set(attr, fmi_text(param_kinds[name], bound))
         elif causality == "input":
             typ.set("start", "0.0")
         elif causality == "output":
@@ -142,12 +131,8 @@ def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonR
     h = digest.hexdigest()
     guid = "{%s-%s-%s-%s-%s}" % (h[0:8], h[8:12], h[12:16], h[16:20], h[20:32])
     entries[md_name] = entries[md_name].replace(placeholder.encode(), guid.encode())
-    with atomic_file(dest, "wb") as raw, zipfile.ZipFile(raw, "w", compression=zipfile.ZIP_DEFLATED) as zout:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
-            zout.writestr(info, entries[name])
+    write_zip(dest, [(name, entries[name], 0o755 if name.startswith("binaries/") else 0o644)
+                     for name in sorted(entries)])
 
 
 def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:

@@ -13,7 +13,7 @@ from ..core.params import (
 )
 from ..errors import CarcosimError
 
-__all__ = ["FmuSpec", "FMUS", "UNITS", "find_fmu_src", "stage_sources", "PACKAGE_DIR"]
+__all__ = ["FmuSpec", "FMUS", "UNITS", "find_fmu_src", "stage_sources", "PACKAGE_DIR", "fmi_text"]
 
 PACKAGE_DIR = Path(__file__).resolve().parent.parent  # the carcosim package
 
@@ -63,6 +63,16 @@ def _specs():
 
 
 FMUS = _specs()
+
+
+def fmi_text(kind: str, value) -> str:
+    """A value of the FMI type ``kind`` ("Real", "Integer", "Boolean") as the XML of a model description or an
+    .ssv writes it: ``true``/``false``, a decimal integer, the shortest repr of the double."""
+    if kind == "Boolean":
+        return "true" if value else "false"
+    if kind == "Integer":
+        return str(int(value))
+    return repr(float(value))
 
 
 def find_fmu_src() -> Path:

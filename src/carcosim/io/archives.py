@@ -15,9 +15,10 @@ import zipfile
 from pathlib import Path, PurePosixPath
 
 from ..errors import SspError
+from .atomic import atomic_file
 
-__all__ = ["MAX_MEMBERS", "MAX_XML_BYTES", "MAX_MEMBER_BYTES", "MAX_TOTAL_BYTES", "open_archive", "read_member",
-           "copy_member", "extract_archive", "check_member_name"]
+__all__ = ["write_zip", "ZIP_DATE", "MAX_MEMBERS", "MAX_XML_BYTES", "MAX_MEMBER_BYTES", "MAX_TOTAL_BYTES",
+           "open_archive", "read_member", "copy_member", "extract_archive", "check_member_name"]
 
 MAX_MEMBERS = 10_000  # an .ssp or .fmu with more members is refused
 MAX_XML_BYTES = 64 << 20  # SystemStructure.ssd, an .ssv, a modelDescription.xml
@@ -99,6 +100,21 @@ def copy_member(z: zipfile.ZipFile, name: str, dest: Path, archive, limit: int =
     except BaseException:
         Path(dest).unlink(missing_ok=True)
         raise
+
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # every member's timestamp in the archives carcosim writes
+
+
+def write_zip(path, members) -> Path:
+    """Write a reproducible zip archive atomically: ``members`` are ``(name, bytes, mode)`` in archive order, each
+    deflated with the fixed timestamp :data:`ZIP_DATE` and the Unix mode given; equal input, equal bytes."""
+    with atomic_file(path, "wb") as raw, zipfile.ZipFile(raw, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for name, data, mode in members:
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = mode << 16
+            z.writestr(info, data)
+    return Path(path)
 
 
 def extract_archive(path, dest, what: str = "an FMU") -> Path:

@@ -3,11 +3,11 @@ the reproducible .ssp archive."""
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 from ..fmu import FMUS, UNITS
-from ..io.atomic import atomic_file
+from ..fmu.specs import fmi_text
+from ..io.archives import write_zip
 
 __all__ = ["SYSTEM_NAME", "NS", "COMPONENTS", "CONNECTIONS", "ssd_text", "ssv_text", "ssv_name", "source_files",
            "write_ssp"]
@@ -42,11 +42,7 @@ def _connectors(model: str):
 
 
 def _value_element(kind: str, value) -> str:
-    if kind == "Boolean":
-        return f'<ssv:Boolean value="{"true" if value else "false"}"/>'
-    if kind == "Integer":
-        return f'<ssv:Integer value="{int(value)}"/>'
-    return f'<ssv:Real value="{float(value)!r}"/>'
+    return f'<ssv:{kind} value="{fmi_text(kind, value)}"/>'
 
 
 def ssv_text(parameter_set: str, instance: str, values: dict) -> str:
@@ -140,15 +136,8 @@ def write_ssp(path, fmu_paths: dict, parameter_sets: dict, parameter_set: str = 
     path = Path(path)
     files = source_files(parameter_sets)
     files["SystemStructure.ssd"] = ssd_text(parameter_set)
-    with atomic_file(path, "wb") as raw, zipfile.ZipFile(raw, "w", compression=zipfile.ZIP_DEFLATED) as z:
-        def add(name, data):
-            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            z.writestr(info, data)
-        add("SystemStructure.ssd", files.pop("SystemStructure.ssd"))
-        for _inst, model in COMPONENTS:
-            add(f"resources/{model}.fmu", Path(fmu_paths[model]).read_bytes())
-        for rel in sorted(files):
-            add("resources/" + rel.split("/", 1)[1], files[rel])
+    members = [("SystemStructure.ssd", files.pop("SystemStructure.ssd"))]
+    members += [(f"resources/{model}.fmu", Path(fmu_paths[model]).read_bytes()) for _inst, model in COMPONENTS]
+    members += [("resources/" + rel.split("/", 1)[1], files[rel]) for rel in sorted(files)]
+    write_zip(path, [(name, data, 0o644) for name, data in members])
     return path
