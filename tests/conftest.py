@@ -9,3 +9,20 @@ def built(tmp_path_factory):
     from carcosim.system import build_system
 
     return build_system(tmp_path_factory.mktemp("build"))
+
+
+@pytest.fixture
+def open_system(built):
+    """``open_system()`` reads the built .ssp (as many times as a test needs); each System is closed afterwards,
+    whatever the test does."""
+    from carcosim.ssp import read_system
+
+    systems = []
+
+    def make():
+        systems.append(read_system(built["ssp"]))
+        return systems[-1]
+
+    yield make
+    for s in systems:
+        s.close()

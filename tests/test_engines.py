@@ -13,18 +13,17 @@ from carcosim.cosim import kernel
 from carcosim.errors import SimulationError
 from carcosim.cosim import Execution, MemoryObserver, RunSettings, run_scenario
 from carcosim.scenarios import BUILTIN, apply_overrides
-from carcosim.ssp import Component, System, read_system
+from carcosim.ssp import Component, System
 
 ENGINES = ("c", "python")
 
 
-def test_the_c_kernel_is_built_and_used_by_default(built):
+def test_the_c_kernel_is_built_and_used_by_default(built, open_system):
     assert kernel.load() is not None, "carcosim._steploop was not built: pip install needs a C compiler"
     res = run_scenario(BUILTIN["nominal"].with_settings(stop=0.1), built["ssp"])
     assert res.engine == "c"
-    ex = Execution(read_system(built["ssp"]))
+    ex = Execution(open_system())
     ex.run({}, 0.0, 1e-3, 10)
-    ex.system.close()
     assert ex.holds_python_lock is True  # both FMUs run Python (pythonfmu's)
 
 
@@ -51,17 +50,16 @@ def test_timed_runs_count_the_same_calls_in_both_engines(built):
         assert 0 < r.time_in_fmus < r.wall_time
 
 
-def test_a_failing_call_gives_the_same_error_and_rows_in_both_engines(built):
+def test_a_failing_call_gives_the_same_error_and_rows_in_both_engines(built, open_system):
     """A perturbation so large that the law overflows a few steps in (fmi2Discard from an FMU)."""
     sc = apply_overrides(BUILTIN["paper-ismc"], [("plant", "a1", 1e250), ("plant", "f1", 1.0)])
     seen = {}
     for e in ENGINES:
-        ex = Execution(read_system(built["ssp"]), engine=e)
+        ex = Execution(open_system(), engine=e)
         obs = MemoryObserver()
         ex.add_observer(obs)
         with pytest.raises(SimulationError) as err:
             ex.run(sc.values(), sc.start, sc.step, sc.n_steps)
-        ex.system.close()
         seen[e] = (str(err.value), err.value.instance, err.value.call, err.value.time, ex.steps_done, obs.columns())
     (msg_c, *rest_c, cols_c), (msg_py, *rest_py, cols_py) = seen["c"], seen["python"]
     assert msg_c == msg_py and rest_c == rest_py

@@ -337,19 +337,15 @@ def test_an_output_folder_that_cannot_be_one_is_one_line(built, tmp_path, out):
 # --- a misspelt choice is refused at every entry point ----------------------------------------------------------
 
 @pytest.mark.parametrize("bad", ["gauss_seidel", "Jacobi", "", "gs"])
-def test_a_misspelt_coupling_is_refused_everywhere(built, tmp_path, bad):
+def test_a_misspelt_coupling_is_refused_everywhere(built, tmp_path, bad, open_system):
     from carcosim.cosim import Execution, RunSettings
     from carcosim.reference import simulate_sampled
     from carcosim.scenarios import BUILTIN
 
     with pytest.raises(CarcosimError, match="coupling"):
         RunSettings(coupling=bad)
-    system = read_system(built["ssp"])
-    try:
-        with pytest.raises(CarcosimError, match="coupling"):
-            Execution(system, bad)
-    finally:
-        system.close()
+    with pytest.raises(CarcosimError, match="coupling"):
+        Execution(open_system(), bad)
     with pytest.raises(CarcosimError, match="coupling"):
         simulate_sampled(BUILTIN["paper-ismc"].with_settings(stop=0.01), coupling=bad)
     proc = _cli("run", "paper-ismc", "--ssp", str(built["ssp"]), "--coupling", bad, "--out", str(tmp_path / "o"),
