@@ -188,3 +188,26 @@ def test_a_run_made_through_the_library_can_be_checked(built, tmp_path):
     assert checks and {c["name"] for c in checks} >= {"fmi_calls_ok"}
     meta = json.loads((tmp_path / "lib" / "run.json").read_text())
     assert (meta["coupling"], meta["stop"]) == ("jacobi", 2.0)
+
+
+def test_an_ssp_bound_to_paper_vc_runs_paper_vc_when_no_scenario_is_named(built, tmp_path):
+    """The .ssp's own bindings take effect: rebound to paper-vc (and a 3 s experiment), 'carcosim run' with no
+    scenario runs v_c alone, to the same bits as 'carcosim run paper-vc --stop 3'; --set still applies on top."""
+    bound = tmp_path / "vc.ssp"
+    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(bound, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == "SystemStructure.ssd":
+                data = data.replace(b"resources/paper-ismc.", b"resources/paper-vc.").replace(
+                    b'stopTime="20.0"', b'stopTime="3.0"')
+            zout.writestr(item, data)
+    cli = [sys.executable, "-m", "carcosim.cli", "run", "--ssp", str(bound), "--quiet"]
+    for args, out in (([], "own"), (["paper-vc", "--stop", "3"], "named"), (["--set", "controller.ismc=true"], "set")):
+        proc = subprocess.run(cli[:4] + args + cli[4:] + ["--out", str(tmp_path / out)], capture_output=True,
+                              text=True, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+    own, named, with_set = (read_results(tmp_path / k) for k in ("own", "named", "set"))
+    assert len(own["time"]) == 3001
+    assert (tmp_path / "own" / "results.csv").read_bytes() == (tmp_path / "named" / "results.csv").read_bytes()
+    assert json.loads((tmp_path / "own" / "run.json").read_text())["scenario"] == "paper-vc"
+    assert not np.array_equal(own["controller.s1"], with_set["controller.s1"])  # ISMC switched back on

@@ -52,7 +52,12 @@ def _finite_float(text: str) -> float:
 def _scenario(args):
     from .scenarios import apply_overrides, get_scenario, parse_override
 
-    sc = get_scenario(args.scenario)
+    if args.scenario is None:  # the .ssp's own parameter set and experiment
+        from .system import scenario_of_ssp
+
+        sc = scenario_of_ssp(_default_ssp(args))
+    else:
+        sc = get_scenario(args.scenario)
     overrides = [parse_override(s) for s in getattr(args, "set", None) or ()]
     if overrides:
         sc = apply_overrides(sc, overrides)
@@ -241,9 +246,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="show the traceback behind an error message (also: CARCOSIM_DEBUG=1)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    def scenario_args(sp, default_out):
-        sp.add_argument("scenario", metavar="SCENARIO",
-                        help="paper-ismc, paper-vc, nominal, or a scenario file (.toml, .ssv)")
+    def scenario_args(sp, default_out, ssp_default=False):
+        if ssp_default:
+            sp.add_argument("scenario", metavar="SCENARIO", nargs="?", default=None,
+                            help="paper-ismc, paper-vc, nominal, or a scenario file (.toml, .ssv); default: the "
+                                 "parameter set and experiment the .ssp binds")
+        else:
+            sp.add_argument("scenario", metavar="SCENARIO",
+                            help="paper-ismc, paper-vc, nominal, or a scenario file (.toml, .ssv)")
         sp.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
         sp.add_argument("--step", type=_positive_float, help="communication step h in s (default 0.001)")
         sp.add_argument("--stop", type=_finite_float, help="stop time in s (default: the controller's tf)")
@@ -266,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_validate)
 
     sp = sub.add_parser("run", help="co-simulate a scenario on the FMUs with carcosim's master")
-    scenario_args(sp, "out/run")
+    scenario_args(sp, "out/run", ssp_default=True)
     sp.add_argument("--ssp", help="the SSP archive (default build/CarIsmc.ssp)")
     sp.add_argument("--coupling", choices=[c.value for c in Coupling], default=Coupling.GAUSS_SEIDEL.value,
                     help="gauss-seidel: the controller sees the pose just computed (zero delay, the default); jacobi: "

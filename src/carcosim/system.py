@@ -9,10 +9,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from .fmu import build_fmus
-from .scenarios import BUILTIN
-from .ssp import SYSTEM_NAME, source_files, write_ssp
+from .scenarios import BUILTIN, Scenario, apply_overrides
+from .ssp import SYSTEM_NAME, read_system, source_files, write_ssp
 
-__all__ = ["parameter_sets", "build_system", "write_sources"]
+__all__ = ["parameter_sets", "build_system", "write_sources", "scenario_of_ssp"]
 
 
 def parameter_sets() -> dict:
@@ -37,3 +37,18 @@ def write_sources(folder) -> list:
         path.write_text(text, encoding="utf-8")
         written.append(path)
     return written
+
+
+def scenario_of_ssp(ssp_path) -> Scenario:
+    """The scenario an .ssp describes by itself: the parameter values bound on its components (over the paper's
+    defaults, for any value it does not bind), its default experiment's step and stop, named after the bound
+    parameter set. ``carcosim run`` with no scenario runs this one."""
+    system = read_system(ssp_path)
+    try:
+        overrides = [(c.name, p, v) for c in system.components for p, v in c.parameters.items()]
+        names = {c.parameter_set for c in system.components if c.parameter_set}
+        name = names.pop() if len(names) == 1 else Path(ssp_path).stem
+        sc = apply_overrides(BUILTIN["paper-ismc"], overrides, name=name)
+        return sc.with_settings(step=system.step, stop=system.stop)
+    finally:
+        system.close()

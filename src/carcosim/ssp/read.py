@@ -64,6 +64,7 @@ class Component:
     fmu: Path  # extracted .fmu file
     connectors: list  # (name, kind, type)
     parameters: dict  # values bound by the SSP
+    parameter_set: str | None = None  # the name of the (last) bound ParameterSet
 
 
 @dataclass
@@ -132,17 +133,20 @@ def read_system(ssp_path) -> System:
                 connectors = []
                 for c in el.connectors:
                     connectors.append((c.name, c.kind, _connector_type(root, el.name, c.name)))
-                params = {}
+                params: dict = {}
+                set_name = None
                 for b in el.parameterBindings or []:
                     if b.source:
                         ref = b.source
                         if ref not in names:
                             raise SspError(f"{ssp_path}: component {el.name!r}: parameter set {ref!r} is missing")
-                        params.update(read_ssv(read_member(z, ref, ssp_path), origin=f"{ssp_path}!{ref}"))
+                        data = read_member(z, ref, ssp_path)
+                        params.update(read_ssv(data, origin=f"{ssp_path}!{ref}"))
+                        set_name = ET.fromstring(data).get("name") or set_name
                     elif b.parameterValues is not None:
                         for p in b.parameterValues.parameters:
                             params[p.name] = _ssv_value(p.type, p.value, p.name, f"{ssp_path}: {el.name}")
-                components.append(Component(el.name, fmu_file, connectors, params))
+                components.append(Component(el.name, fmu_file, connectors, params, set_name))
         except BaseException:
             workdir.cleanup()
             raise
