@@ -145,7 +145,7 @@ def test_unknown_engine_is_refused():
 
 def test_the_kernel_loaded_was_built_from_the_source_here():
     src = Path(kernel.__file__).with_name("_steploop.c").read_text()
-    assert f"int carcosim_kernel_abi(void) {{ return {kernel.ABI}; }}" in src
+    assert "int carcosim_kernel_abi(void) { return CARCOSIM_KERNEL_ABI; }" in src  # the ABI comes from kernel.py
     k = kernel.load()
     assert k.abi == kernel.ABI and k.source == kernel.source_digest() and len(k.source) == 64
 
@@ -242,3 +242,17 @@ def test_a_compiled_fmu_beside_a_pythonfmu_one(spike_fmu, c_fmu, coupling):
         assert list(cols) == ["time", "a.y", "a.u", "i.x", "i.u"]
         assert cols["a.y"].tolist() == y and cols["i.u"].tolist() == y
         assert cols["i.x"].tolist() == x and cols["a.u"].tolist() == x
+
+
+@pytest.mark.parametrize("slave,ops,culprit", [
+    ((2, 2, 19, 1), [(kernel.COPY, -1, 1, 2)], "inputs"),          # inputs past the end of the row
+    ((1, 2, 2, 0), [(kernel.COPY, -1, 1, 2)], "outputs"),          # outputs over the time cell
+    ((1, 2, 3, 1), [(kernel.COPY, -1, 20, 2)], "copy 0"),          # a copy outside the row
+    ((1, 2, 3, 1), [(kernel.SET, 1, 0, 0)], "slave 1 of 1"),       # a slave that does not exist
+    ((1, 2, 3, 1), [(7, 0, 0, 0)], "unknown kind 7"),
+])
+def test_the_kernel_refuses_a_plan_it_could_not_run_safely(slave, ops, culprit):
+    n_in, n_out, in_off, out_off = slave
+    slaves = (kernel.CSlave * 1)(kernel.CSlave(None, None, None, None, None, None, n_in, n_out, in_off, out_off))
+    with pytest.raises(ValueError, match=culprit):
+        kernel.check_plan(slaves, ops, 20)

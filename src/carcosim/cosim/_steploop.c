@@ -42,12 +42,32 @@ typedef struct {
     int64_t kind, slave, a, b;
 } cc_op;
 
+/* one call's arguments, fixed for a run: the slaves, the plan (pre and post), the row, the block the rows of the
+ * communication points go to (its capacity in rows), the clock, and the optional timers (n_pre + n_post each) */
+typedef struct {
+    const cc_slave *slaves;
+    int64_t n_slaves;
+    const cc_op *pre;
+    int64_t n_pre;
+    const cc_op *post;
+    int64_t n_post;
+    double *row;
+    int64_t row_len;
+    double *block;
+    int64_t block_rows;
+    double start, step;
+    int64_t n_steps;
+    double *op_time;
+    int64_t *op_count;
+} cc_run;
+
 /* where a range of steps ended */
 typedef struct {
     int64_t rows;    /* rows copied into the block */
     int64_t n;       /* the step index of the failure (or the next index to run) */
     int64_t op;      /* failed operation: index into pre (< n_pre) or n_pre + index into post; -1 if none */
-    int64_t status;  /* the FMI status it returned, or -1 for a non-finite output (Python finds which) */
+    int64_t status;  /* the FMI status it returned, -1 for a non-finite output (Python finds which), -2 for a
+                        range of steps that does not fit the block (nothing was called) */
 } cc_result;
 
 static double now(void)
@@ -118,20 +138,30 @@ static int64_t run_ops(const cc_slave *slaves, const cc_op *ops, int64_t n_ops, 
     return -1;
 }
 
-/* Steps n = n_from .. n_to - 1 (n_to <= n_steps + 1): at t_n = start + n * step, run pre (the exchange), copy the
- * row into block (row_len doubles a row), then, unless n == n_steps, run post (doStep of each slave over
- * [t_n, t_n + step], then the reads) with t_n. With op_time and op_count (n_pre + n_post each, pre's first), the
+/* Steps n = n_from .. n_to - 1 (n_to <= n_steps + 1) of the run r: at t_n = start + n * step, run pre (the
+ * exchange), copy the row into the block (row_len doubles a row), then, unless n == n_steps, run post (doStep of
+ * each slave over [t_n, t_n + step], then the reads) with t_n. With op_time and op_count (pre's first), the
  * seconds spent in each FMI call, and the calls, are added to them. Returns 0, or 1 at the first failure (res
- * says where). */
-int carcosim_run_steps(const cc_slave *slaves, const cc_op *pre, int64_t n_pre, const cc_op *post, int64_t n_post,
-                       double *row, int64_t row_len, double *block, double start, double step, int64_t n_from,
-                       int64_t n_to, int64_t n_steps, double *op_time, int64_t *op_count, cc_result *res)
+ * says where). The plan's indices were checked by the caller (cosim/kernel.py, check_plan) before the first
+ * call; the block's capacity is checked here. */
+int carcosim_run_steps(const cc_run *r, int64_t n_from, int64_t n_to, cc_result *res)
 {
+    const cc_slave *slaves = r->slaves;
+    const cc_op *pre = r->pre, *post = r->post;
+    const int64_t n_pre = r->n_pre, n_post = r->n_post, row_len = r->row_len, n_steps = r->n_steps;
+    const double start = r->start, step = r->step;
+    double *row = r->row, *block = r->block, *op_time = r->op_time;
+    int64_t *op_count = r->op_count;
     double *post_time = op_time != NULL ? op_time + n_pre : NULL;
     int64_t *post_count = op_count != NULL ? op_count + n_pre : NULL;
     res->rows = 0;
     res->op = -1;
     res->status = 0;
+    res->n = n_from;
+    if (n_to - n_from > r->block_rows || n_from < 0 || n_to > n_steps + 1) {
+        res->status = -2;
+        return 1;
+    }
     for (int64_t n = n_from; n < n_to; n++) {
         const double t = start + (double)n * step;
         int64_t failed;
@@ -157,8 +187,12 @@ int carcosim_run_steps(const cc_slave *slaves, const cc_op *pre, int64_t n_pre, 
     return 0;
 }
 
-/* the layout of the structures above; cosim/kernel.py refuses a kernel built from another version of this file */
-int carcosim_kernel_abi(void) { return 2; }
+/* the layout of the structures above: cosim/kernel.py's ABI, which setup.py passes in; cosim/kernel.py refuses a
+ * kernel built with another one */
+#ifndef CARCOSIM_KERNEL_ABI
+#error "CARCOSIM_KERNEL_ABI is defined by setup.py from cosim/kernel.py"
+#endif
+int carcosim_kernel_abi(void) { return CARCOSIM_KERNEL_ABI; }
 
 /* the SHA-256 of this file as built (setup.py defines it), so that a stale build is recognised */
 #ifndef CARCOSIM_KERNEL_SOURCE

@@ -274,13 +274,19 @@ class Execution:
         self.holds_python_lock = all(s.runs_python for s in slaves)
         fn = kernel.hold if self.holds_python_lock else kernel.release
         res = _kernel.CResult()
-        keep = (c_slaves, pre, post)  # referenced by the closure: alive as long as it is
-        row_address, width = ctypes.addressof(row), len(row)
+        width = len(row)
+        _kernel.check_plan(c_slaves, ops, width)
+        args = _kernel.CRun(ctypes.addressof(c_slaves), len(slaves), ctypes.addressof(pre), n_pre,
+                            ctypes.addressof(post), n_post, ctypes.addressof(row), width, None, 0, start, step,
+                            n_steps, *timers)
+        args._arrays = (c_slaves, pre, post, row)  # the memory args points into, alive as long as args is
 
         def run(block, k, n, n_to):
-            base = block.ctypes.data + 8 * k * width
-            failed = fn(keep[0], keep[1], n_pre, keep[2], n_post, row_address, width, base, start, step, n, n_to,
-                        n_steps, *timers, ctypes.byref(res))
+            args.block = block.ctypes.data + 8 * k * width
+            args.block_rows = block.shape[0] - k
+            failed = fn(ctypes.byref(args), n, n_to, ctypes.byref(res))
+            if failed and res.status == -2:  # the callers keep n_to - n within the block: a defect if not
+                raise AssertionError(f"step kernel: steps [{n}, {n_to}) do not fit the block of {args.block_rows}")
             if failed:
                 self._failed_rows, self.steps_done = k + res.rows, res.n
                 kind, i = ops[res.op][:2]

@@ -3,7 +3,7 @@
 A plan is what one communication step does, as two lists of operations ``(kind, slave index, a, b)`` on the
 execution's row (time, then each slave's outputs and inputs): ``pre`` at ``t_n`` (copies ``row[a] = row[b]`` and
 the slaves' fmi2SetReal / fmi2GetReal), then the row is recorded, then ``post`` over ``[t_n, t_n + h]`` (each
-slave's fmi2DoStep, then the reads). :class:`~carcosim.master.Execution` runs a plan either here, in C, or in its
+slave's fmi2DoStep, then the reads). :class:`~carcosim.cosim.Execution` runs a plan either here, in C, or in its
 Python loop; both give the same results to the bit.
 
 The kernel is an optional extension built by ``pip install`` (setup.py); without a C compiler it is absent and
@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import ctypes
 
-__all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "Kernel", "load", "source_digest",
-           "unavailable"]
+__all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "CRun", "Kernel", "check_plan", "load",
+           "source_digest", "unavailable"]
 
 COPY, SET, GET, STEP = 0, 1, 2, 3
-ABI = 2  # carcosim_kernel_abi() of the _steploop.c this module was written for
+ABI = 3  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
 
 _i64 = ctypes.c_int64
 
@@ -35,6 +35,33 @@ class COp(ctypes.Structure):
 
 class CResult(ctypes.Structure):
     _fields_ = [("rows", _i64), ("n", _i64), ("op", _i64), ("status", _i64)]
+
+
+class CRun(ctypes.Structure):
+    """The arguments of a run, fixed across its chunks (``cc_run`` in _steploop.c)."""
+
+    _fields_ = [("slaves", ctypes.c_void_p), ("n_slaves", _i64), ("pre", ctypes.c_void_p), ("n_pre", _i64),
+                ("post", ctypes.c_void_p), ("n_post", _i64), ("row", ctypes.c_void_p), ("row_len", _i64),
+                ("block", ctypes.c_void_p), ("block_rows", _i64), ("start", ctypes.c_double),
+                ("step", ctypes.c_double), ("n_steps", _i64), ("op_time", ctypes.c_void_p),
+                ("op_count", ctypes.c_void_p)]
+
+
+def check_plan(slaves, ops, row_len: int) -> None:
+    """Refuse a plan the kernel could not run safely: every slave's inputs and outputs inside the row, every
+    operation of a known kind on an existing slave, every copy between cells of the row (the kernel trusts these
+    indices, so they are checked once here, before its first call)."""
+    for i, s in enumerate(slaves):
+        for what, at, n in (("inputs", s.in_off, s.n_in), ("outputs", s.out_off, s.n_out)):
+            if not (1 <= at and n >= 0 and at + n <= row_len):
+                raise ValueError(f"step plan: slave {i}'s {what} [{at}, {at + n}) lie outside the row of {row_len}")
+    for j, (kind, slave, a, b) in enumerate(ops):
+        if kind not in (COPY, SET, GET, STEP):
+            raise ValueError(f"step plan: operation {j} has the unknown kind {kind}")
+        if kind == COPY and not (0 <= a < row_len and 0 <= b < row_len):
+            raise ValueError(f"step plan: copy {j} row[{a}] = row[{b}] lies outside the row of {row_len}")
+        if kind != COPY and not 0 <= slave < len(slaves):
+            raise ValueError(f"step plan: operation {j} names slave {slave} of {len(slaves)}")
 
 
 class Kernel:
@@ -54,9 +81,7 @@ class Kernel:
     def _function(lib):
         fn = lib.carcosim_run_steps
         fn.restype = ctypes.c_int
-        p = ctypes.c_void_p
-        fn.argtypes = (p, p, _i64, p, _i64, p, _i64, p, ctypes.c_double, ctypes.c_double, _i64, _i64, _i64, p, p,
-                       ctypes.POINTER(CResult))
+        fn.argtypes = (ctypes.POINTER(CRun), _i64, _i64, ctypes.POINTER(CResult))
         return fn
 
 
