@@ -11,6 +11,7 @@ Declared once, here, before any result was looked at:
 
 from __future__ import annotations
 
+import html
 import json
 from pathlib import Path
 
@@ -18,6 +19,8 @@ import numpy as np
 
 from .errors import ResultError
 from .io.results import read_results, write_json_atomic
+from .reference import simulate_sampled
+from .scenarios import BUILTIN, apply_overrides
 
 __all__ = ["STEADY_FROM", "METRIC_NAMES", "CHECK_NAMES", "metrics", "checks", "evaluate_run", "check_dir",
            "plot_dir", "write_report", "CLAIMS"]
@@ -94,7 +97,6 @@ def _check(name, passed, value, threshold, note=""):
 
 def checks(cols, scenario, coupling="gauss-seidel", fmi_calls_ok=True, reference=None) -> list:
     """Pass/fail checks of a run, each with its measured value and threshold."""
-    from .reference import simulate_sampled
 
     out = [_check("fmi_calls_ok", fmi_calls_ok, fmi_calls_ok, True, "every FMU call returned OK or warning")]
     finite = all(bool(np.all(np.isfinite(v))) for v in cols.values())
@@ -119,7 +121,6 @@ def checks(cols, scenario, coupling="gauss-seidel", fmi_calls_ok=True, reference
 
 
 def _scenario_of(out_dir):
-    from .scenarios import BUILTIN, apply_overrides
 
     try:
         meta = json.loads((Path(out_dir) / "run.json").read_text())
@@ -159,10 +160,10 @@ def check_dir(out_dir) -> list:
 
 def plot_dir(out_dir, title=None) -> list:
     """The equivalents of the paper's Figs. 5-12 from a saved result, as PNG files in ``out_dir``."""
-    import matplotlib
+    import matplotlib  # lazy: start-up time
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: start-up time
 
     out_dir = Path(out_dir)
     c = read_results(out_dir)
@@ -265,9 +266,7 @@ def write_report(out_dir, runs: dict, notes=(), sweep=None) -> tuple:
 
     ``sweep``: an optional ``(folder, summary)`` of :func:`carcosim.sweep.summarize`, reported with its figures.
     """
-    import html
 
-    from .scenarios import BUILTIN
 
     out_dir = Path(out_dir)
     m = {k: json.loads((Path(v) / "metrics.json").read_text()) for k, v in runs.items()}

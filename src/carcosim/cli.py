@@ -13,7 +13,10 @@ import sys
 import threading
 from pathlib import Path
 
-from .errors import CarcosimError, Terminated
+from .errors import CarcosimError, SimulationError, SspError, Terminated
+
+# Each command imports the library it needs inside its function: 'carcosim --help', 'check' or 'validate' start
+# without loading the master, the analysis, matplotlib or Dask (start-up time, the one reason for these imports).
 from .options import Coupling, Engine
 
 
@@ -109,8 +112,6 @@ def _default_ssp(args) -> Path:
         return Path(args.ssp)
     ssp = Path("build") / "CarIsmc.ssp"
     if not ssp.is_file():
-        from .errors import SspError
-
         raise SspError(f"{ssp} does not exist: run 'carcosim build' first, or pass --ssp FILE")
     return ssp
 
@@ -358,8 +359,6 @@ def _main(argv) -> int:
     except CarcosimError as e:
         if debug:
             raise
-        from .errors import SimulationError
-
         print(f"carcosim: error: {e}", file=sys.stderr)
         return 1 if isinstance(e, SimulationError) else 2
     except OSError as e:  # an output folder that is a file, unwritable, a full disk: the environment, not a defect

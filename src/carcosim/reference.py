@@ -10,14 +10,15 @@ for ISMC with ``sign`` on the unperturbed car, it follows the ideal sliding moti
 
 from __future__ import annotations
 
+from dataclasses import replace
 
 import numpy as np
 
 from .core.control import IsmcControllerModel, evaluate_control, initial_controller_state
 from .core.plant import CarPlantModel, car_rhs
 from .errors import CarcosimError
-from .options import Coupling, choice
 from .io.results import COLUMNS, ResultWriter
+from .options import Coupling, choice
 
 __all__ = ["simulate_sampled", "simulate_continuous", "make_row", "rows_to_columns"]
 
@@ -95,9 +96,8 @@ def simulate_continuous(scenario, rtol=1e-10, atol=1e-12) -> dict:
     does not exist; on an unperturbed car the ideal sliding motion is followed instead (``v_disc`` replaced by its
     equivalent value ``z_r'''``, or 0 with feed-forward), and a perturbed one is refused.
     """
-    from dataclasses import replace
 
-    from scipy.integrate import solve_ivp
+    from scipy.integrate import solve_ivp  # lazy: start-up time
 
     cp = scenario.controller
     pp = scenario.plant

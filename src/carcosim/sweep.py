@@ -36,23 +36,33 @@ whatever the executor.
 from __future__ import annotations
 
 import atexit
+import csv
+import ctypes
 import hashlib
 import itertools
 import json
 import math
+import multiprocessing
 import os
 import re
 import shutil
+import signal
 import sys
 import tempfile
 import time
 import tomllib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .analysis import summary_markdown
+import numpy as np
+
+from .analysis import CHECK_NAMES, METRIC_NAMES, checks, metrics, summary_markdown
+from .cosim import RunSettings, run_scenario
 from .errors import CarcosimError, InvalidParameter, SweepError, WorkerDied
 from .io.atomic import atomic_file
+from .io.results import write_json_atomic
 from .options import Coupling, choice
 from .scenarios import BUILTIN, apply_overrides, check_name, get_scenario, split_name
 
@@ -227,7 +237,6 @@ class Run:
 
 def sample_values(spec: SweepSpec, r: int) -> tuple:
     """The varied values of realization ``r``: deterministic in (spec, r)."""
-    import numpy as np
 
     rng = np.random.default_rng([spec.seed, r])
     grid = spec.grid_points[r // spec.samples]
@@ -281,8 +290,6 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
     ``base`` is the base :class:`~carcosim.scenarios.Scenario` (step and stop applied), ``settings`` a
     :class:`~carcosim.cosim.RunSettings`.
     """
-    from .analysis import checks, metrics
-    from .cosim import run_scenario
     row = {"run": run.run, "realization": run.realization, "mode": run.mode, "status": "ok", "error": ""}
     row.update(dict(run.values))
     t0 = time.perf_counter()
@@ -310,7 +317,6 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
 
 
 def columns_of(spec: SweepSpec) -> tuple:
-    from .analysis import CHECK_NAMES, METRIC_NAMES
 
     metric_cols = []
     for m in METRIC_NAMES:
@@ -346,7 +352,6 @@ def _line(columns, row) -> str:
 
 def read_rows(path) -> list:
     """The rows of a runs.csv as dicts of strings (a torn last line is ignored)."""
-    import csv
 
     path = Path(path)
     if path.is_dir():
@@ -422,10 +427,7 @@ def _local_results(todo, args, workers):
         for run in todo:
             yield run_one(run, *args)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    from concurrent.futures.process import BrokenProcessPool
 
     # spawn: a worker starts clean (no FMU, thread or lock inherited from the parent)
     scratch, pool, futures, finished = None, None, [], False
@@ -459,12 +461,10 @@ def _local_results(todo, args, workers):
 def _worker_init(scratch):
     """A local worker: Ctrl-C is the parent's to handle (it stops the workers), and a worker dies with its parent
     (SIGKILL or SIGTERM of the parent no longer leaves workers running)."""
-    import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     tempfile.tempdir = scratch
     try:
-        import ctypes
 
         PR_SET_PDEATHSIG = 1
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
@@ -476,7 +476,7 @@ def _worker_init(scratch):
 
 def _dask_results(todo, args, workers, scheduler):
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster, as_completed  # lazy: start-up time
     except ImportError:
         raise SweepError("Dask is not installed: pip install 'carcosim[dask]'") from None
     base, settings, ssp_path = args
@@ -535,7 +535,6 @@ def _input_digests(spec: SweepSpec, ssp_path) -> dict:
 def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: str | None = None,
               dask_local: bool = False, progress: bool = True) -> SweepResult:
     """Run every run of ``spec`` not already in ``out_dir``; then write runs.csv in order and the summary."""
-    from .cosim import RunSettings
     if not isinstance(workers, int) or workers < 1:
         raise SweepError(f"--workers must be >= 1, got {workers!r}")
     if scheduler and dask_local:
@@ -561,7 +560,6 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
                              "(changed since, or not recorded); its rows would mix two models: use another --out "
                              "folder, or remove it to start again")
     else:
-        from .io.results import write_json_atomic
 
         write_json_atomic(record_path, record)
     runs = plan_runs(spec)
@@ -579,7 +577,7 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
     bar = None
     t0 = time.perf_counter()
     if progress and todo:
-        from tqdm import tqdm
+        from tqdm import tqdm  # lazy: start-up time
 
         bar = tqdm(total=len(todo), unit="run", desc=spec.name)
         if skipped:
@@ -619,7 +617,6 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
     Influence of a varied parameter: the largest |Spearman rank correlation| between it and the RMS position
     error over the successful runs of any mode. Writes summary.json, summary.md, boxplots.png, scatter.png.
     """
-    import numpy as np
 
     out_dir = Path(out_dir)
     rows = read_rows(out_dir)
@@ -648,7 +645,6 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
         summary["influence"][v.name] = best
     summary["most_influential"] = (max(summary["influence"], key=summary["influence"].get)
                                    if summary["influence"] else None)
-    from .io.results import write_json_atomic
 
     write_json_atomic(out_dir / "summary.json", summary)
     _plots(out_dir, spec, ok, summary)
@@ -657,7 +653,6 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
 
 
 def _spearman(a, b) -> float:
-    import numpy as np
 
     ra = np.argsort(np.argsort(a)).astype(float)
     rb = np.argsort(np.argsort(b)).astype(float)
@@ -665,11 +660,10 @@ def _spearman(a, b) -> float:
 
 
 def _plots(out_dir, spec, ok, summary):
-    import matplotlib
+    import matplotlib  # lazy: start-up time
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    import matplotlib.pyplot as plt  # lazy: start-up time
 
     modes = list(ok)
     labels = {"rms_position_error_m": "RMS position error [m]", "peak_position_error_m": "peak position error [m]",

@@ -13,6 +13,9 @@ The kernel is an optional extension built by ``pip install`` (setup.py); without
 from __future__ import annotations
 
 import ctypes
+import hashlib
+import warnings
+from pathlib import Path
 
 __all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "CRun", "Kernel", "check_plan", "load",
            "source_digest", "unavailable"]
@@ -109,7 +112,6 @@ def load() -> Kernel | None:
             why = (f"carcosim's C step kernel was built from another version of _steploop.c ({stale}); "
                    "run 'pip install -e .' again")
             kernel = None
-            import warnings
 
             warnings.warn(why + "; the master steps in Python meanwhile", RuntimeWarning, stacklevel=2)
         _KERNEL[:] = [kernel, why]
@@ -118,8 +120,6 @@ def load() -> Kernel | None:
 
 def source_digest() -> str | None:
     """SHA-256 of the _steploop.c beside this module (None if it is not installed), as setup.py computes it."""
-    import hashlib
-    from pathlib import Path
 
     source = Path(__file__).with_name("_steploop.c")
     return hashlib.sha256(source.read_bytes()).hexdigest() if source.is_file() else None

@@ -73,7 +73,7 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
         ex.add_observer(observer)
         bar = None
         if settings.progress:
-            from tqdm import tqdm
+            from tqdm import tqdm  # lazy: start-up time
 
             bar = tqdm(total=sc.n_steps, unit="step", desc=f"{sc.name} ({settings.coupling})", leave=False)
         t0 = _time.perf_counter()

@@ -60,7 +60,7 @@ def _dispatch_log(env, instance, status, category, message):
     if log is not None:
         log.append(f"[{label}] {message.decode('utf-8', 'replace')}")
     else:  # an instance that is not a slave's (fmpy's own default callbacks route here too): print, as fmpy does
-        from fmpy.fmi2 import printLogMessage
+        from fmpy.fmi2 import printLogMessage  # lazy: start-up time
 
         printLogMessage(env, instance, status, category, message)
 
@@ -74,13 +74,13 @@ def _logger_function():
     message). Here the proxy forwards to one function that lives as long as the process.
     """
     if not _LOGGER:
-        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE  # lazy: start-up time
 
         template = fmi2CallbackFunctions()
         template._dispatch = fmi2CallbackLoggerTYPE(_dispatch_log)
         template.logger = template._dispatch
         try:
-            from fmpy.logging import addLoggerProxy
+            from fmpy.logging import addLoggerProxy  # lazy: start-up time
 
             addLoggerProxy(ctypes.byref(template))  # template.logger is now the formatting proxy
         except Exception:  # formatting of printf-style messages is a convenience
@@ -93,10 +93,10 @@ class Slave:
     """One FMU instance of an execution, driven through fmpy's raw FMI 2.0 functions."""
 
     def __init__(self, name: str, fmu_path: Path):
-        from fmpy import read_model_description
+        from fmpy import read_model_description  # lazy: start-up time
         from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions)
-        from fmpy.fmi1 import calloc, free
+                               fmi2CallbackFunctions)  # lazy: start-up time
+        from fmpy.fmi1 import calloc, free  # lazy: start-up time
 
         self.name = name
         self.log: list[str] = []
@@ -147,7 +147,7 @@ class Slave:
         raise SimulationError(self.name, call, self.time if time is None else time, detail, self.log)
 
     def call(self, call: str, fn, *args):
-        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi1 import FMICallException  # lazy: start-up time
 
         try:
             return fn(*args)
@@ -223,7 +223,7 @@ class Slave:
         With ``row`` (a ctypes double array), ``out_val`` and ``in_val`` are views into it: the outputs at
         ``row[at:]``, the inputs right after them.
         """
-        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference  # lazy: start-up time
 
         self.in_names, self.out_names = list(inputs), list(outputs)
         self.n_in, self.n_out = len(self.in_names), len(self.out_names)

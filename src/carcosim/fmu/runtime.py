@@ -12,6 +12,7 @@ import sysconfig
 from dataclasses import dataclass
 from pathlib import Path
 
+from .. import __version__
 from ..errors import CarcosimError
 from .specs import find_fmu_src
 
@@ -20,7 +21,6 @@ __all__ = ["PythonRuntime", "compile_python_runtime", "binary_requirements", "ve
 
 def version() -> str:
     """carcosim's version, which the runtime and the model descriptions carry."""
-    from .. import __version__
 
     return __version__
 
@@ -59,7 +59,7 @@ def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> P
     with nothing preloaded; with a Python built without a shared library it links none and loads only in Python
     hosts (a warning says so). Raises :class:`CarcosimError` naming what is missing (a compiler, the headers).
     """
-    from fmpy import __file__ as fmpy_init
+    from fmpy import __file__ as fmpy_init  # lazy: start-up time
 
     python = python or PythonRuntime.current()
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")

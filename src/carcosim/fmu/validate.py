@@ -16,8 +16,8 @@ __all__ = ["validate_fmu"]
 
 def validate_fmu(path, smoke: bool = True) -> list:
     """Problems found in an FMU: fmpy's validation, then a short smoke simulation. An empty list means none."""
-    from fmpy import read_model_description
-    from fmpy.validation import validate_fmu as fmpy_validate
+    from fmpy import read_model_description  # lazy: start-up time
+    from fmpy.validation import validate_fmu as fmpy_validate  # lazy: start-up time
 
     path = Path(path)
     if not path.is_file():
@@ -40,7 +40,7 @@ def validate_fmu(path, smoke: bool = True) -> list:
 
 def _smoke(path: Path, md) -> list:
     """Instantiate, initialize and step the FMU 100 times by itself; every output must stay finite."""
-    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi2 import FMU2Slave  # lazy: start-up time
 
     problems = []
     unzipdir = tempfile.mkdtemp(prefix="carcosim-validate-")

@@ -91,7 +91,7 @@ class System:
 
 def read_system(ssp_path) -> System:
     """Read and check an .ssp archive. Raises :class:`SspError` naming the file and the culprit."""
-    from fmpy.ssp.ssd import read_ssd
+    from fmpy.ssp.ssd import read_ssd  # lazy: start-up time
 
     ssp_path = Path(ssp_path)
     with open_archive(ssp_path, "an SSP archive") as z:
