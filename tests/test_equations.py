@@ -352,3 +352,17 @@ def test_plant_step_converges_at_fourth_order():
     exact = run(4096)
     e1, e2 = np.max(np.abs(run(16) - exact)), np.max(np.abs(run(32) - exact))
     assert 3.7 < math.log2(e1 / e2) < 4.3
+
+
+def test_controller_outputs_follow_the_output_table():
+    """The one home of the controller's output layout: each value sits under its name in CONTROLLER_OUTPUT_VARIABLES."""
+    from carcosim.core.params import CONTROLLER_OUTPUT_VARIABLES
+
+    model = control.IsmcControllerModel(ControllerParams())
+    q = (2.1, 1.7, 0.2, 0.05)
+    model.set_pose(q)
+    ev = model.evaluation()
+    out = dict(zip((n for n, *_ in CONTROLLER_OUTPUT_VARIABLES), control.controller_outputs(ev, q), strict=True))
+    assert (out["u1"], out["u2"], out["x_r"], out["y_r"]) == (ev.u1, ev.u2, ev.x_r, ev.y_r)
+    assert (out["theta_r"], out["phi_r"], out["s1"], out["s2"]) == (ev.theta_r, ev.phi_r, ev.s[0], ev.s[1])
+    assert (out["e_x"], out["e_y"]) == (q[0] - ev.x_r, q[1] - ev.y_r)

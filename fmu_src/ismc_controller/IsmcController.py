@@ -16,7 +16,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from ismccontroller_core.control import IsmcControllerModel, SingularControl
+from ismccontroller_core.control import IsmcControllerModel, SingularControl, controller_outputs
 from ismccontroller_core.params import (
     CONTROLLER_DOMAINS, CONTROLLER_INPUT_VARIABLES as INPUTS, CONTROLLER_OUTPUT_VARIABLES as OUTPUTS, CONTROLLER_VARIABLES,
     ControllerParams, controller_params_from_values, controller_params_to_values,
@@ -25,10 +25,6 @@ from ismccontroller_core.slave_support import ensure_model, register_parameters,
 
 _KINDS = {"Real": Real, "Boolean": Boolean}
 INPUT_NAMES = tuple(n for n, *_ in INPUTS)
-
-
-def _outputs_of(ev, q):
-    return (ev.u1, ev.u2, ev.x_r, ev.y_r, ev.theta_r, ev.phi_r, q[0] - ev.x_r, q[1] - ev.y_r, ev.s[0], ev.s[1])
 
 
 class IsmcController(Fmi2Slave):
@@ -100,7 +96,7 @@ class IsmcController(Fmi2Slave):
                     return self.last_outputs
             model.set_pose(q)
             try:
-                out = _outputs_of(model.evaluation(), q)
+                out = controller_outputs(model.evaluation(), q)
             except (SingularControl, ZeroDivisionError, OverflowError, ValueError) as e:
                 self.input_error = f"the control law cannot be evaluated at t = {model.time!r}: {e}"
                 return self.last_outputs

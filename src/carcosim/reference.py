@@ -14,7 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .core.control import IsmcControllerModel, evaluate_control, initial_controller_state
+from .core.control import IsmcControllerModel, controller_outputs, evaluate_control, initial_controller_state
 from .core.plant import CarPlantModel, car_rhs
 from .errors import CarcosimError
 from .io.results import COLUMNS, ResultWriter
@@ -29,12 +29,7 @@ def make_row(t, q_plant, u_plant, q_ctrl, ev, q_seen=None):
     ``q_ctrl`` is the controller's input at t; ``q_seen`` the pose the evaluation ``ev`` used (default q_ctrl).
     """
     q_seen = q_ctrl if q_seen is None else q_seen
-    return (
-        t, q_plant[0], q_plant[1], q_plant[2], q_plant[3], u_plant[0], u_plant[1],
-        ev.u1, ev.u2, ev.x_r, ev.y_r, ev.theta_r, ev.phi_r,
-        q_seen[0] - ev.x_r, q_seen[1] - ev.y_r, ev.s[0], ev.s[1],
-        q_ctrl[0], q_ctrl[1], q_ctrl[2], q_ctrl[3],
-    )
+    return (t, *q_plant, *u_plant, *controller_outputs(ev, q_seen), *q_ctrl)
 
 
 def rows_to_columns(rows) -> dict:

@@ -21,6 +21,7 @@ from .planner import flat_output, time_scaling
 
 __all__ = [
     "error_state",
+    "controller_outputs",
     "drift",
     "decoupling_matrix",
     "linearizing_feedback",
@@ -283,3 +284,10 @@ class IsmcControllerModel:
         self.q = tuple(float(v) for v in state[6])
         self._ev = None
         self._scaling = None
+
+
+def controller_outputs(ev: ControlEvaluation, q) -> tuple:
+    """The controller FMU's outputs for the evaluation ``ev`` made with the pose ``q``, in the order of
+    :data:`~.params.CONTROLLER_OUTPUT_VARIABLES`: ``u1, u2, x_r, y_r, theta_r, phi_r, e_x, e_y, s1, s2`` (the
+    FMU, the reference simulation and the results columns all take them from here)."""
+    return (ev.u1, ev.u2, ev.x_r, ev.y_r, ev.theta_r, ev.phi_r, q[0] - ev.x_r, q[1] - ev.y_r, ev.s[0], ev.s[1])
