@@ -147,7 +147,18 @@ def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, 
 
 
 def check_dir(out_dir) -> list:
-    """Re-evaluate the checks of a saved result folder (results.csv + run.json); returns the checks."""
+    """Re-evaluate the checks of a saved result folder.
+
+    Parameters
+    ----------
+    out_dir : path
+        A folder with results.csv and run.json (as written by :func:`~carcosim.cosim.run_scenario`).
+
+    Returns
+    -------
+    list of dict
+        One check each: ``name``, ``pass``, ``value``, ``threshold``.
+    """
     out_dir = Path(out_dir)
     if not (out_dir / "run.json").is_file():
         raise ResultError(f"{out_dir}: no run.json (not a folder written by 'carcosim run')")

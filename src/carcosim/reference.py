@@ -38,12 +38,25 @@ def rows_to_columns(rows) -> dict:
 
 
 def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seidel") -> dict:
-    """Run ``scenario`` as a sampled-data loop. Returns the columns.
+    """Run ``scenario`` as a sampled-data loop, in one process, without FMUs (the reference of the co-simulation).
 
-    ``gauss-seidel``: zero delay, controller before plant (the default). ``jacobi``: the plant receives the
-    controller's output computed with the pose of the previous communication point, exactly as in a Jacobi
-    co-simulation of the FMUs. With ``out_dir`` the rows are also streamed to ``out_dir/results.csv``.
-    ``progress``, if given, is called with the number of steps done every 1000 steps.
+    Parameters
+    ----------
+    scenario : Scenario
+        Parameters, step and stop.
+    out_dir : path, optional
+        Also stream the rows to ``out_dir/results.csv``.
+    progress : callable, optional
+        Called with the number of steps done, every 1000 steps.
+    coupling : Coupling or str, optional
+        ``gauss-seidel``: zero delay, controller before plant (the default). ``jacobi``: the plant receives the
+        controller's output computed with the pose of the previous communication point, exactly as in a Jacobi
+        co-simulation of the FMUs.
+
+    Returns
+    -------
+    dict
+        ``{column: numpy array}`` in the layout of :data:`~carcosim.io.results.COLUMNS`.
     """
     jacobi = choice(Coupling, coupling, "coupling") is Coupling.JACOBI
     plant = CarPlantModel(scenario.plant)

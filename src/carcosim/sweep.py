@@ -119,7 +119,23 @@ def _number(x) -> bool:
 
 
 def load_spec(path) -> SweepSpec:
-    """Read and check a sweep specification; every problem names the file and the key."""
+    """Read and check a sweep specification (TOML).
+
+    Parameters
+    ----------
+    path : path
+        The specification file.
+
+    Returns
+    -------
+    SweepSpec
+        The validated spec: every varied name exists, every mode's values are applied to the base scenario once.
+
+    Raises
+    ------
+    SweepError
+        Naming the file and the key.
+    """
     path = Path(path)
     if not path.is_file():
         raise SweepError(f"sweep specification {str(path)!r} does not exist")
@@ -534,7 +550,30 @@ def _input_digests(spec: SweepSpec, ssp_path) -> dict:
 
 def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: str | None = None,
               dask_local: bool = False, progress: bool = True) -> SweepResult:
-    """Run every run of ``spec`` not already in ``out_dir``; then write runs.csv in order and the summary."""
+    """Run every run of ``spec`` not already in ``out_dir``, then write runs.csv in order and the summary.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        From :func:`load_spec`.
+    ssp_path : path
+        The system the runs co-simulate.
+    out_dir : path
+        The sweep's folder; a folder holding this sweep made with the same .ssp and base scenario is resumed.
+    workers : int, optional
+        Local worker processes (or Dask workers with ``dask_local``).
+    scheduler : str, optional
+        The address of an existing Dask scheduler.
+    dask_local : bool, optional
+        Run on a Dask LocalCluster.
+    progress : bool, optional
+        A progress bar.
+
+    Returns
+    -------
+    SweepResult
+        Counts (planned, ran, skipped, failed), wall time and the summary.
+    """
     if not isinstance(workers, int) or workers < 1:
         raise SweepError(f"--workers must be >= 1, got {workers!r}")
     if scheduler and dask_local:

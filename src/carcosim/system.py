@@ -21,7 +21,18 @@ def parameter_sets() -> dict:
 
 
 def build_system(out_dir) -> dict:
-    """Build both FMUs and ``CarIsmc.ssp`` into ``out_dir``: ``{"CarPlant": .., "IsmcController": .., "ssp": ..}``."""
+    """Build both FMUs and ``CarIsmc.ssp`` (bound to paper-ismc, with every built-in parameter set).
+
+    Parameters
+    ----------
+    out_dir : path
+        The folder to write ``CarPlant.fmu``, ``IsmcController.fmu`` and ``CarIsmc.ssp`` to.
+
+    Returns
+    -------
+    dict
+        ``{"CarPlant": path, "IsmcController": path, "ssp": path}``.
+    """
     paths = build_fmus(out_dir)
     paths["ssp"] = write_ssp(Path(out_dir) / f"{SYSTEM_NAME}.ssp", paths, parameter_sets())
     return paths

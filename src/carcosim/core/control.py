@@ -158,9 +158,29 @@ def evaluate_control(t: float, q, w1: float, dw1: float, Z, params, initialize: 
     """Evaluate the control law (19)-(28) at time t for the measured pose q and the controller states.
 
     With ``initialize`` (the first sample, t = t0) the integral term is set to ``Z(t0) = -s0(zeta(t0))`` of (25),
-    so that ``s(t0) = 0`` exactly. ``params`` is a :class:`~carcosim.core.params.ControllerParams`;
-    ``scaling`` is ``time_scaling(t, params.path)`` when the caller already has it.
-    Returns a :class:`ControlEvaluation`.
+    so that ``s(t0) = 0`` exactly.
+
+    Parameters
+    ----------
+    t : float
+        Sampling instant in s.
+    q : tuple of 4 floats
+        Measured pose ``(x, y, theta, phi)``.
+    w1, dw1 : float
+        The dynamic extension's states (12): ``w1`` and its sigma-derivative.
+    Z : tuple of 2 floats
+        The integral terms of the sliding variables (22).
+    params : ControllerParams
+        Gains and options.
+    initialize : bool, optional
+        The first sample: set ``Z`` from (25).
+    scaling : tuple, optional
+        ``time_scaling(t, params.path)`` when the caller already has it.
+
+    Returns
+    -------
+    ControlEvaluation
+        The inputs ``u1, u2`` (12), ``v``, ``v_c`` (21), ``s`` (22), ``dZ`` (24) and the references (8)-(11).
     """
     path = params.path
     L = params.L

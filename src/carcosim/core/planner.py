@@ -40,9 +40,22 @@ def quintic(tau: float):
 
 
 def time_scaling(t: float, path):
-    """The time law ``sigma(t)`` of (10) and its time derivatives: ``(sigma, sigma_dot, sigma_ddot)``.
+    """The time law ``sigma(t)`` of (10) and its time derivatives.
 
-    ``sigma(t) = x_start + (x_final - x_start) s((t - t0) / (tf - t0))``; at rest before t0 and after tf.
+    ``sigma(t) = x_start + (x_final - x_start) s((t - t0) / (tf - t0))`` with the quintic ``s``; at rest before t0
+    and after tf.
+
+    Parameters
+    ----------
+    t : float
+        Time in s.
+    path : PathParams
+        The planned rest-to-rest path.
+
+    Returns
+    -------
+    tuple of 3 floats
+        ``(sigma, sigma_dot, sigma_ddot)`` in m, m/s, m/s^2.
     """
     T = path.tf - path.t0
     dx = path.x_final - path.x_start
@@ -51,9 +64,21 @@ def time_scaling(t: float, path):
 
 
 def flat_output(sigma: float, path):
-    """The planned curve ``y = p(sigma)`` of (11) and its sigma-derivatives: ``(p, p', p'', p''')``.
+    """The planned curve ``y = p(sigma)`` of (11) and its sigma-derivatives.
 
     ``p(sigma) = y_start + (y_final - y_start) s(xi)``, ``xi = (sigma - x_start) / (x_final - x_start)``.
+
+    Parameters
+    ----------
+    sigma : float
+        The flat output ``x_r = sigma`` in m.
+    path : PathParams
+        The planned path.
+
+    Returns
+    -------
+    tuple of 4 floats
+        ``(p, p', p'', p''')``.
     """
     dx = path.x_final - path.x_start
     dy = path.y_final - path.y_start

@@ -48,9 +48,27 @@ def car_rhs_at(x: float, y: float, theta: float, phi: float, u1: float, u2: floa
 
 
 def car_rhs(t: float, q, u, L: float, pert, ext=(0.0, 0.0, 0.0, 0.0)):
-    """Right-hand side of (4): ``dq/dt = g(q) u + P(q, t) + ext``.
+    """Right-hand side of (4): ``dq/dt = g(q) u + P(q, t) + ext``, with ``P`` the perturbation (36).
 
-    ``ext`` is an optional external additive term (the FMU's disturbance inputs).
+    Parameters
+    ----------
+    t : float
+        Time in s (the perturbation's clock).
+    q : tuple of 4 floats
+        The state ``(x, y, theta, phi)`` in m, m, rad, rad.
+    u : tuple of 2 floats
+        The inputs ``(u1, u2)``: rear-axle speed in m/s, steering rate in rad/s.
+    L : float
+        Wheelbase in m (> 0).
+    pert : Perturbation
+        The perturbation (36) and its switches.
+    ext : tuple of 4 floats, optional
+        An external additive term on each derivative (the FMU's disturbance inputs).
+
+    Returns
+    -------
+    tuple of 4 floats
+        ``(dx/dt, dy/dt, dtheta/dt, dphi/dt)``.
     """
     x, y, theta, phi = q
     u1, u2 = u
@@ -61,7 +79,29 @@ def plant_step(t: float, h: float, q, u, L: float, pert, substeps: int, ext=(0.0
     """Advance (4) from t to t + h with the input ``u`` (and ``ext``) held, by ``substeps`` classical RK4 steps.
 
     Sub-step k starts at ``t + k * (h / substeps)``; its two mid-point stages share one evaluation of the
-    perturbation's time factors. Returns the new state as a tuple.
+    perturbation's time factors.
+
+    Parameters
+    ----------
+    t, h : float
+        Start of the step and its length in s.
+    q : tuple of 4 floats
+        The state at t, ``(x, y, theta, phi)``.
+    u : tuple of 2 floats
+        ``(u1, u2)``, held over the step.
+    L : float
+        Wheelbase in m.
+    pert : Perturbation
+        The perturbation (36).
+    substeps : int
+        RK4 sub-steps (>= 1).
+    ext : tuple of 4 floats, optional
+        External additive terms, held over the step.
+
+    Returns
+    -------
+    tuple of 4 floats
+        The state at t + h.
     """
     dt = h / substeps
     half = 0.5 * dt

@@ -60,9 +60,30 @@ class RunResult:
 def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSettings()) -> RunResult:
     """Run ``scenario`` on the FMUs of ``ssp_path`` with carcosim's master.
 
-    With ``out_dir`` the results go to ``out_dir/results.csv`` and the run's record (scenario, coupling, step,
-    stop, every parameter) to ``out_dir/run.json``; without, they are kept in memory (``RunResult.columns``).
     The scenario's full parameter set (user overrides included) is applied on top of the SSP's bindings.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Parameters of both FMUs, step and stop (``settings`` may replace the step and the stop).
+    ssp_path : path
+        The .ssp whose FMUs and connections are run.
+    out_dir : path, optional
+        Write ``results.csv`` (``results.incomplete.csv`` if the run fails or is interrupted) and ``run.json``
+        there; without, the rows are kept in memory (``RunResult.columns``).
+    settings : RunSettings, optional
+        Coupling, engine, step, stop, progress bar, timing.
+
+    Returns
+    -------
+    RunResult
+        Where the results are, the wall and step-loop times, the steps done, the engine that ran.
+
+    Raises
+    ------
+    SimulationError
+        A failed FMI call or a non-finite output, naming the instance, the call and the time (the rows computed so
+        far are kept).
     """
 
     sc = scenario.with_settings(step=settings.step, stop=settings.stop)

@@ -15,7 +15,20 @@ __all__ = ["validate_fmu"]
 
 
 def validate_fmu(path, smoke: bool = True) -> list:
-    """Problems found in an FMU: fmpy's validation, then a short smoke simulation. An empty list means none."""
+    """Problems found in an FMU: fmpy's validation, then a short smoke simulation.
+
+    Parameters
+    ----------
+    path : path
+        The .fmu file.
+    smoke : bool, optional
+        Also instantiate it and run 100 steps of 1 ms.
+
+    Returns
+    -------
+    list of str
+        One line per problem; empty when there is none.
+    """
     from fmpy import read_model_description  # lazy: start-up time
     from fmpy.validation import validate_fmu as fmpy_validate  # lazy: start-up time
 

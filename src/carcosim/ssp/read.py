@@ -90,7 +90,26 @@ class System:
 
 
 def read_system(ssp_path) -> System:
-    """Read and check an .ssp archive. Raises :class:`SspError` naming the file and the culprit."""
+    """Read and check an .ssp archive from outside.
+
+    Parameters
+    ----------
+    ssp_path : path
+        The .ssp file.
+
+    Returns
+    -------
+    System
+        Components (their FMUs extracted into a private folder: call :meth:`System.close`), connections, the
+        default experiment and the bound parameter values.
+
+    Raises
+    ------
+    SspError
+        Naming the file and the culprit: not an archive, a member outside the archive or over its limits, an invalid
+        SystemStructure.ssd, a component name that is not an identifier, a missing FMU or parameter set, a dangling
+        or mistyped connection, an input with two drivers, a bound value outside its domain.
+    """
     from fmpy.ssp.ssd import read_ssd  # lazy: start-up time
 
     ssp_path = Path(ssp_path)
