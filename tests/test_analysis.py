@@ -1,11 +1,11 @@
 """Checks that can fail, scenario files, and the CLI's result commands."""
 
-import pytest
 import json
 import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from carcosim.io.results import read_results
 
@@ -95,3 +95,33 @@ def test_declared_metric_and_check_names_are_what_a_run_produces(tmp_path):
         cols = simulate_sampled(sc)
         assert tuple(metrics(cols)) == METRIC_NAMES
         assert {c["name"] for c in checks(cols, sc, reference=cols)} <= set(CHECK_NAMES)
+
+
+def test_the_cli_says_its_version_and_run_summarizes_its_checks(built, tmp_path):
+    import carcosim
+
+    cli = [sys.executable, "-m", "carcosim.cli"]
+    version = subprocess.run(cli + ["--version"], capture_output=True, text=True)
+    assert version.returncode == 0 and version.stdout.strip() == f"carcosim {carcosim.__version__}"
+    run = subprocess.run(cli + ["run", "paper-ismc", "--ssp", str(built["ssp"]), "--stop", "1", "--quiet", "--out",
+                                str(tmp_path / "r")], capture_output=True, text=True)
+    assert run.returncode == 0 and "carcosim: checks: all " in run.stdout and " passed" in run.stdout, run.stdout
+
+
+def test_the_checks_line_names_the_failed_checks(tmp_path):
+    from carcosim.cli import _checks_line
+
+    path = tmp_path / "checks.json"
+    path.write_text(json.dumps([{"name": "a", "pass": True}, {"name": "b", "pass": False},
+                                {"name": "c", "pass": False}]))
+    assert _checks_line(path).startswith("carcosim: checks: 2 of 3 FAILED (b, c;")
+
+
+def test_a_reference_folder_can_be_checked(tmp_path):
+    cli = [sys.executable, "-m", "carcosim.cli"]
+    ref = subprocess.run(cli + ["reference", "paper-vc", "--stop", "1", "--out", str(tmp_path / "ref")],
+                         capture_output=True, text=True)
+    assert ref.returncode == 0, ref.stderr
+    assert json.loads((tmp_path / "ref" / "run.json").read_text())["kind"] == "reference"
+    check = subprocess.run(cli + ["check", str(tmp_path / "ref")], capture_output=True, text=True)
+    assert check.returncode == 0 and "PASS agrees_with_reference" in check.stdout, check.stdout + check.stderr

@@ -7,12 +7,14 @@ stderr with exit status 2 (bad input) or 1 (a failed simulation or check); no tr
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import sys
 import threading
 from pathlib import Path
 
+from . import __version__
 from .errors import CarcosimError, SimulationError, SspError, Terminated
 
 # Each command imports the library it needs inside its function: 'carcosim --help', 'check' or 'validate' start
@@ -68,8 +70,8 @@ def _scenario(args):
 
 
 def cmd_reference(args) -> int:
+    from .io.results import ResultWriter, write_run_record
     from .reference import simulate_continuous, simulate_sampled
-    from .io.results import ResultWriter
 
     sc = _scenario(args)
     out = Path(args.out)
@@ -80,7 +82,9 @@ def cmd_reference(args) -> int:
                 w.write(tuple(float(v) for v in row))
     else:
         simulate_sampled(sc, out_dir=out)
-    print(f"carcosim: wrote {out / 'results.csv'} ({sc.n_steps + 1} rows, scenario {sc.name})")
+    # what 'carcosim check' needs: the reference is then checked like a run (its FMI calls are trivially fine)
+    write_run_record(out, sc, "gauss-seidel", True, kind="continuous reference" if args.continuous else "reference")
+    print(f"carcosim: wrote {out / 'results.csv'} and run.json ({sc.n_steps + 1} rows, scenario {sc.name})")
     return 0
 
 
@@ -133,7 +137,17 @@ def cmd_run(args) -> int:
     except KeyboardInterrupt:
         _unfinished(out)
         raise
+    print(_checks_line(out / "checks.json"))
     return 0 if ok else 1
+
+
+def _checks_line(path: Path) -> str:
+    """``carcosim: checks: all 6 passed`` or ``carcosim: checks: 2 of 6 FAILED (a, b)``."""
+    result = json.loads(path.read_text(encoding="utf-8"))
+    failed = [c["name"] for c in result if not c["pass"]]
+    if not failed:
+        return f"carcosim: checks: all {len(result)} passed ({path})"
+    return f"carcosim: checks: {len(failed)} of {len(result)} FAILED ({', '.join(failed)}; {path})"
 
 
 def _unfinished(out: Path) -> None:
@@ -243,6 +257,7 @@ def cmd_sweep(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="carcosim", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"carcosim {__version__}")
     p.add_argument("--debug", action="store_true",
                    help="show the traceback behind an error message (also: CARCOSIM_DEBUG=1)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")

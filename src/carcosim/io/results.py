@@ -98,12 +98,15 @@ def read_results(path) -> dict:
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
-def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool) -> None:
+def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str | None = None) -> None:
     """``out_dir/run.json``: what a run was (scenario, coupling, step, stop, every parameter value), so that its
-    folder can be checked again (``carcosim check``)."""
-    write_json_atomic(Path(out_dir) / "run.json", {
-        "scenario": scenario.name, "coupling": str(coupling), "step": scenario.step,
-        "stop": scenario.stop_time, "parameters": scenario.values(), "fmi_calls_ok": fmi_calls_ok})
+    folder can be checked again (``carcosim check``); ``kind`` marks a folder that is not a co-simulation (the
+    reference)."""
+    record = {"scenario": scenario.name, "coupling": str(coupling), "step": scenario.step,
+              "stop": scenario.stop_time, "parameters": scenario.values(), "fmi_calls_ok": fmi_calls_ok}
+    if kind is not None:
+        record["kind"] = kind
+    write_json_atomic(Path(out_dir) / "run.json", record)
 
 
 def write_json_atomic(path, obj) -> None:
