@@ -9,7 +9,7 @@ Defaults are the paper's Table 1 and the project's documented choices (docs/equa
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 
 from .errors import InvalidParameter
 from .planner import check_path
@@ -28,7 +28,6 @@ __all__ = [
     "ControllerParams",
     "is_hurwitz_cubic",
     "is_hurwitz_quadratic",
-    "with_values",
     "PLANT_VARIABLES",
     "CONTROLLER_VARIABLES",
     "PLANT_INPUT_VARIABLES",
@@ -243,11 +242,6 @@ class ControllerParams:
 def _check_domains(prefix: str, obj, domains) -> None:
     for name, domain in domains.items():
         domain.check(prefix + name, getattr(obj, name))
-
-
-def with_values(obj, **values):
-    """A copy of a frozen parameter set with some fields replaced (and validated again)."""
-    return replace(obj, **values)
 
 
 # --- flat parameter tables -------------------------------------------------------------------------------
