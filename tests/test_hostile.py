@@ -181,7 +181,7 @@ def test_sweep_name_never_leaves_the_output_folder(built, tmp_path, name):
 
 
 def test_shipped_ssp_is_private_to_the_worker_and_never_a_planted_file(tmp_path, built):
-    from carcosim import sweep
+    from carcosim.sweep import runs as sweep
 
     data = Path(built["ssp"]).read_bytes()
     path = sweep._ssp_file(None, data)

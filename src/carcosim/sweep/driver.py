@@ -1,0 +1,137 @@
+"""A whole sweep: its record (sweep.json, what its rows depend on), the runs not yet done, the summary."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..cosim import RunSettings
+from ..errors import SweepError
+from ..io.results import write_json_atomic
+from ..scenarios import BUILTIN, get_scenario
+from .executors import _dask_results, _local_results
+from .runlog import RowLog
+from .runs import columns_of
+from .sampling import plan_runs
+from .spec import SweepSpec
+from .summary import summarize
+
+
+@dataclass
+class SweepResult:
+    out_dir: Path
+    runs: int
+    ran: int
+    skipped: int
+    failed: int
+    wall_time: float  # of the runs (not the summary)
+    summary: dict
+
+
+def _file_digest(path) -> str:
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def _input_digests(spec: SweepSpec, ssp_path) -> dict:
+    """What a sweep's rows depend on besides its spec: the .ssp (the FMUs) and a base scenario file's content."""
+    inputs = {"SSP file": _file_digest(ssp_path)}
+    if spec.base not in BUILTIN:
+        inputs["base scenario file"] = _file_digest(spec.base)
+    return inputs
+
+
+def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: str | None = None,
+              dask_local: bool = False, progress: bool = True) -> SweepResult:
+    """Run every run of ``spec`` not already in ``out_dir``, then write runs.csv in order and the summary.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        From :func:`load_spec`.
+    ssp_path : path
+        The system the runs co-simulate.
+    out_dir : path
+        The sweep's folder; a folder holding this sweep made with the same .ssp and base scenario is resumed.
+    workers : int, optional
+        Local worker processes (or Dask workers with ``dask_local``).
+    scheduler : str, optional
+        The address of an existing Dask scheduler.
+    dask_local : bool, optional
+        Run on a Dask LocalCluster.
+    progress : bool, optional
+        A progress bar.
+
+    Returns
+    -------
+    SweepResult
+        Counts (planned, ran, skipped, failed), wall time and the summary.
+    """
+    if not isinstance(workers, int) or workers < 1:
+        raise SweepError(f"--workers must be >= 1, got {workers!r}")
+    if scheduler and dask_local:
+        raise SweepError("--scheduler and --dask-local exclude each other")
+    ssp_path = Path(ssp_path)
+    if not ssp_path.is_file():
+        raise SweepError(f"{ssp_path} does not exist: run 'carcosim build' first, or pass --ssp FILE")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    inputs = _input_digests(spec, ssp_path)
+    record = {"spec": spec.source, "fingerprint": spec.fingerprint(), "name": spec.name, "inputs": inputs}
+    record_path = out_dir / "sweep.json"
+    if record_path.is_file():
+        try:
+            old = json.loads(record_path.read_text())
+        except ValueError:
+            old = {}
+        if old.get("fingerprint") != record["fingerprint"]:
+            raise SweepError(f"{out_dir} holds another sweep ({old.get('name', '?')}); use another --out folder")
+        changed = [k for k, v in inputs.items() if (old.get("inputs") or {}).get(k) != v]
+        if changed:
+            raise SweepError(f"{out_dir} holds runs of this sweep made with another {' and '.join(changed)} "
+                             "(changed since, or not recorded); its rows would mix two models: use another --out "
+                             "folder, or remove it to start again")
+    else:
+
+        write_json_atomic(record_path, record)
+    runs = plan_runs(spec)
+    base = get_scenario(spec.base).with_settings(step=spec.step, stop=spec.stop)
+    settings = RunSettings(coupling=spec.coupling)
+    log = RowLog(out_dir, columns_of(spec))
+    planned = {r.run for r in runs}
+    todo = [r for r in runs if r.run not in log.done]
+    skipped = len(runs) - len(todo)
+    stray = set(log.done) - planned
+    if stray:
+        log.close()
+        raise SweepError(f"{log.path} holds runs this sweep does not plan ({sorted(stray)[:3]}...)")
+    failed = 0
+    bar = None
+    t0 = time.perf_counter()
+    if progress and todo:
+        from tqdm import tqdm  # lazy: start-up time
+
+        bar = tqdm(total=len(todo), unit="run", desc=spec.name)
+        if skipped:
+            bar.write(f"carcosim: {skipped} of {len(runs)} runs already in {log.path}; running the other {len(todo)}")
+    args = (base, settings, ssp_path)
+    try:
+        results = (_dask_results(todo, args, workers, scheduler) if (scheduler or dask_local)
+                   else _local_results(todo, args, workers))
+        for row in results:
+            log.write(row)
+            failed += row["status"] != "ok"
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(failed=failed, refresh=False)
+    finally:
+        if bar is not None:
+            bar.close()
+        log.close()
+    wall = time.perf_counter() - t0
+    log.rewrite_in_order(runs)
+    summary = summarize(out_dir, spec)
+    return SweepResult(out_dir, len(runs), len(todo), skipped, failed, wall, summary)

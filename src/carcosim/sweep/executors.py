@@ -1,0 +1,102 @@
+"""Where the runs execute: this process, local worker processes (spawned) or a Dask cluster."""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import shutil
+import signal
+import tempfile
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+
+from ..errors import SweepError, WorkerDied
+from .runs import run_one
+
+
+def _local_results(todo, args, workers):
+    if workers == 1:
+        for run in todo:
+            yield run_one(run, *args)
+        return
+
+
+    # spawn: a worker starts clean (no FMU, thread or lock inherited from the parent)
+    scratch, pool, futures, finished = None, None, [], False
+    try:
+        scratch = tempfile.mkdtemp(prefix="carcosim-workers-")  # the workers' temporary files, removed at the end
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_worker_init, initargs=(scratch,))
+        futures = [pool.submit(run_one, run, *args) for run in todo]
+        for fut in as_completed(futures):
+            try:
+                row = fut.result()
+            except BrokenProcessPool:
+                raise WorkerDied("a worker process died (killed, or out of memory) while running a run; the "
+                                 "finished runs are kept: run the same command again to resume") from None
+            yield row
+        finished = True
+    finally:
+        for fut in futures:
+            fut.cancel()
+        try:
+            if pool is not None:
+                if not finished:  # interrupted, terminated or broken: the workers stop now, not after their runs
+                    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                        proc.kill()
+                pool.shutdown(wait=True, cancel_futures=True)
+        finally:
+            if scratch is not None:
+                shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _worker_init(scratch):
+    """A local worker: Ctrl-C is the parent's to handle (it stops the workers), and a worker dies with its parent
+    (SIGKILL or SIGTERM of the parent no longer leaves workers running)."""
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    tempfile.tempdir = scratch
+    try:
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # not Linux: the parent's clean-up still stops the workers
+        pass
+    if os.getppid() == 1:  # the parent died before the line above
+        os._exit(1)
+
+
+def _dask_results(todo, args, workers, scheduler):
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed  # lazy: start-up time
+    except ImportError:
+        raise SweepError("Dask is not installed: pip install 'carcosim[dask]'") from None
+    base, settings, ssp_path = args
+    cluster = None
+    try:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as e:
+                raise SweepError(f"cannot reach the Dask scheduler {scheduler!r}: {e}") from None
+        else:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        try:
+            # the workers may not see this machine's files: the .ssp travels once, by value
+            ssp_bytes = client.scatter(Path(ssp_path).read_bytes(), broadcast=True)
+            futures = [client.submit(run_one, run, base, settings, str(ssp_path), ssp_bytes, pure=False)
+                       for run in todo]
+            try:
+                for fut in as_completed(futures):
+                    yield fut.result()
+            finally:
+                client.cancel(futures)
+        finally:
+            client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()

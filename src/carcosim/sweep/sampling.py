@@ -1,0 +1,47 @@
+"""The runs of a sweep: realization r draws from ``numpy.random.default_rng([seed, r])``, grids and modes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .spec import SweepSpec
+
+
+@dataclass(frozen=True)
+class Run:
+    """One co-simulation of a sweep: realization ``r`` in ``mode``, with the sampled ``values``."""
+
+    run: str
+    realization: int
+    mode: str
+    values: tuple  # ((INSTANCE.PARAM, value), ...) in [vary] order
+    mode_overrides: tuple
+
+
+def sample_values(spec: SweepSpec, r: int) -> tuple:
+    """The varied values of realization ``r``: deterministic in (spec, r)."""
+
+    rng = np.random.default_rng([spec.seed, r])
+    grid = spec.grid_points[r // spec.samples]
+    out = []
+    for v in spec.varied:
+        if v.kind == "grid":
+            out.append((v.name, grid[v.name]))
+        elif v.kind == "uniform":
+            out.append((v.name, float(rng.uniform(v.args[0], v.args[1]))))
+        else:
+            out.append((v.name, float(rng.normal(v.args[0], v.args[1]))))
+    return tuple(out)
+
+
+def plan_runs(spec: SweepSpec) -> list:
+    """Every run of the sweep, in run order (realization, then mode in spec order)."""
+    runs = []
+    width = max(4, len(str(spec.realizations - 1)))
+    for r in range(spec.realizations):
+        values = sample_values(spec, r)
+        for mode, ov in spec.modes:
+            runs.append(Run(f"{r:0{width}d}-{mode}", r, mode, values, ov))
+    return runs

@@ -1,0 +1,194 @@
+"""A sweep's specification (TOML): what is varied, how, in which modes; read and checked once."""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import CarcosimError, InvalidParameter, SweepError
+from ..options import Coupling, choice
+from ..scenarios import apply_overrides, check_name, get_scenario, split_name
+
+RUNS_FILE = "runs.csv"
+
+
+MAX_RUNS = 1_000_000  # runs one sweep may plan (each a row in memory and in runs.csv)
+
+
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")  # a sweep or mode name: a file name, never a path
+
+
+DISTRIBUTIONS = ("uniform", "normal", "grid")
+
+
+FIXED_COLUMNS = ("run", "realization", "mode", "status", "error", "wall_time_s")
+
+
+SUMMARY_METRICS = ("rms_position_error_m", "peak_position_error_m", "chattering_u1_per_s", "chattering_u2_per_s")
+
+
+@dataclass(frozen=True)
+class Varied:
+    """One varied parameter: ``kind`` in uniform / normal / grid and its arguments."""
+
+    name: str  # INSTANCE.PARAM
+    kind: str
+    args: tuple
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    name: str
+    base: str
+    samples: int
+    seed: int
+    varied: tuple
+    modes: tuple = (("base", ()),)  # (mode name, ((instance, param, value), ...)) in spec order
+    step: float | None = None
+    stop: float | None = None
+    coupling: Coupling = Coupling.GAUSS_SEIDEL
+    source: dict = field(default_factory=dict, compare=False)  # the parsed TOML, for the folder's record
+
+    @property
+    def grid_points(self) -> list:
+        grids = [v for v in self.varied if v.kind == "grid"]
+        names = [g.name for g in grids]
+        return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(g.args for g in grids))]
+
+    @property
+    def realizations(self) -> int:
+        return self.samples * len(self.grid_points)
+
+    def fingerprint(self) -> str:
+        text = json.dumps(self.source, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def load_spec(path) -> SweepSpec:
+    """Read and check a sweep specification (TOML).
+
+    Parameters
+    ----------
+    path : path
+        The specification file.
+
+    Returns
+    -------
+    SweepSpec
+        The validated spec: every varied name exists, every mode's values are applied to the base scenario once.
+
+    Raises
+    ------
+    SweepError
+        Naming the file and the key.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SweepError(f"sweep specification {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SweepError(f"{path}: not a valid TOML sweep specification: {e}") from None
+    allowed = {"name", "base", "samples", "seed", "step", "stop", "coupling", "vary", "modes"}
+    unknown = set(data) - allowed
+    if unknown:
+        raise SweepError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; expected {', '.join(sorted(allowed))}")
+
+    def bad(msg):
+        return SweepError(f"{path}: {msg}")
+
+    base = data.get("base", "paper-ismc")
+    try:
+        base_scenario = get_scenario(base)
+    except CarcosimError as e:
+        raise bad(f"base: {e}") from None
+    samples = data.get("samples", 1)
+    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+        raise bad(f"samples must be an integer >= 1, got {samples!r}")
+    seed = data.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise bad(f"seed must be an integer >= 0, got {seed!r}")
+    for key in ("step", "stop"):
+        if key in data and not (_number(data[key]) and data[key] > 0):
+            raise bad(f"{key} must be a positive number, got {data[key]!r}")
+    try:
+        coupling = choice(Coupling, data.get("coupling", Coupling.GAUSS_SEIDEL.value), "coupling")
+    except CarcosimError as e:
+        raise bad(str(e)) from None
+    vary = data.get("vary", {})
+    if not isinstance(vary, dict):
+        raise bad('[vary] must be a table of "INSTANCE.PARAM" = { uniform | normal | grid = [...] }')
+    varied = []
+    for name, dist in vary.items():
+        try:
+            check_name(*split_name(name))
+        except CarcosimError as e:
+            raise bad(f"vary: {e}") from None
+        if not isinstance(dist, dict) or len(dist) != 1 or next(iter(dist)) not in DISTRIBUTIONS:
+            raise bad(f"vary.{name} must be exactly one of {{ uniform = [lo, hi] }}, {{ normal = [mean, sd] }}, "
+                      f"{{ grid = [v1, v2, ...] }}; got {dist!r}")
+        kind, args = next(iter(dist.items()))
+        if not isinstance(args, list) or not all(_number(a) for a in args):
+            raise bad(f"vary.{name}.{kind} must be a list of finite numbers, got {args!r}")
+        if kind == "uniform" and not (len(args) == 2 and args[0] <= args[1]):
+            raise bad(f"vary.{name}.uniform must be [lo, hi] with lo <= hi, got {args!r}")
+        if kind == "normal" and not (len(args) == 2 and args[1] >= 0):
+            raise bad(f"vary.{name}.normal must be [mean, sd] with sd >= 0, got {args!r}")
+        if kind == "grid" and not args:
+            raise bad(f"vary.{name}.grid must not be empty")
+        varied.append(Varied(name, kind, tuple(args)))
+    if not varied and samples > 1:
+        raise bad("samples > 1 with nothing in [vary]: every run would be the same")
+    modes_table = data.get("modes")
+    modes: tuple = (("base", ()),)
+    if modes_table is not None:
+        if not isinstance(modes_table, dict) or not modes_table:
+            raise bad('[modes] must hold one table per mode, e.g. [modes.ismc] "controller.ismc" = true')
+        listed = []
+        for mode, table in modes_table.items():
+            if not isinstance(table, dict):
+                raise bad(f"modes.{mode} must be a table of \"INSTANCE.PARAM\" = value")
+            ov = []
+            for key, value in table.items():
+                try:
+                    inst, param = split_name(key)
+                    check_name(inst, param)
+                except CarcosimError as e:
+                    raise bad(f"modes.{mode}: {e}") from None
+                ov.append((inst, param, value))
+            try:  # a value of the wrong kind or outside its domain is the spec's fault, not a failed run
+                apply_overrides(base_scenario, ov)
+            except CarcosimError as e:
+                raise bad(f"modes.{mode}: {e}") from None
+            listed.append((mode, tuple(ov)))
+        modes = tuple(listed)
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not SAFE_NAME.fullmatch(name):
+        raise bad(f"name must be 1-100 letters, digits, '_', '-' or '.', starting with a letter or digit (it names the "
+                  f"output folder sweep-NAME); got {name!r}")
+    for mode, _ov in modes:
+        if not SAFE_NAME.fullmatch(str(mode)):
+            raise bad(f"mode name {mode!r} must be 1-100 letters, digits, '_', '-' or '.' (it names runs)")
+    n_grid = math.prod(len(v.args) for v in varied if v.kind == "grid")
+    if samples * n_grid * len(modes) > MAX_RUNS:
+        raise bad(f"{samples} samples x {n_grid} grid points x {len(modes)} modes = {samples * n_grid * len(modes)} "
+                  f"runs, more than the {MAX_RUNS} a sweep may plan")
+    spec = SweepSpec(name=name, base=str(base), samples=samples, seed=seed,
+                     varied=tuple(varied), modes=modes, step=data.get("step"), stop=data.get("stop"),
+                     coupling=coupling, source=data)
+    # the fixed part must be valid: a bad step or stop is the spec's fault, not a failed run
+    try:
+        base_scenario.with_settings(step=spec.step, stop=spec.stop)
+    except InvalidParameter as e:
+        raise bad(str(e)) from None
+    return spec
