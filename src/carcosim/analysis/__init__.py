@@ -1,0 +1,18 @@
+"""Metrics, checks, plots and the reproduction report of a run.
+
+Declared once, here, before any result was looked at:
+
+- the steady window is ``t >= STEADY_FROM`` (8 s): after the transient from the initial error;
+- chattering of a signal: total variation per second of its high-frequency part (the signal minus its centred
+  moving average over ``SMOOTH_STEPS`` communication steps), over the steady window;
+- check thresholds per scenario (:data:`THRESHOLDS`): agreement with the monolithic reference of the same scenario
+  and coupling to 1e-9 m; s(t0) = 0 exactly for ISMC; position error within 1 mm for ``nominal``.
+"""
+
+from .checks import CHECK_NAMES, THRESHOLDS, check_dir, checks, evaluate_run
+from .metrics import METRIC_NAMES, STEADY_FROM, chattering, metrics, position_error
+from .plots import plot_dir
+from .report import CLAIMS, summary_markdown, verdicts, write_report
+
+__all__ = ["STEADY_FROM", "METRIC_NAMES", "CHECK_NAMES", "THRESHOLDS", "CLAIMS", "metrics", "checks", "evaluate_run",
+           "check_dir", "plot_dir", "write_report", "verdicts", "summary_markdown", "position_error", "chattering"]

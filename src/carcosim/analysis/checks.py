@@ -1,0 +1,97 @@
+"""Pass/fail checks of a run, each with its value and threshold; evaluating a folder and checking it again."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ResultError
+from ..io.results import read_results, write_json_atomic
+from ..reference import simulate_sampled
+from ..scenarios import BUILTIN, apply_overrides
+from .metrics import metrics, position_error
+
+THRESHOLDS = {"reference_agreement_m": 1e-9, "nominal_error_m": 1e-3}
+
+
+# every check a run can have (the last two apply to ISMC and to the nominal scenario only)
+CHECK_NAMES = ("fmi_calls_ok", "all_values_finite", "agrees_with_reference", "sliding_variable_starts_at_zero",
+               "nominal_error_within_1mm")
+
+
+def _check(name, passed, value, threshold, note=""):
+    return {"name": name, "pass": bool(passed), "value": value, "threshold": threshold, "note": note}
+
+
+def checks(cols, scenario, coupling="gauss-seidel", fmi_calls_ok=True, reference=None) -> list:
+    """Pass/fail checks of a run, each with its measured value and threshold."""
+
+    out = [_check("fmi_calls_ok", fmi_calls_ok, fmi_calls_ok, True, "every FMU call returned OK or warning")]
+    finite = all(bool(np.all(np.isfinite(v))) for v in cols.values())
+    out.append(_check("all_values_finite", finite, finite, True))
+    ref = reference if reference is not None else simulate_sampled(scenario, coupling=coupling)
+    n = min(len(ref["time"]), len(cols["time"]))
+    dev = float(max(np.max(np.abs(cols["plant.x"][:n] - ref["plant.x"][:n])),
+                    np.max(np.abs(cols["plant.y"][:n] - ref["plant.y"][:n]))))
+    same_len = len(ref["time"]) == len(cols["time"])
+    out.append(_check("agrees_with_reference", same_len and dev <= THRESHOLDS["reference_agreement_m"], dev,
+                      THRESHOLDS["reference_agreement_m"],
+                      f"max |x - x_ref|, |y - y_ref| against the monolithic {coupling} reference"
+                      + ("" if same_len else f"; {len(cols['time'])} rows, reference has {len(ref['time'])}")))
+    if scenario.controller.ismc:
+        s0 = [float(cols["controller.s1"][0]), float(cols["controller.s2"][0])]
+        out.append(_check("sliding_variable_starts_at_zero", s0 == [0.0, 0.0], s0, [0.0, 0.0]))
+    if scenario.name == "nominal":
+        peak = float(np.max(position_error(cols)))
+        out.append(_check("nominal_error_within_1mm", peak <= THRESHOLDS["nominal_error_m"], peak,
+                          THRESHOLDS["nominal_error_m"]))
+    return out
+
+
+def _scenario_of(out_dir):
+
+    try:
+        meta = json.loads((Path(out_dir) / "run.json").read_text())
+        overrides = [(i, p, v) for i, vals in meta["parameters"].items() for p, v in vals.items()]
+    except (ValueError, KeyError, AttributeError) as e:
+        raise ResultError(f"{out_dir}/run.json is malformed: {e}") from None
+    sc = apply_overrides(BUILTIN["paper-ismc"], overrides, name=meta["scenario"])
+    return sc.with_settings(step=meta["step"], stop=meta["stop"]), meta
+
+
+def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, quiet=False) -> bool:
+    """Write metrics.json and checks.json next to the results.csv and run.json of a run
+    (:func:`~carcosim.cosim.run_scenario`); print failed checks; True if all pass."""
+    out_dir = Path(out_dir)
+    cols = read_results(out_dir)
+    write_json_atomic(out_dir / "metrics.json", metrics(cols))
+    result = checks(cols, scenario, coupling, fmi_calls_ok)
+    write_json_atomic(out_dir / "checks.json", result)
+    failed = [c for c in result if not c["pass"]]
+    if not quiet:
+        for c in failed:
+            print(f"carcosim: check failed: {c['name']}: value {c['value']!r}, threshold {c['threshold']!r}")
+    return not failed
+
+
+def check_dir(out_dir) -> list:
+    """Re-evaluate the checks of a saved result folder.
+
+    Parameters
+    ----------
+    out_dir : path
+        A folder with results.csv and run.json (as written by :func:`~carcosim.cosim.run_scenario`).
+
+    Returns
+    -------
+    list of dict
+        One check each: ``name``, ``pass``, ``value``, ``threshold``.
+    """
+    out_dir = Path(out_dir)
+    if not (out_dir / "run.json").is_file():
+        raise ResultError(f"{out_dir}: no run.json (not a folder written by 'carcosim run')")
+    sc, meta = _scenario_of(out_dir)
+    cols = read_results(out_dir)
+    return checks(cols, sc, meta["coupling"], meta.get("fmi_calls_ok", True))
