@@ -374,3 +374,23 @@ def test_a_number_of_workers_outside_its_range_is_refused(built, tmp_path, worke
     spec.write_text('name = "w"\nbase = "paper-ismc"\nsamples = 1\nstop = 0.01\n')
     proc = _cli("sweep", str(spec), "--ssp", str(built["ssp"]), "--workers", workers, cwd=tmp_path)
     assert proc.returncode == 2 and "--workers" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("override,named", [("controller.tf=-1", "controller.tf"), ("plant.a1=nan", "plant.a1"),
+                                            ("controller.x_final=0", "controller.x_final"),
+                                            ("plant.f3=inf", "plant.f3")])
+def test_errors_name_what_the_user_wrote(built, tmp_path, override, named):
+    """The core names these path.tf, perturbation.a1, ...; the CLI, a scenario file and a sweep's mode say what the
+    user wrote."""
+    proc = _cli("run", "paper-ismc", "--ssp", str(built["ssp"]), "--set", override, "--out", str(tmp_path / "o"),
+                cwd=tmp_path)
+    assert proc.returncode == 2 and f"error: {named} " in proc.stderr, proc.stderr
+    key, value = override.split("=")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(f'base = "paper-ismc"\n[set]\n"{key}" = "{value}"\n')
+    proc = _cli("run", str(scenario), "--ssp", str(built["ssp"]), "--out", str(tmp_path / "o2"), cwd=tmp_path)
+    assert proc.returncode == 2 and f"{named} " in proc.stderr and "path." not in proc.stderr, proc.stderr
+    spec = tmp_path / "spec.toml"
+    spec.write_text(f'name = "n"\nbase = "paper-ismc"\nsamples = 1\nstop = 0.01\n[modes.m]\n"{key}" = "{value}"\n')
+    proc = _cli("sweep", str(spec), "--ssp", str(built["ssp"]), "--out", str(tmp_path / "o3"), cwd=tmp_path)
+    assert proc.returncode == 2 and f"{named} " in proc.stderr and "perturbation." not in proc.stderr, proc.stderr

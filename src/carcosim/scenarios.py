@@ -202,14 +202,33 @@ def apply_overrides(scenario: Scenario, overrides, name=None) -> Scenario:
     """A new scenario with ``overrides`` applied: an iterable of ``(instance, param, value)``.
 
     Values are type-checked against the FMU variable tables; the result is validated again, so a value outside
-    its domain raises :class:`InvalidParameter` naming it.
+    its domain raises :class:`InvalidParameter` naming it as the user does (``controller.tf``, ``plant.a1``).
     """
     values = scenario.values()
     for inst, param, raw in overrides:
         values[inst][param] = coerce_value(inst, param, raw)
-    plant = plant_params_from_values(values["plant"])
-    controller = controller_params_from_values(values["controller"])
+    try:
+        plant = plant_params_from_values(values["plant"])
+        controller = controller_params_from_values(values["controller"])
+    except InvalidParameter as e:
+        raise InvalidParameter(user_name(e.name), e.value, e.reason) from None
     return replace(scenario, plant=plant, controller=controller, name=name or scenario.name)
+
+
+# the core's parameter sets nest the path in the controller and the perturbation in the plant; users name FMU
+# variables, INSTANCE.PARAM
+_USER_NAMES = {"perturbation.enabled": "plant.perturbation"}
+_USER_PREFIXES = (("path.", "controller."), ("perturbation.", "plant."))
+
+
+def user_name(name: str) -> str:
+    """The INSTANCE.PARAM a user writes for a parameter the core names ``path.tf`` or ``perturbation.a1``."""
+    if name in _USER_NAMES:
+        return _USER_NAMES[name]
+    for core, user in _USER_PREFIXES:
+        if name.startswith(core):
+            return user + name[len(core):]
+    return name
 
 
 def load_scenario(path) -> Scenario:
