@@ -211,3 +211,27 @@ def test_an_ssp_bound_to_paper_vc_runs_paper_vc_when_no_scenario_is_named(built,
     assert (tmp_path / "own" / "results.csv").read_bytes() == (tmp_path / "named" / "results.csv").read_bytes()
     assert json.loads((tmp_path / "own" / "run.json").read_text())["scenario"] == "paper-vc"
     assert not np.array_equal(own["controller.s1"], with_set["controller.s1"])  # ISMC switched back on
+
+
+def test_a_failed_run_into_the_folder_of_a_good_one_leaves_no_file_of_it(built, tmp_path):
+    """A run owns its folder: the second run (which fails) removes the first one's files before it writes; the
+    folder then holds the failed run alone, and run.json says it failed, why and when."""
+    from carcosim.analysis import check_dir, evaluate_run
+    from carcosim.errors import ResultError, SimulationError
+    from carcosim.scenarios import apply_overrides
+
+    out = tmp_path / "run"
+    good = BUILTIN["paper-ismc"].with_settings(stop=1.0)
+    run_scenario(good, built["ssp"], out)
+    evaluate_run(out, good)
+    (out / "notes.txt").write_text("the user's own file")
+    assert {p.name for p in out.iterdir()} >= {"results.csv", "run.json", "metrics.json", "checks.json"}
+    bad = apply_overrides(BUILTIN["paper-ismc"], [("plant", "a1", 1e250), ("plant", "f1", 1.0)])
+    with pytest.raises(SimulationError):
+        run_scenario(bad, built["ssp"], out)
+    assert {p.name for p in out.iterdir()} == {"results.incomplete.csv", "run.json", "notes.txt"}
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"] == "failed" and "fmi2" in meta["failure"]["error"] and meta["failure"]["time"] > 0
+    assert meta["parameters"]["plant"]["a1"] == 1e250  # the record of the failed run, not of the first one
+    with pytest.raises(ResultError, match="the run failed"):
+        check_dir(out)

@@ -2,6 +2,7 @@
 was already done), never a traceback or a death by signal, no failed row that was not a real failure, no worker
 left running, no temporary folder left behind."""
 
+import json
 import os
 import random
 import signal
@@ -93,6 +94,8 @@ def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
             outcomes["stopped"] += 1
             if kind == "run":
                 assert not (out / "results.csv").exists()  # a stopped run never looks complete
+                if (out / "run.json").exists():
+                    assert json.loads((out / "run.json").read_text())["status"] == "failed"
         if kind == "sweep" and (out / "runs.csv").is_file():
             rows = read_rows(out)
             assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows if r["status"] != "ok"]

@@ -152,14 +152,20 @@ def _checks_line(path: Path) -> str:
 
 def _unfinished(out: Path) -> None:
     """A run stopped by a signal, perhaps after its rows were complete (while it closed or evaluated them): what
-    was written must not look like a finished run, so the analysis files go and results.csv becomes
-    results.incomplete.csv."""
-    from .io.results import INCOMPLETE_NAME, RESULTS_NAME
+    was written must not look like a finished run, so the analysis files go, results.csv becomes
+    results.incomplete.csv and run.json says the run failed (interrupted)."""
+    from .io.results import INCOMPLETE_NAME, RESULTS_NAME, write_json_atomic
 
-    for name in ("metrics.json", "checks.json", "run.json"):
+    for name in ("metrics.json", "checks.json"):
         (out / name).unlink(missing_ok=True)
     if (out / RESULTS_NAME).is_file():
         (out / RESULTS_NAME).replace(out / INCOMPLETE_NAME)
+    record = out / "run.json"
+    if record.is_file():
+        data = json.loads(record.read_text(encoding="utf-8"))
+        if data.get("status") != "failed":
+            data.update(status="failed", failure={"error": "interrupted", "time": None})
+            write_json_atomic(record, data)
 
 
 def cmd_check(args) -> int:

@@ -93,5 +93,9 @@ def check_dir(out_dir) -> list:
     if not (out_dir / "run.json").is_file():
         raise ResultError(f"{out_dir}: no run.json (not a folder written by 'carcosim run')")
     sc, meta = _scenario_of(out_dir)
+    if meta.get("status") == "failed":
+        failure = meta.get("failure") or {}
+        raise ResultError(f"{out_dir}: the run failed (at t = {failure.get('time')!r} s: {failure.get('error')}); "
+                          "its rows are in results.incomplete.csv and there is nothing complete to check")
     cols = read_results(out_dir)
     return checks(cols, sc, meta["coupling"], meta.get("fmi_calls_ok", True))

@@ -6,7 +6,8 @@ import time as _time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..io.results import write_run_record
+from ..errors import CarcosimError
+from ..io.results import clear_run_files, write_run_record
 from ..options import Coupling, Engine, choice
 from ..ssp import read_system
 from .execution import Execution
@@ -88,6 +89,9 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
 
     sc = scenario.with_settings(step=settings.step, stop=settings.stop)
     system = read_system(ssp_path)
+    if out_dir is not None:  # the folder holds this run only: an earlier run's files go first
+        clear_run_files(out_dir)
+    ex = None
     try:
         ex = Execution(system, settings.coupling, timed=settings.timed, engine=settings.engine)
         observer: CsvObserver | MemoryObserver = CsvObserver(out_dir) if out_dir is not None else MemoryObserver()
@@ -104,6 +108,14 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
             if bar is not None:
                 bar.close()
         wall = _time.perf_counter() - t0
+    except (CarcosimError, KeyboardInterrupt) as e:
+        if out_dir is not None and Path(out_dir).is_dir():  # a failed run says so, why and when
+            when = getattr(e, "time", None)
+            if when is None and ex is not None:
+                when = sc.start + ex.steps_done * sc.step
+            reason = str(e) or ("interrupted" if isinstance(e, KeyboardInterrupt) else type(e).__name__)
+            write_run_record(out_dir, sc, settings.coupling, False, failure={"error": reason, "time": when})
+        raise
     finally:
         system.close()
     if out_dir is not None:  # what 'carcosim check' needs to evaluate the folder again, however the run was made

@@ -98,14 +98,29 @@ def read_results(path) -> dict:
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
-def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str | None = None) -> None:
+# every file a run (and its evaluation) writes into its folder; a new run removes those of an earlier one first
+RUN_FILES = (RESULTS_NAME, INCOMPLETE_NAME, "run.json", "metrics.json", "checks.json")
+
+
+def clear_run_files(out_dir) -> None:
+    """Remove the files an earlier run left in ``out_dir`` (only those: anything else there is the user's)."""
+    for name in RUN_FILES:
+        (Path(out_dir) / name).unlink(missing_ok=True)
+
+
+def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str | None = None,
+                     failure: dict | None = None) -> None:
     """``out_dir/run.json``: what a run was (scenario, coupling, step, stop, every parameter value), so that its
     folder can be checked again (``carcosim check``); ``kind`` marks a folder that is not a co-simulation (the
-    reference)."""
+    reference). With ``failure`` (``{"error": ..., "time": ...}``) the record says the run failed, why and when:
+    the folder then holds results.incomplete.csv and no metrics or checks."""
     record = {"scenario": scenario.name, "coupling": str(coupling), "step": scenario.step,
               "stop": scenario.stop_time, "parameters": scenario.values(), "fmi_calls_ok": fmi_calls_ok}
     if kind is not None:
         record["kind"] = kind
+    if failure is not None:
+        record["status"] = "failed"
+        record["failure"] = failure
     write_json_atomic(Path(out_dir) / "run.json", record)
 
 
