@@ -4,6 +4,7 @@ Each test tries several variants of its class; the file that must not be written
 must not start does not start, the message names the culprit, and the CLI exits 2 without a traceback.
 """
 
+import json
 import os
 import subprocess
 import sys
@@ -394,3 +395,68 @@ def test_errors_name_what_the_user_wrote(built, tmp_path, override, named):
     spec.write_text(f'name = "n"\nbase = "paper-ismc"\nsamples = 1\nstop = 0.01\n[modes.m]\n"{key}" = "{value}"\n')
     proc = _cli("sweep", str(spec), "--ssp", str(built["ssp"]), "--out", str(tmp_path / "o3"), cwd=tmp_path)
     assert proc.returncode == 2 and f"{named} " in proc.stderr and "perturbation." not in proc.stderr, proc.stderr
+
+
+# --- validate: each check named, for FMUs and .ssp files --------------------------------------------------------
+
+def _edit_ssp(src, dest, ssd=None, drop=(), replace=None):
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename in drop:
+                continue
+            data = zin.read(item)
+            if ssd and item.filename == "SystemStructure.ssd":
+                data = ssd(data.decode()).encode()
+            if replace and item.filename in replace:
+                data = replace[item.filename](data)
+            zout.writestr(item, data)
+    return dest
+
+
+def test_validate_lists_every_check_of_good_files(built, tmp_path):
+    proc = _cli("validate", str(built["CarPlant"]), str(built["ssp"]), "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    report = json.loads(proc.stdout)
+    fmu, ssp = report[str(built["CarPlant"])], report[str(built["ssp"])]
+    assert [c["check"] for c in fmu] == ["archive", "fmpy validation", "co-simulation binary", "smoke run"]
+    assert [c["check"] for c in ssp] == ["archive", "system structure", "component plant", "component controller",
+                                         "units", "parameter bindings"]
+    assert all(c["pass"] for c in fmu + ssp)
+
+
+@pytest.mark.parametrize("case,check,culprit", [
+    ("dangling connection", "system structure", "no connector 'nope'"),
+    ("unit mismatch", "units", "plant.x is declared in 'rad'"),
+    ("unknown parameter", "system structure", "wheelbase"),
+    ("missing FMU", "system structure", "resources/CarPlant.fmu"),
+    ("broken modelDescription", "fmpy validation", "modelDescription.xml"),
+])
+def test_validate_names_what_is_broken(built, tmp_path, case, check, culprit):
+    ssv = "resources/paper-ismc.plant.ssv"
+    if case == "broken modelDescription":
+        target = _bad_md(built["CarPlant"], tmp_path / "broken.fmu")
+    else:
+        edits = {
+            "dangling connection": dict(ssd=lambda t: t.replace('endElement="controller" endConnector="phi"',
+                                                                'endElement="controller" endConnector="nope"')),
+            "unit mismatch": dict(ssd=lambda t: t.replace(
+                '<ssd:Connector name="x" kind="output"><ssc:Real unit="m"/>',
+                '<ssd:Connector name="x" kind="output"><ssc:Real unit="rad"/>')),
+            "unknown parameter": dict(replace={ssv: lambda d: d.replace(
+                b"</ssv:Parameters>", b'<ssv:Parameter name="wheelbase"><ssv:Real value="1.0"/></ssv:Parameter>'
+                b"</ssv:Parameters>")}),
+            "missing FMU": dict(drop={"resources/CarPlant.fmu"}),
+        }[case]
+        target = _edit_ssp(built["ssp"], tmp_path / "broken.ssp", **edits)
+    proc = _cli("validate", str(target), "--no-smoke", cwd=tmp_path)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stdout + proc.stderr
+    failed = [line for line in proc.stdout.splitlines() if line.strip().startswith("FAIL")]
+    assert any(f"FAIL {check}:" in line and culprit in line for line in failed), proc.stdout
+
+
+def _bad_md(src, dest):
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            zout.writestr(item, b"<fmiModelDescription" if item.filename == "modelDescription.xml" else data)
+    return dest

@@ -97,18 +97,28 @@ def cmd_build(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .fmu import validate_fmu
+    from .fmu.validate import check_fmu
+    from .ssp.validate import check_ssp
 
-    failed = 0
+    report = {}
     for f in args.files:
-        problems = validate_fmu(f, smoke=not args.no_smoke)
-        if problems:
-            failed += 1
-            for p in problems:
-                print(p)
+        path = Path(f)
+        if not path.is_file():
+            checks = [{"check": "file", "pass": False, "detail": "no such file"}]
+        elif path.suffix.lower() == ".ssp":
+            checks = check_ssp(path, smoke=not args.no_smoke)
         else:
-            print(f"{f}: OK")
-    return 1 if failed else 0
+            checks = check_fmu(path, smoke=not args.no_smoke)
+        report[f] = checks
+        if not args.json:
+            failed = [c for c in checks if not c["pass"]]
+            print(f"{f}: {'OK' if not failed else 'FAILED'} ({len(checks) - len(failed)} of {len(checks)} checks "
+                  "passed)")
+            for c in checks:
+                print(f"  {'PASS' if c['pass'] else 'FAIL'} {c['check']}: {c['detail']}")
+    if args.json:
+        print(json.dumps(report, indent=2))
+    return 1 if any(not c["pass"] for checks in report.values() for c in checks) else 0
 
 
 def _default_ssp(args) -> Path:
@@ -292,9 +302,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", default="build", help="output folder (default build)")
     sp.set_defaults(func=cmd_build)
 
-    sp = sub.add_parser("validate", help="validate FMUs (fmpy's checks and a smoke simulation)")
-    sp.add_argument("files", nargs="+", metavar="FILE")
-    sp.add_argument("--no-smoke", action="store_true", help="only fmpy's static validation")
+    sp = sub.add_parser("validate", help="validate FMUs and .ssp files, printing each check and its result")
+    sp.add_argument("files", nargs="+", metavar="FILE", help="an .fmu or an .ssp (its FMUs are checked too)")
+    sp.add_argument("--no-smoke", action="store_true", help="no smoke run of the FMUs (static checks only)")
+    sp.add_argument("--json", action="store_true", help="print the checks as JSON ({file: [checks]}), for CI")
     sp.set_defaults(func=cmd_validate)
 
     sp = sub.add_parser("run", help="co-simulate a scenario on the FMUs with carcosim's master")

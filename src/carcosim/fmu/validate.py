@@ -8,14 +8,64 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from ..io.archives import extract_archive
+from ..errors import SspError
+from ..io.archives import extract_archive, open_archive
 from .library import binary_path, guard_pythonfmu_exit
 
-__all__ = ["validate_fmu"]
+__all__ = ["check_fmu", "validate_fmu"]
+
+
+def check_fmu(path, smoke: bool = True) -> list:
+    """Every check of an FMU, passed or not: ``[{"check": name, "pass": bool, "detail": text}, ...]``.
+
+    The checks, in order (a failed one stops those that need it): the archive (a zip whose member names and sizes
+    are within carcosim's limits), fmpy's validation (model description schema and semantics, ModelStructure),
+    a co-simulation model with a linux64 binary named by a valid modelIdentifier, and, with ``smoke``, a smoke
+    run (instantiate, initialize, 100 steps of 1 ms, every output finite).
+    """
+    from fmpy import read_model_description  # lazy: start-up time
+    from fmpy.validation import validate_fmu as fmpy_validate  # lazy: start-up time
+
+    path = Path(path)
+    out: list = []
+
+    def record(name, problems, ok_detail):
+        out.append({"check": name, "pass": not problems, "detail": "; ".join(problems) or ok_detail})
+        return not problems
+
+    try:
+        with open_archive(path, "an FMU") as z:
+            n = len(z.infolist())
+        archive_problems = []
+    except SspError as e:
+        archive_problems, n = [str(e)], 0
+    if not record("archive", archive_problems, f"zip archive, {n} members within the limits"):
+        return out
+    try:
+        fmpy_problems = list(fmpy_validate(str(path)))
+    except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions on unreadable model descriptions
+        fmpy_problems = [f"fmpy could not read it: {e}"]
+    if not record("fmpy validation", fmpy_problems, "model description and structure valid"):
+        return out
+    md = read_model_description(str(path))
+    mid = md.coSimulation.modelIdentifier if md.coSimulation else None
+    binary = ([] if md.coSimulation else ["not a co-simulation FMU"])
+    if not binary:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+        library = binary_path("", mid)
+        if isinstance(library, str) and "identifier" in library:
+            binary = [library]
+        elif f"binaries/linux64/{mid}.so" not in names:
+            binary = [f"no binary for this platform (binaries/linux64/{mid}.so is missing)"]
+    if not record("co-simulation binary", binary, f"binaries/linux64/{mid}.so") or not smoke:
+        return out
+    record("smoke run", _smoke(path, md), "instantiated, initialized, 100 steps of 1 ms, outputs finite")
+    return out
 
 
 def validate_fmu(path, smoke: bool = True) -> list:
-    """Problems found in an FMU: fmpy's validation, then a short smoke simulation.
+    """Problems found in an FMU by :func:`check_fmu` (fmpy's validation, the binary, a smoke run).
 
     Parameters
     ----------
@@ -29,26 +79,10 @@ def validate_fmu(path, smoke: bool = True) -> list:
     list of str
         One line per problem; empty when there is none.
     """
-    from fmpy import read_model_description  # lazy: start-up time
-    from fmpy.validation import validate_fmu as fmpy_validate  # lazy: start-up time
-
     path = Path(path)
     if not path.is_file():
         return [f"{path}: no such file"]
-    if not zipfile.is_zipfile(path):
-        return [f"{path}: not an FMU (not a zip archive)"]
-    try:
-        problems = [f"{path.name}: {p}" for p in fmpy_validate(str(path))]
-    except Exception as e:  # fmpy raises on unreadable model descriptions
-        return [f"{path.name}: fmpy could not read it: {e}"]
-    if problems or not smoke:
-        return problems
-    try:
-        md = read_model_description(str(path))
-    except Exception as e:
-        return [f"{path.name}: fmpy could not read it: {e}"]
-    problems.extend(_smoke(path, md))
-    return problems
+    return [f"{path.name}: {c['detail']}" for c in check_fmu(path, smoke) if not c["pass"]]
 
 
 def _smoke(path: Path, md) -> list:
@@ -62,7 +96,7 @@ def _smoke(path: Path, md) -> list:
         extract_archive(path, unzipdir)
         library = binary_path(unzipdir, md.coSimulation.modelIdentifier if md.coSimulation else None)
         if isinstance(library, str):
-            return [f"{path.name}: {library}"]
+            return [library]
         fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                         instanceName="smoke")
         guard_pythonfmu_exit(fmu.dll)
@@ -77,13 +111,13 @@ def _smoke(path: Path, md) -> list:
             values = fmu.getReal(vrs)
             bad = [f"{v.name} = {x!r}" for v, x in zip(outs, values, strict=True) if not math.isfinite(x)]
             if bad:
-                problems.append(f"{path.name}: smoke run: non-finite output {', '.join(bad)} at t = {t!r}")
+                problems.append(f"non-finite output {', '.join(bad)} at t = {t!r}")
                 break
             fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
             t = (n + 1) * h
         fmu.terminate()
     except Exception as e:
-        problems.append(f"{path.name}: smoke run failed: {e}")
+        problems.append(f"failed: {e}")
     finally:
         if fmu is not None:
             try:
