@@ -80,7 +80,8 @@ def find_fmu_src() -> Path:
     for cand in (PACKAGE_DIR.parent.parent / "fmu_src", PACKAGE_DIR / "fmu_src"):
         if (cand / "car_plant").is_dir():
             return cand
-    raise CarcosimError("cannot find the FMU sources (fmu_src/); run carcosim from a source checkout")
+    raise CarcosimError("cannot find the FMU sources (fmu_src/): neither in a source checkout nor in the installed "
+                        "package; reinstall carcosim (its wheel ships them)")
 
 
 def stage_sources(spec: FmuSpec, dest: Path) -> Path:
