@@ -1,4 +1,4 @@
-"""The ``carcosim`` command line: thin adapters from arguments to library calls.
+"""The ``carcosim`` command line: each command maps its arguments to one library call.
 
 Every error of the library (a bad parameter, a malformed file, a failed FMU call) is reported as one line on
 stderr with exit status 2 (bad input) or 1 (a failed simulation or check); no traceback.
@@ -272,7 +272,12 @@ def cmd_sweep(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="carcosim", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="carcosim",
+        description="Co-simulate a car-like robot under flatness-based integral sliding mode control: build and "
+                    "validate its FMI 2.0 FMUs and SSP system, run the paper's scenarios with carcosim's master, "
+                    "check and plot the results, and run robustness sweeps.",
+        epilog="Exit status: 0 done, 1 a failed simulation or check, 2 bad input, 130 Ctrl-C, 143 SIGTERM.")
     p.add_argument("--version", action="version", version=f"carcosim {__version__}")
     p.add_argument("--debug", action="store_true",
                    help="show the traceback behind an error message (also: CARCOSIM_DEBUG=1)")
@@ -320,11 +325,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_run)
 
     sp = sub.add_parser("check", help="re-evaluate the checks of a saved result folder")
-    sp.add_argument("dir", metavar="DIR")
+    sp.add_argument("dir", metavar="DIR", help="a folder written by 'carcosim run' or 'carcosim reference'")
     sp.set_defaults(func=cmd_check)
 
     sp = sub.add_parser("plot", help="draw the paper's figures from a saved result folder")
-    sp.add_argument("dir", metavar="DIR")
+    sp.add_argument("dir", metavar="DIR", help="a folder with results.csv (the figures are written next to it)")
     sp.set_defaults(func=cmd_plot)
 
     sp = sub.add_parser("sweep", help="Monte Carlo / grid robustness study of the FMUs (local processes or Dask)")
@@ -344,7 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--rebuild", action="store_true", help="rebuild the FMUs even if they exist")
     sp.add_argument("--sweep", metavar="SPEC", help="also run this sweep and report it, e.g. "
                     "sweeps/paper-robustness.toml")
-    sp.add_argument("--workers", type=_workers, default=2, help="local worker processes of the sweep (default 2)")
+    sp.add_argument("--workers", type=_workers, default=1,
+                    help="local worker processes of the --sweep (default 1, as for 'carcosim sweep')")
     sp.add_argument("--quiet", action="store_true", help="no progress bars")
     sp.set_defaults(func=cmd_demo)
     return p
