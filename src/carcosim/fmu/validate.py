@@ -12,7 +12,16 @@ from ..errors import SspError
 from ..io.archives import extract_archive, open_archive
 from .library import binary_path, guard_pythonfmu_exit
 
-__all__ = ["check_fmu", "validate_fmu"]
+__all__ = ["Checks", "check_fmu", "validate_fmu"]
+
+
+class Checks(list):
+    """The checks of a file, in order: ``{"check": name, "pass": bool, "detail": text}`` each."""
+
+    def record(self, name: str, problems: list, ok_detail: str) -> bool:
+        """Add the check ``name``: passed with ``ok_detail`` when ``problems`` is empty; returns whether it passed."""
+        self.append({"check": name, "pass": not problems, "detail": "; ".join(problems) or ok_detail})
+        return not problems
 
 
 def check_fmu(path, smoke: bool = True) -> list:
@@ -27,12 +36,8 @@ def check_fmu(path, smoke: bool = True) -> list:
     from fmpy.validation import validate_fmu as fmpy_validate  # lazy: start-up time
 
     path = Path(path)
-    out: list = []
-
-    def record(name, problems, ok_detail):
-        out.append({"check": name, "pass": not problems, "detail": "; ".join(problems) or ok_detail})
-        return not problems
-
+    out = Checks()
+    record = out.record
     try:
         with open_archive(path, "an FMU") as z:
             n = len(z.infolist())

@@ -6,7 +6,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from ..errors import SspError
-from ..fmu.validate import check_fmu
+from ..fmu.validate import Checks, check_fmu
 from ..io.archives import open_archive, read_member
 from .read import read_system
 from .write import NS
@@ -36,12 +36,8 @@ def check_ssp(path, smoke: bool = False) -> list:
     from fmpy import read_model_description  # lazy: start-up time
 
     path = Path(path)
-    out: list = []
-
-    def record(name, problems, ok_detail):
-        out.append({"check": name, "pass": not problems, "detail": "; ".join(problems) or ok_detail})
-        return not problems
-
+    out = Checks()
+    record = out.record
     try:
         with open_archive(path, "an SSP archive") as z:
             ssd = read_member(z, "SystemStructure.ssd", path) if "SystemStructure.ssd" in z.namelist() else b""
