@@ -111,10 +111,8 @@ def test_the_cli_says_its_version_and_run_summarizes_its_checks(built, tmp_path)
 def test_the_checks_line_names_the_failed_checks(tmp_path):
     from carcosim.cli import _checks_line
 
-    path = tmp_path / "checks.json"
-    path.write_text(json.dumps([{"name": "a", "pass": True}, {"name": "b", "pass": False},
-                                {"name": "c", "pass": False}]))
-    assert _checks_line(path).startswith("carcosim: checks: 2 of 3 FAILED (b, c;")
+    result = [{"name": "a", "pass": True}, {"name": "b", "pass": False}, {"name": "c", "pass": False}]
+    assert _checks_line(result, tmp_path / "checks.json").startswith("carcosim: checks: 2 of 3 FAILED (b, c;")
 
 
 def test_a_reference_folder_can_be_checked(tmp_path):

@@ -16,10 +16,10 @@ from pathlib import Path
 
 from . import __version__
 from .errors import CarcosimError, SimulationError, SspError, Terminated
+from .options import Coupling, Engine
 
 # Each command imports the library it needs inside its function: 'carcosim --help', 'check' or 'validate' start
 # without loading the master, the analysis, matplotlib or Dask (start-up time, the one reason for these imports).
-from .options import Coupling, Engine
 
 
 def _stop(signum, _frame):
@@ -143,39 +143,22 @@ def cmd_run(args) -> int:
                                                      engine=args.engine))
         print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
               f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
-        ok = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok)
-    except KeyboardInterrupt:
-        _unfinished(out)
+        result = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok)
+    except KeyboardInterrupt:  # perhaps after the rows were complete: the folder must not look finished
+        from .io.results import mark_run_failed
+
+        mark_run_failed(out, "interrupted")
         raise
-    print(_checks_line(out / "checks.json"))
-    return 0 if ok else 1
+    print(_checks_line(result, out / "checks.json"))
+    return 0 if all(c["pass"] for c in result) else 1
 
 
-def _checks_line(path: Path) -> str:
+def _checks_line(result: list, path: Path) -> str:
     """``carcosim: checks: all 6 passed`` or ``carcosim: checks: 2 of 6 FAILED (a, b)``."""
-    result = json.loads(path.read_text(encoding="utf-8"))
     failed = [c["name"] for c in result if not c["pass"]]
     if not failed:
         return f"carcosim: checks: all {len(result)} passed ({path})"
     return f"carcosim: checks: {len(failed)} of {len(result)} FAILED ({', '.join(failed)}; {path})"
-
-
-def _unfinished(out: Path) -> None:
-    """A run stopped by a signal, perhaps after its rows were complete (while it closed or evaluated them): what
-    was written must not look like a finished run, so the analysis files go, results.csv becomes
-    results.incomplete.csv and run.json says the run failed (interrupted)."""
-    from .io.results import INCOMPLETE_NAME, RESULTS_NAME, write_json_atomic
-
-    for name in ("metrics.json", "checks.json"):
-        (out / name).unlink(missing_ok=True)
-    if (out / RESULTS_NAME).is_file():
-        (out / RESULTS_NAME).replace(out / INCOMPLETE_NAME)
-    record = out / "run.json"
-    if record.is_file():
-        data = json.loads(record.read_text(encoding="utf-8"))
-        if data.get("status") != "failed":
-            data.update(status="failed", failure={"error": "interrupted", "time": None})
-            write_json_atomic(record, data)
 
 
 def cmd_check(args) -> int:
@@ -211,7 +194,7 @@ def cmd_demo(args) -> int:
     for name in ("paper-vc", "paper-ismc", "nominal"):
         folder = out / name
         res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=not args.quiet))
-        ok = evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok)
+        ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok))
         all_ok &= ok
         plot_dir(folder, title=name)
         runs[name] = folder

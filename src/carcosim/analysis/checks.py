@@ -61,9 +61,9 @@ def _scenario_of(out_dir):
     return sc.with_settings(step=meta["step"], stop=meta["stop"]), meta
 
 
-def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, quiet=False) -> bool:
+def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, quiet=False) -> list:
     """Write metrics.json and checks.json next to the results.csv and run.json of a run
-    (:func:`~carcosim.cosim.run_scenario`); print failed checks; True if all pass."""
+    (:func:`~carcosim.cosim.run_scenario`); print failed checks; return the checks (as written)."""
     out_dir = Path(out_dir)
     cols = read_results(out_dir)
     write_json_atomic(out_dir / "metrics.json", metrics(cols))
@@ -73,7 +73,7 @@ def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, 
     if not quiet:
         for c in failed:
             print(f"carcosim: check failed: {c['name']}: value {c['value']!r}, threshold {c['threshold']!r}")
-    return not failed
+    return result
 
 
 def check_dir(out_dir) -> list:

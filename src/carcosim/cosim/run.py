@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import CarcosimError
-from ..io.results import clear_run_files, write_run_record
+from ..io.results import clear_run_files, mark_run_failed, write_run_record
 from ..options import Coupling, Engine, choice
 from ..ssp import read_system
 from .execution import Execution
@@ -86,7 +86,6 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
         A failed FMI call or a non-finite output, naming the instance, the call and the time (the rows computed so
         far are kept).
     """
-
     sc = scenario.with_settings(step=settings.step, stop=settings.stop)
     system = read_system(ssp_path)
     if out_dir is not None:  # the folder holds this run only: an earlier run's files go first
@@ -114,7 +113,8 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
             if when is None and ex is not None:
                 when = sc.start + ex.steps_done * sc.step
             reason = str(e) or ("interrupted" if isinstance(e, KeyboardInterrupt) else type(e).__name__)
-            write_run_record(out_dir, sc, settings.coupling, False, failure={"error": reason, "time": when})
+            write_run_record(out_dir, sc, settings.coupling, False)
+            mark_run_failed(out_dir, reason, when)
         raise
     finally:
         system.close()

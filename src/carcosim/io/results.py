@@ -108,20 +108,32 @@ def clear_run_files(out_dir) -> None:
         (Path(out_dir) / name).unlink(missing_ok=True)
 
 
-def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str | None = None,
-                     failure: dict | None = None) -> None:
+def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str | None = None) -> None:
     """``out_dir/run.json``: what a run was (scenario, coupling, step, stop, every parameter value), so that its
     folder can be checked again (``carcosim check``); ``kind`` marks a folder that is not a co-simulation (the
-    reference). With ``failure`` (``{"error": ..., "time": ...}``) the record says the run failed, why and when:
-    the folder then holds results.incomplete.csv and no metrics or checks."""
+    reference)."""
     record = {"scenario": scenario.name, "coupling": str(coupling), "step": scenario.step,
               "stop": scenario.stop_time, "parameters": scenario.values(), "fmi_calls_ok": fmi_calls_ok}
     if kind is not None:
         record["kind"] = kind
-    if failure is not None:
-        record["status"] = "failed"
-        record["failure"] = failure
     write_json_atomic(Path(out_dir) / "run.json", record)
+
+
+def mark_run_failed(out_dir, error: str, time: float | None = None) -> None:
+    """Make ``out_dir`` hold a failed run, never something that looks finished: metrics and checks removed,
+    results.csv renamed results.incomplete.csv, and run.json (if the run wrote one) saying ``"status": "failed"``
+    with ``failure = {"error", "time"}``. A record already marked failed keeps its first, more precise reason."""
+    out_dir = Path(out_dir)
+    for name in ("metrics.json", "checks.json"):
+        (out_dir / name).unlink(missing_ok=True)
+    if (out_dir / RESULTS_NAME).is_file():
+        (out_dir / RESULTS_NAME).replace(out_dir / INCOMPLETE_NAME)
+    path = out_dir / "run.json"
+    if path.is_file():
+        record = json.loads(path.read_text(encoding="utf-8"))
+        if record.get("status") != "failed":
+            record.update(status="failed", failure={"error": error, "time": time})
+            write_json_atomic(path, record)
 
 
 def write_json_atomic(path, obj) -> None:
