@@ -13,9 +13,10 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from .. import __version__
 from ..errors import CarcosimError
 from ..io.archives import write_zip
-from .runtime import PythonRuntime, binary_requirements, compile_python_runtime, version
+from .runtime import PythonRuntime, binary_requirements, compile_python_runtime
 from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, fmi_text, stage_sources
 
 __all__ = ["build_fmu", "build_fmus"]
@@ -24,7 +25,7 @@ def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -
     root = ET.fromstring(xml_bytes)
     root.set("guid", guid)
     root.attrib.pop("generationDateAndTime", None)
-    root.set("version", version())
+    root.set("version", __version__)
 
     units_used = set()
     param_units = {n: u for n, _k, u, _d in spec.parameters}
@@ -91,7 +92,7 @@ def _readme_html(md_text: str, title: str) -> str:
 def _requirements_text(spec: FmuSpec, entries: dict, python: PythonRuntime, req: dict) -> str:
     lines = [
         "", "## Run-time requirements (measured from the binaries at build time)", "",
-        f"- `binaries/linux64/{spec.model}.so`: carcosim's FMI 2.0 runtime {version()} (not pythonfmu's C++ "
+        f"- `binaries/linux64/{spec.model}.so`: carcosim's FMI 2.0 runtime {__version__} (not pythonfmu's C++ "
         "wrapper): no exit handler, the FMI state machine enforced, refused values as fmi2Error.",
         f"- Python {python.version}, installed at `{python.home}`: the binary links "
         + (f"`{python.library.name}` from `{req['rpath']}` (found by the binary itself: nothing to preload, no "

@@ -16,13 +16,7 @@ from .. import __version__
 from ..errors import CarcosimError
 from .specs import find_fmu_src
 
-__all__ = ["PythonRuntime", "compile_python_runtime", "binary_requirements", "version"]
-
-
-def version() -> str:
-    """carcosim's version, which the runtime and the model descriptions carry."""
-
-    return __version__
+__all__ = ["PythonRuntime", "compile_python_runtime", "binary_requirements"]
 
 
 @dataclass(frozen=True)
@@ -74,7 +68,7 @@ def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> P
     cmd = [cc, "-shared", "-fPIC", "-O2", "-std=gnu11", "-fvisibility=hidden", "-Wall", "-Wextra", "-s",
            f"-I{fmi_headers}", f"-I{python.include}",
            f"-DCARCOSIM_PYTHON_HOME={_c_string(python.home)}", f"-DCARCOSIM_PYTHON_LIBRARY={_c_string(library)}",
-           f"-DCARCOSIM_RUNTIME_VERSION={_c_string(version())}",
+           f"-DCARCOSIM_RUNTIME_VERSION={_c_string(__version__)}",
            str(source), "-o", str(dest), "-Wl,-z,nodelete", "-lpthread", "-lm"]
     if python.library is not None:
         cmd += [f"-L{python.library.parent}", f"-l:{python.library.name}", "-Wl,--disable-new-dtags",
