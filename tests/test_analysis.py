@@ -123,3 +123,15 @@ def test_a_reference_folder_can_be_checked(tmp_path):
     assert json.loads((tmp_path / "ref" / "run.json").read_text())["kind"] == "reference"
     check = subprocess.run(cli + ["check", str(tmp_path / "ref")], capture_output=True, text=True)
     assert check.returncode == 0 and "PASS agrees_with_reference" in check.stdout, check.stdout + check.stderr
+
+
+def test_a_reference_into_a_run_folder_leaves_none_of_the_run(built, tmp_path):
+    cli = [sys.executable, "-m", "carcosim.cli"]
+    out = tmp_path / "folder"
+    run = subprocess.run(cli + ["run", "paper-ismc", "--ssp", str(built["ssp"]), "--stop", "1", "--quiet", "--out",
+                                str(out)], capture_output=True, text=True)
+    assert run.returncode == 0 and (out / "metrics.json").is_file(), run.stderr
+    ref = subprocess.run(cli + ["reference", "paper-vc", "--stop", "1", "--out", str(out)], capture_output=True,
+                         text=True)
+    assert ref.returncode == 0, ref.stderr
+    assert {p.name for p in out.iterdir()} == {"results.csv", "run.json"}

@@ -70,11 +70,13 @@ def _scenario(args):
 
 
 def cmd_reference(args) -> int:
-    from .io.results import ResultWriter, write_run_record
+    from .io.results import ResultWriter, clear_run_files, write_run_record
     from .reference import simulate_continuous, simulate_sampled
 
     sc = _scenario(args)
     out = Path(args.out)
+    if out.is_dir():  # the folder holds this reference only, as for 'carcosim run'
+        clear_run_files(out)
     if args.continuous:
         cols = simulate_continuous(sc)
         with ResultWriter(out) as w:

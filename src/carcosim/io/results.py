@@ -41,7 +41,7 @@ class ResultWriter:
     On :meth:`close` with ``complete=False`` the rows computed so far are kept as ``results.incomplete.csv``.
     """
 
-    def __init__(self, out_dir, columns=COLUMNS, name="results.csv"):
+    def __init__(self, out_dir, columns=COLUMNS, name=RESULTS_NAME):
         self.dir = Path(out_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.final = self.dir / name
@@ -82,7 +82,7 @@ def read_results(path) -> dict:
     """Read a results.csv (or a folder holding one) into ``{column: numpy array}``."""
     path = Path(path)
     if path.is_dir():
-        path = path / "results.csv"
+        path = path / RESULTS_NAME
     if not path.is_file():
         raise ResultError(f"no results file at {str(path)!r}")
     with open(path, encoding="ascii") as f:
