@@ -8,7 +8,7 @@ import os
 import re
 from pathlib import Path
 
-__all__ = ["binary_path", "guard_pythonfmu_exit"]
+__all__ = ["binary_path", "identifier_problem", "missing_binary", "guard_pythonfmu_exit"]
 
 _PYTHONFMU_WRAPPERS: dict = {}  # library path -> ctypes handle of a pythonfmu 0.7 C++ wrapper loaded in this process
 
@@ -43,15 +43,24 @@ def _finalize_pythonfmu_wrappers() -> None:
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
-def binary_path(unzipdir, model_identifier):
-    """The linux64 library of an extracted FMU, or a message (str) saying why there is none to load.
-
-    The modelIdentifier names a file: a hostile one (``../../x``) would load a library from anywhere.
-    """
+def identifier_problem(model_identifier) -> str | None:
+    """Why ``model_identifier`` may not name a library (None when it may). It names a file: a hostile one
+    (``../../x``) would load a library from anywhere."""
     if not isinstance(model_identifier, str) or not _IDENTIFIER.fullmatch(model_identifier):
         return f"modelIdentifier {model_identifier!r} is not a C identifier (it names the FMU's library); refused"
+    return None
+
+
+def missing_binary(model_identifier) -> str:
+    """The message for an FMU without a binary for this platform."""
+    return (f"no binary for this platform (binaries/linux64/{model_identifier}.so is missing; a source-only FMU "
+            "must be compiled first)")
+
+
+def binary_path(unzipdir, model_identifier):
+    """The linux64 library of an extracted FMU, or a message (str) saying why there is none to load."""
+    problem = identifier_problem(model_identifier)
+    if problem is not None:
+        return problem
     library = Path(unzipdir) / "binaries" / "linux64" / f"{model_identifier}.so"
-    if not library.is_file():
-        return (f"no binary for this platform (binaries/linux64/{model_identifier}.so is missing; a source-only "
-                "FMU must be compiled first)")
-    return library
+    return library if library.is_file() else missing_binary(model_identifier)

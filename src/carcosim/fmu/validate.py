@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..errors import SspError
 from ..io.archives import extract_archive, open_archive
-from .library import binary_path, guard_pythonfmu_exit
+from .library import binary_path, guard_pythonfmu_exit, identifier_problem, missing_binary
 
 __all__ = ["Checks", "check_fmu", "validate_fmu"]
 
@@ -58,11 +58,10 @@ def check_fmu(path, smoke: bool = True) -> list:
     if not binary:
         with zipfile.ZipFile(path) as z:
             names = set(z.namelist())
-        library = binary_path("", mid)
-        if isinstance(library, str) and "identifier" in library:
-            binary = [library]
-        elif f"binaries/linux64/{mid}.so" not in names:
-            binary = [f"no binary for this platform (binaries/linux64/{mid}.so is missing)"]
+        problem = identifier_problem(mid)
+        if problem is None and f"binaries/linux64/{mid}.so" not in names:
+            problem = missing_binary(mid)
+        binary = [problem] if problem else []
     if not record("co-simulation binary", binary, f"binaries/linux64/{mid}.so") or not smoke:
         return out
     record("smoke run", _smoke(path, md), "instantiated, initialized, 100 steps of 1 ms, outputs finite")
