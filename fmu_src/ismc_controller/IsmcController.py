@@ -16,7 +16,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from ismccontroller_core.control import IsmcControllerModel, SingularControl, controller_outputs
+from ismccontroller_core.control import IsmcControllerModel, SingularControl, controller_outputs, loss_of_control
 from ismccontroller_core.params import (
     CONTROLLER_DOMAINS, CONTROLLER_INPUT_VARIABLES as INPUTS, CONTROLLER_OUTPUT_VARIABLES as OUTPUTS, CONTROLLER_VARIABLES,
     ControllerParams, controller_params_from_values, controller_params_to_values,
@@ -125,6 +125,10 @@ class IsmcController(Fmi2Slave):
             self._outputs()
         if self.input_error is not None:
             self.log(self.input_error + "; step refused", Fmi2Status.discard)
+            return False
+        lost = loss_of_control(model.q, model.w1, model.evaluation(), model.params)
+        if lost is not None:
+            self.log(f"loss of control at t = {model.time!r}: {lost}; step refused", Fmi2Status.discard)
             return False
         model.step(current_time, step_size)
         self.fresh = False

@@ -14,7 +14,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from .core.control import IsmcControllerModel, controller_outputs, evaluate_control, initial_controller_state
+from .core.control import (
+    IsmcControllerModel, controller_outputs, evaluate_control, initial_controller_state, loss_of_control,
+)
+from .core.errors import LossOfControl
 from .core.plant import CarPlantModel, car_rhs
 from .errors import CarcosimError
 from .io.results import COLUMNS, ResultWriter
@@ -83,6 +86,9 @@ def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seid
                 writer.write(row)
             if n == N:
                 break
+            lost = loss_of_control(ctrl.q, ctrl.w1, ctrl.evaluation(), ctrl.params)
+            if lost is not None:  # as the controller FMU refuses its step
+                raise LossOfControl(t, lost)
             ctrl.step(t, h)
             plant.step(t, h)
             if progress is not None and (n + 1) % 1000 == 0:
@@ -127,7 +133,7 @@ def simulate_continuous(scenario, rtol=1e-10, atol=1e-12) -> dict:
     def rhs(t, X):
         q = (X[0], X[1], X[2], X[3])
         ev = evaluate_control(t, q, X[4], X[5], (X[6], X[7]), ctrl_params)
-        dq = car_rhs(t, q, (ev.u1, ev.u2), L, pert)
+        dq = car_rhs(t, q, (ev.u1, ev.u2), L, pert, act=pp.actuator)
         sd = ev.sigma_dot
         return [dq[0], dq[1], dq[2], dq[3], X[5] * sd, ev.W1 * sd, ev.dZ[0] * sd, ev.dZ[1] * sd]
 

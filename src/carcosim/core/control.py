@@ -35,6 +35,7 @@ __all__ = [
     "initial_controller_state",
     "IsmcControllerModel",
     "SingularControl",
+    "loss_of_control",
 ]
 
 
@@ -71,7 +72,8 @@ def decoupling_matrix(theta: float, phi: float, w1: float, L: float):
     """The matrix ``gamma(zeta)`` of (14), row-major ``((g11, g12), (g21, g22))``; ``det = w1^2 / (L cos^2 phi)``."""
     c = math.cos(theta)
     s = math.sin(theta)
-    m = w1 * w1 / (L * math.cos(phi) ** 2)
+    cp = math.cos(phi)
+    m = w1 * w1 / (L * (cp * cp))
     return (c, -s * m), (s, c * m)
 
 
@@ -88,7 +90,9 @@ def linearizing_feedback(theta: float, phi: float, w1: float, dw1: float, v1: fl
     s = math.sin(theta)
     r = math.tan(phi) / L
     W1 = v1 * c + v2 * s + w1 * w1 * w1 * r * r
-    w2 = L * math.cos(phi) ** 2 / (w1 * w1) * (v2 * c - v1 * s - 3.0 * w1 * dw1 * r)
+    cp = math.cos(phi)
+    w2 = L * (cp * cp) / (w1 * w1) * (v2 * c - v1 * s - 3.0 * w1 * dw1 * r)  # cp * cp, not ** 2: a C compiler
+    # turns pow(x, 2) into x * x, and the native FMUs must give the same bits
     return W1, w2
 
 
@@ -304,6 +308,26 @@ class IsmcControllerModel:
         self.q = tuple(float(v) for v in state[6])
         self._ev = None
         self._scaling = None
+
+
+def loss_of_control(q, w1: float, ev: ControlEvaluation, params):
+    """Why the sample ``q`` (with the state ``w1`` and its evaluation ``ev``) lies outside the domain where the
+    law is defined, or None when it lies inside.
+
+    The domain, as the declared bounds of ``params``: ``|phi| < max_steering`` (the linearizing feedback (18) is
+    singular at ``|phi| = pi/2``), ``|theta - theta_r| <= max_heading_error`` (the parameterisation y = p(x) and
+    the error (13) assume the car heads along the path), ``|w1| >= min_w1`` ((18) divides by ``w1^2``). The message
+    names the quantity, its value and the bound; the caller adds the time.
+    """
+    phi = q[3]
+    if not abs(phi) < params.max_steering:
+        return f"|phi| = {abs(phi)!r} rad reached max_steering = {params.max_steering!r} rad"
+    e = q[2] - ev.theta_r
+    if not abs(e) <= params.max_heading_error:
+        return f"|theta - theta_r| = {abs(e)!r} rad exceeds max_heading_error = {params.max_heading_error!r} rad"
+    if not abs(w1) >= params.min_w1:
+        return f"|w1| = {abs(w1)!r} fell below min_w1 = {params.min_w1!r}"
+    return None
 
 
 def controller_outputs(ev: ControlEvaluation, q) -> tuple:

@@ -3,7 +3,7 @@ raises members of the same hierarchy as the rest of carcosim: callers catch :cla
 
 from __future__ import annotations
 
-__all__ = ["CarcosimError", "InvalidParameter", "SingularControl"]
+__all__ = ["CarcosimError", "InvalidParameter", "SingularControl", "LossOfControl"]
 
 
 class CarcosimError(Exception):
@@ -22,3 +22,13 @@ class InvalidParameter(CarcosimError, ValueError):
 
 class SingularControl(CarcosimError, ArithmeticError):
     """The linearizing feedback (18) is singular: ``w1 = 0`` (the car stands still in sigma-time)."""
+
+
+class LossOfControl(CarcosimError):
+    """The closed loop left the domain where the law is defined (see ``control.loss_of_control``): ``time`` is
+    the sample, ``reason`` names the quantity, its value and the bound."""
+
+    def __init__(self, time: float, reason: str):
+        self.time = time
+        self.reason = reason
+        super().__init__(f"loss of control at t = {time!r} s: {reason}")

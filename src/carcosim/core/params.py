@@ -23,6 +23,7 @@ __all__ = [
     "PLANT_INITIAL_DEPENDENCIES",
     "CONTROLLER_DOMAINS",
     "Perturbation",
+    "ActuatorDisturbance",
     "PlantParams",
     "PathParams",
     "ControllerParams",
@@ -114,6 +115,9 @@ POSITIVE = Domain(lo=0.0, lo_open=True, reason="must be > 0")
 NONNEGATIVE = Domain(lo=0.0, reason="must be >= 0")
 OPEN_HALF_PI = Domain(-HALF_PI, HALF_PI, True, True, "must lie in (-pi/2, pi/2) rad")
 SUBSTEPS = Domain(1, MAX_SUBSTEPS, reason=f"must lie in [1, {MAX_SUBSTEPS}]")
+STEERING_STOP = Domain(0.0, HALF_PI, False, True, "must lie in [0, pi/2) rad (0: no steering stop)")
+STEERING_BOUND = Domain(0.0, HALF_PI, True, False, "must lie in (0, pi/2] rad")
+HEADING_BOUND = Domain(0.0, math.pi, True, False, "must lie in (0, pi] rad")
 
 
 def is_hurwitz_cubic(a: float, b: float, c: float) -> bool:
@@ -158,8 +162,29 @@ class Perturbation:
 
 
 @dataclass(frozen=True)
+class ActuatorDisturbance:
+    """The matched disturbance ``delta(t)`` on the inputs, ``dq/dt = g(q) (u + delta) + ...`` (not in the paper).
+
+    ``delta1 = a_u1 sin(f_u1 t + ph_u1)`` in m/s is added to the speed u1, ``delta2 = a_u2 sin(f_u2 t + ph_u2)`` in
+    rad/s to the steering rate u2. It enters through the input channels, so ISMC's discontinuous term can cancel
+    it (docs/equations.md). Amplitudes 0 (the default) switch it off.
+    """
+
+    a_u1: float = 0.0
+    f_u1: float = 3.0
+    ph_u1: float = 0.0
+    a_u2: float = 0.0
+    f_u2: float = 5.0
+    ph_u2: float = 0.0
+
+    def __post_init__(self):
+        _finite("plant.", self)
+
+
+@dataclass(frozen=True)
 class PlantParams:
-    """The perturbed kinematic car (4): wheelbase, initial pose, perturbation, RK4 sub-steps per step."""
+    """The perturbed kinematic car (4): wheelbase, initial pose, perturbation, RK4 sub-steps per step, the matched
+    disturbance and the steering stop (``phi_max``, 0: none, the paper's car)."""
 
     L: float = 1.0
     x0: float = 2.0
@@ -168,12 +193,19 @@ class PlantParams:
     phi0: float = 0.0
     substeps: int = 1
     perturbation: Perturbation = field(default_factory=Perturbation)
+    actuator: ActuatorDisturbance = field(default_factory=ActuatorDisturbance)
+    phi_max: float = 0.0
 
     def __post_init__(self):
         _finite("plant.", self)
         _check_domains("plant.", self, PLANT_DOMAINS)
         if not isinstance(self.perturbation, Perturbation):
             raise InvalidParameter("plant.perturbation", self.perturbation, "must be a Perturbation")
+        if not isinstance(self.actuator, ActuatorDisturbance):
+            raise InvalidParameter("plant.actuator", self.actuator, "must be an ActuatorDisturbance")
+        if self.phi_max > 0.0 and not abs(self.phi0) <= self.phi_max:
+            raise InvalidParameter("plant.phi0", self.phi0, f"must lie within the steering stop phi_max = "
+                                   f"{self.phi_max!r} rad")
 
 
 @dataclass(frozen=True)
@@ -206,6 +238,8 @@ class ControllerParams:
     ``p^2 + lambda2 p + lambda1`` of s0 (23); ``M1, M2``: the switching gains (27);
     ``ismc``: False gives v_c alone; ``boundary_layer``: width of the saturation that replaces sign
     (0 means sign, the paper's law); ``feedforward``: add the reference's third derivative to v.
+    ``max_steering``, ``max_heading_error``, ``min_w1``: the domain where the law is defined, as declared bounds;
+    a sample outside it is a loss of control (:func:`~carcosim.core.control.loss_of_control`) and stops the run.
     """
 
     L: float = 1.0
@@ -220,6 +254,9 @@ class ControllerParams:
     ismc: bool = True
     boundary_layer: float = 0.0
     feedforward: bool = False
+    max_steering: float = 1.57
+    max_heading_error: float = 2.5
+    min_w1: float = 0.01
 
     def __post_init__(self):
         _finite("controller.", self)
@@ -275,7 +312,15 @@ PLANT_VARIABLES = (
     ("theta0", "Real", "rad", "initial heading, in (-pi/2, pi/2)"),
     ("phi0", "Real", "rad", "initial steering angle, in (-pi/2, pi/2)"),
     ("substeps", "Integer", "", "RK4 sub-steps per communication step (input held)"),
-) + PERTURBATION_VARIABLES
+) + PERTURBATION_VARIABLES + (
+    ("a_u1", "Real", "m/s", "amplitude of the matched disturbance delta1 = a_u1 sin(f_u1 t + ph_u1) on u1 (0: off)"),
+    ("f_u1", "Real", "rad/s", "angular frequency of delta1"),
+    ("ph_u1", "Real", "rad", "phase of delta1"),
+    ("a_u2", "Real", "rad/s", "amplitude of the matched disturbance delta2 = a_u2 sin(f_u2 t + ph_u2) on u2 (0: off)"),
+    ("f_u2", "Real", "rad/s", "angular frequency of delta2"),
+    ("ph_u2", "Real", "rad", "phase of delta2"),
+    ("phi_max", "Real", "rad", "steering stop: |phi| held <= phi_max like a real car's; 0 = none (the paper)"),
+)
 
 CONTROLLER_VARIABLES = (
     ("L", "Real", "m", "wheelbase assumed by the controller and the planner"),
@@ -295,16 +340,23 @@ CONTROLLER_VARIABLES = (
     ("ismc", "Boolean", "", "add the integral sliding mode term v_disc (false: v_c alone)"),
     ("boundary_layer", "Real", "1/m", "width of the saturation replacing sign(s); 0 = sign (the paper)"),
     ("feedforward", "Boolean", "", "add the reference's third sigma-derivative to v (off reproduces the paper)"),
+    ("max_steering", "Real", "rad", "loss of control when the measured |phi| reaches this (the law is singular at "
+     "pi/2)"),
+    ("max_heading_error", "Real", "rad", "loss of control when |theta - theta_r| exceeds this"),
+    ("min_w1", "Real", "1", "loss of control when the speed in sigma-time w1 falls below this (the law divides by "
+     "w1^2)"),
 )
 
 # The interval of each parameter whose domain is one (the others: any finite value of their type). The checks of the
 # dataclasses above, the FMUs' refusal of a value at fmi2Set*, and the min/max of the model descriptions all read
 # these. Conditions between parameters (k1 k2 > k3, tf > t0, x_final != x_start, the path's curvature) are checked
 # when a whole set is built, which the FMUs do when they enter and leave initialization.
-PLANT_DOMAINS = {"L": POSITIVE, "theta0": OPEN_HALF_PI, "phi0": OPEN_HALF_PI, "substeps": SUBSTEPS}
+PLANT_DOMAINS = {"L": POSITIVE, "theta0": OPEN_HALF_PI, "phi0": OPEN_HALF_PI, "substeps": SUBSTEPS,
+                 "phi_max": STEERING_STOP}
 CONTROLLER_DOMAINS = {
     "L": POSITIVE, "k1": POSITIVE, "k2": POSITIVE, "k3": POSITIVE, "lambda1": POSITIVE, "lambda2": POSITIVE,
-    "M1": NONNEGATIVE, "M2": NONNEGATIVE, "boundary_layer": NONNEGATIVE,
+    "M1": NONNEGATIVE, "M2": NONNEGATIVE, "boundary_layer": NONNEGATIVE, "max_steering": STEERING_BOUND,
+    "max_heading_error": HEADING_BOUND, "min_w1": NONNEGATIVE,
 }
 
 
@@ -358,14 +410,16 @@ CONTROLLER_OUTPUT_VARIABLES = (
 
 _PATH_FIELDS = ("t0", "tf", "x_start", "y_start", "x_final", "y_final")
 _PERTURBATION_FIELDS = tuple(n for n, *_ in PERTURBATION_VARIABLES if n != "perturbation")
+_ACTUATOR_FIELDS = ("a_u1", "f_u1", "ph_u1", "a_u2", "f_u2", "ph_u2")
 
 
 def plant_params_from_values(values) -> PlantParams:
     """Build (and validate) :class:`PlantParams` from a mapping of the flat names of ``PLANT_VARIABLES``."""
     pert = Perturbation(enabled=values["perturbation"], **{n: values[n] for n in _PERTURBATION_FIELDS})
+    act = ActuatorDisturbance(**{n: values[n] for n in _ACTUATOR_FIELDS})
     return PlantParams(
         L=values["L"], x0=values["x0"], y0=values["y0"], theta0=values["theta0"], phi0=values["phi0"],
-        substeps=values["substeps"], perturbation=pert,
+        substeps=values["substeps"], perturbation=pert, actuator=act, phi_max=values["phi_max"],
     )
 
 
@@ -374,6 +428,8 @@ def plant_params_to_values(p: PlantParams) -> dict:
     out = {n: getattr(p, n) for n in ("L", "x0", "y0", "theta0", "phi0", "substeps")}
     out["perturbation"] = p.perturbation.enabled
     out.update({n: getattr(p.perturbation, n) for n in _PERTURBATION_FIELDS})
+    out.update({n: getattr(p.actuator, n) for n in _ACTUATOR_FIELDS})
+    out["phi_max"] = p.phi_max
     return out
 
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["perturbation_terms", "car_rhs_at", "car_rhs", "plant_step", "CarPlantModel"]
+__all__ = ["perturbation_terms", "disturbance_terms", "car_rhs_at", "car_rhs", "plant_step", "saturate",
+           "CarPlantModel"]
 
 _NO_PERTURBATION = (0.0, 0.0, 0.0, 0.0)
 
@@ -31,24 +32,53 @@ def perturbation_terms(t: float, pert):
     )
 
 
-def car_rhs_at(x: float, y: float, theta: float, phi: float, u1: float, u2: float, L: float, terms, ext):
-    """Right-hand side of (4) for the perturbation factors ``terms`` of :func:`perturbation_terms`.
+def disturbance_terms(t: float, pert, act):
+    """The time factors of everything that disturbs the car at t: ``(A1, A2, P3, P4, delta1, delta2)``.
 
-    ``g(q) u = (u1 cos theta, u1 sin theta, u1 tan(phi) / L, u2)`` is the nominal model (3), plus ``P`` and ``ext``.
+    The first four are :func:`perturbation_terms` of (36); ``delta = (delta1, delta2)`` is the matched (actuator)
+    disturbance of ``act`` (an :class:`~carcosim.core.params.ActuatorDisturbance`), which enters where the inputs
+    do, ``g(q) (u + delta)``: ``delta1 = a_u1 sin(f_u1 t + ph_u1)`` in m/s on u1, ``delta2 = a_u2 sin(f_u2 t +
+    ph_u2)`` in rad/s on u2. A zero amplitude gives exactly 0.
+    """
+    a1, a2, p3, p4 = perturbation_terms(t, pert)
+    return (
+        a1, a2, p3, p4,
+        act.a_u1 * math.sin(act.f_u1 * t + act.ph_u1) if act.a_u1 != 0.0 else 0.0,
+        act.a_u2 * math.sin(act.f_u2 * t + act.ph_u2) if act.a_u2 != 0.0 else 0.0,
+    )
+
+
+def car_rhs_at(x: float, y: float, theta: float, phi: float, u1: float, u2: float, L: float, terms, ext):
+    """Right-hand side of (4) for the disturbance factors ``terms`` of :func:`disturbance_terms`.
+
+    ``g(q) (u + delta) = ((u1 + delta1) cos theta, (u1 + delta1) sin theta, (u1 + delta1) tan(phi) / L,
+    u2 + delta2)`` is the nominal model (3) with the matched disturbance, plus ``P`` of (36) and ``ext``.
     """
     c = math.cos(theta)
     s = math.sin(theta)
     sc = s * c
+    v1 = u1 + terms[4]
     return (
-        u1 * c + terms[0] * sc + ext[0],
-        u1 * s + terms[1] * sc + ext[1],
-        u1 * math.tan(phi) / L + terms[2] + ext[2],
-        u2 + terms[3] + ext[3],
+        v1 * c + terms[0] * sc + ext[0],
+        v1 * s + terms[1] * sc + ext[1],
+        v1 * math.tan(phi) / L + terms[2] + ext[2],
+        u2 + terms[5] + terms[3] + ext[3],
     )
 
 
-def car_rhs(t: float, q, u, L: float, pert, ext=(0.0, 0.0, 0.0, 0.0)):
-    """Right-hand side of (4): ``dq/dt = g(q) u + P(q, t) + ext``, with ``P`` the perturbation (36).
+def saturate(phi: float, phi_max: float) -> float:
+    """The steering angle held in ``[-phi_max, phi_max]`` like a real car's steering stop; ``phi_max = 0``: none."""
+    if phi_max > 0.0:
+        if phi > phi_max:
+            return phi_max
+        if phi < -phi_max:
+            return -phi_max
+    return phi
+
+
+def car_rhs(t: float, q, u, L: float, pert, ext=(0.0, 0.0, 0.0, 0.0), act=None):
+    """Right-hand side of (4): ``dq/dt = g(q) (u + delta(t)) + P(q, t) + ext``, with ``P`` the perturbation (36)
+    and ``delta`` the matched disturbance of ``act`` (none when ``act`` is None).
 
     Parameters
     ----------
@@ -64,6 +94,8 @@ def car_rhs(t: float, q, u, L: float, pert, ext=(0.0, 0.0, 0.0, 0.0)):
         The perturbation (36) and its switches.
     ext : tuple of 4 floats, optional
         An external additive term on each derivative (the FMU's disturbance inputs).
+    act : ActuatorDisturbance, optional
+        The matched disturbance delta on the inputs.
 
     Returns
     -------
@@ -72,14 +104,17 @@ def car_rhs(t: float, q, u, L: float, pert, ext=(0.0, 0.0, 0.0, 0.0)):
     """
     x, y, theta, phi = q
     u1, u2 = u
-    return car_rhs_at(x, y, theta, phi, u1, u2, L, perturbation_terms(t, pert), ext)
+    terms = disturbance_terms(t, pert, act) if act is not None else perturbation_terms(t, pert) + (0.0, 0.0)
+    return car_rhs_at(x, y, theta, phi, u1, u2, L, terms, ext)
 
 
-def plant_step(t: float, h: float, q, u, L: float, pert, substeps: int, ext=(0.0, 0.0, 0.0, 0.0)):
+def plant_step(t: float, h: float, q, u, L: float, pert, substeps: int, ext=(0.0, 0.0, 0.0, 0.0), act=None,
+               phi_max: float = 0.0):
     """Advance (4) from t to t + h with the input ``u`` (and ``ext``) held, by ``substeps`` classical RK4 steps.
 
     Sub-step k starts at ``t + k * (h / substeps)``; its two mid-point stages share one evaluation of the
-    perturbation's time factors.
+    disturbances' time factors. With ``phi_max > 0`` the steering angle is held in ``[-phi_max, phi_max]`` after
+    every sub-step (:func:`saturate`).
 
     Parameters
     ----------
@@ -97,6 +132,10 @@ def plant_step(t: float, h: float, q, u, L: float, pert, substeps: int, ext=(0.0
         RK4 sub-steps (>= 1).
     ext : tuple of 4 floats, optional
         External additive terms, held over the step.
+    act : ActuatorDisturbance, optional
+        The matched disturbance on the inputs (none when None).
+    phi_max : float, optional
+        The steering stop in rad (0: none).
 
     Returns
     -------
@@ -109,18 +148,24 @@ def plant_step(t: float, h: float, q, u, L: float, pert, substeps: int, ext=(0.0
     x, y, th, ph = q
     u1, u2 = u
     rhs = car_rhs_at
+    if act is None:
+        def terms_at(time):
+            return perturbation_terms(time, pert) + (0.0, 0.0)
+    else:
+        def terms_at(time):
+            return disturbance_terms(time, pert, act)
     for k in range(substeps):
         tk = t + k * dt
-        mid = perturbation_terms(tk + half, pert)
-        a0, a1, a2, a3 = rhs(x, y, th, ph, u1, u2, L, perturbation_terms(tk, pert), ext)
+        mid = terms_at(tk + half)
+        a0, a1, a2, a3 = rhs(x, y, th, ph, u1, u2, L, terms_at(tk), ext)
         b0, b1, b2, b3 = rhs(x + half * a0, y + half * a1, th + half * a2, ph + half * a3, u1, u2, L, mid, ext)
         c0, c1, c2, c3 = rhs(x + half * b0, y + half * b1, th + half * b2, ph + half * b3, u1, u2, L, mid, ext)
         d0, d1, d2, d3 = rhs(x + dt * c0, y + dt * c1, th + dt * c2, ph + dt * c3, u1, u2, L,
-                             perturbation_terms(tk + dt, pert), ext)
+                             terms_at(tk + dt), ext)
         x += sixth * (a0 + 2.0 * (b0 + c0) + d0)
         y += sixth * (a1 + 2.0 * (b1 + c1) + d1)
         th += sixth * (a2 + 2.0 * (b2 + c2) + d2)
-        ph += sixth * (a3 + 2.0 * (b3 + c3) + d3)
+        ph = saturate(ph + sixth * (a3 + 2.0 * (b3 + c3) + d3), phi_max)
     return x, y, th, ph
 
 
@@ -142,7 +187,7 @@ class CarPlantModel:
 
     def step(self, t: float, h: float):
         p = self.params
-        self.q = plant_step(t, h, self.q, self.u, p.L, p.perturbation, p.substeps, self.ext)
+        self.q = plant_step(t, h, self.q, self.u, p.L, p.perturbation, p.substeps, self.ext, p.actuator, p.phi_max)
         return self.q
 
     def get_state(self):

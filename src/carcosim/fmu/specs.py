@@ -26,6 +26,7 @@ UNITS = {
     "1/m": {"m": "-1"},
     "1/m2": {"m": "-2"},
     "1/m3": {"m": "-3"},
+    "1": {},  # dimensionless (w1 = ds/dsigma, m per m)
 }
 
 
