@@ -80,7 +80,10 @@ class CarPlant(Fmi2Slave):
                     return False
         previous = model.q
         model.u, model.ext = u, ext
-        q = model.step(current_time, step_size)
+        try:
+            q = model.step(current_time, step_size)
+        except ValueError:  # math.sin/cos of an overflowed stage value: the state cannot be finite
+            q = (math.nan,) * 4
         if not (math.isfinite(q[0]) and math.isfinite(q[1]) and math.isfinite(q[2]) and math.isfinite(q[3])):
             model.q = previous
             self.log(f"the state became non-finite over [{current_time!r}, {current_time + step_size!r}]; "

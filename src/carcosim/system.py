@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .fmu import build_fmus
+from .fmu.native import NATIVE_FOLDER, build_native_fmus
 from .scenarios import BUILTIN, Scenario, apply_overrides
 from .ssp import SYSTEM_NAME, read_system, source_files, write_ssp
 
@@ -20,21 +21,29 @@ def parameter_sets() -> dict:
     return {name: sc.values() for name, sc in BUILTIN.items()}
 
 
-def build_system(out_dir) -> dict:
+def build_system(out_dir, native: bool = False) -> dict:
     """Build both FMUs and ``CarIsmc.ssp`` (bound to paper-ismc, with every built-in parameter set).
 
     Parameters
     ----------
     out_dir : path
         The folder to write ``CarPlant.fmu``, ``IsmcController.fmu`` and ``CarIsmc.ssp`` to.
+    native : bool, optional
+        Also build the native FMUs and their ``CarIsmc.ssp`` into ``out_dir/native/``.
 
     Returns
     -------
     dict
-        ``{"CarPlant": path, "IsmcController": path, "ssp": path}``.
+        ``{"CarPlant": path, "IsmcController": path, "ssp": path}``, with ``"native"``: the same for the native
+        flavour when it was built.
     """
     paths = build_fmus(out_dir)
     paths["ssp"] = write_ssp(Path(out_dir) / f"{SYSTEM_NAME}.ssp", paths, parameter_sets())
+    if native:
+        folder = Path(out_dir) / NATIVE_FOLDER
+        nat = build_native_fmus(paths, folder)
+        nat["ssp"] = write_ssp(folder / f"{SYSTEM_NAME}.ssp", nat, parameter_sets())
+        paths["native"] = nat
     return paths
 
 

@@ -223,11 +223,18 @@ class PathParams:
         _finite("path.", self)
         if not self.tf > self.t0:
             raise InvalidParameter("path.tf", self.tf, f"must be > t0 = {self.t0!r}")
+        T = self.tf - self.t0
+        if not T * T > 0.0:  # the planner divides by (tf - t0)^2
+            raise InvalidParameter("path.tf", self.tf, f"must exceed t0 = {self.t0!r} by more than 1e-154 s")
         if self.x_final == self.x_start:
             raise InvalidParameter(
                 "path.x_final", self.x_final,
                 f"must differ from x_start = {self.x_start!r} (the path is parameterised as y = p(x))",
             )
+        dx = self.x_final - self.x_start
+        if not dx * dx > 0.0:  # the planner divides by (x_final - x_start)^2
+            raise InvalidParameter("path.x_final", self.x_final,
+                                   f"must differ from x_start = {self.x_start!r} by more than 1e-154 m")
 
 
 @dataclass(frozen=True)

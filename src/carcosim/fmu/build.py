@@ -19,7 +19,7 @@ from ..io.archives import write_zip
 from .runtime import PythonRuntime, binary_requirements, compile_python_runtime
 from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, fmi_text, stage_sources
 
-__all__ = ["build_fmu", "build_fmus"]
+__all__ = ["build_fmu", "build_fmus", "write_fmu_archive", "readme_html", "GUID_PLACEHOLDER"]
 
 def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -> bytes:
     root = ET.fromstring(xml_bytes)
@@ -84,7 +84,7 @@ def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + body + b"\n"
 
 
-def _readme_html(md_text: str, title: str) -> str:
+def readme_html(md_text: str, title: str) -> str:
     return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title></head>"
             f"<body><pre>{html.escape(md_text)}</pre></body></html>\n")
 
@@ -123,15 +123,25 @@ def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonR
     readme = (find_fmu_src() / spec.folder / "readme.md").read_text(encoding="utf-8")
     readme += _requirements_text(spec, entries, python, binary_requirements(binary))
     entries["documentation/readme.md"] = readme.encode("utf-8")
-    entries["documentation/index.html"] = _readme_html(readme, spec.model).encode("utf-8")
-    placeholder = "{00000000-0000-0000-0000-000000000000}"
-    entries[md_name] = _postprocess_model_description(entries[md_name], spec, placeholder)
-    digest = hashlib.sha256()  # the GUID is a digest of the whole content, so equal builds get equal GUIDs
+    entries["documentation/index.html"] = readme_html(readme, spec.model).encode("utf-8")
+    entries[md_name] = _postprocess_model_description(entries[md_name], spec, GUID_PLACEHOLDER)
+    write_fmu_archive(dest, entries)
+
+
+GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
+
+
+def write_fmu_archive(dest: Path, entries: dict) -> None:
+    """Write the FMU ``dest`` reproducibly from ``{name: bytes}``: the model description's
+    :data:`GUID_PLACEHOLDER` becomes a digest of the whole content (equal builds, equal GUIDs), entries sorted,
+    binaries executable."""
+    md_name = "modelDescription.xml"
+    digest = hashlib.sha256()
     for name in sorted(entries):
         digest.update(name.encode() + b"\0" + entries[name] + b"\0")
     h = digest.hexdigest()
     guid = "{%s-%s-%s-%s-%s}" % (h[0:8], h[8:12], h[12:16], h[16:20], h[20:32])
-    entries[md_name] = entries[md_name].replace(placeholder.encode(), guid.encode())
+    entries = dict(entries, **{md_name: entries[md_name].replace(GUID_PLACEHOLDER.encode(), guid.encode())})
     write_zip(dest, [(name, entries[name], 0o755 if name.startswith("binaries/") else 0o644)
                      for name in sorted(entries)])
 

@@ -16,7 +16,7 @@ from .. import __version__
 from ..errors import CarcosimError
 from .specs import find_fmu_src
 
-__all__ = ["PythonRuntime", "compile_python_runtime", "binary_requirements"]
+__all__ = ["PythonRuntime", "compile_python_runtime", "binary_requirements", "c_compiler", "fmi_headers"]
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,21 @@ def _c_string(text: str) -> str:
     return f'"{text}"'
 
 
+def c_compiler(what: str) -> str:
+    """The machine's C compiler ($CC, cc or gcc); ``what`` says what needs it in the error when there is none."""
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise CarcosimError(f"building the FMUs needs a C compiler for {what} (install gcc, or set CC)")
+    return cc
+
+
+def fmi_headers() -> Path:
+    """The FMI 2.0 headers that fmpy ships (fmpy/c-code)."""
+    from fmpy import __file__ as fmpy_init  # lazy: start-up time
+
+    return Path(fmpy_init).parent / "c-code"
+
+
 def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> Path:
     """Compile carcosim's FMI runtime (fmu_src/python_runtime/fmi2_python.c) into the shared library ``dest``.
 
@@ -53,20 +68,15 @@ def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> P
     with nothing preloaded; with a Python built without a shared library it links none and loads only in Python
     hosts (a warning says so). Raises :class:`CarcosimError` naming what is missing (a compiler, the headers).
     """
-    from fmpy import __file__ as fmpy_init  # lazy: start-up time
-
     python = python or PythonRuntime.current()
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        raise CarcosimError("building the FMUs needs a C compiler for their FMI runtime (install gcc, or set CC)")
+    cc = c_compiler("their FMI runtime")
     if not (Path(python.include) / "Python.h").is_file():
         raise CarcosimError(f"building the FMUs needs the Python headers (no Python.h in {python.include}; install "
                             "the python3-dev package of this Python)")
     source = find_fmu_src() / "python_runtime" / "fmi2_python.c"
-    fmi_headers = Path(fmpy_init).parent / "c-code"
     library = str(python.library) if python.library else "none (symbols resolved against the host)"
     cmd = [cc, "-shared", "-fPIC", "-O2", "-std=gnu11", "-fvisibility=hidden", "-Wall", "-Wextra", "-s",
-           f"-I{fmi_headers}", f"-I{python.include}",
+           f"-I{fmi_headers()}", f"-I{python.include}",
            f"-DCARCOSIM_PYTHON_HOME={_c_string(python.home)}", f"-DCARCOSIM_PYTHON_LIBRARY={_c_string(library)}",
            f"-DCARCOSIM_RUNTIME_VERSION={_c_string(__version__)}",
            str(source), "-o", str(dest), "-Wl,-z,nodelete", "-lpthread", "-lm"]

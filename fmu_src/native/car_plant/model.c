@@ -1,0 +1,84 @@
+/* CarPlant: the perturbed kinematic car-like robot (4), (36) as a native FMI 2.0 co-simulation FMU.
+ * The adapter of fmu_src/car_plant/CarPlant.py, call for call: the FMI layer is fmi2_native.c, the equations
+ * carcosim_core.c. */
+#include <math.h>
+#include <stdio.h>
+
+#include "fmi2_native.h"
+
+static const fmi2ValueReference INPUT_VRS[6] = {VR_u1, VR_u2, VR_d_x, VR_d_y, VR_d_theta, VR_d_phi};
+
+static void params_of(const Instance *c, CcPlantParams *p) { /* plant_params_from_values */
+    const double *r = c->real;
+    const int *b = c->boolean;
+    p->L = r[VR_L], p->x0 = r[VR_x0], p->y0 = r[VR_y0], p->theta0 = r[VR_theta0], p->phi0 = r[VR_phi0];
+    p->substeps = c->integer[VR_substeps];
+    p->pert.enabled = b[VR_perturbation];
+    p->pert.on1 = b[VR_on1], p->pert.on2 = b[VR_on2], p->pert.on3 = b[VR_on3], p->pert.on4 = b[VR_on4];
+    p->pert.a1 = r[VR_a1], p->pert.f1 = r[VR_f1], p->pert.ph1 = r[VR_ph1];
+    p->pert.a2 = r[VR_a2], p->pert.f2 = r[VR_f2], p->pert.ph2 = r[VR_ph2];
+    p->pert.a3 = r[VR_a3], p->pert.f3 = r[VR_f3], p->pert.ph3 = r[VR_ph3];
+    p->pert.a4 = r[VR_a4], p->pert.f4 = r[VR_f4], p->pert.ph4 = r[VR_ph4];
+    p->act.a_u1 = r[VR_a_u1], p->act.f_u1 = r[VR_f_u1], p->act.ph_u1 = r[VR_ph_u1];
+    p->act.a_u2 = r[VR_a_u2], p->act.f_u2 = r[VR_f_u2], p->act.ph_u2 = r[VR_ph_u2];
+    p->phi_max = r[VR_phi_max];
+}
+
+void model_reset(Instance *c) { c->m.built = 0; }
+void model_parameter_changed(Instance *c) { c->m.built = 0; }
+void model_input_changed(Instance *c) { (void)c; }
+void model_setup_experiment(Instance *c, double start) { (void)c, (void)start; }
+
+int model_ensure(Instance *c, char *msg) {
+    ModelState *m = &c->m;
+    if (m->built) return 0;
+    params_of(c, &m->p);
+    if (cc_check_plant(&m->p, msg, MESSAGE_SIZE) != 0) return 1;
+    m->q[0] = m->p.x0, m->q[1] = m->p.y0, m->q[2] = m->p.theta0, m->q[3] = m->p.phi0;
+    m->built = 1;
+    return 0;
+}
+
+int model_get_output(Instance *c, fmi2ValueReference vr, double *value, char *msg) {
+    if (model_ensure(c, msg) != 0) return 1;
+    *value = c->m.q[vr == VR_x ? 0 : vr == VR_y ? 1 : vr == VR_theta ? 2 : 3];
+    return 0;
+}
+
+fmi2Status model_do_step(Instance *c, double t, double h, char *msg) {
+    if (model_ensure(c, msg) != 0) return fmi2Error;
+    ModelState *m = &c->m;
+    const double *r = c->real;
+    double u[2] = {r[VR_u1], r[VR_u2]};
+    double ext[4] = {r[VR_d_x], r[VR_d_y], r[VR_d_theta], r[VR_d_phi]};
+    if (!isfinite(u[0] + u[1] + ext[0] + ext[1] + ext[2] + ext[3])) { /* a nan, an inf (or an overflow) */
+        for (int i = 0; i < 6; i++) {
+            double x = r[INPUT_VRS[i]];
+            if (!isfinite(x)) {
+                char a[32], b[32];
+                snprintf(msg, MESSAGE_SIZE, "input %s = %s is not finite at t = %s; step refused",
+                         VARIABLES[INPUT_VRS[i]].name, cc_repr(x, a), cc_repr(t, b));
+                return fmi2Discard;
+            }
+        }
+    }
+    double q[4];
+    const CcPlantParams *p = &m->p;
+    cc_plant_step(t, h, m->q, u, p->L, &p->pert, p->substeps, ext, &p->act, p->phi_max, q);
+    if (!(isfinite(q[0]) && isfinite(q[1]) && isfinite(q[2]) && isfinite(q[3]))) {
+        char a[32], b[32];
+        snprintf(msg, MESSAGE_SIZE, "the state became non-finite over [%s, %s]; step refused", cc_repr(t, a),
+                 cc_repr(t + h, b));
+        return fmi2Discard;
+    }
+    m->q[0] = q[0], m->q[1] = q[1], m->q[2] = q[2], m->q[3] = q[3];
+    return fmi2OK;
+}
+
+int model_restored(Instance *c, char *msg) {
+    ModelState *m = &c->m;
+    if (m->built != 0 && m->built != 1) m->built = 0;
+    if (!m->built) return 0;
+    params_of(c, &m->p); /* the parameters from the restored values, never from the state's copy */
+    return cc_check_plant(&m->p, msg, MESSAGE_SIZE);
+}

@@ -1,0 +1,115 @@
+/* carcosim's equations in C: the second implementation of src/carcosim/core (plant.py, planner.py, control.py),
+ * the one the native FMUs run.
+ *
+ * Each function is written in the same order of operations as its Python counterpart (named in its comment), so
+ * that with the same libm both give the same bits: tests/test_native.py calls these functions through ctypes on
+ * thousands of random states and compares them with the Python core bit for bit. Python is the reference: a
+ * change to the equations is made there first, then here, and the tests say whether the two still agree.
+ *
+ * Pure functions on plain structs: no allocation, no global state, no I/O (messages are written into buffers the
+ * caller gives). Standard C99 and libm only.
+ */
+#ifndef CARCOSIM_CORE_H
+#define CARCOSIM_CORE_H
+
+#include <stddef.h>
+
+#if defined(CARCOSIM_CORE_EXPORT) || !defined(__GNUC__)
+#define CC_API
+#else
+#define CC_API __attribute__((visibility("hidden")))
+#endif
+
+/* ---- parameters (core/params.py) ---------------------------------------------------------------------------- */
+typedef struct { /* Perturbation: P of (36) */
+    int enabled, on1, on2, on3, on4;
+    double a1, f1, ph1, a2, f2, ph2, a3, f3, ph3, a4, f4, ph4;
+} CcPerturbation;
+
+typedef struct { /* ActuatorDisturbance: delta, the matched disturbance on u */
+    double a_u1, f_u1, ph_u1, a_u2, f_u2, ph_u2;
+} CcActuator;
+
+typedef struct { /* PlantParams */
+    double L, x0, y0, theta0, phi0;
+    int substeps;
+    CcPerturbation pert;
+    CcActuator act;
+    double phi_max;
+} CcPlantParams;
+
+typedef struct { /* PathParams */
+    double t0, tf, x_start, y_start, x_final, y_final;
+} CcPath;
+
+typedef struct { /* ControllerParams */
+    double L;
+    CcPath path;
+    double k1, k2, k3, lambda1, lambda2, M1, M2;
+    int ismc;
+    double boundary_layer;
+    int feedforward;
+    double max_steering, max_heading_error, min_w1;
+} CcControllerParams;
+
+/* ---- the plant (core/plant.py) ------------------------------------------------------------------------------- */
+CC_API void cc_perturbation_terms(double t, const CcPerturbation *p, double out[4]);
+CC_API void cc_disturbance_terms(double t, const CcPerturbation *p, const CcActuator *a, double out[6]);
+CC_API void cc_car_rhs_at(double x, double y, double theta, double phi, double u1, double u2, double L,
+                          const double terms[6], const double ext[4], double out[4]);
+CC_API double cc_saturate(double phi, double phi_max);
+CC_API void cc_plant_step(double t, double h, const double q[4], const double u[2], double L,
+                          const CcPerturbation *pert, int substeps, const double ext[4], const CcActuator *act,
+                          double phi_max, double out[4]);
+
+/* ---- the planner (core/planner.py) --------------------------------------------------------------------------- */
+CC_API void cc_quintic(double tau, double out[4]);
+CC_API void cc_time_scaling(double t, const CcPath *path, double out[3]);
+CC_API void cc_flat_output(double sigma, const CcPath *path, double out[4]);
+CC_API void cc_curvature(double dp, double d2p, double d3p, double out[2]);
+/* reference_state's theta_r and phi_r */
+CC_API void cc_reference_angles(double t, const CcPath *path, double L, double out[2]);
+
+/* ---- the control law (core/control.py) ------------------------------------------------------------------------ */
+enum { CC_OK = 0, CC_SINGULAR = 1, CC_ZERO_DIVISION = 2 };
+
+typedef struct { /* ControlEvaluation */
+    double t, sigma, sigma_dot, u1, u2, W1, w2;
+    double zeta[6], v[2], vc[2], Z[2], s[2], dZ[2];
+    double x_r, y_r, theta_r, phi_r;
+} CcEvaluation;
+
+CC_API void cc_error_state(const double q[4], double w1, double dw1, double sigma, double p, double dp, double d2p,
+                           double L, double out[6]);
+CC_API int cc_linearizing_feedback(double theta, double phi, double w1, double dw1, double v1, double v2, double L,
+                                   double out[2]);
+CC_API void cc_continuous_control(const double zeta[6], double k1, double k2, double k3, double out[2]);
+CC_API void cc_sliding_surface(const double zeta[6], const double Z[2], double lambda1, double lambda2,
+                               double out[4]);
+CC_API void cc_integral_rate(const double zeta[6], const double vc[2], double lambda1, double lambda2,
+                             double out[2]);
+CC_API void cc_discontinuous_control(double s1, double s2, double M1, double M2, double boundary_layer,
+                                     double out[2]);
+/* evaluate_control; scaling may be NULL. Returns CC_OK, CC_SINGULAR (w1 == 0) or CC_ZERO_DIVISION. */
+CC_API int cc_evaluate_control(double t, const double q[4], double w1, double dw1, const double Z[2],
+                               const CcControllerParams *p, int initialize, const double *scaling,
+                               CcEvaluation *ev);
+CC_API void cc_advance_controller_state(double w1, double dw1, const CcEvaluation *ev, double dsigma,
+                                        double out[4]);
+CC_API void cc_initial_controller_state(const CcControllerParams *p, double out[2]);
+CC_API void cc_controller_outputs(const CcEvaluation *ev, const double q[4], double out[10]);
+/* loss_of_control: 0 inside the domain, else 1 and the reason in msg */
+CC_API int cc_loss_of_control(const double q[4], double w1, const CcEvaluation *ev, const CcControllerParams *p,
+                              char *msg, size_t n);
+
+/* ---- validation of whole parameter sets (the dataclasses' __post_init__) -------------------------------------- *
+ * 0 when valid; else 1, with the parameter's flat name in name (as the FMUs name it) and the message of Python's
+ * SlaveError in msg: "invalid parameter <name> = <value>: <InvalidParameter>". Kinds and domains of single values
+ * are checked where they are set (fmi2_native.c); these are the conditions between parameters. */
+CC_API int cc_check_plant(const CcPlantParams *p, char *msg, size_t n);
+CC_API int cc_check_controller(const CcControllerParams *p, char *msg, size_t n);
+
+/* Python's repr() of a float (the shortest string that reads back as x), so that messages match the Python FMUs */
+CC_API char *cc_repr(double x, char buf[32]);
+
+#endif

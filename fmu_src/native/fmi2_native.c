@@ -1,0 +1,641 @@
+/* carcosim's native FMI 2.0 co-simulation layer (see fmi2_native.h): the state machine, the variability rules,
+ * the checks of every value set, logging, FMU state, with the messages of carcosim's Python runtime
+ * (fmu_src/python_runtime/fmi2_python.c), so that both flavours of an FMU answer every call alike.
+ *
+ * - A call in the wrong state, an unknown value reference, a variable of the wrong type, a fixed parameter set
+ *   after initialization, a doStep whose time is not the FMU's time, a non-positive step: fmi2Error with a
+ *   message naming the call; the instance stays as it was. The model is never called in a state FMI forbids.
+ * - A parameter value of the wrong kind or outside its domain is refused by the fmi2Set* call that sets it
+ *   (fmi2Error, the message names the variable and the value); conditions between parameters when the set is
+ *   next used (fmi2EnterInitializationMode at the latest).
+ * - Messages of status warning and above always reach the logger; fmi2OK messages only with logging on.
+ * - No global state: any number of instances in one process. Nothing but libc and libm.
+ */
+#define CARCOSIM_VARIABLE_TABLE
+#include "fmi2_native.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifndef CARCOSIM_VERSION
+#define CARCOSIM_VERSION "unknown"
+#endif
+
+#if defined(__GNUC__)
+__attribute__((visibility("default")))
+#endif
+const char carcosim_runtime_info[] = "carcosim native FMI 2.0 " MODEL_NAME " " CARCOSIM_VERSION;
+
+/* ---- states of FMI 2.0 co-simulation (section 4.2.4), as bits so that each call has a mask of its states -- */
+typedef enum {
+    S_INSTANTIATED = 1 << 0,
+    S_INITIALIZATION = 1 << 1,
+    S_STEP_COMPLETE = 1 << 2,
+    S_STEP_FAILED = 1 << 3,
+    S_TERMINATED = 1 << 4,
+    S_ERROR = 1 << 5,
+    S_FATAL = 1 << 6,
+} State;
+
+#define ANY_BUT_FATAL (S_INSTANTIATED | S_INITIALIZATION | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
+#define M_SET_DEBUG_LOGGING ANY_BUT_FATAL
+#define M_SETUP_EXPERIMENT S_INSTANTIATED
+#define M_ENTER_INITIALIZATION S_INSTANTIATED
+#define M_EXIT_INITIALIZATION S_INITIALIZATION
+#define M_TERMINATE (S_STEP_COMPLETE | S_STEP_FAILED)
+#define M_RESET ANY_BUT_FATAL
+#define M_GET (S_INITIALIZATION | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
+#define M_SET (S_INSTANTIATED | S_INITIALIZATION | S_STEP_COMPLETE)
+#define M_FMU_STATE ANY_BUT_FATAL
+#define M_DO_STEP S_STEP_COMPLETE
+#define M_STATUS (S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
+
+static const char *state_name(int s) {
+    switch (s) {
+    case S_INSTANTIATED: return "instantiated";
+    case S_INITIALIZATION: return "initialization mode";
+    case S_STEP_COMPLETE: return "step complete";
+    case S_STEP_FAILED: return "step failed";
+    case S_TERMINATED: return "terminated";
+    case S_ERROR: return "error";
+    case S_FATAL: return "fatal";
+    default: return "unknown";
+    }
+}
+
+static const char *TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
+static const char *CAUSALITY_NAMES[] = {"parameter", "input", "output"};
+static const char *VARIABILITY_NAMES[] = {"fixed", "continuous"};
+
+#define INSTANCE_MAGIC 0x63636e69u /* "ccni" */
+#define STATE_MAGIC 0x63636e73u    /* "ccns" */
+#define BLOB_MAGIC "CCN1"          /* serialized FMU state: magic, the number of variables, the saved state */
+#define BLOB_HEADER 8
+
+typedef struct {
+    unsigned magic;
+    double time;
+    double real[N_VARIABLES];
+    int integer[N_VARIABLES];
+    int boolean[N_VARIABLES];
+    ModelState m;
+} SavedState;
+
+/* ---- logging --------------------------------------------------------------------------------------------- */
+static const char *category_of(fmi2Status status) {
+    switch (status) {
+    case fmi2Warning: return "logStatusWarning";
+    case fmi2Discard: return "logStatusDiscard";
+    case fmi2Error: return "logStatusError";
+    case fmi2Fatal: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+static void vemit(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *instance, int logging_on,
+                  fmi2Status status, const char *fmt, va_list ap) {
+    if (logger == NULL || (status == fmi2OK && !logging_on)) return;
+    char text[2 * MESSAGE_SIZE];
+    vsnprintf(text, sizeof text, fmt, ap);
+    logger(env, instance, status, category_of(status), "%s", text);
+}
+
+static void logf_(Instance *c, fmi2Status status, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static void logf_(Instance *c, fmi2Status status, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vemit(c->logger, c->env, c->name, c->logging_on, status, fmt, ap);
+    va_end(ap);
+}
+
+static void log_raw(const fmi2CallbackFunctions *f, const char *instance, fmi2Status status, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+static void log_raw(const fmi2CallbackFunctions *f, const char *instance, fmi2Status status, const char *fmt, ...) {
+    if (f == NULL) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vemit(f->logger, f->componentEnvironment, instance, 1, status, fmt, ap);
+    va_end(ap);
+}
+
+static char *mask_text(int mask, char *buf, size_t n) {
+    buf[0] = '\0';
+    for (int bit = S_INSTANTIATED; bit <= S_FATAL; bit <<= 1) {
+        if (!(mask & bit)) continue;
+        if (buf[0]) strncat(buf, ", ", n - strlen(buf) - 1);
+        strncat(buf, state_name(bit), n - strlen(buf) - 1);
+    }
+    return buf;
+}
+
+/* The instance behind c when `call` is allowed in its state, else NULL (and a message). */
+static Instance *checked(fmi2Component comp, const char *call, int mask) {
+    Instance *c = (Instance *)comp;
+    if (c == NULL || c->magic != INSTANCE_MAGIC) return NULL;
+    if (!(c->state & mask)) {
+        char allowed[256];
+        if (c->state == S_FATAL)
+            logf_(c, fmi2Error, "%s: not allowed after fmi2Fatal; only fmi2FreeInstance may be called", call);
+        else
+            logf_(c, fmi2Error, "%s: not allowed in state '%s' (FMI 2.0 allows it in: %s)", call,
+                  state_name(c->state), mask_text(mask, allowed, sizeof allowed));
+        return NULL;
+    }
+    return c;
+}
+
+/* ---- values ---------------------------------------------------------------------------------------------------- */
+static void set_defaults(Instance *c) {
+    for (int i = 0; i < N_VARIABLES; i++) {
+        const VariableInfo *v = &VARIABLES[i];
+        c->real[i] = 0.0, c->integer[i] = 0, c->boolean[i] = 0;
+        if (v->causality == C_OUTPUT) continue;
+        if (v->type == T_REAL) c->real[i] = v->start;
+        else if (v->type == T_INTEGER) c->integer[i] = (int)v->start;
+        else if (v->type == T_BOOLEAN) c->boolean[i] = v->start != 0.0;
+    }
+}
+
+static void repr_value(int type, double x, char buf[32]) {
+    if (type == T_REAL) cc_repr(x, buf);
+    else if (type == T_INTEGER) snprintf(buf, 32, "%d", (int)x);
+    else strcpy(buf, x != 0.0 ? "True" : "False");
+}
+
+/* check_kind and Domain.check of core.params for one parameter value: 0, or 1 with SlaveError's message */
+static int refuse_parameter(const VariableInfo *v, double x, char *msg) {
+    char r[32];
+    repr_value(v->type, x, r);
+    if (v->type == T_REAL && !isfinite(x)) {
+        snprintf(msg, MESSAGE_SIZE, "invalid parameter %s = %s: %s must be finite, got %s", v->name, r, v->name, r);
+        return 1;
+    }
+    int ok = (!v->has_lo || (v->lo_open ? x > v->lo : x >= v->lo)) &&
+             (!v->has_hi || (v->hi_open ? x < v->hi : x <= v->hi));
+    if (!ok) {
+        snprintf(msg, MESSAGE_SIZE, "invalid parameter %s = %s: %s %s, got %s", v->name, r, v->name, v->reason, r);
+        return 1;
+    }
+    return 0;
+}
+
+static int settable(const VariableInfo *v, int state) {
+    if (v->causality == C_INPUT) return 1;
+    if (v->causality == C_PARAMETER) return state != S_STEP_COMPLETE; /* all parameters are fixed */
+    return 0;
+}
+
+static int check_refs(Instance *c, const char *call, const fmi2ValueReference vr[], size_t nvr, const void *values,
+                      int type, int setting) {
+    if (nvr > 0 && (vr == NULL || values == NULL)) {
+        logf_(c, fmi2Error, "%s: %zu value references but a NULL array", call, nvr);
+        return -1;
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= N_VARIABLES) {
+            logf_(c, fmi2Error, "%s: no variable has the value reference %u", call, (unsigned)vr[i]);
+            return -1;
+        }
+        const VariableInfo *v = &VARIABLES[vr[i]];
+        if (v->type != type) {
+            logf_(c, fmi2Error, "%s: %s (value reference %u) is a %s variable, not a %s one", call, v->name,
+                  (unsigned)vr[i], TYPE_NAMES[v->type], TYPE_NAMES[type]);
+            return -1;
+        }
+        if (setting && !settable(v, c->state)) {
+            logf_(c, fmi2Error, "%s: %s (value reference %u) is a %s %s; it cannot be set in state '%s' (FMI 2.0 "
+                  "sets inputs, and parameters before initialization ends, tunable ones after)", call, v->name,
+                  (unsigned)vr[i], VARIABILITY_NAMES[v->variability], CAUSALITY_NAMES[v->causality],
+                  state_name(c->state));
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* ---- instances --------------------------------------------------------------------------------------------- */
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    (void)fmuGUID, (void)fmuResourceLocation, (void)visible; /* no resources needed; the GUID is not compiled in */
+    const char *name = instanceName ? instanceName : "";
+    if (fmuType != fmi2CoSimulation) {
+        log_raw(functions, name, fmi2Error, "fmi2Instantiate: this FMU supports co-simulation only");
+        return NULL;
+    }
+    Instance *c = calloc(1, sizeof *c);
+    if (c == NULL) return NULL;
+    c->name = malloc(strlen(name) + 1);
+    if (c->name != NULL) strcpy(c->name, name);
+    if (c->name == NULL) {
+        free(c);
+        return NULL;
+    }
+    c->magic = INSTANCE_MAGIC;
+    c->logger = functions ? functions->logger : NULL;
+    c->env = functions ? functions->componentEnvironment : NULL;
+    c->logging_on = loggingOn ? 1 : 0;
+    c->state = S_INSTANTIATED;
+    set_defaults(c);
+    model_reset(c);
+    return c;
+}
+
+void fmi2FreeInstance(fmi2Component comp) {
+    Instance *c = (Instance *)comp;
+    if (c == NULL || c->magic != INSTANCE_MAGIC) return;
+    c->magic = 0;
+    free(c->name);
+    free(c);
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    (void)nCategories, (void)categories;
+    Instance *c = checked(comp, "fmi2SetDebugLogging", M_SET_DEBUG_LOGGING);
+    if (c == NULL) return fmi2Error;
+    c->logging_on = loggingOn ? 1 : 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    (void)toleranceDefined, (void)tolerance;
+    Instance *c = checked(comp, "fmi2SetupExperiment", M_SETUP_EXPERIMENT);
+    if (c == NULL) return fmi2Error;
+    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
+        logf_(c, fmi2Error, "fmi2SetupExperiment: startTime = %.17g, stopTime = %.17g: the start must be finite "
+              "and the stop (when defined) not before it", startTime, stopTime);
+        return fmi2Error;
+    }
+    model_setup_experiment(c, startTime);
+    c->time = startTime;
+    return fmi2OK;
+}
+
+static fmi2Status transition(fmi2Component comp, const char *call, int mask, int next, int build) {
+    Instance *c = checked(comp, call, mask);
+    if (c == NULL) return fmi2Error;
+    char msg[MESSAGE_SIZE];
+    if (build && model_ensure(c, msg) != 0) {
+        logf_(c, fmi2Error, "%s: %s", call, msg);
+        return fmi2Error;
+    }
+    c->state = next;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    return transition(c, "fmi2EnterInitializationMode", M_ENTER_INITIALIZATION, S_INITIALIZATION, 1);
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    return transition(c, "fmi2ExitInitializationMode", M_EXIT_INITIALIZATION, S_STEP_COMPLETE, 1);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) { return transition(c, "fmi2Terminate", M_TERMINATE, S_TERMINATED, 0); }
+
+fmi2Status fmi2Reset(fmi2Component comp) {
+    Instance *c = checked(comp, "fmi2Reset", M_RESET);
+    if (c == NULL) return fmi2Error;
+    set_defaults(c);
+    model_reset(c);
+    c->state = S_INSTANTIATED;
+    c->time = 0.0;
+    return fmi2OK;
+}
+
+/* ---- get and set ------------------------------------------------------------------------------------------- */
+static fmi2Status get_values(fmi2Component comp, const char *call, int type, const fmi2ValueReference vr[],
+                             size_t nvr, void *values) {
+    Instance *c = checked(comp, call, M_GET);
+    if (c == NULL) return fmi2Error;
+    if (check_refs(c, call, vr, nvr, values, type, 0) != 0) return fmi2Error;
+    char msg[MESSAGE_SIZE];
+    for (size_t i = 0; i < nvr; i++) {
+        fmi2ValueReference r = vr[i];
+        if (type == T_REAL) {
+            double x = c->real[r];
+            if (VARIABLES[r].causality == C_OUTPUT && model_get_output(c, r, &x, msg) != 0) {
+                logf_(c, fmi2Error, "%s: %s", call, msg);
+                return fmi2Error;
+            }
+            ((fmi2Real *)values)[i] = x;
+        } else if (type == T_INTEGER) {
+            ((fmi2Integer *)values)[i] = c->integer[r];
+        } else {
+            ((fmi2Boolean *)values)[i] = c->boolean[r] ? fmi2True : fmi2False;
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    return get_values(c, "fmi2GetReal", T_REAL, vr, nvr, value);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    return get_values(c, "fmi2GetInteger", T_INTEGER, vr, nvr, value);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    return get_values(c, "fmi2GetBoolean", T_BOOLEAN, vr, nvr, value);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    return get_values(c, "fmi2GetString", T_STRING, vr, nvr, value);
+}
+
+/* Set the values one by one, as pythonfmu's slaves do: a refused value stops the call, those before it are set. */
+static fmi2Status set_values(fmi2Component comp, const char *call, int type, const fmi2ValueReference vr[],
+                             size_t nvr, const void *values) {
+    Instance *c = checked(comp, call, M_SET);
+    if (c == NULL) return fmi2Error;
+    if (check_refs(c, call, vr, nvr, values, type, 1) != 0) return fmi2Error;
+    char msg[MESSAGE_SIZE];
+    for (size_t i = 0; i < nvr; i++) {
+        fmi2ValueReference r = vr[i];
+        const VariableInfo *v = &VARIABLES[r];
+        double x = type == T_REAL ? ((const fmi2Real *)values)[i]
+                 : type == T_INTEGER ? (double)((const fmi2Integer *)values)[i]
+                 : (double)(((const fmi2Boolean *)values)[i] != fmi2False);
+        if (v->causality == C_PARAMETER && refuse_parameter(v, x, msg)) {
+            logf_(c, fmi2Error, "%s: %s", call, msg);
+            return fmi2Error;
+        }
+        if (type == T_REAL) c->real[r] = x;
+        else if (type == T_INTEGER) c->integer[r] = ((const fmi2Integer *)values)[i];
+        else c->boolean[r] = x != 0.0;
+        if (v->causality == C_PARAMETER) model_parameter_changed(c);
+        else model_input_changed(c);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    return set_values(c, "fmi2SetReal", T_REAL, vr, nvr, value);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    return set_values(c, "fmi2SetInteger", T_INTEGER, vr, nvr, value);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    return set_values(c, "fmi2SetBoolean", T_BOOLEAN, vr, nvr, value);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    return set_values(c, "fmi2SetString", T_STRING, vr, nvr, value);
+}
+
+/* ---- stepping ---------------------------------------------------------------------------------------------- */
+fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    Instance *c = checked(comp, "fmi2DoStep", M_DO_STEP);
+    if (c == NULL) return fmi2Error;
+    double t = currentCommunicationPoint, h = communicationStepSize;
+    if (!(h > 0.0) || !isfinite(h) || !isfinite(t)) {
+        logf_(c, fmi2Error, "fmi2DoStep: communicationStepSize = %.17g at t = %.17g; it must be finite and > 0", h,
+              t);
+        return fmi2Error;
+    }
+    double tolerance = 1e-9 * fmax(1.0, fabs(c->time));
+    if (fabs(t - c->time) > tolerance) {
+        logf_(c, fmi2Error, "fmi2DoStep: currentCommunicationPoint = %.17g, but this FMU is at t = %.17g (a step "
+              "must start where the last one ended; restore an FMU state to go back)", t, c->time);
+        return fmi2Error;
+    }
+    char msg[MESSAGE_SIZE];
+    fmi2Status st = model_do_step(c, t, h, msg);
+    if (st == fmi2OK) {
+        c->time = t + h;
+    } else if (st == fmi2Discard) {
+        logf_(c, fmi2Discard, "%s", msg);
+        c->state = S_STEP_FAILED;
+    } else {
+        logf_(c, fmi2Error, "fmi2DoStep: %s", msg);
+        st = fmi2Error;
+    }
+    return st;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component comp) {
+    Instance *c = checked(comp, "fmi2CancelStep", ANY_BUT_FATAL);
+    if (c != NULL) logf_(c, fmi2Error, "fmi2CancelStep: no step is in progress (fmi2DoStep is synchronous)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    (void)vr, (void)nvr, (void)order, (void)value;
+    Instance *c = checked(comp, "fmi2SetRealInputDerivatives", ANY_BUT_FATAL);
+    if (c != NULL) logf_(c, fmi2Error, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs = false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr, (void)nvr, (void)order, (void)value;
+    Instance *c = checked(comp, "fmi2GetRealOutputDerivatives", ANY_BUT_FATAL);
+    if (c != NULL) logf_(c, fmi2Error, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder = 0)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
+    Instance *c = checked(comp, "fmi2GetDirectionalDerivative", ANY_BUT_FATAL);
+    if (c != NULL)
+        logf_(c, fmi2Error, "fmi2GetDirectionalDerivative: not supported (providesDirectionalDerivative = false)");
+    return fmi2Error;
+}
+
+/* fmi2Get*Status: fmi2LastSuccessfulTime and fmi2Terminated are answered; the others are not provided */
+static fmi2Status status_query(fmi2Component comp, const char *call, int answered) {
+    Instance *c = checked(comp, call, M_STATUS);
+    if (c == NULL) return fmi2Error;
+    if (answered) return fmi2OK;
+    logf_(c, fmi2Discard, "%s: this status is not provided (no asynchronous steps)", call);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    (void)s, (void)value;
+    return status_query(c, "fmi2GetStatus", 0);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
+    int answered = s == fmi2LastSuccessfulTime && value != NULL;
+    fmi2Status st = status_query(comp, "fmi2GetRealStatus", answered);
+    if (st == fmi2OK) *value = ((Instance *)comp)->time;
+    return st;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    (void)s, (void)value;
+    return status_query(c, "fmi2GetIntegerStatus", 0);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
+    int answered = s == fmi2Terminated && value != NULL;
+    fmi2Status st = status_query(comp, "fmi2GetBooleanStatus", answered);
+    if (st == fmi2OK) *value = fmi2False;
+    return st;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    (void)s, (void)value;
+    return status_query(c, "fmi2GetStringStatus", 0);
+}
+
+/* ---- FMU state --------------------------------------------------------------------------------------------- */
+static SavedState *saved(Instance *c, const char *call, fmi2FMUstate s) {
+    SavedState *state = (SavedState *)s;
+    if (state == NULL || state->magic != STATE_MAGIC) {
+        logf_(c, fmi2Error, "%s: not an FMU state of this FMU (NULL or already freed)", call);
+        return NULL;
+    }
+    return state;
+}
+
+static void save_into(const Instance *c, SavedState *s) {
+    s->magic = STATE_MAGIC;
+    s->time = c->time;
+    memcpy(s->real, c->real, sizeof s->real);
+    memcpy(s->integer, c->integer, sizeof s->integer);
+    memcpy(s->boolean, c->boolean, sizeof s->boolean);
+    s->m = c->m;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
+    Instance *c = checked(comp, "fmi2GetFMUstate", M_FMU_STATE);
+    if (c == NULL) return fmi2Error;
+    if (FMUstate == NULL) {
+        logf_(c, fmi2Error, "fmi2GetFMUstate: FMUstate is NULL");
+        return fmi2Error;
+    }
+    SavedState *state = *FMUstate ? saved(c, "fmi2GetFMUstate", *FMUstate) : calloc(1, sizeof *state);
+    if (state == NULL) return fmi2Error;
+    save_into(c, state);
+    *FMUstate = state;
+    return fmi2OK;
+}
+
+/* Restore s into c after checking it as hostile: every parameter within its domain, the set valid as a whole. */
+static fmi2Status restore(Instance *c, const char *call, const SavedState *s) {
+    char msg[MESSAGE_SIZE];
+    if (!isfinite(s->time)) {
+        logf_(c, fmi2Error, "%s: the state has a non-finite time", call);
+        return fmi2Error;
+    }
+    for (int i = 0; i < N_VARIABLES; i++) {
+        const VariableInfo *v = &VARIABLES[i];
+        if (v->causality != C_PARAMETER) continue;
+        double x = v->type == T_REAL ? s->real[i] : v->type == T_INTEGER ? (double)s->integer[i] : s->boolean[i];
+        if ((v->type == T_BOOLEAN && s->boolean[i] != 0 && s->boolean[i] != 1) || refuse_parameter(v, x, msg)) {
+            logf_(c, fmi2Error, "%s: the state holds an invalid value of %s", call, v->name);
+            return fmi2Error;
+        }
+    }
+    Instance backup = *c;
+    c->time = s->time;
+    memcpy(c->real, s->real, sizeof c->real);
+    memcpy(c->integer, s->integer, sizeof c->integer);
+    memcpy(c->boolean, s->boolean, sizeof c->boolean);
+    c->m = s->m;
+    if (model_restored(c, msg) != 0) {
+        *c = backup;
+        logf_(c, fmi2Error, "%s: %s", call, msg);
+        return fmi2Error;
+    }
+    if (c->state == S_STEP_FAILED) c->state = S_STEP_COMPLETE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
+    Instance *c = checked(comp, "fmi2SetFMUstate", M_FMU_STATE);
+    if (c == NULL) return fmi2Error;
+    SavedState *state = saved(c, "fmi2SetFMUstate", FMUstate);
+    if (state == NULL) return fmi2Error;
+    return restore(c, "fmi2SetFMUstate", state);
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
+    Instance *c = checked(comp, "fmi2FreeFMUstate", M_FMU_STATE);
+    if (c == NULL) return fmi2Error;
+    if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
+    SavedState *state = saved(c, "fmi2FreeFMUstate", *FMUstate);
+    if (state == NULL) return fmi2Error;
+    state->magic = 0;
+    free(state);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
+    Instance *c = checked(comp, "fmi2SerializedFMUstateSize", M_FMU_STATE);
+    if (c == NULL) return fmi2Error;
+    SavedState *state = saved(c, "fmi2SerializedFMUstateSize", FMUstate);
+    if (state == NULL || size == NULL) return fmi2Error;
+    *size = BLOB_HEADER + sizeof(SavedState);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
+                                 size_t size) {
+    Instance *c = checked(comp, "fmi2SerializeFMUstate", M_FMU_STATE);
+    if (c == NULL) return fmi2Error;
+    SavedState *state = saved(c, "fmi2SerializeFMUstate", FMUstate);
+    if (state == NULL || serializedState == NULL) return fmi2Error;
+    if (size != BLOB_HEADER + sizeof(SavedState)) {
+        logf_(c, fmi2Error, "fmi2SerializeFMUstate: size %zu is not the one fmi2SerializedFMUstateSize gave (%zu)",
+              size, BLOB_HEADER + sizeof(SavedState));
+        return fmi2Error;
+    }
+    uint32_t n = N_VARIABLES;
+    memcpy(serializedState, BLOB_MAGIC, 4);
+    memcpy(serializedState + 4, &n, 4);
+    memcpy(serializedState + BLOB_HEADER, state, sizeof(SavedState));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    Instance *c = checked(comp, "fmi2DeSerializeFMUstate", M_FMU_STATE);
+    if (c == NULL) return fmi2Error;
+    uint32_t n = 0;
+    if (serializedState != NULL && size >= BLOB_HEADER) memcpy(&n, serializedState + 4, 4);
+    SavedState s;
+    if (serializedState == NULL || FMUstate == NULL || size != BLOB_HEADER + sizeof s ||
+        memcmp(serializedState, BLOB_MAGIC, 4) != 0 || n != N_VARIABLES) {
+        logf_(c, fmi2Error, "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%zu bytes)", size);
+        return fmi2Error;
+    }
+    memcpy(&s, serializedState + BLOB_HEADER, sizeof s);
+    if (!isfinite(s.time)) {
+        logf_(c, fmi2Error, "fmi2DeSerializeFMUstate: the serialized state has a non-finite time");
+        return fmi2Error;
+    }
+    /* check it as fmi2SetFMUstate will, on a scratch instance, so that a bad state is refused here */
+    Instance *scratch = malloc(sizeof *scratch);
+    if (scratch == NULL) return fmi2Error;
+    *scratch = *c;
+    fmi2Status st = restore(scratch, "fmi2DeSerializeFMUstate", &s);
+    free(scratch);
+    if (st != fmi2OK) return st;
+    SavedState *state = calloc(1, sizeof *state);
+    if (state == NULL) return fmi2Error;
+    *state = s;
+    state->magic = STATE_MAGIC;
+    *FMUstate = state;
+    return fmi2OK;
+}

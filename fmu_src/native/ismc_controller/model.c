@@ -1,0 +1,163 @@
+/* IsmcController: flatness planner, dynamic feedback linearization and ISMC as a native FMI 2.0 co-simulation
+ * FMU. The adapter of fmu_src/ismc_controller/IsmcController.py, call for call (the outputs at a communication
+ * point, the refusals and their messages); the FMI layer is fmi2_native.c, the equations carcosim_core.c. */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "fmi2_native.h"
+
+static const fmi2ValueReference INPUT_VRS[4] = {VR_x, VR_y, VR_theta, VR_phi};
+static const fmi2ValueReference OUTPUT_VRS[10] = {VR_u1, VR_u2, VR_x_r, VR_y_r, VR_theta_r, VR_phi_r, VR_e_x,
+                                                   VR_e_y, VR_s1, VR_s2};
+
+static void params_of(const Instance *c, CcControllerParams *p) { /* controller_params_from_values */
+    const double *r = c->real;
+    p->L = r[VR_L];
+    p->path.t0 = r[VR_t0], p->path.tf = r[VR_tf], p->path.x_start = r[VR_x_start], p->path.y_start = r[VR_y_start];
+    p->path.x_final = r[VR_x_final], p->path.y_final = r[VR_y_final];
+    p->k1 = r[VR_k1], p->k2 = r[VR_k2], p->k3 = r[VR_k3], p->lambda1 = r[VR_lambda1], p->lambda2 = r[VR_lambda2];
+    p->M1 = r[VR_M1], p->M2 = r[VR_M2];
+    p->ismc = c->boolean[VR_ismc];
+    p->boundary_layer = r[VR_boundary_layer];
+    p->feedforward = c->boolean[VR_feedforward];
+    p->max_steering = r[VR_max_steering], p->max_heading_error = r[VR_max_heading_error], p->min_w1 = r[VR_min_w1];
+}
+
+void model_reset(Instance *c) {
+    memset(&c->m, 0, sizeof c->m);
+    c->m.start_time = VARIABLES[VR_t0].start;
+}
+
+void model_parameter_changed(Instance *c) { c->m.built = 0; }
+void model_input_changed(Instance *c) { c->m.fresh = 0; }
+
+void model_setup_experiment(Instance *c, double start) {
+    c->m.start_time = start;
+    c->m.built = 0;
+}
+
+int model_ensure(Instance *c, char *msg) { /* _ensure_model: IsmcControllerModel(params, t0=start_time) */
+    ModelState *m = &c->m;
+    if (m->built) return 0;
+    m->fresh = 0;
+    params_of(c, &m->p);
+    if (cc_check_controller(&m->p, msg, MESSAGE_SIZE) != 0) return 1;
+    m->q[0] = m->p.path.x_start, m->q[1] = m->p.path.y_start, m->q[2] = 0.0, m->q[3] = 0.0;
+    m->time = m->start_time;
+    double s[2];
+    cc_initial_controller_state(&m->p, s);
+    m->w1 = s[0], m->dw1 = s[1], m->Z[0] = 0.0, m->Z[1] = 0.0;
+    m->started = 0;
+    m->ev_valid = 0;
+    m->built = 1;
+    return 0;
+}
+
+/* evaluation(): CC_OK, or why the law cannot be evaluated */
+static int evaluation(ModelState *m) {
+    if (m->ev_valid) return CC_OK;
+    int rc = cc_evaluate_control(m->time, m->q, m->w1, m->dw1, m->Z, &m->p, !m->started, NULL, &m->ev);
+    if (rc == CC_OK) m->ev_valid = 1;
+    return rc;
+}
+
+/* _outputs(): the outputs for the current inputs; on a non-finite input or a law that cannot be evaluated, the
+ * last finite outputs, and the reason kept for the next doStep. 0, or 1 when the parameters are refused. */
+static int outputs(Instance *c, char *msg) {
+    if (model_ensure(c, msg) != 0) return 1;
+    ModelState *m = &c->m;
+    if (m->fresh) return 0;
+    char t[32];
+    double q[4];
+    for (int i = 0; i < 4; i++) q[i] = c->real[INPUT_VRS[i]];
+    if (!isfinite(q[0] + q[1] + q[2] + q[3])) { /* a nan or an inf among them (or an overflowing sum) */
+        char bad[256] = "", r[32];
+        for (int i = 0; i < 4; i++) {
+            if (isfinite(q[i])) continue;
+            size_t k = strlen(bad);
+            snprintf(bad + k, sizeof bad - k, "%s%s = %s", k ? ", " : "", VARIABLES[INPUT_VRS[i]].name,
+                     cc_repr(q[i], r));
+        }
+        if (bad[0]) {
+            snprintf(m->error, sizeof m->error, "non-finite input %s at t = %s", bad, cc_repr(m->time, t));
+            m->has_error = 1;
+            return 0;
+        }
+    }
+    memcpy(m->q, q, sizeof q); /* set_pose */
+    m->ev_valid = 0;
+    int rc = evaluation(m);
+    if (rc != CC_OK) {
+        snprintf(m->error, sizeof m->error, "the control law cannot be evaluated at t = %s: %s", cc_repr(m->time, t),
+                 rc == CC_SINGULAR ? "the linearizing feedback (18) is singular at w1 = 0" : "float division by zero");
+        m->has_error = 1;
+        return 0;
+    }
+    double out[10];
+    cc_controller_outputs(&m->ev, q, out);
+    for (int i = 0; i < 10; i++) {
+        if (!isfinite(out[i])) {
+            snprintf(m->error, sizeof m->error, "the control law gave a non-finite output at t = %s",
+                     cc_repr(m->time, t));
+            m->has_error = 1;
+            return 0;
+        }
+    }
+    m->has_error = 0;
+    memcpy(m->last, out, sizeof out);
+    m->fresh = 1;
+    return 0;
+}
+
+int model_get_output(Instance *c, fmi2ValueReference vr, double *value, char *msg) {
+    if (outputs(c, msg) != 0) return 1;
+    for (int i = 0; i < 10; i++)
+        if (OUTPUT_VRS[i] == vr) *value = c->m.last[i];
+    return 0;
+}
+
+fmi2Status model_do_step(Instance *c, double t, double h, char *msg) {
+    ModelState *m = &c->m;
+    if (model_ensure(c, msg) != 0) return fmi2Error;
+    if (!m->fresh && outputs(c, msg) != 0) return fmi2Error;
+    if (m->has_error) {
+        snprintf(msg, MESSAGE_SIZE, "%s; step refused", m->error);
+        return fmi2Discard;
+    }
+    if (evaluation(m) != CC_OK) { /* never: fresh outputs come from a valid evaluation */
+        snprintf(msg, MESSAGE_SIZE, "the control law cannot be evaluated; step refused");
+        return fmi2Discard;
+    }
+    char lost[400];
+    if (cc_loss_of_control(m->q, m->w1, &m->ev, &m->p, lost, sizeof lost)) {
+        char tt[32];
+        snprintf(msg, MESSAGE_SIZE, "loss of control at t = %s: %s; step refused", cc_repr(m->time, tt), lost);
+        return fmi2Discard;
+    }
+    /* IsmcControllerModel.step */
+    double t_end = t + h;
+    double scaling[3], next[4];
+    cc_time_scaling(t_end, &m->p.path, scaling);
+    cc_advance_controller_state(m->w1, m->dw1, &m->ev, scaling[0] - m->ev.sigma, next);
+    m->w1 = next[0], m->dw1 = next[1], m->Z[0] = next[2], m->Z[1] = next[3];
+    m->started = 1;
+    m->time = t_end;
+    m->ev_valid = 0;
+    m->fresh = 0;
+    return fmi2OK;
+}
+
+int model_restored(Instance *c, char *msg) {
+    ModelState *m = &c->m;
+    m->error[sizeof m->error - 1] = '\0';
+    m->fresh = 0; /* as the Python slave: the outputs are evaluated again */
+    m->ev_valid = 0;
+    m->built = m->built ? 1 : 0;
+    m->started = m->started ? 1 : 0;
+    m->has_error = m->has_error ? 1 : 0;
+    if (!isfinite(m->start_time)) m->start_time = VARIABLES[VR_t0].start;
+    if (!m->built) return 0;
+    params_of(c, &m->p); /* the parameters from the restored values, never from the state's copy */
+    return cc_check_controller(&m->p, msg, MESSAGE_SIZE);
+}
