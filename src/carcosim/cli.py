@@ -93,7 +93,8 @@ def cmd_reference(args) -> int:
 def cmd_build(args) -> int:
     from .system import build_system
 
-    for p in build_system(args.out).values():
+    paths = build_system(args.out, native=args.native)
+    for p in [v for k, v in paths.items() if k != "native"] + list(paths.get("native", {}).values()):
         print(f"carcosim: wrote {p}")
     return 0
 
@@ -126,10 +127,19 @@ def cmd_validate(args) -> int:
 def _default_ssp(args) -> Path:
     if args.ssp:
         return Path(args.ssp)
-    ssp = Path("build") / "CarIsmc.ssp"
+    native = getattr(args, "native", False)
+    ssp = _system_ssp(Path("build"), native)
     if not ssp.is_file():
-        raise SspError(f"{ssp} does not exist: run 'carcosim build' first, or pass --ssp FILE")
+        raise SspError(f"{ssp} does not exist: run 'carcosim build{' --native' if native else ''}' first, or pass "
+                       "--ssp FILE")
     return ssp
+
+
+def _system_ssp(build: Path, native: bool) -> Path:
+    """build/CarIsmc.ssp, or build/native/CarIsmc.ssp for the native FMUs."""
+    from .fmu.native import NATIVE_FOLDER
+
+    return (build / NATIVE_FOLDER if native else build) / "CarIsmc.ssp"
 
 
 def cmd_run(args) -> int:
@@ -187,10 +197,11 @@ def cmd_demo(args) -> int:
     from .system import build_system
 
     build = Path(args.build)
-    ssp = build / "CarIsmc.ssp"
+    ssp = _system_ssp(build, args.native)
     if args.rebuild or not ssp.is_file():
         print(f"carcosim: building the FMUs into {build}/")
-        ssp = build_system(build)["ssp"]
+        paths = build_system(build, native=args.native)
+        ssp = paths["native"]["ssp"] if args.native else paths["ssp"]
     out = Path(args.out)
     runs, all_ok = {}, True
     for name in ("paper-vc", "paper-ismc", "nominal"):
@@ -282,6 +293,12 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--set", action="append", metavar="INSTANCE.PARAM=VALUE",
                         help="override a parameter, e.g. plant.L=1.2 (repeatable)")
 
+    def ssp_args(sp):
+        which = sp.add_mutually_exclusive_group()
+        which.add_argument("--ssp", help="the SSP archive (default build/CarIsmc.ssp)")
+        which.add_argument("--native", action="store_true",
+                           help="the native FMUs' build/native/CarIsmc.ssp ('carcosim build --native')")
+
     sp = sub.add_parser("reference", help="run the monolithic reference simulation (no FMU)")
     scenario_args(sp, "out/reference")
     sp.add_argument("--continuous", action="store_true",
@@ -290,6 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("build", help="build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp")
     sp.add_argument("--out", default="build", help="output folder (default build)")
+    sp.add_argument("--native", action="store_true",
+                    help="also build the native (C) FMUs and their .ssp into OUT/native/: no Python where they run")
     sp.set_defaults(func=cmd_build)
 
     sp = sub.add_parser("validate", help="validate FMUs and .ssp files, printing each check and its result")
@@ -300,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("run", help="co-simulate a scenario on the FMUs with carcosim's master")
     scenario_args(sp, "out/run", ssp_default=True)
-    sp.add_argument("--ssp", help="the SSP archive (default build/CarIsmc.ssp)")
+    ssp_args(sp)
     sp.add_argument("--coupling", choices=[c.value for c in Coupling], default=Coupling.GAUSS_SEIDEL.value,
                     help="gauss-seidel: the controller sees the pose just computed (zero delay, the default); jacobi: "
                          "every FMU sees the values of the previous step (what libcosim and ecos do)")
@@ -320,7 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("sweep", help="Monte Carlo / grid robustness study of the FMUs (local processes or Dask)")
     sp.add_argument("spec", metavar="SPEC", help="the sweep specification (TOML), e.g. sweeps/paper-robustness.toml")
     sp.add_argument("--out", help="output folder (default out/sweep-NAME); re-running into it resumes")
-    sp.add_argument("--ssp", help="the SSP archive (default build/CarIsmc.ssp)")
+    ssp_args(sp)
     sp.add_argument("--workers", type=_workers, default=1, help="local worker processes (default 1)")
     where = sp.add_mutually_exclusive_group()
     where.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
@@ -332,6 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
     sp.add_argument("--build", default="build", help="where the FMUs and the .ssp are (default build)")
     sp.add_argument("--rebuild", action="store_true", help="rebuild the FMUs even if they exist")
+    sp.add_argument("--native", action="store_true", help="run on the native FMUs (BUILD/native/CarIsmc.ssp)")
     sp.add_argument("--sweep", metavar="SPEC", help="also run this sweep and report it, e.g. "
                     "sweeps/paper-robustness.toml")
     sp.add_argument("--workers", type=_workers, default=1,

@@ -25,21 +25,19 @@ def _check(name, passed, value, threshold, note=""):
     return {"name": name, "pass": bool(passed), "value": value, "threshold": threshold, "note": note}
 
 
-def checks(cols, scenario, coupling="gauss-seidel", fmi_calls_ok=True, reference=None) -> list:
-    """Pass/fail checks of a run, each with its measured value and threshold."""
+def checks(cols, scenario, coupling="gauss-seidel", fmi_calls_ok=True, reference=None,
+           with_reference: bool = True) -> list:
+    """Pass/fail checks of a run, each with its measured value and threshold.
+
+    ``reference``: the monolithic reference's columns when the caller has them (else computed here);
+    ``with_reference=False`` leaves ``agrees_with_reference`` out (a sweep's declared subset, ``reference_every``).
+    """
 
     out = [_check("fmi_calls_ok", fmi_calls_ok, fmi_calls_ok, True, "every FMU call returned OK or warning")]
     finite = all(bool(np.all(np.isfinite(v))) for v in cols.values())
     out.append(_check("all_values_finite", finite, finite, True))
-    ref = reference if reference is not None else simulate_sampled(scenario, coupling=coupling)
-    n = min(len(ref["time"]), len(cols["time"]))
-    dev = float(max(np.max(np.abs(cols["plant.x"][:n] - ref["plant.x"][:n])),
-                    np.max(np.abs(cols["plant.y"][:n] - ref["plant.y"][:n]))))
-    same_len = len(ref["time"]) == len(cols["time"])
-    out.append(_check("agrees_with_reference", same_len and dev <= THRESHOLDS["reference_agreement_m"], dev,
-                      THRESHOLDS["reference_agreement_m"],
-                      f"max |x - x_ref|, |y - y_ref| against the monolithic {coupling} reference"
-                      + ("" if same_len else f"; {len(cols['time'])} rows, reference has {len(ref['time'])}")))
+    if with_reference:
+        out.append(_reference_check(cols, scenario, coupling, reference))
     if scenario.controller.ismc:
         s0 = [float(cols["controller.s1"][0]), float(cols["controller.s2"][0])]
         out.append(_check("sliding_variable_starts_at_zero", s0 == [0.0, 0.0], s0, [0.0, 0.0]))
@@ -48,6 +46,18 @@ def checks(cols, scenario, coupling="gauss-seidel", fmi_calls_ok=True, reference
         out.append(_check("nominal_error_within_1mm", peak <= THRESHOLDS["nominal_error_m"], peak,
                           THRESHOLDS["nominal_error_m"]))
     return out
+
+
+def _reference_check(cols, scenario, coupling, reference) -> dict:
+    ref = reference if reference is not None else simulate_sampled(scenario, coupling=coupling)
+    n = min(len(ref["time"]), len(cols["time"]))
+    dev = float(max(np.max(np.abs(cols["plant.x"][:n] - ref["plant.x"][:n])),
+                    np.max(np.abs(cols["plant.y"][:n] - ref["plant.y"][:n]))))
+    same_len = len(ref["time"]) == len(cols["time"])
+    return _check("agrees_with_reference", same_len and dev <= THRESHOLDS["reference_agreement_m"], dev,
+                  THRESHOLDS["reference_agreement_m"],
+                  f"max |x - x_ref|, |y - y_ref| against the monolithic {coupling} reference"
+                  + ("" if same_len else f"; {len(cols['time'])} rows, reference has {len(ref['time'])}"))
 
 
 def _scenario_of(out_dir):

@@ -59,7 +59,9 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
                     row[f"{key}_{i}"] = x
             else:
                 row[key] = value
-        result = checks(cols, sc, settings.coupling, res.fmi_calls_ok)
+        result = checks(cols, sc, settings.coupling, res.fmi_calls_ok, with_reference=run.reference)
+        if not run.reference:  # the spec's reference_every leaves this realization out: said, never a pass
+            row["check_agrees_with_reference"] = "not run"
         for c in result:
             row[f"check_{c['name']}"] = "pass" if c["pass"] else "fail"
         row["checks_pass"] = all(c["pass"] for c in result)

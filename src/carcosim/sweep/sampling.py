@@ -18,6 +18,7 @@ class Run:
     mode: str
     values: tuple  # ((INSTANCE.PARAM, value), ...) in [vary] order
     mode_overrides: tuple
+    reference: bool = True  # check it against the monolithic reference (every reference_every-th realization)
 
 
 def sample_values(spec: SweepSpec, r: int) -> tuple:
@@ -43,5 +44,5 @@ def plan_runs(spec: SweepSpec) -> list:
     for r in range(spec.realizations):
         values = sample_values(spec, r)
         for mode, ov in spec.modes:
-            runs.append(Run(f"{r:0{width}d}-{mode}", r, mode, values, ov))
+            runs.append(Run(f"{r:0{width}d}-{mode}", r, mode, values, ov, r % spec.reference_every == 0))
     return runs

@@ -53,6 +53,7 @@ class SweepSpec:
     step: float | None = None
     stop: float | None = None
     coupling: Coupling = Coupling.GAUSS_SEIDEL
+    reference_every: int = 1  # the reference check on realizations 0, k, 2k, ... (both modes of each)
     source: dict = field(default_factory=dict, compare=False)  # the parsed TOML, for the folder's record
 
     @property
@@ -99,7 +100,7 @@ def load_spec(path) -> SweepSpec:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise SweepError(f"{path}: not a valid TOML sweep specification: {e}") from None
-    allowed = {"name", "base", "samples", "seed", "step", "stop", "coupling", "vary", "modes"}
+    allowed = {"name", "base", "samples", "seed", "step", "stop", "coupling", "vary", "modes", "reference_every"}
     unknown = set(data) - allowed
     if unknown:
         raise SweepError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; expected {', '.join(sorted(allowed))}")
@@ -118,6 +119,9 @@ def load_spec(path) -> SweepSpec:
     seed = data.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise bad(f"seed must be an integer >= 0, got {seed!r}")
+    reference_every = data.get("reference_every", 1)
+    if not isinstance(reference_every, int) or isinstance(reference_every, bool) or reference_every < 1:
+        raise bad(f"reference_every must be an integer >= 1 (1: every run), got {reference_every!r}")
     for key in ("step", "stop"):
         if key in data and not (_number(data[key]) and data[key] > 0):
             raise bad(f"{key} must be a positive number, got {data[key]!r}")
@@ -185,7 +189,7 @@ def load_spec(path) -> SweepSpec:
                   f"runs, more than the {MAX_RUNS} a sweep may plan")
     spec = SweepSpec(name=name, base=str(base), samples=samples, seed=seed,
                      varied=tuple(varied), modes=modes, step=data.get("step"), stop=data.get("stop"),
-                     coupling=coupling, source=data)
+                     coupling=coupling, reference_every=reference_every, source=data)
     # the fixed part must be valid: a bad step or stop is the spec's fault, not a failed run
     try:
         base_scenario.with_settings(step=spec.step, stop=spec.stop)

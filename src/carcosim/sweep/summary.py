@@ -35,7 +35,9 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
     for m in modes:
         mine = [r for r in rows if r["mode"] == m]
         entry = {"runs": len(mine), "ok": len(ok[m]), "failed": len(mine) - len(ok[m]),
-                 "checks_pass": sum(r.get("checks_pass") == "true" for r in ok[m])}
+                 "checks_pass": sum(r.get("checks_pass") == "true" for r in ok[m]),
+                 "reference_checked": sum(r.get("check_agrees_with_reference") in ("pass", "fail") for r in ok[m]),
+                 "reference_pass": sum(r.get("check_agrees_with_reference") == "pass" for r in ok[m])}
         for key in SUMMARY_METRICS:
             x = np.array([_float(r[key]) for r in ok[m]])
             x = x[np.isfinite(x)]
