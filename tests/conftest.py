@@ -5,10 +5,18 @@ import pytest
 
 @pytest.fixture(scope="session")
 def built(tmp_path_factory):
-    """``{"CarPlant": path, "IsmcController": path, "ssp": path}`` built by carcosim's own build."""
+    """``{"CarPlant": path, "IsmcController": path, "ssp": path, "native": {the same, native}}`` built by
+    carcosim's own build."""
     from carcosim.system import build_system
 
-    return build_system(tmp_path_factory.mktemp("build"))
+    return build_system(tmp_path_factory.mktemp("build"), native=True)
+
+
+@pytest.fixture(scope="session", params=["python", "native"])
+def fmus(request, built):
+    """The FMUs and .ssp of one flavour, pythonfmu (``built``) or native C (``built["native"]``): a test that takes
+    this fixture runs on both, and asserts the same of each."""
+    return built if request.param == "python" else built["native"]
 
 
 @pytest.fixture

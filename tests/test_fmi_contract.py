@@ -103,15 +103,15 @@ def _trajectory(inst, model, n=20):
 
 
 @pytest.mark.parametrize("model,state,k", CASES)
-def test_illegal_call_returns_error_names_the_call_and_changes_nothing(built, model, state, k):
+def test_illegal_call_returns_error_names_the_call_and_changes_nothing(fmus, model, state, k):
     what, call = _illegal(state, _OUTPUTS[model])[k]
-    inst = Instance(built[model]).to(state)
+    inst = Instance(fmus[model]).to(state)
     inst.model = model
     with pytest.raises(FMICallException) as e:
         call(inst)
     assert e.value.status == ERROR, (what, e.value.status)
     if state == "step complete":  # still usable, and unchanged: the same bits as an instance without the call
-        ref = Instance(built[model], "reference").to(state)
+        ref = Instance(fmus[model], "reference").to(state)
         assert _trajectory(inst, model) == _trajectory(ref, model)
         ref.fmu.terminate()
         ref.fmu.freeInstance()
@@ -120,8 +120,8 @@ def test_illegal_call_returns_error_names_the_call_and_changes_nothing(built, mo
     inst.fmu.freeInstance()
 
 
-def test_messages_name_the_call_and_the_state(built, c_host, tmp_path):  # noqa: F811
-    proc = run_c_host(c_host, built["CarPlant"], tmp_path, 1, 1e-3, ["x"], script="instantiate,step,get,free")
+def test_messages_name_the_call_and_the_state(fmus, c_host, tmp_path):  # noqa: F811
+    proc = run_c_host(c_host, fmus["CarPlant"], tmp_path, 1, 1e-3, ["x"], script="instantiate,step,get,free")
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["instantiate", "0", "step", "3", "get", "3", "free", "0"]
     assert "fmi2DoStep: not allowed in state 'instantiated'" in proc.stderr
@@ -140,9 +140,9 @@ C_SCRIPTS = [
 
 @pytest.mark.parametrize("model", ["CarPlant", "IsmcController"])
 @pytest.mark.parametrize("calls,expected", C_SCRIPTS)
-def test_illegal_sequences_from_a_c_host(built, c_host, tmp_path, model, calls, expected):  # noqa: F811
+def test_illegal_sequences_from_a_c_host(fmus, c_host, tmp_path, model, calls, expected):  # noqa: F811
     """The same rules with no Python in the host; ``set_param`` sets the fixed parameter L after initialization."""
-    proc = run_c_host(c_host, built[model], tmp_path, 1, 1e-3, _OUTPUTS[model], sets=[("L", 2.0)], script=calls)
+    proc = run_c_host(c_host, fmus[model], tmp_path, 1, 1e-3, _OUTPUTS[model], sets=[("L", 2.0)], script=calls)
     assert proc.returncode == 0, proc.stderr
     statuses = proc.stdout.split()[1::2]
     assert " ".join(statuses) == expected, proc.stdout + proc.stderr

@@ -24,17 +24,17 @@ from carcosim.scenarios import BUILTIN
 HERE = Path(__file__).parent
 
 
-def test_fmpy_validation_reports_no_problem(built):
+def test_fmpy_validation_reports_no_problem(fmus):
     from fmpy.validation import validate_fmu as fmpy_validate
 
     for name in ("CarPlant", "IsmcController"):
-        assert fmpy_validate(str(built[name])) == []
-        assert validate_fmu(built[name]) == []
+        assert fmpy_validate(str(fmus[name])) == []
+        assert validate_fmu(fmus[name]) == []
 
 
-def test_model_description_has_units_and_structure(built):
+def test_model_description_has_units_and_structure(fmus):
     for name in ("CarPlant", "IsmcController"):
-        md = read_model_description(str(built[name]))
+        md = read_model_description(str(fmus[name]))
         reals = [v for v in md.modelVariables if v.type == "Real"]
         assert all(v.description for v in md.modelVariables)
         assert all(v.unit for v in reals), [v.name for v in reals if not v.unit]
@@ -152,9 +152,9 @@ class Loop:
             f.freeInstance()
 
 
-def test_two_instances_of_each_fmu_in_one_process_fmpy(built):
-    a = Loop(built, "A")
-    b = Loop(built, "B", ctrl_bools={"ismc": False})
+def test_two_instances_of_each_fmu_in_one_process_fmpy(fmus):
+    a = Loop(fmus, "A")
+    b = Loop(fmus, "B", ctrl_bools={"ismc": False})
     n = 3000
     for k in range(n):
         a.step(k)
@@ -170,7 +170,7 @@ def test_two_instances_of_each_fmu_in_one_process_fmpy(built):
 
 
 @pytest.mark.slow
-def test_two_instances_of_each_fmu_in_one_process_libcosim(built, tmp_path):
+def test_two_instances_of_each_fmu_in_one_process_libcosim(fmus, tmp_path):
     pytest.importorskip("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -181,7 +181,7 @@ def test_two_instances_of_each_fmu_in_one_process_libcosim(built, tmp_path):
     log_output_level(CosimLogLevel.ERROR)
     runs = {}
     for name in ("paper-ismc", "paper-vc"):
-        ex = CosimExecution.from_ssp_file(str(built["ssp"]))
+        ex = CosimExecution.from_ssp_file(str(fmus["ssp"]))
         obs = CosimObserver.create_last_value()
         ex.add_observer(obs)
         ci = ex.slave_index_from_instance_name("controller")
@@ -197,7 +197,7 @@ def test_two_instances_of_each_fmu_in_one_process_libcosim(built, tmp_path):
             assert ex.step(1)
             xs.append(obs.last_real_values(pi, vrs))
     for name, (_ex, _obs, _pi, _vrs, xs) in runs.items():
-        ours = run_scenario(BUILTIN[name], built["ssp"], tmp_path / name, RunSettings(coupling="jacobi", stop=2.0))
+        ours = run_scenario(BUILTIN[name], fmus["ssp"], tmp_path / name, RunSettings(coupling="jacobi", stop=2.0))
         from carcosim.io.results import read_results
 
         r = read_results(ours.results_path)
@@ -208,8 +208,8 @@ def test_two_instances_of_each_fmu_in_one_process_libcosim(built, tmp_path):
 
 
 @pytest.mark.parametrize("serialize", [False, True])
-def test_state_rollback_is_bit_identical(built, serialize):
-    loop = Loop(built, "S")
+def test_state_rollback_is_bit_identical(fmus, serialize):
+    loop = Loop(fmus, "S")
     for k in range(100):
         loop.step(k)
     states = []
@@ -242,8 +242,8 @@ def _rss_mb():
 
 
 @pytest.mark.parametrize("model", ["CarPlant", "IsmcController"])
-def test_repeated_lifecycles_do_not_leak(built, model):
-    path = built[model]
+def test_repeated_lifecycles_do_not_leak(fmus, model):
+    path = fmus[model]
     md = read_model_description(str(path))
     unzipped = extract(str(path))
 
@@ -280,9 +280,9 @@ CROSS = {("IsmcController", "tf", -1.0), ("IsmcController", "x_final", 0.0)}
 
 
 @pytest.mark.parametrize("model,name,value", BAD)
-def test_bad_parameter_is_refused_and_named(built, model, name, value):
+def test_bad_parameter_is_refused_and_named(fmus, model, name, value):
     """fmi2Error (never fmi2Fatal) naming the variable and the value, and the instance stays usable."""
-    s = Slave("bad", Path(built[model]))
+    s = Slave("bad", Path(fmus[model]))
     try:
         s.instantiate()
         good = FMUS[model].defaults[name]
@@ -304,8 +304,8 @@ def test_bad_parameter_is_refused_and_named(built, model, name, value):
         s.close()
 
 
-def test_non_finite_input_is_discarded_and_never_passed_on(built):
-    s = Slave("ctrl", Path(built["IsmcController"]))
+def test_non_finite_input_is_discarded_and_never_passed_on(fmus):
+    s = Slave("ctrl", Path(fmus["IsmcController"]))
     try:
         s.instantiate()
         s.enter_initialization(0.0, 20.0)
@@ -324,7 +324,7 @@ def test_non_finite_input_is_discarded_and_never_passed_on(built):
         assert good is not None
     finally:
         s.close()
-    p = Slave("plant", Path(built["CarPlant"]))
+    p = Slave("plant", Path(fmus["CarPlant"]))
     try:
         p.instantiate()
         p.enter_initialization(0.0, 20.0)

@@ -204,16 +204,19 @@ def scrubbed_env(tmp_path):
     return {"PATH": str(empty), "HOME": str(tmp_path), "LANG": "C"}
 
 
-def run_c_host(c_host, fmu, tmp_path, steps, h, outputs, sets=(), script=None):
+def run_c_host(c_host, fmu, tmp_path, steps, h, outputs, sets=(), script=None, wrapper=()):
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     folder = Path(extract(str(fmu), str(tmp_path / f"{md.modelName}-unzipped")))
     lib = folder / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-    args = [str(c_host), str(lib), (folder / "resources").as_uri(), str(steps), repr(h),
+    args = [*wrapper, str(c_host), str(lib), (folder / "resources").as_uri(), str(steps), repr(h),
             ",".join(str(vr[n]) for n in outputs)] + [f"{vr[n]}={v!r}" for n, v in sets]
     if script:
         args += ["--script", script]
-    return subprocess.run(args, env=scrubbed_env(tmp_path), capture_output=True, text=True, timeout=120)
+    env = scrubbed_env(tmp_path)
+    if wrapper:  # the wrapper (valgrind) is found by its path; it needs its own libraries
+        env["PATH"] = "/usr/bin:/bin"
+    return subprocess.run(args, env=env, capture_output=True, text=True, timeout=600)
 
 
 def run_fmpy(fmu, steps, h, outputs, sets=()):
@@ -243,12 +246,12 @@ CASES = {
 
 
 @pytest.mark.parametrize("model", ["CarPlant", "IsmcController"])
-def test_c_host_runs_the_fmu_with_nothing_preloaded_and_matches_fmpy_to_the_bit(built, c_host, model, tmp_path):
+def test_c_host_runs_the_fmu_with_nothing_preloaded_and_matches_fmpy_to_the_bit(fmus, c_host, model, tmp_path):
     sets, outputs = CASES[model]
-    proc = run_c_host(c_host, built[model], tmp_path, 1000, 1e-3, outputs, sets)
+    proc = run_c_host(c_host, fmus[model], tmp_path, 1000, 1e-3, outputs, sets)
     assert proc.returncode == 0, proc.stderr
     got = [float.fromhex(x) for x in proc.stdout.split()]
-    expected = run_fmpy(built[model], 1000, 1e-3, outputs, sets)
+    expected = run_fmpy(fmus[model], 1000, 1e-3, outputs, sets)
     assert got == expected  # the same bits
     assert all(math.isfinite(v) for v in got)
 
@@ -261,7 +264,7 @@ def test_c_host_without_the_fmus_python_is_told_which_python_is_needed(built, c_
     lib = folder / "binaries" / "linux64" / "CarPlant.so"
     current = PythonRuntime.current()
     compile_python_runtime(lib, replace(current, home=str(tmp_path / "gone" / "python")))
-    args = [str(c_host), str(lib), (folder / "resources").as_uri(), "1", "0.001", "0"]
+    args = [*wrapper, str(c_host), str(lib), (folder / "resources").as_uri(), "1", "0.001", "0"]
     proc = subprocess.run(args, env=scrubbed_env(tmp_path), capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0
     assert f"runs on Python {current.version} installed at {tmp_path / 'gone' / 'python'}" in proc.stderr
@@ -282,11 +285,11 @@ def test_binary_names_its_python_and_needs_no_libstdcxx(built, tmp_path):
 
 # --- metadata that strict importers use ---------------------------------------------------------------------------
 
-def test_initial_unknowns_list_their_real_dependencies(built):
-    plant = read_model_description(str(built["CarPlant"]))
+def test_initial_unknowns_list_their_real_dependencies(fmus):
+    plant = read_model_description(str(fmus["CarPlant"]))
     deps = {u.variable.name: sorted(v.name for v in u.dependencies) for u in plant.initialUnknowns}
     assert deps == {k: sorted(v) for k, v in PLANT_INITIAL_DEPENDENCIES.items()}  # no loop through u1, u2
-    ctrl = read_model_description(str(built["IsmcController"]))
+    ctrl = read_model_description(str(fmus["IsmcController"]))
     expected = sorted(["x", "y", "theta", "phi"] + [n for n, *_ in CONTROLLER_VARIABLES])
     for u in ctrl.initialUnknowns:
         assert sorted(v.name for v in u.dependencies) == expected
@@ -294,8 +297,8 @@ def test_initial_unknowns_list_their_real_dependencies(built):
 
 @pytest.mark.parametrize("model,table,domains", [("CarPlant", PLANT_VARIABLES, PLANT_DOMAINS),
                                                  ("IsmcController", CONTROLLER_VARIABLES, CONTROLLER_DOMAINS)])
-def test_parameter_min_max_are_the_core_domains(built, model, table, domains):
-    md = read_model_description(str(built[model]))
+def test_parameter_min_max_are_the_core_domains(fmus, model, table, domains):
+    md = read_model_description(str(fmus[model]))
     variables = {v.name: v for v in md.modelVariables}
     for name, kind, *_ in table:
         v = variables[name]

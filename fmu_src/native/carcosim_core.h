@@ -14,8 +14,11 @@
 
 #include <stddef.h>
 
-#if defined(CARCOSIM_CORE_EXPORT) || !defined(__GNUC__)
+/* Inside an FMU only the fmi2* functions are exported; a test library (CARCOSIM_CORE_EXPORT) exports these too. */
+#if !defined(__GNUC__)
 #define CC_API
+#elif defined(CARCOSIM_CORE_EXPORT)
+#define CC_API __attribute__((visibility("default")))
 #else
 #define CC_API __attribute__((visibility("hidden")))
 #endif

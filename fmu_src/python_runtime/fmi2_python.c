@@ -1179,8 +1179,13 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     Py_XDECREF(bytes);
     SavedState *state = py ? calloc(1, sizeof *state) : NULL;
     if (state == NULL) {
-        if (py == NULL) st = python_failure(c, "fmi2DeSerializeFMUstate");
-        else st = fmi2Error;
+        if (py == NULL && !PyErr_ExceptionMatches(PyExc_KeyboardInterrupt)) {
+            PyErr_Clear(); /* bytes that are no state of this slave: bad input, not a defect of the FMU */
+            logf_(c, fmi2Error, "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%zu bytes)", size);
+            st = fmi2Error;
+        } else {
+            st = py == NULL ? python_failure(c, "fmi2DeSerializeFMUstate") : fmi2Error;
+        }
         Py_XDECREF(py);
     } else {
         state->magic = STATE_MAGIC;
