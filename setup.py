@@ -5,7 +5,7 @@
   source it was built from, so carcosim can tell a stale build (an editable install whose _steploop.c changed
   since) and not use it, and the ABI number of the structures it shares with cosim/kernel.py, which is written
   there once and passed in here;
-- the FMUs' sources (fmu_src/: the slaves, their readmes, the C runtime) copied into the package as
+- the FMUs' sources (fmu_src/: the slaves, their readmes, the C runtime, the native FMUs' C) copied into the package as
   carcosim/fmu_src, so that an installed carcosim (a wheel, not a checkout) can build the FMUs.
 """
 
@@ -21,7 +21,7 @@ HERE = Path(__file__).parent
 SOURCE = "src/carcosim/cosim/_steploop.c"
 DIGEST = hashlib.sha256((HERE / SOURCE).read_bytes()).hexdigest()
 ABI = re.search(r"^ABI = (\d+)", (HERE / "src/carcosim/cosim/kernel.py").read_text(), re.M).group(1)
-FMU_SOURCES = ("*.py", "*.c", "*.md")
+FMU_SOURCES = ("*.py", "*.c", "*.h", "*.md")
 
 
 class BuildPyWithFmuSources(build_py):

@@ -28,7 +28,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS_H = (0.010, 0.005, 0.002, 0.001, 0.0005, 0.00025)
-TARGETS = {"vs_libcosim": 0.25, "vs_ecos": 0.25, "overhead_us": 5.0, "vs_floor": 3.0}
+TARGETS = {"vs_libcosim": 0.25, "vs_ecos": 0.25, "overhead_us": 5.0, "vs_floor": 3.0,
+           "native_plant_us": 0.5, "native_controller_us": 1.5, "native_speedup": 50.0, "native_sweep_rate": 20.0}
 
 
 def machine() -> str:
@@ -169,6 +170,42 @@ def sweep_rates(ssp, runs=8):
     return rates
 
 
+def native_figures(ssp, native_ssp, repeats):
+    """The native FMUs against the pythonfmu ones in the same master, and libcosim and ecos on the native .ssp."""
+    tools = [
+        ("carcosim GS, pythonfmu FMUs", lambda: carcosim_run(ssp, "gauss-seidel").loop_time),
+        ("carcosim GS, native FMUs", lambda: carcosim_run(native_ssp, "gauss-seidel").loop_time),
+        ("carcosim Jacobi, native FMUs", lambda: carcosim_run(native_ssp, "jacobi").loop_time),
+        ("libcosim, native FMUs", lambda: libcosim_run(native_ssp)),
+        ("ecos, native FMUs", lambda: ecos_run(native_ssp)),
+    ]
+    times = {label: [] for label, _ in tools}
+    timed = []
+    for r in range(repeats):
+        for label, fn in tools:
+            try:
+                times[label].append(fn())
+            except ImportError:
+                continue
+            print(f"  repeat {r + 1}/{repeats}: {label}: {times[label][-1]:.4f} s", flush=True)
+        timed.append(carcosim_run(native_ssp, "gauss-seidel", timed=True))
+    calls, _ = per_call(timed)
+    return times, calls
+
+
+def native_sweep_rate(native_ssp, workers=2):
+    """Runs per second of sweeps/paper-robustness.toml on the native FMUs (every row with its metrics and checks)."""
+    from carcosim.sweep import load_spec, run_sweep
+
+    spec = load_spec(ROOT / "sweeps" / "paper-robustness.toml")
+    with tempfile.TemporaryDirectory() as d:
+        res = run_sweep(spec, native_ssp, Path(d), workers=workers, progress=False)
+        summary = res.summary
+    rate = res.ran / res.wall_time
+    print(f"  sweep paper-robustness, native FMUs, {workers} workers: {res.ran} runs, {rate:.1f} runs/s", flush=True)
+    return rate, res.ran, res.failed, summary
+
+
 def accuracy(ssp):
     """Max position error of the co-simulation against the continuous-time reference, for each h."""
     from carcosim.reference import simulate_continuous
@@ -236,6 +273,50 @@ def plot_accuracy(table, path):
     plt.close(fig)
 
 
+def native_lines(times, calls, sweep) -> list:
+    """The markdown of the native FMUs' figures, with their targets."""
+
+    def mn(label):
+        return min(times[label]) if times.get(label) else float("nan")
+
+    lines = ["", "## Native FMUs (build/native/CarIsmc.ssp): the same equations in C", "",
+             "| master | min [s] | median [s] |", "|---|---|---|"]
+    for label, v in times.items():
+        lines.append(f"| {label} | {min(v):.4f} | {statistics.median(v):.4f} |" if v
+                     else f"| {label} | not installed | |")
+    plant = calls[("plant", "fmi2DoStep")]
+    ctrl = sum(calls[("controller", c)] for c in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"))
+    speedup = mn("carcosim GS, pythonfmu FMUs") / mn("carcosim GS, native FMUs")
+    rows = [("native plant fmi2DoStep", plant, "<=", TARGETS["native_plant_us"], " µs"),
+            ("native controller: set pose + get outputs + fmi2DoStep", ctrl, "<=", TARGETS["native_controller_us"],
+             " µs"),
+            ("carcosim GS: pythonfmu FMUs / native FMUs", speedup, ">=", TARGETS["native_speedup"], "x"),
+            ("carcosim GS native / libcosim native", mn("carcosim GS, native FMUs") / mn("libcosim, native FMUs"),
+             "<=", TARGETS["vs_libcosim"], ""),
+            ("carcosim GS native / ecos native", mn("carcosim GS, native FMUs") / mn("ecos, native FMUs"), "<=",
+             TARGETS["vs_ecos"], "")]
+    if sweep is not None:
+        rows.append(("sweep paper-robustness on native FMUs, 2 workers", sweep[0], ">=", TARGETS["native_sweep_rate"],
+                     " runs/s"))
+    lines += ["", "| figure | measured | target | |", "|---|---|---|---|"]
+    for name, value, op, limit, unit in rows:
+        ok = value <= limit if op == "<=" else value >= limit
+        lines.append(f"| {name} | {value:.3g}{unit} | {op} {limit:g}{unit} | {'met' if ok else '**missed**'} |")
+    per_step_native = 1e6 * mn("carcosim GS, native FMUs") / 20000
+    lines += ["", f"The native loop costs {per_step_native:.2f} µs per step, nearly all of it inside the two FMUs' "
+              "calls (median per call, timed run: "
+              + ", ".join(f"{i} {c} {v:.3f} µs" for (i, c), v in calls.items()) + "). "
+              "The speed-up over the pythonfmu FMUs is bounded by that: the pythonfmu FMUs' own cost per step over "
+              "the natives' cost per step."]
+    if sweep is not None:
+        rate, ran, failed, summary = sweep
+        refs = ", ".join(f"{m} {e['reference_checked']} of {e['ok']}" for m, e in summary["modes"].items())
+        lines += ["", f"Sweep: {ran} runs ({failed} failed) of sweeps/paper-robustness.toml; every row carries its "
+                  f"metrics and checks; the monolithic-reference check ran on the spec's declared subset "
+                  f"(reference_every): {refs}."]
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -248,11 +329,12 @@ def main(argv=None):
         ap.error("--repeats must be >= 1")
     build = Path(args.build)
     ssp = build / "CarIsmc.ssp"
-    if not ssp.is_file():
+    native_ssp = build / "native" / "CarIsmc.ssp"
+    if not (ssp.is_file() and native_ssp.is_file()):
         from carcosim.system import build_system
 
-        print(f"building the FMUs into {build}/", flush=True)
-        build_system(build)
+        print(f"building the FMUs (both flavours) into {build}/", flush=True)
+        build_system(build, native=True)
     print(f"machine: {machine()}", flush=True)
     print("wall times (paper-ismc, 20 000 steps of 1 ms):", flush=True)
     times, missing, timed, csv = wall_times(ssp, args.repeats)
@@ -263,6 +345,9 @@ def main(argv=None):
     over_j_untimed = untimed_overhead(times["carcosim Jacobi"], timed["jacobi"])
     over_py_untimed = untimed_overhead(times["carcosim Gauss-Seidel, Python loop"], timed["python"])
     rates = {} if args.skip_sweep else sweep_rates(ssp)
+    print("native FMUs:", flush=True)
+    n_times, n_calls = native_figures(ssp, native_ssp, args.repeats)
+    n_sweep = None if args.skip_sweep else native_sweep_rate(native_ssp)
     acc, failures = ({}, {}) if args.skip_accuracy else accuracy(ssp)
 
     def stat(label):
@@ -319,6 +404,7 @@ def main(argv=None):
               "fmi2GetReal after the step (the outputs with the previous pose, which is what Jacobi exchanges) and "
               "in fmi2DoStep (the pose set since). A call from the Python loop also pays ctypes and a hand-over of "
               "the Python lock, which the C kernel keeps across its chunk of steps."]
+    lines += native_lines(n_times, n_calls, n_sweep)
     if rates:
         lines += ["", "## Sweep throughput (8 full paper-ismc runs, each co-simulated and checked)", "",
                   "| local workers | runs/s |", "|---|---|"]

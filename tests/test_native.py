@@ -190,8 +190,8 @@ def test_repr_of_a_double_is_pythons(core):
     core.cc_repr.restype = ctypes.c_char_p
     buf = ctypes.create_string_buffer(32)
     rng = random.Random(3)
-    values = [0.0, -0.0, 1.0, 20.0, 0.1, 1e-5, 1e-4, 1e15, 1e16, 1.5e16, 123456789012345678.0, 5e-324, 1.7976931348623157e308,
-              math.inf, -math.inf, math.nan, 1.5310000000000001, 0.001, 2.0**-1074 * 3]
+    values = [0.0, -0.0, 1.0, 20.0, 0.1, 1e-5, 1e-4, 1e15, 1e16, 1.5e16, 123456789012345678.0, 5e-324,
+              1.7976931348623157e308, math.inf, -math.inf, math.nan, 1.5310000000000001, 0.001, 2.0**-1074 * 3]
     values += [rng.uniform(-1e3, 1e3) for _ in range(2000)]
     values += [math.ldexp(rng.random(), rng.randint(-1074, 1023)) * rng.choice([1, -1]) for _ in range(2000)]
     for x in values:

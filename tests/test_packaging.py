@@ -23,6 +23,8 @@ def test_the_wheel_builds_validates_and_runs_outside_the_checkout(tmp_path):
     names = zipfile.ZipFile(whl).namelist()
     assert "carcosim/fmu_src/python_runtime/fmi2_python.c" in names
     assert "carcosim/fmu_src/car_plant/CarPlant.py" in names and "carcosim/fmu_src/ismc_controller/readme.md" in names
+    assert {"carcosim/fmu_src/native/carcosim_core.h", "carcosim/fmu_src/native/ismc_controller/model.h",
+            "carcosim/fmu_src/native/car_plant/model.c"} <= set(names)
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)
     py = env_dir / "bin" / "python"
@@ -33,8 +35,9 @@ def test_the_wheel_builds_validates_and_runs_outside_the_checkout(tmp_path):
     work.mkdir()
     carcosim = str(env_dir / "bin" / "carcosim")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    steps = [[carcosim, "--version"], [carcosim, "build", "--out", "b"],
+    steps = [[carcosim, "--version"], [carcosim, "build", "--native", "--out", "b"],
              [carcosim, "validate", "b/CarPlant.fmu", "b/IsmcController.fmu", "b/CarIsmc.ssp"],
+             [carcosim, "validate", "b/native/CarIsmc.ssp"],
              [carcosim, "run", "paper-ismc", "--ssp", "b/CarIsmc.ssp", "--stop", "2", "--out", "result", "--quiet"],
              [carcosim, "check", "result"]]
     for cmd in steps:

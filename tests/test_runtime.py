@@ -264,7 +264,7 @@ def test_c_host_without_the_fmus_python_is_told_which_python_is_needed(built, c_
     lib = folder / "binaries" / "linux64" / "CarPlant.so"
     current = PythonRuntime.current()
     compile_python_runtime(lib, replace(current, home=str(tmp_path / "gone" / "python")))
-    args = [*wrapper, str(c_host), str(lib), (folder / "resources").as_uri(), "1", "0.001", "0"]
+    args = [str(c_host), str(lib), (folder / "resources").as_uri(), "1", "0.001", "0"]
     proc = subprocess.run(args, env=scrubbed_env(tmp_path), capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0
     assert f"runs on Python {current.version} installed at {tmp_path / 'gone' / 'python'}" in proc.stderr

@@ -404,6 +404,12 @@ def _main(argv) -> int:
             raise
         print(f"carcosim: error: {e}", file=sys.stderr)
         return 1 if isinstance(e, SimulationError) else 2
+    except BrokenPipeError:  # 'carcosim ... | head': the reader left; say nothing more, as a shell tool does
+        try:
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - the interpreter's final flush must not fail
+        except OSError:
+            pass
+        return 141
     except OSError as e:  # an output folder that is a file, unwritable, a full disk: the environment, not a defect
         if debug:
             raise

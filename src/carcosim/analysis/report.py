@@ -139,8 +139,8 @@ def summary_markdown(summary, image_prefix="") -> str:
                      f"{q(e, 'rms_position_error_m', 'median')} | {q(e, 'rms_position_error_m', 'p95')} | "
                      f"{q(e, 'peak_position_error_m', 'median')} | {q(e, 'peak_position_error_m', 'p95')} | "
                      f"{q(e, 'chattering_u1_per_s', 'median')} | {q(e, 'chattering_u2_per_s', 'median')} |")
-    lines += ["", "Checks: every run gets every check that applies to it, except `agrees_with_reference` (the monolithic "
-              "reference recomputed in Python), which ran on "
+    lines += ["", "Checks: every run gets every check that applies to it, except `agrees_with_reference` (the "
+              "monolithic reference recomputed in Python), which ran on "
               + ", ".join(f"{e.get('reference_checked', e['ok'])} of {e['ok']} successful `{m}` runs "
                           f"({e.get('reference_pass', '?')} passed)" for m, e in summary["modes"].items())
               + " (the spec's `reference_every`); \"checks pass\" counts the checks that ran."]

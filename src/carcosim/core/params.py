@@ -262,7 +262,7 @@ class ControllerParams:
     boundary_layer: float = 0.0
     feedforward: bool = False
     max_steering: float = 1.57
-    max_heading_error: float = 2.5
+    max_heading_error: float = math.pi
     min_w1: float = 0.01
 
     def __post_init__(self):

@@ -54,7 +54,7 @@ def variables_header(spec: FmuSpec, model_description: bytes) -> str:
     root = ET.fromstring(model_description)
     rows = []
     for sv in root.iter("ScalarVariable"):
-        rows.append((int(sv.get("valueReference")), sv.get("name"), sv[0].tag, sv.get("causality"),
+        rows.append((int(sv.get("valueReference", "-1")), sv.get("name", ""), sv[0].tag, sv.get("causality"),
                      sv.get("variability") or "continuous"))
     rows.sort()
     if [r[0] for r in rows] != list(range(len(rows))):

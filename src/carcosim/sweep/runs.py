@@ -66,7 +66,11 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
             row[f"check_{c['name']}"] = "pass" if c["pass"] else "fail"
         row["checks_pass"] = all(c["pass"] for c in result)
     except CarcosimError as e:
-        row.update(status="failed", error=str(e).splitlines()[0])
+        error = str(e).splitlines()[0]
+        log = getattr(e, "log", None)
+        if log:  # the FMU's own last word says why (a refused step, a loss of control)
+            error += f" | {log[-1]}"
+        row.update(status="failed", error=error)
     except Exception as e:  # noqa: BLE001 - a sweep records every failure instead of dying on it
         row.update(status="failed", error=f"{type(e).__name__}: {e}".splitlines()[0])
     row["wall_time_s"] = time.perf_counter() - t0
