@@ -226,7 +226,7 @@ def accuracy(ssp):
                 try:
                     res = run_scenario(BUILTIN[name], ssp, None, RunSettings(coupling=coupling, step=h))
                 except SimulationError as e:  # a diverging sampled-data loop is a measurement, not a crash
-                    failures[(name, h, coupling)] = str(e).splitlines()[0]
+                    failures[(name, h, coupling)] = str(e).splitlines()[0] + (f" | {e.log[-1]}" if e.log else "")
                     err[coupling] = float("nan")
                     continue
                 cols[coupling] = v = res.columns
