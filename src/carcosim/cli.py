@@ -190,21 +190,40 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_study(args) -> int:
+    from .analysis.study import run_study
+
+    ssp = _default_ssp(args)
+    out = Path(args.out)
+    result = run_study(ssp, out, progress=not args.quiet)
+    _print_study(result, out)
+    return 0
+
+
+def _print_study(result: dict, out: Path) -> None:
+    for name, statement, measured, holds in result["predictions"]:
+        print(f"  {'holds' if holds else 'FAILS':>5}  prediction {name}: {statement}: {measured}")
+    if result["width"] is not None:
+        print(f"  boundary layer recommended by the declared rule: {result['width']:g} 1/m")
+    print(f"carcosim: wrote {out / 'study.json'}, channels.csv, boundary_layer.csv, channels.png, boundary_layer.png")
+
+
 def cmd_demo(args) -> int:
-    from .analysis import evaluate_run, plot_dir, write_report
+    from .analysis import compare_runs, evaluate_run, plot_dir, write_report
+    from .analysis.study import run_study
     from .cosim import RunSettings, run_scenario
     from .scenarios import BUILTIN
     from .system import build_system
 
     build = Path(args.build)
     ssp = _system_ssp(build, args.native)
-    if args.rebuild or not ssp.is_file():
-        print(f"carcosim: building the FMUs into {build}/")
-        paths = build_system(build, native=args.native)
-        ssp = paths["native"]["ssp"] if args.native else paths["ssp"]
+    native_ssp = _system_ssp(build, True)  # the study's many runs go through the native FMUs
+    if args.rebuild or not ssp.is_file() or not native_ssp.is_file():
+        print(f"carcosim: building the FMUs (pythonfmu and native) into {build}/")
+        build_system(build, native=True)
     out = Path(args.out)
     runs, all_ok = {}, True
-    for name in ("paper-vc", "paper-ismc", "nominal"):
+    for name in ("paper-vc", "paper-ismc", "nominal", "matched-vc", "matched-ismc"):
         folder = out / name
         res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=not args.quiet))
         ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok))
@@ -219,12 +238,22 @@ def cmd_demo(args) -> int:
         spec = load_spec(args.sweep)
         folder = out / f"sweep-{spec.name}"
         sweep = (folder, _sweep(spec, ssp, folder, args.workers, quiet=args.quiet).summary)
-    md, html_path, rows = write_report(out, runs, sweep=sweep)
+    comparisons = [compare_runs(out / f"compare-{what}.png", {"v_c alone": runs[f"{what}-vc"],
+                                                             "ISMC": runs[f"{what}-ismc"]},
+                                f"{what}: v_c alone against ISMC, with the reference")
+                   for what in ("paper", "matched")]
+    print(f"carcosim: study: each disturbance channel and the boundary layer, on {native_ssp}")
+    study = run_study(native_ssp, out / "study", progress=not args.quiet)
+    _print_study(study, out / "study")
+    md, html_path, rows = write_report(out, runs, sweep=sweep, study=(out / "study", study), comparisons=comparisons)
     for claim, _measured, verdict in rows:
         print(f"  {verdict:>15}  {claim}")
     print(f"carcosim: wrote {md} and {html_path}")
     return 0 if all_ok else 1
 
+
+BUILTIN_NAMES = ("paper-ismc", "paper-vc", "nominal", "matched-ismc", "matched-vc")  # as scenarios.BUILTIN (a test
+# checks): spelt out so that 'carcosim --help' need not import the library
 
 MAX_WORKERS = 256  # local worker processes of a sweep (each loads its own copy of the FMUs)
 
@@ -282,11 +311,11 @@ def build_parser() -> argparse.ArgumentParser:
     def scenario_args(sp, default_out, ssp_default=False):
         if ssp_default:
             sp.add_argument("scenario", metavar="SCENARIO", nargs="?", default=None,
-                            help="paper-ismc, paper-vc, nominal, or a scenario file (.toml, .ssv); default: the "
+                            help=f"{', '.join(BUILTIN_NAMES)}, or a scenario file (.toml, .ssv); default: the "
                                  "parameter set and experiment the .ssp binds")
         else:
             sp.add_argument("scenario", metavar="SCENARIO",
-                            help="paper-ismc, paper-vc, nominal, or a scenario file (.toml, .ssv)")
+                            help=f"{', '.join(BUILTIN_NAMES)}, or a scenario file (.toml, .ssv)")
         sp.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
         sp.add_argument("--step", type=_positive_float, help="communication step h in s (default 0.001)")
         sp.add_argument("--stop", type=_finite_float, help="stop time in s (default: the controller's tf)")
@@ -347,7 +376,15 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_sweep)
 
-    sp = sub.add_parser("demo", help="build if needed, run the three scenarios, write plots and report.md")
+    sp = sub.add_parser("study", help="which disturbances ISMC rejects and the boundary layer's trade-off: each "
+                                      "channel alone over a grid of amplitudes, v_c against ISMC")
+    sp.add_argument("--out", default="out/study", help="output folder (default out/study)")
+    ssp_args(sp)
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=cmd_study)
+
+    sp = sub.add_parser("demo", help="build if needed, run the five scenarios and the study, write plots and the "
+                                     "report (report.md, report.html)")
     sp.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
     sp.add_argument("--build", default="build", help="where the FMUs and the .ssp are (default build)")
     sp.add_argument("--rebuild", action="store_true", help="rebuild the FMUs even if they exist")

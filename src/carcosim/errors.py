@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 from .core.errors import CarcosimError, InvalidParameter, SingularControl
 
 __all__ = [
@@ -53,6 +55,32 @@ class SimulationError(CarcosimError):
         if self.log:
             msg += "\n  FMU log:\n" + "\n".join("    " + line for line in self.log[-20:])
         super().__init__(msg)
+
+
+class Diverged(SimulationError):
+    """The closed loop left the domain where the control law is defined (a loss of control, which the controller
+    FMU reports by refusing its step): ``time`` is the sample, ``reason`` names the quantity, its value and the
+    bound. Raised in place of the plain :class:`SimulationError` of that refused step."""
+
+    def __init__(self, failed: SimulationError, time: float, reason: str):
+        CarcosimError.__init__(self, f"the loop lost control at t = {time!r} s: {reason} (the {failed.instance} "
+                                     "refused its step; the run stops before any value overflows)")
+        self.instance, self.call, self.time, self.log = failed.instance, failed.call, time, failed.log
+        self.reason = reason
+
+    _PATTERN = re.compile(r"loss of control at t = (\S+): (.*); step refused")
+
+    @classmethod
+    def of(cls, e: SimulationError) -> "Diverged | None":
+        """The loss of control behind ``e``, read from its FMU's log, or None."""
+        for line in reversed(e.log):
+            m = cls._PATTERN.search(line)
+            if m:
+                try:
+                    return cls(e, float(m.group(1)), m.group(2))
+                except ValueError:
+                    return None
+        return None
 
 
 class ResultError(CarcosimError):

@@ -10,9 +10,16 @@ Declared once, here, before any result was looked at:
 """
 
 from .checks import CHECK_NAMES, THRESHOLDS, check_dir, checks, evaluate_run
-from .metrics import METRIC_NAMES, STEADY_FROM, chattering, metrics, position_error
-from .plots import plot_dir
-from .report import CLAIMS, summary_markdown, verdicts, write_report
+from .metrics import (
+    METRIC_DEFINITIONS, METRIC_NAMES, METRIC_UNITS, METRICS, STEADY_FROM, chattering, metrics, metrics_record,
+    position_error,
+)
+from .plots import compare_runs, plot_dir
+from .report import CLAIMS, render_html, render_markdown, summary_blocks, summary_markdown, verdicts, write_report
 
-__all__ = ["STEADY_FROM", "METRIC_NAMES", "CHECK_NAMES", "THRESHOLDS", "CLAIMS", "metrics", "checks", "evaluate_run",
-           "check_dir", "plot_dir", "write_report", "verdicts", "summary_markdown", "position_error", "chattering"]
+__all__ = [
+    "STEADY_FROM", "METRICS", "METRIC_UNITS", "METRIC_DEFINITIONS", "metrics_record", "METRIC_NAMES", "CHECK_NAMES",
+    "THRESHOLDS", "CLAIMS", "metrics", "checks", "evaluate_run", "check_dir", "plot_dir", "write_report", "verdicts",
+    "summary_markdown", "summary_blocks", "render_markdown", "render_html", "position_error", "chattering",
+    "compare_runs",
+]

@@ -11,7 +11,7 @@ from ..errors import ResultError
 from ..io.results import read_results, write_json_atomic
 from ..reference import simulate_sampled
 from ..scenarios import BUILTIN, apply_overrides
-from .metrics import metrics, position_error
+from .metrics import metrics, metrics_record, position_error
 
 THRESHOLDS = {"reference_agreement_m": 1e-9, "nominal_error_m": 1e-3}
 
@@ -76,7 +76,7 @@ def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, 
     (:func:`~carcosim.cosim.run_scenario`); print failed checks; return the checks (as written)."""
     out_dir = Path(out_dir)
     cols = read_results(out_dir)
-    write_json_atomic(out_dir / "metrics.json", metrics(cols))
+    write_json_atomic(out_dir / "metrics.json", metrics_record(metrics(cols)))
     result = checks(cols, scenario, coupling, fmi_calls_ok)
     write_json_atomic(out_dir / "checks.json", result)
     failed = [c for c in result if not c["pass"]]

@@ -30,7 +30,7 @@ def chattering(signal, time):
 
 
 def metrics(cols) -> dict:
-    """The figures of a run (units: m, 1/m, m/s, rad/s; effort in m^2/s + rad^2/s)."""
+    """The figures of a run, named, with units and definitions, in :data:`METRICS`."""
     t = cols["time"]
     w = _window(cols)
     window_from = STEADY_FROM
@@ -60,9 +60,32 @@ def metrics(cols) -> dict:
     }
 
 
-METRIC_NAMES = (
-    "steady_window_from_s", "rms_position_error_m", "peak_position_error_m", "final_position_error_m",
-    "peak_position_error_whole_run_m", "peak_abs_s1", "peak_abs_s2", "peak_abs_s1_whole_run",
-    "peak_abs_s2_whole_run", "s_at_t0", "chattering_u1_per_s", "chattering_u2_per_s", "control_effort",
-    "peak_abs_u1_mps", "peak_abs_u2_radps",
+# The one table of the metrics: (name, unit, definition). metrics.json (its "units"), the report and the sweep
+# summary take names, units and definitions from here.
+METRICS = (
+    ("steady_window_from_s", "s", "start of the steady window: 8 s, or the run's start when the run is shorter"),
+    ("rms_position_error_m", "m", "RMS over the steady window of the position error |(x, y) - (x_r, y_r)|"),
+    ("peak_position_error_m", "m", "maximum of the position error over the steady window"),
+    ("final_position_error_m", "m", "the position error at the last sample"),
+    ("peak_position_error_whole_run_m", "m", "maximum of the position error over the whole run"),
+    ("peak_abs_s1", "1/m", "maximum of |s1| (22) over the steady window"),
+    ("peak_abs_s2", "1/m", "maximum of |s2| (22) over the steady window"),
+    ("peak_abs_s1_whole_run", "1/m", "maximum of |s1| over the whole run"),
+    ("peak_abs_s2_whole_run", "1/m", "maximum of |s2| over the whole run"),
+    ("s_at_t0", "1/m", "(s1, s2) at t0: 0 exactly for ISMC, by (25)"),
+    ("chattering_u1_per_s", "m/s^2", "chattering of u1: total variation per second of u1 minus its centred "
+     "25-step moving average, over the steady window"),
+    ("chattering_u2_per_s", "rad/s^2", "chattering of u2, as for u1"),
+    ("control_effort", "m^2/s + rad^2/s", "integral of u1^2 + u2^2 over the run (u1 in m/s, u2 in rad/s: a "
+     "sum of two units, comparable between runs of one scenario only)"),
+    ("peak_abs_u1_mps", "m/s", "maximum of |u1| over the run"),
+    ("peak_abs_u2_radps", "rad/s", "maximum of |u2| over the run"),
 )
+METRIC_NAMES = tuple(name for name, *_ in METRICS)
+METRIC_UNITS = {name: unit for name, unit, _ in METRICS}
+METRIC_DEFINITIONS = {name: definition for name, _, definition in METRICS}
+
+
+def metrics_record(values: dict) -> dict:
+    """What metrics.json holds: the metrics and, under ``"units"``, the unit of each (from :data:`METRICS`)."""
+    return {**values, "units": {k: METRIC_UNITS[k] for k in values if k in METRIC_UNITS}}

@@ -6,6 +6,49 @@ from pathlib import Path
 
 from ..io.results import read_results
 
+DPI = 150  # readable figures; constrained layout: no clipped labels
+
+
+def compare_runs(path, runs: dict, title: str) -> Path:
+    """One figure that overlays runs (``{label: folder}``, e.g. v_c alone and ISMC) on the same axes, with the
+    reference: the path, the position error (log scale), u1, u2 and the sliding variables. Written to ``path``."""
+    import matplotlib  # lazy: start-up time
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # lazy: start-up time
+    import numpy as np
+
+    data = {label: read_results(folder) for label, folder in runs.items()}
+    fig, axes = plt.subplots(3, 2, figsize=(12, 10), layout="constrained")
+    first = next(iter(data.values()))
+    ax = axes[0, 0]
+    ax.plot(first["controller.x_r"], first["controller.y_r"], "k:", lw=2, label="reference")
+    for label, c in data.items():
+        ax.plot(c["plant.x"], c["plant.y"], label=label)
+    ax.set(xlabel="x [m]", ylabel="y [m]", title="path")
+    ax.axis("equal")
+    ax = axes[0, 1]
+    for label, c in data.items():
+        e = np.hypot(c["plant.x"] - c["controller.x_r"], c["plant.y"] - c["controller.y_r"])
+        ax.semilogy(c["time"], np.maximum(e, 1e-9), label=label)
+    ax.set(xlabel="t [s]", ylabel="position error [m] (log)", title="position error |(x, y) - (x_r, y_r)|")
+    for ax, col, unit in ((axes[1, 0], "u1", "m/s"), (axes[1, 1], "u2", "rad/s")):
+        for label, c in data.items():
+            ax.plot(c["time"], c[f"controller.{col}"], label=label, lw=0.8, alpha=0.8)
+        ax.set(xlabel="t [s]", ylabel=f"{col} [{unit}]", title=f"input {col}")
+    for ax, col in ((axes[2, 0], "s1"), (axes[2, 1], "s2")):
+        for label, c in data.items():
+            ax.plot(c["time"], c[f"controller.{col}"], label=label, lw=0.8)
+        ax.set(xlabel="t [s]", ylabel=f"{col} [1/m]", title=f"sliding variable {col} (22)")
+    for ax in axes.flat:
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    path = Path(path)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
 
 def plot_dir(out_dir, title=None) -> list:
     """The equivalents of the paper's Figs. 5-12 from a saved result, as PNG files in ``out_dir``."""
@@ -21,13 +64,14 @@ def plot_dir(out_dir, title=None) -> list:
     files = []
 
     def save(fig, fname):
-        fig.tight_layout()
+        for ax in fig.axes:
+            ax.grid(True, alpha=0.3)
         path = out_dir / fname
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=DPI)
         plt.close(fig)
         files.append(path)
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), layout="constrained")
     ax.plot(c["plant.x"], c["plant.y"], "b-", label="robot")
     ax.plot(c["controller.x_r"], c["controller.y_r"], "r:", label="reference")
     ax.set(xlabel="x [m]", ylabel="y [m]", title=f"{name}: x-y path (Figs. 5/8)")
@@ -35,7 +79,7 @@ def plot_dir(out_dir, title=None) -> list:
     ax.legend()
     save(fig, "path.png")
 
-    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True, layout="constrained")
     for ax, (var, ref, unit) in zip(axes, (("x", "x_r", "m"), ("y", "y_r", "m"), ("theta", "theta_r", "rad"),
                                            ("phi", "phi_r", "rad")), strict=True):
         ax.plot(t, c[f"plant.{var}"], "b-", label=var)
@@ -46,7 +90,7 @@ def plot_dir(out_dir, title=None) -> list:
     axes[-1].set_xlabel("t [s]")
     save(fig, "states.png")
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
     ax.plot(t, c["plant.x"] - c["controller.x_r"], label="e_x")
     ax.plot(t, c["plant.y"] - c["controller.y_r"], label="e_y")
     ax.set(xlabel="t [s]", ylabel="position error [m]", title=f"{name}: position error (Figs. 7/10)")
@@ -55,7 +99,7 @@ def plot_dir(out_dir, title=None) -> list:
 
     def two_panels(top, bottom, title, fname):
         """Two stacked signals of the controller: (column, label, unit) each."""
-        fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+        fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True, layout="constrained")
         for ax, (col, label, unit), color in zip(axes, (top, bottom), ("tab:blue", "tab:orange"), strict=True):
             ax.plot(t, c[f"controller.{col}"], label=label, color=color)
             ax.set_ylabel(f"{label} [{unit}]")

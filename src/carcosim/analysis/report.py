@@ -5,8 +5,10 @@ from __future__ import annotations
 import html
 import json
 from pathlib import Path
+from typing import Any
 
 from ..scenarios import BUILTIN
+from .metrics import METRIC_UNITS, METRICS
 
 CLAIMS = (
     "v_c alone: the position error does not converge (Figs. 5-7)",
@@ -49,13 +51,205 @@ def verdicts(m_vc, m_ismc, m_nom, ismc_band) -> list:
     return rows
 
 
-def write_report(out_dir, runs: dict, notes=(), sweep=None) -> tuple:
-    """Write report.md and report.html in ``out_dir`` from ``{scenario: folder}``; returns their paths.
+# --- a small document: blocks rendered as markdown and as HTML (no markdown inside the HTML) --------------------
+# ("h1"|"h2"|"h3", text), ("p", text), ("table", header, rows), ("img", src, alt), ("ul", items); text may hold
+# `code` spans.
 
-    ``sweep``: an optional ``(folder, summary)`` of :func:`carcosim.sweep.summarize`, reported with its figures.
+def _inline_html(text: str) -> str:
+    parts = str(text).split("`")
+    return "".join(f"<code>{html.escape(x)}</code>" if i % 2 else html.escape(x) for i, x in enumerate(parts))
+
+
+def render_markdown(blocks) -> str:
+    out = []
+    for b in blocks:
+        kind = b[0]
+        if kind in ("h1", "h2", "h3"):
+            out += ["#" * int(kind[1]) + " " + b[1], ""]
+        elif kind == "p":
+            out += [b[1], ""]
+        elif kind == "ul":
+            out += [f"- {x}" for x in b[1]] + [""]
+        elif kind == "img":
+            out += [f"![{b[2]}]({b[1]})", ""]
+        elif kind == "table":
+            out.append("| " + " | ".join(b[1]) + " |")
+            out.append("|" + "---|" * len(b[1]))
+            out += ["| " + " | ".join(str(c).replace("|", "\\|") for c in row) + " |" for row in b[2]]
+            out.append("")
+    return "\n".join(out)
+
+
+def render_html(blocks, title: str) -> str:
+    out = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>", f"<title>{html.escape(title)}</title>",
+           "<style>body{font-family:sans-serif;max-width:1150px;margin:auto;padding:0 1em;line-height:1.4}"
+           "table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #aaa;padding:3px 6px;"
+           "font-size:0.9em;vertical-align:top}th{background:#eee}img{max-width:100%;border:1px solid #ddd;"
+           "margin:4px 0}code{background:#f4f4f4;padding:0 2px}.verdict{background:#f6f8ff;border-left:4px solid "
+           "#36c;padding:0.5em 1em}</style></head><body>"]
+    for b in blocks:
+        kind = b[0]
+        if kind in ("h1", "h2", "h3"):
+            out.append(f"<{kind}>{_inline_html(b[1])}</{kind}>")
+        elif kind == "p":
+            cls = " class='verdict'" if len(b) > 2 and b[2] == "verdict" else ""
+            out.append(f"<p{cls}>{_inline_html(b[1])}</p>")
+        elif kind == "ul":
+            out.append("<ul>" + "".join(f"<li>{_inline_html(x)}</li>" for x in b[1]) + "</ul>")
+        elif kind == "img":
+            out.append(f"<figure><img src='{html.escape(b[1])}' alt='{html.escape(b[2])}'>"
+                       f"<figcaption>{_inline_html(b[2])}</figcaption></figure>")
+        elif kind == "table":
+            out.append("<table><tr>" + "".join(f"<th>{_inline_html(h)}</th>" for h in b[1]) + "</tr>")
+            out += ["<tr>" + "".join(f"<td>{_inline_html(c)}</td>" for c in row) + "</tr>" for row in b[2]]
+            out.append("</table>")
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+
+def _fmt(x) -> str:
+    if isinstance(x, float):
+        return f"{x:.4g}"
+    if isinstance(x, list):
+        return "[" + ", ".join(_fmt(v) for v in x) + "]"
+    return str(x)
+
+
+def _rel(folder, out_dir) -> str:
+    folder, out_dir = Path(folder), Path(out_dir)
+    return (folder.relative_to(out_dir) if folder.is_relative_to(out_dir) else folder).as_posix()
+
+
+def metrics_blocks(m: dict, names) -> list:
+    """The metrics of several runs in one table with units, and the table of definitions (from METRICS)."""
+    rows = [[f"`{name}`", unit] + [_fmt(m[k].get(name, "-")) for k in names] for name, unit, _ in METRICS]
+    return [("table", ["metric", "unit", *names], rows),
+            ("p", "Definitions (one table, `carcosim.analysis.metrics.METRICS`, also the units in metrics.json):"),
+            ("table", ["metric", "unit", "definition"], [[f"`{n}`", u, d] for n, u, d in METRICS])]
+
+
+def study_blocks(study: dict, prefix: str) -> list:
+    """Which disturbances ISMC rejects, and the boundary layer's trade-off, from :func:`~.study.run_study`."""
+    from .study import CHANNELS, WIDTH_TOLERANCE
+
+    b = study["bound"]
+    blocks = [("h2", "Which disturbances ISMC rejects"),
+              ("p", "The error state (13) is a chain in sigma-time: `zeta1' = zeta2`, `zeta2' = zeta3`, "
+                    "`zeta3' = phi + gamma W` (and zeta4..6), with the control input `W = (w1'', w2)` of (14) and an "
+                    "invertible `gamma`. A disturbance entering at the level of `zeta3'` lies in the range of `gamma`:"
+                    " it is matched, and the integral sliding mode cancels it while `M` exceeds it. One entering "
+                    "higher up the chain is unmatched: no `W` cancels it. The car's input matrix g(q) is not what "
+                    "counts: delta1 on u1 lies in its range, yet the dynamic extension (12) makes `w1` a state two "
+                    "integrators above the input `W1`."),
+              ("table", ["channel", "what", "enters at", "matched"],
+               [[c.name, c.label, f"`{c.enters}`", "yes" if c.matched else "no"] for c in CHANNELS]),
+              ("p", f"Declared bound for matched channels (prediction 2): while `M_i > |d_i|`, `|s_i| <= S_i = b + "
+                    f"2 M_i sigma_dot_max h` and `e = G s` with `G(p) = p / (p^3 + k1 p^2 + k2 p + k3)`, so the "
+                    f"position error is at most `||g||_1 sqrt(S1^2 + S2^2)` = {b['error_gain']:.4g} m x "
+                    f"sqrt({b['S1']:.4g}^2 + {b['S2']:.4g}^2) = {b['bound_m']:.3g} m (Table 1 gains, sign law, "
+                    "h = 1 ms)."),
+              ("table", ["prediction", "statement", "measured", "holds"],
+               [[n, st, me, "**yes**" if ok else "**no**"] for n, st, me, ok in study["predictions"]]),
+              ("img", f"{prefix}channels.png", "each channel alone: steady peak error against amplitude, v_c and "
+                                               "ISMC, lost control marked x")]
+    lost = [r for r in study["grid"] if r["status"] != "ok"]
+    if lost:
+        blocks.append(("p", "Runs that lost control (the controller refused its step; the run stopped there): "
+                            + "; ".join(f"{r['channel']} x{r['factor']:g} {r['controller']} at t = "
+                                        f"{_fmt(r.get('diverged_at_s', float('nan')))} s" for r in lost) + "."))
+    w, why = study["width"], study["width_numbers"]
+    blocks += [("h2", "Chattering against accuracy: the boundary layer"),
+               ("table", ["perturbation", "controller", "boundary layer [1/m]", "steady RMS error [m]",
+                          "chattering u2 [rad/s^2]"],
+                [[r["perturbation"], r["controller"], "-" if r["controller"] == "v_c" else _fmt(r["boundary_layer"]),
+                  _fmt(r.get("rms_position_error_m", r["status"])), _fmt(r.get("chattering_u2_per_s", "-"))]
+                 for r in study["widths"]]),
+               ("p", (f"Declared rule: the widest width whose steady RMS error stays within "
+                      f"{WIDTH_TOLERANCE:.2f} x the sign law's on both perturbations. It gives b = {_fmt(w)}: "
+                      + "; ".join(f"{p}: RMS {v[0]:.4g} m against {v[2]:.4g} m at b = 0, chattering of u2 "
+                                  f"{v[1]:.3g} against {v[3]:.3g} rad/s^2" for p, v in why.items()) + ".")
+                if w is not None else "No width met the declared rule."),
+               ("img", f"{prefix}boundary_layer.png", "steady RMS error against chattering of u2, one point per "
+                                                      "boundary layer, v_c alone as a star")]
+    return blocks
+
+
+def summary_blocks(summary: dict, prefix: str = "") -> list:
+    """A sweep's summary (:func:`carcosim.sweep.summarize`): per mode, the paired comparison, influence, figures."""
+    blocks = [("h2", f"Sweep `{summary['sweep']}`: {summary['runs']} runs"),
+              ("table", ["mode", "runs", "ok", "diverged", "failed", "checks pass",
+                         f"RMS error median [{METRIC_UNITS['rms_position_error_m']}]", "RMS p95",
+                         f"peak error median [{METRIC_UNITS['peak_position_error_m']}]", "peak p95",
+                         f"chattering u1 median [{METRIC_UNITS['chattering_u1_per_s']}]",
+                         f"chattering u2 median [{METRIC_UNITS['chattering_u2_per_s']}]"],
+               [[m, e["runs"], e["ok"], e.get("diverged", 0), e["failed"], e["checks_pass"],
+                 *(_fmt(e[k][st]) if e.get(k) else "-" for k, st in (
+                     ("rms_position_error_m", "median"), ("rms_position_error_m", "p95"),
+                     ("peak_position_error_m", "median"), ("peak_position_error_m", "p95"),
+                     ("chattering_u1_per_s", "median"), ("chattering_u2_per_s", "median")))]
+                for m, e in summary["modes"].items()]),
+              ("p", "Checks: every run gets every check that applies to it, except `agrees_with_reference` (the "
+                    "monolithic reference recomputed in Python), which ran on "
+                    + ", ".join(f"{e.get('reference_checked', e['ok'])} of {e['ok']} successful `{m}` runs "
+                                f"({e.get('reference_pass', '?')} passed)" for m, e in summary["modes"].items())
+                    + " (the spec's `reference_every`); \"checks pass\" counts the checks that ran.")]
+    pairs = summary.get("paired") or []
+    if pairs:
+        blocks += [("h3", "Paired comparison (the same realizations in both modes)"),
+                   ("table", ["comparison", "pairs", "better in", "fraction better (95 % interval)",
+                              "median RMS ratio", "median chattering u2 ratio"],
+                    [[f"`{p['mode']}` against `{p['against']}`", p["n"], f"{p['better']} of {p['n']}",
+                      f"{p['fraction']:.3f} ({p['ci'][0]:.3f} to {p['ci'][1]:.3f})", _fmt(p["median_rms_ratio"]),
+                      _fmt(p["median_chattering_u2_ratio"])] for p in pairs]),
+                   ("p", "Better: a lower steady RMS position error on the same realization. The interval is the "
+                         "exact (Clopper-Pearson) one of the sign test.")]
+    if summary["influence"]:
+        n = summary.get("influence_n", 0)
+        caveat = ("" if n >= summary.get("influence_min_n", 20) else
+                  f" With n = {n} (< {summary.get('influence_min_n', 20)}) these correlations mean little.")
+        blocks.append(("p", f"Influence on the RMS error (|Spearman rank correlation|, n = {n} successful runs per "
+                            f"mode, largest over the modes): "
+                            + ", ".join(f"`{k}` {v:.2f}" for k, v in sorted(summary["influence"].items(),
+                                                                            key=lambda kv: -kv[1])) + "." + caveat))
+    blocks += [("img", f"{prefix}boxplots.png", "per mode: errors and chattering (log scales), successful runs"),
+               ("img", f"{prefix}scatter.png", f"RMS error against {summary['most_influential']}, every mode")]
+    return blocks
+
+
+def summary_markdown(summary, image_prefix="") -> str:
+    """A sweep's summary as markdown (:func:`summary_blocks`)."""
+    return render_markdown(summary_blocks(summary, image_prefix))
+
+
+def verdict_paragraph(rows, study=None) -> str:
+    """The few sentences at the top of the report: what was reproduced and what the study found."""
+    counts: dict[str, int] = {}
+    for _claim, _measured, v in rows:
+        counts[v] = counts.get(v, 0) + 1
+    text = (f"Of the paper's {len(rows)} claims, {counts.get('reproduced', 0)} are reproduced, "
+            f"{counts.get('partly', 0)} partly and {counts.get('not reproduced', 0)} not. ISMC does not drive the "
+            "error of the paper's perturbation (36) to zero: P1 and P2 enter dx/dt and dy/dt directly, above the "
+            "control input in the error chain (unmatched).")
+    if study is not None:
+        held = [n for n, _s, _m, ok in study["predictions"] if ok]
+        text += (f" A disturbance that enters where the input does (matched: P4, delta2 on the steering rate) "
+                 f"is rejected: ISMC stays within the declared bound {study['bound']['bound_m']:.2g} m while v_c "
+                 f"alone's error grows with the amplitude; {len(held)} of {len(study['predictions'])} declared "
+                 "predictions hold. Both loops lose control when a disturbance outgrows the control authority "
+                 "near t0, where `u = w sigma_dot` vanishes.")
+        if study["width"] is not None:
+            text += (f" A boundary layer of {study['width']:g} 1/m keeps the accuracy of the sign law (within 10 %) "
+                     "and reduces the chattering of u2.")
+    return text
+
+
+def write_report(out_dir, runs: dict, notes=(), sweep=None, study=None, comparisons=()) -> tuple:
+    """Write report.md and report.html in ``out_dir``; returns ``(md path, html path, claim rows)``.
+
+    ``runs``: ``{scenario: folder}`` (paper-vc, paper-ismc and nominal at least); ``sweep``: an optional
+    ``(folder, summary)``; ``study``: an optional ``(folder, result of run_study)``; ``comparisons``: figures that
+    overlay v_c and ISMC, as paths.
     """
-
-
     out_dir = Path(out_dir)
     m = {k: json.loads((Path(v) / "metrics.json").read_text()) for k, v in runs.items()}
     ch = {k: json.loads((Path(v) / "checks.json").read_text()) for k, v in runs.items()}
@@ -64,90 +258,40 @@ def write_report(out_dir, runs: dict, notes=(), sweep=None) -> tuple:
     sigma_dot_max = abs(c.path.x_final - c.path.x_start) * 1.875 / (c.path.tf - c.path.t0)
     band = 2 * max(c.M1, c.M2) * sigma_dot_max * sc.step
     rows = verdicts(m["paper-vc"], m["paper-ismc"], m["nominal"], band)
-    lines = ["# carcosim: reproduction of the paper", "",
-             "Co-simulation of CarPlant.fmu and IsmcController.fmu by carcosim's master (Gauss-Seidel, h = 1 ms), "
-             "scenarios `paper-vc`, `paper-ismc`, `nominal`. Thresholds and definitions are declared in "
-             "`carcosim.analysis` (steady window t >= 8 s). Nothing was tuned toward a verdict.", "",
-             "## Claims", "", "| claim | measured | verdict |", "|---|---|---|"]
-    lines += [f"| {a} | {b} | **{v}** |" for a, b, v in rows]
-    lines += ["", "## Metrics", "", "| metric | " + " | ".join(runs) + " |", "|---|" + "---|" * len(runs)]
-    for key in m["paper-ismc"]:
-        vals = []
-        for k in runs:
-            x = m[k][key]
-            vals.append(f"{x:.4g}" if isinstance(x, float) else str(x))
-        lines.append(f"| {key} | " + " | ".join(vals) + " |")
-    lines += ["", "## Checks", ""]
-    for k in runs:
-        lines.append(f"- `{k}`: " + ", ".join(f"{x['name']} {'pass' if x['pass'] else 'FAIL'}" for x in ch[k]))
-    lines += ["", "## Figures", ""]
-    for k, folder in runs.items():
-        rel = Path(folder).relative_to(out_dir) if Path(folder).is_relative_to(out_dir) else Path(folder)
-        for f in ("path", "states", "error", "inputs", "sliding"):
-            lines.append(f"![{k} {f}]({rel.as_posix()}/{f}.png)")
-        lines.append("")
-    sweep_rel = None
+    study_result: Any = study[1] if study is not None else None
+    blocks = [("h1", "carcosim: the paper reproduced, and beyond it"),
+              ("p", verdict_paragraph(rows, study_result), "verdict"),
+              ("p", "Co-simulation of CarPlant.fmu and IsmcController.fmu by carcosim's master (Gauss-Seidel, "
+                    "h = 1 ms). Thresholds and definitions are declared in `carcosim.analysis` (steady window "
+                    "t >= 8 s) and `carcosim.analysis.study`. Nothing was tuned toward a verdict."),
+              ("h2", "The paper's claims"), ("table", ["claim", "measured", "verdict"],
+                                            [[a, b, f"**{v}**"] for a, b, v in rows])]
+    if comparisons:
+        blocks.append(("h2", "v_c alone against ISMC"))
+        blocks += [("img", _rel(f, out_dir), Path(f).stem.replace("-", " ")) for f in comparisons]
+    if study is not None:
+        blocks += study_blocks(study_result, f"{_rel(study[0], out_dir)}/")
+    blocks += [("h2", "Metrics"), *metrics_blocks(m, list(runs)),
+               ("h2", "Checks"), ("table", ["scenario", "check", "result", "value", "threshold"],
+                                  [[k, f"`{x['name']}`", "pass" if x["pass"] else "**FAIL**", _fmt(x["value"]),
+                                    _fmt(x["threshold"])] for k in runs for x in ch[k]])]
     if sweep is not None:
         folder, summary = sweep
-        sweep_rel = (Path(folder).relative_to(out_dir) if Path(folder).is_relative_to(out_dir)
-                     else Path(folder)).as_posix()
-        lines += ["## Robustness", "", summary_markdown(summary, image_prefix=f"{sweep_rel}/"),
-                  f"Every run's row: [{sweep_rel}/runs.csv]({sweep_rel}/runs.csv); "
-                  f"summary: [{sweep_rel}/summary.md]({sweep_rel}/summary.md).", ""]
+        prefix = f"{_rel(folder, out_dir)}/"
+        blocks += [("h2", "Robustness"), *summary_blocks(summary, prefix),
+                   ("p", f"Every run's row: `{prefix}runs.csv`; the summary: `{prefix}summary.md`.")]
     else:
-        lines += ["## Robustness", "", "No sweep in this report: `carcosim demo --sweep sweeps/paper-robustness.toml` "
-                  "adds v_c alone against ISMC over 200 realizations of the perturbation and the initial error.", ""]
-    lines += list(notes)
-    md = "\n".join(lines) + "\n"
-    md_path = out_dir / "report.md"
-    md_path.write_text(md, encoding="utf-8")
-    body = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>carcosim report</title>",
-            "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}td,th{border:1px solid #999;"
-            "padding:4px}table{border-collapse:collapse}</style></head><body>",
-            "<h1>carcosim: reproduction of the paper</h1><h2>Claims</h2><table><tr><th>claim</th><th>measured</th>"
-            "<th>verdict</th></tr>"]
-    body += [f"<tr><td>{html.escape(a)}</td><td>{html.escape(b)}</td><td><b>{v}</b></td></tr>" for a, b, v in rows]
-    body.append("</table><h2>Figures</h2>")
+        blocks += [("h2", "Robustness"), ("p", "No sweep in this report: `carcosim demo --sweep "
+                                               "sweeps/paper-robustness.toml` adds v_c alone against ISMC over 200 "
+                                               "realizations of the perturbation and the initial error.")]
+    blocks.append(("h2", "Figures of each run"))
     for k, folder in runs.items():
-        rel = Path(folder).relative_to(out_dir) if Path(folder).is_relative_to(out_dir) else Path(folder)
-        body.append(f"<h3>{k}</h3>")
-        body += [f"<img src='{rel.as_posix()}/{f}.png' width='480'>" for f in ("path", "states", "error", "inputs",
-                                                                               "sliding")]
-    if sweep_rel is not None:
-        body.append(f"<h2>Robustness sweep</h2><p><a href='{sweep_rel}/summary.md'>summary</a>, "
-                    f"<a href='{sweep_rel}/runs.csv'>every run</a></p>")
-        body += [f"<img src='{sweep_rel}/{f}' width='900'>" for f in ("boxplots.png", "scatter.png")]
-    body.append(f"<h2>Full report</h2><pre>{html.escape(md)}</pre></body></html>")
+        blocks.append(("h3", k))
+        blocks += [("img", f"{_rel(folder, out_dir)}/{f}.png", f"{k}: {f}")
+                   for f in ("path", "states", "error", "inputs", "sliding")]
+    blocks += [("p", n) for n in notes]
+    md_path = out_dir / "report.md"
+    md_path.write_text(render_markdown(blocks), encoding="utf-8")
     html_path = out_dir / "report.html"
-    html_path.write_text("\n".join(body), encoding="utf-8")
+    html_path.write_text(render_html(blocks, "carcosim report"), encoding="utf-8")
     return md_path, html_path, rows
-
-
-def summary_markdown(summary, image_prefix="") -> str:
-    """A sweep's summary (:func:`carcosim.sweep.summarize`) as markdown: the table per mode, the influence
-    of each varied parameter, the figures (under ``image_prefix``)."""
-    lines = [f"## Sweep `{summary['sweep']}`: {summary['runs']} runs", "",
-             "| mode | runs | ok | failed | checks pass | RMS error median [m] | RMS p95 [m] | peak error median [m] "
-             "| peak p95 [m] | chattering u1 median [m/s^2] | chattering u2 median [rad/s^2] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-
-    def q(entry, key, stat):
-        return f"{entry[key][stat]:.4g}" if entry.get(key) else "-"
-
-    for m, e in summary["modes"].items():
-        lines.append(f"| {m} | {e['runs']} | {e['ok']} | {e['failed']} | {e['checks_pass']} | "
-                     f"{q(e, 'rms_position_error_m', 'median')} | {q(e, 'rms_position_error_m', 'p95')} | "
-                     f"{q(e, 'peak_position_error_m', 'median')} | {q(e, 'peak_position_error_m', 'p95')} | "
-                     f"{q(e, 'chattering_u1_per_s', 'median')} | {q(e, 'chattering_u2_per_s', 'median')} |")
-    lines += ["", "Checks: every run gets every check that applies to it, except `agrees_with_reference` (the "
-              "monolithic reference recomputed in Python), which ran on "
-              + ", ".join(f"{e.get('reference_checked', e['ok'])} of {e['ok']} successful `{m}` runs "
-                          f"({e.get('reference_pass', '?')} passed)" for m, e in summary["modes"].items())
-              + " (the spec's `reference_every`); \"checks pass\" counts the checks that ran."]
-    if summary["influence"]:
-        lines += ["", "Influence on the RMS error (|Spearman rank correlation|): "
-                  + ", ".join(f"`{k}` {v:.2f}" for k, v in sorted(summary["influence"].items(),
-                                                                  key=lambda kv: -kv[1])), ""]
-    lines += [f"![box plots]({image_prefix}boxplots.png)", "",
-              f"![RMS error against {summary['most_influential']}]({image_prefix}scatter.png)", ""]
-    return "\n".join(lines)

@@ -6,7 +6,7 @@ import time as _time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import CarcosimError
+from ..errors import CarcosimError, Diverged, SimulationError
 from ..io.results import clear_run_files, mark_run_failed, write_run_record
 from ..options import Coupling, Engine, choice
 from ..ssp import read_system
@@ -108,13 +108,17 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
                 bar.close()
         wall = _time.perf_counter() - t0
     except (CarcosimError, KeyboardInterrupt) as e:
+        diverged = Diverged.of(e) if isinstance(e, SimulationError) else None
         if out_dir is not None and Path(out_dir).is_dir():  # a failed run says so, why and when
             when = getattr(e, "time", None)
             if when is None and ex is not None:
                 when = sc.start + ex.steps_done * sc.step
-            reason = str(e) or ("interrupted" if isinstance(e, KeyboardInterrupt) else type(e).__name__)
+            reason = str(diverged or e) or ("interrupted" if isinstance(e, KeyboardInterrupt) else type(e).__name__)
             write_run_record(out_dir, sc, settings.coupling, False)
-            mark_run_failed(out_dir, reason, when)
+            mark_run_failed(out_dir, reason, when,
+                            diverged=(diverged.time, diverged.reason) if diverged is not None else None)
+        if diverged is not None:
+            raise diverged from e
         raise
     finally:
         system.close()

@@ -119,20 +119,29 @@ def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str 
     write_json_atomic(Path(out_dir) / "run.json", record)
 
 
-def mark_run_failed(out_dir, error: str, time: float | None = None) -> None:
+def mark_run_failed(out_dir, error: str, time: float | None = None, diverged=None) -> None:
     """Make ``out_dir`` hold a failed run, never something that looks finished: metrics and checks removed,
     results.csv renamed results.incomplete.csv, and run.json (if the run wrote one) saying ``"status": "failed"``
-    with ``failure = {"error", "time"}``. A record already marked failed keeps its first, more precise reason."""
+    with ``failure = {"error", "time"}``. A record already marked failed keeps its first, more precise reason.
+
+    ``diverged``: ``(time, reason)`` of a loss of control; the metrics then say so (``metrics.json`` holds
+    ``diverged_at_s`` and ``diverged``, nothing else) and run.json's failure carries ``diverged_at_s``."""
     out_dir = Path(out_dir)
     for name in ("metrics.json", "checks.json"):
         (out_dir / name).unlink(missing_ok=True)
+    if diverged is not None:
+        write_json_atomic(out_dir / "metrics.json", {"status": "diverged", "diverged_at_s": diverged[0],
+                                                     "diverged": diverged[1]})
     if (out_dir / RESULTS_NAME).is_file():
         (out_dir / RESULTS_NAME).replace(out_dir / INCOMPLETE_NAME)
     path = out_dir / "run.json"
     if path.is_file():
         record = json.loads(path.read_text(encoding="utf-8"))
         if record.get("status") != "failed":
-            record.update(status="failed", failure={"error": error, "time": time})
+            failure = {"error": error, "time": time}
+            if diverged is not None:
+                failure["diverged_at_s"] = diverged[0]
+            record.update(status="failed", failure=failure)
             write_json_atomic(path, record)
 
 

@@ -55,7 +55,7 @@ def _damaged(row: dict, columns) -> bool:
     """A row that is not a whole record of a finished run: missing or extra cells, an unknown status."""
     if None in row or any(row.get(c) is None for c in columns):
         return True
-    if row["status"] not in ("ok", "failed") or not row["realization"].isdigit():
+    if row["status"] not in ("ok", "failed", "diverged") or not row["realization"].isdigit():
         return True
     try:
         float(row["wall_time_s"])

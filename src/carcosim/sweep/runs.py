@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..analysis import CHECK_NAMES, METRIC_NAMES, checks, metrics
 from ..cosim import run_scenario
-from ..errors import CarcosimError
+from ..errors import CarcosimError, Diverged
 from ..scenarios import apply_overrides, split_name
 from .sampling import Run
 from .spec import FIXED_COLUMNS, SweepSpec
@@ -70,7 +70,7 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
         log = getattr(e, "log", None)
         if log:  # the FMU's own last word says why (a refused step, a loss of control)
             error += f" | {log[-1]}"
-        row.update(status="failed", error=error)
+        row.update(status="diverged" if isinstance(e, Diverged) else "failed", error=error)
     except Exception as e:  # noqa: BLE001 - a sweep records every failure instead of dying on it
         row.update(status="failed", error=f"{type(e).__name__}: {e}".splitlines()[0])
     row["wall_time_s"] = time.perf_counter() - t0

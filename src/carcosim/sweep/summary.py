@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis import summary_markdown
+from ..analysis import METRIC_UNITS, summary_markdown
 from ..io.results import write_json_atomic
 from .runlog import read_rows
 from .spec import SUMMARY_METRICS, SweepSpec
@@ -35,6 +35,7 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
     for m in modes:
         mine = [r for r in rows if r["mode"] == m]
         entry = {"runs": len(mine), "ok": len(ok[m]), "failed": len(mine) - len(ok[m]),
+                 "diverged": sum(r["status"] == "diverged" for r in mine),
                  "checks_pass": sum(r.get("checks_pass") == "true" for r in ok[m]),
                  "reference_checked": sum(r.get("check_agrees_with_reference") in ("pass", "fail") for r in ok[m]),
                  "reference_pass": sum(r.get("check_agrees_with_reference") == "pass" for r in ok[m])}
@@ -45,6 +46,9 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
                            "median": float(np.median(x)), "mean": float(x.mean()),
                            "p95": float(np.percentile(x, 95)), "max": float(x.max())} if len(x) else None)
         summary["modes"][m] = entry
+    summary["paired"] = _paired(rows, modes)
+    summary["influence_n"] = min((len(ok[m]) for m in modes), default=0)
+    summary["influence_min_n"] = MIN_INFLUENCE_N
     for v in spec.varied:
         best = 0.0
         for m in modes:
@@ -63,6 +67,36 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
     return summary
 
 
+MIN_INFLUENCE_N = 20  # below it, a rank correlation is reported with a caveat
+
+
+def _paired(rows, modes) -> list:
+    """Each later mode against the first, on the realizations where both ran: how often it has the lower steady
+    RMS error, the exact sign-test interval of that fraction, the median ratios of RMS error and chattering of u2."""
+    from scipy.stats import binomtest  # lazy: start-up time
+
+    out: list[dict] = []
+    if len(modes) < 2:
+        return out
+    by = {(r["realization"], r["mode"]): r for r in rows if r["status"] == "ok"}
+    first = modes[0]
+    for m in modes[1:]:
+        pairs = [(by[(k, first)], by[(k, m)]) for k, mode in by if mode == m and (k, first) in by]
+        n = len(pairs)
+        if n == 0:
+            continue
+        rms = [(_float(b["rms_position_error_m"]), _float(a["rms_position_error_m"])) for a, b in pairs]
+        better = sum(x < y for x, y in rms)
+        ci = binomtest(better, n).proportion_ci(confidence_level=0.95, method="exact")
+        chat = [_float(b["chattering_u2_per_s"]) / _float(a["chattering_u2_per_s"]) for a, b in pairs
+                if _float(a["chattering_u2_per_s"]) > 0]
+        out.append({"mode": m, "against": first, "n": n, "better": better, "fraction": better / n,
+                    "ci": [float(ci.low), float(ci.high)],
+                    "median_rms_ratio": float(np.median([x / y for x, y in rms if y > 0])),
+                    "median_chattering_u2_ratio": float(np.median(chat)) if chat else math.nan})
+    return out
+
+
 def _spearman(a, b) -> float:
 
     ra = np.argsort(np.argsort(a)).astype(float)
@@ -77,29 +111,31 @@ def _plots(out_dir, spec, ok, summary):
     import matplotlib.pyplot as plt  # lazy: start-up time
 
     modes = list(ok)
-    labels = {"rms_position_error_m": "RMS position error [m]", "peak_position_error_m": "peak position error [m]",
-              "chattering_u1_per_s": "chattering u1 [m/s^2]", "chattering_u2_per_s": "chattering u2 [rad/s^2]"}
-    fig, axes = plt.subplots(1, len(SUMMARY_METRICS), figsize=(4 * len(SUMMARY_METRICS), 4))
+    names = {"rms_position_error_m": "RMS position error", "peak_position_error_m": "peak position error",
+             "chattering_u1_per_s": "chattering u1", "chattering_u2_per_s": "chattering u2"}
+    labels = {k: f"{v} [{METRIC_UNITS[k]}]" for k, v in names.items()}  # units from the one table
+    fig, axes = plt.subplots(1, len(SUMMARY_METRICS), figsize=(4 * len(SUMMARY_METRICS), 4.2), layout="constrained")
     for ax, key in zip(axes, SUMMARY_METRICS, strict=True):
         data = [np.array([_float(r[key]) for r in ok[m]]) for m in modes]
-        data = [d[np.isfinite(d)] if len(d) else np.array([np.nan]) for d in data]
-        ax.boxplot(data)
+        data = [d[np.isfinite(d) & (d > 0)] if len(d) else np.array([np.nan]) for d in data]
+        ax.boxplot([d if len(d) else np.array([np.nan]) for d in data])
+        ax.set_yscale("log")  # v_c's chattering is orders of magnitude below ISMC's
         ax.set_xticks(range(1, len(modes) + 1), modes)
-        ax.set(title=labels[key], ylabel=labels[key])
-    fig.suptitle(f"sweep {spec.name}: steady window (t >= 8 s), successful runs")
-    fig.tight_layout()
-    fig.savefig(out_dir / "boxplots.png", dpi=100)
+        ax.set(title=labels[key], ylabel=f"{labels[key]} (log)")
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle(f"sweep {spec.name}: steady window (t >= 8 s), successful runs of each mode")
+    fig.savefig(out_dir / "boxplots.png", dpi=150)
     plt.close(fig)
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), layout="constrained")
     p = summary["most_influential"]
     for m in modes:
         if p is not None:
             ax.plot([_float(r[p]) for r in ok[m]], [_float(r["rms_position_error_m"]) for r in ok[m]], "o",
                     ms=3, label=m)
-    ax.set(xlabel=p or "(nothing varied)", ylabel="RMS position error [m]",
-           title=f"sweep {spec.name}: RMS error against the most influential parameter")
+    ax.set(xlabel=p or "(nothing varied)", ylabel="steady RMS position error [m]",
+           title=f"sweep {spec.name}: RMS error against the most influential parameter, every mode")
+    ax.grid(True, alpha=0.3)
     if modes and p is not None:
-        ax.legend()
-    fig.tight_layout()
-    fig.savefig(out_dir / "scatter.png", dpi=100)
+        ax.legend(title="mode")
+    fig.savefig(out_dir / "scatter.png", dpi=150)
     plt.close(fig)

@@ -1,0 +1,318 @@
+"""Beyond the paper: which disturbances ISMC rejects, how large they may be before the loop fails, and what its
+chattering costs. Co-simulated through an .ssp (the native one is fast), written as tables, figures and markdown.
+
+Declared before any result of it was looked at (docs/equations.md, "Which disturbances ISMC rejects"):
+
+- **Where each channel enters.** In sigma-time the error state (13) is a chain ``zeta1' = zeta2 + ...``,
+  ``zeta2' = zeta3 + ...``, ``zeta3' = phi + gamma W + ...`` (and the same for zeta4..6), with the control input
+  ``W = (w1'', w2)`` of (14) and an invertible ``gamma``. A disturbance that enters at the level of ``zeta3'``,
+  ``zeta6'`` lies in the range of ``gamma``: it is *matched*, and the integral sliding mode can cancel it while
+  ``M`` exceeds it. One that enters higher up the chain is *unmatched*: no choice of ``W`` cancels it.
+  P1, P2 (on dx/dt, dy/dt) and delta1 (on u1, hence on dx/dt, dy/dt, dtheta/dt) enter at ``zeta1'``, P3 (on
+  dtheta/dt) at ``zeta2'``: unmatched. P4 and delta2 (on dphi/dt) enter through ``tan(phi)`` at ``zeta3'``:
+  matched. delta1 lies in the range of the car's input matrix g(q), yet is unmatched for the controller: the
+  dynamic extension (12) makes ``w1`` a state two integrators above its input ``W1``.
+- **Prediction 1** (unmatched): at every amplitude where both loops keep control, ISMC's steady RMS error is at
+  least half of v_c's: ISMC does not reject these channels.
+- **Prediction 2** (matched): while the sliding condition ``M_i > |d_i|`` holds, ``s' = v_disc + d`` keeps
+  ``|s_i| <= S_i = b + 2 M_i sigma_dot_max h`` (the boundary layer b, plus one step of the held switching term),
+  and since ``e''' + k1 e'' + k2 e' + k3 e = s'`` the error is ``e = G s`` with ``G(p) = p / (p^3 + k1 p^2 + k2 p
+  + k3)``, so ``|e_i| <= ||g||_1 S_i``, ``||g||_1`` the L1 norm of G's impulse response. ISMC's steady peak
+  position error stays below ``||g||_1 sqrt(S1^2 + S2^2)`` at every amplitude where it keeps control.
+- **Prediction 3** (matched): v_c alone has no such bound: its error grows with the amplitude, and at the
+  matched-* scenarios' amplitude it exceeds ISMC's bound.
+- **The boundary layer's width**: recommend the widest width whose steady RMS error stays within 10 % of the sign
+  law's (b = 0) on both the paper's perturbation and the matched one.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core.params import ActuatorDisturbance, Perturbation
+from ..cosim import RunSettings, run_scenario
+from ..errors import CarcosimError, Diverged
+from ..io.results import write_json_atomic
+from ..scenarios import BUILTIN, MATCHED_DISTURBANCE, Scenario
+from .metrics import METRIC_UNITS, metrics
+
+__all__ = ["CHANNELS", "FACTORS", "WIDTHS", "Channel", "run_study", "matched_bound", "error_gain"]
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One disturbance channel: its name, what it is, the plant parameter of its amplitude and its reference value,
+    where it enters the error chain, and whether that is matched."""
+
+    name: str
+    label: str
+    amplitude: str
+    base: float
+    unit: str
+    enters: str
+    matched: bool
+
+    def plant(self, amplitude: float):
+        """The nominal car (on the reference, nothing else disturbing it) with this channel alone at ``amplitude``."""
+        p = BUILTIN["nominal"].plant
+        if self.amplitude in ("a_u1", "a_u2"):
+            act = replace(MATCHED_DISTURBANCE, **{"a_u2": 0.0, self.amplitude: amplitude})
+            return replace(p, actuator=act)
+        fields: dict[str, Any] = {f"on{k}": f"a{k}" == self.amplitude for k in range(1, 5)}
+        fields[self.amplitude] = amplitude
+        return replace(p, perturbation=replace(Perturbation(), enabled=True, **fields), actuator=ActuatorDisturbance())
+
+
+CHANNELS = (
+    Channel("P1", "P1 = a1 sin(5 t) sin(theta) cos(theta) on dx/dt", "a1", 1.5, "m/s", "zeta1'", False),
+    Channel("P2", "P2 = a2 cos(5 t) cos(theta) sin(theta) on dy/dt", "a2", 1.5, "m/s", "zeta4'", False),
+    Channel("P3", "P3 = a3 sin(20 t) on dtheta/dt", "a3", 0.1, "rad/s", "zeta2', zeta5'", False),
+    Channel("P4", "P4 = a4 sin(10 t) on dphi/dt", "a4", 0.01, "rad/s", "zeta3', zeta6' (as W)", True),
+    Channel("delta1", "delta1 = a_u1 sin(3 t) on u1", "a_u1", 0.2, "m/s", "zeta1', zeta4'", False),
+    Channel("delta2", "delta2 = a_u2 sin(2 t) on u2", "a_u2", 1.0, "rad/s", "zeta3', zeta6' (as W)", True),
+)
+FACTORS = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0)  # amplitudes: these times each channel's reference value
+WIDTHS = (0.0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0)  # boundary layers, in 1/m (0: sign)
+WIDTH_TOLERANCE = 1.10  # the recommended width keeps the steady RMS error within 10 % of the sign law's
+
+
+def error_gain(k1: float, k2: float, k3: float) -> float:
+    """``||g||_1``: the L1 norm of the impulse response of ``p / (p^3 + k1 p^2 + k2 p + k3)`` (in sigma, m)."""
+    poles = np.roots([1.0, k1, k2, k3])
+    if np.max(poles.real) >= 0:
+        raise CarcosimError(f"k = ({k1}, {k2}, {k3}) is not Hurwitz")
+    residues = [p / np.prod([p - q for j, q in enumerate(poles) if j != i]) for i, p in enumerate(poles)]
+    span = 40.0 / float(np.min(-poles.real))  # e^-40 of the slowest mode remains
+    sigma = np.linspace(0.0, span, 400_001)
+    g = np.real(sum(r * np.exp(p * sigma) for r, p in zip(residues, poles, strict=True)))
+    return float(np.sum(np.abs(g[:-1]) + np.abs(g[1:])) * 0.5 * (sigma[1] - sigma[0]))
+
+
+def matched_bound(scenario: Scenario) -> dict:
+    """Prediction 2's bound for ``scenario``'s gains, boundary layer, path and step: ``||g||_1``, ``S1``, ``S2``
+    and the bound on the position error in m."""
+    c = scenario.controller
+    sigma_dot_max = abs(c.path.x_final - c.path.x_start) * 1.875 / (c.path.tf - c.path.t0)  # max of 30 t^2 (1-t)^2
+    gain = error_gain(c.k1, c.k2, c.k3)
+    s1 = c.boundary_layer + 2.0 * c.M1 * sigma_dot_max * scenario.step
+    s2 = c.boundary_layer + 2.0 * c.M2 * sigma_dot_max * scenario.step
+    return {"error_gain": gain, "S1": s1, "S2": s2, "bound_m": gain * math.hypot(s1, s2),
+            "sigma_dot_max": sigma_dot_max}
+
+
+def _run(scenario: Scenario, ssp) -> dict:
+    """One co-simulation in memory: its metrics, or how it failed."""
+    try:
+        res = run_scenario(scenario, ssp, None, RunSettings())
+    except Diverged as e:
+        return {"status": "diverged", "diverged_at_s": e.time, "reason": e.reason}
+    except CarcosimError as e:
+        return {"status": "failed", "reason": str(e).splitlines()[0]}
+    m = metrics(res.columns)
+    return {"status": "ok", **{k: m[k] for k in ("rms_position_error_m", "peak_position_error_m",
+                                                   "chattering_u2_per_s", "peak_abs_s1", "peak_abs_s2")}}
+
+
+def _controllers(base: Scenario):
+    for name, ismc in (("v_c", False), ("ISMC", True)):
+        yield name, replace(base, controller=replace(base.controller, ismc=ismc))
+
+
+def channel_grid(ssp, factors=FACTORS, progress=None) -> list:
+    """Each channel alone, at each amplitude, under v_c alone and under ISMC: one row each."""
+    rows = []
+    for ch in CHANNELS:
+        for f in factors:
+            amp = f * ch.base
+            base = Scenario(f"{ch.name} x{f:g}", ch.plant(amp), BUILTIN["nominal"].controller)
+            for ctrl, sc in _controllers(base):
+                rows.append({"channel": ch.name, "matched": ch.matched, "factor": f, "amplitude": amp,
+                             "unit": ch.unit, "controller": ctrl, **_run(sc, ssp)})
+                if progress:
+                    progress()
+    return rows
+
+
+def width_sweep(ssp, widths=WIDTHS, progress=None) -> list:
+    """ISMC at each boundary-layer width on the paper's perturbation and on the matched one; v_c alone as a point."""
+    rows = []
+    for label, ismc_name, vc_name in (("paper (36)", "paper-ismc", "paper-vc"),
+                                      ("matched delta2", "matched-ismc", "matched-vc")):
+        for b in widths:
+            sc = BUILTIN[ismc_name]
+            sc = replace(sc, controller=replace(sc.controller, boundary_layer=b))
+            rows.append({"perturbation": label, "controller": "ISMC", "boundary_layer": b, **_run(sc, ssp)})
+            if progress:
+                progress()
+        rows.append({"perturbation": label, "controller": "v_c", "boundary_layer": float("nan"),
+                     **_run(BUILTIN[vc_name], ssp)})
+    return rows
+
+
+def predictions(grid: list, bound: dict) -> list:
+    """The declared predictions, each with what the numbers say: (name, statement, measured, holds)."""
+    out = []
+    by = {(r["channel"], r["factor"], r["controller"]): r for r in grid}
+    ratios: list = []
+    worst: Any = None
+    for ch in (c for c in CHANNELS if not c.matched):
+        for f in FACTORS:
+            vc, sm = by.get((ch.name, f, "v_c")), by.get((ch.name, f, "ISMC"))
+            if vc and sm and vc["status"] == sm["status"] == "ok" and vc["rms_position_error_m"] > 0:
+                r = sm["rms_position_error_m"] / vc["rms_position_error_m"]
+                ratios.append(r)
+                if worst is None or r < worst[0]:
+                    worst = (r, ch.name, f)
+    out.append(("1 unmatched", "ISMC's steady RMS error >= 0.5 x v_c's on P1, P2, P3, delta1 (not rejected)",
+                f"ISMC / v_c RMS ratio from {min(ratios):.3g} ({worst[1]} x{worst[2]:g}) to {max(ratios):.3g} "
+                f"over {len(ratios)} pairs" if ratios else "no pair ran", bool(ratios) and min(ratios) >= 0.5))
+    peaks = [(r["peak_position_error_m"], r["channel"], r["factor"]) for r in grid
+             if r["matched"] and r["controller"] == "ISMC" and r["status"] == "ok"]
+    lost = [(r["channel"], r["factor"]) for r in grid if r["matched"] and r["controller"] == "ISMC"
+            and r["status"] != "ok"]
+    top: Any = max(peaks) if peaks else None
+    out.append(("2 matched, ISMC", f"ISMC's steady peak error <= ||g||_1 sqrt(S1^2 + S2^2) = {bound['bound_m']:.3g} m "
+                "on P4 and delta2 wherever it keeps control",
+                (f"largest {top[0]:.3g} m ({top[1]} x{top[2]:g}) over {len(peaks)} runs" if top else "no run")
+                + (f"; lost control at {', '.join(f'{c} x{f:g}' for c, f in lost)}" if lost else ""),
+                bool(peaks) and top[0] <= bound["bound_m"]))
+    d2 = [by[("delta2", f, "v_c")] for f in FACTORS]
+    ok = [r for r in d2 if r["status"] == "ok"]
+    at_scenario = by[("delta2", 1.0, "v_c")]
+    grows = len(ok) >= 2 and all(b["peak_position_error_m"] > a["peak_position_error_m"]
+                                   for a, b in zip(ok, ok[1:], strict=False))
+    exceeds = at_scenario["status"] != "ok" or at_scenario["peak_position_error_m"] > bound["bound_m"]
+    out.append(("3 matched, v_c", "v_c alone's error grows with delta2's amplitude and exceeds ISMC's bound at the "
+                "matched-* scenarios' amplitude (1 rad/s)",
+                ", ".join(f"x{r['factor']:g}: " + (f"{r['peak_position_error_m']:.3g} m" if r["status"] == "ok"
+                                                   else f"lost control at t = {r.get('diverged_at_s', '?')} s")
+                          for r in d2), grows and exceeds))
+    return out
+
+
+def recommend_width(widths: list):
+    """The declared rule: the widest width whose steady RMS error is within WIDTH_TOLERANCE of b = 0's on both
+    perturbations. Returns (width, {perturbation: (rms, chattering, rms at b = 0, chattering at b = 0)})."""
+    best, why = None, {}
+    labels = sorted({r["perturbation"] for r in widths})
+    ismc = {(r["perturbation"], r["boundary_layer"]): r for r in widths if r["controller"] == "ISMC"}
+    for b in WIDTHS:
+        rows: list[Any] = [ismc.get((p, b)) for p in labels]
+        sign: list[Any] = [ismc.get((p, 0.0)) for p in labels]
+        if any(r is None or r["status"] != "ok" for r in rows + sign):
+            continue
+        if all(r["rms_position_error_m"] <= WIDTH_TOLERANCE * s["rms_position_error_m"]
+               for r, s in zip(rows, sign, strict=True)):
+            best = b
+            why = {p: (r["rms_position_error_m"], r["chattering_u2_per_s"], s["rms_position_error_m"],
+                       s["chattering_u2_per_s"]) for p, r, s in zip(labels, rows, sign, strict=True)}
+    return best, why
+
+
+def _write_csv(path: Path, rows: list) -> None:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _plots(out: Path, grid: list, widths: list, bound: dict) -> list:
+    import matplotlib  # lazy: start-up time
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # lazy: start-up time
+
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5), layout="constrained")
+    for ax, ch in zip(axes.flat, CHANNELS, strict=True):
+        for ctrl, style in (("v_c", "o-"), ("ISMC", "s-")):
+            rs = [r for r in grid if r["channel"] == ch.name and r["controller"] == ctrl]
+            ok = [r for r in rs if r["status"] == "ok"]
+            line, = ax.loglog([r["amplitude"] for r in ok], [r["peak_position_error_m"] for r in ok], style,
+                              label=f"{ctrl}")
+            lost = [r for r in rs if r["status"] != "ok"]
+            if lost:
+                top = max([r["peak_position_error_m"] for r in grid if r["status"] == "ok"] + [1e-3])
+                ax.plot([r["amplitude"] for r in lost], [top * 2.0] * len(lost), "x", ms=10, mew=2,
+                        color=line.get_color(), label=f"{ctrl}: lost control")
+        if ch.matched:
+            ax.axhline(bound["bound_m"], color="k", ls=":", label="ISMC bound (prediction 2)")
+        ax.set_title(f"{ch.name} ({'matched' if ch.matched else 'unmatched'}): {ch.label}", fontsize=8)
+        ax.set_xlabel(f"amplitude [{ch.unit}]")
+        ax.set_ylabel("steady peak position error [m]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Each disturbance channel alone: steady (t >= 8 s) peak position error against amplitude")
+    files = [out / "channels.png"]
+    fig.savefig(files[0], dpi=150)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), layout="constrained")
+    for ax, label in zip(axes, ("paper (36)", "matched delta2"), strict=True):
+        rs = [r for r in widths if r["perturbation"] == label and r["status"] == "ok"]
+        sm = [r for r in rs if r["controller"] == "ISMC"]
+        ax.loglog([max(r["chattering_u2_per_s"], 1e-12) for r in sm], [r["rms_position_error_m"] for r in sm],
+                  "s-", label="ISMC, boundary layer b")
+        for r in sm:
+            ax.annotate(f"b={r['boundary_layer']:g}",
+                        (max(r["chattering_u2_per_s"], 1e-12), r["rms_position_error_m"]),
+                        fontsize=7, xytext=(3, 3), textcoords="offset points")
+        for r in (r for r in rs if r["controller"] == "v_c"):
+            ax.loglog([max(r["chattering_u2_per_s"], 1e-12)], [r["rms_position_error_m"]], "*", ms=14,
+                      label="v_c alone")
+        ax.set(xlabel=f"chattering of u2 [{METRIC_UNITS['chattering_u2_per_s']}]",
+               ylabel="steady RMS position error [m]", title=f"{label}: accuracy against chattering")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    files.append(out / "boundary_layer.png")
+    fig.savefig(files[1], dpi=150)
+    plt.close(fig)
+    return files
+
+
+def run_study(ssp, out_dir, progress=True) -> dict:
+    """Run the channel grid and the boundary-layer sweep on the FMUs of ``ssp``; write ``channels.csv``,
+    ``boundary_layer.csv``, ``study.json``, ``channels.png`` and ``boundary_layer.png`` into ``out_dir``.
+
+    Returns
+    -------
+    dict
+        ``grid`` and ``widths`` (the rows), ``bound`` (prediction 2's), ``predictions`` (name, statement,
+        measured, holds), ``width`` (the recommended boundary layer) and ``width_numbers``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    bar = None
+    if progress:
+        from tqdm import tqdm  # lazy: start-up time
+
+        bar = tqdm(total=len(CHANNELS) * len(FACTORS) * 2 + 2 * (len(WIDTHS) + 1), unit="run", desc="study",
+                   leave=False)
+    try:
+        grid = channel_grid(ssp, progress=bar.update if bar else None)
+        widths = width_sweep(ssp, progress=bar.update if bar else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    bound = matched_bound(BUILTIN["matched-ismc"])
+    preds = predictions(grid, bound)
+    width, why = recommend_width(widths)
+    result = {"grid": grid, "widths": widths, "bound": bound, "predictions": preds, "width": width,
+              "width_numbers": why}
+    _write_csv(out / "channels.csv", grid)
+    _write_csv(out / "boundary_layer.csv", widths)
+    write_json_atomic(out / "study.json", result)
+    _plots(out, grid, widths, bound)
+    return result
+
+
+def load_study(out_dir) -> dict:
+    """A study written by :func:`run_study`."""
+    return json.loads((Path(out_dir) / "study.json").read_text(encoding="utf-8"))
