@@ -284,6 +284,7 @@ def test_carcosim_validate_passes_the_native_fmus_and_ssp(built):
     assert not failed, failed
 
 
+@pytest.mark.slow
 def test_the_native_build_is_reproducible(built, tmp_path):
     again = build_native_fmus({m: built[m] for m in ("CarPlant", "IsmcController")}, tmp_path)
     for model, path in again.items():
@@ -347,6 +348,7 @@ def test_native_fmus_run_in_fmpy_without_carcosim_or_pythonfmu(built, model, tmp
     assert outs[0] == outs[1] and outs[0].count("\n") == 2001  # the same bits as the pythonfmu flavour
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["CarPlant", "IsmcController"])
 def test_fmpy_rebuilds_the_binary_from_the_fmus_sources_with_the_same_bits(built, model, tmp_path):
     pytest.importorskip("cmake")
@@ -476,6 +478,7 @@ def test_each_refusal_gives_the_same_status_and_message_in_both_flavours(built, 
     assert python[1] == native[1]
 
 
+@pytest.mark.slow
 def test_the_refusals_are_clean_under_valgrind(built, c_host, tmp_path):  # noqa: F811
     """The C host's illegal call sequences and a bad parameter, against both native FMUs, under valgrind."""
     valgrind = shutil.which("valgrind")

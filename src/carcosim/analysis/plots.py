@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..interrupts import pyplot
 from ..io.results import read_results
 
 DPI = 150  # readable figures; constrained layout: no clipped labels
@@ -12,10 +13,7 @@ DPI = 150  # readable figures; constrained layout: no clipped labels
 def compare_runs(path, runs: dict, title: str) -> Path:
     """One figure that overlays runs (``{label: folder}``, e.g. v_c alone and ISMC) on the same axes, with the
     reference: the path, the position error (log scale), u1, u2 and the sliding variables. Written to ``path``."""
-    import matplotlib  # lazy: start-up time
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # lazy: start-up time
+    plt = pyplot()  # lazy: start-up time
     import numpy as np
 
     data = {label: read_results(folder) for label, folder in runs.items()}
@@ -52,10 +50,7 @@ def compare_runs(path, runs: dict, title: str) -> Path:
 
 def plot_dir(out_dir, title=None) -> list:
     """The equivalents of the paper's Figs. 5-12 from a saved result, as PNG files in ``out_dir``."""
-    import matplotlib  # lazy: start-up time
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # lazy: start-up time
+    plt = pyplot()  # lazy: start-up time
 
     out_dir = Path(out_dir)
     c = read_results(out_dir)

@@ -52,8 +52,8 @@ def verdicts(m_vc, m_ismc, m_nom, ismc_band) -> list:
 
 
 # --- a small document: blocks rendered as markdown and as HTML (no markdown inside the HTML) --------------------
-# ("h1"|"h2"|"h3", text), ("p", text), ("table", header, rows), ("img", src, alt), ("ul", items); text may hold
-# `code` spans.
+# ("h1"|"h2"|"h3", text), ("p", text), ("table", header, rows), ("img", src, alt), ("ul", items),
+# ("links", [(text, href), ...]); text may hold `code` spans.
 
 def _inline_html(text: str) -> str:
     parts = str(text).split("`")
@@ -70,6 +70,8 @@ def render_markdown(blocks) -> str:
             out += [b[1], ""]
         elif kind == "ul":
             out += [f"- {x}" for x in b[1]] + [""]
+        elif kind == "links":
+            out += [f"- [{text}]({href})" for text, href in b[1]] + [""]
         elif kind == "img":
             out += [f"![{b[2]}]({b[1]})", ""]
         elif kind == "table":
@@ -96,6 +98,9 @@ def render_html(blocks, title: str) -> str:
             out.append(f"<p{cls}>{_inline_html(b[1])}</p>")
         elif kind == "ul":
             out.append("<ul>" + "".join(f"<li>{_inline_html(x)}</li>" for x in b[1]) + "</ul>")
+        elif kind == "links":
+            out.append("<ul>" + "".join(f"<li><a href='{html.escape(href)}'>{_inline_html(text)}</a></li>"
+                                        for text, href in b[1]) + "</ul>")
         elif kind == "img":
             out.append(f"<figure><img src='{html.escape(b[1])}' alt='{html.escape(b[2])}'>"
                        f"<figcaption>{_inline_html(b[2])}</figcaption></figure>")
@@ -279,7 +284,7 @@ def write_report(out_dir, runs: dict, notes=(), sweep=None, study=None, comparis
         folder, summary = sweep
         prefix = f"{_rel(folder, out_dir)}/"
         blocks += [("h2", "Robustness"), *summary_blocks(summary, prefix),
-                   ("p", f"Every run's row: `{prefix}runs.csv`; the summary: `{prefix}summary.md`.")]
+                   ("links", [("every run's row", f"{prefix}runs.csv"), ("the summary", f"{prefix}summary.md")])]
     else:
         blocks += [("h2", "Robustness"), ("p", "No sweep in this report: `carcosim demo --sweep "
                                                "sweeps/paper-robustness.toml` adds v_c alone against ISMC over 200 "

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from ..interrupts import pyplot
 from ..core.params import ActuatorDisturbance, Perturbation
 from ..cosim import RunSettings, run_scenario
 from ..errors import CarcosimError, Diverged
@@ -225,10 +226,7 @@ def _write_csv(path: Path, rows: list) -> None:
 
 
 def _plots(out: Path, grid: list, widths: list, bound: dict) -> list:
-    import matplotlib  # lazy: start-up time
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # lazy: start-up time
+    plt = pyplot()  # lazy: start-up time
 
     fig, axes = plt.subplots(2, 3, figsize=(13, 7.5), layout="constrained")
     for ax, ch in zip(axes.flat, CHANNELS, strict=True):

@@ -30,13 +30,12 @@ them in memory).
 from __future__ import annotations
 
 import ctypes
-import signal
-import threading
 import time as _time
 
 import numpy as np
 
 from ..errors import CarcosimError, OverrideError, SspError
+from ..interrupts import HeldInterrupt as _HeldInterrupt
 from ..options import Coupling, Engine, choice
 from . import kernel as _kernel
 from .kernel import COPY, GET, SET, STEP
@@ -48,50 +47,6 @@ __all__ = ["Execution"]
 _CHUNK = 512  # steps per call of the step loop: progress is reported (and Ctrl-C seen) at least this often
 
 
-_HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-class _HeldInterrupt:
-    """Hold SIGINT and SIGTERM while the FMUs are loaded and running; deliver them between FMI calls.
-
-    A signal handler's exception raised inside an FMU's Python code would abandon that FMU in the middle of a call
-    (pythonfmu's wrapper even made it fmi2Fatal). In the main thread, an execution therefore only notes a signal
-    during its FMU calls, and :meth:`deliver` hands it to the handler it replaced (Python's default raises
-    KeyboardInterrupt, carcosim's CLI raises :class:`~carcosim.errors.Terminated` for SIGTERM) at a point where
-    no FMU is running: between instantiations, after initialization and between chunks of steps. Nested holds
-    hand the signal to the outermost one.
-    """
-
-    def __enter__(self):
-        self.pending = None
-        self.previous = {}
-        # only the main thread may set handlers; None: a handler installed outside Python, left alone
-        if threading.current_thread() is threading.main_thread():
-            for signum in _HELD_SIGNALS:
-                if signal.getsignal(signum) is not None:
-                    self.previous[signum] = signal.signal(signum, self._note)
-        return self
-
-    def _note(self, signum, _frame):
-        if self.pending is None:
-            self.pending = signum
-
-    def deliver(self):
-        signum, self.pending = self.pending, None
-        if signum is None or signum not in self.previous:
-            return
-        signal.signal(signum, self.previous[signum])
-        try:
-            signal.raise_signal(signum)  # the previous handler runs now (raises, ignores or terminates)
-        finally:
-            signal.signal(signum, self._note)
-
-    def __exit__(self, *_exc):
-        for signum, handler in self.previous.items():
-            signal.signal(signum, handler)
-        if self.pending is not None and self.pending in self.previous:  # arrived after the last delivery
-            signal.raise_signal(self.pending)
-        return False
 
 
 class Execution:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..interrupts import import_held, pyplot
 from ..analysis import METRIC_UNITS, summary_markdown
 from ..io.results import write_json_atomic
 from .runlog import read_rows
@@ -73,7 +74,7 @@ MIN_INFLUENCE_N = 20  # below it, a rank correlation is reported with a caveat
 def _paired(rows, modes) -> list:
     """Each later mode against the first, on the realizations where both ran: how often it has the lower steady
     RMS error, the exact sign-test interval of that fraction, the median ratios of RMS error and chattering of u2."""
-    from scipy.stats import binomtest  # lazy: start-up time
+    binomtest = import_held("scipy.stats").binomtest  # lazy: start-up time
 
     out: list[dict] = []
     if len(modes) < 2:
@@ -105,10 +106,7 @@ def _spearman(a, b) -> float:
 
 
 def _plots(out_dir, spec, ok, summary):
-    import matplotlib  # lazy: start-up time
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # lazy: start-up time
+    plt = pyplot()  # lazy: start-up time
 
     modes = list(ok)
     names = {"rms_position_error_m": "RMS position error", "peak_position_error_m": "peak position error",
