@@ -12,6 +12,8 @@
  * - No global state: any number of instances in one process. Nothing but libc and libm.
  */
 #define CARCOSIM_VARIABLE_TABLE
+#define FMI2_COMMON_IMPLEMENTATION
+#define INSTANCE_MAGIC 0x63636e69u /* "ccni" */
 #include "fmi2_native.h"
 
 #include <math.h>
@@ -30,48 +32,10 @@ __attribute__((visibility("default")))
 #endif
 const char carcosim_runtime_info[] = "carcosim native FMI 2.0 " MODEL_NAME " " CARCOSIM_VERSION;
 
-/* ---- states of FMI 2.0 co-simulation (section 4.2.4), as bits so that each call has a mask of its states -- */
-typedef enum {
-    S_INSTANTIATED = 1 << 0,
-    S_INITIALIZATION = 1 << 1,
-    S_STEP_COMPLETE = 1 << 2,
-    S_STEP_FAILED = 1 << 3,
-    S_TERMINATED = 1 << 4,
-    S_ERROR = 1 << 5,
-    S_FATAL = 1 << 6,
-} State;
-
-#define ANY_BUT_FATAL (S_INSTANTIATED | S_INITIALIZATION | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
-#define M_SET_DEBUG_LOGGING ANY_BUT_FATAL
-#define M_SETUP_EXPERIMENT S_INSTANTIATED
-#define M_ENTER_INITIALIZATION S_INSTANTIATED
-#define M_EXIT_INITIALIZATION S_INITIALIZATION
-#define M_TERMINATE (S_STEP_COMPLETE | S_STEP_FAILED)
-#define M_RESET ANY_BUT_FATAL
-#define M_GET (S_INITIALIZATION | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
-#define M_SET (S_INSTANTIATED | S_INITIALIZATION | S_STEP_COMPLETE)
-#define M_FMU_STATE ANY_BUT_FATAL
-#define M_DO_STEP S_STEP_COMPLETE
-#define M_STATUS (S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
-
-static const char *state_name(int s) {
-    switch (s) {
-    case S_INSTANTIATED: return "instantiated";
-    case S_INITIALIZATION: return "initialization mode";
-    case S_STEP_COMPLETE: return "step complete";
-    case S_STEP_FAILED: return "step failed";
-    case S_TERMINATED: return "terminated";
-    case S_ERROR: return "error";
-    case S_FATAL: return "fatal";
-    default: return "unknown";
-    }
-}
-
 static const char *TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
 static const char *CAUSALITY_NAMES[] = {"parameter", "input", "output"};
 static const char *VARIABILITY_NAMES[] = {"fixed", "continuous"};
 
-#define INSTANCE_MAGIC 0x63636e69u /* "ccni" */
 #define STATE_MAGIC 0x63636e73u    /* "ccns" */
 #define BLOB_MAGIC "CCN1"          /* serialized FMU state: magic, the number of variables, the saved state */
 #define BLOB_HEADER 8
@@ -85,68 +49,7 @@ typedef struct {
     ModelState m;
 } SavedState;
 
-/* ---- logging --------------------------------------------------------------------------------------------- */
-static const char *category_of(fmi2Status status) {
-    switch (status) {
-    case fmi2Warning: return "logStatusWarning";
-    case fmi2Discard: return "logStatusDiscard";
-    case fmi2Error: return "logStatusError";
-    case fmi2Fatal: return "logStatusFatal";
-    default: return "logAll";
-    }
-}
-
-static void vemit(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *instance, int logging_on,
-                  fmi2Status status, const char *fmt, va_list ap) {
-    if (logger == NULL || (status == fmi2OK && !logging_on)) return;
-    char text[2 * MESSAGE_SIZE];
-    vsnprintf(text, sizeof text, fmt, ap);
-    logger(env, instance, status, category_of(status), "%s", text);
-}
-
-static void logf_(Instance *c, fmi2Status status, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static void logf_(Instance *c, fmi2Status status, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vemit(c->logger, c->env, c->name, c->logging_on, status, fmt, ap);
-    va_end(ap);
-}
-
-static void log_raw(const fmi2CallbackFunctions *f, const char *instance, fmi2Status status, const char *fmt, ...)
-    __attribute__((format(printf, 4, 5)));
-static void log_raw(const fmi2CallbackFunctions *f, const char *instance, fmi2Status status, const char *fmt, ...) {
-    if (f == NULL) return;
-    va_list ap;
-    va_start(ap, fmt);
-    vemit(f->logger, f->componentEnvironment, instance, 1, status, fmt, ap);
-    va_end(ap);
-}
-
-static char *mask_text(int mask, char *buf, size_t n) {
-    buf[0] = '\0';
-    for (int bit = S_INSTANTIATED; bit <= S_FATAL; bit <<= 1) {
-        if (!(mask & bit)) continue;
-        if (buf[0]) strncat(buf, ", ", n - strlen(buf) - 1);
-        strncat(buf, state_name(bit), n - strlen(buf) - 1);
-    }
-    return buf;
-}
-
-/* The instance behind c when `call` is allowed in its state, else NULL (and a message). */
-static Instance *checked(fmi2Component comp, const char *call, int mask) {
-    Instance *c = (Instance *)comp;
-    if (c == NULL || c->magic != INSTANCE_MAGIC) return NULL;
-    if (!(c->state & mask)) {
-        char allowed[256];
-        if (c->state == S_FATAL)
-            logf_(c, fmi2Error, "%s: not allowed after fmi2Fatal; only fmi2FreeInstance may be called", call);
-        else
-            logf_(c, fmi2Error, "%s: not allowed in state '%s' (FMI 2.0 allows it in: %s)", call,
-                  state_name(c->state), mask_text(mask, allowed, sizeof allowed));
-        return NULL;
-    }
-    return c;
-}
+#define checked(comp, call, mask) ((Instance *)fmi2_checked(comp, call, mask))
 
 /* ---- values ---------------------------------------------------------------------------------------------------- */
 static void set_defaults(Instance *c) {
@@ -253,28 +156,12 @@ void fmi2FreeInstance(fmi2Component comp) {
     free(c);
 }
 
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
-
-fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
-                               const fmi2String categories[]) {
-    (void)nCategories, (void)categories;
-    Instance *c = checked(comp, "fmi2SetDebugLogging", M_SET_DEBUG_LOGGING);
-    if (c == NULL) return fmi2Error;
-    c->logging_on = loggingOn ? 1 : 0;
-    return fmi2OK;
-}
-
 fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     (void)toleranceDefined, (void)tolerance;
     Instance *c = checked(comp, "fmi2SetupExperiment", M_SETUP_EXPERIMENT);
     if (c == NULL) return fmi2Error;
-    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
-        logf_(c, fmi2Error, "fmi2SetupExperiment: startTime = %.17g, stopTime = %.17g: the start must be finite "
-              "and the stop (when defined) not before it", startTime, stopTime);
-        return fmi2Error;
-    }
+    if (fmi2_check_setup((Fmi2Common *)c, startTime, stopTimeDefined, stopTime) != 0) return fmi2Error;
     model_setup_experiment(c, startTime);
     c->time = startTime;
     return fmi2OK;
@@ -402,17 +289,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
     Instance *c = checked(comp, "fmi2DoStep", M_DO_STEP);
     if (c == NULL) return fmi2Error;
     double t = currentCommunicationPoint, h = communicationStepSize;
-    if (!(h > 0.0) || !isfinite(h) || !isfinite(t)) {
-        logf_(c, fmi2Error, "fmi2DoStep: communicationStepSize = %.17g at t = %.17g; it must be finite and > 0", h,
-              t);
-        return fmi2Error;
-    }
-    double tolerance = 1e-9 * fmax(1.0, fabs(c->time));
-    if (fabs(t - c->time) > tolerance) {
-        logf_(c, fmi2Error, "fmi2DoStep: currentCommunicationPoint = %.17g, but this FMU is at t = %.17g (a step "
-              "must start where the last one ended; restore an FMU state to go back)", t, c->time);
-        return fmi2Error;
-    }
+    if (fmi2_check_step((Fmi2Common *)c, t, h) != 0) return fmi2Error;
     char msg[MESSAGE_SIZE];
     fmi2Status st = model_do_step(c, t, h, msg);
     if (st == fmi2OK) {
@@ -425,76 +302,6 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
         st = fmi2Error;
     }
     return st;
-}
-
-fmi2Status fmi2CancelStep(fmi2Component comp) {
-    Instance *c = checked(comp, "fmi2CancelStep", ANY_BUT_FATAL);
-    if (c != NULL) logf_(c, fmi2Error, "fmi2CancelStep: no step is in progress (fmi2DoStep is synchronous)");
-    return fmi2Error;
-}
-
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[]) {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    Instance *c = checked(comp, "fmi2SetRealInputDerivatives", ANY_BUT_FATAL);
-    if (c != NULL) logf_(c, fmi2Error, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs = false)");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[]) {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    Instance *c = checked(comp, "fmi2GetRealOutputDerivatives", ANY_BUT_FATAL);
-    if (c != NULL) logf_(c, fmi2Error, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder = 0)");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[],
-                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown,
-                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
-    Instance *c = checked(comp, "fmi2GetDirectionalDerivative", ANY_BUT_FATAL);
-    if (c != NULL)
-        logf_(c, fmi2Error, "fmi2GetDirectionalDerivative: not supported (providesDirectionalDerivative = false)");
-    return fmi2Error;
-}
-
-/* fmi2Get*Status: fmi2LastSuccessfulTime and fmi2Terminated are answered; the others are not provided */
-static fmi2Status status_query(fmi2Component comp, const char *call, int answered) {
-    Instance *c = checked(comp, call, M_STATUS);
-    if (c == NULL) return fmi2Error;
-    if (answered) return fmi2OK;
-    logf_(c, fmi2Discard, "%s: this status is not provided (no asynchronous steps)", call);
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    (void)s, (void)value;
-    return status_query(c, "fmi2GetStatus", 0);
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
-    int answered = s == fmi2LastSuccessfulTime && value != NULL;
-    fmi2Status st = status_query(comp, "fmi2GetRealStatus", answered);
-    if (st == fmi2OK) *value = ((Instance *)comp)->time;
-    return st;
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)s, (void)value;
-    return status_query(c, "fmi2GetIntegerStatus", 0);
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
-    int answered = s == fmi2Terminated && value != NULL;
-    fmi2Status st = status_query(comp, "fmi2GetBooleanStatus", answered);
-    if (st == fmi2OK) *value = fmi2False;
-    return st;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)s, (void)value;
-    return status_query(c, "fmi2GetStringStatus", 0);
 }
 
 /* ---- FMU state --------------------------------------------------------------------------------------------- */

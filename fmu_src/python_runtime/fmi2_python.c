@@ -35,6 +35,10 @@
 
 #include "fmi2Functions.h"
 
+#define FMI2_COMMON_IMPLEMENTATION
+#define INSTANCE_MAGIC 0x63617263u /* "carc" */
+#include "fmi2_common.h" /* the state machine, logging and the calls shared with the native FMUs */
+
 #ifndef CARCOSIM_PYTHON_HOME
 #error "define CARCOSIM_PYTHON_HOME: the prefix of the Python this FMU runs on"
 #endif
@@ -54,43 +58,6 @@ __attribute__((visibility("default"))) const char carcosim_runtime_info[] =
     "carcosim FMI 2.0 Python runtime " CARCOSIM_RUNTIME_VERSION "; Python " PY_VERSION " at " CARCOSIM_PYTHON_HOME
     " (" CARCOSIM_PYTHON_LIBRARY ")";
 
-/* ---- states of FMI 2.0 co-simulation (section 4.2.4), as bits so that each call has a mask of its states -- */
-typedef enum {
-    S_INSTANTIATED = 1 << 0,
-    S_INITIALIZATION = 1 << 1,
-    S_STEP_COMPLETE = 1 << 2,
-    S_STEP_FAILED = 1 << 3,
-    S_TERMINATED = 1 << 4,
-    S_ERROR = 1 << 5,
-    S_FATAL = 1 << 6,
-} State;
-
-#define ANY_BUT_FATAL (S_INSTANTIATED | S_INITIALIZATION | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
-#define M_SET_DEBUG_LOGGING ANY_BUT_FATAL
-#define M_SETUP_EXPERIMENT S_INSTANTIATED
-#define M_ENTER_INITIALIZATION S_INSTANTIATED
-#define M_EXIT_INITIALIZATION S_INITIALIZATION
-#define M_TERMINATE (S_STEP_COMPLETE | S_STEP_FAILED)
-#define M_RESET ANY_BUT_FATAL
-#define M_GET (S_INITIALIZATION | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
-#define M_SET (S_INSTANTIATED | S_INITIALIZATION | S_STEP_COMPLETE)
-#define M_FMU_STATE ANY_BUT_FATAL
-#define M_DO_STEP S_STEP_COMPLETE
-#define M_STATUS (S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
-
-static const char *state_name(int s) {
-    switch (s) {
-    case S_INSTANTIATED: return "instantiated";
-    case S_INITIALIZATION: return "initialization mode";
-    case S_STEP_COMPLETE: return "step complete";
-    case S_STEP_FAILED: return "step failed";
-    case S_TERMINATED: return "terminated";
-    case S_ERROR: return "error";
-    case S_FATAL: return "fatal";
-    default: return "unknown";
-    }
-}
-
 /* pythonfmu's enumerations (pythonfmu/enums.py) */
 enum { T_REAL, T_INTEGER, T_BOOLEAN, T_STRING, T_OTHER };
 enum { C_PARAMETER = 0, C_CALCULATED_PARAMETER = 1, C_INPUT = 2, C_OUTPUT = 3, C_LOCAL = 4 };
@@ -104,19 +71,13 @@ typedef struct {
     int type, causality, variability;
 } Variable;
 
-#define INSTANCE_MAGIC 0x63617263u /* "carc" */
 #define STATE_MAGIC 0x73746174u    /* "stat" */
 #define BLOB_MAGIC "CCS1"          /* serialized FMU state: magic, 4 reserved bytes, time, the slave's bytes */
 #define BLOB_HEADER 16
 
 typedef struct {
-    unsigned magic;
-    char *name;
-    fmi2CallbackLogger logger;
-    fmi2ComponentEnvironment env;
-    int logging_on, visible;
-    int state;
-    double time;
+    FMI2_COMMON_FIELDS /* magic, name, logger, env, logging_on, state, time: fmi2_common.h */
+    int visible;
     char *resources; /* a file system path */
     PyObject *cls, *slave, *log_queue, *strings;
     Variable *vars;
@@ -132,60 +93,6 @@ typedef struct {
 /* interned method names, created under the lock once the interpreter runs */
 static PyObject *s_get_real, *s_get_integer, *s_get_boolean, *s_get_string, *s_set_real, *s_set_integer,
     *s_set_boolean, *s_set_string, *s_do_step, *s_fmi2_status;
-
-/* ---- logging --------------------------------------------------------------------------------------------- */
-static const char *category_of(fmi2Status status) {
-    switch (status) {
-    case fmi2Warning: return "logStatusWarning";
-    case fmi2Discard: return "logStatusDiscard";
-    case fmi2Error: return "logStatusError";
-    case fmi2Fatal: return "logStatusFatal";
-    default: return "logAll";
-    }
-}
-
-static void emit(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *instance, int logging_on,
-                 fmi2Status status, const char *category, const char *message) {
-    if (logger == NULL || (status == fmi2OK && !logging_on)) return;
-    logger(env, instance, status, category ? category : category_of(status), "%s", message);
-}
-
-static void vemit(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *instance, int logging_on,
-                  fmi2Status status, const char *fmt, va_list ap) {
-    char small[512];
-    va_list copy;
-    va_copy(copy, ap);
-    int n = vsnprintf(small, sizeof small, fmt, copy);
-    va_end(copy);
-    if (n < 0) return;
-    if ((size_t)n < sizeof small) {
-        emit(logger, env, instance, logging_on, status, NULL, small);
-        return;
-    }
-    char *big = malloc((size_t)n + 1);
-    if (big == NULL) return;
-    vsnprintf(big, (size_t)n + 1, fmt, ap);
-    emit(logger, env, instance, logging_on, status, NULL, big);
-    free(big);
-}
-
-static void logf_(Instance *c, fmi2Status status, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static void logf_(Instance *c, fmi2Status status, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vemit(c->logger, c->env, c->name, c->logging_on, status, fmt, ap);
-    va_end(ap);
-}
-
-static void log_raw(const fmi2CallbackFunctions *f, const char *instance, fmi2Status status, const char *fmt, ...)
-    __attribute__((format(printf, 4, 5)));
-static void log_raw(const fmi2CallbackFunctions *f, const char *instance, fmi2Status status, const char *fmt, ...) {
-    if (f == NULL) return;
-    va_list ap;
-    va_start(ap, fmt);
-    vemit(f->logger, f->componentEnvironment, instance, 1, status, fmt, ap);
-    va_end(ap);
-}
 
 /* ---- the interpreter --------------------------------------------------------------------------------------- */
 static pthread_mutex_t python_lock = PTHREAD_MUTEX_INITIALIZER;
@@ -379,31 +286,7 @@ static fmi2Status python_failure(Instance *c, const char *call) {
     return (fmi2Status)status;
 }
 
-static char *mask_text(int mask, char *buf, size_t n) {
-    buf[0] = '\0';
-    for (int bit = S_INSTANTIATED; bit <= S_FATAL; bit <<= 1) {
-        if (!(mask & bit)) continue;
-        if (buf[0]) strncat(buf, ", ", n - strlen(buf) - 1);
-        strncat(buf, state_name(bit), n - strlen(buf) - 1);
-    }
-    return buf;
-}
-
-/* The instance behind c when `call` is allowed in its state, else NULL (and a message). */
-static Instance *checked(fmi2Component comp, const char *call, int mask) {
-    Instance *c = (Instance *)comp;
-    if (c == NULL || c->magic != INSTANCE_MAGIC) return NULL;
-    if (!(c->state & mask)) {
-        char allowed[256];
-        if (c->state == S_FATAL)
-            logf_(c, fmi2Error, "%s: not allowed after fmi2Fatal; only fmi2FreeInstance may be called", call);
-        else
-            logf_(c, fmi2Error, "%s: not allowed in state '%s' (FMI 2.0 allows it in: %s)", call,
-                  state_name(c->state), mask_text(mask, allowed, sizeof allowed));
-        return NULL;
-    }
-    return c;
-}
+#define checked(comp, call, mask) ((Instance *)fmi2_checked(comp, call, mask))
 
 static int read_variables(Instance *c) {
     PyObject *vars = PyObject_GetAttrString(c->slave, "vars");
@@ -633,19 +516,6 @@ void fmi2FreeInstance(fmi2Component comp) {
     free(c);
 }
 
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
-
-fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
-                               const fmi2String categories[]) {
-    (void)nCategories;
-    (void)categories;
-    Instance *c = checked(comp, "fmi2SetDebugLogging", M_SET_DEBUG_LOGGING);
-    if (c == NULL) return fmi2Error;
-    c->logging_on = loggingOn ? 1 : 0;
-    return fmi2OK;
-}
-
 /* Call a method of the slave with the given arguments (a tuple built by the caller, stolen); result discarded. */
 static fmi2Status call_slave(Instance *c, const char *call, const char *method, PyObject *args) {
     if (args == NULL) return python_failure(c, call);
@@ -663,11 +533,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     Instance *c = checked(comp, "fmi2SetupExperiment", M_SETUP_EXPERIMENT);
     if (c == NULL) return fmi2Error;
-    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
-        logf_(c, fmi2Error, "fmi2SetupExperiment: startTime = %.17g, stopTime = %.17g: the start must be finite "
-              "and the stop (when defined) not before it", startTime, stopTime);
-        return fmi2Error;
-    }
+    if (fmi2_check_setup((Fmi2Common *)c, startTime, stopTimeDefined, stopTime) != 0) return fmi2Error;
     PyGILState_STATE g = PyGILState_Ensure();
     PyObject *stop = stopTimeDefined ? PyFloat_FromDouble(stopTime) : (Py_INCREF(Py_None), Py_None);
     PyObject *tol = toleranceDefined ? PyFloat_FromDouble(tolerance) : (Py_INCREF(Py_None), Py_None);
@@ -935,17 +801,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
     Instance *c = checked(comp, "fmi2DoStep", M_DO_STEP);
     if (c == NULL) return fmi2Error;
     double t = currentCommunicationPoint, h = communicationStepSize;
-    if (!(h > 0.0) || !isfinite(h) || !isfinite(t)) {
-        logf_(c, fmi2Error, "fmi2DoStep: communicationStepSize = %.17g at t = %.17g; it must be finite and > 0", h,
-              t);
-        return fmi2Error;
-    }
-    double tolerance = 1e-9 * fmax(1.0, fabs(c->time));
-    if (fabs(t - c->time) > tolerance) {
-        logf_(c, fmi2Error, "fmi2DoStep: currentCommunicationPoint = %.17g, but this FMU is at t = %.17g (a step "
-              "must start where the last one ended; restore an FMU state to go back)", t, c->time);
-        return fmi2Error;
-    }
+    if (fmi2_check_step((Fmi2Common *)c, t, h) != 0) return fmi2Error;
     PyGILState_STATE g = PyGILState_Ensure();
     fmi2Status st;
     PyObject *ta = PyFloat_FromDouble(t), *ha = PyFloat_FromDouble(h);
@@ -968,75 +824,6 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
     if (st == fmi2OK) c->time = t + h;
     else if (st == fmi2Discard) c->state = S_STEP_FAILED;
     return st;
-}
-
-fmi2Status fmi2CancelStep(fmi2Component comp) {
-    Instance *c = checked(comp, "fmi2CancelStep", ANY_BUT_FATAL);
-    if (c != NULL) logf_(c, fmi2Error, "fmi2CancelStep: no step is in progress (fmi2DoStep is synchronous)");
-    return fmi2Error;
-}
-
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[]) {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    Instance *c = checked(comp, "fmi2SetRealInputDerivatives", ANY_BUT_FATAL);
-    if (c != NULL) logf_(c, fmi2Error, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs = false)");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[]) {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    Instance *c = checked(comp, "fmi2GetRealOutputDerivatives", ANY_BUT_FATAL);
-    if (c != NULL) logf_(c, fmi2Error, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder = 0)");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[],
-                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown,
-                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
-    Instance *c = checked(comp, "fmi2GetDirectionalDerivative", ANY_BUT_FATAL);
-    if (c != NULL)
-        logf_(c, fmi2Error, "fmi2GetDirectionalDerivative: not supported (providesDirectionalDerivative = false)");
-    return fmi2Error;
-}
-
-static fmi2Status status_query(fmi2Component comp, const char *call) {
-    Instance *c = checked(comp, call, M_STATUS);
-    if (c != NULL) logf_(c, fmi2Discard, "%s: this status is not provided (no asynchronous steps)", call);
-    return c ? fmi2Discard : fmi2Error;
-}
-
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    (void)s, (void)value;
-    return status_query(c, "fmi2GetStatus");
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
-    if (s != fmi2LastSuccessfulTime || value == NULL) return status_query(comp, "fmi2GetRealStatus");
-    Instance *c = checked(comp, "fmi2GetRealStatus", M_STATUS);
-    if (c == NULL) return fmi2Error;
-    *value = c->time;
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)s, (void)value;
-    return status_query(c, "fmi2GetIntegerStatus");
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
-    if (s != fmi2Terminated || value == NULL) return status_query(comp, "fmi2GetBooleanStatus");
-    Instance *c = checked(comp, "fmi2GetBooleanStatus", M_STATUS);
-    if (c == NULL) return fmi2Error;
-    *value = fmi2False;
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)s, (void)value;
-    return status_query(c, "fmi2GetStringStatus");
 }
 
 /* ---- FMU state --------------------------------------------------------------------------------------------- */

@@ -155,7 +155,7 @@ def cmd_run(args) -> int:
                                                      engine=args.engine))
         print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
               f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
-        result = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok)
+        result = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok, columns=res.columns)
     except KeyboardInterrupt:  # perhaps after the rows were complete: the folder must not look finished
         from .io.results import mark_run_failed
 
@@ -226,7 +226,8 @@ def cmd_demo(args) -> int:
     for name in ("paper-vc", "paper-ismc", "nominal", "matched-vc", "matched-ismc"):
         folder = out / name
         res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=not args.quiet))
-        ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok))
+        ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok,
+                                                 columns=res.columns))
         all_ok &= ok
         plot_dir(folder, title=name)
         runs[name] = folder

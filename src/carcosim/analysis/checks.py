@@ -71,11 +71,13 @@ def _scenario_of(out_dir):
     return sc.with_settings(step=meta["step"], stop=meta["stop"]), meta
 
 
-def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, quiet=False) -> list:
+def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, quiet=False, columns=None) -> list:
     """Write metrics.json and checks.json next to the results.csv and run.json of a run
-    (:func:`~carcosim.cosim.run_scenario`); print failed checks; return the checks (as written)."""
+    (:func:`~carcosim.cosim.run_scenario`); print failed checks; return the checks (as written).
+
+    ``columns``: the run's columns when the caller has them (``RunResult.columns``), else read from results.csv."""
     out_dir = Path(out_dir)
-    cols = read_results(out_dir)
+    cols = columns if columns is not None else read_results(out_dir)
     write_json_atomic(out_dir / "metrics.json", metrics_record(metrics(cols)))
     result = checks(cols, scenario, coupling, fmi_calls_ok)
     write_json_atomic(out_dir / "checks.json", result)

@@ -138,7 +138,7 @@ def study_blocks(study: dict, prefix: str) -> list:
     from .study import CHANNELS, WIDTH_TOLERANCE
 
     b = study["bound"]
-    blocks = [("h2", "Which disturbances ISMC rejects"),
+    blocks: list[Any] = [("h2", "Which disturbances ISMC rejects"),
               ("p", "The error state (13) is a chain in sigma-time: `zeta1' = zeta2`, `zeta2' = zeta3`, "
                     "`zeta3' = phi + gamma W` (and zeta4..6), with the control input `W = (w1'', w2)` of (14) and an "
                     "invertible `gamma`. A disturbance entering at the level of `zeta3'` lies in the range of `gamma`:"
@@ -181,7 +181,7 @@ def study_blocks(study: dict, prefix: str) -> list:
 
 def summary_blocks(summary: dict, prefix: str = "") -> list:
     """A sweep's summary (:func:`carcosim.sweep.summarize`): per mode, the paired comparison, influence, figures."""
-    blocks = [("h2", f"Sweep `{summary['sweep']}`: {summary['runs']} runs"),
+    blocks: list[Any] = [("h2", f"Sweep `{summary['sweep']}`: {summary['runs']} runs"),
               ("table", ["mode", "runs", "ok", "diverged", "failed", "checks pass",
                          f"RMS error median [{METRIC_UNITS['rms_position_error_m']}]", "RMS p95",
                          f"peak error median [{METRIC_UNITS['peak_position_error_m']}]", "peak p95",
@@ -264,7 +264,7 @@ def write_report(out_dir, runs: dict, notes=(), sweep=None, study=None, comparis
     band = 2 * max(c.M1, c.M2) * sigma_dot_max * sc.step
     rows = verdicts(m["paper-vc"], m["paper-ismc"], m["nominal"], band)
     study_result: Any = study[1] if study is not None else None
-    blocks = [("h1", "carcosim: the paper reproduced, and beyond it"),
+    blocks: list[Any] = [("h1", "carcosim: the paper reproduced, and beyond it"),
               ("p", verdict_paragraph(rows, study_result), "verdict"),
               ("p", "Co-simulation of CarPlant.fmu and IsmcController.fmu by carcosim's master (Gauss-Seidel, "
                     "h = 1 ms). Thresholds and definitions are declared in `carcosim.analysis` (steady window "

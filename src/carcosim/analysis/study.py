@@ -193,7 +193,7 @@ def predictions(grid: list, bound: dict) -> list:
     out.append(("3 matched, v_c", "v_c alone's error grows with delta2's amplitude and exceeds ISMC's bound at the "
                 "matched-* scenarios' amplitude (1 rad/s)",
                 ", ".join(f"x{r['factor']:g}: " + (f"{r['peak_position_error_m']:.3g} m" if r["status"] == "ok"
-                                                   else f"lost control at t = {r.get('diverged_at_s', '?')} s")
+                                                   else f"lost control at t = {r.get('diverged_at_s', math.nan):.4g} s")
                           for r in d2), grows and exceeds))
     return out
 

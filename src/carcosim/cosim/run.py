@@ -34,7 +34,7 @@ class RunSettings:
 
 @dataclass
 class RunResult:
-    """What a run did: where its results are (or the columns, for a run kept in memory) and how long it took.
+    """What a run did: its columns, where its results file is (if it wrote one) and how long it took.
 
     ``wall_time`` covers loading, initialization, the step loop and writing; ``loop_time`` the step loop only;
     ``call_times`` (with ``RunSettings(timed=True)``) maps ``(instance, call)`` to ``(seconds, calls)``;
@@ -71,7 +71,7 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
         The .ssp whose FMUs and connections are run.
     out_dir : path, optional
         Write ``results.csv`` (``results.incomplete.csv`` if the run fails or is interrupted) and ``run.json``
-        there; without, the rows are kept in memory (``RunResult.columns``).
+        there. The rows are kept in memory as well (``RunResult.columns``).
     settings : RunSettings, optional
         Coupling, engine, step, stop, progress bar, timing.
 
@@ -93,7 +93,9 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
     ex = None
     try:
         ex = Execution(system, settings.coupling, timed=settings.timed, engine=settings.engine)
-        observer: CsvObserver | MemoryObserver = CsvObserver(out_dir) if out_dir is not None else MemoryObserver()
+        observer = MemoryObserver()  # the columns, also when results.csv is written: the analysis reads no file back
+        if out_dir is not None:
+            ex.add_observer(CsvObserver(out_dir))
         ex.add_observer(observer)
         bar = None
         if settings.progress:
@@ -126,4 +128,4 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
         write_run_record(out_dir, sc, settings.coupling, ex.fmi_calls_ok)
     return RunResult(sc, settings, Path(out_dir) / "results.csv" if out_dir is not None else None, wall,
                      ex.loop_time, ex.steps_done, ex.fmi_calls_ok, ex.call_times,
-                     observer.columns() if isinstance(observer, MemoryObserver) else None, ex.engine_used)
+                     observer.columns(), ex.engine_used)

@@ -29,7 +29,6 @@ __all__ = ["NATIVE_FOLDER", "SOURCE_FILES", "variables_header", "native_sources"
 
 NATIVE_FOLDER = "native"  # build/native/: the native FMUs and their .ssp
 SOURCE_FILES = ("carcosim_core.c", "fmi2_native.c", "model.c")  # compiled, in this order (<SourceFiles>)
-_HEADERS = ("carcosim_core.h", "fmi2_native.h", "model.h")
 # -ffp-contract=off: no fused multiply-add (Python rounds a * b + c twice); -fvisibility=hidden: only fmi2* exported
 COMPILE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra",
                  "-Werror")
@@ -90,12 +89,13 @@ def variables_header(spec: FmuSpec, model_description: bytes) -> str:
 
 
 def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
-    """``{file name: text}`` of the native FMU's ``sources/``: the shared layer and equations, the model's own
-    files, and the generated ``variables.h``."""
+    """``{file name: text}`` of the native FMU's ``sources/``: the shared layer and equations, the FMI state machine
+    shared with the Python runtime (``fmi2_common.h``), the model's own files, and the generated ``variables.h``."""
     src = find_fmu_src() / "native"
     files = {}
     for name in ("carcosim_core.h", "carcosim_core.c", "fmi2_native.h", "fmi2_native.c"):
         files[name] = (src / name).read_text(encoding="utf-8")
+    files["fmi2_common.h"] = (find_fmu_src() / "fmi2_common" / "fmi2_common.h").read_text(encoding="utf-8")
     for name in ("model.h", "model.c"):
         files[name] = (src / spec.folder / name).read_text(encoding="utf-8")
     files["variables.h"] = variables_header(spec, model_description)

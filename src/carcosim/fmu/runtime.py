@@ -76,7 +76,7 @@ def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> P
     source = find_fmu_src() / "python_runtime" / "fmi2_python.c"
     library = str(python.library) if python.library else "none (symbols resolved against the host)"
     cmd = [cc, "-shared", "-fPIC", "-O2", "-std=gnu11", "-fvisibility=hidden", "-Wall", "-Wextra", "-s",
-           f"-I{fmi_headers()}", f"-I{python.include}",
+           f"-I{fmi_headers()}", f"-I{find_fmu_src() / 'fmi2_common'}", f"-I{python.include}",
            f"-DCARCOSIM_PYTHON_HOME={_c_string(python.home)}", f"-DCARCOSIM_PYTHON_LIBRARY={_c_string(library)}",
            f"-DCARCOSIM_RUNTIME_VERSION={_c_string(__version__)}",
            str(source), "-o", str(dest), "-Wl,-z,nodelete", "-lpthread", "-lm"]

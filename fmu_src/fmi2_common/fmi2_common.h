@@ -1,0 +1,272 @@
+/* What carcosim's two FMI 2.0 co-simulation layers share: the Python runtime (fmu_src/python_runtime) and the
+ * native FMUs (fmu_src/native). One home for the state machine, its messages, logging and the calls both answer
+ * alike, so that the two flavours of an FMU cannot drift apart.
+ *
+ * Begin the instance struct with FMI2_COMMON_FIELDS (the same initial fields, as CPython's PyObject_HEAD): the
+ * functions here see any instance as an Fmi2Common. One source file of each library defines
+ * FMI2_COMMON_IMPLEMENTATION and INSTANCE_MAGIC (the instance's tag) before including it: it then gets the shared
+ * functions, among them the FMI functions whose answer does not depend on the model (the types platform, the
+ * version, debug logging, the unsupported calls, the status queries).
+ */
+#ifndef CARCOSIM_FMI2_COMMON_H
+#define CARCOSIM_FMI2_COMMON_H
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#define FMI2_COMMON_FIELDS                                                                                       \
+    unsigned magic;                                                                                              \
+    char *name;                                                                                                  \
+    fmi2CallbackLogger logger;                                                                                   \
+    fmi2ComponentEnvironment env;                                                                                \
+    int logging_on;                                                                                              \
+    int state;                                                                                                   \
+    double time;
+
+typedef struct {
+    FMI2_COMMON_FIELDS
+} Fmi2Common;
+
+#endif
+
+#ifdef FMI2_COMMON_IMPLEMENTATION
+#ifndef CARCOSIM_FMI2_COMMON_IMPLEMENTED
+#define CARCOSIM_FMI2_COMMON_IMPLEMENTED
+#ifndef INSTANCE_MAGIC
+#error "define INSTANCE_MAGIC (the instance's tag) before including fmi2_common.h with FMI2_COMMON_IMPLEMENTATION"
+#endif
+
+/* ---- states of FMI 2.0 co-simulation (section 4.2.4), as bits so that each call has a mask of its states -- */
+typedef enum {
+    S_INSTANTIATED = 1 << 0,
+    S_INITIALIZATION = 1 << 1,
+    S_STEP_COMPLETE = 1 << 2,
+    S_STEP_FAILED = 1 << 3,
+    S_TERMINATED = 1 << 4,
+    S_ERROR = 1 << 5,
+    S_FATAL = 1 << 6,
+} State;
+
+#define ANY_BUT_FATAL (S_INSTANTIATED | S_INITIALIZATION | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
+#define M_SET_DEBUG_LOGGING ANY_BUT_FATAL
+#define M_SETUP_EXPERIMENT S_INSTANTIATED
+#define M_ENTER_INITIALIZATION S_INSTANTIATED
+#define M_EXIT_INITIALIZATION S_INITIALIZATION
+#define M_TERMINATE (S_STEP_COMPLETE | S_STEP_FAILED)
+#define M_RESET ANY_BUT_FATAL
+#define M_GET (S_INITIALIZATION | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
+#define M_SET (S_INSTANTIATED | S_INITIALIZATION | S_STEP_COMPLETE)
+#define M_FMU_STATE ANY_BUT_FATAL
+#define M_DO_STEP S_STEP_COMPLETE
+#define M_STATUS (S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
+
+static const char *state_name(int s) {
+    switch (s) {
+    case S_INSTANTIATED: return "instantiated";
+    case S_INITIALIZATION: return "initialization mode";
+    case S_STEP_COMPLETE: return "step complete";
+    case S_STEP_FAILED: return "step failed";
+    case S_TERMINATED: return "terminated";
+    case S_ERROR: return "error";
+    case S_FATAL: return "fatal";
+    default: return "unknown";
+    }
+}
+
+/* ---- logging: messages of status warning and above always reach the logger, fmi2OK ones with logging on -- */
+static const char *category_of(fmi2Status status) {
+    switch (status) {
+    case fmi2Warning: return "logStatusWarning";
+    case fmi2Discard: return "logStatusDiscard";
+    case fmi2Error: return "logStatusError";
+    case fmi2Fatal: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+static void emit(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *instance, int logging_on,
+                 fmi2Status status, const char *category, const char *message) {
+    if (logger == NULL || (status == fmi2OK && !logging_on)) return;
+    logger(env, instance, status, category ? category : category_of(status), "%s", message);
+}
+
+static void vemit(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *instance, int logging_on,
+                  fmi2Status status, const char *fmt, va_list ap) {
+    char small[512];
+    va_list copy;
+    va_copy(copy, ap);
+    int n = vsnprintf(small, sizeof small, fmt, copy);
+    va_end(copy);
+    if (n < 0) return;
+    if ((size_t)n < sizeof small) {
+        emit(logger, env, instance, logging_on, status, NULL, small);
+        return;
+    }
+    char *big = malloc((size_t)n + 1);
+    if (big == NULL) return;
+    vsnprintf(big, (size_t)n + 1, fmt, ap);
+    emit(logger, env, instance, logging_on, status, NULL, big);
+    free(big);
+}
+
+/* A message of instance c (any instance struct beginning with FMI2_COMMON_FIELDS). */
+static void logf_(void *c, fmi2Status status, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static void logf_(void *instance, fmi2Status status, const char *fmt, ...) {
+    Fmi2Common *c = (Fmi2Common *)instance;
+    va_list ap;
+    va_start(ap, fmt);
+    vemit(c->logger, c->env, c->name, c->logging_on, status, fmt, ap);
+    va_end(ap);
+}
+
+/* A message before there is an instance (fmi2Instantiate). */
+static void log_raw(const fmi2CallbackFunctions *f, const char *instance, fmi2Status status, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+static void log_raw(const fmi2CallbackFunctions *f, const char *instance, fmi2Status status, const char *fmt, ...) {
+    if (f == NULL) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vemit(f->logger, f->componentEnvironment, instance, 1, status, fmt, ap);
+    va_end(ap);
+}
+
+static char *mask_text(int mask, char *buf, size_t n) {
+    buf[0] = '\0';
+    for (int bit = S_INSTANTIATED; bit <= S_FATAL; bit <<= 1) {
+        if (!(mask & bit)) continue;
+        if (buf[0]) strncat(buf, ", ", n - strlen(buf) - 1);
+        strncat(buf, state_name(bit), n - strlen(buf) - 1);
+    }
+    return buf;
+}
+
+/* The instance behind comp when `call` is allowed in its state, else NULL (and a message). */
+static Fmi2Common *fmi2_checked(fmi2Component comp, const char *call, int mask) {
+    Fmi2Common *c = (Fmi2Common *)comp;
+    if (c == NULL || c->magic != INSTANCE_MAGIC) return NULL;
+    if (!(c->state & mask)) {
+        char allowed[256];
+        if (c->state == S_FATAL)
+            logf_(c, fmi2Error, "%s: not allowed after fmi2Fatal; only fmi2FreeInstance may be called", call);
+        else
+            logf_(c, fmi2Error, "%s: not allowed in state '%s' (FMI 2.0 allows it in: %s)", call,
+                  state_name(c->state), mask_text(mask, allowed, sizeof allowed));
+        return NULL;
+    }
+    return c;
+}
+
+/* fmi2SetupExperiment's arguments: 0 when usable, else -1 (and a message). */
+static int fmi2_check_setup(Fmi2Common *c, double startTime, fmi2Boolean stopTimeDefined, double stopTime) {
+    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
+        logf_(c, fmi2Error, "fmi2SetupExperiment: startTime = %.17g, stopTime = %.17g: the start must be finite "
+              "and the stop (when defined) not before it", startTime, stopTime);
+        return -1;
+    }
+    return 0;
+}
+
+/* fmi2DoStep's arguments: 0 when the step starts where the last one ended and is finite and > 0, else -1. */
+static int fmi2_check_step(Fmi2Common *c, double t, double h) {
+    if (!(h > 0.0) || !isfinite(h) || !isfinite(t)) {
+        logf_(c, fmi2Error, "fmi2DoStep: communicationStepSize = %.17g at t = %.17g; it must be finite and > 0", h,
+              t);
+        return -1;
+    }
+    double tolerance = 1e-9 * fmax(1.0, fabs(c->time));
+    if (fabs(t - c->time) > tolerance) {
+        logf_(c, fmi2Error, "fmi2DoStep: currentCommunicationPoint = %.17g, but this FMU is at t = %.17g (a step "
+              "must start where the last one ended; restore an FMU state to go back)", t, c->time);
+        return -1;
+    }
+    return 0;
+}
+
+/* ---- the FMI functions whose answer does not depend on the model ----------------------------------------- */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    (void)nCategories, (void)categories;
+    Fmi2Common *c = fmi2_checked(comp, "fmi2SetDebugLogging", M_SET_DEBUG_LOGGING);
+    if (c == NULL) return fmi2Error;
+    c->logging_on = loggingOn ? 1 : 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component comp) {
+    Fmi2Common *c = fmi2_checked(comp, "fmi2CancelStep", ANY_BUT_FATAL);
+    if (c != NULL) logf_(c, fmi2Error, "fmi2CancelStep: no step is in progress (fmi2DoStep is synchronous)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    (void)vr, (void)nvr, (void)order, (void)value;
+    Fmi2Common *c = fmi2_checked(comp, "fmi2SetRealInputDerivatives", ANY_BUT_FATAL);
+    if (c != NULL) logf_(c, fmi2Error, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs = false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr, (void)nvr, (void)order, (void)value;
+    Fmi2Common *c = fmi2_checked(comp, "fmi2GetRealOutputDerivatives", ANY_BUT_FATAL);
+    if (c != NULL) logf_(c, fmi2Error, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder = 0)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
+    Fmi2Common *c = fmi2_checked(comp, "fmi2GetDirectionalDerivative", ANY_BUT_FATAL);
+    if (c != NULL)
+        logf_(c, fmi2Error, "fmi2GetDirectionalDerivative: not supported (providesDirectionalDerivative = false)");
+    return fmi2Error;
+}
+
+/* fmi2Get*Status: fmi2LastSuccessfulTime and fmi2Terminated are answered; the others are not provided */
+static fmi2Status status_query(fmi2Component comp, const char *call, int answered) {
+    Fmi2Common *c = fmi2_checked(comp, call, M_STATUS);
+    if (c == NULL) return fmi2Error;
+    if (answered) return fmi2OK;
+    logf_(c, fmi2Discard, "%s: this status is not provided (no asynchronous steps)", call);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    (void)s, (void)value;
+    return status_query(c, "fmi2GetStatus", 0);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
+    fmi2Status st = status_query(comp, "fmi2GetRealStatus", s == fmi2LastSuccessfulTime && value != NULL);
+    if (st == fmi2OK) *value = ((Fmi2Common *)comp)->time;
+    return st;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    (void)s, (void)value;
+    return status_query(c, "fmi2GetIntegerStatus", 0);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
+    fmi2Status st = status_query(comp, "fmi2GetBooleanStatus", s == fmi2Terminated && value != NULL);
+    if (st == fmi2OK) *value = fmi2False;
+    return st;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    (void)s, (void)value;
+    return status_query(c, "fmi2GetStringStatus", 0);
+}
+
+#endif
+#endif
