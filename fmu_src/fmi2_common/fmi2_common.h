@@ -161,6 +161,39 @@ static Fmi2Common *fmi2_checked(fmi2Component comp, const char *call, int mask) 
     return c;
 }
 
+/* One value reference of a get or set call, described by the caller's variable table; 0 when usable, else -1 and
+ * the message. ``name`` NULL: no variable has it. */
+static int fmi2_check_ref(void *c, const char *call, fmi2ValueReference vr, const char *name, const char *type,
+                          const char *wanted, int setting, int can_set, const char *variability,
+                          const char *causality) {
+    int state = ((Fmi2Common *)c)->state;
+    if (name == NULL) {
+        logf_(c, fmi2Error, "%s: no variable has the value reference %u", call, (unsigned)vr);
+        return -1;
+    }
+    if (strcmp(type, wanted) != 0) {
+        logf_(c, fmi2Error, "%s: %s (value reference %u) is a %s variable, not a %s one", call, name, (unsigned)vr,
+              type, wanted);
+        return -1;
+    }
+    if (setting && !can_set) {
+        logf_(c, fmi2Error, "%s: %s (value reference %u) is a %s %s; it cannot be set in state '%s' (FMI 2.0 "
+              "sets inputs, and parameters before initialization ends, tunable ones after)", call, name,
+              (unsigned)vr, variability, causality, state_name(state));
+        return -1;
+    }
+    return 0;
+}
+
+/* The arrays of a get or set call: 0 when present (or empty), else -1 and the message. */
+static int fmi2_check_arrays(void *c, const char *call, const fmi2ValueReference vr[], size_t nvr, const void *values) {
+    if (nvr > 0 && (vr == NULL || values == NULL)) {
+        logf_(c, fmi2Error, "%s: %zu value references but a NULL array", call, nvr);
+        return -1;
+    }
+    return 0;
+}
+
 /* fmi2SetupExperiment's arguments: 0 when usable, else -1 (and a message). */
 static int fmi2_check_setup(Fmi2Common *c, double startTime, fmi2Boolean stopTimeDefined, double stopTime) {
     if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {

@@ -94,28 +94,13 @@ static int settable(const VariableInfo *v, int state) {
 
 static int check_refs(Instance *c, const char *call, const fmi2ValueReference vr[], size_t nvr, const void *values,
                       int type, int setting) {
-    if (nvr > 0 && (vr == NULL || values == NULL)) {
-        logf_(c, fmi2Error, "%s: %zu value references but a NULL array", call, nvr);
-        return -1;
-    }
+    if (fmi2_check_arrays(c, call, vr, nvr, values) != 0) return -1;
     for (size_t i = 0; i < nvr; i++) {
-        if (vr[i] >= N_VARIABLES) {
-            logf_(c, fmi2Error, "%s: no variable has the value reference %u", call, (unsigned)vr[i]);
+        const VariableInfo *v = vr[i] < N_VARIABLES ? &VARIABLES[vr[i]] : NULL;
+        if (fmi2_check_ref(c, call, vr[i], v ? v->name : NULL, v ? TYPE_NAMES[v->type] : "", TYPE_NAMES[type], setting,
+                           v && settable(v, c->state), v ? VARIABILITY_NAMES[v->variability] : "",
+                           v ? CAUSALITY_NAMES[v->causality] : "") != 0)
             return -1;
-        }
-        const VariableInfo *v = &VARIABLES[vr[i]];
-        if (v->type != type) {
-            logf_(c, fmi2Error, "%s: %s (value reference %u) is a %s variable, not a %s one", call, v->name,
-                  (unsigned)vr[i], TYPE_NAMES[v->type], TYPE_NAMES[type]);
-            return -1;
-        }
-        if (setting && !settable(v, c->state)) {
-            logf_(c, fmi2Error, "%s: %s (value reference %u) is a %s %s; it cannot be set in state '%s' (FMI 2.0 "
-                  "sets inputs, and parameters before initialization ends, tunable ones after)", call, v->name,
-                  (unsigned)vr[i], VARIABILITY_NAMES[v->variability], CAUSALITY_NAMES[v->causality],
-                  state_name(c->state));
-            return -1;
-        }
     }
     return 0;
 }
