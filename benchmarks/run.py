@@ -193,6 +193,43 @@ def native_figures(ssp, native_ssp, repeats):
     return times, calls
 
 
+LIBCOSIM_PROCESS = """
+import sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+log_output_level(CosimLogLevel.ERROR)
+ex = CosimExecution.from_ssp_file(sys.argv[1])
+assert ex.simulate_until(int(20e9))
+"""
+
+
+def whole_processes(ssp, native_ssp, repeats):
+    """Wall time of whole processes, start to exit: `carcosim run paper-ismc` (results.csv, metrics, every check
+    including the reference) on each flavour, and a libcosim process that runs the same .ssp (no output)."""
+    import subprocess
+
+    cmds = {
+        "carcosim run paper-ismc, pythonfmu FMUs": [sys.executable, "-m", "carcosim.cli", "run", "paper-ismc",
+                                                    "--ssp", str(ssp), "--quiet"],
+        "carcosim run paper-ismc, native FMUs": [sys.executable, "-m", "carcosim.cli", "run", "paper-ismc",
+                                                 "--ssp", str(native_ssp), "--quiet"],
+        "libcosim process, pythonfmu FMUs": [sys.executable, "-c", LIBCOSIM_PROCESS, str(ssp)],
+        "libcosim process, native FMUs": [sys.executable, "-c", LIBCOSIM_PROCESS, str(native_ssp)],
+    }
+    times = {k: [] for k in cmds}
+    with tempfile.TemporaryDirectory() as d:
+        for _ in range(repeats):
+            for label, cmd in cmds.items():
+                t0 = time.perf_counter()
+                proc = subprocess.run(cmd + (["--out", str(Path(d) / "run")] if "carcosim" in label else []),
+                                      capture_output=True, text=True)
+                wall = time.perf_counter() - t0
+                if proc.returncode == 0:
+                    times[label].append(wall)
+                print(f"  {label}: {wall:.3f} s" + ("" if proc.returncode == 0 else " (failed)"), flush=True)
+    return times
+
+
 def native_sweep_rate(native_ssp, workers=2):
     """Runs per second of sweeps/paper-robustness.toml on the native FMUs (every row with its metrics and checks)."""
     from carcosim.sweep import load_spec, run_sweep
@@ -348,6 +385,8 @@ def main(argv=None):
     print("native FMUs:", flush=True)
     n_times, n_calls = native_figures(ssp, native_ssp, args.repeats)
     n_sweep = None if args.skip_sweep else native_sweep_rate(native_ssp)
+    print("whole processes:", flush=True)
+    processes = whole_processes(ssp, native_ssp, args.repeats)
     acc, failures = ({}, {}) if args.skip_accuracy else accuracy(ssp)
 
     def stat(label):
@@ -405,6 +444,13 @@ def main(argv=None):
               "in fmi2DoStep (the pose set since). A call from the Python loop also pays ctypes and a hand-over of "
               "the Python lock, which the C kernel keeps across its chunk of steps."]
     lines += native_lines(n_times, n_calls, n_sweep)
+    lines += ["", "## Whole processes, start to exit (paper-ismc)", "",
+              "| process | min [s] | median [s] |", "|---|---|---|"]
+    lines += [f"| {label} | {min(v):.3f} | {statistics.median(v):.3f} |" if v else f"| {label} | failed | |"
+              for label, v in processes.items()]
+    lines += ["", "`carcosim run` writes results.csv (the shortest round-trip repr of every value), metrics.json and "
+              "checks.json, and its check `agrees_with_reference` recomputes the monolithic reference in Python "
+              "(the in-process floor above); the libcosim process writes nothing."]
     if rates:
         lines += ["", "## Sweep throughput (8 full paper-ismc runs, each co-simulated and checked)", "",
                   "| local workers | runs/s |", "|---|---|"]

@@ -161,7 +161,9 @@ def cmd_run(args) -> int:
 
         mark_run_failed(out, "interrupted")
         raise
-    print(_checks_line(result, out / "checks.json"))
+    from .io.results import CHECKS_NAME
+
+    print(_checks_line(result, out / CHECKS_NAME))
     return 0 if all(c["pass"] for c in result) else 1
 
 

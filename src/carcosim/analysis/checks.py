@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ResultError
-from ..io.results import read_results, write_json_atomic
+from ..io.results import CHECKS_NAME, METRICS_NAME, RUN_RECORD_NAME, read_results, write_json_atomic
 from ..reference import simulate_sampled
 from ..scenarios import BUILTIN, apply_overrides
 from .metrics import metrics, metrics_record, position_error
@@ -63,7 +63,7 @@ def _reference_check(cols, scenario, coupling, reference) -> dict:
 def _scenario_of(out_dir):
 
     try:
-        meta = json.loads((Path(out_dir) / "run.json").read_text())
+        meta = json.loads((Path(out_dir) / RUN_RECORD_NAME).read_text())
         overrides = [(i, p, v) for i, vals in meta["parameters"].items() for p, v in vals.items()]
     except (ValueError, KeyError, AttributeError) as e:
         raise ResultError(f"{out_dir}/run.json is malformed: {e}") from None
@@ -78,9 +78,9 @@ def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, 
     ``columns``: the run's columns when the caller has them (``RunResult.columns``), else read from results.csv."""
     out_dir = Path(out_dir)
     cols = columns if columns is not None else read_results(out_dir)
-    write_json_atomic(out_dir / "metrics.json", metrics_record(metrics(cols)))
+    write_json_atomic(out_dir / METRICS_NAME, metrics_record(metrics(cols)))
     result = checks(cols, scenario, coupling, fmi_calls_ok)
-    write_json_atomic(out_dir / "checks.json", result)
+    write_json_atomic(out_dir / CHECKS_NAME, result)
     failed = [c for c in result if not c["pass"]]
     if not quiet:
         for c in failed:
@@ -102,7 +102,7 @@ def check_dir(out_dir) -> list:
         One check each: ``name``, ``pass``, ``value``, ``threshold``.
     """
     out_dir = Path(out_dir)
-    if not (out_dir / "run.json").is_file():
+    if not (out_dir / RUN_RECORD_NAME).is_file():
         raise ResultError(f"{out_dir}: no run.json (not a folder written by 'carcosim run')")
     sc, meta = _scenario_of(out_dir)
     if meta.get("status") == "failed":

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ..io.results import CHECKS_NAME, METRICS_NAME
 from ..scenarios import BUILTIN
 from .metrics import METRIC_UNITS, METRICS
 
@@ -256,8 +257,8 @@ def write_report(out_dir, runs: dict, notes=(), sweep=None, study=None, comparis
     overlay v_c and ISMC, as paths.
     """
     out_dir = Path(out_dir)
-    m = {k: json.loads((Path(v) / "metrics.json").read_text()) for k, v in runs.items()}
-    ch = {k: json.loads((Path(v) / "checks.json").read_text()) for k, v in runs.items()}
+    m = {k: json.loads((Path(v) / METRICS_NAME).read_text()) for k, v in runs.items()}
+    ch = {k: json.loads((Path(v) / CHECKS_NAME).read_text()) for k, v in runs.items()}
     sc = BUILTIN["paper-ismc"]
     c = sc.controller
     sigma_dot_max = abs(c.path.x_final - c.path.x_start) * 1.875 / (c.path.tf - c.path.t0)

@@ -99,7 +99,8 @@ def read_results(path) -> dict:
 
 
 # every file a run (and its evaluation) writes into its folder; a new run removes those of an earlier one first
-RUN_FILES = (RESULTS_NAME, INCOMPLETE_NAME, "run.json", "metrics.json", "checks.json")
+RUN_RECORD_NAME, METRICS_NAME, CHECKS_NAME = "run.json", "metrics.json", "checks.json"
+RUN_FILES = (RESULTS_NAME, INCOMPLETE_NAME, RUN_RECORD_NAME, METRICS_NAME, CHECKS_NAME)
 
 
 def clear_run_files(out_dir) -> None:
@@ -116,7 +117,7 @@ def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str 
               "stop": scenario.stop_time, "parameters": scenario.values(), "fmi_calls_ok": fmi_calls_ok}
     if kind is not None:
         record["kind"] = kind
-    write_json_atomic(Path(out_dir) / "run.json", record)
+    write_json_atomic(Path(out_dir) / RUN_RECORD_NAME, record)
 
 
 def mark_run_failed(out_dir, error: str, time: float | None = None, diverged=None) -> None:
@@ -127,14 +128,14 @@ def mark_run_failed(out_dir, error: str, time: float | None = None, diverged=Non
     ``diverged``: ``(time, reason)`` of a loss of control; the metrics then say so (``metrics.json`` holds
     ``diverged_at_s`` and ``diverged``, nothing else) and run.json's failure carries ``diverged_at_s``."""
     out_dir = Path(out_dir)
-    for name in ("metrics.json", "checks.json"):
+    for name in (METRICS_NAME, CHECKS_NAME):
         (out_dir / name).unlink(missing_ok=True)
     if diverged is not None:
-        write_json_atomic(out_dir / "metrics.json", {"status": "diverged", "diverged_at_s": diverged[0],
+        write_json_atomic(out_dir / METRICS_NAME, {"status": "diverged", "diverged_at_s": diverged[0],
                                                      "diverged": diverged[1]})
     if (out_dir / RESULTS_NAME).is_file():
         (out_dir / RESULTS_NAME).replace(out_dir / INCOMPLETE_NAME)
-    path = out_dir / "run.json"
+    path = out_dir / RUN_RECORD_NAME
     if path.is_file():
         record = json.loads(path.read_text(encoding="utf-8"))
         if record.get("status") != "failed":

@@ -1,0 +1,67 @@
+"""Scenario files (TOML or an SSP parameter set) and a scenario by name or path."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from ..errors import OverrideError, ScenarioError
+from ..ssp import read_ssv
+from .builtin import BUILTIN
+from .model import Scenario
+from .names import apply_overrides, split_name
+
+__all__ = ["get_scenario", "load_scenario"]
+
+
+def get_scenario(name_or_path) -> Scenario:
+    """A built-in scenario by name, or a scenario file (.toml or .ssv) by path."""
+    key = str(name_or_path)
+    if key in BUILTIN:
+        return BUILTIN[key]
+    path = Path(key)
+    if path.suffix.lower() in (".toml", ".ssv") or path.exists():
+        return load_scenario(path)
+    raise ScenarioError(
+        f"unknown scenario {key!r}: expected one of {', '.join(sorted(BUILTIN))} or a .toml/.ssv scenario file")
+
+
+def load_scenario(path) -> Scenario:
+    """Read a scenario file: TOML (base, step, stop, [set]) or an SSP parameter set (.ssv)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+    if path.suffix.lower() == ".ssv":
+        values = read_ssv(path)
+        overrides = []
+        try:
+            overrides = [split_name(full) + (v,) for full, v in values.items()]
+            return apply_overrides(BUILTIN["paper-ismc"], overrides, name=path.stem)
+        except OverrideError as e:
+            raise ScenarioError(f"{path}: {e}") from None
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{path}: not a valid TOML scenario file: {e}") from None
+    unknown = set(data) - {"base", "step", "stop", "set", "name"}
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; "
+                            "expected base, name, step, stop and a [set] table")
+    base_name = data.get("base", "paper-ismc")
+    if base_name not in BUILTIN:
+        raise ScenarioError(f"{path}: unknown base scenario {base_name!r}: expected one of "
+                            f"{', '.join(sorted(BUILTIN))}")
+    table = data.get("set", {})
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{path}: [set] must be a table of \"INSTANCE.PARAM\" = value")
+    overrides = []
+    for key, v in table.items():
+        if isinstance(v, dict):  # [set.plant] a1 = 3.0 style
+            overrides.extend((key, p, pv) for p, pv in v.items())
+        else:
+            overrides.append(split_name(key) + (v,))
+    try:
+        sc = apply_overrides(BUILTIN[base_name], overrides, name=str(data.get("name", path.stem)))
+    except OverrideError as e:
+        raise ScenarioError(f"{path}: {e}") from None
+    return sc.with_settings(step=data.get("step"), stop=data.get("stop"))
