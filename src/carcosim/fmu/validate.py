@@ -8,6 +8,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from ..interrupts import HeldInterrupt
 from ..errors import SspError
 from ..io.archives import extract_archive, open_archive
 from .library import binary_path, guard_pythonfmu_exit, identifier_problem, missing_binary
@@ -128,5 +129,6 @@ def _smoke(path: Path, md) -> list:
                 fmu.freeInstance()
             except Exception:
                 pass
-        shutil.rmtree(unzipdir, ignore_errors=True)
+        with HeldInterrupt():  # a signal delivered inside rmtree would leave the folder half removed
+            shutil.rmtree(unzipdir, ignore_errors=True)
     return problems

@@ -14,6 +14,7 @@ import shutil
 import zipfile
 from pathlib import Path, PurePosixPath
 
+from ..interrupts import HeldInterrupt
 from ..errors import SspError
 from .atomic import atomic_file
 
@@ -137,6 +138,7 @@ def extract_archive(path, dest, what: str = "an FMU") -> Path:
                 if info.external_attr >> 16 & 0o111:
                     target.chmod(0o700)
     except BaseException:
-        shutil.rmtree(dest, ignore_errors=True)
+        with HeldInterrupt():  # a second signal must not leave the folder half removed
+            shutil.rmtree(dest, ignore_errors=True)
         raise
     return dest

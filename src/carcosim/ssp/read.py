@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from ..interrupts import HeldInterrupt
 from ..io.archives import copy_member, open_archive, read_member
 from ..core.params import InvalidParameter, check_parameter
 from ..errors import SspError
@@ -86,7 +87,8 @@ class System:
         raise SspError(f"the system has no component {name!r}")
 
     def close(self):
-        self.workdir.cleanup()
+        with HeldInterrupt():  # a signal delivered inside rmtree would leave the folder half removed
+            self.workdir.cleanup()
 
 
 def read_system(ssp_path) -> System:
