@@ -219,3 +219,9 @@ def test_a_sweep_summary_pairs_the_modes_and_qualifies_small_n(built, tmp_path):
     text = (tmp_path / "out" / "summary.md").read_text()
     assert "Paired comparison" in text and f"{pair['better']} of 4" in text
     assert "n = 4" in text and "mean little" in text  # below the minimum n, the caveat
+
+
+def test_the_clis_list_of_scenarios_is_the_librarys():
+    from carcosim.cli import BUILTIN_NAMES
+
+    assert tuple(BUILTIN) == BUILTIN_NAMES

@@ -14,6 +14,7 @@ __all__ = [
     "SspError",
     "OverrideError",
     "SimulationError",
+    "Diverged",
     "ResultError",
     "SweepError",
     "WorkerDied",
