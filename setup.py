@@ -41,5 +41,6 @@ class BuildPyWithFmuSources(build_py):
 
 setup(cmdclass={"build_py": BuildPyWithFmuSources},
       ext_modules=[Extension("carcosim.cosim._steploop", [SOURCE], optional=True,
+                             include_dirs=["fmu_src/fmi2_headers"],
                              define_macros=[("CARCOSIM_KERNEL_SOURCE", f'"{DIGEST}"'),
                                             ("CARCOSIM_KERNEL_ABI", ABI)])])

@@ -97,6 +97,7 @@ def test_declared_metric_and_check_names_are_what_a_run_produces(tmp_path):
         assert {c["name"] for c in checks(cols, sc, reference=cols)} <= set(CHECK_NAMES)
 
 
+@pytest.mark.slow
 def test_the_cli_says_its_version_and_run_summarizes_its_checks(built, tmp_path):
     import carcosim
 

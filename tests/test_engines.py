@@ -27,6 +27,7 @@ def test_the_c_kernel_is_built_and_used_by_default(built, open_system):
     assert ex.holds_python_lock is True  # both FMUs run Python (pythonfmu's)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("scenario", ["paper-ismc", "paper-vc"])
 def test_both_engines_give_the_same_results_bit_for_bit(built, coupling, scenario):
@@ -203,13 +204,13 @@ def c_fmu(tmp_path_factory):
     import os
     import zipfile
 
-    import fmpy
+    from test_runtime import FMI_HEADERS
 
     src = Path(__file__).parent / "data" / "integrator"
     folder = tmp_path_factory.mktemp("integrator")
     lib = folder / "Integrator.so"
     subprocess.run([os.environ.get("CC", "cc"), "-shared", "-fPIC", "-O2", "-ffp-contract=off",
-                    "-I", str(Path(fmpy.__file__).parent / "c-code"), str(src / "Integrator.c"), "-o", str(lib)],
+                    "-I", str(FMI_HEADERS), str(src / "Integrator.c"), "-o", str(lib)],
                    check=True, capture_output=True)
     fmu = folder / "Integrator.fmu"
     with zipfile.ZipFile(fmu, "w") as z:

@@ -152,6 +152,7 @@ def _cli(*args, cwd):
                           timeout=300)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args,culprit", [
     (["--step", "1e7", "--stop", "2"], "step"),
     (["--stop", "1e18"], "step"),
@@ -171,6 +172,7 @@ def test_numbers_outside_their_domain_are_refused_before_the_run(built, tmp_path
     assert not (out / "results.csv").exists() and not (out / "results.incomplete.csv").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["../escaped", "/tmp/abs", "a/b", "..", ".hidden", ""])
 def test_sweep_name_never_leaves_the_output_folder(built, tmp_path, name):
     spec = tmp_path / "spec.toml"
@@ -309,6 +311,7 @@ def _bad_fmu(src, dest, kind):
     return dest
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind,culprit", [("no-binary", "no binary for this platform"),
                                           ("identifier-path", "not a C identifier"),
                                           ("identifier-abs", "not a C identifier"),
@@ -377,6 +380,7 @@ def test_a_number_of_workers_outside_its_range_is_refused(built, tmp_path, worke
     assert proc.returncode == 2 and "--workers" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("override,named", [("controller.tf=-1", "controller.tf"), ("plant.a1=nan", "plant.a1"),
                                             ("controller.x_final=0", "controller.x_final"),
                                             ("plant.f3=inf", "plant.f3")])
@@ -424,6 +428,7 @@ def test_validate_lists_every_check_of_good_files(built, tmp_path):
     assert all(c["pass"] for c in fmu + ssp)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case,check,culprit", [
     ("dangling connection", "system structure", "no connector 'nope'"),
     ("unit mismatch", "units", "plant.x is declared in 'rad'"),

@@ -131,6 +131,7 @@ def test_malformed_ssp_gets_a_clear_error(built, tmp_path, case, make, expect):
     assert not (out / "results.csv").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("override,expect", [
     ("robot.L=1", "unknown instance 'robot'"),
     ("plant.wheelbase=1", "plant has no parameter 'wheelbase'"),

@@ -133,6 +133,7 @@ def test_plant_step_gives_the_bits_of_the_python_core(core):
         assert tuple(out) == expected, (t, h, q, u, L, p, substeps, ext, act, phi_max)
 
 
+@pytest.mark.slow
 def test_planner_and_control_law_give_the_bits_of_the_python_core(core):
     rng = random.Random(2)
     ev = CEval()

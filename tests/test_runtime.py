@@ -22,7 +22,7 @@ from carcosim.core.params import (
 from carcosim.fmu import FMUS, PythonRuntime, binary_requirements, compile_python_runtime
 
 HERE = Path(__file__).parent
-FMI_HEADERS = Path(__import__("fmpy").__file__).parent / "c-code"
+FMI_HEADERS = Path(__file__).resolve().parents[1] / "fmu_src" / "fmi2_headers"  # the headers carcosim builds with
 MALLOC_DEBUG = Path("/lib/x86_64-linux-gnu/libc_malloc_debug.so.0")
 
 

@@ -205,6 +205,7 @@ def test_demo_report_is_html_with_tables_figures_checks_and_units(built, tmp_pat
     assert len(study["grid"]) == 2 * 6 * len(CHANNELS) and all(len(p) == 4 for p in study["predictions"])
 
 
+@pytest.mark.slow
 def test_a_sweep_summary_pairs_the_modes_and_qualifies_small_n(built, tmp_path):
     from carcosim.sweep import load_spec, run_sweep
 

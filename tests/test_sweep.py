@@ -113,6 +113,7 @@ stop = 1.0
         assert rows[bad]["rms_position_error_m"] == ""
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("text,expect", [
     ('samples = 0\n[vary]\n"plant.a1" = { uniform = [0, 1] }', "samples must be an integer >= 1"),
     ('[vary]\n"plant.a9" = { uniform = [0, 1] }', "unknown parameter plant.a9"),

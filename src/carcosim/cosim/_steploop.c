@@ -19,18 +19,16 @@
 #include <string.h>
 #include <time.h>
 
-typedef int (*cc_set_real)(void *, const unsigned int *, size_t, const double *);
-typedef int (*cc_get_real)(void *, const unsigned int *, size_t, double *);
-typedef int (*cc_do_step)(void *, double, double, int);
+#include "fmi2FunctionTypes.h" /* the FMI 2.0 standard's types (fmu_src/fmi2_headers): the calls the kernel makes */
 
 /* one slave: its instance, its three functions, the value references it exchanges and where they sit in the row */
 typedef struct {
-    void *component;
-    cc_set_real set_real;
-    cc_get_real get_real;
-    cc_do_step do_step;
-    const unsigned int *in_vr;
-    const unsigned int *out_vr;
+    fmi2Component component;
+    fmi2SetRealTYPE *set_real;
+    fmi2GetRealTYPE *get_real;
+    fmi2DoStepTYPE *do_step;
+    const fmi2ValueReference *in_vr;
+    const fmi2ValueReference *out_vr;
     int64_t n_in, n_out;
     int64_t in_off, out_off;
 } cc_slave;

@@ -3,8 +3,8 @@
 Each native FMU has the model description of its pythonfmu twin (the same variables, value references,
 causalities, variabilities, units, descriptions, start values and min/max; only the GUID, the generation tool and
 ``<SourceFiles>`` differ), a ``binaries/linux64`` library compiled here with the machine's C compiler against the
-FMI 2.0 headers fmpy ships (it needs libc and libm only), and its C sources under ``sources/`` so that another
-platform can compile it (fmpy's ``fmpy.build.build_platform_binary`` does). ``sources/variables.h`` is generated
+FMI 2.0 headers of fmu_src/fmi2_headers (it needs libc and libm only), and its C sources under ``sources/`` so that
+another platform can compile it (fmpy's ``fmpy.build.build_platform_binary`` does). ``sources/variables.h`` is generated
 from :mod:`carcosim.core.params` (names, kinds, defaults, domains and their messages), so the tables live once, in
 Python; the equations are ``carcosim_core.c``, written in the same order of operations as the Python core and
 tested bit for bit against it. The build is reproducible like the Python one.

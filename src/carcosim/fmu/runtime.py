@@ -55,10 +55,9 @@ def c_compiler(what: str) -> str:
 
 
 def fmi_headers() -> Path:
-    """The FMI 2.0 headers that fmpy ships (fmpy/c-code)."""
-    from fmpy import __file__ as fmpy_init  # lazy: start-up time
-
-    return Path(fmpy_init).parent / "c-code"
+    """The FMI 2.0 standard's headers (fmu_src/fmi2_headers, a copy of the Modelica Association's, 2-clause BSD):
+    what the FMUs' runtime, the native FMUs and the master's step kernel are compiled against."""
+    return find_fmu_src() / "fmi2_headers"
 
 
 def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> Path:
