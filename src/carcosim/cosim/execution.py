@@ -73,6 +73,63 @@ class Execution:
     def add_observer(self, observer):
         self.observers.append(observer)
 
+    def _load(self, parameters):
+        """Instantiate every component's FMU and set its parameters: the .ssp's bindings, then ``parameters``."""
+        system, interrupt = self.system, self._interrupt
+        for comp in system.components:
+            self.slaves.append(Slave(comp.name, comp.fmu))
+        names = [s.name for s in self.slaves]
+        for name in parameters:
+            if name not in names:
+                raise OverrideError(f"unknown instance {name!r}: the system has {', '.join(names)}")
+        for s in self.slaves:
+            s.instantiate()
+            interrupt.deliver()
+            comp = system.component(s.name)
+            s.set_parameters({**comp.parameters, **parameters.get(s.name, {})})
+
+    def _bind(self):
+        """The row every slave reads and writes (time, then each slave's outputs and inputs: the recorded
+        columns), and the connections as ``(source slave, output index, target slave, input index)``."""
+        system = self.system
+        recorded = {c.name: ([n for n, k, _ in c.connectors if k == "input"],
+                             [n for n, k, _ in c.connectors if k == "output"]) for c in system.components}
+        columns = ["time"]
+        for s in self.slaves:
+            ins, outs = recorded[s.name]
+            columns += [f"{s.name}.{n}" for n in outs] + [f"{s.name}.{n}" for n in ins]
+        row = (ctypes.c_double * len(columns))()
+        at = 1
+        for s in self.slaves:
+            s.bind(*recorded[s.name], row=row, at=at)
+            at += s.n_out + s.n_in
+            if self.timed:
+                s.time_calls()
+        by_name = {s.name: s for s in self.slaves}
+        links = []
+        for src, sc, dst, dc in system.connections:
+            a, b = by_name[src], by_name[dst]
+            links.append((a, a.out_names.index(sc), b, b.in_names.index(dc)))
+        return row, columns, links
+
+    def _initialize(self, order, incoming, start, stop):
+        """Initialization mode, the outputs propagated in dependency order, then out of it."""
+        for s in self.slaves:
+            s.enter_initialization(start, stop)
+        for s in order:
+            inc = incoming[s.name]
+            for a in dict.fromkeys(a for a, _i, _j in inc):  # each source read once
+                a.pull()
+            for a, i, j in inc:
+                s.in_val[j] = a.out_val[i]
+            s.push()
+            s.pull()
+        for s in self.slaves:
+            s.exit_initialization()
+        for s in self.slaves:
+            s.pull()
+        self._interrupt.deliver()
+
     def _order(self):
         """Slaves in evaluation order: a slave after every feed-through slave that feeds it.
 
@@ -272,56 +329,11 @@ class Execution:
 
     def _run(self, parameters, start, step, n_steps, stop, progress):
         """:meth:`run` under its signal hold: load, bind, initialize, then the step loop."""
-        system = self.system
-        interrupt = self._interrupt
-        for comp in system.components:
-            self.slaves.append(Slave(comp.name, comp.fmu))
-        by_name = {s.name: s for s in self.slaves}
-        for name in parameters:
-            if name not in by_name:
-                raise OverrideError(f"unknown instance {name!r}: the system has {', '.join(by_name)}")
-        for s in self.slaves:
-            s.instantiate()
-            interrupt.deliver()
-            comp = system.component(s.name)
-            s.set_parameters({**comp.parameters, **parameters.get(s.name, {})})
-        # connections as (source slave, source index, target slave, target index)
-        recorded = {c.name: ([n for n, k, _ in c.connectors if k == "input"],
-                             [n for n, k, _ in c.connectors if k == "output"]) for c in system.components}
-        # the current row: time, then each slave's outputs and inputs (the recorded columns)
-        columns = ["time"]
-        for s in self.slaves:
-            ins, outs = recorded[s.name]
-            columns += [f"{s.name}.{n}" for n in outs] + [f"{s.name}.{n}" for n in ins]
-        row = (ctypes.c_double * len(columns))()
-        at = 1
-        for s in self.slaves:
-            s.bind(*recorded[s.name], row=row, at=at)
-            at += s.n_out + s.n_in
-            if self.timed:
-                s.time_calls()
-        links = []
-        for src, sc, dst, dc in system.connections:
-            a, b = by_name[src], by_name[dst]
-            links.append((a, a.out_names.index(sc), b, b.in_names.index(dc)))
+        self._load(parameters)
+        row, columns, links = self._bind()
         order = self._order()
         incoming = {s.name: [(a, i, j) for a, i, b, j in links if b is s] for s in self.slaves}
-        # initialization, outputs propagated in dependency order
-        for s in self.slaves:
-            s.enter_initialization(start, stop)
-        for s in order:
-            inc = incoming[s.name]
-            for a in dict.fromkeys(a for a, _i, _j in inc):  # each source read once
-                a.pull()
-            for a, i, j in inc:
-                s.in_val[j] = a.out_val[i]
-            s.push()
-            s.pull()
-        for s in self.slaves:
-            s.exit_initialization()
-        for s in self.slaves:
-            s.pull()
-        interrupt.deliver()
+        self._initialize(order, incoming, start, stop)
         for obs in self.observers:
             obs.start(columns)
         self._loop(row, self._plan(order, links, incoming), start, step, n_steps, progress)
