@@ -109,6 +109,18 @@ def simulate_continuous(scenario, rtol=1e-10, atol=1e-12) -> dict:
     ``dZ/dt = dZ/dsigma * sigma_dot``. For ISMC with sign switching (boundary_layer = 0) a classical solution
     does not exist; on an unperturbed car the ideal sliding motion is followed instead (``v_disc`` replaced by its
     equivalent value ``z_r'''``, or 0 with feed-forward), and a perturbed one is refused.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Parameters, step (the output grid) and stop.
+    rtol, atol : float, optional
+        The tolerances of solve_ivp's DOP853.
+
+    Returns
+    -------
+    dict
+        ``{column: numpy array}`` in the layout of :data:`~carcosim.io.results.COLUMNS`.
     """
 
     from scipy.integrate import solve_ivp  # lazy: start-up time

@@ -85,7 +85,21 @@ WIDTH_TOLERANCE = 1.10  # the recommended width keeps the steady RMS error withi
 
 
 def error_gain(k1: float, k2: float, k3: float) -> float:
-    """``||g||_1``: the L1 norm of the impulse response of ``p / (p^3 + k1 p^2 + k2 p + k3)`` (in sigma, m)."""
+    """``||g||_1``: the L1 norm of the impulse response of ``G(p) = p / (p^3 + k1 p^2 + k2 p + k3)`` (in sigma, m).
+
+    ``e = G s`` links the sliding variable (22) to the error under ISMC (``e''' + k1 e'' + k2 e' + k3 e = s'``), so
+    ``|e| <= ||g||_1 sup |s|``.
+
+    Parameters
+    ----------
+    k1, k2, k3 : float
+        The gains of (21) (Hurwitz).
+
+    Returns
+    -------
+    float
+        The L1 norm, by the trapezoidal rule over 40 time constants of the slowest pole.
+    """
     poles = np.roots([1.0, k1, k2, k3])
     if np.max(poles.real) >= 0:
         raise CarcosimError(f"k = ({k1}, {k2}, {k3}) is not Hurwitz")
@@ -278,6 +292,15 @@ def _plots(out: Path, grid: list, widths: list, bound: dict) -> list:
 def run_study(ssp, out_dir, progress=True) -> dict:
     """Run the channel grid and the boundary-layer sweep on the FMUs of ``ssp``; write ``channels.csv``,
     ``boundary_layer.csv``, ``study.json``, ``channels.png`` and ``boundary_layer.png`` into ``out_dir``.
+
+    Parameters
+    ----------
+    ssp : path
+        The system to co-simulate (the native .ssp runs the 94 runs in seconds).
+    out_dir : path
+        The study's folder.
+    progress : bool, optional
+        A progress bar.
 
     Returns
     -------

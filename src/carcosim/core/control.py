@@ -42,7 +42,23 @@ __all__ = [
 def error_state(q, w1: float, dw1: float, sigma: float, p: float, dp: float, d2p: float, L: float):
     """The state ``zeta`` of (13) for the reference ``x_r = sigma``, ``y_r = p(sigma)``.
 
-    Since ``x_r = sigma``, ``dx_r/dsigma = 1`` and ``d2x_r/dsigma2 = 0``. Returns a 6-tuple.
+    Since ``x_r = sigma``, ``dx_r/dsigma = 1`` and ``d2x_r/dsigma2 = 0``.
+
+    Parameters
+    ----------
+    q : tuple of 4 floats
+        The pose ``(x, y, theta, phi)``.
+    w1, dw1 : float
+        The dynamic extension's states (12): ``w1`` and ``dw1/dsigma``.
+    sigma, p, dp, d2p : float
+        The flat output ``x_r = sigma``, ``y_r = p(sigma)`` and its first two sigma-derivatives (11).
+    L : float
+        Wheelbase in m.
+
+    Returns
+    -------
+    tuple of 6 floats
+        ``(zeta1, ..., zeta6)``: the errors of x and y and of their first two sigma-derivatives.
     """
     x, y, theta, phi = q
     c = math.cos(theta)
@@ -59,7 +75,22 @@ def error_state(q, w1: float, dw1: float, sigma: float, p: float, dp: float, d2p
 
 
 def drift(theta: float, phi: float, w1: float, dw1: float, L: float):
-    """The drift ``phi(zeta, w~1)`` of (14): the part of ``d3e/dsigma3`` that does not depend on ``W``."""
+    """The drift ``phi(zeta, w~1)`` of (14): the part of ``d3e/dsigma3`` that does not depend on ``W``.
+
+    Parameters
+    ----------
+    theta, phi : float
+        Heading and steering angle in rad.
+    w1, dw1 : float
+        The dynamic extension's states (12).
+    L : float
+        Wheelbase in m.
+
+    Returns
+    -------
+    tuple of 2 floats
+        ``(phi1, phi2)``.
+    """
     c = math.cos(theta)
     s = math.sin(theta)
     r = math.tan(phi) / L
@@ -69,7 +100,22 @@ def drift(theta: float, phi: float, w1: float, dw1: float, L: float):
 
 
 def decoupling_matrix(theta: float, phi: float, w1: float, L: float):
-    """The matrix ``gamma(zeta)`` of (14), row-major ``((g11, g12), (g21, g22))``; ``det = w1^2 / (L cos^2 phi)``."""
+    """The matrix ``gamma(zeta)`` of (14): how ``W = (d2w1/dsigma2, w2)`` enters ``d3e/dsigma3``.
+
+    Parameters
+    ----------
+    theta, phi : float
+        Heading and steering angle in rad.
+    w1 : float
+        The speed in sigma-time (12).
+    L : float
+        Wheelbase in m.
+
+    Returns
+    -------
+    tuple of 2 tuples of 2 floats
+        Row-major ``((g11, g12), (g21, g22))``; ``det = w1^2 / (L cos^2 phi)``.
+    """
     c = math.cos(theta)
     s = math.sin(theta)
     cp = math.cos(phi)
@@ -82,7 +128,27 @@ def linearizing_feedback(theta: float, phi: float, w1: float, dw1: float, v1: fl
 
     ``d2w1/dsigma2 = v1 cos(theta) + v2 sin(theta) + w1^3 (tan(phi)/L)^2``,
     ``w2 = (L cos^2(phi) / w1^2) (v2 cos(theta) - v1 sin(theta) - 3 w1 dw1 tan(phi) / L)``.
-    Raises :class:`SingularControl` when ``w1 == 0``.
+
+    Parameters
+    ----------
+    theta, phi : float
+        Heading and steering angle in rad.
+    w1, dw1 : float
+        The dynamic extension's states (12).
+    v1, v2 : float
+        The new input ``v`` of the linearized chain (19).
+    L : float
+        Wheelbase in m.
+
+    Returns
+    -------
+    tuple of 2 floats
+        ``(W1, w2)``: ``d2w1/dsigma2`` and the sigma-time steering input.
+
+    Raises
+    ------
+    SingularControl
+        When ``w1 == 0`` (and ZeroDivisionError when ``w1^2`` underflows to 0).
     """
     if w1 == 0.0:
         raise SingularControl("the linearizing feedback (18) is singular at w1 = 0")
@@ -97,7 +163,20 @@ def linearizing_feedback(theta: float, phi: float, w1: float, dw1: float, v1: fl
 
 
 def continuous_control(zeta, k1: float, k2: float, k3: float):
-    """``v_c = -K zeta`` of (21), the same gains on both axes."""
+    """``v_c = -K zeta`` of (21), the same gains on both axes.
+
+    Parameters
+    ----------
+    zeta : tuple of 6 floats
+        The error state (13).
+    k1, k2, k3 : float
+        The gains of ``zeta3``, ``zeta2``, ``zeta1`` (and of ``zeta6``, ``zeta5``, ``zeta4``).
+
+    Returns
+    -------
+    tuple of 2 floats
+        ``(v_c1, v_c2)``.
+    """
     return (
         -k1 * zeta[2] - k2 * zeta[1] - k3 * zeta[0],
         -k1 * zeta[5] - k2 * zeta[4] - k3 * zeta[3],
@@ -105,14 +184,44 @@ def continuous_control(zeta, k1: float, k2: float, k3: float):
 
 
 def sliding_surface(zeta, Z, lambda1: float, lambda2: float):
-    """``s0`` of (23) and ``s = s0 + Z`` of (22). Returns ``(s0_1, s0_2, s_1, s_2)``."""
+    """``s0`` of (23) and ``s = s0 + Z`` of (22).
+
+    Parameters
+    ----------
+    zeta : tuple of 6 floats
+        The error state (13).
+    Z : tuple of 2 floats
+        The integral terms (25).
+    lambda1, lambda2 : float
+        The coefficients of ``zeta1`` and ``zeta2`` (of ``zeta4``, ``zeta5``) in ``s0``.
+
+    Returns
+    -------
+    tuple of 4 floats
+        ``(s0_1, s0_2, s_1, s_2)``.
+    """
     s01 = zeta[2] + lambda2 * zeta[1] + lambda1 * zeta[0]
     s02 = zeta[5] + lambda2 * zeta[4] + lambda1 * zeta[3]
     return s01, s02, s01 + Z[0], s02 + Z[1]
 
 
 def integral_rate(zeta, vc, lambda1: float, lambda2: float):
-    """``dZ/dsigma`` of (25), using ``phi + gamma W_c = v_c``: ``-(lambda1 zeta2 + lambda2 zeta3 + v_c1, ...)``."""
+    """``dZ/dsigma`` of (25), using ``phi + gamma W_c = v_c``: ``-(lambda1 zeta2 + lambda2 zeta3 + v_c1, ...)``.
+
+    Parameters
+    ----------
+    zeta : tuple of 6 floats
+        The error state (13).
+    vc : tuple of 2 floats
+        ``v_c`` of (21).
+    lambda1, lambda2 : float
+        The coefficients of ``s0`` (23).
+
+    Returns
+    -------
+    tuple of 2 floats
+        ``(dZ1/dsigma, dZ2/dsigma)``.
+    """
     return (
         -(lambda1 * zeta[1] + lambda2 * zeta[2] + vc[0]),
         -(lambda1 * zeta[4] + lambda2 * zeta[5] + vc[1]),
@@ -120,7 +229,22 @@ def integral_rate(zeta, vc, lambda1: float, lambda2: float):
 
 
 def discontinuous_control(s1: float, s2: float, M1: float, M2: float, boundary_layer: float):
-    """``v_disc = -M sign(s)`` of (27); with ``boundary_layer > 0``, ``-M sat(s / boundary_layer)``."""
+    """``v_disc = -M sign(s)`` of (27); with ``boundary_layer > 0``, ``-M sat(s / boundary_layer)``.
+
+    Parameters
+    ----------
+    s1, s2 : float
+        The sliding variables (22).
+    M1, M2 : float
+        The switching gains.
+    boundary_layer : float
+        The width of the saturation (1/m); 0 gives sign, the paper's law.
+
+    Returns
+    -------
+    tuple of 2 floats
+        ``(v_disc1, v_disc2)``.
+    """
     if boundary_layer > 0.0:
         a = s1 / boundary_layer
         b = s2 / boundary_layer
@@ -233,7 +357,20 @@ def advance_controller_state(w1: float, dw1: float, ev: ControlEvaluation, dsigm
 
     ``d2w1/dsigma2 = W1`` is constant over the step, so ``w1`` and ``dw1`` are advanced exactly;
     ``Z`` integrates the held ``dZ/dsigma`` of the same evaluation (its ``v_c`` is the one applied).
-    Returns ``(w1, dw1, Z)``.
+
+    Parameters
+    ----------
+    w1, dw1 : float
+        The dynamic extension's states (12) at the start of the step.
+    ev : ControlEvaluation
+        The evaluation of the law at the start of the step (:func:`evaluate_control`).
+    dsigma : float
+        ``sigma(t_n+1) - sigma(t_n)``.
+
+    Returns
+    -------
+    tuple
+        ``(w1, dw1, Z)`` at the end of the step.
     """
     W1 = ev.W1
     return (
@@ -316,8 +453,23 @@ def loss_of_control(q, w1: float, ev: ControlEvaluation, params):
 
     The domain, as the declared bounds of ``params``: ``|phi| < max_steering`` (the linearizing feedback (18) is
     singular at ``|phi| = pi/2``), ``|theta - theta_r| <= max_heading_error`` (the parameterisation y = p(x) and
-    the error (13) assume the car heads along the path), ``|w1| >= min_w1`` ((18) divides by ``w1^2``). The message
-    names the quantity, its value and the bound; the caller adds the time.
+    the error (13) assume the car heads along the path), ``|w1| >= min_w1`` ((18) divides by ``w1^2``).
+
+    Parameters
+    ----------
+    q : tuple of 4 floats
+        The measured pose.
+    w1 : float
+        The speed in sigma-time (12).
+    ev : ControlEvaluation
+        The evaluation of the law for ``q``.
+    params : ControllerParams
+        The declared bounds ``max_steering``, ``max_heading_error``, ``min_w1``.
+
+    Returns
+    -------
+    str or None
+        The quantity, its value and the bound (the caller adds the time), or None inside the domain.
     """
     phi = q[3]
     if not abs(phi) < params.max_steering:

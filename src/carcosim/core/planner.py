@@ -88,7 +88,18 @@ def flat_output(sigma: float, path):
 
 
 def curvature(dp: float, d2p: float, d3p: float):
-    """Curvature ``chi = p'' / (1 + p'^2)^(3/2)`` of (9) and its sigma-derivative ``chi'``."""
+    """Curvature ``chi = p'' / (1 + p'^2)^(3/2)`` of (9) and its sigma-derivative ``chi'``.
+
+    Parameters
+    ----------
+    dp, d2p, d3p : float
+        ``p'``, ``p''``, ``p'''`` of the planned curve (11).
+
+    Returns
+    -------
+    tuple of 2 floats
+        ``(chi, chi')`` in 1/m and 1/m^2.
+    """
     g = 1.0 + dp * dp
     chi = d2p / (g * math.sqrt(g))
     dchi = d3p / (g * math.sqrt(g)) - 3.0 * dp * d2p * d2p / (g * g * math.sqrt(g))
@@ -98,8 +109,20 @@ def curvature(dp: float, d2p: float, d3p: float):
 def reference_state(t: float, path, L: float):
     """Reference states and inputs at time t, (8)-(9) and (12).
 
-    Returns a dict with ``sigma, sigma_dot, x_r, y_r, theta_r, phi_r, w1_r, w2_r, u1_r, u2_r`` and the
-    flat-output derivatives ``dp, d2p, d3p``. ``w`` are the inputs in sigma-time (12), ``u = w * sigma_dot``.
+    Parameters
+    ----------
+    t : float
+        Time in s.
+    path : PathParams
+        The planned path.
+    L : float
+        Wheelbase in m.
+
+    Returns
+    -------
+    dict
+        ``sigma, sigma_dot, x_r, y_r, theta_r, phi_r, w1_r, w2_r, u1_r, u2_r`` and the flat-output derivatives
+        ``dp, d2p, d3p``; ``w`` are the inputs in sigma-time (12), ``u = w * sigma_dot``.
     """
     sigma, sigma_dot, _ = time_scaling(t, path)
     p, dp, d2p, d3p = flat_output(sigma, path)
@@ -127,8 +150,25 @@ def check_path(path, L: float, samples: int = 401):
     """Refuse a planned path whose heading or steering reaches +-pi/2 (or stops being finite).
 
     The parameterisation ``y = p(x)`` of (10)-(11) is valid only while ``|theta_r|, |phi_r| < pi/2``.
-    Raises :class:`~carcosim.core.params.InvalidParameter` naming the path. Returns the largest
-    ``|theta_r|`` and ``|phi_r|`` found.
+
+    Parameters
+    ----------
+    path : PathParams
+        The planned path.
+    L : float
+        Wheelbase in m.
+    samples : int, optional
+        Instants checked, evenly spaced over ``[t0, tf]``.
+
+    Returns
+    -------
+    tuple of 2 floats
+        The largest ``|theta_r|`` and ``|phi_r|`` found.
+
+    Raises
+    ------
+    InvalidParameter
+        Naming ``controller.path``.
     """
     worst_theta = worst_phi = 0.0
     for i in range(samples):

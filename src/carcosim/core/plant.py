@@ -21,6 +21,18 @@ def perturbation_terms(t: float, pert):
     ``A2 = a2 cos(f2 t + ph2)``, ``P3 = a3 sin(f3 t + ph3)``, ``P4 = a4 sin(f4 t + ph4)``. ``pert`` is a
     :class:`~carcosim.core.params.Perturbation`; a disabled one (or component) gives 0. Split from the state so a
     step evaluates them once per distinct time.
+
+    Parameters
+    ----------
+    t : float
+        Time in s.
+    pert : Perturbation
+        Amplitudes, frequencies, phases and switches of (36).
+
+    Returns
+    -------
+    tuple of 4 floats
+        ``(A1, A2, P3, P4)``.
     """
     if not pert.enabled:
         return _NO_PERTURBATION
@@ -39,6 +51,20 @@ def disturbance_terms(t: float, pert, act):
     disturbance of ``act`` (an :class:`~carcosim.core.params.ActuatorDisturbance`), which enters where the inputs
     do, ``g(q) (u + delta)``: ``delta1 = a_u1 sin(f_u1 t + ph_u1)`` in m/s on u1, ``delta2 = a_u2 sin(f_u2 t +
     ph_u2)`` in rad/s on u2. A zero amplitude gives exactly 0.
+
+    Parameters
+    ----------
+    t : float
+        Time in s.
+    pert : Perturbation
+        The perturbation (36).
+    act : ActuatorDisturbance
+        The matched disturbance.
+
+    Returns
+    -------
+    tuple of 6 floats
+        ``(A1, A2, P3, P4, delta1, delta2)``.
     """
     a1, a2, p3, p4 = perturbation_terms(t, pert)
     return (
@@ -53,6 +79,24 @@ def car_rhs_at(x: float, y: float, theta: float, phi: float, u1: float, u2: floa
 
     ``g(q) (u + delta) = ((u1 + delta1) cos theta, (u1 + delta1) sin theta, (u1 + delta1) tan(phi) / L,
     u2 + delta2)`` is the nominal model (3) with the matched disturbance, plus ``P`` of (36) and ``ext``.
+
+    Parameters
+    ----------
+    x, y, theta, phi : float
+        The state (x and y do not enter; they keep the signature of the state).
+    u1, u2 : float
+        The inputs.
+    L : float
+        Wheelbase in m.
+    terms : tuple of 6 floats
+        :func:`disturbance_terms` at the time of the stage.
+    ext : tuple of 4 floats
+        External additive terms.
+
+    Returns
+    -------
+    tuple of 4 floats
+        ``(dx/dt, dy/dt, dtheta/dt, dphi/dt)``.
     """
     c = math.cos(theta)
     s = math.sin(theta)
@@ -67,7 +111,20 @@ def car_rhs_at(x: float, y: float, theta: float, phi: float, u1: float, u2: floa
 
 
 def saturate(phi: float, phi_max: float) -> float:
-    """The steering angle held in ``[-phi_max, phi_max]`` like a real car's steering stop; ``phi_max = 0``: none."""
+    """The steering angle held in ``[-phi_max, phi_max]`` like a real car's steering stop.
+
+    Parameters
+    ----------
+    phi : float
+        Steering angle in rad.
+    phi_max : float
+        The stop in rad; 0: none.
+
+    Returns
+    -------
+    float
+        ``phi`` clamped to the stop.
+    """
     if phi_max > 0.0:
         if phi > phi_max:
             return phi_max

@@ -103,7 +103,22 @@ def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
 
 
 def compile_native(sources: dict, dest: Path, model: str) -> Path:
-    """Compile the native FMU's ``sources`` into the shared library ``dest`` (libc and libm only)."""
+    """Compile the native FMU's ``sources`` into the shared library ``dest`` (libc and libm only).
+
+    Parameters
+    ----------
+    sources : dict
+        ``{file name: text}`` of :func:`native_sources`.
+    dest : path
+        The library to write.
+    model : str
+        The model's name, for messages.
+
+    Returns
+    -------
+    Path
+        ``dest``.
+    """
     cc = c_compiler("the native FMUs")
     with tempfile.TemporaryDirectory(prefix="carcosim-native-") as tmp:
         for name, text in sources.items():
@@ -152,7 +167,22 @@ def _readme(spec: FmuSpec, req: dict) -> str:
 
 
 def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
-    """Build the native ``spec.model`` into ``out_dir``, its model description taken from ``python_fmu``."""
+    """Build the native ``spec.model`` into ``out_dir``.
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU (:data:`~carcosim.fmu.FMUS`).
+    python_fmu : path
+        Its pythonfmu twin, whose model description it takes (GUID, generation tool and ``<SourceFiles>`` aside).
+    out_dir : path
+        The folder to write ``<model>.fmu`` to.
+
+    Returns
+    -------
+    Path
+        The FMU.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(python_fmu) as z:
@@ -173,5 +203,24 @@ def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
 
 
 def build_native_fmus(python_fmus: dict, out_dir) -> dict:
-    """Build both native FMUs into ``out_dir`` from the pythonfmu ones ``{model: path}``; ``{model: path}``."""
+    """Build both native FMUs into ``out_dir``.
+
+    Parameters
+    ----------
+    python_fmus : dict
+        ``{model: path}`` of the pythonfmu FMUs (:func:`~carcosim.fmu.build_fmus`), whose model descriptions the
+        native ones take.
+    out_dir : path
+        Where to write ``CarPlant.fmu`` and ``IsmcController.fmu`` (``build/native`` in carcosim's layout).
+
+    Returns
+    -------
+    dict
+        ``{model: path}`` of the native FMUs.
+
+    Raises
+    ------
+    CarcosimError
+        No C compiler, or the sources did not compile (the compiler's message included).
+    """
     return {name: build_native_fmu(spec, python_fmus[name], Path(out_dir)) for name, spec in FMUS.items()}

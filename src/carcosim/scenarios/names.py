@@ -77,6 +77,27 @@ def apply_overrides(scenario: Scenario, overrides, name=None) -> Scenario:
 
     Values are type-checked against the FMU variable tables; the result is validated again, so a value outside
     its domain raises :class:`InvalidParameter` naming it as the user does (``controller.tf``, ``plant.a1``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario to start from.
+    overrides : iterable of (str, str, object)
+        ``(instance, param, value)``; a value may be a string as typed on the command line.
+    name : str, optional
+        The new scenario's name (default: the old one's).
+
+    Returns
+    -------
+    Scenario
+        Validated.
+
+    Raises
+    ------
+    OverrideError
+        An unknown instance or parameter, or a value of the wrong type.
+    InvalidParameter
+        A value outside its domain, named ``instance.param``.
     """
     values = scenario.values()
     for inst, param, raw in overrides:

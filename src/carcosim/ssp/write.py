@@ -132,7 +132,24 @@ def source_files(parameter_sets: dict) -> dict:
 
 def write_ssp(path, fmu_paths: dict, parameter_sets: dict, parameter_set: str = "paper-ismc") -> Path:
     """Write the .ssp archive: SystemStructure.ssd at the root (binding ``parameter_set``), the FMUs and every
-    parameter set under resources/, reproducibly (sorted entries, fixed timestamps)."""
+    parameter set under resources/, reproducibly (sorted entries, fixed timestamps).
+
+    Parameters
+    ----------
+    path : path
+        The .ssp to write.
+    fmu_paths : dict
+        ``{"CarPlant": path, "IsmcController": path}`` (either flavour).
+    parameter_sets : dict
+        ``{set name: {instance: {parameter: value}}}``, one .ssv per set and instance.
+    parameter_set : str, optional
+        The set the system structure binds.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     files = source_files(parameter_sets)
     files["SystemStructure.ssd"] = ssd_text(parameter_set)
