@@ -35,7 +35,27 @@ E = TypeVar("E", Coupling, Engine)
 
 
 def choice(kind: type[E], value, what: str | None = None) -> E:
-    """``value`` as a member of ``kind``; :class:`CarcosimError` naming it and the choices otherwise."""
+    """``value`` as a member of ``kind``; :class:`CarcosimError` naming it and the choices otherwise.
+
+    Parameters
+    ----------
+    kind : type
+        The enum (Coupling, Engine).
+    value : object
+        A member or its value.
+    what : str, optional
+        What it is, for the message.
+
+    Returns
+    -------
+    enum member
+        The member.
+
+    Raises
+    ------
+    CarcosimError
+        Not one of the members, listing them.
+    """
     try:
         return kind(value)
     except ValueError:

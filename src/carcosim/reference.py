@@ -30,6 +30,24 @@ def make_row(t, q_plant, u_plant, q_ctrl, ev, q_seen=None):
     """One results row (the layout of :data:`~carcosim.results.COLUMNS`).
 
     ``q_ctrl`` is the controller's input at t; ``q_seen`` the pose the evaluation ``ev`` used (default q_ctrl).
+
+    Parameters
+    ----------
+    t : float
+        The communication point.
+    q_plant, u_plant : tuple
+        The plant's outputs and inputs.
+    q_ctrl : tuple
+        The controller's input at t.
+    ev : ControlEvaluation
+        The evaluation behind its outputs.
+    q_seen : tuple, optional
+        The pose ``ev`` used (default ``q_ctrl``).
+
+    Returns
+    -------
+    tuple of floats
+        The row.
     """
     q_seen = q_ctrl if q_seen is None else q_seen
     return (t, *q_plant, *u_plant, *controller_outputs(ev, q_seen), *q_ctrl)

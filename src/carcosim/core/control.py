@@ -485,5 +485,18 @@ def loss_of_control(q, w1: float, ev: ControlEvaluation, params):
 def controller_outputs(ev: ControlEvaluation, q) -> tuple:
     """The controller FMU's outputs for the evaluation ``ev`` made with the pose ``q``, in the order of
     :data:`~.params.CONTROLLER_OUTPUT_VARIABLES`: ``u1, u2, x_r, y_r, theta_r, phi_r, e_x, e_y, s1, s2`` (the
-    FMU, the reference simulation and the results columns all take them from here)."""
+    FMU, the reference simulation and the results columns all take them from here).
+
+    Parameters
+    ----------
+    ev : ControlEvaluation
+        The evaluation of the law (:func:`evaluate_control`).
+    q : tuple of 4 floats
+        The pose it was made with.
+
+    Returns
+    -------
+    tuple of 10 floats
+        ``u1, u2, x_r, y_r, theta_r, phi_r, e_x, e_y, s1, s2``.
+    """
     return (ev.u1, ev.u2, ev.x_r, ev.y_r, ev.theta_r, ev.phi_r, q[0] - ev.x_r, q[1] - ev.y_r, ev.s[0], ev.s[1])

@@ -46,7 +46,22 @@ HALF_PI = 0.5 * math.pi
 
 def check_kind(kind: str, name: str, value) -> None:
     """Refuse a value that is not of the FMI type ``kind``: a finite real ("Real"; NaN and +-inf refused), an
-    integer in fmi2Integer's range ("Integer"; a bool refused), a bool ("Boolean")."""
+    integer in fmi2Integer's range ("Integer"; a bool refused), a bool ("Boolean").
+
+    Parameters
+    ----------
+    kind : str
+        "Real", "Integer" or "Boolean".
+    name : str
+        The parameter, for the message.
+    value : object
+        The value.
+
+    Raises
+    ------
+    InvalidParameter
+        Naming ``name`` and the value.
+    """
     if kind == "Real":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InvalidParameter(name, value, "must be a real number")
@@ -121,12 +136,34 @@ HEADING_BOUND = Domain(0.0, math.pi, True, False, "must lie in (0, pi] rad")
 
 
 def is_hurwitz_cubic(a: float, b: float, c: float) -> bool:
-    """True when ``p^3 + a p^2 + b p + c`` has all roots in the open left half-plane (Routh-Hurwitz)."""
+    """True when ``p^3 + a p^2 + b p + c`` has all roots in the open left half-plane (Routh-Hurwitz).
+
+    Parameters
+    ----------
+    a, b, c : float
+        The coefficients of ``p^3 + a p^2 + b p + c``.
+
+    Returns
+    -------
+    bool
+        All roots in the open left half-plane.
+    """
     return a > 0.0 and b > 0.0 and c > 0.0 and a * b > c
 
 
 def is_hurwitz_quadratic(a: float, b: float) -> bool:
-    """True when ``p^2 + a p + b`` has both roots in the open left half-plane."""
+    """True when ``p^2 + a p + b`` has both roots in the open left half-plane.
+
+    Parameters
+    ----------
+    a, b : float
+        The coefficients of ``p^2 + a p + b``.
+
+    Returns
+    -------
+    bool
+        Both roots in the open left half-plane.
+    """
     return a > 0.0 and b > 0.0
 
 
@@ -368,7 +405,24 @@ CONTROLLER_DOMAINS = {
 
 
 def check_parameter(table, domains, name: str, value) -> None:
-    """Refuse one value of the parameter ``name`` of ``table`` (its kind, then its domain), naming it."""
+    """Refuse one value of the parameter ``name`` of ``table`` (its kind, then its domain), naming it.
+
+    Parameters
+    ----------
+    table : tuple
+        Rows ``(name, kind, unit, description)`` (``PLANT_VARIABLES``, ``CONTROLLER_VARIABLES``).
+    domains : dict
+        ``{name: Domain}``.
+    name : str
+        The parameter.
+    value : object
+        The value.
+
+    Raises
+    ------
+    InvalidParameter
+        An unknown name, a value of the wrong kind or outside its domain.
+    """
     kind = next((k for n, k, *_ in table if n == name), None)
     if kind is None:
         raise InvalidParameter(name, value, "is not a parameter")

@@ -33,6 +33,26 @@ def register_parameters(slave, table, domains, defaults, kinds, causality, varia
     :class:`~.params.Domain`. Setting a parameter checks the value (kind and domain; a bad one is refused with a
     :class:`SlaveError` naming the variable and the value) and discards the model, which :func:`ensure_model`
     rebuilds (and validates as a whole) before it is next used. Returns the names.
+
+    Parameters
+    ----------
+    slave : Fmi2Slave
+        The pythonfmu slave.
+    table : tuple
+        Rows ``(name, kind, unit, description)``.
+    domains : dict
+        ``{name: Domain}``.
+    defaults : dict
+        ``{name: value}``.
+    kinds : dict
+        pythonfmu's variable classes by kind.
+    causality, variability
+        pythonfmu's enumerations for all of them.
+
+    Returns
+    -------
+    tuple of str
+        The names.
     """
     for name, kind, _unit, desc in table:
         setattr(slave, name, defaults[name])
@@ -57,6 +77,27 @@ def ensure_model(slave, names, make_params, make_model):
 
     ``make_params(values)`` validates (raising :class:`InvalidParameter`), ``make_model(params)`` builds. An
     invalid set raises :class:`SlaveError` whose message names the variable and the value.
+
+    Parameters
+    ----------
+    slave : Fmi2Slave
+        The slave, holding ``model`` and the parameter values as attributes.
+    names : tuple of str
+        The parameters.
+    make_params : callable
+        Values to a validated parameter set.
+    make_model : callable
+        A parameter set to the model.
+
+    Returns
+    -------
+    object
+        ``slave.model``.
+
+    Raises
+    ------
+    SlaveError
+        An invalid set, naming the variable and the value.
     """
     if slave.model is None:
         try:
@@ -68,14 +109,39 @@ def ensure_model(slave, names, make_params, make_model):
 
 
 def save_state(slave, names) -> dict:
-    """The FMU state: the values of ``names`` (parameters and inputs) and the model's hidden state."""
+    """The FMU state: the values of ``names`` (parameters and inputs) and the model's hidden state.
+
+    Parameters
+    ----------
+    slave : Fmi2Slave
+        The slave.
+    names : tuple of str
+        Its parameters and inputs.
+
+    Returns
+    -------
+    dict
+        Their values and ``__model__``, the model's state (None before it was built).
+    """
     state = {name: getattr(slave, name) for name in names}
     state["__model__"] = slave.model.get_state() if slave.model is not None else None
     return state
 
 
 def restore_state(slave, state, names, rebuild) -> None:
-    """Undo :func:`save_state`: restore ``names``, rebuild the model with ``rebuild()`` and restore its state."""
+    """Undo :func:`save_state`: restore ``names``, rebuild the model with ``rebuild()`` and restore its state.
+
+    Parameters
+    ----------
+    slave : Fmi2Slave
+        The slave.
+    state : dict
+        From :func:`save_state`.
+    names : tuple of str
+        Its parameters and inputs.
+    rebuild : callable
+        Builds the model from the restored values.
+    """
     for name in names:
         setattr(slave, name, state[name])
     slave.model = None

@@ -53,7 +53,22 @@ class CRun(ctypes.Structure):
 def check_plan(slaves, ops, row_len: int) -> None:
     """Refuse a plan the kernel could not run safely: every slave's inputs and outputs inside the row, every
     operation of a known kind on an existing slave, every copy between cells of the row (the kernel trusts these
-    indices, so they are checked once here, before its first call)."""
+    indices, so they are checked once here, before its first call).
+
+    Parameters
+    ----------
+    slaves : sequence
+        Per slave: where its inputs and outputs sit in the row.
+    ops : sequence
+        ``(kind, slave, a, b)`` of the step's operations.
+    row_len : int
+        The row's length.
+
+    Raises
+    ------
+    ValueError
+        The first index that would read or write outside its array.
+    """
     for i, s in enumerate(slaves):
         for what, at, n in (("inputs", s.in_off, s.n_in), ("outputs", s.out_off, s.n_out)):
             if not (1 <= at and n >= 0 and at + n <= row_len):

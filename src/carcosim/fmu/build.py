@@ -85,6 +85,20 @@ def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -
 
 
 def readme_html(md_text: str, title: str) -> str:
+    """An FMU's documentation/index.html.
+
+    Parameters
+    ----------
+    md_text : str
+        The readme.
+    title : str
+        The page's title.
+
+    Returns
+    -------
+    str
+        The readme, escaped, as preformatted text.
+    """
     return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title></head>"
             f"<body><pre>{html.escape(md_text)}</pre></body></html>\n")
 
@@ -134,7 +148,15 @@ GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
 def write_fmu_archive(dest: Path, entries: dict) -> None:
     """Write the FMU ``dest`` reproducibly from ``{name: bytes}``: the model description's
     :data:`GUID_PLACEHOLDER` becomes a digest of the whole content (equal builds, equal GUIDs), entries sorted,
-    binaries executable."""
+    binaries executable.
+
+    Parameters
+    ----------
+    dest : Path
+        The .fmu to write.
+    entries : dict
+        ``{member name: bytes}``, the model description with :data:`GUID_PLACEHOLDER`.
+    """
     md_name = "modelDescription.xml"
     digest = hashlib.sha256()
     for name in sorted(entries):
@@ -147,6 +169,25 @@ def write_fmu_archive(dest: Path, entries: dict) -> None:
 
 
 def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
+    """Build one FMU: pythonfmu, carcosim's runtime as its binary, the post-processed model description.
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU (:data:`FMUS`).
+    out_dir : path
+        The folder to write ``<model>.fmu`` to.
+
+    Returns
+    -------
+    Path
+        The FMU.
+
+    Raises
+    ------
+    CarcosimError
+        pythonfmu or the compiler failed (their output included).
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     dest = out_dir / f"{spec.model}.fmu"
@@ -170,5 +211,16 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
 
 
 def build_fmus(out_dir="build") -> dict:
-    """Build both FMUs into ``out_dir``; returns ``{model name: path}``."""
+    """Build both FMUs into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path, optional
+        The folder to write ``CarPlant.fmu`` and ``IsmcController.fmu`` to.
+
+    Returns
+    -------
+    dict
+        ``{model name: path}``.
+    """
     return {name: build_fmu(spec, Path(out_dir)) for name, spec in FMUS.items()}

@@ -58,7 +58,25 @@ def missing_binary(model_identifier) -> str:
 
 
 def binary_path(unzipdir, model_identifier):
-    """The linux64 library of an extracted FMU, or a message (str) saying why there is none to load."""
+    """The linux64 library of an extracted FMU, or a message (str) saying why there is none to load.
+
+    Parameters
+    ----------
+    unzipdir : path
+        An extracted FMU.
+    model_identifier : str
+        From its model description.
+
+    Returns
+    -------
+    Path
+        ``binaries/<platform>/<identifier>.so``.
+
+    Raises
+    ------
+    SspError
+        An identifier that is no C identifier, or no binary for this platform.
+    """
     problem = identifier_problem(model_identifier)
     if problem is not None:
         return problem

@@ -49,7 +49,25 @@ def _c_double(value) -> str:
 
 def variables_header(spec: FmuSpec, model_description: bytes) -> str:
     """``variables.h`` of the native ``spec.model``: its variables in value-reference order, as the model
-    description of the pythonfmu FMU declares them, with the defaults and domains of :mod:`carcosim.core.params`."""
+    description of the pythonfmu FMU declares them, with the defaults and domains of :mod:`carcosim.core.params`.
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU.
+    model_description : bytes
+        Its pythonfmu twin's modelDescription.xml (value references, causalities).
+
+    Returns
+    -------
+    str
+        The C header.
+
+    Raises
+    ------
+    CarcosimError
+        Value references not 0..n-1, or a variable the native layer cannot hold.
+    """
     root = ET.fromstring(model_description)
     rows = []
     for sv in root.iter("ScalarVariable"):
@@ -90,7 +108,20 @@ def variables_header(spec: FmuSpec, model_description: bytes) -> str:
 
 def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
     """``{file name: text}`` of the native FMU's ``sources/``: the shared layer and equations, the FMI state machine
-    shared with the Python runtime (``fmi2_common.h``), the model's own files, and the generated ``variables.h``."""
+    shared with the Python runtime (``fmi2_common.h``), the model's own files, and the generated ``variables.h``.
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU.
+    model_description : bytes
+        Its pythonfmu twin's modelDescription.xml.
+
+    Returns
+    -------
+    dict
+        ``{file name: text}``.
+    """
     src = find_fmu_src() / "native"
     files = {}
     for name in ("carcosim_core.h", "carcosim_core.c", "fmi2_native.h", "fmi2_native.c"):

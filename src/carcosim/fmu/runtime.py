@@ -66,6 +66,23 @@ def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> P
     It links the building Python's libpython by name (DT_NEEDED) and folder (DT_RPATH), so that a C host loads it
     with nothing preloaded; with a Python built without a shared library it links none and loads only in Python
     hosts (a warning says so). Raises :class:`CarcosimError` naming what is missing (a compiler, the headers).
+
+    Parameters
+    ----------
+    dest : Path
+        The library to write.
+    python : PythonRuntime, optional
+        The Python to compile for (default: this one).
+
+    Returns
+    -------
+    Path
+        ``dest``.
+
+    Raises
+    ------
+    CarcosimError
+        No C compiler, no Python headers, or the compiler's errors.
     """
     python = python or PythonRuntime.current()
     cc = c_compiler("their FMI runtime")

@@ -68,7 +68,20 @@ FMUS = _specs()
 
 def fmi_text(kind: str, value) -> str:
     """A value of the FMI type ``kind`` ("Real", "Integer", "Boolean") as the XML of a model description or an
-    .ssv writes it: ``true``/``false``, a decimal integer, the shortest repr of the double."""
+    .ssv writes it: ``true``/``false``, a decimal integer, the shortest repr of the double.
+
+    Parameters
+    ----------
+    kind : str
+        "Real", "Integer" or "Boolean".
+    value : object
+        The value.
+
+    Returns
+    -------
+    str
+        Its XML text.
+    """
     if kind == "Boolean":
         return "true" if value else "false"
     if kind == "Integer":
@@ -89,6 +102,18 @@ def stage_sources(spec: FmuSpec, dest: Path) -> Path:
     """Lay out a slave's run-time files in ``dest``: the script and the core renamed to ``spec.core_name``.
 
     Returns the script's path. The core has only relative imports, so the renamed copy runs unchanged.
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU.
+    dest : Path
+        The staging folder.
+
+    Returns
+    -------
+    Path
+        The slave's script.
     """
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)

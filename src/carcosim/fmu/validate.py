@@ -32,6 +32,18 @@ def check_fmu(path, smoke: bool = True) -> list:
     are within carcosim's limits), fmpy's validation (model description schema and semantics, ModelStructure),
     a co-simulation model with a linux64 binary named by a valid modelIdentifier, and, with ``smoke``, a smoke
     run (instantiate, initialize, 100 steps of 1 ms, every output finite).
+
+    Parameters
+    ----------
+    path : path
+        The .fmu.
+    smoke : bool, optional
+        Also instantiate it and run 100 steps.
+
+    Returns
+    -------
+    list of dict
+        ``{check, pass, detail}`` in order.
     """
     from fmpy import read_model_description  # lazy: start-up time
     from fmpy.validation import validate_fmu as fmpy_validate  # lazy: start-up time

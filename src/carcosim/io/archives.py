@@ -29,7 +29,25 @@ _CHUNK = 1 << 20
 
 
 def check_member_name(archive, name: str) -> str:
-    """``name`` if it is a relative path that stays inside the archive's folder; else :class:`SspError`."""
+    """``name`` if it is a relative path that stays inside the archive's folder; else :class:`SspError`.
+
+    Parameters
+    ----------
+    archive : path
+        The archive, for messages.
+    name : str
+        A member's name.
+
+    Returns
+    -------
+    str
+        The name, if it stays inside the archive's folder.
+
+    Raises
+    ------
+    SspError
+        An absolute path, a drive, a backslash or a '..' component.
+    """
     parts = PurePosixPath(name).parts
     bad = (not name or "\0" in name or "\\" in name or name.startswith("/") or (len(name) > 1 and name[1] == ":")
            or any(p == ".." for p in parts))
@@ -41,7 +59,25 @@ def check_member_name(archive, name: str) -> str:
 def open_archive(path, what: str = "an archive") -> zipfile.ZipFile:
     """Open a zip archive after checking that it is one, its member count and every member's name.
 
-    ``what`` names the kind of file in messages, with its article ("an SSP archive", "an FMU")."""
+    ``what`` names the kind of file in messages, with its article ("an SSP archive", "an FMU").
+
+    Parameters
+    ----------
+    path : path
+        The archive.
+    what : str, optional
+        What it is, for messages.
+
+    Returns
+    -------
+    zipfile.ZipFile
+        Open, its member count and names checked.
+
+    Raises
+    ------
+    SspError
+        Not a zip, too many members, or a member name that would leave its folder.
+    """
     path = Path(path)
     if not path.is_file():
         raise SspError(f"{path}: no such file ({what} was expected)")
@@ -86,14 +122,55 @@ def _stream(z: zipfile.ZipFile, name: str, limit: int, archive, sink) -> int:
 
 
 def read_member(z: zipfile.ZipFile, name: str, archive, limit: int = MAX_XML_BYTES) -> bytes:
-    """The bytes of member ``name``, read with at most ``limit`` bytes in memory."""
+    """The bytes of member ``name``, read with at most ``limit`` bytes in memory.
+
+    Parameters
+    ----------
+    z : zipfile.ZipFile
+        The open archive.
+    name : str
+        The member.
+    archive : path
+        The archive, for messages.
+    limit : int, optional
+        The most bytes to decompress.
+
+    Returns
+    -------
+    bytes
+        The member's content.
+
+    Raises
+    ------
+    SspError
+        Missing, or larger than ``limit`` once decompressed.
+    """
     parts: list[bytes] = []
     _stream(z, name, limit, archive, parts.append)
     return b"".join(parts)
 
 
 def copy_member(z: zipfile.ZipFile, name: str, dest: Path, archive, limit: int = MAX_MEMBER_BYTES) -> int:
-    """Stream member ``name`` into the new file ``dest`` (created exclusively, private); returns its size."""
+    """Stream member ``name`` into the new file ``dest`` (created exclusively, private); returns its size.
+
+    Parameters
+    ----------
+    z : zipfile.ZipFile
+        The open archive.
+    name : str
+        The member.
+    dest : Path
+        The file to write.
+    archive : path
+        The archive, for messages.
+    limit : int, optional
+        The most bytes to decompress.
+
+    Returns
+    -------
+    int
+        The bytes written.
+    """
     fd = os.open(dest, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     try:
         with os.fdopen(fd, "wb") as out:
@@ -108,7 +185,20 @@ ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # every member's timestamp in the archives car
 
 def write_zip(path, members) -> Path:
     """Write a reproducible zip archive atomically: ``members`` are ``(name, bytes, mode)`` in archive order, each
-    deflated with the fixed timestamp :data:`ZIP_DATE` and the Unix mode given; equal input, equal bytes."""
+    deflated with the fixed timestamp :data:`ZIP_DATE` and the Unix mode given; equal input, equal bytes.
+
+    Parameters
+    ----------
+    path : path
+        The archive to write (atomically).
+    members : iterable
+        ``(name, bytes, mode)`` in the order to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     with atomic_file(path, "wb") as raw, zipfile.ZipFile(raw, "w", compression=zipfile.ZIP_DEFLATED) as z:
         for name, data, mode in members:
             info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
@@ -120,7 +210,22 @@ def write_zip(path, members) -> Path:
 
 def extract_archive(path, dest, what: str = "an FMU") -> Path:
     """Extract every member of ``path`` into ``dest`` (an empty folder, made private if new, such as one from
-    :func:`tempfile.mkdtemp`) with the limits above; returns ``dest``, removed again on any error."""
+    :func:`tempfile.mkdtemp`) with the limits above; returns ``dest``, removed again on any error.
+
+    Parameters
+    ----------
+    path : path
+        The archive.
+    dest : path
+        The folder to extract into (private, created by the caller).
+    what : str, optional
+        What it is, for messages.
+
+    Returns
+    -------
+    Path
+        ``dest``; on failure nothing is left in it.
+    """
     dest = Path(dest)
     dest.mkdir(mode=0o700, exist_ok=True)
     if any(dest.iterdir()):

@@ -17,6 +17,20 @@ def atomic_file(path, mode: str = "w", **open_args) -> Iterator[IO]:
 
     ``mode`` is "w" (text: pass ``encoding``/``newline``) or "wb"; ``zipfile.ZipFile`` can write into the binary
     file object.
+
+    Parameters
+    ----------
+    path : path
+        The file to write.
+    mode : str, optional
+        'w' or 'wb'.
+    **open_args
+        Passed to open (encoding, newline).
+
+    Returns
+    -------
+    file object
+        Written to a private temporary file beside ``path``, renamed over it on success, removed on failure.
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".part")

@@ -147,6 +147,14 @@ def mark_run_failed(out_dir, error: str, time: float | None = None, diverged=Non
 
 
 def write_json_atomic(path, obj) -> None:
-    """Write JSON to ``path`` through a temporary file, so a reader never sees half a file."""
+    """Write JSON to ``path`` through a temporary file, so a reader never sees half a file.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    obj : object
+        JSON-serialisable (NaN allowed).
+    """
     with atomic_file(path, "w", encoding="utf-8") as f:
         f.write(json.dumps(obj, indent=2, sort_keys=True, allow_nan=True) + "\n")

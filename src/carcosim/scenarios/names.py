@@ -14,7 +14,25 @@ __all__ = ["split_name", "check_name", "parse_override", "coerce_value", "apply_
 
 def split_name(name: str, what: str = "parameter") -> tuple[str, str]:
     """``INSTANCE.PARAM`` as ``(instance, param)``: the one parser of carcosim's parameter names (CLI, scenario
-    files, .ssv files, sweeps). Raises :class:`OverrideError` naming ``what`` when there is no instance."""
+    files, .ssv files, sweeps). Raises :class:`OverrideError` naming ``what`` when there is no instance.
+
+    Parameters
+    ----------
+    name : str
+        ``INSTANCE.PARAM``.
+    what : str, optional
+        What it names, for the message.
+
+    Returns
+    -------
+    tuple of 2 str
+        ``(instance, param)``.
+
+    Raises
+    ------
+    OverrideError
+        No instance part.
+    """
     name = str(name).strip()
     inst, dot, param = name.partition(".")
     if not dot or not inst or not param:
@@ -23,7 +41,25 @@ def split_name(name: str, what: str = "parameter") -> tuple[str, str]:
 
 
 def check_name(instance: str, param: str) -> str:
-    """The FMI type of ``instance.param``; :class:`OverrideError` naming it (and what exists) if there is none."""
+    """The FMI type of ``instance.param``; :class:`OverrideError` naming it (and what exists) if there is none.
+
+    Parameters
+    ----------
+    instance : str
+        ``plant`` or ``controller``.
+    param : str
+        The parameter.
+
+    Returns
+    -------
+    str
+        Its FMI type.
+
+    Raises
+    ------
+    OverrideError
+        An unknown instance or parameter, listing what exists.
+    """
     if instance not in VARIABLE_TYPES:
         raise OverrideError(f"unknown instance {instance!r} in {instance}.{param}: "
                             f"expected one of {', '.join(INSTANCES)}")
@@ -44,7 +80,25 @@ def parse_override(text: str):
 
 
 def coerce_value(instance: str, param: str, value):
-    """Check that ``instance.param`` exists and convert ``value`` (a string or a number) to its FMI type."""
+    """Check that ``instance.param`` exists and convert ``value`` (a string or a number) to its FMI type.
+
+    Parameters
+    ----------
+    instance, param : str
+        The parameter.
+    value : object
+        A string as typed, or a number or bool.
+
+    Returns
+    -------
+    bool, int or float
+        The value in the parameter's FMI type.
+
+    Raises
+    ------
+    OverrideError
+        A value of the wrong type.
+    """
     kind = check_name(instance, param)
     name = f"{instance}.{param}"
     if kind == "Boolean":

@@ -22,7 +22,25 @@ COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 def read_ssv(path_or_bytes, origin: str = "") -> dict:
-    """Parameter values of an .ssv file: ``{name: value}`` with Python bool/int/float values."""
+    """Parameter values of an .ssv file: ``{name: value}`` with Python bool/int/float values.
+
+    Parameters
+    ----------
+    path_or_bytes : path or bytes
+        The .ssv.
+    origin : str, optional
+        Where it came from, for messages.
+
+    Returns
+    -------
+    dict
+        ``{name: value}``, values of their declared SSP type.
+
+    Raises
+    ------
+    SspError
+        Malformed, or a value that does not parse.
+    """
     try:
         if isinstance(path_or_bytes, (bytes, bytearray)):
             root = ET.fromstring(path_or_bytes)

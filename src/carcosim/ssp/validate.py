@@ -32,6 +32,18 @@ def check_ssp(path, smoke: bool = False) -> list:
     the bound values of carcosim's FMUs within their domains); every referenced FMU (:func:`check_fmu`, with a
     smoke run when ``smoke``); the units of every connector against its FMU's variable and of both ends of every
     connection; the names of every parameter binding against the FMU's parameters.
+
+    Parameters
+    ----------
+    path : path
+        The .ssp.
+    smoke : bool, optional
+        Also smoke-run every FMU.
+
+    Returns
+    -------
+    list of dict
+        ``{check, pass, detail}`` in order.
     """
     from fmpy import read_model_description  # lazy: start-up time
 

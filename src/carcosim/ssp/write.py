@@ -46,7 +46,22 @@ def _value_element(kind: str, value) -> str:
 
 
 def ssv_text(parameter_set: str, instance: str, values: dict) -> str:
-    """An SSP parameter set for one component: names relative to the component."""
+    """An SSP parameter set for one component: names relative to the component.
+
+    Parameters
+    ----------
+    parameter_set : str
+        Its name.
+    instance : str
+        The component.
+    values : dict
+        ``{parameter: value}``.
+
+    Returns
+    -------
+    str
+        The .ssv.
+    """
     model = dict(COMPONENTS)[instance]
     kinds = {n: k for n, k, *_ in FMUS[model].parameters}
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
@@ -60,11 +75,38 @@ def ssv_text(parameter_set: str, instance: str, values: dict) -> str:
 
 
 def ssv_name(parameter_set: str, instance: str) -> str:
+    """The file name of one component's parameter set.
+
+    Parameters
+    ----------
+    parameter_set : str
+        The set.
+    instance : str
+        The component.
+
+    Returns
+    -------
+    str
+        ``<set>.<instance>.ssv``.
+    """
     return f"{parameter_set}.{instance}.ssv"
 
 
 def ssd_text(parameter_set: str = "paper-ismc", step: float = 1e-3, start: float = 0.0, stop: float = 20.0) -> str:
-    """SystemStructure.ssd of ``CarIsmc``, binding the parameter set ``parameter_set`` on each component."""
+    """SystemStructure.ssd of ``CarIsmc``, binding the parameter set ``parameter_set`` on each component.
+
+    Parameters
+    ----------
+    parameter_set : str, optional
+        The parameter set the components bind.
+    step, start, stop : float, optional
+        The default experiment.
+
+    Returns
+    -------
+    str
+        SystemStructure.ssd.
+    """
     units = set()
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<ssd:SystemStructureDescription xmlns:ssd="{NS["ssd"]}" xmlns:ssc="{NS["ssc"]}" '
