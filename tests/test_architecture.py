@@ -93,3 +93,24 @@ def test_core_imports_only_the_standard_library_and_itself():
             else:
                 continue
             assert top in sys.stdlib_module_names or top == "__future__", f"{f.name} imports {top}"
+
+
+def test_every_public_function_documents_its_parameters():
+    """Numpydoc: a public function (in its module's ``__all__``) of two or more arguments says what they are."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    import carcosim
+
+    missing = []
+    for info in pkgutil.walk_packages(carcosim.__path__, "carcosim."):
+        if info.name.endswith("_steploop"):
+            continue
+        module = importlib.import_module(info.name)
+        for name in getattr(module, "__all__", []):
+            obj = getattr(module, name, None)
+            if (inspect.isfunction(obj) and obj.__module__ == module.__name__
+                    and len(inspect.signature(obj).parameters) >= 2 and "Parameters\n" not in (obj.__doc__ or "")):
+                missing.append(f"{info.name}.{name}")
+    assert not missing, missing
