@@ -40,6 +40,7 @@ from ..interrupts import pyplot
 from ..core.params import ActuatorDisturbance, Perturbation
 from ..cosim import RunSettings, run_scenario
 from ..errors import CarcosimError, Diverged
+from ..io.atomic import atomic_file
 from ..io.results import write_json_atomic
 from ..scenarios import BUILTIN, MATCHED_DISTURBANCE, Scenario
 from .metrics import METRIC_UNITS, metrics
@@ -233,7 +234,7 @@ def recommend_width(widths: list):
 
 def _write_csv(path: Path, rows: list) -> None:
     keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(path, "w", newline="", encoding="utf-8") as f:
+    with atomic_file(path, "w", newline="", encoding="utf-8") as f:  # a reader sees a whole table or none
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
