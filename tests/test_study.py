@@ -189,7 +189,8 @@ def test_demo_report_is_html_with_tables_figures_checks_and_units(built, tmp_pat
     doc.feed(page)
     doc.close()
     assert not doc.stack  # every element closed
-    assert "<pre>" not in page and "![" not in page and "](" not in page and "| --- |" not in page
+    assert "<pre>" not in page and "![" not in page and "](" not in page and "|---|" not in page
+    assert "**" not in page and "`" not in page  # bold and code rendered, not left as markdown
     assert {"table", "img", "h2", "figure"} <= set(doc.tags)
     text = " ".join(doc.text)
     for name, unit, _ in METRICS:  # every metric in a row with its unit, from the one table

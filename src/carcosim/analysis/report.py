@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import html
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -54,11 +55,25 @@ def verdicts(m_vc, m_ismc, m_nom, ismc_band) -> list:
 
 # --- a small document: blocks rendered as markdown and as HTML (no markdown inside the HTML) --------------------
 # ("h1"|"h2"|"h3", text), ("p", text), ("table", header, rows), ("img", src, alt), ("ul", items),
-# ("links", [(text, href), ...]); text may hold `code` spans.
+# ("links", [(text, href), ...]); text may hold `code` and **bold** spans.
 
 def _inline_html(text: str) -> str:
-    parts = str(text).split("`")
-    return "".join(f"<code>{html.escape(x)}</code>" if i % 2 else html.escape(x) for i, x in enumerate(parts))
+    """`code` and **bold** spans as HTML, the rest escaped (nothing of markdown is left in the page)."""
+    out, code, bold = [], False, False
+    for token in re.split(r"(`|\*\*)", str(text)):
+        if token == "`":
+            out.append("</code>" if code else "<code>")
+            code = not code
+        elif token == "**" and not code:
+            out.append("</b>" if bold else "<b>")
+            bold = not bold
+        else:
+            out.append(html.escape(token))
+    if code:
+        out.append("</code>")
+    if bold:
+        out.append("</b>")
+    return "".join(out)
 
 
 def render_markdown(blocks) -> str:
