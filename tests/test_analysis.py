@@ -136,3 +136,27 @@ def test_a_reference_into_a_run_folder_leaves_none_of_the_run(built, tmp_path):
                          text=True)
     assert ref.returncode == 0, ref.stderr
     assert {p.name for p in out.iterdir()} == {"results.csv", "run.json"}
+
+
+def test_the_background_reference_is_the_in_process_one_and_leaves_no_process():
+    import multiprocessing
+
+    import numpy as np
+
+    from carcosim.errors import CarcosimError
+    from carcosim.reference import BackgroundReference, simulate_sampled
+    from carcosim.scenarios import BUILTIN, apply_overrides
+
+    sc = BUILTIN["paper-ismc"].with_settings(stop=2.0)
+    with BackgroundReference(sc, "jacobi") as ref:
+        got = ref.result()
+    here = simulate_sampled(sc, coupling="jacobi")
+    assert got.keys() == here.keys() and all(np.array_equal(got[k], here[k]) for k in here)
+    lost = apply_overrides(BUILTIN["paper-ismc"].with_settings(stop=4.0),
+                           [("plant", "on1", False), ("plant", "on2", False), ("plant", "on3", False),
+                            ("plant", "a4", 0.5)])
+    with BackgroundReference(lost) as ref, pytest.raises(CarcosimError, match="loss of control at t = "):
+        ref.result()
+    with BackgroundReference(sc) as ref:  # left before its result: killed, not orphaned
+        proc = ref.proc
+    assert not proc.is_alive() and not multiprocessing.active_children()

@@ -150,12 +150,17 @@ def cmd_run(args) -> int:
     out = Path(args.out)
     from .analysis import evaluate_run
 
+    from .reference import BackgroundReference
+
     try:
-        res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet,
-                                                     engine=args.engine))
-        print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
-              f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
-        result = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok, columns=res.columns)
+        # the check agrees_with_reference needs the monolithic reference: computed by a second process meanwhile
+        with BackgroundReference(sc, args.coupling) as reference:
+            res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet,
+                                                         engine=args.engine))
+            print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
+                  f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
+            result = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok,
+                                  columns=res.columns, reference=reference.result())
     except KeyboardInterrupt:  # perhaps after the rows were complete: the folder must not look finished
         from .io.results import mark_run_failed
 
@@ -214,6 +219,7 @@ def cmd_demo(args) -> int:
     from .analysis import compare_runs, evaluate_run, plot_dir, write_report
     from .analysis.study import run_study
     from .cosim import RunSettings, run_scenario
+    from .reference import BackgroundReference
     from .scenarios import BUILTIN
     from .system import build_system
 
@@ -227,9 +233,10 @@ def cmd_demo(args) -> int:
     runs, all_ok = {}, True
     for name in ("paper-vc", "paper-ismc", "nominal", "matched-vc", "matched-ismc"):
         folder = out / name
-        res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=not args.quiet))
-        ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok,
-                                                 columns=res.columns))
+        with BackgroundReference(BUILTIN[name]) as reference:  # the check's reference, meanwhile
+            res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=not args.quiet))
+            ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok,
+                                                     columns=res.columns, reference=reference.result()))
         all_ok &= ok
         plot_dir(folder, title=name)
         runs[name] = folder

@@ -23,7 +23,7 @@ from .errors import CarcosimError
 from .io.results import COLUMNS, ResultWriter
 from .options import Coupling, choice
 
-__all__ = ["simulate_sampled", "simulate_continuous", "make_row", "rows_to_columns"]
+__all__ = ["simulate_sampled", "simulate_continuous", "make_row", "rows_to_columns", "BackgroundReference"]
 
 
 def make_row(t, q_plant, u_plant, q_ctrl, ev, q_seen=None):
@@ -181,3 +181,73 @@ def simulate_continuous(scenario, rtol=1e-10, atol=1e-12) -> dict:
             ev.u1, ev.u2 = ev_used.u1, ev_used.u2
         rows.append(make_row(float(t), q, (ev.u1, ev.u2), q, ev))
     return rows_to_columns(rows)
+
+
+class BackgroundReference:
+    """:func:`simulate_sampled` of ``scenario`` in a forked process while the caller co-simulates, so that the
+    check ``agrees_with_reference`` costs no wall time on a machine with a second core; :meth:`result` waits for it.
+
+    Use it as a context manager, started before the FMUs are loaded (the fork copies no FMU and no thread). The
+    process ignores SIGINT and SIGTERM (the caller's to handle), dies with its parent (PR_SET_PDEATHSIG), and is
+    killed when the ``with`` block ends unfinished, so an interrupted or failed run leaves no process behind.
+    """
+
+    def __init__(self, scenario, coupling="gauss-seidel"):
+        self.scenario = scenario
+        self.coupling = choice(Coupling, coupling, "coupling")
+        self.proc = None
+        self.conn = None
+
+    def __enter__(self):
+        import multiprocessing  # lazy: start-up time
+
+        ctx = multiprocessing.get_context("fork")
+        self.conn, send = ctx.Pipe(duplex=False)
+        self.proc = ctx.Process(target=_reference_child, args=(send, self.scenario, self.coupling), daemon=True)
+        self.proc.start()
+        send.close()
+        return self
+
+    def result(self) -> dict:
+        """The reference's columns (as :func:`simulate_sampled` returns them); a failure of the child as a
+        :class:`CarcosimError` with its message."""
+        try:
+            kind, value = self.conn.recv()
+        except EOFError:
+            raise CarcosimError("the reference simulation's process ended without a result") from None
+        self.proc.join()
+        if kind == "error":
+            raise CarcosimError(f"the monolithic reference of {self.scenario.name!r} failed: {value}")
+        return value
+
+    def __exit__(self, *_exc):
+        if self.proc is not None and self.proc.is_alive():
+            self.proc.kill()
+        if self.proc is not None:
+            self.proc.join()
+        if self.conn is not None:
+            self.conn.close()
+        return False
+
+
+def _reference_child(conn, scenario, coupling):
+    import ctypes  # lazy: only in the child
+    import os
+    import signal
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_IGN)
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the parent's __exit__ still kills it
+        pass
+    try:
+        conn.send(("ok", simulate_sampled(scenario, coupling=coupling)))
+    except BaseException as e:  # noqa: BLE001 - handed to the parent, which raises it
+        try:
+            conn.send(("error", str(e) or type(e).__name__))
+        except BaseException:  # noqa: BLE001 - the parent sees the pipe close
+            pass
+    finally:
+        conn.close()
+        os._exit(0)  # none of the parent's exit handlers run twice

@@ -71,15 +71,18 @@ def _scenario_of(out_dir):
     return sc.with_settings(step=meta["step"], stop=meta["stop"]), meta
 
 
-def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, quiet=False, columns=None) -> list:
+def evaluate_run(out_dir, scenario, coupling="gauss-seidel", fmi_calls_ok=True, quiet=False, columns=None,
+                 reference=None) -> list:
     """Write metrics.json and checks.json next to the results.csv and run.json of a run
     (:func:`~carcosim.cosim.run_scenario`); print failed checks; return the checks (as written).
 
-    ``columns``: the run's columns when the caller has them (``RunResult.columns``), else read from results.csv."""
+    ``columns``: the run's columns when the caller has them (``RunResult.columns``), else read from results.csv;
+    ``reference``: the monolithic reference's columns when the caller computed them (a
+    :class:`~carcosim.reference.BackgroundReference`), else computed here."""
     out_dir = Path(out_dir)
     cols = columns if columns is not None else read_results(out_dir)
     write_json_atomic(out_dir / METRICS_NAME, metrics_record(metrics(cols)))
-    result = checks(cols, scenario, coupling, fmi_calls_ok)
+    result = checks(cols, scenario, coupling, fmi_calls_ok, reference=reference)
     write_json_atomic(out_dir / CHECKS_NAME, result)
     failed = [c for c in result if not c["pass"]]
     if not quiet:
