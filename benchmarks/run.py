@@ -29,7 +29,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 STEPS_H = (0.010, 0.005, 0.002, 0.001, 0.0005, 0.00025)
 TARGETS = {"vs_libcosim": 0.25, "vs_ecos": 0.25, "overhead_us": 5.0, "vs_floor": 3.0,
-           "native_plant_us": 0.5, "native_controller_us": 1.5, "native_speedup": 50.0, "native_sweep_rate": 20.0}
+           "native_plant_us": 0.5, "native_controller_us": 1.5, "native_speedup": 50.0, "native_sweep_rate": 20.0,
+           "whole_vs_loop": 1.5, "whole_vs_libcosim": 0.25}
 
 
 def machine() -> str:
@@ -448,9 +449,20 @@ def main(argv=None):
               "| process | min [s] | median [s] |", "|---|---|---|"]
     lines += [f"| {label} | {min(v):.3f} | {statistics.median(v):.3f} |" if v else f"| {label} | failed | |"
               for label, v in processes.items()]
-    lines += ["", "`carcosim run` writes results.csv (the shortest round-trip repr of every value), metrics.json and "
-              "checks.json, and its check `agrees_with_reference` recomputes the monolithic reference in Python "
-              "(the in-process floor above); the libcosim process writes nothing."]
+    whole = processes["carcosim run paper-ismc, pythonfmu FMUs"]
+    lib = processes["libcosim process, pythonfmu FMUs"]
+    if whole and lib:
+        checks = []
+        target("carcosim run (whole process) / its step loop writing results.csv", min(whole) / min(csv),
+               TARGETS["whole_vs_loop"], "x")
+        target("carcosim run (whole process) / libcosim's whole process", min(whole) / min(lib),
+               TARGETS["whole_vs_libcosim"])
+        lines += ["", "| figure | measured | target | |", "|---|---|---|---|"] + checks
+    lines += ["", "`carcosim run` writes results.csv (the shortest round-trip repr of every value, formatted inside "
+              "its step loop), metrics.json and checks.json; the monolithic reference of its check "
+              "`agrees_with_reference` is computed by a second process while it co-simulates. The libcosim process "
+              "writes nothing. Outside its step loop a run pays the interpreter's start, the imports (numpy, fmpy), "
+              "reading the .ssp and instantiating the FMUs."]
     if rates:
         lines += ["", "## Sweep throughput (8 full paper-ismc runs, each co-simulated and checked)", "",
                   "| local workers | runs/s |", "|---|---|"]
