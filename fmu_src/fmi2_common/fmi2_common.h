@@ -4,7 +4,8 @@
  *
  * Begin the instance struct with FMI2_COMMON_FIELDS (the same initial fields, as CPython's PyObject_HEAD): the
  * functions here see any instance as an Fmi2Common. One source file of each library defines
- * FMI2_COMMON_IMPLEMENTATION and INSTANCE_MAGIC (the instance's tag) before including it: it then gets the shared
+ * FMI2_COMMON_IMPLEMENTATION, INSTANCE_MAGIC and STATE_MAGIC (the tags of an instance and of a saved FMU state,
+ * whose struct begins with an unsigned tag) before including it: it then gets the shared
  * functions, among them the FMI functions whose answer does not depend on the model (the types platform, the
  * version, debug logging, the unsupported calls, the status queries).
  */
@@ -37,8 +38,8 @@ typedef struct {
 #ifdef FMI2_COMMON_IMPLEMENTATION
 #ifndef CARCOSIM_FMI2_COMMON_IMPLEMENTED
 #define CARCOSIM_FMI2_COMMON_IMPLEMENTED
-#ifndef INSTANCE_MAGIC
-#error "define INSTANCE_MAGIC (the instance's tag) before including fmi2_common.h with FMI2_COMMON_IMPLEMENTATION"
+#if !defined(INSTANCE_MAGIC) || !defined(STATE_MAGIC)
+#error "define INSTANCE_MAGIC and STATE_MAGIC (the tags of an instance and of a saved FMU state) before including fmi2_common.h with FMI2_COMMON_IMPLEMENTATION"
 #endif
 
 /* ---- states of FMI 2.0 co-simulation (section 4.2.4), as bits so that each call has a mask of its states -- */
@@ -192,6 +193,16 @@ static int fmi2_check_arrays(void *c, const char *call, const fmi2ValueReference
         return -1;
     }
     return 0;
+}
+
+/* An FMU state handed back by the importer (a struct of the layer beginning with its unsigned STATE_MAGIC tag), or
+ * NULL and a message when it is none: NULL, already freed, or another FMU's. */
+static void *fmi2_saved(void *c, const char *call, fmi2FMUstate s) {
+    if (s == NULL || *(const unsigned *)s != STATE_MAGIC) {
+        logf_(c, fmi2Error, "%s: not an FMU state of this FMU (NULL or already freed)", call);
+        return NULL;
+    }
+    return s;
 }
 
 /* fmi2SetupExperiment's arguments: 0 when usable, else -1 (and a message). */

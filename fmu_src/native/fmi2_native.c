@@ -14,6 +14,7 @@
 #define CARCOSIM_VARIABLE_TABLE
 #define FMI2_COMMON_IMPLEMENTATION
 #define INSTANCE_MAGIC 0x63636e69u /* "ccni" */
+#define STATE_MAGIC 0x63636e73u /* "ccns" */
 #include "fmi2_native.h"
 
 #include <math.h>
@@ -36,7 +37,6 @@ static const char *TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
 static const char *CAUSALITY_NAMES[] = {"parameter", "input", "output"};
 static const char *VARIABILITY_NAMES[] = {"fixed", "continuous"};
 
-#define STATE_MAGIC 0x63636e73u    /* "ccns" */
 #define BLOB_MAGIC "CCN1"          /* serialized FMU state: magic, the number of variables, the saved state */
 #define BLOB_HEADER 8
 
@@ -290,14 +290,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
 }
 
 /* ---- FMU state --------------------------------------------------------------------------------------------- */
-static SavedState *saved(Instance *c, const char *call, fmi2FMUstate s) {
-    SavedState *state = (SavedState *)s;
-    if (state == NULL || state->magic != STATE_MAGIC) {
-        logf_(c, fmi2Error, "%s: not an FMU state of this FMU (NULL or already freed)", call);
-        return NULL;
-    }
-    return state;
-}
+#define saved(c, call, s) ((SavedState *)fmi2_saved(c, call, s))
 
 static void save_into(const Instance *c, SavedState *s) {
     s->magic = STATE_MAGIC;

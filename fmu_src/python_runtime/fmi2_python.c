@@ -37,6 +37,7 @@
 
 #define FMI2_COMMON_IMPLEMENTATION
 #define INSTANCE_MAGIC 0x63617263u /* "carc" */
+#define STATE_MAGIC 0x73746174u /* "stat" */
 #include "fmi2_common.h" /* the state machine, logging and the calls shared with the native FMUs */
 
 #ifndef CARCOSIM_PYTHON_HOME
@@ -71,7 +72,6 @@ typedef struct {
     int type, causality, variability;
 } Variable;
 
-#define STATE_MAGIC 0x73746174u    /* "stat" */
 #define BLOB_MAGIC "CCS1"          /* serialized FMU state: magic, 4 reserved bytes, time, the slave's bytes */
 #define BLOB_HEADER 16
 
@@ -812,14 +812,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
 }
 
 /* ---- FMU state --------------------------------------------------------------------------------------------- */
-static SavedState *saved(Instance *c, const char *call, fmi2FMUstate s) {
-    SavedState *state = (SavedState *)s;
-    if (state == NULL || state->magic != STATE_MAGIC) {
-        logf_(c, fmi2Error, "%s: not an FMU state of this FMU (NULL or already freed)", call);
-        return NULL;
-    }
-    return state;
-}
+#define saved(c, call, s) ((SavedState *)fmi2_saved(c, call, s))
 
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     Instance *c = checked(comp, "fmi2GetFMUstate", M_FMU_STATE);
