@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import math
 
+from .params import ActuatorDisturbance
+
 __all__ = ["perturbation_terms", "disturbance_terms", "car_rhs_at", "car_rhs", "plant_step", "saturate",
            "CarPlantModel"]
 
 _NO_PERTURBATION = (0.0, 0.0, 0.0, 0.0)
+_NO_ACTUATOR = ActuatorDisturbance()  # amplitudes 0: delta is exactly 0
 
 
 def perturbation_terms(t: float, pert):
@@ -161,7 +164,7 @@ def car_rhs(t: float, q, u, L: float, pert, ext=(0.0, 0.0, 0.0, 0.0), act=None):
     """
     x, y, theta, phi = q
     u1, u2 = u
-    terms = disturbance_terms(t, pert, act) if act is not None else perturbation_terms(t, pert) + (0.0, 0.0)
+    terms = disturbance_terms(t, pert, _NO_ACTUATOR if act is None else act)
     return car_rhs_at(x, y, theta, phi, u1, u2, L, terms, ext)
 
 
@@ -205,20 +208,15 @@ def plant_step(t: float, h: float, q, u, L: float, pert, substeps: int, ext=(0.0
     x, y, th, ph = q
     u1, u2 = u
     rhs = car_rhs_at
-    if act is None:
-        def terms_at(time):
-            return perturbation_terms(time, pert) + (0.0, 0.0)
-    else:
-        def terms_at(time):
-            return disturbance_terms(time, pert, act)
+    act = _NO_ACTUATOR if act is None else act
     for k in range(substeps):
         tk = t + k * dt
-        mid = terms_at(tk + half)
-        a0, a1, a2, a3 = rhs(x, y, th, ph, u1, u2, L, terms_at(tk), ext)
+        mid = disturbance_terms(tk + half, pert, act)
+        a0, a1, a2, a3 = rhs(x, y, th, ph, u1, u2, L, disturbance_terms(tk, pert, act), ext)
         b0, b1, b2, b3 = rhs(x + half * a0, y + half * a1, th + half * a2, ph + half * a3, u1, u2, L, mid, ext)
         c0, c1, c2, c3 = rhs(x + half * b0, y + half * b1, th + half * b2, ph + half * b3, u1, u2, L, mid, ext)
         d0, d1, d2, d3 = rhs(x + dt * c0, y + dt * c1, th + dt * c2, ph + dt * c3, u1, u2, L,
-                             terms_at(tk + dt), ext)
+                             disturbance_terms(tk + dt, pert, act), ext)
         x += sixth * (a0 + 2.0 * (b0 + c0) + d0)
         y += sixth * (a1 + 2.0 * (b1 + c1) + d1)
         th += sixth * (a2 + 2.0 * (b2 + c2) + d2)
