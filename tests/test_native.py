@@ -32,7 +32,7 @@ from carcosim.fmu.runtime import binary_requirements
 from carcosim.fmu.validate import check_fmu
 from carcosim.io.results import read_results
 from carcosim.scenarios import BUILTIN
-from test_runtime import FMI_HEADERS, c_host, run_c_host  # noqa: F401  (c_host is a fixture)
+from test_runtime import c_host, run_c_host  # noqa: F401  (c_host is a fixture)
 
 NATIVE_SRC = Path(__file__).resolve().parents[1] / "fmu_src" / "native"
 
@@ -425,10 +425,8 @@ def _log_lines(flavour_fmus, model, action):
     status = 0
     try:
         s.instantiate()
-        vr = {name: s.vr(name) for name in s.names} if hasattr(s, "names") else None
-        if vr is None:
-            md = read_model_description(str(flavour_fmus[model]))
-            vr = {v.name: v.valueReference for v in md.modelVariables}
+        md = read_model_description(str(flavour_fmus[model]))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
         try:
             action(s.fmu, vr)
         except FMICallException as e:
