@@ -163,6 +163,17 @@ def _cli(*args, cwd):
     (["--set", "plant.substeps=4294967299"], "plant.substeps"),
     (["--set", "plant.substeps=100000"], "plant.substeps"),
     (["--set", "plant.substeps=0"], "plant.substeps"),
+    # the matched disturbance, the steering stop and the controller's declared domain
+    (["--set", "plant.a_u2=nan"], "plant.a_u2"),
+    (["--set", "plant.f_u1=inf"], "plant.f_u1"),
+    (["--set", "plant.phi_max=-0.1"], "plant.phi_max"),
+    (["--set", "plant.phi_max=1.5707963267948966"], "plant.phi_max"),
+    (["--set", "plant.phi_max=0.1", "--set", "plant.phi0=0.2"], "plant.phi0"),
+    (["--set", "controller.max_steering=0"], "controller.max_steering"),
+    (["--set", "controller.max_steering=2"], "controller.max_steering"),
+    (["--set", "controller.max_heading_error=4"], "controller.max_heading_error"),
+    (["--set", "controller.min_w1=-1"], "controller.min_w1"),
+    (["--set", "controller.min_w1=nan"], "controller.min_w1"),
 ])
 def test_numbers_outside_their_domain_are_refused_before_the_run(built, tmp_path, args, culprit):
     out = tmp_path / "out"

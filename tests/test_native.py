@@ -495,3 +495,43 @@ def test_the_refusals_are_clean_under_valgrind(built, c_host, tmp_path):  # noqa
                           wrapper=[valgrind, "--error-exitcode=99", "-q"])
         assert proc.returncode != 99, proc.stderr[-3000:]
         assert "invalid parameter L = 0.0" in proc.stderr
+
+
+@pytest.mark.parametrize("corrupt", ["nan parameter", "wrong size", "wrong variable count"])
+def test_a_hostile_serialized_state_is_refused_by_the_native_fmu(built, corrupt):
+    """A serialized state is input from outside: its parameters are checked like new values, its layout exactly."""
+    import struct
+
+    from carcosim.cosim import Slave
+
+    s = Slave("hostile", Path(built["native"]["CarPlant"]))
+    try:
+        s.instantiate()
+        s.enter_initialization(0.0, 1.0)
+        s.exit_initialization()
+        blob = bytearray(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
+        if corrupt == "nan parameter":  # header (8), tag and padding (8), time (8), then real[0] = L
+            blob[24:32] = struct.pack("<d", math.nan)
+        elif corrupt == "wrong size":
+            blob = blob[:-1]
+        else:
+            blob[4:8] = struct.pack("<I", 9999)
+        with pytest.raises(FMICallException) as e:
+            s.fmu.deSerializeFMUstate(bytes(blob))
+        assert e.value.status == 3
+        expected = "invalid value of L" if corrupt == "nan parameter" else "not a serialized state of this FMU"
+        assert any(expected in line for line in s.log), s.log
+        s.fmu.doStep(0.0, 1e-3)  # still usable
+    finally:
+        s.close()
+
+
+def test_the_native_switch_and_the_study_refuse_bad_input_in_one_line(built, tmp_path):
+    cli = [sys.executable, "-m", "carcosim.cli"]
+    both = subprocess.run(cli + ["run", "paper-ismc", "--native", "--ssp", str(built["ssp"])], capture_output=True,
+                          text=True, cwd=tmp_path)
+    assert both.returncode == 2 and "not allowed with argument" in both.stderr
+    missing = subprocess.run(cli + ["study", "--native", "--out", "o"], capture_output=True, text=True, cwd=tmp_path)
+    assert missing.returncode == 2 and "build/native/CarIsmc.ssp does not exist" in missing.stderr
+    assert "carcosim build --native" in missing.stderr and "Traceback" not in missing.stderr
+    assert not (tmp_path / "o").exists()

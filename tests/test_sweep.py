@@ -124,6 +124,11 @@ stop = 1.0
     ('base = "paper-ismx"', "unknown scenario"),
     ('stop = -1.0', "stop must be a positive number"),
     ('seeds = 3', "unknown key(s) seeds"),
+    ('reference_every = 0', "reference_every must be an integer >= 1"),
+    ('reference_every = -3', "reference_every must be an integer >= 1"),
+    ('reference_every = 2.5', "reference_every must be an integer >= 1"),
+    ('reference_every = true', "reference_every must be an integer >= 1"),
+    ('reference_every = "10"', "reference_every must be an integer >= 1"),
 ])
 def test_bad_sweep_spec_gets_a_clear_error(built, tmp_path, text, expect):
     path = _spec(tmp_path, text)
