@@ -1,14 +1,16 @@
 """What pyproject.toml cannot declare:
 
-- the optional C step kernel of the master (src/carcosim/cosim/_steploop.c). Without a C compiler the build goes
-  on without it and the master runs its step loop in Python (same results). The kernel carries the SHA-256 of the
-  source it was built from, so carcosim can tell a stale build (an editable install whose _steploop.c changed
-  since) and not use it, and the ABI number of the structures it shares with cosim/kernel.py, which is written
-  there once and passed in here;
+- the optional C step kernel of the master (src/carcosim/cosim/_steploop.c, and _rowformat.c, which writes the
+  rows of results.csv). Without a C compiler the build goes on without it and the master runs its step loop in
+  Python and formats with repr (same results, same bytes). The kernel carries the SHA-256 of the sources it was
+  built from (cosim/kernel.py's SOURCES, in that order), so carcosim can tell a stale build (an editable install
+  whose sources changed since) and not use it, and the ABI number of the structures it shares with
+  cosim/kernel.py, which is written there once and passed in here;
 - the FMUs' sources (fmu_src/: the slaves, their readmes, the C runtime, the native FMUs' C) copied into the package as
   carcosim/fmu_src, so that an installed carcosim (a wheel, not a checkout) can build the FMUs.
 """
 
+import ast
 import hashlib
 import re
 import shutil
@@ -18,9 +20,11 @@ from setuptools import Extension, setup
 from setuptools.command.build_py import build_py
 
 HERE = Path(__file__).parent
-SOURCE = "src/carcosim/cosim/_steploop.c"
-DIGEST = hashlib.sha256((HERE / SOURCE).read_bytes()).hexdigest()
-ABI = re.search(r"^ABI = (\d+)", (HERE / "src/carcosim/cosim/kernel.py").read_text(), re.M).group(1)
+KERNEL = HERE / "src/carcosim/cosim"
+KERNEL_PY = (KERNEL / "kernel.py").read_text()
+SOURCES = ast.literal_eval(re.search(r"^SOURCES = (\(.*?\))", KERNEL_PY, re.M).group(1))
+DIGEST = hashlib.sha256(b"".join((KERNEL / name).read_bytes() for name in SOURCES)).hexdigest()
+ABI = re.search(r"^ABI = (\d+)", KERNEL_PY, re.M).group(1)
 FMU_SOURCES = ("*.py", "*.c", "*.h", "*.md")
 
 
@@ -40,7 +44,9 @@ class BuildPyWithFmuSources(build_py):
 
 
 setup(cmdclass={"build_py": BuildPyWithFmuSources},
-      ext_modules=[Extension("carcosim.cosim._steploop", [SOURCE], optional=True,
+      ext_modules=[Extension("carcosim.cosim._steploop",
+                             [f"src/carcosim/cosim/{n}" for n in SOURCES if n.endswith(".c")],
+                             depends=[f"src/carcosim/cosim/{n}" for n in SOURCES if n.endswith(".h")], optional=True,
                              include_dirs=["fmu_src/fmi2_headers"],
                              define_macros=[("CARCOSIM_KERNEL_SOURCE", f'"{DIGEST}"'),
                                             ("CARCOSIM_KERNEL_ABI", ABI)])])

@@ -181,7 +181,7 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_the_rows(built, tmp_path, engine
 
 @pytest.mark.parametrize("change", ["source", "abi"])
 def test_a_stale_kernel_is_not_used_and_says_so(built, monkeypatch, change):
-    """A kernel built from another version of _steploop.c (an editable install not rebuilt since the source
+    """A kernel built from another version of its sources (an editable install not rebuilt since a source
     changed): a warning, the Python loop for engine 'auto', a clear error for engine 'c'."""
     from carcosim.errors import CarcosimError
 
@@ -190,7 +190,7 @@ def test_a_stale_kernel_is_not_used_and_says_so(built, monkeypatch, change):
     else:
         monkeypatch.setattr(kernel, "source_digest", lambda: "0" * 64)
     monkeypatch.setattr(kernel, "_KERNEL", [])
-    with pytest.warns(RuntimeWarning, match="another version of _steploop.c"):
+    with pytest.warns(RuntimeWarning, match="another version of its sources"):
         assert kernel.load() is None
     sc = BUILTIN["nominal"].with_settings(stop=0.05)
     assert run_scenario(sc, built["ssp"]).engine == "python"

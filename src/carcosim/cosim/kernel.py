@@ -1,4 +1,5 @@
-"""The master's C step kernel (``_steploop.c``), loaded through ctypes, and the plan it executes.
+"""The master's C step kernel (``_steploop.c``, and ``_rowformat.c``, which formats the rows of results.csv), loaded
+through ctypes, and the plan it executes.
 
 A plan is what one communication step does, as two lists of operations ``(kind, slave index, a, b)`` on the
 execution's row (time, then each slave's outputs and inputs): ``pre`` at ``t_n`` (copies ``row[a] = row[b]`` and
@@ -93,7 +94,37 @@ class Kernel:
         lib.carcosim_kernel_abi.restype = ctypes.c_int
         lib.carcosim_kernel_source.restype = ctypes.c_char_p
         self.abi = lib.carcosim_kernel_abi()
-        self.source = lib.carcosim_kernel_source().decode("ascii")  # SHA-256 of the _steploop.c built
+        self.source = lib.carcosim_kernel_source().decode("ascii")  # SHA-256 of the sources built
+        self._format = lib.carcosim_format_rows  # _rowformat.c, called without the Python lock
+        self._format.restype = _i64
+        self._format.argtypes = (ctypes.c_void_p, _i64, _i64, ctypes.c_void_p, _i64)
+        lib.carcosim_format_max_chars.restype = _i64
+        self._chars = lib.carcosim_format_max_chars()  # per value, its comma or newline included
+
+    def format_rows(self, block) -> memoryview:
+        """The CSV lines of a (rows, columns) float64 array: the bytes ``",".join(map(repr, row)) + "\n"`` gives
+        for each row (_rowformat.c).
+
+        Parameters
+        ----------
+        block : numpy.ndarray
+            Two-dimensional, float64, C-contiguous.
+
+        Returns
+        -------
+        memoryview
+            The ASCII bytes.
+        """
+        if block.ndim != 2 or block.dtype.str != "<f8" or not block.flags.c_contiguous:
+            raise ValueError(f"format_rows: needs a C-contiguous 2-d float64 array, got {block.dtype} {block.shape}")
+        rows, cols = block.shape
+        if rows == 0:
+            return memoryview(b"")
+        out = bytearray(rows * cols * self._chars)
+        n = self._format(block.ctypes.data, rows, cols, (ctypes.c_char * len(out)).from_buffer(out), len(out))
+        if n < 0:  # the capacity above is what it asks for: a defect if not
+            raise AssertionError("format_rows: the row formatter refused its buffer")
+        return memoryview(out)[:n]
 
     @staticmethod
     def _function(lib):
@@ -107,7 +138,7 @@ _KERNEL: list = []  # [Kernel or None, why not] once loaded
 
 
 def load() -> Kernel | None:
-    """The kernel, or None if it was not built (or was built from another version of _steploop.c): see
+    """The kernel, or None if it was not built (or was built from another version of its sources): see
     :func:`unavailable`. A stale kernel is reported once as a warning."""
     if not _KERNEL:
         kernel, why = None, None
@@ -124,7 +155,7 @@ def load() -> Kernel | None:
         except AttributeError as e:  # built, but lacks a function this module calls
             stale = str(e)
         if stale is not None:
-            why = (f"carcosim's C step kernel was built from another version of _steploop.c ({stale}); "
+            why = (f"carcosim's C step kernel was built from another version of its sources ({stale}); "
                    "run 'pip install -e .' again")
             kernel = None
 
@@ -133,11 +164,16 @@ def load() -> Kernel | None:
     return _KERNEL[0]
 
 
-def source_digest() -> str | None:
-    """SHA-256 of the _steploop.c beside this module (None if it is not installed), as setup.py computes it."""
+SOURCES = ("_steploop.c", "_rowformat.c", "_rowformat_tables.h")  # what the extension is built from (setup.py)
 
-    source = Path(__file__).with_name("_steploop.c")
-    return hashlib.sha256(source.read_bytes()).hexdigest() if source.is_file() else None
+
+def source_digest() -> str | None:
+    """SHA-256 of the kernel's sources beside this module, in the order of :data:`SOURCES` (None if they are not
+    installed), as setup.py computes it."""
+    here = Path(__file__).parent
+    if not all((here / name).is_file() for name in SOURCES):
+        return None
+    return hashlib.sha256(b"".join((here / name).read_bytes() for name in SOURCES)).hexdigest()
 
 
 def unavailable() -> str | None:

@@ -1,5 +1,5 @@
 """Observers of an execution: each receives the recorded rows in blocks (:class:`CsvObserver` streams them to
-results.csv, :class:`MemoryObserver` keeps them in memory)."""
+results.csv, formatted by :func:`format_rows`; :class:`MemoryObserver` keeps them in memory)."""
 
 from __future__ import annotations
 
@@ -7,11 +7,33 @@ from typing import Protocol
 
 import numpy as np
 
-from ..io.results import ResultWriter
+from ..io.results import ResultWriter, repr_lines
+from . import kernel
 
-__all__ = ["Observer", "CsvObserver", "MemoryObserver", "BLOCK_ROWS"]
+__all__ = ["Observer", "CsvObserver", "MemoryObserver", "BLOCK_ROWS", "format_rows"]
 
 BLOCK_ROWS = 2048  # rows an observer receives at a time
+
+
+def format_rows(block) -> bytes | memoryview:
+    """The lines of results.csv for ``block``: the bytes of :func:`~carcosim.io.results.repr_lines`, formatted by
+    the C kernel when it is built (cosim/_rowformat.c, a tenth of repr's time), else by repr.
+
+    Parameters
+    ----------
+    block : array_like
+        A (rows, columns) array of floats.
+
+    Returns
+    -------
+    bytes or memoryview
+        ASCII.
+    """
+    block = np.ascontiguousarray(block, dtype=np.float64)
+    k = kernel.load()
+    if k is not None and block.ndim == 2:
+        return k.format_rows(block)
+    return repr_lines(block.tolist())
 
 
 class Observer(Protocol):
@@ -37,7 +59,7 @@ class CsvObserver:
 
     def record(self, block):
         """``block``: a (rows, columns) array, valid during the call only."""
-        self.writer.write_rows(block.tolist())
+        self.writer.write_lines(format_rows(block), len(block))
 
     def finish(self, complete: bool):
         if self.writer is not None:

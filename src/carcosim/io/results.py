@@ -2,7 +2,8 @@
 
 ``results.csv`` has a ``time`` column and one column per connector, ``INSTANCE.VARIABLE``, one row per
 communication point ``t_n = t0 + n h``. Floats are written with Python's shortest round-trip ``repr``, so a file
-reads back bit-exactly and two identical runs write identical bytes.
+reads back bit-exactly and two identical runs write identical bytes (the master formats its rows in C, with the
+same bytes: cosim.observers.format_rows).
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from ..core.params import CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLE
 from ..errors import ResultError
 from .atomic import atomic_file
 
-__all__ = ["COLUMNS", "PLANT_OUTPUTS", "CONTROLLER_OUTPUTS", "ResultWriter", "read_results", "write_json_atomic"]
+__all__ = ["COLUMNS", "PLANT_OUTPUTS", "CONTROLLER_OUTPUTS", "ResultWriter", "repr_lines", "read_results",
+           "write_json_atomic"]
 
 PLANT_OUTPUTS = tuple(n for n, *_ in PLANT_OUTPUT_VARIABLES)
 PLANT_INPUTS = ("u1", "u2")  # the connected ones; the disturbance inputs are not recorded
@@ -35,6 +37,23 @@ RESULTS_NAME = "results.csv"
 INCOMPLETE_NAME = "results.incomplete.csv"
 
 
+def repr_lines(rows) -> bytes:
+    """The lines of results.csv for ``rows`` (sequences of floats): each value's ``repr``, joined by commas, each
+    row ended by a newline, as ASCII.
+
+    Parameters
+    ----------
+    rows : iterable
+        The rows.
+
+    Returns
+    -------
+    bytes
+        The lines.
+    """
+    return "".join([",".join(map(repr, r)) + "\n" for r in rows]).encode("ascii")
+
+
 class ResultWriter:
     """Stream rows to ``DIR/results.csv``: written to a partial file as computed, renamed when complete.
 
@@ -47,18 +66,18 @@ class ResultWriter:
         self.final = self.dir / name
         self.partial = self.dir / (name + ".part")
         self.columns = tuple(columns)
-        self._f = open(self.partial, "w", encoding="ascii", newline="\n")
-        self._f.write(",".join(self.columns) + "\n")
+        self._f = open(self.partial, "wb")
+        self._f.write((",".join(self.columns) + "\n").encode("ascii"))
         self.rows = 0
 
     def write(self, row) -> None:
-        self._f.write(",".join(map(repr, row)) + "\n")
-        self.rows += 1
+        """Write one row (a sequence of floats)."""
+        self.write_lines(repr_lines((row,)), 1)
 
-    def write_rows(self, rows) -> None:
-        """Write many rows (sequences of floats) at once."""
-        self._f.write("".join([",".join(map(repr, r)) + "\n" for r in rows]))
-        self.rows += len(rows)
+    def write_lines(self, lines, rows: int) -> None:
+        """Write ``rows`` rows already formatted (the bytes of :func:`repr_lines`)."""
+        self._f.write(lines)
+        self.rows += rows
 
     def close(self, complete: bool) -> Path:
         self._f.close()
