@@ -117,7 +117,9 @@ def _requirements_text(spec: FmuSpec, entries: dict, python: PythonRuntime, req:
         + (f"libstdc++ with GLIBCXX_{req['glibcxx']}" if req["glibcxx"] else "no libstdc++") + ".",
         f"- Libraries it loads: {', '.join(req['needed']) or 'unknown (no readelf at build time)'}.",
         "- At run time only the Python standard library: the slave, its equations and pythonfmu's slave classes "
-        "are under `resources/`.",
+        "are under `resources/`, with their bytecode for this Python (`__pycache__/*."
+        f"{sys.implementation.cache_tag}.pyc`, checked against the hash of each source as it is imported, so an "
+        "edited source is compiled afresh; another Python ignores them).",
     ]
     if any(name.startswith("binaries/win64/") for name in entries):
         lines.append("- `binaries/win64`: pythonfmu 0.7.0's own wrapper, as pythonfmu ships it; carcosim does not "
@@ -132,6 +134,7 @@ def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonR
         entries = {i.filename: zin.read(i) for i in zin.infolist()
                    if not i.is_dir() and "__pycache__" not in i.filename
                    and not i.filename.startswith("binaries/linux")}
+    entries.update(_bytecode(entries))
     entries[f"binaries/linux64/{spec.model}.so"] = binary.read_bytes()
     md_name = "modelDescription.xml"
     readme = (find_fmu_src() / spec.folder / "readme.md").read_text(encoding="utf-8")
@@ -140,6 +143,29 @@ def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonR
     entries["documentation/index.html"] = readme_html(readme, spec.model).encode("utf-8")
     entries[md_name] = _postprocess_model_description(entries[md_name], spec, GUID_PLACEHOLDER)
     write_fmu_archive(dest, entries)
+
+
+def _bytecode(entries: dict) -> dict:
+    """The compiled bytecode of every ``resources/**/*.py`` of ``entries``, as ``{member name: bytes}`` beside each
+    source (``__pycache__/NAME.<cache tag>.pyc``): an FMU instance imports its modules without compiling them.
+
+    The pycs are hash-based and checked (PEP 552): the importer compares each with its source's hash, whatever the
+    files' times after extraction, and compiles an edited source afresh. Compiled by a fresh, isolated
+    interpreter (the bytes of a marshalled code object can depend on the compiling process's state), with
+    tracebacks naming ``resources/...``, not the build's temporary folder: the same sources give the same bytes.
+    """
+    sources = {n: data for n, data in entries.items() if n.startswith("resources/") and n.endswith(".py")}
+    with tempfile.TemporaryDirectory(prefix="carcosim-bytecode-") as tmp:
+        root = Path(tmp) / "resources"
+        for name, data in sources.items():
+            path = Path(tmp, *name.split("/"))
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(data)
+        proc = subprocess.run([sys.executable, "-I", "-m", "compileall", "-q", "-d", "resources",
+                               "--invalidation-mode", "checked-hash", str(root)], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise CarcosimError(f"compiling the FMU's Python sources failed:\n{proc.stdout}{proc.stderr}")
+        return {path.relative_to(tmp).as_posix(): path.read_bytes() for path in sorted(root.rglob("*.pyc"))}
 
 
 GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
