@@ -114,3 +114,39 @@ def test_every_public_function_documents_its_parameters():
                     and len(inspect.signature(obj).parameters) >= 2 and "Parameters\n" not in (obj.__doc__ or "")):
                 missing.append(f"{info.name}.{name}")
     assert not missing, missing
+
+
+def test_the_lazy_packages_export_what_they_declare():
+    """carcosim.fmu and carcosim.analysis import some of their names on first use: every name of ``__all__``
+    resolves, to the object of the module that defines it, and ``dir()`` lists it."""
+    import importlib
+
+    for package in ("carcosim.fmu", "carcosim.analysis"):
+        mod = importlib.import_module(package)
+        for name in mod.__all__:
+            value = getattr(mod, name)
+            assert name in dir(mod)
+            if hasattr(value, "__module__") and callable(value):
+                assert value.__module__.startswith(package + "."), (package, name)
+        try:
+            mod.no_such_name  # noqa: B018
+        except AttributeError as e:
+            assert "no_such_name" in str(e)
+        else:
+            raise AssertionError(f"{package}.no_such_name resolved")
+
+
+def test_a_run_imports_neither_the_builder_nor_the_report(built, tmp_path):
+    """`carcosim run` loads what a run needs (start-up time): not the FMU builder, the native builder, the report,
+    the plots, the TOML parser, matplotlib or scipy."""
+    import subprocess
+
+    code = ("import sys; from carcosim.cli import main; "
+            f"status = main(['run', 'nominal', '--stop', '0.01', '--ssp', {str(built['ssp'])!r}, '--out', "
+            f"{str(tmp_path)!r}, '--quiet']); "
+            "print(status, ' '.join(m for m in ('carcosim.fmu.build', 'carcosim.fmu.native', "
+            "'carcosim.analysis.report', 'carcosim.analysis.plots', 'tomllib', 'matplotlib', 'scipy') "
+            "if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "0"

@@ -137,9 +137,11 @@ def _default_ssp(args) -> Path:
 
 def _system_ssp(build: Path, native: bool) -> Path:
     """build/CarIsmc.ssp, or build/native/CarIsmc.ssp for the native FMUs."""
-    from .fmu.native import NATIVE_FOLDER
+    if not native:
+        return build / "CarIsmc.ssp"
+    from .fmu.native import NATIVE_FOLDER  # lazy: the native builder is not needed to run the pythonfmu FMUs
 
-    return (build / NATIVE_FOLDER if native else build) / "CarIsmc.ssp"
+    return build / NATIVE_FOLDER / "CarIsmc.ssp"
 
 
 def cmd_run(args) -> int:

@@ -14,8 +14,19 @@ from .metrics import (
     METRIC_DEFINITIONS, METRIC_NAMES, METRIC_UNITS, METRICS, STEADY_FROM, chattering, metrics, metrics_record,
     position_error,
 )
-from .plots import compare_runs, plot_dir
-from .report import CLAIMS, render_html, render_markdown, summary_blocks, summary_markdown, verdicts, write_report
+from typing import TYPE_CHECKING
+
+from .._lazy import lazy_exports
+
+# plots and the report are imported on first use (a run's evaluation needs neither)
+__getattr__, __dir__ = lazy_exports(__name__, {
+    "plots": ("compare_runs", "plot_dir"),
+    "report": ("CLAIMS", "render_html", "render_markdown", "summary_blocks", "summary_markdown", "verdicts",
+               "write_report"),
+})
+if TYPE_CHECKING:
+    from .plots import compare_runs, plot_dir
+    from .report import CLAIMS, render_html, render_markdown, summary_blocks, summary_markdown, verdicts, write_report
 
 __all__ = [
     "STEADY_FROM", "METRICS", "METRIC_UNITS", "METRIC_DEFINITIONS", "metrics_record", "METRIC_NAMES", "CHECK_NAMES",

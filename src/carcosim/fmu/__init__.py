@@ -19,11 +19,25 @@ Modules: :mod:`~carcosim.fmu.specs` (what each FMU is: model, variable tables, s
 FMI runtime binary), :mod:`~carcosim.fmu.library` (loading an FMU's library safely), :mod:`~carcosim.fmu.validate`.
 """
 
-from .build import build_fmu, build_fmus
-from .library import binary_path, guard_pythonfmu_exit
-from .runtime import PythonRuntime, binary_requirements, compile_python_runtime
-from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, stage_sources
-from .validate import validate_fmu
+from typing import TYPE_CHECKING
 
+from .._lazy import lazy_exports
+
+_EXPORTS = {
+    "build": ("build_fmu", "build_fmus"),
+    "library": ("binary_path", "guard_pythonfmu_exit"),
+    "runtime": ("PythonRuntime", "binary_requirements", "compile_python_runtime"),
+    "specs": ("FMUS", "UNITS", "FmuSpec", "find_fmu_src", "stage_sources"),
+    "validate": ("validate_fmu",),
+}
+# imported on first use: a run loads the FMUs' specs and library, not the builder (pythonfmu, the compiler)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 __all__ = ["FmuSpec", "FMUS", "build_fmu", "build_fmus", "stage_sources", "validate_fmu", "find_fmu_src", "UNITS",
            "guard_pythonfmu_exit", "binary_path", "compile_python_runtime", "binary_requirements", "PythonRuntime"]
+
+if TYPE_CHECKING:
+    from .build import build_fmu, build_fmus
+    from .library import binary_path, guard_pythonfmu_exit
+    from .runtime import PythonRuntime, binary_requirements, compile_python_runtime
+    from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, stage_sources
+    from .validate import validate_fmu

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 from ..errors import OverrideError, ScenarioError
@@ -39,6 +38,8 @@ def load_scenario(path) -> Scenario:
             return apply_overrides(BUILTIN["paper-ismc"], overrides, name=path.stem)
         except OverrideError as e:
             raise ScenarioError(f"{path}: {e}") from None
+    import tomllib  # lazy: a built-in scenario needs no TOML parser
+
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
