@@ -127,7 +127,10 @@ def test_a_killed_worker_or_parent_leaves_no_process_and_the_sweep_resumes(built
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec), "--ssp", str(built["ssp"]), "--out", str(out),
            "--workers", "2", "--quiet"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    scratch = tmp_path / "tmp"  # what a SIGKILL cannot let the sweep remove stays in the test's own folder
+    scratch.mkdir()
+    env = dict(os.environ, TMPDIR=str(scratch))
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
     workers = _workers_of(proc, 2)
     assert len(workers) >= 2, "the sweep's workers did not start"
     time.sleep(0.5)
@@ -139,8 +142,10 @@ def test_a_killed_worker_or_parent_leaves_no_process_and_the_sweep_resumes(built
         assert proc.returncode == -signal.SIGKILL
     gone, alive = psutil.wait_procs(workers, timeout=10)
     assert not alive, f"orphaned workers: {alive}"
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    left = sorted(scratch.iterdir())
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
+    assert sorted(scratch.iterdir()) == left  # the completed sweep removed every temporary file of its own
     rows = read_rows(out)
     assert sorted(r["run"] for r in rows) == sorted({r["run"] for r in rows}) and len(rows) == 12
     assert all(r["status"] == "ok" for r in rows)
