@@ -216,6 +216,9 @@ def whole_processes(ssp, native_ssp, repeats):
                                                  "--ssp", str(native_ssp), "--quiet"],
         "libcosim process, pythonfmu FMUs": [sys.executable, "-c", LIBCOSIM_PROCESS, str(ssp)],
         "libcosim process, native FMUs": [sys.executable, "-c", LIBCOSIM_PROCESS, str(native_ssp)],
+        # the floor of any Python master driven by fmpy: the interpreter and the imports a run cannot avoid
+        "python importing numpy and fmpy (nothing else)": [sys.executable, "-c",
+                                                           "import numpy, fmpy.fmi2, fmpy.ssp.ssd"],
     }
     times = {k: [] for k in cmds}
     with tempfile.TemporaryDirectory() as d:
@@ -229,6 +232,30 @@ def whole_processes(ssp, native_ssp, repeats):
                     times[label].append(wall)
                 print(f"  {label}: {wall:.3f} s" + ("" if proc.returncode == 0 else " (failed)"), flush=True)
     return times
+
+
+def row_formatting(ssp, repeats):
+    """ns per value of formatting paper-ismc's rows for results.csv: the C kernel against repr (the same bytes)."""
+    from carcosim.cosim import kernel
+    from carcosim.io.results import repr_lines
+
+    cols = carcosim_run(ssp, "gauss-seidel").columns
+    block = np.ascontiguousarray(np.column_stack(list(cols.values())))
+    k = kernel.load()
+    out = {}
+    for label, fn in (("C kernel (_rowformat.c)", (lambda: k.format_rows(block)) if k else None),
+                      ("Python repr", lambda: repr_lines(block.tolist()))):
+        if fn is None:
+            continue
+        best = math.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn()
+            best = min(best, time.perf_counter() - t0)
+        out[label] = best / block.size * 1e9
+        print(f"  results.csv formatting, {label}: {out[label]:.0f} ns per value", flush=True)
+    same = k is None or bytes(k.format_rows(block)) == repr_lines(block.tolist())
+    return out, block.shape, same
 
 
 def native_sweep_rate(native_ssp, workers=2):
@@ -388,6 +415,7 @@ def main(argv=None):
     n_sweep = None if args.skip_sweep else native_sweep_rate(native_ssp)
     print("whole processes:", flush=True)
     processes = whole_processes(ssp, native_ssp, args.repeats)
+    formatting, fmt_shape, fmt_same = row_formatting(ssp, args.repeats)
     acc, failures = ({}, {}) if args.skip_accuracy else accuracy(ssp)
 
     def stat(label):
@@ -459,10 +487,17 @@ def main(argv=None):
                TARGETS["whole_vs_libcosim"])
         lines += ["", "| figure | measured | target | |", "|---|---|---|---|"] + checks
     lines += ["", "`carcosim run` writes results.csv (the shortest round-trip repr of every value, formatted inside "
-              "its step loop), metrics.json and checks.json; the monolithic reference of its check "
+              "its step loop by the C kernel), metrics.json and checks.json; the monolithic reference of its check "
               "`agrees_with_reference` is computed by a second process while it co-simulates. The libcosim process "
-              "writes nothing. Outside its step loop a run pays the interpreter's start, the imports (numpy, fmpy), "
-              "reading the .ssp and instantiating the FMUs."]
+              "writes nothing. Outside its step loop a run pays the interpreter's start, the imports (numpy, fmpy: "
+              "the last row of the table above is that floor alone), reading the .ssp, instantiating the FMUs and "
+              "the interpreter's exit."]
+    if formatting:
+        lines += ["", f"Formatting paper-ismc's rows for results.csv ({fmt_shape[0]} x {fmt_shape[1]} values, best of "
+                  f"{args.repeats}): " + ", ".join(f"{k} {v:.0f} ns per value" for k, v in formatting.items())
+                  + (f" ({formatting['Python repr'] / formatting['C kernel (_rowformat.c)']:.1f}x)"
+                     if len(formatting) == 2 else "")
+                  + ("; the same bytes." if fmt_same else "; **the bytes differ**.")]
     if rates:
         lines += ["", "## Sweep throughput (8 full paper-ismc runs, each co-simulated and checked)", "",
                   "| local workers | runs/s |", "|---|---|"]
