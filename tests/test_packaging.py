@@ -25,6 +25,9 @@ def test_the_wheel_builds_validates_and_runs_outside_the_checkout(tmp_path):
     assert "carcosim/fmu_src/car_plant/CarPlant.py" in names and "carcosim/fmu_src/ismc_controller/readme.md" in names
     assert {"carcosim/fmu_src/native/carcosim_core.h", "carcosim/fmu_src/native/ismc_controller/model.h",
             "carcosim/fmu_src/native/car_plant/model.c"} <= set(names)
+    # the C kernel, built, with the sources its staleness check hashes (cosim/kernel.py's SOURCES)
+    assert {f"carcosim/cosim/{n}" for n in ("_steploop.c", "_rowformat.c", "_rowformat_tables.h")} <= set(names)
+    assert any(n.startswith("carcosim/cosim/_steploop.") and n.endswith(".so") for n in names)
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)
     py = env_dir / "bin" / "python"
@@ -43,3 +46,5 @@ def test_the_wheel_builds_validates_and_runs_outside_the_checkout(tmp_path):
     for cmd in steps:
         proc = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, (cmd, proc.stdout[-2000:], proc.stderr[-2000:])
+        if cmd[1] == "run":  # the installed kernel is the one its sources say (not stale, not missing)
+            assert "step loop in C" in proc.stdout and "RuntimeWarning" not in proc.stderr, proc.stdout + proc.stderr
