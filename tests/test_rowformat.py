@@ -144,6 +144,14 @@ def test_a_buffer_too_small_is_refused_untouched(standalone):
     assert _call(fn, np.zeros((0, 3))) == b""
 
 
+def test_the_kernel_refuses_what_it_cannot_read_as_rows_of_doubles():
+    k = kernel.load()
+    for bad in (np.zeros(6), np.zeros((3, 2), dtype=np.float32), np.zeros((2, 6))[:, ::2], np.zeros((3, 2), ">f8")):
+        with pytest.raises(ValueError, match="C-contiguous 2-d float64"):
+            k.format_rows(bad)
+    assert bytes(k.format_rows(np.zeros((0, 4)))) == b""
+
+
 def test_the_writer_gives_the_same_bytes_with_and_without_the_kernel(monkeypatch):
     block = _doubles(30_000, seed=4)[:21 * 1000].reshape(-1, 21)
     with_kernel = bytes(format_rows(block))

@@ -115,7 +115,9 @@ class Kernel:
         memoryview
             The ASCII bytes.
         """
-        if block.ndim != 2 or block.dtype.str != "<f8" or not block.flags.c_contiguous:
+        dtype = block.dtype
+        if block.ndim != 2 or (dtype.kind, dtype.itemsize) != ("f", 8) or not dtype.isnative \
+                or not block.flags.c_contiguous:
             raise ValueError(f"format_rows: needs a C-contiguous 2-d float64 array, got {block.dtype} {block.shape}")
         rows, cols = block.shape
         if rows == 0:
