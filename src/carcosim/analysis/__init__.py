@@ -9,15 +9,14 @@ Declared once, here, before any result was looked at:
   and coupling to 1e-9 m; s(t0) = 0 exactly for ISMC; position error within 1 mm for ``nominal``.
 """
 
+from typing import TYPE_CHECKING
+
+from .._lazy import lazy_exports
 from .checks import CHECK_NAMES, THRESHOLDS, check_dir, checks, evaluate_run
 from .metrics import (
     METRIC_DEFINITIONS, METRIC_NAMES, METRIC_UNITS, METRICS, STEADY_FROM, chattering, metrics, metrics_record,
     position_error,
 )
-from typing import TYPE_CHECKING
-
-from .._lazy import lazy_exports
-
 # plots and the report are imported on first use (a run's evaluation needs neither)
 __getattr__, __dir__ = lazy_exports(__name__, {
     "plots": ("compare_runs", "plot_dir"),
