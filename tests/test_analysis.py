@@ -160,3 +160,24 @@ def test_the_background_reference_is_the_in_process_one_and_leaves_no_process():
     with BackgroundReference(sc) as ref:  # left before its result: killed, not orphaned
         proc = ref.proc
     assert not proc.is_alive() and not multiprocessing.active_children()
+
+
+def test_the_reference_file_holds_its_rows_whether_it_completes_or_not(tmp_path):
+    """`carcosim reference` writes its rows a block at a time with the master's formatter: the file holds exactly
+    the rows the simulation returns (their repr), and a reference that loses control keeps every row it computed,
+    up to the sample where it stopped, as results.incomplete.csv."""
+    from carcosim.core.errors import LossOfControl
+    from carcosim.io.results import repr_lines
+    from carcosim.reference import simulate_sampled
+    from carcosim.scenarios import BUILTIN, apply_overrides
+
+    sc = BUILTIN["paper-ismc"].with_settings(stop=5.0)  # 5001 rows: two whole blocks and a part
+    cols = simulate_sampled(sc, out_dir=tmp_path / "ok")
+    body = (tmp_path / "ok" / "results.csv").read_bytes().split(b"\n", 1)[1]
+    assert body == repr_lines(zip(*(c.tolist() for c in cols.values()), strict=True))
+    lost = apply_overrides(BUILTIN["paper-ismc"], [("plant", "a4", 0.5)])
+    with pytest.raises(LossOfControl) as e:
+        simulate_sampled(lost, out_dir=tmp_path / "lost")
+    assert not (tmp_path / "lost" / "results.csv").exists()
+    rows = read_results(tmp_path / "lost" / "results.incomplete.csv")
+    assert rows["time"][-1] == e.value.time and len(rows["time"]) == round(e.value.time / lost.step) + 1

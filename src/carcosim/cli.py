@@ -78,10 +78,14 @@ def cmd_reference(args) -> int:
     if out.is_dir():  # the folder holds this reference only, as for 'carcosim run'
         clear_run_files(out)
     if args.continuous:
+        import numpy as np
+
+        from .cosim.observers import format_rows
+
         cols = simulate_continuous(sc)
+        block = np.column_stack(list(cols.values()))
         with ResultWriter(out) as w:
-            for row in zip(*cols.values(), strict=True):
-                w.write(tuple(float(v) for v in row))
+            w.write_lines(format_rows(block), len(block))
     else:
         simulate_sampled(sc, out_dir=out)
     # what 'carcosim check' needs: the reference is then checked like a run (its FMI calls are trivially fine)

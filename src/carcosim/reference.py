@@ -58,6 +58,33 @@ def rows_to_columns(rows) -> dict:
     return {name: a[:, i] for i, name in enumerate(COLUMNS)}
 
 
+class _BlockWriter:
+    """results.csv of a growing list of rows, written a block at a time (the master's formatter, the same bytes)."""
+
+    def __init__(self, out_dir, rows: list):
+        from .cosim.observers import BLOCK_ROWS, format_rows  # lazy: only a reference that writes a file needs them
+
+        self.writer, self.rows, self.done = ResultWriter(out_dir), rows, 0
+        self.block, self.format = BLOCK_ROWS, format_rows
+
+    def stream(self) -> None:
+        """Write the rows so far once a block of them is waiting."""
+        if len(self.rows) - self.done >= self.block:
+            self.flush()
+
+    def flush(self) -> None:
+        if len(self.rows) > self.done:
+            self.writer.write_lines(self.format(self.rows[self.done:]), len(self.rows) - self.done)
+            self.done = len(self.rows)
+
+    def close(self, complete: bool) -> None:
+        """Every row written, then results.csv (``complete``) or results.incomplete.csv."""
+        try:
+            self.flush()
+        finally:
+            self.writer.close(complete=complete)
+
+
 def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seidel") -> dict:
     """Run ``scenario`` as a sampled-data loop, in one process, without FMUs (the reference of the co-simulation).
 
@@ -83,8 +110,8 @@ def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seid
     plant = CarPlantModel(scenario.plant)
     ctrl = IsmcControllerModel(scenario.controller)
     t0, h, N = scenario.start, scenario.step, scenario.n_steps
-    rows = []
-    writer = ResultWriter(out_dir) if out_dir is not None else None
+    rows: list[tuple] = []
+    writer = _BlockWriter(out_dir, rows) if out_dir is not None else None
     try:
         for n in range(N + 1):
             t = t0 + n * h
@@ -101,7 +128,7 @@ def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seid
             row = make_row(t, plant.q, plant.u, ctrl.q, ev_out, q_seen)
             rows.append(row)
             if writer is not None:
-                writer.write(row)
+                writer.stream()
             if n == N:
                 break
             lost = loss_of_control(ctrl.q, ctrl.w1, ctrl.evaluation(), ctrl.params)
