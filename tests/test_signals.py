@@ -8,12 +8,15 @@ import random
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import psutil
 import pytest
 
+from carcosim.io.results import read_results
 from carcosim.sweep import read_rows
 
 SWEEP = """
@@ -66,9 +69,12 @@ def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
     # (from 0.15 s on: before that Python itself is starting, and the signal's default action is the
     # interpreter's, before any carcosim code runs)
     # run: start-up, loading, instantiation, initialization, stepping, writing and analysis all take part of
-    # the ~1 s of the 20 s scenario; sweep: between runs and inside them, with 1 and 2 workers (~1.5 s)
-    for _ in range(24):
-        tries.append(("run", None, rng.uniform(0.15, 1.0), rng.choice([signal.SIGINT, signal.SIGTERM])))
+    # the ~0.5 s of the 20 s scenario; reference: the monolithic simulation writing its rows (~0.4 s); sweep:
+    # between runs and inside them, with 1 and 2 workers (~1.5 s)
+    for _ in range(20):
+        tries.append(("run", None, rng.uniform(0.15, 0.6), rng.choice([signal.SIGINT, signal.SIGTERM])))
+    for _ in range(10):
+        tries.append(("reference", None, rng.uniform(0.15, 0.45), rng.choice([signal.SIGINT, signal.SIGTERM])))
     for k in range(26):
         tries.append(("sweep", 1 + k % 2, rng.uniform(0.2, 1.4), rng.choice([signal.SIGINT, signal.SIGTERM])))
     outcomes = {"stopped": 0, "finished": 0}
@@ -79,6 +85,8 @@ def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
         if kind == "run":
             cmd = [sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--ssp", str(built["ssp"]),
                    "--out", str(out)]
+        elif kind == "reference":
+            cmd = [sys.executable, "-m", "carcosim.cli", "reference", "paper-ismc", "--out", str(out)]
         else:
             cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec2), "--ssp", str(built["ssp"]),
                    "--out", str(out), "--workers", str(workers)]
@@ -86,16 +94,20 @@ def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
         _check_common(sent, rc, err, children, tmp, signum)
         if rc == 0:
             outcomes["finished"] += 1
-            if kind == "run":
+            if kind in ("run", "reference"):
                 assert (out / "results.csv").is_file() and not (out / "results.incomplete.csv").exists()
+                assert (out / "run.json").is_file()
             else:
                 assert len(read_rows(out)) == 8
         else:
             outcomes["stopped"] += 1
-            if kind == "run":
+            if kind in ("run", "reference"):
                 assert not (out / "results.csv").exists()  # a stopped run never looks complete
                 if (out / "run.json").exists():
                     assert json.loads((out / "run.json").read_text())["status"] == "failed"
+                if (out / "results.incomplete.csv").exists():  # the rows so far, each once, whole
+                    t = read_results(out / "results.incomplete.csv")["time"]
+                    assert np.array_equal(t, np.arange(len(t)) * 1e-3), kind
         if kind == "sweep" and (out / "runs.csv").is_file():
             rows = read_rows(out)
             assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows if r["status"] != "ok"]
@@ -149,3 +161,31 @@ def test_a_killed_worker_or_parent_leaves_no_process_and_the_sweep_resumes(built
     rows = read_rows(out)
     assert sorted(r["run"] for r in rows) == sorted({r["run"] for r in rows}) and len(rows) == 12
     assert all(r["status"] == "ok" for r in rows)
+
+
+def test_a_signal_that_lands_in_a_finalizer_still_stops_the_command():
+    """Python swallows an exception raised inside a ``__del__`` ("Exception ignored in ..."), the signal handler's
+    included: the command would run on to the end and print a traceback. It is delivered again, outside."""
+    code = textwrap.dedent("""
+        import os, signal, sys, time
+        from carcosim import cli
+
+        class Finalized:
+            def __del__(self):
+                os.kill(os.getpid(), signal.SIGTERM)  # the handler runs here, inside the finalizer
+
+        def command(argv):  # a command's work, during which a finalizer runs
+            Finalized()
+            time.sleep(120)
+            print("not stopped")
+            return 0
+
+        cli._main = command
+        sys.exit(cli.main([]))
+    """)
+    # (a sleep the signal does not end outlasts the timeout: the stop must not wait for the main thread's next
+    # Python instruction)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 143, (proc.stdout, proc.stderr)
+    assert "not stopped" not in proc.stdout and "Exception ignored" not in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr

@@ -7,6 +7,7 @@ stderr with exit status 2 (bad input) or 1 (a failed simulation or check); no tr
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import signal
@@ -25,6 +26,21 @@ from .options import Coupling, Engine
 def _stop(signum, _frame):
     """SIGINT and SIGTERM: unwind (clean up, keep the rows) with KeyboardInterrupt or :class:`Terminated`."""
     raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def _swallowed(hook, previous):
+    """``sys.unraisablehook`` while a command runs. A signal that lands while a finalizer runs (a ``__del__``, a
+    weakref callback: the garbage of a process pool, say) has :func:`_stop` raise inside it, and Python swallows
+    that exception with "Exception ignored in ...": the stop the user asked for would be lost, and a traceback
+    printed. Instead the signal is delivered again a moment later, from a timer, outside the finalizer. Anything
+    else goes to ``previous``, the hook the command found."""
+    if not isinstance(hook.exc_value, KeyboardInterrupt):
+        return previous(hook)
+    signum = signal.SIGTERM if isinstance(hook.exc_value, Terminated) else signal.SIGINT
+    # a real signal to the main thread: it also ends a blocking call there (a sleep, a wait for a worker's result)
+    timer = threading.Timer(0.01, signal.pthread_kill, (threading.main_thread().ident, signum))
+    timer.daemon = True
+    timer.start()
 
 
 if __name__ == "__main__":  # python -m carcosim.cli: handle the signals from the start (the console script
@@ -70,27 +86,33 @@ def _scenario(args):
 
 
 def cmd_reference(args) -> int:
-    from .io.results import ResultWriter, clear_run_files, write_run_record
+    from .io.results import ResultWriter, clear_run_files, mark_run_failed, write_run_record
     from .reference import simulate_continuous, simulate_sampled
 
     sc = _scenario(args)
     out = Path(args.out)
     if out.is_dir():  # the folder holds this reference only, as for 'carcosim run'
         clear_run_files(out)
-    if args.continuous:
-        import numpy as np
+    try:
+        if args.continuous:
+            import numpy as np
 
-        from .cosim.observers import format_rows
+            from .cosim.observers import format_rows
 
-        cols = simulate_continuous(sc)
-        block = np.column_stack(list(cols.values()))
-        with ResultWriter(out) as w:
-            w.write_lines(format_rows(block), len(block))
-    else:
-        simulate_sampled(sc, out_dir=out)
-    # what 'carcosim check' needs: the reference is then checked like a run (its FMI calls are trivially fine)
-    write_run_record(out, sc, "gauss-seidel", True, kind="continuous reference" if args.continuous else "reference")
-    print(f"carcosim: wrote {out / 'results.csv'} and run.json ({sc.n_steps + 1} rows, scenario {sc.name})")
+            cols = simulate_continuous(sc)
+            block = np.column_stack(list(cols.values()))
+            with ResultWriter(out) as w:
+                w.write_lines(format_rows(block), len(block))
+        else:
+            simulate_sampled(sc, out_dir=out)
+        # what 'carcosim check' needs: the reference is then checked like a run (its FMI calls are trivially fine)
+        write_run_record(out, sc, "gauss-seidel", True,
+                         kind="continuous reference" if args.continuous else "reference")
+        print(f"carcosim: wrote {out / 'results.csv'} and run.json ({sc.n_steps + 1} rows, scenario {sc.name})")
+    except KeyboardInterrupt:  # perhaps after the rows were complete: the folder must not look finished
+        if out.is_dir():
+            mark_run_failed(out, "interrupted")
+        raise
     return 0
 
 
@@ -420,8 +442,10 @@ def main(argv=None) -> int:
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = {}
     status = 130
+    hook = sys.unraisablehook
     try:
         if in_main_thread:
+            sys.unraisablehook = functools.partial(_swallowed, previous=hook)
             previous = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
         status = _main(argv)
     except KeyboardInterrupt as e:  # outside the command's own handling (argument parsing, start-up)
@@ -429,6 +453,7 @@ def main(argv=None) -> int:
     finally:
         if previous:  # the command is over: a late signal no longer changes its result
             _restore(previous, ignore=argv is None)
+        sys.unraisablehook = hook
     return status
 
 

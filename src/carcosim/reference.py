@@ -20,6 +20,7 @@ from .core.control import (
 from .core.errors import LossOfControl
 from .core.plant import CarPlantModel, car_rhs
 from .errors import CarcosimError
+from .interrupts import HeldInterrupt
 from .io.results import COLUMNS, ResultWriter
 from .options import Coupling, choice
 
@@ -73,9 +74,12 @@ class _BlockWriter:
             self.flush()
 
     def flush(self) -> None:
-        if len(self.rows) > self.done:
-            self.writer.write_lines(self.format(self.rows[self.done:]), len(self.rows) - self.done)
-            self.done = len(self.rows)
+        """Write the rows not written yet; SIGINT and SIGTERM wait until the file and the count agree (a signal
+        in between would have the rows written twice)."""
+        with HeldInterrupt():
+            if len(self.rows) > self.done:
+                self.writer.write_lines(self.format(self.rows[self.done:]), len(self.rows) - self.done)
+                self.done = len(self.rows)
 
     def close(self, complete: bool) -> None:
         """Every row written, then results.csv (``complete``) or results.incomplete.csv."""
