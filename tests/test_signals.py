@@ -114,8 +114,41 @@ def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
     assert outcomes["stopped"] >= 25, outcomes  # the signals really landed in the middle of the work
 
 
-def _workers_of(proc, n, timeout=60):
-    """The worker processes of a sweep (children running Python), once ``n`` are up."""
+@pytest.mark.slow
+def test_a_ctrl_c_to_the_whole_process_group_leaves_no_traceback(built, tmp_path):
+    """A Ctrl-C (or a SIGTERM to the job) in a terminal reaches the whole process group: the sweep's workers and
+    the run's reference process as well, signalled here just as they start (a worker then still imports and
+    unpickles; it printed a traceback in 12 of 30 tries before the workers started with the signals blocked)."""
+    rng = random.Random(11)
+    spec2 = tmp_path / "two.toml"
+    spec2.write_text(SWEEP.format(samples=8))
+    stopped = 0
+    for k in range(16):
+        tmp, out = tmp_path / f"tmp{k}", tmp_path / f"out{k}"
+        tmp.mkdir()
+        if k % 2:
+            cmd = [sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--ssp", str(built["ssp"]),
+                   "--out", str(out)]
+        else:
+            cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec2), "--ssp", str(built["ssp"]),
+                   "--out", str(out), "--workers", "2"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                env=dict(os.environ, TMPDIR=str(tmp)), start_new_session=True)
+        children = _children_of(proc, 1)
+        time.sleep(rng.uniform(0.0, 0.05))
+        signum = rng.choice([signal.SIGINT, signal.SIGTERM])
+        sent = proc.poll() is None
+        if sent:
+            os.killpg(proc.pid, signum)
+        _out, err = proc.communicate(timeout=120)
+        stopped += proc.returncode != 0
+        _check_common(sent, proc.returncode, err, children, tmp, signum)
+        assert "Exception" not in err, err[-3000:]
+    assert stopped >= 12  # the signals landed while the children were starting, not after the command
+
+
+def _children_of(proc, n, timeout=60):
+    """The child processes running Python of ``proc`` (its workers, its reference process), once ``n`` are up."""
     deadline = time.time() + timeout
     while time.time() < deadline:
         try:
@@ -125,7 +158,7 @@ def _workers_of(proc, n, timeout=60):
             return []
         if len(kids) >= n:
             return kids
-        time.sleep(0.05)
+        time.sleep(0.001)
     return []
 
 
@@ -143,7 +176,7 @@ def test_a_killed_worker_or_parent_leaves_no_process_and_the_sweep_resumes(built
     scratch.mkdir()
     env = dict(os.environ, TMPDIR=str(scratch))
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
-    workers = _workers_of(proc, 2)
+    workers = _children_of(proc, 2)
     assert len(workers) >= 2, "the sweep's workers did not start"
     time.sleep(0.5)
     (workers[0] if victim == "worker" else psutil.Process(proc.pid)).kill()
@@ -189,3 +222,33 @@ def test_a_signal_that_lands_in_a_finalizer_still_stops_the_command():
     assert proc.returncode == 143, (proc.stdout, proc.stderr)
     assert "not stopped" not in proc.stdout and "Exception ignored" not in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_a_second_signal_does_not_cut_the_first_ones_clean_up_short():
+    """SIGTERM, then SIGINT while the command cleans up after the first: the clean-up completes, the status is the
+    first signal's, no traceback."""
+    code = textwrap.dedent("""
+        import sys, time
+        from carcosim import cli
+
+        def command(argv):
+            try:
+                print("working", flush=True)
+                time.sleep(120)
+            except KeyboardInterrupt:
+                print("cleaning", flush=True)
+                time.sleep(1.0)  # the second signal lands here
+                print("cleaned", flush=True)
+                raise
+
+        cli._main = command
+        sys.exit(cli.main([]))
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline() == "working\n"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.stdout.readline() == "cleaning\n"
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and out == "cleaned\n", (proc.returncode, out, err)
+    assert "Traceback" not in err, err

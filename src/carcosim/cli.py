@@ -23,8 +23,17 @@ from .options import Coupling, Engine
 # without loading the master, the analysis, matplotlib or Dask (start-up time, the one reason for these imports).
 
 
+_STOP = {"raised": False, "finished": False}  # of the command main() runs
+
+
 def _stop(signum, _frame):
-    """SIGINT and SIGTERM: unwind (clean up, keep the rows) with KeyboardInterrupt or :class:`Terminated`."""
+    """SIGINT and SIGTERM: unwind (clean up, keep the rows) with KeyboardInterrupt or :class:`Terminated`.
+
+    Once per command: a further signal while that exception unwinds (its clean-up running) or after the command
+    has finished is not raised again, so no clean-up is cut short and no exception escapes main()."""
+    if _STOP["raised"] or _STOP["finished"]:
+        return
+    _STOP["raised"] = True
     raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
 
@@ -37,6 +46,7 @@ def _swallowed(hook, previous):
     if not isinstance(hook.exc_value, KeyboardInterrupt):
         return previous(hook)
     signum = signal.SIGTERM if isinstance(hook.exc_value, Terminated) else signal.SIGINT
+    _STOP["raised"] = False  # that exception unwound nothing
     # a real signal to the main thread: it also ends a blocking call there (a sleep, a wait for a worker's result)
     timer = threading.Timer(0.01, signal.pthread_kill, (threading.main_thread().ident, signum))
     timer.daemon = True
@@ -443,14 +453,17 @@ def main(argv=None) -> int:
     previous = {}
     status = 130
     hook = sys.unraisablehook
+    _STOP.update(raised=False, finished=False)
     try:
         if in_main_thread:
             sys.unraisablehook = functools.partial(_swallowed, previous=hook)
             previous = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
         status = _main(argv)
+        _STOP["finished"] = True
     except KeyboardInterrupt as e:  # outside the command's own handling (argument parsing, start-up)
         status = 143 if isinstance(e, Terminated) else 130
     finally:
+        _STOP["finished"] = True
         if previous:  # the command is over: a late signal no longer changes its result
             _restore(previous, ignore=argv is None)
         sys.unraisablehook = hook

@@ -1,8 +1,10 @@
 """Holding SIGINT and SIGTERM where code must not be abandoned midway, and delivering them right after.
 
-Two places need it: an FMU's call (a signal handler's exception inside an FMU's Python code would abandon that FMU
-in the middle of a call) and the initialisation of a large extension module (a KeyboardInterrupt that lands while
-matplotlib's ft2font initialises leaves an ImportError, then a fatal error of the interpreter at exit, measured).
+Three places need it: an FMU's call (a signal handler's exception inside an FMU's Python code would abandon that
+FMU in the middle of a call), the initialisation of a large extension module (a KeyboardInterrupt that lands while
+matplotlib's ft2font initialises leaves an ImportError, then a fatal error of the interpreter at exit, measured),
+and the start of a child process (:func:`starting_children`: a Ctrl-C reaches the terminal's whole process group,
+and a child still starting up would print a traceback, measured on sweep workers).
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import importlib
 import signal
 import threading
 
-__all__ = ["HeldInterrupt", "import_held", "pyplot"]
+__all__ = ["HeldInterrupt", "import_held", "pyplot", "starting_children", "child_started"]
 
 _HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -71,3 +73,27 @@ def pyplot():
         matplotlib = importlib.import_module("matplotlib")
         matplotlib.use("Agg")
         return importlib.import_module("matplotlib.pyplot")
+
+
+class starting_children(HeldInterrupt):
+    """:class:`HeldInterrupt`, and SIGINT and SIGTERM blocked in the calling thread's signal mask, while child
+    processes are forked or spawned: a child inherits the mask, so a signal to the process group (a Ctrl-C in the
+    terminal) waits in it until :func:`child_started`, called once the child has set its own handlers; one that
+    the child ignores is then discarded. The parent's signals are delivered when the block ends."""
+
+    def __enter__(self):
+        super().__enter__()
+        self.mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS) if hasattr(signal, "pthread_sigmask") \
+            else None
+        return self
+
+    def __exit__(self, *exc):
+        if self.mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self.mask)
+        return super().__exit__(*exc)
+
+
+def child_started() -> None:
+    """In a child started under :class:`starting_children`, once its handlers are set: unblock SIGINT and SIGTERM."""
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD_SIGNALS)

@@ -20,7 +20,7 @@ from .core.control import (
 from .core.errors import LossOfControl
 from .core.plant import CarPlantModel, car_rhs
 from .errors import CarcosimError
-from .interrupts import HeldInterrupt
+from .interrupts import HeldInterrupt, child_started, starting_children
 from .io.results import COLUMNS, ResultWriter
 from .options import Coupling, choice
 
@@ -235,8 +235,14 @@ class BackgroundReference:
         ctx = multiprocessing.get_context("fork")
         self.conn, send = ctx.Pipe(duplex=False)
         self.proc = ctx.Process(target=_reference_child, args=(send, self.scenario, self.coupling), daemon=True)
-        self.proc.start()
-        send.close()
+        try:
+            with starting_children():  # the child starts with the signals blocked, until it ignores them
+                self.proc.start()
+        except BaseException:  # a signal delivered as the block ends: __exit__ will not run, so stop it here
+            self.__exit__()
+            raise
+        finally:
+            send.close()
         return self
 
     def result(self) -> dict:
@@ -268,6 +274,7 @@ def _reference_child(conn, scenario, coupling):
 
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, signal.SIG_IGN)
+    child_started()
     try:
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):  # not Linux: the parent's __exit__ still kills it

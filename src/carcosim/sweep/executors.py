@@ -13,6 +13,7 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from ..errors import SweepError, WorkerDied
+from ..interrupts import child_started, starting_children
 from .runs import run_one
 
 
@@ -27,9 +28,15 @@ def _local_results(todo, args, workers):
     scratch, pool, futures, finished = None, None, [], False
     try:
         scratch = tempfile.mkdtemp(prefix="carcosim-workers-")  # the workers' temporary files, removed at the end
+        # (the pool's queues start multiprocessing's resource tracker, whose launch unblocks SIGINT and SIGTERM:
+        # before the block below)
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                    initializer=_worker_init, initargs=(scratch,))
-        futures = [pool.submit(run_one, run, *args) for run in todo]
+        # the workers are spawned by the submissions: a signal meanwhile would interrupt a worker's start-up (a
+        # Ctrl-C reaches the whole process group) or leave it without its start-up data, and it would print a
+        # traceback; the workers start with the signals blocked, until _worker_init
+        with starting_children():
+            futures = [pool.submit(run_one, run, *args) for run in todo]
         for fut in as_completed(futures):
             try:
                 row = fut.result()
@@ -57,6 +64,7 @@ def _worker_init(scratch):
     (SIGKILL or SIGTERM of the parent no longer leaves workers running)."""
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    child_started()  # a SIGTERM that came meanwhile ends the worker now, silently
     tempfile.tempdir = scratch
     try:
 
