@@ -116,26 +116,28 @@ def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
 
 @pytest.mark.slow
 def test_a_ctrl_c_to_the_whole_process_group_leaves_no_traceback(built, tmp_path):
-    """A Ctrl-C (or a SIGTERM to the job) in a terminal reaches the whole process group: the sweep's workers and
-    the run's reference process as well, signalled here just as they start (a worker then still imports and
-    unpickles; it printed a traceback in 12 of 30 tries before the workers started with the signals blocked)."""
+    """A Ctrl-C (or a SIGTERM to the job) in a terminal reaches the whole process group: the sweep's workers (its
+    own or a Dask LocalCluster's) and the run's reference process as well, signalled here as they start (a worker
+    then still imports and unpickles; one printed a traceback in 12 of 30 tries, and a Dask sweep in 2 of 8, before
+    the workers started with the signals blocked)."""
     rng = random.Random(11)
     spec2 = tmp_path / "two.toml"
     spec2.write_text(SWEEP.format(samples=8))
     stopped = 0
-    for k in range(16):
+    for k in range(22):
         tmp, out = tmp_path / f"tmp{k}", tmp_path / f"out{k}"
         tmp.mkdir()
-        if k % 2:
+        kind = ("run", "sweep", "dask")[k % 3] if k < 18 else "run"
+        if kind == "run":
             cmd = [sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--ssp", str(built["ssp"]),
                    "--out", str(out)]
-        else:
+        else:  # its local workers, or the workers of a Dask LocalCluster
             cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec2), "--ssp", str(built["ssp"]),
-                   "--out", str(out), "--workers", "2"]
+                   "--out", str(out), "--workers", "2"] + (["--dask-local"] if kind == "dask" else [])
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                 env=dict(os.environ, TMPDIR=str(tmp)), start_new_session=True)
         children = _children_of(proc, 1)
-        time.sleep(rng.uniform(0.0, 0.05))
+        time.sleep(rng.uniform(0.0, 1.5 if kind == "dask" else 0.05))  # a Dask cluster starts in about 1 s
         signum = rng.choice([signal.SIGINT, signal.SIGTERM])
         sent = proc.poll() is None
         if sent:
@@ -144,7 +146,7 @@ def test_a_ctrl_c_to_the_whole_process_group_leaves_no_traceback(built, tmp_path
         stopped += proc.returncode != 0
         _check_common(sent, proc.returncode, err, children, tmp, signum)
         assert "Exception" not in err, err[-3000:]
-    assert stopped >= 12  # the signals landed while the children were starting, not after the command
+    assert stopped >= 16  # the signals landed while the children were starting, not after the command
 
 
 def _children_of(proc, n, timeout=60):

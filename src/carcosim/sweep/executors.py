@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import logging
 import multiprocessing
 import os
 import shutil
@@ -82,7 +83,9 @@ def _dask_results(todo, args, workers, scheduler):
     except ImportError:
         raise SweepError("Dask is not installed: pip install 'carcosim[dask]'") from None
     base, settings, ssp_path = args
-    cluster = None
+    cluster, scratch = None, None
+    log = logging.getLogger("distributed")
+    level = log.level
     try:
         if scheduler:
             try:
@@ -90,8 +93,18 @@ def _dask_results(todo, args, workers, scheduler):
             except (OSError, TimeoutError) as e:
                 raise SweepError(f"cannot reach the Dask scheduler {scheduler!r}: {e}") from None
         else:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+            from multiprocessing import resource_tracker
+
+            resource_tracker.ensure_running()  # its launch unblocks SIGINT and SIGTERM: before the block below
+            # the workers start with the signals blocked, until dask_worker.dask_setup has set their handlers; a
+            # signal meanwhile is delivered here once the cluster exists (so that it is closed below)
+            scratch = tempfile.mkdtemp(prefix="carcosim-dask-")  # the workers' files: private, removed at the end
+            with starting_children():
+                # (two workspaces: a starting worker purges what it takes for leftovers in its own)
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, local_directory=os.path.join(scratch, "workers"),
+                                       scheduler_kwargs={"local_directory": os.path.join(scratch, "scheduler")},
+                                       preload=["carcosim.sweep.dask_worker"])
             client = Client(cluster)
         try:
             # the workers may not see this machine's files: the .ssp travels once, by value
@@ -101,10 +114,30 @@ def _dask_results(todo, args, workers, scheduler):
             try:
                 for fut in as_completed(futures):
                     yield fut.result()
+            except BaseException:
+                log.setLevel(logging.CRITICAL)  # see below
+                raise
             finally:
                 client.cancel(futures)
         finally:
             client.close()
+    except BaseException:
+        # stopped (Ctrl-C, SIGTERM, an error): Dask's complaints about the runs and workers it loses as the cluster
+        # closes under them, and about its folders as it goes on cleaning up until the process exits (errors in
+        # its log), are expected; the one line the CLI prints says what happened. The logger stays quiet.
+        log.setLevel(logging.CRITICAL)
+        raise
+    else:
+        log.setLevel(level)
     finally:
-        if cluster is not None:
-            cluster.close()
+        try:
+            if cluster is not None:
+                cluster.close()
+        finally:
+            if scratch is not None:
+                # Dask removes the scheduler's folder when the scheduler is collected, perhaps only as the
+                # process exits, and logs an error if it is gone by then: release it now (Dask's WorkDir.release)
+                workdir = getattr(getattr(cluster, "scheduler", None), "_workdir", None)
+                if workdir is not None:
+                    workdir.release()
+                shutil.rmtree(scratch, ignore_errors=True)
