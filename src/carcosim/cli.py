@@ -7,6 +7,7 @@ stderr with exit status 2 (bad input) or 1 (a failed simulation or check); no tr
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
 import os
@@ -95,15 +96,28 @@ def _scenario(args):
     return sc.with_settings(step=getattr(args, "step", None), stop=getattr(args, "stop", None))
 
 
+@contextlib.contextmanager
+def _failed_if_interrupted(out: Path):
+    """A command that writes a run folder, interrupted (perhaps after its rows were complete): the folder must not
+    look finished, so it is marked failed (results.incomplete.csv, run.json saying why) before the signal goes on."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        from .io.results import mark_run_failed
+
+        mark_run_failed(out, "interrupted")
+        raise
+
+
 def cmd_reference(args) -> int:
-    from .io.results import ResultWriter, clear_run_files, mark_run_failed, write_run_record
+    from .io.results import ResultWriter, clear_run_files, write_run_record
     from .reference import simulate_continuous, simulate_sampled
 
     sc = _scenario(args)
     out = Path(args.out)
     if out.is_dir():  # the folder holds this reference only, as for 'carcosim run'
         clear_run_files(out)
-    try:
+    with _failed_if_interrupted(out):
         if args.continuous:
             import numpy as np
 
@@ -119,10 +133,6 @@ def cmd_reference(args) -> int:
         write_run_record(out, sc, "gauss-seidel", True,
                          kind="continuous reference" if args.continuous else "reference")
         print(f"carcosim: wrote {out / 'results.csv'} and run.json ({sc.n_steps + 1} rows, scenario {sc.name})")
-    except KeyboardInterrupt:  # perhaps after the rows were complete: the folder must not look finished
-        if out.is_dir():
-            mark_run_failed(out, "interrupted")
-        raise
     return 0
 
 
@@ -190,20 +200,14 @@ def cmd_run(args) -> int:
 
     from .reference import BackgroundReference
 
-    try:
-        # the check agrees_with_reference needs the monolithic reference: computed by a second process meanwhile
-        with BackgroundReference(sc, args.coupling) as reference:
-            res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet,
-                                                         engine=args.engine))
-            print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
-                  f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
-            result = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok,
-                                  columns=res.columns, reference=reference.result())
-    except KeyboardInterrupt:  # perhaps after the rows were complete: the folder must not look finished
-        from .io.results import mark_run_failed
-
-        mark_run_failed(out, "interrupted")
-        raise
+    # the check agrees_with_reference needs the monolithic reference: computed by a second process meanwhile
+    with _failed_if_interrupted(out), BackgroundReference(sc, args.coupling) as reference:
+        res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet,
+                                                     engine=args.engine))
+        print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
+              f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
+        result = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok,
+                              columns=res.columns, reference=reference.result())
     from .io.results import CHECKS_NAME
 
     print(_checks_line(result, out / CHECKS_NAME))
