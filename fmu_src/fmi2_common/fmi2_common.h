@@ -205,6 +205,25 @@ static void *fmi2_saved(void *c, const char *call, fmi2FMUstate s) {
     return s;
 }
 
+/* What fmi2GetFMUstate writes into: the state the importer hands back to be overwritten (checked as above), or a
+ * new zeroed one of size bytes; NULL (and a message when it is the importer's fault) when neither. */
+static void *fmi2_state_to_fill(void *c, fmi2FMUstate *FMUstate, size_t size) {
+    if (FMUstate == NULL) {
+        logf_(c, fmi2Error, "fmi2GetFMUstate: FMUstate is NULL");
+        return NULL;
+    }
+    return *FMUstate ? fmi2_saved(c, "fmi2GetFMUstate", *FMUstate) : calloc(1, size);
+}
+
+/* The end of fmi2FreeFMUstate, once the layer has released what the state holds: its tag cleared (a second free
+ * of it is refused by fmi2_saved), its memory freed, the importer's pointer reset. */
+static fmi2Status fmi2_free_state(void *state, fmi2FMUstate *FMUstate) {
+    *(unsigned *)state = 0;
+    free(state);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
 /* fmi2SetupExperiment's arguments: 0 when usable, else -1 (and a message). */
 static int fmi2_check_setup(Fmi2Common *c, double startTime, fmi2Boolean stopTimeDefined, double stopTime) {
     if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {

@@ -304,11 +304,7 @@ static void save_into(const Instance *c, SavedState *s) {
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     Instance *c = checked(comp, "fmi2GetFMUstate", M_FMU_STATE);
     if (c == NULL) return fmi2Error;
-    if (FMUstate == NULL) {
-        logf_(c, fmi2Error, "fmi2GetFMUstate: FMUstate is NULL");
-        return fmi2Error;
-    }
-    SavedState *state = *FMUstate ? saved(c, "fmi2GetFMUstate", *FMUstate) : calloc(1, sizeof *state);
+    SavedState *state = fmi2_state_to_fill(c, FMUstate, sizeof *state);
     if (state == NULL) return fmi2Error;
     save_into(c, state);
     *FMUstate = state;
@@ -360,10 +356,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
     SavedState *state = saved(c, "fmi2FreeFMUstate", *FMUstate);
     if (state == NULL) return fmi2Error;
-    state->magic = 0;
-    free(state);
-    *FMUstate = NULL;
-    return fmi2OK;
+    return fmi2_free_state(state, FMUstate);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {

@@ -817,11 +817,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     Instance *c = checked(comp, "fmi2GetFMUstate", M_FMU_STATE);
     if (c == NULL) return fmi2Error;
-    if (FMUstate == NULL) {
-        logf_(c, fmi2Error, "fmi2GetFMUstate: FMUstate is NULL");
-        return fmi2Error;
-    }
-    SavedState *state = *FMUstate ? saved(c, "fmi2GetFMUstate", *FMUstate) : calloc(1, sizeof *state);
+    SavedState *state = fmi2_state_to_fill(c, FMUstate, sizeof *state);
     if (state == NULL) return fmi2Error;
     PyGILState_STATE g = PyGILState_Ensure();
     fmi2Status st = fmi2OK;
@@ -867,10 +863,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     Py_CLEAR(state->py);
     Py_CLEAR(state->blob);
     PyGILState_Release(g);
-    state->magic = 0;
-    free(state);
-    *FMUstate = NULL;
-    return fmi2OK;
+    return fmi2_free_state(state, FMUstate);
 }
 
 /* The serialization of a state (made once, kept with it); NULL with a pending exception on failure. */
