@@ -254,3 +254,28 @@ def test_a_second_signal_does_not_cut_the_first_ones_clean_up_short():
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 143 and out == "cleaned\n", (proc.returncode, out, err)
     assert "Traceback" not in err, err
+
+
+def test_an_interrupt_inside_an_eval_still_exits_with_the_commands_status(tmp_path):
+    """A KeyboardInterrupt that leaves an eval() of a string (as one landing while a dataclass or namedtuple is
+    made, during an import) made CPython kill a ``python -m`` process with SIGINT at exit, after the command had
+    handled it (the tests and the benchmark start carcosim that way)."""
+    (tmp_path / "evalcommand.py").write_text(textwrap.dedent("""
+        import sys
+        from carcosim import cli
+
+        def command(argv):
+            print("working", flush=True)
+            eval("__import__('time').sleep(120)")  # the signal lands inside the eval
+            return 0
+
+        cli._main = command
+        sys.exit(cli.main())
+    """))
+    proc = subprocess.Popen([sys.executable, "-m", "evalcommand"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline() == "working\n"
+    proc.send_signal(signal.SIGINT)
+    _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (proc.returncode, err)
+    assert "Traceback" not in err, err

@@ -471,7 +471,23 @@ def main(argv=None) -> int:
         if previous:  # the command is over: a late signal no longer changes its result
             _restore(previous, ignore=argv is None)
         sys.unraisablehook = hook
+        if _STOP["raised"]:
+            _forget_unhandled_interrupt()
     return status
+
+
+def _forget_unhandled_interrupt() -> None:
+    """CPython (3.11) marks the process as ended by an unhandled Ctrl-C whenever a KeyboardInterrupt leaves an
+    ``exec`` or ``eval`` of a string (dataclasses and namedtuples are made that way, so a signal during an import
+    does it), even one the command then handles; at exit the interpreter then kills itself with SIGINT instead of
+    exiting with the command's status (seen in about 1 of 25 early interrupts of ``carcosim run``). The command
+    handled it: clear the mark, where the interpreter exposes it (elsewhere nothing changes)."""
+    import ctypes
+
+    try:
+        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
+    except (ValueError, AttributeError):  # a later CPython keeps it elsewhere, or a static one exports nothing
+        pass
 
 
 def _restore(previous: dict, ignore: bool) -> None:
