@@ -14,7 +14,7 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from ..errors import SweepError, WorkerDied
-from ..interrupts import child_started, starting_children
+from ..interrupts import HeldInterrupt, child_started, starting_children
 from .runs import run_one
 
 
@@ -107,13 +107,18 @@ def _dask_results(todo, args, workers, scheduler):
                                        preload=["carcosim.sweep.dask_worker"])
             client = Client(cluster)
         try:
-            # the workers may not see this machine's files: the .ssp travels once, by value
-            ssp_bytes = client.scatter(Path(ssp_path).read_bytes(), broadcast=True)
+            # the workers may not see this machine's files: the .ssp travels once, by value. Dask's blocking calls
+            # (scatter, result) are made with the signals held: interrupted inside one, Dask's own cancellation
+            # fails on its event loop and prints a traceback (distributed's sync(), seen in the process-group test)
+            with HeldInterrupt():
+                ssp_bytes = client.scatter(Path(ssp_path).read_bytes(), broadcast=True)
             futures = [client.submit(run_one, run, base, settings, str(ssp_path), ssp_bytes, pure=False)
                        for run in todo]
             try:
                 for fut in as_completed(futures):
-                    yield fut.result()
+                    with HeldInterrupt():
+                        row = fut.result()
+                    yield row
             except BaseException:
                 log.setLevel(logging.CRITICAL)  # see below
                 raise
