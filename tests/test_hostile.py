@@ -433,10 +433,11 @@ def test_validate_lists_every_check_of_good_files(built, tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     report = json.loads(proc.stdout)
     fmu, ssp = report[str(built["CarPlant"])], report[str(built["ssp"])]
-    assert [c["check"] for c in fmu] == ["archive", "fmpy validation", "co-simulation binary", "smoke run"]
+    assert [c["check"] for c in fmu] == ["archive", "model description", "fmpy validation", "interfaces", "binary",
+                                         "smoke run (co-simulation)"]
     assert [c["check"] for c in ssp] == ["archive", "system structure", "component plant", "component controller",
-                                         "units", "parameter bindings"]
-    assert all(c["pass"] for c in fmu + ssp)
+                                         "connectors", "units", "parameter bindings"]
+    assert all(c["status"] == "pass" for c in fmu + ssp)
 
 
 @pytest.mark.slow
@@ -445,7 +446,7 @@ def test_validate_lists_every_check_of_good_files(built, tmp_path):
     ("unit mismatch", "units", "plant.x is declared in 'rad'"),
     ("unknown parameter", "system structure", "wheelbase"),
     ("missing FMU", "system structure", "resources/CarPlant.fmu"),
-    ("broken modelDescription", "fmpy validation", "modelDescription.xml"),
+    ("broken modelDescription", "model description", "modelDescription.xml is not well-formed XML"),
 ])
 def test_validate_names_what_is_broken(built, tmp_path, case, check, culprit):
     ssv = "resources/paper-ismc.plant.ssv"

@@ -71,6 +71,16 @@ def _positive_float(text: str) -> float:
     return v
 
 
+def _memory_mib(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of MiB") from None
+    if not 0 <= v <= 1 << 30:
+        raise argparse.ArgumentTypeError(f"must lie in [0, {1 << 30}] MiB, got {v}")
+    return v
+
+
 def _finite_float(text: str) -> float:
     try:
         v = float(text)
@@ -146,28 +156,50 @@ def cmd_build(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .fmu.validate import check_fmu
+    from .fmu.validate import ValidateOptions, check_fmu, failed
     from .ssp.validate import check_ssp
 
+    options = ValidateOptions(smoke=not args.no_smoke, timeout=args.timeout, memory_mib=args.memory,
+                              compile_sources=args.compile)
     report = {}
     for f in args.files:
         path = Path(f)
         if not path.is_file():
-            checks = [{"check": "file", "pass": False, "detail": "no such file"}]
+            checks = [{"check": "file", "status": "fail", "pass": False, "detail": "no such file"}]
         elif path.suffix.lower() == ".ssp":
-            checks = check_ssp(path, smoke=not args.no_smoke)
+            checks = check_ssp(path, options)
         else:
-            checks = check_fmu(path, smoke=not args.no_smoke)
+            checks = check_fmu(path, options)
         report[f] = checks
         if not args.json:
-            failed = [c for c in checks if not c["pass"]]
-            print(f"{f}: {'OK' if not failed else 'FAILED'} ({len(checks) - len(failed)} of {len(checks)} checks "
-                  "passed)")
-            for c in checks:
-                print(f"  {'PASS' if c['pass'] else 'FAIL'} {c['check']}: {c['detail']}")
+            _print_checks(f, checks, args.strict)
+    if args.junit:
+        from .io.junit import write_junit
+
+        write_junit(args.junit, report, strict=args.strict)
     if args.json:
         print(json.dumps(report, indent=2))
-    return 1 if any(not c["pass"] for checks in report.values() for c in checks) else 0
+    return 1 if any(failed(checks, args.strict) for checks in report.values()) else 0
+
+
+_LOG_LINES = 20  # of an FMU's output printed under a check that did not pass (--json and --junit carry it all)
+
+
+def _print_checks(file: str, checks: list, strict: bool) -> None:
+    from .fmu.validate import failed
+
+    bad = failed(checks, strict)
+    warnings = sum(c["status"] == "warn" for c in checks)
+    print(f"{file}: {'FAILED' if bad else 'OK'} ({len(checks) - len(bad)} of {len(checks)} checks passed"
+          f"{f', {warnings} warning(s)' if warnings else ''})")
+    for c in checks:
+        print(f"  {c['status'].upper()} {c['check']}: {c['detail']}")
+        log = c.get("log") or []
+        if c["status"] != "pass" and log:
+            last = f", the last {_LOG_LINES}" if len(log) > _LOG_LINES else ""
+            print(f"    the FMU printed ({len(log)} line(s){last}):")
+            for line in log[-_LOG_LINES:]:
+                print(f"    | {line[:300]}")
 
 
 def _default_ssp(args) -> Path:
@@ -392,10 +424,29 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also build the native (C) FMUs and their .ssp into OUT/native/: no Python where they run")
     sp.set_defaults(func=cmd_build)
 
-    sp = sub.add_parser("validate", help="validate FMUs and .ssp files, printing each check and its result")
+    sp = sub.add_parser("validate", help="validate FMUs (FMI 2.0, 3.0) and SSP 1.0 systems, printing each check",
+                        description="Check FMUs and .ssp files: the archive, the model description (fmpy's "
+                                    "validation and more), the binary for this platform, and a smoke run of each "
+                                    "FMU interface in a child process with a time and a memory limit, so that a "
+                                    "crashing or hanging FMU is a finding, not the end of the validator; for an "
+                                    ".ssp also every FMU, connector, connection, unit and parameter binding.",
+                        epilog="Exit status: 0 every check passed (warnings allowed, unless --strict), 1 a finding, "
+                               "2 bad usage, 130 Ctrl-C, 143 SIGTERM.")
     sp.add_argument("files", nargs="+", metavar="FILE", help="an .fmu or an .ssp (its FMUs are checked too)")
-    sp.add_argument("--no-smoke", action="store_true", help="no smoke run of the FMUs (static checks only)")
-    sp.add_argument("--json", action="store_true", help="print the checks as JSON ({file: [checks]}), for CI")
+    sp.add_argument("--no-smoke", action="store_true",
+                    help="no smoke run (static checks only; an FMU without a binary for this platform then warns)")
+    sp.add_argument("--json", action="store_true",
+                    help="print the checks as JSON ({file: [checks]}) on stdout, the FMUs' output inside it, for CI")
+    sp.add_argument("--junit", metavar="FILE", help="also write the checks as JUnit XML (a suite per file, a case "
+                                                    "per check) for GitHub, GitLab or Jenkins")
+    sp.add_argument("--strict", action="store_true", help="warnings fail too")
+    sp.add_argument("--timeout", type=_positive_float, default=60.0,
+                    help="seconds one FMU's smoke run may take before it counts as hung (default 60)")
+    sp.add_argument("--memory", type=_memory_mib, default=2048, metavar="MIB",
+                    help="MiB one FMU's smoke run may allocate (default 2048; 0: no limit)")
+    sp.add_argument("--compile", action="store_true",
+                    help="compile a source FMU without a binary for this platform (fmpy's build, needs cmake), "
+                         "then smoke-run it")
     sp.set_defaults(func=cmd_validate)
 
     sp = sub.add_parser("run", help="co-simulate a scenario on the FMUs with carcosim's master")

@@ -1,146 +1,357 @@
-"""Validating an FMU: fmpy's validation, then a short smoke run; problems as a list (empty: none)."""
+"""Validating any FMU (FMI 2.0 or 3.0; co-simulation, model exchange, scheduled execution): static checks in this
+process, then a smoke run per interface in an isolated child that the FMU cannot take down.
+
+Each check is ``{"check": name, "status": "pass" | "warn" | "fail" | "skip", "pass": bool, "detail": text}``
+(``pass`` is ``status != "fail"``), plus ``"log"``, the lines the FMU printed during that check, when it printed any.
+A warning does not fail the FMU (``strict`` makes it): it says what could not be checked here and why.
+
+What fails an FMU, and what is a warning:
+
+- the archive beyond carcosim's limits, a model description that fmpy's validation refuses (schema, names,
+  ModelStructure, start values, units) or whose ModelStructure points at no variable: fail;
+- a modelIdentifier that is no C identifier, or no binary under it for this platform: fail, naming the platforms
+  the FMU has; with ``smoke=False`` (static checks only, for an FMU built for another platform) a warning;
+  a source FMU (C sources under ``sources/``) can be compiled for this platform with ``compile_sources``
+  (fmpy's build, cmake), and is then smoke-run on the binary it gave;
+- in the smoke run: a crash (the signal and the FMI call), a hang beyond ``timeout`` (the call and the time), the
+  memory limit reached, an FMI call returning error or fatal, a non-finite float output (variable, value
+  reference, time): fail; an FMU that returns discard or asks to terminate early ends the run with a warning;
+- scheduled execution and FMI 1.0 have no smoke run (skip, saying so).
+"""
 
 from __future__ import annotations
 
-import math
+import os
 import shutil
 import tempfile
-import zipfile
-from pathlib import Path
+from pathlib import Path, PurePosixPath
+from xml.etree import ElementTree as ET
 
-from ..interrupts import HeldInterrupt
 from ..errors import SspError
-from ..io.archives import extract_archive, open_archive
-from .library import binary_path, guard_pythonfmu_exit, identifier_problem, missing_binary
+from ..interrupts import HeldInterrupt
+from ..io.archives import extract_archive, open_archive, read_member
+from .isolation import DEFAULT_MEMORY, DEFAULT_TIMEOUT, Outcome, run_isolated
+from .library import identifier_problem
 
-__all__ = ["Checks", "check_fmu", "validate_fmu"]
+__all__ = ["Checks", "ValidateOptions", "check_fmu", "validate_fmu", "platform_folder", "failed"]
+
+_INTERFACES = (("coSimulation", "CoSimulation", "co-simulation"), ("modelExchange", "ModelExchange", "model exchange"),
+               ("scheduledExecution", "ScheduledExecution", "scheduled execution"))
+_SUFFIX = {"linux": ".so", "darwin": ".dylib", "windows": ".dll"}
+
+
+class ValidateOptions:
+    """How :func:`check_fmu` checks: ``smoke`` runs the FMU, ``timeout`` (s) and ``memory_mib`` bound that run,
+    ``compile_sources`` builds a binary for this platform from a source FMU's C sources."""
+
+    def __init__(self, smoke: bool = True, timeout: float = DEFAULT_TIMEOUT, memory_mib: int = DEFAULT_MEMORY,
+                 compile_sources: bool = False):
+        self.smoke = smoke
+        self.timeout = timeout
+        self.memory_mib = memory_mib
+        self.compile_sources = compile_sources
 
 
 class Checks(list):
-    """The checks of a file, in order: ``{"check": name, "pass": bool, "detail": text}`` each."""
+    """The checks of a file, in order (see the module's documentation)."""
+
+    def add(self, name: str, status: str, detail: str, log: list | None = None) -> bool:
+        """Add the check ``name`` with ``status``; returns whether it did not fail."""
+        entry = {"check": name, "status": status, "pass": status != "fail", "detail": detail}
+        if log:
+            entry["log"] = list(log)
+        self.append(entry)
+        return status != "fail"
 
     def record(self, name: str, problems: list, ok_detail: str) -> bool:
-        """Add the check ``name``: passed with ``ok_detail`` when ``problems`` is empty; returns whether it passed."""
-        self.append({"check": name, "pass": not problems, "detail": "; ".join(problems) or ok_detail})
-        return not problems
+        """Add the check ``name``: passed with ``ok_detail`` when ``problems`` is empty, else failed with them."""
+        return self.add(name, "fail" if problems else "pass", "; ".join(problems) or ok_detail)
 
 
-def check_fmu(path, smoke: bool = True) -> list:
-    """Every check of an FMU, passed or not: ``[{"check": name, "pass": bool, "detail": text}, ...]``.
+def failed(checks, strict: bool = False) -> list:
+    """The checks that fail (with ``strict``, the warnings too)."""
+    bad = {"fail", "warn"} if strict else {"fail"}
+    return [c for c in checks if c.get("status", "pass" if c["pass"] else "fail") in bad]
 
-    The checks, in order (a failed one stops those that need it): the archive (a zip whose member names and sizes
-    are within carcosim's limits), fmpy's validation (model description schema and semantics, ModelStructure),
-    a co-simulation model with a linux64 binary named by a valid modelIdentifier, and, with ``smoke``, a smoke
-    run (instantiate, initialize, 100 steps of 1 ms, every output finite).
+
+def platform_folder(fmi_version: str) -> str:
+    """This machine's folder under ``binaries/``: ``linux64`` (FMI 1.0 and 2.0) or ``x86_64-linux`` (FMI 3.0)."""
+    import fmpy  # lazy: start-up time
+
+    return fmpy.platform_tuple if fmi_version.startswith("3") else fmpy.platform
+
+
+def _suffix() -> str:
+    import fmpy
+
+    return _SUFFIX.get(fmpy.system, ".so")
+
+
+# --- the model description, before fmpy reads it ---------------------------------------------------------------
+
+def _structure_problems(root) -> list:
+    """ModelStructure entries that point at no variable (fmpy would stop on them with "list index out of range").
+
+    FMI 2.0 (section 2.2.8): ``index`` and ``dependencies`` are 1-based positions in ModelVariables. FMI 3.0
+    (section 2.4.8): ``valueReference`` and ``dependencies`` are value references of declared variables."""
+    problems: list[str] = []
+    structure = root.find("ModelStructure")
+    if structure is None:
+        return problems
+    version = root.get("fmiVersion", "")
+    if version.startswith("2"):
+        n = len(root.findall("ModelVariables/ScalarVariable"))
+        for kind in ("Outputs", "Derivatives", "InitialUnknowns"):
+            for u in structure.findall(f"{kind}/Unknown"):
+                problems += _indices(u, "index", n, kind)
+                problems += _indices(u, "dependencies", n, kind, many=True)
+                deps, kinds = (u.get("dependencies") or "").split(), u.get("dependenciesKind")
+                if kinds is not None and len(kinds.split()) != len(deps):
+                    problems.append(f"ModelStructure/{kind}/Unknown index={u.get('index')!r}: {len(deps)} "
+                                    f"dependencies but {len(kinds.split())} dependenciesKind (FMI 2.0, 2.2.8: one "
+                                    "kind per dependency)")
+    elif version.startswith("3"):
+        variables = root.find("ModelVariables")
+        refs = set()
+        for v in variables if variables is not None else ():
+            try:
+                refs.add(int(v.get("valueReference", "")))
+            except ValueError:
+                pass
+        for u in structure:
+            tag = u.tag
+            for attr, many in (("valueReference", False), ("dependencies", True)):
+                for text in (u.get(attr) or "").split() if many else [u.get(attr)]:
+                    if text is None:
+                        continue
+                    try:
+                        ok = int(text) in refs
+                    except ValueError:
+                        ok = False
+                    if not ok:
+                        problems.append(f"ModelStructure/{tag} valueReference={u.get('valueReference')!r}: "
+                                        f"{attr} {text!r} is the value reference of no variable (FMI 3.0, 2.4.8)")
+    return problems
+
+
+def _indices(u, attr, n, kind, many=False) -> list:
+    text = u.get(attr)
+    if text is None:
+        return []
+    out = []
+    for token in text.split() if many else [text]:
+        try:
+            ok = 1 <= int(token) <= n
+        except ValueError:
+            ok = False
+        if not ok:
+            out.append(f"ModelStructure/{kind}/Unknown index={u.get('index')!r}: {attr} {token!r} is no variable "
+                       f"(the model has {n} ScalarVariables, numbered from 1; FMI 2.0, 2.2.8)")
+    return out
+
+
+def _read_description(path: Path):
+    """``(root element, problems)`` of the archive's modelDescription.xml, read within the limits."""
+    try:
+        with open_archive(path, "an FMU") as z:
+            if "modelDescription.xml" not in z.namelist():
+                return None, ["no modelDescription.xml at the root of the archive"]
+            data = read_member(z, "modelDescription.xml", path)
+    except SspError as e:
+        return None, [str(e)]
+    try:
+        root = ET.fromstring(data)
+    except ET.ParseError as e:
+        return None, [f"modelDescription.xml is not well-formed XML: {e}"]
+    if root.tag != "fmiModelDescription":
+        return None, [f"modelDescription.xml: the root element is <{root.tag}>, not <fmiModelDescription>"]
+    version = root.get("fmiVersion", "")
+    if not (version in ("1.0", "2.0") or version.startswith("3.")):
+        return None, [f"modelDescription.xml: fmiVersion {version!r} is none of 1.0, 2.0, 3.x"]
+    return root, _structure_problems(root)
+
+
+# --- binaries ---------------------------------------------------------------------------------------------------
+
+def _platforms(names) -> list:
+    """The platform folders under ``binaries/`` that hold a file, and ``sources`` when there are C sources."""
+    found = sorted({PurePosixPath(n).parts[1] for n in names
+                    if n.startswith("binaries/") and len(PurePosixPath(n).parts) > 2 and not n.endswith("/")})
+    if any(n.startswith("sources/") and n.endswith(".c") for n in names):
+        found.append("sources")
+    return found
+
+
+def _compile(marker, unzipdir: str) -> dict:
+    """In the isolated child: fmpy's build of a source FMU for this platform (its output goes to the log)."""
+    from fmpy.build import build_platform_binary  # lazy: only when asked
+
+    marker("compiling the FMU's sources (fmpy.build, cmake)")
+    build_platform_binary(unzipdir, os.path.join(unzipdir, "..", "cmake-build"))
+    return {"status": "pass"}
+
+
+# --- the checks ---------------------------------------------------------------------------------------------------
+
+def check_fmu(path, options: ValidateOptions | None = None, scratch=None) -> Checks:
+    """Every check of an FMU, passed or not (see the module's documentation for what each one means).
+
+    In order, a failed one stopping those that need it: ``archive``, ``model description`` (well-formed, an
+    FMI version, ModelStructure pointing at variables), ``fmpy validation``, ``interfaces``, ``binary`` (for this
+    platform, per interface), then ``smoke run (co-simulation)`` and ``smoke run (model exchange)`` for the
+    interfaces it has, or a skip for scheduled execution and FMI 1.0.
 
     Parameters
     ----------
     path : path
         The .fmu.
-    smoke : bool, optional
-        Also instantiate it and run 100 steps.
+    options : ValidateOptions, optional
+        Smoke run or not, its time and memory limits, compiling source FMUs (default: smoke run, 60 s, 2 GiB).
+    scratch : path, optional
+        A private folder to extract into (default: a new one in TMPDIR, removed afterwards).
 
     Returns
     -------
-    list of dict
-        ``{check, pass, detail}`` in order.
+    Checks
+        ``{check, status, pass, detail[, log]}`` in order.
     """
-    from fmpy import read_model_description  # lazy: start-up time
-    from fmpy.validation import validate_fmu as fmpy_validate  # lazy: start-up time
-
+    options = options or ValidateOptions()
     path = Path(path)
     out = Checks()
-    record = out.record
     try:
         with open_archive(path, "an FMU") as z:
-            n = len(z.infolist())
-        archive_problems = []
+            names = z.namelist()
+        problems = []
     except SspError as e:
-        archive_problems, n = [str(e)], 0
-    if not record("archive", archive_problems, f"zip archive, {n} members within the limits"):
+        problems, names = [str(e)], []
+    if not out.record("archive", problems, f"zip archive, {len(names)} members within the limits"):
         return out
+    root, problems = _read_description(path)
+    version = root.get("fmiVersion", "") if root is not None else ""
+    if not out.record("model description", problems, f"FMI {version}, well-formed, ModelStructure points at "
+                                                      "declared variables"):
+        return out
+    from fmpy import read_model_description  # lazy: start-up time
+    from fmpy.validation import validate_fmu as fmpy_validate
+
     try:
         fmpy_problems = list(fmpy_validate(str(path)))
     except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions on unreadable model descriptions
         fmpy_problems = [f"fmpy could not read it: {e}"]
-    if not record("fmpy validation", fmpy_problems, "model description and structure valid"):
+    if not out.record("fmpy validation", fmpy_problems, "schema, variable names, ModelStructure, start values and "
+                                                        "units valid"):
         return out
-    md = read_model_description(str(path))
-    mid = md.coSimulation.modelIdentifier if md.coSimulation else None
-    binary = ([] if md.coSimulation else ["not a co-simulation FMU"])
-    if not binary:
-        with zipfile.ZipFile(path) as z:
-            names = set(z.namelist())
-        problem = identifier_problem(mid)
-        if problem is None and f"binaries/linux64/{mid}.so" not in names:
-            problem = missing_binary(mid)
-        binary = [problem] if problem else []
-    if not record("co-simulation binary", binary, f"binaries/linux64/{mid}.so") or not smoke:
+    md = read_model_description(str(path), validate=False)
+    interfaces = [(key, label, getattr(md, key).modelIdentifier) for key, _tag, label in _INTERFACES
+                  if getattr(md, key, None) is not None]
+    id_problems = [f"{label}: {p}" for _key, label, mid in interfaces if (p := identifier_problem(mid))]
+    if not interfaces:
+        id_problems.append("the model description declares no interface (CoSimulation, ModelExchange or "
+                           "ScheduledExecution)")
+    listed = ", ".join(f"{label} ({mid})" for _k, label, mid in interfaces)
+    if not out.record("interfaces", id_problems, listed):
         return out
-    record("smoke run", _smoke(path, md), "instantiated, initialized, 100 steps of 1 ms, outputs finite")
+    if version == "1.0":
+        out.add("smoke run", "skip", "FMI 1.0: static checks only (fmpy's validation above); no smoke run")
+        return out
+    folder, suffix = platform_folder(version), _suffix()
+    present = set(names)
+    missing = [(label, mid) for key, label, mid in interfaces
+               if key != "scheduledExecution" and f"binaries/{folder}/{mid}{suffix}" not in present]
+    runnable = [(key, label, mid) for key, label, mid in interfaces if key != "scheduledExecution"]
+    has = _platforms(names)
+    compile_now = bool(missing) and options.compile_sources and "sources" in has and options.smoke
+    if missing and not compile_now:
+        where = ", ".join(has) if has else "no binaries and no sources"
+        text = "; ".join(f"{label}: no binaries/{folder}/{mid}{suffix} (the binary for this platform)"
+                         for label, mid in missing)
+        hint = (" It carries C sources: '--compile' builds a binary for this platform from them (fmpy's build, "
+                "cmake)." if "sources" in has else "")
+        status = "warn" if not options.smoke else "fail"
+        out.add("binary", status, f"{text}; the FMU has: {where}.{hint}"
+                + (" Static checks only, so nothing needs to run here." if status == "warn" else ""))
+        if status == "fail" or not options.smoke:
+            return out
+    elif not compile_now:
+        out.add("binary", "pass", ", ".join(sorted({f"binaries/{folder}/{mid}{suffix}" for _k, _l, mid in runnable}))
+                or "none needed (scheduled execution only)")
+    for key, _label, _mid in interfaces:
+        if key == "scheduledExecution":
+            out.add("smoke run (scheduled execution)", "skip", "scheduled execution is driven by a scheduler "
+                    "carcosim does not have: static checks only")
+    if not options.smoke or not runnable:
+        return out
+    own_scratch = scratch is None
+    work = Path(tempfile.mkdtemp(prefix="carcosim-validate-")) if own_scratch else Path(scratch)
+    try:
+        unzipdir = work / f"fmu-{os.getpid()}-{len(os.listdir(work))}"
+        unzipdir.mkdir(mode=0o700)
+        try:
+            extract_archive(path, unzipdir)
+        except SspError as e:
+            out.add("smoke run", "fail", f"could not extract it: {e}")
+            return out
+        if compile_now:
+            outcome = run_isolated(_compile, str(unzipdir), scratch=work, timeout=max(options.timeout, 300.0),
+                                   memory_mib=0)
+            ok = outcome.ok and all((unzipdir / "binaries" / folder / f"{mid}{suffix}").is_file()
+                                    for _l, mid in missing)
+            out.add("binary", "pass" if ok else "fail",
+                    ("compiled for this platform from its sources (fmpy's build)" if ok
+                     else f"compiling its sources failed: {_describe(outcome, 'the build')}"),
+                    outcome.log if not ok else None)
+            if not ok:
+                return out
+        from .smoke import smoke_run
+
+        for key, label, _mid in runnable:
+            outcome = run_isolated(smoke_run, str(unzipdir), md, key, scratch=work, timeout=options.timeout,
+                                   memory_mib=options.memory_mib)
+            if outcome.ok and isinstance(outcome.result, dict):
+                status, detail = outcome.result.get("status", "fail"), outcome.result.get("detail", "")
+            else:
+                status, detail = "fail", _describe(outcome, "the smoke run")
+            out.add(f"smoke run ({label})", status, detail, outcome.log)
+    finally:
+        if own_scratch:
+            with HeldInterrupt():  # a signal delivered inside rmtree would leave the folder half removed
+                shutil.rmtree(work, ignore_errors=True)
     return out
 
 
+def _describe(outcome: Outcome, what: str) -> str:
+    """Why an isolated run did not return: the crash, the hang or the exception, and the call it was in."""
+    where = f" in {outcome.call}" if outcome.call else ""
+    if outcome.hung:
+        return f"{what} did not finish within its time limit ({outcome.wall_time:.1f} s): hung{where}"
+    limit = outcome.memory_limit
+    near_limit = limit and outcome.peak_rss >= 0.8 * limit
+    if outcome.signal:
+        memory = (f"; its memory peaked at {outcome.peak_rss >> 20} MiB against a limit of {limit >> 20} MiB beyond "
+                  "what it started with: memory exhaustion" if near_limit else "")
+        return f"the FMU crashed the process ({outcome.signal}){where}{memory}"
+    if outcome.error == "MemoryError":
+        return f"memory exhausted{where} (limit: {limit >> 20} MiB beyond the validator's own)"
+    return f"{what} failed{where}: {outcome.error}"
+
+
 def validate_fmu(path, smoke: bool = True) -> list:
-    """Problems found in an FMU by :func:`check_fmu` (fmpy's validation, the binary, a smoke run).
+    """Problems found in an FMU by :func:`check_fmu`, one line each (empty: none).
 
     Parameters
     ----------
     path : path
         The .fmu file.
     smoke : bool, optional
-        Also instantiate it and run 100 steps of 1 ms.
+        Also run it (isolated).
 
     Returns
     -------
     list of str
-        One line per problem; empty when there is none.
+        One line per failed check; empty when none failed.
     """
     path = Path(path)
     if not path.is_file():
         return [f"{path}: no such file"]
-    return [f"{path.name}: {c['detail']}" for c in check_fmu(path, smoke) if not c["pass"]]
+    return [f"{path.name}: {c['check']}: {c['detail']}" for c in failed(check_fmu(path, ValidateOptions(smoke)))]
 
-
-def _smoke(path: Path, md) -> list:
-    """Instantiate, initialize and step the FMU 100 times by itself; every output must stay finite."""
-    from fmpy.fmi2 import FMU2Slave  # lazy: start-up time
-
-    problems = []
-    unzipdir = tempfile.mkdtemp(prefix="carcosim-validate-")
-    fmu = None
-    try:
-        extract_archive(path, unzipdir)
-        library = binary_path(unzipdir, md.coSimulation.modelIdentifier if md.coSimulation else None)
-        if isinstance(library, str):
-            return [library]
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName="smoke")
-        guard_pythonfmu_exit(fmu.dll)
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-        outs = [v for v in md.modelVariables if v.causality == "output"]
-        vrs = [v.valueReference for v in outs]
-        t, h = 0.0, 1e-3
-        for n in range(100):
-            values = fmu.getReal(vrs)
-            bad = [f"{v.name} = {x!r}" for v, x in zip(outs, values, strict=True) if not math.isfinite(x)]
-            if bad:
-                problems.append(f"non-finite output {', '.join(bad)} at t = {t!r}")
-                break
-            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-            t = (n + 1) * h
-        fmu.terminate()
-    except Exception as e:
-        problems.append(f"failed: {e}")
-    finally:
-        if fmu is not None:
-            try:
-                fmu.freeInstance()
-            except Exception:
-                pass
-        with HeldInterrupt():  # a signal delivered inside rmtree would leave the folder half removed
-            shutil.rmtree(unzipdir, ignore_errors=True)
-    return problems

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import re
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -72,6 +72,8 @@ def _ssv_value(tag: str, raw, name: str, origin):
             if raw not in ("true", "false", "1", "0"):
                 raise ValueError(raw)
             return raw in ("true", "1")
+        if tag in ("String", "Enumeration") and isinstance(raw, str):  # an enumeration binds its item's name
+            return raw
     except (TypeError, ValueError):
         raise SspError(f"{origin}: parameter {name!r} has the invalid {tag} value {raw!r}") from None
     raise SspError(f"{origin}: parameter {name!r} has the unsupported type {tag}")
@@ -97,6 +99,10 @@ class System:
     stop: float
     step: float | None
     workdir: tempfile.TemporaryDirectory
+    # connections with the system's own connectors at one end (SSP: no startElement or endElement), as in connections
+    boundary: list = field(default_factory=list)
+    # elements that are no FMU (a nested ssd:System, a nested .ssp, a signal dictionary): (name, what it is)
+    unsupported: list = field(default_factory=list)
 
     def component(self, name) -> Component:
         for c in self.components:
@@ -157,7 +163,12 @@ def read_system(ssp_path) -> System:
         components = []
         try:
             seen = set()
+            unsupported = []
             for i, el in enumerate(ssd.system.elements):
+                what = _unsupported_element(el)
+                if what:
+                    unsupported.append((getattr(el, "name", None), what))
+                    continue
                 if not isinstance(el.name, str) or not COMPONENT_NAME.fullmatch(el.name):
                     raise SspError(f"{ssp_path}: component name {el.name!r} must be an identifier (a letter or _, "
                                    "then letters, digits or _; carcosim names columns and parameters INSTANCE.NAME)")
@@ -175,25 +186,37 @@ def read_system(ssp_path) -> System:
                 params: dict = {}
                 set_name = None
                 for b in el.parameterBindings or []:
+                    prefix = b.prefix or ""
                     if b.source:
                         ref = b.source
                         if ref not in names:
                             raise SspError(f"{ssp_path}: component {el.name!r}: parameter set {ref!r} is missing")
                         data = read_member(z, ref, ssp_path)
-                        params.update(read_ssv(data, origin=f"{ssp_path}!{ref}"))
+                        bound = read_ssv(data, origin=f"{ssp_path}!{ref}")
                         set_name = ET.fromstring(data).get("name") or set_name
-                    elif b.parameterValues is not None:
-                        for p in b.parameterValues.parameters:
-                            params[p.name] = _ssv_value(p.type, p.value, p.name, f"{ssp_path}: {el.name}")
+                    else:  # inline: ssd:ParameterValues holding an ssv:ParameterSet (fmpy reads it into a list)
+                        bound = {}
+                        for ps in b.parameterValues or []:
+                            for p in ps.parameters:
+                                bound[p.name] = _ssv_value(p.type, p.value, p.name,
+                                                           f"{ssp_path}: component {el.name!r}, inline binding")
+                            set_name = ps.name or set_name
+                    params.update(_unprefixed(bound, prefix, f"{ssp_path}: component {el.name!r}"))
                 components.append(Component(el.name, fmu_file, connectors, params, set_name))
         except BaseException:
             workdir.cleanup()
             raise
-    connections = [(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections]
+    all_connections = [(c.startElement, c.startConnector, c.endElement, c.endConnector)
+                       for c in ssd.system.connections]
+    skipped = {name for name, _what in unsupported}
+    touches = [c for c in all_connections if c[0] in skipped or c[2] in skipped]
+    boundary = [c for c in all_connections if c not in touches and (c[0] is None or c[2] is None)]
+    connections = [c for c in all_connections if c not in touches and c not in boundary]
     system = System(ssd.system.name or ssp_path.stem, components, connections, start,
-                    stop if stop is not None else 20.0, step, workdir)
+                    stop if stop is not None else 20.0, step, workdir, boundary, unsupported)
+    system_connectors = {c.name: (c.kind, _connector_type(root, None, c.name)) for c in ssd.system.connectors}
     try:
-        _check_connections(ssp_path, system)
+        _check_connections(ssp_path, system, system_connectors)
         for c in system.components:
             _check_bindings(ssp_path, c)
     except BaseException:
@@ -225,31 +248,69 @@ def _check_bindings(ssp_path, component: Component) -> None:
                            f"{e.reason}") from None
 
 
-def _connector_type(root, element: str, connector: str) -> str | None:
-    for comp in root.iterfind(".//ssd:Component", NS):
-        if comp.get("name") == element:
-            for con in comp.iterfind("ssd:Connectors/ssd:Connector", NS):
-                if con.get("name") == connector:
-                    return con[0].tag.split("}")[-1] if len(con) else None
+def _unsupported_element(el) -> str | None:
+    """What an element of the system is when it is not an FMU component (None for an FMU)."""
+    from fmpy.ssp.ssd import Component as SsdComponent  # lazy: start-up time
+
+    if not isinstance(el, SsdComponent):
+        return "a nested system" if type(el).__name__ == "System" else f"a {type(el).__name__}"
+    kind = el.type or "application/x-fmu-sharedlibrary"
+    return None if kind == "application/x-fmu-sharedlibrary" else f"a component of type {kind!r}"
+
+
+def _unprefixed(values: dict, prefix: str, origin: str) -> dict:
+    """The names of a binding relative to the component: SSP 1.0 (5.3.3) strips the binding's ``prefix``."""
+    if not prefix:
+        return values
+    out = {}
+    for name, value in values.items():
+        if not name.startswith(prefix):
+            raise SspError(f"{origin}: bound parameter {name!r} does not start with the binding's prefix {prefix!r}")
+        out[name[len(prefix):]] = value
+    return out
+
+
+def _connector_type(root, element: str | None, connector: str) -> str | None:
+    """The type element of a connector (``Real``, ``Integer``, ...; None when untyped); ``element`` None: one of
+    the system's own connectors."""
+    owners = ([root.find("ssd:System", NS)] if element is None else
+              [c for c in root.iterfind(".//ssd:Component", NS) if c.get("name") == element])
+    for owner in owners:
+        for con in owner.iterfind("ssd:Connectors/ssd:Connector", NS) if owner is not None else ():
+            if con.get("name") == connector:
+                return con[0].tag.split("}")[-1] if len(con) else None
     return None
 
 
-def _check_connections(ssp_path, system: System) -> None:
-    by_name = {c.name: {n: (k, t) for n, k, t in c.connectors} for c in system.components}
-    drivers: dict[tuple[str, str], str] = {}
-    for s, sc, e, ec in system.connections:
+_SOURCES = ("output", "calculatedParameter", "parameter", "inout")  # a connection's start (SSP 1.0, 5.3.5)
+_SINKS = ("input", "parameter", "inout")  # and its end
+_SYSTEM_SOURCES = ("input", "parameter", "inout")  # the system's own connectors, seen from inside
+_SYSTEM_SINKS = ("output", "calculatedParameter", "inout")
+
+
+def _check_connections(ssp_path, system: System, system_connectors: dict | None = None) -> None:
+    """Every connection's ends exist, go from a source to a sink (SSP 1.0, 5.3.5), agree in type, and an input
+    has one driver. The system's own connectors (an end without element) count as sources when they are its
+    inputs and as sinks when they are its outputs."""
+    by_name: dict = {c.name: {n: (k, t) for n, k, t in c.connectors} for c in system.components}
+    by_name[None] = system_connectors or {}
+    drivers: dict[tuple, str] = {}
+    for s, sc, e, ec in system.connections + system.boundary:
+        name = f"{s + '.' if s else ''}{sc} -> {e + '.' if e else ''}{ec}"
         if (e, ec) in drivers:
             raise SspError(f"{ssp_path}: input {e}.{ec} has two drivers ({drivers[e, ec]} and {s}.{sc}); an input "
                            "takes its value from one output")
         drivers[e, ec] = f"{s}.{sc}"
         for elem, con, role in ((s, sc, "start"), (e, ec, "end")):
             if elem not in by_name:
-                raise SspError(f"{ssp_path}: connection {s}.{sc} -> {e}.{ec}: unknown {role} element {elem!r}")
+                raise SspError(f"{ssp_path}: connection {name}: unknown {role} element {elem!r}")
             if con not in by_name[elem]:
-                raise SspError(f"{ssp_path}: connection {s}.{sc} -> {e}.{ec}: {elem!r} has no connector {con!r}")
+                owner = "the system" if elem is None else repr(elem)
+                raise SspError(f"{ssp_path}: connection {name}: {owner} has no connector {con!r}")
         (sk, st), (ek, et) = by_name[s][sc], by_name[e][ec]
-        if st != et:
-            raise SspError(f"{ssp_path}: connection {s}.{sc} -> {e}.{ec}: type mismatch ({st} -> {et})")
-        if sk not in ("output", "calculatedParameter") or ek != "input":
-            raise SspError(f"{ssp_path}: connection {s}.{sc} -> {e}.{ec} must go from an output ({sk}) to an "
-                           f"input ({ek})")
+        if st is not None and et is not None and st != et:
+            raise SspError(f"{ssp_path}: connection {name}: type mismatch ({st} -> {et})")
+        sources, sinks = (_SYSTEM_SOURCES if s is None else _SOURCES), (_SYSTEM_SINKS if e is None else _SINKS)
+        if sk not in sources or ek not in sinks:
+            raise SspError(f"{ssp_path}: connection {name} must go from an output to an input (SSP 1.0, 5.3.5: "
+                           f"from a source connector to a sink), not from {sk!r} to {ek!r}")

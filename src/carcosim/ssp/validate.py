@@ -1,4 +1,5 @@
-"""Validating an .ssp check by check: the archive, the system structure, every referenced FMU, units, bindings."""
+"""Validating any SSP 1.0 system check by check: the archive, the system structure, every FMU (isolated), every
+connector against its FMU's variable, every connection, units, parameter bindings."""
 
 from __future__ import annotations
 
@@ -6,12 +7,21 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from ..errors import SspError
-from ..fmu.validate import Checks, check_fmu
+from ..fmu.validate import Checks, ValidateOptions, check_fmu, failed
 from ..io.archives import open_archive, read_member
 from .read import read_system
 from .write import NS
 
 __all__ = ["check_ssp"]
+
+# an SSP connector type and the FMI types that it may stand for (SSP 1.0, 5.3.4)
+_TYPES = {"Real": {"Real", "Float64", "Float32"},
+          "Integer": {"Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64"},
+          "Boolean": {"Boolean"}, "String": {"String"}, "Enumeration": {"Enumeration"}, "Binary": {"Binary"}}
+# a connector's kind and the causalities of the FMU variable it may name (SSP 1.0, 5.3.4: "inout" is none of FMI's)
+_CAUSALITIES = {"input": {"input"}, "output": {"output"}, "parameter": {"parameter", "structuralParameter"},
+                "calculatedParameter": {"calculatedParameter"}, "inout": {"input", "output"}}
+_BINDABLE = {"parameter", "structuralParameter", "input"}  # a binding sets a start value: a parameter or an input
 
 
 def _ssd_units(ssd: bytes) -> dict:
@@ -24,55 +34,92 @@ def _ssd_units(ssd: bytes) -> dict:
     return units
 
 
-def check_ssp(path, smoke: bool = False) -> list:
-    """Every check of an .ssp, passed or not: ``[{"check": name, "pass": bool, "detail": text}, ...]``.
+def _connector_problems(component, variables: dict) -> list:
+    """Each connector of ``component`` against the FMU variable of its name: exists, causality, type."""
+    problems = []
+    for name, kind, typ in component.connectors:
+        where = f"component {component.name!r}, connector {name!r}"
+        v = variables.get(name)
+        if v is None:
+            problems.append(f"{where}: its FMU has no variable {name!r} (SSP 1.0, 5.3.4: a connector names a "
+                            "variable of the FMU)")
+            continue
+        vr = f"valueReference {v.valueReference}"
+        if v.causality not in _CAUSALITIES.get(kind, set()):
+            problems.append(f"{where} is declared {kind!r}, but the FMU's variable ({vr}) is {v.causality!r}")
+        if typ is not None and v.type not in _TYPES.get(typ, {typ}):
+            problems.append(f"{where} is declared {typ}, but the FMU's variable ({vr}) is {v.type}")
+    return problems
+
+
+def check_ssp(path, options: ValidateOptions | None = None) -> Checks:
+    """Every check of an .ssp, passed or not: ``[{"check", "status", "pass", "detail"[, "log"]}, ...]``.
 
     In order (a failed one stops those that need it): the archive within carcosim's limits; the system structure
-    (SSP 1.0 schema, every component's FMU present, every connection's endpoints and types, one driver per input,
-    the bound values of carcosim's FMUs within their domains); every referenced FMU (:func:`check_fmu`, with a
-    smoke run when ``smoke``); the units of every connector against its FMU's variable and of both ends of every
-    connection; the names of every parameter binding against the FMU's parameters.
+    (SSP 1.0 schema, every component's FMU present, every connection's ends present, from a source to a sink and of
+    one type, one driver per input, parameter bindings readable in both forms, a ``.ssv`` file or inline, and the
+    values bound on carcosim's own FMUs within their domains); every FMU (:func:`~carcosim.fmu.validate.check_fmu`,
+    its smoke run isolated); every connector against its FMU's variable (name, causality, type); the units of
+    every connector against its FMU's variable and of both ends of every connection; the names of every parameter
+    binding against the FMU's parameters. Elements that are no FMU (a nested system) are a warning.
 
     Parameters
     ----------
     path : path
         The .ssp.
-    smoke : bool, optional
-        Also smoke-run every FMU.
+    options : ValidateOptions, optional
+        How its FMUs are checked (default: with a smoke run each).
 
     Returns
     -------
-    list of dict
-        ``{check, pass, detail}`` in order.
+    Checks
+        ``{check, status, pass, detail[, log]}`` in order.
     """
     from fmpy import read_model_description  # lazy: start-up time
 
+    options = options or ValidateOptions()
     path = Path(path)
     out = Checks()
-    record = out.record
     try:
         with open_archive(path, "an SSP archive") as z:
             ssd = read_member(z, "SystemStructure.ssd", path) if "SystemStructure.ssd" in z.namelist() else b""
         problems = []
     except SspError as e:
         problems, ssd = [str(e)], b""
-    if not record("archive", problems, "zip archive within the limits"):
+    if not out.record("archive", problems, "zip archive within the limits"):
         return out
     try:
         system = read_system(path)
     except SspError as e:
-        record("system structure", [str(e)], "")
+        out.record("system structure", [str(e)], "")
         return out
     try:
-        record("system structure", [], f"SSP 1.0 schema; {len(system.components)} components, "
-               f"{len(system.connections)} connections, one driver per input, bindings within their domains")
+        out.record("system structure", [], f"SSP 1.0 schema; {len(system.components)} components, "
+                   f"{len(system.connections) + len(system.boundary)} connections from sources to sinks, one "
+                   "driver per input, bindings readable")
+        if system.unsupported:
+            out.add("elements", "warn", "not checked, carcosim checks FMU components only: " + ", ".join(
+                f"{name!r} ({what})" for name, what in system.unsupported))
         variables = {}
         for c in system.components:
-            checks = check_fmu(c.fmu, smoke)
-            failed = [f"{x['check']}: {x['detail']}" for x in checks if not x["pass"]]
-            record(f"component {c.name}", failed, f"{len(checks)} FMU checks passed")
-            if not failed:
-                variables[c.name] = {v.name: v for v in read_model_description(str(c.fmu)).modelVariables}
+            checks = check_fmu(c.fmu, options)
+            bad = failed(checks)
+            warned = [c for c in checks if c.get("status") == "warn"]
+            log = [line for x in checks for line in x.get("log", ())]
+            if bad:
+                out.add(f"component {c.name}", "fail", "; ".join(f"{x['check']}: {x['detail']}" for x in bad), log)
+            elif warned:
+                out.add(f"component {c.name}", "warn", "; ".join(f"{x['check']}: {x['detail']}" for x in warned), log)
+            else:
+                out.add(f"component {c.name}", "pass", f"{len(checks)} FMU checks passed", log)
+            if not bad:
+                variables[c.name] = {v.name: v for v in read_model_description(str(c.fmu),
+                                                                               validate=False).modelVariables}
+        connector_problems = [p for c in system.components if c.name in variables
+                              for p in _connector_problems(c, variables[c.name])]
+        n = sum(len(c.connectors) for c in system.components if c.name in variables)
+        out.record("connectors", connector_problems, f"{n} connectors name variables of their FMUs, with their "
+                   "causality and type")
         declared = _ssd_units(ssd)
         unit_problems = []
         for (comp, con), unit in sorted(declared.items()):
@@ -84,7 +131,7 @@ def check_ssp(path, smoke: bool = False) -> list:
             a, b = declared.get((src, src_con)), declared.get((dst, dst_con))
             if a != b:
                 unit_problems.append(f"connection {src}.{src_con} -> {dst}.{dst_con} joins {a!r} to {b!r}")
-        record("units", unit_problems, f"{len(declared)} connectors agree with their FMUs and across connections")
+        out.record("units", unit_problems, f"{len(declared)} connectors agree with their FMUs and across connections")
         binding_problems = []
         for c in system.components:
             known = variables.get(c.name)
@@ -94,10 +141,12 @@ def check_ssp(path, smoke: bool = False) -> list:
                 v = known.get(name)
                 if v is None:
                     binding_problems.append(f"{c.name} binds {name!r}, which its FMU does not have")
-                elif v.causality != "parameter":
-                    binding_problems.append(f"{c.name} binds {name!r}, a {v.causality} of its FMU, not a parameter")
+                elif v.causality not in _BINDABLE or v.variability == "constant":
+                    binding_problems.append(f"{c.name} binds {name!r} (valueReference {v.valueReference}), a "
+                                            f"{v.variability} {v.causality} of its FMU: a binding sets the start "
+                                            "value of a parameter or an input")
         n = sum(len(c.parameters) for c in system.components)
-        record("parameter bindings", binding_problems, f"{n} bound values name parameters of their FMUs")
+        out.record("parameter bindings", binding_problems, f"{n} bound values name parameters of their FMUs")
     finally:
         system.close()
     return out

@@ -1,0 +1,240 @@
+"""Running code that calls an FMU we did not write in a child process that may crash, hang or eat memory.
+
+:func:`run_isolated` forks a child that runs ``fn(marker, *args)`` with a memory limit and its standard output and
+error going to a private log file, while the parent waits at most ``timeout`` seconds. The child says which FMI
+call it is in by writing to ``marker`` (a page of memory shared with the parent), so a crash or a hang names the
+call and the simulation time it happened at. Whatever the child does, the parent gets an :class:`Outcome`:
+
+- ``result``: what ``fn`` returned (a JSON-able value), when it returned;
+- ``error``: the Python exception that ended ``fn`` (``MemoryError`` included: the limit was reached);
+- ``signal``: the signal that killed the child (SIGSEGV, SIGABRT, ...);
+- ``hung``: the child did not finish within ``timeout`` and was killed;
+- ``call``: the marker's last text; ``log``: the child's output, bounded; ``peak_rss``: its peak memory.
+
+A signal to the parent (SIGINT, SIGTERM) while it waits kills the child at once and goes on unwinding the
+parent, so ``carcosim validate`` stops within a fraction of a second even while an FMU hangs in a C call (the
+Python handler of a process blocked inside a C call never runs; the parent only ever waits in ``select``). The
+child dies with the parent (PR_SET_PDEATHSIG) should the parent itself be killed, and never runs the parent's
+exit handlers (``os._exit``).
+"""
+
+from __future__ import annotations
+
+import faulthandler
+import json
+import mmap
+import os
+import resource
+import select
+import signal
+import time
+from dataclasses import dataclass, field
+
+from ..interrupts import child_started, starting_children
+
+__all__ = ["Outcome", "Marker", "run_isolated", "MAX_LOG_BYTES", "DEFAULT_TIMEOUT", "DEFAULT_MEMORY"]
+
+MAX_LOG_BYTES = 64 << 10  # of an FMU's own output kept for the report (its last part beyond that)
+MAX_RESULT_BYTES = 16 << 20  # the child's answer
+DEFAULT_TIMEOUT = 60.0  # s, for one FMU's smoke run
+DEFAULT_MEMORY = 2048  # MiB the child may allocate beyond what it had at the start
+_MARKER_BYTES = 4096
+
+
+class Marker:
+    """Where the child is: text written into memory shared with the parent (cheap enough for every FMI call)."""
+
+    def __init__(self):
+        self.page = mmap.mmap(-1, _MARKER_BYTES)  # anonymous and shared: the fork keeps it shared
+
+    def __call__(self, text: str) -> None:
+        """Say which call the child is about to make (``"fmi2DoStep at t = 0.01 s"``)."""
+        data = text.encode("utf-8", "replace")[: _MARKER_BYTES - 2]
+        self.page[0:len(data) + 1] = data + b"\0"
+
+    def read(self) -> str:
+        """The last text written."""
+        raw = self.page[:]
+        return raw[: raw.find(b"\0") if b"\0" in raw else len(raw)].decode("utf-8", "replace")
+
+
+@dataclass
+class Outcome:
+    """How an isolated call ended; see the module's documentation."""
+
+    result: object = None
+    error: str | None = None
+    signal: str | None = None
+    hung: bool = False
+    call: str = ""
+    log: list = field(default_factory=list)
+    peak_rss: int = 0  # bytes
+    wall_time: float = 0.0
+    memory_limit: int = 0  # bytes beyond the child's start, 0: none
+
+    @property
+    def ok(self) -> bool:
+        """``fn`` returned."""
+        return self.error is None and self.signal is None and not self.hung
+
+
+def _die_with_parent() -> None:
+    """Linux: the kernel kills this process when its parent dies (elsewhere the parent's clean-up must do it)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _vm_size() -> int:
+    """This process's address space in bytes (0 where /proc is not there)."""
+    try:
+        with open("/proc/self/statm", "rb") as f:
+            return int(f.read().split()[0]) * mmap.PAGESIZE
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def _child(fn, args, marker: Marker, write_fd: int, log_path: str, memory: int) -> None:
+    """The forked child: never returns (``os._exit``)."""
+    status = 0
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):  # the parent decides; its handlers could not run in C anyway
+            signal.signal(signum, signal.SIG_DFL)
+        _die_with_parent()
+        child_started()
+        faulthandler.disable()  # a crash of the FMU is the parent's to report; no Python stack dump of ours
+        log_fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+        os.dup2(log_fd, 1)
+        os.dup2(log_fd, 2)
+        os.close(log_fd)
+        if memory > 0:
+            limit = _vm_size() + memory
+            soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+            if hard != resource.RLIM_INFINITY:
+                limit = min(limit, hard)
+            resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+        try:
+            answer = {"result": fn(marker, *args)}
+        except MemoryError:
+            answer = {"error": "MemoryError"}
+        except BaseException as e:  # noqa: BLE001 - handed to the parent as the outcome
+            answer = {"error": f"{type(e).__name__}: {e}"}
+        data = json.dumps(answer, allow_nan=True).encode()
+        view = memoryview(data)
+        while view:
+            view = view[os.write(write_fd, view[:1 << 16]):]
+    except BaseException:  # noqa: BLE001 - nothing may escape a forked child
+        status = 70
+    finally:
+        os._exit(status)
+
+
+def _read_log(path: str) -> list:
+    """The child's output: its last MAX_LOG_BYTES, as lines."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError:
+        return []
+    try:
+        size = os.fstat(fd).st_size
+        os.lseek(fd, max(0, size - MAX_LOG_BYTES), os.SEEK_SET)
+        data = os.read(fd, MAX_LOG_BYTES)
+    finally:
+        os.close(fd)
+    lines = data.decode("utf-8", "replace").splitlines()
+    if size > MAX_LOG_BYTES:
+        lines = [f"[... {size - len(data)} bytes of earlier output left out]"] + lines[1:]
+    return lines
+
+
+def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mib: int = DEFAULT_MEMORY) -> Outcome:
+    """Run ``fn(marker, *args)`` in a forked child with a time and a memory limit.
+
+    Parameters
+    ----------
+    fn : callable
+        Called in the child as ``fn(marker, *args)``; it returns a JSON-able value. ``marker(text)`` says where it
+        is (the FMI call about to be made).
+    *args
+        Its arguments (inherited by the fork, not pickled).
+    scratch : path
+        A private folder of the caller's: the child's log file is created there (and removed again).
+    timeout : float, optional
+        Seconds the child may run; then it is killed and the outcome is ``hung``.
+    memory_mib : int, optional
+        MiB of address space the child may add to what it has when it starts (0: no limit).
+
+    Returns
+    -------
+    Outcome
+        How it ended.
+    """
+    marker = Marker()
+    marker("starting")
+    log_path = os.path.join(os.fspath(scratch), f"child-{os.getpid()}-{time.monotonic_ns()}.log")
+    read_fd, write_fd = os.pipe()
+    memory = max(0, int(memory_mib)) << 20
+    out = Outcome(memory_limit=memory)
+    pid = 0
+    start = time.monotonic()
+    try:
+        with starting_children():  # the child starts with SIGINT and SIGTERM blocked until it set its own
+            pid = os.fork()
+            if pid == 0:
+                os.close(read_fd)
+                _child(fn, args, marker, write_fd, log_path, memory)
+        os.close(write_fd)
+        write_fd = -1
+        chunks, size, deadline = [], 0, start + timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                out.hung = True
+                break
+            ready, _, _ = select.select([read_fd], [], [], min(left, 0.5))
+            if ready:
+                data = os.read(read_fd, 1 << 16)
+                if not data:
+                    break
+                size += len(data)
+                if size > MAX_RESULT_BYTES:
+                    out.error = f"the child's answer exceeds {MAX_RESULT_BYTES} bytes"
+                    out.hung = False
+                    break
+                chunks.append(data)
+        if out.hung or out.error:
+            os.kill(pid, signal.SIGKILL)
+        _, wait_status, usage = os.wait4(pid, 0)
+        pid = 0
+        out.wall_time = time.monotonic() - start
+        out.peak_rss = usage.ru_maxrss * 1024
+        if os.WIFSIGNALED(wait_status) and not out.hung:
+            out.signal = signal.Signals(os.WTERMSIG(wait_status)).name
+        elif not out.hung and out.error is None:
+            silent = {"error": f"ended without an answer (exit status {os.WEXITSTATUS(wait_status)})"}
+            try:
+                answer = json.loads(b"".join(chunks)) if chunks else silent
+            except ValueError:
+                answer = {"error": "its answer was not readable"}
+            out.result, out.error = answer.get("result"), answer.get("error")
+    finally:
+        if pid > 0:  # interrupted while waiting: the child goes with us
+            try:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+            except (ProcessLookupError, ChildProcessError):
+                pass
+        os.close(read_fd)
+        if write_fd >= 0:
+            os.close(write_fd)
+        out.call = marker.read()
+        marker.page.close()
+        out.log = _read_log(log_path)
+        try:
+            os.unlink(log_path)
+        except FileNotFoundError:
+            pass
+    return out

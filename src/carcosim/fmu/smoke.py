@@ -1,0 +1,272 @@
+"""The smoke run of one FMU by itself, by FMI version and interface; meant for the child of
+:func:`~carcosim.fmu.isolation.run_isolated`, which survives whatever the FMU does.
+
+- Co-simulation (FMI 2.0 and 3.0): instantiate, initialize and step over the DefaultExperiment (from its start to
+  its stop with its step size; 1 s and 1 ms where it gives none; at most :data:`MAX_STEPS` steps), reading every
+  output before each step with the call of its type (fmi2GetReal, fmi2GetInteger, fmi2GetBoolean, fmi2GetString;
+  fmi3GetFloat64, fmi3GetInt32, ... fmi3GetString, fmi3GetBinary), then terminate and free the instance.
+- Model exchange: fmpy's own model-exchange simulation (``simulate_fmu``, CVode) over the same span, at most
+  :data:`ME_SPAN` seconds.
+
+A non-finite floating-point output is a finding naming the variable, its value reference and the time. An FMI
+call that returns fmi2Error/fmi3Error or fatal is a finding naming the call and the time; discard (the FMU asks
+to stop) ends the run with a warning. Every call is announced to the parent's marker first, so that a crash or a
+hang inside it is reported with its name.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["smoke_run", "MAX_STEPS", "ME_SPAN", "DEFAULT_SPAN", "DEFAULT_STEP"]
+
+MAX_STEPS = 10_000  # communication steps of a co-simulation smoke run
+DEFAULT_SPAN = 1.0  # s, without a DefaultExperiment stopTime
+DEFAULT_STEP = 1e-3  # s, without a DefaultExperiment stepSize
+ME_SPAN = 1.0  # s at most, of a model-exchange run
+
+_FMI2_GETTERS = {"Real": "getReal", "Integer": "getInteger", "Enumeration": "getInteger",
+                 "Boolean": "getBoolean", "String": "getString"}
+_FMI3_GETTERS = {t: f"get{t}" for t in ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+                                        "Int64", "UInt64", "Boolean", "String", "Binary")}
+_FMI3_GETTERS["Enumeration"] = "getInt64"
+_FLOATS = {"Real", "Float32", "Float64"}
+
+
+def experiment(md) -> tuple:
+    """``(start, stop, step, n_steps, capped)`` of a co-simulation smoke run of the model ``md``."""
+    de = md.defaultExperiment
+    start = _number(getattr(de, "startTime", None), 0.0)
+    step = _number(getattr(de, "stepSize", None), DEFAULT_STEP)
+    if step <= 0:
+        step = DEFAULT_STEP
+    stop = _number(getattr(de, "stopTime", None), start + DEFAULT_SPAN)
+    if stop <= start:
+        stop = start + DEFAULT_SPAN
+    n = max(1, round((stop - start) / step))
+    return start, stop, step, min(n, MAX_STEPS), n > MAX_STEPS
+
+
+def _number(text, default: float) -> float:
+    try:
+        v = float(text) if text is not None else default
+    except (TypeError, ValueError):
+        return default
+    return v if math.isfinite(v) else default
+
+
+def _outputs(md):
+    """Output variables grouped by type: ``{type: [variables]}``; arrays of unknown size left out (their names)."""
+    groups: dict = {}
+    skipped = []
+    for v in md.modelVariables:
+        if v.causality != "output" or v.type == "Clock":
+            continue
+        if v.shape is not None and any(not isinstance(d, int) for d in v.shape):
+            skipped.append(v.name)
+            continue
+        groups.setdefault(v.type, []).append(v)
+    return groups, skipped
+
+
+def _size(v) -> int:
+    n = 1
+    for d in v.shape or ():
+        n *= d
+    return n
+
+
+class _Finding(Exception):
+    """A smoke run's finding, with its status ("fail" or "warn")."""
+
+    def __init__(self, status: str, text: str):
+        super().__init__(text)
+        self.status = status
+
+
+def _read_outputs(fmu, groups, getters, t, marker, prefix):
+    """Read every output with the getter of its type; a non-finite float is a finding."""
+    for typ, variables in groups.items():
+        getter = getters.get(typ)
+        if getter is None:
+            continue
+        vrs = [v.valueReference for v in variables]
+        marker(f"{prefix}{getter[0].upper()}{getter[1:]} ({typ}) at t = {t!r} s")
+        if prefix == "fmi3":
+            values = getattr(fmu, getter)(vrs, nValues=sum(_size(v) for v in variables))
+        else:
+            values = getattr(fmu, getter)(vrs)
+        if typ in _FLOATS:
+            k = 0
+            for v in variables:
+                for x in values[k:k + _size(v)]:
+                    if not math.isfinite(x):
+                        raise _Finding("fail", f"output {v.name} (valueReference {v.valueReference}) is {x!r} at "
+                                               f"t = {t!r} s: a non-finite value")
+                k += _size(v)
+
+
+def _call_failed(e, t) -> _Finding:
+    """An fmpy FMICallException as a finding: discard is a warning (the FMU asked to stop), the rest a failure."""
+    status = getattr(e, "status", None)
+    function = getattr(e, "function", "an FMI call")
+    label = {2: "discard", 3: "error", 4: "fatal", 5: "pending"}.get(status if isinstance(status, int) else -1,
+                                                                     f"status {status}")
+    if status == 2:
+        return _Finding("warn", f"{function} returned discard at t = {t!r} s (the FMU asked to stop); the run "
+                                "ended there")
+    return _Finding("fail", f"{function} returned {label} at t = {t!r} s")
+
+
+def smoke_run(marker, unzipdir: str, md, interface: str) -> dict:
+    """The smoke run of the extracted FMU ``unzipdir`` through ``interface``; runs in the isolated child.
+
+    Parameters
+    ----------
+    marker : callable
+        ``marker(text)`` before each FMI call (:class:`~carcosim.fmu.isolation.Marker`).
+    unzipdir : str
+        The extracted FMU.
+    md : fmpy.model_description.ModelDescription
+        Its model description.
+    interface : str
+        ``"coSimulation"`` or ``"modelExchange"``.
+
+    Returns
+    -------
+    dict
+        ``{"status": "pass" | "warn" | "fail", "detail": text}``.
+    """
+    try:
+        if interface == "modelExchange":
+            return _model_exchange(marker, unzipdir, md)
+        return _co_simulation(marker, unzipdir, md)
+    except _Finding as f:
+        return {"status": f.status, "detail": str(f)}
+
+
+def _instance(md, unzipdir, marker):
+    """fmpy's FMU2Slave or FMU3Slave of the co-simulation interface (its library loaded, every function bound)."""
+    mid = md.coSimulation.modelIdentifier
+    prefix = "fmi3" if md.fmiVersion.startswith("3") else "fmi2"
+    marker(f"loading the library and binding its {prefix} functions")
+    try:
+        if prefix == "fmi3":
+            from fmpy.fmi3 import FMU3Slave  # lazy: only in the child
+
+            fmu = FMU3Slave(guid=md.instantiationToken, unzipDirectory=unzipdir, modelIdentifier=mid,
+                            instanceName="smoke")
+        else:
+            from fmpy.fmi2 import FMU2Slave  # lazy: only in the child
+
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=mid, instanceName="smoke")
+    except AttributeError as e:  # ctypes: "undefined symbol: fmi2Xxx"
+        raise _Finding("fail", f"the binary does not export every function of the {prefix} co-simulation "
+                               f"interface, which the standard requires: {e}") from None
+    except OSError as e:
+        raise _Finding("fail", f"the binary cannot be loaded: {e}") from None
+    from .library import guard_pythonfmu_exit
+
+    guard_pythonfmu_exit(fmu.dll)
+    return fmu, prefix
+
+
+def _co_simulation(marker, unzipdir, md) -> dict:
+    from fmpy.fmi1 import FMICallException  # lazy: only in the child
+
+    fmu, prefix = _instance(md, unzipdir, marker)
+    start, stop, step, n, capped = experiment(md)
+    groups, skipped = _outputs(md)
+    getters = _FMI3_GETTERS if prefix == "fmi3" else _FMI2_GETTERS
+    t = start
+    steps = 0
+    ended = ""
+    try:
+        marker(f"{prefix}Instantiate" + ("CoSimulation" if prefix == "fmi3" else ""))
+        try:
+            fmu.instantiate()
+        except FMICallException as e:
+            raise _call_failed(e, t) from None
+        except Exception as e:  # fmpy: "Failed to instantiate FMU" for a NULL instance
+            raise _Finding("fail", f"{prefix}Instantiate returned no instance ({e})") from None
+        try:
+            if prefix == "fmi2":
+                marker("fmi2SetupExperiment")
+                fmu.setupExperiment(startTime=start)
+                marker("fmi2EnterInitializationMode")
+                fmu.enterInitializationMode()
+            else:
+                marker("fmi3EnterInitializationMode")
+                fmu.enterInitializationMode(startTime=start)
+            marker(f"{prefix}ExitInitializationMode")
+            fmu.exitInitializationMode()
+            for k in range(n):
+                t = start + k * step
+                _read_outputs(fmu, groups, getters, t, marker, prefix)
+                marker(f"{prefix}DoStep at t = {t!r} s")
+                if prefix == "fmi3":
+                    terminate = fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)[1]
+                else:
+                    fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+                    terminate = False
+                steps = k + 1
+                if terminate:
+                    ended = f"; the FMU asked to terminate at t = {start + steps * step!r} s"
+                    break
+            t = start + steps * step
+            if not ended:
+                _read_outputs(fmu, groups, getters, t, marker, prefix)
+            marker(f"{prefix}Terminate")
+            fmu.terminate()
+        except FMICallException as e:
+            raise _call_failed(e, t) from None
+    finally:
+        marker(f"{prefix}FreeInstance")
+        try:
+            fmu.freeInstance()
+        except Exception:  # noqa: BLE001 - the finding that got here matters more
+            pass
+    types = ", ".join(f"{len(v)} {typ}" for typ, v in sorted(groups.items())) or "no outputs"
+    detail = (f"instantiated, initialized, {steps} step(s) of {step!r} s from t = {start!r} s"
+              f"{' (the DefaultExperiment goes further; capped at ' + str(MAX_STEPS) + ')' if capped else ''}"
+              f"{ended}; outputs read by type ({types}), every float finite")
+    if skipped:
+        return {"status": "warn", "detail": f"{detail}; not read (arrays of a size set at run time): "
+                                            f"{', '.join(skipped)}"}
+    return {"status": "pass", "detail": detail}
+
+
+def _model_exchange(marker, unzipdir, md) -> dict:
+    from fmpy import simulate_fmu  # lazy: only in the child
+    from fmpy.fmi1 import FMICallException
+
+    start, stop, _step, _n, _capped = experiment(md)
+    stop = min(stop, start + ME_SPAN)
+    groups, skipped = _outputs(md)
+    names = [v.name for variables in groups.values() for v in variables]
+    floats = [v for typ, variables in groups.items() if typ in _FLOATS for v in variables if not v.shape]
+
+    def finished(time, _recorder):
+        marker(f"fmpy's model-exchange simulation (CVode) at t = {time!r} s")
+        return True
+
+    marker("fmpy's model-exchange simulation: instantiate and initialize")
+    try:
+        result = simulate_fmu(unzipdir, validate=False, fmi_type="ModelExchange", start_time=start,
+                              stop_time=stop, output=names, step_finished=finished,
+                              model_description=md)
+    except FMICallException as e:
+        raise _call_failed(e, float("nan")) from None
+    except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions (solver failures among them)
+        raise _Finding("fail", f"fmpy's model-exchange simulation failed: {e}") from None
+    for v in floats:
+        column = result[v.name]
+        for time, x in zip(result["time"], column, strict=True):
+            if not math.isfinite(x):
+                raise _Finding("fail", f"output {v.name} (valueReference {v.valueReference}) is {float(x)!r} at "
+                                       f"t = {float(time)!r} s: a non-finite value")
+    detail = (f"fmpy's model-exchange simulation from t = {start!r} to {stop!r} s ({len(result)} rows); "
+              f"{len(names)} output(s) recorded, every float finite")
+    if skipped:
+        return {"status": "warn", "detail": f"{detail}; not recorded: {', '.join(skipped)}"}
+    return {"status": "pass", "detail": detail}

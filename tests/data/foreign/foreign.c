@@ -1,0 +1,231 @@
+/* A small FMU written against the FMI headers that fmpy ships, for testing a validator on FMUs carcosim did not
+ * write: x' = k u (x a Real output), a step counter (Integer), x > 0 (Boolean) and a label (String).
+ * FMI 2.0 (co-simulation and model exchange functions) or, with -DFMI3, FMI 3.0 co-simulation.
+ * Misbehaviours chosen at compile time:
+ *   -DCRASH_IN_INSTANTIATE  dereferences NULL in the instantiate function
+ *   -DHANG_IN_DOSTEP        loops for ever in the third doStep
+ *   -DNAN_AFTER=N           x becomes NaN after N steps
+ *   -DEAT_MEMORY            allocates and touches memory in doStep until malloc fails, then aborts
+ *   -DLOG_EVERY_STEP        logs a line at every step (an FMU that prints)
+ * Functions this file does not define are generated as stubs returning an error (the test builder does it). */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#ifdef FMI3
+#include "fmi3Functions.h"
+#define STATUS fmi3Status
+#define OK fmi3OK
+#define ERR fmi3Error
+#else
+#include "fmi2Functions.h"
+#define STATUS fmi2Status
+#define OK fmi2OK
+#define ERR fmi2Error
+#endif
+
+typedef struct {
+    double x, u, k, time;
+    int count;
+#ifdef FMI3
+    fmi3LogMessageCallback log;
+    fmi3InstanceEnvironment env;
+#else
+    fmi2CallbackFunctions cb;
+#endif
+    char name[64];
+} Model;
+
+static void say(Model *m, const char *text) {
+#ifdef FMI3
+    if (m->log) m->log(m->env, fmi3OK, "logAll", text);
+#else
+    if (m->cb.logger) m->cb.logger(m->cb.componentEnvironment, m->name, fmi2OK, "logAll", text);
+#endif
+}
+
+static Model *create(const char *name) {
+#ifdef CRASH_IN_INSTANTIATE
+    *(volatile int *)0 = 1;
+#endif
+    Model *m = calloc(1, sizeof(Model));
+    if (!m) return NULL;
+    m->u = 1.0;
+    m->k = 1.0;
+    strncpy(m->name, name ? name : "", sizeof m->name - 1);
+    return m;
+}
+
+static STATUS step(Model *m, double h) {
+#ifdef HANG_IN_DOSTEP
+    if (m->count == 2) for (volatile int spin = 1; spin;) { }
+#endif
+#ifdef EAT_MEMORY
+    for (;;) {
+        char *p = malloc(16 << 20);
+        if (!p) abort();
+        memset(p, 1, 16 << 20);
+    }
+#endif
+    m->x += h * m->k * m->u;
+    m->count++;
+    m->time += h;
+#ifdef NAN_AFTER
+    if (m->count >= NAN_AFTER) m->x = NAN;
+#endif
+#ifdef LOG_EVERY_STEP
+    say(m, "stepped");
+#endif
+    return OK;
+}
+
+/* value references: 0 x, 1 u, 2 count, 3 positive, 4 label, 5 k, 6 der(x) */
+static STATUS get_real(Model *m, unsigned vr, double *v) {
+    switch (vr) {
+    case 0: *v = m->x; return OK;
+    case 1: *v = m->u; return OK;
+    case 5: *v = m->k; return OK;
+    case 6: *v = m->k * m->u; return OK;
+    }
+    return ERR;
+}
+
+static STATUS set_real(Model *m, unsigned vr, double v) {
+    if (vr == 1) { m->u = v; return OK; }
+    if (vr == 5) { m->k = v; return OK; }
+    if (vr == 0) { m->x = v; return OK; }
+    return ERR;
+}
+
+#ifdef FMI3
+/* ---------------------------------------------------------------- FMI 3.0 co-simulation */
+const char *fmi3GetVersion(void) { return fmi3Version; }
+fmi3Status fmi3SetDebugLogging(fmi3Instance i, fmi3Boolean on, size_t n, const fmi3String c[]) {
+    (void)i; (void)on; (void)n; (void)c; return fmi3OK;
+}
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String res, fmi3Boolean vis,
+        fmi3Boolean logOn, fmi3Boolean evMode, fmi3Boolean early, const fmi3ValueReference req[], size_t nReq,
+        fmi3InstanceEnvironment env, fmi3LogMessageCallback log, fmi3IntermediateUpdateCallback upd) {
+    (void)token; (void)res; (void)vis; (void)logOn; (void)evMode; (void)early; (void)req; (void)nReq; (void)upd;
+    Model *m = create(name);
+    if (m) { m->log = log; m->env = env; }
+    return m;
+}
+void fmi3FreeInstance(fmi3Instance i) { free(i); }
+fmi3Status fmi3EnterInitializationMode(fmi3Instance i, fmi3Boolean tolDef, fmi3Float64 tol, fmi3Float64 start,
+        fmi3Boolean stopDef, fmi3Float64 stop) {
+    (void)tolDef; (void)tol; (void)stopDef; (void)stop; ((Model *)i)->time = start; return fmi3OK;
+}
+fmi3Status fmi3ExitInitializationMode(fmi3Instance i) { (void)i; return fmi3OK; }
+fmi3Status fmi3EnterStepMode(fmi3Instance i) { (void)i; return fmi3OK; }
+fmi3Status fmi3Terminate(fmi3Instance i) { (void)i; return fmi3OK; }
+fmi3Status fmi3Reset(fmi3Instance i) { Model *m = i; m->x = 0; m->count = 0; return fmi3OK; }
+fmi3Status fmi3DoStep(fmi3Instance i, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSet, fmi3Boolean *event,
+        fmi3Boolean *terminate, fmi3Boolean *early, fmi3Float64 *last) {
+    (void)t; (void)noSet;
+    fmi3Status s = step(i, h);
+    *event = fmi3False; *terminate = fmi3False; *early = fmi3False; *last = ((Model *)i)->time;
+    return s;
+}
+fmi3Status fmi3GetFloat64(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3Float64 v[], size_t nv) {
+    if (nv != n) return fmi3Error;
+    for (size_t k = 0; k < n; k++) if (get_real(i, vr[k], &v[k]) != fmi3OK) return fmi3Error;
+    return fmi3OK;
+}
+fmi3Status fmi3SetFloat64(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3Float64 v[], size_t nv) {
+    if (nv != n) return fmi3Error;
+    for (size_t k = 0; k < n; k++) if (set_real(i, vr[k], v[k]) != fmi3OK) return fmi3Error;
+    return fmi3OK;
+}
+fmi3Status fmi3GetInt32(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3Int32 v[], size_t nv) {
+    for (size_t k = 0; k < n && k < nv; k++) { if (vr[k] != 2) return fmi3Error; v[k] = ((Model *)i)->count; }
+    return fmi3OK;
+}
+fmi3Status fmi3GetBoolean(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3Boolean v[], size_t nv) {
+    for (size_t k = 0; k < n && k < nv; k++) { if (vr[k] != 3) return fmi3Error; v[k] = ((Model *)i)->x > 0; }
+    return fmi3OK;
+}
+fmi3Status fmi3GetString(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3String v[], size_t nv) {
+    (void)i;
+    for (size_t k = 0; k < n && k < nv; k++) { if (vr[k] != 4) return fmi3Error; v[k] = "ok"; }
+    return fmi3OK;
+}
+#else
+/* ---------------------------------------------------------------- FMI 2.0 */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
+    (void)c; (void)on; (void)n; (void)cat; return fmi2OK;
+}
+fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String res,
+        const fmi2CallbackFunctions *cb, fmi2Boolean visible, fmi2Boolean logOn) {
+    (void)type; (void)guid; (void)res; (void)visible; (void)logOn;
+    Model *m = create(name);
+    if (m && cb) m->cb = *cb;
+    return m;
+}
+void fmi2FreeInstance(fmi2Component c) { free(c); }
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
+        fmi2Boolean stopDef, fmi2Real stop) {
+    (void)tolDef; (void)tol; (void)stopDef; (void)stop; ((Model *)c)->time = start; return fmi2OK;
+}
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Reset(fmi2Component c) { Model *m = c; m->x = 0; m->count = 0; return fmi2OK; }
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
+    for (size_t k = 0; k < n; k++) if (get_real(c, vr[k], &v[k]) != fmi2OK) return fmi2Error;
+    return fmi2OK;
+}
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
+    for (size_t k = 0; k < n; k++) if (set_real(c, vr[k], v[k]) != fmi2OK) return fmi2Error;
+    return fmi2OK;
+}
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
+    for (size_t k = 0; k < n; k++) { if (vr[k] != 2) return fmi2Error; v[k] = ((Model *)c)->count; }
+    return fmi2OK;
+}
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
+    for (size_t k = 0; k < n; k++) { if (vr[k] != 3) return fmi2Error; v[k] = ((Model *)c)->x > 0; }
+    return fmi2OK;
+}
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) {
+    (void)c;
+    for (size_t k = 0; k < n; k++) { if (vr[k] != 4) return fmi2Error; v[k] = "ok"; }
+    return fmi2OK;
+}
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet) {
+    (void)t; (void)noSet; return step(c, h);
+}
+/* model exchange: the state x, its derivative k u, no event indicators */
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) { ((Model *)c)->time = t; return fmi2OK; }
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n) {
+    if (n != 1) return fmi2Error;
+    ((Model *)c)->x = x[0];
+#ifdef NAN_AFTER
+    if (((Model *)c)->time > 0.05) ((Model *)c)->x = NAN;  /* past half the DefaultExperiment */
+#endif
+    return fmi2OK;
+}
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
+    if (n != 1) return fmi2Error; x[0] = ((Model *)c)->x; return fmi2OK;
+}
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real d[], size_t n) {
+    if (n != 1) return fmi2Error; d[0] = ((Model *)c)->k * ((Model *)c)->u; return fmi2OK;
+}
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
+    (void)c; for (size_t k = 0; k < n; k++) x[k] = 1.0; return fmi2OK;
+}
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real e[], size_t n) { (void)c; (void)e; (void)n; return fmi2OK; }
+fmi2Status fmi2EnterEventMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    (void)c;
+    info->newDiscreteStatesNeeded = fmi2False; info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False; info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False; info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSet, fmi2Boolean *enter, fmi2Boolean *term) {
+    (void)c; (void)noSet; *enter = fmi2False; *term = fmi2False; return fmi2OK;
+}
+#endif

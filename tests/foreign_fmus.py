@@ -1,0 +1,164 @@
+"""FMUs that carcosim did not write, for testing the validator: tests/data/foreign/foreign.c compiled here with cc
+against the FMI 2.0 or 3.0 headers that fmpy ships, under a model description written here, in a zip.
+
+``build(folder, name, ...)`` chooses the FMI version, the interfaces declared (co-simulation, model exchange), the
+misbehaviour compiled in (a C macro of foreign.c) and an edit of the model description text (to plant the
+errors a validator must find). Functions foreign.c does not define are generated as stubs that return an error,
+so that every function of the interface is exported, as the standard requires.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import zipfile
+from pathlib import Path
+
+import fmpy
+
+SRC = Path(__file__).parent / "data" / "foreign" / "foreign.c"
+HEADERS = Path(fmpy.__file__).parent / "c-code"
+
+FMI2_VARIABLES = """\
+    <ScalarVariable name="x" valueReference="0" causality="output" variability="continuous" initial="exact">
+      <Real start="0"/></ScalarVariable>
+    <ScalarVariable name="u" valueReference="1" causality="input" variability="continuous"><Real start="1"/>
+      </ScalarVariable>
+    <ScalarVariable name="count" valueReference="2" causality="output" variability="discrete" initial="exact">
+      <Integer start="0"/></ScalarVariable>
+    <ScalarVariable name="positive" valueReference="3" causality="output" variability="discrete" initial="exact">
+      <Boolean start="false"/></ScalarVariable>
+    <ScalarVariable name="label" valueReference="4" causality="output" variability="discrete" initial="exact">
+      <String start="ok"/></ScalarVariable>
+    <ScalarVariable name="k" valueReference="5" causality="parameter" variability="fixed"><Real start="1"/>
+      </ScalarVariable>
+    <ScalarVariable name="der(x)" valueReference="6" causality="local" variability="continuous">
+      <Real derivative="1"/></ScalarVariable>
+"""
+FMI2_STRUCTURE_CS = """\
+    <Outputs><Unknown index="1"/><Unknown index="3"/><Unknown index="4"/><Unknown index="5"/></Outputs>
+"""
+FMI2_STRUCTURE_ME = """\
+    <Outputs><Unknown index="1"/><Unknown index="3"/><Unknown index="4"/><Unknown index="5"/></Outputs>
+    <Derivatives><Unknown index="7" dependencies="2 6"/></Derivatives>
+    <InitialUnknowns><Unknown index="7" dependencies="2 6"/></InitialUnknowns>
+"""
+
+FMI3_VARIABLES = """\
+    <Float64 name="time" valueReference="999" causality="independent" variability="continuous"/>
+    <Float64 name="x" valueReference="0" causality="output" variability="continuous" initial="exact" start="0"/>
+    <Float64 name="u" valueReference="1" causality="input" variability="continuous" start="1"/>
+    <Int32 name="count" valueReference="2" causality="output" variability="discrete" initial="exact" start="0"/>
+    <Boolean name="positive" valueReference="3" causality="output" variability="discrete" initial="exact"
+      start="false"/>
+    <String name="label" valueReference="4" causality="output" variability="discrete" initial="exact">
+      <Start value="ok"/></String>
+    <Float64 name="k" valueReference="5" causality="parameter" variability="fixed" start="1"/>
+"""
+FMI3_STRUCTURE = """\
+    <Output valueReference="0"/><Output valueReference="2"/><Output valueReference="3"/>
+    <Output valueReference="4"/>
+"""
+
+
+def model_description(name: str, fmi: int = 2, interfaces=("cs",), experiment: str | None = None) -> str:
+    """The model description of an FMU of foreign.c called ``name`` (its modelIdentifier too)."""
+    exp = experiment if experiment is not None else '<DefaultExperiment startTime="0" stopTime="0.1" stepSize="0.01"/>'
+    if fmi == 3:
+        return (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="3.0" modelName="{name}" '
+                f'instantiationToken="{{0d1c5fa4-0000-4000-8000-{abs(hash(name)) % 10**12:012d}}}">\n'
+                f'  <CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize="true"/>\n'
+                f'  {exp}\n  <ModelVariables>\n{FMI3_VARIABLES}  </ModelVariables>\n'
+                f'  <ModelStructure>\n{FMI3_STRUCTURE}  </ModelStructure>\n</fmiModelDescription>\n')
+    blocks = ""
+    if "cs" in interfaces:
+        blocks += f'  <CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize="true"/>\n'
+    if "me" in interfaces:
+        blocks += f'  <ModelExchange modelIdentifier="{name}"/>\n'
+    structure = FMI2_STRUCTURE_ME if "me" in interfaces else FMI2_STRUCTURE_CS
+    states = ' numberOfEventIndicators="0"'
+    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0" modelName="{name}" '
+            f'guid="{{0d1c5fa4-0000-4000-8000-{abs(hash(name)) % 10**12:012d}}}"{states}>\n{blocks}'
+            f'  {exp}\n  <ModelVariables>\n{FMI2_VARIABLES}  </ModelVariables>\n'
+            f'  <ModelStructure>\n{structure}  </ModelStructure>\n</fmiModelDescription>\n')
+
+
+def _stubs(fmi: int, defined: set) -> str:
+    """C stubs (returning fmi2Error / fmi3Error) for every function of the standard's header not defined."""
+    header = (HEADERS / f"fmi{fmi}Functions.h").read_text()
+    names = re.findall(rf"FMI{fmi}_Export\s+fmi{fmi}\w+TYPE\s+(fmi{fmi}\w+);", header)
+    return "".join(f'__attribute__((visibility("default"))) int {n}(void) {{ return 3; }}\n'
+                   for n in names if n not in defined)
+
+
+def build(folder, name: str, fmi: int = 2, interfaces=("cs",), defines=(), edit=None, experiment=None,
+          binary: bool = True, sources: bool = False) -> Path:
+    """Build ``folder/NAME.fmu`` (see the module's documentation) and return its path."""
+    folder = Path(folder)
+    work = folder / f"{name}-work"
+    work.mkdir(parents=True, exist_ok=True)
+    text = SRC.read_text()
+    defined = set(re.findall(rf"^\S.*?\b(fmi{fmi}\w+)\(", text, re.M))
+    (work / "stubs.c").write_text(_stubs(fmi, defined))
+    md = model_description(name, fmi, interfaces, experiment)
+    if edit is not None:
+        md = edit(md)
+    members = {"modelDescription.xml": md.encode()}
+    if binary:
+        so = work / f"{name}.so"
+        flags = ["-DFMI3"] if fmi == 3 else []
+        flags += [f"-D{d}" for d in defines]
+        subprocess.run(["cc", "-shared", "-fPIC", "-O1", "-std=c99", f"-I{HEADERS}", *flags, "-o", str(so),
+                        str(SRC), str(work / "stubs.c"), "-lm"], check=True)
+        platform = "x86_64-linux" if fmi == 3 else "linux64"
+        members[f"binaries/{platform}/{name}.so"] = so.read_bytes()
+    if sources:
+        members["sources/foreign.c"] = text.encode()
+        members["sources/stubs.c"] = (work / "stubs.c").read_bytes()
+    fmu = folder / f"{name}.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        for member, data in members.items():
+            z.writestr(member, data)
+    return fmu
+
+
+def ssp(folder, name: str, fmu: Path, connections=(("a", "x", "b", "u"), ("b", "x", "a", "u")),
+        extra_connector: str = "", inline: bool = True) -> Path:
+    """An SSP 1.0 system of two instances ``a`` and ``b`` of ``fmu`` in a loop (each one's x drives the other's u;
+    fmpy's simulate_ssp needs every input connected), written by hand, not by carcosim's writer: ``b``'s parameter
+    ``k`` bound inline (an ssv:ParameterSet inside ssd:ParameterBinding) or from an .ssv file;
+    ``extra_connector`` is added to ``b``'s connectors as written."""
+    lines = "\n".join(f'      <ssd:Connection startElement="{s}" startConnector="{sc}" endElement="{e}" '
+                      f'endConnector="{ec}"/>' for s, sc, e, ec in connections)
+    connectors = ('<ssd:Connector name="x" kind="output"><ssc:Real/></ssd:Connector>'
+                  '<ssd:Connector name="u" kind="input"><ssc:Real/></ssd:Connector>')
+    ssv = ('<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+           'version="1.0" name="set"><ssv:Parameters><ssv:Parameter name="k"><ssv:Real value="2.5"/>'
+           '</ssv:Parameter></ssv:Parameters></ssv:ParameterSet>')
+    binding = (f"<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>{ssv}</ssd:ParameterValues>"
+               "</ssd:ParameterBinding></ssd:ParameterBindings>" if inline else
+               '<ssd:ParameterBindings><ssd:ParameterBinding source="resources/b.ssv"/></ssd:ParameterBindings>')
+    ssd = f"""<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
+    xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" version="1.0" name="{name}">
+  <ssd:System name="{name}">
+    <ssd:Elements>
+      <ssd:Component name="a" source="resources/{fmu.name}"><ssd:Connectors>{connectors}</ssd:Connectors>
+      </ssd:Component>
+      <ssd:Component name="b" source="resources/{fmu.name}"><ssd:Connectors>{connectors}{extra_connector}
+      </ssd:Connectors>{binding}</ssd:Component>
+    </ssd:Elements>
+    <ssd:Connections>
+{lines}
+    </ssd:Connections>
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0" stopTime="0.1"/>
+</ssd:SystemStructureDescription>
+"""
+    path = Path(folder) / f"{name}.ssp"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        z.writestr(f"resources/{fmu.name}", fmu.read_bytes())
+        if not inline:
+            z.writestr("resources/b.ssv", '<?xml version="1.0" encoding="UTF-8"?>\n' + ssv)
+    return path

@@ -1,0 +1,254 @@
+"""``carcosim validate`` on FMUs and systems carcosim did not write (tests/foreign_fmus.py: C against the FMI 2.0
+and 3.0 headers fmpy ships; pythonfmu's stock tooling): valid ones pass whatever their variable types, version or
+interface, broken ones are findings that name the culprit, and an FMU that crashes, hangs or eats memory never
+takes the validator down."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import psutil
+import pytest
+
+import foreign_fmus as foreign
+from carcosim.fmu.validate import ValidateOptions, check_fmu
+
+CARCOSIM = [sys.executable, "-m", "carcosim.cli"]
+
+
+def _validate(*args, cwd, env=None, timeout=120):
+    return subprocess.run(CARCOSIM + ["validate", *map(str, args)], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def _by_name(checks):
+    return {c["check"]: c for c in checks}
+
+
+@pytest.fixture(scope="module")
+def zoo(tmp_path_factory):
+    """The foreign FMUs, built once: ``{name: path}``."""
+    d = tmp_path_factory.mktemp("foreign")
+    fmus = {
+        "typed2": foreign.build(d, "Typed2"),
+        "typed3": foreign.build(d, "Typed3", fmi=3),
+        "me2": foreign.build(d, "Exchange2", interfaces=("me",)),
+        "crash": foreign.build(d, "Crash", defines=["CRASH_IN_INSTANTIATE"]),
+        "hang": foreign.build(d, "Hang", defines=["HANG_IN_DOSTEP"]),
+        "nan2": foreign.build(d, "Nan2", defines=["NAN_AFTER=3"]),
+        "nan3": foreign.build(d, "Nan3", fmi=3, defines=["NAN_AFTER=3"]),
+        "nan_me": foreign.build(d, "NanExchange", interfaces=("me",), defines=["NAN_AFTER=3"]),
+        "eat": foreign.build(d, "Eat", defines=["EAT_MEMORY"]),
+        "logs": foreign.build(d, "Logs", defines=["LOG_EVERY_STEP"]),
+        "dangling": foreign.build(d, "Dangling", edit=lambda t: t.replace('<Unknown index="3"/>',
+                                                                         '<Unknown index="9"/>')),
+        "no_binary": foreign.build(d, "Elsewhere", binary=False),
+        "other_id": foreign.build(d, "Renamed", edit=lambda t: t.replace('modelIdentifier="Renamed"',
+                                                                        'modelIdentifier="Other"')),
+    }
+    # a binary built for another platform only: the linux64 folder renamed, as a win64-only FMU would be
+    src = fmus["typed2"]
+    fmus["win_only"] = d / "WinOnly.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(fmus["win_only"], "w") as zout:
+        for item in zin.infolist():
+            zout.writestr(item.filename.replace("binaries/linux64/Typed2.so", "binaries/win64/Typed2.dll"),
+                          zin.read(item))
+    return fmus
+
+
+@pytest.fixture(scope="module")
+def pythonfmu_typed(tmp_path_factory):
+    """An FMU made with pythonfmu's stock build (its own C++ wrapper), Real, Integer, Boolean and String outputs."""
+    d = tmp_path_factory.mktemp("pythonfmu")
+    script = Path(__file__).parent / "data" / "pythonfmu_typed" / "TypedOutputs.py"
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(d)], check=True,
+                   capture_output=True)
+    return d / "TypedOutputs.fmu"
+
+
+# --- valid FMUs pass, whatever their types, FMI version or interface ---------------------------------------------
+
+@pytest.mark.parametrize("name,interface", [("typed2", "co-simulation"), ("typed3", "co-simulation"),
+                                            ("me2", "model exchange")])
+def test_valid_foreign_fmus_pass_with_every_output_read_by_its_type(zoo, name, interface):
+    checks = check_fmu(zoo[name])
+    assert all(c["status"] == "pass" for c in checks), checks
+    smoke = _by_name(checks)[f"smoke run ({interface})"]
+    if interface == "co-simulation":  # the DefaultExperiment: 0 to 0.1 s in steps of 0.01 s
+        assert "10 step(s) of 0.01 s" in smoke["detail"], smoke
+        assert all(t in smoke["detail"] for t in ("Boolean", "String")), smoke
+        assert ("1 Int32" if name == "typed3" else "1 Integer") in smoke["detail"], smoke
+    else:
+        assert "model-exchange simulation from t = 0.0 to 0.1 s" in smoke["detail"], smoke
+
+
+def test_an_fmi3_fmu_is_looked_for_in_its_own_platform_folder(zoo):
+    binary = _by_name(check_fmu(zoo["typed3"], ValidateOptions(smoke=False)))["binary"]
+    assert binary["detail"] == "binaries/x86_64-linux/Typed3.so", binary
+
+
+def test_a_pythonfmu_stock_fmu_with_every_type_passes(pythonfmu_typed):
+    checks = check_fmu(pythonfmu_typed)
+    assert all(c["status"] == "pass" for c in checks), checks
+    assert "1 Boolean, 1 Integer, 1 Real, 1 String" in _by_name(checks)["smoke run (co-simulation)"]["detail"]
+
+
+# --- findings name the culprit ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name,check,culprit", [
+    ("nan2", "smoke run (co-simulation)", "output x (valueReference 0) is nan at t = 0.03 s"),
+    ("nan3", "smoke run (co-simulation)", "output x (valueReference 0) is nan at t = 0.03 s"),
+    ("nan_me", "smoke run (model exchange)", "output x (valueReference 0) is nan at t = "),
+    ("crash", "smoke run (co-simulation)", "crashed the process (SIGSEGV) in fmi2Instantiate"),
+    ("dangling", "model description", "ModelStructure/Outputs/Unknown index='9': index '9' is no variable"),
+    ("no_binary", "binary", "no binaries/linux64/Elsewhere.so"),
+    ("other_id", "binary", "no binaries/linux64/Other.so"),
+    ("win_only", "binary", "the FMU has: win64"),
+])
+def test_a_broken_fmu_is_a_finding_that_names_the_culprit(zoo, name, check, culprit):
+    checks = check_fmu(zoo[name])
+    c = _by_name(checks).get(check)
+    assert c is not None and c["status"] == "fail" and culprit in c["detail"], checks
+    assert [x for x in checks if x["status"] == "fail"] == [c]  # the one finding, and no check after a fatal one
+
+
+def test_an_fmu_for_another_platform_only_warns_in_static_checks(zoo, tmp_path):
+    checks = check_fmu(zoo["win_only"], ValidateOptions(smoke=False))
+    assert _by_name(checks)["binary"]["status"] == "warn", checks
+    assert not any(c["status"] == "fail" for c in checks)
+    assert _validate(zoo["win_only"], "--no-smoke", cwd=tmp_path).returncode == 0
+    assert _validate(zoo["win_only"], "--no-smoke", "--strict", cwd=tmp_path).returncode == 1
+
+
+def test_a_hanging_fmu_is_a_finding_with_the_call_and_the_time(zoo):
+    start = time.monotonic()
+    checks = check_fmu(zoo["hang"], ValidateOptions(timeout=2.0))
+    assert time.monotonic() - start < 10
+    smoke = _by_name(checks)["smoke run (co-simulation)"]
+    assert smoke["status"] == "fail" and "did not finish within its time limit" in smoke["detail"], smoke
+    assert "hung in fmi2DoStep at t = 0.02 s" in smoke["detail"], smoke  # the third step
+
+
+def test_an_fmu_that_eats_memory_is_stopped_by_the_limit(zoo):
+    checks = check_fmu(zoo["eat"], ValidateOptions(memory_mib=256))
+    smoke = _by_name(checks)["smoke run (co-simulation)"]
+    assert smoke["status"] == "fail" and "memory exhaustion" in smoke["detail"], smoke
+    assert "in fmi2DoStep at t = 0.0 s" in smoke["detail"], smoke
+
+
+# --- several files, a crash among them: every file answered, JSON and JUnit that parse ---------------------------
+
+def test_a_crashing_fmu_among_others_leaves_every_file_reported(zoo, tmp_path):
+    files = [zoo["typed2"], zoo["crash"], zoo["logs"], zoo["typed3"], tmp_path / "missing.fmu"]
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    env = {**os.environ, "TMPDIR": str(scratch)}
+    junit = tmp_path / "report.xml"
+    proc = _validate(*files, "--json", "--junit", junit, cwd=tmp_path, env=env)
+    assert proc.returncode == 1, proc.stderr
+    report = json.loads(proc.stdout)  # the FMUs' own output (Logs prints at every step) is inside, not before it
+    assert list(report) == [str(f) for f in files]
+    status = {f: [c["status"] for c in checks] for f, checks in report.items()}
+    assert "fail" not in status[str(files[0])] and "fail" not in status[str(files[2])]
+    assert "fail" not in status[str(files[3])]
+    assert status[str(files[1])][-1] == "fail" and status[str(files[4])] == ["fail"]
+    logs = _by_name(report[str(files[2])])["smoke run (co-simulation)"]["log"]
+    assert logs == ["[OK] stepped"] * 10  # one line per step of the DefaultExperiment
+    root = ET.parse(junit).getroot()
+    suites = root.findall("testsuite")
+    assert [s.get("name") for s in suites] == [str(f) for f in files]
+    n_checks = sum(len(c) for c in report.values())
+    n_failed = sum(s == "fail" for st in status.values() for s in st)
+    assert int(root.get("tests")) == n_checks == len(root.findall(".//testcase"))
+    assert int(root.get("failures")) == n_failed == len(root.findall(".//failure")) == 2
+    crash = [s for s in suites if s.get("name") == str(files[1])][0]
+    assert "SIGSEGV" in crash.find(".//failure").get("message")
+    assert list(scratch.iterdir()) == []  # nothing left in TMPDIR
+
+
+def test_sigterm_while_an_fmu_hangs_ends_the_validator_at_once(zoo, tmp_path):
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    proc = subprocess.Popen(CARCOSIM + ["validate", str(zoo["hang"]), "--json"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "TMPDIR": str(scratch)})
+    parent = psutil.Process(proc.pid)
+    deadline = time.monotonic() + 30
+    while not parent.children() and time.monotonic() < deadline:  # the smoke run's child is there: the FMU hangs
+        time.sleep(0.05)
+    children = parent.children(recursive=True)
+    assert children, "the smoke run never started"
+    time.sleep(0.5)
+    start = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    _out, err = proc.communicate(timeout=10)
+    assert time.monotonic() - start < 2.0
+    assert proc.returncode == 143 and "Traceback" not in err, err
+    gone, alive = psutil.wait_procs(children, timeout=2)
+    assert not alive, alive
+    assert list(scratch.iterdir()) == []
+
+
+# --- foreign systems ----------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def systems(zoo, tmp_path_factory):
+    d = tmp_path_factory.mktemp("ssp")
+    fmu = zoo["typed2"]
+    nope = '<ssd:Connector name="nope" kind="input"><ssc:Real/></ssd:Connector>'
+    return {
+        "inline": foreign.ssp(d, "inline", fmu),
+        "file": foreign.ssp(d, "file", fmu, inline=False),
+        "missing": foreign.ssp(d, "missing", fmu, connections=[("a", "x", "b", "nope")], extra_connector=nope),
+        "outputs": foreign.ssp(d, "outputs", fmu, connections=[("a", "x", "b", "x")]),
+        "wrong_kind": foreign.ssp(d, "wrong_kind", fmu, extra_connector='<ssd:Connector name="k" kind="input">'
+                                                                       '<ssc:Real/></ssd:Connector>'),
+    }
+
+
+@pytest.mark.parametrize("name", ["inline", "file"])
+def test_a_foreign_system_that_fmpy_runs_passes(systems, tmp_path, name):
+    from fmpy.ssp.simulation import simulate_ssp
+
+    simulate_ssp(str(systems[name]), stop_time=0.05, step_size=0.01)  # fmpy runs it as it is
+    proc = _validate(systems[name], "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    checks = _by_name(json.loads(proc.stdout)[str(systems[name])])
+    assert checks["parameter bindings"]["detail"].startswith("1 bound values"), checks
+    assert checks["component a"]["status"] == checks["component b"]["status"] == "pass"
+
+
+def test_an_inline_binding_is_read_with_its_values(systems):
+    from carcosim.ssp import read_system
+
+    system = read_system(systems["inline"])
+    try:
+        assert system.component("b").parameters == {"k": 2.5}
+        assert system.component("b").parameter_set == "set"
+    finally:
+        system.close()
+
+
+@pytest.mark.parametrize("name,check,culprit", [
+    ("missing", "connectors", "component 'b', connector 'nope': its FMU has no variable 'nope'"),
+    ("outputs", "system structure", "connection a.x -> b.x must go from an output to an input"),
+    ("wrong_kind", "connectors", "connector 'k' is declared 'input', but the FMU's variable (valueReference 5) is "
+                                 "'parameter'"),
+])
+def test_a_broken_foreign_system_names_the_culprit(systems, tmp_path, name, check, culprit):
+    proc = _validate(systems[name], "--no-smoke", cwd=tmp_path)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stdout + proc.stderr
+    assert any(line.strip().startswith(f"FAIL {check}:") and culprit in line for line in proc.stdout.splitlines()), \
+        proc.stdout
+
+
+def test_carcosim_run_refuses_a_foreign_system_clearly(systems, tmp_path):
+    proc = subprocess.run(CARCOSIM + ["run", "--ssp", str(systems["inline"]), "--out", str(tmp_path / "o")],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "not a carcosim system" in proc.stderr and "Traceback" not in proc.stderr
