@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 STEPS_H = (0.010, 0.005, 0.002, 0.001, 0.0005, 0.00025)
 TARGETS = {"vs_libcosim": 0.25, "vs_ecos": 0.25, "overhead_us": 5.0, "vs_floor": 3.0,
            "native_plant_us": 0.5, "native_controller_us": 1.5, "native_speedup": 50.0, "native_sweep_rate": 20.0,
-           "whole_vs_loop": 1.5, "whole_vs_libcosim": 0.25}
+           "whole_vs_loop": 1.5, "whole_vs_libcosim": 0.25, "validate_vs_fmpy": 1.5}
 
 
 def machine() -> str:
@@ -234,6 +234,33 @@ def whole_processes(ssp, native_ssp, repeats):
     return times
 
 
+def validation_times(build, repeats):
+    """`carcosim validate` (every check, smoke runs isolated) against `fmpy validate` (its static checks; one FMU
+    per process, as its command line takes one) on the same four FMUs, both flavours: whole processes, min of
+    ``repeats``. Returns ``{label: seconds}``."""
+    import subprocess
+
+    fmus = [build / "CarPlant.fmu", build / "IsmcController.fmu", build / "native" / "CarPlant.fmu",
+            build / "native" / "IsmcController.fmu"]
+    runs = {"carcosim validate, the 4 FMUs in one call": [[sys.executable, "-m", "carcosim.cli", "validate",
+                                                           *map(str, fmus)]],
+            "fmpy validate, each of the 4 FMUs": [[sys.executable, "-m", "fmpy.cli", "validate", str(f)]
+                                                  for f in fmus],
+            "carcosim validate, the 2 .ssp files (their 4 FMUs included)": [
+                [sys.executable, "-m", "carcosim.cli", "validate", str(build / "CarIsmc.ssp"),
+                 str(build / "native" / "CarIsmc.ssp")]]}
+    best = {}
+    for _ in range(repeats):
+        for label, commands in runs.items():
+            t0 = time.perf_counter()
+            ok = all(subprocess.run(c, capture_output=True).returncode == 0 for c in commands)
+            wall = time.perf_counter() - t0
+            if ok:
+                best[label] = min(best.get(label, wall), wall)
+            print(f"  {label}: {wall:.3f} s" + ("" if ok else " (failed)"), flush=True)
+    return best
+
+
 def row_formatting(ssp, repeats):
     """ns per value of formatting paper-ismc's rows for results.csv: the C kernel against repr (the same bytes)."""
     from carcosim.cosim import kernel
@@ -382,6 +409,21 @@ def native_lines(times, calls, sweep) -> list:
     return lines
 
 
+def validation_lines(validation, target, checks) -> list:
+    """The validators' section of results.md, with its target."""
+    lines = ["", "## Validating the FMUs (whole processes, min over the repeats)", "",
+             "| command | min [s] |", "|---|---|"] + [f"| {k} | {v:.3f} |" for k, v in validation.items()]
+    ours, theirs = (validation.get("carcosim validate, the 4 FMUs in one call"),
+                    validation.get("fmpy validate, each of the 4 FMUs"))
+    if ours and theirs:
+        del checks[:]
+        target("carcosim validate / fmpy validate, the same 4 FMUs", ours / theirs, TARGETS["validate_vs_fmpy"], "x")
+        lines += ["", "| figure | measured | target | |", "|---|---|---|---|"] + checks
+    lines += ["", "fmpy validates the model description only; carcosim validate also runs each FMU (10 000 steps "
+              "of 1 ms from the DefaultExperiment) in a child process with a time and a memory limit."]
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -389,6 +431,7 @@ def main(argv=None):
     ap.add_argument("--skip-accuracy", action="store_true")
     ap.add_argument("--skip-sweep", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.md"))
+    ap.add_argument("--only-validate", action="store_true", help="time the validators only, print, write nothing")
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error("--repeats must be >= 1")
@@ -401,6 +444,10 @@ def main(argv=None):
         print(f"building the FMUs (both flavours) into {build}/", flush=True)
         build_system(build, native=True)
     print(f"machine: {machine()}", flush=True)
+    print("validators:", flush=True)
+    validation = validation_times(build, args.repeats)
+    if args.only_validate:
+        return 0
     print("wall times (paper-ismc, 20 000 steps of 1 ms):", flush=True)
     times, missing, timed, csv = wall_times(ssp, args.repeats)
     calls_gs, over_gs = per_call(timed["gauss-seidel"])
@@ -498,6 +545,7 @@ def main(argv=None):
                   + (f" ({formatting['Python repr'] / formatting['C kernel (_rowformat.c)']:.1f}x)"
                      if len(formatting) == 2 else "")
                   + ("; the same bytes." if fmt_same else "; **the bytes differ**.")]
+    lines += validation_lines(validation, target, checks)
     if rates:
         lines += ["", "## Sweep throughput (8 full paper-ismc runs, each co-simulated and checked)", "",
                   "| local workers | runs/s |", "|---|---|"]

@@ -1,7 +1,10 @@
 """The wheel carries everything build, demo and validate need: installed into a fresh venv outside the checkout,
-the README's CI recipe runs (build the FMUs, validate them, run a scenario, check the result)."""
+the README's CI recipes run (build the FMUs, validate them, run a scenario, check the result): the commands of its
+GitHub Actions and GitLab snippets, as written, and the pre-commit hook this repository defines."""
 
 import os
+import re
+import shutil
 import subprocess
 import sys
 import venv
@@ -9,6 +12,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
+import yaml
+from xml.etree import ElementTree as ET
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -48,3 +53,50 @@ def test_the_wheel_builds_validates_and_runs_outside_the_checkout(tmp_path):
         assert proc.returncode == 0, (cmd, proc.stdout[-2000:], proc.stderr[-2000:])
         if cmd[1] == "run":  # the installed kernel is the one its sources say (not stale, not missing)
             assert "step loop in C" in proc.stdout and "RuntimeWarning" not in proc.stderr, proc.stdout + proc.stderr
+    _readme_ci_snippets_run(work, env, env_dir / "bin")
+
+
+def readme_ci_commands() -> dict:
+    """The shell commands of the README's CI snippets: ``{"github": [...], "gitlab": [...]}``."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("## Validating FMUs in your CI"):]
+    blocks = [yaml.safe_load(b) for b in re.findall(r"```yaml\n(.*?)```", section, re.S)]
+    github = next(b for b in blocks if isinstance(b, dict) and "jobs" in b)
+    gitlab = next(b for b in blocks if isinstance(b, dict) and "validate-fmus" in b)
+    return {"github": [s["run"] for job in github["jobs"].values() for s in job["steps"] if "run" in s],
+            "gitlab": list(gitlab["validate-fmus"]["script"])}
+
+
+def test_the_readme_ci_snippets_validate_and_report(tmp_path):
+    """What the snippets ask of a CI service holds: the JUnit report is where the GitLab artifact and the GitHub
+    report action look for it."""
+    commands = readme_ci_commands()
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert "report_paths: validate.xml" in text and "junit: validate.xml" in text
+    for name in ("github", "gitlab"):
+        assert commands[name][0] == "pip install carcosim"
+        assert any("--junit validate.xml" in c for c in commands[name]), commands
+
+
+def _readme_ci_snippets_run(work, env, bin_dir):
+    env = {**env, "PATH": f"{bin_dir}{os.pathsep}{env.get('PATH', '')}"}  # the venv's pip and carcosim first
+    for name, commands in readme_ci_commands().items():
+        repo = work / f"ci-{name}"  # a repository holding the three files, as the snippets assume
+        repo.mkdir()
+        for f in ("CarPlant.fmu", "IsmcController.fmu", "CarIsmc.ssp"):
+            shutil.copy(work / "b" / f, repo / f)
+        for command in commands:  # 'pip install carcosim' finds it installed (this wheel) and fetches nothing
+            proc = subprocess.run(command, shell=True, cwd=repo, env=env, capture_output=True, text=True,
+                                  timeout=600)
+            assert proc.returncode == 0, (name, command, proc.stdout[-2000:], proc.stderr[-2000:])
+        report = ET.parse(repo / "validate.xml").getroot()
+        assert [s.get("name") for s in report.findall("testsuite")] == ["CarPlant.fmu", "IsmcController.fmu",
+                                                                       "CarIsmc.ssp"]
+        assert report.get("failures") == "0" and int(report.get("tests")) == len(report.findall(".//testcase")) > 15
+    hooks = yaml.safe_load((ROOT / ".pre-commit-hooks.yaml").read_text())
+    hook = next(h for h in hooks if h["id"] == "carcosim-validate")
+    files = [f for f in ("b/CarPlant.fmu", "b/CarIsmc.ssp", "b/native/CarPlant.fmu") if re.search(hook["files"], f)]
+    assert len(files) == 3
+    proc = subprocess.run(hook["entry"].split() + files, cwd=work, env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]

@@ -252,3 +252,18 @@ def test_carcosim_run_refuses_a_foreign_system_clearly(systems, tmp_path):
     proc = subprocess.run(CARCOSIM + ["run", "--ssp", str(systems["inline"]), "--out", str(tmp_path / "o")],
                           cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "not a carcosim system" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_source_fmu_fails_without_a_binary_and_passes_once_compiled(tmp_path):
+    """fmpy's build compiles the FMU's sources/ (listed in its SourceFiles) for this platform, then it is smoke-run."""
+    listed = ('canHandleVariableCommunicationStepSize="true"><SourceFiles><File name="foreign.c"/>'
+              '<File name="stubs.c"/></SourceFiles></CoSimulation>')
+    fmu = foreign.build(tmp_path, "Sources", binary=False, sources=True,
+                        edit=lambda t: t.replace('canHandleVariableCommunicationStepSize="true"/>', listed))
+    binary = _by_name(check_fmu(fmu))["binary"]
+    assert binary["status"] == "fail" and "the FMU has: sources" in binary["detail"]
+    assert "'--compile' builds a binary for this platform" in binary["detail"]
+    checks = check_fmu(fmu, ValidateOptions(compile_sources=True))
+    assert all(c["status"] == "pass" for c in checks), checks
+    assert _by_name(checks)["binary"]["detail"].startswith("compiled for this platform from its sources")
+    assert "10 step(s)" in _by_name(checks)["smoke run (co-simulation)"]["detail"]

@@ -187,7 +187,9 @@ def _compile(marker, unzipdir: str) -> dict:
     from fmpy.build import build_platform_binary  # lazy: only when asked
 
     marker("compiling the FMU's sources (fmpy.build, cmake)")
-    build_platform_binary(unzipdir, os.path.join(unzipdir, "..", "cmake-build"))
+    build = Path(unzipdir).with_name(Path(unzipdir).name + "-cmake")
+    build.mkdir(mode=0o700)
+    build_platform_binary(unzipdir, build)
     return {"status": "pass"}
 
 
