@@ -267,3 +267,14 @@ def test_a_source_fmu_fails_without_a_binary_and_passes_once_compiled(tmp_path):
     assert all(c["status"] == "pass" for c in checks), checks
     assert _by_name(checks)["binary"]["detail"].startswith("compiled for this platform from its sources")
     assert "10 step(s)" in _by_name(checks)["smoke run (co-simulation)"]["detail"]
+
+
+def test_a_scheduled_execution_fmu_gets_its_static_checks_and_no_smoke_run(tmp_path):
+    fmu = foreign.build(tmp_path, "Scheduled", fmi=3, edit=lambda t: t.replace(
+        '<CoSimulation modelIdentifier="Scheduled" canHandleVariableCommunicationStepSize="true"/>',
+        '<ScheduledExecution modelIdentifier="Scheduled"/>'))
+    checks = _by_name(check_fmu(fmu))
+    assert checks["interfaces"]["detail"] == "scheduled execution (Scheduled)"
+    assert checks["binary"]["status"] == "pass"
+    assert checks["smoke run (scheduled execution)"]["status"] == "skip"
+    assert all(c["status"] != "fail" for c in checks.values())

@@ -258,8 +258,7 @@ def check_fmu(path, options: ValidateOptions | None = None, scratch=None) -> Che
         return out
     folder, suffix = platform_folder(version), _suffix()
     present = set(names)
-    missing = [(label, mid) for key, label, mid in interfaces
-               if key != "scheduledExecution" and f"binaries/{folder}/{mid}{suffix}" not in present]
+    missing = [(label, mid) for _key, label, mid in interfaces if f"binaries/{folder}/{mid}{suffix}" not in present]
     runnable = [(key, label, mid) for key, label, mid in interfaces if key != "scheduledExecution"]
     has = _platforms(names)
     compile_now = bool(missing) and options.compile_sources and "sources" in has and options.smoke
@@ -275,8 +274,7 @@ def check_fmu(path, options: ValidateOptions | None = None, scratch=None) -> Che
         if status == "fail" or not options.smoke:
             return out
     elif not compile_now:
-        out.add("binary", "pass", ", ".join(sorted({f"binaries/{folder}/{mid}{suffix}" for _k, _l, mid in runnable}))
-                or "none needed (scheduled execution only)")
+        out.add("binary", "pass", ", ".join(sorted({f"binaries/{folder}/{mid}{suffix}" for _k, _l, mid in interfaces})))
     for key, _label, _mid in interfaces:
         if key == "scheduledExecution":
             out.add("smoke run (scheduled execution)", "skip", "scheduled execution is driven by a scheduler "
