@@ -166,7 +166,7 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_the_rows(built, tmp_path, engine
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,  # SIGINT not ignored
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
-    while not (tmp_path / "results.csv.part").exists() and time.monotonic() < deadline:
+    while not list(tmp_path.glob(".results.csv.*.part")) and time.monotonic() < deadline:
         time.sleep(0.05)
     time.sleep(0.5)
     proc.send_signal(signal.SIGINT)

@@ -11,13 +11,14 @@ import contextlib
 import functools
 import json
 import os
+import re
 import signal
 import sys
 import threading
 from pathlib import Path
 
 from . import __version__
-from .errors import CarcosimError, SimulationError, SspError, Terminated
+from .errors import CarcosimError, ResultError, SimulationError, SspError, Terminated
 from .options import Coupling, Engine
 
 # Each command imports the library it needs inside its function: 'carcosim --help', 'check' or 'validate' start
@@ -81,6 +82,17 @@ def _memory_mib(text: str) -> int:
     return v
 
 
+_ADDRESS = re.compile(r"(?:(?:tcp|tls|ucx|ws|wss|inproc)://)?[A-Za-z0-9_.\-\[\]:%]+(?::\d{1,5})?/?")
+
+
+def _scheduler_address(text: str) -> str:
+    """A Dask scheduler address (``tcp://host:8786``, ``host:8786``, ``tls://...``), checked before Dask parses it."""
+    if len(text) > 300 or not _ADDRESS.fullmatch(text):
+        shown = text if len(text) <= 60 else text[:60] + "..."
+        raise argparse.ArgumentTypeError(f"{shown!r} is not a Dask scheduler address such as tcp://host:8786")
+    return text
+
+
 def _finite_float(text: str) -> float:
     try:
         v = float(text)
@@ -120,14 +132,14 @@ def _failed_if_interrupted(out: Path):
 
 
 def cmd_reference(args) -> int:
+    from .io.lock import output_lock
     from .io.results import ResultWriter, clear_run_files, write_run_record
     from .reference import simulate_continuous, simulate_sampled
 
     sc = _scenario(args)
     out = Path(args.out)
-    if out.is_dir():  # the folder holds this reference only, as for 'carcosim run'
-        clear_run_files(out)
-    with _failed_if_interrupted(out):
+    with output_lock(out), _failed_if_interrupted(out):
+        clear_run_files(out)  # the folder holds this reference only, as for 'carcosim run'
         if args.continuous:
             import numpy as np
 
@@ -147,9 +159,11 @@ def cmd_reference(args) -> int:
 
 
 def cmd_build(args) -> int:
+    from .io.lock import output_lock
     from .system import build_system
 
-    paths = build_system(args.out, native=args.native)
+    with output_lock(args.out):
+        paths = build_system(args.out, native=args.native)
     for p in [v for k, v in paths.items() if k != "native"] + list(paths.get("native", {}).values()):
         print(f"carcosim: wrote {p}")
     return 0
@@ -230,10 +244,11 @@ def cmd_run(args) -> int:
     out = Path(args.out)
     from .analysis import evaluate_run
 
+    from .io.lock import output_lock
     from .reference import BackgroundReference
 
     # the check agrees_with_reference needs the monolithic reference: computed by a second process meanwhile
-    with _failed_if_interrupted(out), BackgroundReference(sc, args.coupling) as reference:
+    with output_lock(out), _failed_if_interrupted(out), BackgroundReference(sc, args.coupling) as reference:
         res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet,
                                                      engine=args.engine))
         print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
@@ -256,8 +271,12 @@ def _checks_line(result: list, path: Path) -> str:
 
 def cmd_check(args) -> int:
     from .analysis import check_dir
+    from .io.lock import output_lock
 
-    result = check_dir(args.dir)
+    if not Path(args.dir).is_dir():
+        raise ResultError(f"{args.dir}: no such folder")
+    with output_lock(args.dir):  # it writes metrics.json and checks.json there
+        result = check_dir(args.dir)
     for c in result:
         print(f"{'PASS' if c['pass'] else 'FAIL'} {c['name']}: value {c['value']!r}, threshold {c['threshold']!r}")
     return 0 if all(c["pass"] for c in result) else 1
@@ -265,8 +284,13 @@ def cmd_check(args) -> int:
 
 def cmd_plot(args) -> int:
     from .analysis import plot_dir
+    from .io.lock import output_lock
 
-    for f in plot_dir(args.dir):
+    if not Path(args.dir).is_dir():
+        raise ResultError(f"{args.dir}: no such folder")
+    with output_lock(args.dir):
+        written = plot_dir(args.dir)
+    for f in written:
         print(f"carcosim: wrote {f}")
     return 0
 
@@ -276,7 +300,7 @@ def cmd_study(args) -> int:
 
     ssp = _default_ssp(args)
     out = Path(args.out)
-    result = run_study(ssp, out, progress=not args.quiet)
+    result = run_study(ssp, out, progress=not args.quiet)  # holds the folder (one writer)
     _print_study(result, out)
     return 0
 
@@ -290,11 +314,7 @@ def _print_study(result: dict, out: Path) -> None:
 
 
 def cmd_demo(args) -> int:
-    from .analysis import compare_runs, evaluate_run, plot_dir, write_report
-    from .analysis.study import run_study
-    from .cosim import RunSettings, run_scenario
-    from .reference import BackgroundReference
-    from .scenarios import BUILTIN
+    from .io.lock import output_lock
     from .system import build_system
 
     build = Path(args.build)
@@ -302,17 +322,30 @@ def cmd_demo(args) -> int:
     native_ssp = _system_ssp(build, True)  # the study's many runs go through the native FMUs
     if args.rebuild or not ssp.is_file() or not native_ssp.is_file():
         print(f"carcosim: building the FMUs (pythonfmu and native) into {build}/")
-        build_system(build, native=True)
+        with output_lock(build):
+            build_system(build, native=True)
+    with output_lock(args.out):
+        return _demo(args, ssp, native_ssp)
+
+
+def _demo(args, ssp, native_ssp) -> int:
+    from .analysis import compare_runs, evaluate_run, plot_dir, write_report
+    from .analysis.study import run_study
+    from .cosim import RunSettings, run_scenario
+    from .io.lock import output_lock
+    from .reference import BackgroundReference
+    from .scenarios import BUILTIN
+
     out = Path(args.out)
     runs, all_ok = {}, True
     for name in ("paper-vc", "paper-ismc", "nominal", "matched-vc", "matched-ismc"):
         folder = out / name
-        with BackgroundReference(BUILTIN[name]) as reference:  # the check's reference, meanwhile
+        with output_lock(folder), BackgroundReference(BUILTIN[name]) as reference:  # the reference, meanwhile
             res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=not args.quiet))
             ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok,
                                                      columns=res.columns, reference=reference.result()))
+            plot_dir(folder, title=name)
         all_ok &= ok
-        plot_dir(folder, title=name)
         runs[name] = folder
         print(f"carcosim: {name}: {res.wall_time:.1f} s, checks {'pass' if ok else 'FAIL'}, files in {folder}/")
     sweep = None
@@ -354,8 +387,10 @@ def _workers(text: str) -> int:
 
 def _sweep(spec, ssp, out, workers, scheduler=None, dask_local=False, quiet=False):
     """Run a sweep, saying where it runs and writes, and how it went; returns the SweepResult."""
+    from .ssp import check_system
     from .sweep import run_sweep
 
+    check_system(ssp)  # before saying anything of the sweep: a broken or foreign .ssp is refused first
     where = (f"Dask scheduler {scheduler}" if scheduler else
              f"a Dask LocalCluster of {workers}" if dask_local else f"{workers} local process(es)")
     print(f"carcosim: sweep {spec.name}: {len(spec.modes)} mode(s) x {spec.realizations} realization(s) on {where}, "
@@ -369,12 +404,14 @@ def _sweep(spec, ssp, out, workers, scheduler=None, dask_local=False, quiet=Fals
 
 def cmd_sweep(args) -> int:
     from .analysis import summary_markdown
+    from .io.lock import output_lock
     from .sweep import load_spec
 
     spec = load_spec(args.spec)
     ssp = _default_ssp(args)
     out = Path(args.out) if args.out else Path("out") / f"sweep-{spec.name}"
-    res = _sweep(spec, ssp, out, args.workers, args.scheduler, args.dask_local, args.quiet)
+    with output_lock(out):
+        res = _sweep(spec, ssp, out, args.workers, args.scheduler, args.dask_local, args.quiet)
     print(summary_markdown(res.summary))
     print(f"carcosim: wrote {out / 'runs.csv'}, {out / 'summary.md'}, {out / 'boxplots.png'}, {out / 'scatter.png'}")
     return 0
@@ -474,7 +511,8 @@ def build_parser() -> argparse.ArgumentParser:
     ssp_args(sp)
     sp.add_argument("--workers", type=_workers, default=1, help="local worker processes (default 1)")
     where = sp.add_mutually_exclusive_group()
-    where.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
+    where.add_argument("--scheduler", metavar="ADDRESS", type=_scheduler_address,
+                       help="run on a Dask cluster, e.g. tcp://host:8786")
     where.add_argument("--dask-local", action="store_true", help="run on a Dask LocalCluster of --workers")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_sweep)
@@ -555,6 +593,20 @@ def _restore(previous: dict, ignore: bool) -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
 
+_MAX_WORD, _MAX_MESSAGE = 120, 2000
+
+
+def _shortened(message: str) -> str:
+    """An error message as the terminal should show it: any run of more than 120 characters without a space (a
+    name or value echoed from a hostile file) cut to its start and its length, the whole kept under 2000."""
+    def cut(m):
+        word = m.group(0)
+        return f"{word[:60]}...({len(word)} characters)"
+
+    message = re.sub(r"\S{%d,}" % (_MAX_WORD + 1), cut, message)
+    return message if len(message) <= _MAX_MESSAGE else message[:_MAX_MESSAGE] + f"... ({len(message)} characters)"
+
+
 def _main(argv) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -564,7 +616,7 @@ def _main(argv) -> int:
     except CarcosimError as e:
         if debug:
             raise
-        print(f"carcosim: error: {e}", file=sys.stderr)
+        print(f"carcosim: error: {_shortened(str(e))}", file=sys.stderr)
         return 1 if isinstance(e, SimulationError) else 2
     except BrokenPipeError:  # 'carcosim ... | head': the reader left; say nothing more, as a shell tool does
         try:

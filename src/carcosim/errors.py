@@ -17,6 +17,7 @@ __all__ = [
     "Diverged",
     "ResultError",
     "SweepError",
+    "FolderBusy",
     "WorkerDied",
     "Terminated",
 ]
@@ -90,6 +91,10 @@ class ResultError(CarcosimError):
 
 class SweepError(CarcosimError):
     """A malformed sweep specification, or an output folder that holds a different sweep."""
+
+
+class FolderBusy(CarcosimError):
+    """An output folder another carcosim process is writing into (exit status 2: choose another or wait)."""
 
 
 class WorkerDied(SimulationError):

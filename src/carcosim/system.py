@@ -8,11 +8,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import SspError
 from .fmu import build_fmus
 from .fmu.native import NATIVE_FOLDER, build_native_fmus
 from .scenarios import BUILTIN, Scenario, apply_overrides
-from .ssp import SYSTEM_NAME, read_system, source_files, write_ssp
+from .ssp import SYSTEM_NAME, read_system, require_carcosim_system, source_files, write_ssp
 
 __all__ = ["parameter_sets", "build_system", "write_sources", "scenario_of_ssp"]
 
@@ -66,11 +65,7 @@ def scenario_of_ssp(ssp_path) -> Scenario:
     parameter set. ``carcosim run`` with no scenario runs this one."""
     system = read_system(ssp_path)
     try:
-        components = sorted(c.name for c in system.components)
-        if components != ["controller", "plant"]:
-            raise SspError(f"{ssp_path}: not a carcosim system: its components are {', '.join(components) or 'none'}, "
-                           "where carcosim runs 'plant' (CarPlant) and 'controller' (IsmcController); "
-                           "'carcosim validate' checks any SSP")
+        require_carcosim_system(system, ssp_path)
         overrides = [(c.name, p, v) for c in system.components for p, v in c.parameters.items()]
         names = {c.parameter_set for c in system.components if c.parameter_set}
         name = names.pop() if len(names) == 1 else Path(ssp_path).stem

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ResultError
+from ..io.bounded import read_json
 from ..io.results import CHECKS_NAME, METRICS_NAME, RUN_RECORD_NAME, read_results, write_json_atomic
 from ..reference import simulate_sampled
 from ..scenarios import BUILTIN, apply_overrides
@@ -62,8 +62,8 @@ def _reference_check(cols, scenario, coupling, reference) -> dict:
 
 def _scenario_of(out_dir):
 
+    meta = read_json(Path(out_dir) / RUN_RECORD_NAME, "a run record (run.json)", ResultError)
     try:
-        meta = json.loads((Path(out_dir) / RUN_RECORD_NAME).read_text())
         overrides = [(i, p, v) for i, vals in meta["parameters"].items() for p, v in vals.items()]
     except (ValueError, KeyError, AttributeError) as e:
         raise ResultError(f"{out_dir}/run.json is malformed: {e}") from None

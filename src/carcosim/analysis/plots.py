@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..interrupts import pyplot
+from ..io.atomic import save_figure
 from ..io.results import read_results
 
 DPI = 150  # readable figures; constrained layout: no clipped labels
@@ -43,7 +44,7 @@ def compare_runs(path, runs: dict, title: str) -> Path:
         ax.legend(fontsize=8)
     fig.suptitle(title)
     path = Path(path)
-    fig.savefig(path, dpi=DPI)
+    save_figure(fig, path, dpi=DPI)
     plt.close(fig)
     return path
 
@@ -62,7 +63,7 @@ def plot_dir(out_dir, title=None) -> list:
         for ax in fig.axes:
             ax.grid(True, alpha=0.3)
         path = out_dir / fname
-        fig.savefig(path, dpi=DPI)
+        save_figure(fig, path, dpi=DPI)
         plt.close(fig)
         files.append(path)
 

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import html
-import json
 import re
 from pathlib import Path
 from typing import Any
 
+from ..errors import ResultError
+from ..io.atomic import write_text_atomic
+from ..io.bounded import read_json
 from ..io.results import CHECKS_NAME, METRICS_NAME
 from ..scenarios import BUILTIN
 from .metrics import METRIC_UNITS, METRICS
@@ -272,8 +274,8 @@ def write_report(out_dir, runs: dict, notes=(), sweep=None, study=None, comparis
     overlay v_c and ISMC, as paths.
     """
     out_dir = Path(out_dir)
-    m = {k: json.loads((Path(v) / METRICS_NAME).read_text()) for k, v in runs.items()}
-    ch = {k: json.loads((Path(v) / CHECKS_NAME).read_text()) for k, v in runs.items()}
+    m = {k: read_json(Path(v) / METRICS_NAME, "a metrics file", ResultError) for k, v in runs.items()}
+    ch = {k: read_json(Path(v) / CHECKS_NAME, "a checks file", ResultError) for k, v in runs.items()}
     sc = BUILTIN["paper-ismc"]
     c = sc.controller
     sigma_dot_max = abs(c.path.x_final - c.path.x_start) * 1.875 / (c.path.tf - c.path.t0)
@@ -312,7 +314,7 @@ def write_report(out_dir, runs: dict, notes=(), sweep=None, study=None, comparis
                    for f in ("path", "states", "error", "inputs", "sliding")]
     blocks += [("p", n) for n in notes]
     md_path = out_dir / "report.md"
-    md_path.write_text(render_markdown(blocks), encoding="utf-8")
+    write_text_atomic(md_path, render_markdown(blocks))
     html_path = out_dir / "report.html"
-    html_path.write_text(render_html(blocks, "carcosim report"), encoding="utf-8")
+    write_text_atomic(html_path, render_html(blocks, "carcosim report"))
     return md_path, html_path, rows

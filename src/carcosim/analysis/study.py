@@ -40,9 +40,11 @@ from ..interrupts import pyplot
 from ..core.params import ActuatorDisturbance, Perturbation
 from ..cosim import RunSettings, run_scenario
 from ..errors import CarcosimError, Diverged
-from ..io.atomic import atomic_file
+from ..io.atomic import atomic_file, save_figure
+from ..io.lock import output_lock
 from ..io.results import write_json_atomic
 from ..scenarios import BUILTIN, MATCHED_DISTURBANCE, Scenario
+from ..ssp import check_system
 from .metrics import METRIC_UNITS, metrics
 
 __all__ = ["CHANNELS", "FACTORS", "WIDTHS", "Channel", "run_study", "matched_bound", "error_gain"]
@@ -264,7 +266,7 @@ def _plots(out: Path, grid: list, widths: list, bound: dict) -> list:
         ax.legend(fontsize=7)
     fig.suptitle("Each disturbance channel alone: steady (t >= 8 s) peak position error against amplitude")
     files = [out / "channels.png"]
-    fig.savefig(files[0], dpi=150)
+    save_figure(fig, files[0], dpi=150)
     plt.close(fig)
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), layout="constrained")
@@ -285,7 +287,7 @@ def _plots(out: Path, grid: list, widths: list, bound: dict) -> list:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     files.append(out / "boundary_layer.png")
-    fig.savefig(files[1], dpi=150)
+    save_figure(fig, files[1], dpi=150)
     plt.close(fig)
     return files
 
@@ -309,8 +311,12 @@ def run_study(ssp, out_dir, progress=True) -> dict:
         ``grid`` and ``widths`` (the rows), ``bound`` (prediction 2's), ``predictions`` (name, statement,
         measured, holds), ``width`` (the recommended boundary layer) and ``width_numbers``.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    check_system(ssp)  # a broken or foreign .ssp is one refusal here, not a study of failed runs
+    with output_lock(out_dir):  # one writer per folder
+        return _run_study(ssp, Path(out_dir), progress)
+
+
+def _run_study(ssp, out: Path, progress) -> dict:
     bar = None
     if progress:
         from tqdm import tqdm  # lazy: start-up time

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..errors import CarcosimError, Diverged, SimulationError
 from ..io.results import clear_run_files, mark_run_failed, write_run_record
+from ..io.lock import output_lock
 from ..options import Coupling, Engine, choice
 from ..ssp import read_system
 from .execution import Execution
@@ -86,6 +87,13 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
         A failed FMI call or a non-finite output, naming the instance, the call and the time (the rows computed so
         far are kept).
     """
+    if out_dir is None:
+        return _run(scenario, ssp_path, None, settings)
+    with output_lock(out_dir):  # one writer per folder: a second command refuses at once
+        return _run(scenario, ssp_path, out_dir, settings)
+
+
+def _run(scenario, ssp_path, out_dir, settings: RunSettings) -> RunResult:
     sc = scenario.with_settings(step=settings.step, stop=settings.stop)
     system = read_system(ssp_path)
     if out_dir is not None:  # the folder holds this run only: an earlier run's files go first

@@ -69,7 +69,20 @@ class Checks(list):
 
 
 def failed(checks, strict: bool = False) -> list:
-    """The checks that fail (with ``strict``, the warnings too)."""
+    """The checks that fail (with ``strict``, the warnings too).
+
+    Parameters
+    ----------
+    checks : list of dict
+        As :func:`check_fmu` returns them.
+    strict : bool, optional
+        Warnings fail too.
+
+    Returns
+    -------
+    list of dict
+        Those checks.
+    """
     bad = {"fail", "warn"} if strict else {"fail"}
     return [c for c in checks if c.get("status", "pass" if c["pass"] else "fail") in bad]
 

@@ -1,19 +1,67 @@
-"""Writing a file so that a reader sees the old file or the whole new one, never half of it."""
+"""Writing a file so that a reader sees the old file or the whole new one, never half of it.
+
+Every temporary file is created new and private (``O_CREAT | O_EXCL``, mode 0600, so a symbolic link or any file
+planted at its name is never followed or reused), under a unique name in the folder it is renamed within
+(``.NAME.XXXXXXXX.part``): two writers never share one, and the rename is atomic. Before the rename it gets the
+mode a new file would have (0666 less the umask), so that results are as readable as any file the user makes.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["atomic_file"]
+__all__ = ["atomic_file", "private_temp", "publish", "write_text_atomic", "save_figure"]
+
+
+def _default_mode() -> int:
+    mask = os.umask(0o22)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_MODE = _default_mode()
+
+
+def private_temp(path) -> tuple[int, Path]:
+    """A new private temporary file beside ``path``, for writing: ``(fd, its path)``.
+
+    Parameters
+    ----------
+    path : path
+        The file it will become (:func:`publish`).
+
+    Returns
+    -------
+    tuple
+        The open descriptor and the temporary file's path.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    return fd, Path(tmp)
+
+
+def publish(tmp, path) -> None:
+    """Give the temporary file ``tmp`` an ordinary file's mode and rename it to ``path`` atomically.
+
+    Parameters
+    ----------
+    tmp : path
+        From :func:`private_temp`.
+    path : path
+        Where it goes (a file or a symbolic link there is replaced, never followed).
+    """
+    os.chmod(tmp, _MODE)
+    os.replace(tmp, path)
 
 
 @contextlib.contextmanager
 def atomic_file(path, mode: str = "w", **open_args) -> Iterator[IO]:
-    """Open ``PATH.part`` for writing; on success it replaces ``path``, on any error it is removed.
+    """Open a private temporary file beside ``path``; on success it replaces ``path``, on any error it is removed.
 
     ``mode`` is "w" (text: pass ``encoding``/``newline``) or "wb"; ``zipfile.ZipFile`` can write into the binary
     file object.
@@ -33,12 +81,48 @@ def atomic_file(path, mode: str = "w", **open_args) -> Iterator[IO]:
         Written to a private temporary file beside ``path``, renamed over it on success, removed on failure.
     """
     path = Path(path)
-    tmp = path.with_name(path.name + ".part")
-    f = open(tmp, mode, **open_args)
+    fd, tmp = private_temp(path)
+    try:
+        f = os.fdopen(fd, mode, **open_args)
+    except BaseException:
+        os.close(fd)
+        tmp.unlink(missing_ok=True)
+        raise
     try:
         with f:
             yield f
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def write_text_atomic(path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` through :func:`atomic_file`.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    text : str
+        Its content.
+    """
+    with atomic_file(path, "w", encoding="utf-8") as f:
+        f.write(text)
+
+
+def save_figure(fig, path, **savefig_args) -> None:
+    """``fig.savefig`` (a matplotlib figure) into ``path`` through :func:`atomic_file`, its format from the suffix.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : path
+        The image file.
+    **savefig_args
+        Passed to savefig (dpi, ...).
+    """
+    path = Path(path)
+    with atomic_file(path, "wb") as f:
+        fig.savefig(f, format=path.suffix.lstrip(".") or "png", **savefig_args)

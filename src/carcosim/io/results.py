@@ -16,7 +16,8 @@ import numpy as np
 
 from ..core.params import CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, PLANT_OUTPUT_VARIABLES
 from ..errors import ResultError
-from .atomic import atomic_file
+from .atomic import atomic_file, private_temp, publish
+from .bounded import excerpt, read_json
 
 __all__ = ["COLUMNS", "PLANT_OUTPUTS", "CONTROLLER_OUTPUTS", "ResultWriter", "repr_lines", "read_results",
            "write_json_atomic"]
@@ -64,9 +65,9 @@ class ResultWriter:
         self.dir = Path(out_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.final = self.dir / name
-        self.partial = self.dir / (name + ".part")
+        fd, self.partial = private_temp(self.final)
         self.columns = tuple(columns)
-        self._f = open(self.partial, "wb")
+        self._f = os.fdopen(fd, "wb")
         self._f.write((",".join(self.columns) + "\n").encode("ascii"))
         self.rows = 0
 
@@ -80,12 +81,12 @@ class ResultWriter:
         self.rows += rows
 
     def close(self, complete: bool) -> Path:
+        """Rename the rows to results.csv (``complete``) or results.incomplete.csv, then remove the other one."""
         self._f.close()
-        for stale in (self.final, self.dir / INCOMPLETE_NAME):
-            if stale.exists():
-                stale.unlink()
-        target = self.final if complete else self.dir / INCOMPLETE_NAME
-        os.replace(self.partial, target)
+        target, other = ((self.final, self.dir / INCOMPLETE_NAME) if complete
+                         else (self.dir / INCOMPLETE_NAME, self.final))
+        publish(self.partial, target)
+        other.unlink(missing_ok=True)
         return target
 
     def __enter__(self):
@@ -97,21 +98,69 @@ class ResultWriter:
         return False
 
 
+MAX_RESULTS_BYTES = 4 << 30  # 5,000,001 rows of 21 shortest-repr doubles fit; a larger file is no run of carcosim's
+MAX_HEADER_BYTES = 64 << 10
+_MAX_VALUE_CHARS = 32  # a double's repr is at most 24 characters; its comma and some slack
+
+
 def read_results(path) -> dict:
-    """Read a results.csv (or a folder holding one) into ``{column: numpy array}``."""
+    """Read a results.csv (or a folder holding one) into ``{column: numpy array}``.
+
+    Read as a file from outside: a regular file of at most :data:`MAX_RESULTS_BYTES`, a header line of at most
+    64 KiB, each row at most 32 bytes a column, ASCII; anything else is refused at the first line that breaks
+    the rule, with memory bounded by one row (a sparse file of zeros is refused at its first 64 KiB).
+
+    Parameters
+    ----------
+    path : path
+        results.csv, or the folder holding it.
+
+    Returns
+    -------
+    dict
+        ``{column name: 1-D float array}``, ``time`` first.
+
+    Raises
+    ------
+    ResultError
+        Missing, not a regular file, too large, or malformed (naming the line).
+    """
     path = Path(path)
     if path.is_dir():
         path = path / RESULTS_NAME
     if not path.is_file():
         raise ResultError(f"no results file at {str(path)!r}")
-    with open(path, encoding="ascii") as f:
-        header = f.readline().strip().split(",")
-    if not header or header[0] != "time":
-        raise ResultError(f"{path}: the first column must be 'time', got {header[:1]}")
-    try:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as e:
-        raise ResultError(f"{path}: malformed results file: {e}") from None
+    size = path.stat().st_size
+    if size > MAX_RESULTS_BYTES:
+        raise ResultError(f"{path}: {size} bytes, more than the {MAX_RESULTS_BYTES} a results file may have")
+    with open(path, "rb") as f:
+        raw = f.readline(MAX_HEADER_BYTES)
+        if not raw.endswith(b"\n"):
+            raise ResultError(f"{path}: no header line within its first {MAX_HEADER_BYTES} bytes: not a results file")
+        try:
+            header = raw.decode("ascii").strip().split(",")
+        except UnicodeDecodeError:
+            raise ResultError(f"{path}: the header line is not ASCII: not a results file") from None
+        if not header or header[0] != "time":
+            raise ResultError(f"{path}: the first column must be 'time', got {excerpt(header[0])}")
+        width = len(header) * _MAX_VALUE_CHARS
+
+        def rows():
+            for n, line in enumerate(iter(lambda: f.readline(width + 1), b""), start=2):
+                if len(line) > width:
+                    raise ResultError(f"{path}: line {n} is longer than {width} bytes ({len(header)} columns): "
+                                      "not a row of results")
+                try:
+                    yield line.decode("ascii")
+                except UnicodeDecodeError:
+                    raise ResultError(f"{path}: line {n} is not ASCII: not a row of results") from None
+
+        try:
+            data = np.loadtxt(rows(), delimiter=",", ndmin=2)
+        except ValueError as e:
+            raise ResultError(f"{path}: malformed results file: {excerpt(str(e), 200)}") from None
+    if data.size == 0:
+        data = data.reshape(0, len(header))
     if data.shape[1] != len(header):
         raise ResultError(f"{path}: {data.shape[1]} values per row for {len(header)} columns")
     return {name: data[:, i] for i, name in enumerate(header)}
@@ -156,7 +205,12 @@ def mark_run_failed(out_dir, error: str, time: float | None = None, diverged=Non
         (out_dir / RESULTS_NAME).replace(out_dir / INCOMPLETE_NAME)
     path = out_dir / RUN_RECORD_NAME
     if path.is_file():
-        record = json.loads(path.read_text(encoding="utf-8"))
+        try:
+            record = read_json(path, "a run record (run.json)", ResultError)
+        except ResultError:  # not a record this run wrote: it goes, so that nothing looks finished
+            record = {"scenario": None}
+        if not isinstance(record, dict):
+            record = {"scenario": None}
         if record.get("status") != "failed":
             failure = {"error": error, "time": time}
             if diverged is not None:

@@ -38,12 +38,9 @@ def load_scenario(path) -> Scenario:
             return apply_overrides(BUILTIN["paper-ismc"], overrides, name=path.stem)
         except OverrideError as e:
             raise ScenarioError(f"{path}: {e}") from None
-    import tomllib  # lazy: a built-in scenario needs no TOML parser
+    from ..io.bounded import read_toml  # lazy: a built-in scenario needs no TOML parser
 
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{path}: not a valid TOML scenario file: {e}") from None
+    data = read_toml(path, "a valid TOML scenario file", ScenarioError)
     unknown = set(data) - {"base", "step", "stop", "set", "name"}
     if unknown:
         raise ScenarioError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; "

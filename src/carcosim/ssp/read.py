@@ -10,13 +10,15 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from ..interrupts import HeldInterrupt
-from ..io.archives import copy_member, open_archive, read_member
+from ..io.archives import MAX_XML_BYTES, copy_member, open_archive, read_member
+from ..io.bounded import read_bounded
 from ..core.params import InvalidParameter, check_parameter
 from ..errors import SspError
 from ..fmu import FMUS
 from .write import NS
 
-__all__ = ["read_ssv", "read_system", "System", "Component", "COMPONENT_NAME"]
+__all__ = ["read_ssv", "read_system", "check_system", "require_carcosim_system", "System", "Component",
+           "COMPONENT_NAME"]
 
 COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
@@ -46,7 +48,7 @@ def read_ssv(path_or_bytes, origin: str = "") -> dict:
             root = ET.fromstring(path_or_bytes)
         else:
             origin = origin or str(path_or_bytes)
-            root = ET.parse(path_or_bytes).getroot()
+            root = ET.fromstring(read_bounded(path_or_bytes, MAX_XML_BYTES, "a parameter set (.ssv)", SspError))
     except (ET.ParseError, OSError) as e:
         raise SspError(f"{origin}: not a readable parameter set (.ssv): {e}") from None
     if root.tag != f"{{{NS['ssv']}}}ParameterSet":
@@ -314,3 +316,51 @@ def _check_connections(ssp_path, system: System, system_connectors: dict | None 
         if sk not in sources or ek not in sinks:
             raise SspError(f"{ssp_path}: connection {name} must go from an output to an input (SSP 1.0, 5.3.5: "
                            f"from a source connector to a sink), not from {sk!r} to {ek!r}")
+
+
+def require_carcosim_system(system: System, ssp_path) -> None:
+    """Refuse a system that is not carcosim's (its components must be ``plant`` and ``controller``): a foreign
+    .ssp is valid input to ``carcosim validate``, not to the commands that run the paper's loop.
+
+    Parameters
+    ----------
+    system : System
+        As :func:`read_system` returns it.
+    ssp_path : path
+        Its file, for the message.
+
+    Raises
+    ------
+    SspError
+        Other components.
+    """
+    from .write import COMPONENTS  # the system's own definition
+
+    want = sorted(name for name, _model in COMPONENTS)
+    have = sorted(c.name for c in system.components)
+    if have != want:
+        raise SspError(f"{ssp_path}: not a carcosim system: its components are {', '.join(have) or 'none'}, where "
+                       "carcosim runs " + " and ".join(f"{n!r} ({m})" for n, m in COMPONENTS)
+                       + "; 'carcosim validate' checks any SSP")
+
+
+def check_system(ssp_path) -> None:
+    """Read the .ssp ``ssp_path`` and check that it is carcosim's system, then let it go: what a command that
+    runs it many times (a sweep, the study) does before its first run, so that a broken or foreign file is one
+    clear refusal, not a table of failed runs.
+
+    Parameters
+    ----------
+    ssp_path : path
+        The .ssp.
+
+    Raises
+    ------
+    SspError
+        As :func:`read_system`, or a system that is not carcosim's.
+    """
+    system = read_system(ssp_path)
+    try:
+        require_carcosim_system(system, ssp_path)
+    finally:
+        system.close()

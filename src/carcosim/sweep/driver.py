@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import hashlib
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..cosim import RunSettings
 from ..errors import SweepError
+from ..io.bounded import read_json
+from ..io.lock import output_lock
 from ..io.results import write_json_atomic
 from ..scenarios import BUILTIN, get_scenario
+from ..ssp import check_system
 from .executors import _dask_results, _local_results
 from .runlog import RowLog
 from .runs import columns_of
@@ -77,16 +79,21 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
     ssp_path = Path(ssp_path)
     if not ssp_path.is_file():
         raise SweepError(f"{ssp_path} does not exist: run 'carcosim build' first, or pass --ssp FILE")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_system(ssp_path)  # a broken or foreign .ssp is one refusal here, not a table of failed runs
+    with output_lock(out_dir):  # one writer per folder: a second sweep (or resume) refuses at once
+        return _run_sweep(spec, ssp_path, Path(out_dir), workers, scheduler, dask_local, progress)
+
+
+def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress) -> SweepResult:
     inputs = _input_digests(spec, ssp_path)
     record = {"spec": spec.source, "fingerprint": spec.fingerprint(), "name": spec.name, "inputs": inputs}
     record_path = out_dir / "sweep.json"
     if record_path.is_file():
         try:
-            old = json.loads(record_path.read_text())
-        except ValueError:
+            old = read_json(record_path, "a sweep record (sweep.json)", SweepError)
+        except SweepError:
             old = {}
+        old = old if isinstance(old, dict) else {}
         if old.get("fingerprint") != record["fingerprint"]:
             raise SweepError(f"{out_dir} holds another sweep ({old.get('name', '?')}); use another --out folder")
         changed = [k for k, v in inputs.items() if (old.get("inputs") or {}).get(k) != v]

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..errors import SweepError, WorkerDied
 from ..interrupts import HeldInterrupt, child_started, starting_children
+from ..io.bounded import excerpt
 from .runs import run_one
 
 
@@ -90,8 +91,9 @@ def _dask_results(todo, args, workers, scheduler):
         if scheduler:
             try:
                 client = Client(scheduler, timeout="10s")
-            except (OSError, TimeoutError) as e:
-                raise SweepError(f"cannot reach the Dask scheduler {scheduler!r}: {e}") from None
+            except (OSError, TimeoutError, ValueError, TypeError) as e:  # ValueError: an address Dask cannot parse
+                raise SweepError(f"cannot reach the Dask scheduler {excerpt(scheduler)}: {excerpt(str(e), 200)}") \
+                    from None
         else:
             from multiprocessing import resource_tracker
 

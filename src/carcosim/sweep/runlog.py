@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from ..errors import SweepError
-from ..io.atomic import atomic_file
+from ..io.atomic import atomic_file, write_text_atomic
+from ..io.bounded import MAX_TABLE_BYTES, read_bounded
 from .spec import RUNS_FILE
 
 
@@ -45,7 +46,10 @@ def read_rows(path) -> list:
         path = path / RUNS_FILE
     if not path.is_file():
         raise SweepError(f"no sweep rows at {str(path)!r}")
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = read_bounded(path, MAX_TABLE_BYTES, "a sweep's runs.csv", SweepError).decode("utf-8")
+    except UnicodeDecodeError:
+        raise SweepError(f"{path}: not UTF-8 text, so not a sweep's runs.csv") from None
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     return list(csv.DictReader(text.splitlines()))
@@ -72,16 +76,18 @@ class RowLog:
         self.columns = columns
         header = ",".join(columns) + "\n"
         self.done: dict[str, dict] = {}
+        if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
+            raise SweepError(f"{self.path} is not a regular file (a symbolic link, a folder or a device); refused")
         if self.path.is_file():
-            raw = self.path.read_bytes()
+            raw = read_bounded(self.path, MAX_TABLE_BYTES, "a sweep's runs.csv", SweepError)
             keep = raw[: raw.rfind(b"\n") + 1]  # a torn last line (killed mid-write) is dropped
             if keep and not keep.startswith(header.encode()):
                 raise SweepError(f"{self.path} has other columns than this sweep; use another --out folder")
             if len(keep) != len(raw):
-                with open(self.path, "r+b") as f:
+                with os.fdopen(os.open(self.path, os.O_RDWR | os.O_NOFOLLOW), "r+b") as f:
                     f.truncate(len(keep))
             if not keep:
-                self.path.write_text(header, encoding="utf-8")
+                write_text_atomic(self.path, header)
             for n, row in enumerate(read_rows(self.path), start=2):
                 if _damaged(row, columns):
                     print(f"carcosim: warning: {self.path} line {n} is damaged; its run will be done again",
@@ -89,8 +95,8 @@ class RowLog:
                     continue
                 self.done.setdefault(row["run"], row)
         else:
-            self.path.write_text(header, encoding="utf-8")
-        self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+            write_text_atomic(self.path, header)
+        self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC)
 
     def write(self, row: dict):
         os.write(self.fd, _line(self.columns, row).encode("utf-8"))

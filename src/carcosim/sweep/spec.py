@@ -7,11 +7,11 @@ import itertools
 import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import CarcosimError, InvalidParameter, SweepError
+from ..io.bounded import excerpt, read_toml
 from ..options import Coupling, choice
 from ..scenarios import apply_overrides, check_name, get_scenario, split_name
 
@@ -96,10 +96,7 @@ def load_spec(path) -> SweepSpec:
     path = Path(path)
     if not path.is_file():
         raise SweepError(f"sweep specification {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise SweepError(f"{path}: not a valid TOML sweep specification: {e}") from None
+    data = read_toml(path, "a valid TOML sweep specification", SweepError)
     allowed = {"name", "base", "samples", "seed", "step", "stop", "coupling", "vary", "modes", "reference_every"}
     unknown = set(data) - allowed
     if unknown:
@@ -176,13 +173,20 @@ def load_spec(path) -> SweepSpec:
                 raise bad(f"modes.{mode}: {e}") from None
             listed.append((mode, tuple(ov)))
         modes = tuple(listed)
+    in_vary = {v.name for v in varied}
+    for mode, ov in modes:
+        for inst, param, _value in ov:
+            if f"{inst}.{param}" in in_vary:
+                raise bad(f"{inst}.{param} is set in two places, vary.{inst}.{param} and modes.{mode}: the sampled "
+                          "value would replace the mode's (or the other way round), so the modes would not differ "
+                          "as written; set each parameter in one place")
     name = data.get("name", path.stem)
     if not isinstance(name, str) or not SAFE_NAME.fullmatch(name):
         raise bad(f"name must be 1-100 letters, digits, '_', '-' or '.', starting with a letter or digit (it names the "
-                  f"output folder sweep-NAME); got {name!r}")
+                  f"output folder sweep-NAME); got {excerpt(name)}")
     for mode, _ov in modes:
         if not SAFE_NAME.fullmatch(str(mode)):
-            raise bad(f"mode name {mode!r} must be 1-100 letters, digits, '_', '-' or '.' (it names runs)")
+            raise bad(f"mode name {excerpt(mode)} must be 1-100 letters, digits, '_', '-' or '.' (it names runs)")
     n_grid = math.prod(len(v.args) for v in varied if v.kind == "grid")
     if samples * n_grid * len(modes) > MAX_RUNS:
         raise bad(f"{samples} samples x {n_grid} grid points x {len(modes)} modes = {samples * n_grid * len(modes)} "

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..interrupts import import_held, pyplot
 from ..analysis import METRIC_UNITS, summary_markdown
+from ..io.atomic import save_figure, write_text_atomic
 from ..io.results import write_json_atomic
 from .runlog import read_rows
 from .spec import SUMMARY_METRICS, SweepSpec
@@ -64,7 +65,7 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
 
     write_json_atomic(out_dir / "summary.json", summary)
     _plots(out_dir, spec, ok, summary)
-    (out_dir / "summary.md").write_text(summary_markdown(summary), encoding="utf-8")
+    write_text_atomic(out_dir / "summary.md", summary_markdown(summary))
     return summary
 
 
@@ -122,7 +123,7 @@ def _plots(out_dir, spec, ok, summary):
         ax.set(title=labels[key], ylabel=f"{labels[key]} (log)")
         ax.grid(True, which="both", alpha=0.3)
     fig.suptitle(f"sweep {spec.name}: steady window (t >= 8 s), successful runs of each mode")
-    fig.savefig(out_dir / "boxplots.png", dpi=150)
+    save_figure(fig, out_dir / "boxplots.png", dpi=150)
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(6.5, 4.5), layout="constrained")
     p = summary["most_influential"]
@@ -135,5 +136,5 @@ def _plots(out_dir, spec, ok, summary):
     ax.grid(True, alpha=0.3)
     if modes and p is not None:
         ax.legend(title="mode")
-    fig.savefig(out_dir / "scatter.png", dpi=150)
+    save_figure(fig, out_dir / "scatter.png", dpi=150)
     plt.close(fig)
