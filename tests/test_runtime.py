@@ -204,7 +204,7 @@ def scrubbed_env(tmp_path):
     return {"PATH": str(empty), "HOME": str(tmp_path), "LANG": "C"}
 
 
-def run_c_host(c_host, fmu, tmp_path, steps, h, outputs, sets=(), script=None, wrapper=()):
+def run_c_host(c_host, fmu, tmp_path, steps, h, outputs, sets=(), script=None, wrapper=(), env=None):
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     folder = Path(extract(str(fmu), str(tmp_path / f"{md.modelName}-unzipped")))
@@ -213,7 +213,7 @@ def run_c_host(c_host, fmu, tmp_path, steps, h, outputs, sets=(), script=None, w
             ",".join(str(vr[n]) for n in outputs)] + [f"{vr[n]}={v!r}" for n, v in sets]
     if script:
         args += ["--script", script]
-    env = scrubbed_env(tmp_path)
+    env = {**scrubbed_env(tmp_path), "FMU_GUID": md.guid, **(env or {})}
     if wrapper:  # the wrapper (valgrind) is found by its path; it needs its own libraries
         env["PATH"] = "/usr/bin:/bin"
     return subprocess.run(args, env=env, capture_output=True, text=True, timeout=600)
@@ -265,7 +265,9 @@ def test_c_host_without_the_fmus_python_is_told_which_python_is_needed(built, c_
     current = PythonRuntime.current()
     compile_python_runtime(lib, replace(current, home=str(tmp_path / "gone" / "python")))
     args = [str(c_host), str(lib), (folder / "resources").as_uri(), "1", "0.001", "0"]
-    proc = subprocess.run(args, env=scrubbed_env(tmp_path), capture_output=True, text=True, timeout=60)
+    guid = read_model_description(str(built["CarPlant"])).guid
+    proc = subprocess.run(args, env={**scrubbed_env(tmp_path), "FMU_GUID": guid}, capture_output=True, text=True,
+                          timeout=60)
     assert proc.returncode != 0
     assert f"runs on Python {current.version} installed at {tmp_path / 'gone' / 'python'}" in proc.stderr
     assert "standard library is missing" in proc.stderr, proc.stderr

@@ -15,7 +15,7 @@ from carplant_core.params import (
     plant_params_from_values, plant_params_to_values,
 )
 from carplant_core.plant import CarPlantModel
-from carplant_core.slave_support import ensure_model, register_parameters, restore_state, save_state
+from carplant_core.slave_support import check_state, ensure_model, register_parameters, restore_state, save_state
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 INPUT_NAMES = tuple(n for n, *_ in INPUTS)
@@ -96,4 +96,16 @@ class CarPlant(Fmi2Slave):
         return save_state(self, self.parameter_names + INPUT_NAMES)
 
     def _set_fmu_state(self, state):
+        _check_state(state)  # whole, before any of it is applied
         restore_state(self, state, self.parameter_names + INPUT_NAMES, self._ensure_model)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data):
+        state = Fmi2Slave._fmu_state_from_bytes(data)
+        _check_state(state)  # a serialized state comes from outside: refused at fmi2DeSerializeFMUstate
+        return state
+
+
+def _check_state(state):
+    check_state(state, PLANT_VARIABLES, PLANT_DOMAINS, INPUT_NAMES, plant_params_from_values,
+                CarPlantModel.state_problem)

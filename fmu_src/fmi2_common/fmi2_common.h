@@ -8,6 +8,12 @@
  * whose struct begins with an unsigned tag) before including it: it then gets the shared
  * functions, among them the FMI functions whose answer does not depend on the model (the types platform, the
  * version, debug logging, the unsupported calls, the status queries).
+ *
+ * Pointers from the importer are checked before anything is read through them: the library keeps the list of the
+ * instances it created and not yet freed (its one global, behind a lock), and each instance the list of the FMU
+ * states it made. A freed or foreign instance (another FMU's, another library's) and a freed or foreign state
+ * are refused without being dereferenced: a second fmi2FreeInstance does nothing, an IsmcController call on a
+ * CarPlant instance is refused, and the states an instance still holds are freed with it.
  */
 #ifndef CARCOSIM_FMI2_COMMON_H
 #define CARCOSIM_FMI2_COMMON_H
@@ -20,8 +26,14 @@
 
 #include "fmi2Functions.h"
 
+typedef struct {
+    void **items;
+    size_t n, cap;
+} Fmi2PtrList;
+
 #define FMI2_COMMON_FIELDS                                                                                       \
     unsigned magic;                                                                                              \
+    Fmi2PtrList states; /* the FMU states this instance made and has not freed */                                \
     char *name;                                                                                                  \
     fmi2CallbackLogger logger;                                                                                   \
     fmi2ComponentEnvironment env;                                                                                \
@@ -41,6 +53,76 @@ typedef struct {
 #if !defined(INSTANCE_MAGIC) || !defined(STATE_MAGIC)
 #error "define INSTANCE_MAGIC and STATE_MAGIC (the tags of an instance and of a saved FMU state) before including fmi2_common.h with FMI2_COMMON_IMPLEMENTATION"
 #endif
+
+/* ---- what this library handed out: its live instances, and each instance's FMU states ---------------------- */
+static int ptr_list_add(Fmi2PtrList *l, void *p) {
+    if (l->n == l->cap) {
+        size_t cap = l->cap ? 2 * l->cap : 4;
+        void **items = realloc(l->items, cap * sizeof *items);
+        if (items == NULL) return -1;
+        l->items = items;
+        l->cap = cap;
+    }
+    l->items[l->n++] = p;
+    return 0;
+}
+
+static int ptr_list_has(const Fmi2PtrList *l, const void *p) {
+    for (size_t i = 0; i < l->n; i++)
+        if (l->items[i] == p) return 1;
+    return 0;
+}
+
+static int ptr_list_remove(Fmi2PtrList *l, const void *p) {
+    for (size_t i = 0; i < l->n; i++)
+        if (l->items[i] == p) {
+            l->items[i] = l->items[--l->n];
+            return 1;
+        }
+    return 0;
+}
+
+static Fmi2PtrList live_instances;
+static char live_instances_lock;
+
+static void registry_lock(void) {
+    while (__atomic_test_and_set(&live_instances_lock, __ATOMIC_ACQUIRE)) { }
+}
+
+static void registry_unlock(void) { __atomic_clear(&live_instances_lock, __ATOMIC_RELEASE); }
+
+/* A new instance, from fmi2Instantiate: 0 once it is on the list, -1 when memory is short. */
+static int fmi2_register_instance(void *c) {
+    registry_lock();
+    int rc = ptr_list_add(&live_instances, c);
+    registry_unlock();
+    return rc;
+}
+
+/* fmi2FreeInstance: 1 when c was a live instance of this library (now off the list: the caller frees it), else 0
+ * (NULL, freed already, or not this library's) and c must not be touched. */
+static int fmi2_unregister_instance(const void *c) {
+    registry_lock();
+    int was = c != NULL && ptr_list_remove(&live_instances, c);
+    if (live_instances.n == 0) {
+        free(live_instances.items);
+        live_instances.items = NULL;
+        live_instances.cap = 0;
+    }
+    registry_unlock();
+    return was;
+}
+
+static int fmi2_is_instance(const void *c) {
+    registry_lock();
+    int is = c != NULL && ptr_list_has(&live_instances, c);
+    registry_unlock();
+    return is;
+}
+
+/* Clear a tag so that the compiler keeps the store although the memory is freed next (a plain store before
+ * free() is a dead store it may remove). */
+static void fmi2_clear_tag(unsigned *tag) { *(volatile unsigned *)tag = 0; }
 
 /* ---- states of FMI 2.0 co-simulation (section 4.2.4), as bits so that each call has a mask of its states -- */
 typedef enum {
@@ -149,7 +231,7 @@ static char *mask_text(int mask, char *buf, size_t n) {
 /* The instance behind comp when `call` is allowed in its state, else NULL (and a message). */
 static Fmi2Common *fmi2_checked(fmi2Component comp, const char *call, int mask) {
     Fmi2Common *c = (Fmi2Common *)comp;
-    if (c == NULL || c->magic != INSTANCE_MAGIC) return NULL;
+    if (!fmi2_is_instance(c) || c->magic != INSTANCE_MAGIC) return NULL; /* never read through a pointer we did not hand out */
     if (!(c->state & mask)) {
         char allowed[256];
         if (c->state == S_FATAL)
@@ -196,32 +278,68 @@ static int fmi2_check_arrays(void *c, const char *call, const fmi2ValueReference
 }
 
 /* An FMU state handed back by the importer (a struct of the layer beginning with its unsigned STATE_MAGIC tag), or
- * NULL and a message when it is none: NULL, already freed, or another FMU's. */
-static void *fmi2_saved(void *c, const char *call, fmi2FMUstate s) {
-    if (s == NULL || *(const unsigned *)s != STATE_MAGIC) {
-        logf_(c, fmi2Error, "%s: not an FMU state of this FMU (NULL or already freed)", call);
+ * NULL and a message when it is none of this instance's: NULL, already freed, or another instance's or FMU's
+ * (checked against the instance's list before it is read). */
+static void *fmi2_saved(void *instance, const char *call, fmi2FMUstate s) {
+    Fmi2Common *c = (Fmi2Common *)instance;
+    if (s == NULL || !ptr_list_has(&c->states, s) || *(const unsigned *)s != STATE_MAGIC) {
+        logf_(c, fmi2Error, "%s: not an FMU state of this instance (NULL, already freed, or another instance's)",
+              call);
         return NULL;
     }
     return s;
 }
 
+/* A new zeroed FMU state of size bytes, on the instance's list (its tag is the layer's to set); NULL when memory is
+ * short. */
+static void *fmi2_new_state(void *instance, size_t size) {
+    Fmi2Common *c = (Fmi2Common *)instance;
+    void *s = calloc(1, size);
+    if (s != NULL && ptr_list_add(&c->states, s) != 0) {
+        free(s);
+        s = NULL;
+    }
+    return s;
+}
+
 /* What fmi2GetFMUstate writes into: the state the importer hands back to be overwritten (checked as above), or a
- * new zeroed one of size bytes; NULL (and a message when it is the importer's fault) when neither. */
+ * new one; NULL (and a message when it is the importer's fault) when neither. */
 static void *fmi2_state_to_fill(void *c, fmi2FMUstate *FMUstate, size_t size) {
     if (FMUstate == NULL) {
         logf_(c, fmi2Error, "fmi2GetFMUstate: FMUstate is NULL");
         return NULL;
     }
-    return *FMUstate ? fmi2_saved(c, "fmi2GetFMUstate", *FMUstate) : calloc(1, size);
+    return *FMUstate ? fmi2_saved(c, "fmi2GetFMUstate", *FMUstate) : fmi2_new_state(c, size);
 }
 
-/* The end of fmi2FreeFMUstate, once the layer has released what the state holds: its tag cleared (a second free
- * of it is refused by fmi2_saved), its memory freed, the importer's pointer reset. */
-static fmi2Status fmi2_free_state(void *state, fmi2FMUstate *FMUstate) {
-    *(unsigned *)state = 0;
+/* A state made by fmi2_new_state that the layer gives up before handing it out (a failed fmi2GetFMUstate). */
+static inline void fmi2_discard_state(void *instance, void *state) {
+    ptr_list_remove(&((Fmi2Common *)instance)->states, state);
+    free(state);
+}
+
+/* The end of fmi2FreeFMUstate, once the layer has released what the state holds: off the instance's list (a
+ * second free of it is refused by fmi2_saved), its tag cleared, its memory freed, the importer's pointer reset. */
+static fmi2Status fmi2_free_state(void *instance, void *state, fmi2FMUstate *FMUstate) {
+    ptr_list_remove(&((Fmi2Common *)instance)->states, state);
+    fmi2_clear_tag((unsigned *)state);
     free(state);
     *FMUstate = NULL;
     return fmi2OK;
+}
+
+/* fmi2FreeInstance's part for the states the instance still holds: each released by the layer's ``release``
+ * (what it holds), then freed; the list itself freed. */
+static void fmi2_free_all_states(void *instance, void (*release)(void *state)) {
+    Fmi2Common *c = (Fmi2Common *)instance;
+    for (size_t i = 0; i < c->states.n; i++) {
+        if (release != NULL) release(c->states.items[i]);
+        fmi2_clear_tag((unsigned *)c->states.items[i]);
+        free(c->states.items[i]);
+    }
+    free(c->states.items);
+    c->states.items = NULL;
+    c->states.n = c->states.cap = 0;
 }
 
 /* fmi2SetupExperiment's arguments: 0 when usable, else -1 (and a message). */

@@ -21,7 +21,9 @@ from ismccontroller_core.params import (
     CONTROLLER_DOMAINS, CONTROLLER_INPUT_VARIABLES as INPUTS, CONTROLLER_OUTPUT_VARIABLES as OUTPUTS, CONTROLLER_VARIABLES,
     ControllerParams, controller_params_from_values, controller_params_to_values,
 )
-from ismccontroller_core.slave_support import ensure_model, register_parameters, restore_state, save_state
+from ismccontroller_core.slave_support import (
+    check_state, ensure_model, real_list, register_parameters, restore_state, save_state,
+)
 
 _KINDS = {"Real": Real, "Boolean": Boolean}
 INPUT_NAMES = tuple(n for n, *_ in INPUTS)
@@ -142,7 +144,20 @@ class IsmcController(Fmi2Slave):
         return state
 
     def _set_fmu_state(self, state):
+        _check_state(state)  # whole, before any of it is applied
         self.start_time = state["__start__"]
         self.last_outputs = tuple(state["__last__"])
         restore_state(self, state, self.parameter_names + INPUT_NAMES, self._ensure_model)
         self.fresh = False
+
+    @staticmethod
+    def _fmu_state_from_bytes(data):
+        state = Fmi2Slave._fmu_state_from_bytes(data)
+        _check_state(state)  # a serialized state comes from outside: refused at fmi2DeSerializeFMUstate
+        return state
+
+
+def _check_state(state):
+    check_state(state, CONTROLLER_VARIABLES, CONTROLLER_DOMAINS, INPUT_NAMES, controller_params_from_values,
+                IsmcControllerModel.state_problem,
+                extra={"__start__": lambda v: not real_list([v], 1), "__last__": lambda v: not real_list(v, len(OUTPUTS))})

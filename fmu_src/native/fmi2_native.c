@@ -9,12 +9,14 @@
  *   (fmi2Error, the message names the variable and the value); conditions between parameters when the set is
  *   next used (fmi2EnterInitializationMode at the latest).
  * - Messages of status warning and above always reach the logger; fmi2OK messages only with logging on.
- * - No global state: any number of instances in one process. Nothing but libc and libm.
+ * - Any number of instances in one process; the one global is fmi2_common.h's list of live instances, against
+ *   which every instance pointer is checked before use. Nothing but libc and libm.
  */
+#include "guid.h" /* MODEL_GUID, MODEL_TAG */
 #define CARCOSIM_VARIABLE_TABLE
 #define FMI2_COMMON_IMPLEMENTATION
-#define INSTANCE_MAGIC 0x63636e69u /* "ccni" */
-#define STATE_MAGIC 0x63636e73u /* "ccns" */
+#define INSTANCE_MAGIC MODEL_TAG            /* each model its own (variables.h) */
+#define STATE_MAGIC (MODEL_TAG ^ 0x20202020u) /* the same letters, the other case */
 #include "fmi2_native.h"
 
 #include <math.h>
@@ -109,8 +111,13 @@ static int check_refs(Instance *c, const char *call, const fmi2ValueReference vr
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    (void)fmuGUID, (void)fmuResourceLocation, (void)visible; /* no resources needed; the GUID is not compiled in */
+    (void)fmuResourceLocation, (void)visible; /* no resources needed */
     const char *name = instanceName ? instanceName : "";
+    if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        log_raw(functions, name, fmi2Error, "fmi2Instantiate: the GUID %s is not this FMU's (%s): the model "
+                "description and the binary belong to different FMUs", fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
+        return NULL;
+    }
     if (fmuType != fmi2CoSimulation) {
         log_raw(functions, name, fmi2Error, "fmi2Instantiate: this FMU supports co-simulation only");
         return NULL;
@@ -120,6 +127,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->name = malloc(strlen(name) + 1);
     if (c->name != NULL) strcpy(c->name, name);
     if (c->name == NULL) {
+        free(c);
+        return NULL;
+    }
+    if (fmi2_register_instance(c) != 0) {
+        free(c->name);
         free(c);
         return NULL;
     }
@@ -135,8 +147,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 
 void fmi2FreeInstance(fmi2Component comp) {
     Instance *c = (Instance *)comp;
-    if (c == NULL || c->magic != INSTANCE_MAGIC) return;
-    c->magic = 0;
+    if (!fmi2_unregister_instance(c)) return; /* NULL, freed already, or not an instance of this FMU */
+    fmi2_free_all_states(c, NULL);           /* the states it still holds hold nothing else */
+    fmi2_clear_tag(&c->magic);
     free(c->name);
     free(c);
 }
@@ -356,7 +369,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
     SavedState *state = saved(c, "fmi2FreeFMUstate", *FMUstate);
     if (state == NULL) return fmi2Error;
-    return fmi2_free_state(state, FMUstate);
+    return fmi2_free_state(c, state, FMUstate);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
@@ -410,7 +423,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     fmi2Status st = restore(scratch, "fmi2DeSerializeFMUstate", &s);
     free(scratch);
     if (st != fmi2OK) return st;
-    SavedState *state = calloc(1, sizeof *state);
+    SavedState *state = fmi2_new_state(c, sizeof *state);
     if (state == NULL) return fmi2Error;
     *state = s;
     state->magic = STATE_MAGIC;

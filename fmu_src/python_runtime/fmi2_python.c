@@ -251,6 +251,16 @@ static void flush_log(Instance *c) {
     PyErr_Clear();
 }
 
+/* Whether the pending Python exception carries an fmi2_status (a refusal of the slave's, not a defect). */
+static int has_status_attribute(void) {
+    PyObject *type, *val, *tb;
+    PyErr_Fetch(&type, &val, &tb);
+    PyErr_NormalizeException(&type, &val, &tb);
+    int has = val != NULL && PyObject_HasAttr(val, s_fmi2_status);
+    PyErr_Restore(type, val, tb);
+    return has;
+}
+
 /* The pending Python exception of `call` as an FMI status: its fmi2_status attribute, else fmi2Fatal. */
 static fmi2Status python_failure(Instance *c, const char *call) {
     int interrupted = PyErr_ExceptionMatches(PyExc_KeyboardInterrupt);
@@ -416,6 +426,20 @@ static int read_module_name(const char *resources, char *name, size_t n) {
     return name[0] ? 0 : -1;
 }
 
+/* The FMU's GUID as carcosim's build wrote it beside the slave (resources/guid.txt, not part of the digest that
+ * makes the GUID); 0 when read, -1 when missing or malformed. */
+static int read_guid(const char *resources, char *guid, size_t n) {
+    char path[4096];
+    snprintf(path, sizeof path, "%s/guid.txt", resources);
+    FILE *f = fopen(path, "r");
+    if (f == NULL) return -1;
+    int ok = fgets(guid, (int)n, f) != NULL;
+    fclose(f);
+    if (!ok) return -1;
+    guid[strcspn(guid, "\r\n \t")] = '\0';
+    return guid[0] == '{' ? 0 : -1;
+}
+
 /* resources first on sys.path: the slave, its core and the copy of pythonfmu that pythonfmu's build bundles */
 static int extend_sys_path(const char *resources) {
     PyObject *path = PySys_GetObject("path"); /* borrowed */
@@ -434,7 +458,6 @@ static int extend_sys_path(const char *resources) {
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    (void)fmuGUID;
     const char *name = instanceName ? instanceName : "";
     if (fmuType != fmi2CoSimulation) {
         log_raw(functions, name, fmi2Error, "fmi2Instantiate: this FMU supports co-simulation only");
@@ -448,6 +471,19 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free(resources);
         return NULL;
     }
+    char guid[64];
+    if (read_guid(resources, guid, sizeof guid) != 0) {
+        log_raw(functions, name, fmi2Error, "fmi2Instantiate: the FMU's resources folder %s has no valid guid.txt",
+                resources);
+        free(resources);
+        return NULL;
+    }
+    if (fmuGUID == NULL || strcmp(fmuGUID, guid) != 0) {
+        log_raw(functions, name, fmi2Error, "fmi2Instantiate: the GUID %s is not this FMU's (%s): the model "
+                "description and the binary belong to different FMUs", fmuGUID ? fmuGUID : "(null)", guid);
+        free(resources);
+        return NULL;
+    }
     char err[8192];
     if (python_ready(err, sizeof err) != 0) {
         log_raw(functions, name, fmi2Error, "fmi2Instantiate: %s", err);
@@ -455,7 +491,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     Instance *c = calloc(1, sizeof *c);
-    if (c == NULL) {
+    if (c == NULL || fmi2_register_instance(c) != 0) {
+        free(c);
         free(resources);
         return NULL;
     }
@@ -488,27 +525,38 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     PyGILState_Release(g);
     if (!ok) {
+        fmi2_unregister_instance(c);
         free_variables(c);
         free(c->name);
         free(c->resources);
-        c->magic = 0;
+        fmi2_clear_tag(&c->magic);
         free(c);
         return NULL;
     }
     return c;
 }
 
+/* What a saved state holds (its Python objects), released before the state is freed; with the GIL held. */
+static void release_state(void *s) {
+    SavedState *state = (SavedState *)s;
+    Py_CLEAR(state->py);
+    Py_CLEAR(state->blob);
+}
+
 void fmi2FreeInstance(fmi2Component comp) {
     Instance *c = (Instance *)comp;
-    if (c == NULL || c->magic != INSTANCE_MAGIC) return;
-    c->magic = 0;
+    if (!fmi2_unregister_instance(c)) return; /* NULL, freed already, or not an instance of this FMU */
+    fmi2_clear_tag(&c->magic);
     if (Py_IsInitialized()) {
         PyGILState_STATE g = PyGILState_Ensure();
+        fmi2_free_all_states(c, release_state); /* the states it still holds go with it */
         Py_CLEAR(c->slave);
         Py_CLEAR(c->log_queue);
         Py_CLEAR(c->strings);
         Py_CLEAR(c->cls);
         PyGILState_Release(g);
+    } else {
+        fmi2_free_all_states(c, NULL);
     }
     free_variables(c);
     free(c->name);
@@ -824,7 +872,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     PyObject *py = PyObject_CallMethod(c->slave, "_get_fmu_state", NULL);
     if (py == NULL) {
         st = python_failure(c, "fmi2GetFMUstate");
-        if (*FMUstate == NULL) free(state);
+        if (*FMUstate == NULL) fmi2_discard_state(c, state);
     } else {
         Py_XDECREF(state->py);
         Py_CLEAR(state->blob);
@@ -860,10 +908,9 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     SavedState *state = saved(c, "fmi2FreeFMUstate", *FMUstate);
     if (state == NULL) return fmi2Error;
     PyGILState_STATE g = PyGILState_Ensure();
-    Py_CLEAR(state->py);
-    Py_CLEAR(state->blob);
+    release_state(state);
     PyGILState_Release(g);
-    return fmi2_free_state(state, FMUstate);
+    return fmi2_free_state(c, state, FMUstate);
 }
 
 /* The serialization of a state (made once, kept with it); NULL with a pending exception on failure. */
@@ -935,9 +982,11 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     PyObject *bytes = PyBytes_FromStringAndSize(serializedState + BLOB_HEADER, (Py_ssize_t)(size - BLOB_HEADER));
     PyObject *py = bytes ? PyObject_CallMethod(c->cls, "_fmu_state_from_bytes", "(O)", bytes) : NULL;
     Py_XDECREF(bytes);
-    SavedState *state = py ? calloc(1, sizeof *state) : NULL;
+    SavedState *state = py ? fmi2_new_state(c, sizeof *state) : NULL;
     if (state == NULL) {
-        if (py == NULL && !PyErr_ExceptionMatches(PyExc_KeyboardInterrupt)) {
+        if (py == NULL && has_status_attribute()) {
+            st = python_failure(c, "fmi2DeSerializeFMUstate"); /* the slave's refusal, naming the culprit */
+        } else if (py == NULL && !PyErr_ExceptionMatches(PyExc_KeyboardInterrupt)) {
             PyErr_Clear(); /* bytes that are no state of this slave: bad input, not a defect of the FMU */
             logf_(c, fmi2Error, "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%zu bytes)", size);
             st = fmi2Error;

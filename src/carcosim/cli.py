@@ -593,12 +593,12 @@ def _restore(previous: dict, ignore: bool) -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
 
-_MAX_WORD, _MAX_MESSAGE = 120, 2000
+_MAX_WORD, _MAX_MESSAGE = 120, 20000
 
 
 def _shortened(message: str) -> str:
     """An error message as the terminal should show it: any run of more than 120 characters without a space (a
-    name or value echoed from a hostile file) cut to its start and its length, the whole kept under 2000."""
+    name or value echoed from a hostile file) cut to its start and its length, the whole kept under 20000."""
     def cut(m):
         word = m.group(0)
         return f"{word[:60]}...({len(word)} characters)"

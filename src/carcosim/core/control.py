@@ -438,6 +438,23 @@ class IsmcControllerModel:
     def get_state(self):
         return [self.time, self.w1, self.dw1, self.Z[0], self.Z[1], self.started, list(self.q)]
 
+    @staticmethod
+    def state_problem(state) -> str | None:
+        """What is wrong with a saved state (:meth:`get_state`'s shape: time, w1, dw1, Z1, Z2 finite, started a
+        boolean, the pose 4 finite numbers), or None."""
+        def finite(v):
+            return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+        if not isinstance(state, list) or len(state) != 7:
+            return "it must hold time, w1, dw1, Z1, Z2, started and the pose"
+        if not all(finite(v) for v in state[:5]):
+            return "time, w1, dw1, Z1 and Z2 must be finite numbers"
+        if not isinstance(state[5], bool):
+            return "started must be true or false"
+        if not (isinstance(state[6], list) and len(state[6]) == 4 and all(finite(v) for v in state[6])):
+            return "the pose must be 4 finite numbers"
+        return None
+
     def set_state(self, state):
         self.time, self.w1, self.dw1 = float(state[0]), float(state[1]), float(state[2])
         self.Z = (float(state[3]), float(state[4]))

@@ -250,3 +250,11 @@ class CarPlantModel:
 
     def set_state(self, state):
         self.q = tuple(float(v) for v in state)
+
+    @staticmethod
+    def state_problem(state) -> str | None:
+        """What is wrong with a saved state (:meth:`get_state`'s shape: the pose, 4 finite numbers), or None."""
+        if not isinstance(state, list) or len(state) != 4 or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in state):
+            return "the pose must be 4 finite numbers"
+        return None

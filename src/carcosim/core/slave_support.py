@@ -12,10 +12,13 @@ when the set is next used, at fmi2EnterInitializationMode or fmi2ExitInitializat
 
 from __future__ import annotations
 
+import math
+
 from .errors import CarcosimError, InvalidParameter
 from .params import check_parameter
 
-__all__ = ["SlaveError", "register_parameters", "ensure_model", "save_state", "restore_state"]
+__all__ = ["SlaveError", "register_parameters", "ensure_model", "save_state", "restore_state", "check_state",
+           "real_list"]
 
 FMI2_ERROR = 3
 
@@ -128,8 +131,81 @@ def save_state(slave, names) -> dict:
     return state
 
 
+def real_list(value, n: int) -> bool:
+    """Whether ``value`` is a list of ``n`` finite numbers (no booleans): the shape of a model's saved state.
+
+    Parameters
+    ----------
+    value : object
+        What a state holds.
+    n : int
+        The length it must have.
+
+    Returns
+    -------
+    bool
+        True for such a list.
+    """
+    return (isinstance(value, list) and len(value) == n
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value))
+
+
+def check_state(state, table, domains, input_names, make_params, model_state_problem, extra=None) -> None:
+    """Refuse an FMU state (a deserialized one comes from outside) before any of it is applied: a JSON object with
+    exactly the keys :func:`save_state` writes, every parameter of its kind and within its domain, the set valid as
+    a whole, every input a number, the model's state of its shape.
+
+    Parameters
+    ----------
+    state : object
+        The candidate state.
+    table : tuple
+        The parameter rows ``(name, kind, unit, description)``.
+    domains : dict
+        ``{name: Domain}``.
+    input_names : tuple of str
+        The inputs it holds.
+    make_params : callable
+        Values to a validated parameter set (raises :class:`InvalidParameter`).
+    model_state_problem : callable
+        ``model_state_problem(saved)`` says what is wrong with a model's saved state (None when nothing is).
+    extra : dict, optional
+        ``{key: problem(value)}`` for the slave's own keys.
+
+    Raises
+    ------
+    SlaveError
+        Naming the first culprit, as the native FMUs do ("the state holds an invalid value of L").
+    """
+    extra = extra or {}
+    names = tuple(n for n, *_ in table)
+    expected = set(names) | set(input_names) | {"__model__"} | set(extra)
+    if not isinstance(state, dict) or set(state) != expected:
+        raise SlaveError("not a state of this FMU")
+    for name in names:
+        try:
+            check_parameter(table, domains, name, state[name])
+        except InvalidParameter:
+            raise SlaveError(f"the state holds an invalid value of {name}") from None
+    for name in input_names:
+        v = state[name]
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            raise SlaveError(f"the state holds an invalid value of {name}")
+    for key, problem in extra.items():
+        if problem(state[key]):
+            raise SlaveError(f"the state holds an invalid value of {key}")
+    try:
+        make_params({n: state[n] for n in names})
+    except InvalidParameter as e:
+        raise SlaveError(f"the state holds an invalid parameter set: {e}") from None
+    if state["__model__"] is not None and model_state_problem(state["__model__"]):
+        raise SlaveError(f"the state holds an invalid model state: {model_state_problem(state['__model__'])}")
+
+
 def restore_state(slave, state, names, rebuild) -> None:
     """Undo :func:`save_state`: restore ``names``, rebuild the model with ``rebuild()`` and restore its state.
+
+    Check the state first (:func:`check_state`): this applies it whole, and is not meant for one from outside.
 
     Parameters
     ----------

@@ -19,7 +19,8 @@ from ..io.archives import write_zip
 from .runtime import PythonRuntime, binary_requirements, compile_python_runtime
 from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, fmi_text, stage_sources
 
-__all__ = ["build_fmu", "build_fmus", "write_fmu_archive", "readme_html", "GUID_PLACEHOLDER"]
+__all__ = ["build_fmu", "build_fmus", "write_fmu_archive", "readme_html", "fmu_guid", "GUID_PLACEHOLDER",
+           "GUID_FILES"]
 
 def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -> bytes:
     root = ET.fromstring(xml_bytes)
@@ -142,6 +143,7 @@ def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonR
     entries["documentation/readme.md"] = readme.encode("utf-8")
     entries["documentation/index.html"] = readme_html(readme, spec.model).encode("utf-8")
     entries[md_name] = _postprocess_model_description(entries[md_name], spec, GUID_PLACEHOLDER)
+    entries["resources/guid.txt"] = (fmu_guid(entries) + "\n").encode()  # compared by the runtime at instantiation
     write_fmu_archive(dest, entries)
 
 
@@ -169,12 +171,38 @@ def _bytecode(entries: dict) -> dict:
 
 
 GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
+# the members that carry the GUID to the binary, which compares it with the importer's at fmi2Instantiate: the
+# pythonfmu flavour's runtime reads resources/guid.txt, the native flavour compiles sources/guid.h in
+GUID_FILES = ("resources/guid.txt", "sources/guid.h")
+
+
+def fmu_guid(entries: dict) -> str:
+    """The GUID of an FMU: a digest of what defines it, the model description (with :data:`GUID_PLACEHOLDER`), its
+    sources and resources; not its binaries or documentation (made from those, and measured from the binary), nor
+    the :data:`GUID_FILES` that carry it. Equal definitions, equal GUIDs, known before the binary is compiled.
+
+    Parameters
+    ----------
+    entries : dict
+        ``{member name: bytes}`` of the FMU.
+
+    Returns
+    -------
+    str
+        ``{xxxxxxxx-xxxx-xxxx-xxxx-xxxxxxxxxxxx}``.
+    """
+    digest = hashlib.sha256()
+    for name in sorted(entries):
+        if name.startswith(("binaries/", "documentation/")) or name in GUID_FILES:
+            continue
+        digest.update(name.encode() + b"\0" + entries[name] + b"\0")
+    h = digest.hexdigest()
+    return "{%s-%s-%s-%s-%s}" % (h[0:8], h[8:12], h[12:16], h[16:20], h[20:32])
 
 
 def write_fmu_archive(dest: Path, entries: dict) -> None:
     """Write the FMU ``dest`` reproducibly from ``{name: bytes}``: the model description's
-    :data:`GUID_PLACEHOLDER` becomes a digest of the whole content (equal builds, equal GUIDs), entries sorted,
-    binaries executable.
+    :data:`GUID_PLACEHOLDER` becomes :func:`fmu_guid`, entries sorted, binaries executable.
 
     Parameters
     ----------
@@ -184,11 +212,7 @@ def write_fmu_archive(dest: Path, entries: dict) -> None:
         ``{member name: bytes}``, the model description with :data:`GUID_PLACEHOLDER`.
     """
     md_name = "modelDescription.xml"
-    digest = hashlib.sha256()
-    for name in sorted(entries):
-        digest.update(name.encode() + b"\0" + entries[name] + b"\0")
-    h = digest.hexdigest()
-    guid = "{%s-%s-%s-%s-%s}" % (h[0:8], h[8:12], h[12:16], h[16:20], h[20:32])
+    guid = fmu_guid(entries)
     entries = dict(entries, **{md_name: entries[md_name].replace(GUID_PLACEHOLDER.encode(), guid.encode())})
     write_zip(dest, [(name, entries[name], 0o755 if name.startswith("binaries/") else 0o644)
                      for name in sorted(entries)])

@@ -20,11 +20,11 @@ from xml.etree import ElementTree as ET
 
 from .. import __version__
 from ..errors import CarcosimError
-from .build import GUID_PLACEHOLDER, readme_html, write_fmu_archive
+from .build import GUID_PLACEHOLDER, fmu_guid, readme_html, write_fmu_archive
 from .runtime import binary_requirements, c_compiler, fmi_headers
 from .specs import FMUS, FmuSpec, find_fmu_src
 
-__all__ = ["NATIVE_FOLDER", "SOURCE_FILES", "variables_header", "native_sources", "compile_native",
+__all__ = ["NATIVE_FOLDER", "SOURCE_FILES", "variables_header", "native_sources", "compile_native", "guid_header",
            "build_native_fmu", "build_native_fmus", "COMPILE_FLAGS"]
 
 NATIVE_FOLDER = "native"  # build/native/: the native FMUs and their .ssp
@@ -41,6 +41,12 @@ def _c_literal(text: str) -> str:
     if any(ch in text for ch in '"\\') or not text.isprintable():
         raise CarcosimError(f"a name or message unfit for C: {text!r}")
     return f'"{text}"'
+
+
+def _model_tag(model: str) -> str:
+    """A 32-bit tag of the model's instances, its name's first four letters ("CarP", "Ismc") as a C constant."""
+    letters = (model + "____")[:4].encode("ascii")
+    return f"0x{int.from_bytes(letters, 'big'):08x}u"
 
 
 def _c_double(value) -> str:
@@ -133,6 +139,27 @@ def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
     return files
 
 
+def guid_header(guid: str, model: str) -> str:
+    """``sources/guid.h``: the FMU's identity, its GUID (which fmi2Instantiate compares with the importer's) and the
+    tag of its instances (the model name's first four letters: each model its own).
+
+    Parameters
+    ----------
+    guid : str
+        The GUID (:func:`~carcosim.fmu.build.fmu_guid`).
+    model : str
+        The model's name.
+
+    Returns
+    -------
+    str
+        The header's text.
+    """
+    return ("/* The FMU's identity, written by carcosim's build: its GUID (carcosim.fmu.build.fmu_guid of its model\n"
+            " * description and sources; fmi2Instantiate refuses another) and the tag of its instances. */\n"
+            f'#define MODEL_GUID "{guid}"\n#define MODEL_TAG {_model_tag(model)}\n')
+
+
 def compile_native(sources: dict, dest: Path, model: str) -> Path:
     """Compile the native FMU's ``sources`` into the shared library ``dest`` (libc and libm only).
 
@@ -219,7 +246,12 @@ def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
     with zipfile.ZipFile(python_fmu) as z:
         python_md = z.read("modelDescription.xml")
     sources = native_sources(spec, python_md)
+    md = _native_model_description(python_md)
     entries = {f"sources/{name}": text.encode("utf-8") for name, text in sources.items()}
+    entries["modelDescription.xml"] = md
+    guid = fmu_guid(entries)  # of the definition: known before the binary, which compiles it in
+    sources["guid.h"] = guid_header(guid, spec.model)
+    entries["sources/guid.h"] = sources["guid.h"].encode("utf-8")
     with tempfile.TemporaryDirectory(prefix="carcosim-native-") as tmp:
         binary = compile_native(sources, Path(tmp) / f"{spec.model}.so", spec.model)
         entries[f"binaries/linux64/{spec.model}.so"] = binary.read_bytes()
@@ -227,7 +259,6 @@ def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
     readme = _readme(spec, req)
     entries["documentation/readme.md"] = readme.encode("utf-8")
     entries["documentation/index.html"] = readme_html(readme, f"{spec.model} (native)").encode("utf-8")
-    entries["modelDescription.xml"] = _native_model_description(python_md)
     dest = out_dir / f"{spec.model}.fmu"
     write_fmu_archive(dest, entries)
     return dest

@@ -95,6 +95,8 @@ def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> P
            f"-I{fmi_headers()}", f"-I{find_fmu_src() / 'fmi2_common'}", f"-I{python.include}",
            f"-DCARCOSIM_PYTHON_HOME={_c_string(python.home)}", f"-DCARCOSIM_PYTHON_LIBRARY={_c_string(library)}",
            f"-DCARCOSIM_RUNTIME_VERSION={_c_string(__version__)}",
+           # the source's path as fmu_src/..., not this checkout's: builds from any folder give the same bytes
+           f"-ffile-prefix-map={find_fmu_src()}=fmu_src",
            str(source), "-o", str(dest), "-Wl,-z,nodelete", "-lpthread", "-lm"]
     if python.library is not None:
         cmd += [f"-L{python.library.parent}", f"-l:{python.library.name}", "-Wl,--disable-new-dtags",

@@ -72,25 +72,27 @@ def output_lock(folder, what: str | None = None) -> Iterator[Path]:
             _HELD[key][1] -= 1
         return
     path = folder / LOCK_NAME
-    fd = _acquire(path, folder)
     try:
-        command = what or " ".join(["carcosim", *sys.argv[1:]])[:200]
-        record = f"pid {os.getpid()}: {command} (since {time.strftime('%Y-%m-%d %H:%M:%S')})\n".encode()
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, record, 0)
-        _HELD[key] = [fd, 1]
+        fd = _acquire(path, folder)
         try:
-            yield folder
+            command = what or " ".join(["carcosim", *sys.argv[1:]])[:200]
+            record = f"pid {os.getpid()}: {command} (since {time.strftime('%Y-%m-%d %H:%M:%S')})\n".encode()
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, record, 0)
+            _HELD[key] = [fd, 1]
+            try:
+                yield folder
+            finally:
+                del _HELD[key]
+                path.unlink(missing_ok=True)  # while still held: whoever opens the name next makes a new lock file
         finally:
-            del _HELD[key]
-            path.unlink(missing_ok=True)  # while still held: whoever opens the name next makes a new lock file
+            os.close(fd)  # releases the lock
     finally:
-        os.close(fd)  # releases the lock
-    if created:  # a folder made for a command that wrote nothing (refused input) does not stay behind
-        try:
-            folder.rmdir()
-        except OSError:
-            pass
+        if created:  # a folder made for a command that wrote nothing (refused input) does not stay behind
+            try:
+                folder.rmdir()
+            except OSError:
+                pass
 
 
 def _acquire(path: Path, folder: Path) -> int:

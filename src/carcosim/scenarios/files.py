@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from ..errors import OverrideError, ScenarioError
@@ -9,6 +10,8 @@ from ..ssp import read_ssv
 from .builtin import BUILTIN
 from .model import Scenario
 from .names import apply_overrides, split_name
+
+SCENARIO_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9 _.+-]{0,99}")  # it names results and figures
 
 __all__ = ["get_scenario", "load_scenario"]
 
@@ -58,8 +61,14 @@ def load_scenario(path) -> Scenario:
             overrides.extend((key, p, pv) for p, pv in v.items())
         else:
             overrides.append(split_name(key) + (v,))
+    name = data.get("name", path.stem)
+    if "name" in data and (not isinstance(name, str) or not SCENARIO_NAME.fullmatch(name)):
+        from ..io.bounded import excerpt
+
+        raise ScenarioError(f"{path}: name must be 1-100 letters, digits, spaces or '_.+-', starting with a letter or "
+                            f"digit; got {excerpt(name)}")
     try:
-        sc = apply_overrides(BUILTIN[base_name], overrides, name=str(data.get("name", path.stem)))
+        sc = apply_overrides(BUILTIN[base_name], overrides, name=name)
     except OverrideError as e:
         raise ScenarioError(f"{path}: {e}") from None
     return sc.with_settings(step=data.get("step"), stop=data.get("stop"))

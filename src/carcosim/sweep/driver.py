@@ -89,10 +89,7 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
     record = {"spec": spec.source, "fingerprint": spec.fingerprint(), "name": spec.name, "inputs": inputs}
     record_path = out_dir / "sweep.json"
     if record_path.is_file():
-        try:
-            old = read_json(record_path, "a sweep record (sweep.json)", SweepError)
-        except SweepError:
-            old = {}
+        old = read_json(record_path, "a sweep record (sweep.json)", SweepError)  # refused, with why, if unreadable
         old = old if isinstance(old, dict) else {}
         if old.get("fingerprint") != record["fingerprint"]:
             raise SweepError(f"{out_dir} holds another sweep ({old.get('name', '?')}); use another --out folder")

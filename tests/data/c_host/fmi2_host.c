@@ -10,7 +10,12 @@
  *
  * With --script, runs the FMI calls named in CALLS (comma-separated: instantiate, setup, enter, exit, step,
  * back_step, negative_step, terminate, reset, free, get, set_param, set_bad_vr) on one instance and prints each
- * call's status, one per line ("call status"): the tests' illegal call sequences, from C.
+ * call's status, one per line ("call status"): the tests' illegal call sequences, from C. The misuses a
+ * hostile or buggy importer commits: free_again (fmi2FreeInstance on the instance freed last), keep_states (two
+ * fmi2GetFMUstate never freed, left for fmi2FreeInstance), state_free_again (a state freed twice), cross (this
+ * library's fmi2DoStep and fmi2GetReal on an instance of the FMU in OTHER_LIBRARY, OTHER_RESOURCES, OTHER_GUID).
+ *
+ * The GUID passed to fmi2Instantiate is the environment's FMU_GUID.
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -55,8 +60,9 @@ int main(int argc, char **argv) {
     }
     LOAD(fmi2Instantiate) LOAD(fmi2FreeInstance) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
     LOAD(fmi2ExitInitializationMode) LOAD(fmi2DoStep) LOAD(fmi2GetReal) LOAD(fmi2SetReal) LOAD(fmi2Terminate)
-    LOAD(fmi2Reset)
+    LOAD(fmi2Reset) LOAD(fmi2GetFMUstate) LOAD(fmi2FreeFMUstate)
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    const char *guid = getenv("FMU_GUID") ? getenv("FMU_GUID") : "";
     long steps = strtol(argv[3], NULL, 10);
     double h = strtod(argv[4], NULL);
     fmi2ValueReference outs[64];
@@ -80,13 +86,13 @@ int main(int argc, char **argv) {
     }
 
     if (script) { /* one instance, the calls in order, each status printed */
-        fmi2Component c = NULL;
+        fmi2Component c = NULL, freed = NULL;
         char *calls = strdup(script);
         double t = 0.0, out[64];
         for (char *call = strtok(calls, ","); call; call = strtok(NULL, ",")) {
             int st = 0;
             if (!strcmp(call, "instantiate")) {
-                c = fmi2Instantiate("scripted", fmi2CoSimulation, "", argv[2], &cb, fmi2False, fmi2True);
+                c = fmi2Instantiate("scripted", fmi2CoSimulation, guid, argv[2], &cb, fmi2False, fmi2True);
                 st = c ? 0 : 3;
             } else if (!strcmp(call, "setup")) st = fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
             else if (!strcmp(call, "enter")) st = fmi2EnterInitializationMode(c);
@@ -102,7 +108,34 @@ int main(int argc, char **argv) {
                 t = 0.0;
             } else if (!strcmp(call, "free")) {
                 fmi2FreeInstance(c);
+                freed = c;
                 c = NULL;
+            } else if (!strcmp(call, "free_again")) fmi2FreeInstance(freed);
+            else if (!strcmp(call, "keep_states")) {
+                fmi2FMUstate a = NULL, b = NULL;
+                st = fmi2GetFMUstate(c, &a);
+                if (st == 0) st = fmi2GetFMUstate(c, &b);
+            } else if (!strcmp(call, "state_free_again")) {
+                fmi2FMUstate s = NULL, copy;
+                st = fmi2GetFMUstate(c, &s);
+                copy = s;
+                if (st == 0) st = fmi2FreeFMUstate(c, &s);
+                if (st == 0) st = fmi2FreeFMUstate(c, &copy); /* the importer's stale copy of the pointer */
+            } else if (!strcmp(call, "cross")) {
+                void *other = dlopen(getenv("OTHER_LIBRARY"), RTLD_NOW | RTLD_LOCAL);
+                if (!other) {
+                    fprintf(stderr, "dlopen other: %s\n", dlerror());
+                    return 3;
+                }
+                fmi2InstantiateTYPE *inst2 = (fmi2InstantiateTYPE *)dlsym(other, "fmi2Instantiate");
+                fmi2FreeInstanceTYPE *free2 = (fmi2FreeInstanceTYPE *)dlsym(other, "fmi2FreeInstance");
+                fmi2Component o = inst2("other", fmi2CoSimulation, getenv("OTHER_GUID"), getenv("OTHER_RESOURCES"),
+                                        &cb, fmi2False, fmi2True);
+                if (!o) return fail("the other fmi2Instantiate", -1);
+                int s1 = fmi2DoStep(o, t, h, fmi2True), s2 = fmi2GetReal(o, outs, n_out, out);
+                st = s1 > s2 ? s1 : s2;
+                free2(o);
+                dlclose(other);
             } else if (!strcmp(call, "get")) st = fmi2GetReal(c, outs, n_out, out);
             else if (!strcmp(call, "set_param")) st = fmi2SetReal(c, set_vr, (size_t)n_sets, set_value);
             else if (!strcmp(call, "set_bad_vr")) {
@@ -122,7 +155,7 @@ int main(int argc, char **argv) {
 
     char first[4096] = "", line[4096];
     for (int round = 0; round < 2; round++) {
-        fmi2Component c = fmi2Instantiate("host", fmi2CoSimulation, "", argv[2], &cb, fmi2False, fmi2True);
+        fmi2Component c = fmi2Instantiate("host", fmi2CoSimulation, guid, argv[2], &cb, fmi2False, fmi2True);
         if (!c) return fail("fmi2Instantiate", -1);
         int st;
         if ((st = fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0)) > fmi2Warning)
