@@ -336,3 +336,19 @@ def test_non_finite_input_is_discarded_and_never_passed_on(fmus):
         assert all(math.isfinite(v) for v in p.fmu.getReal([p.vr("x"), p.vr("y")]))
     finally:
         p.close()
+
+
+def test_the_runtime_binary_is_the_same_from_any_checkout_folder(tmp_path, monkeypatch):
+    """Two checkouts (or an editable and a wheel install) compile the same bytes: no path of theirs is in it."""
+    import shutil
+
+    from carcosim.fmu import runtime
+    from carcosim.fmu.specs import find_fmu_src
+
+    here = runtime.compile_python_runtime(tmp_path / "here.so")
+    elsewhere = tmp_path / "another" / "checkout" / "fmu_src"
+    shutil.copytree(find_fmu_src(), elsewhere)
+    monkeypatch.setattr(runtime, "find_fmu_src", lambda: elsewhere)
+    there = runtime.compile_python_runtime(tmp_path / "there.so")
+    assert here.read_bytes() == there.read_bytes()
+    assert str(find_fmu_src()).encode() not in here.read_bytes()

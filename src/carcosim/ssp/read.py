@@ -161,7 +161,8 @@ def read_system(ssp_path) -> System:
             step_text = fs.get("baseStepSize") if fs is not None else None
             if step_text:
                 step = float(step_text)
-        workdir = tempfile.TemporaryDirectory(prefix="carcosim-ssp-")
+        with HeldInterrupt():  # made and its clean-up registered in one piece
+            workdir = tempfile.TemporaryDirectory(prefix="carcosim-ssp-")
         components = []
         try:
             seen = set()
@@ -359,8 +360,9 @@ def check_system(ssp_path) -> None:
     SspError
         As :func:`read_system`, or a system that is not carcosim's.
     """
-    system = read_system(ssp_path)
-    try:
-        require_carcosim_system(system, ssp_path)
-    finally:
-        system.close()
+    with HeldInterrupt():  # a short read: a signal waits until its folder is gone again
+        system = read_system(ssp_path)
+        try:
+            require_carcosim_system(system, ssp_path)
+        finally:
+            system.close()
