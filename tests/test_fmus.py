@@ -352,3 +352,12 @@ def test_the_runtime_binary_is_the_same_from_any_checkout_folder(tmp_path, monke
     there = runtime.compile_python_runtime(tmp_path / "there.so")
     assert here.read_bytes() == there.read_bytes()
     assert str(find_fmu_src()).encode() not in here.read_bytes()
+
+
+def test_the_pythonfmu_fmus_claim_no_platform_nothing_here_runs(built):
+    for model in ("CarPlant", "IsmcController"):
+        with zipfile.ZipFile(built[model]) as z:
+            binaries = sorted(n for n in z.namelist() if n.startswith("binaries/"))
+            readme = z.read("documentation/readme.md").decode()
+        assert binaries == [f"binaries/linux64/{model}.so"], binaries
+        assert "Windows hosts use the native FMUs" in readme

@@ -26,6 +26,12 @@
 
 #include "fmi2Functions.h"
 
+#if defined(__MINGW32__) /* built with __USE_MINGW_ANSI_STDIO: C99 printf (%zu, %a), as on the other platforms */
+#define FMI2_PRINTF gnu_printf
+#else
+#define FMI2_PRINTF printf
+#endif
+
 typedef struct {
     void **items;
     size_t n, cap;
@@ -198,7 +204,7 @@ static void vemit(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const
 }
 
 /* A message of instance c (any instance struct beginning with FMI2_COMMON_FIELDS). */
-static void logf_(void *c, fmi2Status status, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static void logf_(void *c, fmi2Status status, const char *fmt, ...) __attribute__((format(FMI2_PRINTF, 3, 4)));
 static void logf_(void *instance, fmi2Status status, const char *fmt, ...) {
     Fmi2Common *c = (Fmi2Common *)instance;
     va_list ap;
@@ -209,7 +215,7 @@ static void logf_(void *instance, fmi2Status status, const char *fmt, ...) {
 
 /* A message before there is an instance (fmi2Instantiate). */
 static void log_raw(const fmi2CallbackFunctions *f, const char *instance, fmi2Status status, const char *fmt, ...)
-    __attribute__((format(printf, 4, 5)));
+    __attribute__((format(FMI2_PRINTF, 4, 5)));
 static void log_raw(const fmi2CallbackFunctions *f, const char *instance, fmi2Status status, const char *fmt, ...) {
     if (f == NULL) return;
     va_list ap;

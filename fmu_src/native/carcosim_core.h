@@ -15,7 +15,7 @@
 #include <stddef.h>
 
 /* Inside an FMU only the fmi2* functions are exported; a test library (CARCOSIM_CORE_EXPORT) exports these too. */
-#if !defined(__GNUC__)
+#if !defined(__GNUC__) || defined(_WIN32) /* a DLL exports only what is marked dllexport: the FMI functions */
 #define CC_API
 #elif defined(CARCOSIM_CORE_EXPORT)
 #define CC_API __attribute__((visibility("default")))

@@ -30,7 +30,7 @@
 #define CARCOSIM_VERSION "unknown"
 #endif
 
-#if defined(__GNUC__)
+#if defined(__GNUC__) && !defined(_WIN32)
 __attribute__((visibility("default")))
 #endif
 const char carcosim_runtime_info[] = "carcosim native FMI 2.0 " MODEL_NAME " " CARCOSIM_VERSION;

@@ -122,9 +122,9 @@ def _requirements_text(spec: FmuSpec, entries: dict, python: PythonRuntime, req:
         f"{sys.implementation.cache_tag}.pyc`, checked against the hash of each source as it is imported, so an "
         "edited source is compiled afresh; another Python ignores them).",
     ]
-    if any(name.startswith("binaries/win64/") for name in entries):
-        lines.append("- `binaries/win64`: pythonfmu 0.7.0's own wrapper, as pythonfmu ships it; carcosim does not "
-                     "build or test it (it lacks the state machine and reports refused values as fmi2Fatal).")
+    lines.append("- No other platform: pythonfmu's own win64 wrapper is left out (nothing here runs it, it lacks the "
+                 "state machine and reports refused values as fmi2Fatal). Windows hosts use the native FMUs of "
+                 "`carcosim build --native`; another Linux machine builds these with `carcosim build`.")
     return "\n".join(lines) + "\n"
 
 
@@ -134,7 +134,7 @@ def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonR
     with zipfile.ZipFile(built) as zin:
         entries = {i.filename: zin.read(i) for i in zin.infolist()
                    if not i.is_dir() and "__pycache__" not in i.filename
-                   and not i.filename.startswith("binaries/linux")}
+                   and not i.filename.startswith("binaries/")}  # carcosim's runtime only: a platform it runs
     entries.update(_bytecode(entries))
     entries[f"binaries/linux64/{spec.model}.so"] = binary.read_bytes()
     md_name = "modelDescription.xml"

@@ -12,7 +12,10 @@ tested bit for bit against it. The build is reproducible like the Python one.
 
 from __future__ import annotations
 
+import re
+import shutil
 import subprocess
+import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -192,6 +195,76 @@ def compile_native(sources: dict, dest: Path, model: str) -> Path:
     return Path(dest)
 
 
+# Windows, cross-compiled with mingw-w64 where it is installed (Debian: gcc-mingw-w64-x86-64); -static-libgcc: no
+# libgcc DLL; --no-insert-timestamp: reproducible bytes (a PE header holds the link time otherwise);
+# __USE_MINGW_ANSI_STDIO: mingw's C99 printf family instead of msvcrt's (which lacks %zu)
+MINGW_COMPILERS = ("x86_64-w64-mingw32-gcc", "x86_64-w64-mingw32-gcc-posix", "x86_64-w64-mingw32-gcc-win32")
+WINDOWS_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-static-libgcc",
+                 "-D__USE_MINGW_ANSI_STDIO=1", "-Wl,--no-insert-timestamp")  # ANSI stdio: C99 printf (%zu, %a)
+
+
+def mingw_compiler() -> str | None:
+    """The mingw-w64 cross compiler for 64-bit Windows on PATH, or None."""
+    return next((c for c in MINGW_COMPILERS if shutil.which(c)), None)
+
+
+def compile_native_windows(sources: dict, dest: Path, model: str, cc: str) -> Path:
+    """Cross-compile the native FMU's ``sources`` into the Windows DLL ``dest`` with the mingw-w64 compiler ``cc``.
+
+    Parameters
+    ----------
+    sources : dict
+        ``{file name: text}``, as for :func:`compile_native`.
+    dest : path
+        The DLL to write.
+    model : str
+        The model's name, for messages.
+    cc : str
+        The compiler (:func:`mingw_compiler`).
+
+    Returns
+    -------
+    Path
+        ``dest``.
+    """
+    with tempfile.TemporaryDirectory(prefix="carcosim-win64-") as tmp:
+        for name, text in sources.items():
+            (Path(tmp) / name).write_text(text, encoding="utf-8")
+        out = Path(tmp) / f"{model}.dll"
+        cmd = [cc, *WINDOWS_FLAGS, "-shared", f"-DCARCOSIM_VERSION=\"{__version__}\"", "-I.", f"-I{fmi_headers()}",
+               *SOURCE_FILES, "-o", out.name, "-s", "-lm"]
+        proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+        if proc.returncode != 0 or proc.stderr.strip():
+            raise CarcosimError(f"cross-compiling the native {model} for win64 failed:\n{' '.join(cmd)}\n"
+                                f"{proc.stdout}{proc.stderr}")
+        Path(dest).write_bytes(out.read_bytes())
+    return Path(dest)
+
+
+def dll_requirements(path: Path) -> dict:
+    """What a Windows DLL imports (``dlls``) and exports (``exports``), read with mingw's objdump; empty lists when
+    there is no objdump for PE files.
+
+    Parameters
+    ----------
+    path : path
+        The DLL.
+
+    Returns
+    -------
+    dict
+        ``{"dlls": [...], "exports": [...]}``.
+    """
+    objdump = shutil.which("x86_64-w64-mingw32-objdump") or shutil.which("objdump")
+    if objdump is None:
+        return {"dlls": [], "exports": []}
+    out = subprocess.run([objdump, "-p", str(path)], capture_output=True, text=True).stdout
+    dlls = sorted(set(re.findall(r"DLL Name: (\S+)", out)))
+    table = out.split("[Ordinal/Name Pointer] Table", 1)[1] if "[Ordinal/Name Pointer] Table" in out else ""
+    exports = sorted(set(re.findall(r"^\s*\[\s*\d+\]\s+(\w+)", table, re.M)))
+    return {"dlls": dlls, "exports": exports}
+
+
 def _native_model_description(python_md: bytes) -> bytes:
     root = ET.fromstring(python_md)
     root.set("guid", GUID_PLACEHOLDER)
@@ -209,13 +282,24 @@ def _native_model_description(python_md: bytes) -> bytes:
                                                                       xml_declaration=False) + b"\n"
 
 
-def _readme(spec: FmuSpec, req: dict) -> str:
+_WARNED_MINGW: list = []  # the note about a missing mingw-w64 is given once per process
+
+
+def _readme(spec: FmuSpec, req: dict, windows: dict | None) -> str:
     text = (find_fmu_src() / spec.folder / "readme.md").read_text(encoding="utf-8")
+    win = ([f"- `binaries/win64/{spec.model}.dll`: the same sources cross-compiled with mingw-w64 (C99, "
+            "`-ffp-contract=off`, libgcc linked statically); it imports only Windows' own "
+            f"{', '.join(windows['dlls']) or '(not measured: no objdump for PE files)'} and exports "
+            f"{len(windows['exports'])} functions, the FMI 2.0 ones and nothing else (measured from the DLL)."]
+           if windows is not None else
+           ["- No `binaries/win64`: the machine that built it had no mingw-w64 compiler; compile `sources/` on "
+            "Windows, or build again with one installed."])
     return text + "\n".join([
         "", "## This is the native flavour", "",
         f"- `binaries/linux64/{spec.model}.so`: compiled from `sources/` (C99; FMI 2.0 headers from the importer) "
         f"by carcosim {__version__}; no Python, no interpreter, nothing but "
         f"{', '.join(req['needed']) or 'libc and libm'} (glibc >= {req['glibc']}).",
+        *win,
         "- The same variables, defaults, refusals and messages as the pythonfmu flavour, and the same bits: its "
         "equations (`carcosim_core.c`) follow carcosim's Python core operation for operation.",
         f"- Another platform: compile {', '.join(SOURCE_FILES)} with `sources/` on the include path, e.g. "
@@ -252,11 +336,21 @@ def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
     guid = fmu_guid(entries)  # of the definition: known before the binary, which compiles it in
     sources["guid.h"] = guid_header(guid, spec.model)
     entries["sources/guid.h"] = sources["guid.h"].encode("utf-8")
+    mingw = mingw_compiler()
+    windows = None
     with tempfile.TemporaryDirectory(prefix="carcosim-native-") as tmp:
         binary = compile_native(sources, Path(tmp) / f"{spec.model}.so", spec.model)
         entries[f"binaries/linux64/{spec.model}.so"] = binary.read_bytes()
         req = binary_requirements(binary)
-    readme = _readme(spec, req)
+        if mingw is not None:
+            dll = compile_native_windows(sources, Path(tmp) / f"{spec.model}.dll", spec.model, mingw)
+            entries[f"binaries/win64/{spec.model}.dll"] = dll.read_bytes()
+            windows = dll_requirements(dll)
+    if mingw is None and not _WARNED_MINGW:
+        _WARNED_MINGW.append(True)
+        print("carcosim: note: no mingw-w64 compiler (x86_64-w64-mingw32-gcc): the native FMUs get no win64 binary; "
+              "'apt-get install gcc-mingw-w64-x86-64' (Debian, Ubuntu) adds one", file=sys.stderr)
+    readme = _readme(spec, req, windows)
     entries["documentation/readme.md"] = readme.encode("utf-8")
     entries["documentation/index.html"] = readme_html(readme, f"{spec.model} (native)").encode("utf-8")
     dest = out_dir / f"{spec.model}.fmu"

@@ -17,7 +17,7 @@
  *
  * The GUID passed to fmi2Instantiate is the environment's FMU_GUID.
  */
-#include <dlfcn.h>
+#include "loader.h"
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -37,7 +37,7 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
 }
 
 #define LOAD(name)                                                                                                 \
-    name##TYPE *name = (name##TYPE *)dlsym(lib, #name);                                                           \
+    name##TYPE *name = (name##TYPE *)lib_symbol(lib, #name);                                                      \
     if (!name) {                                                                                                   \
         fprintf(stderr, "missing %s\n", #name);                                                                   \
         return 3;                                                                                                  \
@@ -53,9 +53,9 @@ int main(int argc, char **argv) {
         fprintf(stderr, "usage: %s LIBRARY RESOURCE_URI STEPS H OUT_VRS [VR=VALUE ...] [--script CALLS]\n", argv[0]);
         return 2;
     }
-    void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    void *lib = lib_open(argv[1]);
     if (!lib) {
-        fprintf(stderr, "dlopen: %s\n", dlerror());
+        fprintf(stderr, "cannot load %s: %s\n", argv[1], lib_error());
         return 3;
     }
     LOAD(fmi2Instantiate) LOAD(fmi2FreeInstance) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
@@ -122,20 +122,20 @@ int main(int argc, char **argv) {
                 if (st == 0) st = fmi2FreeFMUstate(c, &s);
                 if (st == 0) st = fmi2FreeFMUstate(c, &copy); /* the importer's stale copy of the pointer */
             } else if (!strcmp(call, "cross")) {
-                void *other = dlopen(getenv("OTHER_LIBRARY"), RTLD_NOW | RTLD_LOCAL);
+                void *other = lib_open(getenv("OTHER_LIBRARY"));
                 if (!other) {
-                    fprintf(stderr, "dlopen other: %s\n", dlerror());
+                    fprintf(stderr, "cannot load the other library: %s\n", lib_error());
                     return 3;
                 }
-                fmi2InstantiateTYPE *inst2 = (fmi2InstantiateTYPE *)dlsym(other, "fmi2Instantiate");
-                fmi2FreeInstanceTYPE *free2 = (fmi2FreeInstanceTYPE *)dlsym(other, "fmi2FreeInstance");
+                fmi2InstantiateTYPE *inst2 = (fmi2InstantiateTYPE *)lib_symbol(other, "fmi2Instantiate");
+                fmi2FreeInstanceTYPE *free2 = (fmi2FreeInstanceTYPE *)lib_symbol(other, "fmi2FreeInstance");
                 fmi2Component o = inst2("other", fmi2CoSimulation, getenv("OTHER_GUID"), getenv("OTHER_RESOURCES"),
                                         &cb, fmi2False, fmi2True);
                 if (!o) return fail("the other fmi2Instantiate", -1);
                 int s1 = fmi2DoStep(o, t, h, fmi2True), s2 = fmi2GetReal(o, outs, n_out, out);
                 st = s1 > s2 ? s1 : s2;
                 free2(o);
-                dlclose(other);
+                lib_close(other);
             } else if (!strcmp(call, "get")) st = fmi2GetReal(c, outs, n_out, out);
             else if (!strcmp(call, "set_param")) st = fmi2SetReal(c, set_vr, (size_t)n_sets, set_value);
             else if (!strcmp(call, "set_bad_vr")) {
@@ -183,6 +183,6 @@ int main(int argc, char **argv) {
         }
     }
     printf("%s\n", line);
-    dlclose(lib);
+    lib_close(lib);
     return 0;
 }
