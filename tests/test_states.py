@@ -151,3 +151,47 @@ def test_an_instance_with_another_fmus_guid_is_refused(built, c_host, tmp_path):
                           env={"FMU_GUID": other})
         assert proc.stdout.split() == ["instantiate", "3"], proc.stdout + proc.stderr
         assert f"the GUID {other} is not this FMU's ({mine})" in proc.stderr, proc.stderr
+
+
+LEAKER = '''
+import sys
+from pathlib import Path
+from carcosim.cosim import Slave
+s = Slave("leaker", Path(sys.argv[1]))
+s.instantiate()
+s.enter_initialization(0.0, 1.0)
+s.exit_initialization()
+for _ in range(3):
+    s.fmu.getFMUstate()  # never freed by the importer: the instance frees them
+s.close()
+print("done")
+'''
+
+
+@pytest.mark.slow
+def test_the_pythonfmu_flavour_frees_the_states_an_instance_still_holds(built, tmp_path):
+    """Under valgrind, no block lost for good was allocated by the FMU's binary (the Python interpreter's own
+    records are left aside, as in test_runtime's valgrind test)."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "leaker.py"
+    script.write_text(LEAKER)
+    proc = subprocess.run([_valgrind()[0], "--leak-check=full", "--show-leak-kinds=definite", sys.executable,
+                           str(script), str(built["CarPlant"])], env=dict(os.environ, PYTHONMALLOC="malloc"),
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0 and "done" in proc.stdout, proc.stderr[-3000:]
+    records, current = [], None
+    for line in proc.stderr.splitlines():
+        body = line.split("== ", 1)[-1] if line.startswith("==") else line
+        if "definitely lost in loss record" in body:
+            current = [body]
+            records.append(current)
+        elif current is not None and body.strip().startswith(("at ", "by ")):
+            current.append(body)
+        else:
+            current = None
+    ours = ["\n".join(r) for r in records if any("/binaries/linux64/" in f for f in r)]
+    assert "LEAK SUMMARY" in proc.stderr or "no leaks are possible" in proc.stderr
+    assert ours == [], ours
