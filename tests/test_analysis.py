@@ -60,29 +60,22 @@ def test_bad_scenario_name_and_file(tmp_path):
 
 
 @pytest.mark.slow
-def test_demo_writes_plots_metrics_checks_and_a_verdict_per_claim(built, tmp_path):
+def test_demo_writes_plots_metrics_checks_and_a_verdict_per_claim(demo_run):
     from carcosim.analysis import CLAIMS
 
-    build = tmp_path / "build"
-    build.mkdir()
-    for k in ("CarPlant", "IsmcController", "ssp"):
-        (build / built[k].name).write_bytes(built[k].read_bytes())
-    spec = tmp_path / "tiny.toml"
-    spec.write_text('name = "tiny"\nstop = 1.0\n[vary]\n"plant.a1" = { grid = [1.0, 2.0] }\n'
-                    '[modes.vc]\n"controller.ismc" = false\n[modes.ismc]\n"controller.ismc" = true\n')
-    proc = _cli("demo", "--out", str(tmp_path / "demo"), "--build", str(build), "--quiet", "--sweep", str(spec))
+    out, proc = demo_run
     assert proc.returncode == 0, proc.stderr
-    report = (tmp_path / "demo" / "report.md").read_text()
+    report = (out / "report.md").read_text()
     assert "## Sweep `tiny`: 4 runs" in report and "(sweep-tiny/runs.csv)" in report
-    assert (tmp_path / "demo" / "sweep-tiny" / "boxplots.png").is_file()
+    assert (out / "sweep-tiny" / "boxplots.png").is_file()
     for claim in CLAIMS:
         line = next(text for text in report.splitlines() if text.startswith(f"| {claim}"))
         assert any(v in line for v in ("**reproduced**", "**partly**", "**not reproduced**"))
     for name in ("paper-vc", "paper-ismc", "nominal"):
         for f in ("results.csv", "metrics.json", "checks.json", "path.png", "states.png", "error.png",
                   "inputs.png", "sliding.png"):
-            assert (tmp_path / "demo" / name / f).is_file()
-    assert (tmp_path / "demo" / "report.html").is_file()
+            assert (out / name / f).is_file()
+    assert (out / "report.html").is_file()
 
 
 def test_declared_metric_and_check_names_are_what_a_run_produces(tmp_path):

@@ -70,6 +70,9 @@ for k in range(3):
     for n in range(20):
         for s in slaves:
             s.fmu.doStep(n * 1e-3, 1e-3)
+    for s in slaves[:2]:  # FMU states the importer never frees: carcosim's runtime frees them with the instance
+        s.fmu.getFMUstate()
+        s.fmu.getFMUstate()
     for s in slaves:
         s.close()
 for k in range(2):
@@ -133,22 +136,43 @@ def _fmu_library_errors(valgrind_log: str) -> list:
     return ["\n".join(e) for e in errors if any("/binaries/linux64/" in f for f in e)]
 
 
+def _runtime_leaks(valgrind_log: str) -> list:
+    """valgrind's blocks lost for good whose allocation passes through carcosim's runtime (CarPlant.so or
+    IsmcController.so; pythonfmu's own wrapper and the interpreter are left aside)."""
+    records, current = [], None
+    for line in valgrind_log.splitlines():
+        body = line.split("== ", 1)[-1] if line.startswith("==") else line
+        if "definitely lost in loss record" in body:
+            current = [body]
+            records.append(current)
+        elif current is not None and body.strip().startswith(("at ", "by ")):
+            current.append(body)
+        else:
+            current = None
+    return ["\n".join(r) for r in records
+            if any("/binaries/linux64/CarPlant.so" in f or "/binaries/linux64/IsmcController.so" in f for f in r)]
+
+
 @pytest.mark.slow
 def test_no_memory_error_in_any_fmu_library_under_valgrind(built, gain_fmu, tmp_path):
-    """The stress process once under valgrind: no memory error has an FMU's binary on its stack. With pythonfmu's
+    """The stress process once under valgrind: no memory error has an FMU's binary on its stack, and no block that
+    carcosim's runtime allocated is lost (the FMU states left for fmi2FreeInstance included). With pythonfmu's
     wrapper alone each FMU gave an "Invalid read ... finalizePythonInterpreter" at exit (a block freed by the C++
     static destructors), the defect behind the aborts; this test is the deterministic form of the stress test."""
     valgrind = shutil.which("valgrind")
     assert valgrind, "valgrind is needed (apt-get install valgrind; .ci/run installs it)"
     script = tmp_path / "stress.py"
     script.write_text(STRESS_PROCESS)
-    args = [valgrind, "--error-limit=no", sys.executable, str(script), str(built["CarPlant"]),
+    args = [valgrind, "--error-limit=no", "--leak-check=full", "--show-leak-kinds=definite", sys.executable,
+            str(script), str(built["CarPlant"]),
             str(built["IsmcController"]), str(gain_fmu), str(built["ssp"]), str(tmp_path / "out")]
     proc = subprocess.run(args, env=dict(os.environ, PYTHONMALLOC="malloc"), capture_output=True, text=True,
                           timeout=900)
     assert proc.returncode == 0 and "done" in proc.stdout, proc.stderr[-3000:]
     assert "ERROR SUMMARY" in proc.stderr  # valgrind really ran
     assert _fmu_library_errors(proc.stderr) == []
+    assert "LEAK SUMMARY" in proc.stderr or "no leaks are possible" in proc.stderr
+    assert _runtime_leaks(proc.stderr) == []  # the states an instance still held went with it
 
 
 INTEROP_PROCESS = '''

@@ -178,11 +178,8 @@ class _Doc(HTMLParser):
 
 
 @pytest.mark.slow
-def test_demo_report_is_html_with_tables_figures_checks_and_units(built, tmp_path):
-    build = built["ssp"].parent
-    out = tmp_path / "demo"
-    proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "demo", "--out", str(out), "--build", str(build),
-                           "--quiet"], capture_output=True, text=True, timeout=900)
+def test_demo_report_is_html_with_tables_figures_checks_and_units(demo_run):
+    out, proc = demo_run
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     page = (out / "report.html").read_text()
     doc = _Doc()
