@@ -15,6 +15,7 @@ import re
 import signal
 import sys
 import threading
+import traceback
 from pathlib import Path
 
 from . import __version__
@@ -60,6 +61,22 @@ if __name__ == "__main__":  # python -m carcosim.cli: handle the signals from th
         signal.signal(_signum, _stop)
 
 __all__ = ["main"]
+
+
+def _bars(quiet: bool) -> bool:
+    """Progress bars: only on a terminal (a log file gets no carriage-return fragments), never with --quiet;
+    CARCOSIM_PROGRESS=1 asks for them anywhere."""
+    if quiet:
+        return False
+    return os.environ.get("CARCOSIM_PROGRESS") == "1" or sys.stderr.isatty()
+
+
+def _override(text: str) -> str:
+    """One ``--set`` argument: INSTANCE.PARAM=VALUE in one word (a space instead of '=' is the usual slip)."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"takes INSTANCE.PARAM=VALUE in one argument, e.g. plant.L=1.2; got {text!r} "
+                                         "(no '=': a space instead of it?)")
+    return text
 
 
 def _positive_float(text: str) -> float:
@@ -220,10 +237,12 @@ def _default_ssp(args) -> Path:
     if args.ssp:
         return Path(args.ssp)
     native = getattr(args, "native", False)
-    ssp = _system_ssp(Path("build"), native)
+    build = getattr(args, "build", "build")
+    ssp = _system_ssp(Path(build), native)
     if not ssp.is_file():
-        raise SspError(f"{ssp} does not exist: run 'carcosim build{' --native' if native else ''}' first, or pass "
-                       "--ssp FILE")
+        out = "" if build == "build" else f" --out {build}"
+        raise SspError(f"{ssp} does not exist: run 'carcosim build{' --native' if native else ''}{out}' first, pass "
+                       "--build with the folder you built into, or --ssp FILE")
     return ssp
 
 
@@ -249,7 +268,7 @@ def cmd_run(args) -> int:
 
     # the check agrees_with_reference needs the monolithic reference: computed by a second process meanwhile
     with output_lock(out), _failed_if_interrupted(out), BackgroundReference(sc, args.coupling) as reference:
-        res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=not args.quiet,
+        res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=_bars(args.quiet),
                                                      engine=args.engine))
         print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
               f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
@@ -275,10 +294,13 @@ def cmd_check(args) -> int:
 
     if not Path(args.dir).is_dir():
         raise ResultError(f"{args.dir}: no such folder")
-    with output_lock(args.dir):  # it writes metrics.json and checks.json there
+    with output_lock(args.dir):  # a folder another command is writing is not checked halfway
         result = check_dir(args.dir)
     for c in result:
-        print(f"{'PASS' if c['pass'] else 'FAIL'} {c['name']}: value {c['value']!r}, threshold {c['threshold']!r}")
+        if c.get("applies", True):
+            print(f"{'PASS' if c['pass'] else 'FAIL'} {c['name']}: value {c['value']!r}, threshold {c['threshold']!r}")
+        else:
+            print(f"N/A  {c['name']}: {c['note']}")
     return 0 if all(c["pass"] for c in result) else 1
 
 
@@ -300,7 +322,7 @@ def cmd_study(args) -> int:
 
     ssp = _default_ssp(args)
     out = Path(args.out)
-    result = run_study(ssp, out, progress=not args.quiet)  # holds the folder (one writer)
+    result = run_study(ssp, out, progress=_bars(args.quiet))  # holds the folder (one writer)
     _print_study(result, out)
     return 0
 
@@ -341,7 +363,7 @@ def _demo(args, ssp, native_ssp) -> int:
     for name in ("paper-vc", "paper-ismc", "nominal", "matched-vc", "matched-ismc"):
         folder = out / name
         with output_lock(folder), BackgroundReference(BUILTIN[name]) as reference:  # the reference, meanwhile
-            res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=not args.quiet))
+            res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=_bars(args.quiet)))
             ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok,
                                                      columns=res.columns, reference=reference.result()))
             plot_dir(folder, title=name)
@@ -360,7 +382,7 @@ def _demo(args, ssp, native_ssp) -> int:
                                 f"{what}: v_c alone against ISMC, with the reference")
                    for what in ("paper", "matched")]
     print(f"carcosim: study: each disturbance channel and the boundary layer, on {native_ssp}")
-    study = run_study(native_ssp, out / "study", progress=not args.quiet)
+    study = run_study(native_ssp, out / "study", progress=_bars(args.quiet))
     _print_study(study, out / "study")
     md, html_path, rows = write_report(out, runs, sweep=sweep, study=(out / "study", study), comparisons=comparisons)
     for claim, _measured, verdict in rows:
@@ -395,7 +417,7 @@ def _sweep(spec, ssp, out, workers, scheduler=None, dask_local=False, quiet=Fals
              f"a Dask LocalCluster of {workers}" if dask_local else f"{workers} local process(es)")
     print(f"carcosim: sweep {spec.name}: {len(spec.modes)} mode(s) x {spec.realizations} realization(s) on {where}, "
           f"rows in {out / 'runs.csv'} (re-running resumes)")
-    res = run_sweep(spec, ssp, out, workers=workers, scheduler=scheduler, dask_local=dask_local, progress=not quiet)
+    res = run_sweep(spec, ssp, out, workers=workers, scheduler=scheduler, dask_local=dask_local, progress=_bars(quiet))
     rate = res.ran / res.wall_time if res.wall_time > 0 and res.ran else 0.0
     print(f"carcosim: {res.ran} run(s) in {res.wall_time:.1f} s ({rate:.2f} runs/s), {res.skipped} already done, "
           f"{res.failed} failed")
@@ -429,6 +451,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="show the traceback behind an error message (also: CARCOSIM_DEBUG=1)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+    def command(name, **kw):  # every command's --help opens with what it does (its line in the list)
+        kw.setdefault("description", kw.get("help", "")[:1].upper() + kw.get("help", "")[1:] + ".")
+        kw.setdefault("epilog", "Exit status: 0 done, 1 a failed simulation or check, 2 bad input, 130 Ctrl-C, "
+                                "143 SIGTERM.")
+        return sub.add_parser(name, **kw)
+
     def scenario_args(sp, default_out, ssp_default=False):
         if ssp_default:
             sp.add_argument("scenario", metavar="SCENARIO", nargs="?", default=None,
@@ -440,28 +468,30 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
         sp.add_argument("--step", type=_positive_float, help="communication step h in s (default 0.001)")
         sp.add_argument("--stop", type=_finite_float, help="stop time in s (default: the controller's tf)")
-        sp.add_argument("--set", action="append", metavar="INSTANCE.PARAM=VALUE",
+        sp.add_argument("--set", action="append", metavar="INSTANCE.PARAM=VALUE", type=_override,
                         help="override a parameter, e.g. plant.L=1.2 (repeatable)")
 
     def ssp_args(sp):
         which = sp.add_mutually_exclusive_group()
-        which.add_argument("--ssp", help="the SSP archive (default build/CarIsmc.ssp)")
+        which.add_argument("--ssp", help="the SSP archive (default BUILD/CarIsmc.ssp)")
         which.add_argument("--native", action="store_true",
-                           help="the native FMUs' build/native/CarIsmc.ssp ('carcosim build --native')")
+                           help="the native FMUs' BUILD/native/CarIsmc.ssp ('carcosim build --native')")
+        sp.add_argument("--build", default="build", metavar="BUILD",
+                        help="the folder 'carcosim build --out' wrote (default build)")
 
-    sp = sub.add_parser("reference", help="run the monolithic reference simulation (no FMU)")
+    sp = command("reference", help="run the monolithic reference simulation (no FMU)")
     scenario_args(sp, "out/reference")
     sp.add_argument("--continuous", action="store_true",
                     help="integrate in continuous time with solve_ivp instead of the sampled-data loop")
     sp.set_defaults(func=cmd_reference)
 
-    sp = sub.add_parser("build", help="build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp")
+    sp = command("build", help="build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp")
     sp.add_argument("--out", default="build", help="output folder (default build)")
     sp.add_argument("--native", action="store_true",
                     help="also build the native (C) FMUs and their .ssp into OUT/native/: no Python where they run")
     sp.set_defaults(func=cmd_build)
 
-    sp = sub.add_parser("validate", help="validate FMUs (FMI 2.0, 3.0) and SSP 1.0 systems, printing each check",
+    sp = command("validate", help="validate FMUs (FMI 2.0, 3.0) and SSP 1.0 systems, printing each check",
                         description="Check FMUs and .ssp files: the archive, the model description (fmpy's "
                                     "validation and more), the binary for this platform, and a smoke run of each "
                                     "FMU interface in a child process with a time and a memory limit, so that a "
@@ -486,7 +516,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "then smoke-run it")
     sp.set_defaults(func=cmd_validate)
 
-    sp = sub.add_parser("run", help="co-simulate a scenario on the FMUs with carcosim's master")
+    sp = command("run", help="co-simulate a scenario on the FMUs with carcosim's master")
     scenario_args(sp, "out/run", ssp_default=True)
     ssp_args(sp)
     sp.add_argument("--coupling", choices=[c.value for c in Coupling], default=Coupling.GAUSS_SEIDEL.value,
@@ -497,15 +527,15 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_run)
 
-    sp = sub.add_parser("check", help="re-evaluate the checks of a saved result folder")
+    sp = command("check", help="re-evaluate the checks of a saved result folder")
     sp.add_argument("dir", metavar="DIR", help="a folder written by 'carcosim run' or 'carcosim reference'")
     sp.set_defaults(func=cmd_check)
 
-    sp = sub.add_parser("plot", help="draw the paper's figures from a saved result folder")
+    sp = command("plot", help="draw the paper's figures from a saved result folder")
     sp.add_argument("dir", metavar="DIR", help="a folder with results.csv (the figures are written next to it)")
     sp.set_defaults(func=cmd_plot)
 
-    sp = sub.add_parser("sweep", help="Monte Carlo / grid robustness study of the FMUs (local processes or Dask)")
+    sp = command("sweep", help="Monte Carlo / grid robustness study of the FMUs (local processes or Dask)")
     sp.add_argument("spec", metavar="SPEC", help="the sweep specification (TOML), e.g. sweeps/paper-robustness.toml")
     sp.add_argument("--out", help="output folder (default out/sweep-NAME); re-running into it resumes")
     ssp_args(sp)
@@ -517,14 +547,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_sweep)
 
-    sp = sub.add_parser("study", help="which disturbances ISMC rejects and the boundary layer's trade-off: each "
+    sp = command("study", help="which disturbances ISMC rejects and the boundary layer's trade-off: each "
                                       "channel alone over a grid of amplitudes, v_c against ISMC")
     sp.add_argument("--out", default="out/study", help="output folder (default out/study)")
     ssp_args(sp)
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_study)
 
-    sp = sub.add_parser("demo", help="build if needed, run the five scenarios and the study, write plots and the "
+    sp = command("demo", help="build if needed, run the five scenarios and the study, write plots and the "
                                      "report (report.md, report.html)")
     sp.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
     sp.add_argument("--build", default="build", help="where the FMUs and the .ssp are (default build)")
@@ -614,8 +644,8 @@ def _main(argv) -> int:
     try:
         return args.func(args)
     except CarcosimError as e:
-        if debug:
-            raise
+        if debug:  # the traceback too, and the same exit status as without it
+            traceback.print_exc()
         print(f"carcosim: error: {_shortened(str(e))}", file=sys.stderr)
         return 1 if isinstance(e, SimulationError) else 2
     except BrokenPipeError:  # 'carcosim ... | head': the reader left; say nothing more, as a shell tool does
@@ -626,7 +656,7 @@ def _main(argv) -> int:
         return 141
     except OSError as e:  # an output folder that is a file, unwritable, a full disk: the environment, not a defect
         if debug:
-            raise
+            traceback.print_exc()
         where = f"{e.filename}: " if e.filename else ""
         print(f"carcosim: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2

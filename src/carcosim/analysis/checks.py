@@ -16,6 +16,8 @@ from .metrics import metrics, metrics_record, position_error
 THRESHOLDS = {"reference_agreement_m": 1e-9, "nominal_error_m": 1e-3}
 
 
+REFERENCE_KINDS = ("reference", "continuous reference")  # run.json's kind of a 'carcosim reference' folder
+
 # every check a run can have (the last two apply to ISMC and to the nominal scenario only)
 CHECK_NAMES = ("fmi_calls_ok", "all_values_finite", "agrees_with_reference", "sliding_variable_starts_at_zero",
                "nominal_error_within_1mm")
@@ -110,7 +112,18 @@ def check_dir(out_dir) -> list:
     sc, meta = _scenario_of(out_dir)
     if meta.get("status") == "failed":
         failure = meta.get("failure") or {}
-        raise ResultError(f"{out_dir}: the run failed (at t = {failure.get('time')!r} s: {failure.get('error')}); "
-                          "its rows are in results.incomplete.csv and there is nothing complete to check")
+        error = str(failure.get("error"))
+        when = "" if "at t =" in error else f"at t = {failure.get('time')!r} s: "  # the time once
+        raise ResultError(f"{out_dir}: the run failed ({when}{error}); its rows are in results.incomplete.csv and "
+                          "there is nothing complete to check")
     cols = read_results(out_dir)
-    return checks(cols, sc, meta["coupling"], meta.get("fmi_calls_ok", True))
+    result = checks(cols, sc, meta["coupling"], meta.get("fmi_calls_ok", True),
+                    with_reference=meta.get("kind") not in REFERENCE_KINDS)
+    if meta.get("kind") in REFERENCE_KINDS:  # no FMU ran, and it is the reference: those checks do not apply
+        why = {"fmi_calls_ok": "not applicable: a reference simulation calls no FMU",
+               "agrees_with_reference": "not applicable: this folder is the reference itself"}
+        result = [dict(c, applies=False, note=why["fmi_calls_ok"]) if c["name"] == "fmi_calls_ok" else c
+                  for c in result]
+        result.insert(2, {"name": "agrees_with_reference", "pass": True, "value": None, "threshold": None,
+                          "note": why["agrees_with_reference"], "applies": False})
+    return result

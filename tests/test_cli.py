@@ -1,0 +1,82 @@
+"""The command line as a newcomer meets it: no surprises in its options, messages and exit statuses."""
+
+import subprocess
+import sys
+
+import pytest
+
+CLI = [sys.executable, "-m", "carcosim.cli"]
+
+
+def _cli(*args, cwd, env=None):
+    import os
+
+    return subprocess.run(CLI + [str(a) for a in args], cwd=cwd, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, **(env or {})})
+
+
+@pytest.mark.parametrize("how", [["--debug"], []])
+def test_debugging_shows_the_traceback_and_keeps_the_exit_status(tmp_path, how):
+    env = {} if how else {"CARCOSIM_DEBUG": "1"}
+    plain = _cli("run", "nope", cwd=tmp_path)
+    debug = _cli(*how, "run", "nope", cwd=tmp_path, env=env)
+    assert plain.returncode == debug.returncode == 2
+    assert "Traceback" not in plain.stderr and "Traceback" in debug.stderr
+    assert plain.stderr.strip().splitlines()[-1] == debug.stderr.strip().splitlines()[-1]
+
+
+def test_a_space_instead_of_the_equals_sign_in_set_is_named(tmp_path):
+    proc = _cli("run", "paper-ismc", "--set", "plant.L", "1.2", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "--set: takes INSTANCE.PARAM=VALUE in one argument" in proc.stderr and "'plant.L'" in proc.stderr
+
+
+def test_no_progress_bar_when_stderr_is_no_terminal(built, tmp_path):
+    proc = _cli("run", "paper-ismc", "--ssp", built["ssp"], "--stop", "0.5", "--out", tmp_path / "o", cwd=tmp_path)
+    assert proc.returncode == 0 and "\r" not in proc.stderr and "step/s" not in proc.stderr, proc.stderr
+    asked = _cli("run", "paper-ismc", "--ssp", built["ssp"], "--stop", "0.5", "--out", tmp_path / "o", cwd=tmp_path,
+                 env={"CARCOSIM_PROGRESS": "1"})
+    assert asked.returncode == 0 and "step/s" in asked.stderr
+
+
+def test_check_on_a_reference_says_which_checks_do_not_apply(tmp_path):
+    assert _cli("reference", "paper-ismc", "--stop", "0.5", "--out", tmp_path / "r", cwd=tmp_path).returncode == 0
+    proc = _cli("check", tmp_path / "r", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert "N/A  fmi_calls_ok: not applicable: a reference simulation calls no FMU" in lines
+    assert "N/A  agrees_with_reference: not applicable: this folder is the reference itself" in lines
+    assert not any(line.startswith("PASS fmi_calls_ok") or line.startswith("PASS agrees_with") for line in lines)
+
+
+def test_check_on_a_failed_run_gives_the_time_once(built, tmp_path):
+    out = tmp_path / "o"
+    proc = _cli("run", "paper-ismc", "--ssp", built["ssp"], "--set", "plant.a4=3.0", "--stop", "3", "--out", out,
+                "--quiet", cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    check = _cli("check", out, cwd=tmp_path)
+    assert check.returncode == 2 and check.stderr.count("at t =") == 1, check.stderr
+
+
+def test_native_runs_from_the_build_folder_the_user_made(built, tmp_path):
+    import shutil
+
+    build = tmp_path / "b"
+    shutil.copytree(built["native"]["ssp"].parent, build / "native")
+    proc = _cli("run", "paper-ismc", "--native", "--build", build, "--stop", "0.5", "--out", tmp_path / "o",
+                cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    missing = _cli("run", "paper-ismc", "--native", "--build", tmp_path / "nowhere", "--out", tmp_path / "o2",
+                   cwd=tmp_path)
+    assert missing.returncode == 2 and "--build" in missing.stderr and "Traceback" not in missing.stderr
+
+
+@pytest.mark.parametrize("command", ["build", "validate", "reference", "run", "check", "plot", "sweep", "study",
+                                     "demo"])
+def test_every_command_describes_itself_in_its_help(tmp_path, command):
+    proc = _cli(command, "--help", cwd=tmp_path)
+    assert proc.returncode == 0
+    usage, _, rest = proc.stdout.partition("\n\n")
+    description = rest.split("\n\n")[0]
+    assert description and not description.startswith(("positional", "options")), proc.stdout
+    assert "Exit status:" in proc.stdout
