@@ -80,3 +80,29 @@ def test_every_command_describes_itself_in_its_help(tmp_path, command):
     description = rest.split("\n\n")[0]
     assert description and not description.startswith(("positional", "options")), proc.stdout
     assert "Exit status:" in proc.stdout
+
+
+def _shipped_ssv():
+    from pathlib import Path
+
+    return sorted((Path(__file__).resolve().parent.parent / "ssp" / "parameters").glob("*.ssv"))
+
+
+@pytest.mark.parametrize("ssv", _shipped_ssv(), ids=lambda p: p.name)
+def test_every_shipped_parameter_set_is_a_scenario_as_the_readme_says(ssv):
+    """ssp/parameters/SET.INSTANCE.ssv (bare names, SSP's convention) is the scenario SET's values for INSTANCE."""
+    from carcosim.scenarios import BUILTIN, get_scenario
+
+    set_name, instance = ssv.stem.rsplit(".", 1)
+    sc = get_scenario(ssv)
+    assert sc.values()[instance] == BUILTIN[set_name].values()[instance]
+
+
+def test_a_shipped_parameter_set_runs_through_carcosim_run(built, tmp_path):
+    ssv = next(p for p in _shipped_ssv() if p.name == "paper-vc.controller.ssv")
+    proc = _cli("run", ssv, "--ssp", built["ssp"], "--stop", "0.2", "--out", tmp_path / "o", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    bare = tmp_path / "loose.ssv"
+    bare.write_text(ssv.read_text())
+    proc = _cli("run", bare, "--ssp", built["ssp"], "--stop", "0.2", "--out", tmp_path / "o2", cwd=tmp_path)
+    assert proc.returncode == 2 and "SET.INSTANCE.ssv" in proc.stderr, proc.stderr

@@ -6,10 +6,12 @@ import re
 from pathlib import Path
 
 from ..errors import OverrideError, ScenarioError
-from ..ssp import read_ssv
+from ..ssp import COMPONENTS, read_ssv
 from .builtin import BUILTIN
 from .model import Scenario
 from .names import apply_overrides, split_name
+
+INSTANCES = tuple(name for name, _model in COMPONENTS)  # the components of carcosim's system
 
 SCENARIO_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9 _.+-]{0,99}")  # it names results and figures
 
@@ -35,9 +37,20 @@ def load_scenario(path) -> Scenario:
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     if path.suffix.lower() == ".ssv":
         values = read_ssv(path)
+        # a component's parameter set (SSP's convention, as ssp/parameters/ holds them) names its parameters bare,
+        # and says whose they are in its file name: SET.INSTANCE.ssv
+        owner = path.stem.rsplit(".", 1)[1] if "." in path.stem else None
         overrides = []
         try:
-            overrides = [split_name(full) + (v,) for full, v in values.items()]
+            for full, v in values.items():
+                if "." not in full and owner in INSTANCES:
+                    overrides.append((owner, full, v))
+                elif "." not in full:
+                    raise OverrideError(f"parameter {full!r} must be named INSTANCE.PARAM, or the file named "
+                                        f"SET.INSTANCE.ssv (INSTANCE one of {', '.join(INSTANCES)}) for a "
+                                        "component's parameter set with bare names")
+                else:
+                    overrides.append(split_name(full) + (v,))
             return apply_overrides(BUILTIN["paper-ismc"], overrides, name=path.stem)
         except OverrideError as e:
             raise ScenarioError(f"{path}: {e}") from None
