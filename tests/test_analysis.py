@@ -1,6 +1,7 @@
 """Checks that can fail, scenario files, and the CLI's result commands."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -66,7 +67,12 @@ def test_demo_writes_plots_metrics_checks_and_a_verdict_per_claim(demo_run):
     out, proc = demo_run
     assert proc.returncode == 0, proc.stderr
     report = (out / "report.md").read_text()
-    assert "## Sweep `tiny`: 4 runs" in report and "(sweep-tiny/runs.csv)" in report
+    assert "\n### Sweep `tiny`: 4 runs" in report and "(sweep-tiny/runs.csv)" in report  # under ## Robustness
+    levels = [len(line) - len(line.lstrip("#")) for line in report.splitlines() if line.startswith("#")]
+    assert levels[0] == 1 and all(b - a <= 1 for a, b in zip(levels, levels[1:], strict=False)), levels
+    page = (out / "report.html").read_text()
+    sections = re.findall(r"<h2 id='(s\d+)'>", page)
+    assert sections and all(f"<a href='#{s}'>" in page for s in sections)  # the contents link every section
     assert (out / "sweep-tiny" / "boxplots.png").is_file()
     for claim in CLAIMS:
         line = next(text for text in report.splitlines() if text.startswith(f"| {claim}"))

@@ -78,11 +78,19 @@ def _inline_html(text: str) -> str:
     return "".join(out)
 
 
+HEADINGS = ("h1", "h2", "h3", "h4")
+
+
+def demoted(blocks) -> list:
+    """``blocks`` one heading level down (h2 -> h3, ...): a part placed under a section of its own."""
+    return [(f"h{min(int(b[0][1]) + 1, 4)}", *b[1:]) if b[0] in HEADINGS else b for b in blocks]
+
+
 def render_markdown(blocks) -> str:
     out = []
     for b in blocks:
         kind = b[0]
-        if kind in ("h1", "h2", "h3"):
+        if kind in HEADINGS:
             out += ["#" * int(kind[1]) + " " + b[1], ""]
         elif kind == "p":
             out += [b[1], ""]
@@ -107,10 +115,19 @@ def render_html(blocks, title: str) -> str:
            "font-size:0.9em;vertical-align:top}th{background:#eee}img{max-width:100%;border:1px solid #ddd;"
            "margin:4px 0}code{background:#f4f4f4;padding:0 2px}.verdict{background:#f6f8ff;border-left:4px solid "
            "#36c;padding:0.5em 1em}</style></head><body>"]
+    sections = [b[1] for b in blocks if b[0] == "h2"]
+    n_section = 0
     for b in blocks:
         kind = b[0]
-        if kind in ("h1", "h2", "h3"):
+        if kind == "h2":  # each section an anchor of the contents
+            n_section += 1
+            out.append(f"<h2 id='s{n_section}'>{_inline_html(b[1])}</h2>")
+        elif kind in HEADINGS:
             out.append(f"<{kind}>{_inline_html(b[1])}</{kind}>")
+            if kind == "h1" and sections:
+                out.append("<nav><p><strong>Contents</strong></p><ol>" + "".join(
+                    f"<li><a href='#s{k}'>{_inline_html(text)}</a></li>" for k, text in enumerate(sections, 1))
+                    + "</ol></nav>")
         elif kind == "p":
             cls = " class='verdict'" if len(b) > 2 and b[2] == "verdict" else ""
             out.append(f"<p{cls}>{_inline_html(b[1])}</p>")
@@ -301,7 +318,7 @@ def write_report(out_dir, runs: dict, notes=(), sweep=None, study=None, comparis
     if sweep is not None:
         folder, summary = sweep
         prefix = f"{_rel(folder, out_dir)}/"
-        blocks += [("h2", "Robustness"), *summary_blocks(summary, prefix),
+        blocks += [("h2", "Robustness"), *demoted(summary_blocks(summary, prefix)),
                    ("links", [("every run's row", f"{prefix}runs.csv"), ("the summary", f"{prefix}summary.md")])]
     else:
         blocks += [("h2", "Robustness"), ("p", "No sweep in this report: `carcosim demo --sweep "
