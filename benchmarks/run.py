@@ -318,7 +318,9 @@ def accuracy(ssp):
                 try:
                     res = run_scenario(BUILTIN[name], ssp, None, RunSettings(coupling=coupling, step=h))
                 except SimulationError as e:  # a diverging sampled-data loop is a measurement, not a crash
-                    failures[(name, h, coupling)] = str(e).splitlines()[0] + (f" | {e.log[-1]}" if e.log else "")
+                    # the error names the call, time and quantity; the FMU's own log line (its "[DISCARD] ..."
+                    # prefix and all) stays out of the table
+                    failures[(name, h, coupling)] = str(e).splitlines()[0]
                     err[coupling] = float("nan")
                     continue
                 cols[coupling] = v = res.columns
@@ -430,11 +432,17 @@ def main(argv=None):
     ap.add_argument("--build", default=str(ROOT / "build"), help="folder of the built FMUs and .ssp")
     ap.add_argument("--skip-accuracy", action="store_true")
     ap.add_argument("--skip-sweep", action="store_true")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.md"))
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "out" / "results.md"),
+                    help="where this run's results.md and accuracy.png go (default benchmarks/out/, not tracked)")
+    ap.add_argument("--record", action="store_true",
+                    help="write the figures of record instead: benchmarks/results.md and accuracy.png (tracked)")
     ap.add_argument("--only-validate", action="store_true", help="time the validators only, print, write nothing")
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error("--repeats must be >= 1")
+    if args.record:
+        args.out = str(ROOT / "benchmarks" / "results.md")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     build = Path(args.build)
     ssp = build / "CarIsmc.ssp"
     native_ssp = build / "native" / "CarIsmc.ssp"
@@ -553,7 +561,7 @@ def main(argv=None):
         lines += ["", f"Speed-up with 2 workers: {rates[2] / rates[1]:.2f}x. Each run includes its checks, among them "
                   "the in-process reference of the same scenario."]
     if acc:
-        plot_accuracy(acc, ROOT / "benchmarks" / "accuracy.png")
+        plot_accuracy(acc, Path(args.out).parent / "accuracy.png")
         lines += ["", "## Accuracy against the continuous-time reference", "",
                   "Max position error over the run, co-simulation by carcosim's master against solve_ivp (DOP853, "
                   "rtol 1e-10) of the continuous closed loop; observed order between consecutive h.", "",
