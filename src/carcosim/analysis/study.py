@@ -242,8 +242,16 @@ def _write_csv(path: Path, rows: list) -> None:
         w.writerows(rows)
 
 
-def _plots(out: Path, grid: list, widths: list, bound: dict) -> list:
+def _plots(out: Path, grid: list, widths: list, bound: dict, width=None) -> list:
+    """channels.png and boundary_layer.png; ``width``, the boundary layer the declared rule recommends, is marked."""
     plt = pyplot()  # lazy: start-up time
+    from matplotlib.ticker import FuncFormatter
+
+    plain = FuncFormatter(lambda v, _pos: f"{v:.3g}")  # 0.114, not 1.14x10^-1, on a narrow log range
+
+    def _two_five(v, _pos):  # the minor ticks 2 and 5 of each decade labelled as plainly
+        mantissa = v / 10 ** math.floor(math.log10(v)) if v > 0 else 0.0
+        return f"{v:.3g}" if round(mantissa, 6) in (2.0, 5.0) else ""
 
     fig, axes = plt.subplots(2, 3, figsize=(13, 7.5), layout="constrained")
     for ax, ch in zip(axes.flat, CHANNELS, strict=True):
@@ -269,23 +277,30 @@ def _plots(out: Path, grid: list, widths: list, bound: dict) -> list:
     save_figure(fig, files[0], dpi=150)
     plt.close(fig)
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), layout="constrained")
+    fig, axes = plt.subplots(1, 2, figsize=(15, 5.2), layout="constrained")
     for ax, label in zip(axes, ("paper (36)", "matched delta2"), strict=True):
         rs = [r for r in widths if r["perturbation"] == label and r["status"] == "ok"]
         sm = [r for r in rs if r["controller"] == "ISMC"]
-        ax.loglog([max(r["chattering_u2_per_s"], 1e-12) for r in sm], [r["rms_position_error_m"] for r in sm],
-                  "s-", label="ISMC, boundary layer b")
-        for r in sm:
-            ax.annotate(f"b={r['boundary_layer']:g}",
-                        (max(r["chattering_u2_per_s"], 1e-12), r["rms_position_error_m"]),
-                        fontsize=7, xytext=(3, 3), textcoords="offset points")
+        xs = [max(r["chattering_u2_per_s"], 1e-12) for r in sm]
+        ax.loglog(xs, [r["rms_position_error_m"] for r in sm], "-", color="0.6", lw=1, zorder=1)
+        colors = plt.get_cmap("viridis")
+        for k, r in enumerate(sm):  # one marker and legend entry per width: labels that cannot overlap
+            ax.loglog([xs[k]], [r["rms_position_error_m"]], "o", ms=6, color=colors(k / max(1, len(sm) - 1)),
+                      label=f"ISMC, b = {r['boundary_layer']:g} 1/m", zorder=2)
+            if width is not None and r["boundary_layer"] == width:
+                ax.loglog([xs[k]], [r["rms_position_error_m"]], "o", ms=14, mfc="none", mec="red", mew=2,
+                          label=f"recommended: b = {width:g} 1/m (declared rule)", zorder=3)
         for r in (r for r in rs if r["controller"] == "v_c"):
             ax.loglog([max(r["chattering_u2_per_s"], 1e-12)], [r["rms_position_error_m"]], "*", ms=14,
-                      label="v_c alone")
+                      color="k", label="v_c alone")
+        ax.yaxis.set_major_formatter(plain)
+        lo, hi = ax.get_ylim()
+        narrow = lo > 0 and math.log10(hi / lo) < 1.0  # under a decade: every minor tick labelled
+        ax.yaxis.set_minor_formatter(plain if narrow else FuncFormatter(_two_five))
         ax.set(xlabel=f"chattering of u2 [{METRIC_UNITS['chattering_u2_per_s']}]",
                ylabel="steady RMS position error [m]", title=f"{label}: accuracy against chattering")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     files.append(out / "boundary_layer.png")
     save_figure(fig, files[1], dpi=150)
     plt.close(fig)
@@ -337,7 +352,7 @@ def _run_study(ssp, out: Path, progress) -> dict:
     _write_csv(out / "channels.csv", grid)
     _write_csv(out / "boundary_layer.csv", widths)
     write_json_atomic(out / "study.json", result)
-    _plots(out, grid, widths, bound)
+    _plots(out, grid, widths, bound, width)
     return result
 
 

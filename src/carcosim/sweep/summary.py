@@ -106,6 +106,16 @@ def _spearman(a, b) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
+def _unit(full_name: str) -> str:
+    """The unit of a varied parameter, INSTANCE.PARAM, from the parameter tables ('-' when it has none)."""
+    from ..core.params import CONTROLLER_VARIABLES, PLANT_VARIABLES
+
+    instance, _, name = full_name.partition(".")
+    table = PLANT_VARIABLES if instance == "plant" else CONTROLLER_VARIABLES
+    unit = next((u for n, _k, u, _d in table if n == name), "")
+    return unit if unit and unit != "1" else "-"
+
+
 def _plots(out_dir, spec, ok, summary):
     plt = pyplot()  # lazy: start-up time
 
@@ -131,8 +141,8 @@ def _plots(out_dir, spec, ok, summary):
         if p is not None:
             ax.plot([_float(r[p]) for r in ok[m]], [_float(r["rms_position_error_m"]) for r in ok[m]], "o",
                     ms=3, label=m)
-    ax.set(xlabel=p or "(nothing varied)", ylabel="steady RMS position error [m]",
-           title=f"sweep {spec.name}: RMS error against the most influential parameter, every mode")
+    ax.set(xlabel=f"{p} [{_unit(p)}]" if p else "(nothing varied) [-]", ylabel="steady RMS position error [m]",
+           title=f"sweep {spec.name}: RMS error against\nthe most influential parameter, every mode")
     ax.grid(True, alpha=0.3)
     if modes and p is not None:
         ax.legend(title="mode")
