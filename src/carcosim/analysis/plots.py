@@ -18,26 +18,33 @@ def compare_runs(path, runs: dict, title: str) -> Path:
     import numpy as np
 
     data = {label: read_results(folder) for label, folder in runs.items()}
+    # every series visible: the first run solid and drawn on top, the next ones dashed, lighter and beneath (ISMC's
+    # chattering band of u2 would otherwise hide v_c's curve, and two near-equal u1 curves be one)
+    looks = [dict(ls="-", lw=1.4, alpha=1.0, zorder=3, color="C0"), dict(ls="--", lw=1.0, alpha=0.55, zorder=2,
+                                                                          color="C1"),
+             dict(ls="-.", lw=1.0, alpha=0.55, zorder=2, color="C2"), dict(ls=":", lw=1.0, alpha=0.55, zorder=2,
+                                                                            color="C3")]
+    style = {label: looks[k % len(looks)] for k, label in enumerate(data)}
     fig, axes = plt.subplots(3, 2, figsize=(12, 10), layout="constrained")
     first = next(iter(data.values()))
     ax = axes[0, 0]
     ax.plot(first["controller.x_r"], first["controller.y_r"], "k:", lw=2, label="reference")
     for label, c in data.items():
-        ax.plot(c["plant.x"], c["plant.y"], label=label)
+        ax.plot(c["plant.x"], c["plant.y"], label=label, **style[label])
     ax.set(xlabel="x [m]", ylabel="y [m]", title="path")
     ax.axis("equal")
     ax = axes[0, 1]
     for label, c in data.items():
         e = np.hypot(c["plant.x"] - c["controller.x_r"], c["plant.y"] - c["controller.y_r"])
-        ax.semilogy(c["time"], np.maximum(e, 1e-9), label=label)
+        ax.semilogy(c["time"], np.maximum(e, 1e-9), label=label, **style[label])
     ax.set(xlabel="t [s]", ylabel="position error [m] (log)", title="position error |(x, y) - (x_r, y_r)|")
     for ax, col, unit in ((axes[1, 0], "u1", "m/s"), (axes[1, 1], "u2", "rad/s")):
         for label, c in data.items():
-            ax.plot(c["time"], c[f"controller.{col}"], label=label, lw=0.8, alpha=0.8)
+            ax.plot(c["time"], c[f"controller.{col}"], label=label, **style[label])
         ax.set(xlabel="t [s]", ylabel=f"{col} [{unit}]", title=f"input {col}")
     for ax, col in ((axes[2, 0], "s1"), (axes[2, 1], "s2")):
         for label, c in data.items():
-            ax.plot(c["time"], c[f"controller.{col}"], label=label, lw=0.8)
+            ax.plot(c["time"], c[f"controller.{col}"], label=label, **style[label])
         ax.set(xlabel="t [s]", ylabel=f"{col} [1/m]", title=f"sliding variable {col} (22)")
     for ax in axes.flat:
         ax.grid(True, which="both", alpha=0.3)
