@@ -15,7 +15,9 @@ from carplant_core.params import (
     plant_params_from_values, plant_params_to_values,
 )
 from carplant_core.plant import CarPlantModel
-from carplant_core.slave_support import check_state, ensure_model, register_parameters, restore_state, save_state
+from carplant_core.slave_support import (
+    check_state, ensure_model, register_parameters, restore_state, save_state, state_reader,
+)
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 INPUT_NAMES = tuple(n for n, *_ in INPUTS)
@@ -99,11 +101,8 @@ class CarPlant(Fmi2Slave):
         _check_state(state)  # whole, before any of it is applied
         restore_state(self, state, self.parameter_names + INPUT_NAMES, self._ensure_model)
 
-    @staticmethod
-    def _fmu_state_from_bytes(data):
-        state = Fmi2Slave._fmu_state_from_bytes(data)
-        _check_state(state)  # a serialized state comes from outside: refused at fmi2DeSerializeFMUstate
-        return state
+    # a serialized state comes from outside: checked whole at fmi2DeSerializeFMUstate
+    _fmu_state_from_bytes = staticmethod(state_reader(Fmi2Slave._fmu_state_from_bytes, lambda s: _check_state(s)))
 
 
 def _check_state(state):

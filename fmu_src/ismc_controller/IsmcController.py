@@ -22,7 +22,7 @@ from ismccontroller_core.params import (
     ControllerParams, controller_params_from_values, controller_params_to_values,
 )
 from ismccontroller_core.slave_support import (
-    check_state, ensure_model, real_list, register_parameters, restore_state, save_state,
+    check_state, ensure_model, real_list, register_parameters, restore_state, save_state, state_reader,
 )
 
 _KINDS = {"Real": Real, "Boolean": Boolean}
@@ -150,14 +150,12 @@ class IsmcController(Fmi2Slave):
         restore_state(self, state, self.parameter_names + INPUT_NAMES, self._ensure_model)
         self.fresh = False
 
-    @staticmethod
-    def _fmu_state_from_bytes(data):
-        state = Fmi2Slave._fmu_state_from_bytes(data)
-        _check_state(state)  # a serialized state comes from outside: refused at fmi2DeSerializeFMUstate
-        return state
+    # a serialized state comes from outside: checked whole at fmi2DeSerializeFMUstate
+    _fmu_state_from_bytes = staticmethod(state_reader(Fmi2Slave._fmu_state_from_bytes, lambda s: _check_state(s)))
 
 
 def _check_state(state):
     check_state(state, CONTROLLER_VARIABLES, CONTROLLER_DOMAINS, INPUT_NAMES, controller_params_from_values,
                 IsmcControllerModel.state_problem,
-                extra={"__start__": lambda v: not real_list([v], 1), "__last__": lambda v: not real_list(v, len(OUTPUTS))})
+                extra={"__start__": lambda v: not real_list([v], 1),
+                       "__last__": lambda v: not real_list(v, len(OUTPUTS))})

@@ -18,7 +18,7 @@ from .errors import CarcosimError, InvalidParameter
 from .params import check_parameter
 
 __all__ = ["SlaveError", "register_parameters", "ensure_model", "save_state", "restore_state", "check_state",
-           "real_list"]
+           "real_list", "state_reader"]
 
 FMI2_ERROR = 3
 
@@ -223,3 +223,26 @@ def restore_state(slave, state, names, rebuild) -> None:
     slave.model = None
     if state["__model__"] is not None:
         rebuild().set_state(state["__model__"])
+
+
+def state_reader(parse, check):
+    """A slave's ``_fmu_state_from_bytes``: ``parse`` (pythonfmu's) then ``check`` the whole state, so that a
+    serialized state from outside is refused at fmi2DeSerializeFMUstate, before anything uses it.
+
+    Parameters
+    ----------
+    parse : callable
+        Bytes to the state (pythonfmu's JSON reading).
+    check : callable
+        Raises :class:`SlaveError` for a state that is not whole and valid.
+
+    Returns
+    -------
+    callable
+        ``from_bytes(data) -> state``.
+    """
+    def from_bytes(data):
+        state = parse(data)
+        check(state)
+        return state
+    return from_bytes

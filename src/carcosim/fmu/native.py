@@ -180,17 +180,22 @@ def compile_native(sources: dict, dest: Path, model: str) -> Path:
     Path
         ``dest``.
     """
-    cc = c_compiler("the native FMUs")
+    return _compile(sources, dest, f"compiling the native {model}", c_compiler("the native FMUs"),
+                    [*COMPILE_FLAGS, "-shared"], ["-lm", "-Wl,--no-undefined"])
+
+
+def _compile(sources: dict, dest: Path, what: str, cc: str, flags: list, libraries: list) -> Path:
+    """Compile ``sources`` in a private folder with relative names (no temporary path ends up in the binary, so
+    builds are reproducible) into ``dest``; any diagnostic is an error naming ``what``."""
     with tempfile.TemporaryDirectory(prefix="carcosim-native-") as tmp:
         for name, text in sources.items():
             (Path(tmp) / name).write_text(text, encoding="utf-8")
-        out = Path(tmp) / f"{model}.so"
-        # relative source names: no temporary path ends up in the binary
-        cmd = [cc, *COMPILE_FLAGS, "-shared", f"-DCARCOSIM_VERSION=\"{__version__}\"", "-I.", f"-I{fmi_headers()}",
-               *SOURCE_FILES, "-o", out.name, "-s", "-lm", "-Wl,--no-undefined"]
+        out = Path(tmp) / Path(dest).name
+        cmd = [cc, *flags, f"-DCARCOSIM_VERSION=\"{__version__}\"", "-I.", f"-I{fmi_headers()}", *SOURCE_FILES,
+               "-o", out.name, "-s", *libraries]
         proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         if proc.returncode != 0 or proc.stderr.strip():
-            raise CarcosimError(f"compiling the native {model} failed:\n{' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
+            raise CarcosimError(f"{what} failed:\n{' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
         Path(dest).write_bytes(out.read_bytes())
     return Path(dest)
 
@@ -227,18 +232,8 @@ def compile_native_windows(sources: dict, dest: Path, model: str, cc: str) -> Pa
     Path
         ``dest``.
     """
-    with tempfile.TemporaryDirectory(prefix="carcosim-win64-") as tmp:
-        for name, text in sources.items():
-            (Path(tmp) / name).write_text(text, encoding="utf-8")
-        out = Path(tmp) / f"{model}.dll"
-        cmd = [cc, *WINDOWS_FLAGS, "-shared", f"-DCARCOSIM_VERSION=\"{__version__}\"", "-I.", f"-I{fmi_headers()}",
-               *SOURCE_FILES, "-o", out.name, "-s", "-lm"]
-        proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
-        if proc.returncode != 0 or proc.stderr.strip():
-            raise CarcosimError(f"cross-compiling the native {model} for win64 failed:\n{' '.join(cmd)}\n"
-                                f"{proc.stdout}{proc.stderr}")
-        Path(dest).write_bytes(out.read_bytes())
-    return Path(dest)
+    return _compile(sources, dest, f"cross-compiling the native {model} for win64", cc, [*WINDOWS_FLAGS, "-shared"],
+                    ["-lm"])
 
 
 def dll_requirements(path: Path) -> dict:
