@@ -122,7 +122,9 @@ def test_a_reference_folder_can_be_checked(tmp_path):
     assert ref.returncode == 0, ref.stderr
     assert json.loads((tmp_path / "ref" / "run.json").read_text())["kind"] == "reference"
     check = subprocess.run(cli + ["check", str(tmp_path / "ref")], capture_output=True, text=True)
-    assert check.returncode == 0 and "PASS agrees_with_reference" in check.stdout, check.stdout + check.stderr
+    assert check.returncode == 0 and "PASS all_values_finite" in check.stdout, check.stdout + check.stderr
+    # a reference is not compared with itself, and it calls no FMU: those checks say they do not apply
+    assert "N/A  agrees_with_reference" in check.stdout and "N/A  fmi_calls_ok" in check.stdout
 
 
 def test_a_reference_into_a_run_folder_leaves_none_of_the_run(built, tmp_path):

@@ -154,10 +154,16 @@ def _children_of(proc, n, timeout=60):
     deadline = time.time() + timeout
     while time.time() < deadline:
         try:
-            kids = [c for c in psutil.Process(proc.pid).children(recursive=True)
-                    if "python" in c.name().lower() and "resource_tracker" not in " ".join(c.cmdline())]
-        except psutil.NoSuchProcess:
+            candidates = psutil.Process(proc.pid).children(recursive=True)
+        except psutil.NoSuchProcess:  # the command itself has ended
             return []
+        kids = []
+        for c in candidates:
+            try:  # a child that ends while it is looked at is no worker
+                if "python" in c.name().lower() and "resource_tracker" not in " ".join(c.cmdline()):
+                    kids.append(c)
+            except psutil.NoSuchProcess:
+                continue
         if len(kids) >= n:
             return kids
         time.sleep(0.001)
