@@ -142,9 +142,11 @@ def test_planted_links_at_the_old_temporary_names_change_nothing(built, tmp_path
     args = {"run": ["run", "paper-ismc", "--ssp", built["ssp"], "--stop", "0.05", "--quiet"],
             "reference": ["reference", "paper-ismc", "--stop", "0.05"],
             "sweep": ["sweep", spec, "--ssp", built["ssp"], "--quiet"],
-            "study": ["study", "--ssp", tmp_path / "garbage.ssp"]}[command]
-    (tmp_path / "garbage.ssp").write_text("garbage")
-    _cli(*args, "--out", out, cwd=tmp_path)
+            "study": ["study", "--ssp", built["native"]["ssp"], "--quiet"]}[command]
+    proc = _cli(*args, "--out", out, cwd=tmp_path, timeout=900)
+    assert proc.returncode in (0, 1), proc.stderr  # it ran and wrote its files (1: a check or prediction failed)
+    assert (out / {"run": "results.csv", "reference": "results.csv", "sweep": "runs.csv",
+                   "study": "study.json"}[command]).is_file()
     assert target.read_text() == "keep"
     assert not any(p.is_symlink() and p.resolve() != target for p in out.iterdir())
     assert not list(out.glob(".*.part"))  # no temporary file of ours left
