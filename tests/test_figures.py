@@ -72,10 +72,11 @@ def captured(monkeypatch):
 
     for module in (plots, study, summary, atomic):
         monkeypatch.setattr(module, "save_figure", keep)
+    close = plt.close
     monkeypatch.setattr(plt, "close", lambda *a, **k: None)  # kept for the checks, closed below
     yield figures
     for _name, fig in figures:
-        fig.clf()
+        close(fig)
 
 
 @pytest.mark.slow

@@ -79,7 +79,7 @@ def test_fmu_member_outside_its_folder_is_refused_and_nothing_extracted(tmp_path
 
 
 BOMB_READER = textwrap.dedent('''
-    import resource, sys, time
+    import sys, time
     from carcosim.errors import SspError
     from carcosim.ssp import read_system
     from carcosim.io.archives import extract_archive
@@ -92,7 +92,10 @@ BOMB_READER = textwrap.dedent('''
     except SspError as e:
         print("refused:", e)
     print("seconds", time.perf_counter() - t)
-    print("maxrss_mb", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    # this program's own peak: VmHWM of its address space (ru_maxrss would carry over the peak of the process
+    # that forked it, a test runner of any size, across the exec)
+    hwm = next(line for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+    print("maxrss_mb", int(hwm.split()[1]) / 1024)
 ''')
 
 
