@@ -21,7 +21,6 @@ What fails an FMU, and what is a warning:
 
 from __future__ import annotations
 
-import os
 import shutil
 import tempfile
 from pathlib import Path, PurePosixPath
@@ -116,8 +115,10 @@ def _structure_problems(root) -> list:
         n = len(root.findall("ModelVariables/ScalarVariable"))
         for kind in ("Outputs", "Derivatives", "InitialUnknowns"):
             for u in structure.findall(f"{kind}/Unknown"):
-                problems += _indices(u, "index", n, kind)
-                problems += _indices(u, "dependencies", n, kind, many=True)
+                for attr, many in (("index", False), ("dependencies", True)):
+                    problems += [f"ModelStructure/{kind}/Unknown index={u.get('index')!r}: {attr} {token!r} is no "
+                                 f"variable (the model has {n} ScalarVariables, numbered from 1; FMI 2.0, 2.2.8)"
+                                 for token in _bad_references(u, attr, range(1, n + 1), many)]
                 deps, kinds = (u.get("dependencies") or "").split(), u.get("dependenciesKind")
                 if kinds is not None and len(kinds.split()) != len(deps):
                     problems.append(f"ModelStructure/{kind}/Unknown index={u.get('index')!r}: {len(deps)} "
@@ -132,35 +133,27 @@ def _structure_problems(root) -> list:
             except ValueError:
                 pass
         for u in structure:
-            tag = u.tag
             for attr, many in (("valueReference", False), ("dependencies", True)):
-                for text in (u.get(attr) or "").split() if many else [u.get(attr)]:
-                    if text is None:
-                        continue
-                    try:
-                        ok = int(text) in refs
-                    except ValueError:
-                        ok = False
-                    if not ok:
-                        problems.append(f"ModelStructure/{tag} valueReference={u.get('valueReference')!r}: "
-                                        f"{attr} {text!r} is the value reference of no variable (FMI 3.0, 2.4.8)")
+                problems += [f"ModelStructure/{u.tag} valueReference={u.get('valueReference')!r}: {attr} {token!r} "
+                             "is the value reference of no variable (FMI 3.0, 2.4.8)"
+                             for token in _bad_references(u, attr, refs, many)]
     return problems
 
 
-def _indices(u, attr, n, kind, many=False) -> list:
+def _bad_references(u, attr: str, valid, many: bool) -> list:
+    """The tokens of ``u``'s attribute ``attr`` (one, or with ``many`` a list) that are no integer in ``valid``."""
     text = u.get(attr)
     if text is None:
         return []
-    out = []
+    bad = []
     for token in text.split() if many else [text]:
         try:
-            ok = 1 <= int(token) <= n
+            ok = int(token) in valid
         except ValueError:
             ok = False
         if not ok:
-            out.append(f"ModelStructure/{kind}/Unknown index={u.get('index')!r}: {attr} {token!r} is no variable "
-                       f"(the model has {n} ScalarVariables, numbered from 1; FMI 2.0, 2.2.8)")
-    return out
+            bad.append(token)
+    return bad
 
 
 def _read_description(path: Path):
@@ -208,7 +201,7 @@ def _compile(marker, unzipdir: str) -> dict:
 
 # --- the checks ---------------------------------------------------------------------------------------------------
 
-def check_fmu(path, options: ValidateOptions | None = None, scratch=None) -> Checks:
+def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
     """Every check of an FMU, passed or not (see the module's documentation for what each one means).
 
     In order, a failed one stopping those that need it: ``archive``, ``model description`` (well-formed, an
@@ -222,8 +215,6 @@ def check_fmu(path, options: ValidateOptions | None = None, scratch=None) -> Che
         The .fmu.
     options : ValidateOptions, optional
         Smoke run or not, its time and memory limits, compiling source FMUs (default: smoke run, 60 s, 2 GiB).
-    scratch : path, optional
-        A private folder to extract into (default: a new one in TMPDIR, removed afterwards).
 
     Returns
     -------
@@ -294,10 +285,9 @@ def check_fmu(path, options: ValidateOptions | None = None, scratch=None) -> Che
                     "carcosim does not have: static checks only")
     if not options.smoke or not runnable:
         return out
-    own_scratch = scratch is None
-    work = Path(tempfile.mkdtemp(prefix="carcosim-validate-")) if own_scratch else Path(scratch)
+    work = Path(tempfile.mkdtemp(prefix="carcosim-validate-"))  # private; the FMU and the children's logs
     try:
-        unzipdir = work / f"fmu-{os.getpid()}-{len(os.listdir(work))}"
+        unzipdir = work / "fmu"
         unzipdir.mkdir(mode=0o700)
         try:
             extract_archive(path, unzipdir)
@@ -326,9 +316,8 @@ def check_fmu(path, options: ValidateOptions | None = None, scratch=None) -> Che
                 status, detail = "fail", _describe(outcome, "the smoke run")
             out.add(f"smoke run ({label})", status, detail, outcome.log)
     finally:
-        if own_scratch:
-            with HeldInterrupt():  # a signal delivered inside rmtree would leave the folder half removed
-                shutil.rmtree(work, ignore_errors=True)
+        with HeldInterrupt():  # a signal delivered inside rmtree would leave the folder half removed
+            shutil.rmtree(work, ignore_errors=True)
     return out
 
 
