@@ -27,18 +27,29 @@ def _check(name, passed, value, threshold, note=""):
     return {"name": name, "pass": bool(passed), "value": value, "threshold": threshold, "note": note}
 
 
+def _not_applicable(name, why):
+    return {"name": name, "pass": True, "value": None, "threshold": None, "note": f"not applicable: {why}",
+            "applies": False}
+
+
 def checks(cols, scenario, coupling="gauss-seidel", fmi_calls_ok=True, reference=None,
-           with_reference: bool = True) -> list:
+           with_reference: bool = True, of_reference: bool = False) -> list:
     """Pass/fail checks of a run, each with its measured value and threshold.
 
     ``reference``: the monolithic reference's columns when the caller has them (else computed here);
-    ``with_reference=False`` leaves ``agrees_with_reference`` out (a sweep's declared subset, ``reference_every``).
+    ``with_reference=False`` leaves ``agrees_with_reference`` out (a sweep's declared subset, ``reference_every``);
+    ``of_reference``: the columns are the reference's own (``carcosim reference``), so the FMI check and the
+    comparison with the reference do not apply and say so (``applies`` false).
     """
-
-    out = [_check("fmi_calls_ok", fmi_calls_ok, fmi_calls_ok, True, "every FMU call returned OK or warning")]
+    if of_reference:
+        out = [_not_applicable("fmi_calls_ok", "a reference simulation calls no FMU")]
+    else:
+        out = [_check("fmi_calls_ok", fmi_calls_ok, fmi_calls_ok, True, "every FMU call returned OK or warning")]
     finite = all(bool(np.all(np.isfinite(v))) for v in cols.values())
     out.append(_check("all_values_finite", finite, finite, True))
-    if with_reference:
+    if of_reference:
+        out.append(_not_applicable("agrees_with_reference", "this folder is the reference itself"))
+    elif with_reference:
         out.append(_reference_check(cols, scenario, coupling, reference))
     if scenario.controller.ismc:
         s0 = [float(cols["controller.s1"][0]), float(cols["controller.s2"][0])]
@@ -117,13 +128,5 @@ def check_dir(out_dir) -> list:
         raise ResultError(f"{out_dir}: the run failed ({when}{error}); its rows are in results.incomplete.csv and "
                           "there is nothing complete to check")
     cols = read_results(out_dir)
-    result = checks(cols, sc, meta["coupling"], meta.get("fmi_calls_ok", True),
-                    with_reference=meta.get("kind") not in REFERENCE_KINDS)
-    if meta.get("kind") in REFERENCE_KINDS:  # no FMU ran, and it is the reference: those checks do not apply
-        why = {"fmi_calls_ok": "not applicable: a reference simulation calls no FMU",
-               "agrees_with_reference": "not applicable: this folder is the reference itself"}
-        result = [dict(c, applies=False, note=why["fmi_calls_ok"]) if c["name"] == "fmi_calls_ok" else c
-                  for c in result]
-        result.insert(2, {"name": "agrees_with_reference", "pass": True, "value": None, "threshold": None,
-                          "note": why["agrees_with_reference"], "applies": False})
-    return result
+    return checks(cols, sc, meta["coupling"], meta.get("fmi_calls_ok", True),
+                  of_reference=meta.get("kind") in REFERENCE_KINDS)
