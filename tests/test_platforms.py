@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from fmpy import extract, read_model_description
 
-from carcosim.fmu.native import SOURCE_FILES, dll_requirements, mingw_compiler
+from carcosim.fmu.native import COMPILE_FLAGS, SOURCE_FILES, dll_requirements, mingw_compiler
 from carcosim.fmu.runtime import fmi_headers
 
 HERE = Path(__file__).resolve().parent
@@ -137,9 +137,9 @@ def test_the_state_machine_holds_in_the_win64_dll(built, tmp_path, wine_env, mod
 # --- aarch64 Linux ----------------------------------------------------------------------------------------------
 
 def _aarch64_library(folder, model, dest):
-    """The FMU's own sources/ compiled for aarch64 (as its readme says: C99, no fused multiply-add)."""
-    proc = subprocess.run([AARCH64_CC, "-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden",
-                           "-shared", "-I.", f"-I{fmi_headers()}", *SOURCE_FILES, "-o", str(dest), "-lm"],
+    """The FMU's own sources/ compiled for aarch64 with the flags of the linux64 build (C99, no fused multiply-add)."""
+    proc = subprocess.run([AARCH64_CC, *COMPILE_FLAGS, "-shared", "-I.", f"-I{fmi_headers()}", *SOURCE_FILES,
+                           "-o", str(dest), "-lm"],
                           cwd=folder / "sources", capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     return dest

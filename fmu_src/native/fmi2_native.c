@@ -15,7 +15,7 @@
 #include "guid.h" /* MODEL_GUID, MODEL_TAG */
 #define CARCOSIM_VARIABLE_TABLE
 #define FMI2_COMMON_IMPLEMENTATION
-#define INSTANCE_MAGIC MODEL_TAG            /* each model its own (variables.h) */
+#define INSTANCE_MAGIC MODEL_TAG            /* each model its own (guid.h) */
 #define STATE_MAGIC (MODEL_TAG ^ 0x20202020u) /* the same letters, the other case */
 #include "fmi2_native.h"
 

@@ -411,15 +411,21 @@ static char *uri_to_path(const char *uri) {
     return out;
 }
 
-static int read_module_name(const char *resources, char *name, size_t n) {
+/* The first line of the resource `file`, without its line end and trailing blanks; 0 when read, -1 when not. */
+static int read_resource_line(const char *resources, const char *file, char *line, size_t n) {
     char path[4096];
-    snprintf(path, sizeof path, "%s/slavemodule.txt", resources);
+    snprintf(path, sizeof path, "%s/%s", resources, file);
     FILE *f = fopen(path, "r");
     if (f == NULL) return -1;
-    int ok = fgets(name, (int)n, f) != NULL;
+    int ok = fgets(line, (int)n, f) != NULL;
     fclose(f);
     if (!ok) return -1;
-    name[strcspn(name, "\r\n \t")] = '\0';
+    line[strcspn(line, "\r\n \t")] = '\0';
+    return 0;
+}
+
+static int read_module_name(const char *resources, char *name, size_t n) {
+    if (read_resource_line(resources, "slavemodule.txt", name, n) != 0) return -1;
     for (const char *s = name; *s; s++)
         if (!(*s == '_' || (*s >= '0' && *s <= '9') || (*s >= 'a' && *s <= 'z') || (*s >= 'A' && *s <= 'Z')))
             return -1;
@@ -429,15 +435,7 @@ static int read_module_name(const char *resources, char *name, size_t n) {
 /* The FMU's GUID as carcosim's build wrote it beside the slave (resources/guid.txt, not part of the digest that
  * makes the GUID); 0 when read, -1 when missing or malformed. */
 static int read_guid(const char *resources, char *guid, size_t n) {
-    char path[4096];
-    snprintf(path, sizeof path, "%s/guid.txt", resources);
-    FILE *f = fopen(path, "r");
-    if (f == NULL) return -1;
-    int ok = fgets(guid, (int)n, f) != NULL;
-    fclose(f);
-    if (!ok) return -1;
-    guid[strcspn(guid, "\r\n \t")] = '\0';
-    return guid[0] == '{' ? 0 : -1;
+    return read_resource_line(resources, "guid.txt", guid, n) == 0 && guid[0] == '{' ? 0 : -1;
 }
 
 /* resources first on sys.path: the slave, its core and the copy of pythonfmu that pythonfmu's build bundles */

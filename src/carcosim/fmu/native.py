@@ -204,8 +204,10 @@ def _compile(sources: dict, dest: Path, what: str, cc: str, flags: list, librari
 # libgcc DLL; --no-insert-timestamp: reproducible bytes (a PE header holds the link time otherwise);
 # __USE_MINGW_ANSI_STDIO: mingw's C99 printf family instead of msvcrt's (which lacks %zu)
 MINGW_COMPILERS = ("x86_64-w64-mingw32-gcc", "x86_64-w64-mingw32-gcc-posix", "x86_64-w64-mingw32-gcc-win32")
-WINDOWS_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-static-libgcc",
-                 "-D__USE_MINGW_ANSI_STDIO=1", "-Wl,--no-insert-timestamp")  # ANSI stdio: C99 printf (%zu, %a)
+# the same flags as on Linux (the same bits: no fused multiply-add), less those a DLL has no use for: its code is
+# position-independent anyway and it exports only what is marked dllexport
+WINDOWS_FLAGS = tuple(f for f in COMPILE_FLAGS if f not in ("-fPIC", "-fvisibility=hidden")) + (
+    "-static-libgcc", "-D__USE_MINGW_ANSI_STDIO=1", "-Wl,--no-insert-timestamp")
 
 
 def mingw_compiler() -> str | None:

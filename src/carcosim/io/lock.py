@@ -26,7 +26,7 @@ __all__ = ["output_lock", "LOCK_NAME"]
 
 LOCK_NAME = ".carcosim.lock"
 _MAX_HOLDER_BYTES = 4096
-_HELD: dict[str, list] = {}  # resolved folder -> [fd, depth] held by this process
+_HELD: dict[str, int] = {}  # resolved folder -> how many holds of this process are open on it
 
 
 def _holder(fd: int) -> str:
@@ -65,11 +65,11 @@ def output_lock(folder, what: str | None = None) -> Iterator[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     key = os.path.realpath(folder)
     if key in _HELD:
-        _HELD[key][1] += 1
+        _HELD[key] += 1
         try:
             yield folder
         finally:
-            _HELD[key][1] -= 1
+            _HELD[key] -= 1
         return
     path = folder / LOCK_NAME
     try:
@@ -79,7 +79,7 @@ def output_lock(folder, what: str | None = None) -> Iterator[Path]:
             record = f"pid {os.getpid()}: {command} (since {time.strftime('%Y-%m-%d %H:%M:%S')})\n".encode()
             os.ftruncate(fd, 0)
             os.pwrite(fd, record, 0)
-            _HELD[key] = [fd, 1]
+            _HELD[key] = 1
             try:
                 yield folder
             finally:
