@@ -27,7 +27,7 @@ def _local_results(todo, args, workers):
 
 
     # spawn: a worker starts clean (no FMU, thread or lock inherited from the parent)
-    scratch, pool, futures, finished = None, None, [], False
+    scratch, pool, finished = None, None, False
     try:
         scratch = tempfile.mkdtemp(prefix="carcosim-workers-")  # the workers' temporary files, removed at the end
         # (the pool's queues start multiprocessing's resource tracker, whose launch unblocks SIGINT and SIGTERM:
@@ -48,8 +48,9 @@ def _local_results(todo, args, workers):
             yield row
         finished = True
     finally:
-        for fut in futures:
-            fut.cancel()
+        # the queued runs are cancelled by shutdown(cancel_futures=True), in the pool's own thread: a future
+        # cancelled from here could be one that thread is marking failed after the kill below (Python 3.11 then
+        # prints an InvalidStateError traceback from that thread)
         try:
             if pool is not None:
                 if not finished:  # interrupted, terminated or broken: the workers stop now, not after their runs
