@@ -47,6 +47,6 @@ setup(cmdclass={"build_py": BuildPyWithFmuSources},
       ext_modules=[Extension("carcosim.cosim._steploop",
                              [f"src/carcosim/cosim/{n}" for n in SOURCES if n.endswith(".c")],
                              depends=[f"src/carcosim/cosim/{n}" for n in SOURCES if n.endswith(".h")], optional=True,
-                             include_dirs=["fmu_src/fmi2_headers"],
+                             include_dirs=["fmu_src/fmi2_headers", "fmu_src/fmi3_headers"],
                              define_macros=[("CARCOSIM_KERNEL_SOURCE", f'"{DIGEST}"'),
                                             ("CARCOSIM_KERNEL_ABI", ABI)])])

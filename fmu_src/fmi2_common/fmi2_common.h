@@ -24,7 +24,12 @@
 #include <stdlib.h>
 #include <string.h>
 
+#ifdef CARCOSIM_FMI2_INTERNAL /* see fmu_src/native/fmi2_native.h */
+#include "fmi2FunctionTypes.h"
+#define fmi2Version "2.0"
+#else
 #include "fmi2Functions.h"
+#endif
 
 #if defined(__MINGW32__) /* built with __USE_MINGW_ANSI_STDIO: C99 printf (%zu, %a), as on the other platforms */
 #define FMI2_PRINTF gnu_printf

@@ -33,7 +33,18 @@
 #if defined(__GNUC__) && !defined(_WIN32)
 __attribute__((visibility("default")))
 #endif
+#ifdef CARCOSIM_FMI2_INTERNAL
+const char carcosim_runtime_info[] = "carcosim native FMI 3.0 " MODEL_NAME " " CARCOSIM_VERSION;
+
+/* The environment the FMI 3.0 layer gave fmi2Instantiate, or NULL when comp is not a live instance of this library
+ * (checked before it is read, as every call here checks it). */
+void *carcosim_instance_environment(fmi2Component comp) {
+    Instance *c = (Instance *)comp;
+    return fmi2_is_instance(c) && c->magic == INSTANCE_MAGIC ? c->env : NULL;
+}
+#else
 const char carcosim_runtime_info[] = "carcosim native FMI 2.0 " MODEL_NAME " " CARCOSIM_VERSION;
+#endif
 
 static const char *TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
 static const char *CAUSALITY_NAMES[] = {"parameter", "input", "output"};

@@ -11,7 +11,13 @@
 
 #include <stddef.h>
 
+/* CARCOSIM_FMI2_INTERNAL: the FMI 2.0 layer inside the FMI 3.0 FMU (fmi3_native.c), its functions internal to the
+ * library (declared without fmi2Functions.h's export attribute; the build hides what is not exported) */
+#ifdef CARCOSIM_FMI2_INTERNAL
+#include "fmi2FunctionTypes.h"
+#else
 #include "fmi2Functions.h"
+#endif
 
 #include "carcosim_core.h"
 #include "fmi2_common.h"

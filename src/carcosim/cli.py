@@ -181,7 +181,9 @@ def cmd_build(args) -> int:
 
     with output_lock(args.out):
         paths = build_system(args.out, native=args.native)
-    for p in [v for k, v in paths.items() if k != "native"] + list(paths.get("native", {}).values()):
+    native = paths.get("native", {})
+    for p in [v for k, v in paths.items() if k != "native"] + [v for k, v in native.items() if k != "fmi3"] + \
+            list(native.get("fmi3", {}).values()):
         print(f"carcosim: wrote {p}")
     return 0
 
@@ -236,9 +238,10 @@ def _print_checks(file: str, checks: list, strict: bool) -> None:
 def _default_ssp(args) -> Path:
     if args.ssp:
         return Path(args.ssp)
-    native = getattr(args, "native", False)
+    fmi3 = getattr(args, "fmi3", False)
+    native = getattr(args, "native", False) or fmi3
     build = getattr(args, "build", "build")
-    ssp = _system_ssp(Path(build), native)
+    ssp = _system_ssp(Path(build), native, fmi3)
     if not ssp.is_file():
         out = "" if build == "build" else f" --out {build}"
         raise SspError(f"{ssp} does not exist: run 'carcosim build{' --native' if native else ''}{out}' first, pass "
@@ -246,13 +249,14 @@ def _default_ssp(args) -> Path:
     return ssp
 
 
-def _system_ssp(build: Path, native: bool) -> Path:
-    """build/CarIsmc.ssp, or build/native/CarIsmc.ssp for the native FMUs."""
+def _system_ssp(build: Path, native: bool, fmi3: bool = False) -> Path:
+    """build/CarIsmc.ssp, build/native/CarIsmc.ssp for the native FMUs, build/native/fmi3/CarIsmc.ssp for their
+    FMI 3.0 twins."""
     if not native:
         return build / "CarIsmc.ssp"
-    from .fmu.native import NATIVE_FOLDER  # lazy: the native builder is not needed to run the pythonfmu FMUs
+    from .fmu.native import FMI3_FOLDER, NATIVE_FOLDER  # lazy: not needed to run the pythonfmu FMUs
 
-    return build / NATIVE_FOLDER / "CarIsmc.ssp"
+    return build / NATIVE_FOLDER / FMI3_FOLDER / "CarIsmc.ssp" if fmi3 else build / NATIVE_FOLDER / "CarIsmc.ssp"
 
 
 def cmd_run(args) -> int:
@@ -476,6 +480,8 @@ def build_parser() -> argparse.ArgumentParser:
         which.add_argument("--ssp", help="the SSP archive (default BUILD/CarIsmc.ssp)")
         which.add_argument("--native", action="store_true",
                            help="the native FMUs' BUILD/native/CarIsmc.ssp ('carcosim build --native')")
+        which.add_argument("--fmi3", action="store_true",
+                           help="the native FMI 3.0 FMUs' BUILD/native/fmi3/CarIsmc.ssp ('carcosim build --native')")
         sp.add_argument("--build", default="build", metavar="BUILD",
                         help="the folder 'carcosim build --out' wrote (default build)")
 
@@ -488,7 +494,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp = command("build", help="build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp")
     sp.add_argument("--out", default="build", help="output folder (default build)")
     sp.add_argument("--native", action="store_true",
-                    help="also build the native (C) FMUs and their .ssp into OUT/native/: no Python where they run")
+                    help="also build the native (C) FMUs and their .ssp into OUT/native/ (no Python where they "
+                         "run), and their FMI 3.0 twins into OUT/native/fmi3/")
     sp.set_defaults(func=cmd_build)
 
     sp = command("validate", help="validate FMUs (FMI 2.0, 3.0) and SSP 1.0 systems, printing each check",

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .fmu import build_fmus
-from .fmu.native import NATIVE_FOLDER, build_native_fmus
+from .fmu.native import FMI3_FOLDER, NATIVE_FOLDER, build_native_fmus, build_native_fmus3
 from .scenarios import BUILTIN, Scenario, apply_overrides
 from .ssp import SYSTEM_NAME, read_system, require_carcosim_system, source_files, write_ssp
 
@@ -29,13 +29,14 @@ def build_system(out_dir, native: bool = False) -> dict:
     out_dir : path
         The folder to write ``CarPlant.fmu``, ``IsmcController.fmu`` and ``CarIsmc.ssp`` to.
     native : bool, optional
-        Also build the native FMUs and their ``CarIsmc.ssp`` into ``out_dir/native/``.
+        Also build the native FMUs and their ``CarIsmc.ssp`` into ``out_dir/native/``, and their FMI 3.0 twins
+        with theirs into ``out_dir/native/fmi3/``.
 
     Returns
     -------
     dict
         ``{"CarPlant": path, "IsmcController": path, "ssp": path}``, with ``"native"``: the same for the native
-        flavour when it was built.
+        flavour when it was built, with ``"fmi3"``: the same for its FMI 3.0 FMUs.
     """
     paths = build_fmus(out_dir)
     paths["ssp"] = write_ssp(Path(out_dir) / f"{SYSTEM_NAME}.ssp", paths, parameter_sets())
@@ -43,6 +44,9 @@ def build_system(out_dir, native: bool = False) -> dict:
         folder = Path(out_dir) / NATIVE_FOLDER
         nat = build_native_fmus(paths, folder)
         nat["ssp"] = write_ssp(folder / f"{SYSTEM_NAME}.ssp", nat, parameter_sets())
+        fmi3 = build_native_fmus3(nat, folder / FMI3_FOLDER)
+        fmi3["ssp"] = write_ssp(folder / FMI3_FOLDER / f"{SYSTEM_NAME}.ssp", fmi3, parameter_sets())
+        nat["fmi3"] = fmi3
         paths["native"] = nat
     return paths
 

@@ -1,9 +1,10 @@
-/* carcosim's step kernel: the master's fixed-step loop over FMI 2.0 co-simulation slaves, in C.
+/* carcosim's step kernel: the master's fixed-step loop over FMI 2.0 and FMI 3.0 co-simulation slaves, in C.
  *
  * The master (carcosim/cosim/execution.py) loads the FMUs with fmpy, instantiates and initializes them, and compiles the
  * exchange of one step into a plan: a list of operations on one row of doubles (the time, then each slave's
  * outputs and inputs). This kernel executes that plan for a range of steps, calling the FMUs' own fmi2SetReal,
- * fmi2GetReal and fmi2DoStep through the function pointers fmpy's library handle gives, and copies the row of
+ * fmi2GetReal and fmi2DoStep (an FMI 3.0 slave's fmi3SetFloat64, fmi3GetFloat64 and fmi3DoStep) through the
+ * function pointers fmpy's library handle gives, and copies the row of
  * every communication point into the caller's block. It allocates nothing, and returns at the first failed call
  * or non-finite output with enough to name the culprit; Python raises the error. cosim/execution.py holds a loop in
  * Python with the same semantics, used when this file could not be compiled.
@@ -20,17 +21,20 @@
 #include <time.h>
 
 #include "fmi2FunctionTypes.h" /* the FMI 2.0 standard's types (fmu_src/fmi2_headers): the calls the kernel makes */
+#include "fmi3FunctionTypes.h" /* and FMI 3.0's (fmu_src/fmi3_headers) */
 
-/* one slave: its instance, its three functions, the value references it exchanges and where they sit in the row */
+/* one slave: its instance, its three functions (FMI 2.0's or FMI 3.0's, by fmi_version), the value references it
+ * exchanges and where they sit in the row */
 typedef struct {
-    fmi2Component component;
-    fmi2SetRealTYPE *set_real;
-    fmi2GetRealTYPE *get_real;
-    fmi2DoStepTYPE *do_step;
-    const fmi2ValueReference *in_vr;
+    void *component;
+    void *set_real;   /* fmi2SetRealTYPE or fmi3SetFloat64TYPE */
+    void *get_real;   /* fmi2GetRealTYPE or fmi3GetFloat64TYPE */
+    void *do_step;    /* fmi2DoStepTYPE or fmi3DoStepTYPE */
+    const fmi2ValueReference *in_vr; /* fmi3ValueReference is the same 32-bit unsigned integer */
     const fmi2ValueReference *out_vr;
     int64_t n_in, n_out;
     int64_t in_off, out_off;
+    int64_t fmi_version; /* 2 or 3 */
 } cc_slave;
 
 enum { CC_COPY = 0, CC_SET = 1, CC_GET = 2, CC_STEP = 3 };
@@ -65,7 +69,8 @@ typedef struct {
     int64_t n;       /* the step index of the failure (or the next index to run) */
     int64_t op;      /* failed operation: index into pre (< n_pre) or n_pre + index into post; -1 if none */
     int64_t status;  /* the FMI status it returned, -1 for a non-finite output (Python finds which), -2 for a
-                        range of steps that does not fit the block (nothing was called) */
+                        range of steps that does not fit the block (nothing was called), -3 for an FMI 3.0 step
+                        that asked to terminate the simulation */
 } cc_result;
 
 static double now(void)
@@ -86,11 +91,19 @@ static int run_op(const cc_slave *slaves, const cc_op *op, double *row, double t
         return 0;
     case CC_SET:
         s = slaves + op->slave;
-        status = s->set_real(s->component, s->in_vr, (size_t)s->n_in, row + s->in_off);
+        if (s->fmi_version == 3)
+            status = ((fmi3SetFloat64TYPE *)s->set_real)(s->component, s->in_vr, (size_t)s->n_in, row + s->in_off,
+                                                         (size_t)s->n_in);
+        else
+            status = ((fmi2SetRealTYPE *)s->set_real)(s->component, s->in_vr, (size_t)s->n_in, row + s->in_off);
         break;
     case CC_GET:
         s = slaves + op->slave;
-        status = s->get_real(s->component, s->out_vr, (size_t)s->n_out, row + s->out_off);
+        if (s->fmi_version == 3)
+            status = ((fmi3GetFloat64TYPE *)s->get_real)(s->component, s->out_vr, (size_t)s->n_out,
+                                                         row + s->out_off, (size_t)s->n_out);
+        else
+            status = ((fmi2GetRealTYPE *)s->get_real)(s->component, s->out_vr, (size_t)s->n_out, row + s->out_off);
         if (status <= 1) {
             for (int64_t i = 0; i < s->n_out; i++) {
                 if (!isfinite(row[s->out_off + i])) {
@@ -102,7 +115,17 @@ static int run_op(const cc_slave *slaves, const cc_op *op, double *row, double t
         break;
     case CC_STEP:
         s = slaves + op->slave;
-        status = s->do_step(s->component, t, h, 1);
+        if (s->fmi_version == 3) {
+            fmi3Boolean event = false, terminate = false, early = false;
+            fmi3Float64 last = t;
+            status = ((fmi3DoStepTYPE *)s->do_step)(s->component, t, h, true, &event, &terminate, &early, &last);
+            if (status <= 1 && terminate) {
+                res->status = -3; /* terminateSimulation: the FMU cannot go on */
+                return 1;
+            }
+        } else {
+            status = ((fmi2DoStepTYPE *)s->do_step)(s->component, t, h, 1);
+        }
         break;
     default:
         status = 3;

@@ -40,7 +40,7 @@ from ..options import Coupling, Engine, choice
 from . import kernel as _kernel
 from .kernel import COPY, GET, SET, STEP
 from .observers import BLOCK_ROWS
-from .slave import CALLS, Slave
+from .slave import Slave
 
 __all__ = ["Execution"]
 
@@ -220,10 +220,10 @@ class Execution:
                     obs.record(block[:k])
             if self.timed:
                 self.call_times = {(s.name, c): (s.call_time[c], s.call_count[c]) for s in self.slaves
-                                   for c in CALLS}
+                                   for c in s.calls}
                 for (kind, i, _a, _b), seconds, count in zip(plan[0] + plan[1], *self._op_times, strict=False):
                     if kind != COPY:
-                        key = (self.slaves[i].name, CALLS[kind - 1])
+                        key = (self.slaves[i].name, self.slaves[i].calls[kind - 1])
                         t, c = self.call_times[key]
                         self.call_times[key] = (t + seconds, c + count)
 
@@ -271,7 +271,7 @@ class Execution:
         slaves = self.slaves
         c_slaves = (_kernel.CSlave * len(slaves))(*[
             _kernel.CSlave(s.component, *s.functions, ctypes.addressof(s.in_vr), ctypes.addressof(s.out_vr),
-                   s.n_in, s.n_out, s.in_at, s.out_at) for s in slaves])
+                   s.n_in, s.n_out, s.in_at, s.out_at, s.fmi_version) for s in slaves])
         pre, post = ((_kernel.COp * max(1, len(ops)))(*[_kernel.COp(*op) for op in ops]) for ops in plan)
         n_pre, n_post = len(plan[0]), len(plan[1])
         ops = plan[0] + plan[1]

@@ -22,7 +22,7 @@ __all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "CRu
            "source_digest", "unavailable"]
 
 COPY, SET, GET, STEP = 0, 1, 2, 3
-ABI = 3  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
+ABI = 4  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
 
 _i64 = ctypes.c_int64
 
@@ -30,7 +30,7 @@ _i64 = ctypes.c_int64
 class CSlave(ctypes.Structure):
     _fields_ = [("component", ctypes.c_void_p), ("set_real", ctypes.c_void_p), ("get_real", ctypes.c_void_p),
                 ("do_step", ctypes.c_void_p), ("in_vr", ctypes.c_void_p), ("out_vr", ctypes.c_void_p),
-                ("n_in", _i64), ("n_out", _i64), ("in_off", _i64), ("out_off", _i64)]
+                ("n_in", _i64), ("n_out", _i64), ("in_off", _i64), ("out_off", _i64), ("fmi_version", _i64)]
 
 
 class COp(ctypes.Structure):

@@ -1,5 +1,6 @@
-"""One FMU instance of an execution (:class:`Slave`), driven through fmpy's raw FMI 2.0 functions; each .fmu is
-extracted once per process, and the FMUs' messages reach their slave's log through one process-wide logger."""
+"""One FMU instance of an execution (:class:`Slave`), driven through fmpy's raw FMI 2.0 or FMI 3.0 functions; each
+.fmu is extracted once per process, and the FMUs' messages reach their slave's log through one process-wide logger
+per FMI version."""
 
 from __future__ import annotations
 
@@ -18,9 +19,10 @@ from ..errors import OverrideError, SimulationError, SspError
 from ..fmu import binary_path, guard_pythonfmu_exit
 from .kernel import GET, SET, STEP
 
-__all__ = ["Slave", "CALLS"]
+__all__ = ["Slave", "CALLS", "CALLS3"]
 
-CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")  # the step loop's calls, timed per slave
+CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")  # the step loop's calls, timed per slave (FMI 2.0)
+CALLS3 = ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")  # the same for an FMI 3.0 slave
 
 
 _EXTRACTED: dict[str, str] = {}
@@ -52,10 +54,31 @@ def _remove_extracted():
 _LOGS: dict[int, list[str]] = {}  # componentEnvironment of a slave's instance -> its log
 _LOG_KEYS = itertools.count(1)
 _LOGGER: list = []  # [the logger function pointer for fmi2CallbackFunctions], made once
+_LOGGER3: list = []  # [the fmi3LogMessageCallback], made once
+
+
+def _status_label(status) -> str:
+    return ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"][status] if 0 <= status <= 5 else "?"
+
+
+def _dispatch_log3(env, status, category, message):
+    log = _LOGS.get(env or 0)
+    if log is not None:
+        log.append(f"[{_status_label(status)}] {(message or b'').decode('utf-8', 'replace')}")
+
+
+def _logger3_function():
+    """The logMessage of every FMI 3.0 slave: one function for the process, which finds the slave by its
+    instanceEnvironment (FMI 3.0 messages are plain strings: no formatting proxy)."""
+    if not _LOGGER3:
+        from fmpy.fmi3 import fmi3LogMessageCallback  # lazy: start-up time
+
+        _LOGGER3.append(fmi3LogMessageCallback(_dispatch_log3))  # kept for the life of the process
+    return _LOGGER3[0]
 
 
 def _dispatch_log(env, instance, status, category, message):
-    label = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"][status] if 0 <= status <= 5 else "?"
+    label = _status_label(status)
     log = _LOGS.get(env or 0)
     if log is not None:
         log.append(f"[{label}] {message.decode('utf-8', 'replace')}")
@@ -89,14 +112,21 @@ def _logger_function():
     return _LOGGER[0]
 
 
+# the FMI 3.0 types carcosim exchanges, as the FMI 2.0 ones they correspond to
+_KINDS = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Float64": "Real", "Int32": "Integer"}
+
+
 class Slave:
-    """One FMU instance of an execution, driven through fmpy's raw FMI 2.0 functions."""
+    """One FMU instance of an execution, driven through fmpy's raw FMI 2.0 or FMI 3.0 functions.
+
+    An FMI 3.0 co-simulation FMU is driven in the same calls as an FMI 2.0 one: fmi3EnterInitializationMode does
+    what fmi2SetupExperiment and fmi2EnterInitializationMode do, Float64, Int32 and Boolean are Real, Integer and
+    Boolean, and fmi3DoStep's extra results are read after each step (terminateSimulation ends the run as a
+    failed step; no event mode is used).
+    """
 
     def __init__(self, name: str, fmu_path: Path):
         from fmpy import read_model_description  # lazy: start-up time
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions)  # lazy: start-up time
-        from fmpy.fmi1 import calloc, free  # lazy: start-up time
 
         self.name = name
         self.log: list[str] = []
@@ -108,8 +138,11 @@ class Slave:
         if self.md.coSimulation is None:
             raise SspError(f"component {name!r}: {fmu_path.name} is not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
+        self.fmi3 = str(self.md.fmiVersion).startswith("3")
+        self.fmi_version = 3 if self.fmi3 else 2
+        self.calls = CALLS3 if self.fmi3 else CALLS
         self.unzipdir = _extracted(fmu_path)
-        library = binary_path(self.unzipdir, self.md.coSimulation.modelIdentifier)
+        library = binary_path(self.unzipdir, self.md.coSimulation.modelIdentifier, self.md.fmiVersion)
         if isinstance(library, str):
             raise SspError(f"component {name!r}: {fmu_path.name}: {library}")
         self._instantiated = False
@@ -119,21 +152,40 @@ class Slave:
         # the FMU's messages reach this slave's log through one process-wide logger (see _logger_function)
         self._log_key = next(_LOG_KEYS)
         _LOGS[self._log_key] = self.log
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = _logger_function()
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._callbacks.componentEnvironment = self._log_key
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        if self.fmi3:
+            from fmpy.fmi3 import FMU3Slave  # lazy: start-up time
+
+            self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        else:
+            from fmpy.fmi1 import calloc, free  # lazy: start-up time
+            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                                   fmi2CallbackFunctions)  # lazy: start-up time
+
+            self._callbacks = fmi2CallbackFunctions()
+            self._callbacks.logger = _logger_function()
+            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            self._callbacks.componentEnvironment = self._log_key
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         # the step loop's three calls: own function objects from the same library, arguments prepared in bind()
         # as ctypes objects (no per-call argument conversion)
         lib = ctypes.CDLL(self.fmu.dll._name)
         guard_pythonfmu_exit(lib)
-        self._set_real, self._get_real, self._do_step = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
+        self._set_real, self._get_real, self._do_step = (getattr(lib, call) for call in self.calls)
         for fn in (self._set_real, self._get_real, self._do_step):
             fn.restype = ctypes.c_int
-        self._do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+        if self.fmi3:
+            self._do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
+                                      *[ctypes.c_void_p] * 4)
+            # fmi3DoStep's four results: eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime
+            self._step_flags = (ctypes.c_bool * 3)()
+            self._last_time = ctypes.c_double()
+            self._step_out = tuple(ctypes.addressof(self._step_flags) + k for k in range(3)) + (
+                ctypes.addressof(self._last_time),)
+        else:
+            self._do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
         # the same three functions as addresses, for the C step kernel
         self.functions = tuple(ctypes.cast(fn, ctypes.c_void_p).value
                                for fn in (self._set_real, self._get_real, self._do_step))
@@ -165,7 +217,22 @@ class Slave:
         return v.valueReference
 
     def instantiate(self):
-        self.call("fmi2Instantiate", self.fmu.instantiate, False, self._callbacks, True)
+        if self.fmi3:
+            from fmpy.fmi3 import fmi3IntermediateUpdateCallback, fmi3ValueReference  # lazy: start-up time
+
+            def instantiate3():
+                self.fmu.component = self.fmu.fmi3InstantiateCoSimulation(
+                    self.name.encode("utf-8"), self.md.guid.encode("utf-8"),
+                    (Path(self.unzipdir) / "resources").as_posix().encode("utf-8") + b"/", False, True, False,
+                    False, (fmi3ValueReference * 0)(), 0, ctypes.c_void_p(self._log_key), _logger3_function(),
+                    fmi3IntermediateUpdateCallback())
+                if not self.fmu.component:
+                    raise SimulationError(self.name, "fmi3InstantiateCoSimulation", self.time, "returned NULL",
+                                          self.log)
+
+            self.call("fmi3InstantiateCoSimulation", instantiate3)
+        else:
+            self.call("fmi2Instantiate", self.fmu.instantiate, False, self._callbacks, True)
         self._instantiated = True
 
     def set_parameters(self, values: dict):
@@ -179,31 +246,37 @@ class Slave:
                 raise OverrideError(f"{self.name} has no variable {name!r}")
             if v.causality not in ("parameter", "input"):
                 raise OverrideError(f"{self.name}.{name} is an {v.causality}, not a parameter")
-            bucket = {"Real": reals, "Integer": ints, "Boolean": bools}.get(v.type)
+            kind = _KINDS.get(v.type)
+            bucket = {"Real": reals, "Integer": ints, "Boolean": bools}.get(kind or "")
             if bucket is None:
                 raise OverrideError(f"{self.name}.{name} has the unsupported type {v.type}")
-            if v.type == "Boolean" and not isinstance(value, bool):
+            if kind == "Boolean" and not isinstance(value, bool):
                 raise OverrideError(f"{self.name}.{name} is a Boolean; got {value!r}")
-            if v.type == "Integer" and (isinstance(value, bool) or int(value) != value):
-                raise OverrideError(f"{self.name}.{name} is an Integer; got {value!r}")
-            if v.type == "Real" and (isinstance(value, bool) or not isinstance(value, (int, float))):
-                raise OverrideError(f"{self.name}.{name} is a Real; got {value!r}")
+            if kind == "Integer" and (isinstance(value, bool) or int(value) != value):
+                raise OverrideError(f"{self.name}.{name} is an {v.type}; got {value!r}")
+            if kind == "Real" and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise OverrideError(f"{self.name}.{name} is a {v.type}; got {value!r}")
             bucket[0].append(v.valueReference)
             bucket[1].append(value)
-        if reals[0]:
-            self.call("fmi2SetReal", self.fmu.setReal, reals[0], [float(x) for x in reals[1]])
-        if ints[0]:
-            self.call("fmi2SetInteger", self.fmu.setInteger, ints[0], [int(x) for x in ints[1]])
-        if bools[0]:
-            self.call("fmi2SetBoolean", self.fmu.setBoolean, bools[0], bools[1])
+        f = self.fmu
+        calls = ((("fmi3SetFloat64", f.setFloat64), ("fmi3SetInt32", f.setInt32), ("fmi3SetBoolean", f.setBoolean))
+                 if self.fmi3 else
+                 (("fmi2SetReal", f.setReal), ("fmi2SetInteger", f.setInteger), ("fmi2SetBoolean", f.setBoolean)))
+        for (call, fn), (vrs, vals), convert in zip(calls, (reals, ints, bools), (float, int, bool), strict=True):
+            if vrs:
+                self.call(call, fn, vrs, [convert(x) for x in vals])
 
     def enter_initialization(self, start: float, stop: float):
         self.time = start
-        self.call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start, stop)
-        self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+        if self.fmi3:
+            self.call("fmi3EnterInitializationMode", self.fmu.enterInitializationMode, None, start, stop)
+        else:
+            self.call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start, stop)
+            self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
 
     def exit_initialization(self):
-        self.call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+        call = "fmi3ExitInitializationMode" if self.fmi3 else "fmi2ExitInitializationMode"
+        self.call(call, self.fmu.exitInitializationMode)
         self._initialized = True
 
     def feedthrough(self) -> bool:
@@ -240,14 +313,17 @@ class Slave:
         self.in_val = view(self.n_in, self.in_at)
         self.component = self.fmu.component
         self._handle = ctypes.c_void_p(self.component)
-        self._set_args = (self._handle, self.in_vr, ctypes.c_size_t(self.n_in), self.in_val)
-        self._get_args = (self._handle, self.out_vr, ctypes.c_size_t(self.n_out), self.out_val)
+        # FMI 3.0's set and get take nValues after the values (= the count: all scalars)
+        extra_in = (ctypes.c_size_t(self.n_in),) if self.fmi3 else ()
+        extra_out = (ctypes.c_size_t(self.n_out),) if self.fmi3 else ()
+        self._set_args = (self._handle, self.in_vr, ctypes.c_size_t(self.n_in), self.in_val, *extra_in)
+        self._get_args = (self._handle, self.out_vr, ctypes.c_size_t(self.n_out), self.out_val, *extra_out)
 
     def time_calls(self):
         """Time every later push, pull and step: ``self.call_time[call]`` (s) and ``self.call_count[call]``."""
         clock = _time.perf_counter
-        self.call_time = dict.fromkeys(CALLS, 0.0)
-        self.call_count = dict.fromkeys(CALLS, 0)
+        self.call_time = dict.fromkeys(self.calls, 0.0)
+        self.call_count = dict.fromkeys(self.calls, 0)
 
         def timed(call, fn):
             def run(*args):
@@ -258,9 +334,9 @@ class Slave:
                 return status
             return run
 
-        self._set_real = timed("fmi2SetReal", self._set_real)
-        self._get_real = timed("fmi2GetReal", self._get_real)
-        self._do_step = timed("fmi2DoStep", self._do_step)
+        self._set_real = timed(self.calls[0], self._set_real)
+        self._get_real = timed(self.calls[1], self._get_real)
+        self._do_step = timed(self.calls[2], self._do_step)
 
     # The three calls of the step loop. ``t`` is the communication point the values belong to (for a step, its
     # start); a failure raises SimulationError through failed(), which the C kernel's failures go through too.
@@ -279,28 +355,38 @@ class Slave:
                 self.failed(GET, -1, t)
 
     def step(self, t: float, h: float):
-        status = self._do_step(self._handle, t, h, 1)
+        if self.fmi3:
+            status = self._do_step(self._handle, t, h, True, *self._step_out)
+            if status <= 1 and self._step_flags[1]:  # terminateSimulation: the FMU cannot go on
+                status = -3
+        else:
+            status = self._do_step(self._handle, t, h, 1)
         if status > 1:
             self.failed(STEP, status, t, h)
 
     def failed(self, kind, status, t, h=None):
-        """Raise the SimulationError of a failed call: a status above warning, or (``status == -1``, a read)
-        a non-finite output; returns if every output is finite after all (their sum overflowed)."""
+        """Raise the SimulationError of a failed call: a status above warning, ``status == -1`` (a read) a
+        non-finite output, ``status == -3`` (an FMI 3.0 step) terminateSimulation; returns if every output is
+        finite after all (their sum overflowed)."""
+        set_call, get_call, step_call = self.calls
         if kind == SET:
-            self._fail("fmi2SetReal", f"status {status}", status, t)
+            self._fail(set_call, f"status {status}", status, t)
+        if kind == STEP and status == -3:
+            self._fail(step_call, f"the FMU asked to terminate the simulation (terminateSimulation) over "
+                       f"[{t!r}, {t + h!r}]", None, t)
         if kind == STEP:
-            self._fail("fmi2DoStep", f"status {status} over [{t!r}, {t + h!r}]", status, t)
+            self._fail(step_call, f"status {status} over [{t!r}, {t + h!r}]", status, t)
         if status != -1:
-            self._fail("fmi2GetReal", f"status {status}", status, t)
+            self._fail(get_call, f"status {status}", status, t)
         for i in range(self.n_out):
             if not math.isfinite(self.out_val[i]):
-                self._fail("fmi2GetReal", f"output {self.out_names[i]} = {self.out_val[i]!r} is not finite",
-                           time=t)
+                self._fail(get_call, f"output {self.out_names[i]} = {self.out_val[i]!r} is not finite", time=t)
 
     def close(self):
         """Terminate (if initialized) and free the instance; never raises.
 
-        After fmi2Fatal nothing may be called (FMI 2.0, 2.1.3): the instance is abandoned, its library kept loaded.
+        After fmi2Fatal (fmi3Fatal) nothing may be called (FMI 2.0, 2.1.3): the instance is abandoned, its library
+        kept loaded.
         """
         try:
             if self._instantiated and not self._fatal:

@@ -8,7 +8,7 @@ import os
 import re
 from pathlib import Path
 
-__all__ = ["binary_path", "identifier_problem", "missing_binary", "guard_pythonfmu_exit"]
+__all__ = ["binary_path", "platform_folder", "identifier_problem", "missing_binary", "guard_pythonfmu_exit"]
 
 _PYTHONFMU_WRAPPERS: dict = {}  # library path -> ctypes handle of a pythonfmu 0.7 C++ wrapper loaded in this process
 
@@ -51,14 +51,25 @@ def identifier_problem(model_identifier) -> str | None:
     return None
 
 
-def missing_binary(model_identifier) -> str:
+def platform_folder(fmi_version="2.0") -> str:
+    """The folder under ``binaries/`` of this platform for an FMU of ``fmi_version``: FMI 2.0's platform name
+    (``linux64``, ``win64``, ``darwin64``) or FMI 3.0's platform tuple (``x86_64-linux``, ``aarch64-linux``, ...),
+    as fmpy names them."""
+    import fmpy  # lazy: start-up time (the callers import it anyway)
+
+    return fmpy.platform_tuple if str(fmi_version).startswith("3") else fmpy.platform
+
+
+def missing_binary(model_identifier, fmi_version="2.0") -> str:
     """The message for an FMU without a binary for this platform."""
-    return (f"no binary for this platform (binaries/linux64/{model_identifier}.so is missing; a source-only FMU "
-            "must be compiled first)")
+    import fmpy  # lazy: start-up time
+
+    return (f"no binary for this platform (binaries/{platform_folder(fmi_version)}/{model_identifier}"
+            f"{fmpy.sharedLibraryExtension} is missing; a source-only FMU must be compiled first)")
 
 
-def binary_path(unzipdir, model_identifier):
-    """The linux64 library of an extracted FMU, or a message (str) saying why there is none to load.
+def binary_path(unzipdir, model_identifier, fmi_version="2.0"):
+    """The library of an extracted FMU for this platform, or a message (str) saying why there is none to load.
 
     Parameters
     ----------
@@ -66,19 +77,20 @@ def binary_path(unzipdir, model_identifier):
         An extracted FMU.
     model_identifier : str
         From its model description.
+    fmi_version : str, optional
+        Its FMI version: FMI 3.0 FMUs keep their binaries under platform tuples.
 
     Returns
     -------
-    Path
-        ``binaries/<platform>/<identifier>.so``.
-
-    Raises
-    ------
-    SspError
-        An identifier that is no C identifier, or no binary for this platform.
+    Path or str
+        ``binaries/<platform>/<identifier><suffix>``, or why there is none: an identifier that is no C
+        identifier, or no binary for this platform.
     """
+    import fmpy  # lazy: start-up time
+
     problem = identifier_problem(model_identifier)
     if problem is not None:
         return problem
-    library = Path(unzipdir) / "binaries" / "linux64" / f"{model_identifier}.so"
-    return library if library.is_file() else missing_binary(model_identifier)
+    library = (Path(unzipdir) / "binaries" / platform_folder(fmi_version)
+               / f"{model_identifier}{fmpy.sharedLibraryExtension}")
+    return library if library.is_file() else missing_binary(model_identifier, fmi_version)

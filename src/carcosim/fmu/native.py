@@ -24,14 +24,18 @@ from xml.etree import ElementTree as ET
 from .. import __version__
 from ..errors import CarcosimError
 from .build import GUID_PLACEHOLDER, fmu_guid, readme_html, write_fmu_archive
-from .runtime import binary_requirements, c_compiler, fmi_headers
+from .runtime import binary_requirements, c_compiler, fmi3_headers, fmi_headers
 from .specs import FMUS, FmuSpec, find_fmu_src
 
-__all__ = ["NATIVE_FOLDER", "SOURCE_FILES", "variables_header", "native_sources", "compile_native", "guid_header",
+__all__ = ["NATIVE_FOLDER", "FMI3_FOLDER", "SOURCE_FILES", "SOURCE_FILES_FMI3", "fmi3_model_description",
+           "build_description", "build_native_fmu3", "build_native_fmus3", "aarch64_compiler", "compile_native_aarch64", "variables_header", "native_sources", "compile_native", "guid_header",
            "build_native_fmu", "build_native_fmus", "COMPILE_FLAGS"]
 
 NATIVE_FOLDER = "native"  # build/native/: the native FMUs and their .ssp
 SOURCE_FILES = ("carcosim_core.c", "fmi2_native.c", "model.c")  # compiled, in this order (<SourceFiles>)
+# the FMI 3.0 FMU: fmi3_native.c includes fmi2_native.c (the FMI 2.0 layer, internal there) under the FMI 3.0 calls
+SOURCE_FILES_FMI3 = ("carcosim_core.c", "fmi3_native.c", "model.c")
+FMI3_FOLDER = "fmi3"  # build/native/fmi3/: the FMI 3.0 FMUs and their .ssp
 # -ffp-contract=off: no fused multiply-add (Python rounds a * b + c twice); -fvisibility=hidden: only fmi2* exported
 COMPILE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra",
                  "-Werror")
@@ -186,13 +190,15 @@ def compile_native(sources: dict, dest: Path, model: str) -> Path:
 
 def _compile(sources: dict, dest: Path, what: str, cc: str, flags: list, libraries: list) -> Path:
     """Compile ``sources`` in a private folder with relative names (no temporary path ends up in the binary, so
-    builds are reproducible) into ``dest``; any diagnostic is an error naming ``what``."""
+    builds are reproducible) into ``dest``; any diagnostic is an error naming ``what``. The FMI 3.0 sources
+    (those with ``fmi3_native.c``) compile :data:`SOURCE_FILES_FMI3` against the FMI 3.0 headers as well."""
+    files = SOURCE_FILES_FMI3 if "fmi3_native.c" in sources else SOURCE_FILES
     with tempfile.TemporaryDirectory(prefix="carcosim-native-") as tmp:
         for name, text in sources.items():
             (Path(tmp) / name).write_text(text, encoding="utf-8")
         out = Path(tmp) / Path(dest).name
-        cmd = [cc, *flags, f"-DCARCOSIM_VERSION=\"{__version__}\"", "-I.", f"-I{fmi_headers()}", *SOURCE_FILES,
-               "-o", out.name, "-s", *libraries]
+        cmd = [cc, *flags, f"-DCARCOSIM_VERSION=\"{__version__}\"", "-I.", f"-I{fmi_headers()}",
+               f"-I{fmi3_headers()}", *files, "-o", out.name, "-s", *libraries]
         proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         if proc.returncode != 0 or proc.stderr.strip():
             raise CarcosimError(f"{what} failed:\n{' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
@@ -377,3 +383,246 @@ def build_native_fmus(python_fmus: dict, out_dir) -> dict:
         No C compiler, or the sources did not compile (the compiler's message included).
     """
     return {name: build_native_fmu(spec, python_fmus[name], Path(out_dir)) for name, spec in FMUS.items()}
+
+
+# --- FMI 3.0 -------------------------------------------------------------------------------------------------------
+# aarch64 Linux, cross-compiled where gcc-aarch64-linux-gnu is installed: the Linux flags (C99, which keeps GCC from
+# fusing multiplies and adds, as -ffp-contract=off says again)
+AARCH64_COMPILERS = ("aarch64-linux-gnu-gcc",)
+_FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+# the FMI 3.0 platform tuples the FMUs carry, each with its library's suffix
+FMI3_PLATFORMS = {"x86_64-linux": ".so", "x86_64-windows": ".dll", "aarch64-linux": ".so"}
+
+
+def aarch64_compiler() -> str | None:
+    """The cross compiler for aarch64 Linux on PATH, or None."""
+    return next((c for c in AARCH64_COMPILERS if shutil.which(c)), None)
+
+
+def compile_native_aarch64(sources: dict, dest: Path, model: str, cc: str) -> Path:
+    """Cross-compile the native FMU's ``sources`` into the aarch64 Linux library ``dest`` with ``cc``.
+
+    Parameters
+    ----------
+    sources : dict
+        ``{file name: text}``, as for :func:`compile_native`.
+    dest : path
+        The library to write.
+    model : str
+        The model's name, for messages.
+    cc : str
+        The compiler (:func:`aarch64_compiler`).
+
+    Returns
+    -------
+    Path
+        ``dest``.
+    """
+    return _compile(sources, dest, f"cross-compiling the native {model} for aarch64-linux", cc,
+                    [*COMPILE_FLAGS, "-shared"], ["-lm", "-Wl,--no-undefined"])
+
+
+def fmi3_model_description(fmi2_md: bytes) -> bytes:
+    """The FMI 3.0 model description of a native FMU, from its FMI 2.0 one (itself its pythonfmu twin's): the same
+    variables, value references, causalities, variabilities, units, descriptions, start values and min/max, typed
+    Float64, Int32 and Boolean, and the independent variable ``time`` after them; the ModelStructure's indices
+    turned into value references; the instantiation token
+    :data:`GUID_PLACEHOLDER`. No event mode, clocks or intermediate updates.
+
+    Parameters
+    ----------
+    fmi2_md : bytes
+        The native FMU's FMI 2.0 modelDescription.xml.
+
+    Returns
+    -------
+    bytes
+        The FMI 3.0 modelDescription.xml.
+
+    Raises
+    ------
+    CarcosimError
+        A variable of a type the native layer does not have.
+    """
+    src = ET.fromstring(fmi2_md)
+    root = ET.Element("fmiModelDescription")
+    root.set("fmiVersion", "3.0")
+    for key in ("modelName", "description", "author", "version", "generationTool", "variableNamingConvention"):
+        if src.get(key) is not None:
+            root.set(key, src.get(key))
+    root.set("instantiationToken", GUID_PLACEHOLDER)
+    cs2 = src.find("CoSimulation")
+    if cs2 is None:
+        raise CarcosimError("the model description has no CoSimulation element")
+    ET.SubElement(root, "CoSimulation", modelIdentifier=cs2.get("modelIdentifier", ""), needsExecutionTool="false",
+                  canBeInstantiatedOnlyOncePerProcess="false", canGetAndSetFMUState="true",
+                  canSerializeFMUState="true", canHandleVariableCommunicationStepSize="true",
+                  hasEventMode="false", providesIntermediateUpdate="false", canReturnEarlyAfterIntermediateUpdate="false")
+    units = src.find("UnitDefinitions")
+    if units is None:
+        units = ET.Element("UnitDefinitions")
+    if not any(u.get("name") == "s" for u in units):  # the unit of time, the independent variable below
+        second = ET.Element("Unit", name="s")
+        ET.SubElement(second, "BaseUnit", s="1")
+        units.append(second)
+        units[:] = sorted(units, key=lambda u: u.get("name", ""))
+    root.append(units)
+    for tag in ("LogCategories", "DefaultExperiment"):
+        element = src.find(tag)
+        if element is not None:
+            root.append(element)
+    for category in root.iter("Category"):
+        category.set("description", category.get("description", "").replace("fmi2", "fmi3"))
+    variables = ET.SubElement(root, "ModelVariables")
+    vr_of_index = {}
+    for i, sv in enumerate(src.find("ModelVariables") or [], start=1):
+        typed = sv[0]
+        if typed.tag not in _FMI3_TYPES:
+            raise CarcosimError(f"variable {sv.get('name')}: FMI 2.0 type {typed.tag} has no FMI 3.0 counterpart here")
+        v = ET.SubElement(variables, _FMI3_TYPES[typed.tag])
+        for key in ("name", "valueReference", "description", "causality", "variability", "initial"):
+            if sv.get(key) is not None:
+                v.set(key, sv.get(key))
+        for key in ("unit", "min", "max", "start"):
+            if typed.get(key) is not None:
+                v.set(key, typed.get(key))
+        vr_of_index[str(i)] = sv.get("valueReference", "")
+    # FMI 3.0 declares the independent variable; its value reference follows the others' (0 .. n-1), as the layer
+    # answers it (fmi3_native.c, VR_TIME)
+    ET.SubElement(variables, "Float64", name="time", valueReference=str(len(vr_of_index)),
+                  description="simulation time", causality="independent", variability="continuous", unit="s")
+    structure = ET.SubElement(root, "ModelStructure")
+    src_structure = src.find("ModelStructure")
+    for group, tag in (("Outputs", "Output"), ("InitialUnknowns", "InitialUnknown")):
+        for unknown in (src_structure.find(group) if src_structure is not None else None) or []:
+            entry = ET.SubElement(structure, tag, valueReference=vr_of_index[unknown.get("index", "")])
+            deps = unknown.get("dependencies")
+            if deps is not None:
+                entry.set("dependencies", " ".join(vr_of_index[d] for d in deps.split()))
+            if unknown.get("dependenciesKind") is not None:
+                entry.set("dependenciesKind", unknown.get("dependenciesKind"))
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="UTF-8",
+                                                                      xml_declaration=False) + b"\n"
+
+
+def build_description(model: str) -> str:
+    """``sources/buildDescription.xml`` of the FMI 3.0 FMU (FMI 3.0, 2.5.1): one C99 source file set.
+
+    Parameters
+    ----------
+    model : str
+        The model identifier.
+
+    Returns
+    -------
+    str
+        The XML.
+    """
+    files = "\n".join(f'      <SourceFile name="{name}"/>' for name in SOURCE_FILES_FMI3)
+    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiBuildDescription fmiVersion="3.0">\n'
+            f'  <BuildConfiguration modelIdentifier="{model}" description="C99; keep fused multiply-add off '
+            f'(-ffp-contract=off) for the bits of the other platforms">\n'
+            f'    <SourceFileSet language="C99">\n{files}\n    </SourceFileSet>\n'
+            f'    <Library name="m" description="libm, on Unix-like platforms"/>\n'
+            f'  </BuildConfiguration>\n</fmiBuildDescription>\n')
+
+
+def _fmi3_readme(spec: FmuSpec, binaries: dict) -> str:
+    text = (find_fmu_src() / spec.folder / "readme.md").read_text(encoding="utf-8")
+    missing = [p for p in FMI3_PLATFORMS if p not in binaries]
+    return text + "\n".join([
+        "", "## This is the native FMI 3.0 flavour", "",
+        "- The native FMU's model (`model.c`, `carcosim_core.c`) and its FMI 2.0 layer (`fmi2_native.c`, internal "
+        "here), under the FMI 3.0 co-simulation calls (`fmi3_native.c`): the same variables (Float64, Int32, "
+        "Boolean), defaults, refusals, messages and bits as the FMI 2.0 FMUs; no event mode, clocks or intermediate "
+        "updates.",
+        *[f"- `binaries/{platform}/{spec.model}{FMI3_PLATFORMS[platform]}`: {what}" for platform, what in
+          binaries.items()],
+        *([f"- No binaries for {', '.join(missing)}: the machine that built it had no cross compiler for them "
+           "(Debian: gcc-mingw-w64-x86-64, gcc-aarch64-linux-gnu); compile `sources/` there."] if missing else []),
+        "- `sources/buildDescription.xml` lists the files to compile (C99, with the FMI 3.0 headers of the "
+        "importer; the two FMI 2.0 type headers the internal layer needs are in `sources/`). Keep fused "
+        "multiply-add off (`-ffp-contract=off`) for the same bits.",
+        "",
+    ])
+
+
+def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
+    """Build the native FMI 3.0 ``spec.model`` into ``out_dir``, from the native FMI 2.0 FMU ``fmi2_fmu``.
+
+    Binaries for x86_64-linux (this machine's compiler), x86_64-windows (mingw-w64) and aarch64-linux
+    (gcc-aarch64-linux-gnu), each where its compiler is installed.
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU (:data:`~carcosim.fmu.FMUS`).
+    fmi2_fmu : path
+        The native FMI 2.0 FMU (:func:`build_native_fmu`), whose model description and sources it takes.
+    out_dir : path
+        The folder to write ``<model>.fmu`` to.
+
+    Returns
+    -------
+    Path
+        The FMU.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(fmi2_fmu) as z:
+        fmi2_md = z.read("modelDescription.xml")
+        sources = {name[len("sources/"):]: z.read(name).decode("utf-8") for name in z.namelist()
+                   if name.startswith("sources/") and name != "sources/guid.h"}
+    sources["fmi3_native.c"] = (find_fmu_src() / "native" / "fmi3_native.c").read_text(encoding="utf-8")
+    for name in ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):  # the importer brings the FMI 3.0 headers only
+        sources[name] = (fmi_headers() / name).read_text(encoding="utf-8")
+    sources["buildDescription.xml"] = build_description(spec.model)
+    entries = {f"sources/{name}": text.encode("utf-8") for name, text in sources.items()}
+    entries["modelDescription.xml"] = fmi3_model_description(fmi2_md)
+    guid = fmu_guid(entries)
+    sources["guid.h"] = guid_header(guid, spec.model)
+    entries["sources/guid.h"] = sources["guid.h"].encode("utf-8")
+    binaries = {}
+    with tempfile.TemporaryDirectory(prefix="carcosim-native-") as tmp:
+        lib = compile_native(sources, Path(tmp) / f"{spec.model}.so", spec.model)
+        req = binary_requirements(lib)
+        entries[f"binaries/x86_64-linux/{spec.model}.so"] = lib.read_bytes()
+        binaries["x86_64-linux"] = (f"this machine's compiler; nothing but {', '.join(req['needed']) or 'libc and libm'}"
+                                    f" (glibc >= {req['glibc']}).")
+        mingw = mingw_compiler()
+        if mingw is not None:
+            dll = compile_native_windows(sources, Path(tmp) / f"{spec.model}.dll", spec.model, mingw)
+            entries[f"binaries/x86_64-windows/{spec.model}.dll"] = dll.read_bytes()
+            win = dll_requirements(dll)
+            binaries["x86_64-windows"] = (f"mingw-w64; imports only {', '.join(win['dlls']) or '(not measured)'}, "
+                                          f"exports {len(win['exports'])} functions, the FMI 3.0 ones.")
+        arm = aarch64_compiler()
+        if arm is not None:
+            lib = compile_native_aarch64(sources, Path(tmp) / f"{spec.model}-aarch64.so", spec.model, arm)
+            entries[f"binaries/aarch64-linux/{spec.model}.so"] = lib.read_bytes()
+            binaries["aarch64-linux"] = "gcc-aarch64-linux-gnu; libc and libm."
+    readme = _fmi3_readme(spec, binaries)
+    entries["documentation/readme.md"] = readme.encode("utf-8")
+    entries["documentation/index.html"] = readme_html(readme, f"{spec.model} (native, FMI 3.0)").encode("utf-8")
+    dest = out_dir / f"{spec.model}.fmu"
+    write_fmu_archive(dest, entries)
+    return dest
+
+
+def build_native_fmus3(native_fmus: dict, out_dir) -> dict:
+    """Build both native FMI 3.0 FMUs into ``out_dir`` from the native FMI 2.0 ones.
+
+    Parameters
+    ----------
+    native_fmus : dict
+        ``{model: path}`` of the native FMI 2.0 FMUs (:func:`build_native_fmus`).
+    out_dir : path
+        Where to write them (``build/native/fmi3`` in carcosim's layout).
+
+    Returns
+    -------
+    dict
+        ``{model: path}``.
+    """
+    return {name: build_native_fmu3(spec, native_fmus[name], Path(out_dir)) for name, spec in FMUS.items()}

@@ -16,7 +16,8 @@ from .. import __version__
 from ..errors import CarcosimError
 from .specs import find_fmu_src
 
-__all__ = ["PythonRuntime", "compile_python_runtime", "binary_requirements", "c_compiler", "fmi_headers"]
+__all__ = ["PythonRuntime", "compile_python_runtime", "binary_requirements", "c_compiler", "fmi_headers",
+           "fmi3_headers"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,12 @@ def fmi_headers() -> Path:
     """The FMI 2.0 standard's headers (fmu_src/fmi2_headers, a copy of the Modelica Association's, 2-clause BSD):
     what the FMUs' runtime, the native FMUs and the master's step kernel are compiled against."""
     return find_fmu_src() / "fmi2_headers"
+
+
+def fmi3_headers() -> Path:
+    """The FMI 3.0 standard's headers (fmu_src/fmi3_headers, a copy of the Modelica Association's as fmpy ships
+    them, 2-clause BSD): what the native FMI 3.0 FMUs are compiled against."""
+    return find_fmu_src() / "fmi3_headers"
 
 
 def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> Path:
