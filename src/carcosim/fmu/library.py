@@ -61,7 +61,20 @@ def platform_folder(fmi_version="2.0") -> str:
 
 
 def missing_binary(model_identifier, fmi_version="2.0") -> str:
-    """The message for an FMU without a binary for this platform."""
+    """The message for an FMU without a binary for this platform.
+
+    Parameters
+    ----------
+    model_identifier : str
+        From its model description.
+    fmi_version : str, optional
+        Its FMI version (the binaries' folder differs).
+
+    Returns
+    -------
+    str
+        The message.
+    """
     import fmpy  # lazy: start-up time
 
     return (f"no binary for this platform (binaries/{platform_folder(fmi_version)}/{model_identifier}"
