@@ -348,3 +348,91 @@ def test_the_fmi3_closed_loop_on_aarch64_linux_under_qemu_gives_the_linux_bits(b
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert [float.fromhex(v) for v in proc.stdout.split()] == _reference_final(built, tmp_path)
+
+
+@pytest.mark.slow
+def test_the_fmi3_closed_loop_is_clean_under_valgrind(built, tmp_path):
+    """2 000 steps of the closed loop through the FMI 3.0 layer: no invalid access, nothing leaked."""
+    import shutil
+
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        pytest.fail("valgrind is not installed (.ci/run installs it)")
+    folders = _extract3(built, tmp_path)
+    host = _host("cc", tmp_path / "closed_loop3", "-ldl")
+    args = _loop3_args(folders, "x86_64-linux")
+    args[6] = "2000"
+    proc = subprocess.run([valgrind, "--error-exitcode=99", "--leak-check=full",
+                           "--errors-for-leak-kinds=definite,indirect", "-q", str(host), *args],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert len(proc.stdout.split()) == 6
+
+
+# the FMI 3.0 counterparts of test_fmi_contract.C_SCRIPTS (0 OK, 3 error; "instantiate" prints 0 when an instance
+# was made): a step before initialization ends, calls in the wrong mode, a step from the wrong time or of negative
+# size, the fixed parameter L set after initialization, an unknown value reference, a step after fmi3Terminate,
+# fmi3Reset and a second life; states left to fmi3FreeInstance, a state freed twice, an instance freed twice
+FMI3_SCRIPTS = [
+    ("instantiate,step,get,exit,terminate,enter,step,step,free", "0 3 3 3 3 0 3 3 0"),
+    ("instantiate,enter,exit,step,back_step,negative_step,step,set_param,set_bad_vr,get,free",
+     "0 0 0 0 3 3 0 3 3 0 0"),
+    ("instantiate,enter,exit,step,terminate,step,terminate,reset,enter,exit,step,free", "0 0 0 0 0 3 3 0 0 0 0 0"),
+    ("instantiate,enter,exit,keep_states,state_free_again,step,free,free_again", "0 0 0 0 3 0 0 0"),
+]
+
+
+def _script_runs(built, tmp_path, platform, host, wrapper=(), env=None):
+    from test_fmi_contract import _OUTPUTS
+
+    for model, folder in _extract3(built, tmp_path).items():
+        md = read_model_description(str(folder))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        lib = folder / "binaries" / platform / f"{model}{PLATFORMS[platform]}"
+        for calls, expected in FMI3_SCRIPTS:
+            proc = subprocess.run([*wrapper, str(host), str(lib), str(folder / "resources") + "/", "0.001",
+                                   ",".join(str(vr[n]) for n in _OUTPUTS[model]), f"{vr['L']}=2.0", calls],
+                                  capture_output=True, text=True, timeout=600,
+                                  env={**(env or {"PATH": "/usr/bin:/bin"}), "FMU_TOKEN": md.guid})
+            assert proc.returncode == 0, proc.stderr[-2000:]
+            assert " ".join(proc.stdout.split()[1::2]) == expected, (model, calls, proc.stdout + proc.stderr)
+            assert "fmi2" not in proc.stderr, proc.stderr  # the messages name FMI 3.0's calls
+
+
+def _script_host(cc, dest, *extra):
+    proc = subprocess.run([cc, "-std=gnu99", "-O1", "-Wall", "-Wextra", "-Werror", f"-I{FMI3_HEADERS}", f"-I{HOSTS}",
+                           "-o", str(dest), str(HOSTS / "fmi3_host.c"), *extra], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return dest
+
+
+def test_the_fmi3_state_machine_holds_on_x86_64_linux(built, tmp_path):
+    _script_runs(built, tmp_path, "x86_64-linux", _script_host("cc", tmp_path / "fmi3_host", "-ldl"))
+
+
+@pytest.mark.slow
+def test_the_fmi3_misuses_are_clean_under_valgrind(built, tmp_path):
+    import shutil
+
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        pytest.fail("valgrind is not installed (.ci/run installs it)")
+    _script_runs(built, tmp_path, "x86_64-linux", _script_host("cc", tmp_path / "fmi3_host", "-ldl"),
+                 wrapper=(valgrind, "--error-exitcode=99", "--leak-check=full",
+                          "--errors-for-leak-kinds=definite,indirect", "-q"))
+
+
+@pytest.mark.slow
+@needs_wine
+def test_the_fmi3_state_machine_holds_on_x86_64_windows_under_wine(built, tmp_path, wine_env):
+    host = _script_host(mingw_compiler(), tmp_path / "fmi3_host.exe", "-D__USE_MINGW_ANSI_STDIO=1")
+    _script_runs(built, tmp_path, "x86_64-windows", host, wrapper=(WINE,), env=wine_env)
+
+
+@pytest.mark.slow
+@needs_qemu
+def test_the_fmi3_state_machine_holds_on_aarch64_linux_under_qemu(built, tmp_path):
+    from test_platforms import AARCH64_CC
+
+    host = _script_host(AARCH64_CC, tmp_path / "fmi3_host-aarch64", "-ldl")
+    _script_runs(built, tmp_path, "aarch64-linux", host, wrapper=(QEMU, "-L", str(AARCH64_SYSROOT)))
