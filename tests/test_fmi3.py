@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
 from fmpy.validation import validate_fmu
 
@@ -227,7 +228,7 @@ def test_the_fmi3_layer_checks_types_counts_and_states_in_fmi3_words(built, tmp_
     assert p.raw("fmi3SetFloat64", p.vrs("time"), 1, t, 1) == 3 and "independent variable" in p.last()
     # a step reports where it got; a step from the wrong time is refused and makes no progress
     assert p.fmu.doStep(0.0, 0.01) == (False, False, False, 0.01)
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         p.fmu.doStep(0.5, 0.01)
     assert p.last().startswith("fmi3DoStep: currentCommunicationPoint = 0.5"), p.last()
     assert p.fmu.getFloat64([p.vr["time"]]) == [0.01]
@@ -258,7 +259,7 @@ def test_fmi3_states_round_trip_through_serialization(built, tmp_path):
     assert p.fmu.getFloat64([p.vr["time"]]) == then and abs(then[0] - 0.1) < 1e-12
     # a doctored blob is refused
     bad = bytes(blob[:8]) + b"\xff" * (len(blob) - 8)
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         p.fmu.deserializeFMUState(bad)
     p.fmu.freeFMUState(state)
     p.fmu.freeFMUState(restored)
@@ -267,7 +268,7 @@ def test_fmi3_states_round_trip_through_serialization(built, tmp_path):
 
 
 def test_an_fmi3_instance_refuses_what_it_does_not_offer_at_instantiation(built, tmp_path):
-    with pytest.raises(Exception):
+    with pytest.raises(Exception, match="Failed to instantiate"):
         Fmu3(_fmi3(built)["CarPlant"], tmp_path, eventModeUsed=True)
     md = read_model_description(str(_fmi3(built)["CarPlant"]))
     slave = FMU3Slave(guid="{not-this-one}", unzipDirectory=extract(str(_fmi3(built)["CarPlant"]),
@@ -275,7 +276,7 @@ def test_an_fmi3_instance_refuses_what_it_does_not_offer_at_instantiation(built,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
     log = []
     callback = fmi3LogMessageCallback(lambda env, status, cat, msg: log.append(msg.decode()))
-    with pytest.raises(Exception):
+    with pytest.raises(Exception, match="Failed to instantiate"):
         slave.instantiate(logMessage=callback)
     assert log and log[-1].startswith("fmi3InstantiateCoSimulation: the GUID {not-this-one} is not this FMU's"), log
 
@@ -328,7 +329,7 @@ def test_the_fmi3_linux_library_exports_the_fmi3_functions(built, tmp_path):
 
 @pytest.mark.slow
 @needs_wine
-def test_the_fmi3_closed_loop_on_x86_64_windows_under_wine_gives_the_linux_bits(built, tmp_path, wine_env):
+def test_the_fmi3_closed_loop_on_x86_64_windows_under_wine_gives_the_linux_bits(built, tmp_path, wine_env):  # noqa: F811
     folders = _extract3(built, tmp_path)
     exe = _host(mingw_compiler(), tmp_path / "closed_loop3.exe", "-D__USE_MINGW_ANSI_STDIO=1")
     proc = subprocess.run([WINE, str(exe), *_loop3_args(folders, "x86_64-windows")], capture_output=True, text=True,
@@ -424,7 +425,7 @@ def test_the_fmi3_misuses_are_clean_under_valgrind(built, tmp_path):
 
 @pytest.mark.slow
 @needs_wine
-def test_the_fmi3_state_machine_holds_on_x86_64_windows_under_wine(built, tmp_path, wine_env):
+def test_the_fmi3_state_machine_holds_on_x86_64_windows_under_wine(built, tmp_path, wine_env):  # noqa: F811
     host = _script_host(mingw_compiler(), tmp_path / "fmi3_host.exe", "-D__USE_MINGW_ANSI_STDIO=1")
     _script_runs(built, tmp_path, "x86_64-windows", host, wrapper=(WINE,), env=wine_env)
 

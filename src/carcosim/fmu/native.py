@@ -28,7 +28,8 @@ from .runtime import binary_requirements, c_compiler, fmi3_headers, fmi_headers
 from .specs import FMUS, FmuSpec, find_fmu_src
 
 __all__ = ["NATIVE_FOLDER", "FMI3_FOLDER", "SOURCE_FILES", "SOURCE_FILES_FMI3", "fmi3_model_description",
-           "build_description", "build_native_fmu3", "build_native_fmus3", "aarch64_compiler", "compile_native_aarch64", "variables_header", "native_sources", "compile_native", "guid_header",
+           "build_description", "build_native_fmu3", "build_native_fmus3", "aarch64_compiler",
+           "compile_native_aarch64", "variables_header", "native_sources", "compile_native", "guid_header",
            "build_native_fmu", "build_native_fmus", "COMPILE_FLAGS"]
 
 NATIVE_FOLDER = "native"  # build/native/: the native FMUs and their .ssp
@@ -422,6 +423,13 @@ def compile_native_aarch64(sources: dict, dest: Path, model: str, cc: str) -> Pa
                     [*COMPILE_FLAGS, "-shared"], ["-lm", "-Wl,--no-undefined"])
 
 
+def _copy_attributes(src, dest, keys) -> None:
+    for key in keys:
+        value = src.get(key)
+        if value is not None:
+            dest.set(key, value)
+
+
 def fmi3_model_description(fmi2_md: bytes) -> bytes:
     """The FMI 3.0 model description of a native FMU, from its FMI 2.0 one (itself its pythonfmu twin's): the same
     variables, value references, causalities, variabilities, units, descriptions, start values and min/max, typed
@@ -447,9 +455,8 @@ def fmi3_model_description(fmi2_md: bytes) -> bytes:
     src = ET.fromstring(fmi2_md)
     root = ET.Element("fmiModelDescription")
     root.set("fmiVersion", "3.0")
-    for key in ("modelName", "description", "author", "version", "generationTool", "variableNamingConvention"):
-        if src.get(key) is not None:
-            root.set(key, src.get(key))
+    _copy_attributes(src, root, ("modelName", "description", "author", "version", "generationTool",
+                                 "variableNamingConvention"))
     root.set("instantiationToken", GUID_PLACEHOLDER)
     cs2 = src.find("CoSimulation")
     if cs2 is None:
@@ -457,7 +464,8 @@ def fmi3_model_description(fmi2_md: bytes) -> bytes:
     ET.SubElement(root, "CoSimulation", modelIdentifier=cs2.get("modelIdentifier", ""), needsExecutionTool="false",
                   canBeInstantiatedOnlyOncePerProcess="false", canGetAndSetFMUState="true",
                   canSerializeFMUState="true", canHandleVariableCommunicationStepSize="true",
-                  hasEventMode="false", providesIntermediateUpdate="false", canReturnEarlyAfterIntermediateUpdate="false")
+                  hasEventMode="false", providesIntermediateUpdate="false",
+                  canReturnEarlyAfterIntermediateUpdate="false")
     units = src.find("UnitDefinitions")
     if units is None:
         units = ET.Element("UnitDefinitions")
@@ -480,12 +488,8 @@ def fmi3_model_description(fmi2_md: bytes) -> bytes:
         if typed.tag not in _FMI3_TYPES:
             raise CarcosimError(f"variable {sv.get('name')}: FMI 2.0 type {typed.tag} has no FMI 3.0 counterpart here")
         v = ET.SubElement(variables, _FMI3_TYPES[typed.tag])
-        for key in ("name", "valueReference", "description", "causality", "variability", "initial"):
-            if sv.get(key) is not None:
-                v.set(key, sv.get(key))
-        for key in ("unit", "min", "max", "start"):
-            if typed.get(key) is not None:
-                v.set(key, typed.get(key))
+        _copy_attributes(sv, v, ("name", "valueReference", "description", "causality", "variability", "initial"))
+        _copy_attributes(typed, v, ("unit", "min", "max", "start"))
         vr_of_index[str(i)] = sv.get("valueReference", "")
     # FMI 3.0 declares the independent variable; its value reference follows the others' (0 .. n-1), as the layer
     # answers it (fmi3_native.c, VR_TIME)
@@ -499,8 +503,7 @@ def fmi3_model_description(fmi2_md: bytes) -> bytes:
             deps = unknown.get("dependencies")
             if deps is not None:
                 entry.set("dependencies", " ".join(vr_of_index[d] for d in deps.split()))
-            if unknown.get("dependenciesKind") is not None:
-                entry.set("dependenciesKind", unknown.get("dependenciesKind"))
+            _copy_attributes(unknown, entry, ("dependenciesKind",))
     ET.indent(root, space="  ")
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="UTF-8",
                                                                       xml_declaration=False) + b"\n"
@@ -588,8 +591,8 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
         lib = compile_native(sources, Path(tmp) / f"{spec.model}.so", spec.model)
         req = binary_requirements(lib)
         entries[f"binaries/x86_64-linux/{spec.model}.so"] = lib.read_bytes()
-        binaries["x86_64-linux"] = (f"this machine's compiler; nothing but {', '.join(req['needed']) or 'libc and libm'}"
-                                    f" (glibc >= {req['glibc']}).")
+        needed = ", ".join(req["needed"]) or "libc and libm"
+        binaries["x86_64-linux"] = f"this machine's compiler; nothing but {needed} (glibc >= {req['glibc']})."
         mingw = mingw_compiler()
         if mingw is not None:
             dll = compile_native_windows(sources, Path(tmp) / f"{spec.model}.dll", spec.model, mingw)
