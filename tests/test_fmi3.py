@@ -19,7 +19,7 @@ from fmpy.validation import validate_fmu
 
 from carcosim.cosim import RunSettings, run_scenario
 from carcosim.errors import SimulationError
-from carcosim.fmu.native import build_native_fmus3, dll_requirements, mingw_compiler
+from carcosim.fmu.native import aarch64_compiler, build_native_fmus3, dll_requirements, mingw_compiler
 from carcosim.fmu.validate import check_fmu
 from carcosim.scenarios import BUILTIN, apply_overrides
 from carcosim.ssp.validate import check_ssp
@@ -49,9 +49,13 @@ def test_the_fmi3_fmus_carry_three_platforms_sources_and_a_build_description(bui
         with zipfile.ZipFile(_fmi3(built)[model]) as z:
             names = set(z.namelist())
             build_description = z.read("sources/buildDescription.xml").decode()
-        for platform, suffix in PLATFORMS.items():
-            assert f"binaries/{platform}/{model}{suffix}" in names, (model, platform)
-        assert not any(n.startswith(("binaries/linux64", "binaries/win64")) for n in names)  # FMI 2.0's names
+        # each platform whose compiler this machine has (.ci/run installs them all)
+        present = {"x86_64-linux": True, "x86_64-windows": mingw_compiler() is not None,
+                   "aarch64-linux": aarch64_compiler() is not None}
+        carried = {n.split("/")[1] for n in names if n.startswith("binaries/")}
+        assert carried == {p for p, there in present.items() if there}, carried
+        for platform in carried:
+            assert f"binaries/{platform}/{model}{PLATFORMS[platform]}" in names, (model, platform)
         listed = re.findall(r'<SourceFile name="([^"]+)"/>', build_description)
         assert listed == ["carcosim_core.c", "fmi3_native.c", "model.c"]
         assert all(f"sources/{n}" in names for n in listed)

@@ -287,6 +287,7 @@ def _native_model_description(python_md: bytes) -> bytes:
 
 
 _WARNED_MINGW: list = []  # the note about a missing mingw-w64 is given once per process
+_WARNED_AARCH64: list = []  # and the one about a missing aarch64 cross compiler
 
 
 def _readme(spec: FmuSpec, req: dict, windows: dict | None) -> str:
@@ -601,6 +602,11 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
             binaries["x86_64-windows"] = (f"mingw-w64; imports only {', '.join(win['dlls']) or '(not measured)'}, "
                                           f"exports {len(win['exports'])} functions, the FMI 3.0 ones.")
         arm = aarch64_compiler()
+        if arm is None and not _WARNED_AARCH64:
+            _WARNED_AARCH64.append(True)
+            print("carcosim: note: no aarch64 cross compiler (aarch64-linux-gnu-gcc): the FMI 3.0 FMUs get no "
+                  "aarch64-linux binary; 'apt-get install gcc-aarch64-linux-gnu' (Debian, Ubuntu) adds one",
+                  file=sys.stderr)
         if arm is not None:
             lib = compile_native_aarch64(sources, Path(tmp) / f"{spec.model}-aarch64.so", spec.model, arm)
             entries[f"binaries/aarch64-linux/{spec.model}.so"] = lib.read_bytes()
