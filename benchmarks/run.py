@@ -2,7 +2,8 @@
 
     python benchmarks/run.py [--repeats 5] [--build build] [--skip-accuracy] [--skip-sweep]
 
-Prints tables and writes benchmarks/results.md and benchmarks/accuracy.png. Every figure is measured in this
+Prints tables and writes results.md, figures.json and accuracy.png to benchmarks/out/ (with --record, the figures of
+record: benchmarks/ and the README's benchmark paragraphs, from the same figures). Every figure is measured in this
 one run, with the tools interleaved repeat by repeat, so the machine's noise hits all alike. Nothing here is
 asserted: the targets are printed next to the measurements, met or missed.
 
@@ -15,6 +16,7 @@ timed separately.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import platform
@@ -177,6 +179,8 @@ def native_figures(ssp, native_ssp, repeats):
         ("carcosim GS, pythonfmu FMUs", lambda: carcosim_run(ssp, "gauss-seidel").loop_time),
         ("carcosim GS, native FMUs", lambda: carcosim_run(native_ssp, "gauss-seidel").loop_time),
         ("carcosim Jacobi, native FMUs", lambda: carcosim_run(native_ssp, "jacobi").loop_time),
+        ("carcosim GS, native FMI 3.0 FMUs", lambda: carcosim_run(native_ssp.parent / "fmi3" / native_ssp.name,
+                                                                 "gauss-seidel").loop_time),
         ("libcosim, native FMUs", lambda: libcosim_run(native_ssp)),
         ("ecos, native FMUs", lambda: ecos_run(native_ssp)),
     ]
@@ -426,6 +430,90 @@ def validation_lines(validation, target, checks) -> list:
     return lines
 
 
+README_BEGIN = "<!-- benchmark figures: written by `python benchmarks/run.py --record`; do not edit -->"
+README_END = "<!-- end of benchmark figures -->"
+
+
+def readme_block(f: dict) -> str:
+    """The README's benchmark paragraphs, every number from ``f`` (figures.json of one benchmark run): the README
+    and benchmarks/results.md are written by the same run and cannot drift apart."""
+
+    def ms(x):
+        return f"{1e3 * x:.1f} ms"
+
+    def met(value, target, op="<="):
+        return "met" if (value <= target if op == "<=" else value >= target) else "missed"
+
+    t = TARGETS
+    paragraphs = [
+        f"Last figures of record (`python benchmarks/run.py --record --repeats {f['repeats']}`, {f['date']}, on "
+        f"{f['machine']}; compare ratios, not seconds, across machines and runs; every figure from the same run as "
+        "[benchmarks/results.md](benchmarks/results.md)):",
+        f"`carcosim validate` on the four built FMUs (both flavours) in one call took {f['validate_s']:.2f} s "
+        f"against {f['fmpy_validate_s']:.2f} s for `fmpy validate` on each of them "
+        f"({f['validate_s'] / f['fmpy_validate_s']:.2f}x; target {t['validate_vs_fmpy']:g}x: "
+        f"{met(f['validate_s'] / f['fmpy_validate_s'], t['validate_vs_fmpy'])}), though it also smoke-runs each "
+        "FMU (10 000 steps) in a child process.",
+        f"paper-ismc steps in {f['gs_s']:.2f} s with carcosim's Gauss-Seidel master on the pythonfmu FMUs "
+        f"({f['jacobi_s']:.2f} s Jacobi, which evaluates the controller's law twice a step; {f['python_loop_s']:.2f} s "
+        f"with the Python loop, {f['python_loop_s'] / f['gs_s']:.1f}x; {f['csv_s']:.2f} s writing results.csv), "
+        f"{f['libcosim_s']:.2f} s with libcosim, {f['ecos_s']:.2f} s with ecos, {f['simulate_ssp_s']:.2f} s with "
+        f"fmpy's simulate_ssp; the in-process floor is {f['floor_s']:.2f} s. So carcosim is "
+        f"{f['gs_s'] / f['libcosim_s']:.2f}x libcosim and {f['gs_s'] / f['ecos_s']:.2f}x ecos (targets "
+        f"{t['vs_libcosim']:g}x: {met(f['gs_s'] / max(f['libcosim_s'], f['ecos_s']), t['vs_libcosim'])}) and "
+        f"{f['gs_s'] / f['floor_s']:.2f}x the floor (target {t['vs_floor']:g}x: "
+        f"{met(f['gs_s'] / f['floor_s'], t['vs_floor'])}). The master's own time is {f['overhead_us']:.2f} µs per "
+        f"step (target {t['overhead_us']:g} µs: {met(f['overhead_us'], t['overhead_us'])}); the rest is inside "
+        f"the FMU calls. results.csv is formatted by the C kernel (`_rowformat.c`: repr's bytes, "
+        f"{f['fmt_c_ns']:.0f} ns a value against repr's {f['fmt_repr_ns']:.0f} ns).",
+        f"On the native FMUs the same master steps paper-ismc in {ms(f['native_gs_s'])} "
+        f"({1e6 * f['native_gs_s'] / 20000:.2f} µs per step: plant doStep {f['native_plant_us']:.2f} µs, the "
+        f"controller's set, get and doStep {f['native_ctrl_us']:.2f} µs; targets {t['native_plant_us']:g} and "
+        f"{t['native_controller_us']:g} µs: {met(f['native_plant_us'], t['native_plant_us'])} and "
+        f"{met(f['native_ctrl_us'], t['native_controller_us'])}), {ms(f['native_fmi3_s'])} through their FMI 3.0 "
+        f"twins, against {f['native_libcosim_s']:.2f} s for libcosim and {ms(f['native_ecos_s'])} for ecos on the "
+        f"same native FMUs ({f['native_gs_s'] / f['native_libcosim_s']:.3f}x and "
+        f"{f['native_gs_s'] / f['native_ecos_s']:.2f}x). That is {f['gs_s'] / f['native_gs_s']:.0f}x the pythonfmu "
+        f"FMUs in the same master (target {t['native_speedup']:g}x: "
+        f"{met(f['gs_s'] / f['native_gs_s'], t['native_speedup'], '>=')}; the native calls alone take "
+        f"{f['native_plant_us'] + f['native_ctrl_us']:.2f} µs a step, so no master can go far below that).",
+    ]
+    if f.get("native_sweep_rate") is not None:
+        paragraphs.append(
+            f"A sweep of paper-robustness (400 runs) on the native FMUs does {f['native_sweep_rate']:.0f} runs/s on 2 "
+            f"workers, every row with its metrics and checks (target {t['native_sweep_rate']:g}: "
+            f"{met(f['native_sweep_rate'], t['native_sweep_rate'], '>=')}); its spec checks the monolithic "
+            "reference on every 10th realization (`reference_every = 10`, the summary says on which runs), since "
+            "that Python reference would otherwise cost more than the co-simulation. On the pythonfmu FMUs, with "
+            f"the reference on every run, a sweep does {f['sweep_rate_1']:.1f} runs/s on 1 worker, "
+            f"{f['sweep_rate_2']:.1f} on 2.")
+    paragraphs.append(
+        f"Whole processes, start to exit: `carcosim run paper-ismc` takes {f['whole_s']:.2f} s on the pythonfmu "
+        f"FMUs, {f['whole_s'] / f['whole_libcosim_s']:.2f}x libcosim's process on the same .ssp "
+        f"({f['whole_libcosim_s']:.2f} s; target {t['whole_vs_libcosim']:g}x: "
+        f"{met(f['whole_s'] / f['whole_libcosim_s'], t['whole_vs_libcosim'])}), and "
+        f"{f['whole_s'] / f['csv_s']:.1f}x its own step loop writing results.csv (target {t['whole_vs_loop']:g}x: "
+        f"{met(f['whole_s'] / f['csv_s'], t['whole_vs_loop'])}); on the native FMUs {f['whole_native_s']:.2f} s "
+        f"(libcosim {f['whole_libcosim_native_s']:.2f} s). A Python that only imports numpy and fmpy takes "
+        f"{f['import_floor_s']:.2f} s. The monolithic reference of the check `agrees_with_reference` runs in a "
+        "second process meanwhile; on the native FMUs, whose loop is shorter, the run waits for it.")
+    if f.get("acc_vc_gs_mm") is not None:
+        paragraphs.append(
+            f"The co-simulation error against continuous time is first order in h (paper-vc at 1 ms: "
+            f"{f['acc_vc_gs_mm']:.2f} mm with Gauss-Seidel, {f['acc_vc_j_mm']:.2f} mm with Jacobi; the table and "
+            "figure in results.md).")
+    return "\n\n".join([README_BEGIN, *paragraphs, README_END])
+
+
+def write_readme_block(readme: Path, figures: dict) -> None:
+    """Replace the README's benchmark block (between :data:`README_BEGIN` and :data:`README_END`) by
+    :func:`readme_block` of ``figures``."""
+    text = readme.read_text(encoding="utf-8")
+    head, rest = text.split(README_BEGIN, 1)
+    _old, tail = rest.split(README_END, 1)
+    readme.write_text(head + readme_block(figures) + tail, encoding="utf-8")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -478,8 +566,9 @@ def main(argv=None):
         return (min(v), statistics.median(v)) if v else (float("nan"), float("nan"))
 
     gs = stat("carcosim Gauss-Seidel")[0]
+    date = time.strftime("%Y-%m-%d")
     lines = ["# carcosim benchmarks", "",
-             f"Measured {time.strftime('%Y-%m-%d')} by `python benchmarks/run.py --repeats {args.repeats}` on: "
+             f"Measured {date} by `python benchmarks/run.py --repeats {args.repeats}` on: "
              f"{machine()}. Every tool stepped the same build/CarIsmc.ssp in one run, interleaved repeat by repeat. "
              "carcosim's rows run the step loop in its C kernel, except the one marked Python loop (the fallback "
              "without a C compiler; same results to the bit).",
@@ -579,6 +668,42 @@ def main(argv=None):
         lines += ["", "![accuracy](accuracy.png)"]
     text = "\n".join(lines) + "\n"
     Path(args.out).write_text(text, encoding="utf-8")
+
+    def best(values):
+        return min(values) if values else float("nan")
+
+    figures = {
+        "date": date, "machine": machine(), "repeats": args.repeats,
+        "validate_s": validation.get("carcosim validate, the 4 FMUs in one call", float("nan")),
+        "fmpy_validate_s": validation.get("fmpy validate, each of the 4 FMUs", float("nan")),
+        "gs_s": gs, "jacobi_s": stat("carcosim Jacobi")[0],
+        "python_loop_s": stat("carcosim Gauss-Seidel, Python loop")[0], "csv_s": min(csv),
+        "libcosim_s": stat("libcosim (simulate_until)")[0], "ecos_s": stat("ecos (step_until)")[0],
+        "simulate_ssp_s": stat("fmpy simulate_ssp (whole run)")[0],
+        "floor_s": stat("in-process reference (floor, no FMU)")[0], "overhead_us": over_gs,
+        "fmt_c_ns": formatting.get("C kernel (_rowformat.c)", float("nan")),
+        "fmt_repr_ns": formatting.get("Python repr", float("nan")),
+        "native_gs_s": best(n_times["carcosim GS, native FMUs"]),
+        "native_fmi3_s": best(n_times["carcosim GS, native FMI 3.0 FMUs"]),
+        "native_libcosim_s": best(n_times["libcosim, native FMUs"]),
+        "native_ecos_s": best(n_times["ecos, native FMUs"]),
+        "native_plant_us": n_calls[("plant", "fmi2DoStep")],
+        "native_ctrl_us": sum(n_calls[("controller", c)] for c in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")),
+        "native_sweep_rate": n_sweep[0] if n_sweep else None,
+        "sweep_rate_1": rates.get(1), "sweep_rate_2": rates.get(2),
+        "whole_s": best(processes["carcosim run paper-ismc, pythonfmu FMUs"]),
+        "whole_native_s": best(processes["carcosim run paper-ismc, native FMUs"]),
+        "whole_libcosim_s": best(processes["libcosim process, pythonfmu FMUs"]),
+        "whole_libcosim_native_s": best(processes["libcosim process, native FMUs"]),
+        "import_floor_s": best(processes["python importing numpy and fmpy (nothing else)"]),
+        "acc_vc_gs_mm": 1e3 * acc[("paper-vc", 0.001)][0] if acc else None,
+        "acc_vc_j_mm": 1e3 * acc[("paper-vc", 0.001)][1] if acc else None,
+    }
+    figures_path = Path(args.out).parent / "figures.json"
+    figures_path.write_text(json.dumps(figures, indent=1) + "\n", encoding="utf-8")
+    if args.record:
+        write_readme_block(ROOT / "README.md", figures)
+        print(f"wrote {figures_path} and the README's benchmark paragraphs")
     print()
     print(text)
     print(f"wrote {args.out}")
