@@ -248,6 +248,8 @@ class BackgroundReference:
     def result(self) -> dict:
         """The reference's columns (as :func:`simulate_sampled` returns them); a failure of the child as a
         :class:`CarcosimError` with its message."""
+        if self.conn is None or self.proc is None:
+            raise RuntimeError("BackgroundReference.result: only inside its with block")
         try:
             kind, value = self.conn.recv()
         except EOFError:

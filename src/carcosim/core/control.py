@@ -459,7 +459,8 @@ class IsmcControllerModel:
         self.time, self.w1, self.dw1 = float(state[0]), float(state[1]), float(state[2])
         self.Z = (float(state[3]), float(state[4]))
         self.started = bool(state[5])
-        self.q = tuple(float(v) for v in state[6])
+        x, y, theta, phi = (float(v) for v in state[6])  # checked whole by state_problem before
+        self.q = (x, y, theta, phi)
         self._ev = None
         self._scaling = None
 

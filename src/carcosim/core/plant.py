@@ -249,7 +249,8 @@ class CarPlantModel:
         return list(self.q)
 
     def set_state(self, state):
-        self.q = tuple(float(v) for v in state)
+        x, y, theta, phi = (float(v) for v in state)  # checked whole by state_problem before
+        self.q = (x, y, theta, phi)
 
     @staticmethod
     def state_problem(state) -> str | None:

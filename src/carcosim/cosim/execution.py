@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import ctypes
 import time as _time
+from typing import Any
 
 import numpy as np
 
@@ -61,8 +62,8 @@ class Execution:
         self.engine_used = None  # "c" or "python" once the loop has started
         self.holds_python_lock = None  # with the C kernel: whether it kept the Python lock across its chunks
         self._failed_rows = None
-        self._interrupt = None  # the signal hold of a running run()
-        self._op_times = ((), ())  # the C kernel's (op_time, op_count) in a timed run
+        self._interrupt: _HeldInterrupt | None = None  # the signal hold of a running run()
+        self._op_times: tuple = ((), ())  # the C kernel's (op_time, op_count) in a timed run
         self.slaves = []
         self.observers = []
         self.fmi_calls_ok = False
@@ -70,12 +71,18 @@ class Execution:
         self.loop_time = 0.0  # wall time of the step loop (s)
         self.call_times = {}  # with timed=True: {(instance, call): (seconds, count)}
 
+    def _held(self) -> _HeldInterrupt:
+        """The signal hold of the running :meth:`run` (loading and stepping happen only inside it)."""
+        if self._interrupt is None:
+            raise RuntimeError("Execution: the FMUs are loaded and stepped inside run() only")
+        return self._interrupt
+
     def add_observer(self, observer):
         self.observers.append(observer)
 
     def _load(self, parameters):
         """Instantiate every component's FMU and set its parameters: the .ssp's bindings, then ``parameters``."""
-        system, interrupt = self.system, self._interrupt
+        system, interrupt = self.system, self._held()
         for comp in system.components:
             self.slaves.append(Slave(comp.name, comp.fmu))
         names = [s.name for s in self.slaves]
@@ -128,7 +135,7 @@ class Execution:
             s.exit_initialization()
         for s in self.slaves:
             s.pull()
-        self._interrupt.deliver()
+        self._held().deliver()
 
     def _order(self):
         """Slaves in evaluation order: a slave after every feed-through slave that feeds it.
@@ -137,11 +144,12 @@ class Execution:
         feed-through slave only once its inputs of t_n are set, so its consumers must wait for it.
         """
         by_name = {s.name: s for s in self.slaves}
-        deps = {s.name: set() for s in self.slaves}
+        deps: dict[str, set[str]] = {s.name: set() for s in self.slaves}
         for s, _sc, e, _ec in self.system.connections:
             if by_name[s].feedthrough():
                 deps[e].add(s)
-        order, done = [], set()
+        order: list[Slave] = []
+        done: set[str] = set()
         while len(order) < len(self.slaves):
             ready = [s for s in self.slaves if s.name not in done and deps[s.name] <= done]
             if not ready:
@@ -197,7 +205,7 @@ class Execution:
         clock = _time.perf_counter
         t_begin = clock()
         n = 0
-        interrupt = self._interrupt  # held by run(): a signal is delivered between chunks
+        interrupt = self._held()  # held by run(): a signal is delivered between chunks
         try:
             while n <= n_steps:
                 n_to = min(n + _CHUNK, n_steps + 1, n + BLOCK_ROWS - k)
@@ -234,7 +242,8 @@ class Execution:
         src = ctypes.addressof(row)
         slaves = self.slaves
         # the operations as (kind, slave, a, b) with the Slave object; the reads after the step are at t + h
-        pre = [(kind, slaves[i] if i >= 0 else None, a, b) for kind, i, a, b in plan[0]]
+        pre: list[tuple[int, Any, int, int]] = [(kind, slaves[i] if i >= 0 else None, a, b)
+                                                for kind, i, a, b in plan[0]]
         post = [(kind, slaves[i], a, b) for kind, i, a, b in plan[1]]
 
         def run(block, k, n0, n_to):
@@ -275,12 +284,11 @@ class Execution:
         pre, post = ((_kernel.COp * max(1, len(ops)))(*[_kernel.COp(*op) for op in ops]) for ops in plan)
         n_pre, n_post = len(plan[0]), len(plan[1])
         ops = plan[0] + plan[1]
+        timers: tuple[int | None, int | None] = (None, None)
         if self.timed:
             op_time, op_count = (ctypes.c_double * len(ops))(), (ctypes.c_int64 * len(ops))()
             self._op_times = (op_time, op_count)
             timers = (ctypes.addressof(op_time), ctypes.addressof(op_count))
-        else:
-            timers = (None, None)
         # an FMU running Python takes the Python lock at every call: keep it across the chunk, unless some FMU
         # is compiled code that may run long without it
         self.holds_python_lock = all(s.runs_python for s in slaves)

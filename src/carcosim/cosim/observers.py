@@ -51,7 +51,7 @@ class CsvObserver:
 
     def __init__(self, out_dir):
         self.out_dir = out_dir
-        self.writer = None
+        self.writer: ResultWriter | None = None
         self.path = None
 
     def start(self, columns):
@@ -59,6 +59,8 @@ class CsvObserver:
 
     def record(self, block):
         """``block``: a (rows, columns) array, valid during the call only."""
+        if self.writer is None:
+            raise RuntimeError("CsvObserver.record before start")
         self.writer.write_lines(format_rows(block), len(block))
 
     def finish(self, complete: bool):
@@ -70,8 +72,8 @@ class MemoryObserver:
     """Keeps every recorded row in memory; :meth:`columns` gives ``{column: array}`` like :func:`read_results`."""
 
     def __init__(self):
-        self.names = ()
-        self.blocks = []
+        self.names: tuple[str, ...] = ()
+        self.blocks: list = []
         self.complete = False
 
     def start(self, columns):
