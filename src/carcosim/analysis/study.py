@@ -28,7 +28,6 @@ Declared before any result of it was looked at (docs/equations.md, "Which distur
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -355,7 +354,3 @@ def _run_study(ssp, out: Path, progress) -> dict:
     _plots(out, grid, widths, bound, width)
     return result
 
-
-def load_study(out_dir) -> dict:
-    """A study written by :func:`run_study`."""
-    return json.loads((Path(out_dir) / "study.json").read_text(encoding="utf-8"))
