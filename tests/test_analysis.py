@@ -89,11 +89,15 @@ def test_declared_metric_and_check_names_are_what_a_run_produces(tmp_path):
     from carcosim.reference import simulate_sampled
     from carcosim.scenarios import BUILTIN
 
-    for name in ("nominal", "paper-vc"):
+    # every check applies to nominal (an ISMC scenario named nominal); paper-vc has no sliding variable and is
+    # not nominal
+    expected = {"nominal": CHECK_NAMES,
+                "paper-vc": ("fmi_calls_ok", "all_values_finite", "agrees_with_reference")}
+    for name, names in expected.items():
         sc = BUILTIN[name].with_settings(stop=2.0)
         cols = simulate_sampled(sc)
         assert tuple(metrics(cols)) == METRIC_NAMES
-        assert {c["name"] for c in checks(cols, sc, reference=cols)} <= set(CHECK_NAMES)
+        assert tuple(c["name"] for c in checks(cols, sc, reference=cols)) == names
 
 
 @pytest.mark.slow

@@ -144,11 +144,22 @@ def test_unknown_engine_is_refused():
         RunSettings(engine="fortran")
 
 
-def test_the_kernel_loaded_was_built_from_the_source_here():
-    src = Path(kernel.__file__).with_name("_steploop.c").read_text()
-    assert "int carcosim_kernel_abi(void) { return CARCOSIM_KERNEL_ABI; }" in src  # the ABI comes from kernel.py
+def test_the_kernel_loaded_was_built_from_the_source_here(tmp_path):
     k = kernel.load()
     assert k.abi == kernel.ABI and k.source == kernel.source_digest() and len(k.source) == 64
+    # the ABI the kernel reports is the one its build is given (setup.py passes kernel.ABI), not one of its own
+    import ctypes
+    import subprocess
+    import sysconfig
+
+    here = Path(kernel.__file__).parent
+    lib = tmp_path / "steploop_abi.so"
+    proc = subprocess.run(["cc", "-shared", "-fPIC", "-O0", f"-I{sysconfig.get_paths()['include']}",
+                           f"-I{here.parents[2] / 'fmu_src' / 'fmi2_headers'}",
+                           f"-I{here.parents[2] / 'fmu_src' / 'fmi3_headers'}", "-DCARCOSIM_KERNEL_ABI=987",
+                           str(here / "_steploop.c"), "-o", str(lib)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert ctypes.PyDLL(str(lib)).carcosim_kernel_abi() == 987
 
 
 @pytest.mark.slow

@@ -258,12 +258,19 @@ def test_repeated_lifecycles_do_not_leak(fmus, model):
         fmu.terminate()
         fmu.freeInstance()
 
-    for _ in range(20):
+    # A leak grows the process in every batch of lifecycles; a warm-up (the allocators' and Python's caches fill
+    # in the first several hundred: 3.4 MB in the first 400 of the pythonfmu CarPlant, then less and less) stops.
+    # After 400, some batch of 200 must grow it by at most 0.03 MB: 160 bytes a lifecycle, less than one
+    # instance of either flavour would leak (the native one's struct alone is about 1 KB).
+    for _ in range(400):
         cycle()
-    before = _rss_mb()
-    for _ in range(200):
-        cycle()
-    assert _rss_mb() - before <= 10.0
+    growth = []
+    while len(growth) < 8 and (not growth or growth[-1] > 0.03):
+        before = _rss_mb()
+        for _ in range(200):
+            cycle()
+        growth.append(_rss_mb() - before)
+    assert growth[-1] <= 0.03, growth
 
 
 BAD = [

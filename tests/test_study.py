@@ -84,13 +84,15 @@ def test_the_steering_stop_holds_phi_and_is_off_by_default(fmus, tmp_path):
 # --- the matched disturbance: ISMC within the declared bound, v_c alone beyond it --------------------------------
 
 def test_the_error_gain_is_the_l1_norm_of_g():
-    # a single real pole: p / (p + a)^3 has ||g||_1 computable by hand? use a simpler check: G(0) = 0 and
-    # ||g||_1 >= |G(j w)| for every w (the L1 norm bounds the peak of the frequency response)
+    """Poles -1, -2, -3 (k = 6, 11, 6): g(t) = -e^-t / 2 + 2 e^-2t - 3 e^-3t / 2 is positive up to t = ln 3 and
+    negative after, and its integral G(t) = e^-t / 2 - e^-2t + e^-3t / 2 vanishes at 0 and at infinity, so
+    ||g||_1 = 2 G(ln 3) = 4 / 27 by hand."""
+    assert error_gain(6.0, 11.0, 6.0) == pytest.approx(4.0 / 27.0, rel=1e-8)
+    # the L1 norm bounds the peak of the frequency response (the paper's gains)
     k1, k2, k3 = 26.5, 105.5, 90.0
-    gain = error_gain(k1, k2, k3)
     w = np.logspace(-3, 3, 2000)
     peak = np.max(np.abs(1j * w / ((1j * w) ** 3 + k1 * (1j * w) ** 2 + k2 * (1j * w) + k3)))
-    assert peak <= gain <= 3 * peak
+    assert error_gain(k1, k2, k3) >= peak
 
 
 def test_matched_disturbance_ismc_within_the_declared_bound_and_vc_beyond(built):
