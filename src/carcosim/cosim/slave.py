@@ -112,6 +112,23 @@ def _logger_function():
     return _LOGGER[0]
 
 
+_ALLOCATORS: list = []  # [calloc, free] of the C library, found once
+
+
+def _c_allocators():
+    """The C library's calloc and free, for fmi2CallbackFunctions (an FMU may allocate through them)."""
+    if not _ALLOCATORS:
+        import ctypes.util
+        import sys
+
+        libc = ctypes.cdll.msvcrt if sys.platform == "win32" else ctypes.CDLL(ctypes.util.find_library("c"))
+        calloc, free = libc.calloc, libc.free
+        calloc.argtypes, calloc.restype = (ctypes.c_size_t, ctypes.c_size_t), ctypes.c_void_p
+        free.argtypes, free.restype = (ctypes.c_void_p,), None
+        _ALLOCATORS.extend([calloc, free])
+    return _ALLOCATORS[0], _ALLOCATORS[1]
+
+
 # the FMI 3.0 types carcosim exchanges, as the FMI 2.0 ones they correspond to
 _KINDS = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Float64": "Real", "Int32": "Integer"}
 
@@ -158,12 +175,12 @@ class Slave:
             self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                  modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         else:
-            from fmpy.fmi1 import calloc, free  # lazy: start-up time
             from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                    fmi2CallbackFunctions)  # lazy: start-up time
 
             self._callbacks = fmi2CallbackFunctions()
             self._callbacks.logger = _logger_function()
+            calloc, free = _c_allocators()
             self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             self._callbacks.componentEnvironment = self._log_key
@@ -171,7 +188,7 @@ class Slave:
                                  modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         # the step loop's three calls: own function objects from the same library, arguments prepared in bind()
         # as ctypes objects (no per-call argument conversion)
-        lib = ctypes.CDLL(self.fmu.dll._name)
+        lib = ctypes.CDLL(str(library))  # the file fmpy loaded: the same library handle
         guard_pythonfmu_exit(lib)
         self._set_real, self._get_real, self._do_step = (getattr(lib, call) for call in self.calls)
         for fn in (self._set_real, self._get_real, self._do_step):

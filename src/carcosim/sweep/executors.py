@@ -13,6 +13,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
+from .._private import kill_pool_workers, release_scheduler_workdir
 from ..errors import SweepError, WorkerDied
 from ..interrupts import HeldInterrupt, child_started, starting_children
 from ..io.bounded import excerpt
@@ -54,8 +55,7 @@ def _local_results(todo, args, workers):
         try:
             if pool is not None:
                 if not finished:  # interrupted, terminated or broken: the workers stop now, not after their runs
-                    for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                        proc.kill()
+                    kill_pool_workers(pool)
                 pool.shutdown(wait=True, cancel_futures=True)
         finally:
             if scratch is not None:
@@ -145,7 +145,6 @@ def _dask_results(todo, args, workers, scheduler):
             if scratch is not None:
                 # Dask removes the scheduler's folder when the scheduler is collected, perhaps only as the
                 # process exits, and logs an error if it is gone by then: release it now (Dask's WorkDir.release)
-                workdir = getattr(getattr(cluster, "scheduler", None), "_workdir", None)
-                if workdir is not None:
-                    workdir.release()
+                if cluster is not None:
+                    release_scheduler_workdir(cluster)
                 shutil.rmtree(scratch, ignore_errors=True)

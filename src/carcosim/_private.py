@@ -1,0 +1,45 @@
+"""The private internals of dependencies that carcosim needs, in one place, each with why no public API serves.
+
+tests/test_private.py checks that every one of them still exists in the installed versions, so that a dependency
+that changes one fails there, loudly, and not as a silent fallback somewhere in a sweep.
+"""
+
+from __future__ import annotations
+
+__all__ = ["kill_pool_workers", "release_scheduler_workdir"]
+
+
+def kill_pool_workers(pool) -> None:
+    """Kill the worker processes of a ``concurrent.futures.ProcessPoolExecutor`` now (an interrupted sweep stops
+    its workers instead of waiting for their runs).
+
+    Python 3.14 has ``ProcessPoolExecutor.kill_workers``; before it, only the pool's private ``_processes`` (its
+    ``{pid: Process}``) reaches them.
+
+    Parameters
+    ----------
+    pool : concurrent.futures.ProcessPoolExecutor
+        The pool.
+    """
+    kill = getattr(pool, "kill_workers", None)
+    if kill is not None:
+        kill()
+        return
+    for proc in list((pool._processes or {}).values()):
+        proc.kill()
+
+
+def release_scheduler_workdir(cluster) -> None:
+    """Release the scratch folder of a Dask ``LocalCluster``'s scheduler (``distributed.diskutils.WorkDir``) before
+    carcosim removes its own temporary folder: Dask removes it when the scheduler is collected, perhaps only as
+    the process exits, and logs an error if it is gone by then. Dask keeps it as the scheduler's private
+    ``_workdir``; no public call releases it.
+
+    Parameters
+    ----------
+    cluster : distributed.LocalCluster
+        The closed cluster.
+    """
+    workdir = getattr(cluster.scheduler, "_workdir", None)
+    if workdir is not None:
+        workdir.release()

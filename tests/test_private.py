@@ -1,0 +1,33 @@
+"""Each private internal of a dependency that carcosim._private reaches still exists in the installed versions: a
+dependency that renames one fails here, by name."""
+
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+
+import pytest
+
+from carcosim._private import kill_pool_workers, release_scheduler_workdir
+
+
+def test_a_process_pool_still_keeps_its_workers_where_carcosim_kills_them():
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        assert pool.submit(int, "7").result(timeout=120) == 7
+        procs = list(pool._processes.values()) if not hasattr(pool, "kill_workers") else []
+        assert hasattr(pool, "kill_workers") or procs, "ProcessPoolExecutor has neither kill_workers nor _processes"
+        kill_pool_workers(pool)
+        for proc in procs:
+            proc.join(timeout=30)
+            assert proc.exitcode is not None and proc.exitcode < 0  # killed
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+@pytest.mark.slow
+def test_a_dask_scheduler_still_keeps_its_workdir_where_carcosim_releases_it(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
+                                  local_directory=str(tmp_path)) as cluster:
+        workdir = cluster.scheduler._workdir
+        assert hasattr(workdir, "release"), "distributed's scheduler has no _workdir.release()"
+    release_scheduler_workdir(cluster)
