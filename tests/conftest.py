@@ -1,15 +1,46 @@
-"""Shared fixtures: the FMUs and the SSP are built once per test session into a temporary folder."""
+"""Shared fixtures: the FMUs and the SSP are built once per test run into a temporary folder, whatever the number
+of pytest-xdist workers (the first worker builds, the others wait for it and read the same files)."""
+
+import fcntl
+import json
+import os
+from pathlib import Path
 
 import pytest
 
 
+def _paths(tree):
+    """A build's ``{name: path or {...}}`` with every path as a Path (from its JSON form) or as a str (to it)."""
+    if isinstance(tree, dict):
+        return {k: _paths(v) for k, v in tree.items()}
+    return Path(tree) if isinstance(tree, str) else str(tree)
+
+
+def _once_per_run(tmp_path_factory, name, make):
+    """``make(folder)`` once for the whole test run, its JSON-able result shared by every xdist worker: the base
+    temporary folder of the run is the parent of the workers' ones, and a lock on a file there makes the others
+    wait until the first has finished (its result recorded only when ``make`` returned)."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent
+    folder, record = base / name, base / f"{name}.json"
+    with open(base / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not record.is_file():
+            folder.mkdir(exist_ok=True)
+            result = make(folder)
+            record.write_text(json.dumps(result))
+        return json.loads(record.read_text())
+
+
 @pytest.fixture(scope="session")
 def built(tmp_path_factory):
-    """``{"CarPlant": path, "IsmcController": path, "ssp": path, "native": {the same, native}}`` built by
-    carcosim's own build."""
+    """``{"CarPlant": path, "IsmcController": path, "ssp": path, "native": {the same, native, "fmi3": {the same,
+    FMI 3.0}}}`` built by carcosim's own build, once per test run."""
     from carcosim.system import build_system
 
-    return build_system(tmp_path_factory.mktemp("build"), native=True)
+    return _paths(_once_per_run(tmp_path_factory, "build",
+                                lambda folder: _paths(build_system(folder, native=True))))
 
 
 @pytest.fixture(scope="session", params=["python", "native"])
@@ -37,7 +68,7 @@ def open_system(built):
 
 
 @pytest.fixture(scope="session")
-def demo_run(built, tmp_path_factory):
+def demo_run(built, tmp_path_factory):  # its tests share one xdist worker: @pytest.mark.xdist_group("demo")
     """``carcosim demo`` once, with a tiny sweep, on a copy of the built FMUs: ``(its output folder, the process)``.
     The tests of its report, figures and files share it (one demo costs about a minute)."""
     import subprocess

@@ -61,6 +61,7 @@ def test_bad_scenario_name_and_file(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("demo")  # one demo per test run (conftest.demo_run)
 def test_demo_writes_plots_metrics_checks_and_a_verdict_per_claim(demo_run):
     from carcosim.analysis import CLAIMS
 

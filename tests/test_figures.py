@@ -80,6 +80,7 @@ def captured(monkeypatch):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("demo")  # one demo per test run (conftest.demo_run)
 def test_every_figure_reads_at_a_glance(demo_run, captured, tmp_path):
     from carcosim.analysis import compare_runs, plot_dir
     from carcosim.analysis.study import _plots as study_plots

@@ -180,6 +180,7 @@ class _Doc(HTMLParser):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("demo")  # one demo per test run (conftest.demo_run)
 def test_demo_report_is_html_with_tables_figures_checks_and_units(demo_run):
     out, proc = demo_run
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
