@@ -56,6 +56,17 @@ typedef struct {
     FMI2_COMMON_FIELDS
 } Fmi2Common;
 
+/* A variable's type, causality and variability, numbered as pythonfmu numbers them (pythonfmu/enums.py, which the
+ * Python runtime reads from the slave); the native layer's generated table uses the same names. */
+enum { T_REAL, T_INTEGER, T_BOOLEAN, T_STRING, T_OTHER };
+enum { C_PARAMETER = 0, C_CALCULATED_PARAMETER = 1, C_INPUT = 2, C_OUTPUT = 3, C_LOCAL = 4 };
+enum { V_CONSTANT = 0, V_FIXED = 1, V_TUNABLE = 2, V_DISCRETE = 3, V_CONTINUOUS = 4 };
+
+/* The variable behind value reference vr of instance c, for fmi2_check_refs: its name and kinds, or NULL when no
+ * variable has it. Each layer answers from its own table. */
+typedef const char *(*Fmi2VariableLookup)(void *c, fmi2ValueReference vr, int *type, int *causality,
+                                          int *variability);
+
 #endif
 
 #ifdef FMI2_COMMON_IMPLEMENTATION
@@ -255,27 +266,16 @@ static Fmi2Common *fmi2_checked(fmi2Component comp, const char *call, int mask) 
     return c;
 }
 
-/* One value reference of a get or set call, described by the caller's variable table; 0 when usable, else -1 and
- * the message. ``name`` NULL: no variable has it. */
-static int fmi2_check_ref(void *c, const char *call, fmi2ValueReference vr, const char *name, const char *type,
-                          const char *wanted, int setting, int can_set, const char *variability,
-                          const char *causality) {
-    int state = ((Fmi2Common *)c)->state;
-    if (name == NULL) {
-        logf_(c, fmi2Error, "%s: no variable has the value reference %u", call, (unsigned)vr);
-        return -1;
-    }
-    if (strcmp(type, wanted) != 0) {
-        logf_(c, fmi2Error, "%s: %s (value reference %u) is a %s variable, not a %s one", call, name, (unsigned)vr,
-              type, wanted);
-        return -1;
-    }
-    if (setting && !can_set) {
-        logf_(c, fmi2Error, "%s: %s (value reference %u) is a %s %s; it cannot be set in state '%s' (FMI 2.0 "
-              "sets inputs, and parameters before initialization ends, tunable ones after)", call, name,
-              (unsigned)vr, variability, causality, state_name(state));
-        return -1;
-    }
+static const char *TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String", "other"};
+static const char *CAUSALITY_NAMES[] = {"parameter", "calculated parameter", "input", "output", "local"};
+static const char *VARIABILITY_NAMES[] = {"constant", "fixed", "tunable", "discrete", "continuous"};
+
+/* Whether a variable may be set in state: inputs always, parameters until initialization ends (tunable ones after
+ * it too), nothing else. */
+static int fmi2_settable(int causality, int variability, int state) {
+    if (causality == C_INPUT) return 1;
+    if (causality == C_PARAMETER)
+        return variability != V_CONSTANT && (state != S_STEP_COMPLETE || variability == V_TUNABLE);
     return 0;
 }
 
@@ -284,6 +284,35 @@ static int fmi2_check_arrays(void *c, const char *call, const fmi2ValueReference
     if (nvr > 0 && (vr == NULL || values == NULL)) {
         logf_(c, fmi2Error, "%s: %zu value references but a NULL array", call, nvr);
         return -1;
+    }
+    return 0;
+}
+
+/* The value references of a get (setting 0) or set (1) call of variables of `type`, each looked up in the layer's
+ * table: 0 when all are usable, else -1 and the message naming the first that is not (none has it, another type,
+ * not settable in this state). */
+static int fmi2_check_refs(void *c, const char *call, const fmi2ValueReference vr[], size_t nvr, const void *values,
+                           int type, int setting, Fmi2VariableLookup lookup) {
+    if (fmi2_check_arrays(c, call, vr, nvr, values) != 0) return -1;
+    int state = ((Fmi2Common *)c)->state;
+    for (size_t i = 0; i < nvr; i++) {
+        int t = T_OTHER, causality = C_LOCAL, variability = V_CONTINUOUS;
+        const char *name = lookup(c, vr[i], &t, &causality, &variability);
+        if (name == NULL) {
+            logf_(c, fmi2Error, "%s: no variable has the value reference %u", call, (unsigned)vr[i]);
+            return -1;
+        }
+        if (t != type) {
+            logf_(c, fmi2Error, "%s: %s (value reference %u) is a %s variable, not a %s one", call, name,
+                  (unsigned)vr[i], TYPE_NAMES[t], TYPE_NAMES[type]);
+            return -1;
+        }
+        if (setting && !fmi2_settable(causality, variability, state)) {
+            logf_(c, fmi2Error, "%s: %s (value reference %u) is a %s %s; it cannot be set in state '%s' (FMI 2.0 "
+                  "sets inputs, and parameters before initialization ends, tunable ones after)", call, name,
+                  (unsigned)vr[i], VARIABILITY_NAMES[variability], CAUSALITY_NAMES[causality], state_name(state));
+            return -1;
+        }
     }
     return 0;
 }

@@ -46,10 +46,6 @@ void *carcosim_instance_environment(fmi2Component comp) {
 const char carcosim_runtime_info[] = "carcosim native FMI 2.0 " MODEL_NAME " " CARCOSIM_VERSION;
 #endif
 
-static const char *TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
-static const char *CAUSALITY_NAMES[] = {"parameter", "input", "output"};
-static const char *VARIABILITY_NAMES[] = {"fixed", "continuous"};
-
 #define BLOB_MAGIC "CCN1"          /* serialized FMU state: magic, the number of variables, the saved state */
 #define BLOB_HEADER 8
 
@@ -99,23 +95,13 @@ static int refuse_parameter(const VariableInfo *v, double x, char *msg) {
     return 0;
 }
 
-static int settable(const VariableInfo *v, int state) {
-    if (v->causality == C_INPUT) return 1;
-    if (v->causality == C_PARAMETER) return state != S_STEP_COMPLETE; /* all parameters are fixed */
-    return 0;
-}
-
-static int check_refs(Instance *c, const char *call, const fmi2ValueReference vr[], size_t nvr, const void *values,
-                      int type, int setting) {
-    if (fmi2_check_arrays(c, call, vr, nvr, values) != 0) return -1;
-    for (size_t i = 0; i < nvr; i++) {
-        const VariableInfo *v = vr[i] < N_VARIABLES ? &VARIABLES[vr[i]] : NULL;
-        if (fmi2_check_ref(c, call, vr[i], v ? v->name : NULL, v ? TYPE_NAMES[v->type] : "", TYPE_NAMES[type], setting,
-                           v && settable(v, c->state), v ? VARIABILITY_NAMES[v->variability] : "",
-                           v ? CAUSALITY_NAMES[v->causality] : "") != 0)
-            return -1;
-    }
-    return 0;
+/* fmi2_check_refs's view of the generated table: a value reference is its index */
+static const char *lookup(void *c, fmi2ValueReference vr, int *type, int *causality, int *variability) {
+    (void)c;
+    if (vr >= N_VARIABLES) return NULL;
+    const VariableInfo *v = &VARIABLES[vr];
+    *type = v->type, *causality = v->causality, *variability = v->variability;
+    return v->name;
 }
 
 /* ---- instances --------------------------------------------------------------------------------------------- */
@@ -213,7 +199,7 @@ static fmi2Status get_values(fmi2Component comp, const char *call, int type, con
                              size_t nvr, void *values) {
     Instance *c = checked(comp, call, M_GET);
     if (c == NULL) return fmi2Error;
-    if (check_refs(c, call, vr, nvr, values, type, 0) != 0) return fmi2Error;
+    if (fmi2_check_refs(c, call, vr, nvr, values, type, 0, lookup) != 0) return fmi2Error;
     char msg[MESSAGE_SIZE];
     for (size_t i = 0; i < nvr; i++) {
         fmi2ValueReference r = vr[i];
@@ -254,7 +240,7 @@ static fmi2Status set_values(fmi2Component comp, const char *call, int type, con
                              size_t nvr, const void *values) {
     Instance *c = checked(comp, call, M_SET);
     if (c == NULL) return fmi2Error;
-    if (check_refs(c, call, vr, nvr, values, type, 1) != 0) return fmi2Error;
+    if (fmi2_check_refs(c, call, vr, nvr, values, type, 1, lookup) != 0) return fmi2Error;
     char msg[MESSAGE_SIZE];
     for (size_t i = 0; i < nvr; i++) {
         fmi2ValueReference r = vr[i];

@@ -22,10 +22,7 @@
 #include "carcosim_core.h"
 #include "fmi2_common.h"
 
-enum { T_REAL, T_INTEGER, T_BOOLEAN, T_STRING };
-enum { C_PARAMETER, C_INPUT, C_OUTPUT };
-enum { V_FIXED, V_CONTINUOUS };
-
+/* T_*, C_* and V_* (a variable's type, causality and variability): fmi2_common.h's, shared with the Python runtime */
 typedef struct {
     const char *name;
     int type, causality, variability;

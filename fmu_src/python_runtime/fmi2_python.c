@@ -59,13 +59,7 @@ __attribute__((visibility("default"))) const char carcosim_runtime_info[] =
     "carcosim FMI 2.0 Python runtime " CARCOSIM_RUNTIME_VERSION "; Python " PY_VERSION " at " CARCOSIM_PYTHON_HOME
     " (" CARCOSIM_PYTHON_LIBRARY ")";
 
-/* pythonfmu's enumerations (pythonfmu/enums.py) */
-enum { T_REAL, T_INTEGER, T_BOOLEAN, T_STRING, T_OTHER };
-enum { C_PARAMETER = 0, C_CALCULATED_PARAMETER = 1, C_INPUT = 2, C_OUTPUT = 3, C_LOCAL = 4 };
-enum { V_CONSTANT = 0, V_FIXED = 1, V_TUNABLE = 2, V_DISCRETE = 3, V_CONTINUOUS = 4 };
-static const char *TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String", "other"};
-static const char *CAUSALITY_NAMES[] = {"parameter", "calculated parameter", "input", "output", "local"};
-static const char *VARIABILITY_NAMES[] = {"constant", "fixed", "tunable", "discrete", "continuous"};
+/* T_*, C_* and V_* and their names: pythonfmu's enumerations (pythonfmu/enums.py), in fmi2_common.h */
 
 typedef struct {
     char *name;
@@ -632,24 +626,13 @@ fmi2Status fmi2Reset(fmi2Component comp) {
 }
 
 /* ---- get and set ------------------------------------------------------------------------------------------- */
-static int settable(const Variable *v, int state) {
-    if (v->causality == C_INPUT) return 1;
-    if (v->causality == C_PARAMETER)
-        return v->variability != V_CONSTANT && (state != S_STEP_COMPLETE || v->variability == V_TUNABLE);
-    return 0;
-}
-
-static int check_refs(Instance *c, const char *call, const fmi2ValueReference vr[], size_t nvr, const void *values,
-                      int type, int setting) {
-    if (fmi2_check_arrays(c, call, vr, nvr, values) != 0) return -1;
-    for (size_t i = 0; i < nvr; i++) {
-        const Variable *v = vr[i] < c->n_vars && c->vars[vr[i]].type >= 0 ? &c->vars[vr[i]] : NULL;
-        if (fmi2_check_ref(c, call, vr[i], v ? v->name : NULL, v ? TYPE_NAMES[v->type] : "", TYPE_NAMES[type], setting,
-                           v && settable(v, c->state), v ? VARIABILITY_NAMES[v->variability] : "",
-                           v ? CAUSALITY_NAMES[v->causality] : "") != 0)
-            return -1;
-    }
-    return 0;
+/* fmi2_check_refs's view of the slave's variables (by value reference; a gap in the numbering has type -1) */
+static const char *lookup(void *instance, fmi2ValueReference vr, int *type, int *causality, int *variability) {
+    Instance *c = (Instance *)instance;
+    if (vr >= c->n_vars || c->vars[vr].type < 0) return NULL;
+    const Variable *v = &c->vars[vr];
+    *type = v->type, *causality = v->causality, *variability = v->variability;
+    return v->name;
 }
 
 static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr) {
@@ -710,7 +693,7 @@ static fmi2Status get_values(fmi2Component comp, const char *call, PyObject *met
                              const fmi2ValueReference vr[], size_t nvr, void *values, Store store) {
     Instance *c = checked(comp, call, M_GET);
     if (c == NULL) return fmi2Error;
-    if (check_refs(c, call, vr, nvr, values, type, 0) != 0) return fmi2Error;
+    if (fmi2_check_refs(c, call, vr, nvr, values, type, 0, lookup) != 0) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     PyGILState_STATE g = PyGILState_Ensure();
     fmi2Status st = fmi2OK;
@@ -785,7 +768,7 @@ static fmi2Status set_values(fmi2Component comp, const char *call, PyObject *met
                              const fmi2ValueReference vr[], size_t nvr, const void *values, Make make) {
     Instance *c = checked(comp, call, M_SET);
     if (c == NULL) return fmi2Error;
-    if (check_refs(c, call, vr, nvr, values, type, 1) != 0) return fmi2Error;
+    if (fmi2_check_refs(c, call, vr, nvr, values, type, 1, lookup) != 0) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     PyGILState_STATE g = PyGILState_Ensure();
     fmi2Status st = fmi2OK;

@@ -252,11 +252,14 @@ def _default_ssp(args) -> Path:
 def _system_ssp(build: Path, native: bool, fmi3: bool = False) -> Path:
     """build/CarIsmc.ssp, build/native/CarIsmc.ssp for the native FMUs, build/native/fmi3/CarIsmc.ssp for their
     FMI 3.0 twins."""
+    from .ssp import SYSTEM_NAME  # lazy: start-up time
+
+    name = f"{SYSTEM_NAME}.ssp"
     if not native:
-        return build / "CarIsmc.ssp"
+        return build / name
     from .fmu.native import FMI3_FOLDER, NATIVE_FOLDER  # lazy: not needed to run the pythonfmu FMUs
 
-    return build / NATIVE_FOLDER / FMI3_FOLDER / "CarIsmc.ssp" if fmi3 else build / NATIVE_FOLDER / "CarIsmc.ssp"
+    return build / NATIVE_FOLDER / FMI3_FOLDER / name if fmi3 else build / NATIVE_FOLDER / name
 
 
 def cmd_run(args) -> int:
@@ -332,14 +335,14 @@ def cmd_study(args) -> int:
 
 
 def _print_study(result: dict, out: Path) -> None:
-    for name, statement, measured, holds in result["predictions"]:
-        print(f"  {'holds' if holds else 'FAILS':>5}  prediction {name}: {statement}: {measured}")
-    if result["width"] is not None:
-        print(f"  boundary layer recommended by the declared rule: {result['width']:g} 1/m")
-    print(f"carcosim: wrote {out / 'study.json'}, channels.csv, boundary_layer.csv, channels.png, boundary_layer.png")
+    from .demo import study_lines
+
+    for line in study_lines(result, out):
+        print(line)
 
 
 def cmd_demo(args) -> int:
+    from .demo import run_demo
     from .io.lock import output_lock
     from .system import build_system
 
@@ -351,48 +354,15 @@ def cmd_demo(args) -> int:
         with output_lock(build):
             build_system(build, native=True)
     with output_lock(args.out):
-        return _demo(args, ssp, native_ssp)
+        spec = None
+        if args.sweep:
+            from .sweep import load_spec
 
-
-def _demo(args, ssp, native_ssp) -> int:
-    from .analysis import compare_runs, evaluate_run, plot_dir, write_report
-    from .analysis.study import run_study
-    from .cosim import RunSettings, run_scenario
-    from .io.lock import output_lock
-    from .reference import BackgroundReference
-    from .scenarios import BUILTIN
-
-    out = Path(args.out)
-    runs, all_ok = {}, True
-    for name in ("paper-vc", "paper-ismc", "nominal", "matched-vc", "matched-ismc"):
-        folder = out / name
-        with output_lock(folder), BackgroundReference(BUILTIN[name]) as reference:  # the reference, meanwhile
-            res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=_bars(args.quiet)))
-            ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok,
-                                                     columns=res.columns, reference=reference.result()))
-            plot_dir(folder, title=name)
-        all_ok &= ok
-        runs[name] = folder
-        print(f"carcosim: {name}: {res.wall_time:.1f} s, checks {'pass' if ok else 'FAIL'}, files in {folder}/")
-    sweep = None
-    if args.sweep:
-        from .sweep import load_spec
-
-        spec = load_spec(args.sweep)
-        folder = out / f"sweep-{spec.name}"
-        sweep = (folder, _sweep(spec, ssp, folder, args.workers, quiet=args.quiet).summary)
-    comparisons = [compare_runs(out / f"compare-{what}.png", {"v_c alone": runs[f"{what}-vc"],
-                                                             "ISMC": runs[f"{what}-ismc"]},
-                                f"{what}: v_c alone against ISMC, with the reference")
-                   for what in ("paper", "matched")]
-    print(f"carcosim: study: each disturbance channel and the boundary layer, on {native_ssp}")
-    study = run_study(native_ssp, out / "study", progress=_bars(args.quiet))
-    _print_study(study, out / "study")
-    md, html_path, rows = write_report(out, runs, sweep=sweep, study=(out / "study", study), comparisons=comparisons)
-    for claim, _measured, verdict in rows:
-        print(f"  {verdict:>15}  {claim}")
-    print(f"carcosim: wrote {md} and {html_path}")
-    return 0 if all_ok else 1
+            spec = load_spec(args.sweep)
+        result = run_demo(args.out, ssp, native_ssp, sweep_spec=spec, progress=_bars(args.quiet),
+                          run_sweep_folder=lambda spec, ssp, folder: _sweep(spec, ssp, folder, args.workers,
+                                                                            quiet=args.quiet))
+    return 0 if result.all_checks_passed else 1
 
 
 BUILTIN_NAMES = ("paper-ismc", "paper-vc", "nominal", "matched-ismc", "matched-vc")  # as scenarios.BUILTIN (a test

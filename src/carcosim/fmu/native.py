@@ -29,7 +29,7 @@ from .specs import FMUS, FmuSpec, find_fmu_src
 
 __all__ = ["NATIVE_FOLDER", "FMI3_FOLDER", "SOURCE_FILES", "SOURCE_FILES_FMI3", "fmi3_model_description",
            "build_description", "build_native_fmu3", "build_native_fmus3", "aarch64_compiler",
-           "compile_native_aarch64", "variables_header", "native_sources", "compile_native", "guid_header",
+           "cross_compile", "variables_header", "native_sources", "compile_native", "guid_header",
            "build_native_fmu", "build_native_fmus", "COMPILE_FLAGS"]
 
 NATIVE_FOLDER = "native"  # build/native/: the native FMUs and their .ssp
@@ -222,27 +222,33 @@ def mingw_compiler() -> str | None:
     return next((c for c in MINGW_COMPILERS if shutil.which(c)), None)
 
 
-def compile_native_windows(sources: dict, dest: Path, model: str, cc: str) -> Path:
-    """Cross-compile the native FMU's ``sources`` into the Windows DLL ``dest`` with the mingw-w64 compiler ``cc``.
+def cross_compile(sources: dict, dest: Path, model: str, platform: str, cc: str) -> Path:
+    """Cross-compile the native FMU's ``sources`` for ``platform`` into ``dest`` with the compiler ``cc``: the
+    Windows DLL with mingw-w64 (:data:`WINDOWS_FLAGS`), the aarch64 Linux library with gcc-aarch64-linux-gnu (the
+    Linux flags: C99, no fused multiply-add).
 
     Parameters
     ----------
     sources : dict
         ``{file name: text}``, as for :func:`compile_native`.
     dest : path
-        The DLL to write.
+        The library to write.
     model : str
         The model's name, for messages.
+    platform : str
+        ``"win64"`` or ``"aarch64-linux"``.
     cc : str
-        The compiler (:func:`mingw_compiler`).
+        The compiler (:func:`mingw_compiler`, :func:`aarch64_compiler`).
 
     Returns
     -------
     Path
         ``dest``.
     """
-    return _compile(sources, dest, f"cross-compiling the native {model} for win64", cc, [*WINDOWS_FLAGS, "-shared"],
-                    ["-lm"])
+    flags, libraries = {"win64": (WINDOWS_FLAGS, ["-lm"]),
+                        "aarch64-linux": (COMPILE_FLAGS, ["-lm", "-Wl,--no-undefined"])}[platform]
+    return _compile(sources, dest, f"cross-compiling the native {model} for {platform}", cc, [*flags, "-shared"],
+                    libraries)
 
 
 def dll_requirements(path: Path) -> dict:
@@ -348,7 +354,7 @@ def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
         entries[f"binaries/linux64/{spec.model}.so"] = binary.read_bytes()
         req = binary_requirements(binary)
         if mingw is not None:
-            dll = compile_native_windows(sources, Path(tmp) / f"{spec.model}.dll", spec.model, mingw)
+            dll = cross_compile(sources, Path(tmp) / f"{spec.model}.dll", spec.model, "win64", mingw)
             entries[f"binaries/win64/{spec.model}.dll"] = dll.read_bytes()
             windows = dll_requirements(dll)
     if mingw is None and not _WARNED_MINGW:
@@ -399,29 +405,6 @@ FMI3_PLATFORMS = {"x86_64-linux": ".so", "x86_64-windows": ".dll", "aarch64-linu
 def aarch64_compiler() -> str | None:
     """The cross compiler for aarch64 Linux on PATH, or None."""
     return next((c for c in AARCH64_COMPILERS if shutil.which(c)), None)
-
-
-def compile_native_aarch64(sources: dict, dest: Path, model: str, cc: str) -> Path:
-    """Cross-compile the native FMU's ``sources`` into the aarch64 Linux library ``dest`` with ``cc``.
-
-    Parameters
-    ----------
-    sources : dict
-        ``{file name: text}``, as for :func:`compile_native`.
-    dest : path
-        The library to write.
-    model : str
-        The model's name, for messages.
-    cc : str
-        The compiler (:func:`aarch64_compiler`).
-
-    Returns
-    -------
-    Path
-        ``dest``.
-    """
-    return _compile(sources, dest, f"cross-compiling the native {model} for aarch64-linux", cc,
-                    [*COMPILE_FLAGS, "-shared"], ["-lm", "-Wl,--no-undefined"])
 
 
 def _copy_attributes(src, dest, keys) -> None:
@@ -596,7 +579,7 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
         binaries["x86_64-linux"] = f"this machine's compiler; nothing but {needed} (glibc >= {req['glibc']})."
         mingw = mingw_compiler()
         if mingw is not None:
-            dll = compile_native_windows(sources, Path(tmp) / f"{spec.model}.dll", spec.model, mingw)
+            dll = cross_compile(sources, Path(tmp) / f"{spec.model}.dll", spec.model, "win64", mingw)
             entries[f"binaries/x86_64-windows/{spec.model}.dll"] = dll.read_bytes()
             win = dll_requirements(dll)
             binaries["x86_64-windows"] = (f"mingw-w64; imports only {', '.join(win['dlls']) or '(not measured)'}, "
@@ -608,7 +591,7 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
                   "aarch64-linux binary; 'apt-get install gcc-aarch64-linux-gnu' (Debian, Ubuntu) adds one",
                   file=sys.stderr)
         if arm is not None:
-            lib = compile_native_aarch64(sources, Path(tmp) / f"{spec.model}-aarch64.so", spec.model, arm)
+            lib = cross_compile(sources, Path(tmp) / f"{spec.model}-aarch64.so", spec.model, "aarch64-linux", arm)
             entries[f"binaries/aarch64-linux/{spec.model}.so"] = lib.read_bytes()
             binaries["aarch64-linux"] = "gcc-aarch64-linux-gnu; libc and libm."
     readme = _fmi3_readme(spec, binaries)
