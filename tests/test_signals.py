@@ -285,3 +285,32 @@ def test_an_interrupt_inside_an_eval_still_exits_with_the_commands_status(tmp_pa
     _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, (proc.returncode, err)
     assert "Traceback" not in err, err
+
+
+CONVERTED = '''
+import os, signal, sys
+import carcosim.cli as cli
+
+def converting(args):
+    """What numpy's import did to a SIGTERM that landed in it: the stop came out as an ImportError."""
+    try:
+        os.kill(os.getpid(), signal.SIG{signal})
+        signal.pause()
+    except KeyboardInterrupt:
+        raise ImportError('PyCapsule_Import could not import module "datetime"')
+    return 0
+
+cli.cmd_check = converting
+sys.exit(cli.main(["check", "anywhere"]))
+'''
+
+
+@pytest.mark.parametrize("name,status,word", [("TERM", 143, "terminated"), ("INT", 130, "interrupted")])
+def test_a_stop_that_an_extension_turned_into_another_exception_still_ends_as_the_signal(name, status, word):
+    """A signal that lands inside an extension module's import can come out of it as another exception (numpy's
+    import turned a SIGTERM into an ImportError, seen under load): the command still ends as the signal asked,
+    with its status and one line, and no traceback."""
+    proc = subprocess.run([sys.executable, "-c", CONVERTED.format(signal=name)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == status, proc.stderr
+    assert proc.stderr.strip() == f"carcosim: {word}", proc.stderr

@@ -26,7 +26,7 @@ from .options import Coupling, Engine
 # without loading the master, the analysis, matplotlib or Dask (start-up time, the one reason for these imports).
 
 
-_STOP = {"raised": False, "finished": False}  # of the command main() runs
+_STOP: dict = {"raised": False, "finished": False, "signum": None}  # of the command main() runs
 
 
 def _stop(signum, _frame):
@@ -37,6 +37,7 @@ def _stop(signum, _frame):
     if _STOP["raised"] or _STOP["finished"]:
         return
     _STOP["raised"] = True
+    _STOP["signum"] = signum
     raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
 
@@ -553,7 +554,7 @@ def main(argv=None) -> int:
     previous = {}
     status = 130
     hook = sys.unraisablehook
-    _STOP.update(raised=False, finished=False)
+    _STOP.update(raised=False, finished=False, signum=None)
     try:
         if in_main_thread:
             sys.unraisablehook = functools.partial(_swallowed, previous=hook)
@@ -562,6 +563,15 @@ def main(argv=None) -> int:
         _STOP["finished"] = True
     except KeyboardInterrupt as e:  # outside the command's own handling (argument parsing, start-up)
         status = 143 if isinstance(e, Terminated) else 130
+    except Exception:
+        if not _STOP["raised"]:
+            raise
+        # the stop raised inside an extension module's import came out as another exception (numpy's import
+        # turned it into an ImportError "PyCapsule_Import could not import module datetime", seen under load):
+        # the outcome is still the signal's
+        terminated = _STOP["signum"] == signal.SIGTERM
+        print("carcosim: terminated" if terminated else "carcosim: interrupted", file=sys.stderr)
+        status = 143 if terminated else 130
     finally:
         _STOP["finished"] = True
         if previous:  # the command is over: a late signal no longer changes its result
