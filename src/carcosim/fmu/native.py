@@ -361,10 +361,14 @@ def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
         _WARNED_MINGW.append(True)
         print("carcosim: note: no mingw-w64 compiler (x86_64-w64-mingw32-gcc): the native FMUs get no win64 binary; "
               "'apt-get install gcc-mingw-w64-x86-64' (Debian, Ubuntu) adds one", file=sys.stderr)
-    readme = _readme(spec, req, windows)
+    return _write_native_fmu(out_dir / f"{spec.model}.fmu", entries, _readme(spec, req, windows),
+                             f"{spec.model} (native)")
+
+
+def _write_native_fmu(dest: Path, entries: dict, readme: str, title: str) -> Path:
+    """The FMU ``dest`` of ``entries`` with its readme (markdown and HTML) under documentation/."""
     entries["documentation/readme.md"] = readme.encode("utf-8")
-    entries["documentation/index.html"] = readme_html(readme, f"{spec.model} (native)").encode("utf-8")
-    dest = out_dir / f"{spec.model}.fmu"
+    entries["documentation/index.html"] = readme_html(readme, title).encode("utf-8")
     write_fmu_archive(dest, entries)
     return dest
 
@@ -594,12 +598,8 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
             lib = cross_compile(sources, Path(tmp) / f"{spec.model}-aarch64.so", spec.model, "aarch64-linux", arm)
             entries[f"binaries/aarch64-linux/{spec.model}.so"] = lib.read_bytes()
             binaries["aarch64-linux"] = "gcc-aarch64-linux-gnu; libc and libm."
-    readme = _fmi3_readme(spec, binaries)
-    entries["documentation/readme.md"] = readme.encode("utf-8")
-    entries["documentation/index.html"] = readme_html(readme, f"{spec.model} (native, FMI 3.0)").encode("utf-8")
-    dest = out_dir / f"{spec.model}.fmu"
-    write_fmu_archive(dest, entries)
-    return dest
+    return _write_native_fmu(out_dir / f"{spec.model}.fmu", entries, _fmi3_readme(spec, binaries),
+                             f"{spec.model} (native, FMI 3.0)")
 
 
 def build_native_fmus3(native_fmus: dict, out_dir) -> dict:
