@@ -110,15 +110,9 @@ def load_spec(path) -> SweepSpec:
         base_scenario = get_scenario(base)
     except CarcosimError as e:
         raise bad(f"base: {e}") from None
-    samples = data.get("samples", 1)
-    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
-        raise bad(f"samples must be an integer >= 1, got {samples!r}")
-    seed = data.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise bad(f"seed must be an integer >= 0, got {seed!r}")
-    reference_every = data.get("reference_every", 1)
-    if not isinstance(reference_every, int) or isinstance(reference_every, bool) or reference_every < 1:
-        raise bad(f"reference_every must be an integer >= 1 (1: every run), got {reference_every!r}")
+    samples = _whole(data, "samples", 1, 1, bad)
+    seed = _whole(data, "seed", 0, 0, bad)
+    reference_every = _whole(data, "reference_every", 1, 1, bad, " (1: every run)")
     for key in ("step", "stop"):
         if key in data and not (_number(data[key]) and data[key] > 0):
             raise bad(f"{key} must be a positive number, got {data[key]!r}")
@@ -126,53 +120,10 @@ def load_spec(path) -> SweepSpec:
         coupling = choice(Coupling, data.get("coupling", Coupling.GAUSS_SEIDEL.value), "coupling")
     except CarcosimError as e:
         raise bad(str(e)) from None
-    vary = data.get("vary", {})
-    if not isinstance(vary, dict):
-        raise bad('[vary] must be a table of "INSTANCE.PARAM" = { uniform | normal | grid = [...] }')
-    varied = []
-    for name, dist in vary.items():
-        try:
-            check_name(*split_name(name))
-        except CarcosimError as e:
-            raise bad(f"vary: {e}") from None
-        if not isinstance(dist, dict) or len(dist) != 1 or next(iter(dist)) not in DISTRIBUTIONS:
-            raise bad(f"vary.{name} must be exactly one of {{ uniform = [lo, hi] }}, {{ normal = [mean, sd] }}, "
-                      f"{{ grid = [v1, v2, ...] }}; got {dist!r}")
-        kind, args = next(iter(dist.items()))
-        if not isinstance(args, list) or not all(_number(a) for a in args):
-            raise bad(f"vary.{name}.{kind} must be a list of finite numbers, got {args!r}")
-        if kind == "uniform" and not (len(args) == 2 and args[0] <= args[1]):
-            raise bad(f"vary.{name}.uniform must be [lo, hi] with lo <= hi, got {args!r}")
-        if kind == "normal" and not (len(args) == 2 and args[1] >= 0):
-            raise bad(f"vary.{name}.normal must be [mean, sd] with sd >= 0, got {args!r}")
-        if kind == "grid" and not args:
-            raise bad(f"vary.{name}.grid must not be empty")
-        varied.append(Varied(name, kind, tuple(args)))
+    varied = _varied(data.get("vary", {}), bad)
     if not varied and samples > 1:
         raise bad("samples > 1 with nothing in [vary]: every run would be the same")
-    modes_table = data.get("modes")
-    modes: tuple = (("base", ()),)
-    if modes_table is not None:
-        if not isinstance(modes_table, dict) or not modes_table:
-            raise bad('[modes] must hold one table per mode, e.g. [modes.ismc] "controller.ismc" = true')
-        listed = []
-        for mode, table in modes_table.items():
-            if not isinstance(table, dict):
-                raise bad(f"modes.{mode} must be a table of \"INSTANCE.PARAM\" = value")
-            ov = []
-            for key, value in table.items():
-                try:
-                    inst, param = split_name(key)
-                    check_name(inst, param)
-                except CarcosimError as e:
-                    raise bad(f"modes.{mode}: {e}") from None
-                ov.append((inst, param, value))
-            try:  # a value of the wrong kind or outside its domain is the spec's fault, not a failed run
-                apply_overrides(base_scenario, ov)
-            except CarcosimError as e:
-                raise bad(f"modes.{mode}: {e}") from None
-            listed.append((mode, tuple(ov)))
-        modes = tuple(listed)
+    modes = _modes(data.get("modes"), base_scenario, bad)
     in_vary = {v.name for v in varied}
     for mode, ov in modes:
         for inst, param, _value in ov:
@@ -200,3 +151,65 @@ def load_spec(path) -> SweepSpec:
     except InvalidParameter as e:
         raise bad(str(e)) from None
     return spec
+
+
+def _whole(data: dict, key: str, default: int, lowest: int, bad, note: str = "") -> int:
+    """``data[key]``, a whole number >= ``lowest`` (not a bool), or ``default``; else ``bad``'s error."""
+    value = data.get(key, default)
+    if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
+        raise bad(f"{key} must be an integer >= {lowest}{note}, got {value!r}")
+    return value
+
+
+def _varied(vary, bad) -> list:
+    """The [vary] table as :class:`Varied` entries, each name and distribution checked."""
+    if not isinstance(vary, dict):
+        raise bad('[vary] must be a table of "INSTANCE.PARAM" = { uniform | normal | grid = [...] }')
+    varied = []
+    for name, dist in vary.items():
+        try:
+            check_name(*split_name(name))
+        except CarcosimError as e:
+            raise bad(f"vary: {e}") from None
+        if not isinstance(dist, dict) or len(dist) != 1 or next(iter(dist)) not in DISTRIBUTIONS:
+            raise bad(f"vary.{name} must be exactly one of {{ uniform = [lo, hi] }}, {{ normal = [mean, sd] }}, "
+                      f"{{ grid = [v1, v2, ...] }}; got {dist!r}")
+        kind, args = next(iter(dist.items()))
+        if not isinstance(args, list) or not all(_number(a) for a in args):
+            raise bad(f"vary.{name}.{kind} must be a list of finite numbers, got {args!r}")
+        if kind == "uniform" and not (len(args) == 2 and args[0] <= args[1]):
+            raise bad(f"vary.{name}.uniform must be [lo, hi] with lo <= hi, got {args!r}")
+        if kind == "normal" and not (len(args) == 2 and args[1] >= 0):
+            raise bad(f"vary.{name}.normal must be [mean, sd] with sd >= 0, got {args!r}")
+        if kind == "grid" and not args:
+            raise bad(f"vary.{name}.grid must not be empty")
+        varied.append(Varied(name, kind, tuple(args)))
+    return varied
+
+
+def _modes(modes_table, base_scenario, bad) -> tuple:
+    """The [modes] tables as ``((mode, ((instance, parameter, value), ...)), ...)``, each value applied to the
+    base scenario once (a value of the wrong kind or outside its domain is the spec's fault, not a failed run);
+    one mode ``base`` without them."""
+    if modes_table is None:
+        return (("base", ()),)
+    if not isinstance(modes_table, dict) or not modes_table:
+        raise bad('[modes] must hold one table per mode, e.g. [modes.ismc] "controller.ismc" = true')
+    listed = []
+    for mode, table in modes_table.items():
+        if not isinstance(table, dict):
+            raise bad(f"modes.{mode} must be a table of \"INSTANCE.PARAM\" = value")
+        ov = []
+        for key, value in table.items():
+            try:
+                inst, param = split_name(key)
+                check_name(inst, param)
+            except CarcosimError as e:
+                raise bad(f"modes.{mode}: {e}") from None
+            ov.append((inst, param, value))
+        try:
+            apply_overrides(base_scenario, ov)
+        except CarcosimError as e:
+            raise bad(f"modes.{mode}: {e}") from None
+        listed.append((mode, tuple(ov)))
+    return tuple(listed)
