@@ -6,7 +6,7 @@ that changes one fails there, loudly, and not as a silent fallback somewhere in 
 
 from __future__ import annotations
 
-__all__ = ["kill_pool_workers", "release_scheduler_workdir"]
+__all__ = ["kill_pool_workers", "release_scheduler_workdir", "format_fmi2_messages"]
 
 
 def kill_pool_workers(pool) -> None:
@@ -43,3 +43,30 @@ def release_scheduler_workdir(cluster) -> None:
     workdir = getattr(cluster.scheduler, "_workdir", None)
     if workdir is not None:
         workdir.release()
+
+
+def format_fmi2_messages(callbacks) -> bool:
+    """Make the logger of the ``fmpy.fmi2.fmi2CallbackFunctions`` ``callbacks`` a printf-formatting proxy: an FMI 2.0
+    logger is variadic (``"%s", message``), which a ctypes callback cannot read, so fmpy ships a small C proxy
+    that formats the message and forwards it to the Python function. It is ``fmpy.logging.addLoggerProxy``, a
+    module fmpy does not document as API.
+
+    Parameters
+    ----------
+    callbacks : fmpy.fmi2.fmi2CallbackFunctions
+        Whose ``logger`` the proxy replaces (it keeps calling the original).
+
+    Returns
+    -------
+    bool
+        Whether the messages are formatted now (False: fmpy's proxy is missing; the FMUs' messages then arrive
+        as their format strings).
+    """
+    import ctypes
+
+    try:
+        from fmpy.logging import addLoggerProxy  # lazy: start-up time
+    except ImportError:
+        return False
+    addLoggerProxy(ctypes.byref(callbacks))
+    return True

@@ -14,6 +14,7 @@ import tempfile
 import time as _time
 from pathlib import Path
 
+from .._private import format_fmi2_messages
 from ..io.archives import extract_archive
 from ..errors import OverrideError, SimulationError, SspError
 from ..fmu import binary_path, guard_pythonfmu_exit
@@ -91,8 +92,9 @@ def _dispatch_log(env, instance, status, category, message):
 def _logger_function():
     """The logger of every slave: one function for the process, which finds the slave by componentEnvironment.
 
-    fmpy's printf-formatting proxy (``fmpy.logging.addLoggerProxy``) keeps a single process-wide pointer to the
-    Python function it forwards to, replaced by each call. One logger per slave therefore sent every FMU's
+    fmpy's printf-formatting proxy (``fmpy.logging.addLoggerProxy``, reached through
+    :func:`carcosim._private.format_fmi2_messages`) keeps a single process-wide pointer to the Python function it
+    forwards to, replaced by each call. One logger per slave therefore sent every FMU's
     messages to the newest slave, and to freed memory once that slave was gone (a segfault at the next
     message). Here the proxy forwards to one function that lives as long as the process.
     """
@@ -102,12 +104,7 @@ def _logger_function():
         template = fmi2CallbackFunctions()
         template._dispatch = fmi2CallbackLoggerTYPE(_dispatch_log)
         template.logger = template._dispatch
-        try:
-            from fmpy.logging import addLoggerProxy  # lazy: start-up time
-
-            addLoggerProxy(ctypes.byref(template))  # template.logger is now the formatting proxy
-        except Exception:  # formatting of printf-style messages is a convenience
-            pass
+        format_fmi2_messages(template)  # template.logger is now the formatting proxy (carcosim._private)
         _LOGGER.extend([template.logger, template])  # both kept for the life of the process
     return _LOGGER[0]
 
