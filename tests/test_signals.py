@@ -30,10 +30,29 @@ stop = 0.4
 """
 
 
+def _handling(pid, timeout=60.0) -> None:
+    """Wait until process ``pid`` catches SIGINT and SIGTERM (its SigCgt mask in /proc), or has ended: until then
+    the signals' default actions are the interpreter's, before any carcosim code runs (a start-up slowed by a
+    loaded machine takes longer than any fixed delay)."""
+    wanted = (1 << (signal.SIGINT - 1)) | (1 << (signal.SIGTERM - 1))
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            status = Path(f"/proc/{pid}/status").read_text()
+        except OSError:
+            return
+        caught = int(next((line.split()[1] for line in status.splitlines() if line.startswith("SigCgt:")), "0"), 16)
+        if caught & wanted == wanted or "State:\tZ" in status:
+            return
+        time.sleep(0.002)
+
+
 def _try(cmd, tmp, delay, signum):
-    """Run ``cmd`` with a private TMPDIR, send ``signum`` after ``delay`` s; return (sent, rc, stderr, children)."""
+    """Run ``cmd`` with a private TMPDIR, send ``signum`` ``delay`` s after it handles signals; return (sent, rc,
+    stderr, children)."""
     env = dict(os.environ, TMPDIR=str(tmp))
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    _handling(proc.pid)
     time.sleep(delay)
     children = []
     sent = proc.poll() is None
@@ -66,17 +85,17 @@ def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
     spec2 = tmp_path / "two.toml"
     spec2.write_text(SWEEP.format(samples=8))
     tries = []
-    # (from 0.15 s on: before that Python itself is starting, and the signal's default action is the
-    # interpreter's, before any carcosim code runs)
-    # run: start-up, loading, instantiation, initialization, stepping, writing and analysis all take part of
-    # the ~0.5 s of the 20 s scenario; reference: the monolithic simulation writing its rows (~0.4 s); sweep:
-    # between runs and inside them, with 1 and 2 workers (~1.5 s)
+    # (delays from the moment the process handles the signals (_try): before that, Python itself is starting
+    # and the signal's default action is the interpreter's, before any carcosim code runs)
+    # run: the imports, loading, instantiation, initialization, stepping, writing and analysis all take part of
+    # the ~0.4 s of the 20 s scenario; reference: the monolithic simulation writing its rows (~0.3 s); sweep:
+    # between runs and inside them, with 1 and 2 workers (~1.3 s)
     for _ in range(20):
-        tries.append(("run", None, rng.uniform(0.15, 0.6), rng.choice([signal.SIGINT, signal.SIGTERM])))
+        tries.append(("run", None, rng.uniform(0.0, 0.45), rng.choice([signal.SIGINT, signal.SIGTERM])))
     for _ in range(10):
-        tries.append(("reference", None, rng.uniform(0.15, 0.45), rng.choice([signal.SIGINT, signal.SIGTERM])))
+        tries.append(("reference", None, rng.uniform(0.0, 0.3), rng.choice([signal.SIGINT, signal.SIGTERM])))
     for k in range(26):
-        tries.append(("sweep", 1 + k % 2, rng.uniform(0.2, 1.4), rng.choice([signal.SIGINT, signal.SIGTERM])))
+        tries.append(("sweep", 1 + k % 2, rng.uniform(0.05, 1.25), rng.choice([signal.SIGINT, signal.SIGTERM])))
     outcomes = {"stopped": 0, "finished": 0}
     for k, (kind, workers, delay, signum) in enumerate(tries):
         tmp = tmp_path / f"tmp{k}"

@@ -55,10 +55,11 @@ def read_rows(path) -> list:
     return list(csv.DictReader(text.splitlines()))
 
 
-def _damaged(row: dict, columns) -> bool:
-    """A row that is not a whole record of a finished run: missing or extra cells, an unknown status."""
-    if None in row or any(row.get(c) is None for c in columns):
+def _damaged(cells: list, columns) -> bool:
+    """A line that is not a whole record of a finished run: missing or extra cells, an unknown status."""
+    if len(cells) != len(columns):
         return True
+    row = dict(zip(columns, cells, strict=True))
     if row["status"] not in ("ok", "failed", "diverged") or not row["realization"].isdigit():
         return True
     try:
@@ -69,13 +70,18 @@ def _damaged(row: dict, columns) -> bool:
 
 
 class RowLog:
-    """runs.csv, appended one whole line per ``write``; on open, resumes what an earlier (killed) run wrote."""
+    """runs.csv, appended one whole line per ``write``; on open, resumes what an earlier (killed) run wrote.
+
+    ``done`` maps each finished run to its line as the file holds it (a resumed sweep keeps one line of text per
+    run, not a parsed row), from which :meth:`rewrite_in_order` writes the file in run order without formatting
+    anything again, and nothing at all when the file already is in that order."""
 
     def __init__(self, out_dir: Path, columns: tuple):
         self.path = out_dir / RUNS_FILE
         self.columns = columns
         header = ",".join(columns) + "\n"
-        self.done: dict[str, dict] = {}
+        self.done: dict[str, str] = {}
+        self._lines: list[str] | None = []  # the file's lines while they are its every run once; None once not
         if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
             raise SweepError(f"{self.path} is not a regular file (a symbolic link, a folder or a device); refused")
         if self.path.is_file():
@@ -88,26 +94,45 @@ class RowLog:
                     f.truncate(len(keep))
             if not keep:
                 write_text_atomic(self.path, header)
-            for n, row in enumerate(read_rows(self.path), start=2):
-                if _damaged(row, columns):
+            try:
+                lines = keep.decode("utf-8").splitlines()[1:]
+            except UnicodeDecodeError:
+                raise SweepError(f"{self.path}: not UTF-8 text, so not a sweep's runs.csv") from None
+            at_run = columns.index("run")
+            for n, line in enumerate(lines, start=2):
+                cells = next(csv.reader([line]), [])
+                if _damaged(cells, columns):
                     print(f"carcosim: warning: {self.path} line {n} is damaged; its run will be done again",
                           file=sys.stderr)
+                    self._lines = None
                     continue
-                self.done.setdefault(row["run"], row)
+                run = cells[at_run]
+                if run in self.done:  # the first line of a run counts, as a resume finds it
+                    self._lines = None
+                    continue
+                self.done[run] = line
+                if self._lines is not None:
+                    self._lines.append(line)
         else:
             write_text_atomic(self.path, header)
         self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC)
 
     def write(self, row: dict):
-        os.write(self.fd, _line(self.columns, row).encode("utf-8"))
-        self.done[row["run"]] = {c: _text(row.get(c)) for c in self.columns}
+        line = _line(self.columns, row)
+        os.write(self.fd, line.encode("utf-8"))
+        self.done[str(row["run"])] = line[:-1]
+        if self._lines is not None:
+            self._lines.append(line[:-1])
 
     def close(self):
         os.close(self.fd)
 
     def rewrite_in_order(self, runs):
-        """All runs done: rewrite runs.csv in run order (each run once), atomically."""
+        """All runs done: rewrite runs.csv in run order (each run once), atomically; nothing to write when it
+        already holds exactly that."""
+        ordered = [self.done[r.run] for r in runs]
+        if self._lines == ordered:
+            return
         with atomic_file(self.path, "w", encoding="utf-8", newline="\n") as f:
             f.write(",".join(self.columns) + "\n")
-            for r in runs:
-                f.write(",".join(_quote(self.done[r.run].get(c, "")) for c in self.columns) + "\n")
+            f.write("".join(line + "\n" for line in ordered))
