@@ -204,7 +204,7 @@ def test_the_fmi3_layer_checks_types_counts_and_states_in_fmi3_words(built, tmp_
     # a get before initialization: the state machine's refusal, naming the FMI 3.0 call and state
     assert p.raw("fmi3GetFloat64", p.vrs("x"), 1, values, 1) == 3
     assert p.last().startswith("fmi3GetFloat64: not allowed in state 'instantiated' (FMI 3.0 allows it in:"), p.log
-    assert "fmi2" not in p.last()
+    assert "fmi2" not in p.last() and "step mode" in p.last() and "step complete" not in p.last()
     # the wrong type, the wrong count, a type this FMU has none of
     ints = (ctypes.c_int32 * 1)()
     assert p.raw("fmi3SetInt32", p.vrs("L"), 1, ints, 1) == 3

@@ -64,8 +64,7 @@ static void relay(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status 
     if (head > 0 && text[head] == ':') snprintf(out, sizeof out, "%s%s", s->call, text + head);
     else snprintf(out, sizeof out, "%s", text);
     replace_all(out, sizeof out, "FMI 2.0", "FMI 3.0");
-    replace_all(out, sizeof out, "'step complete'", "'step mode'");
-    replace_all(out, sizeof out, "step complete,", "step mode,");
+    replace_all(out, sizeof out, "step complete", "step mode");
     replace_all(out, sizeof out, "fmi2Fatal", "fmi3Fatal");
     replace_all(out, sizeof out, "fmi2FreeInstance", "fmi3FreeInstance");
     replace_all(out, sizeof out, "fmi2SerializedFMUstateSize", "fmi3SerializedFMUStateSize");
