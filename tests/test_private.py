@@ -1,13 +1,12 @@
 """Each private internal of a dependency that carcosim._private reaches still exists in the installed versions: a
 dependency that renames one fails here, by name."""
 
-import ctypes
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
-from carcosim._private import format_fmi2_messages, kill_pool_workers, release_scheduler_workdir
+from carcosim._private import kill_pool_workers, release_scheduler_workdir
 
 
 def test_a_process_pool_still_keeps_its_workers_where_carcosim_kills_them():
@@ -34,14 +33,27 @@ def test_a_dask_scheduler_still_keeps_its_workdir_where_carcosim_releases_it(tmp
     release_scheduler_workdir(cluster)
 
 
-def test_fmpy_still_ships_the_logger_proxy_carcosim_formats_messages_with():
-    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+PROXY = """
+import ctypes
+from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from carcosim._private import format_fmi2_messages
 
-    seen = []
-    callbacks = fmi2CallbackFunctions()
-    keep = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: seen.append(message))
-    callbacks.logger = keep
-    assert format_fmi2_messages(callbacks), "fmpy.logging.addLoggerProxy is gone"
-    assert ctypes.cast(callbacks.logger, ctypes.c_void_p).value != ctypes.cast(keep, ctypes.c_void_p).value
-    callbacks.logger(None, b"x", 0, b"logAll", b"%s and %d", b"formatted", ctypes.c_int(7))
-    assert seen == [b"formatted and 7"]
+seen = []
+callbacks = fmi2CallbackFunctions()
+keep = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: seen.append(message))
+callbacks.logger = keep
+assert format_fmi2_messages(callbacks), "fmpy.logging.addLoggerProxy is gone"
+assert ctypes.cast(callbacks.logger, ctypes.c_void_p).value != ctypes.cast(keep, ctypes.c_void_p).value
+callbacks.logger(None, b"x", 0, b"logAll", b"%s and %d", b"formatted", ctypes.c_int(7))
+assert seen == [b"formatted and 7"], seen
+"""
+
+
+def test_fmpy_still_ships_the_logger_proxy_carcosim_formats_messages_with():
+    # in a process of its own: the proxy forwards every FMU's messages of the process to the one function given
+    # last, and this one is not carcosim's (it would take the messages of the tests that run after it)
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", PROXY], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
