@@ -90,6 +90,24 @@ static void logf3(Fmi3Side *s, fmi3Status status, const char *fmt, ...) {
     log3(s, status, category_of((fmi2Status)status), text);
 }
 
+/* The variable value reference vr names, the model's or time: its name and type, or NULL. */
+static const char *variable_of(fmi3ValueReference vr, int *type) {
+    if (vr == VR_TIME) {
+        *type = T_REAL;
+        return "time";
+    }
+    if (vr >= N_VARIABLES) return NULL;
+    *type = VARIABLES[vr].type;
+    return VARIABLES[vr].name;
+}
+
+/* The refusal of variable `name` (value reference vr, of type `is`) in a call for `wanted`, with a note. */
+static void refuse_type(Fmi3Side *s, fmi3ValueReference vr, const char *name, const char *is, const char *wanted,
+                        const char *note) {
+    logf3(s, fmi3Error, "%s: %s (value reference %u) is a %s variable, not a%s %s one%s", s->call, name,
+          (unsigned)vr, is, strchr("AEIOU", wanted[0]) ? "n" : "", wanted, note);
+}
+
 /* What FMI 3.0 asks of a get or set call beyond FMI 2.0: nValues = nValueReferences (all variables are scalars),
  * and each variable of the call's type. 0 when usable, else -1 and the message. Unknown value references are the
  * inner layer's to refuse. */
@@ -101,16 +119,10 @@ static int check_typed(Fmi3Side *s, const fmi3ValueReference vr[], size_t nvr, s
     }
     if (nvr > 0 && vr == NULL) return 0; /* the inner layer refuses it */
     for (size_t i = 0; i < nvr; i++) {
-        if (vr[i] == VR_TIME && type != T_REAL) {
-            logf3(s, fmi3Error, "%s: time (value reference %u) is a Float64 variable, not a%s %s one", s->call,
-                  (unsigned)vr[i], type == T_INTEGER ? "n" : "", TYPE3_NAMES[type]);
-            return -1;
-        }
-        if (vr[i] >= N_VARIABLES) continue;
-        const VariableInfo *v = &VARIABLES[vr[i]];
-        if (v->type != type) {
-            logf3(s, fmi3Error, "%s: %s (value reference %u) is a %s variable, not a%s %s one", s->call, v->name,
-                  (unsigned)vr[i], TYPE3_NAMES[v->type], type == T_INTEGER ? "n" : "", TYPE3_NAMES[type]);
+        int is = type;
+        const char *name = variable_of(vr[i], &is);
+        if (name != NULL && is != type) {
+            refuse_type(s, vr[i], name, TYPE3_NAMES[is], TYPE3_NAMES[type], "");
             return -1;
         }
     }
@@ -128,12 +140,12 @@ static fmi3Status no_such_type(fmi3Instance instance, const char *call, const fm
         logf3(s, fmi3Error, "%s: %zu value references but a NULL array", call, nvr);
         return fmi3Error;
     }
-    if (vr[0] > VR_TIME) logf3(s, fmi3Error, "%s: no variable has the value reference %u", call, (unsigned)vr[0]);
-    else
-        logf3(s, fmi3Error, "%s: %s (value reference %u) is a %s variable, not a%s %s one (this FMU has no %s "
-              "variables)", call, vr[0] == VR_TIME ? "time" : VARIABLES[vr[0]].name, (unsigned)vr[0],
-              TYPE3_NAMES[vr[0] == VR_TIME ? T_REAL : VARIABLES[vr[0]].type], strchr("AEIOU", type[0]) ? "n" : "",
-              type, type);
+    int is = T_REAL;
+    const char *name = variable_of(vr[0], &is);
+    char note[96];
+    snprintf(note, sizeof note, " (this FMU has no %s variables)", type);
+    if (name == NULL) logf3(s, fmi3Error, "%s: no variable has the value reference %u", call, (unsigned)vr[0]);
+    else refuse_type(s, vr[0], name, TYPE3_NAMES[is], type, note);
     return fmi3Error;
 }
 
