@@ -441,3 +441,27 @@ def test_the_fmi3_state_machine_holds_on_aarch64_linux_under_qemu(built, tmp_pat
 
     host = _script_host(AARCH64_CC, tmp_path / "fmi3_host-aarch64", "-ldl")
     _script_runs(built, tmp_path, "aarch64-linux", host, wrapper=(QEMU, "-L", str(AARCH64_SYSROOT)))
+
+
+@pytest.mark.parametrize("engine", ["c", "python"])
+def test_an_fmi3_fmu_that_asks_to_terminate_stops_the_run_in_both_engines(tmp_path, engine):
+    """An FMU carcosim did not write sets terminateSimulation from its 5th step on: the run stops there, naming
+    fmi3DoStep and the request, in the C kernel as in the Python loop (no later step is made)."""
+    import foreign_fmus
+
+    from carcosim.cosim import Execution
+    from carcosim.ssp import read_system
+
+    # its outputs depend on its states only (no direct feed-through of u): declared, so the loop of a and b has an
+    # order
+    fmu = foreign_fmus.build(tmp_path, "Ends", fmi=3, defines=("TERMINATE_AFTER=5",),
+                             edit=lambda md: re.sub(r'<Output valueReference="(\d+)"/>',
+                                                    r'<Output valueReference="\1" dependencies=""/>', md))
+    system = read_system(foreign_fmus.ssp(tmp_path, "ends", fmu))
+    try:
+        with pytest.raises(SimulationError) as err:
+            Execution(system, engine=engine).run({}, 0.0, 1e-3, 50)
+    finally:
+        system.close()
+    assert err.value.call == "fmi3DoStep" and "terminateSimulation" in str(err.value), err.value
+    assert abs(err.value.time - 4e-3) < 1e-12, err.value.time  # the 5th step, from t = 4 ms

@@ -372,7 +372,7 @@ class Slave:
         if self.fmi3:
             status = self._do_step(self._handle, t, h, True, *self._step_out)
             if status <= 1 and self._step_flags[1]:  # terminateSimulation: the FMU cannot go on
-                status = -3
+                self.failed(STEP, -3, t, h)
         else:
             status = self._do_step(self._handle, t, h, 1)
         if status > 1:

@@ -7,6 +7,7 @@
  *   -DNAN_AFTER=N           x becomes NaN after N steps
  *   -DEAT_MEMORY            allocates and touches memory in doStep until malloc fails, then aborts
  *   -DLOG_EVERY_STEP        logs a line at every step (an FMU that prints)
+ *   -DTERMINATE_AFTER=N     (FMI 3.0) asks the importer to terminate (terminateSimulation) from step N on
  * Functions this file does not define are generated as stubs returning an error (the test builder does it). */
 #include <math.h>
 #include <stdlib.h>
@@ -124,6 +125,9 @@ fmi3Status fmi3DoStep(fmi3Instance i, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     (void)t; (void)noSet;
     fmi3Status s = step(i, h);
     *event = fmi3False; *terminate = fmi3False; *early = fmi3False; *last = ((Model *)i)->time;
+#ifdef TERMINATE_AFTER
+    *terminate = ((Model *)i)->count >= TERMINATE_AFTER;
+#endif
     return s;
 }
 fmi3Status fmi3GetFloat64(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3Float64 v[], size_t nv) {
