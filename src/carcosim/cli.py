@@ -182,11 +182,14 @@ def cmd_build(args) -> int:
 
     with output_lock(args.out):
         paths = build_system(args.out, native=args.native)
-    native = paths.get("native", {})
-    for p in [v for k, v in paths.items() if k != "native"] + [v for k, v in native.items() if k != "fmi3"] + \
-            list(native.get("fmi3", {}).values()):
+    for p in _leaves(paths):
         print(f"carcosim: wrote {p}")
     return 0
+
+
+def _leaves(tree: dict) -> list:
+    """The paths of build_system's ``{name: path or {...}}``, in its order (the flavours nest)."""
+    return [p for v in tree.values() for p in (_leaves(v) if isinstance(v, dict) else [v])]
 
 
 def cmd_validate(args) -> int:

@@ -292,8 +292,13 @@ def _native_model_description(python_md: bytes) -> bytes:
                                                                       xml_declaration=False) + b"\n"
 
 
-_WARNED_MINGW: list = []  # the note about a missing mingw-w64 is given once per process
-_WARNED_AARCH64: list = []  # and the one about a missing aarch64 cross compiler
+_NOTED: set = set()  # the notes about a missing cross compiler given so far: each once per process
+
+
+def _note_once(text: str) -> None:
+    if text not in _NOTED:
+        _NOTED.add(text)
+        print(f"carcosim: note: {text}", file=sys.stderr)
 
 
 def _readme(spec: FmuSpec, req: dict, windows: dict | None) -> str:
@@ -357,10 +362,9 @@ def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
             dll = cross_compile(sources, Path(tmp) / f"{spec.model}.dll", spec.model, "win64", mingw)
             entries[f"binaries/win64/{spec.model}.dll"] = dll.read_bytes()
             windows = dll_requirements(dll)
-    if mingw is None and not _WARNED_MINGW:
-        _WARNED_MINGW.append(True)
-        print("carcosim: note: no mingw-w64 compiler (x86_64-w64-mingw32-gcc): the native FMUs get no win64 binary; "
-              "'apt-get install gcc-mingw-w64-x86-64' (Debian, Ubuntu) adds one", file=sys.stderr)
+    if mingw is None:
+        _note_once("no mingw-w64 compiler (x86_64-w64-mingw32-gcc): the native FMUs get no win64 binary; "
+                   "'apt-get install gcc-mingw-w64-x86-64' (Debian, Ubuntu) adds one")
     return _write_native_fmu(out_dir / f"{spec.model}.fmu", entries, _readme(spec, req, windows),
                              f"{spec.model} (native)")
 
@@ -589,11 +593,9 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
             binaries["x86_64-windows"] = (f"mingw-w64; imports only {', '.join(win['dlls']) or '(not measured)'}, "
                                           f"exports {len(win['exports'])} functions, the FMI 3.0 ones.")
         arm = aarch64_compiler()
-        if arm is None and not _WARNED_AARCH64:
-            _WARNED_AARCH64.append(True)
-            print("carcosim: note: no aarch64 cross compiler (aarch64-linux-gnu-gcc): the FMI 3.0 FMUs get no "
-                  "aarch64-linux binary; 'apt-get install gcc-aarch64-linux-gnu' (Debian, Ubuntu) adds one",
-                  file=sys.stderr)
+        if arm is None:
+            _note_once("no aarch64 cross compiler (aarch64-linux-gnu-gcc): the FMI 3.0 FMUs get no aarch64-linux "
+                       "binary; 'apt-get install gcc-aarch64-linux-gnu' (Debian, Ubuntu) adds one")
         if arm is not None:
             lib = cross_compile(sources, Path(tmp) / f"{spec.model}-aarch64.so", spec.model, "aarch64-linux", arm)
             entries[f"binaries/aarch64-linux/{spec.model}.so"] = lib.read_bytes()
