@@ -2,6 +2,7 @@
 dependency that renames one fails here, by name."""
 
 import multiprocessing
+import time
 from concurrent.futures import ProcessPoolExecutor
 
 import pytest
@@ -17,7 +18,11 @@ def test_a_process_pool_still_keeps_its_workers_where_carcosim_kills_them():
         assert hasattr(pool, "kill_workers") or procs, "ProcessPoolExecutor has neither kill_workers nor _processes"
         kill_pool_workers(pool)
         for proc in procs:
-            proc.join(timeout=30)
+            # The pool's own thread reaps a worker that died, and may do so while join() waits on it: join() then
+            # returns before the exit code is stored (CPython's Popen.poll gets ECHILD), so wait for it to appear.
+            deadline = time.monotonic() + 30
+            while proc.exitcode is None and time.monotonic() < deadline:
+                proc.join(timeout=0.1)
             assert proc.exitcode is not None and proc.exitcode < 0  # killed
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
