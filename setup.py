@@ -1,11 +1,12 @@
 """What pyproject.toml cannot declare:
 
-- the optional C step kernel of the master (src/carcosim/cosim/_steploop.c, and _rowformat.c, which writes the
-  rows of results.csv). Without a C compiler the build goes on without it and the master runs its step loop in
-  Python and formats with repr (same results, same bytes). The kernel carries the SHA-256 of the sources it was
-  built from (cosim/kernel.py's SOURCES, in that order), so carcosim can tell a stale build (an editable install
-  whose sources changed since) and not use it, and the ABI number of the structures it shares with
-  cosim/kernel.py, which is written there once and passed in here;
+- the optional C step kernel of the master (src/carcosim/cosim/_steploop.c, and _rowformat.cpp, C++17, which
+  writes the rows of results.csv with the layout it shares with the native FMUs, fmu_src/native/repr_layout.h).
+  Without a C and C++ compiler (GCC 11 or later, for std::to_chars of a double) the build goes on without it and
+  the master runs its step loop in Python and formats with repr (same results, same bytes). The kernel carries the
+  SHA-256 of the sources it was built from (cosim/kernel.py's SOURCES then SHARED, in that order), so carcosim can
+  tell a stale build (an editable install whose sources changed since) and not use it, and the ABI number of the
+  structures it shares with cosim/kernel.py, which is written there once and passed in here;
 - the FMUs' sources (fmu_src/: the slaves, their readmes, the C runtime, the native FMUs' C) copied into the package as
   carcosim/fmu_src, so that an installed carcosim (a wheel, not a checkout) can build the FMUs.
 """
@@ -23,7 +24,9 @@ HERE = Path(__file__).parent
 KERNEL = HERE / "src/carcosim/cosim"
 KERNEL_PY = (KERNEL / "kernel.py").read_text()
 SOURCES = ast.literal_eval(re.search(r"^SOURCES = (\(.*?\))", KERNEL_PY, re.M).group(1))
-DIGEST = hashlib.sha256(b"".join((KERNEL / name).read_bytes() for name in SOURCES)).hexdigest()
+SHARED = ast.literal_eval(re.search(r"^SHARED = (\(.*?\))", KERNEL_PY, re.M).group(1))
+DIGEST = hashlib.sha256(b"".join([(KERNEL / name).read_bytes() for name in SOURCES]
+                                 + [(HERE / "fmu_src" / name).read_bytes() for name in SHARED])).hexdigest()
 ABI = re.search(r"^ABI = (\d+)", KERNEL_PY, re.M).group(1)
 FMU_SOURCES = ("*.py", "*.c", "*.h", "*.md")
 
@@ -44,9 +47,8 @@ class BuildPyWithFmuSources(build_py):
 
 
 setup(cmdclass={"build_py": BuildPyWithFmuSources},
-      ext_modules=[Extension("carcosim.cosim._steploop",
-                             [f"src/carcosim/cosim/{n}" for n in SOURCES if n.endswith(".c")],
-                             depends=[f"src/carcosim/cosim/{n}" for n in SOURCES if n.endswith(".h")], optional=True,
-                             include_dirs=["fmu_src/fmi2_headers", "fmu_src/fmi3_headers"],
+      ext_modules=[Extension("carcosim.cosim._steploop", [f"src/carcosim/cosim/{n}" for n in SOURCES],
+                             depends=[f"fmu_src/{n}" for n in SHARED], optional=True, language="c++",
+                             include_dirs=["fmu_src/fmi2_headers", "fmu_src/fmi3_headers", "fmu_src/native"],
                              define_macros=[("CARCOSIM_KERNEL_SOURCE", f'"{DIGEST}"'),
                                             ("CARCOSIM_KERNEL_ABI", ABI)])])

@@ -274,7 +274,7 @@ def row_formatting(ssp, repeats):
     block = np.ascontiguousarray(np.column_stack(list(cols.values())))
     k = kernel.load()
     out = {}
-    for label, fn in (("C kernel (_rowformat.c)", (lambda: k.format_rows(block)) if k else None),
+    for label, fn in (("C kernel (_rowformat.cpp)", (lambda: k.format_rows(block)) if k else None),
                       ("Python repr", lambda: repr_lines(block.tolist()))):
         if fn is None:
             continue
@@ -464,7 +464,7 @@ def readme_block(f: dict) -> str:
         f"{f['gs_s'] / f['floor_s']:.2f}x the floor (target {t['vs_floor']:g}x: "
         f"{met(f['gs_s'] / f['floor_s'], t['vs_floor'])}). The master's own time is {f['overhead_us']:.2f} µs per "
         f"step (target {t['overhead_us']:g} µs: {met(f['overhead_us'], t['overhead_us'])}); the rest is inside "
-        f"the FMU calls. results.csv is formatted by the C kernel (`_rowformat.c`: repr's bytes, "
+        f"the FMU calls. results.csv is formatted by the C kernel (`_rowformat.cpp`: repr's bytes, "
         f"{f['fmt_c_ns']:.0f} ns a value against repr's {f['fmt_repr_ns']:.0f} ns).",
         f"On the native FMUs the same master steps paper-ismc in {ms(f['native_gs_s'])} "
         f"({1e6 * f['native_gs_s'] / 20000:.2f} µs per step: plant doStep {f['native_plant_us']:.2f} µs, the "
@@ -639,7 +639,7 @@ def main(argv=None):
     if formatting:
         lines += ["", f"Formatting paper-ismc's rows for results.csv ({fmt_shape[0]} x {fmt_shape[1]} values, best of "
                   f"{args.repeats}): " + ", ".join(f"{k} {v:.0f} ns per value" for k, v in formatting.items())
-                  + (f" ({formatting['Python repr'] / formatting['C kernel (_rowformat.c)']:.1f}x)"
+                  + (f" ({formatting['Python repr'] / formatting['C kernel (_rowformat.cpp)']:.1f}x)"
                      if len(formatting) == 2 else "")
                   + ("; the same bytes." if fmt_same else "; **the bytes differ**.")]
     lines += validation_lines(validation, target, checks)
@@ -681,7 +681,7 @@ def main(argv=None):
         "libcosim_s": stat("libcosim (simulate_until)")[0], "ecos_s": stat("ecos (step_until)")[0],
         "simulate_ssp_s": stat("fmpy simulate_ssp (whole run)")[0],
         "floor_s": stat("in-process reference (floor, no FMU)")[0], "overhead_us": over_gs,
-        "fmt_c_ns": formatting.get("C kernel (_rowformat.c)", float("nan")),
+        "fmt_c_ns": formatting.get("C kernel (_rowformat.cpp)", float("nan")),
         "fmt_repr_ns": formatting.get("Python repr", float("nan")),
         "native_gs_s": best(n_times["carcosim GS, native FMUs"]),
         "native_fmi3_s": best(n_times["carcosim GS, native FMI 3.0 FMUs"]),

@@ -32,6 +32,7 @@ from carcosim.fmu.runtime import binary_requirements
 from carcosim.fmu.validate import check_fmu
 from carcosim.io.results import read_results
 from carcosim.scenarios import BUILTIN
+from doubles import doubles
 from test_runtime import c_host, run_c_host  # noqa: F401  (c_host is a fixture)
 
 NATIVE_SRC = Path(__file__).resolve().parents[1] / "fmu_src" / "native"
@@ -195,6 +196,7 @@ def test_repr_of_a_double_is_pythons(core):
               1.7976931348623157e308, math.inf, -math.inf, math.nan, 1.5310000000000001, 0.001, 2.0**-1074 * 3]
     values += [rng.uniform(-1e3, 1e3) for _ in range(2000)]
     values += [math.ldexp(rng.random(), rng.randint(-1074, 1023)) * rng.choice([1, -1]) for _ in range(2000)]
+    values += doubles(40_000, seed=5).tolist()  # the set the kernel's writer is proved on, smaller
     for x in values:
         assert core.cc_repr(ctypes.c_double(x), buf).decode() == repr(x), x
 

@@ -15,6 +15,8 @@ import pytest
 import yaml
 from xml.etree import ElementTree as ET
 
+from carcosim.cosim import kernel
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -30,8 +32,9 @@ def test_the_wheel_builds_validates_and_runs_outside_the_checkout(tmp_path):
     assert "carcosim/fmu_src/car_plant/CarPlant.py" in names and "carcosim/fmu_src/ismc_controller/readme.md" in names
     assert {"carcosim/fmu_src/native/carcosim_core.h", "carcosim/fmu_src/native/ismc_controller/model.h",
             "carcosim/fmu_src/native/car_plant/model.c"} <= set(names)
-    # the C kernel, built, with the sources its staleness check hashes (cosim/kernel.py's SOURCES)
-    assert {f"carcosim/cosim/{n}" for n in ("_steploop.c", "_rowformat.c", "_rowformat_tables.h")} <= set(names)
+    # the C kernel, built, with the sources its staleness check hashes (cosim/kernel.py's SOURCES and SHARED)
+    assert {f"carcosim/cosim/{n}" for n in kernel.SOURCES} | {f"carcosim/fmu_src/{n}" for n in kernel.SHARED} \
+        <= set(names)
     assert any(n.startswith("carcosim/cosim/_steploop.") and n.endswith(".so") for n in names)
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)

@@ -1,5 +1,6 @@
 /* carcosim's equations in C, operation for operation as in src/carcosim/core (see carcosim_core.h). */
 #include "carcosim_core.h"
+#include "repr_layout.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -370,51 +371,39 @@ int cc_check_controller(const CcControllerParams *p, char *msg, size_t n) {
 }
 
 /* ---- repr(float) ------------------------------------------------------------------------------------------------ */
-char *cc_repr(double x, char buf[32]) {
-    if (isnan(x)) return strcpy(buf, "nan");
-    if (isinf(x)) return strcpy(buf, x < 0 ? "-inf" : "inf");
-    char e[40];
-    int p;
-    for (p = 1; p <= 17; p++) { /* the shortest precision that reads back as x */
-        snprintf(e, sizeof e, "%.*e", p - 1, x);
-        if (strtod(e, NULL) == x) break;
-    }
-    /* e is "[-]d[.ddd]e[+-]XX": its digits and the position of the decimal point */
-    char digits[24];
-    int nd = 0;
-    const char *s = e;
-    int negative = *s == '-';
-    if (negative) s++;
-    for (; *s && *s != 'e'; s++)
-        if (*s >= '0' && *s <= '9') digits[nd++] = *s;
-    while (nd > 1 && digits[nd - 1] == '0') nd--;
-    digits[nd] = '\0';
-    int exp10 = atoi(s + 1);
-    int decpt = exp10 + 1; /* x = 0.d1d2... * 10^decpt */
-    char *o = buf;
-    if (negative) *o++ = '-';
-    if (decpt <= -4 || decpt > 16) { /* Python's 'r' format: an exponent outside this range */
-        *o++ = digits[0];
-        if (nd > 1) {
-            *o++ = '.';
-            memcpy(o, digits + 1, (size_t)nd - 1);
-            o += nd - 1;
+/* The next decimal above e's in magnitude with as many digits ("%.*e" form: its last digit plus one, carried);
+ * 0 if the carry would reach the exponent (a shorter form, found at a lower precision, then reads back already). */
+static int next_decimal_up(char *e) {
+    for (char *d = strchr(e, 'e') - 1; d >= e && *d != '-'; d--) {
+        if (*d == '.')
+            continue;
+        if (*d < '9') {
+            ++*d;
+            return 1;
         }
-        sprintf(o, "e%c%02d", exp10 < 0 ? '-' : '+', abs(exp10));
-    } else if (decpt <= 0) {
-        *o++ = '0', *o++ = '.';
-        for (int i = 0; i < -decpt; i++) *o++ = '0';
-        memcpy(o, digits, (size_t)nd + 1);
-    } else if (decpt < nd) {
-        memcpy(o, digits, (size_t)decpt);
-        o += decpt;
-        *o++ = '.';
-        memcpy(o, digits + decpt, (size_t)(nd - decpt) + 1);
-    } else {
-        memcpy(o, digits, (size_t)nd);
-        o += nd;
-        for (int i = nd; i < decpt; i++) *o++ = '0';
-        strcpy(o, ".0");
+        *d = '0';
     }
+    return 0;
+}
+
+/* libc gives the digits: at each precision printf rounds x correctly, and the first precision whose digits read back
+ * gives the shortest digits, the closest of them. One exception: at a power of 2 the doubles below x are twice as
+ * close as those above, so the closest decimal can lie below x and not read back while the next one above does;
+ * that one is then repr's. repr_layout.h lays the digits out. Messages only: the up to 17 tries cost nothing that
+ * matters. */
+char *cc_repr(double x, char buf[32]) {
+    char e[40] = "", up[40];
+    if (isfinite(x))
+        for (int p = 1; p <= 17; p++) { /* the shortest precision that reads back as x */
+            snprintf(e, sizeof e, "%.*e", p - 1, x);
+            if (strtod(e, NULL) == x)
+                break;
+            memcpy(up, e, sizeof e);
+            if (fabs(strtod(e, NULL)) < fabs(x) && next_decimal_up(up) && strtod(up, NULL) == x) {
+                memcpy(e, up, sizeof e);
+                break;
+            }
+        }
+    *cc_repr_layout(buf, x, e) = '\0';
     return buf;
 }

@@ -1,4 +1,4 @@
-"""The master's C step kernel (``_steploop.c``, and ``_rowformat.c``, which formats the rows of results.csv), loaded
+"""The master's C step kernel (``_steploop.c``, and ``_rowformat.cpp``, which formats the rows of results.csv), loaded
 through ctypes, and the plan it executes.
 
 A plan is what one communication step does, as two lists of operations ``(kind, slave index, a, b)`` on the
@@ -95,7 +95,7 @@ class Kernel:
         lib.carcosim_kernel_source.restype = ctypes.c_char_p
         self.abi = lib.carcosim_kernel_abi()
         self.source = lib.carcosim_kernel_source().decode("ascii")  # SHA-256 of the sources built
-        self._format = lib.carcosim_format_rows  # _rowformat.c, called without the Python lock
+        self._format = lib.carcosim_format_rows  # _rowformat.cpp, called without the Python lock
         self._format.restype = _i64
         self._format.argtypes = (ctypes.c_void_p, _i64, _i64, ctypes.c_void_p, _i64)
         lib.carcosim_format_max_chars.restype = _i64
@@ -103,7 +103,7 @@ class Kernel:
 
     def format_rows(self, block) -> memoryview:
         """The CSV lines of a (rows, columns) float64 array: the bytes ``",".join(map(repr, row)) + "\n"`` gives
-        for each row (_rowformat.c).
+        for each row (_rowformat.cpp).
 
         Parameters
         ----------
@@ -166,16 +166,24 @@ def load() -> Kernel | None:
     return _KERNEL[0]
 
 
-SOURCES = ("_steploop.c", "_rowformat.c", "_rowformat_tables.h")  # what the extension is built from (setup.py)
+SOURCES = ("_steploop.c", "_rowformat.cpp")  # what the extension is compiled from, beside this module (setup.py)
+SHARED = ("native/repr_layout.h",)  # and the header it shares with the native FMUs, in fmu_src/
 
 
 def source_digest() -> str | None:
-    """SHA-256 of the kernel's sources beside this module, in the order of :data:`SOURCES` (None if they are not
-    installed), as setup.py computes it."""
+    """SHA-256 of the kernel's sources, :data:`SOURCES` then :data:`SHARED`, as setup.py computes it (None if they
+    are not installed)."""
+    from ..errors import CarcosimError
+    from ..fmu.specs import find_fmu_src
+
     here = Path(__file__).parent
-    if not all((here / name).is_file() for name in SOURCES):
+    try:
+        files = [here / name for name in SOURCES] + [find_fmu_src() / name for name in SHARED]
+    except CarcosimError:
         return None
-    return hashlib.sha256(b"".join((here / name).read_bytes() for name in SOURCES)).hexdigest()
+    if not all(f.is_file() for f in files):
+        return None
+    return hashlib.sha256(b"".join(f.read_bytes() for f in files)).hexdigest()
 
 
 def unavailable() -> str | None:

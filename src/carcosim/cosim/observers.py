@@ -17,7 +17,7 @@ BLOCK_ROWS = 2048  # rows an observer receives at a time
 
 def format_rows(block) -> bytes | memoryview:
     """The lines of results.csv for ``block``: the bytes of :func:`~carcosim.io.results.repr_lines`, formatted by
-    the C kernel when it is built (cosim/_rowformat.c, a tenth of repr's time), else by repr.
+    the C kernel when it is built (cosim/_rowformat.cpp, a fifth of repr's time), else by repr.
 
     Parameters
     ----------

@@ -138,7 +138,7 @@ def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
     """
     src = find_fmu_src() / "native"
     files = {}
-    for name in ("carcosim_core.h", "carcosim_core.c", "fmi2_native.h", "fmi2_native.c"):
+    for name in ("carcosim_core.h", "carcosim_core.c", "repr_layout.h", "fmi2_native.h", "fmi2_native.c"):
         files[name] = (src / name).read_text(encoding="utf-8")
     files["fmi2_common.h"] = (find_fmu_src() / "fmi2_common" / "fmi2_common.h").read_text(encoding="utf-8")
     for name in ("model.h", "model.c"):
