@@ -150,3 +150,23 @@ def test_a_run_imports_neither_the_builder_nor_the_report(built, tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "0"
+
+
+SIGNAL_CALLS = {"signal", "pthread_sigmask", "raise_signal", "pthread_kill", "prctl", "siginterrupt"}
+
+
+def test_signal_handling_lives_in_interrupts_alone():
+    """Handlers, masks, re-sent signals, the die-with-parent call and the unraisable hook are set in
+    carcosim/interrupts.py only (issue 27: they were spread over twelve modules with four mechanisms)."""
+    offenders = []
+    for name, f in _modules().items():
+        if name == "carcosim.interrupts":
+            continue
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) \
+                    and node.func.attr in SIGNAL_CALLS:
+                offenders.append(f"{name}:{node.lineno} .{node.func.attr}()")
+            if isinstance(node, ast.Attribute) and node.attr == "unraisablehook" \
+                    and isinstance(node.ctx, ast.Store):
+                offenders.append(f"{name}:{node.lineno} sys.unraisablehook =")
+    assert offenders == []

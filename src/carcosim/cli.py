@@ -7,59 +7,23 @@ stderr with exit status 2 (bad input) or 1 (a failed simulation or check); no tr
 from __future__ import annotations
 
 import argparse
-import contextlib
 import functools
 import json
 import os
 import re
 import signal
 import sys
-import threading
 import traceback
 from pathlib import Path
 
 from . import __version__
 from .errors import CarcosimError, ResultError, SimulationError, SspError, Terminated
+from .interrupts import STATUS, run_command
 from .options import Coupling, Engine
 
 # Each command imports the library it needs inside its function: 'carcosim --help', 'check' or 'validate' start
 # without loading the master, the analysis, matplotlib or Dask (start-up time, the one reason for these imports).
 
-
-_STOP: dict = {"raised": False, "finished": False, "signum": None}  # of the command main() runs
-
-
-def _stop(signum, _frame):
-    """SIGINT and SIGTERM: unwind (clean up, keep the rows) with KeyboardInterrupt or :class:`Terminated`.
-
-    Once per command: a further signal while that exception unwinds (its clean-up running) or after the command
-    has finished is not raised again, so no clean-up is cut short and no exception escapes main()."""
-    if _STOP["raised"] or _STOP["finished"]:
-        return
-    _STOP["raised"] = True
-    _STOP["signum"] = signum
-    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
-
-
-def _swallowed(hook, previous):
-    """``sys.unraisablehook`` while a command runs. A signal that lands while a finalizer runs (a ``__del__``, a
-    weakref callback: the garbage of a process pool, say) has :func:`_stop` raise inside it, and Python swallows
-    that exception with "Exception ignored in ...": the stop the user asked for would be lost, and a traceback
-    printed. Instead the signal is delivered again a moment later, from a timer, outside the finalizer. Anything
-    else goes to ``previous``, the hook the command found."""
-    if not isinstance(hook.exc_value, KeyboardInterrupt):
-        return previous(hook)
-    signum = signal.SIGTERM if isinstance(hook.exc_value, Terminated) else signal.SIGINT
-    _STOP["raised"] = False  # that exception unwound nothing
-    # a real signal to the main thread: it also ends a blocking call there (a sleep, a wait for a worker's result)
-    timer = threading.Timer(0.01, signal.pthread_kill, (threading.main_thread().ident, signum))
-    timer.daemon = True
-    timer.start()
-
-
-if __name__ == "__main__":  # python -m carcosim.cli: handle the signals from the start (the console script
-    for _signum in (signal.SIGINT, signal.SIGTERM):  # imports this module as its first carcosim code, then main())
-        signal.signal(_signum, _stop)
 
 __all__ = ["main"]
 
@@ -136,27 +100,14 @@ def _scenario(args):
     return sc.with_settings(step=getattr(args, "step", None), stop=getattr(args, "stop", None))
 
 
-@contextlib.contextmanager
-def _failed_if_interrupted(out: Path):
-    """A command that writes a run folder, interrupted (perhaps after its rows were complete): the folder must not
-    look finished, so it is marked failed (results.incomplete.csv, run.json saying why) before the signal goes on."""
-    try:
-        yield
-    except KeyboardInterrupt:
-        from .io.results import mark_run_failed
-
-        mark_run_failed(out, "interrupted")
-        raise
-
-
 def cmd_reference(args) -> int:
     from .io.lock import output_lock
-    from .io.results import ResultWriter, clear_run_files, write_run_record
+    from .io.results import ResultWriter, clear_run_files, failed_if_interrupted, write_run_record
     from .reference import simulate_continuous, simulate_sampled
 
     sc = _scenario(args)
     out = Path(args.out)
-    with output_lock(out), _failed_if_interrupted(out):
+    with output_lock(out), failed_if_interrupted(out):
         clear_run_files(out)  # the folder holds this reference only, as for 'carcosim run'
         if args.continuous:
             import numpy as np
@@ -275,10 +226,11 @@ def cmd_run(args) -> int:
     from .analysis import evaluate_run
 
     from .io.lock import output_lock
+    from .io.results import failed_if_interrupted
     from .reference import BackgroundReference
 
     # the check agrees_with_reference needs the monolithic reference: computed by a second process meanwhile
-    with output_lock(out), _failed_if_interrupted(out), BackgroundReference(sc, args.coupling) as reference:
+    with output_lock(out), failed_if_interrupted(out), BackgroundReference(sc, args.coupling) as reference:
         res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=_bars(args.quiet),
                                                      engine=args.engine))
         print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
@@ -552,65 +504,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """The ``carcosim`` command. Exit status: 0 done, 1 a failed simulation or check, 2 bad input, 130 Ctrl-C,
-    143 SIGTERM. Set ``CARCOSIM_DEBUG=1`` to see the traceback behind an error."""
-    in_main_thread = threading.current_thread() is threading.main_thread()
-    previous = {}
-    status = 130
-    hook = sys.unraisablehook
-    _STOP.update(raised=False, finished=False, signum=None)
-    try:
-        if in_main_thread:
-            sys.unraisablehook = functools.partial(_swallowed, previous=hook)
-            previous = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
-        status = _main(argv)
-        _STOP["finished"] = True
-    except KeyboardInterrupt as e:  # outside the command's own handling (argument parsing, start-up)
-        status = 143 if isinstance(e, Terminated) else 130
-    except Exception:
-        if not _STOP["raised"]:
-            raise
-        # the stop raised inside an extension module's import came out as another exception (numpy's import
-        # turned it into an ImportError "PyCapsule_Import could not import module datetime", seen under load):
-        # the outcome is still the signal's
-        terminated = _STOP["signum"] == signal.SIGTERM
-        print("carcosim: terminated" if terminated else "carcosim: interrupted", file=sys.stderr)
-        status = 143 if terminated else 130
-    finally:
-        _STOP["finished"] = True
-        if previous:  # the command is over: a late signal no longer changes its result
-            _restore(previous, ignore=argv is None)
-        sys.unraisablehook = hook
-        if _STOP["raised"]:
-            _forget_unhandled_interrupt()
-    return status
+    143 SIGTERM. Set ``CARCOSIM_DEBUG=1`` to see the traceback behind an error. Signals: carcosim.interrupts."""
+    return run_command(functools.partial(_main, argv), process_exits=argv is None, say_stopped=_say_stopped)
 
 
-def _forget_unhandled_interrupt() -> None:
-    """CPython (3.11) marks the process as ended by an unhandled Ctrl-C whenever a KeyboardInterrupt leaves an
-    ``exec`` or ``eval`` of a string (dataclasses and namedtuples are made that way, so a signal during an import
-    does it), even one the command then handles; at exit the interpreter then kills itself with SIGINT instead of
-    exiting with the command's status (seen in about 1 of 25 early interrupts of ``carcosim run``). The command
-    handled it: clear the mark, where the interpreter exposes it (elsewhere nothing changes)."""
-    import ctypes
-
-    try:
-        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
-    except (ValueError, AttributeError):  # a later CPython keeps it elsewhere, or a static one exports nothing
-        pass
-
-
-def _restore(previous: dict, ignore: bool) -> None:
-    """Put the handlers back (or ignore the signals, as the process exits), even if a signal lands meanwhile."""
-    held = set(previous)
-    while True:
-        try:
-            signal.pthread_sigmask(signal.SIG_BLOCK, held)
-            for s, handler in previous.items():
-                signal.signal(s, signal.SIG_IGN if ignore else handler)
-            break
-        except KeyboardInterrupt:  # one that was already on its way: the next round finishes the job
-            continue
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
+def _say_stopped(signum: int) -> None:
+    print("carcosim: terminated" if signum == signal.SIGTERM else "carcosim: interrupted", file=sys.stderr)
 
 
 _MAX_WORD, _MAX_MESSAGE = 120, 20000
@@ -651,9 +550,9 @@ def _main(argv) -> int:
         print(f"carcosim: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:
-        terminated = isinstance(e, Terminated)
-        print("carcosim: terminated" if terminated else "carcosim: interrupted", file=sys.stderr)
-        return 143 if terminated else 130
+        signum = signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT
+        _say_stopped(signum)
+        return STATUS[signum]
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ __all__ = [
     "SweepError",
     "FolderBusy",
     "WorkerDied",
+    "Interrupted",
     "Terminated",
 ]
 
@@ -103,6 +104,11 @@ class WorkerDied(SimulationError):
     def __init__(self, message: str):
         CarcosimError.__init__(self, message)
         self.instance, self.call, self.time, self.log = "sweep", "worker", float("nan"), []
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT (Ctrl-C), raised by carcosim's command line (carcosim.interrupts says why a subclass), with exit status
+    130."""
 
 
 class Terminated(KeyboardInterrupt):

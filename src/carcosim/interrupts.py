@@ -1,64 +1,284 @@
-"""Holding SIGINT and SIGTERM where code must not be abandoned midway, and delivering them right after.
+"""SIGINT and SIGTERM in carcosim: one handler, one state, and the rules of both, all here.
 
-Three places need it: an FMU's call (a signal handler's exception inside an FMU's Python code would abandon that
-FMU in the middle of a call), the initialisation of a large extension module (a KeyboardInterrupt that lands while
-matplotlib's ft2font initialises leaves an ImportError, then a fatal error of the interpreter at exit, measured),
-and the start of a child process (:func:`starting_children`: a Ctrl-C reaches the terminal's whole process group,
-and a child still starting up would print a traceback, measured on sweep workers).
+A command stops at any moment on Ctrl-C or SIGTERM: it unwinds through its clean-up (rows so far kept as
+results.incomplete.csv, temporary files removed, workers stopped), exits 130 or 143, and never leaves a traceback,
+a false result or a running child. Everything below serves that.
+
+The states of a process (``_state.phase``)
+------------------------------------------
+- **outside** a command (a library user's process): the process keeps its own handlers; carcosim touches them only
+  while it holds the signals (below), and puts them back after.
+- **running**: :func:`run_command` (entered once, by ``carcosim.cli.main``) has installed :func:`_handler`. The
+  first signal is raised in the main thread where it is: :class:`~carcosim.errors.Interrupted` for SIGINT,
+  :class:`~carcosim.errors.Terminated` for SIGTERM, both KeyboardInterrupt subclasses, so every ``except
+  KeyboardInterrupt`` clean-up runs. (Subclasses, not KeyboardInterrupt itself: CPython marks the process as ended
+  by an unhandled Ctrl-C when exactly KeyboardInterrupt leaves an ``exec``/``eval`` of a string, as when a signal
+  lands while an import makes a dataclass, or leaves ``python -m``'s module, and at exit then kills itself with
+  SIGINT whatever status the command returned.)
+- **unwinding**: a stop was raised; further signals are dropped, so no clean-up is cut short.
+- **finished**: the command has returned; a late signal no longer changes its outcome. Its handlers go back (or,
+  as the process exits, the signals are ignored).
+
+Held sections (:class:`HeldInterrupt`, nested), in any phase
+------------------------------------------------------------
+Where code must not be abandoned midway (an FMU's call: a handler's exception inside an FMU's Python code would
+abandon the FMU mid-call; the initialisation of a large extension module: a KeyboardInterrupt inside matplotlib's
+ft2font left an ImportError, then a fatal error at exit; a folder's removal), the main thread's first signal is only
+noted, and delivered when the outermost hold ends or at its :meth:`~HeldInterrupt.deliver`, between FMI calls:
+raised as above in a command, else handed to the handler the hold found (Python's raises KeyboardInterrupt).
+
+Children
+--------
+A child is started under :class:`starting_children`: a hold, plus SIGINT and SIGTERM blocked in the thread's mask,
+which the child inherits, so a Ctrl-C to the process group waits in a child still starting up (it would print a
+traceback) until the child calls :func:`set_up_child` first thing: its dispositions as the parent chose (ignored:
+the parent stops it; default: it dies), dying with its parent on Linux (PR_SET_PDEATHSIG), then unblocked.
+
+A signal that lands in a finalizer (a ``__del__``, a weakref callback) would have its exception swallowed by Python
+("Exception ignored in ..."): while a command runs, :func:`_swallowed` sends that signal again, from a timer, to the
+main thread. Only the main thread runs Python's signal handlers and may set them: in other threads a hold does
+nothing.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
+import os
 import signal
+import sys
 import threading
+from typing import Callable
 
-__all__ = ["HeldInterrupt", "import_held", "pyplot", "starting_children", "child_started"]
+from .errors import Interrupted, Terminated
+
+__all__ = ["HeldInterrupt", "import_held", "multiprocessing_parent", "pyplot", "run_command", "set_up_child",
+           "starting_children"]
 
 _HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}  # a command stopped by the signal exits with these
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+class _State:
+    """The process's signal state (the module docstring says what each phase means)."""
+
+    def __init__(self):
+        self.phase = "outside"  # outside | running | unwinding | finished
+        self.signum: int | None = None  # the signal the command's stop raised
+        self.holds = 0  # nesting depth of the main thread's held sections
+        self.pending: int | None = None  # the first signal noted during them
+        self.found: dict = {}  # outside a command: the handlers the outermost hold replaced
+
+
+_state = _State()
+
+
+def _handler(signum, _frame):
+    """The one handler: note the signal while held, else stop the command."""
+    if _state.holds:
+        if _state.pending is None:
+            _state.pending = signum
+        return
+    _stop(signum)
+
+
+def _stop(signum: int) -> None:
+    """Raise the command's stop, once (in the phase 'running' only)."""
+    if _state.phase != "running":
+        return
+    _state.phase, _state.signum = "unwinding", signum
+    raise Terminated() if signum == signal.SIGTERM else Interrupted()
+
+
+def _in_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
 
 
 class HeldInterrupt:
-    """Hold SIGINT and SIGTERM while the FMUs are loaded and running; deliver them between FMI calls.
-
-    A signal handler's exception raised inside an FMU's Python code would abandon that FMU in the middle of a call
-    (pythonfmu's wrapper even made it fmi2Fatal). In the main thread, an execution therefore only notes a signal
-    during its FMU calls, and :meth:`deliver` hands it to the handler it replaced (Python's default raises
-    KeyboardInterrupt, carcosim's CLI raises :class:`~carcosim.errors.Terminated` for SIGTERM) at a point where
-    no FMU is running: between instantiations, after initialization and between chunks of steps. Nested holds
-    hand the signal to the outermost one.
-    """
+    """Hold SIGINT and SIGTERM in the main thread for the ``with`` block; deliver the first one noted when the
+    outermost hold ends, or earlier at :meth:`deliver` (the module docstring says where, and what delivery does)."""
 
     def __enter__(self):
-        self.pending = None
-        self.previous = {}
-        # only the main thread may set handlers; None: a handler installed outside Python, left alone
-        if threading.current_thread() is threading.main_thread():
-            for signum in _HELD_SIGNALS:
-                if signal.getsignal(signum) is not None:
-                    self.previous[signum] = signal.signal(signum, self._note)
+        self._counted = _in_main_thread()
+        if self._counted:
+            if _state.holds == 0:
+                _state.pending = None
+                if _state.phase == "outside":  # a command has the handler installed already
+                    _state.found = {}
+                    for signum in _HELD_SIGNALS:
+                        if signal.getsignal(signum) is not None:  # None: a handler from outside Python, kept
+                            _state.found[signum] = signal.signal(signum, _handler)
+            _state.holds += 1
         return self
 
-    def _note(self, signum, _frame):
-        if self.pending is None:
-            self.pending = signum
-
-    def deliver(self):
-        signum, self.pending = self.pending, None
-        if signum is None or signum not in self.previous:
+    def deliver(self) -> None:
+        """Deliver the signal noted so far now (the outermost hold only; an inner one leaves it to the outer)."""
+        if not self._counted or _state.holds != 1:
             return
-        signal.signal(signum, self.previous[signum])
-        try:
-            signal.raise_signal(signum)  # the previous handler runs now (raises, ignores or terminates)
-        finally:
-            signal.signal(signum, self._note)
+        signum, _state.pending = _state.pending, None
+        if signum is None:
+            return
+        if _state.phase != "outside":
+            _stop(signum)
+        elif signum in _state.found:
+            signal.signal(signum, _state.found[signum])
+            try:
+                signal.raise_signal(signum)  # the handler found runs now (raises, ignores or terminates)
+            finally:
+                signal.signal(signum, _handler)
 
     def __exit__(self, *_exc):
-        for signum, handler in self.previous.items():
-            signal.signal(signum, handler)
-        if self.pending is not None and self.pending in self.previous:  # arrived after the last delivery
-            signal.raise_signal(self.pending)
+        if not self._counted:
+            return False
+        _state.holds -= 1
+        if _state.holds:
+            return False
+        signum, _state.pending = _state.pending, None
+        if _state.phase != "outside":
+            if signum is not None:
+                _stop(signum)
+            return False
+        found, _state.found = _state.found, {}
+        for s, handler in found.items():
+            signal.signal(s, handler)
+        if signum is not None and signum in found:  # arrived after the last delivery
+            signal.raise_signal(signum)
         return False
+
+
+class starting_children(HeldInterrupt):
+    """:class:`HeldInterrupt`, and SIGINT and SIGTERM blocked in the calling thread's signal mask, while child
+    processes are forked or spawned (they inherit the mask, and unblock it in :func:`set_up_child`). The parent's
+    signals are delivered when the block ends."""
+
+    def __enter__(self):
+        super().__enter__()
+        self.mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS) if hasattr(signal, "pthread_sigmask") \
+            else None
+        return self
+
+    def __exit__(self, *exc):
+        if self.mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self.mask)
+        return super().__exit__(*exc)
+
+
+def set_up_child(dispositions: dict, parent: int | None) -> None:
+    """First thing in a child process started under :class:`starting_children`: set its SIGINT and SIGTERM
+    dispositions, have it die with ``parent`` (its pid; None: not asked), then unblock the signals (one that came
+    meanwhile and is ignored is discarded; one left at its default ends the child now, silently).
+
+    Parameters
+    ----------
+    dispositions : dict
+        ``{signal number: signal.SIG_IGN or signal.SIG_DFL}``; signals not named keep their handler.
+    parent : int or None
+        The parent's pid. On Linux the kernel then kills this process when that one ends; if it has ended
+        already (before this call), the child exits at once with status 1.
+    """
+    global _state
+    _state = _State()  # a forked child inherits its parent's state, and runs no command of its own
+    if _in_main_thread():
+        for signum, disposition in dispositions.items():
+            signal.signal(signum, disposition)
+    if parent is not None:
+        import ctypes
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        except (OSError, AttributeError):  # not Linux: the parent's clean-up still stops its children
+            pass
+        if os.getppid() != parent:  # the parent died before the line above
+            os._exit(1)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD_SIGNALS)
+
+
+def multiprocessing_parent() -> int | None:
+    """The pid of this multiprocessing child's parent (None in a process multiprocessing did not start)."""
+    import multiprocessing
+
+    parent = multiprocessing.parent_process()
+    return parent.pid if parent is not None else None
+
+
+def run_command(body: Callable[[], int], process_exits: bool, say_stopped: Callable[[int], None]) -> int:
+    """Run ``body`` (a command; returns its exit status) in the phases 'running' to 'finished'; return its
+    status, or the signal's (:data:`STATUS`) when the stop was raised outside the body's own handling.
+
+    Parameters
+    ----------
+    body : callable
+        The command; it handles its own KeyboardInterrupt (and says so) where it can.
+    process_exits : bool
+        The process exits after this: the signals are then ignored instead of given back their handlers.
+    say_stopped : callable
+        Called with the signal number when a stop that an extension module turned into another exception (numpy's
+        import turned a SIGTERM into an ImportError, seen under load) ends the command: the outcome is still the
+        signal's.
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
+    if not _in_main_thread():  # handlers can be set in the main thread only: the command runs unguarded
+        return body()
+    status = STATUS[signal.SIGINT]
+    hook = sys.unraisablehook
+    previous: dict = {}
+    _state.phase, _state.signum = "running", None
+    try:
+        sys.unraisablehook = functools.partial(_swallowed, previous=hook)
+        previous = {s: signal.signal(s, _handler) for s in _HELD_SIGNALS}
+        status = body()
+        _state.phase = "finished"
+    except KeyboardInterrupt as e:  # outside the body's own handling (argument parsing, start-up)
+        status = STATUS[signal.SIGTERM] if isinstance(e, Terminated) else STATUS[signal.SIGINT]
+    except Exception:
+        if _state.signum is None:
+            raise
+        say_stopped(_state.signum)
+        status = STATUS[_state.signum]
+    finally:
+        _state.phase = "finished"
+        if previous:
+            _restore(previous, ignore=process_exits)
+        sys.unraisablehook = hook
+        _state.phase = "outside"
+    return status
+
+
+def _swallowed(hook, previous):
+    """``sys.unraisablehook`` while a command runs: a stop raised inside a finalizer, which Python swallows, is
+    sent again a moment later, from a timer, to the main thread (a real signal: it also ends a blocking call
+    there, a sleep or a wait for a worker's result). Anything else goes to ``previous``, the hook found."""
+    if not isinstance(hook.exc_value, KeyboardInterrupt) or _state.phase != "unwinding":
+        return previous(hook)
+    signum = _state.signum
+    _state.phase, _state.signum = "running", None  # that exception unwound nothing
+    timer = threading.Timer(0.01, signal.pthread_kill, (threading.main_thread().ident, signum))
+    timer.daemon = True
+    timer.start()
+
+
+def _restore(previous: dict, ignore: bool) -> None:
+    """Put the handlers back (or ignore the signals, as the process exits), the signals blocked meanwhile. A
+    signal already on its way when they were blocked may reach a handler put back (Python's raises
+    KeyboardInterrupt): the next round finishes the job."""
+    masks = hasattr(signal, "pthread_sigmask")
+    while True:
+        try:
+            if masks:
+                signal.pthread_sigmask(signal.SIG_BLOCK, set(previous))
+            for s, handler in previous.items():
+                signal.signal(s, signal.SIG_IGN if ignore else handler)
+            break
+        except KeyboardInterrupt:
+            continue
+    if masks:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, set(previous))
 
 
 def import_held(name: str):
@@ -73,27 +293,3 @@ def pyplot():
         matplotlib = importlib.import_module("matplotlib")
         matplotlib.use("Agg")
         return importlib.import_module("matplotlib.pyplot")
-
-
-class starting_children(HeldInterrupt):
-    """:class:`HeldInterrupt`, and SIGINT and SIGTERM blocked in the calling thread's signal mask, while child
-    processes are forked or spawned: a child inherits the mask, so a signal to the process group (a Ctrl-C in the
-    terminal) waits in it until :func:`child_started`, called once the child has set its own handlers; one that
-    the child ignores is then discarded. The parent's signals are delivered when the block ends."""
-
-    def __enter__(self):
-        super().__enter__()
-        self.mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS) if hasattr(signal, "pthread_sigmask") \
-            else None
-        return self
-
-    def __exit__(self, *exc):
-        if self.mask is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, self.mask)
-        return super().__exit__(*exc)
-
-
-def child_started() -> None:
-    """In a child started under :class:`starting_children`, once its handlers are set: unblock SIGINT and SIGTERM."""
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD_SIGNALS)

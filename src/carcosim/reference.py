@@ -20,7 +20,7 @@ from .core.control import (
 from .core.errors import LossOfControl
 from .core.plant import CarPlantModel, car_rhs
 from .errors import CarcosimError
-from .interrupts import HeldInterrupt, child_started, starting_children
+from .interrupts import HeldInterrupt, multiprocessing_parent, set_up_child, starting_children
 from .io.results import COLUMNS, ResultWriter
 from .options import Coupling, choice
 
@@ -270,17 +270,12 @@ class BackgroundReference:
 
 
 def _reference_child(conn, scenario, coupling):
-    import ctypes  # lazy: only in the child
-    import os
+    import os  # lazy: only in the child
     import signal
 
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, signal.SIG_IGN)
-    child_started()
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # not Linux: the parent's __exit__ still kills it
-        pass
+    # the parent stops it (its __exit__ kills it); it dies with the parent
+    set_up_child({signal.SIGINT: signal.SIG_IGN, signal.SIGTERM: signal.SIG_IGN},
+                 parent=multiprocessing_parent())
     try:
         conn.send(("ok", simulate_sampled(scenario, coupling=coupling)))
     except BaseException as e:  # noqa: BLE001 - handed to the parent, which raises it

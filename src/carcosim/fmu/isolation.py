@@ -30,7 +30,7 @@ import signal
 import time
 from dataclasses import dataclass, field
 
-from ..interrupts import child_started, starting_children
+from ..interrupts import set_up_child, starting_children
 
 __all__ = ["Outcome", "Marker", "run_isolated", "MAX_LOG_BYTES", "DEFAULT_TIMEOUT", "DEFAULT_MEMORY"]
 
@@ -78,16 +78,6 @@ class Outcome:
         return self.error is None and self.signal is None and not self.hung
 
 
-def _die_with_parent() -> None:
-    """Linux: the kernel kills this process when its parent dies (elsewhere the parent's clean-up must do it)."""
-    import ctypes
-
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
 def _vm_size() -> int:
     """This process's address space in bytes (0 where /proc is not there)."""
     try:
@@ -97,14 +87,12 @@ def _vm_size() -> int:
         return 0
 
 
-def _child(fn, args, marker: Marker, write_fd: int, log_path: str, memory: int) -> None:
+def _child(fn, args, marker: Marker, write_fd: int, log_path: str, memory: int, parent: int) -> None:
     """The forked child: never returns (``os._exit``)."""
     status = 0
     try:
-        for signum in (signal.SIGINT, signal.SIGTERM):  # the parent decides; its handlers could not run in C anyway
-            signal.signal(signum, signal.SIG_DFL)
-        _die_with_parent()
-        child_started()
+        # the parent decides (its handlers could not run in C anyway); the child dies with it
+        set_up_child({signal.SIGINT: signal.SIG_DFL, signal.SIGTERM: signal.SIG_DFL}, parent=parent)
         faulthandler.disable()  # a crash of the FMU is the parent's to report; no Python stack dump of ours
         log_fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
         os.dup2(log_fd, 1)
@@ -178,14 +166,14 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
     read_fd, write_fd = os.pipe()
     memory = max(0, int(memory_mib)) << 20
     out = Outcome(memory_limit=memory)
-    pid = 0
+    pid, parent = 0, os.getpid()
     start = time.monotonic()
     try:
         with starting_children():  # the child starts with SIGINT and SIGTERM blocked until it set its own
             pid = os.fork()
             if pid == 0:
                 os.close(read_fd)
-                _child(fn, args, marker, write_fd, log_path, memory)
+                _child(fn, args, marker, write_fd, log_path, memory, parent)
         os.close(write_fd)
         write_fd = -1
         chunks, size, deadline = [], 0, start + timeout

@@ -8,6 +8,7 @@ same bytes: cosim.observers.format_rows).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -186,6 +187,18 @@ def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str 
     if kind is not None:
         record["kind"] = kind
     write_json_atomic(Path(out_dir) / RUN_RECORD_NAME, record)
+
+
+@contextlib.contextmanager
+def failed_if_interrupted(out_dir):
+    """A command that writes the run folder ``out_dir``, interrupted (perhaps after its rows were complete): the
+    folder must not look finished, so it is marked failed (:func:`mark_run_failed`, "interrupted") before the
+    KeyboardInterrupt goes on."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        mark_run_failed(out_dir, "interrupted")
+        raise
 
 
 def mark_run_failed(out_dir, error: str, time: float | None = None, diverged=None) -> None:

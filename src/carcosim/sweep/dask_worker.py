@@ -2,19 +2,18 @@
 
 As for carcosim's own local workers, a Ctrl-C is the parent's to handle (it cancels the runs and closes the
 cluster): the workers start with SIGINT and SIGTERM blocked (:class:`~carcosim.interrupts.starting_children`),
-and here, before the worker connects, SIGINT is ignored and both are unblocked. A Ctrl-C in the terminal, which
-reaches the whole process group, then no longer makes a starting worker print a traceback. The worker's temporary
-files (the FMUs it extracts) go to its own folder inside the cluster's private scratch folder, which the sweep
-removes at the end, however the worker ends.
+and here (:func:`~carcosim.interrupts.set_up_child`), before the worker connects, SIGINT is ignored and both are
+unblocked. A Ctrl-C in the terminal, which reaches the whole process group, then no longer makes a starting worker
+print a traceback. The worker's temporary files (the FMUs it extracts) go to its own folder inside the cluster's
+private scratch folder, which the sweep removes at the end, however the worker ends.
 """
 
 from __future__ import annotations
 
 import signal
 import tempfile
-import threading
 
-from ..interrupts import child_started
+from ..interrupts import set_up_child
 
 __all__ = ["dask_setup"]
 
@@ -22,6 +21,4 @@ __all__ = ["dask_setup"]
 def dask_setup(worker) -> None:
     """Called by Dask in each worker process as it starts."""
     tempfile.tempdir = worker.local_directory
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-    child_started()
+    set_up_child({signal.SIGINT: signal.SIG_IGN}, parent=None)  # Dask's nanny watches over its workers

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ctypes
 import logging
 import multiprocessing
 import os
@@ -15,7 +14,7 @@ from pathlib import Path
 
 from .._private import kill_pool_workers, release_scheduler_workdir
 from ..errors import SweepError, WorkerDied
-from ..interrupts import HeldInterrupt, child_started, starting_children
+from ..interrupts import HeldInterrupt, multiprocessing_parent, set_up_child, starting_children
 from ..io.bounded import excerpt
 from .runs import run_one
 
@@ -63,20 +62,10 @@ def _local_results(todo, args, workers):
 
 
 def _worker_init(scratch):
-    """A local worker: Ctrl-C is the parent's to handle (it stops the workers), and a worker dies with its parent
-    (SIGKILL or SIGTERM of the parent no longer leaves workers running)."""
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    child_started()  # a SIGTERM that came meanwhile ends the worker now, silently
+    """A local worker: Ctrl-C is the parent's to handle (it stops the workers), a SIGTERM ends it, and it dies with
+    its parent (SIGKILL or SIGTERM of the parent no longer leaves workers running)."""
+    set_up_child({signal.SIGINT: signal.SIG_IGN}, parent=multiprocessing_parent())
     tempfile.tempdir = scratch
-    try:
-
-        PR_SET_PDEATHSIG = 1
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):  # not Linux: the parent's clean-up still stops the workers
-        pass
-    if os.getppid() == 1:  # the parent died before the line above
-        os._exit(1)
 
 
 def _dask_results(todo, args, workers, scheduler):
