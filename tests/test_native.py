@@ -23,10 +23,11 @@ from fmpy.fmi1 import FMICallException
 from carcosim.core import control, planner, plant
 from carcosim.core.params import (
     ActuatorDisturbance, ControllerParams, PathParams, Perturbation, controller_params_from_values,
-    controller_params_to_values,
+    controller_params_to_values, declared_fields,
 )
 from carcosim.cosim import RunSettings, run_scenario
 from carcosim.errors import InvalidParameter
+from carcosim.fmu.cparams import STRUCTS, c_struct_name, ctypes_params, ctypes_struct, params_header
 from carcosim.fmu.native import COMPILE_FLAGS, build_native_fmus
 from carcosim.fmu.runtime import binary_requirements
 from carcosim.fmu.validate import check_fmu
@@ -38,27 +39,62 @@ from test_runtime import c_host, run_c_host  # noqa: F401  (c_host is a fixture)
 NATIVE_SRC = Path(__file__).resolve().parents[1] / "fmu_src" / "native"
 
 
+# --- the parameter structures: generated from core/params.py's declarations ------------------------------------
+
+def test_the_committed_parameter_header_is_the_generated_one():
+    committed = (NATIVE_SRC / "carcosim_params.h").read_text(encoding="utf-8")
+    assert committed == params_header(), "regenerate: python -m carcosim.fmu.cparams"
+
+
+LAYOUT_PROBE = """
+#include <stddef.h>
+#include <stdio.h>
+#include "carcosim_params.h"
+int main(void) {
+%s
+    return 0;
+}
+"""
+
+
+def test_the_c_structs_have_the_layout_of_their_declarations(tmp_path):
+    """Every member's offset and every struct's size, as the C compiler lays out the generated header, against the
+    ctypes structures made from the same declarations (the ones the bit-for-bit tests below pass to the C core)."""
+    lines, expected = [], []
+
+    def walk(cls, struct, prefix):
+        for f, kind in declared_fields(cls):
+            member = prefix + f.name
+            lines.append(f'    printf("%s %zu\\n", "{member}", offsetof({c_struct_name(top)}, {member}));')
+            expected.append(f"{member} {_offset(ctypes_struct(top), member)}")
+            if isinstance(kind, type):
+                walk(kind, ctypes_struct(kind), member + ".")
+
+    for top in STRUCTS:
+        walk(top, ctypes_struct(top), "")
+        lines.append(f'    printf("sizeof {c_struct_name(top)} %zu\\n", sizeof({c_struct_name(top)}));')
+        expected.append(f"sizeof {c_struct_name(top)} {ctypes.sizeof(ctypes_struct(top))}")
+    (tmp_path / "probe.c").write_text(LAYOUT_PROBE % "\n".join(lines))
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    exe = tmp_path / "probe"
+    build = subprocess.run([cc, *COMPILE_FLAGS, f"-I{NATIVE_SRC}", str(tmp_path / "probe.c"), "-o", str(exe)],
+                           capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    got = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.splitlines()
+    assert got == expected
+
+
+def _offset(struct, dotted: str) -> int:
+    """The offset of the member ``a.b.c`` in the ctypes ``struct``."""
+    total = 0
+    for name in dotted.split("."):
+        member = getattr(struct, name)
+        total += member.offset
+        struct = dict(struct._fields_)[name]
+    return total
+
+
 # --- the C core against the Python core, function by function, on random valid states ---------------------------
-
-class CPert(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_int) for n in ("enabled", "on1", "on2", "on3", "on4")] + [
-        (n, ctypes.c_double) for n in ("a1", "f1", "ph1", "a2", "f2", "ph2", "a3", "f3", "ph3", "a4", "f4", "ph4")]
-
-
-class CAct(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in ("a_u1", "f_u1", "ph_u1", "a_u2", "f_u2", "ph_u2")]
-
-
-class CPath(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in ("t0", "tf", "x_start", "y_start", "x_final", "y_final")]
-
-
-class CCtrl(ctypes.Structure):
-    _fields_ = ([("L", ctypes.c_double), ("path", CPath)]
-                + [(n, ctypes.c_double) for n in ("k1", "k2", "k3", "lambda1", "lambda2", "M1", "M2")]
-                + [("ismc", ctypes.c_int), ("boundary_layer", ctypes.c_double), ("feedforward", ctypes.c_int)]
-                + [(n, ctypes.c_double) for n in ("max_steering", "max_heading_error", "min_w1")])
-
 
 class CEval(ctypes.Structure):
     _fields_ = ([(n, ctypes.c_double) for n in ("t", "sigma", "sigma_dot", "u1", "u2", "W1", "w2")]
@@ -82,16 +118,12 @@ def _arr(values):
     return (ctypes.c_double * len(values))(*values)
 
 
-def _pert(p: Perturbation) -> CPert:
-    return CPert(p.enabled, p.on1, p.on2, p.on3, p.on4, p.a1, p.f1, p.ph1, p.a2, p.f2, p.ph2, p.a3, p.f3, p.ph3,
-                 p.a4, p.f4, p.ph4)
+def _pert(p: Perturbation):
+    return ctypes_params(Perturbation, p)
 
 
-def _ctrl(c: ControllerParams) -> CCtrl:
-    p = c.path
-    return CCtrl(c.L, CPath(p.t0, p.tf, p.x_start, p.y_start, p.x_final, p.y_final), c.k1, c.k2, c.k3, c.lambda1,
-                 c.lambda2, c.M1, c.M2, c.ismc, c.boundary_layer, c.feedforward, c.max_steering,
-                 c.max_heading_error, c.min_w1)
+def _ctrl(c: ControllerParams):
+    return ctypes_params(ControllerParams, c)
 
 
 def _random_controller(rng) -> ControllerParams:
@@ -127,7 +159,7 @@ def test_plant_step_gives_the_bits_of_the_python_core(core):
         t, h, L = rng.uniform(-5, 30), rng.choice([1e-3, 1e-2, rng.uniform(1e-4, 0.1)]), rng.uniform(0.2, 3)
         substeps = rng.choice([1, 1, 2, 7])
         phi_max = rng.choice([0.0, rng.uniform(0.1, 1.5)])
-        a = ctypes.byref(CAct(act.a_u1, act.f_u1, act.ph_u1, act.a_u2, act.f_u2, act.ph_u2))
+        a = ctypes.byref(ctypes_params(ActuatorDisturbance, act))
         core.cc_plant_step(ctypes.c_double(t), ctypes.c_double(h), _arr(q), _arr(u), ctypes.c_double(L),
                            ctypes.byref(_pert(p)), substeps, _arr(ext), a, ctypes.c_double(phi_max), out)
         expected = plant.plant_step(t, h, q, u, L, p, substeps, ext, act, phi_max)
@@ -213,10 +245,7 @@ def test_whole_set_checks_give_the_python_messages(core):
             expected = None
         except InvalidParameter as e:
             expected = f"invalid parameter {e.name.split('.')[-1]} = {e.value!r}: {e}"
-        p = CCtrl(values["L"], CPath(*(values[n] for n in ("t0", "tf", "x_start", "y_start", "x_final", "y_final"))),
-                  *(values[n] for n in ("k1", "k2", "k3", "lambda1", "lambda2", "M1", "M2", "ismc",
-                                        "boundary_layer", "feedforward", "max_steering", "max_heading_error",
-                                        "min_w1")))
+        p = ctypes_params(ControllerParams, values)
         rc = core.cc_check_controller(ctypes.byref(p), msg, 1024)
         assert (rc != 0) == (expected is not None), change
         if expected is not None:

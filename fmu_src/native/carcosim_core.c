@@ -27,7 +27,7 @@ void cc_perturbation_terms(double t, const CcPerturbation *p, double out[4]) { /
     out[3] = p->on4 ? p->a4 * sin(p->f4 * t + p->ph4) : 0.0;
 }
 
-void cc_disturbance_terms(double t, const CcPerturbation *p, const CcActuator *a, double out[6]) {
+void cc_disturbance_terms(double t, const CcPerturbation *p, const CcActuatorDisturbance *a, double out[6]) {
     cc_perturbation_terms(t, p, out); /* disturbance_terms */
     out[4] = a->a_u1 != 0.0 ? a->a_u1 * sin(a->f_u1 * t + a->ph_u1) : 0.0;
     out[5] = a->a_u2 != 0.0 ? a->a_u2 * sin(a->f_u2 * t + a->ph_u2) : 0.0;
@@ -55,7 +55,7 @@ double cc_saturate(double phi, double phi_max) { /* saturate */
 }
 
 void cc_plant_step(double t, double h, const double q[4], const double u[2], double L, const CcPerturbation *pert,
-                   int substeps, const double ext[4], const CcActuator *act, double phi_max,
+                   int substeps, const double ext[4], const CcActuatorDisturbance *act, double phi_max,
                    double out[4]) { /* plant_step */
     double dt = h / (double)substeps;
     double half = 0.5 * dt;
@@ -97,7 +97,7 @@ void cc_quintic(double tau, double out[4]) { /* quintic */
     out[3] = 60.0 + tau * (-360.0 + 360.0 * tau);
 }
 
-void cc_time_scaling(double t, const CcPath *path, double out[3]) { /* time_scaling */
+void cc_time_scaling(double t, const CcPathParams *path, double out[3]) { /* time_scaling */
     double T = path->tf - path->t0;
     double dx = path->x_final - path->x_start;
     double s[4];
@@ -107,7 +107,7 @@ void cc_time_scaling(double t, const CcPath *path, double out[3]) { /* time_scal
     out[2] = dx * s[2] / (T * T);
 }
 
-void cc_flat_output(double sigma, const CcPath *path, double out[4]) { /* flat_output */
+void cc_flat_output(double sigma, const CcPathParams *path, double out[4]) { /* flat_output */
     double dx = path->x_final - path->x_start;
     double dy = path->y_final - path->y_start;
     double s[4];
@@ -125,7 +125,7 @@ void cc_curvature(double dp, double d2p, double d3p, double out[2]) { /* curvatu
     out[1] = d3p / (g * sqrt(g)) - 3.0 * dp * d2p * d2p / (g * g * sqrt(g));
 }
 
-void cc_reference_angles(double t, const CcPath *path, double L, double out[2]) { /* reference_state */
+void cc_reference_angles(double t, const CcPathParams *path, double L, double out[2]) { /* reference_state */
     double sc[3], f[4], k[2];
     cc_time_scaling(t, path, sc);
     cc_flat_output(sc[0], path, f);
@@ -197,7 +197,7 @@ void cc_discontinuous_control(double s1, double s2, double M1, double M2, double
 int cc_evaluate_control(double t, const double q[4], double w1, double dw1, const double Z_in[2],
                         const CcControllerParams *p, int initialize, const double *scaling,
                         CcEvaluation *ev) { /* evaluate_control */
-    const CcPath *path = &p->path;
+    const CcPathParams *path = &p->path;
     double L = p->L;
     double sc[3];
     if (scaling == NULL) cc_time_scaling(t, path, sc);
@@ -311,7 +311,7 @@ int cc_check_plant(const CcPlantParams *p, char *msg, size_t n) {
 static int hurwitz_cubic(double a, double b, double c) { return a > 0.0 && b > 0.0 && c > 0.0 && a * b > c; }
 
 int cc_check_controller(const CcControllerParams *p, char *msg, size_t n) {
-    const CcPath *path = &p->path;
+    const CcPathParams *path = &p->path;
     char v[32], w[32], reason[256], tuple[128], a[32], b[32], c[32];
     /* PathParams.__post_init__ */
     if (!(path->tf > path->t0)) {

@@ -23,55 +23,26 @@
 #define CC_API __attribute__((visibility("hidden")))
 #endif
 
-/* ---- parameters (core/params.py) ---------------------------------------------------------------------------- */
-typedef struct { /* Perturbation: P of (36) */
-    int enabled, on1, on2, on3, on4;
-    double a1, f1, ph1, a2, f2, ph2, a3, f3, ph3, a4, f4, ph4;
-} CcPerturbation;
-
-typedef struct { /* ActuatorDisturbance: delta, the matched disturbance on u */
-    double a_u1, f_u1, ph_u1, a_u2, f_u2, ph_u2;
-} CcActuator;
-
-typedef struct { /* PlantParams */
-    double L, x0, y0, theta0, phi0;
-    int substeps;
-    CcPerturbation pert;
-    CcActuator act;
-    double phi_max;
-} CcPlantParams;
-
-typedef struct { /* PathParams */
-    double t0, tf, x_start, y_start, x_final, y_final;
-} CcPath;
-
-typedef struct { /* ControllerParams */
-    double L;
-    CcPath path;
-    double k1, k2, k3, lambda1, lambda2, M1, M2;
-    int ismc;
-    double boundary_layer;
-    int feedforward;
-    double max_steering, max_heading_error, min_w1;
-} CcControllerParams;
+/* ---- parameters (core/params.py): the structures generated from its declarations ------------------------------ */
+#include "carcosim_params.h"
 
 /* ---- the plant (core/plant.py) ------------------------------------------------------------------------------- */
 CC_API void cc_perturbation_terms(double t, const CcPerturbation *p, double out[4]);
-CC_API void cc_disturbance_terms(double t, const CcPerturbation *p, const CcActuator *a, double out[6]);
+CC_API void cc_disturbance_terms(double t, const CcPerturbation *p, const CcActuatorDisturbance *a, double out[6]);
 CC_API void cc_car_rhs_at(double x, double y, double theta, double phi, double u1, double u2, double L,
                           const double terms[6], const double ext[4], double out[4]);
 CC_API double cc_saturate(double phi, double phi_max);
 CC_API void cc_plant_step(double t, double h, const double q[4], const double u[2], double L,
-                          const CcPerturbation *pert, int substeps, const double ext[4], const CcActuator *act,
-                          double phi_max, double out[4]);
+                          const CcPerturbation *pert, int substeps, const double ext[4],
+                          const CcActuatorDisturbance *act, double phi_max, double out[4]);
 
 /* ---- the planner (core/planner.py) --------------------------------------------------------------------------- */
 CC_API void cc_quintic(double tau, double out[4]);
-CC_API void cc_time_scaling(double t, const CcPath *path, double out[3]);
-CC_API void cc_flat_output(double sigma, const CcPath *path, double out[4]);
+CC_API void cc_time_scaling(double t, const CcPathParams *path, double out[3]);
+CC_API void cc_flat_output(double sigma, const CcPathParams *path, double out[4]);
 CC_API void cc_curvature(double dp, double d2p, double d3p, double out[2]);
 /* reference_state's theta_r and phi_r */
-CC_API void cc_reference_angles(double t, const CcPath *path, double L, double out[2]);
+CC_API void cc_reference_angles(double t, const CcPathParams *path, double L, double out[2]);
 
 /* ---- the control law (core/control.py) ------------------------------------------------------------------------ */
 enum { CC_OK = 0, CC_SINGULAR = 1, CC_ZERO_DIVISION = 2 };

@@ -8,20 +8,8 @@
 
 static const fmi2ValueReference INPUT_VRS[6] = {VR_u1, VR_u2, VR_d_x, VR_d_y, VR_d_theta, VR_d_phi};
 
-static void params_of(const Instance *c, CcPlantParams *p) { /* plant_params_from_values */
-    const double *r = c->real;
-    const int *b = c->boolean;
-    p->L = r[VR_L], p->x0 = r[VR_x0], p->y0 = r[VR_y0], p->theta0 = r[VR_theta0], p->phi0 = r[VR_phi0];
-    p->substeps = c->integer[VR_substeps];
-    p->pert.enabled = b[VR_perturbation];
-    p->pert.on1 = b[VR_on1], p->pert.on2 = b[VR_on2], p->pert.on3 = b[VR_on3], p->pert.on4 = b[VR_on4];
-    p->pert.a1 = r[VR_a1], p->pert.f1 = r[VR_f1], p->pert.ph1 = r[VR_ph1];
-    p->pert.a2 = r[VR_a2], p->pert.f2 = r[VR_f2], p->pert.ph2 = r[VR_ph2];
-    p->pert.a3 = r[VR_a3], p->pert.f3 = r[VR_f3], p->pert.ph3 = r[VR_ph3];
-    p->pert.a4 = r[VR_a4], p->pert.f4 = r[VR_f4], p->pert.ph4 = r[VR_ph4];
-    p->act.a_u1 = r[VR_a_u1], p->act.f_u1 = r[VR_f_u1], p->act.ph_u1 = r[VR_ph_u1];
-    p->act.a_u2 = r[VR_a_u2], p->act.f_u2 = r[VR_f_u2], p->act.ph_u2 = r[VR_ph_u2];
-    p->phi_max = r[VR_phi_max];
+static void params_of(const Instance *c, CcPlantParams *p) { /* carcosim_params_of: generated in variables.h */
+    carcosim_params_of(c->real, c->integer, c->boolean, p);
 }
 
 void model_reset(Instance *c) { c->m.built = 0; }
@@ -64,7 +52,7 @@ fmi2Status model_do_step(Instance *c, double t, double h, char *msg) {
     }
     double q[4];
     const CcPlantParams *p = &m->p;
-    cc_plant_step(t, h, m->q, u, p->L, &p->pert, p->substeps, ext, &p->act, p->phi_max, q);
+    cc_plant_step(t, h, m->q, u, p->L, &p->perturbation, p->substeps, ext, &p->actuator, p->phi_max, q);
     if (!(isfinite(q[0]) && isfinite(q[1]) && isfinite(q[2]) && isfinite(q[3]))) {
         char a[32], b[32];
         snprintf(msg, MESSAGE_SIZE, "the state became non-finite over [%s, %s]; step refused", cc_repr(t, a),

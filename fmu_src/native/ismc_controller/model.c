@@ -11,17 +11,8 @@ static const fmi2ValueReference INPUT_VRS[4] = {VR_x, VR_y, VR_theta, VR_phi};
 static const fmi2ValueReference OUTPUT_VRS[10] = {VR_u1, VR_u2, VR_x_r, VR_y_r, VR_theta_r, VR_phi_r, VR_e_x,
                                                    VR_e_y, VR_s1, VR_s2};
 
-static void params_of(const Instance *c, CcControllerParams *p) { /* controller_params_from_values */
-    const double *r = c->real;
-    p->L = r[VR_L];
-    p->path.t0 = r[VR_t0], p->path.tf = r[VR_tf], p->path.x_start = r[VR_x_start], p->path.y_start = r[VR_y_start];
-    p->path.x_final = r[VR_x_final], p->path.y_final = r[VR_y_final];
-    p->k1 = r[VR_k1], p->k2 = r[VR_k2], p->k3 = r[VR_k3], p->lambda1 = r[VR_lambda1], p->lambda2 = r[VR_lambda2];
-    p->M1 = r[VR_M1], p->M2 = r[VR_M2];
-    p->ismc = c->boolean[VR_ismc];
-    p->boundary_layer = r[VR_boundary_layer];
-    p->feedforward = c->boolean[VR_feedforward];
-    p->max_steering = r[VR_max_steering], p->max_heading_error = r[VR_max_heading_error], p->min_w1 = r[VR_min_w1];
+static void params_of(const Instance *c, CcControllerParams *p) { /* carcosim_params_of: generated in variables.h */
+    carcosim_params_of(c->real, c->integer, c->boolean, p);
 }
 
 void model_reset(Instance *c) {

@@ -9,7 +9,9 @@ Defaults are the paper's Table 1 and the project's documented choices (docs/equa
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+import typing
+from typing import Any
+from dataclasses import dataclass, field, fields, is_dataclass
 
 from .errors import InvalidParameter
 from .planner import check_path
@@ -17,6 +19,12 @@ from .planner import check_path
 __all__ = [
     "InvalidParameter",
     "Domain",
+    "Parameter",
+    "param",
+    "parameters",
+    "declared_fields",
+    "params_from_values",
+    "params_to_values",
     "check_kind",
     "check_parameter",
     "PLANT_DOMAINS",
@@ -29,6 +37,8 @@ __all__ = [
     "ControllerParams",
     "is_hurwitz_cubic",
     "is_hurwitz_quadratic",
+    "PLANT_PARAMETERS",
+    "CONTROLLER_PARAMETERS",
     "PLANT_VARIABLES",
     "CONTROLLER_VARIABLES",
     "PLANT_INPUT_VARIABLES",
@@ -77,18 +87,6 @@ def check_kind(kind: str, name: str, value) -> None:
             raise InvalidParameter(name, value, f"must lie in the range of a 32-bit integer [{INT32_MIN}, {INT32_MAX}]")
 
 
-_KIND_OF_FIELD_TYPE = {"float": "Real", float: "Real", "bool": "Boolean", bool: "Boolean", "int": "Integer",
-                       int: "Integer"}
-
-
-def _finite(prefix: str, obj) -> None:
-    """Refuse any non-finite float field (NaN, +-inf) and any bool/number of the wrong kind."""
-    for f in fields(obj):
-        kind = _KIND_OF_FIELD_TYPE.get(f.type)
-        if kind is not None:
-            check_kind(kind, prefix + f.name, getattr(obj, f.name))
-
-
 @dataclass(frozen=True)
 class Domain:
     """The interval a parameter must lie in; ``None`` leaves an end unbounded, ``*_open`` excludes it.
@@ -135,6 +133,148 @@ STEERING_BOUND = Domain(0.0, HALF_PI, True, False, "must lie in (0, pi/2] rad")
 HEADING_BOUND = Domain(0.0, math.pi, True, False, "must lie in (0, pi] rad")
 
 
+# --- the declaration of a parameter ---------------------------------------------------------------------------
+# Each parameter is declared once, as a field of the dataclasses below: ``name: type = param(default, unit,
+# description, domain)``. From these declarations come the flat tables the FMUs register (PLANT_VARIABLES, ...),
+# the domains (PLANT_DOMAINS, ...), the converters between flat values and dataclasses, the model descriptions'
+# types, units, starts and bounds, and the C structures of the native FMUs (carcosim.fmu.cparams). A field whose
+# type is a dataclass is a group: its parameters join the flat table in its place.
+
+_KINDS = {float: "Real", int: "Integer", bool: "Boolean"}
+
+
+def param(default, unit: str, description: str, domain: Domain | None = None, fmu: str | None = None) -> Any:
+    """Declare a parameter: a dataclass field with its default, unit, description and domain.
+
+    Parameters
+    ----------
+    default : float, int or bool
+        The default (its kind is the field's annotation: float Real, int Integer, bool Boolean).
+    unit : str
+        The unit ("" for none).
+    description : str
+        What it is, as the model descriptions say.
+    domain : Domain, optional
+        The interval its values must lie in (None: any finite value of its kind).
+    fmu : str, optional
+        The FMU variable's name, when it is not the field's.
+
+    Returns
+    -------
+    dataclasses.Field
+    """
+    return field(default=default, metadata={"unit": unit, "description": description, "domain": domain,
+                                            "fmu": fmu})
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One parameter as its declaration gives it: the FMU variable ``name``, its FMI ``kind``, ``unit``,
+    ``description``, ``default`` and ``domain``, and ``path``, the fields that lead to it from the top dataclass
+    (``("perturbation", "enabled")`` for the plant's ``perturbation``)."""
+
+    name: str
+    kind: str
+    unit: str
+    description: str
+    default: object
+    domain: Domain | None
+    path: tuple
+
+
+def declared_fields(cls):
+    """``(field, kind)`` of each field of the dataclass ``cls``, in order: its FMI kind ("Real", "Integer",
+    "Boolean", from the annotation), or the dataclass of a group. The one walk over the declarations that the
+    tables, the converters, the checks and the C structures (carcosim.fmu.cparams) make."""
+    hints = typing.get_type_hints(cls)
+    for f in fields(cls):
+        t = hints[f.name]
+        yield f, (t if is_dataclass(t) else _KINDS[t])
+
+
+def parameters(cls, _path: tuple = ()) -> tuple:
+    """The parameters declared by the dataclass ``cls``, groups flattened in their place.
+
+    Parameters
+    ----------
+    cls : type
+        PlantParams, ControllerParams or one of their groups.
+
+    Returns
+    -------
+    tuple of Parameter
+    """
+    out: list = []
+    for f, kind in declared_fields(cls):
+        if isinstance(kind, type):
+            out += parameters(kind, _path + (f.name,))
+        else:
+            m = f.metadata
+            out.append(Parameter(m.get("fmu") or f.name, kind, m["unit"], m["description"], f.default,
+                                 m["domain"], _path + (f.name,)))
+    return tuple(out)
+
+
+def params_from_values(cls, values):
+    """Build (and validate) the dataclass ``cls`` from a mapping of the flat names of its :func:`parameters`;
+    its groups are built first, in their order.
+
+    Parameters
+    ----------
+    cls : type
+        The dataclass.
+    values : mapping
+        ``{name: value}``.
+
+    Returns
+    -------
+    object
+        The ``cls``.
+    """
+    kwargs = {}
+    for f, kind in declared_fields(cls):
+        kwargs[f.name] = params_from_values(kind, values) if isinstance(kind, type) \
+            else values[f.metadata.get("fmu") or f.name]
+    return cls(**kwargs)
+
+
+def params_to_values(obj) -> dict:
+    """The flat names of the parameters of the dataclass ``obj`` and their values, in declaration order.
+
+    Parameters
+    ----------
+    obj : object
+        A PlantParams, ControllerParams or one of their groups.
+
+    Returns
+    -------
+    dict
+    """
+    out: dict = {}
+    for f, kind in declared_fields(type(obj)):
+        value = getattr(obj, f.name)
+        if isinstance(kind, type):
+            out.update(params_to_values(value))
+        else:
+            out[f.metadata.get("fmu") or f.name] = value
+    return out
+
+
+def _validate_fields(prefix: str, obj) -> None:
+    """The checks of single values, for the fields of ``obj`` itself (a group validates its own): every kind
+    first (NaN, +-inf and a bool or number of the wrong kind refused), then every domain."""
+    leaves = [(f, kind) for f, kind in declared_fields(type(obj)) if not isinstance(kind, type)]
+    for f, kind in leaves:
+        check_kind(kind, prefix + f.name, getattr(obj, f.name))
+    for f, _kind in leaves:
+        if f.metadata["domain"] is not None:
+            f.metadata["domain"].check(prefix + f.name, getattr(obj, f.name))
+    for f, kind in declared_fields(type(obj)):
+        if isinstance(kind, type) and not isinstance(getattr(obj, f.name), kind):
+            article = "an" if kind.__name__[0] in "AEIOU" else "a"
+            raise InvalidParameter(prefix + f.name, getattr(obj, f.name), f"must be {article} {kind.__name__}")
+
+
 def is_hurwitz_cubic(a: float, b: float, c: float) -> bool:
     """True when ``p^3 + a p^2 + b p + c`` has all roots in the open left half-plane (Routh-Hurwitz).
 
@@ -176,26 +316,26 @@ class Perturbation:
     frequencies in rad/s, phases in rad. ``enabled`` switches all of it, ``on1..on4`` each component.
     """
 
-    enabled: bool = True
-    on1: bool = True
-    on2: bool = True
-    on3: bool = True
-    on4: bool = True
-    a1: float = 1.5
-    f1: float = 5.0
-    ph1: float = 0.0
-    a2: float = 1.5
-    f2: float = 5.0
-    ph2: float = 0.0
-    a3: float = 0.1
-    f3: float = 20.0
-    ph3: float = 0.0
-    a4: float = 0.01
-    f4: float = 10.0
-    ph4: float = 0.0
+    enabled: bool = param(True, "", "apply the perturbation P(q, t) of (36)", fmu="perturbation")
+    on1: bool = param(True, "", "apply the component P1 of (36)")
+    on2: bool = param(True, "", "apply the component P2 of (36)")
+    on3: bool = param(True, "", "apply the component P3 of (36)")
+    on4: bool = param(True, "", "apply the component P4 of (36)")
+    a1: float = param(1.5, "m/s", "amplitude of P1 = a1 sin(f1 t + ph1) sin(theta) cos(theta)")
+    f1: float = param(5.0, "rad/s", "angular frequency of P1")
+    ph1: float = param(0.0, "rad", "phase of P1")
+    a2: float = param(1.5, "m/s", "amplitude of P2 = a2 cos(f2 t + ph2) cos(theta) sin(theta)")
+    f2: float = param(5.0, "rad/s", "angular frequency of P2")
+    ph2: float = param(0.0, "rad", "phase of P2")
+    a3: float = param(0.1, "rad/s", "amplitude of P3 = a3 sin(f3 t + ph3)")
+    f3: float = param(20.0, "rad/s", "angular frequency of P3")
+    ph3: float = param(0.0, "rad", "phase of P3")
+    a4: float = param(0.01, "rad/s", "amplitude of P4 = a4 sin(f4 t + ph4)")
+    f4: float = param(10.0, "rad/s", "angular frequency of P4")
+    ph4: float = param(0.0, "rad", "phase of P4")
 
     def __post_init__(self):
-        _finite("perturbation.", self)
+        _validate_fields("perturbation.", self)
 
 
 @dataclass(frozen=True)
@@ -207,15 +347,17 @@ class ActuatorDisturbance:
     it (docs/equations.md). Amplitudes 0 (the default) switch it off.
     """
 
-    a_u1: float = 0.0
-    f_u1: float = 3.0
-    ph_u1: float = 0.0
-    a_u2: float = 0.0
-    f_u2: float = 5.0
-    ph_u2: float = 0.0
+    a_u1: float = param(0.0, "m/s", "amplitude of the matched disturbance delta1 = a_u1 sin(f_u1 t + ph_u1) on u1 "
+                        "(0: off)")
+    f_u1: float = param(3.0, "rad/s", "angular frequency of delta1")
+    ph_u1: float = param(0.0, "rad", "phase of delta1")
+    a_u2: float = param(0.0, "rad/s", "amplitude of the matched disturbance delta2 = a_u2 sin(f_u2 t + ph_u2) on "
+                        "u2 (0: off)")
+    f_u2: float = param(5.0, "rad/s", "angular frequency of delta2")
+    ph_u2: float = param(0.0, "rad", "phase of delta2")
 
     def __post_init__(self):
-        _finite("plant.", self)
+        _validate_fields("plant.", self)
 
 
 @dataclass(frozen=True)
@@ -223,23 +365,19 @@ class PlantParams:
     """The perturbed kinematic car (4): wheelbase, initial pose, perturbation, RK4 sub-steps per step, the matched
     disturbance and the steering stop (``phi_max``, 0: none, the paper's car)."""
 
-    L: float = 1.0
-    x0: float = 2.0
-    y0: float = 2.0
-    theta0: float = math.radians(10.0)
-    phi0: float = 0.0
-    substeps: int = 1
+    L: float = param(1.0, "m", "wheelbase: distance between the rear and front axles", POSITIVE)
+    x0: float = param(2.0, "m", "initial x of the rear-axle midpoint")
+    y0: float = param(2.0, "m", "initial y of the rear-axle midpoint")
+    theta0: float = param(math.radians(10.0), "rad", "initial heading, in (-pi/2, pi/2)", OPEN_HALF_PI)
+    phi0: float = param(0.0, "rad", "initial steering angle, in (-pi/2, pi/2)", OPEN_HALF_PI)
+    substeps: int = param(1, "", "RK4 sub-steps per communication step (input held)", SUBSTEPS)
     perturbation: Perturbation = field(default_factory=Perturbation)
     actuator: ActuatorDisturbance = field(default_factory=ActuatorDisturbance)
-    phi_max: float = 0.0
+    phi_max: float = param(0.0, "rad", "steering stop: |phi| held <= phi_max like a real car's; 0 = none (the "
+                           "paper)", STEERING_STOP)
 
     def __post_init__(self):
-        _finite("plant.", self)
-        _check_domains("plant.", self, PLANT_DOMAINS)
-        if not isinstance(self.perturbation, Perturbation):
-            raise InvalidParameter("plant.perturbation", self.perturbation, "must be a Perturbation")
-        if not isinstance(self.actuator, ActuatorDisturbance):
-            raise InvalidParameter("plant.actuator", self.actuator, "must be an ActuatorDisturbance")
+        _validate_fields("plant.", self)
         if self.phi_max > 0.0 and not abs(self.phi0) <= self.phi_max:
             raise InvalidParameter("plant.phi0", self.phi0, f"must lie within the steering stop phi_max = "
                                    f"{self.phi_max!r} rad")
@@ -249,15 +387,15 @@ class PlantParams:
 class PathParams:
     """The planned rest-to-rest path (10)-(11): from (x_start, y_start) at t0 to (x_final, y_final) at tf."""
 
-    t0: float = 0.0
-    tf: float = 20.0
-    x_start: float = 0.0
-    y_start: float = 0.0
-    x_final: float = 20.0
-    y_final: float = 10.0
+    t0: float = param(0.0, "s", "start time of the planned trajectory")
+    tf: float = param(20.0, "s", "end time of the planned trajectory (> t0)")
+    x_start: float = param(0.0, "m", "x of the planned start point")
+    y_start: float = param(0.0, "m", "y of the planned start point")
+    x_final: float = param(20.0, "m", "x of the planned goal (!= x_start)")
+    y_final: float = param(10.0, "m", "y of the planned goal")
 
     def __post_init__(self):
-        _finite("path.", self)
+        _validate_fields("path.", self)
         if not self.tf > self.t0:
             raise InvalidParameter("path.tf", self.tf, f"must be > t0 = {self.t0!r}")
         T = self.tf - self.t0
@@ -286,25 +424,30 @@ class ControllerParams:
     a sample outside it is a loss of control (:func:`~carcosim.core.control.loss_of_control`) and stops the run.
     """
 
-    L: float = 1.0
+    L: float = param(1.0, "m", "wheelbase assumed by the controller and the planner", POSITIVE)
     path: PathParams = field(default_factory=PathParams)
-    k1: float = 26.5
-    k2: float = 105.5
-    k3: float = 90.0
-    lambda1: float = 25.0
-    lambda2: float = 9.0
-    M1: float = 50.0
-    M2: float = 10.0
-    ismc: bool = True
-    boundary_layer: float = 0.0
-    feedforward: bool = False
-    max_steering: float = 1.57
-    max_heading_error: float = math.pi
-    min_w1: float = 0.01
+    k1: float = param(26.5, "1/m", "gain of zeta3 in v_c (21); p^3 + k1 p^2 + k2 p + k3 Hurwitz", POSITIVE)
+    k2: float = param(105.5, "1/m2", "gain of zeta2 in v_c (21)", POSITIVE)
+    k3: float = param(90.0, "1/m3", "gain of zeta1 in v_c (21)", POSITIVE)
+    lambda1: float = param(25.0, "1/m2", "coefficient of zeta1 in s0 (23); p^2 + lambda2 p + lambda1 Hurwitz",
+                           POSITIVE)
+    lambda2: float = param(9.0, "1/m", "coefficient of zeta2 in s0 (23)", POSITIVE)
+    M1: float = param(50.0, "1/m2", "switching gain of s1 (27)", NONNEGATIVE)
+    M2: float = param(10.0, "1/m2", "switching gain of s2 (27)", NONNEGATIVE)
+    ismc: bool = param(True, "", "add the integral sliding mode term v_disc (false: v_c alone)")
+    boundary_layer: float = param(0.0, "1/m", "width of the saturation replacing sign(s); 0 = sign (the paper)",
+                                  NONNEGATIVE)
+    feedforward: bool = param(False, "", "add the reference's third sigma-derivative to v (off reproduces the "
+                              "paper)")
+    max_steering: float = param(1.57, "rad", "loss of control when the measured |phi| reaches this (the law is "
+                                "singular at pi/2)", STEERING_BOUND)
+    max_heading_error: float = param(math.pi, "rad", "loss of control when |theta - theta_r| exceeds this",
+                                     HEADING_BOUND)
+    min_w1: float = param(0.01, "1", "loss of control when the speed in sigma-time w1 falls below this (the law "
+                          "divides by w1^2)", NONNEGATIVE)
 
     def __post_init__(self):
-        _finite("controller.", self)
-        _check_domains("controller.", self, CONTROLLER_DOMAINS)
+        _validate_fields("controller.", self)
         if not is_hurwitz_cubic(self.k1, self.k2, self.k3):
             raise InvalidParameter(
                 "controller.k1,k2,k3", (self.k1, self.k2, self.k3),
@@ -315,93 +458,24 @@ class ControllerParams:
                 "controller.lambda1,lambda2", (self.lambda1, self.lambda2),
                 "must make p^2 + lambda2 p + lambda1 Hurwitz (both > 0)",
             )
-        if not isinstance(self.path, PathParams):
-            raise InvalidParameter("controller.path", self.path, "must be a PathParams")
         check_path(self.path, self.L)
 
 
-def _check_domains(prefix: str, obj, domains) -> None:
-    for name, domain in domains.items():
-        domain.check(prefix + name, getattr(obj, name))
-
-
 # --- flat parameter tables -------------------------------------------------------------------------------
-# One row per FMU parameter: (name, type, unit, description). The FMU slaves register exactly these, the SSP
-# parameter sets bind exactly these, and the two converters below map them to and from the dataclasses.
-
-PERTURBATION_VARIABLES = (
-    ("perturbation", "Boolean", "", "apply the perturbation P(q, t) of (36)"),
-    ("on1", "Boolean", "", "apply the component P1 of (36)"),
-    ("on2", "Boolean", "", "apply the component P2 of (36)"),
-    ("on3", "Boolean", "", "apply the component P3 of (36)"),
-    ("on4", "Boolean", "", "apply the component P4 of (36)"),
-    ("a1", "Real", "m/s", "amplitude of P1 = a1 sin(f1 t + ph1) sin(theta) cos(theta)"),
-    ("f1", "Real", "rad/s", "angular frequency of P1"),
-    ("ph1", "Real", "rad", "phase of P1"),
-    ("a2", "Real", "m/s", "amplitude of P2 = a2 cos(f2 t + ph2) cos(theta) sin(theta)"),
-    ("f2", "Real", "rad/s", "angular frequency of P2"),
-    ("ph2", "Real", "rad", "phase of P2"),
-    ("a3", "Real", "rad/s", "amplitude of P3 = a3 sin(f3 t + ph3)"),
-    ("f3", "Real", "rad/s", "angular frequency of P3"),
-    ("ph3", "Real", "rad", "phase of P3"),
-    ("a4", "Real", "rad/s", "amplitude of P4 = a4 sin(f4 t + ph4)"),
-    ("f4", "Real", "rad/s", "angular frequency of P4"),
-    ("ph4", "Real", "rad", "phase of P4"),
-)
-
-PLANT_VARIABLES = (
-    ("L", "Real", "m", "wheelbase: distance between the rear and front axles"),
-    ("x0", "Real", "m", "initial x of the rear-axle midpoint"),
-    ("y0", "Real", "m", "initial y of the rear-axle midpoint"),
-    ("theta0", "Real", "rad", "initial heading, in (-pi/2, pi/2)"),
-    ("phi0", "Real", "rad", "initial steering angle, in (-pi/2, pi/2)"),
-    ("substeps", "Integer", "", "RK4 sub-steps per communication step (input held)"),
-) + PERTURBATION_VARIABLES + (
-    ("a_u1", "Real", "m/s", "amplitude of the matched disturbance delta1 = a_u1 sin(f_u1 t + ph_u1) on u1 (0: off)"),
-    ("f_u1", "Real", "rad/s", "angular frequency of delta1"),
-    ("ph_u1", "Real", "rad", "phase of delta1"),
-    ("a_u2", "Real", "rad/s", "amplitude of the matched disturbance delta2 = a_u2 sin(f_u2 t + ph_u2) on u2 (0: off)"),
-    ("f_u2", "Real", "rad/s", "angular frequency of delta2"),
-    ("ph_u2", "Real", "rad", "phase of delta2"),
-    ("phi_max", "Real", "rad", "steering stop: |phi| held <= phi_max like a real car's; 0 = none (the paper)"),
-)
-
-CONTROLLER_VARIABLES = (
-    ("L", "Real", "m", "wheelbase assumed by the controller and the planner"),
-    ("t0", "Real", "s", "start time of the planned trajectory"),
-    ("tf", "Real", "s", "end time of the planned trajectory (> t0)"),
-    ("x_start", "Real", "m", "x of the planned start point"),
-    ("y_start", "Real", "m", "y of the planned start point"),
-    ("x_final", "Real", "m", "x of the planned goal (!= x_start)"),
-    ("y_final", "Real", "m", "y of the planned goal"),
-    ("k1", "Real", "1/m", "gain of zeta3 in v_c (21); p^3 + k1 p^2 + k2 p + k3 Hurwitz"),
-    ("k2", "Real", "1/m2", "gain of zeta2 in v_c (21)"),
-    ("k3", "Real", "1/m3", "gain of zeta1 in v_c (21)"),
-    ("lambda1", "Real", "1/m2", "coefficient of zeta1 in s0 (23); p^2 + lambda2 p + lambda1 Hurwitz"),
-    ("lambda2", "Real", "1/m", "coefficient of zeta2 in s0 (23)"),
-    ("M1", "Real", "1/m2", "switching gain of s1 (27)"),
-    ("M2", "Real", "1/m2", "switching gain of s2 (27)"),
-    ("ismc", "Boolean", "", "add the integral sliding mode term v_disc (false: v_c alone)"),
-    ("boundary_layer", "Real", "1/m", "width of the saturation replacing sign(s); 0 = sign (the paper)"),
-    ("feedforward", "Boolean", "", "add the reference's third sigma-derivative to v (off reproduces the paper)"),
-    ("max_steering", "Real", "rad", "loss of control when the measured |phi| reaches this (the law is singular at "
-     "pi/2)"),
-    ("max_heading_error", "Real", "rad", "loss of control when |theta - theta_r| exceeds this"),
-    ("min_w1", "Real", "1", "loss of control when the speed in sigma-time w1 falls below this (the law divides by "
-     "w1^2)"),
-)
+# Generated from the declarations above. One row per FMU parameter: (name, type, unit, description). The FMU
+# slaves register exactly these, the SSP parameter sets bind exactly these, and the converters below map them to
+# and from the dataclasses.
+PLANT_PARAMETERS = parameters(PlantParams)
+CONTROLLER_PARAMETERS = parameters(ControllerParams)
+PLANT_VARIABLES = tuple((p.name, p.kind, p.unit, p.description) for p in PLANT_PARAMETERS)
+CONTROLLER_VARIABLES = tuple((p.name, p.kind, p.unit, p.description) for p in CONTROLLER_PARAMETERS)
 
 # The interval of each parameter whose domain is one (the others: any finite value of their type). The checks of the
 # dataclasses above, the FMUs' refusal of a value at fmi2Set*, and the min/max of the model descriptions all read
 # these. Conditions between parameters (k1 k2 > k3, tf > t0, x_final != x_start, the path's curvature) are checked
 # when a whole set is built, which the FMUs do when they enter and leave initialization.
-PLANT_DOMAINS = {"L": POSITIVE, "theta0": OPEN_HALF_PI, "phi0": OPEN_HALF_PI, "substeps": SUBSTEPS,
-                 "phi_max": STEERING_STOP}
-CONTROLLER_DOMAINS = {
-    "L": POSITIVE, "k1": POSITIVE, "k2": POSITIVE, "k3": POSITIVE, "lambda1": POSITIVE, "lambda2": POSITIVE,
-    "M1": NONNEGATIVE, "M2": NONNEGATIVE, "boundary_layer": NONNEGATIVE, "max_steering": STEERING_BOUND,
-    "max_heading_error": HEADING_BOUND, "min_w1": NONNEGATIVE,
-}
+PLANT_DOMAINS = {p.name: p.domain for p in PLANT_PARAMETERS if p.domain is not None}
+CONTROLLER_DOMAINS = {p.name: p.domain for p in CONTROLLER_PARAMETERS if p.domain is not None}
 
 
 def check_parameter(table, domains, name: str, value) -> None:
@@ -469,41 +543,21 @@ CONTROLLER_OUTPUT_VARIABLES = (
     ("s2", "1/m", "sliding variable s2 = s0_2 + Z2 (22)"),
 )
 
-_PATH_FIELDS = ("t0", "tf", "x_start", "y_start", "x_final", "y_final")
-_PERTURBATION_FIELDS = tuple(n for n, *_ in PERTURBATION_VARIABLES if n != "perturbation")
-_ACTUATOR_FIELDS = ("a_u1", "f_u1", "ph_u1", "a_u2", "f_u2", "ph_u2")
-
-
 def plant_params_from_values(values) -> PlantParams:
     """Build (and validate) :class:`PlantParams` from a mapping of the flat names of ``PLANT_VARIABLES``."""
-    pert = Perturbation(enabled=values["perturbation"], **{n: values[n] for n in _PERTURBATION_FIELDS})
-    act = ActuatorDisturbance(**{n: values[n] for n in _ACTUATOR_FIELDS})
-    return PlantParams(
-        L=values["L"], x0=values["x0"], y0=values["y0"], theta0=values["theta0"], phi0=values["phi0"],
-        substeps=values["substeps"], perturbation=pert, actuator=act, phi_max=values["phi_max"],
-    )
+    return params_from_values(PlantParams, values)
 
 
 def plant_params_to_values(p: PlantParams) -> dict:
     """The flat names of ``PLANT_VARIABLES`` and their values for ``p``."""
-    out = {n: getattr(p, n) for n in ("L", "x0", "y0", "theta0", "phi0", "substeps")}
-    out["perturbation"] = p.perturbation.enabled
-    out.update({n: getattr(p.perturbation, n) for n in _PERTURBATION_FIELDS})
-    out.update({n: getattr(p.actuator, n) for n in _ACTUATOR_FIELDS})
-    out["phi_max"] = p.phi_max
-    return out
+    return params_to_values(p)
 
 
 def controller_params_from_values(values) -> ControllerParams:
     """Build (and validate) :class:`ControllerParams` from the flat names of ``CONTROLLER_VARIABLES``."""
-    path = PathParams(**{n: values[n] for n in _PATH_FIELDS})
-    rest = {n: values[n] for n, *_ in CONTROLLER_VARIABLES if n not in _PATH_FIELDS}
-    return ControllerParams(path=path, **rest)
+    return params_from_values(ControllerParams, values)
 
 
 def controller_params_to_values(c: ControllerParams) -> dict:
     """The flat names of ``CONTROLLER_VARIABLES`` and their values for ``c``."""
-    out = {}
-    for n, *_ in CONTROLLER_VARIABLES:
-        out[n] = getattr(c.path, n) if n in _PATH_FIELDS else getattr(c, n)
-    return out
+    return params_to_values(c)

@@ -23,6 +23,7 @@ from xml.etree import ElementTree as ET
 
 from .. import __version__
 from ..errors import CarcosimError
+from .cparams import params_header, params_of_source
 from .build import GUID_PLACEHOLDER, fmu_guid, readme_html, write_fmu_archive
 from .runtime import binary_requirements, c_compiler, fmi3_headers, fmi_headers
 from .specs import FMUS, FmuSpec, find_fmu_src
@@ -116,7 +117,10 @@ def variables_header(spec: FmuSpec, model_description: bytes) -> str:
         lines.append(f"    {{{_c_literal(name)}, {_C_TYPES[tag]}, {_C_CAUSALITY[causality]}, "
                      f"{'V_FIXED' if variability == 'fixed' else 'V_CONTINUOUS'}, {_c_double(start)}, "
                      f"{lo[0]}, {lo[1]}, {lo[2]}, {hi[0]}, {hi[1]}, {hi[2]}, {reason}}},")
-    lines += ["};", "#endif", "", "#endif", ""]
+    lines += ["};", "#endif", ""]
+    if spec.params_type is not None:
+        lines += [params_of_source(spec.params_type), ""]
+    lines += ["#endif", ""]
     return "\n".join(lines)
 
 
@@ -140,6 +144,7 @@ def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
     files = {}
     for name in ("carcosim_core.h", "carcosim_core.c", "repr_layout.h", "fmi2_native.h", "fmi2_native.c"):
         files[name] = (src / name).read_text(encoding="utf-8")
+    files["carcosim_params.h"] = params_header()  # generated, as the committed copy (a test keeps them equal)
     files["fmi2_common.h"] = (find_fmu_src() / "fmi2_common" / "fmi2_common.h").read_text(encoding="utf-8")
     for name in ("model.h", "model.c"):
         files[name] = (src / spec.folder / name).read_text(encoding="utf-8")

@@ -37,7 +37,7 @@ class FmuSpec:
     ``inputs`` and ``outputs`` are (name, unit, description) rows of :mod:`carcosim.core.params`;
     ``feedthrough``: every output depends directly on every input (else on none). ``domains``: the parameters'
     intervals (min/max). ``initial_dependencies``: what each output depends on at initialization (None: with
-    feed-through, on every input and parameter).
+    feed-through, on every input and parameter). ``params_type``: the dataclass its parameters make.
     """
 
     folder: str
@@ -50,16 +50,18 @@ class FmuSpec:
     defaults: dict
     domains: dict
     initial_dependencies: dict | None = None
+    params_type: type | None = None  # the dataclass its parameters build (carcosim.core.params)
 
 
 def _specs():
     return {
         "CarPlant": FmuSpec("car_plant", "CarPlant", "carplant_core", PLANT_VARIABLES, PLANT_INPUT_VARIABLES,
                             PLANT_OUTPUT_VARIABLES, False, plant_params_to_values(PlantParams()), PLANT_DOMAINS,
-                            PLANT_INITIAL_DEPENDENCIES),
+                            PLANT_INITIAL_DEPENDENCIES, PlantParams),
         "IsmcController": FmuSpec("ismc_controller", "IsmcController", "ismccontroller_core",
                                   CONTROLLER_VARIABLES, CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, True,
-                                  controller_params_to_values(ControllerParams()), CONTROLLER_DOMAINS),
+                                  controller_params_to_values(ControllerParams()), CONTROLLER_DOMAINS,
+                                  params_type=ControllerParams),
     }
 
 
