@@ -16,14 +16,14 @@ from carplant_core.params import (
 )
 from carplant_core.plant import CarPlantModel
 from carplant_core.slave_support import (
-    check_state, ensure_model, register_parameters, restore_state, save_state, state_reader,
+    SlaveBase, check_state, ensure_model, register_parameters, restore_state, save_state, state_reader,
 )
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 INPUT_NAMES = tuple(n for n, *_ in INPUTS)
 
 
-class CarPlant(Fmi2Slave):
+class CarPlant(SlaveBase, Fmi2Slave):
     author = "carcosim"
     description = "Perturbed kinematic car-like robot (3)-(4) with the perturbation (36); RK4, input held over a step"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.001)
@@ -41,9 +41,8 @@ class CarPlant(Fmi2Slave):
             self.register_variable(Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
                                         description=desc, getter=self._output_getter(i)))
         # the fast paths of get_real / set_real: value references resolved once
-        by_name = {v.name: vr for vr, v in self.vars.items()}
-        self._output_vrs = [by_name[n] for n, *_ in OUTPUTS]
-        self._u_vrs = [by_name["u1"], by_name["u2"]]
+        self._output_vrs = self.value_references([n for n, *_ in OUTPUTS])
+        self._u_vrs = self.value_references(["u1", "u2"])
 
     def _ensure_model(self):
         return ensure_model(self, self.parameter_names, plant_params_from_values, CarPlantModel)
@@ -64,14 +63,8 @@ class CarPlant(Fmi2Slave):
             return
         super().set_real(vrs, values)
 
-    def enter_initialization_mode(self):
-        self._ensure_model()
-
-    def exit_initialization_mode(self):
-        self._ensure_model()
-
     def do_step(self, current_time, step_size):
-        model = self.model if self.model is not None else self._ensure_model()
+        model = self.current_model()
         u = (self.u1, self.u2)
         ext = (self.d_x, self.d_y, self.d_theta, self.d_phi)
         if not math.isfinite(u[0] + u[1] + ext[0] + ext[1] + ext[2] + ext[3]):  # a nan, an inf (or an overflow)

@@ -22,14 +22,14 @@ from ismccontroller_core.params import (
     ControllerParams, controller_params_from_values, controller_params_to_values,
 )
 from ismccontroller_core.slave_support import (
-    check_state, ensure_model, real_list, register_parameters, restore_state, save_state, state_reader,
+    SlaveBase, check_state, ensure_model, real_list, register_parameters, restore_state, save_state, state_reader,
 )
 
 _KINDS = {"Real": Real, "Boolean": Boolean}
 INPUT_NAMES = tuple(n for n, *_ in INPUTS)
 
 
-class IsmcController(Fmi2Slave):
+class IsmcController(SlaveBase, Fmi2Slave):
     author = "carcosim"
     description = ("Flatness-based trajectory planning (10)-(11), dynamic feedback linearization (18) and integral "
                    "sliding mode control (22)-(28) of a car-like robot; sampled-data, output held over a step")
@@ -49,9 +49,8 @@ class IsmcController(Fmi2Slave):
             self.register_variable(Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
                                         description=desc, getter=self._output_getter(i)))
         # the fast paths of get_real / set_real: value references resolved once
-        by_name = {v.name: vr for vr, v in self.vars.items()}
-        self._output_vrs = [by_name[n] for n, *_ in OUTPUTS]
-        self._input_vrs = [by_name[n] for n in INPUT_NAMES]
+        self._output_vrs = self.value_references([n for n, *_ in OUTPUTS])
+        self._input_vrs = self.value_references(INPUT_NAMES)
         self.start_time = defaults["t0"]
         self.last_outputs = (0.0,) * len(OUTPUTS)
         self.input_error = None
@@ -88,7 +87,7 @@ class IsmcController(Fmi2Slave):
 
     def _outputs(self):
         """Outputs for the current inputs; on a non-finite input or a singular law, the last finite outputs."""
-        model = self.model if self.model is not None else self._ensure_model()
+        model = self.current_model()
         if not self.fresh:
             q = (self.x, self.y, self.theta, self.phi)
             if not math.isfinite(q[0] + q[1] + q[2] + q[3]):  # a nan or an inf among them (or an overflowing sum)
@@ -114,15 +113,9 @@ class IsmcController(Fmi2Slave):
         self.start_time = start_time
         self.model = None
 
-    def enter_initialization_mode(self):
-        self._ensure_model()
-
-    def exit_initialization_mode(self):
-        self._ensure_model()
-
     # -- stepping -------------------------------------------------------------------------------------------
     def do_step(self, current_time, step_size):
-        model = self.model if self.model is not None else self._ensure_model()
+        model = self.current_model()
         if not self.fresh:
             self._outputs()
         if self.input_error is not None:

@@ -369,69 +369,53 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="carcosim",
-        description="Co-simulate a car-like robot under flatness-based integral sliding mode control: build and "
-                    "validate its FMI 2.0 FMUs and SSP system, run the paper's scenarios with carcosim's master, "
-                    "check and plot the results, and run robustness sweeps.",
-        epilog="Exit status: 0 done, 1 a failed simulation or check, 2 bad input, 130 Ctrl-C, 143 SIGTERM.")
-    p.add_argument("--version", action="version", version=f"carcosim {__version__}")
-    p.add_argument("--debug", action="store_true",
-                   help="show the traceback behind an error message (also: CARCOSIM_DEBUG=1)")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+_EXIT_STATUS = "Exit status: 0 done, 1 a failed simulation or check, 2 bad input, 130 Ctrl-C, 143 SIGTERM."
 
-    def command(name, **kw):  # every command's --help opens with what it does (its line in the list)
-        kw.setdefault("description", kw.get("help", "")[:1].upper() + kw.get("help", "")[1:] + ".")
-        kw.setdefault("epilog", "Exit status: 0 done, 1 a failed simulation or check, 2 bad input, 130 Ctrl-C, "
-                                "143 SIGTERM.")
-        return sub.add_parser(name, **kw)
 
-    def scenario_args(sp, default_out, ssp_default=False):
-        if ssp_default:
-            sp.add_argument("scenario", metavar="SCENARIO", nargs="?", default=None,
-                            help=f"{', '.join(BUILTIN_NAMES)}, or a scenario file (.toml, .ssv); default: the "
-                                 "parameter set and experiment the .ssp binds")
-        else:
-            sp.add_argument("scenario", metavar="SCENARIO",
-                            help=f"{', '.join(BUILTIN_NAMES)}, or a scenario file (.toml, .ssv)")
-        sp.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
-        sp.add_argument("--step", type=_positive_float, help="communication step h in s (default 0.001)")
-        sp.add_argument("--stop", type=_finite_float, help="stop time in s (default: the controller's tf)")
-        sp.add_argument("--set", action="append", metavar="INSTANCE.PARAM=VALUE", type=_override,
-                        help="override a parameter, e.g. plant.L=1.2 (repeatable)")
+def _scenario_args(sp, default_out, ssp_default=False):
+    if ssp_default:
+        sp.add_argument("scenario", metavar="SCENARIO", nargs="?", default=None,
+                        help=f"{', '.join(BUILTIN_NAMES)}, or a scenario file (.toml, .ssv); default: the "
+                             "parameter set and experiment the .ssp binds")
+    else:
+        sp.add_argument("scenario", metavar="SCENARIO",
+                        help=f"{', '.join(BUILTIN_NAMES)}, or a scenario file (.toml, .ssv)")
+    sp.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
+    sp.add_argument("--step", type=_positive_float, help="communication step h in s (default 0.001)")
+    sp.add_argument("--stop", type=_finite_float, help="stop time in s (default: the controller's tf)")
+    sp.add_argument("--set", action="append", metavar="INSTANCE.PARAM=VALUE", type=_override,
+                    help="override a parameter, e.g. plant.L=1.2 (repeatable)")
 
-    def ssp_args(sp):
-        which = sp.add_mutually_exclusive_group()
-        which.add_argument("--ssp", help="the SSP archive (default BUILD/CarIsmc.ssp)")
-        which.add_argument("--native", action="store_true",
-                           help="the native FMUs' BUILD/native/CarIsmc.ssp ('carcosim build --native')")
-        which.add_argument("--fmi3", action="store_true",
-                           help="the native FMI 3.0 FMUs' BUILD/native/fmi3/CarIsmc.ssp ('carcosim build --native')")
-        sp.add_argument("--build", default="build", metavar="BUILD",
-                        help="the folder 'carcosim build --out' wrote (default build)")
 
-    sp = command("reference", help="run the monolithic reference simulation (no FMU)")
-    scenario_args(sp, "out/reference")
+def _ssp_args(sp):
+    which = sp.add_mutually_exclusive_group()
+    which.add_argument("--ssp", help="the SSP archive (default BUILD/CarIsmc.ssp)")
+    which.add_argument("--native", action="store_true",
+                       help="the native FMUs' BUILD/native/CarIsmc.ssp ('carcosim build --native')")
+    which.add_argument("--fmi3", action="store_true",
+                       help="the native FMI 3.0 FMUs' BUILD/native/fmi3/CarIsmc.ssp ('carcosim build --native')")
+    sp.add_argument("--build", default="build", metavar="BUILD",
+                    help="the folder 'carcosim build --out' wrote (default build)")
+
+
+def _quiet_arg(sp, bars="no progress bar"):
+    sp.add_argument("--quiet", action="store_true", help=bars)
+
+
+def _reference_args(sp):
+    _scenario_args(sp, "out/reference")
     sp.add_argument("--continuous", action="store_true",
                     help="integrate in continuous time with solve_ivp instead of the sampled-data loop")
-    sp.set_defaults(func=cmd_reference)
 
-    sp = command("build", help="build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp")
+
+def _build_args(sp):
     sp.add_argument("--out", default="build", help="output folder (default build)")
     sp.add_argument("--native", action="store_true",
                     help="also build the native (C) FMUs and their .ssp into OUT/native/ (no Python where they "
                          "run), and their FMI 3.0 twins into OUT/native/fmi3/")
-    sp.set_defaults(func=cmd_build)
 
-    sp = command("validate", help="validate FMUs (FMI 2.0, 3.0) and SSP 1.0 systems, printing each check",
-                        description="Check FMUs and .ssp files: the archive, the model description (fmpy's "
-                                    "validation and more), the binary for this platform, and a smoke run of each "
-                                    "FMU interface in a child process with a time and a memory limit, so that a "
-                                    "crashing or hanging FMU is a finding, not the end of the validator; for an "
-                                    ".ssp also every FMU, connector, connection, unit and parameter binding.",
-                        epilog="Exit status: 0 every check passed (warnings allowed, unless --strict), 1 a finding, "
-                               "2 bad usage, 130 Ctrl-C, 143 SIGTERM.")
+
+def _validate_args(sp):
     sp.add_argument("files", nargs="+", metavar="FILE", help="an .fmu or an .ssp (its FMUs are checked too)")
     sp.add_argument("--no-smoke", action="store_true",
                     help="no smoke run (static checks only; an FMU without a binary for this platform then warns)")
@@ -447,48 +431,46 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--compile", action="store_true",
                     help="compile a source FMU without a binary for this platform (fmpy's build, needs cmake), "
                          "then smoke-run it")
-    sp.set_defaults(func=cmd_validate)
 
-    sp = command("run", help="co-simulate a scenario on the FMUs with carcosim's master")
-    scenario_args(sp, "out/run", ssp_default=True)
-    ssp_args(sp)
+
+def _run_args(sp):
+    _scenario_args(sp, "out/run", ssp_default=True)
+    _ssp_args(sp)
     sp.add_argument("--coupling", choices=[c.value for c in Coupling], default=Coupling.GAUSS_SEIDEL.value,
                     help="gauss-seidel: the controller sees the pose just computed (zero delay, the default); jacobi: "
                          "every FMU sees the values of the previous step (what libcosim and ecos do)")
     sp.add_argument("--engine", choices=[e.value for e in Engine], default=Engine.AUTO.value,
                     help="the step loop: the C kernel (auto: when built) or Python; same results")
-    sp.add_argument("--quiet", action="store_true", help="no progress bar")
-    sp.set_defaults(func=cmd_run)
+    _quiet_arg(sp)
 
-    sp = command("check", help="re-evaluate the checks of a saved result folder")
+
+def _check_args(sp):
     sp.add_argument("dir", metavar="DIR", help="a folder written by 'carcosim run' or 'carcosim reference'")
-    sp.set_defaults(func=cmd_check)
 
-    sp = command("plot", help="draw the paper's figures from a saved result folder")
+
+def _plot_args(sp):
     sp.add_argument("dir", metavar="DIR", help="a folder with results.csv (the figures are written next to it)")
-    sp.set_defaults(func=cmd_plot)
 
-    sp = command("sweep", help="Monte Carlo / grid robustness study of the FMUs (local processes or Dask)")
+
+def _sweep_args(sp):
     sp.add_argument("spec", metavar="SPEC", help="the sweep specification (TOML), e.g. sweeps/paper-robustness.toml")
     sp.add_argument("--out", help="output folder (default out/sweep-NAME); re-running into it resumes")
-    ssp_args(sp)
+    _ssp_args(sp)
     sp.add_argument("--workers", type=_workers, default=1, help="local worker processes (default 1)")
     where = sp.add_mutually_exclusive_group()
     where.add_argument("--scheduler", metavar="ADDRESS", type=_scheduler_address,
                        help="run on a Dask cluster, e.g. tcp://host:8786")
     where.add_argument("--dask-local", action="store_true", help="run on a Dask LocalCluster of --workers")
-    sp.add_argument("--quiet", action="store_true", help="no progress bar")
-    sp.set_defaults(func=cmd_sweep)
+    _quiet_arg(sp)
 
-    sp = command("study", help="which disturbances ISMC rejects and the boundary layer's trade-off: each "
-                                      "channel alone over a grid of amplitudes, v_c against ISMC")
+
+def _study_args(sp):
     sp.add_argument("--out", default="out/study", help="output folder (default out/study)")
-    ssp_args(sp)
-    sp.add_argument("--quiet", action="store_true", help="no progress bar")
-    sp.set_defaults(func=cmd_study)
+    _ssp_args(sp)
+    _quiet_arg(sp)
 
-    sp = command("demo", help="build if needed, run the five scenarios and the study, write plots and the "
-                                     "report (report.md, report.html)")
+
+def _demo_args(sp):
     sp.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
     sp.add_argument("--build", default="build", help="where the FMUs and the .ssp are (default build)")
     sp.add_argument("--rebuild", action="store_true", help="rebuild the FMUs even if they exist")
@@ -497,8 +479,51 @@ def build_parser() -> argparse.ArgumentParser:
                     "sweeps/paper-robustness.toml")
     sp.add_argument("--workers", type=_workers, default=1,
                     help="local worker processes of the --sweep (default 1, as for 'carcosim sweep')")
-    sp.add_argument("--quiet", action="store_true", help="no progress bars")
-    sp.set_defaults(func=cmd_demo)
+    _quiet_arg(sp, "no progress bars")
+
+
+# (name, its line in the command list, its arguments, the command; extra argparse settings)
+_COMMANDS = (
+    ("reference", "run the monolithic reference simulation (no FMU)", _reference_args, cmd_reference, {}),
+    ("build", "build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp", _build_args, cmd_build, {}),
+    ("validate", "validate FMUs (FMI 2.0, 3.0) and SSP 1.0 systems, printing each check", _validate_args,
+     cmd_validate, {
+         "description": "Check FMUs and .ssp files: the archive, the model description (fmpy's validation and "
+                        "more), the binary for this platform, and a smoke run of each FMU interface in a child "
+                        "process with a time and a memory limit, so that a crashing or hanging FMU is a finding, "
+                        "not the end of the validator; for an .ssp also every FMU, connector, connection, unit and "
+                        "parameter binding.",
+         "epilog": "Exit status: 0 every check passed (warnings allowed, unless --strict), 1 a finding, 2 bad usage, "
+                   "130 Ctrl-C, 143 SIGTERM."}),
+    ("run", "co-simulate a scenario on the FMUs with carcosim's master", _run_args, cmd_run, {}),
+    ("check", "re-evaluate the checks of a saved result folder", _check_args, cmd_check, {}),
+    ("plot", "draw the paper's figures from a saved result folder", _plot_args, cmd_plot, {}),
+    ("sweep", "Monte Carlo / grid robustness study of the FMUs (local processes or Dask)", _sweep_args, cmd_sweep,
+     {}),
+    ("study", "which disturbances ISMC rejects and the boundary layer's trade-off: each channel alone over a grid "
+              "of amplitudes, v_c against ISMC", _study_args, cmd_study, {}),
+    ("demo", "build if needed, run the five scenarios and the study, write plots and the report (report.md, "
+             "report.html)", _demo_args, cmd_demo, {}),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser: the commands of :data:`_COMMANDS`, each ``--help`` opening with what it does."""
+    p = argparse.ArgumentParser(
+        prog="carcosim",
+        description="Co-simulate a car-like robot under flatness-based integral sliding mode control: build and "
+                    "validate its FMI 2.0 FMUs and SSP system, run the paper's scenarios with carcosim's master, "
+                    "check and plot the results, and run robustness sweeps.",
+        epilog=_EXIT_STATUS)
+    p.add_argument("--version", action="version", version=f"carcosim {__version__}")
+    p.add_argument("--debug", action="store_true",
+                   help="show the traceback behind an error message (also: CARCOSIM_DEBUG=1)")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, line, add_args, func, extra in _COMMANDS:
+        settings = {"description": line[:1].upper() + line[1:] + ".", "epilog": _EXIT_STATUS, **extra}
+        sp = sub.add_parser(name, help=line, **settings)
+        add_args(sp)
+        sp.set_defaults(func=func)
     return p
 
 

@@ -17,8 +17,8 @@ import math
 from .errors import CarcosimError, InvalidParameter
 from .params import check_parameter
 
-__all__ = ["SlaveError", "register_parameters", "ensure_model", "save_state", "restore_state", "check_state",
-           "real_list", "state_reader"]
+__all__ = ["SlaveError", "SlaveBase", "register_parameters", "ensure_model", "save_state", "restore_state",
+           "check_state", "real_list", "state_reader"]
 
 FMI2_ERROR = 3
 
@@ -27,6 +27,32 @@ class SlaveError(CarcosimError, ValueError):
     """A refused call or value; the FMU returns ``fmi2_status`` (fmi2Error), logs the message, stays usable."""
 
     fmi2_status = FMI2_ERROR
+
+
+class SlaveBase:
+    """Mixed in before pythonfmu's Fmi2Slave by both slaves (``class CarPlant(SlaveBase, Fmi2Slave)``): the model is
+    built (and the parameters validated as a whole) when initialization is entered and left, and a step uses the
+    model there is, or builds it. The slave defines ``_ensure_model``."""
+
+    model = None
+
+    def _ensure_model(self):
+        raise NotImplementedError
+
+    def current_model(self):
+        """The model, built now if a parameter changed since it was last built."""
+        return self.model if self.model is not None else self._ensure_model()
+
+    def value_references(self, names) -> list:
+        """The value references of the variables ``names``, in that order (for the fast paths of get/set)."""
+        by_name = {v.name: vr for vr, v in self.vars.items()}  # type: ignore[attr-defined]  # Fmi2Slave's
+        return [by_name[n] for n in names]
+
+    def enter_initialization_mode(self):
+        self._ensure_model()
+
+    def exit_initialization_mode(self):
+        self._ensure_model()
 
 
 def register_parameters(slave, table, domains, defaults, kinds, causality, variability) -> tuple:

@@ -66,6 +66,22 @@ class Checks(list):
         """Add the check ``name``: passed with ``ok_detail`` when ``problems`` is empty, else failed with them."""
         return self.add(name, "fail" if problems else "pass", "; ".join(problems) or ok_detail)
 
+    def archive(self, path: Path, what: str, read, ok_detail) -> tuple:
+        """Add the check ``archive``: ``path`` opens as a zip archive within the limits (``what`` names it in the
+        message, "an FMU"), and ``read(zipfile)`` reads what the other checks need from it.
+
+        Returns
+        -------
+        tuple
+            ``(passed, what read returned)``; ``ok_detail(that)`` gives the detail of a pass.
+        """
+        try:
+            with open_archive(path, what) as z:
+                got = read(z)
+        except SspError as e:
+            return self.record("archive", [str(e)], ""), None
+        return self.record("archive", [], ok_detail(got)), got
+
 
 def failed(checks, strict: bool = False) -> list:
     """The checks that fail (with ``strict``, the warnings too).
@@ -224,13 +240,9 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
     options = options or ValidateOptions()
     path = Path(path)
     out = Checks()
-    try:
-        with open_archive(path, "an FMU") as z:
-            names = z.namelist()
-        problems = []
-    except SspError as e:
-        problems, names = [str(e)], []
-    if not out.record("archive", problems, f"zip archive, {len(names)} members within the limits"):
+    opened, names = out.archive(path, "an FMU", lambda z: z.namelist(),
+                                 lambda names: f"zip archive, {len(names)} members within the limits")
+    if not opened:
         return out
     root, problems = _read_description(path)
     version = root.get("fmiVersion", "") if root is not None else ""

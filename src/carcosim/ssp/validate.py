@@ -8,7 +8,7 @@ from xml.etree import ElementTree as ET
 
 from ..errors import SspError
 from ..fmu.validate import Checks, ValidateOptions, check_fmu, failed
-from ..io.archives import open_archive, read_member
+from ..io.archives import read_member
 from .read import read_system
 from .write import NS
 
@@ -80,13 +80,11 @@ def check_ssp(path, options: ValidateOptions | None = None) -> Checks:
     options = options or ValidateOptions()
     path = Path(path)
     out = Checks()
-    try:
-        with open_archive(path, "an SSP archive") as z:
-            ssd = read_member(z, "SystemStructure.ssd", path) if "SystemStructure.ssd" in z.namelist() else b""
-        problems = []
-    except SspError as e:
-        problems, ssd = [str(e)], b""
-    if not out.record("archive", problems, "zip archive within the limits"):
+    opened, ssd = out.archive(
+        path, "an SSP archive",
+        lambda z: read_member(z, "SystemStructure.ssd", path) if "SystemStructure.ssd" in z.namelist() else b"",
+        lambda _ssd: "zip archive within the limits")
+    if not opened:
         return out
     try:
         system = read_system(path)
