@@ -1,7 +1,8 @@
 """What pyproject.toml cannot declare:
 
-- the optional C step kernel of the master (src/carcosim/cosim/_steploop.c, and _rowformat.cpp, C++17, which
-  writes the rows of results.csv with the layout it shares with the native FMUs, fmu_src/native/repr_layout.h).
+- the optional C step kernel of the master (src/carcosim/cosim/_steploop.c; _rowformat.cpp, C++17, which
+  writes the rows of results.csv with the layout it shares with the native FMUs, fmu_src/native/repr_layout.h;
+  and _reference.c, the monolithic reference on the native FMUs' equations, fmu_src/native/carcosim_core.c).
   Without a C and C++ compiler (GCC 11 or later, for std::to_chars of a double) the build goes on without it and
   the master runs its step loop in Python and formats with repr (same results, same bytes). The kernel carries the
   SHA-256 of the sources it was built from (cosim/kernel.py's SOURCES then SHARED, in that order), so carcosim can
@@ -18,6 +19,7 @@ import shutil
 from pathlib import Path
 
 from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
 from setuptools.command.build_py import build_py
 
 HERE = Path(__file__).parent
@@ -46,9 +48,24 @@ class BuildPyWithFmuSources(build_py):
                 shutil.copyfile(f, dest)
 
 
-setup(cmdclass={"build_py": BuildPyWithFmuSources},
-      ext_modules=[Extension("carcosim.cosim._steploop", [f"src/carcosim/cosim/{n}" for n in SOURCES],
-                             depends=[f"fmu_src/{n}" for n in SHARED], optional=True, language="c++",
+class BuildExtExactFloats(build_ext):
+    """build_ext, with floating-point contraction off where the compiler takes the flag (GCC, clang): the C
+    reference (cosim/_reference.c on fmu_src/native/carcosim_core.c) must give the Python core's bits, and a fused
+    multiply-add (aarch64's default) rounds once where Python rounds twice. The native FMUs compile so too."""
+
+    def build_extensions(self):
+        if self.compiler.compiler_type == "unix":
+            for ext in self.extensions:
+                ext.extra_compile_args = [*ext.extra_compile_args, "-ffp-contract=off"]
+        super().build_extensions()
+
+
+setup(cmdclass={"build_py": BuildPyWithFmuSources, "build_ext": BuildExtExactFloats},
+      ext_modules=[Extension("carcosim.cosim._steploop",
+                             [f"src/carcosim/cosim/{n}" for n in SOURCES]
+                             + [f"fmu_src/{n}" for n in SHARED if n.endswith(".c")],
+                             depends=[f"fmu_src/{n}" for n in SHARED if not n.endswith(".c")], optional=True,
+                             language="c++",
                              include_dirs=["fmu_src/fmi2_headers", "fmu_src/fmi3_headers", "fmu_src/native"],
                              define_macros=[("CARCOSIM_KERNEL_SOURCE", f'"{DIGEST}"'),
                                             ("CARCOSIM_KERNEL_ABI", ABI)])])

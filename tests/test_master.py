@@ -236,3 +236,32 @@ def test_a_failed_run_into_the_folder_of_a_good_one_leaves_no_file_of_it(built, 
     assert meta["parameters"]["plant"]["a1"] == 1e250  # the record of the failed run, not of the first one
     with pytest.raises(ResultError, match="the run failed"):
         check_dir(out)
+
+
+def test_runs_that_share_a_system_and_reuse_wrappers_give_a_fresh_processs_bits(fmus, tmp_path):
+    """A sweep's worker reads its .ssp once and reuses fmpy's wrappers of closed instances (each run still
+    instantiates afresh): the columns of a run after others in the same process, on the same System, are those of
+    the same run in a process of its own; and the second run did take the first one's wrappers."""
+    from carcosim.ssp import read_system
+
+    sc = BUILTIN["paper-ismc"].with_settings(stop=1.0)
+    other = BUILTIN["paper-vc"].with_settings(stop=0.5)
+    code = ("import sys, numpy as np\nfrom carcosim.cosim import run_scenario\nfrom carcosim.scenarios import BUILTIN\n"
+            "cols = run_scenario(BUILTIN['paper-ismc'].with_settings(stop=1.0), sys.argv[1]).columns\n"
+            "np.save(sys.argv[2], np.column_stack(list(cols.values())))\n")
+    subprocess.run([sys.executable, "-c", code, str(fmus["ssp"]), str(tmp_path / "fresh.npy")], check=True,
+                   timeout=300)
+    fresh = np.load(tmp_path / "fresh.npy")
+    system = read_system(fmus["ssp"])
+    try:
+        first = run_scenario(sc, system)
+        run_scenario(other, system)
+        again = run_scenario(sc, system)
+    finally:
+        system.close()
+    for res in (first, again):
+        assert np.column_stack(list(res.columns.values())).tobytes() == fresh.tobytes()
+    from carcosim.cosim import slave
+
+    pools = [pool for key, pool in slave._WRAPPERS.items() if key[1] in ("plant", "controller")]
+    assert len(pools) >= 2 and all(len(pool) == 1 for pool in pools)  # three runs, one wrapper each: reused

@@ -119,7 +119,7 @@ def cmd_reference(args) -> int:
             with ResultWriter(out) as w:
                 w.write_lines(format_rows(block), len(block))
         else:
-            simulate_sampled(sc, out_dir=out)
+            simulate_sampled(sc, out_dir=out, engine=args.engine)
         # what 'carcosim check' needs: the reference is then checked like a run (its FMI calls are trivially fine)
         write_run_record(out, sc, "gauss-seidel", True,
                          kind="continuous reference" if args.continuous else "reference")
@@ -406,6 +406,9 @@ def _reference_args(sp):
     _scenario_args(sp, "out/reference")
     sp.add_argument("--continuous", action="store_true",
                     help="integrate in continuous time with solve_ivp instead of the sampled-data loop")
+    sp.add_argument("--engine", choices=[e.value for e in Engine], default=Engine.AUTO.value,
+                    help="the sampled-data loop: the C reference of the kernel (auto: when built) or Python's; "
+                         "same results")
 
 
 def _build_args(sp):
@@ -483,7 +486,7 @@ def _demo_args(sp):
 
 
 # (name, its line in the command list, its arguments, the command; extra argparse settings)
-_COMMANDS = (
+_COMMANDS: tuple = (
     ("reference", "run the monolithic reference simulation (no FMU)", _reference_args, cmd_reference, {}),
     ("build", "build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp", _build_args, cmd_build, {}),
     ("validate", "validate FMUs (FMI 2.0, 3.0) and SSP 1.0 systems, printing each check", _validate_args,

@@ -22,7 +22,7 @@ from .core.plant import CarPlantModel, car_rhs
 from .errors import CarcosimError
 from .interrupts import HeldInterrupt, multiprocessing_parent, set_up_child, starting_children
 from .io.results import COLUMNS, ResultWriter
-from .options import Coupling, choice
+from .options import Coupling, Engine, choice
 
 __all__ = ["simulate_sampled", "simulate_continuous", "make_row", "rows_to_columns", "BackgroundReference"]
 
@@ -89,7 +89,7 @@ class _BlockWriter:
             self.writer.close(complete=complete)
 
 
-def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seidel") -> dict:
+def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seidel", engine="auto") -> dict:
     """Run ``scenario`` as a sampled-data loop, in one process, without FMUs (the reference of the co-simulation).
 
     Parameters
@@ -97,20 +97,65 @@ def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seid
     scenario : Scenario
         Parameters, step and stop.
     out_dir : path, optional
-        Also stream the rows to ``out_dir/results.csv``.
+        Also write the rows to ``out_dir/results.csv``.
     progress : callable, optional
-        Called with the number of steps done, every 1000 steps.
+        Called with the number of steps done, every 1000 steps (by the C engine once, at the end).
     coupling : Coupling or str, optional
         ``gauss-seidel``: zero delay, controller before plant (the default). ``jacobi``: the plant receives the
         controller's output computed with the pose of the previous communication point, exactly as in a Jacobi
         co-simulation of the FMUs.
+    engine : Engine or str, optional
+        ``auto``: the C reference of carcosim's kernel (cosim/_reference.c, the native FMUs' equations) when it is
+        built, else this module's loop; ``c``: the C reference (an error if it is not built); ``python``: the
+        loop below, the executable specification. Both give the same bits; the C one hands the few cases it does
+        not reproduce (a singular law, a non-finite value) to the Python loop.
 
     Returns
     -------
     dict
         ``{column: numpy array}`` in the layout of :data:`~carcosim.io.results.COLUMNS`.
+
+    Raises
+    ------
+    LossOfControl
+        The loop left the law's domain (the rows so far written as results.incomplete.csv).
     """
     jacobi = choice(Coupling, coupling, "coupling") is Coupling.JACOBI
+    if choice(Engine, engine, "engine") is not Engine.PYTHON:
+        from .cosim import kernel as _kernel  # lazy: start-up time
+
+        k = _kernel.load()
+        if k is None and choice(Engine, engine, "engine") is Engine.C:
+            raise CarcosimError(f"engine 'c': {_kernel.unavailable()}")
+        if k is not None:
+            status, block, why = k.reference(scenario.plant, scenario.controller, scenario.start, scenario.step,
+                                             scenario.n_steps, jacobi)
+            if status != "python":
+                return _reference_result(scenario, block, why if status == "lost" else None, out_dir, progress)
+    return _simulate_sampled_python(scenario, out_dir, progress, jacobi)
+
+
+def _reference_result(scenario, block, lost, out_dir, progress) -> dict:
+    """The C reference's rows as :func:`simulate_sampled` gives them: written to ``out_dir`` (results.csv, or
+    results.incomplete.csv and LossOfControl when ``lost`` gives its reason), and as columns."""
+    if out_dir is not None:
+        writer = _BlockWriter(out_dir, [])
+        try:
+            with HeldInterrupt():  # the file and the count agree, as for the streamed rows
+                writer.writer.write_lines(writer.format(block), len(block))
+        except BaseException:
+            writer.writer.close(complete=False)
+            raise
+        writer.writer.close(complete=lost is None)
+    if lost is not None:
+        raise LossOfControl(scenario.start + (len(block) - 1) * scenario.step, lost)
+    if progress is not None:
+        progress(scenario.n_steps)
+    return {name: block[:, i] for i, name in enumerate(COLUMNS)}  # views, as rows_to_columns gives
+
+
+def _simulate_sampled_python(scenario, out_dir, progress, jacobi: bool) -> dict:
+    """:func:`simulate_sampled`'s loop in Python: the executable specification of the reference."""
     plant = CarPlantModel(scenario.plant)
     ctrl = IsmcControllerModel(scenario.controller)
     t0, h, N = scenario.start, scenario.step, scenario.n_steps
@@ -215,8 +260,11 @@ def simulate_continuous(scenario, rtol=1e-10, atol=1e-12) -> dict:
 
 
 class BackgroundReference:
-    """:func:`simulate_sampled` of ``scenario`` in a forked process while the caller co-simulates, so that the
-    check ``agrees_with_reference`` costs no wall time on a machine with a second core; :meth:`result` waits for it.
+    """The reference a run's check ``agrees_with_reference`` needs, ready when the run is done: :meth:`result`.
+
+    With carcosim's C kernel built, the C reference takes a few milliseconds and :meth:`result` computes it then, in
+    this process (a fork would cost more). Without it, :func:`simulate_sampled`'s Python loop runs in a forked
+    process while the caller co-simulates, so that it costs no wall time on a machine with a second core.
 
     Use it as a context manager, started before the FMUs are loaded (the fork copies no FMU and no thread). The
     process ignores SIGINT and SIGTERM (the caller's to handle), dies with its parent (PR_SET_PDEATHSIG), and is
@@ -228,8 +276,14 @@ class BackgroundReference:
         self.coupling = choice(Coupling, coupling, "coupling")
         self.proc = None
         self.conn = None
+        self.inline = False
 
     def __enter__(self):
+        from .cosim import kernel  # lazy: start-up time
+
+        if kernel.load() is not None:
+            self.inline = True
+            return self
         import multiprocessing  # lazy: start-up time
 
         ctx = multiprocessing.get_context("fork")
@@ -248,6 +302,12 @@ class BackgroundReference:
     def result(self) -> dict:
         """The reference's columns (as :func:`simulate_sampled` returns them); a failure of the child as a
         :class:`CarcosimError` with its message."""
+        if self.inline:
+            try:
+                return simulate_sampled(self.scenario, coupling=self.coupling)
+            except Exception as e:  # noqa: BLE001 - as the forked process reports it
+                raise CarcosimError(f"the monolithic reference of {self.scenario.name!r} failed: "
+                                    f"{str(e) or type(e).__name__}") from None
         if self.conn is None or self.proc is None:
             raise RuntimeError("BackgroundReference.result: only inside its with block")
         try:

@@ -8,6 +8,7 @@ Defaults are the paper's Table 1 and the project's documented choices (docs/equa
 
 from __future__ import annotations
 
+import functools
 import math
 import typing
 from typing import Any
@@ -182,14 +183,20 @@ class Parameter:
     path: tuple
 
 
-def declared_fields(cls):
+_DECLARED: dict = {}  # class -> declared_fields(class)
+
+
+def declared_fields(cls) -> tuple:
     """``(field, kind)`` of each field of the dataclass ``cls``, in order: its FMI kind ("Real", "Integer",
     "Boolean", from the annotation), or the dataclass of a group. The one walk over the declarations that the
-    tables, the converters, the checks and the C structures (carcosim.fmu.cparams) make."""
-    hints = typing.get_type_hints(cls)
-    for f in fields(cls):
-        t = hints[f.name]
-        yield f, (t if is_dataclass(t) else _KINDS[t])
+    tables, the converters, the checks and the C structures (carcosim.fmu.cparams) make; computed once per class
+    (resolving the annotations costs about a millisecond)."""
+    out = _DECLARED.get(cls)
+    if out is None:
+        hints = typing.get_type_hints(cls)
+        out = _DECLARED[cls] = tuple((f, t if is_dataclass(t) else _KINDS[t]) for f in fields(cls)
+                                     for t in (hints[f.name],))
+    return out
 
 
 def parameters(cls, _path: tuple = ()) -> tuple:
@@ -258,6 +265,14 @@ def params_to_values(obj) -> dict:
         else:
             out[f.metadata.get("fmu") or f.name] = value
     return out
+
+
+@functools.lru_cache(maxsize=256)
+def _check_path_once(path, L: float) -> None:
+    """:func:`~carcosim.core.planner.check_path` (401 samples of the reference, about 10 ms), once per path and
+    wheelbase: a sweep builds thousands of controllers on a few paths. A refusal is not cached; it raises each
+    time."""
+    check_path(path, L)
 
 
 def _validate_fields(prefix: str, obj) -> None:
@@ -458,7 +473,7 @@ class ControllerParams:
                 "controller.lambda1,lambda2", (self.lambda1, self.lambda2),
                 "must make p^2 + lambda2 p + lambda1 Hurwitz (both > 0)",
             )
-        check_path(self.path, self.L)
+        _check_path_once(self.path, self.L)
 
 
 # --- flat parameter tables -------------------------------------------------------------------------------

@@ -100,6 +100,45 @@ class Kernel:
         self._format.argtypes = (ctypes.c_void_p, _i64, _i64, ctypes.c_void_p, _i64)
         lib.carcosim_format_max_chars.restype = _i64
         self._chars = lib.carcosim_format_max_chars()  # per value, its comma or newline included
+        self._reference = lib.carcosim_reference  # _reference.c, called without the Python lock
+        self._reference.restype = ctypes.c_int
+        self._reference.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, _i64,
+                                    ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(_i64), ctypes.c_char_p, _i64)
+
+    def reference(self, plant, controller, start: float, step: float, n_steps: int, jacobi: bool):
+        """The monolithic reference (_reference.c) of the validated ``plant`` and ``controller`` parameters.
+
+        Parameters
+        ----------
+        plant : PlantParams
+        controller : ControllerParams
+        start, step : float
+            The first communication point and the step.
+        n_steps : int
+            Steps; the result has ``n_steps + 1`` rows.
+        jacobi : bool
+            Jacobi coupling (else Gauss-Seidel).
+
+        Returns
+        -------
+        tuple
+            ``(status, rows, message)``: status ``"ok"``, ``"lost"`` (a loss of control after the rows returned;
+            ``message`` its reason) or ``"python"`` (a case only the Python reference reproduces; the rows before it
+            are not a result); rows a (k, 21) float64 array.
+        """
+        import numpy as np
+
+        from ..core.params import ControllerParams, PlantParams
+        from ..fmu.cparams import ctypes_params
+
+        pp, cp = ctypes_params(PlantParams, plant), ctypes_params(ControllerParams, controller)
+        rows = np.empty((n_steps + 1, REFERENCE_COLUMNS))
+        done = _i64(0)
+        msg = ctypes.create_string_buffer(1024)
+        rc = self._reference(ctypes.addressof(pp), ctypes.addressof(cp), start, step, n_steps, int(jacobi),
+                             rows.ctypes.data, ctypes.byref(done), msg, len(msg))
+        status = {0: "ok", 1: "lost", 2: "python"}[rc]
+        return status, rows[:done.value], msg.value.decode("utf-8", "replace")
 
     def format_rows(self, block) -> memoryview:
         """The CSV lines of a (rows, columns) float64 array: the bytes ``",".join(map(repr, row)) + "\n"`` gives
@@ -136,6 +175,7 @@ class Kernel:
         return fn
 
 
+REFERENCE_COLUMNS = 21  # _reference.c's ROW_COLUMNS: io/results.py's COLUMNS
 _KERNEL: list = []  # [Kernel or None, why not] once loaded
 
 
@@ -166,8 +206,9 @@ def load() -> Kernel | None:
     return _KERNEL[0]
 
 
-SOURCES = ("_steploop.c", "_rowformat.cpp")  # what the extension is compiled from, beside this module (setup.py)
-SHARED = ("native/repr_layout.h",)  # and the header it shares with the native FMUs, in fmu_src/
+SOURCES = ("_steploop.c", "_rowformat.cpp", "_reference.c")  # what the extension is compiled from, beside this module
+# and what it shares with the native FMUs, in fmu_src/: their equations and headers (setup.py compiles the .c)
+SHARED = ("native/carcosim_core.c", "native/carcosim_core.h", "native/carcosim_params.h", "native/repr_layout.h")
 
 
 def source_digest() -> str | None:

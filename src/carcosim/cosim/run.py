@@ -10,7 +10,7 @@ from ..errors import CarcosimError, Diverged, SimulationError
 from ..io.results import clear_run_files, mark_run_failed, write_run_record
 from ..io.lock import output_lock
 from ..options import Coupling, Engine, choice
-from ..ssp import read_system
+from ..ssp import System, read_system
 from .execution import Execution
 from .observers import CsvObserver, MemoryObserver
 
@@ -68,8 +68,9 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
     ----------
     scenario : Scenario
         Parameters of both FMUs, step and stop (``settings`` may replace the step and the stop).
-    ssp_path : path
-        The .ssp whose FMUs and connections are run.
+    ssp_path : path or System
+        The .ssp whose FMUs and connections are run, or a :class:`~carcosim.ssp.System` already read (a sweep's
+        worker reads its .ssp once; the caller then closes it).
     out_dir : path, optional
         Write ``results.csv`` (``results.incomplete.csv`` if the run fails or is interrupted) and ``run.json``
         there. The rows are kept in memory as well (``RunResult.columns``).
@@ -95,7 +96,8 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
 
 def _run(scenario, ssp_path, out_dir, settings: RunSettings) -> RunResult:
     sc = scenario.with_settings(step=settings.step, stop=settings.stop)
-    system = read_system(ssp_path)
+    owned = not isinstance(ssp_path, System)
+    system = read_system(ssp_path) if owned else ssp_path
     if out_dir is not None:  # the folder holds this run only: an earlier run's files go first
         clear_run_files(out_dir)
     ex = None
@@ -131,7 +133,8 @@ def _run(scenario, ssp_path, out_dir, settings: RunSettings) -> RunResult:
             raise diverged from e
         raise
     finally:
-        system.close()
+        if owned:
+            system.close()
     if out_dir is not None:  # what 'carcosim check' needs to evaluate the folder again, however the run was made
         write_run_record(out_dir, sc, settings.coupling, ex.fmi_calls_ok)
     return RunResult(sc, settings, Path(out_dir) / "results.csv" if out_dir is not None else None, wall,

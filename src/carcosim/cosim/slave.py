@@ -12,6 +12,7 @@ import math
 import shutil
 import tempfile
 import time as _time
+from typing import Any
 from pathlib import Path
 
 from .._private import format_fmi2_messages
@@ -27,23 +28,36 @@ CALLS3 = ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")  # the same for an F
 
 
 _EXTRACTED: dict[str, str] = {}
+_DESCRIPTIONS: dict = {}  # sha-256 of an .fmu -> its parsed model description (fmpy ModelDescription)
+_WRAPPERS: dict = {}  # (sha-256 of an .fmu, instance name, FMI version) -> [fmpy wrappers and functions, free]
 
 
-def _extracted(fmu_path) -> str:
-    """The folder an .fmu is extracted to, shared by every instance of the same FMU in this process.
+def _extracted(fmu_path, name: str):
+    """The folder an .fmu is extracted to and its model description, shared by every instance of the same FMU (the
+    same bytes) in this process.
 
     Loading one library per FMU (not one per run) keeps a long-lived process (a sweep worker) from accumulating
-    hundreds of copies of the same shared library and Python module state.
+    hundreds of copies of the same shared library and Python module state; parsing its model description once
+    saves a sweep's run about 10 ms per FMU.
     """
+    from fmpy import read_model_description  # lazy: start-up time
+
     with open(fmu_path, "rb") as f:
         key = hashlib.file_digest(f, "sha256").hexdigest()
+    md = _DESCRIPTIONS.get(key)
+    if md is None:
+        try:
+            md = read_model_description(str(fmu_path))
+        except Exception as e:
+            raise SspError(f"component {name!r}: cannot read the FMU {Path(fmu_path).name}: {e}") from None
+        _DESCRIPTIONS[key] = md
     folder = _EXTRACTED.get(key)
     if folder is None or not Path(folder).is_dir():
         # a private folder; the archive is checked member by member and streamed with limits
         folder = tempfile.mkdtemp(prefix="carcosim-fmu-")
         extract_archive(fmu_path, folder, "an FMU")
         _EXTRACTED[key] = folder
-    return folder
+    return folder, md, key
 
 
 @atexit.register
@@ -140,22 +154,16 @@ class Slave:
     """
 
     def __init__(self, name: str, fmu_path: Path):
-        from fmpy import read_model_description  # lazy: start-up time
-
         self.name = name
         self.log: list[str] = []
         self.time = 0.0
-        try:
-            self.md = read_model_description(str(fmu_path))
-        except Exception as e:
-            raise SspError(f"component {name!r}: cannot read the FMU {fmu_path.name}: {e}") from None
+        self.unzipdir, self.md, digest = _extracted(fmu_path, name)
         if self.md.coSimulation is None:
             raise SspError(f"component {name!r}: {fmu_path.name} is not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.fmi3 = str(self.md.fmiVersion).startswith("3")
         self.fmi_version = 3 if self.fmi3 else 2
         self.calls = CALLS3 if self.fmi3 else CALLS
-        self.unzipdir = _extracted(fmu_path)
         library = binary_path(self.unzipdir, self.md.coSimulation.modelIdentifier, self.md.fmiVersion)
         if isinstance(library, str):
             raise SspError(f"component {name!r}: {fmu_path.name}: {library}")
@@ -166,13 +174,8 @@ class Slave:
         # the FMU's messages reach this slave's log through one process-wide logger (see _logger_function)
         self._log_key = next(_LOG_KEYS)
         _LOGS[self._log_key] = self.log
-        if self.fmi3:
-            from fmpy.fmi3 import FMU3Slave  # lazy: start-up time
-
-            self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        else:
-            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+        if not self.fmi3:
+            from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                    fmi2CallbackFunctions)  # lazy: start-up time
 
             self._callbacks = fmi2CallbackFunctions()
@@ -181,30 +184,52 @@ class Slave:
             self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             self._callbacks.componentEnvironment = self._log_key
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        # the step loop's three calls: own function objects from the same library, arguments prepared in bind()
-        # as ctypes objects (no per-call argument conversion)
-        lib = ctypes.CDLL(str(library))  # the file fmpy loaded: the same library handle
-        guard_pythonfmu_exit(lib)
-        self._set_real, self._get_real, self._do_step = (getattr(lib, call) for call in self.calls)
-        for fn in (self._set_real, self._get_real, self._do_step):
-            fn.restype = ctypes.c_int
+        # fmpy's wrapper and the step loop's functions of this FMU and instance name: from the pool of those a
+        # closed Slave returned (fmpy's wrapper resolves every FMI function, about 8 ms), else made now. Each run
+        # still instantiates afresh.
+        self._pool_key: tuple | None = (digest, name, self.fmi_version)
+        pooled = _WRAPPERS.get(self._pool_key)
+        if pooled:
+            self.fmu, self._set_real, self._get_real, self._do_step = pooled.pop()
+        else:
+            self.fmu, self._set_real, self._get_real, self._do_step = self._load_wrapper(library)
+        self._raw_calls = (self._set_real, self._get_real, self._do_step)  # time_calls() may wrap these
         if self.fmi3:
-            self._do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
-                                      *[ctypes.c_void_p] * 4)
             # fmi3DoStep's four results: eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime
             self._step_flags = (ctypes.c_bool * 3)()
             self._last_time = ctypes.c_double()
             self._step_out = tuple(ctypes.addressof(self._step_flags) + k for k in range(3)) + (
                 ctypes.addressof(self._last_time),)
-        else:
-            self._do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
         # the same three functions as addresses, for the C step kernel
         self.functions = tuple(ctypes.cast(fn, ctypes.c_void_p).value
                                for fn in (self._set_real, self._get_real, self._do_step))
         # an FMU whose code runs in this Python (pythonfmu's) needs the Python lock for all its work
         self.runs_python = (self.md.generationTool or "").startswith("PythonFMU")
+
+    def _load_wrapper(self, library) -> tuple:
+        """fmpy's wrapper of this FMU for this instance name, and the step loop's three calls: own function
+        objects from the same library (arguments prepared in bind() as ctypes objects, no per-call conversion)."""
+        if self.fmi3:
+            from fmpy.fmi3 import FMU3Slave  # lazy: start-up time
+
+            fmu: Any = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        else:
+            from fmpy.fmi2 import FMU2Slave  # lazy: start-up time
+
+            fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                            modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        lib = ctypes.CDLL(str(library))  # the file fmpy loaded: the same library handle
+        guard_pythonfmu_exit(lib)
+        set_real, get_real, do_step = (getattr(lib, call) for call in self.calls)
+        for fn in (set_real, get_real, do_step):
+            fn.restype = ctypes.c_int
+        if self.fmi3:
+            do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
+                                *[ctypes.c_void_p] * 4)
+        else:
+            do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+        return fmu, set_real, get_real, do_step
 
     # -- checked calls ------------------------------------------------------------------------------------------
     def _fail(self, call, detail="", status=None, time=None):
@@ -402,14 +427,20 @@ class Slave:
         After fmi2Fatal (fmi3Fatal) nothing may be called (FMI 2.0, 2.1.3): the instance is abandoned, its library
         kept loaded.
         """
+        reusable = not self._fatal
         try:
             if self._instantiated and not self._fatal:
                 try:
                     if self._initialized:
                         self.fmu.terminate()
                 finally:
-                    self.fmu.freeInstance()
+                    # fmpy's freeInstance would also unload the library; the wrapper goes back to the pool instead
+                    (self.fmu.fmi3FreeInstance if self.fmi3 else self.fmu.fmi2FreeInstance)(self.fmu.component)
+                    self.fmu.component = None
         except Exception:
-            pass
+            reusable = False
+        if reusable and getattr(self, "_pool_key", None) is not None:
+            _WRAPPERS.setdefault(self._pool_key, []).append((self.fmu, *self._raw_calls))
+            self._pool_key = None  # returned once
         self._instantiated = self._initialized = False
         _LOGS.pop(self._log_key, None)

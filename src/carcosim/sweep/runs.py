@@ -18,6 +18,7 @@ from .sampling import Run
 from .spec import FIXED_COLUMNS, SweepSpec
 
 _SHIPPED: dict[str, Path] = {}  # sha-256 of shipped .ssp bytes -> its file in this process's private folder
+_SYSTEMS: dict = {}  # (.ssp path, its size, mtime and inode) -> the System read from it, once per process
 
 
 def _ssp_file(ssp_path, ssp_bytes):
@@ -39,6 +40,21 @@ def _ssp_file(ssp_path, ssp_bytes):
     return cached
 
 
+def _system(ssp_file: Path):
+    """The :class:`~carcosim.ssp.System` of ``ssp_file``, read (checked, its FMUs extracted) once per process and
+    the file's identity (a changed file is read again), closed at exit: a sweep's runs share it."""
+    from ..ssp import read_system
+
+    st = ssp_file.stat()
+    key = (str(ssp_file.resolve()), st.st_size, st.st_mtime_ns, st.st_ino)
+    system = _SYSTEMS.get(key)
+    if system is None:
+        system = read_system(ssp_file)
+        _SYSTEMS[key] = system
+        atexit.register(system.close)
+    return system
+
+
 def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
     """Co-simulate one run and evaluate it; never raises: a failure is a row with its message.
 
@@ -51,7 +67,7 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
     try:
         overrides = [split_name(name) + (value,) for name, value in run.values]
         sc = apply_overrides(base, list(run.mode_overrides) + overrides)
-        res = run_scenario(sc, _ssp_file(ssp_path, ssp_bytes), None, settings)
+        res = run_scenario(sc, _system(_ssp_file(ssp_path, ssp_bytes)), None, settings)
         cols = res.columns
         for key, value in metrics(cols).items():
             if isinstance(value, list):

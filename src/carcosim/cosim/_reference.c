@@ -1,0 +1,111 @@
+/* The monolithic reference simulation in C: reference.py's simulate_sampled, step for step, on the native FMUs'
+ * own equations (fmu_src/native/carcosim_core.c, compiled into this kernel; no further copy of them).
+ *
+ * The loop is the sampled-data loop of reference.py with the same order of operations: at each communication point
+ * the controller samples the plant's pose (Gauss-Seidel), or, in Jacobi, gives the output evaluated with the
+ * previous pose and then samples the new one; the plant holds the controller's output over the step. Each
+ * block's state and evaluation follow CarPlantModel and IsmcControllerModel (core/plant.py, core/control.py) as the
+ * native FMUs' model.c files do. reference.py stays the executable specification: tests/test_reference.py compares
+ * the two engines' results.csv bytes on every built-in scenario and on random parameter sets.
+ *
+ * What this loop does not reproduce it hands back (CC_REF_PYTHON) and Python runs the scenario itself: a singular
+ * law (w1 = 0, or w1^2 underflowing), and any non-finite value in a row or the state, where Python's math functions
+ * may raise (math.sin(inf), an overflow) where C's return NaN or inf. A loss of control
+ * (control.loss_of_control) is reproduced: the rows up to it, and its message.
+ */
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+#include "carcosim_core.h"
+
+enum { CC_REF_OK = 0, CC_REF_LOST = 1, CC_REF_PYTHON = 2 };
+
+#define ROW_COLUMNS 21 /* io/results.py's COLUMNS: t, the plant's pose and inputs, the controller's outputs, its pose */
+
+static int finite4(const double q[4]) { return isfinite(q[0]) && isfinite(q[1]) && isfinite(q[2]) && isfinite(q[3]); }
+
+/* IsmcControllerModel's state */
+typedef struct {
+    const CcControllerParams *p;
+    double q[4], time, w1, dw1, Z[2];
+    int started, ev_valid;
+    CcEvaluation ev;
+} Controller;
+
+/* IsmcControllerModel.evaluation(): CC_OK, or why the law cannot be evaluated */
+static int evaluation(Controller *c) {
+    if (c->ev_valid) return CC_OK;
+    int rc = cc_evaluate_control(c->time, c->q, c->w1, c->dw1, c->Z, c->p, !c->started, NULL, &c->ev);
+    if (rc == CC_OK) c->ev_valid = 1;
+    return rc;
+}
+
+static void set_pose(Controller *c, const double q[4]) {
+    memcpy(c->q, q, sizeof c->q);
+    c->ev_valid = 0;
+}
+
+/* simulate_sampled of the scenario (pp, cp, start t0, step h, n_steps steps): rows (n_steps + 1) x 21 doubles in
+ * io/results.py's column order, *rows_done of them written. Returns CC_REF_OK; CC_REF_LOST with the loss of
+ * control's reason in msg (the rows up to its communication point written); or CC_REF_PYTHON (see above). */
+int carcosim_reference(const CcPlantParams *pp, const CcControllerParams *cp, double t0, double h, int64_t n_steps,
+                       int jacobi, double *rows, int64_t *rows_done, char *msg, int64_t msg_size) {
+    double q_plant[4] = {pp->x0, pp->y0, pp->theta0, pp->phi0};
+    const double ext[4] = {0.0, 0.0, 0.0, 0.0};
+    Controller c;
+    memset(&c, 0, sizeof c);
+    c.p = cp;
+    c.q[0] = cp->path.x_start, c.q[1] = cp->path.y_start, c.q[2] = 0.0, c.q[3] = 0.0;
+    c.time = cp->path.t0;
+    double s[2];
+    cc_initial_controller_state(cp, s);
+    c.w1 = s[0], c.dw1 = s[1], c.Z[0] = 0.0, c.Z[1] = 0.0;
+    *rows_done = 0;
+    if (msg_size > 0) msg[0] = '\0';
+    for (int64_t n = 0; n <= n_steps; n++) {
+        const double t = t0 + (double)n * h;
+        CcEvaluation ev_out;
+        double q_seen[4];
+        if (jacobi && n > 0) {
+            if (evaluation(&c) != CC_OK) return CC_REF_PYTHON; /* the output read after the previous step */
+            ev_out = c.ev;
+            memcpy(q_seen, c.q, sizeof q_seen);
+            set_pose(&c, q_plant);
+            if (evaluation(&c) != CC_OK) return CC_REF_PYTHON;
+        } else {
+            set_pose(&c, q_plant);
+            if (evaluation(&c) != CC_OK) return CC_REF_PYTHON;
+            ev_out = c.ev;
+            memcpy(q_seen, c.q, sizeof q_seen);
+        }
+        const double u[2] = {ev_out.u1, ev_out.u2};
+        double *row = rows + n * ROW_COLUMNS; /* make_row */
+        row[0] = t;
+        memcpy(row + 1, q_plant, 4 * sizeof(double));
+        row[5] = u[0], row[6] = u[1];
+        cc_controller_outputs(&ev_out, q_seen, row + 7);
+        memcpy(row + 17, c.q, 4 * sizeof(double));
+        for (int i = 0; i < ROW_COLUMNS; i++)
+            if (!isfinite(row[i])) return CC_REF_PYTHON; /* where Python may have raised instead */
+        *rows_done = n + 1;
+        if (n == n_steps) break;
+        if (cc_loss_of_control(c.q, c.w1, &c.ev, cp, msg, (size_t)msg_size)) return CC_REF_LOST;
+        /* IsmcControllerModel.step */
+        const double t_end = t + h;
+        double scaling[3], next[4];
+        cc_time_scaling(t_end, &cp->path, scaling);
+        cc_advance_controller_state(c.w1, c.dw1, &c.ev, scaling[0] - c.ev.sigma, next);
+        c.w1 = next[0], c.dw1 = next[1], c.Z[0] = next[2], c.Z[1] = next[3];
+        c.started = 1;
+        c.time = t_end;
+        c.ev_valid = 0;
+        /* CarPlantModel.step */
+        double q_next[4];
+        cc_plant_step(t, h, q_plant, u, pp->L, &pp->perturbation, pp->substeps, ext, &pp->actuator, pp->phi_max,
+                      q_next);
+        if (!finite4(q_next)) return CC_REF_PYTHON;
+        memcpy(q_plant, q_next, sizeof q_plant);
+    }
+    return CC_REF_OK;
+}
