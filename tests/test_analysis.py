@@ -144,8 +144,16 @@ def test_a_reference_into_a_run_folder_leaves_none_of_the_run(built, tmp_path):
     assert {p.name for p in out.iterdir()} == {"results.csv", "run.json"}
 
 
-def test_the_background_reference_is_the_in_process_one_and_leaves_no_process():
+@pytest.mark.parametrize("way", ["in process (C)", "forked (Python)"])
+def test_the_background_reference_is_the_in_process_one_and_leaves_no_process(way, monkeypatch):
     import multiprocessing
+
+    from carcosim.cosim import kernel
+
+    if way == "forked (Python)":  # without the C kernel, the Python reference runs in a forked process
+        monkeypatch.setattr(kernel, "_KERNEL", [None, "disabled by the test"])
+    else:
+        assert kernel.load() is not None, kernel.unavailable()
 
     import numpy as np
 
@@ -165,7 +173,8 @@ def test_the_background_reference_is_the_in_process_one_and_leaves_no_process():
         ref.result()
     with BackgroundReference(sc) as ref:  # left before its result: killed, not orphaned
         proc = ref.proc
-    assert not proc.is_alive() and not multiprocessing.active_children()
+    assert (proc is None) == (way == "in process (C)")
+    assert (proc is None or not proc.is_alive()) and not multiprocessing.active_children()
 
 
 def test_the_reference_file_holds_its_rows_whether_it_completes_or_not(tmp_path):

@@ -17,9 +17,9 @@ from ..ssp import check_system
 from .executors import _dask_results, _local_results
 from .runlog import RowLog
 from .runs import columns_of
-from .sampling import plan_runs
+from .sampling import plan_runs, with_values
 from .spec import SweepSpec
-from .summary import summarize
+from .summary import summarize, summary_if_current
 
 
 @dataclass
@@ -101,12 +101,12 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
     else:
 
         write_json_atomic(record_path, record)
-    runs = plan_runs(spec)
+    runs = plan_runs(spec, sampled=False)  # names only: a resume draws the values of the runs still to do
     base = get_scenario(spec.base).with_settings(step=spec.step, stop=spec.stop)
     settings = RunSettings(coupling=spec.coupling)
     log = RowLog(out_dir, columns_of(spec))
     planned = {r.run for r in runs}
-    todo = [r for r in runs if r.run not in log.done]
+    todo = with_values(spec, [r for r in runs if r.run not in log.done])
     skipped = len(runs) - len(todo)
     stray = set(log.done) - planned
     if stray:
@@ -137,5 +137,7 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
         log.close()
     wall = time.perf_counter() - t0
     log.rewrite_in_order(runs)
-    summary = summarize(out_dir, spec)
+    summary = summary_if_current(out_dir, log.digest) if not todo else None
+    if summary is None:  # new rows (or no summary of these): summarize them
+        summary = summarize(out_dir, spec)
     return SweepResult(out_dir, len(runs), len(todo), skipped, failed, wall, summary)

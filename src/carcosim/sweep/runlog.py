@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import mmap
 import os
 import sys
 from pathlib import Path
@@ -55,84 +56,131 @@ def read_rows(path) -> list:
     return list(csv.DictReader(text.splitlines()))
 
 
-def _damaged(cells: list, columns) -> bool:
-    """A line that is not a whole record of a finished run: missing or extra cells, an unknown status."""
-    if len(cells) != len(columns):
-        return True
-    row = dict(zip(columns, cells, strict=True))
-    if row["status"] not in ("ok", "failed", "diverged") or not row["realization"].isdigit():
-        return True
-    try:
-        float(row["wall_time_s"])
-    except ValueError:
-        return True
-    return False
+_STATUSES = frozenset(("ok", "failed", "diverged"))
+
+
+def file_stamp(path) -> str:
+    """What identifies a file's content cheaply: its size, modification time (ns) and inode. runs.csv is written
+    only by carcosim, under its folder's lock, each time through an append or an atomic rename, so a changed file
+    has another stamp (a hash of 100 000 rows would cost a tenth of a second or more)."""
+    st = os.stat(path)
+    return f"{st.st_size}:{st.st_mtime_ns}:{st.st_ino}"
 
 
 class RowLog:
     """runs.csv, appended one whole line per ``write``; on open, resumes what an earlier (killed) run wrote.
 
-    ``done`` maps each finished run to its line as the file holds it (a resumed sweep keeps one line of text per
-    run, not a parsed row), from which :meth:`rewrite_in_order` writes the file in run order without formatting
-    anything again, and nothing at all when the file already is in that order."""
+    ``done`` maps each finished run to where its line lies in the file (a byte range: a resumed sweep keeps no
+    row in memory), from which :meth:`rewrite_in_order` writes the file in run order without formatting anything
+    again, and nothing at all when the file already is in that order. ``digest`` identifies the file as read
+    (:func:`file_stamp`), while nothing has been written or rewritten since (None after)."""
 
     def __init__(self, out_dir: Path, columns: tuple):
         self.path = out_dir / RUNS_FILE
         self.columns = columns
-        header = ",".join(columns) + "\n"
-        self.done: dict[str, str] = {}
-        self._lines: list[str] | None = []  # the file's lines while they are its every run once; None once not
+        header = (",".join(columns) + "\n").encode("utf-8")
+        self.done: dict[str, tuple[int, int]] = {}
+        self._in_order: list[str] | None = []  # the file's runs while it holds each once, whole; None once not
+        self.digest: str | None = None
         if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
             raise SweepError(f"{self.path} is not a regular file (a symbolic link, a folder or a device); refused")
         if self.path.is_file():
-            raw = read_bounded(self.path, MAX_TABLE_BYTES, "a sweep's runs.csv", SweepError)
-            keep = raw[: raw.rfind(b"\n") + 1]  # a torn last line (killed mid-write) is dropped
-            if keep and not keep.startswith(header.encode()):
-                raise SweepError(f"{self.path} has other columns than this sweep; use another --out folder")
-            if len(keep) != len(raw):
-                with os.fdopen(os.open(self.path, os.O_RDWR | os.O_NOFOLLOW), "r+b") as f:
-                    f.truncate(len(keep))
-            if not keep:
-                write_text_atomic(self.path, header)
-            try:
-                lines = keep.decode("utf-8").splitlines()[1:]
-            except UnicodeDecodeError:
-                raise SweepError(f"{self.path}: not UTF-8 text, so not a sweep's runs.csv") from None
-            at_run = columns.index("run")
-            for n, line in enumerate(lines, start=2):
-                cells = next(csv.reader([line]), [])
-                if _damaged(cells, columns):
-                    print(f"carcosim: warning: {self.path} line {n} is damaged; its run will be done again",
-                          file=sys.stderr)
-                    self._lines = None
-                    continue
-                run = cells[at_run]
-                if run in self.done:  # the first line of a run counts, as a resume finds it
-                    self._lines = None
-                    continue
-                self.done[run] = line
-                if self._lines is not None:
-                    self._lines.append(line)
+            self._resume(header)
         else:
-            write_text_atomic(self.path, header)
+            write_text_atomic(self.path, header.decode("utf-8"))
+        self.digest = file_stamp(self.path)
+        self.size = self.path.stat().st_size
         self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC)
 
+    def _resume(self, header: bytes) -> None:
+        """Read the runs.csv an earlier sweep wrote, streaming (the memory does not grow with its rows): its header
+        must be this sweep's; every whole line of a finished run goes into ``done``; a torn last line (killed
+        mid-write) is cut off the file; a damaged line is reported, its run done again."""
+        fd = os.open(self.path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+        with os.fdopen(fd, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_TABLE_BYTES:  # as read_bounded refuses it
+                raise SweepError(f"{self.path}: {size} bytes, more than the {MAX_TABLE_BYTES} that a sweep's "
+                                 "runs.csv may have")
+            first = f.readline()
+            if first != header and first.endswith(b"\n"):
+                raise SweepError(f"{self.path} has other columns than this sweep; use another --out folder")
+            torn = None if first == header else 0  # a torn header: the file starts again
+            pos = len(first)
+            scan = self._scanner()
+            for line_no, raw_line in enumerate(f if torn is None else (), start=2):
+                if not raw_line.endswith(b"\n"):
+                    torn = pos
+                    break
+                try:
+                    line = raw_line[:-1].decode("utf-8")
+                except UnicodeDecodeError:
+                    raise SweepError(f"{self.path}: not UTF-8 text, so not a sweep's runs.csv") from None
+                scan(line, line_no, pos, pos + len(raw_line))
+                pos += len(raw_line)
+        if torn == 0:
+            write_text_atomic(self.path, header.decode("utf-8"))
+        elif torn is not None:
+            with os.fdopen(os.open(self.path, os.O_RDWR | os.O_NOFOLLOW), "r+b") as f:
+                f.truncate(torn)
+
+    def _scanner(self):
+        """``scan(line, line_no, start, end)``: a line of a finished run into ``done`` with its byte range. A line
+        without a double quote (nearly all) is split at its first commas only (the fixed columns come first); one
+        with, as CSV."""
+        columns = self.columns
+        n_commas = len(columns) - 1
+        at_run, at_status, at_real, at_wall = (columns.index(c) for c in ("run", "status", "realization",
+                                                                          "wall_time_s"))
+        first = max(at_run, at_status, at_real, at_wall) + 1
+        done = self.done
+
+        def scan(line: str, line_no: int, start: int, end: int) -> None:
+            if '"' not in line:
+                cells = line.split(",", first) if line.count(",") == n_commas else []
+            else:
+                cells = next(csv.reader([line]), [])
+                cells = cells if len(cells) == n_commas + 1 else []
+            damaged = not cells or cells[at_status] not in _STATUSES or not cells[at_real].isdigit()
+            if not damaged:
+                try:
+                    float(cells[at_wall])
+                except ValueError:
+                    damaged = True
+            if damaged:  # not a whole record of a finished run: missing or extra cells, an unknown status
+                print(f"carcosim: warning: {self.path} line {line_no} is damaged; its run will be done again",
+                      file=sys.stderr)
+                self._in_order = None
+            elif cells[at_run] in done:  # the first line of a run counts, as a resume finds it
+                self._in_order = None
+            else:
+                done[cells[at_run]] = (start, end)
+                if self._in_order is not None:
+                    self._in_order.append(cells[at_run])
+        return scan
+
     def write(self, row: dict):
-        line = _line(self.columns, row)
-        os.write(self.fd, line.encode("utf-8"))
-        self.done[str(row["run"])] = line[:-1]
-        if self._lines is not None:
-            self._lines.append(line[:-1])
+        data = _line(self.columns, row).encode("utf-8")
+        os.write(self.fd, data)
+        run = str(row["run"])
+        self.done[run] = (self.size, self.size + len(data))
+        self.size += len(data)
+        if self._in_order is not None:
+            self._in_order.append(run)
+        self.digest = None
 
     def close(self):
         os.close(self.fd)
 
     def rewrite_in_order(self, runs):
-        """All runs done: rewrite runs.csv in run order (each run once), atomically; nothing to write when it
-        already holds exactly that."""
-        ordered = [self.done[r.run] for r in runs]
-        if self._lines == ordered:
+        """All runs done: rewrite runs.csv in run order (each run once), atomically, copying each run's line from
+        the file; nothing to write when it already holds exactly that."""
+        if self._in_order == [r.run for r in runs]:
             return
-        with atomic_file(self.path, "w", encoding="utf-8", newline="\n") as f:
-            f.write(",".join(self.columns) + "\n")
-            f.write("".join(line + "\n" for line in ordered))
+        with open(self.path, "rb") as src, mmap.mmap(src.fileno(), 0, access=mmap.ACCESS_READ) as data, \
+                atomic_file(self.path, "wb") as f:
+            f.write((",".join(self.columns) + "\n").encode("utf-8"))
+            for r in runs:
+                start, end = self.done[r.run]
+                f.write(data[start:end])
+        self.digest = None

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -37,12 +37,36 @@ def sample_values(spec: SweepSpec, r: int) -> tuple:
     return tuple(out)
 
 
-def plan_runs(spec: SweepSpec) -> list:
-    """Every run of the sweep, in run order (realization, then mode in spec order)."""
+def plan_runs(spec: SweepSpec, sampled: bool = True) -> list:
+    """Every run of the sweep, in run order (realization, then mode in spec order).
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    sampled : bool, optional
+        Draw each run's values (about 60 us a realization). False: the runs with empty ``values``, for a resume
+        that samples only the runs still to do (:func:`with_values`).
+
+    Returns
+    -------
+    list of Run
+    """
     runs = []
     width = max(4, len(str(spec.realizations - 1)))
     for r in range(spec.realizations):
-        values = sample_values(spec, r)
+        values = sample_values(spec, r) if sampled else ()
         for mode, ov in spec.modes:
             runs.append(Run(f"{r:0{width}d}-{mode}", r, mode, values, ov, r % spec.reference_every == 0))
     return runs
+
+
+def with_values(spec: SweepSpec, runs: list) -> list:
+    """``runs`` with their values drawn (once per realization), as :func:`plan_runs` would have drawn them."""
+    drawn: dict = {}
+    out = []
+    for run in runs:
+        if run.realization not in drawn:
+            drawn[run.realization] = sample_values(spec, run.realization)
+        out.append(replace(run, values=drawn[run.realization]))
+    return out

@@ -10,9 +10,11 @@ import numpy as np
 from ..interrupts import import_held, pyplot
 from ..analysis import METRIC_UNITS, summary_markdown
 from ..io.atomic import save_figure, write_text_atomic
+from ..errors import SweepError
+from ..io.bounded import read_json
 from ..io.results import write_json_atomic
-from .runlog import read_rows
-from .spec import SUMMARY_METRICS, SweepSpec
+from .runlog import file_stamp, read_rows
+from .spec import RUNS_FILE, SUMMARY_METRICS, SweepSpec
 
 
 def _float(text):
@@ -30,6 +32,7 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
     """
 
     out_dir = Path(out_dir)
+    rows_digest = file_stamp(out_dir / RUNS_FILE)
     rows = read_rows(out_dir)
     modes = [m for m, _ in spec.modes]
     summary: dict = {"sweep": spec.name, "runs": len(rows), "modes": {}, "influence": {}}
@@ -63,9 +66,42 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
     summary["most_influential"] = (max(summary["influence"], key=summary["influence"].get)
                                    if summary["influence"] else None)
 
-    write_json_atomic(out_dir / "summary.json", summary)
     _plots(out_dir, spec, ok, summary)
     write_text_atomic(out_dir / "summary.md", summary_markdown(summary))
+    # last: the record that the files above summarize these rows (summary_if_current)
+    write_json_atomic(out_dir / "summary.json", {**summary, "runs_csv": rows_digest})
+    return summary
+
+
+SUMMARY_FILES = ("summary.md", "boxplots.png", "scatter.png")
+
+
+def summary_if_current(out_dir, digest: str | None) -> dict | None:
+    """The summary already in ``out_dir`` when it was made from runs.csv as it is (its stamp ``digest``,
+    :func:`~carcosim.sweep.runlog.file_stamp`) and its files are all there, else None: a resumed sweep with no
+    new row does not summarize 100 000 rows again.
+
+    Parameters
+    ----------
+    out_dir : path
+        The sweep's folder.
+    digest : str or None
+        runs.csv's stamp (None: unknown, the summary is made again).
+
+    Returns
+    -------
+    dict or None
+        As :func:`summarize` returns it.
+    """
+    out_dir = Path(out_dir)
+    if digest is None or not all((out_dir / name).is_file() for name in SUMMARY_FILES):
+        return None
+    try:
+        summary = read_json(out_dir / "summary.json", "a sweep summary (summary.json)", SweepError)
+    except SweepError:
+        return None
+    if not isinstance(summary, dict) or summary.pop("runs_csv", None) != digest:
+        return None
     return summary
 
 
