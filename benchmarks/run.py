@@ -31,8 +31,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 STEPS_H = (0.010, 0.005, 0.002, 0.001, 0.0005, 0.00025)
 TARGETS = {"vs_libcosim": 0.25, "vs_ecos": 0.25, "overhead_us": 5.0, "vs_floor": 3.0,
-           "native_plant_us": 0.5, "native_controller_us": 1.5, "native_speedup": 50.0, "native_sweep_rate": 20.0,
-           "whole_vs_loop": 1.5, "whole_vs_libcosim": 0.25, "validate_vs_fmpy": 1.5}
+           "native_plant_us": 0.5, "native_controller_us": 1.5, "native_speedup": 50.0,
+           "whole_vs_loop": 1.5, "whole_vs_libcosim": 0.25, "validate_vs_fmpy": 1.5,
+           "whole_native_vs_libcosim": 0.7, "whole_native_vs_floor": 1.3, "c_reference_speedup": 20.0,
+           "sweep_vs_limit": 0.6, "dask_vs_local": 0.8, "resume_s": 2.0}
 
 
 def machine() -> str:
@@ -59,11 +61,12 @@ def carcosim_run(ssp, coupling, timed=False, out_dir=None, engine="c"):
 
 
 def floor_run():
+    """The Python reference loop of the same equations, no FMU: the floor of a master in Python."""
     from carcosim.reference import simulate_sampled
     from carcosim.scenarios import BUILTIN
 
     t0 = time.perf_counter()
-    simulate_sampled(BUILTIN["paper-ismc"])
+    simulate_sampled(BUILTIN["paper-ismc"], engine="python")
     return time.perf_counter() - t0
 
 
@@ -289,17 +292,85 @@ def row_formatting(ssp, repeats):
     return out, block.shape, same
 
 
-def native_sweep_rate(native_ssp, workers=2):
-    """Runs per second of sweeps/paper-robustness.toml on the native FMUs (every row with its metrics and checks)."""
+def reference_engines(repeats):
+    """paper-ismc's monolithic reference in Python and in C (min over the repeats), and whether their bits agree."""
+    from carcosim.reference import simulate_sampled
+    from carcosim.scenarios import BUILTIN
+
+    out, cols = {}, {}
+    for engine in ("python", "c"):
+        best = math.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            cols[engine] = simulate_sampled(BUILTIN["paper-ismc"], engine=engine)
+            best = min(best, time.perf_counter() - t0)
+        out[engine] = best
+        print(f"  monolithic reference, {engine}: {best * 1e3:.1f} ms", flush=True)
+    same = all(cols["c"][k].tobytes() == cols["python"][k].tobytes() for k in cols["c"])
+    return out, same
+
+
+def native_sweeps(native_ssp):
+    """sweeps/paper-robustness.toml (400 runs, every one with its metrics and all its checks, the reference's
+    included) on the native FMUs: local pools of 1 and 2 workers and a Dask LocalCluster of 2, with the driver
+    process's CPU time per run (its share of the work that does not spread over workers)."""
     from carcosim.sweep import load_spec, run_sweep
 
     spec = load_spec(ROOT / "sweeps" / "paper-robustness.toml")
+    out = {}
+    for label, kw in (("local, 1 worker", {"workers": 1}), ("local, 2 workers", {"workers": 2}),
+                      ("Dask LocalCluster, 2 workers", {"workers": 2, "dask_local": True})):
+        with tempfile.TemporaryDirectory() as d:
+            cpu = time.process_time()
+            res = run_sweep(spec, native_ssp, Path(d), progress=False, **kw)
+            cpu = time.process_time() - cpu
+        refs = sum(e["reference_checked"] for e in res.summary["modes"].values())
+        out[label] = {"rate": res.ran / res.wall_time, "ran": res.ran, "failed": res.failed, "referenced": refs,
+                      "driver_cpu_per_run": cpu / max(res.ran, 1)}
+        print(f"  sweep paper-robustness, native FMUs, {label}: {res.ran} runs, {out[label]['rate']:.1f} runs/s, "
+              f"{refs} referenced", flush=True)
+    return out
+
+
+def resume_time(native_ssp, rows=100_000):
+    """Whole process, start to exit: `carcosim sweep` resuming a sweep whose runs.csv holds ``rows`` finished runs
+    (generated: the rows' content does not matter to a resume), the summary of those rows made once before."""
+    import random
+    import subprocess
+
+    from carcosim.io.results import write_json_atomic
+    from carcosim.sweep import columns_of, load_spec, plan_runs
+    from carcosim.sweep.driver import _input_digests
+    from carcosim.sweep.runlog import _line
+
     with tempfile.TemporaryDirectory() as d:
-        res = run_sweep(spec, native_ssp, Path(d), workers=workers, progress=False)
-        summary = res.summary
-    rate = res.ran / res.wall_time
-    print(f"  sweep paper-robustness, native FMUs, {workers} workers: {res.ran} runs, {rate:.1f} runs/s", flush=True)
-    return rate, res.ran, res.failed, summary
+        spec_path = Path(d) / "big.toml"
+        text = (ROOT / "sweeps" / "paper-robustness.toml").read_text(encoding="utf-8")
+        spec_path.write_text(text.replace("samples = 200", f"samples = {rows // 2}"), encoding="utf-8")
+        spec = load_spec(spec_path)
+        out = Path(d) / "out"
+        out.mkdir()
+        cols = columns_of(spec)
+        rng = random.Random(1)
+        with open(out / "runs.csv", "w", encoding="utf-8", newline="\n") as f:
+            f.write(",".join(cols) + "\n")
+            for r in plan_runs(spec, sampled=False):
+                row = {c: rng.random() for c in cols}
+                row.update(run=r.run, realization=r.realization, mode=r.mode, status="ok", error="",
+                           checks_pass=True)
+                f.write(_line(cols, row))
+        write_json_atomic(out / "sweep.json", {"spec": spec.source, "fingerprint": spec.fingerprint(),
+                                               "name": spec.name, "inputs": _input_digests(spec, native_ssp)})
+        cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec_path), "--ssp", str(native_ssp), "--out",
+               str(out), "--quiet"]
+        subprocess.run(cmd, capture_output=True, check=True)  # the first resume summarizes the rows
+        best = math.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, capture_output=True, check=True)
+            best = min(best, time.perf_counter() - t0)
+    print(f"  resuming a sweep of {rows} finished rows (whole process): {best:.2f} s", flush=True)
+    return best
 
 
 def accuracy(ssp):
@@ -393,9 +464,6 @@ def native_lines(times, calls, sweep) -> list:
              "<=", TARGETS["vs_libcosim"], ""),
             ("carcosim GS native / ecos native", mn("carcosim GS, native FMUs") / mn("ecos, native FMUs"), "<=",
              TARGETS["vs_ecos"], "")]
-    if sweep is not None:
-        rows.append(("sweep paper-robustness on native FMUs, 2 workers", sweep[0], ">=", TARGETS["native_sweep_rate"],
-                     " runs/s"))
     lines += ["", "| figure | measured | target | |", "|---|---|---|---|"]
     for name, value, op, limit, unit in rows:
         ok = value <= limit if op == "<=" else value >= limit
@@ -406,13 +474,47 @@ def native_lines(times, calls, sweep) -> list:
               + ", ".join(f"{i} {c} {v:.3f} µs" for (i, c), v in calls.items()) + "). "
               "The speed-up over the pythonfmu FMUs is bounded by that: the pythonfmu FMUs' own cost per step over "
               "the natives' cost per step."]
-    if sweep is not None:
-        rate, ran, failed, summary = sweep
-        refs = ", ".join(f"{m} {e['reference_checked']} of {e['ok']}" for m, e in summary["modes"].items())
-        lines += ["", f"Sweep: {ran} runs ({failed} failed) of sweeps/paper-robustness.toml; every row carries its "
-                  f"metrics and checks; the monolithic-reference check ran on the spec's declared subset "
-                  f"(reference_every): {refs}."]
     return lines
+
+
+def around_run_figures(f: dict) -> list:
+    """(figure, measured, op, target, unit) of the work around a native run, from ``f`` (figures.json's keys)."""
+    rows = [("monolithic reference: Python / C (the same bits: "
+             f"{'yes' if f['ref_same'] else '**no**'})", f["ref_py_s"] / f["ref_c_s"], ">=",
+             TARGETS["c_reference_speedup"], "x"),
+            ("carcosim run --native (whole process) / libcosim's whole process, native .ssp",
+             f["whole_native_s"] / f["whole_libcosim_native_s"], "<=", TARGETS["whole_native_vs_libcosim"], "x"),
+            ("carcosim run --native (whole process) / (Python importing numpy and fmpy + its step loop writing "
+             "results.csv)", f["whole_native_s"] / (f["import_floor_s"] + f["native_csv_s"]), "<=",
+             TARGETS["whole_native_vs_floor"], "x")]
+    if f.get("sweep_local1") is not None:
+        limit = 1.0 / f["native_gs_s"]  # runs/s of one worker that only steps
+        rows += [("sweep, every run referenced, 1 worker / (1 / one run's step loop)", f["sweep_local1"] / limit,
+                  ">=", TARGETS["sweep_vs_limit"], "x"),
+                 ("sweep, every run referenced, 2 workers / (2 / one run's step loop)",
+                  f["sweep_local2"] / (2 * limit), ">=", TARGETS["sweep_vs_limit"], "x"),
+                 ("sweep on Dask, 2 local workers / local pool, 2 workers", f["sweep_dask2"] / f["sweep_local2"],
+                  ">=", TARGETS["dask_vs_local"], "x"),
+                 ("resuming a sweep of 100 000 finished rows (whole process)", f["resume_s"], "<=",
+                  TARGETS["resume_s"], " s")]
+    return rows
+
+
+def million_run_estimate(f: dict) -> str:
+    """A written estimate of a 1 000 000-run sweep of paper-robustness's runs on N workers, from measured costs."""
+    per_run = 1.0 / f["sweep_local1"]  # one worker's wall time per run, everything included
+    driver = f["driver_cpu_dask"]  # the parent's CPU per run on Dask: scheduler, client, result stream, runs.csv
+    n_max = per_run / driver
+    lines = [f"A run of paper-robustness costs one worker {1e3 * per_run:.1f} ms, of which "
+             f"{1e3 * f['native_gs_s']:.1f} ms are the co-simulation's step loop and the rest its reference, "
+             f"metrics, checks and loading; on Dask the parent process (scheduler, client, result stream, runs.csv) "
+             f"spends {1e3 * driver:.2f} ms of CPU per run, serially. So 1 000 000 runs take about "
+             f"max(1e6 x {per_run:.4f} s / N, 1e6 x {driver:.5f} s):"]
+    for n in (2, 16, 64, 256):
+        lines.append(f"{n} workers {max(1e6 * per_run / n, 1e6 * driver) / 3600:.2f} h")
+    return " ".join(lines[:1]) + " " + ", ".join(lines[1:]) + (
+        f". It stops scaling near N = {n_max:.0f} workers, where the parent's serial share equals a worker's "
+        "(beyond it, a second driver or batches of runs per task would be needed).")
 
 
 def validation_lines(validation, target, checks) -> list:
@@ -478,25 +580,43 @@ def readme_block(f: dict) -> str:
         f"{met(f['gs_s'] / f['native_gs_s'], t['native_speedup'], '>=')}; the native calls alone take "
         f"{f['native_plant_us'] + f['native_ctrl_us']:.2f} µs a step, so no master can go far below that).",
     ]
-    if f.get("native_sweep_rate") is not None:
-        paragraphs.append(
-            f"A sweep of paper-robustness (400 runs) on the native FMUs does {f['native_sweep_rate']:.0f} runs/s on 2 "
-            f"workers, every row with its metrics and checks (target {t['native_sweep_rate']:g}: "
-            f"{met(f['native_sweep_rate'], t['native_sweep_rate'], '>=')}); its spec checks the monolithic "
-            "reference on every 10th realization (`reference_every = 10`, the summary says on which runs), since "
-            "that Python reference would otherwise cost more than the co-simulation. On the pythonfmu FMUs, with "
-            f"the reference on every run, a sweep does {f['sweep_rate_1']:.1f} runs/s on 1 worker, "
-            f"{f['sweep_rate_2']:.1f} on 2.")
     paragraphs.append(
         f"Whole processes, start to exit: `carcosim run paper-ismc` takes {f['whole_s']:.2f} s on the pythonfmu "
         f"FMUs, {f['whole_s'] / f['whole_libcosim_s']:.2f}x libcosim's process on the same .ssp "
         f"({f['whole_libcosim_s']:.2f} s; target {t['whole_vs_libcosim']:g}x: "
         f"{met(f['whole_s'] / f['whole_libcosim_s'], t['whole_vs_libcosim'])}), and "
         f"{f['whole_s'] / f['csv_s']:.1f}x its own step loop writing results.csv (target {t['whole_vs_loop']:g}x: "
-        f"{met(f['whole_s'] / f['csv_s'], t['whole_vs_loop'])}); on the native FMUs {f['whole_native_s']:.2f} s "
-        f"(libcosim {f['whole_libcosim_native_s']:.2f} s). A Python that only imports numpy and fmpy takes "
-        f"{f['import_floor_s']:.2f} s. The monolithic reference of the check `agrees_with_reference` runs in a "
-        "second process meanwhile; on the native FMUs, whose loop is shorter, the run waits for it.")
+        f"{met(f['whole_s'] / f['csv_s'], t['whole_vs_loop'])}). A Python that only imports numpy and fmpy takes "
+        f"{f['import_floor_s']:.2f} s.")
+    floor = f["import_floor_s"] + f["native_csv_s"]
+    paragraphs.append(
+        f"Around a native run: the monolithic reference of the check `agrees_with_reference` is computed in C "
+        f"from the native FMUs' own equations, in {ms(f['ref_c_s'])} against {f['ref_py_s']:.2f} s in Python, "
+        f"with the same bits ({f['ref_py_s'] / f['ref_c_s']:.0f}x; target {t['c_reference_speedup']:g}x: "
+        f"{met(f['ref_py_s'] / f['ref_c_s'], t['c_reference_speedup'], '>=')}). `carcosim run paper-ismc "
+        f"--native` takes {f['whole_native_s']:.2f} s, {f['whole_native_s'] / f['whole_libcosim_native_s']:.2f}x "
+        f"libcosim's process on the same native .ssp ({f['whole_libcosim_native_s']:.2f} s; target "
+        f"{t['whole_native_vs_libcosim']:g}x: "
+        f"{met(f['whole_native_s'] / f['whole_libcosim_native_s'], t['whole_native_vs_libcosim'])}) and "
+        f"{f['whole_native_s'] / floor:.2f}x the import floor plus its own step loop writing results.csv "
+        f"({ms(f['native_csv_s'])}; target {t['whole_native_vs_floor']:g}x: "
+        f"{met(f['whole_native_s'] / floor, t['whole_native_vs_floor'])}).")
+    if f.get("sweep_local1") is not None:
+        limit = 1.0 / f["native_gs_s"]
+        paragraphs.append(
+            f"A sweep of paper-robustness (400 runs) on the native FMUs, every run with its metrics and all its "
+            f"checks, the reference's included, does {f['sweep_local1']:.1f} runs/s on 1 worker and "
+            f"{f['sweep_local2']:.1f} on 2: {f['sweep_local1'] / limit:.2f}x and "
+            f"{f['sweep_local2'] / (2 * limit):.2f}x what workers that only stepped would do (target "
+            f"{t['sweep_vs_limit']:g}x: {met(f['sweep_local1'] / limit, t['sweep_vs_limit'], '>=')} and "
+            f"{met(f['sweep_local2'] / (2 * limit), t['sweep_vs_limit'], '>=')}). On a Dask LocalCluster of 2 "
+            f"workers it does {f['sweep_dask2']:.1f} runs/s, {f['sweep_dask2'] / f['sweep_local2']:.2f}x the local "
+            f"pool (target {t['dask_vs_local']:g}x: "
+            f"{met(f['sweep_dask2'] / f['sweep_local2'], t['dask_vs_local'], '>=')}). Resuming a sweep whose "
+            f"runs.csv holds 100 000 finished rows takes {f['resume_s']:.2f} s, whole process (target "
+            f"{t['resume_s']:g} s: {met(f['resume_s'], t['resume_s'])}). " + million_run_estimate(f)
+            + f" On the pythonfmu FMUs a sweep of 8 paper-ismc runs does {f['sweep_rate_1']:.1f} runs/s on 1 "
+            f"worker, {f['sweep_rate_2']:.1f} on 2.")
     if f.get("acc_vc_gs_mm") is not None:
         paragraphs.append(
             f"The co-simulation error against continuous time is first order in h (paper-vc at 1 ms: "
@@ -555,7 +675,13 @@ def main(argv=None):
     rates = {} if args.skip_sweep else sweep_rates(ssp)
     print("native FMUs:", flush=True)
     n_times, n_calls = native_figures(ssp, native_ssp, args.repeats)
-    n_sweep = None if args.skip_sweep else native_sweep_rate(native_ssp)
+    with tempfile.TemporaryDirectory() as d:
+        native_csv = [carcosim_run(native_ssp, "gauss-seidel", out_dir=Path(d) / f"r{k}").wall_time
+                      for k in range(args.repeats)]
+    print("the monolithic reference, Python and C:", flush=True)
+    ref_times, ref_same = reference_engines(args.repeats)
+    n_sweeps = None if args.skip_sweep else native_sweeps(native_ssp)
+    resume_s = None if args.skip_sweep else resume_time(native_ssp)
     print("whole processes:", flush=True)
     processes = whole_processes(ssp, native_ssp, args.repeats)
     formatting, fmt_shape, fmt_same = row_formatting(ssp, args.repeats)
@@ -616,7 +742,7 @@ def main(argv=None):
               "fmi2GetReal after the step (the outputs with the previous pose, which is what Jacobi exchanges) and "
               "in fmi2DoStep (the pose set since). A call from the Python loop also pays ctypes and a hand-over of "
               "the Python lock, which the C kernel keeps across its chunk of steps."]
-    lines += native_lines(n_times, n_calls, n_sweep)
+    lines += native_lines(n_times, n_calls, None)
     lines += ["", "## Whole processes, start to exit (paper-ismc)", "",
               "| process | min [s] | median [s] |", "|---|---|---|"]
     lines += [f"| {label} | {min(v):.3f} | {statistics.median(v):.3f} |" if v else f"| {label} | failed | |"
@@ -632,7 +758,8 @@ def main(argv=None):
         lines += ["", "| figure | measured | target | |", "|---|---|---|---|"] + checks
     lines += ["", "`carcosim run` writes results.csv (the shortest round-trip repr of every value, formatted inside "
               "its step loop by the C kernel), metrics.json and checks.json; the monolithic reference of its check "
-              "`agrees_with_reference` is computed by a second process while it co-simulates. The libcosim process "
+              "`agrees_with_reference` is computed in C after it (in a second process while it co-simulates when the C "
+              "kernel is not built). The libcosim process "
               "writes nothing. Outside its step loop a run pays the interpreter's start, the imports (numpy, fmpy: "
               "the last row of the table above is that floor alone), reading the .ssp, instantiating the FMUs and "
               "the interpreter's exit."]
@@ -666,6 +793,30 @@ def main(argv=None):
             lines += ["", "Runs that failed (no error figure):", ""]
             lines += [f"- {n}, h = {1e3 * h:g} ms, {c}: {msg}" for (n, h, c), msg in failures.items()]
         lines += ["", "![accuracy](accuracy.png)"]
+    around = {"ref_py_s": ref_times["python"], "ref_c_s": ref_times["c"], "ref_same": ref_same,
+              "whole_native_s": min(processes["carcosim run paper-ismc, native FMUs"] or [math.nan]),
+              "whole_libcosim_native_s": min(processes["libcosim process, native FMUs"] or [math.nan]),
+              "import_floor_s": min(processes["python importing numpy and fmpy (nothing else)"] or [math.nan]),
+              "native_csv_s": min(native_csv), "native_gs_s": min(n_times["carcosim GS, native FMUs"]),
+              "resume_s": resume_s}
+    if n_sweeps:
+        around.update(sweep_local1=n_sweeps["local, 1 worker"]["rate"],
+                      sweep_local2=n_sweeps["local, 2 workers"]["rate"],
+                      sweep_dask2=n_sweeps["Dask LocalCluster, 2 workers"]["rate"],
+                      driver_cpu_dask=n_sweeps["Dask LocalCluster, 2 workers"]["driver_cpu_per_run"])
+    lines += ["", "## Around a native run: the reference in C, whole processes, sweeps, resuming", "",
+              f"The monolithic reference of paper-ismc: {ref_times['python']:.3f} s in Python, "
+              f"{1e3 * ref_times['c']:.1f} ms in C. A native run writing results.csv: "
+              f"{1e3 * min(native_csv):.1f} ms.", "", "| figure | measured | target | |", "|---|---|---|---|"]
+    for name, value, op, limit, unit in around_run_figures(around):
+        ok = value <= limit if op == "<=" else value >= limit
+        lines.append(f"| {name} | {value:.3g}{unit} | {op} {limit:g}{unit} | {'met' if ok else '**missed**'} |")
+    if n_sweeps:
+        lines += ["", "| sweep paper-robustness, native FMUs | runs/s | runs | failed | referenced | parent CPU per "
+                  "run [ms] |", "|---|---|---|---|---|---|"]
+        lines += [f"| {k} | {v['rate']:.1f} | {v['ran']} | {v['failed']} | {v['referenced']} | "
+                  f"{1e3 * v['driver_cpu_per_run']:.2f} |" for k, v in n_sweeps.items()]
+        lines += ["", million_run_estimate(around)]
     text = "\n".join(lines) + "\n"
     Path(args.out).write_text(text, encoding="utf-8")
 
@@ -689,7 +840,13 @@ def main(argv=None):
         "native_ecos_s": best(n_times["ecos, native FMUs"]),
         "native_plant_us": n_calls[("plant", "fmi2DoStep")],
         "native_ctrl_us": sum(n_calls[("controller", c)] for c in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")),
-        "native_sweep_rate": n_sweep[0] if n_sweep else None,
+        "native_csv_s": min(native_csv), "ref_py_s": ref_times["python"], "ref_c_s": ref_times["c"],
+        "ref_same": ref_same,
+        "sweep_local1": n_sweeps["local, 1 worker"]["rate"] if n_sweeps else None,
+        "sweep_local2": n_sweeps["local, 2 workers"]["rate"] if n_sweeps else None,
+        "sweep_dask2": n_sweeps["Dask LocalCluster, 2 workers"]["rate"] if n_sweeps else None,
+        "driver_cpu_dask": n_sweeps["Dask LocalCluster, 2 workers"]["driver_cpu_per_run"] if n_sweeps else None,
+        "resume_s": resume_s,
         "sweep_rate_1": rates.get(1), "sweep_rate_2": rates.get(2),
         "whole_s": best(processes["carcosim run paper-ismc, pythonfmu FMUs"]),
         "whole_native_s": best(processes["carcosim run paper-ismc, native FMUs"]),
