@@ -166,7 +166,7 @@ def test_signal_handling_lives_in_interrupts_alone():
             if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) \
                     and node.func.attr in SIGNAL_CALLS:
                 offenders.append(f"{name}:{node.lineno} .{node.func.attr}()")
-            if isinstance(node, ast.Attribute) and node.attr == "unraisablehook" \
+            if isinstance(node, ast.Attribute) and node.attr in ("unraisablehook", "excepthook") \
                     and isinstance(node.ctx, ast.Store):
-                offenders.append(f"{name}:{node.lineno} sys.unraisablehook =")
+                offenders.append(f"{name}:{node.lineno} sys.{node.attr} =")
     assert offenders == []

@@ -311,11 +311,13 @@ import os, signal, sys
 import carcosim.cli as cli
 
 def converting(args):
-    """What numpy's import did to a SIGTERM that landed in it: the stop came out as an ImportError."""
+    """What numpy's import_array does to a SIGTERM that lands in it: PyErr_Print (sys.excepthook) prints the stop,
+    and it comes out as an ImportError."""
     try:
         os.kill(os.getpid(), signal.SIG{signal})
         signal.pause()
     except KeyboardInterrupt:
+        sys.excepthook(*sys.exc_info())
         raise ImportError('PyCapsule_Import could not import module "datetime"')
     return 0
 

@@ -229,7 +229,8 @@ def cmd_run(args) -> int:
     from .io.results import failed_if_interrupted
     from .reference import BackgroundReference
 
-    # the check agrees_with_reference needs the monolithic reference: computed by a second process meanwhile
+    # the check agrees_with_reference needs the monolithic reference: in C after the run (in a second process
+    # meanwhile, in Python, when the C kernel is not built)
     with output_lock(out), failed_if_interrupted(out), BackgroundReference(sc, args.coupling) as reference:
         res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=_bars(args.quiet),
                                                      engine=args.engine))
@@ -487,10 +488,10 @@ def _demo_args(sp):
 
 # (name, its line in the command list, its arguments, the command; extra argparse settings)
 _COMMANDS: tuple = (
-    ("reference", "run the monolithic reference simulation (no FMU)", _reference_args, cmd_reference, {}),
-    ("build", "build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp", _build_args, cmd_build, {}),
+    ("reference", "run the monolithic reference simulation (no FMU)", _reference_args, "cmd_reference", {}),
+    ("build", "build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp", _build_args, "cmd_build", {}),
     ("validate", "validate FMUs (FMI 2.0, 3.0) and SSP 1.0 systems, printing each check", _validate_args,
-     cmd_validate, {
+     "cmd_validate", {
          "description": "Check FMUs and .ssp files: the archive, the model description (fmpy's validation and "
                         "more), the binary for this platform, and a smoke run of each FMU interface in a child "
                         "process with a time and a memory limit, so that a crashing or hanging FMU is a finding, "
@@ -498,15 +499,15 @@ _COMMANDS: tuple = (
                         "parameter binding.",
          "epilog": "Exit status: 0 every check passed (warnings allowed, unless --strict), 1 a finding, 2 bad usage, "
                    "130 Ctrl-C, 143 SIGTERM."}),
-    ("run", "co-simulate a scenario on the FMUs with carcosim's master", _run_args, cmd_run, {}),
-    ("check", "re-evaluate the checks of a saved result folder", _check_args, cmd_check, {}),
-    ("plot", "draw the paper's figures from a saved result folder", _plot_args, cmd_plot, {}),
-    ("sweep", "Monte Carlo / grid robustness study of the FMUs (local processes or Dask)", _sweep_args, cmd_sweep,
+    ("run", "co-simulate a scenario on the FMUs with carcosim's master", _run_args, "cmd_run", {}),
+    ("check", "re-evaluate the checks of a saved result folder", _check_args, "cmd_check", {}),
+    ("plot", "draw the paper's figures from a saved result folder", _plot_args, "cmd_plot", {}),
+    ("sweep", "Monte Carlo / grid robustness study of the FMUs (local processes or Dask)", _sweep_args, "cmd_sweep",
      {}),
     ("study", "which disturbances ISMC rejects and the boundary layer's trade-off: each channel alone over a grid "
-              "of amplitudes, v_c against ISMC", _study_args, cmd_study, {}),
+              "of amplitudes, v_c against ISMC", _study_args, "cmd_study", {}),
     ("demo", "build if needed, run the five scenarios and the study, write plots and the report (report.md, "
-             "report.html)", _demo_args, cmd_demo, {}),
+             "report.html)", _demo_args, "cmd_demo", {}),
 )
 
 
@@ -526,7 +527,7 @@ def build_parser() -> argparse.ArgumentParser:
         settings = {"description": line[:1].upper() + line[1:] + ".", "epilog": _EXIT_STATUS, **extra}
         sp = sub.add_parser(name, help=line, **settings)
         add_args(sp)
-        sp.set_defaults(func=func)
+        sp.set_defaults(func=globals()[func])
     return p
 
 

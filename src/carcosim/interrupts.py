@@ -36,8 +36,11 @@ the parent stops it; default: it dies), dying with its parent on Linux (PR_SET_P
 
 A signal that lands in a finalizer (a ``__del__``, a weakref callback) would have its exception swallowed by Python
 ("Exception ignored in ..."): while a command runs, :func:`_swallowed` sends that signal again, from a timer, to the
-main thread. Only the main thread runs Python's signal handlers and may set them: in other threads a hold does
-nothing.
+main thread. One that lands in an extension module's import of numpy's C API (``import_array``) is printed there
+by ``PyErr_Print`` and turned into an ImportError (seen in CI: a bare traceback of ``_lock_unlock_module``): while
+a command unwinds, :func:`_excepthook` prints nothing for the stop (the command says "interrupted" or
+"terminated"), and :func:`run_command` ends the command as the signal asked. Only the main thread runs Python's
+signal handlers and may set them: in other threads a hold does nothing.
 """
 
 from __future__ import annotations
@@ -226,11 +229,12 @@ def run_command(body: Callable[[], int], process_exits: bool, say_stopped: Calla
     if not _in_main_thread():  # handlers can be set in the main thread only: the command runs unguarded
         return body()
     status = STATUS[signal.SIGINT]
-    hook = sys.unraisablehook
+    hook, excepthook = sys.unraisablehook, sys.excepthook
     previous: dict = {}
     _state.phase, _state.signum = "running", None
     try:
         sys.unraisablehook = functools.partial(_swallowed, previous=hook)
+        sys.excepthook = functools.partial(_excepthook, previous=excepthook)
         previous = {s: signal.signal(s, _handler) for s in _HELD_SIGNALS}
         status = body()
         _state.phase = "finished"
@@ -245,7 +249,7 @@ def run_command(body: Callable[[], int], process_exits: bool, say_stopped: Calla
         _state.phase = "finished"
         if previous:
             _restore(previous, ignore=process_exits)
-        sys.unraisablehook = hook
+        sys.unraisablehook, sys.excepthook = hook, excepthook
         _state.phase = "outside"
     return status
 
@@ -261,6 +265,16 @@ def _swallowed(hook, previous):
     timer = threading.Timer(0.01, signal.pthread_kill, (threading.main_thread().ident, signum))
     timer.daemon = True
     timer.start()
+
+
+def _excepthook(exc_type, exc_value, exc_tb, previous):
+    """``sys.excepthook`` while a command runs. A command lets no exception escape, so what reaches this hook comes
+    from C code that prints an error with ``PyErr_Print``, numpy's ``import_array`` among them: the command's own
+    stop is not printed (the command ends as the signal asked, with its one line); anything else goes to
+    ``previous``."""
+    if isinstance(exc_value, KeyboardInterrupt) and _state.phase == "unwinding":
+        return
+    previous(exc_type, exc_value, exc_tb)
 
 
 def _restore(previous: dict, ignore: bool) -> None:
