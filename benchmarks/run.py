@@ -228,6 +228,13 @@ def whole_processes(ssp, native_ssp, repeats):
                                                            "import numpy, fmpy.fmi2, fmpy.ssp.ssd"],
     }
     times = {k: [] for k in cmds}
+    # carcosim's own modules byte-compiled first, as an installed wheel has them: with PYTHONDONTWRITEBYTECODE set
+    # (this machine sets it) an editable install would compile them at every start (about 0.15 s measured)
+    import compileall
+
+    import carcosim
+
+    compileall.compile_dir(str(Path(carcosim.__file__).parent), quiet=1)
     with tempfile.TemporaryDirectory() as d:
         for _ in range(repeats):
             for label, cmd in cmds.items():
@@ -762,7 +769,9 @@ def main(argv=None):
               "kernel is not built). The libcosim process "
               "writes nothing. Outside its step loop a run pays the interpreter's start, the imports (numpy, fmpy: "
               "the last row of the table above is that floor alone), reading the .ssp, instantiating the FMUs and "
-              "the interpreter's exit."]
+              "the interpreter's exit. carcosim's modules are byte-compiled before these processes run, as an "
+              "installed wheel has them (with PYTHONDONTWRITEBYTECODE set, an editable install compiles them at "
+              "every start)."]
     if formatting:
         lines += ["", f"Formatting paper-ismc's rows for results.csv ({fmt_shape[0]} x {fmt_shape[1]} values, best of "
                   f"{args.repeats}): " + ", ".join(f"{k} {v:.0f} ns per value" for k, v in formatting.items())

@@ -39,6 +39,32 @@ def _without_wall_time(rows):
     return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
 
 
+def test_dask_batches_cover_every_run_once_and_keep_workers_busy():
+    from carcosim.sweep.executors import MAX_BATCH, batch_size
+
+    for runs, workers in ((1, 2), (8, 2), (40, 2), (400, 2), (100_000, 2), (400, 64), (5, 1)):
+        size = batch_size(runs, workers)
+        assert 1 <= size <= MAX_BATCH
+        assert size == 1 or runs // size >= 8 * workers  # at least 8 tasks a worker when batching
+
+
+@pytest.mark.slow
+def test_a_batched_dask_sweep_writes_the_local_pools_rows(built, tmp_path):
+    """48 runs on a LocalCluster of 2 go as batches of 3 runs a task: the same rows as the local pool's."""
+    pytest.importorskip("dask.distributed")
+    from carcosim.sweep.executors import batch_size
+
+    spec = load_spec(_spec(tmp_path, SPEC_8.replace("samples = 4", "samples = 24").replace("stop = 3.0",
+                                                                                          "stop = 0.5")))
+    assert batch_size(len(plan_runs(spec)), 2) == 3
+    rows = {}
+    for label, kw in (("local", dict(workers=2)), ("dask", dict(workers=2, dask_local=True))):
+        res = run_sweep(spec, built["native"]["ssp"], tmp_path / label, progress=False, **kw)
+        assert (res.ran, res.failed) == (48, 0)
+        rows[label] = read_rows(tmp_path / label)
+    assert _without_wall_time(rows["local"]) == _without_wall_time(rows["dask"])
+
+
 @pytest.mark.slow
 def test_rows_are_identical_with_1_and_2_workers_and_a_dask_local_cluster(built, tmp_path):
     pytest.importorskip("dask.distributed")

@@ -68,6 +68,27 @@ def _worker_init(scratch):
     tempfile.tempdir = scratch
 
 
+MAX_BATCH = 16  # runs per Dask task at most
+
+
+def batch_size(runs: int, workers: int) -> int:
+    """Runs per Dask task: about 8 tasks per worker, at most :data:`MAX_BATCH` runs each, at least 1."""
+    return max(1, min(MAX_BATCH, runs // (8 * max(1, workers))))
+
+
+def run_many(runs, base, settings, ssp_path, ssp_bytes) -> list:
+    """:func:`~carcosim.sweep.runs.run_one` of each run of a batch, in order (one Dask task)."""
+    return [run_one(run, base, settings, ssp_path, ssp_bytes) for run in runs]
+
+
+def _scheduler_workers(client) -> int:
+    """The workers an existing Dask scheduler has now (1 if it cannot say)."""
+    try:
+        return max(1, len(client.scheduler_info().get("workers", {})))
+    except Exception:  # noqa: BLE001 - only a batch size depends on it
+        return 1
+
+
 def _dask_results(todo, args, workers, scheduler):
     try:
         from dask.distributed import Client, LocalCluster, as_completed  # lazy: start-up time
@@ -104,13 +125,16 @@ def _dask_results(todo, args, workers, scheduler):
             # fails on its event loop and prints a traceback (distributed's sync(), seen in the process-group test)
             with HeldInterrupt():
                 ssp_bytes = client.scatter(Path(ssp_path).read_bytes(), broadcast=True)
-            futures = [client.submit(run_one, run, base, settings, str(ssp_path), ssp_bytes, pure=False)
-                       for run in todo]
+            # runs go in batches (a Dask task costs its scheduler, in this process, about 15 ms of CPU: measured
+            # by benchmarks/run.py), small enough that the workers stay busy and a stop loses little
+            size = batch_size(len(todo), workers if not scheduler else _scheduler_workers(client))
+            futures = [client.submit(run_many, todo[i:i + size], base, settings, str(ssp_path), ssp_bytes,
+                                     pure=False) for i in range(0, len(todo), size)]
             try:
                 for fut in as_completed(futures):
                     with HeldInterrupt():
-                        row = fut.result()
-                    yield row
+                        rows = fut.result()
+                    yield from rows
             except BaseException:
                 log.setLevel(logging.CRITICAL)  # see below
                 raise
