@@ -136,9 +136,10 @@ def test_signals_at_random_moments_of_run_and_sweep(built, tmp_path):
 @pytest.mark.slow
 def test_a_ctrl_c_to_the_whole_process_group_leaves_no_traceback(built, tmp_path):
     """A Ctrl-C (or a SIGTERM to the job) in a terminal reaches the whole process group: the sweep's workers (its
-    own or a Dask LocalCluster's) and the run's reference process as well, signalled here as they start (a worker
-    then still imports and unpickles; one printed a traceback in 12 of 30 tries, and a Dask sweep in 2 of 8, before
-    the workers started with the signals blocked)."""
+    own or a Dask LocalCluster's) and the run's reference process as well (a Python reference, ``--engine python``:
+    the C one runs in the command's own process), signalled here as they start (a worker then still imports and
+    unpickles; one printed a traceback in 12 of 30 tries, and a Dask sweep in 2 of 8, before the workers started
+    with the signals blocked)."""
     rng = random.Random(11)
     spec2 = tmp_path / "two.toml"
     spec2.write_text(SWEEP.format(samples=8))
@@ -149,7 +150,7 @@ def test_a_ctrl_c_to_the_whole_process_group_leaves_no_traceback(built, tmp_path
         kind = ("run", "sweep", "dask")[k % 3] if k < 18 else "run"
         if kind == "run":
             cmd = [sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--ssp", str(built["ssp"]),
-                   "--out", str(out)]
+                   "--out", str(out), "--engine", "python"]
         else:  # its local workers, or the workers of a Dask LocalCluster
             cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec2), "--ssp", str(built["ssp"]),
                    "--out", str(out), "--workers", "2"] + (["--dask-local"] if kind == "dask" else [])

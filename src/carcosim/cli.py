@@ -231,7 +231,7 @@ def cmd_run(args) -> int:
 
     # the check agrees_with_reference needs the monolithic reference: in C after the run (in a second process
     # meanwhile, in Python, when the C kernel is not built)
-    with output_lock(out), failed_if_interrupted(out), BackgroundReference(sc, args.coupling) as reference:
+    with output_lock(out), failed_if_interrupted(out), BackgroundReference(sc, args.coupling, args.engine) as reference:
         res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=_bars(args.quiet),
                                                      engine=args.engine))
         print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
@@ -444,7 +444,8 @@ def _run_args(sp):
                     help="gauss-seidel: the controller sees the pose just computed (zero delay, the default); jacobi: "
                          "every FMU sees the values of the previous step (what libcosim and ecos do)")
     sp.add_argument("--engine", choices=[e.value for e in Engine], default=Engine.AUTO.value,
-                    help="the step loop: the C kernel (auto: when built) or Python; same results")
+                    help="the C kernel (auto: when built) or Python, for the step loop and the monolithic reference "
+                         "of the checks; same results")
     _quiet_arg(sp)
 
 

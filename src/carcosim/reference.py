@@ -263,17 +263,19 @@ class BackgroundReference:
     """The reference a run's check ``agrees_with_reference`` needs, ready when the run is done: :meth:`result`.
 
     With carcosim's C kernel built, the C reference takes a few milliseconds and :meth:`result` computes it then, in
-    this process (a fork would cost more). Without it, :func:`simulate_sampled`'s Python loop runs in a forked
-    process while the caller co-simulates, so that it costs no wall time on a machine with a second core.
+    this process (a fork would cost more). Without it (or with ``engine="python"``), :func:`simulate_sampled`'s
+    Python loop runs in a forked process while the caller co-simulates, so that it costs no wall time on a machine
+    with a second core.
 
     Use it as a context manager, started before the FMUs are loaded (the fork copies no FMU and no thread). The
     process ignores SIGINT and SIGTERM (the caller's to handle), dies with its parent (PR_SET_PDEATHSIG), and is
     killed when the ``with`` block ends unfinished, so an interrupted or failed run leaves no process behind.
     """
 
-    def __init__(self, scenario, coupling="gauss-seidel"):
+    def __init__(self, scenario, coupling="gauss-seidel", engine="auto"):
         self.scenario = scenario
         self.coupling = choice(Coupling, coupling, "coupling")
+        self.engine = choice(Engine, engine, "engine")  # python: the Python reference, in the forked process
         self.proc = None
         self.conn = None
         self.inline = False
@@ -281,7 +283,7 @@ class BackgroundReference:
     def __enter__(self):
         from .cosim import kernel  # lazy: start-up time
 
-        if kernel.load() is not None:
+        if self.engine is not Engine.PYTHON and kernel.load() is not None:
             self.inline = True
             return self
         import multiprocessing  # lazy: start-up time
@@ -304,7 +306,7 @@ class BackgroundReference:
         :class:`CarcosimError` with its message."""
         if self.inline:
             try:
-                return simulate_sampled(self.scenario, coupling=self.coupling)
+                return simulate_sampled(self.scenario, coupling=self.coupling, engine=self.engine)
             except Exception as e:  # noqa: BLE001 - as the forked process reports it
                 raise CarcosimError(f"the monolithic reference of {self.scenario.name!r} failed: "
                                     f"{str(e) or type(e).__name__}") from None
@@ -337,7 +339,7 @@ def _reference_child(conn, scenario, coupling):
     set_up_child({signal.SIGINT: signal.SIG_IGN, signal.SIGTERM: signal.SIG_IGN},
                  parent=multiprocessing_parent())
     try:
-        conn.send(("ok", simulate_sampled(scenario, coupling=coupling)))
+        conn.send(("ok", simulate_sampled(scenario, coupling=coupling, engine="python")))
     except BaseException as e:  # noqa: BLE001 - handed to the parent, which raises it
         try:
             conn.send(("error", str(e) or type(e).__name__))
