@@ -510,18 +510,19 @@ def around_run_figures(f: dict) -> list:
 def million_run_estimate(f: dict) -> str:
     """A written estimate of a 1 000 000-run sweep of paper-robustness's runs on N workers, from measured costs."""
     per_run = 1.0 / f["sweep_local1"]  # one worker's wall time per run, everything included
-    driver = f["driver_cpu_dask"]  # the parent's CPU per run on Dask: scheduler, client, result stream, runs.csv
+    # the parent's whole CPU time over the Dask sweep (scheduler, client, result stream, runs.csv, and also the
+    # cluster's start and the summary) per run: an upper bound of the share that does not spread over workers
+    driver = f["driver_cpu_dask"]
     n_max = per_run / driver
-    lines = [f"A run of paper-robustness costs one worker {1e3 * per_run:.1f} ms, of which "
-             f"{1e3 * f['native_gs_s']:.1f} ms are the co-simulation's step loop and the rest its reference, "
-             f"metrics, checks and loading; on Dask the parent process (scheduler, client, result stream, runs.csv) "
-             f"spends {1e3 * driver:.2f} ms of CPU per run, serially. So 1 000 000 runs take about "
-             f"max(1e6 x {per_run:.4f} s / N, 1e6 x {driver:.5f} s):"]
-    for n in (2, 16, 64, 256):
-        lines.append(f"{n} workers {max(1e6 * per_run / n, 1e6 * driver) / 3600:.2f} h")
-    return " ".join(lines[:1]) + " " + ", ".join(lines[1:]) + (
-        f". It stops scaling near N = {n_max:.0f} workers, where the parent's serial share equals a worker's "
-        "(beyond it, a second driver or batches of runs per task would be needed).")
+    hours = ", ".join(f"{n} workers {max(1e6 * per_run / n, 1e6 * driver) / 3600:.2f} h" for n in (2, 16, 64, 256))
+    return (f"A run of paper-robustness costs one worker {1e3 * per_run:.1f} ms, of which "
+            f"{1e3 * f['native_gs_s']:.1f} ms are the co-simulation's step loop and the rest its reference, "
+            f"metrics, checks and loading. On Dask the parent process spent {1e3 * driver:.2f} ms of CPU per run "
+            "over the whole sweep (scheduler, client, result stream and runs.csv, but also the cluster's start and "
+            "the summary: an upper bound of the serial share per run). So 1 000 000 runs take at most about "
+            f"max(1e6 x {per_run:.4f} s / N, 1e6 x {driver:.5f} s): {hours}; scaling stops no earlier than "
+            f"N = {n_max:.0f} workers, where that serial share equals a worker's (beyond it: larger batches than "
+            "the 16 runs a task, or a second driver).")
 
 
 def validation_lines(validation, target, checks) -> list:
