@@ -803,32 +803,6 @@ def main(argv=None):
             lines += ["", "Runs that failed (no error figure):", ""]
             lines += [f"- {n}, h = {1e3 * h:g} ms, {c}: {msg}" for (n, h, c), msg in failures.items()]
         lines += ["", "![accuracy](accuracy.png)"]
-    around = {"ref_py_s": ref_times["python"], "ref_c_s": ref_times["c"], "ref_same": ref_same,
-              "whole_native_s": min(processes["carcosim run paper-ismc, native FMUs"] or [math.nan]),
-              "whole_libcosim_native_s": min(processes["libcosim process, native FMUs"] or [math.nan]),
-              "import_floor_s": min(processes["python importing numpy and fmpy (nothing else)"] or [math.nan]),
-              "native_csv_s": min(native_csv), "native_gs_s": min(n_times["carcosim GS, native FMUs"]),
-              "resume_s": resume_s}
-    if n_sweeps:
-        around.update(sweep_local1=n_sweeps["local, 1 worker"]["rate"],
-                      sweep_local2=n_sweeps["local, 2 workers"]["rate"],
-                      sweep_dask2=n_sweeps["Dask LocalCluster, 2 workers"]["rate"],
-                      driver_cpu_dask=n_sweeps["Dask LocalCluster, 2 workers"]["driver_cpu_per_run"])
-    lines += ["", "## Around a native run: the reference in C, whole processes, sweeps, resuming", "",
-              f"The monolithic reference of paper-ismc: {ref_times['python']:.3f} s in Python, "
-              f"{1e3 * ref_times['c']:.1f} ms in C. A native run writing results.csv: "
-              f"{1e3 * min(native_csv):.1f} ms.", "", "| figure | measured | target | |", "|---|---|---|---|"]
-    for name, value, op, limit, unit in around_run_figures(around):
-        ok = value <= limit if op == "<=" else value >= limit
-        lines.append(f"| {name} | {value:.3g}{unit} | {op} {limit:g}{unit} | {'met' if ok else '**missed**'} |")
-    if n_sweeps:
-        lines += ["", "| sweep paper-robustness, native FMUs | runs/s | runs | failed | referenced | parent CPU per "
-                  "run [ms] |", "|---|---|---|---|---|---|"]
-        lines += [f"| {k} | {v['rate']:.1f} | {v['ran']} | {v['failed']} | {v['referenced']} | "
-                  f"{1e3 * v['driver_cpu_per_run']:.2f} |" for k, v in n_sweeps.items()]
-        lines += ["", million_run_estimate(around)]
-    text = "\n".join(lines) + "\n"
-    Path(args.out).write_text(text, encoding="utf-8")
 
     def best(values):
         return min(values) if values else float("nan")
@@ -866,6 +840,22 @@ def main(argv=None):
         "acc_vc_gs_mm": 1e3 * acc[("paper-vc", 0.001)][0] if acc else None,
         "acc_vc_j_mm": 1e3 * acc[("paper-vc", 0.001)][1] if acc else None,
     }
+    lines += ["", "## Around a native run: the reference in C, whole processes, sweeps, resuming", "",
+              f"The monolithic reference of paper-ismc: {ref_times['python']:.3f} s in Python, "
+              f"{1e3 * ref_times['c']:.1f} ms in C. A native run writing results.csv: "
+              f"{1e3 * min(native_csv):.1f} ms.", "", "| figure | measured | target | |", "|---|---|---|---|"]
+    for name, value, op, limit, unit in around_run_figures(figures):
+        ok = value <= limit if op == "<=" else value >= limit
+        lines.append(f"| {name} | {value:.3g}{unit} | {op} {limit:g}{unit} | {'met' if ok else '**missed**'} |")
+    if n_sweeps:
+        lines += ["", "| sweep paper-robustness, native FMUs | runs/s | runs | failed | referenced | parent CPU per "
+                  "run [ms] |", "|---|---|---|---|---|---|"]
+        lines += [f"| {k} | {v['rate']:.1f} | {v['ran']} | {v['failed']} | {v['referenced']} | "
+                  f"{1e3 * v['driver_cpu_per_run']:.2f} |" for k, v in n_sweeps.items()]
+        lines += ["", million_run_estimate(figures)]
+    text = "\n".join(lines) + "\n"
+    Path(args.out).write_text(text, encoding="utf-8")
+
     figures_path = Path(args.out).parent / "figures.json"
     figures_path.write_text(json.dumps(figures, indent=1) + "\n", encoding="utf-8")
     if args.record:

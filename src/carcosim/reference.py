@@ -60,9 +60,10 @@ def rows_to_columns(rows) -> dict:
 
 
 class _BlockWriter:
-    """results.csv of a growing list of rows, written a block at a time (the master's formatter, the same bytes)."""
+    """results.csv of a growing list of rows (or of a 2-d array of them, whole), written a block at a time (the
+    master's formatter, the same bytes)."""
 
-    def __init__(self, out_dir, rows: list):
+    def __init__(self, out_dir, rows):
         from .cosim.observers import BLOCK_ROWS, format_rows  # lazy: only a reference that writes a file needs them
 
         self.writer, self.rows, self.done = ResultWriter(out_dir), rows, 0
@@ -121,11 +122,12 @@ def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seid
         The loop left the law's domain (the rows so far written as results.incomplete.csv).
     """
     jacobi = choice(Coupling, coupling, "coupling") is Coupling.JACOBI
-    if choice(Engine, engine, "engine") is not Engine.PYTHON:
+    engine = choice(Engine, engine, "engine")
+    if engine is not Engine.PYTHON:
         from .cosim import kernel as _kernel  # lazy: start-up time
 
         k = _kernel.load()
-        if k is None and choice(Engine, engine, "engine") is Engine.C:
+        if k is None and engine is Engine.C:
             raise CarcosimError(f"engine 'c': {_kernel.unavailable()}")
         if k is not None:
             status, block, why = k.reference(scenario.plant, scenario.controller, scenario.start, scenario.step,
@@ -139,14 +141,13 @@ def _reference_result(scenario, block, lost, out_dir, progress) -> dict:
     """The C reference's rows as :func:`simulate_sampled` gives them: written to ``out_dir`` (results.csv, or
     results.incomplete.csv and LossOfControl when ``lost`` gives its reason), and as columns."""
     if out_dir is not None:
-        writer = _BlockWriter(out_dir, [])
+        writer = _BlockWriter(out_dir, block)  # all the rows at once, as the Python loop's last flush writes them
         try:
-            with HeldInterrupt():  # the file and the count agree, as for the streamed rows
-                writer.writer.write_lines(writer.format(block), len(block))
+            writer.flush()
         except BaseException:
-            writer.writer.close(complete=False)
+            writer.close(complete=False)
             raise
-        writer.writer.close(complete=lost is None)
+        writer.close(complete=lost is None)
     if lost is not None:
         raise LossOfControl(scenario.start + (len(block) - 1) * scenario.step, lost)
     if progress is not None:

@@ -18,7 +18,7 @@ from .sampling import Run
 from .spec import FIXED_COLUMNS, SweepSpec
 
 _SHIPPED: dict[str, Path] = {}  # sha-256 of shipped .ssp bytes -> its file in this process's private folder
-_SYSTEMS: dict = {}  # (.ssp path, its size, mtime and inode) -> the System read from it, once per process
+_SYSTEMS: dict = {}  # (.ssp path, its file_stamp) -> the System read from it, once per process
 
 
 def _ssp_file(ssp_path, ssp_bytes):
@@ -44,9 +44,9 @@ def _system(ssp_file: Path):
     """The :class:`~carcosim.ssp.System` of ``ssp_file``, read (checked, its FMUs extracted) once per process and
     the file's identity (a changed file is read again), closed at exit: a sweep's runs share it."""
     from ..ssp import read_system
+    from .runlog import file_stamp
 
-    st = ssp_file.stat()
-    key = (str(ssp_file.resolve()), st.st_size, st.st_mtime_ns, st.st_ino)
+    key = (str(ssp_file.resolve()), file_stamp(ssp_file))
     system = _SYSTEMS.get(key)
     if system is None:
         system = read_system(ssp_file)
