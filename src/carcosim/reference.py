@@ -130,11 +130,21 @@ def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seid
         if k is None and engine is Engine.C:
             raise CarcosimError(f"engine 'c': {_kernel.unavailable()}")
         if k is not None:
-            status, block, why = k.reference(scenario.plant, scenario.controller, scenario.start, scenario.step,
-                                             scenario.n_steps, jacobi)
-            if status != "python":
-                return _reference_result(scenario, block, why if status == "lost" else None, out_dir, progress)
+            outcome = k.reference(scenario.plant, scenario.controller, scenario.start, scenario.step,
+                                  scenario.n_steps, jacobi)
+            return _outcome(scenario, outcome, out_dir, progress, jacobi)
     return _simulate_sampled_python(scenario, out_dir, progress, jacobi)
+
+
+def _outcome(scenario, outcome, out_dir, progress, jacobi: bool) -> dict:
+    """:func:`simulate_sampled`'s result from the C reference's ``(status, rows, why)``: the rows, or the Python
+    loop where C handed the scenario back."""
+    status, block, why = outcome
+    if status == "python":
+        return _simulate_sampled_python(scenario, out_dir, progress, jacobi)
+    if status not in ("ok", "lost"):
+        raise AssertionError(f"the C reference ended {status!r}, which only a cancelled one does")
+    return _reference_result(scenario, block, why if status == "lost" else None, out_dir, progress)
 
 
 def _reference_result(scenario, block, lost, out_dir, progress) -> dict:
@@ -260,17 +270,60 @@ def simulate_continuous(scenario, rtol=1e-10, atol=1e-12) -> dict:
     return rows_to_columns(rows)
 
 
+class _ReferenceThread:
+    """The C reference of a scenario computing on a thread of its own from the moment it is made (the kernel's call
+    releases the Python lock): :meth:`wait` for its outcome, :meth:`stop` to cancel it (the C loop looks at the
+    flag every 1024 steps). The thread touches no signal and no FMU."""
+
+    def __init__(self, kernel, scenario, jacobi: bool):
+        import ctypes  # lazy: start-up time
+        import threading
+
+        self.cancel = ctypes.c_int(0)
+        self.outcome: tuple | BaseException | None = None
+        self.thread = threading.Thread(target=self._compute, args=(kernel, scenario, jacobi),
+                                       name="carcosim-reference")
+        try:
+            self.thread.start()
+        except BaseException:  # a signal while it starts: the caller never gets this object to stop it
+            self.cancel.value = 1
+            if self.thread.ident is not None:
+                self.thread.join()
+            raise
+
+    def _compute(self, kernel, sc, jacobi):
+        try:
+            self.outcome = kernel.reference(sc.plant, sc.controller, sc.start, sc.step, sc.n_steps, jacobi,
+                                            cancel=self.cancel)
+        except BaseException as e:  # noqa: BLE001 - handed to the thread that waits for it
+            self.outcome = e
+
+    def wait(self) -> tuple:
+        self.thread.join()
+        if isinstance(self.outcome, BaseException):
+            raise self.outcome
+        if self.outcome is None:
+            raise AssertionError("the C reference's thread ended without an outcome")
+        return self.outcome
+
+    def stop(self) -> None:
+        self.cancel.value = 1
+        self.thread.join()
+
+
 class BackgroundReference:
     """The reference a run's check ``agrees_with_reference`` needs, ready when the run is done: :meth:`result`.
 
-    With carcosim's C kernel built, the C reference takes a few milliseconds and :meth:`result` computes it then, in
-    this process (a fork would cost more). Without it (or with ``engine="python"``), :func:`simulate_sampled`'s
-    Python loop runs in a forked process while the caller co-simulates, so that it costs no wall time on a machine
-    with a second core.
+    With carcosim's C kernel built, the C reference starts on a thread of its own when the block is entered, while
+    the caller co-simulates (its call releases the Python lock; a cancel flag stops it when the block ends first),
+    and :meth:`result` waits for it; a scenario the C loop hands back is run by the Python loop then, in the
+    caller's thread. Without the kernel (or with ``engine="python"``), :func:`simulate_sampled`'s Python loop runs
+    in a forked process, so that it costs no wall time on a machine with a second core.
 
     Use it as a context manager, started before the FMUs are loaded (the fork copies no FMU and no thread). The
     process ignores SIGINT and SIGTERM (the caller's to handle), dies with its parent (PR_SET_PDEATHSIG), and is
-    killed when the ``with`` block ends unfinished, so an interrupted or failed run leaves no process behind.
+    killed when the ``with`` block ends unfinished, so an interrupted or failed run leaves no process behind, as the
+    thread leaves none running.
     """
 
     def __init__(self, scenario, coupling="gauss-seidel", engine="auto"):
@@ -279,13 +332,14 @@ class BackgroundReference:
         self.engine = choice(Engine, engine, "engine")  # python: the Python reference, in the forked process
         self.proc = None
         self.conn = None
-        self.inline = False
+        self.thread: _ReferenceThread | None = None
 
     def __enter__(self):
         from .cosim import kernel  # lazy: start-up time
 
-        if self.engine is not Engine.PYTHON and kernel.load() is not None:
-            self.inline = True
+        k = kernel.load() if self.engine is not Engine.PYTHON else None
+        if k is not None:
+            self.thread = _ReferenceThread(k, self.scenario, self.coupling is Coupling.JACOBI)
             return self
         import multiprocessing  # lazy: start-up time
 
@@ -305,9 +359,9 @@ class BackgroundReference:
     def result(self) -> dict:
         """The reference's columns (as :func:`simulate_sampled` returns them); a failure of the child as a
         :class:`CarcosimError` with its message."""
-        if self.inline:
+        if self.thread is not None:
             try:
-                return simulate_sampled(self.scenario, coupling=self.coupling, engine=self.engine)
+                return _outcome(self.scenario, self.thread.wait(), None, None, self.coupling is Coupling.JACOBI)
             except Exception as e:  # noqa: BLE001 - as the forked process reports it
                 raise CarcosimError(f"the monolithic reference of {self.scenario.name!r} failed: "
                                     f"{str(e) or type(e).__name__}") from None
@@ -323,6 +377,8 @@ class BackgroundReference:
         return value
 
     def __exit__(self, *_exc):
+        if self.thread is not None:
+            self.thread.stop()
         if self.proc is not None and self.proc.is_alive():
             self.proc.kill()
         if self.proc is not None:

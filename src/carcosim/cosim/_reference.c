@@ -19,7 +19,9 @@
 
 #include "carcosim_core.h"
 
-enum { CC_REF_OK = 0, CC_REF_LOST = 1, CC_REF_PYTHON = 2 };
+enum { CC_REF_OK = 0, CC_REF_LOST = 1, CC_REF_PYTHON = 2, CC_REF_CANCELLED = 3 };
+
+#define CANCEL_EVERY 1024 /* steps between two looks at the cancel flag */
 
 #define ROW_COLUMNS 21 /* io/results.py's COLUMNS: t, the plant's pose and inputs, the controller's outputs, its pose */
 
@@ -48,9 +50,12 @@ static void set_pose(Controller *c, const double q[4]) {
 
 /* simulate_sampled of the scenario (pp, cp, start t0, step h, n_steps steps): rows (n_steps + 1) x 21 doubles in
  * io/results.py's column order, *rows_done of them written. Returns CC_REF_OK; CC_REF_LOST with the loss of
- * control's reason in msg (the rows up to its communication point written); or CC_REF_PYTHON (see above). */
+ * control's reason in msg (the rows up to its communication point written); CC_REF_PYTHON (see above); or
+ * CC_REF_CANCELLED once *cancel (when not NULL) is found non-zero, every CANCEL_EVERY steps: the caller runs it on
+ * a thread of its own and stops it so. */
 int carcosim_reference(const CcPlantParams *pp, const CcControllerParams *cp, double t0, double h, int64_t n_steps,
-                       int jacobi, double *rows, int64_t *rows_done, char *msg, int64_t msg_size) {
+                       int jacobi, double *rows, int64_t *rows_done, char *msg, int64_t msg_size,
+                       const volatile int *cancel) {
     double q_plant[4] = {pp->x0, pp->y0, pp->theta0, pp->phi0};
     const double ext[4] = {0.0, 0.0, 0.0, 0.0};
     Controller c;
@@ -64,6 +69,7 @@ int carcosim_reference(const CcPlantParams *pp, const CcControllerParams *cp, do
     *rows_done = 0;
     if (msg_size > 0) msg[0] = '\0';
     for (int64_t n = 0; n <= n_steps; n++) {
+        if (cancel != NULL && n % CANCEL_EVERY == 0 && *cancel) return CC_REF_CANCELLED;
         const double t = t0 + (double)n * h;
         CcEvaluation ev_out;
         double q_seen[4];

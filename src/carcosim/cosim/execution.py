@@ -20,7 +20,8 @@ them in memory).
   kernel (or with ``engine="python"``) a Python loop runs the same plan, to the same bits. The kernel keeps the
   Python lock across a chunk when every FMU runs Python (pythonfmu's do, and take the lock at every call), and
   releases it otherwise. Recording a communication point is one copy of the row into a block that observers
-  receive every :data:`BLOCK_ROWS` rows. With ``timed=True`` every FMI call of the step loop is timed, per
+  receive every :data:`BLOCK_ROWS` rows; the block is a window of the array a :class:`MemoryObserver` keeps
+  (:meth:`MemoryObserver.reserve`) when one observes, so that keeping the rows copies nothing more. With ``timed=True`` every FMI call of the step loop is timed, per
   slave and per call.
 - Any FMI status above warning, and any non-finite output, raises :class:`SimulationError` naming the instance,
   the call and the communication point of the values (a doStep: its start), with the FMU's log; the rows before
@@ -48,6 +49,18 @@ __all__ = ["Execution"]
 _CHUNK = 512  # steps per call of the step loop: progress is reported (and Ctrl-C seen) at least this often
 
 
+
+
+def _finish(observers, complete: bool) -> None:
+    """``finish(complete)`` of every observer, each one also when another fails (the first failure raised)."""
+    failure = None
+    for obs in observers:
+        try:
+            obs.finish(complete)
+        except BaseException as e:  # noqa: BLE001 - raised below, once every observer is finished
+            failure = failure or e
+    if failure is not None:
+        raise failure
 
 
 class Execution:
@@ -197,7 +210,12 @@ class Execution:
         if kernel is None and self.engine == "c":
             raise CarcosimError(f"engine 'c': {_kernel.unavailable()}")
         self.engine_used = "c" if kernel is not None else "python"
-        block = np.zeros((BLOCK_ROWS, len(row)))
+        # the rows go straight into the array an observer keeps (MemoryObserver.reserve), a block of it at a time;
+        # without one, into a block of their own that the observers copy
+        keeper = next((obs for obs in self.observers if hasattr(obs, "reserve")), None)
+        store = keeper.reserve(n_steps + 1, len(row)) if keeper is not None else None
+        at = 0  # the store's row the block starts at
+        block = store[:BLOCK_ROWS] if store is not None else np.zeros((BLOCK_ROWS, len(row)))
         k = 0  # rows in the block
         run_chunk = self._chunk_c(kernel, row, plan, start, step, n_steps) if kernel is not None else \
             self._chunk_python(row, plan, start, step, n_steps)
@@ -208,16 +226,19 @@ class Execution:
         interrupt = self._held()  # held by run(): a signal is delivered between chunks
         try:
             while n <= n_steps:
-                n_to = min(n + _CHUNK, n_steps + 1, n + BLOCK_ROWS - k)
+                n_to = min(n + _CHUNK, n_steps + 1, n + len(block) - k)
                 k = run_chunk(block, k, n, n_to)  # raises on failure, the rows so far in the block
                 self.steps_done = min(n_to, n_steps)
                 if progress is not None:
                     progress(self.steps_done - min(n, n_steps))
                 n = n_to
-                if k == BLOCK_ROWS:
+                if k == len(block):
                     for obs in observers:
                         obs.record(block)
                     k = 0
+                    if store is not None:
+                        at += len(block)
+                        block = store[at:at + BLOCK_ROWS]
                 interrupt.deliver()  # a Ctrl-C during the chunk: KeyboardInterrupt here, not in an FMU
         finally:
             self.loop_time = clock() - t_begin
@@ -328,11 +349,12 @@ class Execution:
                 self._run(parameters, start, step, n_steps, stop, progress)
                 complete = True
             finally:
-                for obs in self.observers:
-                    obs.finish(complete)
-                for s in self.slaves:
-                    s.close()
-                self._interrupt = None
+                try:
+                    _finish(self.observers, complete)
+                finally:
+                    for s in self.slaves:
+                        s.close()
+                    self._interrupt = None
         return self
 
     def _run(self, parameters, start, step, n_steps, stop, progress):

@@ -22,7 +22,7 @@ __all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "CRu
            "source_digest", "unavailable"]
 
 COPY, SET, GET, STEP = 0, 1, 2, 3
-ABI = 4  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
+ABI = 5  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
 
 _i64 = ctypes.c_int64
 
@@ -103,9 +103,10 @@ class Kernel:
         self._reference = lib.carcosim_reference  # _reference.c, called without the Python lock
         self._reference.restype = ctypes.c_int
         self._reference.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, _i64,
-                                    ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(_i64), ctypes.c_char_p, _i64)
+                                    ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(_i64), ctypes.c_char_p, _i64,
+                                    ctypes.POINTER(ctypes.c_int))
 
-    def reference(self, plant, controller, start: float, step: float, n_steps: int, jacobi: bool):
+    def reference(self, plant, controller, start: float, step: float, n_steps: int, jacobi: bool, cancel=None):
         """The monolithic reference (_reference.c) of the validated ``plant`` and ``controller`` parameters.
 
         Parameters
@@ -118,13 +119,16 @@ class Kernel:
             Steps; the result has ``n_steps + 1`` rows.
         jacobi : bool
             Jacobi coupling (else Gauss-Seidel).
+        cancel : ctypes.c_int, optional
+            Looked at every 1024 steps: once another thread sets it non-zero, the call returns ``"cancelled"``
+            (the call releases the Python lock, so it may run on a thread of its own).
 
         Returns
         -------
         tuple
             ``(status, rows, message)``: status ``"ok"``, ``"lost"`` (a loss of control after the rows returned;
-            ``message`` its reason) or ``"python"`` (a case only the Python reference reproduces; the rows before it
-            are not a result); rows a (k, 21) float64 array.
+            ``message`` its reason), ``"python"`` (a case only the Python reference reproduces; the rows before it
+            are not a result) or ``"cancelled"``; rows a (k, 21) float64 array.
         """
         import numpy as np
 
@@ -136,8 +140,9 @@ class Kernel:
         done = _i64(0)
         msg = ctypes.create_string_buffer(1024)
         rc = self._reference(ctypes.addressof(pp), ctypes.addressof(cp), start, step, n_steps, int(jacobi),
-                             rows.ctypes.data, ctypes.byref(done), msg, len(msg))
-        status = {0: "ok", 1: "lost", 2: "python"}[rc]
+                             rows.ctypes.data, ctypes.byref(done), msg, len(msg),
+                             None if cancel is None else ctypes.byref(cancel))
+        status = {0: "ok", 1: "lost", 2: "python", 3: "cancelled"}[rc]
         return status, rows[:done.value], msg.value.decode("utf-8", "replace")
 
     def format_rows(self, block) -> memoryview:

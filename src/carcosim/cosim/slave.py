@@ -27,6 +27,7 @@ CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")  # the step loop's calls, t
 CALLS3 = ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")  # the same for an FMI 3.0 slave
 
 
+UNUSED_FOLDERS = ("sources", "documentation")  # an FMU's folders a run does not extract
 _EXTRACTED: dict[str, str] = {}
 _DESCRIPTIONS: dict = {}  # sha-256 of an .fmu -> its parsed model description (fmpy ModelDescription)
 _WRAPPERS: dict = {}  # (sha-256 of an .fmu, instance name, FMI version) -> [fmpy wrappers and functions, free]
@@ -53,9 +54,11 @@ def _extracted(fmu_path, name: str):
         _DESCRIPTIONS[key] = md
     folder = _EXTRACTED.get(key)
     if folder is None or not Path(folder).is_dir():
-        # a private folder; the archive is checked member by member and streamed with limits
+        # a private folder; the archive is checked member by member and streamed with limits. What running the
+        # FMU cannot need stays in the archive: its sources and documentation (FMI 2.0 2.1.8, FMI 3.0 2.5: the
+        # binary finds its files through the resources folder)
         folder = tempfile.mkdtemp(prefix="carcosim-fmu-")
-        extract_archive(fmu_path, folder, "an FMU")
+        extract_archive(fmu_path, folder, "an FMU", skip=UNUSED_FOLDERS)
         _EXTRACTED[key] = folder
     return folder, md, key
 

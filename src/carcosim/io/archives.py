@@ -208,7 +208,7 @@ def write_zip(path, members) -> Path:
     return Path(path)
 
 
-def extract_archive(path, dest, what: str = "an FMU") -> Path:
+def extract_archive(path, dest, what: str = "an FMU", skip: tuple[str, ...] = ()) -> Path:
     """Extract every member of ``path`` into ``dest`` (an empty folder, made private if new, such as one from
     :func:`tempfile.mkdtemp`) with the limits above; returns ``dest``, removed again on any error.
 
@@ -220,6 +220,8 @@ def extract_archive(path, dest, what: str = "an FMU") -> Path:
         The folder to extract into (private, created by the caller).
     what : str, optional
         What it is, for messages.
+    skip : tuple of str, optional
+        Top-level folders whose members are not extracted (their names are checked all the same).
 
     Returns
     -------
@@ -234,7 +236,10 @@ def extract_archive(path, dest, what: str = "an FMU") -> Path:
         with open_archive(path, what) as z:
             total = 0
             for info in z.infolist():
-                target = dest.joinpath(*PurePosixPath(info.filename).parts)
+                parts = PurePosixPath(info.filename).parts
+                if parts and parts[0] in skip:
+                    continue
+                target = dest.joinpath(*parts)
                 if info.is_dir():
                     target.mkdir(parents=True, exist_ok=True)
                     continue

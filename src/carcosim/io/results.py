@@ -77,8 +77,11 @@ class ResultWriter:
         self.write_lines(repr_lines((row,)), 1)
 
     def write_lines(self, lines, rows: int) -> None:
-        """Write ``rows`` rows already formatted (the bytes of :func:`repr_lines`)."""
-        self._f.write(lines)
+        """Write ``rows`` rows already formatted (the bytes of :func:`repr_lines`); a failure names the file."""
+        try:
+            self._f.write(lines)
+        except OSError as e:  # a file object's error names no file: a full disk, a file size limit
+            raise OSError(e.errno, e.strerror, str(self.final)) from None
         self.rows += rows
 
     def close(self, complete: bool) -> Path:
