@@ -361,7 +361,7 @@ def resume_time(native_ssp, rows=100_000):
         rng = random.Random(1)
         with open(out / "runs.csv", "w", encoding="utf-8", newline="\n") as f:
             f.write(",".join(cols) + "\n")
-            for r in plan_runs(spec, sampled=False):
+            for r in plan_runs(spec, sampled=False):  # (names, realizations and modes: no values needed)
                 row = {c: rng.random() for c in cols}
                 row.update(run=r.run, realization=r.realization, mode=r.mode, status="ok", error="",
                            checks_pass=True)

@@ -178,3 +178,74 @@ def test_a_folder_holding_another_sweep_is_refused(built, tmp_path):
 
     with pytest.raises(SweepError, match="holds another sweep"):
         run_sweep(b, built["ssp"], tmp_path / "out", progress=False)
+
+
+def _line_ranges(data: bytes, header_len: int) -> list:
+    """(byte range, line) of every whole line after the header, as a plain reading of the file gives them."""
+    out, pos = [], header_len
+    while (end := data.find(b"\n", pos)) != -1:
+        out.append(((pos, end + 1), data[pos:end + 1]))
+        pos = end + 1
+    return out
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 64, 1000, 4 << 20])
+def test_a_resumed_runs_csv_is_indexed_line_by_line_whatever_the_chunks(tmp_path, monkeypatch, chunk):
+    """Lines that straddle the chunks runs.csv is read in, non-ASCII error messages, quoted cells, a damaged and a
+    repeated line, a torn last line: each finished run's byte range is its line's, the first line of a run
+    counts, the torn line is cut off the file."""
+    from carcosim.sweep import columns_of, runlog
+    from carcosim.sweep.runlog import RowLog, _line
+
+    monkeypatch.setattr(runlog, "_CHUNK_BYTES", chunk)
+    spec = load_spec(_spec(tmp_path, SPEC_8))
+    cols = columns_of(spec)
+    out = tmp_path / "out"
+    out.mkdir()
+    errors = ["", "", "lost: |w1| < 1e-12 at t = 3.0 s — θ̃ beyond π/2", 'FMU said "no", then, stopped', ""]
+    body = []
+    for k, r in enumerate(plan_runs(spec, sampled=False)):
+        row = {c: 0.125 * k for c in cols}
+        row.update(run=r.run, realization=r.realization, mode=r.mode, status="ok" if k % 3 else "failed",
+                   error=errors[k % len(errors)], checks_pass=True)
+        body.append(_line(cols, row).encode("utf-8"))
+    body.insert(3, body[3][: len(body[3]) // 2] + b"\n")  # damaged: cut short
+    body.insert(6, body[1])  # run 1 again: the first one counts
+    header = (",".join(cols) + "\n").encode("utf-8")
+    whole = header + b"".join(body)
+    (out / "runs.csv").write_bytes(whole + b"00099-vc,99,vc,o")  # torn last line
+    log = RowLog(out, cols)
+    log.close()
+    want = {}
+    for (span, line) in _line_ranges(whole, len(header)):
+        run = line.split(b",", 1)[0].decode()
+        if line.count(b",") >= len(cols) - 1 and run not in want and line != body[3]:
+            want[run] = span
+    assert log.done == want and len(want) == len(plan_runs(spec, sampled=False)) - 1 + 1
+    assert (out / "runs.csv").read_bytes() == whole  # the torn line is gone, nothing else changed
+
+
+def test_a_garbage_or_stale_summary_is_made_again(built, tmp_path):
+    """summary.json is reused only when it names runs.csv as it is: garbage, a foreign JSON value or another
+    stamp, and the resumed sweep summarizes its rows again (what it writes is the same as the first time)."""
+    spec = load_spec(_spec(tmp_path, SPEC_8.replace("stop = 3.0", "stop = 0.05")))
+    out = tmp_path / "out"
+    first = run_sweep(spec, built["native"]["ssp"], out, progress=False)
+    made = (out / "summary.json").read_text()
+    assert '"runs_csv"' in made
+    for planted in ("{not json", "[1, 2, 3]", made.replace('"runs_csv": "', '"runs_csv": "1:')):
+        (out / "summary.json").write_text(planted)
+        again = run_sweep(spec, built["native"]["ssp"], out, progress=False)
+        assert again.ran == 0 and _as_json(again.summary) == _as_json(first.summary)
+        assert (out / "summary.json").read_text() == made
+    stamp = (out / "summary.json").stat().st_mtime_ns
+    unchanged = run_sweep(spec, built["native"]["ssp"], out, progress=False)  # reused: the same file, untouched
+    assert _as_json(unchanged.summary) == _as_json(first.summary)
+    assert (out / "summary.json").stat().st_mtime_ns == stamp
+
+
+def _as_json(summary) -> str:
+    """A summary as JSON text (its NaN figures compare equal so, and key order does not count)."""
+    import json
+
+    return json.dumps(summary, sort_keys=True)

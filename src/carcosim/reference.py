@@ -24,7 +24,8 @@ from .interrupts import HeldInterrupt, multiprocessing_parent, set_up_child, sta
 from .io.results import COLUMNS, ResultWriter
 from .options import Coupling, Engine, choice
 
-__all__ = ["simulate_sampled", "simulate_continuous", "make_row", "rows_to_columns", "BackgroundReference"]
+__all__ = ["simulate_sampled", "simulate_continuous", "make_row", "rows_to_columns", "BackgroundReference",
+           "ReferenceThread"]
 
 
 def make_row(t, q_plant, u_plant, q_ctrl, ev, q_seen=None):
@@ -270,19 +271,30 @@ def simulate_continuous(scenario, rtol=1e-10, atol=1e-12) -> dict:
     return rows_to_columns(rows)
 
 
-class _ReferenceThread:
+class ReferenceThread:
     """The C reference of a scenario computing on a thread of its own from the moment it is made (the kernel's call
-    releases the Python lock): :meth:`wait` for its outcome, :meth:`stop` to cancel it (the C loop looks at the
-    flag every 1024 steps). The thread touches no signal and no FMU."""
+    releases the Python lock, so it runs while the caller co-simulates): :meth:`result` gives what
+    :func:`simulate_sampled` gives (a scenario the C loop hands back is run by the Python loop then, in the
+    caller's thread), :meth:`stop` cancels it (the C loop looks at its flag every 1024 steps). Use it as a context
+    manager: the thread is stopped when the block ends. The thread touches no signal and no FMU.
 
-    def __init__(self, kernel, scenario, jacobi: bool):
+    Parameters
+    ----------
+    kernel : Kernel
+        The loaded kernel (:func:`carcosim.cosim.kernel.load`).
+    scenario : Scenario
+    coupling : Coupling or str, optional
+    """
+
+    def __init__(self, kernel, scenario, coupling="gauss-seidel"):
         import ctypes  # lazy: start-up time
         import threading
 
+        self.scenario = scenario
+        self.jacobi = choice(Coupling, coupling, "coupling") is Coupling.JACOBI
         self.cancel = ctypes.c_int(0)
         self.outcome: tuple | BaseException | None = None
-        self.thread = threading.Thread(target=self._compute, args=(kernel, scenario, jacobi),
-                                       name="carcosim-reference")
+        self.thread = threading.Thread(target=self._compute, args=(kernel,), name="carcosim-reference")
         try:
             self.thread.start()
         except BaseException:  # a signal while it starts: the caller never gets this object to stop it
@@ -291,24 +303,33 @@ class _ReferenceThread:
                 self.thread.join()
             raise
 
-    def _compute(self, kernel, sc, jacobi):
+    def _compute(self, kernel):
+        sc = self.scenario
         try:
-            self.outcome = kernel.reference(sc.plant, sc.controller, sc.start, sc.step, sc.n_steps, jacobi,
+            self.outcome = kernel.reference(sc.plant, sc.controller, sc.start, sc.step, sc.n_steps, self.jacobi,
                                             cancel=self.cancel)
-        except BaseException as e:  # noqa: BLE001 - handed to the thread that waits for it
+        except BaseException as e:  # noqa: BLE001 - handed to the thread that asks for the result
             self.outcome = e
 
-    def wait(self) -> tuple:
+    def result(self) -> dict:
+        """The reference's columns, as :func:`simulate_sampled` returns them (and raises what it raises)."""
         self.thread.join()
         if isinstance(self.outcome, BaseException):
             raise self.outcome
         if self.outcome is None:
             raise AssertionError("the C reference's thread ended without an outcome")
-        return self.outcome
+        return _outcome(self.scenario, self.outcome, None, None, self.jacobi)
 
     def stop(self) -> None:
         self.cancel.value = 1
         self.thread.join()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *_exc):
+        self.stop()
+        return False
 
 
 class BackgroundReference:
@@ -332,14 +353,14 @@ class BackgroundReference:
         self.engine = choice(Engine, engine, "engine")  # python: the Python reference, in the forked process
         self.proc = None
         self.conn = None
-        self.thread: _ReferenceThread | None = None
+        self.thread: ReferenceThread | None = None
 
     def __enter__(self):
         from .cosim import kernel  # lazy: start-up time
 
         k = kernel.load() if self.engine is not Engine.PYTHON else None
         if k is not None:
-            self.thread = _ReferenceThread(k, self.scenario, self.coupling is Coupling.JACOBI)
+            self.thread = ReferenceThread(k, self.scenario, self.coupling)
             return self
         import multiprocessing  # lazy: start-up time
 
@@ -361,7 +382,7 @@ class BackgroundReference:
         :class:`CarcosimError` with its message."""
         if self.thread is not None:
             try:
-                return _outcome(self.scenario, self.thread.wait(), None, None, self.coupling is Coupling.JACOBI)
+                return self.thread.result()
             except Exception as e:  # noqa: BLE001 - as the forked process reports it
                 raise CarcosimError(f"the monolithic reference of {self.scenario.name!r} failed: "
                                     f"{str(e) or type(e).__name__}") from None

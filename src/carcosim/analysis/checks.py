@@ -45,7 +45,7 @@ def checks(cols, scenario, coupling="gauss-seidel", fmi_calls_ok=True, reference
         out = [_not_applicable("fmi_calls_ok", "a reference simulation calls no FMU")]
     else:
         out = [_check("fmi_calls_ok", fmi_calls_ok, fmi_calls_ok, True, "every FMU call returned OK or warning")]
-    finite = all(bool(np.all(np.isfinite(v))) for v in cols.values())
+    finite = _all_finite(cols)
     out.append(_check("all_values_finite", finite, finite, True))
     if of_reference:
         out.append(_not_applicable("agrees_with_reference", "this folder is the reference itself"))
@@ -59,6 +59,14 @@ def checks(cols, scenario, coupling="gauss-seidel", fmi_calls_ok=True, reference
         out.append(_check("nominal_error_within_1mm", peak <= THRESHOLDS["nominal_error_m"], peak,
                           THRESHOLDS["nominal_error_m"]))
     return out
+
+
+def _all_finite(cols) -> bool:
+    rows = getattr(cols, "rows", None)  # a run's Columns: its rows in one array, read in one pass
+    owner = rows.base if rows is not None and rows.base is not None else rows
+    if rows is not None and rows.shape[1:] == (len(cols),) and all(v.base is owner for v in cols.values()):
+        return bool(np.isfinite(rows).all())
+    return all(bool(np.all(np.isfinite(v))) for v in cols.values())
 
 
 def _reference_check(cols, scenario, coupling, reference) -> dict:

@@ -14,7 +14,7 @@ import numpy as np
 from ..io.results import ResultWriter, repr_lines
 from . import kernel
 
-__all__ = ["Observer", "CsvObserver", "MemoryObserver", "BLOCK_ROWS", "FORMATTERS", "QUEUED_BLOCKS", "format_rows"]
+__all__ = ["Observer", "CsvObserver", "MemoryObserver", "Columns", "BLOCK_ROWS", "FORMATTERS", "QUEUED_BLOCKS", "format_rows"]
 
 BLOCK_ROWS = 2048  # rows an observer receives at a time
 QUEUED_BLOCKS = 4  # blocks a CsvObserver may have on their way to its file before it waits for the oldest
@@ -198,6 +198,15 @@ class MemoryObserver:
     def finish(self, complete: bool):
         self.complete = complete
 
-    def columns(self) -> dict:
-        data = self._data[:self._rows]
-        return {name: data[:, i] for i, name in enumerate(self.names)}
+    def columns(self) -> "Columns":
+        """``{column: array}`` (views of the rows kept), which also keeps the rows as one 2-D array."""
+        return Columns(self.names, self._data[:self._rows])
+
+
+class Columns(dict):
+    """``{column: 1-D array}``, the columns of ``rows``, a (rows, columns) array kept as :attr:`rows`: whoever
+    needs every value (the finiteness check) reads it in one pass instead of one strided pass per column."""
+
+    def __init__(self, names, rows):
+        super().__init__((name, rows[:, i]) for i, name in enumerate(names))
+        self.rows = rows

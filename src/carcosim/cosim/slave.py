@@ -9,6 +9,7 @@ import ctypes
 import hashlib
 import itertools
 import math
+import os
 import shutil
 import tempfile
 import time as _time
@@ -33,6 +34,20 @@ _DESCRIPTIONS: dict = {}  # sha-256 of an .fmu -> its parsed model description (
 _WRAPPERS: dict = {}  # (sha-256 of an .fmu, instance name, FMI version) -> [fmpy wrappers and functions, free]
 
 
+_DIGESTS: dict = {}  # (path, device, inode, size, mtime) of an .fmu -> its sha-256
+
+
+def _digest(fmu_path) -> str:
+    """The sha-256 of an .fmu, computed once per file identity (a sweep's runs load the same files)."""
+    with open(fmu_path, "rb") as f:
+        st = os.fstat(f.fileno())
+        identity = (str(fmu_path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+        digest = _DIGESTS.get(identity)
+        if digest is None:
+            digest = _DIGESTS[identity] = hashlib.file_digest(f, "sha256").hexdigest()
+    return digest
+
+
 def _extracted(fmu_path, name: str):
     """The folder an .fmu is extracted to and its model description, shared by every instance of the same FMU (the
     same bytes) in this process.
@@ -43,8 +58,7 @@ def _extracted(fmu_path, name: str):
     """
     from fmpy import read_model_description  # lazy: start-up time
 
-    with open(fmu_path, "rb") as f:
-        key = hashlib.file_digest(f, "sha256").hexdigest()
+    key = _digest(fmu_path)
     md = _DESCRIPTIONS.get(key)
     if md is None:
         try:

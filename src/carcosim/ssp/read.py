@@ -3,6 +3,7 @@ experiment, connector types, bindings), with the archive limits of :mod:`carcosi
 
 from __future__ import annotations
 
+import os
 import re
 import tempfile
 from dataclasses import dataclass, field
@@ -359,10 +360,29 @@ def check_system(ssp_path) -> None:
     ------
     SspError
         As :func:`read_system`, or a system that is not carcosim's.
+
+    A file checked once is not read again in the same process while its identity (device, inode, size, time of
+    last change) stays the same: the CLI checks before it says anything, the sweep or study again as it starts.
     """
+    identity = _identity(ssp_path)
+    if identity is not None and identity in _CHECKED:
+        return
     with HeldInterrupt():  # a short read: a signal waits until its folder is gone again
         system = read_system(ssp_path)
         try:
             require_carcosim_system(system, ssp_path)
         finally:
             system.close()
+    if identity is not None and identity == _identity(ssp_path):  # unchanged while it was read
+        _CHECKED.add(identity)
+
+
+_CHECKED: set = set()  # identities of the .ssp files check_system passed in this process
+
+
+def _identity(path) -> tuple | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None  # read_system says why
+    return (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)

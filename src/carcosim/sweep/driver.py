@@ -17,7 +17,7 @@ from ..ssp import check_system
 from .executors import _dask_results, _local_results
 from .runlog import RowLog
 from .runs import columns_of
-from .sampling import plan_runs, with_values
+from .sampling import run_names, runs_to_do
 from .spec import SweepSpec
 from .summary import summarize, summary_if_current
 
@@ -29,8 +29,18 @@ class SweepResult:
     ran: int
     skipped: int
     failed: int
-    wall_time: float  # of the runs (not the summary)
+    wall_time: float  # of the runs (not the summary), the workers' or the cluster's start included
     summary: dict
+    quarter_time: float = 0.0  # when a quarter of the runs to do had their rows (s after the start)
+    cpu_time: float = 0.0  # this process's CPU time over the runs (s): scheduling, results, runs.csv
+
+    @property
+    def steady_rate(self) -> float:
+        """Runs per second once a quarter of them are done: the throughput without the start of the workers or
+        the cluster, and without the first batches' latency (NaN for fewer than 4 runs)."""
+        done = self.ran - self.ran // 4
+        span = self.wall_time - self.quarter_time
+        return done / span if self.ran >= 4 and span > 0 else float("nan")
 
 
 def _file_digest(path) -> str:
@@ -101,26 +111,27 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
     else:
 
         write_json_atomic(record_path, record)
-    runs = plan_runs(spec, sampled=False)  # names only: a resume draws the values of the runs still to do
+    names = run_names(spec)  # names only: a resume draws the values of the runs still to do
     base = get_scenario(spec.base).with_settings(step=spec.step, stop=spec.stop)
     settings = RunSettings(coupling=spec.coupling)
     log = RowLog(out_dir, columns_of(spec))
-    planned = {r.run for r in runs}
-    todo = with_values(spec, [r for r in runs if r.run not in log.done])
-    skipped = len(runs) - len(todo)
+    planned = set(names)
+    todo = runs_to_do(spec, log.done)
+    skipped = len(names) - len(todo)
     stray = set(log.done) - planned
     if stray:
         log.close()
         raise SweepError(f"{log.path} holds runs this sweep does not plan ({sorted(stray)[:3]}...)")
     failed = 0
     bar = None
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    quarter, logged = 0.0, 0
     if progress and todo:
         from tqdm import tqdm  # lazy: start-up time
 
         bar = tqdm(total=len(todo), unit="run", desc=spec.name)
         if skipped:
-            bar.write(f"carcosim: {skipped} of {len(runs)} runs already in {log.path}; running the other {len(todo)}")
+            bar.write(f"carcosim: {skipped} of {len(names)} runs already in {log.path}; running the other {len(todo)}")
     args = (base, settings, ssp_path)
     try:
         results = (_dask_results(todo, args, workers, scheduler) if (scheduler or dask_local)
@@ -128,6 +139,9 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
         for row in results:
             log.write(row)
             failed += row["status"] != "ok"
+            logged += 1
+            if logged == len(todo) // 4:
+                quarter = time.perf_counter() - t0
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(failed=failed, refresh=False)
@@ -135,9 +149,9 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
         if bar is not None:
             bar.close()
         log.close()
-    wall = time.perf_counter() - t0
-    log.rewrite_in_order(runs)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+    log.rewrite_in_order(names)
     summary = summary_if_current(out_dir, log.digest) if not todo else None
     if summary is None:  # new rows (or no summary of these): summarize them
         summary = summarize(out_dir, spec)
-    return SweepResult(out_dir, len(runs), len(todo), skipped, failed, wall, summary)
+    return SweepResult(out_dir, len(names), len(todo), skipped, failed, wall, summary, quarter, cpu)

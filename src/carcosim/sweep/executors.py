@@ -19,12 +19,21 @@ from ..io.bounded import excerpt
 from .runs import run_one
 
 
+def spare_core(workers: int) -> bool:
+    """Whether this machine has a core beyond ``workers`` busy processes (for each run's reference thread)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        cores = os.cpu_count() or 1
+    return workers < cores
+
+
 def _local_results(todo, args, workers):
+    overlap = spare_core(workers)
     if workers == 1:
         for run in todo:
-            yield run_one(run, *args)
+            yield run_one(run, *args, None, overlap)
         return
-
 
     # spawn: a worker starts clean (no FMU, thread or lock inherited from the parent)
     scratch, pool, finished = None, None, False
@@ -38,7 +47,7 @@ def _local_results(todo, args, workers):
         # Ctrl-C reaches the whole process group) or leave it without its start-up data, and it would print a
         # traceback; the workers start with the signals blocked, until _worker_init
         with starting_children():
-            futures = [pool.submit(run_one, run, *args) for run in todo]
+            futures = [pool.submit(run_one, run, *args, None, overlap) for run in todo]
         for fut in as_completed(futures):
             try:
                 row = fut.result()
@@ -76,9 +85,9 @@ def batch_size(runs: int, workers: int) -> int:
     return max(1, min(MAX_BATCH, runs // (8 * max(1, workers))))
 
 
-def run_many(runs, base, settings, ssp_path, ssp_bytes) -> list:
+def run_many(runs, base, settings, ssp_path, ssp_bytes, overlap=False) -> list:
     """:func:`~carcosim.sweep.runs.run_one` of each run of a batch, in order (one Dask task)."""
-    return [run_one(run, base, settings, ssp_path, ssp_bytes) for run in runs]
+    return [run_one(run, base, settings, ssp_path, ssp_bytes, overlap) for run in runs]
 
 
 def _scheduler_workers(client) -> int:
@@ -128,8 +137,11 @@ def _dask_results(todo, args, workers, scheduler):
             # runs go in batches (a Dask task costs its scheduler, in this process, about 15 ms of CPU: measured
             # by benchmarks/run.py), small enough that the workers stay busy and a stop loses little
             size = batch_size(len(todo), workers if not scheduler else _scheduler_workers(client))
+            # a LocalCluster on a machine with a core to spare: each run's reference on a thread of its own (the
+            # cores of a remote scheduler's machines are unknown here: none is assumed spare)
+            overlap = not scheduler and spare_core(workers)
             futures = [client.submit(run_many, todo[i:i + size], base, settings, str(ssp_path), ssp_bytes,
-                                     pure=False) for i in range(0, len(todo), size)]
+                                     overlap, pure=False) for i in range(0, len(todo), size)]
             try:
                 for fut in as_completed(futures):
                     with HeldInterrupt():

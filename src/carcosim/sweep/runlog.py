@@ -56,7 +56,8 @@ def read_rows(path) -> list:
     return list(csv.DictReader(text.splitlines()))
 
 
-_STATUSES = frozenset(("ok", "failed", "diverged"))
+_STATUSES = frozenset(("ok", "failed", "diverged", b"ok", b"failed", b"diverged"))  # as text, and as ASCII bytes
+_CHUNK_BYTES = 4 << 20  # runs.csv is resumed this much at a time
 
 
 def file_stamp(path) -> str:
@@ -106,18 +107,19 @@ class RowLog:
             if first != header and first.endswith(b"\n"):
                 raise SweepError(f"{self.path} has other columns than this sweep; use another --out folder")
             torn = None if first == header else 0  # a torn header: the file starts again
-            pos = len(first)
+            pos, line_no, tail = len(first), 2, b""
             scan = self._scanner()
-            for line_no, raw_line in enumerate(f if torn is None else (), start=2):
-                if not raw_line.endswith(b"\n"):
-                    torn = pos
+            while torn is None:  # whole lines, a chunk of them at a time
+                chunk = f.read(_CHUNK_BYTES)
+                if not chunk:
+                    if tail:  # the last line has no newline: torn
+                        torn = pos
                     break
-                try:
-                    line = raw_line[:-1].decode("utf-8")
-                except UnicodeDecodeError:
-                    raise SweepError(f"{self.path}: not UTF-8 text, so not a sweep's runs.csv") from None
-                scan(line, line_no, pos, pos + len(raw_line))
-                pos += len(raw_line)
+                data = tail + chunk
+                cut = data.rfind(b"\n") + 1
+                data, tail = data[:cut], data[cut:]
+                if data:
+                    pos, line_no = scan(data, pos, line_no)
         if torn == 0:
             write_text_atomic(self.path, header.decode("utf-8"))
         elif torn is not None:
@@ -125,38 +127,65 @@ class RowLog:
                 f.truncate(torn)
 
     def _scanner(self):
-        """``scan(line, line_no, start, end)``: a line of a finished run into ``done`` with its byte range. A line
-        without a double quote (nearly all) is split at its first commas only (the fixed columns come first); one
-        with, as CSV."""
-        columns = self.columns
+        """``scan(data, pos, line_no) -> (pos, line_no)``: the whole lines ``data`` (starting at byte ``pos`` of the
+        file, line ``line_no``) into ``done``, each finished run with its byte range. A line without a double quote
+        (nearly all) is split at its first commas only (the fixed columns come first); one with, as CSV."""
+        columns, path = self.columns, self.path
         n_commas = len(columns) - 1
         at_run, at_status, at_real, at_wall = (columns.index(c) for c in ("run", "status", "realization",
                                                                           "wall_time_s"))
         first = max(at_run, at_status, at_real, at_wall) + 1
         done = self.done
 
-        def scan(line: str, line_no: int, start: int, end: int) -> None:
-            if '"' not in line:
-                cells = line.split(",", first) if line.count(",") == n_commas else []
+        def csv_cells(line: str):
+            """A line with a double quote, as CSV (or None when it is not a whole record)."""
+            cells = next(csv.reader([line]), [])
+            return cells if len(cells) == n_commas + 1 else None
+
+        def scan(data: bytes, pos: int, line_no: int) -> tuple[int, int]:
+            # ASCII (nearly always): the lines as bytes, no decoding, and a line's characters are its bytes
+            ascii_only = data.isascii()
+            if ascii_only:
+                lines: list = data.split(b"\n")
+                quote, comma = b'"', b","
             else:
-                cells = next(csv.reader([line]), [])
-                cells = cells if len(cells) == n_commas + 1 else []
-            damaged = not cells or cells[at_status] not in _STATUSES or not cells[at_real].isdigit()
-            if not damaged:
                 try:
-                    float(cells[at_wall])
-                except ValueError:
-                    damaged = True
-            if damaged:  # not a whole record of a finished run: missing or extra cells, an unknown status
-                print(f"carcosim: warning: {self.path} line {line_no} is damaged; its run will be done again",
-                      file=sys.stderr)
-                self._in_order = None
-            elif cells[at_run] in done:  # the first line of a run counts, as a resume finds it
-                self._in_order = None
-            else:
-                done[cells[at_run]] = (start, end)
-                if self._in_order is not None:
-                    self._in_order.append(cells[at_run])
+                    lines = data.decode("utf-8").split("\n")
+                except UnicodeDecodeError:
+                    raise SweepError(f"{path}: not UTF-8 text, so not a sweep's runs.csv") from None
+                quote, comma = '"', ","
+            lines.pop()  # after the last newline
+            in_order = self._in_order
+            for line in lines:
+                end = pos + 1 + (len(line) if ascii_only else len(line.encode("utf-8")))
+                if quote not in line:
+                    cells = line.split(comma, first) if line.count(comma) == n_commas else None
+                else:
+                    cells = csv_cells(line.decode("ascii") if ascii_only else line)
+                damaged = cells is None or cells[at_status] not in _STATUSES or not cells[at_real].isdigit()
+                if not damaged:
+                    try:
+                        float(cells[at_wall])
+                    except ValueError:
+                        damaged = True
+                if damaged:  # not a whole record of a finished run: missing or extra cells, an unknown status
+                    print(f"carcosim: warning: {path} line {line_no} is damaged; its run will be done again",
+                          file=sys.stderr)
+                    in_order = None
+                else:
+                    run = cells[at_run]
+                    if not isinstance(run, str):
+                        run = run.decode("ascii")
+                    if run in done:  # the first line of a run counts, as a resume finds it
+                        in_order = None
+                    else:
+                        done[run] = (pos, end)
+                        if in_order is not None:
+                            in_order.append(run)
+                pos = end
+                line_no += 1
+            self._in_order = in_order
+            return pos, line_no
         return scan
 
     def write(self, row: dict):
@@ -172,15 +201,15 @@ class RowLog:
     def close(self):
         os.close(self.fd)
 
-    def rewrite_in_order(self, runs):
-        """All runs done: rewrite runs.csv in run order (each run once), atomically, copying each run's line from
-        the file; nothing to write when it already holds exactly that."""
-        if self._in_order == [r.run for r in runs]:
+    def rewrite_in_order(self, names: list):
+        """All runs done: rewrite runs.csv in the order of the run ``names`` (each run once), atomically, copying
+        each run's line from the file; nothing to write when it already holds exactly that."""
+        if self._in_order == names:
             return
         with open(self.path, "rb") as src, mmap.mmap(src.fileno(), 0, access=mmap.ACCESS_READ) as data, \
                 atomic_file(self.path, "wb") as f:
             f.write((",".join(self.columns) + "\n").encode("utf-8"))
-            for r in runs:
-                start, end = self.done[r.run]
+            for name in names:
+                start, end = self.done[name]
                 f.write(data[start:end])
         self.digest = None

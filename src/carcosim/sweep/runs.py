@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import os
 import shutil
@@ -11,8 +12,10 @@ import time
 from pathlib import Path
 
 from ..analysis import CHECK_NAMES, METRIC_NAMES, checks, metrics
+from ..cosim import kernel as _kernel
 from ..cosim import run_scenario
 from ..errors import CarcosimError, Diverged
+from ..reference import ReferenceThread
 from ..scenarios import apply_overrides, split_name
 from .sampling import Run
 from .spec import FIXED_COLUMNS, SweepSpec
@@ -55,11 +58,13 @@ def _system(ssp_file: Path):
     return system
 
 
-def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
+def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None, overlap: bool = False) -> dict:
     """Co-simulate one run and evaluate it; never raises: a failure is a row with its message.
 
     ``base`` is the base :class:`~carcosim.scenarios.Scenario` (step and stop applied), ``settings`` a
-    :class:`~carcosim.cosim.RunSettings`.
+    :class:`~carcosim.cosim.RunSettings`. ``overlap``: a core is free beside this worker, so the run's C
+    reference computes on a thread of its own while the FMUs step (with every core busy, the threads would only
+    contend: measured slower).
     """
     row = {"run": run.run, "realization": run.realization, "mode": run.mode, "status": "ok", "error": ""}
     row.update(dict(run.values))
@@ -67,7 +72,11 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
     try:
         overrides = [split_name(name) + (value,) for name, value in run.values]
         sc = apply_overrides(base, list(run.mode_overrides) + overrides)
-        res = run_scenario(sc, _system(_ssp_file(ssp_path, ssp_bytes)), None, settings)
+        system = _system(_ssp_file(ssp_path, ssp_bytes))
+        k = _kernel.load() if run.reference and overlap else None
+        with ReferenceThread(k, sc, settings.coupling) if k is not None else contextlib.nullcontext() as ref:
+            res = run_scenario(sc, system, None, settings)
+            reference = ref.result() if ref is not None else None
         cols = res.columns
         for key, value in metrics(cols).items():
             if isinstance(value, list):
@@ -75,7 +84,8 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None) -> dict:
                     row[f"{key}_{i}"] = x
             else:
                 row[key] = value
-        result = checks(cols, sc, settings.coupling, res.fmi_calls_ok, with_reference=run.reference)
+        result = checks(cols, sc, settings.coupling, res.fmi_calls_ok, reference=reference,
+                        with_reference=run.reference)
         if not run.reference:  # the spec's reference_every leaves this realization out: said, never a pass
             row["check_agrees_with_reference"] = "not run"
         for c in result:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,28 +45,39 @@ def plan_runs(spec: SweepSpec, sampled: bool = True) -> list:
     spec : SweepSpec
         The sweep.
     sampled : bool, optional
-        Draw each run's values (about 60 us a realization). False: the runs with empty ``values``, for a resume
-        that samples only the runs still to do (:func:`with_values`).
+        Draw each run's values (about 60 us a realization). False: the runs with empty ``values``.
 
     Returns
     -------
     list of Run
     """
+    return runs_to_do(spec, (), sampled)
+
+
+def run_names(spec: SweepSpec) -> list:
+    """The name of every run of the sweep, in run order, as :func:`plan_runs` names them (no Run made: a resume of
+    100 000 runs needs the names only)."""
+    width = _width(spec)
+    modes = [mode for mode, _ov in spec.modes]
+    return [f"{str(r).zfill(width)}-{mode}" for r in range(spec.realizations) for mode in modes]
+
+
+def runs_to_do(spec: SweepSpec, done, sampled: bool = True) -> list:
+    """The runs of the sweep whose names are not in ``done``, in run order, their values drawn (once per
+    realization, as :func:`plan_runs` draws them) unless ``sampled`` is false."""
     runs = []
-    width = max(4, len(str(spec.realizations - 1)))
+    width = _width(spec)
     for r in range(spec.realizations):
-        values = sample_values(spec, r) if sampled else ()
+        values, number = None, str(r).zfill(width)  # r >= 0: as f"{r:0{width}d}"
         for mode, ov in spec.modes:
-            runs.append(Run(f"{r:0{width}d}-{mode}", r, mode, values, ov, r % spec.reference_every == 0))
+            name = f"{number}-{mode}"
+            if name in done:
+                continue
+            if values is None:
+                values = sample_values(spec, r) if sampled else ()
+            runs.append(Run(name, r, mode, values, ov, r % spec.reference_every == 0))
     return runs
 
 
-def with_values(spec: SweepSpec, runs: list) -> list:
-    """``runs`` with their values drawn (once per realization), as :func:`plan_runs` would have drawn them."""
-    drawn: dict = {}
-    out = []
-    for run in runs:
-        if run.realization not in drawn:
-            drawn[run.realization] = sample_values(spec, run.realization)
-        out.append(replace(run, values=drawn[run.realization]))
-    return out
+def _width(spec: SweepSpec) -> int:
+    return max(4, len(str(spec.realizations - 1)))
