@@ -317,26 +317,44 @@ def reference_engines(repeats):
     return out, same
 
 
-def native_sweeps(native_ssp):
+def native_sweeps(native_ssp, repeats=1):
     """sweeps/paper-robustness.toml (400 runs, every one with its metrics and all its checks, the reference's
-    included) on the native FMUs: local pools of 1 and 2 workers and a Dask LocalCluster of 2, with the driver
-    process's CPU time per run (its share of the work that does not spread over workers)."""
+    included) on the native FMUs: local pools of 1 and 2 workers and a Dask LocalCluster of 2. For each: runs/s
+    over the whole sweep (the workers' or the cluster's start included), the steady throughput once a quarter of
+    the runs are done (SweepResult.steady_rate: what a long sweep sees), and the driver process's CPU time per run
+    in that steady part (its share of the work that does not spread over workers; the summary is not in it).
+
+    The three are interleaved ``repeats`` times, each repeat after its own measure of the limit (the best step
+    loop of 5 paper-ismc runs, no results.csv), so that every ratio compares figures taken side by side: the
+    ratios are the medians of the repeats' ratios. Returns ``(table, ratios)``: per executor the repeat of median
+    steady throughput; the ratios and the median limit."""
     from carcosim.sweep import load_spec, run_sweep
 
     spec = load_spec(ROOT / "sweeps" / "paper-robustness.toml")
-    out = {}
-    for label, kw in (("local, 1 worker", {"workers": 1}), ("local, 2 workers", {"workers": 2}),
-                      ("Dask LocalCluster, 2 workers", {"workers": 2, "dask_local": True})):
-        with tempfile.TemporaryDirectory() as d:
-            cpu = time.process_time()
-            res = run_sweep(spec, native_ssp, Path(d), progress=False, **kw)
-            cpu = time.process_time() - cpu
-        refs = sum(e["reference_checked"] for e in res.summary["modes"].values())
-        out[label] = {"rate": res.ran / res.wall_time, "ran": res.ran, "failed": res.failed, "referenced": refs,
-                      "driver_cpu_per_run": cpu / max(res.ran, 1)}
-        print(f"  sweep paper-robustness, native FMUs, {label}: {res.ran} runs, {out[label]['rate']:.1f} runs/s, "
-              f"{refs} referenced", flush=True)
-    return out
+    labels = ("local, 1 worker", "local, 2 workers", "Dask LocalCluster, 2 workers")
+    runs: dict = {label: [] for label in labels}
+    limits = []
+    for _ in range(repeats):
+        limits.append(min(carcosim_run(native_ssp, "gauss-seidel").loop_time for _ in range(5)))
+        print(f"  the limit: one paper-ismc step loop, native FMUs, {1e3 * limits[-1]:.1f} ms", flush=True)
+        for label, kw in zip(labels, ({"workers": 1}, {"workers": 2}, {"workers": 2, "dask_local": True}),
+                             strict=True):
+            with tempfile.TemporaryDirectory() as d:
+                res = run_sweep(spec, native_ssp, Path(d), progress=False, **kw)
+            refs = sum(e["reference_checked"] for e in res.summary["modes"].values())
+            print(f"  sweep paper-robustness, native FMUs, {label}: {res.ran} runs, {res.ran / res.wall_time:.1f} "
+                  f"runs/s whole, {res.steady_rate:.1f} steady, {refs} referenced", flush=True)
+            runs[label].append({"rate": res.ran / res.wall_time, "steady": res.steady_rate,
+                                "quarter_s": res.quarter_time, "ran": res.ran, "failed": res.failed,
+                                "referenced": refs, "driver_cpu_per_run": res.steady_cpu_per_run})
+    one, two, dask = (runs[label] for label in labels)
+    ratios = {"sweep_limit_s": statistics.median(limits),
+              "sweep_vs_limit_1": statistics.median(r["steady"] * h for r, h in zip(one, limits, strict=True)),
+              "sweep_vs_limit_2": statistics.median(r["steady"] * h / 2 for r, h in zip(two, limits, strict=True)),
+              "dask_vs_local": statistics.median(d["steady"] / r["steady"] for d, r in zip(dask, two, strict=True)),
+              "dask_vs_local_whole": statistics.median(d["rate"] / r["rate"] for d, r in zip(dask, two, strict=True))}
+    table = {label: sorted(runs[label], key=lambda r: r["steady"])[(repeats - 1) // 2] for label in labels}
+    return table, ratios
 
 
 def resume_time(native_ssp, rows=100_000):
@@ -494,14 +512,13 @@ def around_run_figures(f: dict) -> list:
             ("carcosim run --native (whole process) / (Python importing numpy and fmpy + its step loop writing "
              "results.csv)", f["whole_native_s"] / (f["import_floor_s"] + f["native_csv_s"]), "<=",
              TARGETS["whole_native_vs_floor"], "x")]
-    if f.get("sweep_local1") is not None:
-        limit = 1.0 / f["native_gs_s"]  # runs/s of one worker that only steps
-        rows += [("sweep, every run referenced, 1 worker / (1 / one run's step loop)", f["sweep_local1"] / limit,
-                  ">=", TARGETS["sweep_vs_limit"], "x"),
-                 ("sweep, every run referenced, 2 workers / (2 / one run's step loop)",
-                  f["sweep_local2"] / (2 * limit), ">=", TARGETS["sweep_vs_limit"], "x"),
-                 ("sweep on Dask, 2 local workers / local pool, 2 workers", f["sweep_dask2"] / f["sweep_local2"],
-                  ">=", TARGETS["dask_vs_local"], "x"),
+    if f.get("sweep_local1") is not None:  # medians of ratios measured side by side (native_sweeps)
+        rows += [("sweep, every run referenced, 1 worker, steady runs/s / (1 / one run's step loop)",
+                  f["sweep_vs_limit_1"], ">=", TARGETS["sweep_vs_limit"], "x"),
+                 ("sweep, every run referenced, 2 workers, steady runs/s / (2 / one run's step loop)",
+                  f["sweep_vs_limit_2"], ">=", TARGETS["sweep_vs_limit"], "x"),
+                 ("sweep on Dask, 2 local workers / local pool, 2 workers, steady runs/s",
+                  f["dask_vs_local"], ">=", TARGETS["dask_vs_local"], "x"),
                  ("resuming a sweep of 100 000 finished rows (whole process)", f["resume_s"], "<=",
                   TARGETS["resume_s"], " s")]
     return rows
@@ -509,18 +526,18 @@ def around_run_figures(f: dict) -> list:
 
 def million_run_estimate(f: dict) -> str:
     """A written estimate of a 1 000 000-run sweep of paper-robustness's runs on N workers, from measured costs."""
-    per_run = 1.0 / f["sweep_local1"]  # one worker's wall time per run, everything included
-    # the parent's whole CPU time over the Dask sweep (scheduler, client, result stream, runs.csv, and also the
-    # cluster's start and the summary) per run: an upper bound of the share that does not spread over workers
+    per_run = 2.0 / f["sweep_local2"]  # a worker's wall time per run with every core busy, everything included
+    # the parent's CPU time per run over the steady part of the Dask sweep (its scheduler, client, result stream
+    # and runs.csv; not the cluster's start, not the summary): the share of a run that does not spread over workers
     driver = f["driver_cpu_dask"]
     n_max = per_run / driver
     hours = ", ".join(f"{n} workers {max(1e6 * per_run / n, 1e6 * driver) / 3600:.2f} h" for n in (2, 16, 64, 256))
-    return (f"A run of paper-robustness costs one worker {1e3 * per_run:.1f} ms, of which "
-            f"{1e3 * f['native_gs_s']:.1f} ms are the co-simulation's step loop and the rest its reference, "
-            f"metrics, checks and loading. On Dask the parent process spent {1e3 * driver:.2f} ms of CPU per run "
-            "over the whole sweep (scheduler, client, result stream and runs.csv, but also the cluster's start and "
-            "the summary: an upper bound of the serial share per run). So 1 000 000 runs take at most about "
-            f"max(1e6 x {per_run:.4f} s / N, 1e6 x {driver:.5f} s): {hours}; scaling stops no earlier than "
+    return (f"A run of paper-robustness costs a worker {1e3 * per_run:.1f} ms with every core of this machine "
+            f"busy (2 workers), of which {1e3 * f['sweep_limit_s']:.1f} ms are the co-simulation's step loop and the "
+            "rest its reference, metrics, checks and loading. In the steady part of the Dask sweep the parent "
+            f"process spent {1e3 * driver:.2f} ms of CPU per run (its scheduler, client, result stream and "
+            "runs.csv; the cluster's start and the summary not counted): the serial share of a run. So 1 000 000 "
+            f"runs take about max(1e6 x {per_run:.4f} s / N, 1e6 x {driver:.5f} s): {hours}; scaling stops near "
             f"N = {n_max:.0f} workers, where that serial share equals a worker's (beyond it: larger batches than "
             "the 16 runs a task, or a second driver).")
 
@@ -610,17 +627,22 @@ def readme_block(f: dict) -> str:
         f"({ms(f['native_csv_s'])}; target {t['whole_native_vs_floor']:g}x: "
         f"{met(f['whole_native_s'] / floor, t['whole_native_vs_floor'])}).")
     if f.get("sweep_local1") is not None:
-        limit = 1.0 / f["native_gs_s"]
+        r1, r2, rd = f["sweep_vs_limit_1"], f["sweep_vs_limit_2"], f["dask_vs_local"]
         paragraphs.append(
             f"A sweep of paper-robustness (400 runs) on the native FMUs, every run with its metrics and all its "
             f"checks, the reference's included, does {f['sweep_local1']:.1f} runs/s on 1 worker and "
-            f"{f['sweep_local2']:.1f} on 2: {f['sweep_local1'] / limit:.2f}x and "
-            f"{f['sweep_local2'] / (2 * limit):.2f}x what workers that only stepped would do (target "
-            f"{t['sweep_vs_limit']:g}x: {met(f['sweep_local1'] / limit, t['sweep_vs_limit'], '>=')} and "
-            f"{met(f['sweep_local2'] / (2 * limit), t['sweep_vs_limit'], '>=')}). On a Dask LocalCluster of 2 "
-            f"workers it does {f['sweep_dask2']:.1f} runs/s, {f['sweep_dask2'] / f['sweep_local2']:.2f}x the local "
-            f"pool (target {t['dask_vs_local']:g}x: "
-            f"{met(f['sweep_dask2'] / f['sweep_local2'], t['dask_vs_local'], '>=')}). Resuming a sweep whose "
+            f"{f['sweep_local2']:.1f} on 2 once a quarter of its runs are done (the steady throughput a long sweep "
+            f"sees, medians of {f['repeats']} interleaved repeats; {f['sweep_local1_whole']:.1f} and "
+            f"{f['sweep_local2_whole']:.1f} over the whole 400-run sweep, the workers' start included): {r1:.2f}x "
+            f"and {r2:.2f}x what workers that only stepped would do, against a step loop of "
+            f"{ms(f['sweep_limit_s'])} measured beside each repeat (target {t['sweep_vs_limit']:g}x: "
+            f"{met(r1, t['sweep_vs_limit'], '>=')} and {met(r2, t['sweep_vs_limit'], '>=')}). One worker computes "
+            "each run's C reference on a thread of its own, on the core it leaves free; with every core busy a "
+            "run's reference, metrics and checks take their own share of the cores. On a Dask LocalCluster of 2 "
+            f"workers it does {f['sweep_dask2']:.1f} runs/s steady, {rd:.2f}x the local pool (target "
+            f"{t['dask_vs_local']:g}x: {met(rd, t['dask_vs_local'], '>=')}); over the whole sweep "
+            f"{f['sweep_dask2_whole']:.1f} runs/s, {f['dask_vs_local_whole']:.2f}x, the cluster's start "
+            f"({f['dask2_quarter_s']:.1f} s to the first quarter of the rows) included. Resuming a sweep whose "
             f"runs.csv holds 100 000 finished rows takes {f['resume_s']:.2f} s, whole process (target "
             f"{t['resume_s']:g} s: {met(f['resume_s'], t['resume_s'])}). " + million_run_estimate(f)
             + f" On the pythonfmu FMUs a sweep of 8 paper-ismc runs does {f['sweep_rate_1']:.1f} runs/s on 1 "
@@ -688,7 +710,7 @@ def main(argv=None):
                       for k in range(args.repeats)]
     print("the monolithic reference, Python and C:", flush=True)
     ref_times, ref_same = reference_engines(args.repeats)
-    n_sweeps = None if args.skip_sweep else native_sweeps(native_ssp)
+    n_sweeps, sweep_ratios = (None, {}) if args.skip_sweep else native_sweeps(native_ssp, args.repeats)
     resume_s = None if args.skip_sweep else resume_time(native_ssp)
     print("whole processes:", flush=True)
     processes = whole_processes(ssp, native_ssp, args.repeats)
@@ -826,10 +848,15 @@ def main(argv=None):
         "native_ctrl_us": sum(n_calls[("controller", c)] for c in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")),
         "native_csv_s": min(native_csv), "ref_py_s": ref_times["python"], "ref_c_s": ref_times["c"],
         "ref_same": ref_same,
-        "sweep_local1": n_sweeps["local, 1 worker"]["rate"] if n_sweeps else None,
-        "sweep_local2": n_sweeps["local, 2 workers"]["rate"] if n_sweeps else None,
-        "sweep_dask2": n_sweeps["Dask LocalCluster, 2 workers"]["rate"] if n_sweeps else None,
+        "sweep_local1": n_sweeps["local, 1 worker"]["steady"] if n_sweeps else None,
+        "sweep_local2": n_sweeps["local, 2 workers"]["steady"] if n_sweeps else None,
+        "sweep_dask2": n_sweeps["Dask LocalCluster, 2 workers"]["steady"] if n_sweeps else None,
+        "sweep_local1_whole": n_sweeps["local, 1 worker"]["rate"] if n_sweeps else None,
+        "sweep_local2_whole": n_sweeps["local, 2 workers"]["rate"] if n_sweeps else None,
+        "sweep_dask2_whole": n_sweeps["Dask LocalCluster, 2 workers"]["rate"] if n_sweeps else None,
+        "dask2_quarter_s": n_sweeps["Dask LocalCluster, 2 workers"]["quarter_s"] if n_sweeps else None,
         "driver_cpu_dask": n_sweeps["Dask LocalCluster, 2 workers"]["driver_cpu_per_run"] if n_sweeps else None,
+        **sweep_ratios,
         "resume_s": resume_s,
         "sweep_rate_1": rates.get(1), "sweep_rate_2": rates.get(2),
         "whole_s": best(processes["carcosim run paper-ismc, pythonfmu FMUs"]),
@@ -848,10 +875,11 @@ def main(argv=None):
         ok = value <= limit if op == "<=" else value >= limit
         lines.append(f"| {name} | {value:.3g}{unit} | {op} {limit:g}{unit} | {'met' if ok else '**missed**'} |")
     if n_sweeps:
-        lines += ["", "| sweep paper-robustness, native FMUs | runs/s | runs | failed | referenced | parent CPU per "
-                  "run [ms] |", "|---|---|---|---|---|---|"]
-        lines += [f"| {k} | {v['rate']:.1f} | {v['ran']} | {v['failed']} | {v['referenced']} | "
-                  f"{1e3 * v['driver_cpu_per_run']:.2f} |" for k, v in n_sweeps.items()]
+        lines += ["", "| sweep paper-robustness, native FMUs | runs/s, steady | runs/s, whole sweep | first quarter "
+                  "[s] | runs | failed | referenced | parent CPU per run, steady [ms] |",
+                  "|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {k} | {v['steady']:.1f} | {v['rate']:.1f} | {v['quarter_s']:.2f} | {v['ran']} | {v['failed']} "
+                  f"| {v['referenced']} | {1e3 * v['driver_cpu_per_run']:.2f} |" for k, v in n_sweeps.items()]
         lines += ["", million_run_estimate(figures)]
     text = "\n".join(lines) + "\n"
     Path(args.out).write_text(text, encoding="utf-8")

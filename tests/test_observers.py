@@ -13,7 +13,7 @@ import pytest
 
 from carcosim.cosim import MemoryObserver, RunSettings, kernel, run_scenario
 from carcosim.cosim.observers import BLOCK_ROWS, QUEUED_BLOCKS, CsvObserver
-from carcosim.io.results import read_results, repr_lines
+from carcosim.io.results import repr_lines
 from carcosim.reference import BackgroundReference, simulate_sampled
 from carcosim.scenarios import BUILTIN, apply_overrides
 

@@ -229,8 +229,8 @@ def cmd_run(args) -> int:
     from .io.results import failed_if_interrupted
     from .reference import BackgroundReference
 
-    # the check agrees_with_reference needs the monolithic reference: in C after the run (in a second process
-    # meanwhile, in Python, when the C kernel is not built)
+    # the check agrees_with_reference needs the monolithic reference: in C on a thread of its own while the FMUs
+    # step (in Python in a second process meanwhile when the C kernel is not built)
     with output_lock(out), failed_if_interrupted(out), BackgroundReference(sc, args.coupling, args.engine) as reference:
         res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=_bars(args.quiet),
                                                      engine=args.engine))

@@ -228,8 +228,8 @@ def summary_blocks(summary: dict, prefix: str = "") -> list:
                      ("peak_position_error_m", "median"), ("peak_position_error_m", "p95"),
                      ("chattering_u1_per_s", "median"), ("chattering_u2_per_s", "median")))]
                 for m, e in summary["modes"].items()]),
-              ("p", "Checks: every run gets every check that applies to it, except `agrees_with_reference` (the "
-                    "monolithic reference recomputed in Python), which ran on "
+              ("p", "Checks: every run gets every check that applies to it, except `agrees_with_reference` (against "
+                    "the monolithic reference, computed again), which ran on "
                     + ", ".join(f"{e.get('reference_checked', e['ok'])} of {e['ok']} successful `{m}` runs "
                                 f"({e.get('reference_pass', '?')} passed)" for m, e in summary["modes"].items())
                     + " (the spec's `reference_every`); \"checks pass\" counts the checks that ran.")]

@@ -21,8 +21,8 @@ them in memory).
   Python lock across a chunk when every FMU runs Python (pythonfmu's do, and take the lock at every call), and
   releases it otherwise. Recording a communication point is one copy of the row into a block that observers
   receive every :data:`BLOCK_ROWS` rows; the block is a window of the array a :class:`MemoryObserver` keeps
-  (:meth:`MemoryObserver.reserve`) when one observes, so that keeping the rows copies nothing more. With ``timed=True`` every FMI call of the step loop is timed, per
-  slave and per call.
+  (:meth:`MemoryObserver.reserve`) when one observes, so that keeping the rows copies nothing more. With
+  ``timed=True`` every FMI call of the step loop is timed, per slave and per call.
 - Any FMI status above warning, and any non-finite output, raises :class:`SimulationError` naming the instance,
   the call and the communication point of the values (a doStep: its start), with the FMU's log; the rows before
   it reach the observers. The FMUs are always terminated and freed; each .fmu is extracted once per process.

@@ -14,7 +14,8 @@ import numpy as np
 from ..io.results import ResultWriter, repr_lines
 from . import kernel
 
-__all__ = ["Observer", "CsvObserver", "MemoryObserver", "Columns", "BLOCK_ROWS", "FORMATTERS", "QUEUED_BLOCKS", "format_rows"]
+__all__ = ["Observer", "CsvObserver", "MemoryObserver", "Columns", "BLOCK_ROWS", "FORMATTERS", "QUEUED_BLOCKS",
+           "format_rows"]
 
 BLOCK_ROWS = 2048  # rows an observer receives at a time
 QUEUED_BLOCKS = 4  # blocks a CsvObserver may have on their way to its file before it waits for the oldest
@@ -120,6 +121,8 @@ class CsvObserver:
         on their way. After a failure nothing more is written (the file would miss the rows of the block that
         failed)."""
         writer, pending = self.writer, self._pending
+        if writer is None:
+            raise RuntimeError("CsvObserver: no file before start")
         while pending and (pending[0].done.is_set() or len(pending) > keep):
             job = pending.popleft()
             job.done.wait()

@@ -33,6 +33,7 @@ class SweepResult:
     summary: dict
     quarter_time: float = 0.0  # when a quarter of the runs to do had their rows (s after the start)
     cpu_time: float = 0.0  # this process's CPU time over the runs (s): scheduling, results, runs.csv
+    quarter_cpu: float = 0.0  # of which before a quarter of the runs had their rows (the start of the workers)
 
     @property
     def steady_rate(self) -> float:
@@ -41,6 +42,12 @@ class SweepResult:
         done = self.ran - self.ran // 4
         span = self.wall_time - self.quarter_time
         return done / span if self.ran >= 4 and span > 0 else float("nan")
+
+    @property
+    def steady_cpu_per_run(self) -> float:
+        """This process's CPU time per run once a quarter of them are done (s): its serial share of a run."""
+        done = self.ran - self.ran // 4
+        return (self.cpu_time - self.quarter_cpu) / done if self.ran >= 4 else float("nan")
 
 
 def _file_digest(path) -> str:
@@ -125,7 +132,7 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
     failed = 0
     bar = None
     t0, cpu0 = time.perf_counter(), time.process_time()
-    quarter, logged = 0.0, 0
+    quarter, quarter_cpu, logged = 0.0, 0.0, 0
     if progress and todo:
         from tqdm import tqdm  # lazy: start-up time
 
@@ -141,7 +148,7 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
             failed += row["status"] != "ok"
             logged += 1
             if logged == len(todo) // 4:
-                quarter = time.perf_counter() - t0
+                quarter, quarter_cpu = time.perf_counter() - t0, time.process_time() - cpu0
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(failed=failed, refresh=False)
@@ -154,4 +161,4 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
     summary = summary_if_current(out_dir, log.digest) if not todo else None
     if summary is None:  # new rows (or no summary of these): summarize them
         summary = summarize(out_dir, spec)
-    return SweepResult(out_dir, len(names), len(todo), skipped, failed, wall, summary, quarter, cpu)
+    return SweepResult(out_dir, len(names), len(todo), skipped, failed, wall, summary, quarter, cpu, quarter_cpu)

@@ -29,10 +29,11 @@ def spare_core(workers: int) -> bool:
 
 
 def _local_results(todo, args, workers):
+    base, settings, ssp_path = args
     overlap = spare_core(workers)
     if workers == 1:
         for run in todo:
-            yield run_one(run, *args, None, overlap)
+            yield run_one(run, base, settings, ssp_path, overlap=overlap)
         return
 
     # spawn: a worker starts clean (no FMU, thread or lock inherited from the parent)
@@ -47,7 +48,7 @@ def _local_results(todo, args, workers):
         # Ctrl-C reaches the whole process group) or leave it without its start-up data, and it would print a
         # traceback; the workers start with the signals blocked, until _worker_init
         with starting_children():
-            futures = [pool.submit(run_one, run, *args, None, overlap) for run in todo]
+            futures = [pool.submit(run_one, run, base, settings, ssp_path, overlap=overlap) for run in todo]
         for fut in as_completed(futures):
             try:
                 row = fut.result()

@@ -7,6 +7,7 @@ import mmap
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from ..errors import SweepError
 from ..io.atomic import atomic_file, write_text_atomic
@@ -145,6 +146,9 @@ class RowLog:
         def scan(data: bytes, pos: int, line_no: int) -> tuple[int, int]:
             # ASCII (nearly always): the lines as bytes, no decoding, and a line's characters are its bytes
             ascii_only = data.isascii()
+            quote: Any
+            comma: Any
+            cells: Any
             if ascii_only:
                 lines: list = data.split(b"\n")
                 quote, comma = b'"', b","
