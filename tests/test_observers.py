@@ -122,3 +122,16 @@ def test_a_background_reference_left_unfinished_stops_its_thread():
     assert not thread.is_alive()
     assert ref.thread.outcome[0] in ("cancelled", "ok")
     assert _carcosim_threads() == []
+
+
+def test_a_memory_observer_started_again_leaves_the_earlier_columns_as_they_were():
+    """Two runs through one MemoryObserver: the first run's columns are not overwritten by the second's rows."""
+    obs = MemoryObserver()
+    obs.start(("time", "a"))
+    rows = obs.reserve(4, 2)
+    rows[:] = 1.0
+    obs.record(rows)
+    first = obs.columns()
+    obs.start(("time", "a"))
+    obs.record(np.full((4, 2), 2.0))  # no reserve: copied into an array of its own
+    assert np.array_equal(first["a"], np.ones(4)) and np.array_equal(obs.columns()["a"], np.full(4, 2.0))

@@ -177,9 +177,7 @@ class MemoryObserver:
 
     def start(self, columns):
         self.names = tuple(columns)
-        if self._data.shape[1:] != (len(self.names),):
-            self._data = np.zeros((0, len(self.names)))
-        self._rows = 0
+        self._data, self._rows = np.zeros((0, len(self.names))), 0  # a new array: earlier columns stay as they were
 
     def reserve(self, rows: int, width: int) -> np.ndarray:
         """The (rows, width) array an execution may record into, block after block (each block then passed to
