@@ -328,8 +328,10 @@ def native_sweeps(native_ssp, repeats=1):
     loop of 5 paper-ismc runs, no results.csv), so that every ratio compares figures taken side by side: the
     ratios are the medians of the repeats' ratios. Returns ``(table, ratios)``: per executor the repeat of median
     steady throughput; the ratios and the median limit."""
+    from carcosim._malloc import keep_freed_memory
     from carcosim.sweep import load_spec, run_sweep
 
+    keep_freed_memory()  # as `carcosim sweep` does in its own process (1 worker) and in its workers
     spec = load_spec(ROOT / "sweeps" / "paper-robustness.toml")
     labels = ("local, 1 worker", "local, 2 workers", "Dask LocalCluster, 2 workers")
     runs: dict = {label: [] for label in labels}

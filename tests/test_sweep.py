@@ -249,3 +249,22 @@ def _as_json(summary) -> str:
     import json
 
     return json.dumps(summary, sort_keys=True)
+
+
+def test_a_sweep_worker_keeps_the_memory_its_runs_free():
+    """The setting a sweep's workers make (carcosim._malloc): on glibc it is taken, and a block as large as a
+    run's rows, freed and allocated again, no longer faults its pages in again (a fresh mapping would)."""
+    code = ("import resource, numpy as np\n"
+            "from carcosim._malloc import keep_freed_memory\n"
+            "ok = keep_freed_memory()\n"
+            "a = np.ones(20001 * 21); del a\n"
+            "f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+            "for _ in range(20):\n"
+            "    a = np.ones(20001 * 21); del a\n"
+            "print(ok, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)\n")
+    taken, faults = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                   check=True).stdout.split()
+    untouched = subprocess.run([sys.executable, "-c", code.replace("ok = keep_freed_memory()", "ok = 'default'")],
+                               capture_output=True, text=True, check=True).stdout.split()
+    assert taken == "True"  # this machine's C library is glibc, as CI's
+    assert int(faults) < 100 < int(untouched[1])  # 20 x 821 pages fault in again without it

@@ -13,6 +13,7 @@ from __future__ import annotations
 import signal
 import tempfile
 
+from .._malloc import keep_freed_memory
 from ..interrupts import set_up_child
 
 __all__ = ["dask_setup"]
@@ -22,3 +23,4 @@ def dask_setup(worker) -> None:
     """Called by Dask in each worker process as it starts."""
     tempfile.tempdir = worker.local_directory
     set_up_child({signal.SIGINT: signal.SIG_IGN}, parent=None)  # Dask's nanny watches over its workers
+    keep_freed_memory()  # run after run: freed rows are reused, not faulted in again

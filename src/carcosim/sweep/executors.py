@@ -12,6 +12,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
+from .._malloc import keep_freed_memory
 from .._private import kill_pool_workers, release_scheduler_workdir
 from ..errors import SweepError, WorkerDied
 from ..interrupts import HeldInterrupt, multiprocessing_parent, set_up_child, starting_children
@@ -76,6 +77,7 @@ def _worker_init(scratch):
     its parent (SIGKILL or SIGTERM of the parent no longer leaves workers running)."""
     set_up_child({signal.SIGINT: signal.SIG_IGN}, parent=multiprocessing_parent())
     tempfile.tempdir = scratch
+    keep_freed_memory()  # run after run: freed rows are reused, not faulted in again
 
 
 MAX_BATCH = 16  # runs per Dask task at most
