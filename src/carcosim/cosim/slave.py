@@ -9,7 +9,6 @@ import ctypes
 import hashlib
 import itertools
 import math
-import os
 import shutil
 import tempfile
 import time as _time
@@ -18,6 +17,7 @@ from pathlib import Path
 
 from .._private import format_fmi2_messages
 from ..io.archives import extract_archive
+from ..io.atomic import file_stamp
 from ..errors import OverrideError, SimulationError, SspError
 from ..fmu import binary_path, guard_pythonfmu_exit
 from .kernel import GET, SET, STEP
@@ -34,14 +34,13 @@ _DESCRIPTIONS: dict = {}  # sha-256 of an .fmu -> its parsed model description (
 _WRAPPERS: dict = {}  # (sha-256 of an .fmu, instance name, FMI version) -> [fmpy wrappers and functions, free]
 
 
-_DIGESTS: dict = {}  # (path, device, inode, size, mtime) of an .fmu -> its sha-256
+_DIGESTS: dict = {}  # (path, file_stamp) of an .fmu -> its sha-256
 
 
 def _digest(fmu_path) -> str:
     """The sha-256 of an .fmu, computed once per file identity (a sweep's runs load the same files)."""
     with open(fmu_path, "rb") as f:
-        st = os.fstat(f.fileno())
-        identity = (str(fmu_path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+        identity = (str(fmu_path), file_stamp(f.fileno()))
         digest = _DIGESTS.get(identity)
         if digest is None:
             digest = _DIGESTS[identity] = hashlib.file_digest(f, "sha256").hexdigest()

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["atomic_file", "private_temp", "publish", "write_text_atomic", "save_figure"]
+__all__ = ["atomic_file", "private_temp", "publish", "write_text_atomic", "save_figure", "file_stamp"]
 
 
 def _default_mode() -> int:
@@ -126,3 +126,23 @@ def save_figure(fig, path, **savefig_args) -> None:
     path = Path(path)
     with atomic_file(path, "wb") as f:
         fig.savefig(f, format=path.suffix.lstrip(".") or "png", **savefig_args)
+
+
+def file_stamp(file) -> str:
+    """What identifies a file's content cheaply, for the caches of what was read from it (a sweep's summary of
+    runs.csv, a System read from an .ssp, an FMU's digest): its size, modification and change times (ns), inode and
+    device. A file rewritten here is renamed into place (a new inode), appended to (a new size and time) or
+    touched, so a changed file has another stamp; a hash of 100 000 rows would cost a tenth of a second or more.
+
+    Parameters
+    ----------
+    file : path or int
+        The file, or a descriptor of it open.
+
+    Returns
+    -------
+    str
+        ``"size:mtime_ns:inode:device:ctime_ns"``.
+    """
+    st = os.stat(file)
+    return f"{st.st_size}:{st.st_mtime_ns}:{st.st_ino}:{st.st_dev}:{st.st_ctime_ns}"

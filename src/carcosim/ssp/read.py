@@ -12,6 +12,7 @@ from xml.etree import ElementTree as ET
 
 from ..interrupts import HeldInterrupt
 from ..io.archives import MAX_XML_BYTES, copy_member, open_archive, read_member
+from ..io.atomic import file_stamp
 from ..io.bounded import read_bounded
 from ..core.params import InvalidParameter, check_parameter
 from ..errors import SspError
@@ -361,8 +362,9 @@ def check_system(ssp_path) -> None:
     SspError
         As :func:`read_system`, or a system that is not carcosim's.
 
-    A file checked once is not read again in the same process while its identity (device, inode, size, time of
-    last change) stays the same: the CLI checks before it says anything, the sweep or study again as it starts.
+    A file checked once is not read again in the same process while its identity
+    (:func:`~carcosim.io.atomic.file_stamp`) stays the same: the CLI checks before it says anything, the sweep or
+    study again as it starts.
     """
     identity = _identity(ssp_path)
     if identity is not None and identity in _CHECKED:
@@ -382,7 +384,7 @@ _CHECKED: set = set()  # identities of the .ssp files check_system passed in thi
 
 def _identity(path) -> tuple | None:
     try:
-        st = os.stat(path)
+        stamp = file_stamp(path)
     except OSError:
         return None  # read_system says why
-    return (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    return os.path.realpath(path), stamp

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import SweepError
-from ..io.atomic import atomic_file, write_text_atomic
+from ..io.atomic import atomic_file, file_stamp, write_text_atomic
 from ..io.bounded import MAX_TABLE_BYTES, read_bounded
 from .spec import RUNS_FILE
 
@@ -61,21 +61,13 @@ _STATUSES = frozenset(("ok", "failed", "diverged", b"ok", b"failed", b"diverged"
 _CHUNK_BYTES = 4 << 20  # runs.csv is resumed this much at a time
 
 
-def file_stamp(path) -> str:
-    """What identifies a file's content cheaply: its size, modification time (ns) and inode. runs.csv is written
-    only by carcosim, under its folder's lock, each time through an append or an atomic rename, so a changed file
-    has another stamp (a hash of 100 000 rows would cost a tenth of a second or more)."""
-    st = os.stat(path)
-    return f"{st.st_size}:{st.st_mtime_ns}:{st.st_ino}"
-
-
 class RowLog:
     """runs.csv, appended one whole line per ``write``; on open, resumes what an earlier (killed) run wrote.
 
     ``done`` maps each finished run to where its line lies in the file (a byte range: a resumed sweep keeps no
     row in memory), from which :meth:`rewrite_in_order` writes the file in run order without formatting anything
     again, and nothing at all when the file already is in that order. ``digest`` identifies the file as read
-    (:func:`file_stamp`), while nothing has been written or rewritten since (None after)."""
+    (:func:`~carcosim.io.atomic.file_stamp`), while nothing has been written or rewritten since (None after)."""
 
     def __init__(self, out_dir: Path, columns: tuple):
         self.path = out_dir / RUNS_FILE

@@ -13,7 +13,8 @@ from ..io.atomic import save_figure, write_text_atomic
 from ..errors import SweepError
 from ..io.bounded import read_json
 from ..io.results import write_json_atomic
-from .runlog import file_stamp, read_rows
+from ..io.atomic import file_stamp
+from .runlog import read_rows
 from .spec import RUNS_FILE, SUMMARY_METRICS, SweepSpec
 
 
@@ -78,7 +79,7 @@ SUMMARY_FILES = ("summary.md", "boxplots.png", "scatter.png")
 
 def summary_if_current(out_dir, digest: str | None) -> dict | None:
     """The summary already in ``out_dir`` when it was made from runs.csv as it is (its stamp ``digest``,
-    :func:`~carcosim.sweep.runlog.file_stamp`) and its files are all there, else None: a resumed sweep with no
+    :func:`~carcosim.io.atomic.file_stamp`) and its files are all there, else None: a resumed sweep with no
     new row does not summarize 100 000 rows again.
 
     Parameters
