@@ -282,10 +282,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from ._malloc import keep_freed_memory
     from .analysis.study import run_study
-
-    keep_freed_memory()  # its runs co-simulate in this process, one after the other
 
     ssp = _default_ssp(args)
     out = Path(args.out)
@@ -302,12 +299,10 @@ def _print_study(result: dict, out: Path) -> None:
 
 
 def cmd_demo(args) -> int:
-    from ._malloc import keep_freed_memory
     from .demo import run_demo
     from .io.lock import output_lock
     from .system import build_system
 
-    keep_freed_memory()  # the study's and the sweep's runs co-simulate in this process, one after the other
     build = Path(args.build)
     ssp = _system_ssp(build, args.native)
     native_ssp = _system_ssp(build, True)  # the study's many runs go through the native FMUs
@@ -345,11 +340,8 @@ def _workers(text: str) -> int:
 
 def _sweep(spec, ssp, out, workers, scheduler=None, dask_local=False, quiet=False):
     """Run a sweep, saying where it runs and writes, and how it went; returns the SweepResult."""
-    from ._malloc import keep_freed_memory
     from .ssp import check_system
     from .sweep import run_sweep
-
-    keep_freed_memory()  # one worker: the runs co-simulate in this process, one after the other
 
     check_system(ssp)  # before saying anything of the sweep: a broken or foreign .ssp is refused first
     where = (f"Dask scheduler {scheduler}" if scheduler else
@@ -564,10 +556,17 @@ def _shortened(message: str) -> str:
     return message if len(message) <= _MAX_MESSAGE else message[:_MAX_MESSAGE] + f"... ({len(message)} characters)"
 
 
+_MANY_RUNS = ("sweep", "study", "demo")  # the commands that co-simulate run after run in their own process
+
+
 def _main(argv) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     debug = args.debug or os.environ.get("CARCOSIM_DEBUG") == "1"
+    if args.command in _MANY_RUNS:  # (a sweep of one worker, the study, the demo): freed rows serve the next run
+        from ._malloc import keep_freed_memory
+
+        keep_freed_memory()
     try:
         return args.func(args)
     except CarcosimError as e:
