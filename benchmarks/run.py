@@ -504,16 +504,24 @@ def native_lines(times, calls, sweep) -> list:
     return lines
 
 
+def native_run_ratios(f: dict) -> dict:
+    """The ratios of the targets around one native run, by their TARGETS names, from ``f`` (figures.json's keys):
+    the table of results.md and the README's paragraph both take them from here."""
+    return {"c_reference_speedup": f["ref_py_s"] / f["ref_c_s"],
+            "whole_native_vs_libcosim": f["whole_native_s"] / f["whole_libcosim_native_s"],
+            "whole_native_vs_floor": f["whole_native_s"] / (f["import_floor_s"] + f["native_csv_s"])}
+
+
 def around_run_figures(f: dict) -> list:
     """(figure, measured, op, target, unit) of the work around a native run, from ``f`` (figures.json's keys)."""
+    r = native_run_ratios(f)
     rows = [("monolithic reference: Python / C (the same bits: "
-             f"{'yes' if f['ref_same'] else '**no**'})", f["ref_py_s"] / f["ref_c_s"], ">=",
+             f"{'yes' if f['ref_same'] else '**no**'})", r["c_reference_speedup"], ">=",
              TARGETS["c_reference_speedup"], "x"),
             ("carcosim run --native (whole process) / libcosim's whole process, native .ssp",
-             f["whole_native_s"] / f["whole_libcosim_native_s"], "<=", TARGETS["whole_native_vs_libcosim"], "x"),
+             r["whole_native_vs_libcosim"], "<=", TARGETS["whole_native_vs_libcosim"], "x"),
             ("carcosim run --native (whole process) / (Python importing numpy and fmpy + its step loop writing "
-             "results.csv)", f["whole_native_s"] / (f["import_floor_s"] + f["native_csv_s"]), "<=",
-             TARGETS["whole_native_vs_floor"], "x")]
+             "results.csv)", r["whole_native_vs_floor"], "<=", TARGETS["whole_native_vs_floor"], "x")]
     if f.get("sweep_local1") is not None:  # medians of ratios measured side by side (native_sweeps)
         rows += [("sweep, every run referenced, 1 worker, steady runs/s / (1 / one run's step loop)",
                   f["sweep_vs_limit_1"], ">=", TARGETS["sweep_vs_limit"], "x"),
@@ -615,19 +623,18 @@ def readme_block(f: dict) -> str:
         f"{f['whole_s'] / f['csv_s']:.1f}x its own step loop writing results.csv (target {t['whole_vs_loop']:g}x: "
         f"{met(f['whole_s'] / f['csv_s'], t['whole_vs_loop'])}). A Python that only imports numpy and fmpy takes "
         f"{f['import_floor_s']:.2f} s.")
-    floor = f["import_floor_s"] + f["native_csv_s"]
+    r = native_run_ratios(f)
     paragraphs.append(
         f"Around a native run: the monolithic reference of the check `agrees_with_reference` is computed in C "
         f"from the native FMUs' own equations, in {ms(f['ref_c_s'])} against {f['ref_py_s']:.2f} s in Python, "
-        f"with the same bits ({f['ref_py_s'] / f['ref_c_s']:.0f}x; target {t['c_reference_speedup']:g}x: "
-        f"{met(f['ref_py_s'] / f['ref_c_s'], t['c_reference_speedup'], '>=')}). `carcosim run paper-ismc "
-        f"--native` takes {f['whole_native_s']:.2f} s, {f['whole_native_s'] / f['whole_libcosim_native_s']:.2f}x "
+        f"with the same bits ({r['c_reference_speedup']:.0f}x; target {t['c_reference_speedup']:g}x: "
+        f"{met(r['c_reference_speedup'], t['c_reference_speedup'], '>=')}). `carcosim run paper-ismc "
+        f"--native` takes {f['whole_native_s']:.2f} s, {r['whole_native_vs_libcosim']:.2f}x "
         f"libcosim's process on the same native .ssp ({f['whole_libcosim_native_s']:.2f} s; target "
-        f"{t['whole_native_vs_libcosim']:g}x: "
-        f"{met(f['whole_native_s'] / f['whole_libcosim_native_s'], t['whole_native_vs_libcosim'])}) and "
-        f"{f['whole_native_s'] / floor:.2f}x the import floor plus its own step loop writing results.csv "
+        f"{t['whole_native_vs_libcosim']:g}x: {met(r['whole_native_vs_libcosim'], t['whole_native_vs_libcosim'])}) "
+        f"and {r['whole_native_vs_floor']:.2f}x the import floor plus its own step loop writing results.csv "
         f"({ms(f['native_csv_s'])}; target {t['whole_native_vs_floor']:g}x: "
-        f"{met(f['whole_native_s'] / floor, t['whole_native_vs_floor'])}).")
+        f"{met(r['whole_native_vs_floor'], t['whole_native_vs_floor'])}).")
     if f.get("sweep_local1") is not None:
         r1, r2, rd = f["sweep_vs_limit_1"], f["sweep_vs_limit_2"], f["dask_vs_local"]
         paragraphs.append(
