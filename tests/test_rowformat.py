@@ -90,3 +90,25 @@ def test_the_writer_gives_the_same_bytes_with_and_without_the_kernel(monkeypatch
     monkeypatch.setattr(kernel, "_KERNEL", [None, "disabled by the test"])
     assert bytes(format_rows(block)) == with_kernel == _expected(block.ravel(), 21)
 
+
+
+@pytest.mark.parametrize("cols", [2, 21, 300])
+def test_columns_that_repeat_an_earlier_one_in_some_rows_are_written_as_repr(standalone, cols):
+    """The formatter copies the text of an earlier column that holds the same bits (a connected output and input):
+    every mix of rows where a column repeats another, repeats a different one, or differs, in front of and beyond
+    the columns it tracks (256), with zeros of both signs and NaNs of other bits; the first row all zeros."""
+    rng = np.random.default_rng(cols)
+    rows = 1500
+    values = _doubles(2 * rows * cols, seed=5)[: rows * cols].reshape(rows, cols)
+    values[rng.random(values.shape) < 0.05] = 0.0
+    values[rng.random(values.shape) < 0.05] = -0.0
+    values.view(np.uint64)[rng.random(values.shape) < 0.02] = 0x7FF8_0000_0000_0001  # a NaN, not float('nan')
+    for c in range(1, cols):
+        twin = rng.integers(0, c)
+        repeats = rng.random(rows) < rng.choice([0.0, 0.5, 0.99, 1.0])
+        values[repeats, c] = values[repeats, twin]
+    values[0] = 0.0
+    block = np.ascontiguousarray(values)
+    want = _expected(block.ravel(), cols)
+    assert _call(standalone, block) == want
+    assert bytes(kernel.load().format_rows(block)) == want
