@@ -82,6 +82,27 @@ def test_every_command_describes_itself_in_its_help(tmp_path, command):
     assert "Exit status:" in proc.stdout
 
 
+@pytest.mark.parametrize("command", ["build", "validate", "reference", "run", "check", "plot", "sweep", "study",
+                                     "demo"])
+def test_a_command_parser_built_alone_parses_helps_and_errs_as_the_whole_one(command, capsys):
+    """main builds the parser of the one command its line starts with: the same help, defaults and errors."""
+    import contextlib
+
+    from carcosim.cli import build_parser
+
+    def outcome(parser, words):
+        with contextlib.suppress(SystemExit):
+            parsed = vars(parser.parse_args(words))
+            return {k: v for k, v in parsed.items() if k != "func"}, parsed["func"].__name__
+        return capsys.readouterr()
+
+    for words in ([command, "--help"], [command, "--no-such-option"], [command, "a", "b", "c", "d"], [command],
+                  [command, "x", "--out", "o", "--quiet"], [command, "--workers", "0", "x"]):
+        alone, whole = outcome(build_parser(only=command), words), outcome(build_parser(), words)
+        assert alone == whole, words
+    assert build_parser(only=command)._subparsers._group_actions[0].choices.keys() == {command}
+
+
 def _shipped_ssv():
     from pathlib import Path
 

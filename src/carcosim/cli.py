@@ -512,8 +512,16 @@ _COMMANDS: tuple = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser: the commands of :data:`_COMMANDS`, each ``--help`` opening with what it does."""
+_COMMAND_NAMES = frozenset(name for name, *_ in _COMMANDS)
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser: the commands of :data:`_COMMANDS`, each ``--help`` opening with what it does.
+
+    ``only``: the parser of that one command (what :func:`main` builds when the command comes first, as it
+    does in a user's command line: each command's arguments, help and errors are the same; building all ten
+    costs a run's start about 8 ms).
+    """
     p = argparse.ArgumentParser(
         prog="carcosim",
         description="Co-simulate a car-like robot under flatness-based integral sliding mode control: build and "
@@ -525,6 +533,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="show the traceback behind an error message (also: CARCOSIM_DEBUG=1)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, line, add_args, func, extra in _COMMANDS:
+        if only is not None and name != only:
+            continue
         settings = {"description": line[:1].upper() + line[1:] + ".", "epilog": _EXIT_STATUS, **extra}
         sp = sub.add_parser(name, help=line, **settings)
         add_args(sp)
@@ -560,7 +570,9 @@ _MANY_RUNS = ("sweep", "study", "demo")  # the commands that co-simulate run aft
 
 
 def _main(argv) -> int:
-    parser = build_parser()
+    words = sys.argv[1:] if argv is None else argv
+    command = words[0] if words and words[0] in _COMMAND_NAMES else None  # else the whole parser says what's wrong
+    parser = build_parser(only=command)
     args = parser.parse_args(argv)
     debug = args.debug or os.environ.get("CARCOSIM_DEBUG") == "1"
     if args.command in _MANY_RUNS:  # (a sweep of one worker, the study, the demo): freed rows serve the next run
