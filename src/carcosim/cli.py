@@ -519,7 +519,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The argument parser: the commands of :data:`_COMMANDS`, each ``--help`` opening with what it does.
 
     ``only``: the parser of that one command (what :func:`main` builds when the command comes first, as it
-    does in a user's command line: each command's arguments, help and errors are the same; building all ten
+    does in a user's command line: each command's arguments, help and errors are the same; building all nine
     costs a run's start about 8 ms).
     """
     p = argparse.ArgumentParser(
