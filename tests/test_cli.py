@@ -1,5 +1,6 @@
 """The command line as a newcomer meets it: no surprises in its options, messages and exit statuses."""
 
+import os
 import subprocess
 import sys
 
@@ -127,3 +128,55 @@ def test_a_shipped_parameter_set_runs_through_carcosim_run(built, tmp_path):
     bare.write_text(ssv.read_text())
     proc = _cli("run", bare, "--ssp", built["ssp"], "--stop", "0.2", "--out", tmp_path / "o2", cwd=tmp_path)
     assert proc.returncode == 2 and "SET.INSTANCE.ssv" in proc.stderr, proc.stderr
+
+
+END_PROCESS = '''
+import atexit, ctypes, pathlib, sys, threading, time
+from carcosim import cli
+
+mode, mark = sys.argv[1], pathlib.Path(sys.argv[2])
+
+def command(argv):
+    atexit.register(mark.write_text, "atexit ran")
+    if mode == "thread":  # a thread still working when the command returns: the interpreter's exit waits for it
+        threading.Thread(target=lambda: (time.sleep(0.3), print("thread done", flush=True))).start()
+    ctypes.CDLL(None).printf(b"from C\\n")  # stdout is a pipe: the line waits in the C library's buffer
+    print("from Python")  # and this one in Python's
+    return 3
+
+cli._main = command
+sys.exit(cli.main())
+'''
+
+
+@pytest.mark.parametrize("mode", ["plain", "thread"])
+def test_the_command_line_ends_its_process_with_every_output_written(tmp_path, mode):
+    """cli.main ends the process without the interpreter's teardown: its atexit handlers have run, Python's and C's
+    buffered output reaches the pipe, the status is the command's; a thread still running is waited for."""
+    (tmp_path / "end.py").write_text(END_PROCESS)
+    mark = tmp_path / "mark"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # (which unbuffers C's stdout too)
+    proc = subprocess.run([sys.executable, str(tmp_path / "end.py"), mode, str(mark)], capture_output=True, text=True,
+                          timeout=120, env=env)
+    assert proc.returncode == 3, proc.stderr
+    assert sorted(proc.stdout.splitlines()) == sorted(["from C", "from Python"] + ["thread done"] * (mode == "thread"))
+    assert mark.read_text() == "atexit ran" and proc.stderr == ""
+
+
+def test_output_to_a_pipe_the_reader_closed_ends_with_status_141_and_no_message(tmp_path):
+    """'carcosim ... | head' whose reader left: the shell's status for it, 141, and not a word on stderr."""
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        proc = subprocess.run(CLI + ["reference", "nominal", "--stop", "0.05", "--out", str(tmp_path / "r")],
+                              stdout=write, stderr=subprocess.PIPE, text=True, timeout=120, cwd=tmp_path)
+    finally:
+        os.close(write)
+    assert proc.returncode == 141 and proc.stderr == ""
+
+
+def test_a_profiled_command_line_still_writes_its_profile(tmp_path):
+    prof = tmp_path / "run.prof"
+    proc = subprocess.run([sys.executable, "-m", "cProfile", "-o", str(prof), "-m", "carcosim.cli", "check",
+                           str(tmp_path / "nowhere")], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert "no such folder" in proc.stderr and prof.stat().st_size > 0

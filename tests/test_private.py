@@ -62,3 +62,27 @@ def test_fmpy_still_ships_the_logger_proxy_carcosim_formats_messages_with():
 
     proc = subprocess.run([sys.executable, "-c", PROXY], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+EXIT_HANDLERS = """
+import atexit, os
+from carcosim._private import run_exit_handlers
+
+ran = []
+atexit.register(ran.append, "first registered")
+atexit.register(ran.append, "last registered")
+run_exit_handlers()
+assert ran == ["last registered", "first registered"], ran
+run_exit_handlers()  # they ran once: unregistered
+assert len(ran) == 2, ran
+print("ok", flush=True)
+os._exit(0)
+"""
+
+
+def test_atexit_still_runs_its_handlers_on_request_where_the_command_line_ends_its_process():
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", EXIT_HANDLERS], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout == "ok\n", proc.stderr

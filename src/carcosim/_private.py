@@ -6,7 +6,7 @@ that changes one fails there, loudly, and not as a silent fallback somewhere in 
 
 from __future__ import annotations
 
-__all__ = ["kill_pool_workers", "release_scheduler_workdir", "format_fmi2_messages"]
+__all__ = ["kill_pool_workers", "release_scheduler_workdir", "format_fmi2_messages", "run_exit_handlers"]
 
 
 def kill_pool_workers(pool) -> None:
@@ -70,3 +70,14 @@ def format_fmi2_messages(callbacks) -> bool:
         return False
     addLoggerProxy(ctypes.byref(callbacks))
     return True
+
+
+def run_exit_handlers() -> None:
+    """Run the :mod:`atexit` handlers now, last registered first, as the interpreter's exit does, and unregister
+    them: for a process that then ends with ``os._exit`` (carcosim's command line, :func:`carcosim.cli.main`).
+    The atexit module runs them only from the interpreter's exit; CPython's ``atexit._run_exitfuncs`` is that
+    same call, kept for the interpreter's own tests and not documented.
+    """
+    import atexit
+
+    atexit._run_exitfuncs()

@@ -544,8 +544,49 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """The ``carcosim`` command. Exit status: 0 done, 1 a failed simulation or check, 2 bad input, 130 Ctrl-C,
-    143 SIGTERM. Set ``CARCOSIM_DEBUG=1`` to see the traceback behind an error. Signals: carcosim.interrupts."""
-    return run_command(functools.partial(_main, argv), process_exits=argv is None, say_stopped=_say_stopped)
+    143 SIGTERM. Set ``CARCOSIM_DEBUG=1`` to see the traceback behind an error. Signals: carcosim.interrupts.
+
+    Without ``argv`` (the process's own command line) the process ends here (:func:`_end_process`); with it (a
+    caller's Python), the status is returned."""
+    status = run_command(functools.partial(_main, argv), process_exits=argv is None, say_stopped=_say_stopped)
+    if argv is None:
+        _end_process(status)
+    return status
+
+
+def _end_process(status: int) -> None:
+    """End the process with ``status`` once all that a normal exit does for what the command leaves is done: the
+    atexit handlers have run (the FMUs' and the sweep's temporary folders removed, pythonfmu's interpreters
+    finalized, multiprocessing's and logging's own clean-up), and Python's and the C library's buffered output is
+    flushed. What that skips is the interpreter's teardown: every module's objects freed one by one, then the
+    loaded libraries' destructors (numpy's, OpenBLAS's threads, the FMUs'; an FMU releases what it holds in
+    fmi2FreeInstance, FMI 2.0 2.1.5), 70 to 150 ms measured of a 0.5 s `carcosim run --native`.
+
+    Returns (a normal exit follows) where that would change what happens: on Windows, whose C runtimes an FMU
+    may not share; while a thread other than the main one runs (the interpreter's exit waits for it); under a
+    profiler, a tracer or a debugger, which writes its findings after the command returns.
+    """
+    import threading
+
+    if os.name != "posix" or sys.getprofile() is not None or sys.gettrace() is not None:
+        return
+    if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
+        return
+    from ._private import run_exit_handlers
+
+    run_exit_handlers()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            if stream is not None and not stream.closed:
+                stream.flush()
+        except BrokenPipeError:  # the reader left ('carcosim ... | head'), as _main says it
+            status = status or 141
+        except (OSError, ValueError):  # as the interpreter's exit: status 120 when the output could not be written
+            status = status or 120
+    import ctypes
+
+    ctypes.CDLL(None).fflush(None)  # an FMU's printf to a pipe or a file, still in the C library's buffer
+    os._exit(status)
 
 
 def _say_stopped(signum: int) -> None:
