@@ -795,15 +795,16 @@ def main(argv=None):
         target("carcosim run (whole process) / libcosim's whole process", min(whole) / min(lib),
                TARGETS["whole_vs_libcosim"])
         lines += ["", "| figure | measured | target | |", "|---|---|---|---|"] + checks
-    lines += ["", "`carcosim run` writes results.csv (the shortest round-trip repr of every value, formatted inside "
-              "its step loop by the C kernel), metrics.json and checks.json; the monolithic reference of its check "
-              "`agrees_with_reference` is computed in C after it (in a second process while it co-simulates when the C "
-              "kernel is not built). The libcosim process "
-              "writes nothing. Outside its step loop a run pays the interpreter's start, the imports (numpy, fmpy: "
-              "the last row of the table above is that floor alone), reading the .ssp, instantiating the FMUs and "
-              "the interpreter's exit. carcosim's modules are byte-compiled before these processes run, as an "
-              "installed wheel has them (with PYTHONDONTWRITEBYTECODE set, an editable install compiles them at "
-              "every start)."]
+    lines += ["", "`carcosim run` writes results.csv (the shortest round-trip repr of every value, formatted by the "
+              "C kernel on two threads while the FMUs step), metrics.json and checks.json; the monolithic reference "
+              "of its check `agrees_with_reference` is computed in C on a thread of its own while the FMUs step (in "
+              "Python, in a second process, when the C kernel is not built). The libcosim process writes nothing. "
+              "Outside its step loop a run pays the interpreter's start, the imports (numpy, fmpy: the last row of "
+              "the table above is that floor alone), reading the .ssp and instantiating the FMUs. The command line "
+              "ends its process once its files are written, its atexit handlers have run and its output is flushed, "
+              "without the interpreter's teardown, which the other processes here pay (the floor's included). "
+              "carcosim's modules are byte-compiled before these processes run, as an installed wheel has them "
+              "(with PYTHONDONTWRITEBYTECODE set, an editable install compiles them at every start)."]
     if formatting:
         lines += ["", f"Formatting paper-ismc's rows for results.csv ({fmt_shape[0]} x {fmt_shape[1]} values, best of "
                   f"{args.repeats}): " + ", ".join(f"{k} {v:.0f} ns per value" for k, v in formatting.items())
