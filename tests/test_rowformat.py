@@ -91,7 +91,6 @@ def test_the_writer_gives_the_same_bytes_with_and_without_the_kernel(monkeypatch
     assert bytes(format_rows(block)) == with_kernel == _expected(block.ravel(), 21)
 
 
-
 @pytest.mark.parametrize("cols", [2, 21, 300])
 def test_columns_that_repeat_an_earlier_one_in_some_rows_are_written_as_repr(standalone, cols):
     """The formatter copies the text of an earlier column that holds the same bits (a connected output and input):
