@@ -15,7 +15,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["atomic_file", "private_temp", "publish", "write_text_atomic", "save_figure", "file_stamp"]
+__all__ = ["atomic_file", "private_temp", "publish", "write_text_atomic", "save_figure", "file_stamp",
+           "file_identity"]
 
 
 def _default_mode() -> int:
@@ -146,3 +147,10 @@ def file_stamp(file) -> str:
     """
     st = os.stat(file)
     return f"{st.st_size}:{st.st_mtime_ns}:{st.st_ino}:{st.st_dev}:{st.st_ctime_ns}"
+
+
+def file_identity(path) -> tuple:
+    """``(real path, file_stamp)``: the key of a cache of what was read from the file at ``path`` in this process
+    (a System read from an .ssp, an .ssp checked), the same file however it is named; raises OSError as
+    :func:`os.stat` does."""
+    return os.path.realpath(path), file_stamp(path)

@@ -3,7 +3,6 @@ experiment, connector types, bindings), with the archive limits of :mod:`carcosi
 
 from __future__ import annotations
 
-import os
 import re
 import tempfile
 from dataclasses import dataclass, field
@@ -12,7 +11,7 @@ from xml.etree import ElementTree as ET
 
 from ..interrupts import HeldInterrupt
 from ..io.archives import MAX_XML_BYTES, copy_member, open_archive, read_member
-from ..io.atomic import file_stamp
+from ..io.atomic import file_identity
 from ..io.bounded import read_bounded
 from ..core.params import InvalidParameter, check_parameter
 from ..errors import SspError
@@ -363,7 +362,7 @@ def check_system(ssp_path) -> None:
         As :func:`read_system`, or a system that is not carcosim's.
 
     A file checked once is not read again in the same process while its identity
-    (:func:`~carcosim.io.atomic.file_stamp`) stays the same: the CLI checks before it says anything, the sweep or
+    (:func:`~carcosim.io.atomic.file_identity`) stays the same: the CLI checks before it says anything, the sweep or
     study again as it starts.
     """
     identity = _identity(ssp_path)
@@ -384,7 +383,6 @@ _CHECKED: set = set()  # identities of the .ssp files check_system passed in thi
 
 def _identity(path) -> tuple | None:
     try:
-        stamp = file_stamp(path)
+        return file_identity(path)
     except OSError:
         return None  # read_system says why
-    return os.path.realpath(path), stamp

@@ -46,10 +46,10 @@ def _ssp_file(ssp_path, ssp_bytes):
 def _system(ssp_file: Path):
     """The :class:`~carcosim.ssp.System` of ``ssp_file``, read (checked, its FMUs extracted) once per process and
     the file's identity (a changed file is read again), closed at exit: a sweep's runs share it."""
-    from ..io.atomic import file_stamp
+    from ..io.atomic import file_identity
     from ..ssp import read_system
 
-    key = (str(ssp_file.resolve()), file_stamp(ssp_file))
+    key = file_identity(ssp_file)
     system = _SYSTEMS.get(key)
     if system is None:
         system = read_system(ssp_file)

@@ -9,11 +9,10 @@ import numpy as np
 
 from ..interrupts import import_held, pyplot
 from ..analysis import METRIC_UNITS, summary_markdown
-from ..io.atomic import save_figure, write_text_atomic
+from ..io.atomic import file_stamp, save_figure, write_text_atomic
 from ..errors import SweepError
 from ..io.bounded import read_json
 from ..io.results import write_json_atomic
-from ..io.atomic import file_stamp
 from .runlog import read_rows
 from .spec import RUNS_FILE, SUMMARY_METRICS, SweepSpec
 
