@@ -5,6 +5,8 @@ import ast
 import sys
 from pathlib import Path
 
+import pytest
+
 SRC = Path(__file__).resolve().parent.parent / "src" / "carcosim"
 
 
@@ -136,17 +138,23 @@ def test_the_lazy_packages_export_what_they_declare():
             raise AssertionError(f"{package}.no_such_name resolved")
 
 
-def test_a_run_imports_neither_the_builder_nor_the_report(built, tmp_path):
+@pytest.mark.parametrize("flavour", ["python", "native"])
+def test_a_run_imports_neither_the_builder_nor_the_report(built, tmp_path, flavour):
     """`carcosim run` loads what a run needs (start-up time): not the FMU builder, the native builder, the report,
-    the plots, the TOML parser, matplotlib or scipy."""
+    the plots, the TOML parser, matplotlib or scipy; for the native FMUs (--native) neither, nor the traceback module
+    (the pythonfmu FMUs' own Python imports it)."""
     import subprocess
 
+    unwanted = ["carcosim.fmu.build", "carcosim.fmu.native", "carcosim.analysis.report", "carcosim.analysis.plots",
+                "tomllib", "matplotlib", "scipy"]
+    if flavour == "python":
+        where = ["--ssp", str(built["ssp"])]
+    else:
+        where = ["--native", "--build", str(Path(built["ssp"]).parent)]
+        unwanted.append("traceback")
     code = ("import sys; from carcosim.cli import main; "
-            f"status = main(['run', 'nominal', '--stop', '0.01', '--ssp', {str(built['ssp'])!r}, '--out', "
-            f"{str(tmp_path)!r}, '--quiet']); "
-            "print(status, ' '.join(m for m in ('carcosim.fmu.build', 'carcosim.fmu.native', "
-            "'carcosim.analysis.report', 'carcosim.analysis.plots', 'tomllib', 'matplotlib', 'scipy') "
-            "if m in sys.modules))")
+            f"status = main(['run', 'nominal', '--stop', '0.01', *{where!r}, '--out', {str(tmp_path)!r}, '--quiet']); "
+            f"print(status, ' '.join(m for m in {unwanted!r} if m in sys.modules))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "0"

@@ -13,7 +13,6 @@ import os
 import re
 import signal
 import sys
-import traceback
 from pathlib import Path
 
 from . import __version__
@@ -212,7 +211,7 @@ def _system_ssp(build: Path, native: bool, fmi3: bool = False) -> Path:
     name = f"{SYSTEM_NAME}.ssp"
     if not native:
         return build / name
-    from .fmu.native import FMI3_FOLDER, NATIVE_FOLDER  # lazy: not needed to run the pythonfmu FMUs
+    from .fmu import FMI3_FOLDER, NATIVE_FOLDER  # not .fmu.native: a run needs the names, not the native builder
 
     return build / NATIVE_FOLDER / FMI3_FOLDER / name if fmi3 else build / NATIVE_FOLDER / name
 
@@ -610,6 +609,13 @@ def _shortened(message: str) -> str:
 _MANY_RUNS = ("sweep", "study", "demo")  # the commands that co-simulate run after run in their own process
 
 
+def _print_traceback() -> None:
+    """The traceback of the exception being handled (--debug)."""
+    import traceback  # lazy: start-up time
+
+    traceback.print_exc()
+
+
 def _main(argv) -> int:
     words = sys.argv[1:] if argv is None else argv
     command = words[0] if words and words[0] in _COMMAND_NAMES else None  # else the whole parser says what's wrong
@@ -624,7 +630,7 @@ def _main(argv) -> int:
         return args.func(args)
     except CarcosimError as e:
         if debug:  # the traceback too, and the same exit status as without it
-            traceback.print_exc()
+            _print_traceback()
         print(f"carcosim: error: {_shortened(str(e))}", file=sys.stderr)
         return 1 if isinstance(e, SimulationError) else 2
     except BrokenPipeError:  # 'carcosim ... | head': the reader left; say nothing more, as a shell tool does
@@ -635,7 +641,7 @@ def _main(argv) -> int:
         return 141
     except OSError as e:  # an output folder that is a file, unwritable, a full disk: the environment, not a defect
         if debug:
-            traceback.print_exc()
+            _print_traceback()
         where = f"{e.filename}: " if e.filename else ""
         print(f"carcosim: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2

@@ -23,6 +23,10 @@ from typing import TYPE_CHECKING
 
 from .._lazy import lazy_exports
 
+NATIVE_FOLDER = "native"  # build/native/: the native FMUs and their .ssp
+FMI3_FOLDER = "fmi3"  # build/native/fmi3/: the FMI 3.0 FMUs and their .ssp (here, not in .native: a run needs the
+# names, not the native builder)
+
 _EXPORTS = {
     "build": ("build_fmu", "build_fmus"),
     "library": ("binary_path", "guard_pythonfmu_exit"),
@@ -32,7 +36,8 @@ _EXPORTS = {
 }
 # imported on first use: a run loads the FMUs' specs and library, not the builder (pythonfmu, the compiler)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
-__all__ = ["FmuSpec", "FMUS", "build_fmu", "build_fmus", "stage_sources", "validate_fmu", "find_fmu_src", "UNITS",
+__all__ = ["NATIVE_FOLDER", "FMI3_FOLDER",
+           "FmuSpec", "FMUS", "build_fmu", "build_fmus", "stage_sources", "validate_fmu", "find_fmu_src", "UNITS",
            "guard_pythonfmu_exit", "binary_path", "compile_python_runtime", "binary_requirements", "PythonRuntime"]
 
 if TYPE_CHECKING:

@@ -24,6 +24,7 @@ from xml.etree import ElementTree as ET
 from .. import __version__
 from ..errors import CarcosimError
 from .cparams import params_header, params_of_source
+from . import FMI3_FOLDER, NATIVE_FOLDER
 from .build import GUID_PLACEHOLDER, fmu_guid, readme_html, write_fmu_archive
 from .runtime import binary_requirements, c_compiler, fmi3_headers, fmi_headers
 from .specs import FMUS, FmuSpec, find_fmu_src
@@ -33,11 +34,9 @@ __all__ = ["NATIVE_FOLDER", "FMI3_FOLDER", "SOURCE_FILES", "SOURCE_FILES_FMI3", 
            "cross_compile", "variables_header", "native_sources", "compile_native", "guid_header",
            "build_native_fmu", "build_native_fmus", "COMPILE_FLAGS"]
 
-NATIVE_FOLDER = "native"  # build/native/: the native FMUs and their .ssp
 SOURCE_FILES = ("carcosim_core.c", "fmi2_native.c", "model.c")  # compiled, in this order (<SourceFiles>)
 # the FMI 3.0 FMU: fmi3_native.c includes fmi2_native.c (the FMI 2.0 layer, internal there) under the FMI 3.0 calls
 SOURCE_FILES_FMI3 = ("carcosim_core.c", "fmi3_native.c", "model.c")
-FMI3_FOLDER = "fmi3"  # build/native/fmi3/: the FMI 3.0 FMUs and their .ssp
 # -ffp-contract=off: no fused multiply-add (Python rounds a * b + c twice); -fvisibility=hidden: only fmi2* exported
 COMPILE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra",
                  "-Werror")
