@@ -130,6 +130,13 @@ class Execution:
         for src, sc, dst, dc in system.connections:
             a, b = by_name[src], by_name[dst]
             links.append((a, a.out_names.index(sc), b, b.in_names.index(dc)))
+        # an input no connection drives is set every step all the same (one plan for every input), to the value it
+        # started with: its declared start or the value given to it, never a 0 of the row's
+        driven = {(b.name, j) for _a, _i, b, j in links}
+        for s in self.slaves:
+            for j, name in enumerate(s.in_names):
+                if (s.name, j) not in driven:
+                    s.in_val[j] = s.input_start(name)
         return row, columns, links
 
     def _initialize(self, order, incoming, start, stop):

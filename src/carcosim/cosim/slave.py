@@ -177,6 +177,7 @@ class Slave:
         if self.md.coSimulation is None:
             raise SspError(f"component {name!r}: {fmu_path.name} is not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
+        self._inputs_set: dict[str, float] = {}  # inputs given a value by set_parameters
         self.fmi3 = str(self.md.fmiVersion).startswith("3")
         self.fmi_version = 3 if self.fmi3 else 2
         self.calls = CALLS3 if self.fmi3 else CALLS
@@ -320,6 +321,19 @@ class Slave:
         for (call, fn), (vrs, vals), convert in zip(calls, (reals, ints, bools), (float, int, bool), strict=True):
             if vrs:
                 self.call(call, fn, vrs, [convert(x) for x in vals])
+        self._inputs_set.update((n, float(x)) for n, x in values.items() if self.variables[n].causality == "input")
+
+    def input_start(self, name: str) -> float:
+        """The value an exchanged Real input holds before the master sets it: the one :meth:`set_parameters` gave
+        it, else its declared start, else 0. An input that no connection drives keeps this value for the whole
+        run, as the FMU holds it when nothing sets it."""
+        if name in self._inputs_set:
+            return self._inputs_set[name]
+        start = getattr(self.variables.get(name), "start", None)
+        try:
+            return float(start) if start is not None else 0.0
+        except ValueError:  # not a Real's start (the connector's type is checked where the .ssp is read)
+            return 0.0
 
     def enter_initialization(self, start: float, stop: float):
         self.time = start

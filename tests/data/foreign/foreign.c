@@ -8,6 +8,9 @@
  *   -DEAT_MEMORY            allocates and touches memory in doStep until malloc fails, then aborts
  *   -DLOG_EVERY_STEP        logs a line at every step (an FMU that prints)
  *   -DTERMINATE_AFTER=N     (FMI 3.0) asks the importer to terminate (terminateSimulation) from step N on
+ *   -DCALLBACK_MEMORY       (FMI 2.0) allocates its instance, and a buffer at every step, through the importer's
+ *                           allocateMemory and frees them through its freeMemory, as FMUs of many tools do
+ *                           (an error when the importer passes no allocator; not a misbehaviour)
  * Functions this file does not define are generated as stubs returning an error (the test builder does it). */
 #include <math.h>
 #include <stdlib.h>
@@ -44,15 +47,19 @@ static void say(Model *m, const char *text) {
 #endif
 }
 
+static void init(Model *m, const char *name) {
+    m->u = 1.0;
+    m->k = 1.0;
+    strncpy(m->name, name ? name : "", sizeof m->name - 1);
+}
+
 static Model *create(const char *name) {
 #ifdef CRASH_IN_INSTANTIATE
     *(volatile int *)0 = 1;
 #endif
     Model *m = calloc(1, sizeof(Model));
     if (!m) return NULL;
-    m->u = 1.0;
-    m->k = 1.0;
-    strncpy(m->name, name ? name : "", sizeof m->name - 1);
+    init(m, name);
     return m;
 }
 
@@ -66,6 +73,13 @@ static STATUS step(Model *m, double h) {
         if (!p) abort();
         memset(p, 1, 16 << 20);
     }
+#endif
+#if defined(CALLBACK_MEMORY) && !defined(FMI3)
+    /* a buffer the size of a few pages, written at both ends, freed at once: a truncated pointer faults here */
+    unsigned char *buf = m->cb.allocateMemory(4096, 4);
+    if (!buf) return ERR;
+    buf[0] = buf[4096 * 4 - 1] = 1;
+    m->cb.freeMemory(buf);
 #endif
     m->x += h * m->k * m->u;
     m->count++;
@@ -163,11 +177,27 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String res,
         const fmi2CallbackFunctions *cb, fmi2Boolean visible, fmi2Boolean logOn) {
     (void)type; (void)guid; (void)res; (void)visible; (void)logOn;
+#ifdef CALLBACK_MEMORY
+    if (!cb || !cb->allocateMemory || !cb->freeMemory) return NULL;
+    Model *m = cb->allocateMemory(1, sizeof(Model));
+    if (!m) return NULL;
+    for (size_t i = 0; i < sizeof(Model); i++)  /* calloc's contract: zeroed */
+        if (((unsigned char *)m)[i]) { cb->freeMemory(m); return NULL; }
+    init(m, name);
+#else
     Model *m = create(name);
+#endif
     if (m && cb) m->cb = *cb;
     return m;
 }
-void fmi2FreeInstance(fmi2Component c) { free(c); }
+void fmi2FreeInstance(fmi2Component c) {
+#ifdef CALLBACK_MEMORY
+    Model *m = c;
+    if (m) m->cb.freeMemory(m);
+#else
+    free(c);
+#endif
+}
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
         fmi2Boolean stopDef, fmi2Real stop) {
     (void)tolDef; (void)tol; (void)stopDef; (void)stop; ((Model *)c)->time = start; return fmi2OK;
