@@ -139,21 +139,13 @@ def _logger_function():
     return _LOGGER[0]
 
 
-_ALLOCATORS: list = []  # [calloc, free] of the C library, found once
-
-
 def _c_allocators():
-    """The C library's calloc and free, for fmi2CallbackFunctions (an FMU may allocate through them)."""
-    if not _ALLOCATORS:
-        import ctypes.util
-        import sys
+    """The C library's calloc and free, for fmi2CallbackFunctions (an FMU may allocate through them): the ones fmpy
+    loaded at its import, with their argument and result types set, as its own callbacks use them (finding the C
+    library again would run ldconfig in a subprocess: about 3 ms of a run's start)."""
+    from fmpy import calloc, free  # lazy: start-up time
 
-        libc = ctypes.cdll.msvcrt if sys.platform == "win32" else ctypes.CDLL(ctypes.util.find_library("c"))
-        calloc, free = libc.calloc, libc.free
-        calloc.argtypes, calloc.restype = (ctypes.c_size_t, ctypes.c_size_t), ctypes.c_void_p
-        free.argtypes, free.restype = (ctypes.c_void_p,), None
-        _ALLOCATORS.extend([calloc, free])
-    return _ALLOCATORS[0], _ALLOCATORS[1]
+    return calloc, free
 
 
 # the FMI 3.0 types carcosim exchanges, as the FMI 2.0 ones they correspond to
