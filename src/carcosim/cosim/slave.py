@@ -324,7 +324,7 @@ class Slave:
         start = getattr(self.variables.get(name), "start", None)
         try:
             return float(start) if start is not None else 0.0
-        except ValueError:  # not a Real's start (the connector's type is checked where the .ssp is read)
+        except ValueError:  # no number (the master exchanges every connector as a Real): 0, as the row holds
             return 0.0
 
     def enter_initialization(self, start: float, stop: float):
