@@ -122,6 +122,14 @@ def build(folder, name: str, fmi: int = 2, interfaces=("cs",), defines=(), edit=
     return fmu
 
 
+def outputs_on_states_only(md: str) -> str:
+    """An edit for :func:`build`: every output declared to depend on no input (``dependencies=""``, FMI 2.0
+    Unknown or FMI 3.0 Output), so that a loop of instances has an evaluation order. True of foreign.c: x, count,
+    positive and label are functions of its state."""
+    md = re.sub(r'<Unknown index="(\d+)"/>', r'<Unknown index="\1" dependencies=""/>', md)
+    return re.sub(r'<Output valueReference="(\d+)"/>', r'<Output valueReference="\1" dependencies=""/>', md)
+
+
 def ssp(folder, name: str, fmu: Path, connections=(("a", "x", "b", "u"), ("b", "x", "a", "u")),
         extra_connector: str = "", inline: bool = True) -> Path:
     """An SSP 1.0 system of two instances ``a`` and ``b`` of ``fmu`` in a loop (each one's x drives the other's u;

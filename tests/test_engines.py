@@ -71,35 +71,35 @@ def test_a_failing_call_gives_the_same_error_and_rows_in_both_engines(built, ope
 
 
 
+def _foreign_columns(ssp, engine, parameters=None, steps=200):
+    """The recorded columns of ``steps`` steps of 1 ms of a foreign .ssp (tests/foreign_fmus.py), run to the end."""
+    from carcosim.ssp import read_system
+
+    system = read_system(ssp)
+    try:
+        ex = Execution(system, engine=engine)
+        obs = MemoryObserver()
+        ex.add_observer(obs)
+        ex.run(parameters or {}, 0.0, 1e-3, steps)
+    finally:
+        system.close()
+    assert ex.steps_done == steps
+    return obs.columns()
+
+
 def test_an_fmu_that_allocates_through_the_callbacks_runs_as_one_that_does_not(tmp_path):
     """An FMU carcosim did not write allocates its instance and a buffer at every step through fmi2CallbackFunctions'
     allocateMemory, and frees them through freeMemory (as the FMUs of many tools do): in both engines it runs to the
     end with the same columns as the same FMU built on the C library's calloc and free."""
-    import re
-
     import foreign_fmus
-
-    from carcosim.ssp import read_system
-
-    def on_states_only(md):  # its outputs depend on its states alone (declared): the loop of a and b has an order
-        return re.sub(r'<Unknown index="(\d+)"/>', r'<Unknown index="\1" dependencies=""/>', md)
 
     seen = {}
     for variant, defines in (("Calloc", ()), ("Callbacks", ("CALLBACK_MEMORY",))):
-        fmu = foreign_fmus.build(tmp_path / variant, "Alloc", defines=defines, edit=on_states_only)
+        fmu = foreign_fmus.build(tmp_path / variant, "Alloc", defines=defines, edit=foreign_fmus.outputs_on_states_only)
+        # a.u keeps its start value 1: a.x = t drives b.u
+        ssp = foreign_fmus.ssp(tmp_path / variant, "alloc", fmu, connections=(("a", "x", "b", "u"),))
         for e in ENGINES:
-            # a.u keeps its start value 1: a.x = t drives b.u
-            system = read_system(foreign_fmus.ssp(tmp_path / variant, "alloc", fmu,
-                                                  connections=(("a", "x", "b", "u"),)))
-            try:
-                ex = Execution(system, engine=e)
-                obs = MemoryObserver()
-                ex.add_observer(obs)
-                ex.run({}, 0.0, 1e-3, 200)
-            finally:
-                system.close()
-            assert ex.steps_done == 200, (variant, e)
-            seen[variant, e] = obs.columns()
+            seen[variant, e] = _foreign_columns(ssp, e)
     reference = seen["Calloc", "c"]
     assert reference["a.x"][-1] > 0.1 and reference["b.x"][-1] > 0.01  # both moved
     for key, cols in seen.items():
@@ -112,25 +112,12 @@ def test_an_fmu_that_allocates_through_the_callbacks_runs_as_one_that_does_not(t
 def test_an_input_no_connection_drives_keeps_its_start_or_the_value_given_to_it(tmp_path, engine):
     """An input that no connection drives keeps its declared start (u = 1 here), or the value a run gives it, for
     the whole run, in both engines: the master never drives it with a 0 of its own (it did)."""
-    import re
-
     import foreign_fmus
 
-    from carcosim.ssp import read_system
-
-    fmu = foreign_fmus.build(tmp_path, "Open", edit=lambda md: re.sub(r'<Unknown index="(\d+)"/>',
-                                                                       r'<Unknown index="\1" dependencies=""/>', md))
+    fmu = foreign_fmus.build(tmp_path, "Open", edit=foreign_fmus.outputs_on_states_only)
     ssp = foreign_fmus.ssp(tmp_path, "open", fmu, connections=(("a", "x", "b", "u"),))  # a.u: no connection
     for given, u in ((None, 1.0), (2.0, 2.0)):
-        system = read_system(ssp)
-        try:
-            ex = Execution(system, engine=engine)
-            obs = MemoryObserver()
-            ex.add_observer(obs)
-            ex.run({} if given is None else {"a": {"u": given}}, 0.0, 1e-3, 200)
-        finally:
-            system.close()
-        cols = obs.columns()
+        cols = _foreign_columns(ssp, engine, None if given is None else {"a": {"u": given}})
         assert np.all(cols["a.u"] == u), (given, cols["a.u"][:3])
         assert abs(cols["a.x"][-1] - 0.2 * u) < 1e-12, (given, cols["a.x"][-1])  # x' = k u, k = 1, for 0.2 s
         assert np.array_equal(cols["b.u"], cols["a.x"])  # the connected input follows its output

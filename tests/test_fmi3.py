@@ -452,11 +452,8 @@ def test_an_fmi3_fmu_that_asks_to_terminate_stops_the_run_in_both_engines(tmp_pa
     from carcosim.cosim import Execution
     from carcosim.ssp import read_system
 
-    # its outputs depend on its states only (no direct feed-through of u): declared, so the loop of a and b has an
-    # order
     fmu = foreign_fmus.build(tmp_path, "Ends", fmi=3, defines=("TERMINATE_AFTER=5",),
-                             edit=lambda md: re.sub(r'<Output valueReference="(\d+)"/>',
-                                                    r'<Output valueReference="\1" dependencies=""/>', md))
+                             edit=foreign_fmus.outputs_on_states_only)
     system = read_system(foreign_fmus.ssp(tmp_path, "ends", fmu))
     try:
         with pytest.raises(SimulationError) as err:
