@@ -139,15 +139,6 @@ def _logger_function():
     return _LOGGER[0]
 
 
-def _c_allocators():
-    """The C library's calloc and free, for fmi2CallbackFunctions (an FMU may allocate through them): the ones fmpy
-    loaded at its import, with their argument and result types set, as its own callbacks use them (finding the C
-    library again would run ldconfig in a subprocess: about 3 ms of a run's start)."""
-    from fmpy import calloc, free  # lazy: start-up time
-
-    return calloc, free
-
-
 # the FMI 3.0 types carcosim exchanges, as the FMI 2.0 ones they correspond to
 _KINDS = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Float64": "Real", "Int32": "Integer"}
 
@@ -184,12 +175,14 @@ class Slave:
         self._log_key = next(_LOG_KEYS)
         _LOGS[self._log_key] = self.log
         if not self.fmi3:
+            # the C library's calloc and free as fmpy loaded them at its import, argument and result types set
+            # (finding the C library again would run ldconfig in a subprocess: about 3 ms of a run's start)
+            from fmpy import calloc, free
             from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                    fmi2CallbackFunctions)  # lazy: start-up time
 
             self._callbacks = fmi2CallbackFunctions()
             self._callbacks.logger = _logger_function()
-            calloc, free = _c_allocators()
             self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             self._callbacks.componentEnvironment = self._log_key
