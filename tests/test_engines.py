@@ -122,6 +122,33 @@ def test_an_input_no_connection_drives_keeps_its_start_or_the_value_given_to_it(
         assert abs(cols["a.x"][-1] - 0.2 * u) < 1e-12, (given, cols["a.x"][-1])  # x' = k u, k = 1, for 0.2 s
         assert np.array_equal(cols["b.u"], cols["a.x"])  # the connected input follows its output
 
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_an_unconnected_input_holds_a_hostile_declared_start_as_declared(tmp_path, engine):
+    """The start an FMU declares for an unconnected input is held as written, bit for bit (-0 keeps its sign, 1e308
+    its magnitude); a NaN or infinite start makes the FMU's output non-finite at the first step, which the run
+    reports, naming the instance and the output, instead of stepping on."""
+    import foreign_fmus
+
+    def fmu(start):
+        def edit(md):
+            md = foreign_fmus.outputs_on_states_only(md)
+            return md.replace('causality="input" variability="continuous"><Real start="1"/>',
+                              f'causality="input" variability="continuous"><Real start="{start}"/>')
+        folder = tmp_path / start
+        return foreign_fmus.ssp(folder, "open", foreign_fmus.build(folder, "Open", edit=edit),
+                                connections=(("a", "x", "b", "u"),))
+
+    cols = _foreign_columns(fmu("-0"), engine)
+    assert np.all(cols["a.u"] == 0.0) and np.all(np.signbit(cols["a.u"]))
+    cols = _foreign_columns(fmu("1e308"), engine)
+    assert np.all(cols["a.u"] == 1e308) and np.isfinite(cols["a.x"][-1]) and cols["a.x"][-1] > 1e307
+    for start in ("NaN", "INF"):
+        with pytest.raises(SimulationError) as err:
+            _foreign_columns(fmu(start), engine)
+        assert err.value.instance == "a" and "output x" in str(err.value) and "not finite" in str(err.value), err.value
+        assert abs(err.value.time - 1e-3) < 1e-12, err.value.time
+
 SPIKE = '''
 import math
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
