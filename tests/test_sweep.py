@@ -10,6 +10,7 @@ from collections import Counter
 import pytest
 
 from carcosim.sweep import load_spec, plan_runs, read_rows, run_sweep
+from carcosim.sweep.spec import TIMING_COLUMNS
 
 SPEC_8 = """
 name = "eight"
@@ -36,7 +37,7 @@ def _spec(tmp_path, text, name="spec.toml"):
 
 
 def _without_wall_time(rows):
-    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
 
 
 def test_dask_batches_cover_every_run_once_and_keep_workers_busy():
@@ -138,10 +139,15 @@ stop = 1.0
     rows = {r["plant.L"]: r for r in read_rows(tmp_path / "out")}
     assert (res.ran, res.failed) == (3, 2)
     assert rows["1.0"]["status"] == "ok" and rows["1.0"]["checks_pass"] == "true"
+    # the one run that stepped: its step loop is a part of its time, and the sweep's loops are that one
+    loop = float(rows["1.0"]["step_loop_s"])
+    assert 0 < loop < float(rows["1.0"]["wall_time_s"])
+    assert res.loop_time == loop and res.run_time == sum(float(r["wall_time_s"]) for r in rows.values())
     for bad in ("0.0", "-0.5"):
         assert rows[bad]["status"] == "failed"
         assert rows[bad]["error"].startswith("plant.L must be > 0, got")  # read back unquoted, whole
         assert rows[bad]["rms_position_error_m"] == ""
+        assert rows[bad]["step_loop_s"] == ""  # it failed before its step loop
 
 
 @pytest.mark.slow
@@ -223,6 +229,31 @@ def test_a_resumed_runs_csv_is_indexed_line_by_line_whatever_the_chunks(tmp_path
             want[run] = span
     assert log.done == want and len(want) == len(plan_runs(spec, sampled=False)) - 1 + 1
     assert (out / "runs.csv").read_bytes() == whole  # the torn line is gone, nothing else changed
+
+
+def test_a_runs_csv_written_before_step_loop_s_is_resumed_in_its_own_columns(built, tmp_path):
+    """A sweep folder an earlier carcosim left half done (no step_loop_s column) is resumed, not refused: its
+    finished rows are kept as they are, the runs still to do are added in the file's own columns, one header."""
+    from carcosim.sweep.spec import ADDED_COLUMNS
+
+    spec = load_spec(_spec(tmp_path, SPEC_8.replace("stop = 3.0", "stop = 0.05")))
+    out = tmp_path / "out"
+    run_sweep(spec, built["native"]["ssp"], out, progress=False)
+    rows = read_rows(out)
+    old_columns = [c for c in rows[0] if c not in ADDED_COLUMNS]
+    assert len(old_columns) == len(rows[0]) - 1
+    old_text = ",".join(old_columns) + "\n" + "".join(",".join(r[c] for c in old_columns) + "\n" for r in rows[:3])
+    (out / "runs.csv").write_text(old_text, encoding="utf-8")
+    (out / "summary.json").unlink()
+    res = run_sweep(spec, built["native"]["ssp"], out, progress=False)
+    assert (res.ran, res.skipped, res.failed) == (5, 3, 0)
+    text = (out / "runs.csv").read_text(encoding="utf-8")
+    assert text.startswith(old_text)  # the header and the finished rows, as they were (already in run order)
+    after = read_rows(out)
+    assert [r["run"] for r in after] == [r.run for r in plan_runs(spec)]
+    assert all(list(r) == old_columns for r in after) and text.count("\n") == 9
+    assert _without_wall_time(after) == _without_wall_time(rows)  # the runs done again, to the same values
+    assert res.loop_time > 0  # measured all the same, though the file has no column for it
 
 
 def test_a_garbage_or_stale_summary_is_made_again(built, tmp_path):

@@ -350,7 +350,9 @@ def _sweep(spec, ssp, out, workers, scheduler=None, dask_local=False, quiet=Fals
     res = run_sweep(spec, ssp, out, workers=workers, scheduler=scheduler, dask_local=dask_local, progress=_bars(quiet))
     rate = res.ran / res.wall_time if res.wall_time > 0 and res.ran else 0.0
     print(f"carcosim: {res.ran} run(s) in {res.wall_time:.1f} s ({rate:.2f} runs/s), {res.skipped} already done, "
-          f"{res.failed} failed")
+          f"{res.failed} failed" + (f"; the runs took {res.run_time:.1f} s in their workers, of which their step "
+                                    f"loops {res.loop_time:.1f} s ({100 * res.loop_time / res.run_time:.0f} %)"
+                                    if res.run_time > 0 else ""))
     return res
 
 

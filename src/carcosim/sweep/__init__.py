@@ -29,8 +29,9 @@ FMU's domain, a failed FMU call) is a row with ``status = failed`` and its messa
 Rows are appended as runs finish (one ``write`` of a whole line each); a re-run into the same folder skips the
 runs already there, drops a torn last line, and refuses a folder holding a different sweep. When every run is
 done, runs.csv is rewritten in run order (atomically), and the summary (``summary.md``, ``summary.json``,
-``boxplots.png``, ``scatter.png``) is written next to it. Every column except ``wall_time_s`` is identical
-whatever the executor.
+``boxplots.png``, ``scatter.png``) is written next to it. Every column except the run's times (``wall_time_s``,
+its whole time in its worker, and ``step_loop_s``, its co-simulation's step loop) is identical whatever the
+executor. A runs.csv written before ``step_loop_s`` existed is resumed in its own columns.
 """
 
 from __future__ import annotations

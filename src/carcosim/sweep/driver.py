@@ -34,6 +34,9 @@ class SweepResult:
     quarter_time: float = 0.0  # when a quarter of the runs to do had their rows (s after the start)
     cpu_time: float = 0.0  # this process's CPU time over the runs (s): scheduling, results, runs.csv
     quarter_cpu: float = 0.0  # of which before a quarter of the runs had their rows (the start of the workers)
+    run_time: float = 0.0  # the runs' own time in their workers (s, summed over the rows' wall_time_s)
+    loop_time: float = 0.0  # of which their co-simulations' step loops (s, summed over the rows' step_loop_s)
+    steady_loop_time: float = 0.0  # of which in the rows after the first quarter (the steady part)
 
     @property
     def steady_rate(self) -> float:
@@ -48,6 +51,13 @@ class SweepResult:
         """This process's CPU time per run once a quarter of them are done (s): its serial share of a run."""
         done = self.ran - self.ran // 4
         return (self.cpu_time - self.quarter_cpu) / done if self.ran >= 4 else float("nan")
+
+    @property
+    def steady_loop_per_run(self) -> float:
+        """The mean step loop of a run in the steady part (s): ``steady_rate`` times it, over the workers, is the
+        share of the workers' time that the co-simulations stepped (NaN for fewer than 4 runs)."""
+        done = self.ran - self.ran // 4
+        return self.steady_loop_time / done if self.ran >= 4 else float("nan")
 
 
 def _file_digest(path) -> str:
@@ -133,6 +143,7 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
     bar = None
     t0, cpu0 = time.perf_counter(), time.process_time()
     quarter, quarter_cpu, logged = 0.0, 0.0, 0
+    run_time, loops, quarter_loops = 0.0, 0.0, 0.0
     if progress and todo:
         from tqdm import tqdm  # lazy: start-up time
 
@@ -146,9 +157,12 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
         for row in results:
             log.write(row)
             failed += row["status"] != "ok"
+            run_time += row["wall_time_s"]
+            loops += row.get("step_loop_s") or 0.0
             logged += 1
             if logged == len(todo) // 4:
                 quarter, quarter_cpu = time.perf_counter() - t0, time.process_time() - cpu0
+                quarter_loops = loops
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(failed=failed, refresh=False)
@@ -161,4 +175,5 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
     summary = summary_if_current(out_dir, log.digest) if not todo else None
     if summary is None:  # new rows (or no summary of these): summarize them
         summary = summarize(out_dir, spec)
-    return SweepResult(out_dir, len(names), len(todo), skipped, failed, wall, summary, quarter, cpu, quarter_cpu)
+    return SweepResult(out_dir, len(names), len(todo), skipped, failed, wall, summary, quarter, cpu, quarter_cpu,
+                       run_time, loops, loops - quarter_loops)

@@ -12,7 +12,7 @@ from typing import Any
 from ..errors import SweepError
 from ..io.atomic import atomic_file, file_stamp, write_text_atomic
 from ..io.bounded import MAX_TABLE_BYTES, read_bounded
-from .spec import RUNS_FILE
+from .spec import ADDED_COLUMNS, RUNS_FILE
 
 
 def _text(value) -> str:
@@ -64,6 +64,9 @@ _CHUNK_BYTES = 4 << 20  # runs.csv is resumed this much at a time
 class RowLog:
     """runs.csv, appended one whole line per ``write``; on open, resumes what an earlier (killed) run wrote.
 
+    ``columns`` are the sweep's; a runs.csv written before the columns of ``spec.ADDED_COLUMNS`` existed is
+    resumed in its own columns (:attr:`columns` then lacks them), so that its rows keep one header.
+
     ``done`` maps each finished run to where its line lies in the file (a byte range: a resumed sweep keeps no
     row in memory), from which :meth:`rewrite_in_order` writes the file in run order without formatting anything
     again, and nothing at all when the file already is in that order. ``digest`` identifies the file as read
@@ -97,6 +100,9 @@ class RowLog:
                 raise SweepError(f"{self.path}: {size} bytes, more than the {MAX_TABLE_BYTES} that a sweep's "
                                  "runs.csv may have")
             first = f.readline()
+            earlier = tuple(c for c in self.columns if c not in ADDED_COLUMNS)
+            if first == (",".join(earlier) + "\n").encode("utf-8"):  # a runs.csv of before ADDED_COLUMNS
+                self.columns, header = earlier, first  # goes on in its own columns: one header for all its rows
             if first != header and first.endswith(b"\n"):
                 raise SweepError(f"{self.path} has other columns than this sweep; use another --out folder")
             torn = None if first == header else 0  # a torn header: the file starts again

@@ -76,6 +76,7 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None, overlap: bool = 
         k = _kernel.load() if run.reference and overlap else None
         with ReferenceThread(k, sc, settings.coupling) if k is not None else contextlib.nullcontext() as ref:
             res = run_scenario(sc, system, None, settings)
+            row["step_loop_s"] = res.loop_time
             reference = ref.result() if ref is not None else None
         cols = res.columns
         for key, value in metrics(cols).items():

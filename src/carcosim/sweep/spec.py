@@ -27,7 +27,11 @@ SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")  # a sweep or mode na
 DISTRIBUTIONS = ("uniform", "normal", "grid")
 
 
-FIXED_COLUMNS = ("run", "realization", "mode", "status", "error", "wall_time_s")
+# wall_time_s: the run's whole time in its worker (loading, stepping, metrics, checks, reference); step_loop_s:
+# its co-simulation's step loop alone (empty when the run failed before or in it)
+FIXED_COLUMNS = ("run", "realization", "mode", "status", "error", "wall_time_s", "step_loop_s")
+TIMING_COLUMNS = ("wall_time_s", "step_loop_s")  # the columns that differ from one execution of a run to the next
+ADDED_COLUMNS = ("step_loop_s",)  # a runs.csv written before these lacks them: resumed in its own columns
 
 
 SUMMARY_METRICS = ("rms_position_error_m", "peak_position_error_m", "chattering_u1_per_s", "chattering_u2_per_s")
