@@ -39,13 +39,14 @@ def test_the_wheel_builds_validates_and_runs_outside_the_checkout(tmp_path):
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)
     py = env_dir / "bin" / "python"
+    # no PYTHONPATH of the caller's: a carcosim found through it would leave pip nothing to install
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     install = subprocess.run([str(py), "-m", "pip", "install", "-q", str(whl)], capture_output=True, text=True,
-                             timeout=900)
+                             timeout=900, env=env)
     assert install.returncode == 0, install.stderr[-3000:]
     work = tmp_path / "elsewhere"  # no checkout here: the FMU sources must come from the installed package
     work.mkdir()
     carcosim = str(env_dir / "bin" / "carcosim")
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     steps = [[carcosim, "--version"], [carcosim, "build", "--native", "--out", "b"],
              [carcosim, "validate", "b/CarPlant.fmu", "b/IsmcController.fmu", "b/CarIsmc.ssp"],
              [carcosim, "validate", "b/native/CarIsmc.ssp"],
