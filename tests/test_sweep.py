@@ -78,6 +78,8 @@ def test_rows_are_identical_with_1_and_2_workers_and_a_dask_local_cluster(built,
         rows[label] = read_rows(tmp_path / label)
     assert [r["run"] for r in rows["one"]] == [r.run for r in plan_runs(spec)]
     assert _without_wall_time(rows["one"]) == _without_wall_time(rows["two"]) == _without_wall_time(rows["dask"])
+    for label in rows:  # each executor measured each run's step loop, a part of its time
+        assert all(0 < float(r["step_loop_s"]) < float(r["wall_time_s"]) for r in rows[label]), label
     # the modes saw the same samples, and the metrics are real numbers that differ between the modes
     by = {(r["realization"], r["mode"]): r for r in rows["one"]}
     for i in range(4):
