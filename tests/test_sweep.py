@@ -93,6 +93,29 @@ def test_rows_are_identical_with_1_and_2_workers_and_a_dask_local_cluster(built,
 
 
 @pytest.mark.slow
+def test_a_dask_sweep_beside_another_cluster_says_nothing_of_its_ports(built, tmp_path):
+    """Dask's default HTTP port (8787) taken, as by a second sweep or a notebook's cluster: the sweep's LocalCluster
+    takes a free port of the loopback without a word (Dask warned 'Port 8787 is already in use' before)."""
+    import errno
+    import socket
+
+    pytest.importorskip("dask.distributed")
+    spec = _spec(tmp_path, SPEC_8.replace("samples = 4", "samples = 2").replace("stop = 3.0", "stop = 0.05"))
+    with socket.socket() as taken:
+        try:
+            taken.bind(("127.0.0.1", 8787))
+            taken.listen()
+        except OSError as e:  # taken already, by someone else: the case under test all the same
+            assert e.errno == errno.EADDRINUSE, e
+        done = subprocess.run([sys.executable, "-m", "carcosim.cli", "sweep", str(spec), "--ssp",
+                               str(built["native"]["ssp"]), "--out", str(tmp_path / "out"), "--workers", "2",
+                               "--dask-local", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == "", done.stderr
+    assert len(read_rows(tmp_path / "out")) == 4
+
+
+@pytest.mark.slow
 def test_killed_sweep_restarted_completes_every_run_exactly_once(built, tmp_path):
     spec_path = _spec(tmp_path, SPEC_8.replace("samples = 4", "samples = 8"))
     out = tmp_path / "out"

@@ -126,9 +126,13 @@ def _dask_results(todo, args, workers, scheduler):
             scratch = tempfile.mkdtemp(prefix="carcosim-dask-")  # the workers' files: private, removed at the end
             with starting_children():
                 # (two workspaces: a starting worker purges what it takes for leftovers in its own)
+                # no dashboard; the scheduler's own HTTP server (health, metrics) on a free port of the loopback:
+                # on 8787, its default, a second cluster on this machine (a second sweep, a notebook's) made Dask
+                # warn the user that the port was taken
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                        dashboard_address=None, local_directory=os.path.join(scratch, "workers"),
-                                       scheduler_kwargs={"local_directory": os.path.join(scratch, "scheduler")},
+                                       scheduler_kwargs={"local_directory": os.path.join(scratch, "scheduler"),
+                                                         "dashboard_address": "127.0.0.1:0"},
                                        preload=["carcosim.sweep.dask_worker"])
             client = Client(cluster)
         try:
