@@ -326,8 +326,11 @@ def native_sweeps(native_ssp, repeats=1):
 
     The three are interleaved ``repeats`` times, each repeat after its own measure of the limit (the best step
     loop of 5 paper-ismc runs, no results.csv), so that every ratio compares figures taken side by side: the
-    ratios are the medians of the repeats' ratios. Returns ``(table, ratios)``: per executor the repeat of median
-    steady throughput; the ratios and the median limit."""
+    ratios are the medians of the repeats' ratios. The sweeps' throughput is also set against the runs' own
+    step loops (their rows' step_loop_s, the mean over the steady part): ``steady runs/s x that loop / workers``
+    is the share of the workers' time that the co-simulations stepped, measured in the same runs and moments;
+    the best loop of 5 is the fastest this machine stepped around them. Returns ``(table, ratios)``: per executor
+    the repeat of median steady throughput; the ratios and the median limit."""
     from carcosim._malloc import keep_freed_memory
     from carcosim.sweep import load_spec, run_sweep
 
@@ -345,14 +348,22 @@ def native_sweeps(native_ssp, repeats=1):
                 res = run_sweep(spec, native_ssp, Path(d), progress=False, **kw)
             refs = sum(e["reference_checked"] for e in res.summary["modes"].values())
             print(f"  sweep paper-robustness, native FMUs, {label}: {res.ran} runs, {res.ran / res.wall_time:.1f} "
-                  f"runs/s whole, {res.steady_rate:.1f} steady, {refs} referenced", flush=True)
+                  f"runs/s whole, {res.steady_rate:.1f} steady, {refs} referenced, its runs' step loops "
+                  f"{1e3 * res.steady_loop_per_run:.1f} ms", flush=True)
             runs[label].append({"rate": res.ran / res.wall_time, "steady": res.steady_rate,
                                 "quarter_s": res.quarter_time, "ran": res.ran, "failed": res.failed,
-                                "referenced": refs, "driver_cpu_per_run": res.steady_cpu_per_run})
+                                "referenced": refs, "driver_cpu_per_run": res.steady_cpu_per_run,
+                                "loop_per_run": res.steady_loop_per_run})
     one, two, dask = (runs[label] for label in labels)
     ratios = {"sweep_limit_s": statistics.median(limits),
               "sweep_vs_limit_1": statistics.median(r["steady"] * h for r, h in zip(one, limits, strict=True)),
               "sweep_vs_limit_2": statistics.median(r["steady"] * h / 2 for r, h in zip(two, limits, strict=True)),
+              # against the runs' own step loops (step_loop_s, the steady part's mean): the share of the workers'
+              # time that stepped, in the same runs and moments as their throughput
+              "sweep_own_loop_1_s": statistics.median(r["loop_per_run"] for r in one),
+              "sweep_own_loop_2_s": statistics.median(r["loop_per_run"] for r in two),
+              "sweep_vs_own_1": statistics.median(r["steady"] * r["loop_per_run"] for r in one),
+              "sweep_vs_own_2": statistics.median(r["steady"] * r["loop_per_run"] / 2 for r in two),
               "dask_vs_local": statistics.median(d["steady"] / r["steady"] for d, r in zip(dask, two, strict=True)),
               "dask_vs_local_whole": statistics.median(d["rate"] / r["rate"] for d, r in zip(dask, two, strict=True))}
     table = {label: sorted(runs[label], key=lambda r: r["steady"])[(repeats - 1) // 2] for label in labels}
@@ -523,11 +534,16 @@ def around_run_figures(f: dict) -> list:
             ("carcosim run --native (whole process) / (Python importing numpy and fmpy + its step loop writing "
              "results.csv)", r["whole_native_vs_floor"], "<=", TARGETS["whole_native_vs_floor"], "x")]
     if f.get("sweep_local1") is not None:  # medians of ratios measured side by side (native_sweeps)
-        rows += [("sweep, every run referenced, 1 worker, steady runs/s / (1 / one run's step loop)",
+        rows += [("sweep, every run referenced, 1 worker, steady runs/s / (1 / the best of 5 step loops beside it)",
                   f["sweep_vs_limit_1"], ">=", TARGETS["sweep_vs_limit"], "x"),
-                 ("sweep, every run referenced, 2 workers, steady runs/s / (2 / one run's step loop)",
-                  f["sweep_vs_limit_2"], ">=", TARGETS["sweep_vs_limit"], "x"),
-                 ("sweep on Dask, 2 local workers / local pool, 2 workers, steady runs/s",
+                 ("sweep, every run referenced, 2 workers, steady runs/s / (2 / the best of 5 step loops beside it)",
+                  f["sweep_vs_limit_2"], ">=", TARGETS["sweep_vs_limit"], "x")]
+        if f.get("sweep_vs_own_1") is not None:
+            rows += [("the same, 1 worker, / (1 / its runs' own mean step loop)", f["sweep_vs_own_1"], ">=",
+                      TARGETS["sweep_vs_limit"], "x"),
+                     ("the same, 2 workers, / (2 / its runs' own mean step loop)", f["sweep_vs_own_2"], ">=",
+                      TARGETS["sweep_vs_limit"], "x")]
+        rows += [("sweep on Dask, 2 local workers / local pool, 2 workers, steady runs/s",
                   f["dask_vs_local"], ">=", TARGETS["dask_vs_local"], "x"),
                  ("resuming a sweep of 100 000 finished rows (whole process)", f["resume_s"], "<=",
                   TARGETS["resume_s"], " s")]
@@ -543,13 +559,13 @@ def million_run_estimate(f: dict) -> str:
     n_max = per_run / driver
     hours = ", ".join(f"{n} workers {max(1e6 * per_run / n, 1e6 * driver) / 3600:.2f} h" for n in (2, 16, 64, 256))
     return (f"A run of paper-robustness costs a worker {1e3 * per_run:.1f} ms with every core of this machine "
-            f"busy (2 workers), of which {1e3 * f['sweep_limit_s']:.1f} ms are the co-simulation's step loop and the "
-            "rest its reference, metrics, checks and loading. In the steady part of the Dask sweep the parent "
-            f"process spent {1e3 * driver:.2f} ms of CPU per run (its scheduler, client, result stream and "
-            "runs.csv; the cluster's start and the summary not counted): the serial share of a run. So 1 000 000 "
-            f"runs take about max(1e6 x {per_run:.4f} s / N, 1e6 x {driver:.5f} s): {hours}; scaling stops near "
-            f"N = {n_max:.0f} workers, where that serial share equals a worker's (beyond it: larger batches than "
-            "the 16 runs a task, or a second driver).")
+            f"busy (2 workers), of which {1e3 * f['sweep_own_loop_2_s']:.1f} ms are the co-simulation's step loop "
+            "(its step_loop_s) and the rest its reference, metrics, checks and loading. In the steady part of the "
+            f"Dask sweep the parent process spent {1e3 * driver:.2f} ms of CPU per run (its scheduler, client, "
+            "result stream and runs.csv; the cluster's start and the summary not counted): the serial share of a "
+            f"run. So 1 000 000 runs take about max(1e6 x {per_run:.4f} s / N, 1e6 x {driver:.5f} s): {hours}; "
+            f"scaling stops near N = {n_max:.0f} workers, where that serial share equals a worker's (beyond it: "
+            "larger batches than the 16 runs a task, or a second driver).")
 
 
 def validation_lines(validation, target, checks) -> list:
@@ -643,9 +659,16 @@ def readme_block(f: dict) -> str:
             f"{f['sweep_local2']:.1f} on 2 once a quarter of its runs are done (the steady throughput a long sweep "
             f"sees, medians of {f['repeats']} interleaved repeats; {f['sweep_local1_whole']:.1f} and "
             f"{f['sweep_local2_whole']:.1f} over the whole 400-run sweep, the workers' start included): {r1:.2f}x "
-            f"and {r2:.2f}x what workers that only stepped would do, against a step loop of "
-            f"{ms(f['sweep_limit_s'])} measured beside each repeat (target {t['sweep_vs_limit']:g}x: "
-            f"{met(r1, t['sweep_vs_limit'], '>=')} and {met(r2, t['sweep_vs_limit'], '>=')}). One worker computes "
+            f"and {r2:.2f}x what workers that only stepped would do, against the best of 5 step loops, "
+            f"{ms(f['sweep_limit_s'])}, measured beside each repeat (target {t['sweep_vs_limit']:g}x: "
+            f"{met(r1, t['sweep_vs_limit'], '>=')} and {met(r2, t['sweep_vs_limit'], '>=')}). Against the runs' "
+            f"own step loops (their rows' step_loop_s: {ms(f['sweep_own_loop_1_s'])} and "
+            f"{ms(f['sweep_own_loop_2_s'])} a run in the steady part), the workers spent "
+            f"{100 * f['sweep_vs_own_1']:.0f} % and {100 * f['sweep_vs_own_2']:.0f} % of their time stepping, "
+            f"{f['sweep_vs_own_1']:.2f}x and {f['sweep_vs_own_2']:.2f}x (target {t['sweep_vs_limit']:g}x: "
+            f"{met(f['sweep_vs_own_1'], t['sweep_vs_limit'], '>=')} and "
+            f"{met(f['sweep_vs_own_2'], t['sweep_vs_limit'], '>=')}): the two ways differ by how much slower "
+            "this machine stepped in the sweeps' runs than at its best moment beside them. One worker computes "
             "each run's C reference on a thread of its own, on the core it leaves free; with every core busy a "
             "run's reference, metrics and checks take their own share of the cores. On a Dask LocalCluster of 2 "
             f"workers it does {f['sweep_dask2']:.1f} runs/s steady, {rd:.2f}x the local pool (target "
@@ -886,10 +909,11 @@ def main(argv=None):
         lines.append(f"| {name} | {value:.3g}{unit} | {op} {limit:g}{unit} | {'met' if ok else '**missed**'} |")
     if n_sweeps:
         lines += ["", "| sweep paper-robustness, native FMUs | runs/s, steady | runs/s, whole sweep | first quarter "
-                  "[s] | runs | failed | referenced | parent CPU per run, steady [ms] |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "[s] | runs | failed | referenced | parent CPU per run, steady [ms] | a run's step loop, steady "
+                  "[ms] |", "|---|---|---|---|---|---|---|---|---|"]
         lines += [f"| {k} | {v['steady']:.1f} | {v['rate']:.1f} | {v['quarter_s']:.2f} | {v['ran']} | {v['failed']} "
-                  f"| {v['referenced']} | {1e3 * v['driver_cpu_per_run']:.2f} |" for k, v in n_sweeps.items()]
+                  f"| {v['referenced']} | {1e3 * v['driver_cpu_per_run']:.2f} | {1e3 * v['loop_per_run']:.1f} |"
+                  for k, v in n_sweeps.items()]
         lines += ["", million_run_estimate(figures)]
     text = "\n".join(lines) + "\n"
     Path(args.out).write_text(text, encoding="utf-8")
