@@ -36,7 +36,7 @@ def _spec(tmp_path, text, name="spec.toml"):
     return path
 
 
-def _without_wall_time(rows):
+def _without_times(rows):
     return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
 
 
@@ -63,7 +63,7 @@ def test_a_batched_dask_sweep_writes_the_local_pools_rows(built, tmp_path):
         res = run_sweep(spec, built["native"]["ssp"], tmp_path / label, progress=False, **kw)
         assert (res.ran, res.failed) == (48, 0)
         rows[label] = read_rows(tmp_path / label)
-    assert _without_wall_time(rows["local"]) == _without_wall_time(rows["dask"])
+    assert _without_times(rows["local"]) == _without_times(rows["dask"])
 
 
 @pytest.mark.slow
@@ -77,7 +77,7 @@ def test_rows_are_identical_with_1_and_2_workers_and_a_dask_local_cluster(built,
         assert (res.ran, res.failed) == (8, 0)
         rows[label] = read_rows(tmp_path / label)
     assert [r["run"] for r in rows["one"]] == [r.run for r in plan_runs(spec)]
-    assert _without_wall_time(rows["one"]) == _without_wall_time(rows["two"]) == _without_wall_time(rows["dask"])
+    assert _without_times(rows["one"]) == _without_times(rows["two"]) == _without_times(rows["dask"])
     for label in rows:  # each executor measured each run's step loop, a part of its time
         assert all(0 < float(r["step_loop_s"]) < float(r["wall_time_s"]) for r in rows[label]), label
     # the modes saw the same samples, and the metrics are real numbers that differ between the modes
@@ -277,7 +277,7 @@ def test_a_runs_csv_written_before_step_loop_s_is_resumed_in_its_own_columns(bui
     after = read_rows(out)
     assert [r["run"] for r in after] == [r.run for r in plan_runs(spec)]
     assert all(list(r) == old_columns for r in after) and text.count("\n") == 9
-    assert _without_wall_time(after) == _without_wall_time(rows)  # the runs done again, to the same values
+    assert _without_times(after) == _without_times(rows)  # the runs done again, to the same values
     assert res.loop_time > 0  # measured all the same, though the file has no column for it
 
 
