@@ -39,25 +39,27 @@ class SweepResult:
     steady_loop_time: float = 0.0  # of which in the rows after the first quarter (the steady part)
 
     @property
+    def steady_runs(self) -> int:
+        """The runs after the first quarter (the steady part), 0 for fewer than 4 runs (no steady part)."""
+        return self.ran - self.ran // 4 if self.ran >= 4 else 0
+
+    @property
     def steady_rate(self) -> float:
         """Runs per second once a quarter of them are done: the throughput without the start of the workers or
         the cluster, and without the first batches' latency (NaN for fewer than 4 runs)."""
-        done = self.ran - self.ran // 4
         span = self.wall_time - self.quarter_time
-        return done / span if self.ran >= 4 and span > 0 else float("nan")
+        return self.steady_runs / span if self.steady_runs and span > 0 else float("nan")
 
     @property
     def steady_cpu_per_run(self) -> float:
         """This process's CPU time per run once a quarter of them are done (s): its serial share of a run."""
-        done = self.ran - self.ran // 4
-        return (self.cpu_time - self.quarter_cpu) / done if self.ran >= 4 else float("nan")
+        return (self.cpu_time - self.quarter_cpu) / self.steady_runs if self.steady_runs else float("nan")
 
     @property
     def steady_loop_per_run(self) -> float:
         """The mean step loop of a run in the steady part (s): ``steady_rate`` times it, over the workers, is the
         share of the workers' time that the co-simulations stepped (NaN for fewer than 4 runs)."""
-        done = self.ran - self.ran // 4
-        return self.steady_loop_time / done if self.ran >= 4 else float("nan")
+        return self.steady_loop_time / self.steady_runs if self.steady_runs else float("nan")
 
 
 def _file_digest(path) -> str:
