@@ -537,13 +537,12 @@ def around_run_figures(f: dict) -> list:
         rows += [("sweep, every run referenced, 1 worker, steady runs/s / (1 / the best of 5 step loops beside it)",
                   f["sweep_vs_limit_1"], ">=", TARGETS["sweep_vs_limit"], "x"),
                  ("sweep, every run referenced, 2 workers, steady runs/s / (2 / the best of 5 step loops beside it)",
-                  f["sweep_vs_limit_2"], ">=", TARGETS["sweep_vs_limit"], "x")]
-        if f.get("sweep_vs_own_1") is not None:
-            rows += [("the same, 1 worker, / (1 / its runs' own mean step loop)", f["sweep_vs_own_1"], ">=",
-                      TARGETS["sweep_vs_limit"], "x"),
-                     ("the same, 2 workers, / (2 / its runs' own mean step loop)", f["sweep_vs_own_2"], ">=",
-                      TARGETS["sweep_vs_limit"], "x")]
-        rows += [("sweep on Dask, 2 local workers / local pool, 2 workers, steady runs/s",
+                  f["sweep_vs_limit_2"], ">=", TARGETS["sweep_vs_limit"], "x"),
+                 ("the same, 1 worker, / (1 / its runs' own mean step loop)", f["sweep_vs_own_1"], ">=",
+                  TARGETS["sweep_vs_limit"], "x"),
+                 ("the same, 2 workers, / (2 / its runs' own mean step loop)", f["sweep_vs_own_2"], ">=",
+                  TARGETS["sweep_vs_limit"], "x"),
+                 ("sweep on Dask, 2 local workers / local pool, 2 workers, steady runs/s",
                   f["dask_vs_local"], ">=", TARGETS["dask_vs_local"], "x"),
                  ("resuming a sweep of 100 000 finished rows (whole process)", f["resume_s"], "<=",
                   TARGETS["resume_s"], " s")]
