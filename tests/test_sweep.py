@@ -259,6 +259,7 @@ def test_a_resumed_runs_csv_is_indexed_line_by_line_whatever_the_chunks(tmp_path
 def test_a_runs_csv_written_before_step_loop_s_is_resumed_in_its_own_columns(built, tmp_path):
     """A sweep folder an earlier carcosim left half done (no step_loop_s column) is resumed, not refused: its
     finished rows are kept as they are, the runs still to do are added in the file's own columns, one header."""
+    from carcosim.sweep.runlog import _line
     from carcosim.sweep.spec import ADDED_COLUMNS
 
     spec = load_spec(_spec(tmp_path, SPEC_8.replace("stop = 3.0", "stop = 0.05")))
@@ -267,7 +268,7 @@ def test_a_runs_csv_written_before_step_loop_s_is_resumed_in_its_own_columns(bui
     rows = read_rows(out)
     old_columns = [c for c in rows[0] if c not in ADDED_COLUMNS]
     assert len(old_columns) == len(rows[0]) - 1
-    old_text = ",".join(old_columns) + "\n" + "".join(",".join(r[c] for c in old_columns) + "\n" for r in rows[:3])
+    old_text = ",".join(old_columns) + "\n" + "".join(_line(old_columns, r) for r in rows[:3])
     (out / "runs.csv").write_text(old_text, encoding="utf-8")
     (out / "summary.json").unlink()
     res = run_sweep(spec, built["native"]["ssp"], out, progress=False)
