@@ -88,15 +88,25 @@ def libcosim_run(ssp):
 def ecos_run(ssp):
     from ecospy import EcosSimulation
 
-    sim = EcosSimulation(step_size=0.001, ssp_path=str(ssp))
-    sim.init(parameter_set="paper-ismc")
-    t0 = time.perf_counter()
-    sim.step_until(20.0)
-    wall = time.perf_counter() - t0
-    x = sim.get_real("plant::x")
-    if not math.isfinite(x):
-        raise RuntimeError("ecos: non-finite result")
-    sim.terminate()
+    # ecos extracts the .ssp into the temporary directory and leaves it there: a folder of ours, removed after
+    with tempfile.TemporaryDirectory(prefix="carcosim-bench-ecos-") as scratch:
+        before = os.environ.get("TMPDIR")
+        os.environ["TMPDIR"] = scratch
+        try:
+            sim = EcosSimulation(step_size=0.001, ssp_path=str(ssp))
+            sim.init(parameter_set="paper-ismc")
+            t0 = time.perf_counter()
+            sim.step_until(20.0)
+            wall = time.perf_counter() - t0
+            x = sim.get_real("plant::x")
+            if not math.isfinite(x):
+                raise RuntimeError("ecos: non-finite result")
+            sim.terminate()
+        finally:
+            if before is None:
+                del os.environ["TMPDIR"]
+            else:
+                os.environ["TMPDIR"] = before
     return wall
 
 

@@ -43,6 +43,23 @@ def built(tmp_path_factory):
                                 lambda folder: _paths(build_system(folder, native=True))))
 
 
+@pytest.fixture(scope="session")
+def unzipped(tmp_path_factory):
+    """``unzipped(fmu)``: the folder that FMU is extracted to, once per worker, inside the test run's temporary
+    folder (fmpy's ``extract(fmu)`` alone makes a folder in the system's temporary directory and never removes it)."""
+    from fmpy import extract
+
+    folders = {}
+
+    def get(fmu):
+        key = str(fmu)
+        if key not in folders:
+            folders[key] = extract(key, str(tmp_path_factory.mktemp("unzipped")))
+        return folders[key]
+
+    return get
+
+
 @pytest.fixture(scope="session", params=["python", "native"])
 def fmus(request, built):
     """The FMUs and .ssp of one flavour, pythonfmu (``built``) or native C (``built["native"]``): a test that takes

@@ -2,11 +2,14 @@
 cannot be imported, and where a decoy module named ``carcosim`` is loaded to try to fool the FMUs.
 
 usage: python fmpy_loop.py CarPlant.fmu IsmcController.fmu OUT.csv N_STEPS
+
+The FMUs are extracted into OUT.csv's folder.
 """
 
 import importlib.abc
 import sys
 import types
+from pathlib import Path
 
 
 class _Block(importlib.abc.MetaPathFinder):
@@ -27,7 +30,8 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 def load(path, name):
     md = read_model_description(path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+    unzipdir = extract(path, str(Path(sys.argv[3]).parent / name))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName=name)
     fmu.instantiate()
     return fmu, {v.name: v.valueReference for v in md.modelVariables}

@@ -20,11 +20,12 @@ ERROR = 3
 class Instance:
     """One fmpy instance with its log, advanced through the states by name."""
 
-    def __init__(self, fmu, name="contract"):
+    def __init__(self, fmu, unzipdir, name="contract"):
+        """``fmu`` extracted into the new folder ``unzipdir``: each instance loads its own copy of the binary."""
         md = read_model_description(str(fmu))
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.log = []
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), str(unzipdir)),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate()
         self.t = 0.0
@@ -103,15 +104,15 @@ def _trajectory(inst, model, n=20):
 
 
 @pytest.mark.parametrize("model,state,k", CASES)
-def test_illegal_call_returns_error_names_the_call_and_changes_nothing(fmus, model, state, k):
+def test_illegal_call_returns_error_names_the_call_and_changes_nothing(fmus, tmp_path, model, state, k):
     what, call = _illegal(state, _OUTPUTS[model])[k]
-    inst = Instance(fmus[model]).to(state)
+    inst = Instance(fmus[model], tmp_path / "contract").to(state)
     inst.model = model
     with pytest.raises(FMICallException) as e:
         call(inst)
     assert e.value.status == ERROR, (what, e.value.status)
     if state == "step complete":  # still usable, and unchanged: the same bits as an instance without the call
-        ref = Instance(fmus[model], "reference").to(state)
+        ref = Instance(fmus[model], tmp_path / "reference", "reference").to(state)
         assert _trajectory(inst, model) == _trajectory(ref, model)
         ref.fmu.terminate()
         ref.fmu.freeInstance()

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
@@ -111,20 +111,22 @@ def test_fmus_reproduce_reference_in_a_process_without_carcosim(built, tmp_path)
     assert np.max(np.abs(got[:, 2] - ref["plant.y"])) <= 1e-9
 
 
-def _load(path, name):
+def _load(path, unzipdir, name):
     md = read_model_description(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName=name)
     fmu.instantiate()
     return fmu, {v.name: v.valueReference for v in md.modelVariables}
 
 
 class Loop:
-    """A zero-delay closed loop over two fmpy FMU instances (used to interleave several loops)."""
+    """A zero-delay closed loop over two fmpy FMU instances (used to interleave several loops). The loops of one
+    process share each FMU's extracted folder (``unzipped``), and so its loaded binary, as a tool that instantiates
+    one FMU twice does."""
 
-    def __init__(self, built, tag, ctrl_bools=None, plant_reals=None):
-        self.plant, self.pv = _load(built["CarPlant"], f"plant{tag}")
-        self.ctrl, self.cv = _load(built["IsmcController"], f"ctrl{tag}")
+    def __init__(self, built, unzipped, tag, ctrl_bools=None, plant_reals=None):
+        self.plant, self.pv = _load(built["CarPlant"], unzipped(built["CarPlant"]), f"plant{tag}")
+        self.ctrl, self.cv = _load(built["IsmcController"], unzipped(built["IsmcController"]), f"ctrl{tag}")
         for k, v in (plant_reals or {}).items():
             self.plant.setReal([self.pv[k]], [v])
         for k, v in (ctrl_bools or {}).items():
@@ -152,9 +154,9 @@ class Loop:
             f.freeInstance()
 
 
-def test_two_instances_of_each_fmu_in_one_process_fmpy(fmus):
-    a = Loop(fmus, "A")
-    b = Loop(fmus, "B", ctrl_bools={"ismc": False})
+def test_two_instances_of_each_fmu_in_one_process_fmpy(fmus, unzipped):
+    a = Loop(fmus, unzipped, "A")
+    b = Loop(fmus, unzipped, "B", ctrl_bools={"ismc": False})
     n = 3000
     for k in range(n):
         a.step(k)
@@ -208,8 +210,8 @@ def test_two_instances_of_each_fmu_in_one_process_libcosim(fmus, tmp_path):
 
 
 @pytest.mark.parametrize("serialize", [False, True])
-def test_state_rollback_is_bit_identical(fmus, serialize):
-    loop = Loop(fmus, "S")
+def test_state_rollback_is_bit_identical(fmus, unzipped, serialize):
+    loop = Loop(fmus, unzipped, "S")
     for k in range(100):
         loop.step(k)
     states = []
@@ -242,13 +244,12 @@ def _rss_mb():
 
 
 @pytest.mark.parametrize("model", ["CarPlant", "IsmcController"])
-def test_repeated_lifecycles_do_not_leak(fmus, model):
+def test_repeated_lifecycles_do_not_leak(fmus, unzipped, model):
     path = fmus[model]
     md = read_model_description(str(path))
-    unzipped = extract(str(path))
 
     def cycle():
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=model, instanceName="cycle")
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped(path), modelIdentifier=model, instanceName="cycle")
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()

@@ -399,7 +399,8 @@ def test_fmpy_rebuilds_the_binary_from_the_fmus_sources_with_the_same_bits(built
         for f in sorted(folder.rglob("*")):
             if f.is_file():
                 z.write(f, f.relative_to(folder).as_posix())
-    assert run_fmpy(rebuilt, 1000, 1e-3, outputs, sets) == run_fmpy(built[model], 1000, 1e-3, outputs, sets)
+    assert (run_fmpy(rebuilt, tmp_path / "rebuilt", 1000, 1e-3, outputs, sets)
+            == run_fmpy(built[model], tmp_path / "built", 1000, 1e-3, outputs, sets))
 
 
 def _interop_xy(tool, ssp, n):
@@ -433,12 +434,14 @@ def _interop_xy(tool, ssp, n):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("tool", ["libcosim", "ecos"])
-def test_libcosim_and_ecos_run_the_native_ssp_with_the_bits_of_the_pythonfmu_one(built, tool, tmp_path):
+def test_libcosim_and_ecos_run_the_native_ssp_with_the_bits_of_the_pythonfmu_one(built, tool, tmp_path,
+                                                                                 monkeypatch):
     """In one tool, the native and the pythonfmu FMUs give the same bits. Against carcosim's Jacobi the tools agree
     to rounding only: libcosim and ecos count time in integer nanoseconds and hand the FMUs their own double of
     each communication point, which differs in the last bit from carcosim's t0 + n h at some n (the perturbation's
     sin(f t) then differs at 1e-16)."""
     pytest.importorskip("libcosimpy" if tool == "libcosim" else "ecospy")
+    monkeypatch.setenv("TMPDIR", str(tmp_path))  # ecos extracts each .ssp there and leaves it
     n = 5000
     native = _interop_xy(tool, built["native"]["ssp"], n)
     assert np.array_equal(native, _interop_xy(tool, built["ssp"], n))

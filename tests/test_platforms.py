@@ -79,7 +79,9 @@ def _extract(built, tmp_path):
 @pytest.fixture(scope="module")
 def wine_env(tmp_path_factory):
     prefix = tmp_path_factory.mktemp("wineprefix")
-    return {**os.environ, "WINEDEBUG": "-all", "WINEPREFIX": str(prefix)}
+    # TMPDIR: the wineserver keeps its socket folder there, and leaves it
+    return {**os.environ, "WINEDEBUG": "-all", "WINEPREFIX": str(prefix),
+            "TMPDIR": str(tmp_path_factory.mktemp("winetmp"))}
 
 
 def _mingw_exe(source, dest):

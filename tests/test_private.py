@@ -32,7 +32,8 @@ def test_a_process_pool_still_keeps_its_workers_where_carcosim_kills_them():
 def test_a_dask_scheduler_still_keeps_its_workdir_where_carcosim_releases_it(tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
-                                  local_directory=str(tmp_path)) as cluster:
+                                  local_directory=str(tmp_path / "workers"),
+                                  scheduler_kwargs={"local_directory": str(tmp_path / "scheduler")}) as cluster:
         workdir = cluster.scheduler._workdir
         assert hasattr(workdir, "release"), "distributed's scheduler has no _workdir.release()"
     release_scheduler_workdir(cluster)

@@ -1,5 +1,6 @@
 """The README's snippets for fmpy, libcosim and ecos run as written (after `carcosim build`)."""
 
+import os
 import re
 import shutil
 import subprocess
@@ -29,7 +30,9 @@ def test_each_snippet_runs_as_written(built, tmp_path, index, module):
         shutil.copy(built[name], tmp_path / "build" / Path(built[name]).name)
     script = tmp_path / "snippet.py"
     script.write_text(_snippets()[index])
-    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    # TMPDIR: ecos extracts the .ssp into the temporary directory and leaves it there
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "TMPDIR": str(tmp_path)})
     assert proc.returncode == 0, proc.stderr[-3000:]
     numbers = [float(x) for x in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", proc.stdout.split(":", 1)[1])]
     # each tool computes its communication points its own way (fmpy adds up the step, libcosim counts integer

@@ -203,7 +203,9 @@ def test_libcosim_and_ecos_processes_exit_zero(built, tool, tmp_path):
     script = tmp_path / "interop.py"
     script.write_text(INTEROP_PROCESS)
     for _ in range(3):
-        proc = subprocess.run([sys.executable, str(script), tool, str(built["ssp"])], env=_stress_env(),
+        # TMPDIR: ecos extracts the .ssp into the temporary directory and leaves it there
+        proc = subprocess.run([sys.executable, str(script), tool, str(built["ssp"])],
+                              env={**_stress_env(), "TMPDIR": str(tmp_path)},
                               capture_output=True, text=True, timeout=300, cwd=tmp_path)
         assert proc.returncode == 0 and "done" in proc.stdout, proc.stderr[-3000:]
 
@@ -243,11 +245,12 @@ def run_c_host(c_host, fmu, tmp_path, steps, h, outputs, sets=(), script=None, w
     return subprocess.run(args, env=env, capture_output=True, text=True, timeout=600)
 
 
-def run_fmpy(fmu, steps, h, outputs, sets=()):
+def run_fmpy(fmu, unzipdir, steps, h, outputs, sets=()):
+    """``fmu`` extracted into ``unzipdir``, stepped ``steps`` times by fmpy: the final ``outputs``."""
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName="fmpy")
+    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), str(unzipdir)),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fmpy")
     f.instantiate()
     f.setupExperiment(startTime=0.0)
     if sets:
@@ -275,7 +278,7 @@ def test_c_host_runs_the_fmu_with_nothing_preloaded_and_matches_fmpy_to_the_bit(
     proc = run_c_host(c_host, fmus[model], tmp_path, 1000, 1e-3, outputs, sets)
     assert proc.returncode == 0, proc.stderr
     got = [float.fromhex(x) for x in proc.stdout.split()]
-    expected = run_fmpy(fmus[model], 1000, 1e-3, outputs, sets)
+    expected = run_fmpy(fmus[model], tmp_path / "fmpy", 1000, 1e-3, outputs, sets)
     assert got == expected  # the same bits
     assert all(math.isfinite(v) for v in got)
 
