@@ -1,12 +1,48 @@
 """Shared fixtures: the FMUs and the SSP are built once per test run into a temporary folder, whatever the number
-of pytest-xdist workers (the first worker builds, the others wait for it and read the same files)."""
+of pytest-xdist workers (the first worker builds, the others wait for it and read the same files).
+
+The run's temporary directory (TMPDIR) is a folder of its own, for every test, every worker and every process they
+start: what is left in it when the tests are done was left behind by a test or by the code under test, and fails
+the run, with its names (pytest's own ``tmp_path`` folders are kept apart, where pytest keeps them).
+"""
 
 import fcntl
 import json
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
+
+_SCRATCH = "CARCOSIM_TEST_TMPDIR"
+_owned = []  # the folder, in the process that made it
+
+
+def pytest_configure(config):
+    if os.environ.get("PYTEST_XDIST_WORKER") or _SCRATCH in os.environ:
+        return  # a worker (or a test run inside a test): the folder is its controller's
+    os.environ.setdefault("PYTEST_DEBUG_TEMPROOT", tempfile.gettempdir())  # where pytest keeps its tmp_path folders
+    scratch = tempfile.mkdtemp(prefix="carcosim-tests-")
+    os.environ[_SCRATCH] = os.environ["TMPDIR"] = scratch
+    tempfile.tempdir = None  # tempfile reads TMPDIR again
+    _owned.append(scratch)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if not _owned:
+        return
+    scratch = _owned.pop()
+    left = sorted(os.listdir(scratch))
+    shutil.rmtree(scratch, ignore_errors=True)
+    if left and exitstatus in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED):  # not after Ctrl-C
+        reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+        message = (f"the tests left {len(left)} {'entry' if len(left) == 1 else 'entries'} in their temporary "
+                   f"directory: {', '.join(left[:20])}{' ...' if len(left) > 20 else ''}")
+        if reporter is not None:
+            reporter.ensure_newline()
+            reporter.write_line(f"FAILED (temporary files): {message}", red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 def _paths(tree):
