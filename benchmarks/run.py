@@ -221,9 +221,13 @@ assert ex.simulate_until(int(20e9))
 """
 
 
+PROCESS_REPEATS = 10  # at least: a whole process lasts half a second and moves by tens of ms from one to the next
+
+
 def whole_processes(ssp, native_ssp, repeats):
     """Wall time of whole processes, start to exit: `carcosim run paper-ismc` (results.csv, metrics, every check
-    including the reference) on each flavour, and a libcosim process that runs the same .ssp (no output)."""
+    including the reference) on each flavour, and a libcosim process that runs the same .ssp (no output), each
+    ``repeats`` times, interleaved (every command once per repeat, in turn)."""
     import subprocess
 
     cmds = {
@@ -641,7 +645,8 @@ def readme_block(f: dict) -> str:
         f"{f['native_plant_us'] + f['native_ctrl_us']:.2f} µs a step, so no master can go far below that).",
     ]
     paragraphs.append(
-        f"Whole processes, start to exit: `carcosim run paper-ismc` takes {f['whole_s']:.2f} s on the pythonfmu "
+        f"Whole processes, start to exit (the best of {f.get('process_repeats', f['repeats'])} interleaved runs "
+        f"of each): `carcosim run paper-ismc` takes {f['whole_s']:.2f} s on the pythonfmu "
         f"FMUs, {f['whole_s'] / f['whole_libcosim_s']:.2f}x libcosim's process on the same .ssp "
         f"({f['whole_libcosim_s']:.2f} s; target {t['whole_vs_libcosim']:g}x: "
         f"{met(f['whole_s'] / f['whole_libcosim_s'], t['whole_vs_libcosim'])}), and "
@@ -754,7 +759,8 @@ def main(argv=None):
     n_sweeps, sweep_ratios = (None, {}) if args.skip_sweep else native_sweeps(native_ssp, args.repeats)
     resume_s = None if args.skip_sweep else resume_time(native_ssp)
     print("whole processes:", flush=True)
-    processes = whole_processes(ssp, native_ssp, args.repeats)
+    process_repeats = max(args.repeats, PROCESS_REPEATS)
+    processes = whole_processes(ssp, native_ssp, process_repeats)
     formatting, fmt_shape, fmt_same = row_formatting(ssp, args.repeats)
     acc, failures = ({}, {}) if args.skip_accuracy else accuracy(ssp)
 
@@ -814,7 +820,7 @@ def main(argv=None):
               "in fmi2DoStep (the pose set since). A call from the Python loop also pays ctypes and a hand-over of "
               "the Python lock, which the C kernel keeps across its chunk of steps."]
     lines += native_lines(n_times, n_calls, None)
-    lines += ["", "## Whole processes, start to exit (paper-ismc)", "",
+    lines += ["", f"## Whole processes, start to exit (paper-ismc; {process_repeats} interleaved repeats)", "",
               "| process | min [s] | median [s] |", "|---|---|---|"]
     lines += [f"| {label} | {min(v):.3f} | {statistics.median(v):.3f} |" if v else f"| {label} | failed | |"
               for label, v in processes.items()]
@@ -872,7 +878,7 @@ def main(argv=None):
         return min(values) if values else float("nan")
 
     figures = {
-        "date": date, "machine": machine(), "repeats": args.repeats,
+        "date": date, "machine": machine(), "repeats": args.repeats, "process_repeats": process_repeats,
         "validate_s": validation.get("carcosim validate, the 4 FMUs in one call", float("nan")),
         "fmpy_validate_s": validation.get("fmpy validate, each of the 4 FMUs", float("nan")),
         "gs_s": gs, "jacobi_s": stat("carcosim Jacobi")[0],
