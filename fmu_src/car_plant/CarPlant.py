@@ -68,7 +68,7 @@ class CarPlant(SlaveBase, Fmi2Slave):
         u = (self.u1, self.u2)
         ext = (self.d_x, self.d_y, self.d_theta, self.d_phi)
         if not math.isfinite(u[0] + u[1] + ext[0] + ext[1] + ext[2] + ext[3]):  # a nan, an inf (or an overflow)
-            for name, value in zip(INPUT_NAMES, u + ext):
+            for name, value in zip(INPUT_NAMES, u + ext, strict=True):
                 if not math.isfinite(value):
                     self.log(f"input {name} = {value!r} is not finite at t = {current_time!r}; step refused",
                              Fmi2Status.discard)

@@ -18,8 +18,8 @@ from pythonfmu.enums import Fmi2Status
 
 from ismccontroller_core.control import IsmcControllerModel, SingularControl, controller_outputs, loss_of_control
 from ismccontroller_core.params import (
-    CONTROLLER_DOMAINS, CONTROLLER_INPUT_VARIABLES as INPUTS, CONTROLLER_OUTPUT_VARIABLES as OUTPUTS, CONTROLLER_VARIABLES,
-    ControllerParams, controller_params_from_values, controller_params_to_values,
+    CONTROLLER_DOMAINS, CONTROLLER_INPUT_VARIABLES as INPUTS, CONTROLLER_OUTPUT_VARIABLES as OUTPUTS,
+    CONTROLLER_VARIABLES, ControllerParams, controller_params_from_values, controller_params_to_values,
 )
 from ismccontroller_core.slave_support import (
     SlaveBase, check_state, ensure_model, real_list, register_parameters, restore_state, save_state, state_reader,
@@ -91,7 +91,7 @@ class IsmcController(SlaveBase, Fmi2Slave):
         if not self.fresh:
             q = (self.x, self.y, self.theta, self.phi)
             if not math.isfinite(q[0] + q[1] + q[2] + q[3]):  # a nan or an inf among them (or an overflowing sum)
-                bad = [f"{n} = {v!r}" for n, v in zip(INPUT_NAMES, q) if not math.isfinite(v)]
+                bad = [f"{n} = {v!r}" for n, v in zip(INPUT_NAMES, q, strict=True) if not math.isfinite(v)]
                 if bad:
                     self.input_error = f"non-finite input {', '.join(bad)} at t = {model.time!r}"
                     return self.last_outputs
