@@ -66,14 +66,23 @@ def _try(cmd, tmp, delay, signum):
     return sent, proc.returncode, err, children
 
 
+def _alive(child) -> bool:
+    """Whether ``child`` (a psutil.Process) still runs: not gone, not a zombie. A child that ends between the two
+    questions is gone (psutil raises NoSuchProcess for it)."""
+    try:
+        return child.is_running() and child.status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
+
+
 def _check_common(sent, rc, err, children, tmp, signum):
     expected = {signal.SIGINT: 130, signal.SIGTERM: 143}[signum]
     assert rc in ((expected, 0) if sent else (0,)), (rc, err[-2000:])
     assert "Traceback" not in err, err[-3000:]
     deadline = time.time() + 10
-    while time.time() < deadline and any(c.is_running() and c.status() != psutil.STATUS_ZOMBIE for c in children):
+    while time.time() < deadline and any(_alive(c) for c in children):
         time.sleep(0.1)
-    alive = [c for c in children if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
+    alive = [c for c in children if _alive(c)]
     assert not alive, f"orphaned processes: {alive}"
     assert list(Path(tmp).iterdir()) == [], f"left in TMPDIR: {list(Path(tmp).iterdir())}"
     return expected
