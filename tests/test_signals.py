@@ -261,6 +261,13 @@ def test_a_signal_that_lands_in_a_finalizer_still_stops_the_command():
     assert "Traceback" not in proc.stderr, proc.stderr
 
 
+# SLICED: the commands below stand for 120 s of work with sleeps of 10 ms, not one sleep of 120 s. A signal that
+# lands after the interpreter's last check for signals and before a sleep's system call begins does not end that
+# sleep: CPython runs the handler only when the call returns (seen here: about 1 process in 120 under load, a sleep
+# of 120 s then outlasted the test's timeout). The signal is not lost: a carcosim command stopped at that moment
+# stops when that call returns (a worker's next result, a file written), as these stop at the end of a slice.
+
+
 def test_a_second_signal_does_not_cut_the_first_ones_clean_up_short():
     """SIGTERM, then SIGINT while the command cleans up after the first: the clean-up completes, the status is the
     first signal's, no traceback."""
@@ -271,7 +278,8 @@ def test_a_second_signal_does_not_cut_the_first_ones_clean_up_short():
         def command(argv):
             try:
                 print("working", flush=True)
-                time.sleep(120)
+                for _ in range(12000):  # 120 s of work (SLICED says why in slices)
+                    time.sleep(0.01)
             except KeyboardInterrupt:
                 print("cleaning", flush=True)
                 time.sleep(1.0)  # the second signal lands here
@@ -301,7 +309,7 @@ def test_an_interrupt_inside_an_eval_still_exits_with_the_commands_status(tmp_pa
 
         def command(argv):
             print("working", flush=True)
-            eval("__import__('time').sleep(120)")  # the signal lands inside the eval
+            eval("[__import__('time').sleep(0.01) for _ in range(12000)]")  # the signal lands inside the eval
             return 0
 
         cli._main = command
