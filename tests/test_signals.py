@@ -278,7 +278,7 @@ def test_a_second_signal_does_not_cut_the_first_ones_clean_up_short():
         def command(argv):
             try:
                 print("working", flush=True)
-                for _ in range(12000):  # 120 s of work (SLICED says why in slices)
+                for _ in range(12000):  # 120 s of work, in 10 ms slices (see SLICED)
                     time.sleep(0.01)
             except KeyboardInterrupt:
                 print("cleaning", flush=True)
