@@ -159,9 +159,8 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
         for row in results:
             log.write(row)
             failed += row["status"] != "ok"
-            # (a row from a Dask worker of an older carcosim has no step_loop_s: its loop counts none)
-            run_time += row.get("wall_time_s") or 0.0
-            loops += row.get("step_loop_s") or 0.0
+            run_time += row["wall_time_s"]  # run_one sets it on every row, failed ones included
+            loops += row.get("step_loop_s") or 0.0  # none: failed before its loop, or an older carcosim's worker
             logged += 1
             if logged == len(todo) // 4:
                 quarter, quarter_cpu = time.perf_counter() - t0, time.process_time() - cpu0
