@@ -5,7 +5,7 @@
   and _reference.c, the monolithic reference on the native FMUs' equations, fmu_src/native/carcosim_core.c).
   Without a C and C++ compiler (GCC 11 or later, for std::to_chars of a double) the build goes on without it and
   the master runs its step loop in Python and formats with repr (same results, same bytes). The kernel carries the
-  SHA-256 of the sources it was built from (cosim/kernel.py's SOURCES then SHARED, in that order), so carcosim can
+  BLAKE2b-256 of the sources it was built from (cosim/kernel.py's SOURCES then SHARED, in that order), so carcosim can
   tell a stale build (an editable install whose sources changed since) and not use it, and the ABI number of the
   structures it shares with cosim/kernel.py, which is written there once and passed in here;
 - the FMUs' sources (fmu_src/: the slaves, their readmes, the C runtime, the native FMUs' C) copied into the package as
@@ -27,8 +27,9 @@ KERNEL = HERE / "src/carcosim/cosim"
 KERNEL_PY = (KERNEL / "kernel.py").read_text()
 SOURCES = ast.literal_eval(re.search(r"^SOURCES = (\(.*?\))", KERNEL_PY, re.M).group(1))
 SHARED = ast.literal_eval(re.search(r"^SHARED = (\(.*?\))", KERNEL_PY, re.M).group(1))
-DIGEST = hashlib.sha256(b"".join([(KERNEL / name).read_bytes() for name in SOURCES]
-                                 + [(HERE / "fmu_src" / name).read_bytes() for name in SHARED])).hexdigest()
+DIGEST = hashlib.blake2b(b"".join([(KERNEL / name).read_bytes() for name in SOURCES]
+                                  + [(HERE / "fmu_src" / name).read_bytes() for name in SHARED]),
+                         digest_size=32).hexdigest()  # as carcosim._private.blake2b
 ABI = re.search(r"^ABI = (\d+)", KERNEL_PY, re.M).group(1)
 FMU_SOURCES = ("*.py", "*.c", "*.h", "*.md")
 

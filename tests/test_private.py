@@ -7,7 +7,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
-from carcosim._private import kill_pool_workers, release_scheduler_workdir
+from carcosim._private import blake2b, kill_pool_workers, release_scheduler_workdir
 
 
 def test_a_process_pool_still_keeps_its_workers_where_carcosim_kills_them():
@@ -87,3 +87,24 @@ def test_atexit_still_runs_its_handlers_on_request_where_the_command_line_ends_i
 
     proc = subprocess.run([sys.executable, "-c", EXIT_HANDLERS], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout == "ok\n", proc.stderr
+
+
+def test_cpython_still_has_the_built_in_blake2_that_carcosim_hashes_with_and_it_is_hashlibs():
+    import hashlib
+    import subprocess
+    import sys
+
+    import _blake2  # the module carcosim._private.blake2b takes it from: its ImportError fallback is not the case
+
+    data = bytes(range(256)) * 1000
+    assert _blake2.blake2b is hashlib.blake2b  # hashlib's blake2b is this one, nothing else
+    assert blake2b(data).hexdigest() == hashlib.blake2b(data, digest_size=32).hexdigest()
+    h = blake2b()
+    h.update(data[:1000])
+    h.update(data[1000:])
+    assert h.hexdigest() == blake2b(data).hexdigest() and len(h.hexdigest()) == 64
+    # and the point of it: a run's process never imports hashlib (OpenSSL)
+    code = ("import sys; from carcosim._private import blake2b; blake2b(b'x').hexdigest(); "
+            "assert 'hashlib' not in sys.modules and '_hashlib' not in sys.modules, 'hashlib imported'")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr

@@ -6,7 +6,7 @@ that changes one fails there, loudly, and not as a silent fallback somewhere in 
 
 from __future__ import annotations
 
-__all__ = ["kill_pool_workers", "release_scheduler_workdir", "format_fmi2_messages", "run_exit_handlers"]
+__all__ = ["kill_pool_workers", "release_scheduler_workdir", "format_fmi2_messages", "run_exit_handlers", "blake2b"]
 
 
 def kill_pool_workers(pool) -> None:
@@ -81,3 +81,27 @@ def run_exit_handlers() -> None:
     import atexit
 
     atexit._run_exitfuncs()
+
+
+def blake2b(data: bytes = b""):
+    """``hashlib.blake2b(data, digest_size=32)`` without importing :mod:`hashlib`, whose import loads OpenSSL's
+    libcrypto (7 ms measured of a 0.4 s ``carcosim run --native``; a run hashes two FMUs and the kernel's sources,
+    OpenSSL serves none of it). hashlib takes blake2b from CPython's built-in ``_blake2`` module, which no public
+    name reaches without hashlib; where that module is missing, hashlib's own serves (the same digest).
+
+    Parameters
+    ----------
+    data : bytes, optional
+        The first bytes to hash.
+
+    Returns
+    -------
+    hash object
+        With ``update``, ``digest`` and ``hexdigest``: 32 bytes, 64 hex digits.
+    """
+    try:
+        from _blake2 import blake2b as built_in
+    except ImportError:  # pragma: no cover - an interpreter without it
+        from hashlib import blake2b as built_in
+    return built_in(data, digest_size=32)
+

@@ -215,7 +215,7 @@ int carcosim_run_steps(const cc_run *r, int64_t n_from, int64_t n_to, cc_result 
 #endif
 int carcosim_kernel_abi(void) { return CARCOSIM_KERNEL_ABI; }
 
-/* the SHA-256 of this file as built (setup.py defines it), so that a stale build is recognised */
+/* the BLAKE2b-256 of the kernel's sources as built (setup.py defines it), so that a stale build is recognised */
 #ifndef CARCOSIM_KERNEL_SOURCE
 #define CARCOSIM_KERNEL_SOURCE "unknown"
 #endif

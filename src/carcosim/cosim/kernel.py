@@ -14,7 +14,6 @@ The kernel is an optional extension built by ``pip install`` (setup.py); without
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import warnings
 from pathlib import Path
 
@@ -94,7 +93,7 @@ class Kernel:
         lib.carcosim_kernel_abi.restype = ctypes.c_int
         lib.carcosim_kernel_source.restype = ctypes.c_char_p
         self.abi = lib.carcosim_kernel_abi()
-        self.source = lib.carcosim_kernel_source().decode("ascii")  # SHA-256 of the sources built
+        self.source = lib.carcosim_kernel_source().decode("ascii")  # BLAKE2b-256 of the sources built
         self._format = lib.carcosim_format_rows  # _rowformat.cpp, called without the Python lock
         self._format.restype = _i64
         self._format.argtypes = (ctypes.c_void_p, _i64, _i64, ctypes.c_void_p, _i64)
@@ -217,8 +216,9 @@ SHARED = ("native/carcosim_core.c", "native/carcosim_core.h", "native/carcosim_p
 
 
 def source_digest() -> str | None:
-    """SHA-256 of the kernel's sources, :data:`SOURCES` then :data:`SHARED`, as setup.py computes it (None if they
-    are not installed)."""
+    """BLAKE2b-256 of the kernel's sources, :data:`SOURCES` then :data:`SHARED`, as setup.py computes it (None if
+    they are not installed)."""
+    from .._private import blake2b
     from ..errors import CarcosimError
     from ..fmu.specs import find_fmu_src
 
@@ -229,7 +229,7 @@ def source_digest() -> str | None:
         return None
     if not all(f.is_file() for f in files):
         return None
-    return hashlib.sha256(b"".join(f.read_bytes() for f in files)).hexdigest()
+    return blake2b(b"".join(f.read_bytes() for f in files)).hexdigest()
 
 
 def unavailable() -> str | None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import atexit
 import ctypes
-import hashlib
 import itertools
 import math
 import shutil
@@ -15,7 +14,7 @@ import time as _time
 from typing import Any
 from pathlib import Path
 
-from .._private import format_fmi2_messages
+from .._private import blake2b, format_fmi2_messages
 from ..io.archives import extract_archive
 from ..io.atomic import file_stamp
 from ..errors import OverrideError, SimulationError, SspError
@@ -30,20 +29,23 @@ CALLS3 = ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")  # the same for an F
 
 UNUSED_FOLDERS = ("sources", "documentation")  # an FMU's folders a run does not extract
 _EXTRACTED: dict[str, str] = {}
-_DESCRIPTIONS: dict = {}  # sha-256 of an .fmu -> its parsed model description (fmpy ModelDescription)
-_WRAPPERS: dict = {}  # (sha-256 of an .fmu, instance name, FMI version) -> [fmpy wrappers and functions, free]
+_DESCRIPTIONS: dict = {}  # digest of an .fmu -> its parsed model description (fmpy ModelDescription)
+_WRAPPERS: dict = {}  # (digest of an .fmu, instance name, FMI version) -> [fmpy wrappers and functions, free]
 
 
-_DIGESTS: dict = {}  # (path, file_stamp) of an .fmu -> its sha-256
+_DIGESTS: dict = {}  # (path, file_stamp) of an .fmu -> its digest
 
 
 def _digest(fmu_path) -> str:
-    """The sha-256 of an .fmu, computed once per file identity (a sweep's runs load the same files)."""
+    """The BLAKE2b-256 of an .fmu, computed once per file identity (a sweep's runs load the same files)."""
     with open(fmu_path, "rb") as f:
         identity = (str(fmu_path), file_stamp(f.fileno()))
         digest = _DIGESTS.get(identity)
         if digest is None:
-            digest = _DIGESTS[identity] = hashlib.file_digest(f, "sha256").hexdigest()
+            h = blake2b()
+            while chunk := f.read(1 << 20):
+                h.update(chunk)
+            digest = _DIGESTS[identity] = h.hexdigest()
     return digest
 
 
