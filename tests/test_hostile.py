@@ -148,6 +148,57 @@ def test_fmu_bomb_is_refused_in_bounded_time_and_memory(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_model_description_over_the_xml_limit_is_refused_and_nothing_extracted(built, tmp_path):
+    # valid XML, then whitespace past the limit: fmpy would parse all of it; extracted, it is an XML member and
+    # has an XML member's limit (the run reads the model description from the extracted folder)
+    fmu = tmp_path / "CarPlant.fmu"
+    with zipfile.ZipFile(built["CarPlant"]) as zin, zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename != "modelDescription.xml":
+                zout.writestr(item, zin.read(item))
+        info = zipfile.ZipInfo("modelDescription.xml")
+        info.compress_type = zipfile.ZIP_DEFLATED
+        with zout.open(info, "w", force_zip64=True) as f:
+            f.write(zin.read("modelDescription.xml"))
+            spaces = b" " * (1 << 20)
+            for _ in range((MAX_XML_BYTES >> 20) + 1):
+                f.write(spaces)
+    dest = tmp_path / "x" / "unzipped"
+    dest.parent.mkdir()
+    with pytest.raises(SspError, match=f"'modelDescription.xml' .*more than the {MAX_XML_BYTES}"):
+        extract_archive(fmu, dest)
+    assert not dest.exists()
+
+
+def test_a_run_extracts_what_running_the_fmu_needs_and_leaves_the_rest(built, tmp_path):
+    import fmpy
+
+    from carcosim.cosim.slave import Slave
+
+    here = {"binaries/linux64/CarPlant.so", "binaries/x86_64-linux/CarPlant.so"}  # fmpy's names of this platform
+    assert {f"binaries/{fmpy.platform}/CarPlant.so", f"binaries/{fmpy.platform_tuple}/CarPlant.so"} == here
+    src = built["native"]["CarPlant"]
+    fmu = tmp_path / "CarPlant.fmu"
+    elsewhere = ["binaries/darwin64/CarPlant.dylib", "binaries/aarch64-linux/CarPlant.so",
+                 "sources/extra.c", "documentation/extra.html"]
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            zout.writestr(item, zin.read(item))
+        for name in elsewhere + ["binaries/x86_64-linux/CarPlant.so", "binaries/notes.txt",
+                                 "resources/table.csv"]:
+            zout.writestr(name, b"not read by this test")
+        members = set(zout.namelist())
+    assert {"binaries/win64/CarPlant.dll", "sources/carcosim_core.c", "documentation/index.html"} <= members
+    slave = Slave("plant", fmu)
+    try:
+        slave.instantiate()  # the library it loaded is the one extracted
+        kept = {p.relative_to(slave.unzipdir).as_posix() for p in Path(slave.unzipdir).rglob("*") if p.is_file()}
+    finally:
+        slave.close()
+    assert kept == {"modelDescription.xml", "binaries/linux64/CarPlant.so", "binaries/x86_64-linux/CarPlant.so",
+                    "binaries/notes.txt", "resources/table.csv"}, kept
+
+
 # --- the CLI: bad numbers and names are refused before anything runs --------------------------------------------
 
 def _cli(*args, cwd):

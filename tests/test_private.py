@@ -108,3 +108,28 @@ def test_cpython_still_has_the_built_in_blake2_that_carcosim_hashes_with_and_it_
             "assert 'hashlib' not in sys.modules and '_hashlib' not in sys.modules, 'hashlib imported'")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_fmpy_still_ships_the_fmi_schemas_carcosim_checks_model_descriptions_with(built, tmp_path):
+    import zipfile
+
+    import fmpy
+    from lxml import etree
+
+    from carcosim._private import fmi_schema
+
+    for version in ("1.0", "2.0", "3.0"):
+        assert fmi_schema(version) is not None and fmi_schema(version) is fmi_schema(version)  # parsed once
+    assert fmi_schema("9.0") is None
+    good = zipfile.ZipFile(built["CarPlant"]).read("modelDescription.xml")
+    bad = good.replace(b'fmiVersion="2.0"', b'fmiVersion="2.0" notAnAttribute="1"')
+    for xml, valid in ((good, True), (bad, False)):
+        path = tmp_path / "modelDescription.xml"
+        path.write_bytes(xml)
+        assert fmi_schema("2.0").validate(etree.parse(str(path))) is valid
+        try:  # fmpy's own check says the same
+            fmpy.read_model_description(str(path), validate=True)
+            fmpy_valid = True
+        except Exception:  # noqa: BLE001 - fmpy's ValidationError
+            fmpy_valid = False
+        assert fmpy_valid is valid

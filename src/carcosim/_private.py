@@ -6,7 +6,8 @@ that changes one fails there, loudly, and not as a silent fallback somewhere in 
 
 from __future__ import annotations
 
-__all__ = ["kill_pool_workers", "release_scheduler_workdir", "format_fmi2_messages", "run_exit_handlers", "blake2b"]
+__all__ = ["kill_pool_workers", "release_scheduler_workdir", "format_fmi2_messages", "run_exit_handlers", "blake2b",
+           "fmi_schema"]
 
 
 def kill_pool_workers(pool) -> None:
@@ -105,3 +106,37 @@ def blake2b(data: bytes = b""):
         from hashlib import blake2b as built_in
     return built_in(data, digest_size=32)
 
+
+_SCHEMAS: dict = {}  # FMI major version -> the lxml XMLSchema of fmpy's copy of its modelDescription schema
+
+
+def fmi_schema(fmi_version: str):
+    """The XML schema of an FMI ``fmi_version`` model description, as ``fmpy.read_model_description(...,
+    validate=True)`` checks it (fmpy's own copy of the standard's .xsd files, in its package as
+    ``fmpy/schema/fmi1|fmi2|fmi3``), parsed once per process: fmpy parses it again at every call, about 2.5 ms a
+    model description. fmpy has no public name for the schema or its folder.
+
+    Parameters
+    ----------
+    fmi_version : str
+        The model description's fmiVersion ("1.0", "2.0", "3.0", ...).
+
+    Returns
+    -------
+    lxml.etree.XMLSchema or None
+        None for a version fmpy has no schema of.
+    """
+    major = {"1.0": "1", "2.0": "2"}.get(fmi_version, "3" if fmi_version.startswith("3.") else None)
+    if major is None:
+        return None
+    schema = _SCHEMAS.get(major)
+    if schema is None:
+        import os
+
+        import fmpy
+        from lxml import etree
+
+        name = "fmiModelDescription.xsd" if major == "1" else f"fmi{major}ModelDescription.xsd"
+        schema = _SCHEMAS[major] = etree.XMLSchema(
+            file=os.path.join(os.path.dirname(fmpy.__file__), "schema", f"fmi{major}", name))
+    return schema

@@ -14,10 +14,11 @@ import time as _time
 from typing import Any
 from pathlib import Path
 
-from .._private import blake2b, format_fmi2_messages
+from .._private import blake2b, fmi_schema, format_fmi2_messages
 from ..io.archives import extract_archive
 from ..io.atomic import file_stamp
 from ..errors import OverrideError, SimulationError, SspError
+from ..interrupts import HeldInterrupt
 from ..fmu import binary_path, guard_pythonfmu_exit
 from .kernel import GET, SET, STEP
 
@@ -57,25 +58,53 @@ def _extracted(fmu_path, name: str):
     hundreds of copies of the same shared library and Python module state; parsing its model description once
     saves a sweep's run about 10 ms per FMU.
     """
-    from fmpy import read_model_description  # lazy: start-up time
-
     key = _digest(fmu_path)
-    md = _DESCRIPTIONS.get(key)
-    if md is None:
-        try:
-            md = read_model_description(str(fmu_path))
-        except Exception as e:
-            raise SspError(f"component {name!r}: cannot read the FMU {Path(fmu_path).name}: {e}") from None
-        _DESCRIPTIONS[key] = md
     folder = _EXTRACTED.get(key)
     if folder is None or not Path(folder).is_dir():
-        # a private folder; the archive is checked member by member and streamed with limits. What running the
-        # FMU cannot need stays in the archive: its sources and documentation (FMI 2.0 2.1.8, FMI 3.0 2.5: the
-        # binary finds its files through the resources folder)
-        folder = tempfile.mkdtemp(prefix="carcosim-fmu-")
-        extract_archive(fmu_path, folder, "an FMU", skip=UNUSED_FOLDERS)
-        _EXTRACTED[key] = folder
+        # a private folder, removed at exit (registered as it is made); the archive is checked member by member and
+        # streamed with limits, and what running the FMU cannot need stays in it (_unused)
+        with HeldInterrupt():
+            folder = _EXTRACTED[key] = tempfile.mkdtemp(prefix="carcosim-fmu-")
+        extract_archive(fmu_path, folder, "an FMU", leave_out=_unused)
+    md = _DESCRIPTIONS.get(key)
+    if md is None:
+        md = _DESCRIPTIONS[key] = _model_description(Path(folder), name, fmu_path)
     return folder, md, key
+
+
+def _unused(parts: tuple) -> bool:
+    """Whether a run leaves the member ``parts`` (its path) of an FMU in the archive: the sources and documentation,
+    and the binaries of other platforms (the binary finds its files through the resources folder: FMI 2.0 2.1.8,
+    FMI 3.0 2.5)."""
+    import fmpy  # lazy: start-up time (loaded by the caller already)
+
+    return bool(parts) and (parts[0] in UNUSED_FOLDERS or (
+        parts[0] == "binaries" and len(parts) > 2 and parts[1] not in (fmpy.platform, fmpy.platform_tuple)))
+
+
+def _model_description(folder: Path, name: str, fmu_path):
+    """fmpy's ModelDescription of the FMU extracted in ``folder``, checked as ``read_model_description(fmu,
+    validate=True)`` checks it (the FMI schema, then fmpy's checks of the content), with the schema parsed once per
+    process (:func:`carcosim._private.fmi_schema`). The file was extracted within the limits of an XML member."""
+    from fmpy import read_model_description  # lazy: start-up time
+    from fmpy.model_description import ValidationError
+    from fmpy.validation import validate_model_description
+    from lxml import etree
+
+    path = str(folder / "modelDescription.xml")
+    try:
+        root = etree.parse(path).getroot()
+        schema = fmi_schema(root.get("fmiVersion") or "")
+        if schema is not None and not schema.validate(root):
+            raise ValidationError([f"{e.level_name} (line {e.line}, column {e.column}): {e.message}"
+                                   for e in schema.error_log])
+        md = read_model_description(path, validate=False)  # an unknown fmiVersion raises here
+        problems = validate_model_description(md)
+        if problems:
+            raise ValidationError(problems)
+    except Exception as e:
+        raise SspError(f"component {name!r}: cannot read the FMU {Path(fmu_path).name}: {e}") from None
+    return md
 
 
 @atexit.register

@@ -26,6 +26,7 @@ MAX_XML_BYTES = 64 << 20  # SystemStructure.ssd, an .ssv, a modelDescription.xml
 MAX_MEMBER_BYTES = 1 << 30  # any other member (an FMU inside an .ssp, a shared library)
 MAX_TOTAL_BYTES = 4 << 30  # everything extracted from one archive
 _CHUNK = 1 << 20
+_ROOT_XML = ("modelDescription.xml", "SystemStructure.ssd")  # extracted with the limit of an XML member
 
 
 def check_member_name(archive, name: str) -> str:
@@ -208,9 +209,10 @@ def write_zip(path, members) -> Path:
     return Path(path)
 
 
-def extract_archive(path, dest, what: str = "an FMU", skip: tuple[str, ...] = ()) -> Path:
+def extract_archive(path, dest, what: str = "an FMU", leave_out=None) -> Path:
     """Extract every member of ``path`` into ``dest`` (an empty folder, made private if new, such as one from
-    :func:`tempfile.mkdtemp`) with the limits above; returns ``dest``, removed again on any error.
+    :func:`tempfile.mkdtemp`) with the limits above (a modelDescription.xml or SystemStructure.ssd at the root: that
+    of an XML member); returns ``dest``, removed again on any error.
 
     Parameters
     ----------
@@ -220,8 +222,9 @@ def extract_archive(path, dest, what: str = "an FMU", skip: tuple[str, ...] = ()
         The folder to extract into (private, created by the caller).
     what : str, optional
         What it is, for messages.
-    skip : tuple of str, optional
-        Top-level folders whose members are not extracted (their names are checked all the same).
+    leave_out : callable, optional
+        Of a member's path (a tuple of its parts): true for a member not to extract (its name is checked all the
+        same).
 
     Returns
     -------
@@ -237,14 +240,15 @@ def extract_archive(path, dest, what: str = "an FMU", skip: tuple[str, ...] = ()
             total = 0
             for info in z.infolist():
                 parts = PurePosixPath(info.filename).parts
-                if parts and parts[0] in skip:
+                if leave_out is not None and leave_out(parts):
                     continue
                 target = dest.joinpath(*parts)
                 if info.is_dir():
                     target.mkdir(parents=True, exist_ok=True)
                     continue
                 target.parent.mkdir(parents=True, exist_ok=True)
-                total += copy_member(z, info.filename, target, path, min(MAX_MEMBER_BYTES, MAX_TOTAL_BYTES - total))
+                limit = MAX_XML_BYTES if info.filename in _ROOT_XML else MAX_MEMBER_BYTES
+                total += copy_member(z, info.filename, target, path, min(limit, MAX_TOTAL_BYTES - total))
                 if info.external_attr >> 16 & 0o111:
                     target.chmod(0o700)
     except BaseException:
