@@ -180,3 +180,25 @@ def test_a_profiled_command_line_still_writes_its_profile(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "cProfile", "-o", str(prof), "-m", "carcosim.cli", "check",
                            str(tmp_path / "nowhere")], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert "no such folder" in proc.stderr and prof.stat().st_size > 0
+
+
+KEEPS_FREED = """
+import resource, sys
+import numpy as np
+from carcosim import cli
+status = cli.main(["run", "paper-ismc", "--ssp", sys.argv[1], "--out", sys.argv[2], "--stop", "0.1", "--quiet"])
+a = np.ones(20001 * 21); del a
+f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(20):
+    a = np.ones(20001 * 21); del a
+print(status, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+"""
+
+
+def test_a_run_keeps_the_memory_its_blocks_free(built, tmp_path):
+    # carcosim._malloc's setting, as a sweep's workers make it (test_sweep): after 'carcosim run', a block freed and
+    # allocated again comes from the heap, where a fresh mapping would fault its 821 pages in each time
+    proc = subprocess.run([sys.executable, "-c", KEEPS_FREED, str(built["native"]["ssp"]), str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=300)
+    status, faults = proc.stdout.splitlines()[-1].split()
+    assert status == "0" and int(faults) < 100, proc.stdout + proc.stderr

@@ -1,12 +1,13 @@
-"""A process that runs co-simulation after co-simulation keeps the memory it frees (glibc's ``mallopt``).
+"""A process that runs co-simulation after co-simulation, or block after block of one, keeps the memory it frees
+(glibc's ``mallopt``).
 
 A run allocates its rows (paper-ismc: 20 001 x 21 doubles, 3.4 MB), the reference's as many, and numpy temporaries
 of a column each (160 kB). Above glibc's mmap threshold each of them is a mapping of its own, returned to the
 system when freed, whose pages fault in again at the next run: about 1 200 page faults a run, measured, and 15 to
 25 % of a native sweep run's time on the 2-core VM of benchmarks/results.md. A sweep's workers (and the CLI
-commands that run many co-simulations in their own process) raise the mmap threshold to glibc's largest and the
-trim threshold above it, so freed blocks are taken again from the heap. A worker keeps at most
-:data:`TRIM_THRESHOLD` bytes of freed memory that way.
+commands that co-simulate in their own process: a run's formatters also take a 1 MB buffer a block) raise the mmap
+threshold to glibc's largest and the trim threshold above it, so freed blocks are taken again from the heap. A
+worker keeps at most :data:`TRIM_THRESHOLD` bytes of freed memory that way.
 
 Not glibc (macOS, Windows, musl's no-op): nothing changes, and :func:`keep_freed_memory` says so.
 """

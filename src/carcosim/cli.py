@@ -608,7 +608,10 @@ def _shortened(message: str) -> str:
     return message if len(message) <= _MAX_MESSAGE else message[:_MAX_MESSAGE] + f"... ({len(message)} characters)"
 
 
-_MANY_RUNS = ("sweep", "study", "demo")  # the commands that co-simulate run after run in their own process
+# the commands that allocate block after block of rows in their own process: a run (its formatters' buffers, 1 MB a
+# block of results.csv: about 1 100 page faults fewer a 'carcosim run paper-ismc --native', of 17 000), and run after
+# run (a sweep of one worker, the study, the demo)
+_MANY_BLOCKS = ("run", "sweep", "study", "demo")
 
 
 def _print_traceback() -> None:
@@ -624,7 +627,7 @@ def _main(argv) -> int:
     parser = build_parser(only=command)
     args = parser.parse_args(argv)
     debug = args.debug or os.environ.get("CARCOSIM_DEBUG") == "1"
-    if args.command in _MANY_RUNS:  # (a sweep of one worker, the study, the demo): freed rows serve the next run
+    if args.command in _MANY_BLOCKS:  # the rows and buffers freed serve the next block, the next run
         from ._malloc import keep_freed_memory
 
         keep_freed_memory()
