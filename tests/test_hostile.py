@@ -369,6 +369,8 @@ def _bad_fmu(src, dest, kind):
                 continue
             if kind == "no-resources" and item.filename.startswith("resources/"):
                 continue
+            if kind == "no-model-description" and item.filename == "modelDescription.xml":
+                continue
             if kind.startswith("identifier") and item.filename == "modelDescription.xml":
                 bad = {"identifier-path": "../../../tmp/x", "identifier-abs": "/tmp/x"}[kind]
                 data = data.replace(b'modelIdentifier="CarPlant"', f'modelIdentifier="{bad}"'.encode())
@@ -380,7 +382,8 @@ def _bad_fmu(src, dest, kind):
 @pytest.mark.parametrize("kind,culprit", [("no-binary", "no binary for this platform"),
                                           ("identifier-path", "not a C identifier"),
                                           ("identifier-abs", "not a C identifier"),
-                                          ("no-resources", "plant")])
+                                          ("no-resources", "plant"),
+                                          ("no-model-description", "has no modelDescription.xml")])
 def test_a_broken_fmu_in_an_ssp_is_one_line_not_a_crash(built, tmp_path, kind, culprit):
     fmu = _bad_fmu(built["CarPlant"], tmp_path / "CarPlant.fmu", kind)
     ssp = tmp_path / "bad.ssp"

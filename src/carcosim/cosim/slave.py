@@ -92,6 +92,9 @@ def _model_description(folder: Path, name: str, fmu_path):
     from lxml import etree
 
     path = str(folder / "modelDescription.xml")
+    if not (folder / "modelDescription.xml").is_file():
+        raise SspError(f"component {name!r}: the FMU {Path(fmu_path).name} has no modelDescription.xml at the root "
+                       "of its archive")
     try:
         root = etree.parse(path).getroot()
         schema = fmi_schema(root.get("fmiVersion") or "")
