@@ -366,3 +366,19 @@ def test_controller_outputs_follow_the_output_table():
     assert (out["u1"], out["u2"], out["x_r"], out["y_r"]) == (ev.u1, ev.u2, ev.x_r, ev.y_r)
     assert (out["theta_r"], out["phi_r"], out["s1"], out["s2"]) == (ev.theta_r, ev.phi_r, ev.s[0], ev.s[1])
     assert (out["e_x"], out["e_y"]) == (q[0] - ev.x_r, q[1] - ev.y_r)
+
+
+def test_each_parameter_has_the_kind_its_annotation_names():
+    # declared_fields resolves the annotations by name, without typing.get_type_hints: the same types
+    import typing
+    from dataclasses import is_dataclass
+
+    from carcosim.core import params as P
+
+    seen = 0
+    for cls in (P.PlantParams, P.ControllerParams, P.PathParams, P.Perturbation, P.ActuatorDisturbance):
+        hints = typing.get_type_hints(cls)
+        for f, kind in P.declared_fields(cls):
+            assert kind == (hints[f.name] if is_dataclass(hints[f.name]) else P._KINDS[hints[f.name]]), f.name
+            seen += 1
+    assert seen > 20

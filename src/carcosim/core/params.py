@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
+import sys
 import typing
 from typing import Any
 from dataclasses import dataclass, field, fields, is_dataclass
@@ -142,6 +143,7 @@ HEADING_BOUND = Domain(0.0, math.pi, True, False, "must lie in (0, pi] rad")
 # type is a dataclass is a group: its parameters join the flat table in its place.
 
 _KINDS = {float: "Real", int: "Integer", bool: "Boolean"}
+_BUILTIN_KINDS = {"float": float, "int": int, "bool": bool}
 
 
 def param(default, unit: str, description: str, domain: Domain | None = None, fmu: str | None = None) -> Any:
@@ -193,10 +195,22 @@ def declared_fields(cls) -> tuple:
     (resolving the annotations costs about a millisecond)."""
     out = _DECLARED.get(cls)
     if out is None:
-        hints = typing.get_type_hints(cls)
         out = _DECLARED[cls] = tuple((f, t if is_dataclass(t) else _KINDS[t]) for f in fields(cls)
-                                     for t in (hints[f.name],))
+                                     for t in (_annotation(cls, f),))
     return out
+
+
+def _annotation(cls, f):
+    """The type a field of ``cls`` is annotated with. The annotations of the parameters are names (``float``, a
+    group's class), here strings (``from __future__ import annotations``): a name is looked up where the class was
+    defined, anything else is left to :func:`typing.get_type_hints` (which compiles every annotation of the class,
+    2 ms of a run's start for the five classes of parameters)."""
+    if not isinstance(f.type, str):
+        return f.type
+    if f.type in _BUILTIN_KINDS:
+        return _BUILTIN_KINDS[f.type]
+    found = vars(sys.modules[cls.__module__]).get(f.type) if f.type.isidentifier() else None
+    return found if isinstance(found, type) else typing.get_type_hints(cls)[f.name]
 
 
 def parameters(cls, _path: tuple = ()) -> tuple:
