@@ -382,3 +382,47 @@ def test_each_parameter_has_the_kind_its_annotation_names():
             assert kind == (hints[f.name] if is_dataclass(hints[f.name]) else P._KINDS[hints[f.name]]), f.name
             seen += 1
     assert seen > 20
+
+
+def _frozen_records():
+    from carcosim.core import params as P
+    from carcosim.cosim.run import RunSettings
+    from carcosim.fmu.specs import FMUS
+    from carcosim.scenarios import BUILTIN
+
+    sc = BUILTIN["paper-ismc"]
+    return [P.Domain(0.0, 1.0, True, False, "why"), P.PLANT_PARAMETERS[0], P.Perturbation(), P.ActuatorDisturbance(),
+            sc.plant, sc.controller.path, sc.controller, sc, RunSettings(stop=2.0), FMUS["CarPlant"]]
+
+
+@pytest.mark.parametrize("index", range(10))
+def test_a_frozen_record_has_the_repr_eq_and_hash_dataclass_would_generate(index):
+    # carcosim.core.records.Record against the methods of @dataclass(frozen=True) on the same fields and values
+    import dataclasses
+
+    from carcosim.core.records import Record
+
+    record = _frozen_records()[index]
+    cls = type(record)
+    assert isinstance(record, Record)
+    twin_cls = dataclasses.make_dataclass(cls.__qualname__, [(f.name, object) for f in dataclasses.fields(cls)],
+                                          frozen=True)
+    values = {f.name: getattr(record, f.name) for f in dataclasses.fields(cls)}
+    twin = twin_cls(**values)
+    assert repr(record) == repr(twin)
+    try:
+        expected_hash = hash(twin)
+    except TypeError:  # a field holds a dict (FmuSpec's tables): unhashable, as dataclass's hash would be too
+        with pytest.raises(TypeError):
+            hash(record)
+    else:
+        assert hash(record) == expected_hash
+    same = dataclasses.replace(record)
+    assert record == same and not (record != same) and (record == twin) is False and (twin == record) is False
+    first = dataclasses.fields(cls)[0].name
+    other = object()  # a value no field holds: the records differ in that one field
+    changed = object.__new__(cls)
+    for name, value in values.items():
+        object.__setattr__(changed, name, other if name == first else value)
+    assert record != changed and not (record == changed)
+    assert (twin == twin_cls(**{**values, first: other})) is False

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields, is_dataclass
 
 from .errors import InvalidParameter
 from .planner import check_path
+from .records import Record
 
 __all__ = [
     "InvalidParameter",
@@ -89,8 +90,8 @@ def check_kind(kind: str, name: str, value) -> None:
             raise InvalidParameter(name, value, f"must lie in the range of a 32-bit integer [{INT32_MIN}, {INT32_MAX}]")
 
 
-@dataclass(frozen=True)
-class Domain:
+@dataclass(frozen=True, repr=False, eq=False)
+class Domain(Record):
     """The interval a parameter must lie in; ``None`` leaves an end unbounded, ``*_open`` excludes it.
 
     ``reason`` is the message of a value outside it. :attr:`fmi_min` and :attr:`fmi_max` are the inclusive bounds
@@ -170,8 +171,8 @@ def param(default, unit: str, description: str, domain: Domain | None = None, fm
                                             "fmu": fmu})
 
 
-@dataclass(frozen=True)
-class Parameter:
+@dataclass(frozen=True, repr=False, eq=False)
+class Parameter(Record):
     """One parameter as its declaration gives it: the FMU variable ``name``, its FMI ``kind``, ``unit``,
     ``description``, ``default`` and ``domain``, and ``path``, the fields that lead to it from the top dataclass
     (``("perturbation", "enabled")`` for the plant's ``perturbation``)."""
@@ -336,8 +337,8 @@ def is_hurwitz_quadratic(a: float, b: float) -> bool:
     return a > 0.0 and b > 0.0
 
 
-@dataclass(frozen=True)
-class Perturbation:
+@dataclass(frozen=True, repr=False, eq=False)
+class Perturbation(Record):
     """Additive perturbation ``P(q, t)`` of (4), in the form of the paper's (36).
 
     ``P1 = a1 sin(f1 t + ph1) sin(theta) cos(theta)``, ``P2 = a2 cos(f2 t + ph2) cos(theta) sin(theta)``,
@@ -367,8 +368,8 @@ class Perturbation:
         _validate_fields("perturbation.", self)
 
 
-@dataclass(frozen=True)
-class ActuatorDisturbance:
+@dataclass(frozen=True, repr=False, eq=False)
+class ActuatorDisturbance(Record):
     """The matched disturbance ``delta(t)`` on the inputs, ``dq/dt = g(q) (u + delta) + ...`` (not in the paper).
 
     ``delta1 = a_u1 sin(f_u1 t + ph_u1)`` in m/s is added to the speed u1, ``delta2 = a_u2 sin(f_u2 t + ph_u2)`` in
@@ -389,8 +390,8 @@ class ActuatorDisturbance:
         _validate_fields("plant.", self)
 
 
-@dataclass(frozen=True)
-class PlantParams:
+@dataclass(frozen=True, repr=False, eq=False)
+class PlantParams(Record):
     """The perturbed kinematic car (4): wheelbase, initial pose, perturbation, RK4 sub-steps per step, the matched
     disturbance and the steering stop (``phi_max``, 0: none, the paper's car)."""
 
@@ -412,8 +413,8 @@ class PlantParams:
                                    f"{self.phi_max!r} rad")
 
 
-@dataclass(frozen=True)
-class PathParams:
+@dataclass(frozen=True, repr=False, eq=False)
+class PathParams(Record):
     """The planned rest-to-rest path (10)-(11): from (x_start, y_start) at t0 to (x_final, y_final) at tf."""
 
     t0: float = param(0.0, "s", "start time of the planned trajectory")
@@ -441,8 +442,8 @@ class PathParams:
                                    f"must differ from x_start = {self.x_start!r} by more than 1e-154 m")
 
 
-@dataclass(frozen=True)
-class ControllerParams:
+@dataclass(frozen=True, repr=False, eq=False)
+class ControllerParams(Record):
     """Gains and options of the flatness-based controller with ISMC (13)-(28).
 
     ``k1, k2, k3``: ``p^3 + k1 p^2 + k2 p + k3`` (21), the same on both axes; ``lambda1, lambda2``:

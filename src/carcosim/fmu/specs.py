@@ -6,6 +6,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..core.records import Record
 from ..core.params import (
     CONTROLLER_DOMAINS, CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, CONTROLLER_VARIABLES, PLANT_DOMAINS,
     PLANT_INITIAL_DEPENDENCIES, PLANT_INPUT_VARIABLES, PLANT_OUTPUT_VARIABLES, PLANT_VARIABLES, ControllerParams,
@@ -30,8 +31,8 @@ UNITS = {
 }
 
 
-@dataclass(frozen=True)
-class FmuSpec:
+@dataclass(frozen=True, repr=False, eq=False)
+class FmuSpec(Record):
     """Where a slave's source lives, its model name, the name of its bundled core, and its variable tables.
 
     ``inputs`` and ``outputs`` are (name, unit, description) rows of :mod:`carcosim.core.params`;

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+from ..core.records import Record
 from ..core.params import (
     CONTROLLER_VARIABLES, PLANT_VARIABLES, ControllerParams, InvalidParameter, PlantParams,
     controller_params_to_values, plant_params_to_values,
@@ -23,8 +24,8 @@ VARIABLE_TYPES = {
 MAX_STEPS = 5_000_000  # communication points of one run (results.csv grows by about 300 bytes a step)
 
 
-@dataclass(frozen=True)
-class Scenario:
+@dataclass(frozen=True, repr=False, eq=False)
+class Scenario(Record):
     """One closed-loop run: parameters of both blocks, the communication step ``step`` and the stop time.
 
     ``start`` is the controller's t0; ``stop`` defaults to its tf.
