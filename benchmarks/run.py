@@ -224,10 +224,13 @@ assert ex.simulate_until(int(20e9))
 PROCESS_REPEATS = 10  # at least: a whole process lasts half a second and moves by tens of ms from one to the next
 
 
-def whole_processes(ssp, native_ssp, repeats):
+def whole_processes(ssp, native_ssp, repeats, beside=None):
     """Wall time of whole processes, start to exit: `carcosim run paper-ismc` (results.csv, metrics, every check
     including the reference) on each flavour, and a libcosim process that runs the same .ssp (no output), each
-    ``repeats`` times, interleaved (every command once per repeat, in turn)."""
+    ``repeats`` times, interleaved (every command once per repeat, in turn). ``beside(folder)``, when given, runs
+    once per repeat after the processes, in this process (a figure the processes are compared with, measured in
+    the same moments: this VM's speed moves by tens of percent from one minute to the next); its results are the
+    second value returned."""
     import subprocess
 
     cmds = {
@@ -242,6 +245,7 @@ def whole_processes(ssp, native_ssp, repeats):
                                                            "import numpy, fmpy.fmi2, fmpy.ssp.ssd"],
     }
     times = {k: [] for k in cmds}
+    besides = []
     # carcosim's own modules byte-compiled first, as an installed wheel has them: with PYTHONDONTWRITEBYTECODE set
     # (this machine sets it) an editable install would compile them at every start (about 0.15 s measured)
     import compileall
@@ -259,7 +263,10 @@ def whole_processes(ssp, native_ssp, repeats):
                 if proc.returncode == 0:
                     times[label].append(wall)
                 print(f"  {label}: {wall:.3f} s" + ("" if proc.returncode == 0 else " (failed)"), flush=True)
-    return times
+            if beside is not None:
+                besides.append(beside(Path(d) / "beside"))
+                print(f"  beside them: {besides[-1]:.4f}", flush=True)
+    return times, besides
 
 
 def validation_times(build, repeats):
@@ -751,16 +758,16 @@ def main(argv=None):
     rates = {} if args.skip_sweep else sweep_rates(ssp)
     print("native FMUs:", flush=True)
     n_times, n_calls = native_figures(ssp, native_ssp, args.repeats)
-    with tempfile.TemporaryDirectory() as d:
-        native_csv = [carcosim_run(native_ssp, "gauss-seidel", out_dir=Path(d) / f"r{k}").wall_time
-                      for k in range(args.repeats)]
     print("the monolithic reference, Python and C:", flush=True)
     ref_times, ref_same = reference_engines(args.repeats)
     n_sweeps, sweep_ratios = (None, {}) if args.skip_sweep else native_sweeps(native_ssp, args.repeats)
     resume_s = None if args.skip_sweep else resume_time(native_ssp)
     print("whole processes:", flush=True)
     process_repeats = max(args.repeats, PROCESS_REPEATS)
-    processes = whole_processes(ssp, native_ssp, process_repeats)
+    # the native run writing results.csv that the whole native process is compared with, in the same rounds
+    processes, native_csv = whole_processes(
+        ssp, native_ssp, process_repeats,
+        beside=lambda out: carcosim_run(native_ssp, "gauss-seidel", out_dir=out).wall_time)
     formatting, fmt_shape, fmt_same = row_formatting(ssp, args.repeats)
     acc, failures = ({}, {}) if args.skip_accuracy else accuracy(ssp)
 
@@ -918,7 +925,8 @@ def main(argv=None):
     lines += ["", "## Around a native run: the reference in C, whole processes, sweeps, resuming", "",
               f"The monolithic reference of paper-ismc: {ref_times['python']:.3f} s in Python, "
               f"{1e3 * ref_times['c']:.1f} ms in C. A native run writing results.csv: "
-              f"{1e3 * min(native_csv):.1f} ms.", "", "| figure | measured | target | |", "|---|---|---|---|"]
+              f"{1e3 * min(native_csv):.1f} ms (in this process, once in each round of the whole processes, "
+              "best of them).", "", "| figure | measured | target | |", "|---|---|---|---|"]
     for name, value, op, limit, unit in around_run_figures(figures):
         ok = value <= limit if op == "<=" else value >= limit
         lines.append(f"| {name} | {value:.3g}{unit} | {op} {limit:g}{unit} | {'met' if ok else '**missed**'} |")
