@@ -196,3 +196,28 @@ def test_the_reference_file_holds_its_rows_whether_it_completes_or_not(tmp_path)
     assert not (tmp_path / "lost" / "results.csv").exists()
     rows = read_results(tmp_path / "lost" / "results.incomplete.csv")
     assert rows["time"][-1] == e.value.time and len(rows["time"]) == round(e.value.time / lost.step) + 1
+
+
+@pytest.mark.parametrize("clock", ["sorted", "starting on the window", "one sample back", "a NaN",
+                                   "all before the window"])
+def test_the_steady_window_holds_the_samples_at_or_after_8_s_in_order(clock):
+    # metrics take the window as a slice of a sorted clock (a run's), as the mask t >= 8 otherwise: the same samples
+    import importlib
+
+    m = importlib.import_module("carcosim.analysis.metrics")  # the module (the package exports a function so named)
+    t = np.arange(0, 20001) * 1e-3
+    if clock == "starting on the window":
+        t = t + m.STEADY_FROM
+    elif clock == "one sample back":
+        t[9000] = t[8998]
+    elif clock == "a NaN":
+        t[12000] = np.nan
+    elif clock == "all before the window":
+        t = t[:5000]
+    w = m._steady(t)
+    expected = t >= m.STEADY_FROM
+    if not expected.any():
+        assert w is None
+        return
+    assert np.array_equal(t[w], t[expected], equal_nan=True)
+    assert isinstance(w, slice) == (clock in ("sorted", "starting on the window"))

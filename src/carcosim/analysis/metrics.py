@@ -10,8 +10,16 @@ STEADY_FROM = 8.0
 SMOOTH_STEPS = 25
 
 
-def _window(cols):
-    return cols["time"] >= STEADY_FROM
+def _steady(t):
+    """The steady window of the time column ``t``: a slice from the first sample at or after :data:`STEADY_FROM`
+    when ``t`` never decreases (a run's clock), else the mask ``t >= STEADY_FROM``; the same samples either way,
+    in the same order. None when no sample lies in it."""
+    dt = np.diff(t)
+    if np.all(dt >= 0.0):  # sorted (a NaN fails this: the mask decides then)
+        first = int(np.searchsorted(t, STEADY_FROM, side="left"))
+        return slice(first, None) if first < len(t) else None
+    w = t >= STEADY_FROM
+    return w if np.any(w) else None
 
 
 def position_error(cols):
@@ -30,30 +38,36 @@ def chattering(signal, time):
 
 
 def metrics(cols) -> dict:
-    """The figures of a run, named, with units and definitions, in :data:`METRICS`."""
+    """The figures of a run, named, with units and definitions, in :data:`METRICS`.
+
+    Each column is read once into what the figures need (its absolute values, the steady window as a slice of a
+    run's sorted clock): a sweep computes these for every run."""
     t = cols["time"]
-    w = _window(cols)
+    w = _steady(t)
     window_from = STEADY_FROM
-    if not np.any(w):  # a run shorter than the transient: the figures cover the whole run
-        w = np.ones_like(t, dtype=bool)
+    if w is None:  # a run shorter than the transient: the figures cover the whole run
+        w = slice(None)
         window_from = float(t[0])
     e = position_error(cols)
     u1, u2 = cols["controller.u1"], cols["controller.u2"]
+    s1, s2 = np.abs(cols["controller.s1"]), np.abs(cols["controller.s2"])
     dt = np.diff(t)
     effort = float(np.sum((u1[:-1] ** 2 + u2[:-1] ** 2) * dt))
+    e_w = e[w]
+    t_w = t[w]
     return {
         "steady_window_from_s": window_from,
-        "rms_position_error_m": float(np.sqrt(np.mean(e[w] ** 2))),
-        "peak_position_error_m": float(np.max(e[w])),
+        "rms_position_error_m": float(np.sqrt(np.mean(e_w ** 2))),
+        "peak_position_error_m": float(np.max(e_w)),
         "final_position_error_m": float(e[-1]),
         "peak_position_error_whole_run_m": float(np.max(e)),
-        "peak_abs_s1": float(np.max(np.abs(cols["controller.s1"][w]))),
-        "peak_abs_s2": float(np.max(np.abs(cols["controller.s2"][w]))),
-        "peak_abs_s1_whole_run": float(np.max(np.abs(cols["controller.s1"]))),
-        "peak_abs_s2_whole_run": float(np.max(np.abs(cols["controller.s2"]))),
+        "peak_abs_s1": float(np.max(s1[w])),
+        "peak_abs_s2": float(np.max(s2[w])),
+        "peak_abs_s1_whole_run": float(np.max(s1)),
+        "peak_abs_s2_whole_run": float(np.max(s2)),
         "s_at_t0": [float(cols["controller.s1"][0]), float(cols["controller.s2"][0])],
-        "chattering_u1_per_s": chattering(u1[w], t[w]),
-        "chattering_u2_per_s": chattering(u2[w], t[w]),
+        "chattering_u1_per_s": chattering(u1[w], t_w),
+        "chattering_u2_per_s": chattering(u2[w], t_w),
         "control_effort": effort,
         "peak_abs_u1_mps": float(np.max(np.abs(u1))),
         "peak_abs_u2_radps": float(np.max(np.abs(u2))),
