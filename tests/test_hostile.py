@@ -6,6 +6,7 @@ must not start does not start, the message names the culprit, and the CLI exits 
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -534,3 +535,26 @@ def _bad_md(src, dest):
             data = zin.read(item)
             zout.writestr(item, b"<fmiModelDescription" if item.filename == "modelDescription.xml" else data)
     return dest
+
+
+def test_a_parameter_set_reads_the_same_with_comments_and_refuses_external_entities(tmp_path):
+    from carcosim.ssp import read_ssv
+
+    shipped = Path(__file__).resolve().parent.parent / "ssp" / "parameters" / "paper-ismc.plant.ssv"
+    text = shipped.read_text()
+    values = read_ssv(shipped)
+    # comments and processing instructions anywhere, also first inside a parameter: not its value
+    noisy = re.sub(r'(<ssv:Parameter name="[^"]*">)', r"\1<!-- a note --><?tool x?>", text)
+    noisy = noisy.replace("<ssv:Parameters>", "<ssv:Parameters><!-- the values -->")
+    assert noisy != text
+    (tmp_path / "noisy.ssv").write_text(noisy)
+    assert read_ssv(tmp_path / "noisy.ssv") == values
+    # an external entity is not loaded: the file is refused, naming it
+    secret = tmp_path / "secret.txt"
+    secret.write_text("1.5")
+    hostile = text.replace("<?xml version=\"1.0\" encoding=\"UTF-8\"?>", "")
+    hostile = f'<!DOCTYPE x [<!ENTITY e SYSTEM "{secret.as_uri()}">]>' + re.sub(r'value="[^"]*"', 'value="&e;"',
+                                                                                hostile, count=1)
+    (tmp_path / "hostile.ssv").write_text(hostile)
+    with pytest.raises(SspError, match="hostile.ssv: not a readable parameter set"):
+        read_ssv(tmp_path / "hostile.ssv")

@@ -7,7 +7,8 @@ import re
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from xml.etree import ElementTree as ET
+
+from lxml import etree
 
 from ..interrupts import HeldInterrupt
 from ..io.archives import MAX_XML_BYTES, copy_member, open_archive, read_member
@@ -22,6 +23,15 @@ __all__ = ["read_ssv", "read_system", "check_system", "require_carcosim_system",
            "COMPONENT_NAME"]
 
 COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def _xml(data: bytes):
+    """The root element of the XML ``data``, parsed by lxml, as fmpy parses these files (so no second XML library
+    is loaded for them): comments and processing instructions dropped (as ElementTree drops them), nothing read
+    from the network, no external entity loaded. A parser per call: lxml's are not to be shared between threads.
+    Malformed XML raises ``etree.XMLSyntaxError``."""
+    return etree.fromstring(data, etree.XMLParser(remove_comments=True, remove_pis=True, resolve_entities=False,
+                                                  no_network=True))
 
 
 def read_ssv(path_or_bytes, origin: str = "") -> dict:
@@ -46,11 +56,11 @@ def read_ssv(path_or_bytes, origin: str = "") -> dict:
     """
     try:
         if isinstance(path_or_bytes, (bytes, bytearray)):
-            root = ET.fromstring(path_or_bytes)
+            root = _xml(bytes(path_or_bytes))
         else:
             origin = origin or str(path_or_bytes)
-            root = ET.fromstring(read_bounded(path_or_bytes, MAX_XML_BYTES, "a parameter set (.ssv)", SspError))
-    except (ET.ParseError, OSError) as e:
+            root = _xml(read_bounded(path_or_bytes, MAX_XML_BYTES, "a parameter set (.ssv)", SspError))
+    except (etree.XMLSyntaxError, OSError) as e:
         raise SspError(f"{origin}: not a readable parameter set (.ssv): {e}") from None
     if root.tag != f"{{{NS['ssv']}}}ParameterSet":
         raise SspError(f"{origin}: root element must be ssv:ParameterSet, got {root.tag}")
@@ -151,7 +161,7 @@ def read_system(ssp_path) -> System:
             ssd = read_ssd(str(ssp_path), validate=True)
         except Exception as e:  # fmpy raises plain exceptions (schema, XML)
             raise SspError(f"{ssp_path}: SystemStructure.ssd is not valid SSP 1.0: {e}") from None
-        root = ET.fromstring(ssd_bytes)
+        root = _xml(ssd_bytes)
         start, stop, step = 0.0, None, None
         de = root.find("ssd:DefaultExperiment", NS)
         if de is not None:
@@ -197,7 +207,7 @@ def read_system(ssp_path) -> System:
                             raise SspError(f"{ssp_path}: component {el.name!r}: parameter set {ref!r} is missing")
                         data = read_member(z, ref, ssp_path)
                         bound = read_ssv(data, origin=f"{ssp_path}!{ref}")
-                        set_name = ET.fromstring(data).get("name") or set_name
+                        set_name = _xml(data).get("name") or set_name
                     else:  # inline: ssd:ParameterValues holding an ssv:ParameterSet (fmpy reads it into a list)
                         bound = {}
                         for ps in b.parameterValues or []:
@@ -233,8 +243,8 @@ def _model_name(fmu: Path) -> str | None:
     """The modelName of an FMU's model description (read with the archive limits), None when unreadable."""
     try:
         with open_archive(fmu, "an FMU") as z:
-            root = ET.fromstring(read_member(z, "modelDescription.xml", fmu))
-    except (SspError, ET.ParseError):
+            root = _xml(read_member(z, "modelDescription.xml", fmu))
+    except (SspError, etree.XMLSyntaxError):
         return None
     return root.get("modelName")
 
