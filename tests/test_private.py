@@ -133,3 +133,33 @@ def test_fmpy_still_ships_the_fmi_schemas_carcosim_checks_model_descriptions_wit
         except Exception:  # noqa: BLE001 - fmpy's ValidationError
             fmpy_valid = False
         assert fmpy_valid is valid
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmpy_still_types_its_fmi_functions_in_loadfunctions_as_carcosims_table_replays(built, unzipped, version):
+    # each wrapper made by fmpy's own class against the second one made by carcosim's subclass (whose first
+    # instance ran fmpy's _loadFunctions): the same FMI functions with the same types, in fmpy's _functions
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    from carcosim._private import fmpy_wrapper_class
+
+    base = FMU2Slave if version == 2 else FMU3Slave
+    fmu = built["native"]["CarPlant"] if version == 2 else built["native"]["fmi3"]["CarPlant"]
+    md = fmpy.read_model_description(str(fmu))
+    folder = unzipped(fmu)
+    make = dict(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier)
+    cls = fmpy_wrapper_class(base)
+    assert cls is fmpy_wrapper_class(base) and issubclass(cls, base) and cls.__name__ == base.__name__
+    fmpy_own = base(instanceName="a", **make)
+    cls(instanceName="b", **make)
+    replayed = cls(instanceName="c", **make)
+
+    def table(w):
+        return {name: (f.__name__, list(f.argnames), list(f.argtypes), f.restype) for name, f in w._functions.items()}
+
+    assert table(replayed) == table(fmpy_own) and len(table(fmpy_own)) > 20
+    for w in (fmpy_own, replayed):  # usable: instantiate and free through fmpy's own methods
+        w.instantiate()
+        w.freeInstance()

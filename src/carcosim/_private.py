@@ -7,7 +7,7 @@ that changes one fails there, loudly, and not as a silent fallback somewhere in 
 from __future__ import annotations
 
 __all__ = ["kill_pool_workers", "release_scheduler_workdir", "format_fmi2_messages", "run_exit_handlers", "blake2b",
-           "fmi_schema"]
+           "fmi_schema", "fmpy_wrapper_class"]
 
 
 def kill_pool_workers(pool) -> None:
@@ -140,3 +140,48 @@ def fmi_schema(fmi_version: str):
         schema = _SCHEMAS[major] = etree.XMLSchema(
             file=os.path.join(os.path.dirname(fmpy.__file__), "schema", f"fmi{major}", name))
     return schema
+
+
+_WRAPPER_CLASSES: dict = {}  # fmpy's FMU2Slave or FMU3Slave -> its subclass with the function table of the process
+
+
+def fmpy_wrapper_class(base):
+    """fmpy's ``FMU2Slave`` or ``FMU3Slave`` (``base``), whose instances resolve their library's FMI functions from
+    a table made once per process.
+
+    fmpy's ``_loadFunctions`` derives every FMI function's ctypes argument and result types from the signature of
+    its wrapper method, with :mod:`inspect`, at every instance: 3 ms an FMU measured of a run's start, the same
+    result for every instance of the class. The subclass's first instance runs fmpy's own ``_loadFunctions`` and
+    keeps what it set on each function (``argnames``, ``argtypes``, ``restype``, in fmpy's private ``_functions``);
+    later instances set the same on their own library's functions. FMI 2.0 and 3.0 name their C functions as the
+    methods (FMI 1.0's carry the model identifier: not for this). fmpy has no public way to skip the derivation.
+
+    Parameters
+    ----------
+    base : type
+        ``fmpy.fmi2.FMU2Slave`` or ``fmpy.fmi3.FMU3Slave``.
+
+    Returns
+    -------
+    type
+        Its subclass, of the same name (fmpy tells the FMI version by the class's name).
+    """
+    cls = _WRAPPER_CLASSES.get(base)
+    if cls is None:
+        table: list = []  # (method name, C function name, argnames, argtypes, restype)
+
+        def _loadFunctions(self):
+            if table:
+                for name, c_name, argnames, argtypes, restype in table:
+                    function = getattr(self.dll, c_name)
+                    function.argnames, function.argtypes, function.restype = argnames, argtypes, restype
+                    self._functions[name] = function
+                return
+            base._loadFunctions(self)
+            made = [(name, f.__name__, f.argnames, f.argtypes, f.restype) for name, f in self._functions.items()]
+            if not table:  # a second thread that made it meanwhile made the same
+                table.extend(made)
+
+        cls = _WRAPPER_CLASSES[base] = type(base.__name__, (base,), {"_loadFunctions": _loadFunctions,
+                                                                      "__module__": __name__})
+    return cls

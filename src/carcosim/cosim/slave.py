@@ -14,7 +14,7 @@ import time as _time
 from typing import Any
 from pathlib import Path
 
-from .._private import blake2b, fmi_schema, format_fmi2_messages
+from .._private import blake2b, fmi_schema, fmpy_wrapper_class, format_fmi2_messages
 from ..io.archives import extract_archive
 from ..io.atomic import file_stamp
 from ..errors import OverrideError, SimulationError, SspError
@@ -243,18 +243,21 @@ class Slave:
         self.runs_python = (self.md.generationTool or "").startswith("PythonFMU")
 
     def _load_wrapper(self, library) -> tuple:
-        """fmpy's wrapper of this FMU for this instance name, and the step loop's three calls: own function
-        objects from the same library (arguments prepared in bind() as ctypes objects, no per-call conversion)."""
+        """fmpy's wrapper of this FMU for this instance name (its FMI functions typed from the process's table:
+        :func:`carcosim._private.fmpy_wrapper_class`), and the step loop's three calls: own function objects from
+        the same library (arguments prepared in bind() as ctypes objects, no per-call conversion)."""
         if self.fmi3:
             from fmpy.fmi3 import FMU3Slave  # lazy: start-up time
 
-            fmu: Any = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+            fmu: Any = fmpy_wrapper_class(FMU3Slave)(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                                     modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                                     instanceName=self.name)
         else:
             from fmpy.fmi2 import FMU2Slave  # lazy: start-up time
 
-            fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                            modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+            fmu = fmpy_wrapper_class(FMU2Slave)(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                                modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                                instanceName=self.name)
         lib = ctypes.CDLL(str(library))  # the file fmpy loaded: the same library handle
         guard_pythonfmu_exit(lib)
         set_real, get_real, do_step = (getattr(lib, call) for call in self.calls)
