@@ -558,3 +558,18 @@ def test_a_parameter_set_reads_the_same_with_comments_and_refuses_external_entit
     (tmp_path / "hostile.ssv").write_text(hostile)
     with pytest.raises(SspError, match="hostile.ssv: not a readable parameter set"):
         read_ssv(tmp_path / "hostile.ssv")
+
+
+def test_member_names_split_as_pathlib_splits_them():
+    # the archives' own split of a member name (io.archives.member_parts) against PurePosixPath's, on every
+    # relative name of up to five components among these, with and without a trailing slash
+    import itertools
+    from pathlib import PurePosixPath
+
+    from carcosim.io.archives import member_parts
+
+    names = ["/".join(c) + trail for k in range(1, 6) for c in itertools.product(["a", ".", "..", "...", "", "b.c"],
+                                                                                     repeat=k) for trail in ("", "/")]
+    relative = [n for n in names if not n.startswith("/")]
+    assert len(relative) > 10000
+    assert all(member_parts(n) == PurePosixPath(n).parts for n in relative)

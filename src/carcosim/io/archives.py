@@ -12,14 +12,14 @@ from __future__ import annotations
 import os
 import shutil
 import zipfile
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 from ..interrupts import HeldInterrupt
 from ..errors import SspError
 from .atomic import atomic_file
 
 __all__ = ["write_zip", "ZIP_DATE", "MAX_MEMBERS", "MAX_XML_BYTES", "MAX_MEMBER_BYTES", "MAX_TOTAL_BYTES",
-           "open_archive", "read_member", "copy_member", "extract_archive", "check_member_name"]
+           "open_archive", "read_member", "copy_member", "extract_archive", "check_member_name", "member_parts"]
 
 MAX_MEMBERS = 10_000  # an .ssp or .fmu with more members is refused
 MAX_XML_BYTES = 64 << 20  # SystemStructure.ssd, an .ssv, a modelDescription.xml
@@ -27,6 +27,13 @@ MAX_MEMBER_BYTES = 1 << 30  # any other member (an FMU inside an .ssp, a shared 
 MAX_TOTAL_BYTES = 4 << 30  # everything extracted from one archive
 _CHUNK = 1 << 20
 _ROOT_XML = ("modelDescription.xml", "SystemStructure.ssd")  # extracted with the limit of an XML member
+
+
+def member_parts(name: str) -> tuple[str, ...]:
+    """The components of the member name ``name`` (``/``-separated, empty and ``.`` components dropped), as
+    :class:`pathlib.PurePosixPath` gives them for a relative name, at a tenth of its cost (every member of every
+    archive is checked)."""
+    return tuple(p for p in name.split("/") if p and p != ".")
 
 
 def check_member_name(archive, name: str) -> str:
@@ -49,9 +56,8 @@ def check_member_name(archive, name: str) -> str:
     SspError
         An absolute path, a drive, a backslash or a '..' component.
     """
-    parts = PurePosixPath(name).parts
     bad = (not name or "\0" in name or "\\" in name or name.startswith("/") or (len(name) > 1 and name[1] == ":")
-           or any(p == ".." for p in parts))
+           or ".." in member_parts(name))
     if bad:
         raise SspError(f"{archive}: member {name!r} is not a relative path inside the archive; refused")
     return name
@@ -239,7 +245,7 @@ def extract_archive(path, dest, what: str = "an FMU", leave_out=None) -> Path:
         with open_archive(path, what) as z:
             total = 0
             for info in z.infolist():
-                parts = PurePosixPath(info.filename).parts
+                parts = member_parts(info.filename)
                 if leave_out is not None and leave_out(parts):
                     continue
                 target = dest.joinpath(*parts)
