@@ -10,7 +10,8 @@ tests/test_equations.py proves them equal to the generated ones.
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import Field, fields
+from typing import Any
 
 __all__ = ["Record"]
 
@@ -23,7 +24,7 @@ class Record:
     __slots__ = ()
 
     def __repr__(self) -> str:
-        shown = ", ".join(f"{f.name}={getattr(self, f.name)!r}" for f in fields(self) if f.repr)
+        shown = ", ".join(f"{f.name}={getattr(self, f.name)!r}" for f in _fields(self) if f.repr)
         return f"{self.__class__.__qualname__}({shown})"
 
     def __eq__(self, other):
@@ -39,5 +40,10 @@ def _values(record, which: str) -> tuple:
     """The values of the fields ``record`` compares (``which="compare"``) or hashes (``"hash"``: a field's ``hash``,
     else its ``compare``), in order."""
     if which == "compare":
-        return tuple(getattr(record, f.name) for f in fields(record) if f.compare)
-    return tuple(getattr(record, f.name) for f in fields(record) if (f.compare if f.hash is None else f.hash))
+        return tuple(getattr(record, f.name) for f in _fields(record) if f.compare)
+    return tuple(getattr(record, f.name) for f in _fields(record) if (f.compare if f.hash is None else f.hash))
+
+
+def _fields(record: Any) -> tuple[Field, ...]:
+    """The dataclass fields of ``record`` (a subclass of Record is a dataclass; Record alone is none)."""
+    return fields(record)
