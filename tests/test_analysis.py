@@ -214,7 +214,7 @@ def test_the_steady_window_holds_the_samples_at_or_after_8_s_in_order(clock):
         t[12000] = np.nan
     elif clock == "all before the window":
         t = t[:5000]
-    w = m._steady(t)
+    w = m._steady(t, np.diff(t))
     expected = t >= m.STEADY_FROM
     if not expected.any():
         assert w is None

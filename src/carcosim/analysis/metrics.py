@@ -10,11 +10,10 @@ STEADY_FROM = 8.0
 SMOOTH_STEPS = 25
 
 
-def _steady(t):
-    """The steady window of the time column ``t``: a slice from the first sample at or after :data:`STEADY_FROM`
-    when ``t`` never decreases (a run's clock), else the mask ``t >= STEADY_FROM``; the same samples either way,
-    in the same order. None when no sample lies in it."""
-    dt = np.diff(t)
+def _steady(t, dt):
+    """The steady window of the time column ``t`` (``dt``: its differences): a slice from the first sample at or
+    after :data:`STEADY_FROM` when ``t`` never decreases (a run's clock), else the mask ``t >= STEADY_FROM``; the
+    same samples either way, in the same order. None when no sample lies in it."""
     if np.all(dt >= 0.0):  # sorted (a NaN fails this: the mask decides then)
         first = int(np.searchsorted(t, STEADY_FROM, side="left"))
         return slice(first, None) if first < len(t) else None
@@ -43,7 +42,8 @@ def metrics(cols) -> dict:
     Each column is read once into what the figures need (its absolute values, the steady window as a slice of a
     run's sorted clock): a sweep computes these for every run."""
     t = cols["time"]
-    w = _steady(t)
+    dt = np.diff(t)
+    w = _steady(t, dt)
     window_from = STEADY_FROM
     if w is None:  # a run shorter than the transient: the figures cover the whole run
         w = slice(None)
@@ -51,7 +51,6 @@ def metrics(cols) -> dict:
     e = position_error(cols)
     u1, u2 = cols["controller.u1"], cols["controller.u2"]
     s1, s2 = np.abs(cols["controller.s1"]), np.abs(cols["controller.s2"])
-    dt = np.diff(t)
     effort = float(np.sum((u1[:-1] ** 2 + u2[:-1] ** 2) * dt))
     e_w = e[w]
     t_w = t[w]

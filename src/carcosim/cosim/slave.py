@@ -20,6 +20,7 @@ from ..io.atomic import file_stamp
 from ..errors import OverrideError, SimulationError, SspError
 from ..interrupts import HeldInterrupt
 from ..fmu import binary_path, guard_pythonfmu_exit
+from ..fmu.library import platform_folder
 from .kernel import GET, SET, STEP
 
 __all__ = ["Slave", "CALLS", "CALLS3"]
@@ -76,10 +77,9 @@ def _unused(parts: tuple) -> bool:
     """Whether a run leaves the member ``parts`` (its path) of an FMU in the archive: the sources and documentation,
     and the binaries of other platforms (the binary finds its files through the resources folder: FMI 2.0 2.1.8,
     FMI 3.0 2.5)."""
-    import fmpy  # lazy: start-up time (loaded by the caller already)
-
     return bool(parts) and (parts[0] in UNUSED_FOLDERS or (
-        parts[0] == "binaries" and len(parts) > 2 and parts[1] not in (fmpy.platform, fmpy.platform_tuple)))
+        parts[0] == "binaries" and len(parts) > 2 and parts[1] not in (platform_folder("2.0"),
+                                                                        platform_folder("3.0"))))
 
 
 def _model_description(folder: Path, name: str, fmu_path):
@@ -91,17 +91,17 @@ def _model_description(folder: Path, name: str, fmu_path):
     from fmpy.validation import validate_model_description
     from lxml import etree
 
-    path = str(folder / "modelDescription.xml")
-    if not (folder / "modelDescription.xml").is_file():
+    path = folder / "modelDescription.xml"
+    if not path.is_file():
         raise SspError(f"component {name!r}: the FMU {Path(fmu_path).name} has no modelDescription.xml at the root "
                        "of its archive")
     try:
-        root = etree.parse(path).getroot()
+        root = etree.parse(str(path)).getroot()
         schema = fmi_schema(root.get("fmiVersion") or "")
         if schema is not None and not schema.validate(root):
             raise ValidationError([f"{e.level_name} (line {e.line}, column {e.column}): {e.message}"
                                    for e in schema.error_log])
-        md = read_model_description(path, validate=False)  # an unknown fmiVersion raises here
+        md = read_model_description(str(path), validate=False)  # an unknown fmiVersion raises here
         problems = validate_model_description(md)
         if problems:
             raise ValidationError(problems)

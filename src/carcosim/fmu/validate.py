@@ -30,7 +30,7 @@ from ..errors import SspError
 from ..interrupts import HeldInterrupt
 from ..io.archives import extract_archive, open_archive, read_member
 from .isolation import DEFAULT_MEMORY, DEFAULT_TIMEOUT, Outcome, run_isolated
-from .library import identifier_problem
+from .library import identifier_problem, platform_folder
 
 __all__ = ["Checks", "ValidateOptions", "check_fmu", "validate_fmu", "platform_folder", "failed"]
 
@@ -100,13 +100,6 @@ def failed(checks, strict: bool = False) -> list:
     """
     bad = {"fail", "warn"} if strict else {"fail"}
     return [c for c in checks if c.get("status", "pass" if c["pass"] else "fail") in bad]
-
-
-def platform_folder(fmi_version: str) -> str:
-    """This machine's folder under ``binaries/``: ``linux64`` (FMI 1.0 and 2.0) or ``x86_64-linux`` (FMI 3.0)."""
-    import fmpy  # lazy: start-up time
-
-    return fmpy.platform_tuple if fmi_version.startswith("3") else fmpy.platform
 
 
 def _suffix() -> str:

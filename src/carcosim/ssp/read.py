@@ -54,14 +54,23 @@ def read_ssv(path_or_bytes, origin: str = "") -> dict:
     SspError
         Malformed, or a value that does not parse.
     """
+    if not isinstance(path_or_bytes, (bytes, bytearray)):
+        origin = origin or str(path_or_bytes)
+    return _ssv_values(_ssv_root(path_or_bytes, origin), origin)
+
+
+def _ssv_root(path_or_bytes, origin: str):
+    """The root element of an .ssv (a path, read with the XML limit, or its bytes)."""
     try:
         if isinstance(path_or_bytes, (bytes, bytearray)):
-            root = _xml(bytes(path_or_bytes))
-        else:
-            origin = origin or str(path_or_bytes)
-            root = _xml(read_bounded(path_or_bytes, MAX_XML_BYTES, "a parameter set (.ssv)", SspError))
+            return _xml(bytes(path_or_bytes))
+        return _xml(read_bounded(path_or_bytes, MAX_XML_BYTES, "a parameter set (.ssv)", SspError))
     except (etree.XMLSyntaxError, OSError) as e:
         raise SspError(f"{origin}: not a readable parameter set (.ssv): {e}") from None
+
+
+def _ssv_values(root, origin: str) -> dict:
+    """The ``{name: value}`` of an .ssv's root element."""
     if root.tag != f"{{{NS['ssv']}}}ParameterSet":
         raise SspError(f"{origin}: root element must be ssv:ParameterSet, got {root.tag}")
     values = {}
@@ -205,9 +214,10 @@ def read_system(ssp_path) -> System:
                         ref = b.source
                         if ref not in names:
                             raise SspError(f"{ssp_path}: component {el.name!r}: parameter set {ref!r} is missing")
-                        data = read_member(z, ref, ssp_path)
-                        bound = read_ssv(data, origin=f"{ssp_path}!{ref}")
-                        set_name = _xml(data).get("name") or set_name
+                        origin = f"{ssp_path}!{ref}"
+                        ssv = _ssv_root(read_member(z, ref, ssp_path), origin)
+                        bound = _ssv_values(ssv, origin)
+                        set_name = ssv.get("name") or set_name
                     else:  # inline: ssd:ParameterValues holding an ssv:ParameterSet (fmpy reads it into a list)
                         bound = {}
                         for ps in b.parameterValues or []:
