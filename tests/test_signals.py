@@ -166,16 +166,36 @@ def test_a_ctrl_c_to_the_whole_process_group_leaves_no_traceback(built, tmp_path
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                 env=dict(os.environ, TMPDIR=str(tmp)), start_new_session=True)
         children = _children_of(proc, 1)
-        time.sleep(rng.uniform(0.0, 1.5 if kind == "dask" else 0.05))  # a Dask cluster starts in about 1 s
+        delay = rng.uniform(0.0, 1.5 if kind == "dask" else 0.05)  # a Dask cluster starts in about 1 s
+        time.sleep(delay)
         signum = rng.choice([signal.SIGINT, signal.SIGTERM])
         sent = proc.poll() is None
         if sent:
             os.killpg(proc.pid, signum)
-        _out, err = proc.communicate(timeout=120)
+        try:
+            _out, err = proc.communicate(timeout=120)
+        except subprocess.TimeoutExpired:  # fail saying which try and what still runs (and holds stderr)
+            left = _group_processes(proc.pid)
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            pytest.fail(f"try {k} ({kind}, {signal.Signals(signum).name} after {delay:.3f} s): no end after 120 s; "
+                        f"the command {'ended' if proc.returncode is not None else 'ran'}; its group: {left}")
         stopped += proc.returncode != 0
         _check_common(sent, proc.returncode, err, children, tmp, signum)
         assert "Exception" not in err, err[-3000:]
     assert stopped >= 16  # the signals landed while the children were starting, not after the command
+
+
+def _group_processes(pgid) -> list:
+    """What runs in the process group ``pgid``: (pid, status, command line) of each process."""
+    found = []
+    for c in psutil.process_iter(["pid", "status", "cmdline"]):
+        try:
+            if os.getpgid(c.pid) == pgid:
+                found.append((c.pid, c.info["status"], " ".join(c.info["cmdline"] or [])[:200]))
+        except (ProcessLookupError, psutil.NoSuchProcess, PermissionError):
+            continue
+    return found
 
 
 def _children_of(proc, n, timeout=60):
