@@ -33,17 +33,32 @@ void cc_disturbance_terms(double t, const CcPerturbation *p, const CcActuatorDis
     out[5] = a->a_u2 != 0.0 ? a->a_u2 * sin(a->f_u2 * t + a->ph_u2) : 0.0;
 }
 
-void cc_car_rhs_at(double x, double y, double theta, double phi, double u1, double u2, double L,
-                   const double terms[6], const double ext[4], double out[4]) { /* car_rhs_at */
-    (void)x, (void)y;
-    double c = cos(theta);
-    double s = sin(theta);
+/* car_rhs_at with cos(theta), sin(theta) and tan(phi) given: the one body of cc_car_rhs_at and the plant step */
+static void car_rhs_trig(double u1, double u2, double L, const CcPoseTrig *tr, const double terms[6],
+                         const double ext[4], double out[4]) {
+    double c = tr->c;
+    double s = tr->s;
     double sc = s * c;
     double v1 = u1 + terms[4];
     out[0] = v1 * c + terms[0] * sc + ext[0];
     out[1] = v1 * s + terms[1] * sc + ext[1];
-    out[2] = v1 * tan(phi) / L + terms[2] + ext[2];
+    out[2] = v1 * tr->tan_phi / L + terms[2] + ext[2];
     out[3] = u2 + terms[5] + terms[3] + ext[3];
+}
+
+void cc_pose_trig(double theta, double phi, CcPoseTrig *out) {
+    out->theta = theta, out->phi = phi;
+    out->c = cos(theta);
+    out->s = sin(theta);
+    out->tan_phi = tan(phi);
+}
+
+void cc_car_rhs_at(double x, double y, double theta, double phi, double u1, double u2, double L,
+                   const double terms[6], const double ext[4], double out[4]) { /* car_rhs_at */
+    (void)x, (void)y;
+    CcPoseTrig tr;
+    cc_pose_trig(theta, phi, &tr);
+    car_rhs_trig(u1, u2, L, &tr, terms, ext, out);
 }
 
 double cc_saturate(double phi, double phi_max) { /* saturate */
@@ -54,30 +69,59 @@ double cc_saturate(double phi, double phi_max) { /* saturate */
     return phi;
 }
 
-void cc_plant_step(double t, double h, const double q[4], const double u[2], double L, const CcPerturbation *pert,
-                   int substeps, const double ext[4], const CcActuatorDisturbance *act, double phi_max,
-                   double out[4]) { /* plant_step */
+/* The same bits of one double: the key of a value computed before (== would take -0.0 for 0.0, and the sine of
+ * a phase may tell them apart) */
+static int same_bits(double a, double b) { return memcmp(&a, &b, sizeof a) == 0; }
+
+/* cc_disturbance_terms at t, or the memo's terms when they are of the same t */
+static void disturbance_terms_at(double t, const CcPerturbation *p, const CcActuatorDisturbance *a,
+                                 const CcPlantMemo *memo, double out[6]) {
+    if (memo != NULL && memo->have_terms && same_bits(memo->terms_t, t)) memcpy(out, memo->terms, sizeof memo->terms);
+    else cc_disturbance_terms(t, p, a, out);
+}
+
+void cc_plant_step_memo(double t, double h, const double q[4], const double u[2], double L,
+                        const CcPerturbation *pert, int substeps, const double ext[4],
+                        const CcActuatorDisturbance *act, double phi_max, CcPlantMemo *memo, double out[4]) {
     double dt = h / (double)substeps;
     double half = 0.5 * dt;
     double sixth = dt / 6.0;
     double x = q[0], y = q[1], th = q[2], ph = q[3];
     double u1 = u[0], u2 = u[1];
     double a[4], b[4], c[4], d[4], start[6], mid[6], end[6];
+    CcPoseTrig tr;
     for (int k = 0; k < substeps; k++) {
         double tk = t + (double)k * dt;
         cc_disturbance_terms(tk + half, pert, act, mid);
-        cc_disturbance_terms(tk, pert, act, start);
-        cc_car_rhs_at(x, y, th, ph, u1, u2, L, start, ext, a);
-        cc_car_rhs_at(x + half * a[0], y + half * a[1], th + half * a[2], ph + half * a[3], u1, u2, L, mid, ext, b);
-        cc_car_rhs_at(x + half * b[0], y + half * b[1], th + half * b[2], ph + half * b[3], u1, u2, L, mid, ext, c);
+        disturbance_terms_at(tk, pert, act, memo, start);
+        if (memo != NULL && memo->have_trig && same_bits(memo->trig.theta, th) && same_bits(memo->trig.phi, ph))
+            tr = memo->trig;
+        else
+            cc_pose_trig(th, ph, &tr);
+        car_rhs_trig(u1, u2, L, &tr, start, ext, a);
+        cc_pose_trig(th + half * a[2], ph + half * a[3], &tr);
+        car_rhs_trig(u1, u2, L, &tr, mid, ext, b);
+        cc_pose_trig(th + half * b[2], ph + half * b[3], &tr);
+        car_rhs_trig(u1, u2, L, &tr, mid, ext, c);
         cc_disturbance_terms(tk + dt, pert, act, end);
-        cc_car_rhs_at(x + dt * c[0], y + dt * c[1], th + dt * c[2], ph + dt * c[3], u1, u2, L, end, ext, d);
+        cc_pose_trig(th + dt * c[2], ph + dt * c[3], &tr);
+        car_rhs_trig(u1, u2, L, &tr, end, ext, d);
         x += sixth * (a[0] + 2.0 * (b[0] + c[0]) + d[0]);
         y += sixth * (a[1] + 2.0 * (b[1] + c[1]) + d[1]);
         th += sixth * (a[2] + 2.0 * (b[2] + c[2]) + d[2]);
         ph = cc_saturate(ph + sixth * (a[3] + 2.0 * (b[3] + c[3]) + d[3]), phi_max);
+        if (memo != NULL) { /* the end's terms: the next step's start when its time has the same bits */
+            memo->have_terms = 1, memo->terms_t = tk + dt;
+            memcpy(memo->terms, end, sizeof end);
+        }
     }
     out[0] = x, out[1] = y, out[2] = th, out[3] = ph;
+}
+
+void cc_plant_step(double t, double h, const double q[4], const double u[2], double L, const CcPerturbation *pert,
+                   int substeps, const double ext[4], const CcActuatorDisturbance *act, double phi_max,
+                   double out[4]) { /* plant_step */
+    cc_plant_step_memo(t, h, q, u, L, pert, substeps, ext, act, phi_max, NULL, out);
 }
 
 /* ---- planner.py ------------------------------------------------------------------------------------------------ */
@@ -135,11 +179,12 @@ void cc_reference_angles(double t, const CcPathParams *path, double L, double ou
 }
 
 /* ---- control.py ------------------------------------------------------------------------------------------------ */
-void cc_error_state(const double q[4], double w1, double dw1, double sigma, double p, double dp, double d2p,
-                    double L, double out[6]) { /* error_state */
-    double c = cos(q[2]);
-    double s = sin(q[2]);
-    double k = tan(q[3]) / L * w1 * w1;
+/* error_state with the trigonometry of q given: the one body of cc_error_state and the control law */
+static void error_state_trig(const double q[4], const CcPoseTrig *tr, double w1, double dw1, double sigma, double p,
+                             double dp, double d2p, double L, double out[6]) {
+    double c = tr->c;
+    double s = tr->s;
+    double k = tr->tan_phi / L * w1 * w1;
     out[0] = q[0] - sigma;
     out[1] = w1 * c - 1.0;
     out[2] = dw1 * c - s * k;
@@ -148,19 +193,35 @@ void cc_error_state(const double q[4], double w1, double dw1, double sigma, doub
     out[5] = dw1 * s + c * k - d2p;
 }
 
-int cc_linearizing_feedback(double theta, double phi, double w1, double dw1, double v1, double v2, double L,
-                            double out[2]) { /* linearizing_feedback */
+void cc_error_state(const double q[4], double w1, double dw1, double sigma, double p, double dp, double d2p,
+                    double L, double out[6]) { /* error_state */
+    CcPoseTrig tr;
+    cc_pose_trig(q[2], q[3], &tr);
+    error_state_trig(q, &tr, w1, dw1, sigma, p, dp, d2p, L, out);
+}
+
+/* linearizing_feedback with the trigonometry of (theta, phi) given */
+static int linearizing_feedback_trig(const CcPoseTrig *tr, double w1, double dw1, double v1, double v2, double L,
+                                     double out[2]) {
     if (w1 == 0.0) return CC_SINGULAR;
-    double c = cos(theta);
-    double s = sin(theta);
-    double r = tan(phi) / L;
+    double c = tr->c;
+    double s = tr->s;
+    double r = tr->tan_phi / L;
     double W1 = v1 * c + v2 * s + w1 * w1 * w1 * r * r;
-    double cp = cos(phi);
+    double cp = cos(tr->phi);
     double den = w1 * w1;
     if (den == 0.0) return CC_ZERO_DIVISION; /* Python: ZeroDivisionError */
     out[0] = W1;
     out[1] = L * (cp * cp) / den * (v2 * c - v1 * s - 3.0 * w1 * dw1 * r);
     return CC_OK;
+}
+
+int cc_linearizing_feedback(double theta, double phi, double w1, double dw1, double v1, double v2, double L,
+                            double out[2]) { /* linearizing_feedback */
+    if (w1 == 0.0) return CC_SINGULAR;
+    CcPoseTrig tr;
+    cc_pose_trig(theta, phi, &tr);
+    return linearizing_feedback_trig(&tr, w1, dw1, v1, v2, L, out);
 }
 
 void cc_continuous_control(const double zeta[6], double k1, double k2, double k3, double out[2]) {
@@ -194,9 +255,9 @@ void cc_discontinuous_control(double s1, double s2, double M1, double M2, double
     out[1] = -M2 * b;
 }
 
-int cc_evaluate_control(double t, const double q[4], double w1, double dw1, const double Z_in[2],
-                        const CcControllerParams *p, int initialize, const double *scaling,
-                        CcEvaluation *ev) { /* evaluate_control */
+int cc_evaluate_control_trig(double t, const double q[4], double w1, double dw1, const double Z_in[2],
+                             const CcControllerParams *p, int initialize, const double *scaling, CcEvaluation *ev,
+                             CcPoseTrig *trig) { /* evaluate_control */
     const CcPathParams *path = &p->path;
     double L = p->L;
     double sc[3];
@@ -207,7 +268,9 @@ int cc_evaluate_control(double t, const double q[4], double w1, double dw1, cons
     cc_flat_output(sigma, path, f);
     double pp = f[0], dp = f[1], d2p = f[2], d3p = f[3];
     double zeta[6], vc[2], ss[4], Z[2] = {Z_in[0], Z_in[1]};
-    cc_error_state(q, w1, dw1, sigma, pp, dp, d2p, L, zeta);
+    CcPoseTrig tr; /* of q: error_state's and linearizing_feedback's, once */
+    cc_pose_trig(q[2], q[3], &tr);
+    error_state_trig(q, &tr, w1, dw1, sigma, pp, dp, d2p, L, zeta);
     cc_continuous_control(zeta, p->k1, p->k2, p->k3, vc);
     cc_sliding_surface(zeta, Z, p->lambda1, p->lambda2, ss);
     double s01 = ss[0], s02 = ss[1], s1 = ss[2], s2 = ss[3];
@@ -225,8 +288,9 @@ int cc_evaluate_control(double t, const double q[4], double w1, double dw1, cons
     }
     if (p->feedforward) v2 += d3p;
     double W[2];
-    int rc = cc_linearizing_feedback(q[2], q[3], w1, dw1, v1, v2, L, W);
+    int rc = linearizing_feedback_trig(&tr, w1, dw1, v1, v2, L, W);
     if (rc != CC_OK) return rc;
+    if (trig != NULL) *trig = tr;
     ev->t = t;
     ev->sigma = sigma;
     ev->sigma_dot = sigma_dot;
@@ -246,6 +310,11 @@ int cc_evaluate_control(double t, const double q[4], double w1, double dw1, cons
     ev->theta_r = atan(dp);
     ev->phi_r = atan(L * d2p / (g * sqrt(g)));
     return CC_OK;
+}
+
+int cc_evaluate_control(double t, const double q[4], double w1, double dw1, const double Z[2],
+                        const CcControllerParams *p, int initialize, const double *scaling, CcEvaluation *ev) {
+    return cc_evaluate_control_trig(t, q, w1, dw1, Z, p, initialize, scaling, ev, NULL);
 }
 
 void cc_advance_controller_state(double w1, double dw1, const CcEvaluation *ev, double dsigma, double out[4]) {

@@ -36,6 +36,29 @@ CC_API void cc_plant_step(double t, double h, const double q[4], const double u[
                           const CcPerturbation *pert, int substeps, const double ext[4],
                           const CcActuatorDisturbance *act, double phi_max, double out[4]);
 
+/* cos(theta), sin(theta) and tan(phi) of a pose's (theta, phi): what the plant's right-hand side and the control
+ * law both take of it, computed once where both see the same pose */
+typedef struct {
+    double theta, phi, c, s, tan_phi;
+} CcPoseTrig;
+CC_API void cc_pose_trig(double theta, double phi, CcPoseTrig *out);
+
+/* Values a plant step may take from its caller instead of computing them again, each used only when its
+ * arguments have the same bits as the step's (so the step's bits are those of cc_plant_step): the disturbance
+ * terms at terms_t (the step writes those of its end time here, the next step's start) and the trigonometry of
+ * the starting pose (a controller that sampled the same pose computed it). */
+typedef struct {
+    int have_terms, have_trig;
+    double terms_t, terms[6];
+    CcPoseTrig trig;
+} CcPlantMemo;
+
+/* cc_plant_step with a memo (NULL: none, cc_plant_step itself) */
+CC_API void cc_plant_step_memo(double t, double h, const double q[4], const double u[2], double L,
+                               const CcPerturbation *pert, int substeps, const double ext[4],
+                               const CcActuatorDisturbance *act, double phi_max, CcPlantMemo *memo,
+                               double out[4]);
+
 /* ---- the planner (core/planner.py) --------------------------------------------------------------------------- */
 CC_API void cc_quintic(double tau, double out[4]);
 CC_API void cc_time_scaling(double t, const CcPathParams *path, double out[3]);
@@ -68,6 +91,10 @@ CC_API void cc_discontinuous_control(double s1, double s2, double M1, double M2,
 CC_API int cc_evaluate_control(double t, const double q[4], double w1, double dw1, const double Z[2],
                                const CcControllerParams *p, int initialize, const double *scaling,
                                CcEvaluation *ev);
+/* cc_evaluate_control, also handing back the trigonometry of q it computed (trig may be NULL) */
+CC_API int cc_evaluate_control_trig(double t, const double q[4], double w1, double dw1, const double Z[2],
+                                    const CcControllerParams *p, int initialize, const double *scaling,
+                                    CcEvaluation *ev, CcPoseTrig *trig);
 CC_API void cc_advance_controller_state(double w1, double dw1, const CcEvaluation *ev, double dsigma,
                                         double out[4]);
 CC_API void cc_initial_controller_state(const CcControllerParams *p, double out[2]);

@@ -5,7 +5,9 @@
  * the controller samples the plant's pose (Gauss-Seidel), or, in Jacobi, gives the output evaluated with the
  * previous pose and then samples the new one; the plant holds the controller's output over the step. Each
  * block's state and evaluation follow CarPlantModel and IsmcControllerModel (core/plant.py, core/control.py) as the
- * native FMUs' model.c files do. reference.py stays the executable specification: tests/test_reference.py compares
+ * native FMUs' model.c files do. Where the plant step would compute again what this loop has (the disturbance terms
+ * at a time whose bits the previous step's end had, the trigonometry of the pose the controller just evaluated),
+ * it takes the value instead (cc_plant_step_memo): the same numbers, fewer calls to libm. reference.py stays the executable specification: tests/test_reference.py compares
  * the two engines' results.csv bytes on every built-in scenario and on random parameter sets.
  *
  * What this loop does not reproduce it hands back (CC_REF_PYTHON) and Python runs the scenario itself: a singular
@@ -33,12 +35,13 @@ typedef struct {
     double q[4], time, w1, dw1, Z[2];
     int started, ev_valid;
     CcEvaluation ev;
+    CcPoseTrig trig; /* of q, from the evaluation: the plant's first stage takes it when it starts from q */
 } Controller;
 
 /* IsmcControllerModel.evaluation(): CC_OK, or why the law cannot be evaluated */
 static int evaluation(Controller *c) {
     if (c->ev_valid) return CC_OK;
-    int rc = cc_evaluate_control(c->time, c->q, c->w1, c->dw1, c->Z, c->p, !c->started, NULL, &c->ev);
+    int rc = cc_evaluate_control_trig(c->time, c->q, c->w1, c->dw1, c->Z, c->p, !c->started, NULL, &c->ev, &c->trig);
     if (rc == CC_OK) c->ev_valid = 1;
     return rc;
 }
@@ -66,6 +69,8 @@ int carcosim_reference(const CcPlantParams *pp, const CcControllerParams *cp, do
     double s[2];
     cc_initial_controller_state(cp, s);
     c.w1 = s[0], c.dw1 = s[1], c.Z[0] = 0.0, c.Z[1] = 0.0;
+    CcPlantMemo memo; /* what the plant step need not compute again: see carcosim_core.h */
+    memset(&memo, 0, sizeof memo);
     *rows_done = 0;
     if (msg_size > 0) msg[0] = '\0';
     for (int64_t n = 0; n <= n_steps; n++) {
@@ -108,8 +113,9 @@ int carcosim_reference(const CcPlantParams *pp, const CcControllerParams *cp, do
         c.ev_valid = 0;
         /* CarPlantModel.step */
         double q_next[4];
-        cc_plant_step(t, h, q_plant, u, pp->L, &pp->perturbation, pp->substeps, ext, &pp->actuator, pp->phi_max,
-                      q_next);
+        memo.have_trig = 1, memo.trig = c.trig; /* the last evaluation's pose: q_plant (both couplings) */
+        cc_plant_step_memo(t, h, q_plant, u, pp->L, &pp->perturbation, pp->substeps, ext, &pp->actuator,
+                           pp->phi_max, &memo, q_next);
         if (!finite4(q_next)) return CC_REF_PYTHON;
         memcpy(q_plant, q_next, sizeof q_plant);
     }
