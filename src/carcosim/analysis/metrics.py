@@ -26,14 +26,32 @@ def position_error(cols):
 
 
 def chattering(signal, time):
-    """Total variation per second of the high-frequency part of ``signal`` (declared in the module docstring)."""
-    if len(signal) < 2 * SMOOTH_STEPS:
+    """Total variation per second of the high-frequency part of ``signal`` (declared in the module docstring).
+
+    The centred moving average is computed where it is used only: its full windows, ``SMOOTH_STEPS`` samples in
+    from each end (the same sums as ``np.convolve(signal, kernel, mode="same")`` there)."""
+    n = len(signal)
+    if n < 2 * SMOOTH_STEPS:
         return float("nan")
     kernel = np.ones(SMOOTH_STEPS) / SMOOTH_STEPS
-    smooth = np.convolve(signal, kernel, mode="same")
-    hf = (signal - smooth)[SMOOTH_STEPS:-SMOOTH_STEPS]
+    half = SMOOTH_STEPS // 2  # the window of sample i: i - half ... i - half + SMOOTH_STEPS - 1
+    inner = signal[SMOOTH_STEPS:-SMOOTH_STEPS]
+    smooth = np.correlate(signal[SMOOTH_STEPS - half:n - SMOOTH_STEPS + SMOOTH_STEPS - 1 - half], kernel, "valid")
+    hf = inner - smooth
     duration = time[-SMOOTH_STEPS - 1] - time[SMOOTH_STEPS]
     return float(np.sum(np.abs(np.diff(hf))) / duration) if duration > 0 else float("nan")
+
+
+_READ = ("time", "plant.x", "plant.y", "controller.x_r", "controller.y_r", "controller.u1", "controller.u2",
+         "controller.s1", "controller.s2")  # the columns the figures read
+
+
+def _contiguous(cols) -> dict:
+    """The columns of :data:`_READ` as contiguous arrays, copied out of a run's rows once: the figures then read
+    each from consecutive memory, not one value in every row of 21 (the other columns are not read)."""
+    if any(n not in cols for n in _READ):
+        return cols
+    return dict(zip(_READ, np.stack([cols[n] for n in _READ])))
 
 
 def metrics(cols) -> dict:
@@ -41,6 +59,8 @@ def metrics(cols) -> dict:
 
     Each column is read once into what the figures need (its absolute values, the steady window as a slice of a
     run's sorted clock): a sweep computes these for every run."""
+    if getattr(cols, "rows", None) is not None:  # a run's Columns, views of its rows
+        cols = _contiguous(cols)
     t = cols["time"]
     dt = np.diff(t)
     w = _steady(t, dt)
