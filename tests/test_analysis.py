@@ -221,3 +221,32 @@ def test_the_steady_window_holds_the_samples_at_or_after_8_s_in_order(clock):
         return
     assert np.array_equal(t[w], t[expected], equal_nan=True)
     assert isinstance(w, slice) == (clock in ("sorted", "starting on the window"))
+
+
+@pytest.mark.parametrize("n", [49, 50, 51, 77, 12001])
+def test_chattering_is_its_definition(n):
+    """Total variation per second of the signal minus its centred 25-step moving average, SMOOTH_STEPS samples
+    left out at each end: against np.convolve(mode="same") written out, to the bit (the metric reads only the
+    averages of full windows), and 0 for a signal the average reproduces (a straight line)."""
+    import importlib
+
+    m = importlib.import_module("carcosim.analysis.metrics")
+    k = m.SMOOTH_STEPS
+    rng = np.random.default_rng(n)
+    t = np.arange(n) * 1e-3
+    signal = np.cumsum(rng.normal(size=n)) * 1e-2 + np.sign(rng.normal(size=n)) * 1e-3
+    got = m.chattering(signal, t)
+    if n < 2 * k:
+        assert np.isnan(got)
+        return
+    hf = (signal - np.convolve(signal, np.ones(k) / k, mode="same"))[k:-k]
+    duration = t[-k - 1] - t[k]
+    expected = float(np.sum(np.abs(np.diff(hf))) / duration) if duration > 0 else float("nan")
+    assert got == expected or (np.isnan(got) and np.isnan(expected))
+    if n <= 2 * k + 1:  # no difference of two samples to sum
+        assert np.isnan(got)
+        return
+    assert got > 0
+    assert m.chattering(2.0 + 0.5 * t, t) < 1e-12  # a ramp: its moving average is itself
+    strided = np.stack([signal, -signal], axis=1)[:, 0]  # a column of a rows block
+    assert m.chattering(strided, t) == got

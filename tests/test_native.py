@@ -166,6 +166,51 @@ def test_plant_step_gives_the_bits_of_the_python_core(core):
         assert tuple(out) == expected, (t, h, q, u, L, p, substeps, ext, act, phi_max)
 
 
+class CTrig(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("theta", "phi", "c", "s", "tan_phi")]
+
+
+class CMemo(ctypes.Structure):
+    _fields_ = [("have_terms", ctypes.c_int), ("have_trig", ctypes.c_int), ("terms_t", ctypes.c_double),
+                ("terms", ctypes.c_double * 6), ("trig", CTrig)]
+
+
+def test_a_plant_step_takes_from_its_memo_only_what_has_the_same_bits(core):
+    """cc_plant_step_memo (the C reference's step): the memo's terms and trigonometry are used only for a time and
+    a pose of the same bits; a memo of another time (-0.0 for 0.0 included) or pose, or a false one, changes
+    nothing, and the step leaves the disturbance terms of its end time in it."""
+    rng = random.Random(7)
+    p = Perturbation(**{k: rng.uniform(-3, 3) for k in ("a1", "a2", "a3", "a4")}, ph1=0.0, ph2=0.0, ph3=0.0,
+                     ph4=0.0, **{k: rng.uniform(1, 30) for k in ("f1", "f2", "f3", "f4")})
+    act = ctypes.byref(ctypes_params(ActuatorDisturbance, ActuatorDisturbance(a_u1=0.3, f_u1=4.0)))
+    pert = ctypes.byref(_pert(p))
+    ext = _arr((0.0,) * 4)
+    out, plain = (ctypes.c_double * 4)(), (ctypes.c_double * 4)()
+    terms = (ctypes.c_double * 6)()
+    for t in (0.0, -0.0, 0.25, rng.uniform(0, 20)):
+        q = (rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-3, 3), rng.uniform(-1, 1))
+        args = (ctypes.c_double(t), ctypes.c_double(1e-3), _arr(q), _arr((1.0, 0.2)), ctypes.c_double(1.5), pert,
+                1, ext, act, ctypes.c_double(0.0))
+        core.cc_plant_step(*args, plain)
+        start = t + 0.0 * 1e-3  # the first sub-step's time, as the step computes it (+0.0 for t = -0.0)
+        core.cc_disturbance_terms(ctypes.c_double(start), pert, act, terms)
+        true_trig = CTrig(q[2], q[3], math.cos(q[2]), math.sin(q[2]), math.tan(q[3]))
+        other_t = -start if start == 0.0 else math.nextafter(start, math.inf)
+        false_trig = CTrig(q[2] + 1e-12, q[3], 0.5, 0.5, 0.5)  # of another pose
+        for memo in (CMemo(1, 1, start, terms, true_trig), CMemo(0, 0), CMemo(1, 1, other_t, (ctypes.c_double * 6)(
+                *[9.0] * 6), false_trig)):
+            core.cc_plant_step_memo(*args, ctypes.byref(memo), out)
+            assert tuple(out) == tuple(plain), (t, memo.terms_t)
+            end = (ctypes.c_double * 6)()
+            core.cc_disturbance_terms(ctypes.c_double(t + 1e-3), pert, act, end)
+            assert memo.have_terms and memo.terms_t == t + 1e-3 and tuple(memo.terms) == tuple(end)
+        # a memo of the same time and pose is taken as it is: a false one shows it was used
+        core.cc_plant_step_memo(*args, ctypes.byref(CMemo(1, 0, start, (ctypes.c_double * 6)(*[9.0] * 6))), out)
+        assert tuple(out) != tuple(plain)
+        core.cc_plant_step_memo(*args, ctypes.byref(CMemo(0, 1, trig=CTrig(q[2], q[3], 0.5, 0.5, 0.5))), out)
+        assert tuple(out) != tuple(plain)
+
+
 @pytest.mark.slow
 def test_planner_and_control_law_give_the_bits_of_the_python_core(core):
     rng = random.Random(2)

@@ -13,7 +13,9 @@ import pytest
 from carcosim.core.errors import LossOfControl
 from carcosim.cosim import kernel
 from carcosim.errors import CarcosimError
-from carcosim.reference import simulate_sampled
+from carcosim.analysis.checks import checks
+from carcosim.io.results import COLUMNS
+from carcosim.reference import reference_deviation, simulate_sampled
 from carcosim.scenarios import BUILTIN, apply_overrides
 
 
@@ -117,6 +119,65 @@ def test_what_c_hands_back_python_decides():
     assert status == "python" and len(rows) == 1  # the first row, then the step that overflowed
     (c, c_err), (py, py_err) = (_outcome(sc, "gauss-seidel", e) for e in ("c", "python"))
     assert c_err == py_err and (c is None) == (py is None) and (c is None or _same(c, py)), (c_err, py_err)
+
+
+def _numpy_deviation(x, y, ref) -> float:
+    n = min(len(x), len(ref["plant.x"]))
+    return float(np.max([np.max(np.abs(x[:n] - ref["plant.x"][:n])), np.max(np.abs(y[:n] - ref["plant.y"][:n]))]))
+
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+def test_the_deviation_measured_as_the_reference_runs_is_that_of_its_columns(coupling):
+    """reference_deviation (the check agrees_with_reference without the reference's rows in memory) against the
+    Python reference's columns: a co-simulation equal to it, off by known amounts at a few rows, with a NaN in
+    its y only (NaN: numpy's max, not a first finite value), shorter than it, and read as views of a rows block."""
+    rng = np.random.default_rng(5)
+    for name in sorted(BUILTIN):
+        sc = BUILTIN[name].with_settings(stop=2.0)
+        ref = simulate_sampled(sc, coupling=coupling, engine="python")
+        rows = np.stack([ref[c] for c in COLUMNS], axis=1)  # (n, 21): the run's columns are views of rows
+        x, y = rows[:, COLUMNS.index("plant.x")], rows[:, COLUMNS.index("plant.y")]
+        assert reference_deviation(sc, coupling, x, y) == (len(x), 0.0)
+        at = rng.integers(0, len(x), 3)
+        rows[at, COLUMNS.index("plant.x")] += rng.normal(0, 1e-6, 3)
+        rows[at[0], COLUMNS.index("plant.y")] -= 3e-7
+        assert reference_deviation(sc, coupling, x, y) == (len(x), _numpy_deviation(x, y, ref))
+        assert _numpy_deviation(x, y, ref) > 0
+        short = reference_deviation(sc, coupling, x[:40].copy(), y[:40].copy())
+        assert short == (len(x), _numpy_deviation(x[:40], y[:40], ref))
+        rows[len(x) // 2, COLUMNS.index("plant.y")] = np.nan
+        rows_done, dev = reference_deviation(sc, coupling, x, y)
+        assert rows_done == len(x) and math.isnan(dev) and math.isnan(_numpy_deviation(x, y, ref))
+
+
+def test_the_deviation_leaves_to_the_reference_what_only_its_rows_say():
+    """A loss of control, a case for the Python loop, columns the kernel cannot read as they are: None, so that
+    the check computes the reference's rows (and raises or compares as it always did)."""
+    lost = apply_overrides(BUILTIN["paper-vc"], [("plant", "a1", 8.0), ("plant", "a2", 8.0),
+                                                  ("controller", "max_heading_error", 0.3)], name="lost")
+    overflow = apply_overrides(BUILTIN["paper-ismc"].with_settings(stop=1.0),
+                               [("plant", "a1", 1.7e308), ("plant", "f1", 0.0), ("plant", "ph1", math.pi / 2),
+                                ("plant", "theta0", 0.785)], name="overflow")
+    column = np.zeros(lost.n_steps + 1)
+    for sc in (lost, overflow):
+        assert reference_deviation(sc, "gauss-seidel", column, column) is None
+    nominal = BUILTIN["nominal"].with_settings(stop=1.0)
+    x = np.zeros(nominal.n_steps + 1)
+    assert reference_deviation(nominal, "gauss-seidel", x, x.astype(np.float32)) is None
+    assert reference_deviation(nominal, "gauss-seidel", x, x[::-1]) is None
+    assert reference_deviation(nominal, "gauss-seidel", x[:0], x[:0]) is None
+
+
+@pytest.mark.parametrize("given", [True, False])
+def test_a_nan_in_y_alone_fails_the_agreement_check(given):
+    """Whether the check is handed the reference's columns or measures the deviation as the reference runs."""
+    sc = BUILTIN["nominal"].with_settings(stop=1.0)
+    ref = simulate_sampled(sc)
+    cols = {k: v.copy() for k, v in ref.items()}
+    cols["plant.y"][10] = np.nan
+    check = next(c for c in checks(cols, sc, reference=ref if given else None)
+                 if c["name"] == "agrees_with_reference")
+    assert not check["pass"] and math.isnan(check["value"])
 
 
 def test_the_c_engine_is_refused_clearly_without_the_kernel(monkeypatch):

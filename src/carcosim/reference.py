@@ -137,6 +137,32 @@ def simulate_sampled(scenario, out_dir=None, progress=None, coupling="gauss-seid
     return _simulate_sampled_python(scenario, out_dir, progress, jacobi)
 
 
+def reference_deviation(scenario, coupling, x, y):
+    """``(reference rows, deviation)``: the C reference of ``scenario`` compared, row by row as it runs, with a
+    co-simulation's plant.x and plant.y columns ``x`` and ``y`` (the largest ``|x - x_ref|`` or ``|y - y_ref|``
+    over the rows both have, NaN when one is NaN), with no reference rows in memory; or None where the reference's
+    rows are needed to say it: no kernel, or a case the C reference hands back (a loss of control, one for the
+    Python loop), which :func:`simulate_sampled` then reproduces, raising as it does. The same numbers as
+    comparing :func:`simulate_sampled`'s columns (tests/test_reference.py)."""
+    from .cosim import kernel as _kernel  # lazy: start-up time
+
+    k = _kernel.load()
+    x, y = np.asarray(x), np.asarray(y)
+    if k is None or not _comparable(x, y):
+        return None
+    jacobi = choice(Coupling, coupling, "coupling") is Coupling.JACOBI
+    status, rows, dev, _why = k.reference_deviation(scenario.plant, scenario.controller, scenario.start,
+                                                    scenario.step, scenario.n_steps, jacobi, x, y)
+    return (rows, dev) if status == "ok" else None
+
+
+def _comparable(x, y) -> bool:
+    """Whether the kernel can read the columns ``x`` and ``y`` as they are: float64, one length (not 0), one
+    stride of whole values."""
+    return (x.ndim == 1 and x.shape == y.shape and len(x) > 0 and x.dtype == y.dtype == np.float64
+            and x.dtype.isnative and x.strides == y.strides and x.strides[0] > 0 and x.strides[0] % 8 == 0)
+
+
 def _outcome(scenario, outcome, out_dir, progress, jacobi: bool) -> dict:
     """:func:`simulate_sampled`'s result from the C reference's ``(status, rows, why)``: the rows, or the Python
     loop where C handed the scenario back."""

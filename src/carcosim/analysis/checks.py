@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import ResultError
 from ..io.bounded import read_json
 from ..io.results import CHECKS_NAME, METRICS_NAME, RUN_RECORD_NAME, read_results, write_json_atomic
-from ..reference import simulate_sampled
+from ..reference import reference_deviation, simulate_sampled
 from ..scenarios import BUILTIN, apply_overrides
 from .metrics import metrics, metrics_record, position_error
 
@@ -70,15 +70,21 @@ def _all_finite(cols) -> bool:
 
 
 def _reference_check(cols, scenario, coupling, reference) -> dict:
-    ref = reference if reference is not None else simulate_sampled(scenario, coupling=coupling)
-    n = min(len(ref["time"]), len(cols["time"]))
-    dev = float(max(np.max(np.abs(cols["plant.x"][:n] - ref["plant.x"][:n])),
-                    np.max(np.abs(cols["plant.y"][:n] - ref["plant.y"][:n]))))
-    same_len = len(ref["time"]) == len(cols["time"])
+    x, y = cols["plant.x"], cols["plant.y"]
+    measured = None if reference is not None else reference_deviation(scenario, coupling, x, y)
+    if measured is not None:
+        ref_rows, dev = measured
+    else:
+        ref = reference if reference is not None else simulate_sampled(scenario, coupling=coupling)
+        ref_rows = len(ref["time"])
+        n = min(ref_rows, len(cols["time"]))
+        # numpy's max: NaN when either is (Python's max would keep a first finite value)
+        dev = float(np.max([np.max(np.abs(x[:n] - ref["plant.x"][:n])), np.max(np.abs(y[:n] - ref["plant.y"][:n]))]))
+    same_len = ref_rows == len(cols["time"])
     return _check("agrees_with_reference", same_len and dev <= THRESHOLDS["reference_agreement_m"], dev,
                   THRESHOLDS["reference_agreement_m"],
                   f"max |x - x_ref|, |y - y_ref| against the monolithic {coupling} reference"
-                  + ("" if same_len else f"; {len(cols['time'])} rows, reference has {len(ref['time'])}"))
+                  + ("" if same_len else f"; {len(cols['time'])} rows, reference has {ref_rows}"))
 
 
 def _scenario_of(out_dir):

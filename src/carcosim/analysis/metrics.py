@@ -36,8 +36,8 @@ def chattering(signal, time):
     kernel = np.ones(SMOOTH_STEPS) / SMOOTH_STEPS
     half = SMOOTH_STEPS // 2  # the window of sample i: i - half ... i - half + SMOOTH_STEPS - 1
     inner = signal[SMOOTH_STEPS:-SMOOTH_STEPS]
-    smooth = np.correlate(signal[SMOOTH_STEPS - half:n - SMOOTH_STEPS + SMOOTH_STEPS - 1 - half], kernel, "valid")
-    hf = inner - smooth
+    windows = signal[SMOOTH_STEPS - half:n - SMOOTH_STEPS + SMOOTH_STEPS - 1 - half]  # those of inner's samples
+    hf = inner - np.correlate(windows, kernel, "valid") if len(inner) else inner
     duration = time[-SMOOTH_STEPS - 1] - time[SMOOTH_STEPS]
     return float(np.sum(np.abs(np.diff(hf))) / duration) if duration > 0 else float("nan")
 
@@ -51,7 +51,7 @@ def _contiguous(cols) -> dict:
     each from consecutive memory, not one value in every row of 21 (the other columns are not read)."""
     if any(n not in cols for n in _READ):
         return cols
-    return dict(zip(_READ, np.stack([cols[n] for n in _READ])))
+    return dict(zip(_READ, np.stack([cols[n] for n in _READ]), strict=True))
 
 
 def metrics(cols) -> dict:

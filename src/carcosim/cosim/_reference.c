@@ -51,14 +51,18 @@ static void set_pose(Controller *c, const double q[4]) {
     c->ev_valid = 0;
 }
 
-/* simulate_sampled of the scenario (pp, cp, start t0, step h, n_steps steps): rows (n_steps + 1) x 21 doubles in
- * io/results.py's column order, *rows_done of them written. Returns CC_REF_OK; CC_REF_LOST with the loss of
- * control's reason in msg (the rows up to its communication point written); CC_REF_PYTHON (see above); or
- * CC_REF_CANCELLED once *cancel (when not NULL) is found non-zero, every CANCEL_EVERY steps: the caller runs it on
- * a thread of its own and stops it so. */
-int carcosim_reference(const CcPlantParams *pp, const CcControllerParams *cp, double t0, double h, int64_t n_steps,
-                       int jacobi, double *rows, int64_t *rows_done, char *msg, int64_t msg_size,
-                       const volatile int *cancel) {
+/* Where the loop's rows go: into rows ((n_steps + 1) x 21), or, with rows NULL, each compared with the row of a
+ * co-simulation (its plant.x and plant.y at x[n * stride] and y[n * stride], n < cmp_rows) and dropped. */
+typedef struct {
+    double *rows;
+    const double *x, *y;
+    int64_t stride, cmp_rows;
+    double dev; /* max |x - x_ref|, |y - y_ref| so far; NaN once a difference is NaN (numpy's max) */
+} Sink;
+
+static int reference_loop(const CcPlantParams *pp, const CcControllerParams *cp, double t0, double h,
+                          int64_t n_steps, int jacobi, Sink *sink, int64_t *rows_done, char *msg, int64_t msg_size,
+                          const volatile int *cancel) {
     double q_plant[4] = {pp->x0, pp->y0, pp->theta0, pp->phi0};
     const double ext[4] = {0.0, 0.0, 0.0, 0.0};
     Controller c;
@@ -91,7 +95,8 @@ int carcosim_reference(const CcPlantParams *pp, const CcControllerParams *cp, do
             memcpy(q_seen, c.q, sizeof q_seen);
         }
         const double u[2] = {ev_out.u1, ev_out.u2};
-        double *row = rows + n * ROW_COLUMNS; /* make_row */
+        double scratch[ROW_COLUMNS];
+        double *row = sink->rows != NULL ? sink->rows + n * ROW_COLUMNS : scratch; /* make_row */
         row[0] = t;
         memcpy(row + 1, q_plant, 4 * sizeof(double));
         row[5] = u[0], row[6] = u[1];
@@ -99,6 +104,11 @@ int carcosim_reference(const CcPlantParams *pp, const CcControllerParams *cp, do
         memcpy(row + 17, c.q, 4 * sizeof(double));
         for (int i = 0; i < ROW_COLUMNS; i++)
             if (!isfinite(row[i])) return CC_REF_PYTHON; /* where Python may have raised instead */
+        if (sink->rows == NULL && n < sink->cmp_rows) {
+            double dx = fabs(sink->x[n * sink->stride] - row[1]), dy = fabs(sink->y[n * sink->stride] - row[2]);
+            if (isnan(dx) || isnan(dy)) sink->dev = NAN;
+            else if (!isnan(sink->dev)) sink->dev = fmax(sink->dev, fmax(dx, dy));
+        }
         *rows_done = n + 1;
         if (n == n_steps) break;
         if (cc_loss_of_control(c.q, c.w1, &c.ev, cp, msg, (size_t)msg_size)) return CC_REF_LOST;
@@ -120,4 +130,28 @@ int carcosim_reference(const CcPlantParams *pp, const CcControllerParams *cp, do
         memcpy(q_plant, q_next, sizeof q_plant);
     }
     return CC_REF_OK;
+}
+
+/* simulate_sampled of the scenario (pp, cp, start t0, step h, n_steps steps): rows (n_steps + 1) x 21 doubles in
+ * io/results.py's column order, *rows_done of them written. Returns CC_REF_OK; CC_REF_LOST with the loss of
+ * control's reason in msg (the rows up to its communication point written); CC_REF_PYTHON (see above); or
+ * CC_REF_CANCELLED once *cancel (when not NULL) is found non-zero, every CANCEL_EVERY steps: the caller runs it on
+ * a thread of its own and stops it so. */
+int carcosim_reference(const CcPlantParams *pp, const CcControllerParams *cp, double t0, double h, int64_t n_steps,
+                       int jacobi, double *rows, int64_t *rows_done, char *msg, int64_t msg_size,
+                       const volatile int *cancel) {
+    Sink sink = {rows, NULL, NULL, 0, 0, 0.0};
+    return reference_loop(pp, cp, t0, h, n_steps, jacobi, &sink, rows_done, msg, msg_size, cancel);
+}
+
+/* The same loop, its rows compared with a co-simulation's instead of kept (the check agrees_with_reference without
+ * the 21 columns of the reference in memory): *dev = max over n < min(cmp_rows, *rows_done) of |x[n * stride] -
+ * x_ref|, |y[n * stride] - y_ref| (0 over no rows, NaN when a difference is NaN), the same statuses and message. */
+int carcosim_reference_deviation(const CcPlantParams *pp, const CcControllerParams *cp, double t0, double h,
+                                 int64_t n_steps, int jacobi, const double *x, const double *y, int64_t stride,
+                                 int64_t cmp_rows, double *dev, int64_t *rows_done, char *msg, int64_t msg_size) {
+    Sink sink = {NULL, x, y, stride, cmp_rows, 0.0};
+    int rc = reference_loop(pp, cp, t0, h, n_steps, jacobi, &sink, rows_done, msg, msg_size, NULL);
+    *dev = sink.dev;
+    return rc;
 }

@@ -104,6 +104,11 @@ class Kernel:
         self._reference.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, _i64,
                                     ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(_i64), ctypes.c_char_p, _i64,
                                     ctypes.POINTER(ctypes.c_int))
+        self._deviation = lib.carcosim_reference_deviation  # the same loop, compared row by row instead of kept
+        self._deviation.restype = ctypes.c_int
+        self._deviation.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, _i64,
+                                    ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, _i64, _i64,
+                                    ctypes.POINTER(ctypes.c_double), ctypes.POINTER(_i64), ctypes.c_char_p, _i64)
 
     def reference(self, plant, controller, start: float, step: float, n_steps: int, jacobi: bool, cancel=None):
         """The monolithic reference (_reference.c) of the validated ``plant`` and ``controller`` parameters.
@@ -143,6 +148,38 @@ class Kernel:
                              None if cancel is None else ctypes.byref(cancel))
         status = {0: "ok", 1: "lost", 2: "python", 3: "cancelled"}[rc]
         return status, rows[:done.value], msg.value.decode("utf-8", "replace")
+
+    def reference_deviation(self, plant, controller, start: float, step: float, n_steps: int, jacobi: bool, x,
+                            y) -> tuple:
+        """What the check ``agrees_with_reference`` measures, without keeping the reference's rows: the
+        reference of :meth:`reference`, each of its rows compared with the co-simulation's ``x`` and ``y`` (its
+        plant.x and plant.y columns, 1-D float64 arrays of one length, views allowed) as it is computed.
+
+        Returns
+        -------
+        tuple
+            ``(status, rows, deviation, message)``: the statuses of :meth:`reference`; ``rows`` the reference's
+            row count (``n_steps + 1`` when ``"ok"``); ``deviation`` the largest ``|x - x_ref|`` or ``|y - y_ref|``
+            over the rows both have (NaN when one is NaN), to be trusted only with ``"ok"``.
+        """
+        import numpy as np
+
+        from ..core.params import ControllerParams, PlantParams
+        from ..fmu.cparams import ctypes_params
+
+        x, y = np.asarray(x), np.asarray(y)
+        if not (x.ndim == 1 and x.shape == y.shape and x.dtype == y.dtype == np.float64 and x.dtype.isnative
+                and x.strides == y.strides and x.strides[0] > 0 and x.strides[0] % 8 == 0):
+            raise ValueError(f"reference_deviation: needs two float64 columns of one shape and stride, got "
+                             f"{x.dtype} {x.shape} {x.strides} and {y.dtype} {y.shape} {y.strides}")
+        pp, cp = ctypes_params(PlantParams, plant), ctypes_params(ControllerParams, controller)
+        dev, done = ctypes.c_double(), _i64(0)
+        msg = ctypes.create_string_buffer(1024)
+        rc = self._deviation(ctypes.addressof(pp), ctypes.addressof(cp), start, step, n_steps, int(jacobi),
+                             x.ctypes.data, y.ctypes.data, x.strides[0] // 8, len(x), ctypes.byref(dev),
+                             ctypes.byref(done), msg, len(msg))
+        status = {0: "ok", 1: "lost", 2: "python"}[rc]
+        return status, done.value, dev.value, msg.value.decode("utf-8", "replace")
 
     def format_rows(self, block) -> memoryview:
         """The CSV lines of a (rows, columns) float64 array: the bytes ``",".join(map(repr, row)) + "\n"`` gives
