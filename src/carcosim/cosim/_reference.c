@@ -7,8 +7,9 @@
  * block's state and evaluation follow CarPlantModel and IsmcControllerModel (core/plant.py, core/control.py) as the
  * native FMUs' model.c files do. Where the plant step would compute again what this loop has (the disturbance terms
  * at a time whose bits the previous step's end had, the trigonometry of the pose the controller just evaluated),
- * it takes the value instead (cc_plant_step_memo): the same numbers, fewer calls to libm. reference.py stays the executable specification: tests/test_reference.py compares
- * the two engines' results.csv bytes on every built-in scenario and on random parameter sets.
+ * it takes the value instead (cc_plant_step_memo): the same numbers, fewer calls to libm. reference.py stays the
+ * executable specification: tests/test_reference.py compares the two engines' results.csv bytes on every built-in
+ * scenario and on random parameter sets.
  *
  * What this loop does not reproduce it hands back (CC_REF_PYTHON) and Python runs the scenario itself: a singular
  * law (w1 = 0, or w1^2 underflowing), and any non-finite value in a row or the state, where Python's math functions
