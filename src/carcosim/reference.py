@@ -148,19 +148,12 @@ def reference_deviation(scenario, coupling, x, y):
 
     k = _kernel.load()
     x, y = np.asarray(x), np.asarray(y)
-    if k is None or not _comparable(x, y):
+    if k is None or not _kernel.comparable_columns(x, y):
         return None
     jacobi = choice(Coupling, coupling, "coupling") is Coupling.JACOBI
     status, rows, dev, _why = k.reference_deviation(scenario.plant, scenario.controller, scenario.start,
                                                     scenario.step, scenario.n_steps, jacobi, x, y)
     return (rows, dev) if status == "ok" else None
-
-
-def _comparable(x, y) -> bool:
-    """Whether the kernel can read the columns ``x`` and ``y`` as they are: float64, one length (not 0), one
-    stride of whole values."""
-    return (x.ndim == 1 and x.shape == y.shape and len(x) > 0 and x.dtype == y.dtype == np.float64
-            and x.dtype.isnative and x.strides == y.strides and x.strides[0] > 0 and x.strides[0] % 8 == 0)
 
 
 def _outcome(scenario, outcome, out_dir, progress, jacobi: bool) -> dict:

@@ -82,6 +82,15 @@ def check_plan(slaves, ops, row_len: int) -> None:
             raise ValueError(f"step plan: operation {j} names slave {slave} of {len(slaves)}")
 
 
+def comparable_columns(x, y) -> bool:
+    """Whether :meth:`Kernel.reference_deviation` reads the arrays ``x`` and ``y`` as they are: 1-D float64 of one
+    length (not 0), one positive stride of whole values (the columns of a run's rows are)."""
+    import numpy as np
+
+    return (x.ndim == 1 and x.shape == y.shape and len(x) > 0 and x.dtype == y.dtype == np.float64
+            and x.dtype.isnative and x.strides == y.strides and x.strides[0] > 0 and x.strides[0] % 8 == 0)
+
+
 class Kernel:
     """``carcosim_run_steps`` twice: holding the Python lock (for FMUs that run Python, as pythonfmu's do) and
     releasing it (for FMUs of compiled code, so other Python threads run while they step)."""
@@ -168,8 +177,7 @@ class Kernel:
         from ..fmu.cparams import ctypes_params
 
         x, y = np.asarray(x), np.asarray(y)
-        if not (x.ndim == 1 and x.shape == y.shape and x.dtype == y.dtype == np.float64 and x.dtype.isnative
-                and x.strides == y.strides and x.strides[0] > 0 and x.strides[0] % 8 == 0):
+        if not comparable_columns(x, y):
             raise ValueError(f"reference_deviation: needs two float64 columns of one shape and stride, got "
                              f"{x.dtype} {x.shape} {x.strides} and {y.dtype} {y.shape} {y.strides}")
         pp, cp = ctypes_params(PlantParams, plant), ctypes_params(ControllerParams, controller)
