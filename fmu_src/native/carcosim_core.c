@@ -218,7 +218,6 @@ static int linearizing_feedback_trig(const CcPoseTrig *tr, double w1, double dw1
 
 int cc_linearizing_feedback(double theta, double phi, double w1, double dw1, double v1, double v2, double L,
                             double out[2]) { /* linearizing_feedback */
-    if (w1 == 0.0) return CC_SINGULAR;
     CcPoseTrig tr;
     cc_pose_trig(theta, phi, &tr);
     return linearizing_feedback_trig(&tr, w1, dw1, v1, v2, L, out);
