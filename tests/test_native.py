@@ -172,7 +172,7 @@ class CTrig(ctypes.Structure):
 
 class CMemo(ctypes.Structure):
     _fields_ = [("have_terms", ctypes.c_int), ("have_trig", ctypes.c_int), ("terms_t", ctypes.c_double),
-                ("terms", ctypes.c_double * 6), ("trig", CTrig)]
+                ("terms", ctypes.c_double * 6), ("trig", CTrig), ("tape", ctypes.c_void_p)]  # tape: NULL here
 
 
 def test_a_plant_step_takes_from_its_memo_only_what_has_the_same_bits(core):

@@ -95,6 +95,57 @@ def test_both_engines_give_the_same_bits_on_random_parameter_sets():
     assert outcomes["ok"] >= 40, outcomes  # most sets run through: the comparison is of real trajectories
 
 
+def test_a_reference_that_reads_its_disturbance_terms_from_the_tape_has_the_bits_of_one_that_computes_them():
+    """A kernel that shares its tape (as a sweep's worker does) against one that does not, reference after
+    reference: pairs of runs with one perturbation and another controller (a sweep's modes: the second reads every
+    term back), then another perturbation (the tape empties), another step or sub-steps (times whose bits differ:
+    computed and recorded in their place), a run cut short by a loss of control, and the Python reference: the
+    same rows, to the bit, in both couplings."""
+    path = kernel.load().path
+    taped, plain = kernel.Kernel(path), kernel.Kernel(path)
+    taped.share_terms()
+    rng = random.Random(2612)
+    base = BUILTIN["paper-ismc"].with_settings(stop=2.0)
+    read_back = 0
+    for k in range(12):
+        plant = [o for o in _random_overrides(rng) if o[0] == "plant"]
+        first = apply_overrides(base, plant, name=f"first-{k}")
+        modes = [first, apply_overrides(first, [("controller", "ismc", not first.controller.ismc),
+                                                ("controller", "k3", rng.uniform(30, 150))], name=f"mode-{k}")]
+        if k % 3 == 1:
+            modes.append(first.with_settings(step=first.step * 0.5, stop=1.0))
+        if k % 3 == 2:
+            modes.append(apply_overrides(first, [("plant", "substeps", first.plant.substeps % 3 + 1)],
+                                         name=f"substeps-{k}"))
+        for i, sc in enumerate(modes):
+            jacobi = bool((k + i) % 2)
+            a = taped.reference(sc.plant, sc.controller, sc.start, sc.step, sc.n_steps, jacobi)
+            b = plain.reference(sc.plant, sc.controller, sc.start, sc.step, sc.n_steps, jacobi)
+            assert a[0] == b[0] and a[2] == b[2] and a[1].tobytes() == b[1].tobytes(), (k, i)
+            read, computed, held = taped.tape_counts()
+            if i == 0 and a[0] == "ok":
+                assert computed > 0 and held <= computed + read
+            if i == 1 and a[0] == "ok" and modes[0].n_steps == sc.n_steps:
+                assert read > 0, (k, read, computed)  # the first mode's terms, read back
+                read_back += 1
+            if a[0] == "ok":
+                py = simulate_sampled(sc, coupling="jacobi" if jacobi else "gauss-seidel", engine="python")
+                assert all(py[name].tobytes() == a[1][:, j].copy().tobytes() for j, name in enumerate(COLUMNS)), k
+    assert read_back >= 6
+    assert plain.tape_counts() is None  # it never made a tape
+    lost = apply_overrides(BUILTIN["paper-vc"], [("plant", "a1", 8.0), ("plant", "a2", 8.0),
+                                                 ("controller", "max_heading_error", 0.3)], name="lost")
+    counts = []
+    for sc in (lost, apply_overrides(lost, [("controller", "max_heading_error", 3.0)], name="kept")):
+        a, b = (kern.reference(sc.plant, sc.controller, sc.start, sc.step, sc.n_steps, False)
+                for kern in (taped, plain))
+        assert a[0] == b[0] and a[2] == b[2] and a[1].tobytes() == b[1].tobytes()
+        counts.append((a[0], taped.tape_counts()))
+    (lost_status, (_, cut, _)), (kept_status, (read, computed, held)) = counts
+    assert (lost_status, kept_status) == ("lost", "ok")
+    assert read == cut and computed > 0 and held == read + computed  # the lost run's terms, then the rest
+
+
 def test_a_loss_of_control_is_the_same_and_leaves_the_same_incomplete_rows(tmp_path):
     sc = apply_overrides(BUILTIN["paper-vc"], [("plant", "a1", 8.0), ("plant", "a2", 8.0),
                                                 ("controller", "max_heading_error", 0.3)], name="lost")

@@ -40,24 +40,68 @@ def _without_times(rows):
     return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
 
 
-def test_dask_batches_cover_every_run_once_and_keep_workers_busy():
-    from carcosim.sweep.executors import MAX_BATCH, batch_size
+def test_batches_hold_whole_realizations_in_run_order_large_first_and_small_last():
+    """Every run once, in run order; a realization's modes never split between two batches (their references
+    share the disturbance terms in one worker); no batch above MAX_BATCH unless one realization is; many runs go
+    in full batches first, and the last batch is one realization (no worker waits long at the end)."""
+    from carcosim.sweep.executors import GUIDED, MAX_BATCH, realization_batches
+    from carcosim.sweep.sampling import Run
 
-    for runs, workers in ((1, 2), (8, 2), (40, 2), (400, 2), (100_000, 2), (400, 64), (5, 1)):
-        size = batch_size(runs, workers)
-        assert 1 <= size <= MAX_BATCH
-        assert size == 1 or runs // size >= 8 * workers  # at least 8 tasks a worker when batching
+    def runs(spec):  # (realization, modes)
+        return [Run(f"{r}-{m}", r, str(m), (), ()) for r, modes in spec for m in range(modes)]
+
+    cases = [runs([(r, 2) for r in range(200)]), runs([(r, 1 + r % 3) for r in range(500)]), runs([(0, 40), (1, 1)]),
+             runs([]), runs([(7, 1)]), runs([(r, 1) for r in range(100_000)])]
+    for todo in cases:
+        for workers in (1, 2, 8, 64):
+            batches = realization_batches(todo, workers)
+            assert [r for b in batches for r in b] == todo
+            owner = {}
+            for i, b in enumerate(batches):
+                assert b and (len(b) <= MAX_BATCH or len({r.realization for r in b}) == 1)
+                for r in b:
+                    assert owner.setdefault(r.realization, i) == i, (workers, r)
+            if len(todo) >= 2 * GUIDED * workers * MAX_BATCH:
+                assert len(batches[0]) >= MAX_BATCH - 2  # full, but for a realization that did not fit
+            if todo:
+                assert len({r.realization for r in batches[-1]}) == 1
+
+
+def test_the_modes_of_a_realization_read_its_disturbance_terms_back(built, tmp_path):
+    """A sweep's worker shares one tape of disturbance terms between its references (Kernel.share_terms): the
+    second mode of a realization reads back every term the first computed, and both still agree with their
+    co-simulations to the bit (the check agrees_with_reference measures 0)."""
+    from carcosim.cosim import RunSettings
+    from carcosim.cosim import kernel
+    from carcosim.scenarios import get_scenario
+    from carcosim.sweep.runs import run_one
+
+    k = kernel.load()
+    assert k is not None, kernel.unavailable()
+    spec = load_spec(_spec(tmp_path, SPEC_8.replace("stop = 3.0", "stop = 0.5")))
+    base = get_scenario(spec.base).with_settings(step=spec.step, stop=spec.stop)
+    vc, ismc = plan_runs(spec)[2:4]
+    assert vc.realization == ismc.realization and vc.mode != ismc.mode
+    counts = []
+    for run in (vc, ismc):
+        row = run_one(run, base, RunSettings(coupling=spec.coupling), built["native"]["ssp"])
+        assert row["status"] == "ok" and row["check_agrees_with_reference"] == "pass", row
+        counts.append(k.tape_counts())
+    (read1, computed1, held1), (read2, computed2, held2) = counts
+    assert computed1 > 2 * base.n_steps and held1 == computed1  # about 2.3 terms a step, each recorded
+    assert (read2, computed2, held2) == (computed1, 0, held1)
 
 
 @pytest.mark.slow
 def test_a_batched_dask_sweep_writes_the_local_pools_rows(built, tmp_path):
-    """48 runs on a LocalCluster of 2 go as batches of 3 runs a task: the same rows as the local pool's."""
+    """48 runs on a LocalCluster of 2 go as batches of whole realizations, up to 6 runs a task: the same rows as
+    the local pool's."""
     pytest.importorskip("dask.distributed")
-    from carcosim.sweep.executors import batch_size
+    from carcosim.sweep.executors import realization_batches
 
     spec = load_spec(_spec(tmp_path, SPEC_8.replace("samples = 4", "samples = 24").replace("stop = 3.0",
                                                                                           "stop = 0.5")))
-    assert batch_size(len(plan_runs(spec)), 2) == 3
+    assert max(len(b) for b in realization_batches(plan_runs(spec), 2)) == 6
     rows = {}
     for label, kw in (("local", dict(workers=2)), ("dask", dict(workers=2, dask_local=True))):
         res = run_sweep(spec, built["native"]["ssp"], tmp_path / label, progress=False, **kw)

@@ -73,11 +73,69 @@ double cc_saturate(double phi, double phi_max) { /* saturate */
  * a phase may tell them apart) */
 static int same_bits(double a, double b) { return memcmp(&a, &b, sizeof a) == 0; }
 
+CcTermsTape *cc_tape_new(long long cap) {
+    if (cap < 1) return NULL;
+    CcTermsTape *tape = calloc(1, sizeof *tape);
+    if (tape == NULL) return NULL;
+    tape->t = malloc((size_t)cap * sizeof(double));
+    tape->terms = malloc((size_t)cap * 6 * sizeof(double));
+    if (tape->t == NULL || tape->terms == NULL) {
+        cc_tape_free(tape);
+        return NULL;
+    }
+    tape->cap = cap;
+    return tape;
+}
+
+void cc_tape_free(CcTermsTape *tape) {
+    if (tape == NULL) return;
+    free(tape->t);
+    free(tape->terms);
+    free(tape);
+}
+
+void cc_tape_begin(CcTermsTape *tape, const CcPerturbation *pert, const CcActuatorDisturbance *act) {
+    /* the key by its bytes: padding that differs only empties the tape (never a wrong entry read back) */
+    if (!tape->keyed || memcmp(&tape->key_pert, pert, sizeof *pert) != 0 ||
+        memcmp(&tape->key_act, act, sizeof *act) != 0) {
+        memcpy(&tape->key_pert, pert, sizeof *pert);
+        memcpy(&tape->key_act, act, sizeof *act);
+        tape->keyed = 1;
+        tape->len = 0;
+    }
+    tape->pos = 0;
+    tape->read = tape->computed = 0;
+}
+
+/* cc_disturbance_terms at t, through the memo's tape when it has one */
+static void disturbance_terms(double t, const CcPerturbation *p, const CcActuatorDisturbance *a, CcPlantMemo *memo,
+                              double out[6]) {
+    CcTermsTape *tape = memo != NULL ? memo->tape : NULL;
+    if (tape == NULL) {
+        cc_disturbance_terms(t, p, a, out);
+        return;
+    }
+    long long k = tape->pos;
+    if (k < tape->len && same_bits(tape->t[k], t)) {
+        memcpy(out, tape->terms + 6 * k, 6 * sizeof(double));
+        tape->read++;
+    } else {
+        cc_disturbance_terms(t, p, a, out);
+        tape->computed++;
+        if (k < tape->cap) {
+            tape->t[k] = t;
+            memcpy(tape->terms + 6 * k, out, 6 * sizeof(double));
+            tape->len = k + 1;
+        }
+    }
+    if (k < tape->cap) tape->pos = k + 1;
+}
+
 /* cc_disturbance_terms at t, or the memo's terms when they are of the same t */
 static void disturbance_terms_at(double t, const CcPerturbation *p, const CcActuatorDisturbance *a,
-                                 const CcPlantMemo *memo, double out[6]) {
+                                 CcPlantMemo *memo, double out[6]) {
     if (memo != NULL && memo->have_terms && same_bits(memo->terms_t, t)) memcpy(out, memo->terms, sizeof memo->terms);
-    else cc_disturbance_terms(t, p, a, out);
+    else disturbance_terms(t, p, a, memo, out);
 }
 
 void cc_plant_step_memo(double t, double h, const double q[4], const double u[2], double L,
@@ -92,7 +150,7 @@ void cc_plant_step_memo(double t, double h, const double q[4], const double u[2]
     CcPoseTrig tr;
     for (int k = 0; k < substeps; k++) {
         double tk = t + (double)k * dt;
-        cc_disturbance_terms(tk + half, pert, act, mid);
+        disturbance_terms(tk + half, pert, act, memo, mid);
         disturbance_terms_at(tk, pert, act, memo, start);
         if (memo != NULL && memo->have_trig && same_bits(memo->trig.theta, th) && same_bits(memo->trig.phi, ph))
             tr = memo->trig;
@@ -103,7 +161,7 @@ void cc_plant_step_memo(double t, double h, const double q[4], const double u[2]
         car_rhs_trig(u1, u2, L, &tr, mid, ext, b);
         cc_pose_trig(th + half * b[2], ph + half * b[3], &tr);
         car_rhs_trig(u1, u2, L, &tr, mid, ext, c);
-        cc_disturbance_terms(tk + dt, pert, act, end);
+        disturbance_terms(tk + dt, pert, act, memo, end);
         cc_pose_trig(th + dt * c[2], ph + dt * c[3], &tr);
         car_rhs_trig(u1, u2, L, &tr, end, ext, d);
         x += sixth * (a[0] + 2.0 * (b[0] + c[0]) + d[0]);

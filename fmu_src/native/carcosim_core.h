@@ -47,11 +47,33 @@ CC_API void cc_pose_trig(double theta, double phi, CcPoseTrig *out);
  * arguments have the same bits as the step's (so the step's bits are those of cc_plant_step): the disturbance
  * terms at terms_t (the step writes those of its end time here, the next step's start) and the trigonometry of
  * the starting pose (a controller that sampled the same pose computed it). */
+typedef struct CcTermsTape CcTermsTape;
 typedef struct {
     int have_terms, have_trig;
     double terms_t, terms[6];
     CcPoseTrig trig;
+    CcTermsTape *tape; /* NULL, or where the step looks up and records the disturbance terms it needs */
 } CcPlantMemo;
+
+/* A tape of disturbance terms: the (time, cc_disturbance_terms at that time) a sequence of plant steps computed,
+ * in the order they computed them, for one perturbation and actuator disturbance (the tape's key). Another run of
+ * the same parameters over the same times (a sweep's modes share a realization's perturbation) reads each entry
+ * back instead of calling libm, where the entry's time has the same bits as the time the step needs: the step's
+ * bits are those of cc_plant_step. An entry whose time differs is computed and recorded in its place (the tape is
+ * cut there). cc_tape_begin starts a pass: it keeps the tape when the key has the same bits, else empties it. */
+struct CcTermsTape {
+    CcPerturbation key_pert;
+    CcActuatorDisturbance key_act;
+    int keyed;
+    long long cap, len, pos; /* entries: room for, recorded, the next to look at */
+    long long read, computed; /* this pass: entries read back, computed (recorded or not) */
+    double *t;               /* cap times */
+    double *terms;           /* cap x 6 terms */
+};
+/* A tape of cap entries (malloc; NULL when out of memory), and its release */
+CC_API CcTermsTape *cc_tape_new(long long cap);
+CC_API void cc_tape_free(CcTermsTape *tape);
+CC_API void cc_tape_begin(CcTermsTape *tape, const CcPerturbation *pert, const CcActuatorDisturbance *act);
 
 /* cc_plant_step with a memo (NULL: none, cc_plant_step itself) */
 CC_API void cc_plant_step_memo(double t, double h, const double q[4], const double u[2], double L,

@@ -13,7 +13,9 @@ The kernel is an optional extension built by ``pip install`` (setup.py); without
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import threading
 import warnings
 from pathlib import Path
 
@@ -112,12 +114,54 @@ class Kernel:
         self._reference.restype = ctypes.c_int
         self._reference.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, _i64,
                                     ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(_i64), ctypes.c_char_p, _i64,
-                                    ctypes.POINTER(ctypes.c_int))
+                                    ctypes.POINTER(ctypes.c_int), ctypes.c_void_p)
         self._deviation = lib.carcosim_reference_deviation  # the same loop, compared row by row instead of kept
         self._deviation.restype = ctypes.c_int
         self._deviation.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, _i64,
                                     ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, _i64, _i64,
-                                    ctypes.POINTER(ctypes.c_double), ctypes.POINTER(_i64), ctypes.c_char_p, _i64)
+                                    ctypes.POINTER(ctypes.c_double), ctypes.POINTER(_i64), ctypes.c_char_p, _i64,
+                                    ctypes.c_void_p)
+        self._tape_new = lib.carcosim_tape_new
+        self._tape_new.restype = ctypes.c_void_p
+        self._tape_new.argtypes = (_i64,)
+        self._tape_counts = lib.carcosim_tape_counts
+        self._tape_counts.restype = None
+        self._tape_counts.argtypes = (ctypes.c_void_p, ctypes.POINTER(_i64))
+        self._tape: int | None = None  # the process's tape of disturbance terms, once share_terms() made it
+        self._tape_lock = threading.Lock()
+        self._tape_wanted = False
+
+    def share_terms(self) -> None:
+        """From now on the references of this process share one tape of the disturbance terms they compute
+        (_reference.c, ``CcTermsTape`` in carcosim_core.h): a reference of the same perturbation and actuator
+        disturbance over the same times (a sweep's modes of one realization) reads them back instead of calling
+        libm, the same bits. A sweep's worker asks for it; a single run has no second reference to share with
+        (the tape would only cost its memory, :data:`TAPE_ENTRIES` entries of 56 bytes at most)."""
+        self._tape_wanted = True
+
+    @contextlib.contextmanager
+    def _taken_tape(self):
+        """The tape's address for one reference, or None: not asked for, out of memory, or in use by a
+        reference on another thread (which then computes every term itself)."""
+        if not self._tape_wanted or not self._tape_lock.acquire(blocking=False):
+            yield None
+            return
+        try:
+            if self._tape is None:
+                self._tape = self._tape_new(TAPE_ENTRIES) or 0  # never freed: it lives as long as the process
+            yield self._tape or None
+        finally:
+            self._tape_lock.release()
+
+    def tape_counts(self) -> tuple | None:
+        """``(read, computed, held)`` of the last reference that used the tape: the disturbance terms it read
+        back and those it computed, and the entries the tape holds; None before any."""
+        if not self._tape:
+            return None
+        out = (_i64 * 3)()
+        with self._tape_lock:
+            self._tape_counts(self._tape, out)
+        return tuple(out)
 
     def reference(self, plant, controller, start: float, step: float, n_steps: int, jacobi: bool, cancel=None):
         """The monolithic reference (_reference.c) of the validated ``plant`` and ``controller`` parameters.
@@ -152,9 +196,10 @@ class Kernel:
         rows = np.empty((n_steps + 1, REFERENCE_COLUMNS))
         done = _i64(0)
         msg = ctypes.create_string_buffer(1024)
-        rc = self._reference(ctypes.addressof(pp), ctypes.addressof(cp), start, step, n_steps, int(jacobi),
-                             rows.ctypes.data, ctypes.byref(done), msg, len(msg),
-                             None if cancel is None else ctypes.byref(cancel))
+        with self._taken_tape() as tape:
+            rc = self._reference(ctypes.addressof(pp), ctypes.addressof(cp), start, step, n_steps, int(jacobi),
+                                 rows.ctypes.data, ctypes.byref(done), msg, len(msg),
+                                 None if cancel is None else ctypes.byref(cancel), tape)
         status = {0: "ok", 1: "lost", 2: "python", 3: "cancelled"}[rc]
         return status, rows[:done.value], msg.value.decode("utf-8", "replace")
 
@@ -183,9 +228,10 @@ class Kernel:
         pp, cp = ctypes_params(PlantParams, plant), ctypes_params(ControllerParams, controller)
         dev, done = ctypes.c_double(), _i64(0)
         msg = ctypes.create_string_buffer(1024)
-        rc = self._deviation(ctypes.addressof(pp), ctypes.addressof(cp), start, step, n_steps, int(jacobi),
-                             x.ctypes.data, y.ctypes.data, x.strides[0] // 8, len(x), ctypes.byref(dev),
-                             ctypes.byref(done), msg, len(msg))
+        with self._taken_tape() as tape:
+            rc = self._deviation(ctypes.addressof(pp), ctypes.addressof(cp), start, step, n_steps, int(jacobi),
+                                 x.ctypes.data, y.ctypes.data, x.strides[0] // 8, len(x), ctypes.byref(dev),
+                                 ctypes.byref(done), msg, len(msg), tape)
         status = {0: "ok", 1: "lost", 2: "python"}[rc]
         return status, done.value, dev.value, msg.value.decode("utf-8", "replace")
 
@@ -225,6 +271,9 @@ class Kernel:
 
 
 REFERENCE_COLUMNS = 21  # _reference.c's ROW_COLUMNS: io/results.py's COLUMNS
+# the tape's entries (56 bytes each, 14 MB at most, written only as far as used): a reference computes about 2.3
+# entries a step with one RK4 substep, so a tape covers 100 000 steps; the terms beyond it are computed each time
+TAPE_ENTRIES = 1 << 18
 _KERNEL: list = []  # [Kernel or None, why not] once loaded
 
 

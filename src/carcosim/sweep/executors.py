@@ -48,15 +48,20 @@ def _local_results(todo, args, workers):
         # the workers are spawned by the submissions: a signal meanwhile would interrupt a worker's start-up (a
         # Ctrl-C reaches the whole process group) or leave it without its start-up data, and it would print a
         # traceback; the workers start with the signals blocked, until _worker_init
+        # in batches (a task pickles its arguments, the base scenario included, and passes two queues: measured
+        # about a tenth of the 2-worker throughput with a task a run), of whole realizations: a realization's
+        # modes run one after another in one worker, whose references share the disturbance terms of the
+        # realization's perturbation (Kernel.share_terms)
         with starting_children():
-            futures = [pool.submit(run_one, run, base, settings, ssp_path, overlap=overlap) for run in todo]
+            futures = [pool.submit(run_many, batch, base, settings, ssp_path, None, overlap)
+                       for batch in realization_batches(todo, workers)]
         for fut in as_completed(futures):
             try:
-                row = fut.result()
+                rows = fut.result()
             except BrokenProcessPool:
                 raise WorkerDied("a worker process died (killed, or out of memory) while running a run; the "
                                  "finished runs are kept: run the same command again to resume") from None
-            yield row
+            yield from rows
         finished = True
     finally:
         # the queued runs are cancelled by shutdown(cancel_futures=True), in the pool's own thread: a future
@@ -80,16 +85,38 @@ def _worker_init(scratch):
     keep_freed_memory()  # run after run: freed rows are reused, not faulted in again
 
 
-MAX_BATCH = 16  # runs per Dask task at most
+MAX_BATCH = 16  # runs per task at most
+GUIDED = 4  # a batch takes about the runs left / (GUIDED x workers)
 
 
-def batch_size(runs: int, workers: int) -> int:
-    """Runs per Dask task: about 8 tasks per worker, at most :data:`MAX_BATCH` runs each, at least 1."""
-    return max(1, min(MAX_BATCH, runs // (8 * max(1, workers))))
+def realization_batches(todo, workers: int) -> list:
+    """The runs ``todo`` (in run order) as the tasks of ``workers`` workers: consecutive batches of whole
+    realizations (a realization's modes in one batch), guided: each takes about the runs left / (:data:`GUIDED`
+    x workers), at most :data:`MAX_BATCH` runs, at least one realization. The first batches are large (a task's
+    own cost, its pickling and scheduling, spread over many runs), the last small (no worker waits long at the end
+    for another's last batch, and a stop loses little)."""
+    groups: list = []
+    for run in todo:
+        if groups and groups[-1][-1].realization == run.realization:
+            groups[-1].append(run)
+        else:
+            groups.append([run])
+    batches, left, i = [], len(todo), 0
+    while i < len(groups):
+        size = max(1, min(MAX_BATCH, left // (GUIDED * max(1, workers))))
+        batch = list(groups[i])
+        i += 1
+        while i < len(groups) and len(batch) + len(groups[i]) <= size:
+            batch += groups[i]
+            i += 1
+        batches.append(batch)
+        left -= len(batch)
+    return batches
 
 
 def run_many(runs, base, settings, ssp_path, ssp_bytes, overlap=False) -> list:
-    """:func:`~carcosim.sweep.runs.run_one` of each run of a batch, in order (one Dask task)."""
+    """:func:`~carcosim.sweep.runs.run_one` of each run of a batch, in order (one task of the local pool or of
+    Dask)."""
     return [run_one(run, base, settings, ssp_path, ssp_bytes, overlap) for run in runs]
 
 
@@ -143,12 +170,12 @@ def _dask_results(todo, args, workers, scheduler):
                 ssp_bytes = client.scatter(Path(ssp_path).read_bytes(), broadcast=True)
             # runs go in batches (a Dask task costs its scheduler, in this process, about 15 ms of CPU: measured
             # by benchmarks/run.py), small enough that the workers stay busy and a stop loses little
-            size = batch_size(len(todo), workers if not scheduler else _scheduler_workers(client))
+            n_workers = workers if not scheduler else _scheduler_workers(client)
             # a LocalCluster on a machine with a core to spare: each run's reference on a thread of its own (the
             # cores of a remote scheduler's machines are unknown here: none is assumed spare)
             overlap = not scheduler and spare_core(workers)
-            futures = [client.submit(run_many, todo[i:i + size], base, settings, str(ssp_path), ssp_bytes,
-                                     overlap, pure=False) for i in range(0, len(todo), size)]
+            futures = [client.submit(run_many, batch, base, settings, str(ssp_path), ssp_bytes, overlap, pure=False)
+                       for batch in realization_batches(todo, n_workers)]
             try:
                 for fut in as_completed(futures):
                     with HeldInterrupt():

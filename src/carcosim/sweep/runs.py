@@ -73,7 +73,10 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None, overlap: bool = 
         overrides = [split_name(name) + (value,) for name, value in run.values]
         sc = apply_overrides(base, list(run.mode_overrides) + overrides)
         system = _system(_ssp_file(ssp_path, ssp_bytes))
-        k = _kernel.load() if run.reference and overlap else None
+        k = _kernel.load() if run.reference else None
+        if k is not None:  # the runs of a realization in its several modes step the same perturbation
+            k.share_terms()
+        k = k if overlap else None
         with ReferenceThread(k, sc, settings.coupling) if k is not None else contextlib.nullcontext() as ref:
             res = run_scenario(sc, system, None, settings)
             row["step_loop_s"] = res.loop_time
