@@ -1,5 +1,6 @@
 """Tiers 2 and 3: the slaves instantiated directly, and the built FMUs loaded by fmpy and libcosim."""
 
+import gc
 import importlib
 import math
 import subprocess
@@ -262,14 +263,20 @@ def test_repeated_lifecycles_do_not_leak(fmus, unzipped, model):
     # A leak grows the process in every batch of lifecycles; a warm-up (the allocators' and Python's caches fill
     # in the first several hundred: 3.4 MB in the first 400 of the pythonfmu CarPlant, then less and less) stops.
     # After 400, some batch of 200 must grow it by at most 0.03 MB: 160 bytes a lifecycle, less than one
-    # instance of either flavour would leak (the native one's struct alone is about 1 KB).
+    # instance of either flavour would leak (the native one's struct alone is about 1 KB). Each reading follows a
+    # full collection: fmpy's FMU2Slave leaves about 300 objects of cyclic garbage a lifecycle, which reach
+    # Python's oldest generation while their FMU steps, collected seldom in a test worker with a large heap
+    # (measured: with 3 million live objects in the process, 0.21 to 0.25 MB a batch without the collections, as
+    # in a CI run that failed here, and 0 with them).
     for _ in range(400):
         cycle()
     growth = []
     while len(growth) < 8 and (not growth or growth[-1] > 0.03):
+        gc.collect()
         before = _rss_mb()
         for _ in range(200):
             cycle()
+        gc.collect()
         growth.append(_rss_mb() - before)
     assert growth[-1] <= 0.03, growth
 

@@ -48,10 +48,10 @@ def _local_results(todo, args, workers):
         # the workers are spawned by the submissions: a signal meanwhile would interrupt a worker's start-up (a
         # Ctrl-C reaches the whole process group) or leave it without its start-up data, and it would print a
         # traceback; the workers start with the signals blocked, until _worker_init
-        # in batches (a task pickles its arguments, the base scenario included, and passes two queues: measured
-        # about a tenth of the 2-worker throughput with a task a run), of whole realizations: a realization's
-        # modes run one after another in one worker, whose references share the disturbance terms of the
-        # realization's perturbation (Kernel.share_terms)
+        # in batches (a task pickles its arguments, the base scenario included, and passes two queues: measured,
+        # paper-robustness on 2 workers, 63 runs/s steady with a task a run, 80 with these batches), of whole
+        # realizations: a realization's modes run one after another in one worker, whose references share the
+        # disturbance terms of the realization's perturbation (Kernel.share_terms)
         with starting_children():
             futures = [pool.submit(run_many, batch, base, settings, ssp_path, None, overlap)
                        for batch in realization_batches(todo, workers)]
