@@ -172,10 +172,8 @@ int carcosim_reference_deviation(const CcPlantParams *pp, const CcControllerPara
 
 /* A tape of disturbance terms (carcosim_core.h's CcTermsTape) the references of one process share: the runs of a
  * sweep's realization in its several modes step the same perturbation over the same times. NULL when out of
- * memory (the references then compute every term). */
+ * memory (the references then compute every term). It lives as long as the process (cosim/kernel.py). */
 CcTermsTape *carcosim_tape_new(int64_t cap) { return cc_tape_new((long long)cap); }
-
-void carcosim_tape_free(CcTermsTape *tape) { cc_tape_free(tape); }
 
 /* The last pass's entries read back and computed, and the entries the tape holds */
 void carcosim_tape_counts(const CcTermsTape *tape, int64_t out[3]) {

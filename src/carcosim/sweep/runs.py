@@ -76,8 +76,8 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None, overlap: bool = 
         k = _kernel.load() if run.reference else None
         if k is not None:  # the runs of a realization in its several modes step the same perturbation
             k.share_terms()
-        k = k if overlap else None
-        with ReferenceThread(k, sc, settings.coupling) if k is not None else contextlib.nullcontext() as ref:
+        threaded = k is not None and overlap
+        with ReferenceThread(k, sc, settings.coupling) if threaded else contextlib.nullcontext() as ref:
             res = run_scenario(sc, system, None, settings)
             row["step_loop_s"] = res.loop_time
             reference = ref.result() if ref is not None else None
