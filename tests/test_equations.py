@@ -426,3 +426,64 @@ def test_a_frozen_record_has_the_repr_eq_and_hash_dataclass_would_generate(index
         object.__setattr__(changed, name, other if name == first else value)
     assert record != changed and not (record == changed)
     assert (twin == twin_cls(**{**values, first: other})) is False
+
+
+def _twin_records():
+    """The same fields, defaults, factory and __post_init__ declared as a record and as a frozen dataclass."""
+    import dataclasses
+
+    from carcosim.core.records import Record, record
+
+    def post_init(self):
+        self.seen.append(self.a)
+        if self.a == "bad":
+            raise ValueError("a is bad")
+
+    def declare(decorate, base):
+        ns = {"__annotations__": {"a": "object", "b": "object", "c": "object", "seen": "list"},
+              "b": 2, "c": dataclasses.field(default=3.5, compare=False),
+              "seen": dataclasses.field(default_factory=list, repr=False), "__post_init__": post_init}
+        return decorate(type("Twin", base, ns))
+
+    return (declare(record(frozen=True, repr=False, eq=False), (Record,)),
+            declare(dataclasses.dataclass(frozen=True), ()))
+
+
+@pytest.mark.parametrize("args, kwargs", [
+    ((1,), {}), ((1, 5), {}), ((1, 5, 7.0), {}), ((), {"a": 1}), ((1,), {"c": 0.0}), ((), {"c": 1.0, "a": 9, "b": 8}),
+    ((1, 2, 3, [4]), {}), ((1, 2, 3, [4], 5), {}), ((), {}), ((), {"b": 1}), ((1,), {"a": 1}), ((1, 2), {"b": 3}),
+    ((1,), {"d": 4}), ((), {"a": 1, "zz": 0, "yy": 1}), (("bad",), {}),
+])
+def test_a_record_is_initialized_as_the_frozen_dataclass_of_its_fields(args, kwargs):
+    # Record.__init__ (no code compiled per class) against the __init__ @dataclass(frozen=True) generates: the same
+    # fields set, or the same exception and message (the class named alike), for every way of calling it
+    import dataclasses
+
+    rec_cls, twin_cls = _twin_records()
+    outcomes = []
+    for cls in (rec_cls, twin_cls):
+        try:
+            obj = cls(*args, **dict(kwargs))
+        except (TypeError, ValueError) as e:
+            outcomes.append((type(e), str(e)))
+        else:
+            outcomes.append({f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)})
+    assert outcomes[0] == outcomes[1]
+
+
+def test_a_record_is_frozen_and_is_rebuilt_from_its_fields():
+    # every frozen record of the run path: assignment and deletion refused as a frozen dataclass refuses them, and
+    # the class called with its fields' values, positionally or by keyword, gives an equal record
+    import dataclasses
+    import pickle
+
+    for rec in _frozen_records():
+        cls = type(rec)
+        fs = dataclasses.fields(cls)
+        for attempt in (lambda: setattr(rec, fs[0].name, None), lambda: delattr(rec, fs[0].name),
+                        lambda: setattr(rec, "not_a_field", 1)):
+            with pytest.raises(dataclasses.FrozenInstanceError):
+                attempt()
+        assert cls(*[getattr(rec, f.name) for f in fs]) == rec
+        assert cls(**{f.name: getattr(rec, f.name) for f in fs}) == rec
+        assert pickle.loads(pickle.dumps(rec)) == rec

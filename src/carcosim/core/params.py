@@ -13,11 +13,11 @@ import math
 import sys
 import typing
 from typing import Any
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import field, fields, is_dataclass
 
 from .errors import InvalidParameter
 from .planner import check_path
-from .records import Record
+from .records import Record, record
 
 __all__ = [
     "InvalidParameter",
@@ -90,7 +90,7 @@ def check_kind(kind: str, name: str, value) -> None:
             raise InvalidParameter(name, value, f"must lie in the range of a 32-bit integer [{INT32_MIN}, {INT32_MAX}]")
 
 
-@dataclass(frozen=True, repr=False, eq=False)
+@record(frozen=True, repr=False, eq=False)
 class Domain(Record):
     """The interval a parameter must lie in; ``None`` leaves an end unbounded, ``*_open`` excludes it.
 
@@ -171,7 +171,7 @@ def param(default, unit: str, description: str, domain: Domain | None = None, fm
                                             "fmu": fmu})
 
 
-@dataclass(frozen=True, repr=False, eq=False)
+@record(frozen=True, repr=False, eq=False)
 class Parameter(Record):
     """One parameter as its declaration gives it: the FMU variable ``name``, its FMI ``kind``, ``unit``,
     ``description``, ``default`` and ``domain``, and ``path``, the fields that lead to it from the top dataclass
@@ -337,7 +337,7 @@ def is_hurwitz_quadratic(a: float, b: float) -> bool:
     return a > 0.0 and b > 0.0
 
 
-@dataclass(frozen=True, repr=False, eq=False)
+@record(frozen=True, repr=False, eq=False)
 class Perturbation(Record):
     """Additive perturbation ``P(q, t)`` of (4), in the form of the paper's (36).
 
@@ -368,7 +368,7 @@ class Perturbation(Record):
         _validate_fields("perturbation.", self)
 
 
-@dataclass(frozen=True, repr=False, eq=False)
+@record(frozen=True, repr=False, eq=False)
 class ActuatorDisturbance(Record):
     """The matched disturbance ``delta(t)`` on the inputs, ``dq/dt = g(q) (u + delta) + ...`` (not in the paper).
 
@@ -390,7 +390,7 @@ class ActuatorDisturbance(Record):
         _validate_fields("plant.", self)
 
 
-@dataclass(frozen=True, repr=False, eq=False)
+@record(frozen=True, repr=False, eq=False)
 class PlantParams(Record):
     """The perturbed kinematic car (4): wheelbase, initial pose, perturbation, RK4 sub-steps per step, the matched
     disturbance and the steering stop (``phi_max``, 0: none, the paper's car)."""
@@ -413,7 +413,7 @@ class PlantParams(Record):
                                    f"{self.phi_max!r} rad")
 
 
-@dataclass(frozen=True, repr=False, eq=False)
+@record(frozen=True, repr=False, eq=False)
 class PathParams(Record):
     """The planned rest-to-rest path (10)-(11): from (x_start, y_start) at t0 to (x_final, y_final) at tf."""
 
@@ -442,7 +442,7 @@ class PathParams(Record):
                                    f"must differ from x_start = {self.x_start!r} by more than 1e-154 m")
 
 
-@dataclass(frozen=True, repr=False, eq=False)
+@record(frozen=True, repr=False, eq=False)
 class ControllerParams(Record):
     """Gains and options of the flatness-based controller with ISMC (13)-(28).
 

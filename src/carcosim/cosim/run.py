@@ -6,7 +6,7 @@ import time as _time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..core.records import Record
+from ..core.records import Record, record
 from ..errors import CarcosimError, Diverged, SimulationError
 from ..io.results import clear_run_files, mark_run_failed, write_run_record
 from ..io.lock import output_lock
@@ -18,7 +18,7 @@ from .observers import CsvObserver, MemoryObserver
 __all__ = ["RunSettings", "RunResult", "run_scenario"]
 
 
-@dataclass(frozen=True, repr=False, eq=False)
+@record(frozen=True, repr=False, eq=False)
 class RunSettings(Record):
     """How to run: coupling, step and stop time (None: the scenario's), progress bar."""
 

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import shutil
-from dataclasses import dataclass
 from pathlib import Path
 
-from ..core.records import Record
+from ..core.records import Record, record
 from ..core.params import (
     CONTROLLER_DOMAINS, CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, CONTROLLER_VARIABLES, PLANT_DOMAINS,
     PLANT_INITIAL_DEPENDENCIES, PLANT_INPUT_VARIABLES, PLANT_OUTPUT_VARIABLES, PLANT_VARIABLES, ControllerParams,
@@ -31,7 +30,7 @@ UNITS = {
 }
 
 
-@dataclass(frozen=True, repr=False, eq=False)
+@record(frozen=True, repr=False, eq=False)
 class FmuSpec(Record):
     """Where a slave's source lives, its model name, the name of its bundled core, and its variable tables.
 

@@ -4,9 +4,9 @@ instance."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import field, replace
 
-from ..core.records import Record
+from ..core.records import Record, record
 from ..core.params import (
     CONTROLLER_VARIABLES, PLANT_VARIABLES, ControllerParams, InvalidParameter, PlantParams,
     controller_params_to_values, plant_params_to_values,
@@ -24,7 +24,7 @@ VARIABLE_TYPES = {
 MAX_STEPS = 5_000_000  # communication points of one run (results.csv grows by about 300 bytes a step)
 
 
-@dataclass(frozen=True, repr=False, eq=False)
+@record(frozen=True, repr=False, eq=False)
 class Scenario(Record):
     """One closed-loop run: parameters of both blocks, the communication step ``step`` and the stop time.
 
