@@ -137,12 +137,13 @@ def test_fmpy_still_ships_the_fmi_schemas_carcosim_checks_model_descriptions_wit
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_fmpy_still_types_its_fmi_functions_in_loadfunctions_as_carcosims_table_replays(built, unzipped, version):
-    # each wrapper made by fmpy's own class against the second one made by carcosim's subclass (whose first
-    # instance ran fmpy's _loadFunctions): the same FMI functions with the same types, in fmpy's _functions
+    # each wrapper made by fmpy's own class against the second one made by carcosim's subclass (whose table was
+    # read off the methods once): the same FMI functions with the same types, in fmpy's _functions
     import fmpy
     from fmpy.fmi2 import FMU2Slave
     from fmpy.fmi3 import FMU3Slave
 
+    from carcosim import _private
     from carcosim._private import fmpy_wrapper_class
 
     base = FMU2Slave if version == 2 else FMU3Slave
@@ -160,6 +161,9 @@ def test_fmpy_still_types_its_fmi_functions_in_loadfunctions_as_carcosims_table_
         return {name: (f.__name__, list(f.argnames), list(f.argtypes), f.restype) for name, f in w._functions.items()}
 
     assert table(replayed) == table(fmpy_own) and len(table(fmpy_own)) > 20
+    # and the table is carcosim's reading of the methods, not fmpy's derivation run as a fallback
+    read = _private._fmi_table(base, f"fmi{version}")
+    assert read is not None and {name: (c, a, t, r) for name, c, a, t, r in read} == table(fmpy_own)
     for w in (fmpy_own, replayed):  # usable: instantiate and free through fmpy's own methods
         w.instantiate()
         w.freeInstance()

@@ -151,10 +151,12 @@ def fmpy_wrapper_class(base):
 
     fmpy's ``_loadFunctions`` derives every FMI function's ctypes argument and result types from the signature of
     its wrapper method, with :mod:`inspect`, at every instance: 3 ms an FMU measured of a run's start, the same
-    result for every instance of the class. The subclass's first instance runs fmpy's own ``_loadFunctions`` and
-    keeps what it set on each function (``argnames``, ``argtypes``, ``restype``, in fmpy's private ``_functions``);
-    later instances set the same on their own library's functions. FMI 2.0 and 3.0 name their C functions as the
-    methods (FMI 1.0's carry the model identifier: not for this). fmpy has no public way to skip the derivation.
+    result for every instance of the class. The subclass makes the table once per process, by the same rule read
+    straight off the methods' code and annotations (:func:`_fmi_table`, 0.1 ms; fmpy's own ``_loadFunctions`` when
+    a method is not a plain annotated function), and every instance sets what it holds on its own library's
+    functions (``argnames``, ``argtypes``, ``restype``, in fmpy's private ``_functions``). FMI 2.0 and 3.0 name
+    their C functions as the methods (FMI 1.0's carry the model identifier: not for this). fmpy has no public way
+    to skip the derivation; tests/test_private.py proves the table equal to fmpy's.
 
     Parameters
     ----------
@@ -171,17 +173,48 @@ def fmpy_wrapper_class(base):
         table: list = []  # (method name, C function name, argnames, argtypes, restype)
 
         def _loadFunctions(self):
-            if table:
-                for name, c_name, argnames, argtypes, restype in table:
-                    function = getattr(self.dll, c_name)
-                    function.argnames, function.argtypes, function.restype = argnames, argtypes, restype
-                    self._functions[name] = function
-                return
-            base._loadFunctions(self)
-            made = [(name, f.__name__, f.argnames, f.argtypes, f.restype) for name, f in self._functions.items()]
-            if not table:  # a second thread that made it meanwhile made the same
-                table.extend(made)
+            if not table:
+                made = _fmi_table(base, "fmi" + base.__name__[3])  # FMU2Slave: "fmi2", FMU3Slave: "fmi3"
+                if made is None:  # not derivable from the code: fmpy's own derivation, kept
+                    base._loadFunctions(self)
+                    made = [(name, f.__name__, f.argnames, f.argtypes, f.restype)
+                            for name, f in self._functions.items()]
+                if not table:  # a second thread that made it meanwhile made the same
+                    table.extend(made)
+            for name, c_name, argnames, argtypes, restype in table:
+                function = getattr(self.dll, c_name)
+                function.argnames, function.argtypes, function.restype = argnames, argtypes, restype
+                self._functions[name] = function
 
         cls = _WRAPPER_CLASSES[base] = type(base.__name__, (base,), {"_loadFunctions": _loadFunctions,
                                                                       "__module__": __name__})
     return cls
+
+
+def _fmi_table(cls, prefix: str) -> list | None:
+    """fmpy's ``_loadFunctions`` rule, read off the methods of ``cls`` whose names start with ``prefix``, in name
+    order: each names its C function; the arguments after ``self`` give ``argnames`` and, from their annotations,
+    ``argtypes`` (the first member of a union); the return annotation gives ``restype`` (``bytes`` as
+    ``c_char_p``, ``int`` as ``c_int``). Rows ``(method, C function, argnames, argtypes, restype)``; None when a
+    method is not a plain function with every annotation an object (fmpy's own derivation then decides)."""
+    import ctypes
+    import types
+    import typing
+
+    rows = []
+    for name in sorted(dir(cls)):
+        if not name.startswith(prefix):
+            continue
+        fn = getattr(cls, name)
+        code = getattr(fn, "__code__", None)
+        if code is None or hasattr(fn, "__wrapped__") or code.co_kwonlyargcount or code.co_flags & 0x0C:
+            return None  # not a plain function of positional arguments (0x0C: *args, **kwargs)
+        argnames = list(code.co_varnames[1:code.co_argcount])
+        notes = getattr(fn, "__annotations__", {})
+        if any(n not in notes or isinstance(notes[n], str) for n in [*argnames, "return"]):
+            return None
+        argtypes = [typing.get_args(notes[n])[0] if isinstance(notes[n], types.UnionType) else notes[n]
+                    for n in argnames]
+        restype = {bytes: ctypes.c_char_p, int: ctypes.c_int}.get(notes["return"], notes["return"])
+        rows.append((name, name, argnames, argtypes, restype))
+    return rows
