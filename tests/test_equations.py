@@ -480,10 +480,12 @@ def test_a_record_is_frozen_and_is_rebuilt_from_its_fields():
     for rec in _frozen_records():
         cls = type(rec)
         fs = dataclasses.fields(cls)
-        for attempt in (lambda: setattr(rec, fs[0].name, None), lambda: delattr(rec, fs[0].name),
-                        lambda: setattr(rec, "not_a_field", 1)):
-            with pytest.raises(dataclasses.FrozenInstanceError):
-                attempt()
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(rec, fs[0].name, None)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            delattr(rec, fs[0].name)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            rec.not_a_field = 1
         assert cls(*[getattr(rec, f.name) for f in fs]) == rec
         assert cls(**{f.name: getattr(rec, f.name) for f in fs}) == rec
         assert pickle.loads(pickle.dumps(rec)) == rec
