@@ -152,7 +152,7 @@ def fmpy_wrapper_class(base):
     fmpy's ``_loadFunctions`` derives every FMI function's ctypes argument and result types from the signature of
     its wrapper method, with :mod:`inspect`, at every instance: 3 ms an FMU measured of a run's start, the same
     result for every instance of the class. The subclass makes the table once per process, by the same rule read
-    straight off the methods' code and annotations (:func:`_fmi_table`, 0.1 ms; fmpy's own ``_loadFunctions`` when
+    straight off the methods' code and annotations (:func:`_fmi_table`, 0.2 ms; fmpy's own ``_loadFunctions`` when
     a method is not a plain annotated function), and every instance sets what it holds on its own library's
     functions (``argnames``, ``argtypes``, ``restype``, in fmpy's private ``_functions``). FMI 2.0 and 3.0 name
     their C functions as the methods (FMI 1.0's carry the model identifier: not for this). fmpy has no public way
