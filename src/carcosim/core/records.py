@@ -8,8 +8,8 @@ record, from the fields: ``__init__`` (positional or keyword arguments in field 
 factories, then ``__post_init__``), the frozen ``__setattr__`` and ``__delattr__`` (FrozenInstanceError), and
 ``__repr__``, ``__eq__`` and ``__hash__``.
 
-Why: Python 3.11's dataclass compiles each method it generates from source text, about 0.5 ms a frozen class
-measured (AMD EPYC), 5 ms of a ``carcosim run``'s start for the ten records it loads, for the same six methods
+Why: Python 3.11's dataclass compiles each method it generates from source text, about 0.4 ms a frozen class
+measured (AMD EPYC), 4 to 5 ms of a ``carcosim run``'s start for the ten records it loads, for the same six methods
 every time. tests/test_equations.py proves Record's methods equal to the generated ones.
 """
 
