@@ -2,8 +2,9 @@
 of pytest-xdist workers (the first worker builds, the others wait for it and read the same files).
 
 The run's temporary directory (TMPDIR) is a folder of its own, for every test, every worker and every process they
-start: what is left in it when the tests are done was left behind by a test or by the code under test, and fails
-the run, with its names (pytest's own ``tmp_path`` folders are kept apart, where pytest keeps them).
+start: what is left in it when the tests are done and their processes' exit handlers have run was left behind by a
+test or by the code under test, and fails the run, with its names (pytest's own ``tmp_path`` folders are kept
+apart, where pytest keeps them).
 """
 
 import fcntl
@@ -33,6 +34,13 @@ def pytest_sessionfinish(session, exitstatus):
     if not _owned:
         return
     scratch = _owned.pop()
+    if not session.config.pluginmanager.has_plugin("dsession"):
+        # the tests ran in this process (no xdist workers): what the code keeps until its process exits (the FMUs
+        # extracted once per process, a sweep's systems read once per worker; atexit removes them, as it does when
+        # a worker ends) goes as an exit would take it, before the folder is judged
+        from carcosim._private import run_exit_handlers
+
+        run_exit_handlers()
     left = sorted(os.listdir(scratch))
     shutil.rmtree(scratch, ignore_errors=True)
     if left and exitstatus in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED):  # not after Ctrl-C
