@@ -573,3 +573,91 @@ def test_member_names_split_as_pathlib_splits_them():
     relative = [n for n in names if not n.startswith("/")]
     assert len(relative) > 10000
     assert all(member_parts(n) == PurePosixPath(n).parts for n in relative)
+
+
+_X_TO_X = '<ssd:Connection startElement="plant" startConnector="x" endElement="controller" endConnector="x"/>'
+
+
+@pytest.mark.parametrize("what", ["LinearTransformation", "ParameterMapping", "system bindings"])
+def test_what_the_master_does_not_apply_is_a_warning_to_validate_and_a_refusal_to_run(built, tmp_path, what):
+    # valid SSP 1.0 that carcosim's master would compute otherwise than it describes: the run refuses it naming
+    # what and where, validate passes it with a warning, and nothing is silently dropped
+    if what == "LinearTransformation":
+        def edit(t):
+            return t.replace(_X_TO_X, _X_TO_X[:-2] + '><ssc:LinearTransformation factor="1000" offset="0"/>'
+                             '</ssd:Connection>')
+        culprit = "connection plant.x -> controller.x has a LinearTransformation"
+    elif what == "ParameterMapping":
+        def edit(t):
+            return t.replace('<ssd:ParameterBinding source="resources/paper-ismc.plant.ssv"/>',
+                             '<ssd:ParameterBinding source="resources/paper-ismc.plant.ssv">'
+                             '<ssd:ParameterMapping source="resources/names.ssm"/></ssd:ParameterBinding>')
+        culprit = "component 'plant': a ParameterMapping"
+    else:
+        def edit(t):
+            head, sep, tail = t.partition("<ssd:Elements>")
+            return (head + '<ssd:ParameterBindings><ssd:ParameterBinding source="resources/paper-ismc.plant.ssv" '
+                    'prefix="plant."/></ssd:ParameterBindings>' + sep + tail)
+        culprit = "the system's own parameter bindings"
+    ssp = _rewrite_ssp(built["ssp"], tmp_path / "unapplied.ssp", edit)
+    assert edit(zipfile.ZipFile(built["ssp"]).read("SystemStructure.ssd").decode()) != \
+        zipfile.ZipFile(built["ssp"]).read("SystemStructure.ssd").decode()  # the edit took
+    system = read_system(ssp)
+    try:
+        assert len(system.unapplied) == 1 and culprit in system.unapplied[0]
+    finally:
+        system.close()
+    run = subprocess.run([sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--ssp", str(ssp), "--out",
+                          str(tmp_path / "out")], capture_output=True, text=True)
+    assert run.returncode == 2 and culprit in run.stderr and "does not apply" in run.stderr, run.stderr
+    assert "Traceback" not in run.stderr and not (tmp_path / "out" / "results.csv").exists()
+    check = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", str(ssp), "--json"],
+                           capture_output=True, text=True)
+    assert check.returncode == 0, check.stdout + check.stderr
+    [checks] = json.loads(check.stdout).values()
+    warned = [c for c in checks if c["check"] == "not applied"]
+    assert len(warned) == 1 and warned[0]["status"] == "warn" and culprit in warned[0]["detail"]
+
+
+@pytest.mark.parametrize("where", ["bound .ssv", "referenced signal dictionary"])
+def test_a_comment_bomb_in_a_member_of_the_ssp_costs_no_tree(built, tmp_path, where):
+    # 60 MB of empty comments (9 million nodes in a tree that keeps comments: 1.4 GB measured when fmpy's reader
+    # parsed the bound .ssv whole) in a 0.3 MB .ssp: a bound .ssv is read within the XML limit and parsed without
+    # its comments; a signal dictionary, which carcosim does not use, is not read at all
+    bomb = b"<!---->" * ((60 << 20) // 7)
+    with zipfile.ZipFile(built["ssp"]) as z:
+        ssv = z.read("resources/paper-ismc.plant.ssv").decode()
+    if where == "bound .ssv":
+        cut = ssv.index(">", ssv.index("<ssv:ParameterSet")) + 1
+        member, data, edit = "resources/paper-ismc.plant.ssv", ssv[:cut].encode() + bomb + ssv[cut:].encode(), None
+    else:
+        member, data = "resources/signals.ssb", b"<?xml version='1.0'?>" + bomb + b"<x/>"
+
+        def edit(t):
+            return t.replace("</ssd:Connections>", '</ssd:Connections><ssd:SignalDictionaries>'
+                             '<ssd:SignalDictionary name="signals" source="resources/signals.ssb"/>'
+                             '</ssd:SignalDictionaries>')
+    ssp = tmp_path / "bomb.ssp"
+    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(ssp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename != member:
+                body = zin.read(item)
+                zout.writestr(item, edit(body.decode()).encode() if edit and item.filename.endswith(".ssd") else body)
+        zout.writestr(member, data, compress_type=zipfile.ZIP_DEFLATED, compresslevel=9)
+    assert ssp.stat().st_size < 1 << 20
+    import threading
+
+    with open(tmp_path / "stderr", "w+") as err:  # this child's own peak memory: wait4, not RUSAGE_CHILDREN
+        proc = subprocess.Popen([sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--ssp", str(ssp),
+                                 "--stop", "0.1", "--out", str(tmp_path / "out"), "--quiet"],
+                                stdout=subprocess.DEVNULL, stderr=err)
+        guard = threading.Timer(120, proc.kill)
+        guard.start()
+        try:
+            _pid, status, usage = os.wait4(proc.pid, 0)
+        finally:
+            guard.cancel()
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        assert proc.returncode == 0, err.read()
+    assert usage.ru_maxrss < 600_000  # KiB: no tree of the comments

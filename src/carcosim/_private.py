@@ -107,7 +107,7 @@ def blake2b(data: bytes = b""):
     return built_in(data, digest_size=32)
 
 
-_SCHEMAS: dict = {}  # FMI major version -> the lxml XMLSchema of fmpy's copy of its modelDescription schema
+_SCHEMAS: dict = {}  # FMI major version, or an SSP schema's file name -> the lxml XMLSchema of fmpy's copy of it
 
 
 def fmi_schema(fmi_version: str):
@@ -139,6 +139,38 @@ def fmi_schema(fmi_version: str):
         name = "fmiModelDescription.xsd" if major == "1" else f"fmi{major}ModelDescription.xsd"
         schema = _SCHEMAS[major] = etree.XMLSchema(
             file=os.path.join(os.path.dirname(fmpy.__file__), "schema", f"fmi{major}", name))
+    return schema
+
+
+SSP_SCHEMAS = ("SystemStructureDescription.xsd", "SystemStructureParameterValues.xsd")
+
+
+def ssp_schema(name: str):
+    """The XML schema ``name`` of SSP 1.0 (one of :data:`SSP_SCHEMAS`), as ``fmpy.ssp.ssd.read_ssd(...,
+    validate=True)`` checks a SystemStructure.ssd and its .ssv files (fmpy's own copy of the standard's .xsd files,
+    in its package as ``fmpy/ssp/schema``), parsed once per process: fmpy parses the schema again for every file it
+    validates (2 ms for the .ssd, 0.7 ms for each .ssv measured). fmpy has no public name for the folder.
+
+    Parameters
+    ----------
+    name : str
+        The schema's file name.
+
+    Returns
+    -------
+    lxml.etree.XMLSchema
+    """
+    if name not in SSP_SCHEMAS:
+        raise ValueError(f"not an SSP 1.0 schema carcosim reads: {name!r}")
+    schema = _SCHEMAS.get(name)
+    if schema is None:
+        import os
+
+        import fmpy.ssp
+        from lxml import etree
+
+        schema = _SCHEMAS[name] = etree.XMLSchema(
+            file=os.path.join(os.path.dirname(fmpy.ssp.__file__), "schema", name))
     return schema
 
 

@@ -2,8 +2,9 @@
 
 Written for fmpy, libcosim and ecos alike: literal prefixes ``ssd:``/``ssc:``/``ssv:``, ``version="1.0"``, a type
 element on every connector, one parameter binding per component (the same ParameterSet name on each), and the OSP
-fixed-step annotation inside DefaultExperiment. :func:`read_system` reads an .ssp back (fmpy's ``read_ssd`` with
-schema validation, plus the parts it ignores) and checks it, raising :class:`SspError` naming the culprit.
+fixed-step annotation inside DefaultExperiment. :func:`read_system` reads an .ssp back (every member within the
+archive limits, validated against the SSP 1.0 schemas as fmpy's ``read_ssd`` validates it) and checks it, raising
+:class:`SspError` naming the culprit.
 
 :mod:`~carcosim.ssp.write` makes the files from data (the parameter sets come from the caller);
 :mod:`~carcosim.ssp.read` reads and checks an .ssp from outside, as hostile input.

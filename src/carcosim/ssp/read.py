@@ -1,5 +1,6 @@
-"""Reading an .ssp from outside and checking it: fmpy's schema validation, then what fmpy ignores (the default
-experiment, connector types, bindings), with the archive limits of :mod:`carcosim.archives`."""
+"""Reading an .ssp from outside and checking it: every member read once, with the archive limits of
+:mod:`carcosim.io.archives`; SystemStructure.ssd and its .ssv files validated against the SSP 1.0 schemas, then the
+default experiment, connectors and their types, bindings and connections checked."""
 
 from __future__ import annotations
 
@@ -125,6 +126,9 @@ class System:
     boundary: list = field(default_factory=list)
     # elements that are no FMU (a nested ssd:System, a nested .ssp, a signal dictionary): (name, what it is)
     unsupported: list = field(default_factory=list)
+    # what the .ssp asks that carcosim's master does not do, each naming the file and where: a transformation on a
+    # connection, a parameter mapping, the system's own bindings (an execution refuses such a system)
+    unapplied: list = field(default_factory=list)
 
     def component(self, name) -> Component:
         for c in self.components:
@@ -139,6 +143,13 @@ class System:
 
 def read_system(ssp_path) -> System:
     """Read and check an .ssp archive from outside.
+
+    The archive is opened once and every member it names is read with the limits of
+    :mod:`carcosim.io.archives`: SystemStructure.ssd and each .ssv bound by a component are validated against the
+    SSP 1.0 schemas (fmpy's copies of the standard's .xsd files, as ``fmpy.ssp.ssd.read_ssd`` validates them, each
+    parsed once per process), then read. What the .ssp asks and carcosim's master does not do (a transformation on
+    a connection, a parameter mapping on a binding, parameter bindings of the system itself) is listed in
+    :attr:`System.unapplied`: ``carcosim validate`` warns of it and an execution refuses to run the system.
 
     Parameters
     ----------
@@ -155,22 +166,16 @@ def read_system(ssp_path) -> System:
     ------
     SspError
         Naming the file and the culprit: not an archive, a member outside the archive or over its limits, an invalid
-        SystemStructure.ssd, a component name that is not an identifier, a missing FMU or parameter set, a dangling
-        or mistyped connection, an input with two drivers, a bound value outside its domain.
+        SystemStructure.ssd or .ssv, a component name that is not an identifier, a missing FMU or parameter set, a
+        dangling or mistyped connection, an input with two drivers, a bound value outside its domain.
     """
-    from fmpy.ssp.ssd import read_ssd  # lazy: start-up time
-
     ssp_path = Path(ssp_path)
     with open_archive(ssp_path, "an SSP archive") as z:
         names = set(z.namelist())
         if "SystemStructure.ssd" not in names:
             raise SspError(f"{ssp_path}: no SystemStructure.ssd at the root of the archive")
-        ssd_bytes = read_member(z, "SystemStructure.ssd", ssp_path)  # bounded before fmpy reads it whole
-        try:
-            ssd = read_ssd(str(ssp_path), validate=True)
-        except Exception as e:  # fmpy raises plain exceptions (schema, XML)
-            raise SspError(f"{ssp_path}: SystemStructure.ssd is not valid SSP 1.0: {e}") from None
-        root = _xml(ssd_bytes)
+        root = _valid_xml(read_member(z, "SystemStructure.ssd", ssp_path), "SystemStructureDescription.xsd",
+                          f"{ssp_path}: SystemStructure.ssd is not valid SSP 1.0")
         start, stop, step = 0.0, None, None
         de = root.find("ssd:DefaultExperiment", NS)
         if de is not None:
@@ -181,64 +186,55 @@ def read_system(ssp_path) -> System:
             step_text = fs.get("baseStepSize") if fs is not None else None
             if step_text:
                 step = float(step_text)
+        top = root.find("ssd:System", NS)  # the schema requires it
+        unapplied = []
+        if top.find("ssd:ParameterBindings/ssd:ParameterBinding", NS) is not None:
+            unapplied.append(f"{ssp_path}: the system's own parameter bindings")
         with HeldInterrupt():  # made and its clean-up registered in one piece
             workdir = tempfile.TemporaryDirectory(prefix="carcosim-ssp-")
         components = []
+        unsupported = []
         try:
             seen = set()
-            unsupported = []
-            for i, el in enumerate(ssd.system.elements):
+            for i, el in enumerate(top.iterfind("ssd:Elements/*", NS)):
+                name = el.get("name")
                 what = _unsupported_element(el)
                 if what:
-                    unsupported.append((getattr(el, "name", None), what))
+                    unsupported.append((name, what))
                     continue
-                if not isinstance(el.name, str) or not COMPONENT_NAME.fullmatch(el.name):
-                    raise SspError(f"{ssp_path}: component name {el.name!r} must be an identifier (a letter or _, "
+                if not isinstance(name, str) or not COMPONENT_NAME.fullmatch(name):
+                    raise SspError(f"{ssp_path}: component name {name!r} must be an identifier (a letter or _, "
                                    "then letters, digits or _; carcosim names columns and parameters INSTANCE.NAME)")
-                if el.name in seen:
-                    raise SspError(f"{ssp_path}: two components are named {el.name!r}")
-                seen.add(el.name)
-                src = el.source
+                if name in seen:
+                    raise SspError(f"{ssp_path}: two components are named {name!r}")
+                seen.add(name)
+                src = el.get("source")
                 if src is None or src not in names:
-                    raise SspError(f"{ssp_path}: component {el.name!r}: FMU {src!r} is missing from the archive")
-                fmu_file = Path(workdir.name) / f"component{i}-{el.name}.fmu"  # a name checked above, never a path
+                    raise SspError(f"{ssp_path}: component {name!r}: FMU {src!r} is missing from the archive")
+                fmu_file = Path(workdir.name) / f"component{i}-{name}.fmu"  # a name checked above, never a path
                 copy_member(z, src, fmu_file, ssp_path)
-                connectors = []
-                for c in el.connectors:
-                    connectors.append((c.name, c.kind, _connector_type(root, el.name, c.name)))
-                params: dict = {}
-                set_name = None
-                for b in el.parameterBindings or []:
-                    prefix = b.prefix or ""
-                    if b.source:
-                        ref = b.source
-                        if ref not in names:
-                            raise SspError(f"{ssp_path}: component {el.name!r}: parameter set {ref!r} is missing")
-                        origin = f"{ssp_path}!{ref}"
-                        ssv = _ssv_root(read_member(z, ref, ssp_path), origin)
-                        bound = _ssv_values(ssv, origin)
-                        set_name = ssv.get("name") or set_name
-                    else:  # inline: ssd:ParameterValues holding an ssv:ParameterSet (fmpy reads it into a list)
-                        bound = {}
-                        for ps in b.parameterValues or []:
-                            for p in ps.parameters:
-                                bound[p.name] = _ssv_value(p.type, p.value, p.name,
-                                                           f"{ssp_path}: component {el.name!r}, inline binding")
-                            set_name = ps.name or set_name
-                    params.update(_unprefixed(bound, prefix, f"{ssp_path}: component {el.name!r}"))
-                components.append(Component(el.name, fmu_file, connectors, params, set_name))
+                params, set_name = _bound_values(z, ssp_path, names, el, unapplied)
+                components.append(Component(name, fmu_file, _connectors(el), params, set_name))
         except BaseException:
             workdir.cleanup()
             raise
-    all_connections = [(c.startElement, c.startConnector, c.endElement, c.endConnector)
-                       for c in ssd.system.connections]
+    all_connections = []
+    transformed = {}  # a connection's ends -> the transformation it asks for (ssc:LinearTransformation, ...)
+    for c in top.iterfind("ssd:Connections/ssd:Connection", NS):
+        ends = (c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+        all_connections.append(ends)
+        for t in c:
+            if etree.QName(t).localname.endswith("Transformation"):
+                transformed[ends] = etree.QName(t).localname
     skipped = {name for name, _what in unsupported}
     touches = [c for c in all_connections if c[0] in skipped or c[2] in skipped]
+    unapplied += [f"{ssp_path}: connection {_connection_name(c)} has a {kind}" for c, kind in transformed.items()
+                  if c not in touches]
     boundary = [c for c in all_connections if c not in touches and (c[0] is None or c[2] is None)]
     connections = [c for c in all_connections if c not in touches and c not in boundary]
-    system = System(ssd.system.name or ssp_path.stem, components, connections, start,
-                    stop if stop is not None else 20.0, step, workdir, boundary, unsupported)
-    system_connectors = {c.name: (c.kind, _connector_type(root, None, c.name)) for c in ssd.system.connectors}
+    system = System(top.get("name") or ssp_path.stem, components, connections, start,
+                    stop if stop is not None else 20.0, step, workdir, boundary, unsupported, unapplied)
+    system_connectors = {n: (k, t) for n, k, t in _connectors(top)}
     try:
         _check_connections(ssp_path, system, system_connectors)
         for c in system.components:
@@ -247,6 +243,68 @@ def read_system(ssp_path) -> System:
         system.close()
         raise
     return system
+
+
+def _valid_xml(data: bytes, schema_name: str, what: str):
+    """The root element of ``data`` (:func:`_xml`), valid against the SSP 1.0 schema ``schema_name``; else
+    :class:`SspError` starting with ``what``, naming the first problems and their lines."""
+    from .._private import ssp_schema
+
+    try:
+        root = _xml(data)
+    except etree.XMLSyntaxError as e:
+        raise SspError(f"{what}: {e}") from None
+    schema = ssp_schema(schema_name)
+    if not schema.validate(root):
+        errors = list(schema.error_log)
+        listed = "; ".join(f"line {e.line}, column {e.column}: {e.message}" for e in errors[:3])
+        raise SspError(f"{what}: {listed}{f' (and {len(errors) - 3} more)' if len(errors) > 3 else ''}")
+    return root
+
+
+def _connectors(owner) -> list:
+    """``(name, kind, type)`` of the connectors of a component or system element; ``type`` is the local name of its
+    type element (``Real``, ``Integer``, ...), None when it has none."""
+    out = []
+    for con in owner.iterfind("ssd:Connectors/ssd:Connector", NS):
+        kinds = [etree.QName(t).localname for t in con if t.tag.startswith(f"{{{NS['ssc']}}}")]
+        out.append((con.get("name"), con.get("kind"), next((k for k in kinds if k in _CONNECTOR_TYPES), None)))
+    return out
+
+
+_CONNECTOR_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+
+
+def _bound_values(z, ssp_path, names: set, el, unapplied: list) -> tuple[dict, str | None]:
+    """The parameter values the bindings of the component ``el`` give (relative to the component: each binding's
+    prefix stripped), from a bound .ssv (validated against the SSP 1.0 schema) or inline, and the name of the last
+    parameter set bound."""
+    name = el.get("name")
+    params: dict = {}
+    set_name = None
+    for b in el.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        prefix = b.get("prefix") or ""
+        ref = b.get("source")
+        if ref is not None:
+            if ref not in names:
+                raise SspError(f"{ssp_path}: component {name!r}: parameter set {ref!r} is missing")
+            origin = f"{ssp_path}!{ref}"
+            sets = [_valid_xml(read_member(z, ref, ssp_path), "SystemStructureParameterValues.xsd",
+                               f"{origin}: not a valid SSP 1.0 parameter set (.ssv)")]
+        else:  # inline: ssd:ParameterValues holding an ssv:ParameterSet
+            origin = f"{ssp_path}: component {name!r}, inline binding"
+            sets = b.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
+        for ps in sets:
+            params.update(_unprefixed(_ssv_values(ps, origin), prefix, f"{ssp_path}: component {name!r}"))
+            set_name = ps.get("name") or set_name
+        if b.find("ssd:ParameterMapping", NS) is not None:
+            unapplied.append(f"{ssp_path}: component {name!r}: a ParameterMapping on a parameter binding")
+    return params, set_name
+
+
+def _connection_name(ends: tuple) -> str:
+    s, sc, e, ec = ends
+    return f"{s + '.' if s else ''}{sc} -> {e + '.' if e else ''}{ec}"
 
 
 def _model_name(fmu: Path) -> str | None:
@@ -274,12 +332,11 @@ def _check_bindings(ssp_path, component: Component) -> None:
 
 def _unsupported_element(el) -> str | None:
     """What an element of the system is when it is not an FMU component (None for an FMU)."""
-    from fmpy.ssp.ssd import Component as SsdComponent  # lazy: start-up time
-
-    if not isinstance(el, SsdComponent):
-        return "a nested system" if type(el).__name__ == "System" else f"a {type(el).__name__}"
-    kind = el.type or "application/x-fmu-sharedlibrary"
-    return None if kind == "application/x-fmu-sharedlibrary" else f"a component of type {kind!r}"
+    kind = etree.QName(el).localname
+    if kind != "Component":
+        return "a nested system" if kind == "System" else f"a {kind}"
+    implementation = el.get("type") or "application/x-fmu-sharedlibrary"
+    return None if implementation == "application/x-fmu-sharedlibrary" else f"a component of type {implementation!r}"
 
 
 def _unprefixed(values: dict, prefix: str, origin: str) -> dict:
@@ -292,18 +349,6 @@ def _unprefixed(values: dict, prefix: str, origin: str) -> dict:
             raise SspError(f"{origin}: bound parameter {name!r} does not start with the binding's prefix {prefix!r}")
         out[name[len(prefix):]] = value
     return out
-
-
-def _connector_type(root, element: str | None, connector: str) -> str | None:
-    """The type element of a connector (``Real``, ``Integer``, ...; None when untyped); ``element`` None: one of
-    the system's own connectors."""
-    owners = ([root.find("ssd:System", NS)] if element is None else
-              [c for c in root.iterfind(".//ssd:Component", NS) if c.get("name") == element])
-    for owner in owners:
-        for con in owner.iterfind("ssd:Connectors/ssd:Connector", NS) if owner is not None else ():
-            if con.get("name") == connector:
-                return con[0].tag.split("}")[-1] if len(con) else None
-    return None
 
 
 _SOURCES = ("output", "calculatedParameter", "parameter", "inout")  # a connection's start (SSP 1.0, 5.3.5)
@@ -320,7 +365,7 @@ def _check_connections(ssp_path, system: System, system_connectors: dict | None 
     by_name[None] = system_connectors or {}
     drivers: dict[tuple, str] = {}
     for s, sc, e, ec in system.connections + system.boundary:
-        name = f"{s + '.' if s else ''}{sc} -> {e + '.' if e else ''}{ec}"
+        name = _connection_name((s, sc, e, ec))
         if (e, ec) in drivers:
             raise SspError(f"{ssp_path}: input {e}.{ec} has two drivers ({drivers[e, ec]} and {s}.{sc}); an input "
                            "takes its value from one output")

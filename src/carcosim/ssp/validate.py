@@ -61,7 +61,9 @@ def check_ssp(path, options: ValidateOptions | None = None) -> Checks:
     values bound on carcosim's own FMUs within their domains); every FMU (:func:`~carcosim.fmu.validate.check_fmu`,
     its smoke run isolated); every connector against its FMU's variable (name, causality, type); the units of
     every connector against its FMU's variable and of both ends of every connection; the names of every parameter
-    binding against the FMU's parameters. Elements that are no FMU (a nested system) are a warning.
+    binding against the FMU's parameters. Elements that are no FMU (a nested system) are a warning, and so is what
+    carcosim's master does not apply (a transformation on a connection, a parameter mapping, the system's own
+    bindings).
 
     Parameters
     ----------
@@ -98,6 +100,9 @@ def check_ssp(path, options: ValidateOptions | None = None) -> Checks:
         if system.unsupported:
             out.add("elements", "warn", "not checked, carcosim checks FMU components only: " + ", ".join(
                 f"{name!r} ({what})" for name, what in system.unsupported))
+        if system.unapplied:  # valid SSP 1.0, which carcosim's master would not compute as described
+            out.add("not applied", "warn", "valid SSP, but carcosim's master does not apply it and refuses to run "
+                    "the system: " + "; ".join(u.removeprefix(f"{path}: ") for u in system.unapplied))
         variables = {}
         for c in system.components:
             checks = check_fmu(c.fmu, options)
