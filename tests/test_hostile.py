@@ -619,17 +619,35 @@ def test_what_the_master_does_not_apply_is_a_warning_to_validate_and_a_refusal_t
     assert len(warned) == 1 and warned[0]["status"] == "warn" and culprit in warned[0]["detail"]
 
 
-@pytest.mark.parametrize("where", ["bound .ssv", "referenced signal dictionary"])
+def _after_open_tag(text: str, tag: str, insert: bytes) -> bytes:
+    cut = text.index(">", text.index(tag)) + 1
+    return text[:cut].encode() + insert + text[cut:].encode()
+
+
+@pytest.mark.parametrize("where", ["bound .ssv", "referenced signal dictionary", "model description of an FMU"])
 def test_a_comment_bomb_in_a_member_of_the_ssp_costs_no_tree(built, tmp_path, where):
     # 60 MB of empty comments (9 million nodes in a tree that keeps comments: 1.4 GB measured when fmpy's reader
-    # parsed the bound .ssv whole) in a 0.3 MB .ssp: a bound .ssv is read within the XML limit and parsed without
-    # its comments; a signal dictionary, which carcosim does not use, is not read at all
+    # parsed the bound .ssv whole, 2.9 GB when the master and then fmpy parsed the model description) in a 0.3 MB
+    # .ssp: a bound .ssv or a model description is read within the XML limit and parsed without its comments; a
+    # signal dictionary, which carcosim does not use, is not read at all
+    import io
+
     bomb = b"<!---->" * ((60 << 20) // 7)
     with zipfile.ZipFile(built["ssp"]) as z:
         ssv = z.read("resources/paper-ismc.plant.ssv").decode()
+        fmu = z.read("resources/CarPlant.fmu")
+    edit = None
     if where == "bound .ssv":
-        cut = ssv.index(">", ssv.index("<ssv:ParameterSet")) + 1
-        member, data, edit = "resources/paper-ismc.plant.ssv", ssv[:cut].encode() + bomb + ssv[cut:].encode(), None
+        member, data = "resources/paper-ismc.plant.ssv", _after_open_tag(ssv, "<ssv:ParameterSet", bomb)
+    elif where == "model description of an FMU":
+        member, data = "resources/CarPlant.fmu", io.BytesIO()
+        with zipfile.ZipFile(io.BytesIO(fmu)) as fin, zipfile.ZipFile(data, "w", zipfile.ZIP_DEFLATED) as fout:
+            for item in fin.infolist():
+                body = fin.read(item)
+                if item.filename == "modelDescription.xml":
+                    body = _after_open_tag(body.decode(), "<fmiModelDescription", bomb)
+                fout.writestr(item.filename, body, compress_type=zipfile.ZIP_DEFLATED, compresslevel=9)
+        data = data.getvalue()
     else:
         member, data = "resources/signals.ssb", b"<?xml version='1.0'?>" + bomb + b"<x/>"
 

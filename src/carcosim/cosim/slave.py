@@ -85,7 +85,14 @@ def _unused(parts: tuple) -> bool:
 def _model_description(folder: Path, name: str, fmu_path):
     """fmpy's ModelDescription of the FMU extracted in ``folder``, checked as ``read_model_description(fmu,
     validate=True)`` checks it (the FMI schema, then fmpy's checks of the content), with the schema parsed once per
-    process (:func:`carcosim._private.fmi_schema`). The file was extracted within the limits of an XML member."""
+    process (:func:`carcosim._private.fmi_schema`). The file was extracted within the limits of an XML member.
+
+    The file is parsed once, without its comments and processing instructions, external entities or the network
+    (a tree of the comments of a hostile file cost 1.4 GB for 60 MB of them, twice over when fmpy parsed the file
+    again); fmpy reads that tree written back, from memory. The schema's messages keep the file's own lines."""
+    import io
+    import zipfile
+
     from fmpy import read_model_description  # lazy: start-up time
     from fmpy.model_description import ValidationError
     from fmpy.validation import validate_model_description
@@ -96,12 +103,18 @@ def _model_description(folder: Path, name: str, fmu_path):
         raise SspError(f"component {name!r}: the FMU {Path(fmu_path).name} has no modelDescription.xml at the root "
                        "of its archive")
     try:
-        root = etree.parse(str(path)).getroot()
+        parser = etree.XMLParser(remove_comments=True, remove_pis=True, resolve_entities="internal",
+                                 no_network=True)
+        root = etree.parse(str(path), parser).getroot()
         schema = fmi_schema(root.get("fmiVersion") or "")
         if schema is not None and not schema.validate(root):
             raise ValidationError([f"{e.level_name} (line {e.line}, column {e.column}): {e.message}"
                                    for e in schema.error_log])
-        md = read_model_description(str(path), validate=False)  # an unknown fmiVersion raises here
+        view = io.BytesIO()  # fmpy reads a model description from a zip (a file object) or from a file
+        with zipfile.ZipFile(view, "w") as z:
+            z.writestr("modelDescription.xml", etree.tostring(root, encoding="UTF-8", xml_declaration=True))
+        del root
+        md = read_model_description(view, validate=False)  # an unknown fmiVersion raises here
         problems = validate_model_description(md)
         if problems:
             raise ValidationError(problems)
