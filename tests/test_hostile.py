@@ -624,7 +624,8 @@ def _after_open_tag(text: str, tag: str, insert: bytes) -> bytes:
     return text[:cut].encode() + insert + text[cut:].encode()
 
 
-@pytest.mark.parametrize("where", ["bound .ssv", "referenced signal dictionary", "model description of an FMU"])
+@pytest.mark.parametrize("where", ["bound .ssv", "referenced signal dictionary", "model description of an FMU",
+                                   "model description, validated"])
 def test_a_comment_bomb_in_a_member_of_the_ssp_costs_no_tree(built, tmp_path, where):
     # 60 MB of empty comments (9 million nodes in a tree that keeps comments: 1.4 GB measured when fmpy's reader
     # parsed the bound .ssv whole, 2.9 GB when the master and then fmpy parsed the model description) in a 0.3 MB
@@ -639,7 +640,7 @@ def test_a_comment_bomb_in_a_member_of_the_ssp_costs_no_tree(built, tmp_path, wh
     edit = None
     if where == "bound .ssv":
         member, data = "resources/paper-ismc.plant.ssv", _after_open_tag(ssv, "<ssv:ParameterSet", bomb)
-    elif where == "model description of an FMU":
+    elif where.startswith("model description"):
         member, data = "resources/CarPlant.fmu", io.BytesIO()
         with zipfile.ZipFile(io.BytesIO(fmu)) as fin, zipfile.ZipFile(data, "w", zipfile.ZIP_DEFLATED) as fout:
             for item in fin.infolist():
@@ -665,10 +666,13 @@ def test_a_comment_bomb_in_a_member_of_the_ssp_costs_no_tree(built, tmp_path, wh
     assert ssp.stat().st_size < 1 << 20
     import threading
 
+    args = ["run", "paper-ismc", "--ssp", str(ssp), "--stop", "0.1", "--out", str(tmp_path / "out"), "--quiet"]
+    if where == "model description, validated":  # the FMU itself, every check but the smoke run (a child's)
+        (tmp_path / "CarPlant.fmu").write_bytes(data)
+        args = ["validate", "--no-smoke", str(tmp_path / "CarPlant.fmu")]
     with open(tmp_path / "stderr", "w+") as err:  # this child's own peak memory: wait4, not RUSAGE_CHILDREN
-        proc = subprocess.Popen([sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--ssp", str(ssp),
-                                 "--stop", "0.1", "--out", str(tmp_path / "out"), "--quiet"],
-                                stdout=subprocess.DEVNULL, stderr=err)
+        proc = subprocess.Popen([sys.executable, "-m", "carcosim.cli", *args], stdout=subprocess.DEVNULL,
+                                stderr=err)
         guard = threading.Timer(120, proc.kill)
         guard.start()
         try:
@@ -679,3 +683,23 @@ def test_a_comment_bomb_in_a_member_of_the_ssp_costs_no_tree(built, tmp_path, wh
         err.seek(0)
         assert proc.returncode == 0, err.read()
     assert usage.ru_maxrss < 600_000  # KiB: no tree of the comments
+
+
+def test_a_model_description_goes_to_fmpy_as_it_is_unless_it_holds_a_hostile_number_of_comments():
+    # as it is (fmpy's line numbers exact) up to KEPT_COMMENTS comments; beyond, written again without them and
+    # otherwise the same document; malformed XML as it is, for its reader to report
+    from lxml import etree
+
+    from carcosim._private import KEPT_COMMENTS, without_comments
+
+    few = b'<?xml version="1.0"?>\n<a x="1">\n<!-- one\nline -->\n<b y="&lt;"/>' + b"<!---->" * 3 + b"</a>"
+    assert without_comments(few) is few
+    many = (b'<?xml version="1.0"?>\n<!DOCTYPE a [<!ENTITY e "E">]>\n<a x="1"><b y="&lt;">&e;</b>'
+            + b"<!---->" * (KEPT_COMMENTS + 1) + b"<c/></a>")
+    again = without_comments(many)
+    assert b"<!--" not in again and len(again) < 300
+    parsed = etree.fromstring(again)
+    assert [(e.tag, dict(e.attrib), e.text) for e in parsed.iter()] == \
+        [("a", {"x": "1"}, None), ("b", {"y": "<"}, "E"), ("c", {}, None)]
+    broken = b"<a>" + b"<!---->" * (KEPT_COMMENTS + 1)
+    assert without_comments(broken) is broken

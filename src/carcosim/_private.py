@@ -174,6 +174,64 @@ def ssp_schema(name: str):
     return schema
 
 
+KEPT_COMMENTS = 10_000  # comments a model description may hold and fmpy still read it as it is
+
+
+def without_comments(data: bytes) -> bytes:
+    """The XML ``data`` as it is when it holds at most :data:`KEPT_COMMENTS` comments, else written again without
+    them (parsed by lxml without comments, processing instructions or external entities, its DOCTYPE kept).
+
+    For the model descriptions fmpy parses: its parser keeps comments in the tree (1.4 GB measured for a file of
+    60 MB of empty comments, and it parses a file twice when it validates it). A file as it is keeps fmpy's line
+    numbers exact; one written again loses the lines its comments spanned (a file of that many comments is no
+    FMU's own). Malformed XML is returned as it is, for its reader to say what is wrong with it.
+
+    Parameters
+    ----------
+    data : bytes
+        An XML document.
+
+    Returns
+    -------
+    bytes
+    """
+    if data.count(b"<!--") <= KEPT_COMMENTS:
+        return data
+    from lxml import etree
+
+    try:
+        root = etree.fromstring(data, etree.XMLParser(remove_comments=True, remove_pis=True, resolve_entities=False,
+                                                      no_network=True))
+    except etree.XMLSyntaxError:
+        return data
+    return etree.tostring(root.getroottree(), xml_declaration=True, encoding="UTF-8")
+
+
+def fmpy_model_view(data: bytes):
+    """A zip in memory holding only the model description ``data`` (:func:`without_comments` applied): what
+    ``fmpy.read_model_description`` and ``fmpy.validation.validate_fmu`` read instead of the FMU (both take a file
+    object as a zip), so that fmpy's tree holds no hostile number of comment nodes.
+
+    Parameters
+    ----------
+    data : bytes
+        The bytes of a modelDescription.xml, read within the archive limits.
+
+    Returns
+    -------
+    io.BytesIO
+        At its start.
+    """
+    import io
+    import zipfile
+
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w") as z:
+        z.writestr("modelDescription.xml", without_comments(data))
+    out.seek(0)
+    return out
+
+
 _WRAPPER_CLASSES: dict = {}  # fmpy's FMU2Slave or FMU3Slave -> its subclass with the function table of the process
 
 

@@ -14,7 +14,7 @@ import time as _time
 from typing import Any
 from pathlib import Path
 
-from .._private import blake2b, fmi_schema, fmpy_wrapper_class, format_fmi2_messages
+from .._private import blake2b, fmi_schema, fmpy_model_view, fmpy_wrapper_class, format_fmi2_messages
 from ..io.archives import extract_archive
 from ..io.atomic import file_stamp
 from ..errors import OverrideError, SimulationError, SspError
@@ -87,12 +87,10 @@ def _model_description(folder: Path, name: str, fmu_path):
     validate=True)`` checks it (the FMI schema, then fmpy's checks of the content), with the schema parsed once per
     process (:func:`carcosim._private.fmi_schema`). The file was extracted within the limits of an XML member.
 
-    The file is parsed once, without its comments and processing instructions, external entities or the network
-    (a tree of the comments of a hostile file cost 1.4 GB for 60 MB of them, twice over when fmpy parsed the file
-    again); fmpy reads that tree written back, from memory. The schema's messages keep the file's own lines."""
-    import io
-    import zipfile
-
+    carcosim's parser drops comments and processing instructions and reads no external entity or network; fmpy's
+    reads the file from memory, written again without comments when it holds a hostile number of them
+    (:func:`carcosim._private.without_comments`: a tree of the comments of a hostile file cost 1.4 GB for 60 MB of
+    them, twice over when both parsers kept them)."""
     from fmpy import read_model_description  # lazy: start-up time
     from fmpy.model_description import ValidationError
     from fmpy.validation import validate_model_description
@@ -103,18 +101,16 @@ def _model_description(folder: Path, name: str, fmu_path):
         raise SspError(f"component {name!r}: the FMU {Path(fmu_path).name} has no modelDescription.xml at the root "
                        "of its archive")
     try:
+        data = path.read_bytes()
         parser = etree.XMLParser(remove_comments=True, remove_pis=True, resolve_entities="internal",
                                  no_network=True)
-        root = etree.parse(str(path), parser).getroot()
+        root = etree.fromstring(data, parser)
         schema = fmi_schema(root.get("fmiVersion") or "")
         if schema is not None and not schema.validate(root):
             raise ValidationError([f"{e.level_name} (line {e.line}, column {e.column}): {e.message}"
                                    for e in schema.error_log])
-        view = io.BytesIO()  # fmpy reads a model description from a zip (a file object) or from a file
-        with zipfile.ZipFile(view, "w") as z:
-            z.writestr("modelDescription.xml", etree.tostring(root, encoding="UTF-8", xml_declaration=True))
         del root
-        md = read_model_description(view, validate=False)  # an unknown fmiVersion raises here
+        md = read_model_description(fmpy_model_view(data), validate=False)  # an unknown fmiVersion raises here
         problems = validate_model_description(md)
         if problems:
             raise ValidationError(problems)

@@ -26,6 +26,7 @@ import tempfile
 from pathlib import Path, PurePosixPath
 from xml.etree import ElementTree as ET
 
+from .._private import fmpy_model_view, without_comments
 from ..errors import SspError
 from ..interrupts import HeldInterrupt
 from ..io.archives import extract_archive, open_archive, read_member
@@ -166,24 +167,29 @@ def _bad_references(u, attr: str, valid, many: bool) -> list:
 
 
 def _read_description(path: Path):
-    """``(root element, problems)`` of the archive's modelDescription.xml, read within the limits."""
+    """``(root element, problems, view)`` of the archive's modelDescription.xml, read within the limits; ``view``
+    is the file (without its comments when it holds a hostile number of them), which fmpy reads instead of the
+    archive (:func:`carcosim._private.fmpy_model_view`)."""
     try:
         with open_archive(path, "an FMU") as z:
             if "modelDescription.xml" not in z.namelist():
-                return None, ["no modelDescription.xml at the root of the archive"]
+                return None, ["no modelDescription.xml at the root of the archive"], None
             data = read_member(z, "modelDescription.xml", path)
     except SspError as e:
-        return None, [str(e)]
+        return None, [str(e)], None
+    data = without_comments(data)  # expat would call Python for every comment (4 s for 9 million of them)
     try:
         root = ET.fromstring(data)
     except ET.ParseError as e:
-        return None, [f"modelDescription.xml is not well-formed XML: {e}"]
+        return None, [f"modelDescription.xml is not well-formed XML: {e}"], None
     if root.tag != "fmiModelDescription":
-        return None, [f"modelDescription.xml: the root element is <{root.tag}>, not <fmiModelDescription>"]
+        return None, [f"modelDescription.xml: the root element is <{root.tag}>, not <fmiModelDescription>"], None
     version = root.get("fmiVersion", "")
     if not (version in ("1.0", "2.0") or version.startswith("3.")):
-        return None, [f"modelDescription.xml: fmiVersion {version!r} is none of 1.0, 2.0, 3.x"]
-    return root, _structure_problems(root)
+        return None, [f"modelDescription.xml: fmiVersion {version!r} is none of 1.0, 2.0, 3.x"], None
+    return root, _structure_problems(root), data
+
+
 
 
 # --- binaries ---------------------------------------------------------------------------------------------------
@@ -237,7 +243,7 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
                                  lambda names: f"zip archive, {len(names)} members within the limits")
     if not opened:
         return out
-    root, problems = _read_description(path)
+    root, problems, view = _read_description(path)
     version = root.get("fmiVersion", "") if root is not None else ""
     if not out.record("model description", problems, f"FMI {version}, well-formed, ModelStructure points at "
                                                       "declared variables"):
@@ -246,13 +252,13 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
     from fmpy.validation import validate_fmu as fmpy_validate
 
     try:
-        fmpy_problems = list(fmpy_validate(str(path)))
+        fmpy_problems = list(fmpy_validate(fmpy_model_view(view)))
     except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions on unreadable model descriptions
         fmpy_problems = [f"fmpy could not read it: {e}"]
     if not out.record("fmpy validation", fmpy_problems, "schema, variable names, ModelStructure, start values and "
                                                         "units valid"):
         return out
-    md = read_model_description(str(path), validate=False)
+    md = read_model_description(fmpy_model_view(view), validate=False)
     interfaces = [(key, label, getattr(md, key).modelIdentifier) for key, _tag, label in _INTERFACES
                   if getattr(md, key, None) is not None]
     id_problems = [f"{label}: {p}" for _key, label, mid in interfaces if (p := identifier_problem(mid))]
