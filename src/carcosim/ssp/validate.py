@@ -4,12 +4,11 @@ connector against its FMU's variable, every connection, units, parameter binding
 from __future__ import annotations
 
 from pathlib import Path
-from xml.etree import ElementTree as ET
 
 from ..errors import SspError
 from ..fmu.validate import Checks, ValidateOptions, check_fmu, failed
 from ..io.archives import read_member
-from .read import read_system
+from .read import _xml, read_system
 from .write import NS
 
 __all__ = ["check_ssp"]
@@ -25,9 +24,10 @@ _BINDABLE = {"parameter", "structuralParameter", "input"}  # a binding sets a st
 
 
 def _ssd_units(ssd: bytes) -> dict:
-    """``{(component, connector): unit}`` as SystemStructure.ssd declares them (connectors without a unit left out)."""
+    """``{(component, connector): unit}`` as SystemStructure.ssd declares them (connectors without a unit left out);
+    the file is read by read_system's parser (no comments, no external entities), read_system having read it."""
     units = {}
-    for comp in ET.fromstring(ssd).iterfind(".//ssd:Component", NS):
+    for comp in _xml(ssd).iterfind(".//ssd:Component", NS):
         for con in comp.iterfind("ssd:Connectors/ssd:Connector", NS):
             if len(con) and con[0].get("unit"):
                 units[comp.get("name"), con.get("name")] = con[0].get("unit")
