@@ -135,6 +135,62 @@ def test_fmpy_still_ships_the_fmi_schemas_carcosim_checks_model_descriptions_wit
         assert fmpy_valid is valid
 
 
+def test_fmpy_still_ships_the_ssp_schemas_carcosim_validates_an_ssp_with(built, tmp_path):
+    # carcosim's validation of an .ssd and an .ssv against fmpy's copies of the SSP 1.0 schemas, parsed once,
+    # gives the verdict of fmpy's read_ssd(validate=True) on the same files
+    import zipfile
+
+    from fmpy.ssp.ssd import read_ssd
+    from lxml import etree
+
+    from carcosim._private import SSP_SCHEMAS, ssp_schema
+
+    for name in SSP_SCHEMAS:
+        assert ssp_schema(name) is ssp_schema(name)
+    with pytest.raises(ValueError):
+        ssp_schema("../elsewhere.xsd")
+    with zipfile.ZipFile(built["ssp"]) as z:
+        members = {i.filename: z.read(i) for i in z.infolist()}
+    ssd, ssv = members["SystemStructure.ssd"], members["resources/paper-ismc.plant.ssv"]
+    cases = [("SystemStructure.ssd", ssd, True),
+             ("SystemStructure.ssd", ssd.replace(b"<ssd:Elements>", b"<ssd:Elements><ssd:Nope/>"), False),
+             ("resources/paper-ismc.plant.ssv", ssv, True),
+             ("resources/paper-ismc.plant.ssv", ssv.replace(b"<ssv:Parameters>", b"<ssv:Parameters><ssv:Nope/>"),
+              False)]
+    for member, data, valid in cases:
+        schema = ssp_schema("SystemStructureDescription.xsd" if member.endswith(".ssd")
+                            else "SystemStructureParameterValues.xsd")
+        assert schema.validate(etree.fromstring(data)) is valid, member
+        archive = tmp_path / f"case{len(list(tmp_path.iterdir()))}.ssp"
+        with zipfile.ZipFile(archive, "w") as z:
+            for name, body in members.items():
+                z.writestr(name, data if name == member else body)
+        try:
+            read_ssd(str(archive), validate=True)
+            fmpy_valid = True
+        except Exception:  # noqa: BLE001 - fmpy raises plain exceptions
+            fmpy_valid = False
+        assert fmpy_valid is valid, member
+
+
+def test_fmpy_still_reads_a_model_description_from_a_zip_in_memory(built):
+    # fmpy_model_view: fmpy's read_model_description and validate_fmu take a file object as a zip holding the
+    # model description, and read it as they read the FMU
+    import zipfile
+
+    import fmpy
+    from fmpy.validation import validate_fmu
+
+    from carcosim._private import fmpy_model_view
+
+    for fmu in (built["CarPlant"], built["native"]["CarPlant"], built["native"]["fmi3"]["CarPlant"]):
+        data = zipfile.ZipFile(fmu).read("modelDescription.xml")
+        seen, own = fmpy.read_model_description(fmpy_model_view(data)), fmpy.read_model_description(str(fmu))
+        assert (seen.guid, seen.fmiVersion, [(v.name, v.valueReference, v.causality) for v in seen.modelVariables]) \
+            == (own.guid, own.fmiVersion, [(v.name, v.valueReference, v.causality) for v in own.modelVariables])
+        assert validate_fmu(fmpy_model_view(data)) == [] == validate_fmu(str(fmu))
+
+
 @pytest.mark.parametrize("version", [2, 3])
 def test_fmpy_still_types_its_fmi_functions_in_loadfunctions_as_carcosims_table_replays(built, unzipped, version):
     # each wrapper made by fmpy's own class against the second one made by carcosim's subclass (whose table was
