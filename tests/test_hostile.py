@@ -625,7 +625,7 @@ def _after_open_tag(text: str, tag: str, insert: bytes) -> bytes:
 
 
 @pytest.mark.parametrize("where", ["bound .ssv", "referenced signal dictionary", "model description of an FMU",
-                                   "model description, validated"])
+                                   "model description, validated", "model description, its .ssp validated"])
 def test_a_comment_bomb_in_a_member_of_the_ssp_costs_no_tree(built, tmp_path, where):
     # 60 MB of empty comments (9 million nodes in a tree that keeps comments: 1.4 GB measured when fmpy's reader
     # parsed the bound .ssv whole, 2.9 GB when the master and then fmpy parsed the model description) in a 0.3 MB
@@ -670,6 +670,8 @@ def test_a_comment_bomb_in_a_member_of_the_ssp_costs_no_tree(built, tmp_path, wh
     if where == "model description, validated":  # the FMU itself, every check but the smoke run (a child's)
         (tmp_path / "CarPlant.fmu").write_bytes(data)
         args = ["validate", "--no-smoke", str(tmp_path / "CarPlant.fmu")]
+    elif where == "model description, its .ssp validated":
+        args = ["validate", "--no-smoke", str(ssp)]
     with open(tmp_path / "stderr", "w+") as err:  # this child's own peak memory: wait4, not RUSAGE_CHILDREN
         proc = subprocess.Popen([sys.executable, "-m", "carcosim.cli", *args], stdout=subprocess.DEVNULL,
                                 stderr=err)

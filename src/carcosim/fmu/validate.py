@@ -190,6 +190,21 @@ def _read_description(path: Path):
     return root, _structure_problems(root), data
 
 
+def fmpy_description(path):
+    """fmpy's ModelDescription of the FMU ``path``, read as :func:`check_fmu` reads it: within the archive limits,
+    from a copy without a hostile number of comments (fmpy's own reading of the archive keeps them all).
+
+    Raises
+    ------
+    SspError
+        The FMU has no readable model description (:func:`check_fmu` says why).
+    """
+    from fmpy import read_model_description  # lazy: start-up time
+
+    _root, problems, view = _read_description(Path(path))
+    if view is None:
+        raise SspError(f"{path}: {'; '.join(problems)}")
+    return read_model_description(fmpy_model_view(view), validate=False)
 
 
 # --- binaries ---------------------------------------------------------------------------------------------------

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import SspError
-from ..fmu.validate import Checks, ValidateOptions, check_fmu, failed
+from ..fmu.validate import Checks, ValidateOptions, check_fmu, failed, fmpy_description
 from ..io.archives import read_member
 from .read import _xml, read_system
 from .write import NS
@@ -77,8 +77,6 @@ def check_ssp(path, options: ValidateOptions | None = None) -> Checks:
     Checks
         ``{check, status, pass, detail[, log]}`` in order.
     """
-    from fmpy import read_model_description  # lazy: start-up time
-
     options = options or ValidateOptions()
     path = Path(path)
     out = Checks()
@@ -116,8 +114,7 @@ def check_ssp(path, options: ValidateOptions | None = None) -> Checks:
             else:
                 out.add(f"component {c.name}", "pass", f"{len(checks)} FMU checks passed", log)
             if not bad:
-                variables[c.name] = {v.name: v for v in read_model_description(str(c.fmu),
-                                                                               validate=False).modelVariables}
+                variables[c.name] = {v.name: v for v in fmpy_description(c.fmu).modelVariables}
         connector_problems = [p for c in system.components if c.name in variables
                               for p in _connector_problems(c, variables[c.name])]
         n = sum(len(c.connectors) for c in system.components if c.name in variables)
