@@ -664,27 +664,28 @@ def test_a_comment_bomb_in_a_member_of_the_ssp_costs_no_tree(built, tmp_path, wh
                 zout.writestr(item, edit(body.decode()).encode() if edit and item.filename.endswith(".ssd") else body)
         zout.writestr(member, data, compress_type=zipfile.ZIP_DEFLATED, compresslevel=9)
     assert ssp.stat().st_size < 1 << 20
-    import threading
-
     args = ["run", "paper-ismc", "--ssp", str(ssp), "--stop", "0.1", "--out", str(tmp_path / "out"), "--quiet"]
     if where == "model description, validated":  # the FMU itself, every check but the smoke run (a child's)
         (tmp_path / "CarPlant.fmu").write_bytes(data)
         args = ["validate", "--no-smoke", str(tmp_path / "CarPlant.fmu")]
     elif where == "model description, its .ssp validated":
         args = ["validate", "--no-smoke", str(ssp)]
-    with open(tmp_path / "stderr", "w+") as err:  # this child's own peak memory: wait4, not RUSAGE_CHILDREN
-        proc = subprocess.Popen([sys.executable, "-m", "carcosim.cli", *args], stdout=subprocess.DEVNULL,
-                                stderr=err)
-        guard = threading.Timer(120, proc.kill)
-        guard.start()
-        try:
-            _pid, status, usage = os.wait4(proc.pid, 0)
-        finally:
-            guard.cancel()
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        err.seek(0)
-        assert proc.returncode == 0, err.read()
-    assert usage.ru_maxrss < 600_000  # KiB: no tree of the comments
+    # the command's own peak memory, VmHWM of its process (ru_maxrss, from wait4 or RUSAGE_CHILDREN, would count
+    # the RSS of the test worker that forked it: over 600 MB late in a test run)
+    peak = tmp_path / "vmhwm"
+    probe = ("import atexit, sys\n"
+             "def _peak(into=sys.argv[1]):\n"
+             "    with open('/proc/self/status') as f:\n"
+             "        kib = next(line.split()[1] for line in f if line.startswith('VmHWM:'))\n"
+             "    open(into, 'w').write(kib)\n"
+             "atexit.register(_peak)\n"
+             "sys.argv = ['carcosim'] + sys.argv[2:]\n"
+             "from carcosim.cli import main\n"
+             "main()\n")
+    proc = subprocess.run([sys.executable, "-c", probe, str(peak), *args], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert int(peak.read_text()) < 600_000  # KiB: no tree of the comments
 
 
 def test_a_model_description_goes_to_fmpy_as_it_is_unless_it_holds_a_hostile_number_of_comments():

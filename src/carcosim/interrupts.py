@@ -16,8 +16,9 @@ The states of a process (``_state.phase``)
   lands while an import makes a dataclass, or leaves ``python -m``'s module, and at exit then kills itself with
   SIGINT whatever status the command returned.)
 - **unwinding**: a stop was raised; further signals are dropped, so no clean-up is cut short.
-- **finished**: the command has returned; a late signal no longer changes its outcome. Its handlers go back (or,
-  as the process exits, the signals are ignored).
+- **finished**: the command has returned, or has said its result complete (:func:`result_complete`, once its
+  folder holds a finished run); a late signal no longer changes its outcome. Its handlers go back (or, as the
+  process exits, the signals are ignored).
 
 Held sections (:class:`HeldInterrupt`, nested), in any phase
 ------------------------------------------------------------
@@ -196,6 +197,18 @@ def set_up_child(dispositions: dict, parent: int | None) -> None:
             os._exit(1)
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD_SIGNALS)
+
+
+def result_complete() -> None:
+    """Say that the running command's result is complete (its folder holds a finished run): from here a signal no
+    longer stops the command, as once it has returned (phase 'finished'), so its exit status agrees with its folder.
+
+    Without it, a stop landing after the last file was written (while the folder's lock was released, or the
+    command returned) ended the command with 130 or 143 beside a folder that looks finished. A stop before it
+    unwinds as ever, and the folder is marked failed. Outside a command, or in another thread, it does nothing.
+    """
+    if _in_main_thread() and _state.phase == "running":
+        _state.phase = "finished"
 
 
 def multiprocessing_parent() -> int | None:
