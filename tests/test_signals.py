@@ -321,21 +321,26 @@ def test_a_second_signal_does_not_cut_the_first_ones_clean_up_short():
 
 @pytest.mark.parametrize("complete", [True, False])
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_after_the_result_is_complete_leaves_the_commands_outcome(complete, signum):
-    """A command that has said its result complete (its folder holds the finished run) ends with its own status
-    when a signal lands after that: the exit status agrees with the folder. Before that point the signal stops it
-    (found: 'carcosim reference' signalled after writing run.json, while its folder's lock was released, exited 130
-    beside a finished folder)."""
+def test_a_signal_after_the_result_is_complete_leaves_the_commands_outcome(tmp_path, complete, signum):
+    """A command whose folder holds the finished run (its failed_if_interrupted block completed) ends with its own
+    status when a signal lands after that: the exit status agrees with the folder. A signal inside the block stops
+    it and marks the folder failed (found: 'carcosim reference' signalled after writing run.json, while its
+    folder's lock was released, exited 130 beside a finished folder)."""
     code = textwrap.dedent(f"""
         import os, sys, time
         from carcosim import cli
-        from carcosim.interrupts import result_complete
+        from carcosim.io.results import failed_if_interrupted
 
         def command(argv):
+            with failed_if_interrupted(sys.argv[1]):
+                open(os.path.join(sys.argv[1], "results.csv"), "w").write("time\\n0.0\\n")
+                if not {complete}:
+                    os.kill(os.getpid(), {int(signum)})
+                    for _ in range(50):  # the rest of the block (see SLICED)
+                        time.sleep(0.01)
             if {complete}:
-                result_complete()
-            os.kill(os.getpid(), {int(signum)})
-            for _ in range(50):  # what a command does after its last file (see SLICED)
+                os.kill(os.getpid(), {int(signum)})
+            for _ in range(50):  # what a command does after its folder is finished (see SLICED)
                 time.sleep(0.01)
             print("returned", flush=True)
             return 0
@@ -343,10 +348,12 @@ def test_a_signal_after_the_result_is_complete_leaves_the_commands_outcome(compl
         cli._main = command
         sys.exit(cli.main([]))
     """)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, timeout=60)
     expected = 0 if complete else {signal.SIGINT: 130, signal.SIGTERM: 143}[signum]
     assert proc.returncode == expected, (proc.returncode, proc.stdout, proc.stderr)
     assert ("returned" in proc.stdout) is complete and "Traceback" not in proc.stderr, proc.stderr
+    assert (tmp_path / "results.csv").is_file() is complete  # else renamed results.incomplete.csv
+    assert (tmp_path / "results.incomplete.csv").is_file() is not complete
 
 
 def test_an_interrupt_inside_an_eval_still_exits_with_the_commands_status(tmp_path):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import CarcosimError, ResultError, SimulationError, SspError, Terminated
-from .interrupts import STATUS, result_complete, run_command
+from .interrupts import STATUS, run_command
 from .options import Coupling, Engine
 
 # Each command imports the library it needs inside its function: 'carcosim --help', 'check' or 'validate' start
@@ -122,7 +122,6 @@ def cmd_reference(args) -> int:
         # what 'carcosim check' needs: the reference is then checked like a run (its FMI calls are trivially fine)
         write_run_record(out, sc, "gauss-seidel", True,
                          kind="continuous reference" if args.continuous else "reference")
-        result_complete()  # the folder is finished: a signal from here no longer makes the command a failure
         print(f"carcosim: wrote {out / 'results.csv'} and run.json ({sc.n_steps + 1} rows, scenario {sc.name})")
     return 0
 
@@ -238,7 +237,6 @@ def cmd_run(args) -> int:
               f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
         result = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok,
                               columns=res.columns, reference=reference.result())
-        result_complete()  # metrics.json and checks.json written: the folder holds the finished run
     from .io.results import CHECKS_NAME
 
     print(_checks_line(result, out / CHECKS_NAME))

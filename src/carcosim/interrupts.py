@@ -16,9 +16,9 @@ The states of a process (``_state.phase``)
   lands while an import makes a dataclass, or leaves ``python -m``'s module, and at exit then kills itself with
   SIGINT whatever status the command returned.)
 - **unwinding**: a stop was raised; further signals are dropped, so no clean-up is cut short.
-- **finished**: the command has returned, or has said its result complete (:func:`result_complete`, once its
-  folder holds a finished run); a late signal no longer changes its outcome. Its handlers go back (or, as the
-  process exits, the signals are ignored).
+- **finished**: the command has returned, or has said its result complete (:func:`result_complete`, at the end
+  of ``carcosim.io.results.failed_if_interrupted``, once its folder holds a finished run); a late signal no
+  longer changes its outcome. Its handlers go back (or, as the process exits, the signals are ignored).
 
 Held sections (:class:`HeldInterrupt`, nested), in any phase
 ------------------------------------------------------------

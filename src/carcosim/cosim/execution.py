@@ -68,7 +68,7 @@ class Execution:
 
     def __init__(self, system, coupling=Coupling.GAUSS_SEIDEL, timed=False, engine=Engine.AUTO):
         engine = choice(Engine, engine, "engine")
-        unapplied = getattr(system, "unapplied", ())
+        unapplied = system.unapplied
         if unapplied:  # run without them, the system would compute something else than its .ssp describes
             raise SspError("; ".join(unapplied) + ": carcosim's master does not apply "
                            f"{'this' if len(unapplied) == 1 else 'these'}, so it does not run the system "

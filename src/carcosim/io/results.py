@@ -17,6 +17,7 @@ import numpy as np
 
 from ..core.params import CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, PLANT_OUTPUT_VARIABLES
 from ..errors import ResultError
+from ..interrupts import result_complete
 from .atomic import atomic_file, private_temp, publish
 from .bounded import excerpt, read_json
 
@@ -196,12 +197,15 @@ def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str 
 def failed_if_interrupted(out_dir):
     """A command that writes the run folder ``out_dir``, interrupted (perhaps after its rows were complete): the
     folder must not look finished, so it is marked failed (:func:`mark_run_failed`, "interrupted") before the
-    KeyboardInterrupt goes on."""
+    KeyboardInterrupt goes on. Once the block has completed, the folder holds the finished run: a later signal no
+    longer stops the command (:func:`carcosim.interrupts.result_complete`), so its exit status agrees with the
+    folder (a stop while the folder's lock was released exited 130 beside a finished folder)."""
     try:
         yield
     except KeyboardInterrupt:
         mark_run_failed(out_dir, "interrupted")
         raise
+    result_complete()
 
 
 def mark_run_failed(out_dir, error: str, time: float | None = None, diverged=None) -> None:
