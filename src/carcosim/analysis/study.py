@@ -108,7 +108,10 @@ def error_gain(k1: float, k2: float, k3: float) -> float:
     residues = [p / np.prod([p - q for j, q in enumerate(poles) if j != i]) for i, p in enumerate(poles)]
     span = 40.0 / float(np.min(-poles.real))  # e^-40 of the slowest mode remains
     sigma = np.linspace(0.0, span, 400_001)
-    g = np.real(sum(r * np.exp(p * sigma) for r, p in zip(residues, poles, strict=True)))
+    impulse = np.zeros(sigma.shape, dtype=complex)  # 0 + the first mode is that mode's bits
+    for r, p in zip(residues, poles, strict=True):
+        impulse = impulse + r * np.exp(p * sigma)
+    g = np.real(impulse)
     return float(np.sum(np.abs(g[:-1]) + np.abs(g[1:])) * 0.5 * (sigma[1] - sigma[0]))
 
 
