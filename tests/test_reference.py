@@ -237,3 +237,28 @@ def test_the_c_engine_is_refused_clearly_without_the_kernel(monkeypatch):
         simulate_sampled(BUILTIN["nominal"], engine="c")
     cols = simulate_sampled(BUILTIN["nominal"].with_settings(stop=0.5))  # auto: the Python loop
     assert np.array_equal(cols["time"], np.arange(501) * 1e-3)
+
+
+def test_the_reference_thread_finishes_while_another_thread_holds_the_import_lock():
+    """A signal that lands in the main thread while it imports can leave the interpreter's import lock held (its
+    release is in a finally the signal can come before); a reference thread that imported would then wait for ever,
+    and the run that joins it with it (seen: test_signals' random moments, a run hung in BackgroundReference's
+    exit). Held here on purpose, in a fresh process where nothing the thread could import is imported yet."""
+    script = (
+        "import _imp\n"
+        "from carcosim.cosim import kernel\n"
+        "from carcosim.reference import ReferenceThread\n"
+        "from carcosim.scenarios import BUILTIN\n"
+        "k = kernel.load()\n"
+        "_imp.acquire_lock()\n"
+        "try:\n"
+        "    ref = ReferenceThread(k, BUILTIN['paper-ismc'])\n"
+        "    ref.thread.join(60)\n"
+        "    print('alive' if ref.thread.is_alive() else 'finished')\n"
+        "finally:\n"
+        "    _imp.release_lock()\n"
+        "print(ref.result()['plant.x'].shape[0])\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["finished", str(BUILTIN["paper-ismc"].n_steps + 1)]

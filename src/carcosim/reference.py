@@ -313,7 +313,10 @@ class ReferenceThread:
         self.jacobi = choice(Coupling, coupling, "coupling") is Coupling.JACOBI
         self.cancel = ctypes.c_int(0)
         self.outcome: tuple | BaseException | None = None
-        self.thread = threading.Thread(target=self._compute, args=(kernel,), name="carcosim-reference")
+        sc = scenario
+        call = kernel.prepared_reference(sc.plant, sc.controller, sc.start, sc.step, sc.n_steps, self.jacobi,
+                                         cancel=self.cancel)  # here: the thread imports nothing
+        self.thread = threading.Thread(target=self._compute, args=(call,), name="carcosim-reference")
         try:
             self.thread.start()
         except BaseException:  # a signal while it starts: the caller never gets this object to stop it
@@ -322,11 +325,9 @@ class ReferenceThread:
                 self.thread.join()
             raise
 
-    def _compute(self, kernel):
-        sc = self.scenario
+    def _compute(self, call):
         try:
-            self.outcome = kernel.reference(sc.plant, sc.controller, sc.start, sc.step, sc.n_steps, self.jacobi,
-                                            cancel=self.cancel)
+            self.outcome = call()
         except BaseException as e:  # noqa: BLE001 - handed to the thread that asks for the result
             self.outcome = e
 

@@ -164,7 +164,8 @@ class Kernel:
         return tuple(out)
 
     def reference(self, plant, controller, start: float, step: float, n_steps: int, jacobi: bool, cancel=None):
-        """The monolithic reference (_reference.c) of the validated ``plant`` and ``controller`` parameters.
+        """The monolithic reference (_reference.c) of the validated ``plant`` and ``controller`` parameters:
+        :meth:`prepared_reference`'s call, made at once.
 
         Parameters
         ----------
@@ -187,6 +188,15 @@ class Kernel:
             ``message`` its reason), ``"python"`` (a case only the Python reference reproduces; the rows before it
             are not a result) or ``"cancelled"``; rows a (k, 21) float64 array.
         """
+        return self.prepared_reference(plant, controller, start, step, n_steps, jacobi, cancel)()
+
+    def prepared_reference(self, plant, controller, start: float, step: float, n_steps: int, jacobi: bool,
+                           cancel=None):
+        """:meth:`reference`'s arguments converted and its rows allocated here, in the calling thread; the
+        call without arguments that it returns computes it, and imports nothing, so it can run on a thread of its
+        own. (A signal that lands in a thread while it imports can leave the interpreter's import lock held, since
+        the lock's ``finally`` may come too late; another thread that imports then waits for ever, and the thread
+        that stops it joins it for ever.)"""
         import numpy as np
 
         from ..core.params import ControllerParams, PlantParams
@@ -196,12 +206,16 @@ class Kernel:
         rows = np.empty((n_steps + 1, REFERENCE_COLUMNS))
         done = _i64(0)
         msg = ctypes.create_string_buffer(1024)
-        with self._taken_tape() as tape:
-            rc = self._reference(ctypes.addressof(pp), ctypes.addressof(cp), start, step, n_steps, int(jacobi),
-                                 rows.ctypes.data, ctypes.byref(done), msg, len(msg),
-                                 None if cancel is None else ctypes.byref(cancel), tape)
-        status = {0: "ok", 1: "lost", 2: "python", 3: "cancelled"}[rc]
-        return status, rows[:done.value], msg.value.decode("utf-8", "replace")
+        statuses = {0: "ok", 1: "lost", 2: "python", 3: "cancelled"}
+        flag = None if cancel is None else ctypes.byref(cancel)
+
+        def call() -> tuple:
+            with self._taken_tape() as tape:
+                rc = self._reference(ctypes.addressof(pp), ctypes.addressof(cp), start, step, n_steps, int(jacobi),
+                                     rows.ctypes.data, ctypes.byref(done), msg, len(msg), flag, tape)
+            return statuses[rc], rows[:done.value], msg.value.decode("utf-8", "replace")
+
+        return call
 
     def reference_deviation(self, plant, controller, start: float, step: float, n_steps: int, jacobi: bool, x,
                             y) -> tuple:
