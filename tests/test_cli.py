@@ -176,10 +176,47 @@ def test_output_to_a_pipe_the_reader_closed_ends_with_status_141_and_no_message(
 
 
 def test_a_profiled_command_line_still_writes_its_profile(tmp_path):
+    # cProfile runs on sys.setprofile before Python 3.12 and on sys.monitoring from 3.12 on
     prof = tmp_path / "run.prof"
     proc = subprocess.run([sys.executable, "-m", "cProfile", "-o", str(prof), "-m", "carcosim.cli", "check",
                            str(tmp_path / "nowhere")], capture_output=True, text=True, timeout=120, cwd=tmp_path)
-    assert "no such folder" in proc.stderr and prof.stat().st_size > 0
+    assert "no such folder" in proc.stderr  # the status is cProfile's: it swallows SystemExit (profile._Utils)
+    import pstats
+
+    functions = {f"{func[0]}:{func[2]}" for func in pstats.Stats(str(prof)).stats}  # type: ignore[attr-defined]
+    assert any(f.endswith("cli.py:_main") for f in functions), sorted(functions)[:20]
+
+
+CORES = ["ctrace"] + (["sysmon"] if sys.version_info >= (3, 12) else [])  # coverage's tracer: C settrace or sys.monitoring
+
+
+@pytest.mark.parametrize("core", CORES)
+def test_a_command_line_under_coverage_still_writes_its_data(tmp_path, core):
+    env = dict(os.environ, COVERAGE_CORE=core, COVERAGE_FILE=str(tmp_path / ".coverage"))
+    proc = subprocess.run([sys.executable, "-m", "coverage", "run", "--source=carcosim", "-m", "carcosim.cli",
+                           "check", str(tmp_path / "nowhere")], capture_output=True, text=True, timeout=120,
+                          cwd=tmp_path, env=env)
+    assert "no such folder" in proc.stderr and proc.returncode == 2
+    import coverage
+
+    data = coverage.CoverageData(str(tmp_path / ".coverage"))
+    data.read()
+    cli = [f for f in data.measured_files() if f.endswith(os.path.join("carcosim", "cli.py"))]
+    assert cli and len(data.lines(cli[0]) or ()) > 50, sorted(data.measured_files())[:10]
+
+
+def test_a_command_line_under_importtime_reports_its_imports(tmp_path):
+    proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "carcosim.cli", "check",
+                           str(tmp_path / "nowhere")], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert "no such folder" in proc.stderr and proc.returncode == 2
+    timed = [line.rsplit("|", 1)[-1].strip() for line in proc.stderr.splitlines() if line.startswith("import time:")]
+    assert "carcosim" in timed and "carcosim.interrupts" in timed, timed[-10:]  # carcosim.cli runs as __main__
+
+
+def test_a_command_line_under_python_i_leaves_its_prompt(tmp_path):
+    proc = subprocess.run([sys.executable, "-i", "-m", "carcosim.cli", "check", str(tmp_path / "nowhere")],
+                          input="print('prompt', 6 * 7)\n", capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert "no such folder" in proc.stderr and "prompt 42" in proc.stdout
 
 
 KEEPS_FREED = """

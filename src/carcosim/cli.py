@@ -564,12 +564,12 @@ def _end_process(status: int) -> None:
     fmi2FreeInstance, FMI 2.0 2.1.5), 70 to 150 ms measured of a 0.5 s `carcosim run --native`.
 
     Returns (a normal exit follows) where that would change what happens: on Windows, whose C runtimes an FMU
-    may not share; while a thread other than the main one runs (the interpreter's exit waits for it); under a
-    profiler, a tracer or a debugger, which writes its findings after the command returns.
+    may not share; while a thread other than the main one runs (the interpreter's exit waits for it); while
+    something watches the interpreter (:func:`_watched`).
     """
     import threading
 
-    if os.name != "posix" or sys.getprofile() is not None or sys.gettrace() is not None:
+    if os.name != "posix" or _watched():
         return
     if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
         return
@@ -588,6 +588,25 @@ def _end_process(status: int) -> None:
 
     ctypes.CDLL(None).fflush(None)  # an FMU's printf to a pipe or a file, still in the C library's buffer
     os._exit(status)
+
+
+def _watched() -> bool:
+    """Whether something may act after the command returns or at the interpreter's own exit, read from public
+    interfaces only: a profiler or tracer (``sys.setprofile``/``sys.settrace``, in this thread or set for new
+    ones: cProfile before 3.12, pdb, coverage's C tracer), a tool on ``sys.monitoring`` (3.12+: cProfile,
+    coverage's sysmon core, debuggers), ``python -i`` (the prompt after the command), development mode (``-X
+    dev``: the resource warnings of the teardown). ``-X importtime`` reports as each module is imported, to
+    stderr, unbuffered: nothing of it waits for the exit."""
+    import threading
+
+    if sys.getprofile() is not None or sys.gettrace() is not None:
+        return True
+    if threading.getprofile() is not None or threading.gettrace() is not None:
+        return True
+    monitoring = getattr(sys, "monitoring", None)
+    if monitoring is not None and any(monitoring.get_tool(tool) is not None for tool in range(6)):
+        return True  # tool ids 0..5 (DEBUGGER_ID, COVERAGE_ID, PROFILER_ID, ..., OPTIMIZER_ID)
+    return bool(sys.flags.inspect or os.environ.get("PYTHONINSPECT") or sys.flags.dev_mode)
 
 
 def _say_stopped(signum: int) -> None:
