@@ -187,7 +187,8 @@ def test_a_profiled_command_line_still_writes_its_profile(tmp_path):
     assert any(f.endswith("cli.py:_main") for f in functions), sorted(functions)[:20]
 
 
-CORES = ["ctrace"] + (["sysmon"] if sys.version_info >= (3, 12) else [])  # coverage's tracer: C settrace or sys.monitoring
+# coverage's tracer: C settrace, or sys.monitoring (3.12 and later)
+CORES = ["ctrace"] + (["sysmon"] if sys.version_info >= (3, 12) else [])
 
 
 @pytest.mark.parametrize("core", CORES)
