@@ -296,6 +296,34 @@ def validation_times(build, repeats):
     return best
 
 
+def child_starts(repeats, n=20):
+    """ms to start and reap the validator's isolated child with an empty task (run_isolated: posix_spawn of a fresh
+    interpreter, the task pickled) against a bare fork of this process that exits at once (what it did before, and
+    what a fork of a threaded caller risks a deadlock for): min over ``repeats`` of the mean of ``n``. Returns
+    ``{label: ms}``."""
+    from carcosim.fmu.isolation import run_isolated
+
+    def fork_once():
+        pid = os.fork()
+        if pid == 0:
+            os._exit(0)
+        os.waitpid(pid, 0)
+
+    with tempfile.TemporaryDirectory() as scratch:
+        cases = {"the isolated child (posix_spawn, a fresh interpreter)": lambda: run_isolated(bool, scratch=scratch),
+                 "a bare fork of the validator's process": fork_once}
+        best = {}
+        for _ in range(repeats):
+            for label, start in cases.items():
+                t0 = time.perf_counter()
+                for _ in range(n):
+                    start()
+                ms = (time.perf_counter() - t0) / n * 1e3
+                best[label] = min(best.get(label, ms), ms)
+                print(f"  start and reap {label}: {ms:.1f} ms", flush=True)
+    return best
+
+
 def row_formatting(ssp, repeats):
     """ns per value of formatting paper-ismc's rows for results.csv: the C kernel against repr (the same bytes)."""
     from carcosim.cosim import kernel
@@ -588,10 +616,15 @@ def million_run_estimate(f: dict) -> str:
             "larger batches than the 16 runs a task, or a second driver).")
 
 
-def validation_lines(validation, target, checks) -> list:
-    """The validators' section of results.md, with its target."""
+def validation_lines(validation, target, checks, starts=None) -> list:
+    """The validators' section of results.md, with its target, and the start of its isolated child."""
     lines = ["", "## Validating the FMUs (whole processes, min over the repeats)", "",
              "| command | min [s] |", "|---|---|"] + [f"| {k} | {v:.3f} |" for k, v in validation.items()]
+    if starts:
+        lines += ["", "| start and reap, an empty task | mean [ms] |", "|---|---|"]
+        lines += [f"| {k} | {v:.1f} |" for k, v in starts.items()]
+        lines += ["", "The validator starts one child per FMU and interface it runs: a fresh interpreter, never a fork "
+                  "of a process that may have threads."]
     ours, theirs = (validation.get("carcosim validate, the 4 FMUs in one call"),
                     validation.get("fmpy validate, each of the 4 FMUs"))
     if ours and theirs:
@@ -745,6 +778,7 @@ def main(argv=None):
     print(f"machine: {machine()}", flush=True)
     print("validators:", flush=True)
     validation = validation_times(build, args.repeats)
+    starts = child_starts(args.repeats)
     if args.only_validate:
         return 0
     print("wall times (paper-ismc, 20 000 steps of 1 ms):", flush=True)
@@ -856,7 +890,7 @@ def main(argv=None):
                   + (f" ({formatting['Python repr'] / formatting['C kernel (_rowformat.cpp)']:.1f}x)"
                      if len(formatting) == 2 else "")
                   + ("; the same bytes." if fmt_same else "; **the bytes differ**.")]
-    lines += validation_lines(validation, target, checks)
+    lines += validation_lines(validation, target, checks, starts)
     if rates:
         lines += ["", "## Sweep throughput (8 full paper-ismc runs, each co-simulated and checked)", "",
                   "| local workers | runs/s |", "|---|---|"]

@@ -144,13 +144,13 @@ def test_a_reference_into_a_run_folder_leaves_none_of_the_run(built, tmp_path):
     assert {p.name for p in out.iterdir()} == {"results.csv", "run.json"}
 
 
-@pytest.mark.parametrize("way", ["in process (C)", "forked (Python)"])
+@pytest.mark.parametrize("way", ["in process (C)", "spawned (Python)"])
 def test_the_background_reference_is_the_in_process_one_and_leaves_no_process(way, monkeypatch):
     import multiprocessing
 
     from carcosim.cosim import kernel
 
-    if way == "forked (Python)":  # without the C kernel, the Python reference runs in a forked process
+    if way == "spawned (Python)":  # without the C kernel, the Python reference runs in a spawned process
         monkeypatch.setattr(kernel, "_KERNEL", [None, "disabled by the test"])
     else:
         assert kernel.load() is not None, kernel.unavailable()

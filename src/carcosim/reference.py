@@ -359,18 +359,19 @@ class BackgroundReference:
     the caller co-simulates (its call releases the Python lock; a cancel flag stops it when the block ends first),
     and :meth:`result` waits for it; a scenario the C loop hands back is run by the Python loop then, in the
     caller's thread. Without the kernel (or with ``engine="python"``), :func:`simulate_sampled`'s Python loop runs
-    in a forked process, so that it costs no wall time on a machine with a second core.
+    in a process of its own, so that it costs no wall time on a machine with a second core: a spawned interpreter
+    (multiprocessing's "spawn", whatever the default start method of the Python in use), never a fork, which could
+    deadlock when the caller has threads (an application's, a Dask worker's); the scenario goes to it pickled.
 
-    Use it as a context manager, started before the FMUs are loaded (the fork copies no FMU and no thread). The
-    process ignores SIGINT and SIGTERM (the caller's to handle), dies with its parent (PR_SET_PDEATHSIG), and is
-    killed when the ``with`` block ends unfinished, so an interrupted or failed run leaves no process behind, as the
-    thread leaves none running.
+    Use it as a context manager. The process ignores SIGINT and SIGTERM (the caller's to handle), dies with its
+    parent (PR_SET_PDEATHSIG), and is killed when the ``with`` block ends unfinished, so an interrupted or failed
+    run leaves no process behind, as the thread leaves none running.
     """
 
     def __init__(self, scenario, coupling="gauss-seidel", engine="auto"):
         self.scenario = scenario
         self.coupling = choice(Coupling, coupling, "coupling")
-        self.engine = choice(Engine, engine, "engine")  # python: the Python reference, in the forked process
+        self.engine = choice(Engine, engine, "engine")  # python: the Python reference, in the spawned process
         self.proc = None
         self.conn = None
         self.thread: ReferenceThread | None = None
@@ -383,8 +384,10 @@ class BackgroundReference:
             self.thread = ReferenceThread(k, self.scenario, self.coupling)
             return self
         import multiprocessing  # lazy: start-up time
+        from multiprocessing import resource_tracker
 
-        ctx = multiprocessing.get_context("fork")
+        ctx = multiprocessing.get_context("spawn")
+        resource_tracker.ensure_running()  # a spawned child needs it; its launch unblocks SIGINT and SIGTERM
         self.conn, send = ctx.Pipe(duplex=False)
         self.proc = ctx.Process(target=_reference_child, args=(send, self.scenario, self.coupling), daemon=True)
         try:
@@ -403,7 +406,7 @@ class BackgroundReference:
         if self.thread is not None:
             try:
                 return self.thread.result()
-            except Exception as e:  # noqa: BLE001 - as the forked process reports it
+            except Exception as e:  # noqa: BLE001 - as the spawned process reports it
                 raise CarcosimError(f"the monolithic reference of {self.scenario.name!r} failed: "
                                     f"{str(e) or type(e).__name__}") from None
         if self.conn is None or self.proc is None:
@@ -445,4 +448,4 @@ def _reference_child(conn, scenario, coupling):
             pass
     finally:
         conn.close()
-        os._exit(0)  # none of the parent's exit handlers run twice
+        os._exit(0)  # no exit handler of the child's imports runs

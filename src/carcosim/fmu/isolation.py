@@ -1,7 +1,7 @@
 """Running code that calls an FMU we did not write in a child process that may crash, hang or eat memory.
 
-:func:`run_isolated` forks a child that runs ``fn(marker, *args)`` with a memory limit and its standard output and
-error going to a private log file, while the parent waits at most ``timeout`` seconds. The child says which FMI
+:func:`run_isolated` starts a child, a fresh interpreter, that runs ``fn(marker, *args)`` with a memory limit and
+its standard output and error going to a private log file, while the parent waits at most ``timeout`` seconds. The child says which FMI
 call it is in by writing to ``marker`` (a page of memory shared with the parent), so a crash or a hang names the
 call and the simulation time it happened at. Whatever the child does, the parent gets an :class:`Outcome`:
 
@@ -16,17 +16,29 @@ parent, so ``carcosim validate`` stops within a fraction of a second even while 
 Python handler of a process blocked inside a C call never runs; the parent only ever waits in ``select``). The
 child dies with the parent (PR_SET_PDEATHSIG) should the parent itself be killed, and never runs the parent's
 exit handlers (``os._exit``).
+
+The child is started with ``posix_spawn`` of this interpreter (``sys.executable``, the parent's ``sys.path``), never
+with a bare fork: the caller may have threads (an application's, a test runner's, a Dask worker's, OpenBLAS's), and
+a forked copy of a threaded process can deadlock on a lock one of them held, in malloc or in the import system,
+before it reaches the FMU. ``fn`` and its arguments go to the child pickled, through an anonymous file on its
+standard input; ``fn`` must be importable by name. The start costs a fresh interpreter and the imports ``fn``
+needs (benchmarks/run.py measures it against a fork), once per FMU and interface validated. The multiprocessing
+start method of the Python in use does not enter into it.
 """
 
 from __future__ import annotations
 
 import faulthandler
+import fcntl
 import json
 import mmap
 import os
+import pickle
 import resource
 import select
 import signal
+import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 
@@ -41,11 +53,30 @@ DEFAULT_MEMORY = 2048  # MiB the child may allocate beyond what it had at the st
 _MARKER_BYTES = 4096
 
 
-class Marker:
-    """Where the child is: text written into memory shared with the parent (cheap enough for every FMI call)."""
+# the child's file descriptors: its task on standard input, its output on 1 and 2, then these
+_ANSWER_FD, _MARKER_FD = 3, 4
 
-    def __init__(self):
-        self.page = mmap.mmap(-1, _MARKER_BYTES)  # anonymous and shared: the fork keeps it shared
+
+def _anonymous_file(scratch) -> int:
+    """A file descriptor of a file with no name (close-on-exec): memfd on Linux, else a removed file in
+    ``scratch``."""
+    if hasattr(os, "memfd_create"):
+        return os.memfd_create("carcosim-isolation", os.MFD_CLOEXEC)
+    fd, name = tempfile.mkstemp(dir=os.fspath(scratch))
+    os.unlink(name)
+    return fd
+
+
+class Marker:
+    """Where the child is: text written into memory shared with the parent (cheap enough for every FMI call): a
+    page of a file with no name that both map, the child through the descriptor it inherits."""
+
+    def __init__(self, scratch=None, fd: int | None = None):
+        if fd is None:
+            fd = _anonymous_file(scratch if scratch is not None else tempfile.gettempdir())
+            os.ftruncate(fd, _MARKER_BYTES)
+        self.fd = fd
+        self.page = mmap.mmap(fd, _MARKER_BYTES)  # shared: what one process writes, the other reads
 
     def __call__(self, text: str) -> None:
         """Say which call the child is about to make (``"fmi2DoStep at t = 0.01 s"``)."""
@@ -56,6 +87,10 @@ class Marker:
         """The last text written."""
         raw = self.page[:]
         return raw[: raw.find(b"\0") if b"\0" in raw else len(raw)].decode("utf-8", "replace")
+
+    def close(self) -> None:
+        self.page.close()
+        os.close(self.fd)
 
 
 @dataclass
@@ -87,17 +122,18 @@ def _vm_size() -> int:
         return 0
 
 
-def _child(fn, args, marker: Marker, write_fd: int, log_path: str, memory: int, parent: int) -> None:
-    """The forked child: never returns (``os._exit``)."""
+def _spawned() -> None:
+    """The child, in the fresh interpreter :func:`run_isolated` started: its task from standard input, its answer
+    to :data:`_ANSWER_FD`. Never returns (``os._exit``)."""
     status = 0
     try:
+        with os.fdopen(0, "rb", closefd=False) as task_file:
+            task = pickle.load(task_file)  # our own parent's task, through a file nobody else can name
+        marker = Marker(fd=_MARKER_FD)
         # the parent decides (its handlers could not run in C anyway); the child dies with it
-        set_up_child({signal.SIGINT: signal.SIG_DFL, signal.SIGTERM: signal.SIG_DFL}, parent=parent)
+        set_up_child({signal.SIGINT: signal.SIG_DFL, signal.SIGTERM: signal.SIG_DFL}, parent=task["parent"])
         faulthandler.disable()  # a crash of the FMU is the parent's to report; no Python stack dump of ours
-        log_fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
-        os.dup2(log_fd, 1)
-        os.dup2(log_fd, 2)
-        os.close(log_fd)
+        memory = task["memory"]
         if memory > 0:
             limit = _vm_size() + memory
             soft, hard = resource.getrlimit(resource.RLIMIT_AS)
@@ -105,7 +141,7 @@ def _child(fn, args, marker: Marker, write_fd: int, log_path: str, memory: int, 
                 limit = min(limit, hard)
             resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
         try:
-            answer = {"result": fn(marker, *args)}
+            answer = {"result": task["fn"](marker, *task["args"])}
         except MemoryError:
             answer = {"error": "MemoryError"}
         except BaseException as e:  # noqa: BLE001 - handed to the parent as the outcome
@@ -113,11 +149,35 @@ def _child(fn, args, marker: Marker, write_fd: int, log_path: str, memory: int, 
         data = json.dumps(answer, allow_nan=True).encode()
         view = memoryview(data)
         while view:
-            view = view[os.write(write_fd, view[:1 << 16]):]
-    except BaseException:  # noqa: BLE001 - nothing may escape a forked child
+            view = view[os.write(_ANSWER_FD, view[:1 << 16]):]
+    except BaseException:  # noqa: BLE001 - nothing may escape the child
         status = 70
     finally:
         os._exit(status)
+
+
+def _spawn(fn, args, marker: Marker, write_fd: int, log_path: str, memory: int, scratch) -> int:
+    """Start the child (see the module's documentation); its pid."""
+    task_fd = _anonymous_file(scratch)
+    fds = [task_fd]
+    try:
+        with os.fdopen(os.dup(task_fd), "wb") as f:
+            pickle.dump({"fn": fn, "args": args, "memory": memory, "parent": os.getpid()}, f,
+                        protocol=pickle.HIGHEST_PROTOCOL)
+        os.lseek(task_fd, 0, os.SEEK_SET)
+        fds.append(os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600))
+        # copies above the targets, so that no dup2 below overwrites a source not yet copied
+        high = [fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 10) for fd in (task_fd, fds[1], write_fd, marker.fd)]
+        fds += high
+        actions = [(os.POSIX_SPAWN_DUP2, high[0], 0), (os.POSIX_SPAWN_DUP2, high[1], 1),
+                   (os.POSIX_SPAWN_DUP2, high[1], 2), (os.POSIX_SPAWN_DUP2, high[2], _ANSWER_FD),
+                   (os.POSIX_SPAWN_DUP2, high[3], _MARKER_FD)]
+        boot = (f"import sys; sys.path[:] = {[p for p in sys.path if isinstance(p, str)]!r}; "
+                "from carcosim.fmu.isolation import _spawned; _spawned()")
+        return os.posix_spawn(sys.executable, [sys.executable, "-c", boot], os.environ, file_actions=actions)
+    finally:
+        for fd in fds:
+            os.close(fd)
 
 
 def _read_log(path: str) -> list:
@@ -139,15 +199,15 @@ def _read_log(path: str) -> list:
 
 
 def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mib: int = DEFAULT_MEMORY) -> Outcome:
-    """Run ``fn(marker, *args)`` in a forked child with a time and a memory limit.
+    """Run ``fn(marker, *args)`` in a child process with a time and a memory limit.
 
     Parameters
     ----------
     fn : callable
         Called in the child as ``fn(marker, *args)``; it returns a JSON-able value. ``marker(text)`` says where it
-        is (the FMI call about to be made).
+        is (the FMI call about to be made). A module's function (it is pickled by name).
     *args
-        Its arguments (inherited by the fork, not pickled).
+        Its arguments (pickled).
     scratch : path
         A private folder of the caller's: the child's log file is created there (and removed again).
     timeout : float, optional
@@ -160,20 +220,17 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
     Outcome
         How it ended.
     """
-    marker = Marker()
+    marker = Marker(scratch)
     marker("starting")
     log_path = os.path.join(os.fspath(scratch), f"child-{os.getpid()}-{time.monotonic_ns()}.log")
     read_fd, write_fd = os.pipe()
     memory = max(0, int(memory_mib)) << 20
     out = Outcome(memory_limit=memory)
-    pid, parent = 0, os.getpid()
+    pid = 0
     start = time.monotonic()
     try:
         with starting_children():  # the child starts with SIGINT and SIGTERM blocked until it set its own
-            pid = os.fork()
-            if pid == 0:
-                os.close(read_fd)
-                _child(fn, args, marker, write_fd, log_path, memory, parent)
+            pid = _spawn(fn, args, marker, write_fd, log_path, memory, scratch)
         os.close(write_fd)
         write_fd = -1
         chunks, size, deadline = [], 0, start + timeout
@@ -219,7 +276,7 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
         if write_fd >= 0:
             os.close(write_fd)
         out.call = marker.read()
-        marker.page.close()
+        marker.close()
         out.log = _read_log(log_path)
         try:
             os.unlink(log_path)
