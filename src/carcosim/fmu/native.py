@@ -479,7 +479,7 @@ def fmi3_model_description(fmi2_md: bytes) -> bytes:
         category.set("description", category.get("description", "").replace("fmi2", "fmi3"))
     variables = ET.SubElement(root, "ModelVariables")
     vr_of_index = {}
-    for i, sv in enumerate(src.find("ModelVariables") or [], start=1):
+    for i, sv in enumerate(src.findall("ModelVariables/*"), start=1):  # (an element's truth is its children's)
         typed = sv[0]
         if typed.tag not in _FMI3_TYPES:
             raise CarcosimError(f"variable {sv.get('name')}: FMI 2.0 type {typed.tag} has no FMI 3.0 counterpart here")
@@ -492,9 +492,8 @@ def fmi3_model_description(fmi2_md: bytes) -> bytes:
     ET.SubElement(variables, "Float64", name="time", valueReference=str(len(vr_of_index)),
                   description="simulation time", causality="independent", variability="continuous", unit="s")
     structure = ET.SubElement(root, "ModelStructure")
-    src_structure = src.find("ModelStructure")
     for group, tag in (("Outputs", "Output"), ("InitialUnknowns", "InitialUnknown")):
-        for unknown in (src_structure.find(group) if src_structure is not None else None) or []:
+        for unknown in src.findall(f"ModelStructure/{group}/*"):
             entry = ET.SubElement(structure, tag, valueReference=vr_of_index[unknown.get("index", "")])
             deps = unknown.get("dependencies")
             if deps is not None:
