@@ -1,9 +1,10 @@
 """Running code that calls an FMU we did not write in a child process that may crash, hang or eat memory.
 
 :func:`run_isolated` starts a child, a fresh interpreter, that runs ``fn(marker, *args)`` with a memory limit and
-its standard output and error going to a private log file, while the parent waits at most ``timeout`` seconds. The child says which FMI
-call it is in by writing to ``marker`` (a page of memory shared with the parent), so a crash or a hang names the
-call and the simulation time it happened at. Whatever the child does, the parent gets an :class:`Outcome`:
+its standard output and error going to a private log file, while the parent waits at most ``timeout`` seconds.
+The child says which FMI call it is in by writing to ``marker`` (a page of memory shared with the parent), so a
+crash or a hang names the call and the simulation time it happened at. Whatever the child does, the parent gets
+an :class:`Outcome`:
 
 - ``result``: what ``fn`` returned (a JSON-able value), when it returned;
 - ``error``: the Python exception that ended ``fn`` (``MemoryError`` included: the limit was reached);
