@@ -35,6 +35,15 @@ which the child inherits, so a Ctrl-C to the process group waits in a child stil
 traceback) until the child calls :func:`set_up_child` first thing: its dispositions as the parent chose (ignored:
 the parent stops it; default: it dies), dying with its parent on Linux (PR_SET_PDEATHSIG), then unblocked.
 
+An exit() from C code
+---------------------
+An FMU's library may call C's ``exit()`` (say, ``exit(0)`` inside fmi2DoStep): the process would end with the status
+it was given, 0 included, skipping Python's clean-up, beside a folder with no result. While a command runs with an
+FMU loaded, :func:`arm_exit_guard` has the step kernel's exit handler call :func:`_exited_from_c` instead: the
+command's abandon handlers run (:func:`abandoned_with`: the run folder marked failed), the message says what ended
+it, the process's exit handlers run (temporary files), and it ends with status 1, a failed simulation. Without the
+step kernel there is no guard.
+
 A signal that lands in a finalizer (a ``__del__``, a weakref callback) would have its exception swallowed by Python
 ("Exception ignored in ..."): while a command runs, :func:`_swallowed` sends that signal again, from a timer, to the
 main thread. One that lands in an extension module's import of numpy's C API (``import_array``) is printed there
@@ -56,8 +65,8 @@ from typing import Callable
 
 from .errors import Interrupted, Terminated
 
-__all__ = ["HeldInterrupt", "import_held", "multiprocessing_parent", "pyplot", "run_command", "set_up_child",
-           "starting_children"]
+__all__ = ["HeldInterrupt", "abandoned_with", "arm_exit_guard", "import_held", "multiprocessing_parent", "pyplot",
+           "run_command", "set_up_child", "starting_children"]
 
 _HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}  # a command stopped by the signal exits with these
@@ -73,6 +82,8 @@ class _State:
         self.holds = 0  # nesting depth of the main thread's held sections
         self.pending: int | None = None  # the first signal noted during them
         self.found: dict = {}  # outside a command: the handlers the outermost hold replaced
+        self.abandon: list = []  # the running command's abandon handlers (abandoned_with), innermost last
+        self.disarm: Callable[[], None] | None = None  # the armed exit guard's disarm (arm_exit_guard)
 
 
 _state = _State()
@@ -260,11 +271,80 @@ def run_command(body: Callable[[], int], process_exits: bool, say_stopped: Calla
         status = STATUS[_state.signum]
     finally:
         _state.phase = "finished"
+        disarm = _state.disarm
+        if disarm is not None:
+            _state.disarm = None
+            disarm()
         if previous:
             _restore(previous, ignore=process_exits)
         sys.unraisablehook, sys.excepthook = hook, excepthook
         _state.phase = "outside"
     return status
+
+
+class abandoned_with:
+    """``with abandoned_with(fn):`` while the block runs in a command, ``fn(reason)`` is called should the process be
+    ended from under it (:func:`_exited_from_c`); ``reason`` says how. Nested blocks' handlers run innermost
+    first. Outside a command, or in another thread, it does nothing."""
+
+    def __init__(self, fn: Callable[[str], object]):
+        self.fn, self.added = fn, False
+
+    def __enter__(self):
+        if _in_main_thread() and _state.phase == "running":
+            _state.abandon.append(self.fn)
+            self.added = True
+        return self
+
+    def __exit__(self, *_exc):
+        if self.added and self.fn in _state.abandon:
+            _state.abandon.remove(self.fn)
+        return False
+
+
+_EXIT_CALLBACK: list = []  # the ctypes callback the kernel's exit handler calls, kept alive while armed
+
+
+def arm_exit_guard(register: Callable) -> None:
+    """Arm the exit guard (the module's documentation) for the running command: ``register`` is the step kernel's
+    ``carcosim_guard_exit`` (it takes the callback, or None to disarm). Called as an FMU's library is loaded;
+    once per command; disarmed when the command ends. Outside a command, or in another thread, nothing is armed."""
+    if not _in_main_thread() or _state.phase != "running" or _state.disarm is not None:
+        return
+    import ctypes
+
+    if not _EXIT_CALLBACK:
+        _EXIT_CALLBACK.append(ctypes.CFUNCTYPE(None, ctypes.c_int)(_exited_from_c))
+    if register(ctypes.cast(_EXIT_CALLBACK[0], ctypes.c_void_p)) == 0:
+        _state.disarm = functools.partial(register, None)
+
+
+def _exited_from_c(status: int) -> None:
+    """Called by the kernel's exit handler, in the thread that called exit(), with the Python lock (ctypes takes it):
+    see the module's documentation. Never returns."""
+    try:
+        called = f"exit({status})" if status >= 0 else "exit()"
+        reason = f"the process was ended by {called} from C code inside the command (an FMU's library, most likely)"
+        for fn in reversed(_state.abandon):
+            try:
+                fn(reason)
+            except Exception:  # noqa: BLE001 - the next handler and the exit go on
+                pass
+        _state.abandon.clear()
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:  # noqa: BLE001 - a closed or broken stream
+                pass
+        try:
+            os.write(2, f"carcosim: error: {reason}; the command did not finish\n".encode("utf-8", "replace"))
+        except OSError:
+            pass
+        import atexit
+
+        atexit._run_exitfuncs()  # the process's own clean-up (temporary files, extracted FMUs), as an exit runs it
+    finally:
+        os._exit(1)
 
 
 def _swallowed(hook, previous):

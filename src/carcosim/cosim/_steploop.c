@@ -17,8 +17,10 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "fmi2FunctionTypes.h" /* the FMI 2.0 standard's types (fmu_src/fmi2_headers): the calls the kernel makes */
 #include "fmi3FunctionTypes.h" /* and FMI 3.0's (fmu_src/fmi3_headers) */
@@ -220,6 +222,52 @@ int carcosim_kernel_abi(void) { return CARCOSIM_KERNEL_ABI; }
 #define CARCOSIM_KERNEL_SOURCE "unknown"
 #endif
 const char *carcosim_kernel_source(void) { return CARCOSIM_KERNEL_SOURCE; }
+
+/* The exit guard (carcosim.interrupts.arm_exit_guard): while a command has FMU code loaded, an exit() from C code
+ * (an FMU's: exit(0) inside fmi2DoStep ended `carcosim run` with status 0 and no result) calls the command's
+ * callback, which marks its folder failed, says so and ends the process with status 1; were the callback to return,
+ * the process ends with status 1 here. No callback armed: the exit goes on as it was called. glibc's on_exit gives
+ * the status exit() was called with; elsewhere atexit, and the status is unknown (-1). */
+typedef void (*cc_exit_callback)(int status);
+static cc_exit_callback volatile exit_callback = NULL;
+static int exit_handler_registered = 0;
+
+static void exit_guard(int status)
+{
+    cc_exit_callback cb = exit_callback;
+    if (cb == NULL)
+        return;
+    exit_callback = NULL;
+    cb(status);
+    _exit(1);
+}
+
+#if defined(__GLIBC__)
+static void exit_handler(int status, void *arg)
+{
+    (void)arg;
+    exit_guard(status);
+}
+#else
+static void exit_handler(void) { exit_guard(-1); }
+#endif
+
+/* arm the guard with cb, or disarm it (NULL); 0, or the error of registering the handler (then nothing is armed) */
+int carcosim_guard_exit(cc_exit_callback cb)
+{
+    if (!exit_handler_registered && cb != NULL) {
+#if defined(__GLIBC__)
+        if (on_exit(exit_handler, NULL) != 0)
+            return -1;
+#else
+        if (atexit(exit_handler) != 0)
+            return -1;
+#endif
+        exit_handler_registered = 1;
+    }
+    exit_callback = cb;
+    return 0;
+}
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_steploop",
                                     "carcosim's step kernel, called through ctypes (carcosim_run_steps).", -1, NULL,

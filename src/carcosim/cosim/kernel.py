@@ -127,6 +127,9 @@ class Kernel:
         self._tape_counts = lib.carcosim_tape_counts
         self._tape_counts.restype = None
         self._tape_counts.argtypes = (ctypes.c_void_p, ctypes.POINTER(_i64))
+        self.guard_exit = lib.carcosim_guard_exit  # the exit guard: carcosim.interrupts.arm_exit_guard
+        self.guard_exit.restype = ctypes.c_int
+        self.guard_exit.argtypes = (ctypes.c_void_p,)
         self._tape: int | None = None  # the process's tape of disturbance terms, once share_terms() made it
         self._tape_lock = threading.Lock()
         self._tape_wanted = False

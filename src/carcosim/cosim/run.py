@@ -9,6 +9,7 @@ from pathlib import Path
 from ..core.records import Record, record
 from ..errors import CarcosimError, Diverged, SimulationError
 from ..io.results import clear_run_files, mark_run_failed, write_run_record
+from ..interrupts import abandoned_with
 from ..io.lock import output_lock
 from ..options import Coupling, Engine, choice
 from ..ssp import System, read_system
@@ -102,6 +103,14 @@ def _run(scenario, ssp_path, out_dir, settings: RunSettings) -> RunResult:
     if out_dir is not None:  # the folder holds this run only: an earlier run's files go first
         clear_run_files(out_dir)
     ex = None
+
+    def abandoned(reason):  # the process ended from under the run (an FMU's exit()): the folder says so (the time
+        # is unknown: the step loop's count lags, a chunk at a time, in the C kernel)
+        if out_dir is not None and Path(out_dir).is_dir():
+            write_run_record(out_dir, sc, settings.coupling, False)
+            mark_run_failed(out_dir, reason)
+
+    abandon = abandoned_with(abandoned).__enter__()
     try:
         ex = Execution(system, settings.coupling, timed=settings.timed, engine=settings.engine)
         observer = MemoryObserver()  # the columns, also when results.csv is written: the analysis reads no file back
@@ -134,6 +143,7 @@ def _run(scenario, ssp_path, out_dir, settings: RunSettings) -> RunResult:
             raise diverged from e
         raise
     finally:
+        abandon.__exit__(None, None, None)
         if owned:
             system.close()
     if out_dir is not None:  # what 'carcosim check' needs to evaluate the folder again, however the run was made

@@ -18,10 +18,11 @@ from .._private import blake2b, fmi_schema, fmpy_model_view, fmpy_wrapper_class,
 from ..io.archives import extract_archive
 from ..io.atomic import file_stamp
 from ..errors import OverrideError, SimulationError, SspError
-from ..interrupts import HeldInterrupt
+from ..interrupts import HeldInterrupt, arm_exit_guard
 from ..fmu import binary_path, guard_pythonfmu_exit
 from ..fmu.library import platform_folder
 from .kernel import GET, SET, STEP
+from .kernel import load as load_kernel  # (the module's name is taken by a local)
 
 __all__ = ["Slave", "CALLS", "CALLS3"]
 
@@ -269,6 +270,9 @@ class Slave:
                                                 instanceName=self.name)
         lib = ctypes.CDLL(str(library))  # the file fmpy loaded: the same library handle
         guard_pythonfmu_exit(lib)
+        kernel = load_kernel()
+        if kernel is not None:  # in a command: an exit() from the FMU's code fails it (carcosim.interrupts)
+            arm_exit_guard(kernel.guard_exit)
         set_real, get_real, do_step = (getattr(lib, call) for call in self.calls)
         for fn in (set_real, get_real, do_step):
             fn.restype = ctypes.c_int

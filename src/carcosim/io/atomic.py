@@ -15,6 +15,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
+from ..interrupts import abandoned_with
+
 __all__ = ["atomic_file", "private_temp", "publish", "write_text_atomic", "save_figure", "file_stamp",
            "file_identity"]
 
@@ -90,7 +92,7 @@ def atomic_file(path, mode: str = "w", **open_args) -> Iterator[IO]:
         tmp.unlink(missing_ok=True)
         raise
     try:
-        with f:
+        with f, abandoned_with(lambda _reason: tmp.unlink(missing_ok=True)):  # ended by an FMU's exit(): removed too
             yield f
         publish(tmp, path)
     except BaseException:

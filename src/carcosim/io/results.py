@@ -17,7 +17,7 @@ import numpy as np
 
 from ..core.params import CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, PLANT_OUTPUT_VARIABLES
 from ..errors import ResultError
-from ..interrupts import result_complete
+from ..interrupts import abandoned_with, result_complete
 from .atomic import atomic_file, private_temp, publish
 from .bounded import excerpt, read_json
 
@@ -72,6 +72,9 @@ class ResultWriter:
         self._f = os.fdopen(fd, "wb")
         self._f.write((",".join(self.columns) + "\n").encode("ascii"))
         self.rows = 0
+        # the process ended from under the command (an FMU's exit()): the rows so far kept, as for a failure
+        self._abandon = abandoned_with(lambda _reason: self.close(complete=False))
+        self._abandon.__enter__()
 
     def write(self, row) -> None:
         """Write one row (a sequence of floats)."""
@@ -87,6 +90,7 @@ class ResultWriter:
 
     def close(self, complete: bool) -> Path:
         """Rename the rows to results.csv (``complete``) or results.incomplete.csv, then remove the other one."""
+        self._abandon.__exit__(None, None, None)
         self._f.close()
         target, other = ((self.final, self.dir / INCOMPLETE_NAME) if complete
                          else (self.dir / INCOMPLETE_NAME, self.final))
@@ -201,7 +205,8 @@ def failed_if_interrupted(out_dir):
     longer stops the command (:func:`carcosim.interrupts.result_complete`), so its exit status agrees with the
     folder (a stop while the folder's lock was released exited 130 beside a finished folder)."""
     try:
-        yield
+        with abandoned_with(lambda reason: mark_run_failed(out_dir, reason)):  # an exit() from an FMU's code
+            yield
     except KeyboardInterrupt:
         mark_run_failed(out_dir, "interrupted")
         raise
