@@ -19,9 +19,13 @@ def _cli(*args, cwd, env=None, timeout=300):
                           env=env)
 
 
-def _plant_that_exits(fmu: bytes) -> bytes:
-    """carcosim's pythonfmu CarPlant.fmu, its slave's do_step edited to call the C library's exit(0) (as a C FMU's
-    code may), its compiled caches left out."""
+EXIT_0 = "import ctypes\nctypes.CDLL(None).exit(0)"  # as a C FMU's code may
+RAISE = "raise RuntimeError('the plant broke')"
+
+
+def _plant_that(fmu: bytes, code: str) -> bytes:
+    """carcosim's pythonfmu CarPlant.fmu, its slave's do_step edited to run ``code`` from t = EXIT_AT on, its
+    compiled caches left out."""
     out = io.BytesIO()
     with zipfile.ZipFile(io.BytesIO(fmu)) as zin, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zout:
         for info in zin.infolist():
@@ -33,20 +37,24 @@ def _plant_that_exits(fmu: bytes) -> bytes:
                 text = body.decode()
                 assert anchor in text
                 body = text.replace(anchor, anchor + f"        if current_time > {EXIT_AT}:\n"
-                                    "            import ctypes\n            ctypes.CDLL(None).exit(0)\n").encode()
+                                    + "".join(f"            {line}\n" for line in code.splitlines())).encode()
             zout.writestr(info, body)
     return out.getvalue()
+
+
+def _system_whose_plant(built, folder, code):
+    path = folder / "edited.ssp"
+    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            body = zin.read(info)
+            zout.writestr(info, _plant_that(body, code) if info.filename == "resources/CarPlant.fmu" else body)
+    return path
 
 
 @pytest.fixture(scope="module")
 def exiting_ssp(built, tmp_path_factory):
     """CarIsmc.ssp whose plant calls exit(0) inside fmi2DoStep."""
-    path = tmp_path_factory.mktemp("exit") / "exit.ssp"
-    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zout:
-        for info in zin.infolist():
-            body = zin.read(info)
-            zout.writestr(info, _plant_that_exits(body) if info.filename == "resources/CarPlant.fmu" else body)
-    return path
+    return _system_whose_plant(built, tmp_path_factory.mktemp("exit"), EXIT_0)
 
 
 SPEC = """
@@ -100,3 +108,48 @@ def test_a_run_whose_fmus_end_normally_is_not_taken_for_an_exit_from_c(built, tm
                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert done.returncode == 0 and "exit(" not in done.stderr, done.stderr[-2000:]
     assert (out / "results.csv").is_file() and json.loads((out / "run.json").read_text()).get("status") != "failed"
+
+
+@pytest.mark.slow
+def test_a_study_whose_runs_fail_is_a_failed_study_not_a_loss_of_control(built, tmp_path):
+    """`carcosim study` on a system whose runs all fail reported every run as "lost control at t = nan s" and exited
+    0. A failed run is not a loss of control: the predictions say "failed (its reason)", the study exits 1 naming
+    how many runs failed and why."""
+    ssp = _system_whose_plant(built, tmp_path, RAISE)
+    out = tmp_path / "study"
+    done = _cli("study", "--ssp", ssp, "--out", out, "--quiet", cwd=tmp_path)
+    assert done.returncode == 1, (done.stdout[-2000:], done.stderr[-2000:])
+    assert "94 of 94 study runs failed (not a loss of control)" in done.stderr, done.stderr
+    assert "plant: fmi2DoStep failed at t = 0.011 s" in done.stderr  # the first failure: instance, call, time
+    assert "Traceback" not in done.stderr and "Warning" not in done.stderr, done.stderr
+    assert "lost control" not in done.stdout and "nan" not in done.stdout, done.stdout
+    assert "failed (" in done.stdout
+    study = json.loads((out / "study.json").read_text())
+    assert {r["status"] for r in study["grid"] + study["widths"]} == {"failed"}
+    assert not any(holds for _name, _statement, _measured, holds in study["predictions"]), study["predictions"]
+
+
+@pytest.mark.parametrize("command", ["study", "sweep"])
+def test_a_system_the_master_refuses_is_refused_before_the_first_run(built, tmp_path, command):
+    """A valid .ssp with what the master does not apply (a LinearTransformation on a connection): `run` refused it,
+    `study` reported 94 losses of control and `sweep` a table of failed runs, both exit 0. Both refuse it now, as
+    `run` does, exit 2, before any run and without a folder."""
+    x_to_x = '<ssd:Connection startElement="plant" startConnector="x" endElement="controller" endConnector="x"/>'
+    ssp = tmp_path / "transformed.ssp"
+    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(ssp, "w") as zout:
+        for info in zin.infolist():
+            body = zin.read(info)
+            if info.filename == "SystemStructure.ssd":
+                text = body.decode()
+                assert x_to_x in text
+                body = text.replace(x_to_x, x_to_x[:-2] + '><ssc:LinearTransformation factor="1000" offset="0"/>'
+                                    '</ssd:Connection>').encode()
+            zout.writestr(info, body)
+    (tmp_path / "spec.toml").write_text(SPEC)
+    out = tmp_path / "out"
+    args = ["study"] if command == "study" else ["sweep", tmp_path / "spec.toml"]
+    done = _cli(*args, "--ssp", ssp, "--out", out, cwd=tmp_path)
+    assert done.returncode == 2, (done.stdout[-2000:], done.stderr[-2000:])
+    assert "connection plant.x -> controller.x has a LinearTransformation" in done.stderr
+    assert "does not apply" in done.stderr and "Traceback" not in done.stderr
+    assert not out.exists()

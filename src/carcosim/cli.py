@@ -281,12 +281,17 @@ def cmd_plot(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from .analysis.study import run_study
+    from .analysis.study import failed_runs, run_study
 
     ssp = _default_ssp(args)
     out = Path(args.out)
     result = run_study(ssp, out, progress=_bars(args.quiet))  # holds the folder (one writer)
     _print_study(result, out)
+    failed = failed_runs(result)
+    if failed:  # the predictions stand on runs that did not run: the study failed
+        print(f"carcosim: error: {len(failed)} of {len(result['grid']) + len(result['widths'])} study runs failed "
+              f"(not a loss of control): {_shortened(failed[0].get('reason', ''))}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -196,25 +196,42 @@ def predictions(grid: list, bound: dict) -> list:
     peaks = [(r["peak_position_error_m"], r["channel"], r["factor"]) for r in grid
              if r["matched"] and r["controller"] == "ISMC" and r["status"] == "ok"]
     lost = [(r["channel"], r["factor"]) for r in grid if r["matched"] and r["controller"] == "ISMC"
-            and r["status"] != "ok"]
+            and r["status"] == "diverged"]
+    failed = [(r["channel"], r["factor"]) for r in grid if r["matched"] and r["controller"] == "ISMC"
+              and r["status"] == "failed"]
     top: Any = max(peaks) if peaks else None
     out.append(("2 matched, ISMC", f"ISMC's steady peak error <= ||g||_1 sqrt(S1^2 + S2^2) = {bound['bound_m']:.3g} m "
                 "on P4 and delta2 wherever it keeps control",
                 (f"largest {top[0]:.3g} m ({top[1]} x{top[2]:g}) over {len(peaks)} runs" if top else "no run")
-                + (f"; lost control at {', '.join(f'{c} x{f:g}' for c, f in lost)}" if lost else ""),
-                bool(peaks) and top[0] <= bound["bound_m"]))
+                + (f"; lost control at {', '.join(f'{c} x{f:g}' for c, f in lost)}" if lost else "")
+                + (f"; failed at {', '.join(f'{c} x{f:g}' for c, f in failed)}" if failed else ""),
+                bool(peaks) and not failed and top[0] <= bound["bound_m"]))
     d2 = [by[("delta2", f, "v_c")] for f in FACTORS]
     ok = [r for r in d2 if r["status"] == "ok"]
     at_scenario = by[("delta2", 1.0, "v_c")]
     grows = len(ok) >= 2 and all(b["peak_position_error_m"] > a["peak_position_error_m"]
                                    for a, b in zip(ok, ok[1:], strict=False))
-    exceeds = at_scenario["status"] != "ok" or at_scenario["peak_position_error_m"] > bound["bound_m"]
+    exceeds = at_scenario["status"] == "diverged" or (at_scenario["status"] == "ok"
+                                                       and at_scenario["peak_position_error_m"] > bound["bound_m"])
     out.append(("3 matched, v_c", "v_c alone's error grows with delta2's amplitude and exceeds ISMC's bound at the "
                 "matched-* scenarios' amplitude (1 rad/s)",
-                ", ".join(f"x{r['factor']:g}: " + (f"{r['peak_position_error_m']:.3g} m" if r["status"] == "ok"
-                                                   else f"lost control at t = {r.get('diverged_at_s', math.nan):.4g} s")
-                          for r in d2), grows and exceeds))
+                ", ".join(f"x{r['factor']:g}: " + _outcome(r) for r in d2),
+                grows and exceeds and all(r["status"] != "failed" for r in d2)))
     return out
+
+
+def _outcome(row: dict) -> str:
+    """A run's peak error, its loss of control, or its failure (a run that did not run is no loss of control)."""
+    if row["status"] == "ok":
+        return f"{row['peak_position_error_m']:.3g} m"
+    if row["status"] == "diverged":
+        return f"lost control at t = {row['diverged_at_s']:.4g} s"
+    return f"failed ({row.get('reason', 'no reason given')})"
+
+
+def failed_runs(result: dict) -> list:
+    """The study's runs that failed (an error, not a loss of control): their rows."""
+    return [r for r in result["grid"] + result["widths"] if r["status"] == "failed"]
 
 
 def recommend_width(widths: list):
@@ -262,11 +279,12 @@ def _plots(out: Path, grid: list, widths: list, bound: dict, width=None) -> list
             ok = [r for r in rs if r["status"] == "ok"]
             line, = ax.loglog([r["amplitude"] for r in ok], [r["peak_position_error_m"] for r in ok], style,
                               label=f"{ctrl}")
-            lost = [r for r in rs if r["status"] != "ok"]
-            if lost:
-                top = max([r["peak_position_error_m"] for r in grid if r["status"] == "ok"] + [1e-3])
-                ax.plot([r["amplitude"] for r in lost], [top * 2.0] * len(lost), "x", ms=10, mew=2,
-                        color=line.get_color(), label=f"{ctrl}: lost control")
+            top = max([r["peak_position_error_m"] for r in grid if r["status"] == "ok"] + [1e-3])
+            for status, marker, what in (("diverged", "x", "lost control"), ("failed", "D", "failed (no result)")):
+                off = [r for r in rs if r["status"] == status]
+                if off:
+                    ax.plot([r["amplitude"] for r in off], [top * 2.0] * len(off), marker, ms=8, mew=2,
+                            color=line.get_color(), mfc="none", label=f"{ctrl}: {what}")
         if ch.matched:
             ax.axhline(bound["bound_m"], color="k", ls=":", label="ISMC bound (prediction 2)")
         ax.set_title(f"{ch.name} ({'matched' if ch.matched else 'unmatched'}): {ch.label}", fontsize=8)
@@ -302,7 +320,10 @@ def _plots(out: Path, grid: list, widths: list, bound: dict, width=None) -> list
         ax.set(xlabel=f"chattering of u2 [{METRIC_UNITS['chattering_u2_per_s']}]",
                ylabel="steady RMS position error [m]", title=f"{label}: accuracy against chattering")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        if rs:
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        else:  # every run failed or lost control: said on the axes, not left blank
+            ax.text(0.5, 0.5, "no run finished", transform=ax.transAxes, ha="center", va="center", fontsize=12)
     files.append(out / "boundary_layer.png")
     save_figure(fig, files[1], dpi=150)
     plt.close(fig)

@@ -39,6 +39,7 @@ import numpy as np
 from ..errors import CarcosimError, OverrideError, SspError
 from ..interrupts import HeldInterrupt as _HeldInterrupt
 from ..options import Coupling, Engine, choice
+from ..ssp.read import require_applied
 from . import kernel as _kernel
 from .kernel import COPY, GET, SET, STEP
 from .observers import BLOCK_ROWS
@@ -68,11 +69,7 @@ class Execution:
 
     def __init__(self, system, coupling=Coupling.GAUSS_SEIDEL, timed=False, engine=Engine.AUTO):
         engine = choice(Engine, engine, "engine")
-        unapplied = system.unapplied
-        if unapplied:  # run without them, the system would compute something else than its .ssp describes
-            raise SspError("; ".join(unapplied) + ": carcosim's master does not apply "
-                           f"{'this' if len(unapplied) == 1 else 'these'}, so it does not run the system "
-                           "('carcosim validate' lists what it does not apply)")
+        require_applied(system)
         self.system = system
         self.coupling = choice(Coupling, coupling, "coupling")
         self.timed = timed

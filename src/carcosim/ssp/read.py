@@ -20,7 +20,8 @@ from ..errors import SspError
 from ..fmu import FMUS
 from .write import NS
 
-__all__ = ["read_ssv", "read_system", "check_system", "require_carcosim_system", "System", "Component",
+__all__ = ["read_ssv", "read_system", "check_system", "require_applied", "require_carcosim_system", "System",
+           "Component",
            "COMPONENT_NAME"]
 
 COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -385,6 +386,23 @@ def _check_connections(ssp_path, system: System, system_connectors: dict | None 
                            f"from a source connector to a sink), not from {sk!r} to {ek!r}")
 
 
+def require_applied(system: System) -> None:
+    """Refuse a system with what carcosim's master does not apply (:attr:`System.unapplied`): run without it, the
+    system would compute something else than its .ssp describes. The master refuses it so (``Execution``), and so do
+    the commands that run it many times, before their first run (:func:`check_system`).
+
+    Raises
+    ------
+    SspError
+        Naming each part not applied, and where.
+    """
+    unapplied = system.unapplied
+    if unapplied:
+        raise SspError("; ".join(unapplied) + ": carcosim's master does not apply "
+                       f"{'this' if len(unapplied) == 1 else 'these'}, so it does not run the system "
+                       "('carcosim validate' lists what it does not apply)")
+
+
 def require_carcosim_system(system: System, ssp_path) -> None:
     """Refuse a system that is not carcosim's (its components must be ``plant`` and ``controller``): a foreign
     .ssp is valid input to ``carcosim validate``, not to the commands that run the paper's loop.
@@ -412,7 +430,8 @@ def require_carcosim_system(system: System, ssp_path) -> None:
 
 
 def check_system(ssp_path) -> None:
-    """Read the .ssp ``ssp_path`` and check that it is carcosim's system, then let it go: what a command that
+    """Read the .ssp ``ssp_path`` and check that it is carcosim's system and that the master applies all of it
+    (:func:`require_applied`), then let it go: what a command that
     runs it many times (a sweep, the study) does before its first run, so that a broken or foreign file is one
     clear refusal, not a table of failed runs.
 
@@ -424,7 +443,7 @@ def check_system(ssp_path) -> None:
     Raises
     ------
     SspError
-        As :func:`read_system`, or a system that is not carcosim's.
+        As :func:`read_system`, a system that is not carcosim's, or one with what the master does not apply.
 
     A file checked once is not read again in the same process while its identity
     (:func:`~carcosim.io.atomic.file_identity`) stays the same: the CLI checks before it says anything, the sweep or
@@ -437,6 +456,7 @@ def check_system(ssp_path) -> None:
         system = read_system(ssp_path)
         try:
             require_carcosim_system(system, ssp_path)
+            require_applied(system)
         finally:
             system.close()
     if identity is not None and identity == _identity(ssp_path):  # unchanged while it was read
