@@ -153,3 +153,87 @@ def test_a_system_the_master_refuses_is_refused_before_the_first_run(built, tmp_
     assert "connection plant.x -> controller.x has a LinearTransformation" in done.stderr
     assert "does not apply" in done.stderr and "Traceback" not in done.stderr
     assert not out.exists()
+
+
+def _server(answer: bytes | None):
+    """A TCP server on the loopback that, per connection, says nothing (``answer`` None) or reads what comes and
+    sends ``answer``; returns its port and a stop()."""
+    import socket
+    import threading
+
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+    stop = threading.Event()
+    conns = []
+
+    def serve():
+        listener.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                conn, _ = listener.accept()
+            except OSError:
+                continue
+            conns.append(conn)
+            if answer is not None:
+                conn.settimeout(5)
+                try:
+                    conn.recv(65536)
+                    conn.sendall(answer)
+                except OSError:
+                    pass
+                conn.close()
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+
+    def close():
+        stop.set()
+        thread.join()
+        for c in conns:
+            c.close()
+        listener.close()
+
+    return listener.getsockname()[1], close
+
+
+@pytest.mark.parametrize("kind", [pytest.param("silent", marks=pytest.mark.slow), "HTTP 400"])
+def test_a_scheduler_address_that_speaks_another_protocol_is_refused_in_bounded_time(built, tmp_path, kind):
+    """--scheduler at a port that speaks HTTP (Dask's dashboard, printed under the scheduler's address) hung for ever
+    holding the folder's lock: Dask bounds the connect, not the handshake; an HTTP answer, read as Dask's frame
+    lengths, gave a traceback allocating 3 EiB. Now: one line naming the address, exit 2, within the handshake's
+    10 s (and a margin), and no folder."""
+    import time
+
+    pytest.importorskip("distributed")
+    answer = None if kind == "silent" else b"HTTP/1.1 400 Bad Request\r\nContent-Length: 11\r\n\r\nBad Request"
+    port, close = _server(answer)
+    (tmp_path / "spec.toml").write_text(SPEC)
+    out = tmp_path / "out"
+    try:
+        t0 = time.monotonic()
+        done = _cli("sweep", tmp_path / "spec.toml", "--ssp", built["ssp"], "--out", out, "--scheduler",
+                    f"tcp://127.0.0.1:{port}", cwd=tmp_path, timeout=120)
+        took = time.monotonic() - t0
+    finally:
+        close()
+    assert done.returncode == 2, (done.stdout[-2000:], done.stderr[-2000:])
+    assert f"127.0.0.1:{port}" in done.stderr and "Traceback" not in done.stderr and len(done.stderr) < 1000
+    if kind == "silent":
+        assert "did not answer Dask's handshake within 10 s" in done.stderr, done.stderr
+    assert took < 40, took
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_a_sweep_on_a_real_scheduler_still_runs(built, tmp_path):
+    """The probe is Dask's own connect and handshake: a scheduler that is one runs the sweep."""
+    distributed = pytest.importorskip("distributed")
+    (tmp_path / "spec.toml").write_text(SPEC)
+    out = tmp_path / "out"
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                                  dashboard_address=None) as c:
+        done = _cli("sweep", tmp_path / "spec.toml", "--ssp", built["ssp"], "--out", out, "--scheduler",
+                    c.scheduler_address, cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (out / "runs.csv").read_text().count("\n") == 3  # the header and the two runs

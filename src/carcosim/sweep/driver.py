@@ -14,7 +14,7 @@ from ..io.lock import output_lock
 from ..io.results import write_json_atomic
 from ..scenarios import BUILTIN, get_scenario
 from ..ssp import check_system
-from .executors import _dask_results, _local_results
+from .executors import _dask_results, _local_results, probe_scheduler
 from .runlog import RowLog
 from .runs import columns_of
 from .sampling import run_names, runs_to_do
@@ -109,6 +109,8 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
     if not ssp_path.is_file():
         raise SweepError(f"{ssp_path} does not exist: run 'carcosim build' first, or pass --ssp FILE")
     check_system(ssp_path)  # a broken or foreign .ssp is one refusal here, not a table of failed runs
+    if scheduler:  # a scheduler that does not answer as one is refused before the folder is made
+        probe_scheduler(scheduler)
     with output_lock(out_dir):  # one writer per folder: a second sweep (or resume) refuses at once
         return _run_sweep(spec, ssp_path, Path(out_dir), workers, scheduler, dask_local, progress)
 

@@ -128,6 +128,46 @@ def _scheduler_workers(client) -> int:
         return 1
 
 
+SCHEDULER_TIMEOUT = 10.0  # s, to connect to a scheduler and exchange Dask's handshake with it
+
+
+def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
+    """Connect to the Dask scheduler ``address`` and exchange Dask's handshake, within ``timeout`` seconds in all,
+    then close the connection: what Dask's Client does first, but bounded. Dask bounds the connect and not the
+    handshake, so a port that speaks another protocol (the dashboard's HTTP, printed under the scheduler's address)
+    kept the sweep waiting for ever, holding its folder; an HTTP answer, read as Dask's frame lengths, asked for
+    exabytes.
+
+    Raises
+    ------
+    SweepError
+        Naming the address and what it did.
+    """
+    import asyncio
+
+    try:
+        from distributed.comm import connect  # lazy: start-up time
+    except ImportError:
+        raise SweepError("Dask is not installed: pip install 'carcosim[dask]'") from None
+
+    async def handshake():
+        comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
+        await comm.close()
+
+    try:
+        asyncio.run(handshake())
+    except (asyncio.TimeoutError, TimeoutError):
+        raise SweepError(f"the Dask scheduler {excerpt(address)} did not answer Dask's handshake within "
+                         f"{timeout:g} s: is it another service's port (the dashboard's, HTTP)? A scheduler's "
+                         "address is the one it prints as 'Scheduler at: tcp://...'") from None
+    except (OSError, ValueError, TypeError) as e:  # ValueError, TypeError: an address Dask cannot parse
+        raise SweepError(f"cannot reach the Dask scheduler {excerpt(address)}: {excerpt(str(e), 200)}") from None
+    except Exception as e:  # noqa: BLE001 - what it answered is no Dask message (MemoryError, a decoding error)
+        raise SweepError(f"{excerpt(address)} does not speak Dask's protocol ({type(e).__name__}"
+                         f"{': ' + excerpt(str(e), 120) if str(e) else ''}): is it a Dask scheduler's address?") \
+            from None
+
+
 def _dask_results(todo, args, workers, scheduler):
     try:
         from dask.distributed import Client, LocalCluster, as_completed  # lazy: start-up time
@@ -138,7 +178,7 @@ def _dask_results(todo, args, workers, scheduler):
     log = logging.getLogger("distributed")
     level = log.level
     try:
-        if scheduler:
+        if scheduler:  # (run_sweep probed it: probe_scheduler)
             try:
                 client = Client(scheduler, timeout="10s")
             except (OSError, TimeoutError, ValueError, TypeError) as e:  # ValueError: an address Dask cannot parse
