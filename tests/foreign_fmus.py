@@ -122,6 +122,20 @@ def build(folder, name: str, fmi: int = 2, interfaces=("cs",), defines=(), edit=
     return fmu
 
 
+def many_outputs(n: int):
+    """An edit of an FMI 2.0 co-simulation model description (for -DMANY_OUTPUTS): ``n`` more Real outputs
+    y0 ... y<n-1>, value references 100 on, each in the ModelStructure's Outputs."""
+    def edit(md: str) -> str:
+        first = md.count("<ScalarVariable ") + 1
+        variables = "".join(f'    <ScalarVariable name="y{k}" valueReference="{100 + k}" causality="output" '
+                            'variability="continuous" initial="exact"><Real start="0"/></ScalarVariable>\n'
+                            for k in range(n))
+        unknowns = "".join(f'<Unknown index="{first + k}"/>' for k in range(n))
+        return md.replace("  </ModelVariables>", variables + "  </ModelVariables>").replace(
+            "</Outputs>", unknowns + "</Outputs>")
+    return edit
+
+
 def outputs_on_states_only(md: str) -> str:
     """An edit for :func:`build`: every output declared to depend on no input (``dependencies=""``, FMI 2.0
     Unknown or FMI 3.0 Output), so that a loop of instances has an evaluation order. True of foreign.c: x, count,

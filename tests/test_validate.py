@@ -46,6 +46,10 @@ def zoo(tmp_path_factory):
         "nan_me": foreign.build(d, "NanExchange", interfaces=("me",), defines=["NAN_AFTER=3"]),
         "eat": foreign.build(d, "Eat", defines=["EAT_MEMORY"]),
         "logs": foreign.build(d, "Logs", defines=["LOG_EVERY_STEP"]),
+        "fork": foreign.build(d, "Forks", defines=["FORK_HELPER"]),
+        "daemon": foreign.build(d, "Daemon", defines=["START_DAEMON"]),
+        "flood": foreign.build(d, "Flood", defines=["FLOOD_OUTPUT=200"]),
+        "raise": foreign.build(d, "Raise", defines=["RAISE_MEMORY_LIMIT"]),
         "dangling": foreign.build(d, "Dangling", edit=lambda t: t.replace('<Unknown index="3"/>',
                                                                          '<Unknown index="9"/>')),
         "no_binary": foreign.build(d, "Elsewhere", binary=False),
@@ -140,6 +144,76 @@ def test_an_fmu_that_eats_memory_is_stopped_by_the_limit(zoo):
     smoke = _by_name(checks)["smoke run (co-simulation)"]
     assert smoke["status"] == "fail" and "memory exhaustion" in smoke["detail"], smoke
     assert "in fmi2DoStep at t = 0.0 s" in smoke["detail"], smoke
+
+
+def _processes(match) -> list:
+    import psutil
+
+    found = []
+    for proc in psutil.process_iter(["cmdline"]):
+        try:
+            if match(proc.info["cmdline"] or []):
+                found.append(proc)
+        except psutil.Error:
+            pass
+    return found
+
+
+@pytest.mark.parametrize("kind", ["fork", "daemon"])
+def test_what_the_fmu_leaves_running_ends_with_its_smoke_run(zoo, kind):
+    """A helper the FMU forks inherits the answer pipe and kept it open: a finished FMU was reported "hung in
+    fmi2FreeInstance" and the helper survived; a daemon it started (`system("sleep 61 &")`) survived. The parent
+    now waits for the child itself, and kills what is left in the child's process group."""
+    start = time.monotonic()
+    checks = check_fmu(zoo[kind], ValidateOptions(timeout=20.0))
+    took = time.monotonic() - start
+    smoke = _by_name(checks)["smoke run (co-simulation)"]
+    assert smoke["status"] == "pass", smoke
+    assert took < 15, took  # not the helper's 60 s, nor the time limit
+    if kind == "fork":  # the helper is a fork of the child's interpreter: its command line
+        left = _processes(lambda cmd: any("_spawned()" in part for part in cmd))
+    else:
+        left = _processes(lambda cmd: cmd[:2] == ["sleep", "61"])
+    deadline = time.monotonic() + 5
+    while left and time.monotonic() < deadline:  # SIGKILLed: gone once its parent (init) has reaped it
+        time.sleep(0.1)
+        left = [p for p in left if p.is_running() and p.status() != "zombie"]
+    assert not left, left
+
+
+def test_a_flood_of_output_is_kept_bounded_and_written_nowhere(zoo, tmp_path):
+    """200 MB printed by the FMU: the validator keeps its last 64 KiB in memory (a log file in TMPDIR once grew to
+    3 GB for a pass) and says how much it left out; the temporary folder stays empty."""
+    from carcosim.fmu.isolation import MAX_LOG_BYTES
+
+    import resource
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    # no file may grow beyond 16 MiB in the validator or its child: an output written to a file would be cut there
+    limit = 16 << 20
+    proc = subprocess.run(CARCOSIM + ["validate", str(zoo["flood"]), "--json"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "TMPDIR": str(scratch)},
+                          preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit)))
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    [checks] = json.loads(proc.stdout).values()
+    smoke = _by_name(checks)["smoke run (co-simulation)"]
+    assert smoke["status"] == "pass"
+    log = smoke["log"]
+    assert log[0].startswith("[... ") and "bytes of earlier output left out]" in log[0], log[0]
+    left_out = int(log[0].split()[1])
+    assert left_out + sum(len(line) + 1 for line in log[1:]) >= 200 * 1024 * 1024 - 2 * MAX_LOG_BYTES
+    assert sum(len(line) + 1 for line in log[1:]) <= MAX_LOG_BYTES
+    assert os.listdir(scratch) == []
+
+
+def test_an_fmu_cannot_raise_its_memory_limit(zoo):
+    """`--memory` set the soft limit only: the FMU raised it to unlimited and took 700 MiB under 256, and passed.
+    The hard limit is set too, and a child run as root loses CAP_SYS_RESOURCE, which would let it raise that."""
+    checks = check_fmu(zoo["raise"], ValidateOptions(memory_mib=256))
+    smoke = _by_name(checks)["smoke run (co-simulation)"]
+    assert smoke["status"] == "fail", smoke
+    assert "fmi2DoStep" in smoke["detail"] and "t = 0.0 s" in smoke["detail"], smoke
 
 
 # --- several files, a crash among them: every file answered, JSON and JUnit that parse ---------------------------
@@ -278,3 +352,49 @@ def test_a_scheduled_execution_fmu_gets_its_static_checks_and_no_smoke_run(tmp_p
     assert checks["binary"]["status"] == "pass"
     assert checks["smoke run (scheduled execution)"]["status"] == "skip"
     assert all(c["status"] != "fail" for c in checks.values())
+
+
+@pytest.mark.parametrize("kind", ["a member twice", "a file and a folder"])
+def test_an_ambiguous_archive_is_a_finding_and_the_other_files_are_checked(zoo, tmp_path, kind):
+    """A zip with a member twice (or a file and a folder of one name) ended `validate` with exit 2, an internal
+    temporary path ("File exists"), no JSON and the other files unchecked. It is the archive check's failure now,
+    naming the member; the other files are checked and the report is whole."""
+    import warnings
+
+    bad = tmp_path / "ambiguous.fmu"
+    with zipfile.ZipFile(zoo["typed2"]) as src, zipfile.ZipFile(bad, "w") as z, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # zipfile warns of the duplicate name
+        for item in src.infolist():
+            z.writestr(item, src.read(item))
+        if kind == "a member twice":
+            z.writestr("modelDescription.xml", src.read("modelDescription.xml"))
+        else:
+            z.writestr("resources/x", b"a file")
+            z.writestr("resources/x/y", b"in a folder of the same name")
+    proc = _validate(bad, zoo["typed2"], "--json", cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    report = json.loads(proc.stdout)
+    assert list(report) == [str(bad), str(zoo["typed2"])]
+    [archive] = [c for c in report[str(bad)] if c["check"] == "archive"]
+    expected = ("'modelDescription.xml' is in the archive twice" if kind == "a member twice"
+                else "'resources/x' is both a file and a folder")
+    assert archive["status"] == "fail" and expected in archive["detail"], archive
+    assert "carcosim-validate-" not in proc.stdout + proc.stderr
+    assert all(c["status"] != "fail" for c in report[str(zoo["typed2"])])
+
+
+@pytest.mark.parametrize("inf", [False, True], ids=["finite", "y12345 infinite"])
+def test_twenty_thousand_outputs_are_read_in_seconds(tmp_path, inf):
+    """20 000 Real outputs over 10 000 steps took 59 of the 60 s default in per-value Python, and read as "hung in
+    fmi2GetReal" under a shorter limit. Read into arrays made once and checked by numpy, they pass well inside
+    20 s; a non-finite one among them is still named, with its time."""
+    fmu = foreign.build(tmp_path, "Many", defines=["MANY_OUTPUTS"] + (["INF_IN_Y12345"] if inf else []),
+                        edit=foreign.many_outputs(20_000),
+                        experiment='<DefaultExperiment startTime="0" stopTime="10" stepSize="0.001"/>')
+    checks = check_fmu(fmu, ValidateOptions(timeout=20.0))
+    smoke = _by_name(checks)["smoke run (co-simulation)"]
+    if inf:
+        assert smoke["status"] == "fail", smoke
+        assert "output y12345 (valueReference 12445) is inf at t = 0.003 s" in smoke["detail"], smoke
+    else:
+        assert smoke["status"] == "pass" and "10000 step(s)" in smoke["detail"] and "20001 Real" in smoke["detail"]

@@ -1,7 +1,8 @@
 """Running code that calls an FMU we did not write in a child process that may crash, hang or eat memory.
 
 :func:`run_isolated` starts a child, a fresh interpreter, that runs ``fn(marker, *args)`` with a memory limit and
-its standard output and error going to a private log file, while the parent waits at most ``timeout`` seconds.
+its standard output and error going to a pipe the parent reads (their last part kept), while the parent waits at
+most ``timeout`` seconds for the child to end; whatever the child left running in its process group goes with it.
 The child says which FMI call it is in by writing to ``marker`` (a page of memory shared with the parent), so a
 crash or a hang names the call and the simulation time it happened at. Whatever the child does, the parent gets
 an :class:`Outcome`:
@@ -123,6 +124,40 @@ def _vm_size() -> int:
         return 0
 
 
+CAP_SYS_RESOURCE = 24  # linux/capability.h: what lets a process raise its hard limits
+_PR_CAPBSET_DROP = 24  # linux/prctl.h
+
+
+def _no_raising_limits() -> None:
+    """Lose the power to raise a hard limit again: a process without CAP_SYS_RESOURCE cannot raise one, but one run
+    as root has it, and an FMU could then lift the memory limit (``--memory 256`` let one take 700 MiB). Dropped
+    from the effective, permitted and inheritable sets and the bounding set (capset, prctl); best effort where the
+    calls are refused or absent (not Linux)."""
+    if not hasattr(os, "geteuid") or os.geteuid() != 0:
+        return
+    import ctypes
+
+    class _Header(ctypes.Structure):
+        _fields_ = [("version", ctypes.c_uint32), ("pid", ctypes.c_int)]
+
+    class _Data(ctypes.Structure):
+        _fields_ = [("effective", ctypes.c_uint32), ("permitted", ctypes.c_uint32), ("inheritable", ctypes.c_uint32)]
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        header, data = _Header(0x20080522, 0), (_Data * 2)()  # _LINUX_CAPABILITY_VERSION_3: two words of bits
+        if libc.capget(ctypes.byref(header), data) != 0:
+            return
+        keep = ~(1 << CAP_SYS_RESOURCE) & 0xFFFFFFFF
+        data[0].effective &= keep
+        data[0].permitted &= keep
+        data[0].inheritable &= keep
+        libc.capset(ctypes.byref(header), data)
+        libc.prctl(_PR_CAPBSET_DROP, CAP_SYS_RESOURCE, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 def _spawned() -> None:
     """The child, in the fresh interpreter :func:`run_isolated` started: its task from standard input, its answer
     to :data:`_ANSWER_FD`. Never returns (``os._exit``)."""
@@ -137,10 +172,11 @@ def _spawned() -> None:
         memory = task["memory"]
         if memory > 0:
             limit = _vm_size() + memory
-            soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+            _soft, hard = resource.getrlimit(resource.RLIMIT_AS)
             if hard != resource.RLIM_INFINITY:
                 limit = min(limit, hard)
-            resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+            _no_raising_limits()
+            resource.setrlimit(resource.RLIMIT_AS, (limit, limit))  # the hard limit too: it cannot be raised
         try:
             answer = {"result": task["fn"](marker, *task["args"])}
         except MemoryError:
@@ -157,8 +193,8 @@ def _spawned() -> None:
         os._exit(status)
 
 
-def _spawn(fn, args, marker: Marker, write_fd: int, log_path: str, memory: int, scratch) -> int:
-    """Start the child (see the module's documentation); its pid."""
+def _spawn(fn, args, marker: Marker, answer_fd: int, log_fd: int, memory: int, scratch) -> int:
+    """Start the child (see the module's documentation), leader of a process group of its own; its pid."""
     task_fd = _anonymous_file(scratch)
     fds = [task_fd]
     try:
@@ -166,41 +202,61 @@ def _spawn(fn, args, marker: Marker, write_fd: int, log_path: str, memory: int, 
             pickle.dump({"fn": fn, "args": args, "memory": memory, "parent": os.getpid()}, f,
                         protocol=pickle.HIGHEST_PROTOCOL)
         os.lseek(task_fd, 0, os.SEEK_SET)
-        fds.append(os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600))
         # copies above the targets, so that no dup2 below overwrites a source not yet copied
-        high = [fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 10) for fd in (task_fd, fds[1], write_fd, marker.fd)]
+        high = [fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 10) for fd in (task_fd, log_fd, answer_fd, marker.fd)]
         fds += high
         actions = [(os.POSIX_SPAWN_DUP2, high[0], 0), (os.POSIX_SPAWN_DUP2, high[1], 1),
                    (os.POSIX_SPAWN_DUP2, high[1], 2), (os.POSIX_SPAWN_DUP2, high[2], _ANSWER_FD),
                    (os.POSIX_SPAWN_DUP2, high[3], _MARKER_FD)]
         boot = (f"import sys; sys.path[:] = {[p for p in sys.path if isinstance(p, str)]!r}; "
                 "from carcosim.fmu.isolation import _spawned; _spawned()")
-        return os.posix_spawn(sys.executable, [sys.executable, "-c", boot], os.environ, file_actions=actions)
+        return os.posix_spawn(sys.executable, [sys.executable, "-c", boot], os.environ, file_actions=actions,
+                              setpgroup=0)
     finally:
         for fd in fds:
             os.close(fd)
 
 
-def _read_log(path: str) -> list:
-    """The child's output: its last MAX_LOG_BYTES, as lines."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
-    except OSError:
-        return []
-    try:
-        size = os.fstat(fd).st_size
-        os.lseek(fd, max(0, size - MAX_LOG_BYTES), os.SEEK_SET)
-        data = os.read(fd, MAX_LOG_BYTES)
-    finally:
-        os.close(fd)
-    lines = data.decode("utf-8", "replace").splitlines()
-    if size > MAX_LOG_BYTES:
-        lines = [f"[... {size - len(data)} bytes of earlier output left out]"] + lines[1:]
-    return lines
+class _Tail:
+    """The last :data:`MAX_LOG_BYTES` of a stream, and how much came in all."""
+
+    def __init__(self):
+        self.data, self.total = bytearray(), 0
+
+    def add(self, chunk: bytes) -> None:
+        self.total += len(chunk)
+        self.data += chunk
+        if len(self.data) > 2 * MAX_LOG_BYTES:
+            del self.data[:-MAX_LOG_BYTES]
+
+    def lines(self) -> list:
+        kept = bytes(self.data[-MAX_LOG_BYTES:])
+        lines = kept.decode("utf-8", "replace").splitlines()
+        if self.total > len(kept):
+            lines = [f"[... {self.total - len(kept)} bytes of earlier output left out]"] + lines[1:]
+        return lines
+
+
+def _drain(fd: int, sink) -> bool:
+    """Read what ``fd`` (non-blocking) holds into ``sink(chunk)``; whether it reached its end (EOF)."""
+    while True:
+        try:
+            chunk = os.read(fd, 1 << 16)
+        except BlockingIOError:
+            return False
+        if not chunk:
+            return True
+        sink(chunk)
 
 
 def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mib: int = DEFAULT_MEMORY) -> Outcome:
     """Run ``fn(marker, *args)`` in a child process with a time and a memory limit.
+
+    The child leads a process group of its own: when it has ended (or was killed), whatever it left in that group
+    (a helper the FMU forked, a daemon it started with ``system("... &")``) is killed too. The answer and the
+    output come through pipes: the parent waits for the child itself to end, not for the pipes to close (a helper
+    that inherited them kept them open, and a finished FMU read as hung), and keeps the output's last
+    :data:`MAX_LOG_BYTES` in memory (no file: 3 GB of output once filled the temporary folder).
 
     Parameters
     ----------
@@ -210,11 +266,13 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
     *args
         Its arguments (pickled).
     scratch : path
-        A private folder of the caller's: the child's log file is created there (and removed again).
+        A private folder of the caller's: where the task and the marker live where the system has no memfd (as
+        files without a name).
     timeout : float, optional
         Seconds the child may run; then it is killed and the outcome is ``hung``.
     memory_mib : int, optional
-        MiB of address space the child may add to what it has when it starts (0: no limit).
+        MiB of address space the child may add to what it has when it starts (0: no limit); its soft and its hard
+        limit, which it cannot raise again.
 
     Returns
     -------
@@ -223,37 +281,53 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
     """
     marker = Marker(scratch)
     marker("starting")
-    log_path = os.path.join(os.fspath(scratch), f"child-{os.getpid()}-{time.monotonic_ns()}.log")
-    read_fd, write_fd = os.pipe()
+    answer_read, answer_write = os.pipe()
+    log_read, log_write = os.pipe()
+    for fd in (answer_read, log_read):
+        os.set_blocking(fd, False)
     memory = max(0, int(memory_mib)) << 20
     out = Outcome(memory_limit=memory)
-    pid = 0
+    pid, group = 0, 0
+    chunks: list = []
+    size = [0]
+    log = _Tail()
     start = time.monotonic()
+
+    def keep_answer(chunk):
+        size[0] += len(chunk)
+        if size[0] <= MAX_RESULT_BYTES:
+            chunks.append(chunk)
+
     try:
         with starting_children():  # the child starts with SIGINT and SIGTERM blocked until it set its own
-            pid = _spawn(fn, args, marker, write_fd, log_path, memory, scratch)
-        os.close(write_fd)
-        write_fd = -1
-        chunks, size, deadline = [], 0, start + timeout
+            pid = group = _spawn(fn, args, marker, answer_write, log_write, memory, scratch)
+        os.close(answer_write)
+        os.close(log_write)
+        answer_write = log_write = -1
+        deadline, wait_status, usage = start + timeout, None, None
+        open_fds = [answer_read, log_read]
         while True:
+            done, wait_status, usage = os.wait4(pid, os.WNOHANG)
+            if done:  # ended: what it wrote is in the pipes, whoever else still holds them
+                _drain(answer_read, keep_answer)
+                _drain(log_read, log.add)
+                break
             left = deadline - time.monotonic()
             if left <= 0:
                 out.hung = True
                 break
-            ready, _, _ = select.select([read_fd], [], [], min(left, 0.5))
-            if ready:
-                data = os.read(read_fd, 1 << 16)
-                if not data:
-                    break
-                size += len(data)
-                if size > MAX_RESULT_BYTES:
-                    out.error = f"the child's answer exceeds {MAX_RESULT_BYTES} bytes"
-                    out.hung = False
-                    break
-                chunks.append(data)
+            ready, _, _ = select.select(open_fds, [], [], min(left, 0.02)) if open_fds else ([], [], [])
+            if not open_fds:
+                time.sleep(min(left, 0.02))
+            for fd in ready:
+                if _drain(fd, keep_answer if fd == answer_read else log.add):
+                    open_fds.remove(fd)
+            if size[0] > MAX_RESULT_BYTES:
+                out.error = f"the child's answer exceeds {MAX_RESULT_BYTES} bytes"
+                break
         if out.hung or out.error:
             os.kill(pid, signal.SIGKILL)
-        _, wait_status, usage = os.wait4(pid, 0)
+            _, wait_status, usage = os.wait4(pid, 0)
         pid = 0
         out.wall_time = time.monotonic() - start
         out.peak_rss = usage.ru_maxrss * 1024
@@ -265,6 +339,8 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
                 answer = json.loads(b"".join(chunks)) if chunks else silent
             except ValueError:
                 answer = {"error": "its answer was not readable"}
+            if not isinstance(answer, dict):
+                answer = {"error": "its answer was not readable"}
             out.result, out.error = answer.get("result"), answer.get("error")
     finally:
         if pid > 0:  # interrupted while waiting: the child goes with us
@@ -273,14 +349,15 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
                 os.waitpid(pid, 0)
             except (ProcessLookupError, ChildProcessError):
                 pass
-        os.close(read_fd)
-        if write_fd >= 0:
-            os.close(write_fd)
+        if group > 0:  # what the child left behind in its group (forked helpers, daemons) goes as well
+            try:
+                os.killpg(group, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        for fd in (answer_read, log_read, answer_write, log_write):
+            if fd >= 0:
+                os.close(fd)
         out.call = marker.read()
         marker.close()
-        out.log = _read_log(log_path)
-        try:
-            os.unlink(log_path)
-        except FileNotFoundError:
-            pass
+        out.log = log.lines()
     return out

@@ -84,26 +84,67 @@ class _Finding(Exception):
         self.status = status
 
 
-def _read_outputs(fmu, groups, getters, t, marker, prefix):
-    """Read every output with the getter of its type; a non-finite float is a finding."""
-    for typ, variables in groups.items():
-        getter = getters.get(typ)
-        if getter is None:
-            continue
-        vrs = [v.valueReference for v in variables]
-        marker(f"{prefix}{getter[0].upper()}{getter[1:]} ({typ}) at t = {t!r} s")
+class _FloatReader:
+    """The floating-point outputs of one type, read through the FMI function itself into arrays made once and
+    checked by numpy (20 000 outputs took 59 of the 60 s default in per-value Python)."""
+
+    def __init__(self, fmu, prefix: str, typ: str, variables: list):
+        import ctypes
+        import functools
+
+        import numpy as np
+
+        self.np, self.variables = np, variables
+        sizes = [_size(v) for v in variables]
+        self.ends = np.cumsum(sizes)
+        single = typ == "Float32"
+        vrs = (ctypes.c_uint32 * len(variables))(*[v.valueReference for v in variables])
+        values = ((ctypes.c_float if single else ctypes.c_double) * sum(sizes))()
+        self.array = np.frombuffer(memoryview(values), dtype=np.float32 if single else np.float64)
         if prefix == "fmi3":
-            values = getattr(fmu, getter)(vrs, nValues=sum(_size(v) for v in variables))
+            self.call = functools.partial(getattr(fmu, f"fmi3Get{typ}"), fmu.component, vrs, len(variables), values,
+                                          sum(sizes))
         else:
-            values = getattr(fmu, getter)(vrs)
-        if typ in _FLOATS:
-            k = 0
-            for v in variables:
-                for x in values[k:k + _size(v)]:
-                    if not math.isfinite(x):
-                        raise _Finding("fail", f"output {v.name} (valueReference {v.valueReference}) is {x!r} at "
-                                               f"t = {t!r} s: a non-finite value")
-                k += _size(v)
+            self.call = functools.partial(fmu.fmi2GetReal, fmu.component, vrs, len(variables), values)
+
+    def __call__(self, t) -> None:
+        self.call()
+        bad = ~self.np.isfinite(self.array)
+        if bad.any():
+            first = int(self.np.flatnonzero(bad)[0])
+            v = self.variables[int(self.np.searchsorted(self.ends, first, side="right"))]
+            raise _Finding("fail", f"output {v.name} (valueReference {v.valueReference}) is "
+                                   f"{float(self.array[first])!r} at t = {t!r} s: a non-finite value")
+
+
+class _Reader:
+    """The outputs of one other type, through fmpy's getter (every output read; nothing to check)."""
+
+    def __init__(self, fmu, prefix: str, getter: str, variables: list):
+        self.fn, self.fmi3 = getattr(fmu, getter), prefix == "fmi3"
+        self.vrs = [v.valueReference for v in variables]
+        self.n_values = sum(_size(v) for v in variables)
+
+    def __call__(self, t) -> None:
+        if self.fmi3:
+            self.fn(self.vrs, nValues=self.n_values)
+        else:
+            self.fn(self.vrs)
+
+
+def _readers(fmu, groups, getters, prefix) -> list:
+    """``[(typ, getter's name, read(t))]``, one per type of output, each reading every output of its type with one
+    call; a non-finite float is a :class:`_Finding`."""
+    return [(typ, getters[typ], _FloatReader(fmu, prefix, typ, variables) if typ in _FLOATS
+             else _Reader(fmu, prefix, getters[typ], variables))
+            for typ, variables in groups.items() if typ in getters]
+
+
+def _read_outputs(readers, t, marker, prefix):
+    """Read every output with the getter of its type (:func:`_readers`); a non-finite float is a finding."""
+    for typ, getter, read in readers:
+        marker(f"{prefix}{getter[0].upper()}{getter[1:]} ({typ}) at t = {t!r} s")
+        read(t)
 
 
 def _call_failed(e, t) -> _Finding:
@@ -200,9 +241,10 @@ def _co_simulation(marker, unzipdir, md) -> dict:
                 fmu.enterInitializationMode(startTime=start)
             marker(f"{prefix}ExitInitializationMode")
             fmu.exitInitializationMode()
+            readers = _readers(fmu, groups, getters, prefix)
             for k in range(n):
                 t = start + k * step
-                _read_outputs(fmu, groups, getters, t, marker, prefix)
+                _read_outputs(readers, t, marker, prefix)
                 marker(f"{prefix}DoStep at t = {t!r} s")
                 if prefix == "fmi3":
                     terminate = fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)[1]
@@ -215,7 +257,7 @@ def _co_simulation(marker, unzipdir, md) -> dict:
                     break
             t = start + steps * step
             if not ended:
-                _read_outputs(fmu, groups, getters, t, marker, prefix)
+                _read_outputs(readers, t, marker, prefix)
             marker(f"{prefix}Terminate")
             fmu.terminate()
         except FMICallException as e:

@@ -320,6 +320,9 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
         except SspError as e:
             out.add("smoke run", "fail", f"could not extract it: {e}")
             return out
+        except OSError as e:  # (a full disk): named without the private folder's path
+            out.add("smoke run", "fail", f"could not extract it: {e.strerror or type(e).__name__}")
+            return out
         if compile_now:
             outcome = run_isolated(_compile, str(unzipdir), scratch=work, timeout=max(options.timeout, 300.0),
                                    memory_mib=0)

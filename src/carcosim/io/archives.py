@@ -83,7 +83,8 @@ def open_archive(path, what: str = "an archive") -> zipfile.ZipFile:
     Raises
     ------
     SspError
-        Not a zip, too many members, or a member name that would leave its folder.
+        Not a zip, too many members, a member name that would leave its folder, or a path that names two
+        members (or a file and a folder).
     """
     path = Path(path)
     if not path.is_file():
@@ -99,10 +100,31 @@ def open_archive(path, what: str = "an archive") -> zipfile.ZipFile:
     try:
         for info in infos:
             check_member_name(path, info.filename)
+        _check_unambiguous(path, infos)
     except SspError:
         z.close()
         raise
     return z
+
+
+def _check_unambiguous(archive, infos) -> None:
+    """Refuse an archive in which one path names two members, or a file and a folder: readers disagree on which
+    one counts (Python's zipfile takes the last, others the first), and extracting it fails half-way."""
+    files: dict = {}
+    folders: set = set()
+    for info in infos:
+        parts = member_parts(info.filename)
+        folders.update(parts[:k] for k in range(1, len(parts)))
+        if info.is_dir():
+            folders.add(parts)
+        elif parts in files:
+            raise SspError(f"{archive}: member {'/'.join(parts)!r} is in the archive twice; refused (which one "
+                           "counts is up to the reader)")
+        else:
+            files[parts] = info.filename
+    both = sorted(files.keys() & folders)
+    if both:
+        raise SspError(f"{archive}: {'/'.join(both[0])!r} is both a file and a folder in the archive; refused")
 
 
 def _stream(z: zipfile.ZipFile, name: str, limit: int, archive, sink) -> int:

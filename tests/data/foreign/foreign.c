@@ -8,10 +8,22 @@
  *   -DEAT_MEMORY            allocates and touches memory in doStep until malloc fails, then aborts
  *   -DLOG_EVERY_STEP        logs a line at every step (an FMU that prints)
  *   -DTERMINATE_AFTER=N     (FMI 3.0) asks the importer to terminate (terminateSimulation) from step N on
+ *   -DFORK_HELPER           forks a helper in the first doStep that sleeps 60 s holding the descriptors it inherits
+ *   -DSTART_DAEMON          starts `sleep 61 &` through system() in the first doStep
+ *   -DFLOOD_OUTPUT=MB       writes MB megabytes to its standard output in the first doStep
+ *   -DRAISE_MEMORY_LIMIT    raises its address-space limits to unlimited, then allocates and touches 700 MiB
+ *   -DMANY_OUTPUTS          answers the Real value references from 100 on (x + vr): with many_outputs() below;
+ *                           with -DINF_IN_Y12345, y12345 is infinite from the third step on
  *   -DCALLBACK_MEMORY       (FMI 2.0) allocates its instance, and a buffer at every step, through the importer's
  *                           allocateMemory and frees them through its freeMemory, as FMUs of many tools do
  *                           (an error when the importer passes no allocator; not a misbehaviour)
  * Functions this file does not define are generated as stubs returning an error (the test builder does it). */
+#if defined(FORK_HELPER) || defined(START_DAEMON) || defined(FLOOD_OUTPUT) || defined(RAISE_MEMORY_LIMIT)
+#define _DEFAULT_SOURCE
+#include <stdio.h>
+#include <sys/resource.h>
+#include <unistd.h>
+#endif
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -64,6 +76,32 @@ static Model *create(const char *name) {
 }
 
 static STATUS step(Model *m, double h) {
+#ifdef FORK_HELPER
+    if (m->count == 0 && fork() == 0) { sleep(60); _exit(0); }
+#endif
+#ifdef START_DAEMON
+    if (m->count == 0 && system("sleep 61 &") != 0) return ERR;
+#endif
+#ifdef FLOOD_OUTPUT
+    if (m->count == 0) {
+        static char line[1024];
+        memset(line, 'x', sizeof line - 1);
+        line[sizeof line - 1] = '\n';
+        for (long k = 0; k < (long)FLOOD_OUTPUT * 1024; k++) fwrite(line, 1, sizeof line, stdout);
+        fflush(stdout);
+    }
+#endif
+#ifdef RAISE_MEMORY_LIMIT
+    if (m->count == 0) {
+        struct rlimit unlimited = {RLIM_INFINITY, RLIM_INFINITY};
+        setrlimit(RLIMIT_AS, &unlimited);
+        size_t n = (size_t)700 << 20;
+        char *p = malloc(n);
+        if (!p) return ERR;
+        memset(p, 1, n);
+        free(p);
+    }
+#endif
 #ifdef HANG_IN_DOSTEP
     if (m->count == 2) for (volatile int spin = 1; spin;) { }
 #endif
@@ -95,6 +133,15 @@ static STATUS step(Model *m, double h) {
 
 /* value references: 0 x, 1 u, 2 count, 3 positive, 4 label, 5 k, 6 der(x) */
 static STATUS get_real(Model *m, unsigned vr, double *v) {
+#ifdef MANY_OUTPUTS
+    if (vr >= 100) {  /* y<k>, value reference 100 + k */
+        *v = m->x + vr;
+#ifdef INF_IN_Y12345
+        if (vr == 100 + 12345 && m->count >= 3) *v = INFINITY;
+#endif
+        return OK;
+    }
+#endif
     switch (vr) {
     case 0: *v = m->x; return OK;
     case 1: *v = m->u; return OK;
