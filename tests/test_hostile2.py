@@ -182,7 +182,8 @@ def test_a_huge_or_sparse_file_is_refused_quickly_in_bounded_memory(built, tmp_p
     if what in ("results.csv", "run.json", "long results line"):
         assert _cli("reference", "paper-ismc", "--stop", "0.01", "--out", run, cwd=tmp_path).returncode == 0
         if what == "long results line":
-            (run / "results.csv").write_bytes(b"time,plant.x\n" + b"1" * (64 << 20) + b"\n")
+            header = (run / "results.csv").read_bytes().split(b"\n", 1)[0]  # every column: the line is the culprit
+            (run / "results.csv").write_bytes(header + b"\n" + b"1" * (64 << 20) + b"\n")
         else:
             _sparse(run / what)
         args, culprit = ["check", run], what.split()[-1] if what != "long results line" else "is longer than"

@@ -237,3 +237,95 @@ def test_a_sweep_on_a_real_scheduler_still_runs(built, tmp_path):
                     c.scheduler_address, cwd=tmp_path, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     assert (out / "runs.csv").read_text().count("\n") == 3  # the header and the two runs
+
+
+# --- folders ---------------------------------------------------------------------------------------------------
+
+def test_a_killed_writers_partial_file_is_removed_by_the_next_command_on_the_folder(built, tmp_path):
+    """Every SIGKILL of a run left a hidden `.results.csv.*.part` (125-150 MB) that no later run removed. The next
+    command that takes the folder removes what a killed writer left (its names, regular files of this user); what
+    is not its kind of leftover stays."""
+    import signal
+    import time
+
+    out = tmp_path / "out"
+    scratch = tmp_path / "tmp"  # what the killed run extracted stays there (a SIGKILL runs no clean-up)
+    scratch.mkdir()
+    proc = subprocess.Popen(CLI + ["run", "paper-ismc", "--ssp", str(built["ssp"]), "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "TMPDIR": str(scratch)})
+    deadline = time.monotonic() + 120
+    while not list(out.glob(".results.csv.*.part")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    left = list(out.glob(".results.csv.*.part"))
+    assert left, "the run was killed before it wrote anything: nothing to test"
+    (out / ".notes.txt.part").write_text("not a carcosim temporary name")
+    (out / ".foreign.abcdefgh.part").mkdir()  # a folder, not a file
+    done = _cli("run", "paper-ismc", "--stop", "0.1", "--ssp", built["ssp"], "--out", out, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    names = {p.name for p in out.iterdir()}
+    assert not {n for n in names if n.startswith(".results.csv.")}, names
+    assert {".notes.txt.part", ".foreign.abcdefgh.part"} <= names
+
+
+@pytest.mark.parametrize("command", [["run", "paper-ismc", "--out"], ["sweep", "SPEC", "--out"], ["check"],
+                                     ["plot"], ["demo", "--build"]])
+def test_an_empty_folder_name_is_refused(tmp_path, command):
+    """`--out ""` (an unset variable in a script) wrote into the working folder and replaced a results.csv there,
+    exit 0. An empty or blank folder name is bad usage, named."""
+    (tmp_path / "results.csv").write_text("time\n0.0\n")
+    (tmp_path / "SPEC").write_text(SPEC)
+    for empty in ("", "  "):
+        done = _cli(*command, empty, cwd=tmp_path)
+        assert done.returncode == 2 and "names no folder" in done.stderr, done.stderr
+    assert (tmp_path / "results.csv").read_text() == "time\n0.0\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["SPEC", "results.csv"]
+
+
+@pytest.fixture(scope="module")
+def a_run(built, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "good"
+    done = _cli("run", "paper-ismc", "--stop", "0.5", "--ssp", built["ssp"], "--out", out, cwd=out.parent)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def _without_column(text: str, name: str) -> str:
+    lines = text.splitlines()
+    i = lines[0].split(",").index(name)
+    return "".join(",".join(c for j, c in enumerate(line.split(",")) if j != i) + "\n" for line in lines)
+
+
+@pytest.mark.parametrize("case,commands,said", [
+    ("run.json a list", ["check"], "run.json is not a run record: a JSON object was expected, got list"),
+    ("run.json without coupling", ["check"], "run.json is malformed: no 'coupling'"),
+    ("fmi_calls_ok 'no'", ["check"], "run.json is malformed: fmi_calls_ok = 'no': not of its type"),
+    ("results.csv a header only", ["check", "plot"], "results.csv: 0 rows of results, at least 2 needed"),
+    ("results.csv without plant.x", ["check", "plot"], "results.csv: no column plant.x"),
+])
+def test_a_malformed_result_folder_is_one_line_and_bad_input(a_run, tmp_path, case, commands, said):
+    """`check` and `plot` printed tracebacks, with exit 1 ("a check failed"), when run.json was not an object or
+    lacked a key, or results.csv lacked a column or held only its header; `"fmi_calls_ok": "no"` passed by its
+    truth. Each is one line naming the file and what is wrong, exit 2."""
+    import shutil
+
+    folder = tmp_path / "edited"
+    shutil.copytree(a_run, folder)
+    record, results = folder / "run.json", folder / "results.csv"
+    if case == "run.json a list":
+        record.write_text("[]")
+    elif case == "run.json without coupling":
+        record.write_text(json.dumps({k: v for k, v in json.loads(record.read_text()).items() if k != "coupling"}))
+    elif case == "fmi_calls_ok 'no'":
+        record.write_text(json.dumps({**json.loads(record.read_text()), "fmi_calls_ok": "no"}))
+    elif case == "results.csv a header only":
+        results.write_text(results.read_text().splitlines()[0] + "\n")
+    else:
+        results.write_text(_without_column(results.read_text(), "plant.x"))
+    for command in commands:
+        done = _cli(command, folder, cwd=tmp_path)
+        assert done.returncode == 2, (command, done.returncode, done.stderr[-2000:])
+        assert said in done.stderr and "Traceback" not in done.stderr and len(done.stderr.splitlines()) == 1, \
+            done.stderr

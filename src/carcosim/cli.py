@@ -332,6 +332,14 @@ BUILTIN_NAMES = ("paper-ismc", "paper-vc", "nominal", "matched-ismc", "matched-v
 MAX_WORKERS = 256  # local worker processes of a sweep (each loads its own copy of the FMUs)
 
 
+def _folder(text: str) -> str:
+    """An output folder's name: not empty (``--out ""``, an unset variable in a script, wrote into the working
+    folder and replaced a results.csv there) and not only spaces."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} names no folder")
+    return text
+
+
 def _workers(text: str) -> int:
     try:
         n = int(text)
@@ -387,7 +395,7 @@ def _scenario_args(sp, default_out, ssp_default=False):
     else:
         sp.add_argument("scenario", metavar="SCENARIO",
                         help=f"{', '.join(BUILTIN_NAMES)}, or a scenario file (.toml, .ssv)")
-    sp.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
+    sp.add_argument("--out", type=_folder, default=default_out, help=f"output folder (default {default_out})")
     sp.add_argument("--step", type=_positive_float, help="communication step h in s (default 0.001)")
     sp.add_argument("--stop", type=_finite_float, help="stop time in s (default: the controller's tf)")
     sp.add_argument("--set", action="append", metavar="INSTANCE.PARAM=VALUE", type=_override,
@@ -401,7 +409,7 @@ def _ssp_args(sp):
                        help="the native FMUs' BUILD/native/CarIsmc.ssp ('carcosim build --native')")
     which.add_argument("--fmi3", action="store_true",
                        help="the native FMI 3.0 FMUs' BUILD/native/fmi3/CarIsmc.ssp ('carcosim build --native')")
-    sp.add_argument("--build", default="build", metavar="BUILD",
+    sp.add_argument("--build", type=_folder, default="build", metavar="BUILD",
                     help="the folder 'carcosim build --out' wrote (default build)")
 
 
@@ -419,7 +427,7 @@ def _reference_args(sp):
 
 
 def _build_args(sp):
-    sp.add_argument("--out", default="build", help="output folder (default build)")
+    sp.add_argument("--out", type=_folder, default="build", help="output folder (default build)")
     sp.add_argument("--native", action="store_true",
                     help="also build the native (C) FMUs and their .ssp into OUT/native/ (no Python where they "
                          "run), and their FMI 3.0 twins into OUT/native/fmi3/")
@@ -456,16 +464,18 @@ def _run_args(sp):
 
 
 def _check_args(sp):
-    sp.add_argument("dir", metavar="DIR", help="a folder written by 'carcosim run' or 'carcosim reference'")
+    sp.add_argument("dir", metavar="DIR", type=_folder,
+                    help="a folder written by 'carcosim run' or 'carcosim reference'")
 
 
 def _plot_args(sp):
-    sp.add_argument("dir", metavar="DIR", help="a folder with results.csv (the figures are written next to it)")
+    sp.add_argument("dir", metavar="DIR", type=_folder,
+                    help="a folder with results.csv (the figures are written next to it)")
 
 
 def _sweep_args(sp):
     sp.add_argument("spec", metavar="SPEC", help="the sweep specification (TOML), e.g. sweeps/paper-robustness.toml")
-    sp.add_argument("--out", help="output folder (default out/sweep-NAME); re-running into it resumes")
+    sp.add_argument("--out", type=_folder, help="output folder (default out/sweep-NAME); re-running into it resumes")
     _ssp_args(sp)
     sp.add_argument("--workers", type=_workers, default=1, help="local worker processes (default 1)")
     where = sp.add_mutually_exclusive_group()
@@ -476,14 +486,14 @@ def _sweep_args(sp):
 
 
 def _study_args(sp):
-    sp.add_argument("--out", default="out/study", help="output folder (default out/study)")
+    sp.add_argument("--out", type=_folder, default="out/study", help="output folder (default out/study)")
     _ssp_args(sp)
     _quiet_arg(sp)
 
 
 def _demo_args(sp):
-    sp.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
-    sp.add_argument("--build", default="build", help="where the FMUs and the .ssp are (default build)")
+    sp.add_argument("--out", type=_folder, default="demo-out", help="output folder (default demo-out)")
+    sp.add_argument("--build", type=_folder, default="build", help="where the FMUs and the .ssp are (default build)")
     sp.add_argument("--rebuild", action="store_true", help="rebuild the FMUs even if they exist")
     sp.add_argument("--native", action="store_true", help="run on the native FMUs (BUILD/native/CarIsmc.ssp)")
     sp.add_argument("--sweep", metavar="SPEC", help="also run this sweep and report it, e.g. "

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ResultError
-from ..io.bounded import read_json
-from ..io.results import CHECKS_NAME, METRICS_NAME, RUN_RECORD_NAME, read_results, write_json_atomic
+from ..io.bounded import excerpt, read_json
+from ..io.results import CHECKS_NAME, COLUMNS, METRICS_NAME, RUN_RECORD_NAME, read_results, write_json_atomic
 from ..reference import reference_deviation, simulate_sampled
 from ..scenarios import BUILTIN, apply_overrides
 from .metrics import metrics, metrics_record, position_error
@@ -90,6 +91,21 @@ def _reference_check(cols, scenario, coupling, reference) -> dict:
 def _scenario_of(out_dir):
 
     meta = read_json(Path(out_dir) / RUN_RECORD_NAME, "a run record (run.json)", ResultError)
+    where = f"{out_dir}/{RUN_RECORD_NAME}"
+    if not isinstance(meta, dict):
+        raise ResultError(f"{where} is not a run record: a JSON object was expected, got {type(meta).__name__}")
+    missing = [k for k in ("scenario", "step", "stop", "coupling", "parameters") if k not in meta]
+    if missing:
+        raise ResultError(f"{where} is malformed: no {', '.join(repr(k) for k in missing)}")
+    kinds = {"scenario": str, "coupling": str, "parameters": dict}
+    wrong = [k for k, kind in kinds.items() if not isinstance(meta[k], kind)]
+    wrong += [k for k in ("step", "stop") if isinstance(meta[k], bool) or not isinstance(meta[k], (int, float))]
+    if "fmi_calls_ok" in meta and not isinstance(meta["fmi_calls_ok"], bool):  # "no" passed by its truth
+        wrong.append("fmi_calls_ok")
+    if wrong:
+        shown = ", ".join(f"{k} = {excerpt(meta[k]) if isinstance(meta[k], str) else excerpt(json.dumps(meta[k]))}"
+                          for k in wrong)
+        raise ResultError(f"{where} is malformed: {shown}: not of its type")
     try:
         overrides = [(i, p, v) for i, vals in meta["parameters"].items() for p, v in vals.items()]
     except (ValueError, KeyError, AttributeError) as e:
@@ -141,6 +157,6 @@ def check_dir(out_dir) -> list:
         when = "" if "at t =" in error else f"at t = {failure.get('time')!r} s: "  # the time once
         raise ResultError(f"{out_dir}: the run failed ({when}{error}); its rows are in results.incomplete.csv and "
                           "there is nothing complete to check")
-    cols = read_results(out_dir)
+    cols = read_results(out_dir, required=COLUMNS, min_rows=2)
     return checks(cols, sc, meta["coupling"], meta.get("fmi_calls_ok", True),
                   of_reference=meta.get("kind") in REFERENCE_KINDS)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from ..interrupts import pyplot
 from ..io.atomic import save_figure
-from ..io.results import read_results
+from ..io.results import COLUMNS, read_results
 
 DPI = 150  # readable figures; constrained layout: no clipped labels
 
@@ -61,7 +61,7 @@ def plot_dir(out_dir, title=None) -> list:
     plt = pyplot()  # lazy: start-up time
 
     out_dir = Path(out_dir)
-    c = read_results(out_dir)
+    c = read_results(out_dir, required=COLUMNS, min_rows=2)
     name = title or out_dir.name
     t = c["time"]
     files = []

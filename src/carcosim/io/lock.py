@@ -15,6 +15,8 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import re
+import stat
 import sys
 import time
 from collections.abc import Iterator
@@ -37,6 +39,30 @@ def _holder(fd: int) -> str:
     except OSError:
         return "another process"
     return " ".join(text.split())[:300] or "another process"
+
+
+_LEFTOVER = re.compile(r"\.[^/]+\.[A-Za-z0-9_]{8}\.part")  # carcosim.io.atomic.private_temp's names
+
+
+def _remove_leftovers(folder: Path) -> None:
+    """Remove the partial files a killed writer left in ``folder`` (a SIGKILL of a run left a hidden
+    ``.results.csv.*.part`` of 125-150 MB that no later run removed): with the lock held no other writer has any,
+    so every regular file of this process's user named as :func:`~carcosim.io.atomic.private_temp` names them is
+    a leftover."""
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return
+    uid = os.geteuid() if hasattr(os, "geteuid") else None
+    for entry in entries:
+        if not _LEFTOVER.fullmatch(entry.name):
+            continue
+        try:
+            st = entry.stat(follow_symlinks=False)
+            if stat.S_ISREG(st.st_mode) and (uid is None or st.st_uid == uid):
+                os.unlink(entry.path)
+        except OSError:
+            pass
 
 
 @contextlib.contextmanager
@@ -79,6 +105,7 @@ def output_lock(folder, what: str | None = None) -> Iterator[Path]:
             record = f"pid {os.getpid()}: {command} (since {time.strftime('%Y-%m-%d %H:%M:%S')})\n".encode()
             os.ftruncate(fd, 0)
             os.pwrite(fd, record, 0)
+            _remove_leftovers(folder)
             _HELD[key] = 1
             try:
                 yield folder

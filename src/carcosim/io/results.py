@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -112,8 +113,10 @@ MAX_HEADER_BYTES = 64 << 10
 _MAX_VALUE_CHARS = 32  # a double's repr is at most 24 characters; its comma and some slack
 
 
-def read_results(path) -> dict:
-    """Read a results.csv (or a folder holding one) into ``{column: numpy array}``.
+def read_results(path, required=(), min_rows: int = 0) -> dict:
+    """Read a results.csv (or a folder holding one) into ``{column: numpy array}``; ``required`` names the columns
+    it must have and ``min_rows`` the rows (what a check or a plot needs: a file without them is refused, naming
+    what it lacks, rather than failing inside the analysis).
 
     Read as a file from outside: a regular file of at most :data:`MAX_RESULTS_BYTES`, a header line of at most
     64 KiB, each row at most 32 bytes a column, ASCII; anything else is refused at the first line that breaks
@@ -164,14 +167,23 @@ def read_results(path) -> dict:
                 except UnicodeDecodeError:
                     raise ResultError(f"{path}: line {n} is not ASCII: not a row of results") from None
 
+        lacking = [c for c in required if c not in header]
+        if lacking:
+            raise ResultError(f"{path}: no column {', '.join(lacking[:5])}{' ...' if len(lacking) > 5 else ''}: "
+                              "not the results of a carcosim run")
         try:
-            data = np.loadtxt(rows(), delimiter=",", ndmin=2)
+            with warnings.catch_warnings():  # a file without rows: said below, not as numpy's warning
+                warnings.simplefilter("ignore", UserWarning)
+                data = np.loadtxt(rows(), delimiter=",", ndmin=2)
         except ValueError as e:
             raise ResultError(f"{path}: malformed results file: {excerpt(str(e), 200)}") from None
     if data.size == 0:
         data = data.reshape(0, len(header))
     if data.shape[1] != len(header):
         raise ResultError(f"{path}: {data.shape[1]} values per row for {len(header)} columns")
+    if len(data) < min_rows:
+        raise ResultError(f"{path}: {len(data)} row{'' if len(data) == 1 else 's'} of results, at least {min_rows} "
+                          "needed")
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
