@@ -329,3 +329,68 @@ def test_a_malformed_result_folder_is_one_line_and_bad_input(a_run, tmp_path, ca
         assert done.returncode == 2, (command, done.returncode, done.stderr[-2000:])
         assert said in done.stderr and "Traceback" not in done.stderr and len(done.stderr.splitlines()) == 1, \
             done.stderr
+
+
+# --- sweeps ----------------------------------------------------------------------------------------------------
+
+def _spec_file(tmp_path, vary: str, extra: str = "") -> str:
+    path = tmp_path / "s.toml"
+    path.write_text(f'name = "s"\nbase = "paper-ismc"\nstop = 0.05\n{extra}[vary]\n{vary}\n')
+    return path
+
+
+@pytest.mark.parametrize("vary,said", [
+    ('"plant.a1" = { uniform = [-1.7e308, 1.7e308] }', "the span of [-1.7e+308, 1.7e+308] is larger than a double"),
+    ('"controller.ismc" = { normal = [0.5, 0.1] }', "controller.ismc is a Boolean, which normal cannot draw"),
+    ('"plant.substeps" = { uniform = [1, 4] }', "plant.substeps is an Integer, which uniform cannot draw"),
+    ('"plant.substeps" = { grid = [1, 2.5] }', "vary.plant.substeps.grid must be a list of whole numbers"),
+    ('"plant.on1" = { grid = [0, 1] }', "vary.plant.on1.grid must be a list of true and false"),
+])
+def test_a_distribution_that_does_not_fit_its_parameter_is_refused(tmp_path, vary, said):
+    """`uniform` bounds whose span overflows gave a traceback; a normal on a Boolean or an Integer made every run
+    fail, exit 0. Each is the spec's fault, named, before any run."""
+    from carcosim.errors import SweepError
+    from carcosim.sweep import load_spec
+
+    with pytest.raises(SweepError) as e:
+        load_spec(_spec_file(tmp_path, vary))
+    assert said in str(e.value), str(e.value)
+
+
+def test_a_boolean_and_an_integer_can_be_gridded(built, tmp_path):
+    """A Boolean could not be gridded at all (a grid took numbers only): true and false, and whole numbers for an
+    Integer, are the values a grid takes; each run gets its point."""
+    from carcosim.sweep import load_spec, plan_runs, run_sweep
+    from carcosim.sweep.runlog import read_rows
+
+    spec = load_spec(_spec_file(tmp_path, '"controller.ismc" = { grid = [false, true] }\n'
+                                          '"plant.substeps" = { grid = [1, 2] }'))
+    assert [dict(r.values) for r in plan_runs(spec)] == [
+        {"controller.ismc": a, "plant.substeps": b} for a in (False, True) for b in (1, 2)]
+    res = run_sweep(spec, built["ssp"], tmp_path / "out", progress=False)
+    assert (res.ran, res.failed) == (4, 0)
+    rows = read_rows(tmp_path / "out")
+    assert [(r["controller.ismc"], r["plant.substeps"]) for r in rows] == [
+        ("false", "1"), ("false", "2"), ("true", "1"), ("true", "2")]
+    assert rows[0]["peak_abs_s1"] != rows[2]["peak_abs_s1"]  # ismc off and on: not the same run
+
+
+def test_grid_points_are_decoded_not_listed_for_every_realization(tmp_path):
+    """Each realization built the whole list of grid points to take one (quadratic: 4 096 points took 11 s to plan,
+    an allowed 10^5 hours). A point is decoded from its index, in itertools.product's order; 40 000 points plan."""
+    import itertools
+
+    from carcosim.sweep import load_spec, plan_runs
+
+    spec = load_spec(_spec_file(tmp_path, '"plant.a1" = { grid = [1.0, 2.0, 3.0] }\n'
+                                          '"plant.L" = { grid = [0.9, 1.0] }\n'
+                                          '"plant.y0" = { grid = [1.5, 2.0, 2.5, 3.0] }', extra="samples = 2\n"))
+    product = [dict(zip(("plant.a1", "plant.L", "plant.y0"), c, strict=True))
+               for c in itertools.product([1.0, 2.0, 3.0], [0.9, 1.0], [1.5, 2.0, 2.5, 3.0])]
+    assert spec.grid_points == product and spec.realizations == 2 * 24
+    assert [dict(r.values) for r in plan_runs(spec)] == [p for p in product for _sample in range(2)]
+    big = load_spec(_spec_file(tmp_path, "\n".join(f'"plant.a{k}" = {{ grid = {list(range(1, 11))} }}'
+                                                   for k in range(1, 5)) + '\n"plant.L" = { grid = [1, 2, 3, 4] }'))
+    runs = plan_runs(big)
+    assert len(runs) == 40_000 and dict(runs[-1].values) == {"plant.a1": 10, "plant.a2": 10, "plant.a3": 10,
+                                                             "plant.a4": 10, "plant.L": 4}

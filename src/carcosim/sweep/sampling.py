@@ -25,7 +25,7 @@ def sample_values(spec: SweepSpec, r: int) -> tuple:
     """The varied values of realization ``r``: deterministic in (spec, r)."""
 
     rng = np.random.default_rng([spec.seed, r])
-    grid = spec.grid_points[r // spec.samples]
+    grid = spec.grid_point(r // spec.samples)
     out = []
     for v in spec.varied:
         if v.kind == "grid":

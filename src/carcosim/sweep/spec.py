@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
 import re
@@ -62,13 +61,26 @@ class SweepSpec:
 
     @property
     def grid_points(self) -> list:
+        """Every combination of the grids' values, in :func:`itertools.product`'s order (the last grid fastest)."""
+        return [self.grid_point(i) for i in range(self.n_grid_points)]
+
+    @property
+    def n_grid_points(self) -> int:
+        return math.prod(len(v.args) for v in self.varied if v.kind == "grid")
+
+    def grid_point(self, i: int) -> dict:
+        """The ``i``-th combination of :attr:`grid_points`, decoded from ``i`` (each realization took the whole list
+        once, which made planning quadratic: 4 096 points took 11 s, an allowed 10^5 hours)."""
         grids = [v for v in self.varied if v.kind == "grid"]
-        names = [g.name for g in grids]
-        return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(g.args for g in grids))]
+        point = {}
+        for g in reversed(grids):
+            i, k = divmod(i, len(g.args))
+            point[g.name] = g.args[k]
+        return {g.name: point[g.name] for g in grids}
 
     @property
     def realizations(self) -> int:
-        return self.samples * len(self.grid_points)
+        return self.samples * self.n_grid_points
 
     def fingerprint(self) -> str:
         text = json.dumps(self.source, sort_keys=True, default=str)
@@ -172,17 +184,30 @@ def _varied(vary, bad) -> list:
     varied = []
     for name, dist in vary.items():
         try:
-            check_name(*split_name(name))
+            fmi_type = check_name(*split_name(name))
         except CarcosimError as e:
             raise bad(f"vary: {e}") from None
         if not isinstance(dist, dict) or len(dist) != 1 or next(iter(dist)) not in DISTRIBUTIONS:
             raise bad(f"vary.{name} must be exactly one of {{ uniform = [lo, hi] }}, {{ normal = [mean, sd] }}, "
                       f"{{ grid = [v1, v2, ...] }}; got {dist!r}")
         kind, args = next(iter(dist.items()))
-        if not isinstance(args, list) or not all(_number(a) for a in args):
+        if fmi_type in ("Boolean", "Integer"):  # drawn from a continuous distribution, every run failed
+            if kind != "grid":
+                example = "[false, true]" if fmi_type == "Boolean" else "[1, 2, 3]"
+                article = "a" if fmi_type == "Boolean" else "an"
+                raise bad(f"vary.{name}: {name} is {article} {fmi_type}, which {kind} cannot draw; vary it with a "
+                          f"grid, e.g. grid = {example}")
+            boolean = fmi_type == "Boolean"
+            if not isinstance(args, list) or not all(isinstance(a, bool) if boolean else
+                                                     isinstance(a, int) and not isinstance(a, bool) for a in args):
+                values = "true and false" if boolean else "whole numbers"
+                raise bad(f"vary.{name}.grid must be a list of {values} ({name}: {fmi_type}), got {excerpt(args)}")
+        elif not isinstance(args, list) or not all(_number(a) for a in args):
             raise bad(f"vary.{name}.{kind} must be a list of finite numbers, got {args!r}")
         if kind == "uniform" and not (len(args) == 2 and args[0] <= args[1]):
             raise bad(f"vary.{name}.uniform must be [lo, hi] with lo <= hi, got {args!r}")
+        if kind == "uniform" and not math.isfinite(args[1] - args[0]):
+            raise bad(f"vary.{name}.uniform: the span of {args!r} is larger than a double holds")
         if kind == "normal" and not (len(args) == 2 and args[1] >= 0):
             raise bad(f"vary.{name}.normal must be [mean, sd] with sd >= 0, got {args!r}")
         if kind == "grid" and not args:
