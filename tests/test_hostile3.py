@@ -394,3 +394,66 @@ def test_grid_points_are_decoded_not_listed_for_every_realization(tmp_path):
     runs = plan_runs(big)
     assert len(runs) == 40_000 and dict(runs[-1].values) == {"plant.a1": 10, "plant.a2": 10, "plant.a3": 10,
                                                              "plant.a4": 10, "plant.L": 4}
+
+
+# --- SSP: what the master does not do is refused, as validate judges it -------------------------------------------
+
+def _ssd_edited(built, tmp_path, edit) -> str:
+    path = tmp_path / "edited.ssp"
+    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(path, "w") as zout:
+        for info in zin.infolist():
+            body = zin.read(info)
+            if info.filename == "SystemStructure.ssd":
+                text = body.decode()
+                body = edit(text).encode()
+                assert body.decode() != text, "the edit took"
+            zout.writestr(info, body)
+    return path
+
+
+_CONTROLLER_X = '<ssd:Connector name="x" kind="input"><ssc:Real unit="m"/></ssd:Connector>'
+_K1 = '<ssd:Connector name="k1" kind="parameter"><ssc:Real/></ssd:Connector>'
+
+
+@pytest.mark.parametrize("case", ["m into rad", "a connection into a parameter"])
+def test_what_validate_flags_in_a_connection_the_run_refuses(built, tmp_path, case):
+    """`run` ignored connector units that `validate` flags ('m' into 'rad' ran until it lost control), and a
+    connection into a parameter passed `validate` and gave a traceback in `run`. The master applies neither (any-SSP,
+    issue 41, is where they will be applied); both are listed as not applied: `run` refuses them before any step,
+    exit 2, naming the connection, and `validate` says so."""
+    if case == "m into rad":
+        def edit(t):
+            return t.replace(_CONTROLLER_X, _CONTROLLER_X.replace('unit="m"', 'unit="rad"'))
+        said = "connection plant.x -> controller.x joins unit 'm' to 'rad' (the master converts no unit)"
+    else:
+        def edit(t):
+            t = t.replace(_CONTROLLER_X, _CONTROLLER_X + _K1)
+            return t.replace('</ssd:Connections>', '<ssd:Connection startElement="plant" startConnector="x" '
+                             'endElement="controller" endConnector="k1"/></ssd:Connections>')
+        said = "connection plant.x -> controller.k1 joins a output to a parameter"
+    ssp = _ssd_edited(built, tmp_path, edit)
+    out = tmp_path / "out"
+    done = _cli("run", "paper-ismc", "--ssp", ssp, "--out", out, cwd=tmp_path)
+    assert done.returncode == 2, (done.stdout[-2000:], done.stderr[-2000:])
+    assert said in done.stderr and "Traceback" not in done.stderr, done.stderr
+    assert not out.exists()
+    check = _cli("validate", ssp, "--json", "--no-smoke", cwd=tmp_path)
+    [checks] = json.loads(check.stdout).values()
+    warned = [c for c in checks if c["check"] == "not applied"]
+    assert len(warned) == 1 and said in warned[0]["detail"], checks
+
+
+@pytest.mark.parametrize("start,stop,said", [
+    ("3.0", "20.0", "its DefaultExperiment starts at startTime 3.0, its controller's t0 at 0.0"),
+    ("5.0", "1.0", "the DefaultExperiment runs from startTime 5.0 to stopTime 1.0: its stop must lie after"),
+])
+def test_the_default_experiments_start_is_not_ignored(built, tmp_path, start, stop, said):
+    """The DefaultExperiment's startTime was ignored: startTime 3 ran from 0; start 5 with stop 1 ran 0 to 1, every
+    check passing. A start that is not the controller's t0 is refused by a run of the .ssp's own experiment, and an
+    experiment whose stop is not after its start by any reader of the .ssp."""
+    ssp = _ssd_edited(built, tmp_path, lambda t: t.replace('<ssd:DefaultExperiment startTime="0.0" stopTime="20.0">',
+                                                           f'<ssd:DefaultExperiment startTime="{start}" '
+                                                           f'stopTime="{stop}">'))
+    done = _cli("run", "--ssp", ssp, "--out", tmp_path / "out", cwd=tmp_path)
+    assert done.returncode == 2 and said in done.stderr and "Traceback" not in done.stderr, done.stderr
+    assert not (tmp_path / "out").exists()

@@ -228,15 +228,25 @@ def cmd_run(args) -> int:
     from .io.results import failed_if_interrupted
     from .reference import BackgroundReference
 
-    # the check agrees_with_reference needs the monolithic reference: in C on a thread of its own while the FMUs
-    # step (in Python in a second process meanwhile when the C kernel is not built)
-    with output_lock(out), failed_if_interrupted(out), BackgroundReference(sc, args.coupling, args.engine) as reference:
-        res = run_scenario(sc, ssp, out, RunSettings(coupling=args.coupling, progress=_bars(args.quiet),
-                                                     engine=args.engine))
-        print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
-              f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
-        result = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok,
-                              columns=res.columns, reference=reference.result())
+    from .ssp import read_system, require_applied, require_carcosim_system
+
+    # read once, and refused before the folder is made: a foreign system, or one with what the master does not apply
+    system = read_system(ssp)
+    try:
+        require_carcosim_system(system, ssp)
+        require_applied(system)
+        # the check agrees_with_reference needs the monolithic reference: in C on a thread of its own while the FMUs
+        # step (in Python in a second process meanwhile when the C kernel is not built)
+        with output_lock(out), failed_if_interrupted(out), \
+                BackgroundReference(sc, args.coupling, args.engine) as reference:
+            res = run_scenario(sc, system, out, RunSettings(coupling=args.coupling, progress=_bars(args.quiet),
+                                                            engine=args.engine))
+            print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, scenario {sc.name}, {args.coupling}, "
+                  f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
+            result = evaluate_run(out, sc, coupling=args.coupling, fmi_calls_ok=res.fmi_calls_ok,
+                                  columns=res.columns, reference=reference.result())
+    finally:
+        system.close()
     from .io.results import CHECKS_NAME
 
     print(_checks_line(result, out / CHECKS_NAME))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .errors import SspError
 from .fmu import build_fmus
 from .fmu.native import FMI3_FOLDER, NATIVE_FOLDER, build_native_fmus, build_native_fmus3
 from .scenarios import BUILTIN, Scenario, apply_overrides
@@ -74,6 +75,10 @@ def scenario_of_ssp(ssp_path) -> Scenario:
         names = {c.parameter_set for c in system.components if c.parameter_set}
         name = names.pop() if len(names) == 1 else Path(ssp_path).stem
         sc = apply_overrides(BUILTIN["paper-ismc"], overrides, name=name)
+        if system.start != sc.start:  # carcosim's runs start at the controller's t0: a startTime is not ignored
+            raise SspError(f"{ssp_path}: its DefaultExperiment starts at startTime {system.start!r}, its controller's "
+                           f"t0 at {sc.start!r}: carcosim's runs start at t0 (bind controller.t0 = "
+                           f"{system.start!r} to start there), so it does not run this experiment")
         return sc.with_settings(step=system.step, stop=system.stop)
     finally:
         system.close()

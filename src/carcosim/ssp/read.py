@@ -4,6 +4,7 @@ default experiment, connectors and their types, bindings and connections checked
 
 from __future__ import annotations
 
+import math
 import re
 import tempfile
 from dataclasses import dataclass, field
@@ -187,6 +188,9 @@ def read_system(ssp_path) -> System:
             step_text = fs.get("baseStepSize") if fs is not None else None
             if step_text:
                 step = float(step_text)
+            if not math.isfinite(start) or (stop is not None and not (math.isfinite(stop) and stop > start)):
+                raise SspError(f"{ssp_path}: the DefaultExperiment runs from startTime {start!r} to stopTime "
+                               f"{stop!r}: its stop must lie after its start (both finite)")
         top = root.find("ssd:System", NS)  # the schema requires it
         unapplied = []
         if top.find("ssd:ParameterBindings/ssd:ParameterBinding", NS) is not None:
@@ -195,6 +199,7 @@ def read_system(ssp_path) -> System:
             workdir = tempfile.TemporaryDirectory(prefix="carcosim-ssp-")
         components = []
         unsupported = []
+        units: dict = {}  # (component, connector) -> the unit its SystemStructure.ssd declares
         try:
             seen = set()
             for i, el in enumerate(top.iterfind("ssd:Elements/*", NS)):
@@ -216,6 +221,7 @@ def read_system(ssp_path) -> System:
                 copy_member(z, src, fmu_file, ssp_path)
                 params, set_name = _bound_values(z, ssp_path, names, el, unapplied)
                 components.append(Component(name, fmu_file, _connectors(el), params, set_name))
+                units.update({(name, con): unit for con, unit in _connector_units(el).items()})
         except BaseException:
             workdir.cleanup()
             raise
@@ -233,6 +239,17 @@ def read_system(ssp_path) -> System:
                   if c not in touches]
     boundary = [c for c in all_connections if c not in touches and (c[0] is None or c[2] is None)]
     connections = [c for c in all_connections if c not in touches and c not in boundary]
+    kinds = {c.name: {n: k for n, k, _t in c.connectors} for c in components}
+    for c in connections:
+        start_kind, end_kind = kinds.get(c[0], {}).get(c[1]), kinds.get(c[2], {}).get(c[3])
+        if end_kind == "parameter" or start_kind in ("parameter", "calculatedParameter"):
+            unapplied.append(f"{ssp_path}: connection {_connection_name(c)} joins a {start_kind} to a {end_kind} (a "
+                             "connected parameter takes its value at initialization; the master exchanges outputs "
+                             "and inputs at each step only)")
+        a, b = units.get((c[0], c[1])), units.get((c[2], c[3]))
+        if a != b:  # as carcosim validate's units check judges a connection
+            unapplied.append(f"{ssp_path}: connection {_connection_name(c)} joins unit {a!r} to {b!r} (the master "
+                             "converts no unit)")
     system = System(top.get("name") or ssp_path.stem, components, connections, start,
                     stop if stop is not None else 20.0, step, workdir, boundary, unsupported, unapplied)
     system_connectors = {n: (k, t) for n, k, t in _connectors(top)}
@@ -274,6 +291,15 @@ def _connectors(owner) -> list:
 
 
 _CONNECTOR_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+
+
+def _connector_units(owner) -> dict:
+    """``{connector: unit}`` of the connectors of a component element that declare a unit on their type."""
+    units = {}
+    for con in owner.iterfind("ssd:Connectors/ssd:Connector", NS):
+        if len(con) and con[0].get("unit"):
+            units[con.get("name")] = con[0].get("unit")
+    return units
 
 
 def _bound_values(z, ssp_path, names: set, el, unapplied: list) -> tuple[dict, str | None]:

@@ -8,7 +8,7 @@ from pathlib import Path
 from ..errors import SspError
 from ..fmu.validate import Checks, ValidateOptions, check_fmu, failed, fmpy_description
 from ..io.archives import read_member
-from .read import _xml, read_system
+from .read import _connector_units, _xml, read_system
 from .write import NS
 
 __all__ = ["check_ssp"]
@@ -26,12 +26,8 @@ _BINDABLE = {"parameter", "structuralParameter", "input"}  # a binding sets a st
 def _ssd_units(ssd: bytes) -> dict:
     """``{(component, connector): unit}`` as SystemStructure.ssd declares them (connectors without a unit left out);
     the file is read by read_system's parser (no comments, no external entities), read_system having read it."""
-    units = {}
-    for comp in _xml(ssd).iterfind(".//ssd:Component", NS):
-        for con in comp.iterfind("ssd:Connectors/ssd:Connector", NS):
-            if len(con) and con[0].get("unit"):
-                units[comp.get("name"), con.get("name")] = con[0].get("unit")
-    return units
+    return {(comp.get("name"), con): unit for comp in _xml(ssd).iterfind(".//ssd:Component", NS)
+            for con, unit in _connector_units(comp).items()}
 
 
 def _connector_problems(component, variables: dict) -> list:
