@@ -111,26 +111,32 @@ def _rk4(X, h, W1, w2, LL):
     return X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+def _derivatives(q, w1, dw1, LL, W1, w2, sigma0):
+    """``(d zeta / d sigma, zeta, the flat output's third derivative, scale)`` at ``sigma0`` along the nominal
+    sigma-time model (12) driven by ``(W1, w2)`` held: fourth-order central differences over RK4 substeps
+    (truncation O(h^4))."""
+    X0 = np.array([*q, w1, dw1])
+    h = 1e-4 / (1.0 + abs(w2) / 10.0)
+
+    def zeta_at(ds):
+        X = X0
+        for _ in range(4):
+            X = _rk4(X, ds / 4, W1, w2, LL)
+        p, dp, d2p, _ = planner.flat_output(sigma0 + ds, PATH)
+        return np.array(control.error_state(tuple(X[:4]), X[4], X[5], sigma0 + ds, p, dp, d2p, LL))
+
+    dz = (-zeta_at(2 * h) + 8 * zeta_at(h) - 8 * zeta_at(-h) + zeta_at(-2 * h)) / (12 * h)
+    z0 = zeta_at(0.0)
+    return dz, z0, planner.flat_output(sigma0, PATH)[3], max(1.0, float(np.max(np.abs(z0))))
+
+
 def test_third_derivative_of_error_equals_v_by_finite_differences():
     """Along the nominal sigma-time model (12), d zeta1 = zeta2, d zeta2 = zeta3 and d zeta3 = v - z_r'''."""
-    path = PATH
     for q, w1, dw1, v, LL in _random_states(60, seed=7):
         sigma0 = random.Random(hash(q)).uniform(2.0, 18.0)
         W1, w2 = control.linearizing_feedback(q[2], q[3], w1, dw1, v[0], v[1], LL)
-        X0 = np.array([*q, w1, dw1])
-        h = 1e-4 / (1.0 + abs(w2) / 10.0)  # fourth-order central differences, truncation O(h^4)
-
-        def zeta_at(ds, X0=X0, W1=W1, w2=w2, LL=LL, sigma0=sigma0):
-            X = X0
-            for _ in range(4):
-                X = _rk4(X, ds / 4, W1, w2, LL)
-            p, dp, d2p, _ = planner.flat_output(sigma0 + ds, path)
-            return np.array(control.error_state(tuple(X[:4]), X[4], X[5], sigma0 + ds, p, dp, d2p, LL))
-
-        dz = (-zeta_at(2 * h) + 8 * zeta_at(h) - 8 * zeta_at(-h) + zeta_at(-2 * h)) / (12 * h)
-        z0 = zeta_at(0.0)
-        d3p = planner.flat_output(sigma0, path)[3]
-        scale = max(1.0, float(np.max(np.abs(z0))), abs(v[0]), abs(v[1]))
+        dz, z0, d3p, scale = _derivatives(q, w1, dw1, LL, W1, w2, sigma0)
+        scale = max(scale, abs(v[0]), abs(v[1]))
         assert dz[0] == pytest.approx(z0[1], abs=1e-8 * scale)
         assert dz[1] == pytest.approx(z0[2], abs=1e-8 * scale)
         assert dz[3] == pytest.approx(z0[4], abs=1e-8 * scale)
@@ -140,11 +146,19 @@ def test_third_derivative_of_error_equals_v_by_finite_differences():
 
 
 def test_misprinted_w2_formula_does_not_linearize():
-    q, w1, dw1, v, LL = next(_random_states(1, seed=3))
-    c, s, r = math.cos(q[2]), math.sin(q[2]), math.tan(q[3]) / LL
-    printed = (LL * math.tan(q[3]) / w1) ** 2 * (v[1] * c - v[0] * s - 3 * w1 * dw1 * r)
-    _, w2 = control.linearizing_feedback(q[2], q[3], w1, dw1, v[0], v[1], LL)
-    assert abs(printed - w2) > 1e-6
+    """The paper's printed w2 (the errata in docs/equations.md) in place of carcosim's: on every one of 60 random
+    states the closed loop's third derivatives are not v - z_r''' (the chain of integrators (13) is lost), by far
+    more than the finite differences' error, to which the test above holds carcosim's formula (1e-8 of the scale)."""
+    closest = math.inf
+    for q, w1, dw1, v, LL in _random_states(60, seed=7):
+        sigma0 = random.Random(hash(q)).uniform(2.0, 18.0)
+        W1, _w2 = control.linearizing_feedback(q[2], q[3], w1, dw1, v[0], v[1], LL)
+        c, s, r = math.cos(q[2]), math.sin(q[2]), math.tan(q[3]) / LL
+        printed = (LL * math.tan(q[3]) / w1) ** 2 * (v[1] * c - v[0] * s - 3 * w1 * dw1 * r)
+        dz, _z0, d3p, scale = _derivatives(q, w1, dw1, LL, W1, printed, sigma0)
+        scale = max(scale, abs(v[0]), abs(v[1]))
+        closest = min(closest, max(abs(dz[2] - v[0]), abs(dz[5] - (v[1] - d3p))) / scale)
+    assert closest > 1e-5, closest  # a thousand times the tolerance a linearizing w2 meets
 
 
 def test_linearizing_feedback_refuses_w1_zero():
@@ -298,15 +312,20 @@ def test_paper_vc_sampled_and_continuous_agree_within_1mm():
     assert np.max(np.abs(sampled["plant.y"] - cont["plant.y"])) <= 1e-3
 
 
-def test_sampled_converges_to_continuous_as_h_shrinks():
+def test_sampled_converges_to_continuous_at_first_order_in_h():
+    """The sampled loop (the control held over each step, a zero-order hold) converges to the continuous loop at
+    first order: the hold's error is O(h) with an O(h^2) remainder, so each halving of h halves the largest position
+    error, to within the remainder (measured: orders 1.007, 1.004, 1.002 over 4, 2, 1, 0.5 ms; a first-order
+    method's order estimate outside [0.95, 1.05] at these h would mean another error term than the hold's)."""
     sc = BUILTIN["paper-vc"].with_settings(stop=6.0)
     cont = simulate_continuous(sc.with_settings(step=4e-3))
     errs = []
-    for h in (4e-3, 2e-3):
+    for h in (4e-3, 2e-3, 1e-3, 5e-4):
         s = simulate_sampled(sc.with_settings(step=h))
         k = int(round(4e-3 / h))
         errs.append(np.max(np.hypot(s["plant.x"][::k] - cont["plant.x"], s["plant.y"][::k] - cont["plant.y"])))
-    assert errs[1] < 0.7 * errs[0]
+    orders = [math.log2(a / b) for a, b in zip(errs, errs[1:], strict=False)]
+    assert all(0.95 < p < 1.05 for p in orders), orders
 
 
 def test_clock_is_t0_plus_n_h():

@@ -26,12 +26,16 @@ def gs_run(built, tmp_path_factory):
     return res, read_results(out)
 
 
-def test_gauss_seidel_equals_reference(gs_run):
+def test_gauss_seidel_gives_the_references_bits_in_every_column(gs_run):
+    """The master's Gauss-Seidel over the FMUs and the sampled reference are one computation (the same core
+    functions in the same order, the same clock): every one of the 21 columns has the same bits, read back from
+    results.csv (repr round-trips a double), for both reference engines."""
     _res, r = gs_run
-    ref = simulate_sampled(BUILTIN["paper-ismc"])
-    assert list(r) == list(ref)
-    assert np.max(np.abs(r["plant.x"] - ref["plant.x"])) <= 1e-9
-    assert np.max(np.abs(r["plant.y"] - ref["plant.y"])) <= 1e-9
+    for engine in ("c", "python"):
+        ref = simulate_sampled(BUILTIN["paper-ismc"], engine=engine)
+        assert list(r) == list(ref) and len(ref) == 21
+        differ = [k for k in ref if not np.array_equal(r[k], ref[k])]
+        assert not differ, (engine, differ)
 
 
 def test_clock_ends_exactly_at_stop_time(gs_run):
@@ -242,7 +246,16 @@ def test_runs_that_share_a_system_and_reuse_wrappers_give_a_fresh_processs_bits(
     """A sweep's worker reads its .ssp once and reuses fmpy's wrappers of closed instances (each run still
     instantiates afresh): the columns of a run after others in the same process, on the same System, are those of
     the same run in a process of its own; and the second run did take the first one's wrappers."""
+    import fmpy.fmi2
+
     from carcosim.ssp import read_system
+
+    made = []
+    init = fmpy.fmi2.FMU2Slave.__init__
+
+    def counted(self, *args, **kwargs):  # fmpy's wrapper of an FMU, made by carcosim's master
+        made.append(kwargs.get("instanceName"))
+        init(self, *args, **kwargs)
 
     sc = BUILTIN["paper-ismc"].with_settings(stop=1.0)
     other = BUILTIN["paper-vc"].with_settings(stop=0.5)
@@ -254,14 +267,15 @@ def test_runs_that_share_a_system_and_reuse_wrappers_give_a_fresh_processs_bits(
     fresh = np.load(tmp_path / "fresh.npy")
     system = read_system(fmus["ssp"])
     try:
-        first = run_scenario(sc, system)
-        run_scenario(other, system)
-        again = run_scenario(sc, system)
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(fmpy.fmi2.FMU2Slave, "__init__", counted)
+            first = run_scenario(sc, system)
+            run_scenario(other, system)
+            again = run_scenario(sc, system)
     finally:
         system.close()
     for res in (first, again):
         assert np.column_stack(list(res.columns.values())).tobytes() == fresh.tobytes()
-    from carcosim.cosim import slave
-
-    pools = [pool for key, pool in slave._WRAPPERS.items() if key[1] in ("plant", "controller")]
-    assert len(pools) >= 2 and all(len(pool) == 1 for pool in pools)  # three runs, one wrapper each: reused
+    # three runs of two instances: at most one wrapper made for each (none if an earlier test of this process left
+    # them to reuse), not one per run
+    assert sorted(made) in ([], ["controller"], ["plant"], ["controller", "plant"]), made

@@ -48,53 +48,80 @@ def _native_real(name_index, value):
     return doctor
 
 
-# case: (pythonfmu doctoring, native doctoring, what the message names)
+NOT_OURS = "not a state of this FMU"  # the pythonfmu flavour: a well-formed blob that is no state of this FMU
+NOT_SERIALIZED = "not a serialized state of this FMU ("  # a blob that is no serialized state (its size follows)
+
+# case: (pythonfmu doctoring, what its refusal says, native doctoring, what its refusal says); None: no native case
 CASES = {
-    "L = -10": (_json_edit(lambda s: {**s, "L": -10.0}), _native_real(0, -10.0), "invalid value of L"),
-    "L = nan": (_json_edit(lambda s: {**s, "L": math.nan}), _native_real(0, math.nan), "invalid value of L"),
-    "u1 a string": (_json_edit(lambda s: {**s, "u1": "a"}), None, "invalid value of u1"),
-    "a key missing": (_json_edit(lambda s: {k: v for k, v in s.items() if k != "x0"}), None,
-                      "not a state of this FMU"),
-    "the pose of 3": (_json_edit(lambda s: {**s, "__model__": [0.0, 1.0, 2.0]}), None, "invalid model state"),
-    "[]": (_payload(b"[]"), _payload(b"[]"), ""),
-    "{}": (_payload(b"{}"), _payload(b"{}"), ""),
-    "null": (_payload(b"null"), _payload(b"null"), ""),
-    "1": (_payload(b"1"), _payload(b"1"), ""),
-    "not JSON": (_payload(b"\xff\x00garbage"), _payload(b"\xff\x00garbage"), "not a serialized state of this FMU"),
-    "the other FMU's state": (lambda blob, other: other, lambda blob, other: other, ""),
+    "L = -10": (_json_edit(lambda s: {**s, "L": -10.0}), "the state holds an invalid value of L",
+                _native_real(0, -10.0), "the state holds an invalid value of L"),
+    "L = nan": (_json_edit(lambda s: {**s, "L": math.nan}), "the state holds an invalid value of L",
+                _native_real(0, math.nan), "the state holds an invalid value of L"),
+    "u1 a string": (_json_edit(lambda s: {**s, "u1": "a"}), "the state holds an invalid value of u1", None, None),
+    "a key missing": (_json_edit(lambda s: {k: v for k, v in s.items() if k != "x0"}), NOT_OURS, None, None),
+    "the pose of 3": (_json_edit(lambda s: {**s, "__model__": [0.0, 1.0, 2.0]}),
+                      "the state holds an invalid model state: the pose must be 4 finite numbers", None, None),
+    "[]": (_payload(b"[]"), NOT_OURS, _payload(b"[]"), NOT_SERIALIZED),
+    "{}": (_payload(b"{}"), NOT_OURS, _payload(b"{}"), NOT_SERIALIZED),
+    "null": (_payload(b"null"), NOT_OURS, _payload(b"null"), NOT_SERIALIZED),
+    "1": (_payload(b"1"), NOT_OURS, _payload(b"1"), NOT_SERIALIZED),
+    "not JSON": (_payload(b"\xff\x00garbage"), NOT_SERIALIZED, _payload(b"\xff\x00garbage"), NOT_SERIALIZED),
+    "the other FMU's state": (lambda blob, other: other, NOT_OURS, lambda blob, other: other, NOT_SERIALIZED),
 }
 
 
-def _refused(fmus, doctor, named):
+def _values(s) -> dict:
+    """Every variable of the instance ``s`` that FMI 2.0 reads by type (Real, Integer, Boolean), by name."""
+    getters = {"Real": s.fmu.getReal, "Integer": s.fmu.getInteger, "Boolean": s.fmu.getBoolean}
+    return {v.name: getters[v.type]([v.valueReference])[0] for v in s.md.modelVariables if v.type in getters}
+
+
+def _refused(fmus, doctor, said):
+    """The doctored blob is refused with fmi2Error, the refusal's message says ``said``, and it is refused whole:
+    every variable reads as before, and the instance steps to the bits of a twin that never saw the blob."""
     plant, controller = _ready(fmus["CarPlant"], "plant"), _ready(fmus["IsmcController"], "controller")
+    twin = _ready(fmus["CarPlant"], "twin")
     try:
+        for s in (plant, twin):  # a step first: the state holds a time and a pose that are not the start's
+            s.fmu.setReal([_vr(s, "u1"), _vr(s, "u2")], [0.7, -0.3])
+            s.fmu.doStep(0.0, 1e-3)
         blob = plant.fmu.serializeFMUstate(plant.fmu.getFMUstate())
         other = controller.fmu.serializeFMUstate(controller.fmu.getFMUstate())
+        before = _values(plant)
         bad = doctor(bytes(blob), bytes(other))
         with pytest.raises(FMICallException) as e:
             plant.fmu.deSerializeFMUstate(bad)
         assert e.value.status == 3, plant.log  # error, never fatal: the instance lives on
         refusal = [line for line in plant.log if "fmi2DeSerializeFMUstate" in line]
-        assert refusal and (named in refusal[-1]), plant.log
-        assert plant.fmu.getReal([_vr(plant, "L")]) == [1.0]  # unchanged
-        plant.fmu.doStep(0.0, 1e-3)  # and usable
+        assert refusal and said in refusal[-1], (said, plant.log)
+        after = _values(plant)
+        assert after.keys() == before.keys() and len(after) > 10
+        assert [k for k in before if not _same(before[k], after[k])] == []  # nothing of it applied
+        for s in (plant, twin):
+            s.fmu.doStep(1e-3, 1e-3)
+        assert [k for k, v in _values(plant).items() if not _same(v, _values(twin)[k])] == []
         plant.fmu.setFMUstate(plant.fmu.deSerializeFMUstate(blob))  # the genuine state still goes through
-        plant.fmu.doStep(0.0, 1e-3)  # from the restored time
+        plant.fmu.doStep(1e-3, 1e-3)  # from the restored time
     finally:
         plant.close()
         controller.close()
+        twin.close()
+
+
+def _same(a, b) -> bool:
+    return a == b or (isinstance(a, float) and math.isnan(a) and isinstance(b, float) and math.isnan(b))
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_a_doctored_state_is_refused_whole_by_the_pythonfmu_flavour(built, case):
-    doctor, _native, named = CASES[case]
-    _refused(built, doctor, named)
+    doctor, said, _native, _native_said = CASES[case]
+    _refused(built, doctor, said)
 
 
-@pytest.mark.parametrize("case", [c for c, (_p, native, _n) in CASES.items() if native is not None])
-def test_the_same_doctored_state_is_refused_by_the_native_flavour(built, case):
-    _python, doctor, named = CASES[case]
-    _refused(built["native"], doctor, "" if named == "not a serialized state of this FMU" else named)
+@pytest.mark.parametrize("case", [c for c, (_p, _s, native, _n) in CASES.items() if native is not None])
+def test_the_same_doctored_state_is_refused_whole_by_the_native_flavour(built, case):
+    _python, _said, doctor, said = CASES[case]
+    _refused(built["native"], doctor, said)
 
 
 # --- the importer's misuses, from a C host, under valgrind ---------------------------------------------------

@@ -143,13 +143,20 @@ def test_a_loop_that_loses_control_stops_with_the_quantity_time_and_value(fmus, 
     assert record["status"] == "failed" and record["failure"]["diverged_at_s"] == e.value.time
 
 
-def test_the_reference_stops_on_the_same_loss_of_control():
+@pytest.mark.parametrize("engine", ["c", "python"])
+def test_the_reference_stops_on_the_same_loss_of_control(fmus, engine):
+    """The same loss of control: the reference (either engine) stops at the co-simulation's sample, on the same
+    quantity with the same value and bound (the same computation: the reason's text, whose numbers are reprs)."""
     from carcosim.core.errors import LossOfControl
     from carcosim.reference import simulate_sampled
 
-    with pytest.raises(LossOfControl) as e:
-        simulate_sampled(apply_overrides(BUILTIN["paper-ismc"].with_settings(stop=4.0), UNSTABLE))
-    assert "max_steering" in str(e.value)
+    sc = apply_overrides(BUILTIN["paper-ismc"].with_settings(stop=4.0), UNSTABLE)
+    with pytest.raises(Diverged) as cosim:
+        run_scenario(sc, fmus["ssp"], None, RunSettings())
+    with pytest.raises(LossOfControl) as ref:
+        simulate_sampled(sc, engine=engine)
+    assert (ref.value.time, ref.value.reason) == (cosim.value.time, cosim.value.reason)
+    assert "|phi|" in ref.value.reason and "max_steering" in ref.value.reason
 
 
 def test_the_cli_says_the_loop_lost_control(built, tmp_path):

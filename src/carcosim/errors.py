@@ -75,14 +75,17 @@ class Diverged(SimulationError):
 
     @classmethod
     def of(cls, e: SimulationError) -> "Diverged | None":
-        """The loss of control behind ``e``, read from its FMU's log, or None."""
+        """The loss of control behind ``e``, read from its FMU's log, or None. Its time is the master's: the
+        communication point of the refused step (``t0 + n h``, as the rows and the reference count it), not the time
+        the FMU wrote, which its own arithmetic (``t + h``, step after step) can put a bit off the clock."""
         for line in reversed(e.log):
             m = cls._PATTERN.search(line)
             if m:
                 try:
-                    return cls(e, float(m.group(1)), m.group(2))
+                    float(m.group(1))
                 except ValueError:
                     return None
+                return cls(e, e.time, m.group(2))
         return None
 
 
