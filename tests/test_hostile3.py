@@ -457,3 +457,70 @@ def test_the_default_experiments_start_is_not_ignored(built, tmp_path, start, st
     done = _cli("run", "--ssp", ssp, "--out", tmp_path / "out", cwd=tmp_path)
     assert done.returncode == 2 and said in done.stderr and "Traceback" not in done.stderr, done.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_two_checks_of_one_folder_do_not_refuse_each_other(a_run, tmp_path):
+    """`check` took the writer's lock, so two checks of one folder refused each other. A check holds the folder as
+    a reader: beside another reader it runs, beside a writer it is refused, and the last reader removes the lock
+    file; a writer beside a reader is refused."""
+    import shutil
+
+    from carcosim.io.lock import LOCK_NAME, output_lock
+
+    folder = tmp_path / "run"
+    shutil.copytree(a_run, folder)
+    with output_lock(folder, shared=True):  # another check, in this process
+        done = _cli("check", folder, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        writer = _cli("plot", folder, cwd=tmp_path)  # writes its figures into the folder: a writer
+        assert writer.returncode == 2 and "is in use by" in writer.stderr, writer.stderr
+        assert (folder / LOCK_NAME).exists()  # still held, by this reader
+    assert not (folder / LOCK_NAME).exists()
+    with output_lock(folder, what="carcosim run paper-ismc"):
+        done = _cli("check", folder, cwd=tmp_path)
+        assert done.returncode == 2 and "is in use by" in done.stderr and "carcosim run" in done.stderr, done.stderr
+    assert sorted(p.name for p in folder.iterdir()) == ["checks.json", "metrics.json", "results.csv", "run.json"]
+
+
+@pytest.mark.parametrize("kind", ["a file", "a dangling link", "under a file"])
+def test_an_output_folder_that_cannot_be_one_is_named(built, tmp_path, kind):
+    """A --out that is a file or a dangling link said only "File exists"."""
+    target = tmp_path / "out"
+    if kind == "a file":
+        target.write_text("mine")
+        said = "out is a file, not a folder"
+    elif kind == "a dangling link":
+        target.symlink_to(tmp_path / "nowhere")
+        said = "is a link to"
+    else:
+        (tmp_path / "file").write_text("mine")
+        target, said = tmp_path / "file" / "out", "cannot make the folder"
+    done = _cli("run", "paper-ismc", "--stop", "0.1", "--ssp", built["ssp"], "--out", target, cwd=tmp_path)
+    assert done.returncode == 2 and said in done.stderr and "File exists" not in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_a_parameter_bound_twice_in_one_parameter_set_is_refused(built, tmp_path):
+    """A parameter bound twice in one .ssv took the last value silently."""
+    ssv = "resources/paper-ismc.plant.ssv"
+    path = tmp_path / "twice.ssp"
+    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(path, "w") as zout:
+        for info in zin.infolist():
+            body = zin.read(info)
+            if info.filename == ssv:
+                text = body.decode()
+                first = text.index("<ssv:Parameter ")
+                end = text.index("</ssv:Parameter>", first) + len("</ssv:Parameter>")
+                body = (text[:end] + text[first:end] + text[end:]).encode()
+            zout.writestr(info, body)
+    done = _cli("run", "--ssp", path, "--out", tmp_path / "out", cwd=tmp_path)
+    assert done.returncode == 2 and "is bound twice in this parameter set" in done.stderr, done.stderr
+
+
+def test_an_fmus_huge_log_line_is_quoted_in_part():
+    """A 1.7 MB line of an FMU's log was quoted whole in the error (and in a sweep's runs.csv)."""
+    from carcosim.errors import MAX_LOG_LINE, SimulationError
+
+    e = SimulationError("plant", "fmi2DoStep", 0.1, "status 3", ["x" * 1_700_000])
+    text = str(e)
+    assert len(text) < MAX_LOG_LINE + 300 and "[... 1700000 characters in all]" in text, len(text)

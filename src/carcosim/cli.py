@@ -267,7 +267,7 @@ def cmd_check(args) -> int:
 
     if not Path(args.dir).is_dir():
         raise ResultError(f"{args.dir}: no such folder")
-    with output_lock(args.dir):  # a folder another command is writing is not checked halfway
+    with output_lock(args.dir, shared=True):  # not while a command writes it; beside other checks
         result = check_dir(args.dir)
     for c in result:
         if c.get("applies", True):

@@ -56,8 +56,16 @@ class SimulationError(CarcosimError):
         if detail:
             msg += f": {detail}"
         if self.log:
-            msg += "\n  FMU log:\n" + "\n".join("    " + line for line in self.log[-20:])
+            msg += "\n  FMU log:\n" + "\n".join("    " + log_line(line) for line in self.log[-20:])
         super().__init__(msg)
+
+
+MAX_LOG_LINE = 500  # characters of an FMU's log line quoted in a message (one of 1.7 MB was quoted whole)
+
+
+def log_line(line: str) -> str:
+    """An FMU's log line as a message quotes it: at most :data:`MAX_LOG_LINE` characters, saying how long it was."""
+    return line if len(line) <= MAX_LOG_LINE else f"{line[:MAX_LOG_LINE]} [... {len(line)} characters in all]"
 
 
 class Diverged(SimulationError):

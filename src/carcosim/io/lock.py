@@ -22,7 +22,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from ..errors import FolderBusy
+from ..errors import FolderBusy, ResultError
 
 __all__ = ["output_lock", "LOCK_NAME"]
 
@@ -66,8 +66,11 @@ def _remove_leftovers(folder: Path) -> None:
 
 
 @contextlib.contextmanager
-def output_lock(folder, what: str | None = None) -> Iterator[Path]:
-    """Hold ``folder`` (created if missing) for one writer, this process, while the ``with`` block runs.
+def output_lock(folder, what: str | None = None, shared: bool = False) -> Iterator[Path]:
+    """Hold ``folder`` (created if missing) for one writer, this process, while the ``with`` block runs; with
+    ``shared``, for one of any number of readers (``carcosim check``: two checks of one folder refused each other),
+    which no writer can hold at the same time. A folder nobody may write (a read-only result) is read without a
+    lock: nobody can be writing it either.
 
     Parameters
     ----------
@@ -75,6 +78,8 @@ def output_lock(folder, what: str | None = None) -> Iterator[Path]:
         The output folder.
     what : str, optional
         The command, for the holder's record (default: this process's command line).
+    shared : bool, optional
+        A reader's hold.
 
     Returns
     -------
@@ -84,11 +89,20 @@ def output_lock(folder, what: str | None = None) -> Iterator[Path]:
     Raises
     ------
     FolderBusy
-        Another process holds it.
+        Another process holds it (a writer, or readers while this one would write).
+    ResultError
+        ``folder`` is a file, a dangling link, or cannot be made.
     """
     folder = Path(folder)
     created = not folder.exists()
-    folder.mkdir(parents=True, exist_ok=True)
+    if created and folder.is_symlink():
+        raise ResultError(f"{folder} is a link to {os.readlink(folder)!r}, which does not exist: not a folder")
+    if not created and not folder.is_dir():
+        raise ResultError(f"{folder} is a file, not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ResultError(f"cannot make the folder {folder}: {e.strerror or type(e).__name__}") from None
     key = os.path.realpath(folder)
     if key in _HELD:
         _HELD[key] += 1
@@ -99,19 +113,28 @@ def output_lock(folder, what: str | None = None) -> Iterator[Path]:
         return
     path = folder / LOCK_NAME
     try:
-        fd = _acquire(path, folder)
         try:
-            command = what or " ".join(["carcosim", *sys.argv[1:]])[:200]
-            record = f"pid {os.getpid()}: {command} (since {time.strftime('%Y-%m-%d %H:%M:%S')})\n".encode()
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, record, 0)
-            _remove_leftovers(folder)
+            fd = _acquire(path, folder, shared)
+        except PermissionError:
+            if shared and not os.access(folder, os.W_OK):  # read-only: no writer either
+                yield folder
+                return
+            raise
+        try:
+            if not shared:
+                command = what or " ".join(["carcosim", *sys.argv[1:]])[:200]
+                record = f"pid {os.getpid()}: {command} (since {time.strftime('%Y-%m-%d %H:%M:%S')})\n".encode()
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, record, 0)
+                _remove_leftovers(folder)
             _HELD[key] = 1
             try:
                 yield folder
             finally:
                 del _HELD[key]
-                path.unlink(missing_ok=True)  # while still held: whoever opens the name next makes a new lock file
+                if not shared or _last_reader(fd):
+                    # while still held: whoever opens the name next makes a new lock file
+                    path.unlink(missing_ok=True)
         finally:
             os.close(fd)  # releases the lock
     finally:
@@ -122,16 +145,31 @@ def output_lock(folder, what: str | None = None) -> Iterator[Path]:
                 pass
 
 
-def _acquire(path: Path, folder: Path) -> int:
-    """The descriptor of ``path``, exclusively locked, and still the file at that name (a holder that removed it
-    while this process waited for it would otherwise leave two holders)."""
+def _last_reader(fd: int) -> bool:
+    """Whether this reader holds the folder alone (its hold made exclusive, without waiting): then it removes the
+    lock file as a writer does; else the last reader will."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
+def _acquire(path: Path, folder: Path, shared: bool = False) -> int:
+    """The descriptor of ``path``, locked (exclusively, or ``shared``), and still the file at that name (a holder
+    that removed it while this process waited for it would otherwise leave two holders)."""
+    tries = 0
     while True:
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = _holder(fd)
             os.close(fd)
+            tries += 1
+            if shared and not holder.startswith("pid ") and tries < 50:
+                time.sleep(0.005)  # a reader's record is empty: the last reader removing the file; once more
+                continue
             raise FolderBusy(f"{folder} is in use by {holder}: one command writes into a folder at a time; "
                              "wait for it to finish or choose another --out") from None
         except BaseException:

@@ -15,7 +15,7 @@ from lxml import etree
 from ..interrupts import HeldInterrupt
 from ..io.archives import MAX_XML_BYTES, copy_member, open_archive, read_member
 from ..io.atomic import file_identity
-from ..io.bounded import read_bounded
+from ..io.bounded import excerpt, read_bounded
 from ..core.params import InvalidParameter, check_parameter
 from ..errors import SspError
 from ..fmu import FMUS
@@ -81,6 +81,8 @@ def _ssv_values(root, origin: str) -> dict:
         name = p.get("name")
         if not name or len(p) == 0:
             raise SspError(f"{origin}: a parameter without a name or a value")
+        if name in values:  # which one counts would be up to the reader: the last, silently, before
+            raise SspError(f"{origin}: parameter {excerpt(name)} is bound twice in this parameter set")
         v = p[0]
         values[name] = _ssv_value(v.tag.split("}")[-1], v.get("value"), name, origin)
     return values

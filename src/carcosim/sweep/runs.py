@@ -14,7 +14,7 @@ from pathlib import Path
 from ..analysis import CHECK_NAMES, METRIC_NAMES, checks, metrics
 from ..cosim import kernel as _kernel
 from ..cosim import run_scenario
-from ..errors import CarcosimError, Diverged
+from ..errors import CarcosimError, Diverged, log_line
 from ..reference import ReferenceThread
 from ..scenarios import apply_overrides, split_name
 from .sampling import Run
@@ -98,8 +98,8 @@ def run_one(run: Run, base, settings, ssp_path, ssp_bytes=None, overlap: bool = 
     except CarcosimError as e:
         error = str(e).splitlines()[0]
         log = getattr(e, "log", None)
-        if log:  # the FMU's own last word says why (a refused step, a loss of control)
-            error += f" | {log[-1]}"
+        if log:  # the FMU's own last word says why (a refused step, a loss of control), at most MAX_LOG_LINE long
+            error += f" | {log_line(log[-1])}"
         row.update(status="diverged" if isinstance(e, Diverged) else "failed", error=error)
     except Exception as e:  # noqa: BLE001 - a sweep records every failure instead of dying on it
         row.update(status="failed", error=f"{type(e).__name__}: {e}".splitlines()[0])
