@@ -231,8 +231,11 @@ def test_a_sweep_on_a_real_scheduler_still_runs(built, tmp_path):
     distributed = pytest.importorskip("distributed")
     (tmp_path / "spec.toml").write_text(SPEC)
     out = tmp_path / "out"
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
-                                  dashboard_address=None) as c:
+    import dask
+
+    with dask.config.set({"temporary-directory": str(tmp_path / "dask")}), \
+            distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                                     dashboard_address=None) as c:  # (its scratch space in tmp_path)
         done = _cli("sweep", tmp_path / "spec.toml", "--ssp", built["ssp"], "--out", out, "--scheduler",
                     c.scheduler_address, cwd=tmp_path, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -125,14 +125,14 @@ def _vm_size() -> int:
 
 
 CAP_SYS_RESOURCE = 24  # linux/capability.h: what lets a process raise its hard limits
-_PR_CAPBSET_DROP = 24  # linux/prctl.h
 
 
 def _no_raising_limits() -> None:
     """Lose the power to raise a hard limit again: a process without CAP_SYS_RESOURCE cannot raise one, but one run
     as root has it, and an FMU could then lift the memory limit (``--memory 256`` let one take 700 MiB). Dropped
-    from the effective, permitted and inheritable sets and the bounding set (capset, prctl); best effort where the
-    calls are refused or absent (not Linux)."""
+    from the effective, permitted and inheritable sets (capset); best effort where the call is refused or absent
+    (not Linux). A limit on accidents, not a sandbox: code run as root that executes another program as root gets
+    its capabilities back."""
     if not hasattr(os, "geteuid") or os.geteuid() != 0:
         return
     import ctypes
@@ -153,7 +153,6 @@ def _no_raising_limits() -> None:
         data[0].permitted &= keep
         data[0].inheritable &= keep
         libc.capset(ctypes.byref(header), data)
-        libc.prctl(_PR_CAPBSET_DROP, CAP_SYS_RESOURCE, 0, 0, 0)
     except (OSError, AttributeError):
         pass
 
