@@ -89,13 +89,21 @@ def floors() -> list[str]:
     return pins
 
 
-def _answers(python: str, minor: str) -> bool:
+def _base(python: str, minor: str) -> str | None:
+    """The base interpreter behind ``python`` (itself, or the one a virtual environment was made from) if it is
+    Python ``minor`` and can make a venv; else None. CI's environments are made from a base interpreter, never from
+    another environment's."""
+    code = ("import sys, venv, ensurepip; print('%d.%d' % sys.version_info[:2]); "
+            "print(getattr(sys, '_base_executable', sys.executable))")
     try:
-        out = subprocess.run([python, "-c", "import sys, venv, ensurepip; print('%d.%d' % sys.version_info[:2])"],
-                             capture_output=True, text=True, timeout=60)
+        out = subprocess.run([python, "-c", code], capture_output=True, text=True, timeout=60)
     except (OSError, subprocess.TimeoutExpired):
-        return False
-    return out.returncode == 0 and out.stdout.strip() == minor
+        return None
+    lines = out.stdout.split("\n")
+    if out.returncode != 0 or len(lines) < 2 or lines[0].strip() != minor:
+        return None
+    base = lines[1].strip()
+    return base if base and os.access(base, os.X_OK) else python
 
 
 def find_python(minor: str) -> str | None:
@@ -109,8 +117,9 @@ def find_python(minor: str) -> str | None:
         candidates += [str(p / "bin" / f"python{minor}") for p in patches]
     candidates += [f"/usr/bin/python{minor}", f"/usr/local/bin/python{minor}"]
     for c in candidates:
-        if c and os.access(c, os.X_OK) and _answers(c, minor):
-            return c
+        base = _base(c, minor) if c and os.access(c, os.X_OK) else None
+        if base:
+            return base
     return None
 
 

@@ -325,7 +325,7 @@ def _exited_from_c(status: int) -> None:
     try:
         called = f"exit({status})" if status >= 0 else "exit()"
         reason = f"the process was ended by {called} from C code inside the command (an FMU's library, most likely)"
-        for fn in reversed(_state.abandon):
+        for fn in list(reversed(_state.abandon)):  # (a handler may end its own block: a copy)
             try:
                 fn(reason)
             except Exception:  # noqa: BLE001 - the next handler and the exit go on

@@ -116,10 +116,12 @@ def output_lock(folder, what: str | None = None, shared: bool = False) -> Iterat
         try:
             fd = _acquire(path, folder, shared)
         except PermissionError:
-            if shared and not os.access(folder, os.W_OK):  # read-only: no writer either
-                yield folder
-                return
-            raise
+            if not (shared and not os.access(folder, os.W_OK)):
+                raise
+            fd = -1  # read-only: no writer either, so no lock is needed (nor can one be made)
+        if fd < 0:
+            yield folder
+            return
         try:
             if not shared:
                 command = what or " ".join(["carcosim", *sys.argv[1:]])[:200]
