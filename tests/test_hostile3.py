@@ -135,16 +135,8 @@ def test_a_system_the_master_refuses_is_refused_before_the_first_run(built, tmp_
     `study` reported 94 losses of control and `sweep` a table of failed runs, both exit 0. Both refuse it now, as
     `run` does, exit 2, before any run and without a folder."""
     x_to_x = '<ssd:Connection startElement="plant" startConnector="x" endElement="controller" endConnector="x"/>'
-    ssp = tmp_path / "transformed.ssp"
-    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(ssp, "w") as zout:
-        for info in zin.infolist():
-            body = zin.read(info)
-            if info.filename == "SystemStructure.ssd":
-                text = body.decode()
-                assert x_to_x in text
-                body = text.replace(x_to_x, x_to_x[:-2] + '><ssc:LinearTransformation factor="1000" offset="0"/>'
-                                    '</ssd:Connection>').encode()
-            zout.writestr(info, body)
+    ssp = _ssd_edited(built, tmp_path, lambda t: t.replace(
+        x_to_x, x_to_x[:-2] + '><ssc:LinearTransformation factor="1000" offset="0"/></ssd:Connection>'))
     (tmp_path / "spec.toml").write_text(SPEC)
     out = tmp_path / "out"
     args = ["study"] if command == "study" else ["sweep", tmp_path / "spec.toml"]
