@@ -519,3 +519,57 @@ def test_an_fmus_huge_log_line_is_quoted_in_part():
     e = SimulationError("plant", "fmi2DoStep", 0.1, "status 3", ["x" * 1_700_000])
     text = str(e)
     assert len(text) < MAX_LOG_LINE + 300 and "[... 1700000 characters in all]" in text, len(text)
+
+
+def test_what_a_killed_command_left_in_tmpdir_goes_with_the_next_and_a_living_ones_stays(built, tmp_path):
+    """A SIGKILLed command's temporary folders (its extracted FMUs, its system's work folder) stayed in TMPDIR for
+    good. The next command to make a folder there removes them (their lease is no living process's lock), and not
+    those of a command still running beside it."""
+    import signal
+    import time
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    env = {**os.environ, "TMPDIR": str(scratch)}
+
+    def start(out, stop="20"):
+        return subprocess.Popen(CLI + ["run", "paper-ismc", "--stop", stop, "--ssp", str(built["ssp"]), "--out",
+                                       str(tmp_path / out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                env=env, text=True)
+
+    def folders_of(lease):
+        return {p.name for p in scratch.iterdir() if p.is_dir() and f"-{lease}-" in p.name}
+
+    def wait_for_fmus(proc, known=()):
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            leases = {p.name.split("-")[-1] for p in scratch.glob("carcosim-lease-*")}
+            fmus = {p.name.split("-")[2] for p in scratch.glob("carcosim-fmu-*")}
+            if (leases & fmus) - set(known):
+                return (leases & fmus) - set(known)
+            time.sleep(0.01)
+        raise AssertionError("the run extracted no FMU")
+
+    killed = start("killed")
+    [dead] = wait_for_fmus(killed)
+    killed.send_signal(signal.SIGKILL)
+    killed.wait()
+    assert folders_of(dead), "nothing left behind by the kill: nothing to test"
+    spec = tmp_path / "long.toml"  # a sweep that runs for a minute or more: alive while the check runs
+    spec.write_text('name = "long"\nbase = "paper-ismc"\nsamples = 400\n[vary]\n'
+                    '"plant.L" = { uniform = [0.9, 1.1] }\n')
+    alive = subprocess.Popen(CLI + ["sweep", str(spec), "--ssp", str(built["ssp"]), "--out", str(tmp_path / "sw"),
+                                    "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env,
+                             text=True)
+    try:
+        [live_id] = wait_for_fmus(alive, known=[dead])
+        while_alive = folders_of(live_id)
+        check = _cli("validate", built["CarPlant"], cwd=tmp_path, env=env)  # takes a lease: cleans up
+        assert check.returncode == 0, check.stderr
+        assert alive.poll() is None, "the sweep ended before the check: nothing shown of a living command"
+        assert while_alive <= folders_of(live_id)  # the living command's folders, all there
+        assert not folders_of(dead) and not (scratch / f"carcosim-lease-{dead}").exists()  # the killed one's gone
+    finally:
+        alive.send_signal(signal.SIGTERM)  # it stops, cleaning up after itself
+        assert alive.wait(timeout=120) == 143, alive.stderr.read()[-2000:]
+    assert list(scratch.iterdir()) == []  # and each took its own with it

@@ -21,6 +21,7 @@ from ..errors import OverrideError, SimulationError, SspError
 from ..interrupts import HeldInterrupt, arm_exit_guard
 from ..fmu import binary_path, guard_pythonfmu_exit
 from ..fmu.library import platform_folder
+from ..io.tempdirs import temp_prefix
 from .kernel import GET, SET, STEP
 from .kernel import load as load_kernel  # (the module's name is taken by a local)
 
@@ -66,7 +67,7 @@ def _extracted(fmu_path, name: str):
         # a private folder, removed at exit (registered as it is made); the archive is checked member by member and
         # streamed with limits, and what running the FMU cannot need stays in it (_unused)
         with HeldInterrupt():
-            folder = _EXTRACTED[key] = tempfile.mkdtemp(prefix="carcosim-fmu-")
+            folder = _EXTRACTED[key] = tempfile.mkdtemp(prefix=temp_prefix("fmu"))
         extract_archive(fmu_path, folder, "an FMU", leave_out=_unused)
     md = _DESCRIPTIONS.get(key)
     if md is None:

@@ -16,6 +16,7 @@ from xml.etree import ElementTree as ET
 from .. import __version__
 from ..errors import CarcosimError
 from ..io.archives import write_zip
+from ..io.tempdirs import temp_prefix
 from .runtime import PythonRuntime, binary_requirements, compile_python_runtime
 from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, fmi_text, stage_sources
 
@@ -157,7 +158,7 @@ def _bytecode(entries: dict) -> dict:
     tracebacks naming ``resources/...``, not the build's temporary folder: the same sources give the same bytes.
     """
     sources = {n: data for n, data in entries.items() if n.startswith("resources/") and n.endswith(".py")}
-    with tempfile.TemporaryDirectory(prefix="carcosim-bytecode-") as tmp:
+    with tempfile.TemporaryDirectory(prefix=temp_prefix("bytecode")) as tmp:
         root = Path(tmp) / "resources"
         for name, data in sources.items():
             path = Path(tmp, *name.split("/"))
@@ -242,7 +243,7 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     dest = out_dir / f"{spec.model}.fmu"
     python = PythonRuntime.current()
-    with tempfile.TemporaryDirectory(prefix="carcosim-build-") as tmp:
+    with tempfile.TemporaryDirectory(prefix=temp_prefix("build")) as tmp:
         stage = Path(tmp) / "stage"
         script = stage_sources(spec, stage)
         built_dir = Path(tmp) / "out"

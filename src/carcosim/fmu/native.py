@@ -23,6 +23,7 @@ from xml.etree import ElementTree as ET
 
 from .. import __version__
 from ..errors import CarcosimError
+from ..io.tempdirs import temp_prefix
 from .cparams import params_header, params_of_source
 from . import FMI3_FOLDER, NATIVE_FOLDER
 from .build import GUID_PLACEHOLDER, fmu_guid, readme_html, write_fmu_archive
@@ -198,7 +199,7 @@ def _compile(sources: dict, dest: Path, what: str, cc: str, flags: list, librari
     builds are reproducible) into ``dest``; any diagnostic is an error naming ``what``. The FMI 3.0 sources
     (those with ``fmi3_native.c``) compile :data:`SOURCE_FILES_FMI3` against the FMI 3.0 headers as well."""
     files = SOURCE_FILES_FMI3 if "fmi3_native.c" in sources else SOURCE_FILES
-    with tempfile.TemporaryDirectory(prefix="carcosim-native-") as tmp:
+    with tempfile.TemporaryDirectory(prefix=temp_prefix("native")) as tmp:
         for name, text in sources.items():
             (Path(tmp) / name).write_text(text, encoding="utf-8")
         out = Path(tmp) / Path(dest).name
@@ -358,7 +359,7 @@ def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
     entries["sources/guid.h"] = sources["guid.h"].encode("utf-8")
     mingw = mingw_compiler()
     windows = None
-    with tempfile.TemporaryDirectory(prefix="carcosim-native-") as tmp:
+    with tempfile.TemporaryDirectory(prefix=temp_prefix("native")) as tmp:
         binary = compile_native(sources, Path(tmp) / f"{spec.model}.so", spec.model)
         entries[f"binaries/linux64/{spec.model}.so"] = binary.read_bytes()
         req = binary_requirements(binary)
@@ -582,7 +583,7 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
     sources["guid.h"] = guid_header(guid, spec.model)
     entries["sources/guid.h"] = sources["guid.h"].encode("utf-8")
     binaries = {}
-    with tempfile.TemporaryDirectory(prefix="carcosim-native-") as tmp:
+    with tempfile.TemporaryDirectory(prefix=temp_prefix("native")) as tmp:
         lib = compile_native(sources, Path(tmp) / f"{spec.model}.so", spec.model)
         req = binary_requirements(lib)
         entries[f"binaries/x86_64-linux/{spec.model}.so"] = lib.read_bytes()

@@ -30,6 +30,7 @@ from .._private import fmpy_model_view, without_comments
 from ..errors import SspError
 from ..interrupts import HeldInterrupt
 from ..io.archives import extract_archive, open_archive, read_member
+from ..io.tempdirs import temp_prefix
 from .isolation import DEFAULT_MEMORY, DEFAULT_TIMEOUT, Outcome, run_isolated
 from .library import identifier_problem, platform_folder
 
@@ -311,7 +312,7 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
                     "carcosim does not have: static checks only")
     if not options.smoke or not runnable:
         return out
-    work = Path(tempfile.mkdtemp(prefix="carcosim-validate-"))  # private; the FMU and the children's logs
+    work = Path(tempfile.mkdtemp(prefix=temp_prefix("validate")))  # private; the FMU and the children's logs
     try:
         unzipdir = work / "fmu"
         unzipdir.mkdir(mode=0o700)

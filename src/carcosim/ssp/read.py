@@ -19,6 +19,7 @@ from ..io.bounded import excerpt, read_bounded
 from ..core.params import InvalidParameter, check_parameter
 from ..errors import SspError
 from ..fmu import FMUS
+from ..io.tempdirs import temp_prefix
 from .write import NS
 
 __all__ = ["read_ssv", "read_system", "check_system", "require_applied", "require_carcosim_system", "System",
@@ -198,7 +199,7 @@ def read_system(ssp_path) -> System:
         if top.find("ssd:ParameterBindings/ssd:ParameterBinding", NS) is not None:
             unapplied.append(f"{ssp_path}: the system's own parameter bindings")
         with HeldInterrupt():  # made and its clean-up registered in one piece
-            workdir = tempfile.TemporaryDirectory(prefix="carcosim-ssp-")
+            workdir = tempfile.TemporaryDirectory(prefix=temp_prefix("ssp"))
         components = []
         unsupported = []
         units: dict = {}  # (component, connector) -> the unit its SystemStructure.ssd declares

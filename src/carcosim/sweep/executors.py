@@ -17,6 +17,7 @@ from .._private import kill_pool_workers, release_scheduler_workdir
 from ..errors import SweepError, WorkerDied
 from ..interrupts import HeldInterrupt, multiprocessing_parent, set_up_child, starting_children
 from ..io.bounded import excerpt
+from ..io.tempdirs import temp_prefix
 from .runs import run_one
 
 
@@ -40,7 +41,7 @@ def _local_results(todo, args, workers):
     # spawn: a worker starts clean (no FMU, thread or lock inherited from the parent)
     scratch, pool, finished = None, None, False
     try:
-        scratch = tempfile.mkdtemp(prefix="carcosim-workers-")  # the workers' temporary files, removed at the end
+        scratch = tempfile.mkdtemp(prefix=temp_prefix("workers"))  # the workers' temporary files, removed at the end
         # (the pool's queues start multiprocessing's resource tracker, whose launch unblocks SIGINT and SIGTERM:
         # before the block below)
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
@@ -190,7 +191,7 @@ def _dask_results(todo, args, workers, scheduler):
             resource_tracker.ensure_running()  # its launch unblocks SIGINT and SIGTERM: before the block below
             # the workers start with the signals blocked, until dask_worker.dask_setup has set their handlers; a
             # signal meanwhile is delivered here once the cluster exists (so that it is closed below)
-            scratch = tempfile.mkdtemp(prefix="carcosim-dask-")  # the workers' files: private, removed at the end
+            scratch = tempfile.mkdtemp(prefix=temp_prefix("dask"))  # the workers' files: private, removed at the end
             with starting_children():
                 # (two workspaces: a starting worker purges what it takes for leftovers in its own)
                 # no dashboard; the scheduler's own HTTP server (health, metrics) on a free port of the loopback:

@@ -17,6 +17,7 @@ from ..cosim import run_scenario
 from ..errors import CarcosimError, Diverged, log_line
 from ..reference import ReferenceThread
 from ..scenarios import apply_overrides, split_name
+from ..io.tempdirs import temp_prefix
 from .sampling import Run
 from .spec import FIXED_COLUMNS, SweepSpec
 
@@ -33,7 +34,7 @@ def _ssp_file(ssp_path, ssp_bytes):
     digest = hashlib.sha256(ssp_bytes).hexdigest()
     cached = _SHIPPED.get(digest)
     if cached is None or not cached.is_file():
-        folder = Path(tempfile.mkdtemp(prefix="carcosim-ssp-"))
+        folder = Path(tempfile.mkdtemp(prefix=temp_prefix("ssp")))
         atexit.register(shutil.rmtree, folder, True)
         cached = folder / "shipped.ssp"
         fd = os.open(cached, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
