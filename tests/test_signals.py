@@ -229,7 +229,7 @@ def test_a_killed_worker_or_parent_leaves_no_process_and_the_sweep_resumes(built
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec), "--ssp", str(built["ssp"]), "--out", str(out),
            "--workers", "2", "--quiet"]
-    scratch = tmp_path / "tmp"  # what a SIGKILL cannot let the sweep remove stays in the test's own folder
+    scratch = tmp_path / "tmp"  # what a SIGKILL cannot let the sweep remove: in the test's own folder
     scratch.mkdir()
     env = dict(os.environ, TMPDIR=str(scratch))
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
@@ -247,7 +247,8 @@ def test_a_killed_worker_or_parent_leaves_no_process_and_the_sweep_resumes(built
     left = sorted(scratch.iterdir())
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert sorted(scratch.iterdir()) == left  # the completed sweep removed every temporary file of its own
+    # the completed sweep removed its own temporary files, and what the killed process left (io/tempdirs.py)
+    assert sorted(scratch.iterdir()) == [], left
     rows = read_rows(out)
     assert sorted(r["run"] for r in rows) == sorted({r["run"] for r in rows}) and len(rows) == 12
     assert all(r["status"] == "ok" for r in rows)

@@ -165,7 +165,7 @@ def test_killed_sweep_restarted_completes_every_run_exactly_once(built, tmp_path
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "carcosim.cli", "sweep", str(spec_path), "--ssp", str(built["ssp"]),
            "--out", str(out), "--workers", "2", "--quiet"]
-    scratch = tmp_path / "tmp"  # what a SIGKILL cannot let the sweep remove stays in the test's own folder
+    scratch = tmp_path / "tmp"  # what a SIGKILL cannot let the sweep remove: in the test's own folder
     scratch.mkdir()
     env = dict(os.environ, TMPDIR=str(scratch))
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True, env=env)
@@ -183,9 +183,11 @@ def test_killed_sweep_restarted_completes_every_run_exactly_once(built, tmp_path
     with open(runs_csv, "a", encoding="utf-8") as f:  # what a kill in the middle of a write would leave
         f.write("0007-ismc,7,ismc,ok,,0.5,1.0")
     left = sorted(scratch.iterdir())
+    assert left, "the kill left nothing in TMPDIR: nothing of the clean-up is shown"
     done = subprocess.run(cmd, capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr
-    assert sorted(scratch.iterdir()) == left  # the completed sweep removed every temporary file of its own
+    # the completed sweep removed its own temporary files, and what the killed process left (io/tempdirs.py)
+    assert sorted(scratch.iterdir()) == [], left
     assert f"{len(before)} already done" in done.stdout
     after = read_rows(out)
     counts = Counter(r["run"] for r in after)
