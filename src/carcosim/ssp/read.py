@@ -23,8 +23,7 @@ from ..io.tempdirs import temp_prefix
 from .write import NS
 
 __all__ = ["read_ssv", "read_system", "check_system", "require_applied", "require_carcosim_system", "System",
-           "Component",
-           "COMPONENT_NAME"]
+           "Component", "COMPONENT_NAME"]
 
 COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
