@@ -95,3 +95,19 @@ def test_a_warning_that_carcosims_code_raises_fails_the_test_that_meets_it():
                                module="carcosim.fmu.native")
     with pytest.warns(DeprecationWarning, match="next release"):
         warnings.warn_explicit("gone in the next release", DeprecationWarning, "other.py", 1, module="other")
+
+
+def test_ci_finds_base_interpreters_and_says_when_a_python_is_missing():
+    """The Pythons CI runs are base interpreters (an environment made from another environment's python would
+    carry it along), found on PATH, in pyenv or /usr/bin; a minor version the machine lacks is None, which
+    .ci/run reports as NOT RUN."""
+    import subprocess
+    import sys
+
+    minor = f"{sys.version_info.major}.{sys.version_info.minor}"
+    found = pins.find_python(minor)  # this test runs in a virtual environment: the base behind it is found
+    assert found is not None
+    code = "import sys; print(sys.prefix == sys.base_prefix, '%d.%d' % sys.version_info[:2])"
+    out = subprocess.run([found, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["True", minor]
+    assert pins.find_python("3.99") is None
