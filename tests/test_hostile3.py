@@ -10,6 +10,8 @@ import zipfile
 
 import pytest
 
+from test_hostile import _edit_ssp
+
 CLI = [sys.executable, "-m", "carcosim.cli"]
 EXIT_AT = 0.0105  # s: the plant's do_step calls C's exit(0) from its second step on
 
@@ -43,12 +45,8 @@ def _plant_that(fmu: bytes, code: str) -> bytes:
 
 
 def _system_whose_plant(built, folder, code):
-    path = folder / "edited.ssp"
-    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zout:
-        for info in zin.infolist():
-            body = zin.read(info)
-            zout.writestr(info, _plant_that(body, code) if info.filename == "resources/CarPlant.fmu" else body)
-    return path
+    return _edit_ssp(built["ssp"], folder / "edited.ssp",
+                     replace={"resources/CarPlant.fmu": lambda fmu: _plant_that(fmu, code)})
 
 
 @pytest.fixture(scope="module")
@@ -393,17 +391,12 @@ def test_grid_points_are_decoded_not_listed_for_every_realization(tmp_path):
 
 # --- SSP: what the master does not do is refused, as validate judges it -------------------------------------------
 
-def _ssd_edited(built, tmp_path, edit) -> str:
-    path = tmp_path / "edited.ssp"
-    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(path, "w") as zout:
-        for info in zin.infolist():
-            body = zin.read(info)
-            if info.filename == "SystemStructure.ssd":
-                text = body.decode()
-                body = edit(text).encode()
-                assert body.decode() != text, "the edit took"
-            zout.writestr(info, body)
-    return path
+def _ssd_edited(built, tmp_path, edit):
+    def checked(text):
+        edited = edit(text)
+        assert edited != text, "the edit took"
+        return edited
+    return _edit_ssp(built["ssp"], tmp_path / "edited.ssp", ssd=checked)
 
 
 _CONTROLLER_X = '<ssd:Connector name="x" kind="input"><ssc:Real unit="m"/></ssd:Connector>'
@@ -497,17 +490,13 @@ def test_an_output_folder_that_cannot_be_one_is_named(built, tmp_path, kind):
 
 def test_a_parameter_bound_twice_in_one_parameter_set_is_refused(built, tmp_path):
     """A parameter bound twice in one .ssv took the last value silently."""
-    ssv = "resources/paper-ismc.plant.ssv"
-    path = tmp_path / "twice.ssp"
-    with zipfile.ZipFile(built["ssp"]) as zin, zipfile.ZipFile(path, "w") as zout:
-        for info in zin.infolist():
-            body = zin.read(info)
-            if info.filename == ssv:
-                text = body.decode()
-                first = text.index("<ssv:Parameter ")
-                end = text.index("</ssv:Parameter>", first) + len("</ssv:Parameter>")
-                body = (text[:end] + text[first:end] + text[end:]).encode()
-            zout.writestr(info, body)
+    def twice(data: bytes) -> bytes:  # its first parameter bound a second time
+        text = data.decode()
+        first = text.index("<ssv:Parameter ")
+        end = text.index("</ssv:Parameter>", first) + len("</ssv:Parameter>")
+        return (text[:end] + text[first:end] + text[end:]).encode()
+
+    path = _edit_ssp(built["ssp"], tmp_path / "twice.ssp", replace={"resources/paper-ismc.plant.ssv": twice})
     done = _cli("run", "--ssp", path, "--out", tmp_path / "out", cwd=tmp_path)
     assert done.returncode == 2 and "is bound twice in this parameter set" in done.stderr, done.stderr
 

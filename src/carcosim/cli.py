@@ -228,13 +228,12 @@ def cmd_run(args) -> int:
     from .io.results import failed_if_interrupted
     from .reference import BackgroundReference
 
-    from .ssp import read_system, require_applied, require_carcosim_system
+    from .ssp import read_system, require_runnable
 
     # read once, and refused before the folder is made: a foreign system, or one with what the master does not apply
     system = read_system(ssp)
     try:
-        require_carcosim_system(system, ssp)
-        require_applied(system)
+        require_runnable(system, ssp)
         # the check agrees_with_reference needs the monolithic reference: in C on a thread of its own while the FMUs
         # step (in Python in a second process meanwhile when the C kernel is not built)
         with output_lock(out), failed_if_interrupted(out), \

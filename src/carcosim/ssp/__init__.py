@@ -11,9 +11,9 @@ archive limits, validated against the SSP 1.0 schemas as fmpy's ``read_ssd`` val
 """
 
 from .read import (Component, System, check_system, read_ssv, read_system, require_applied,
-                   require_carcosim_system)
+                   require_carcosim_system, require_runnable)
 from .write import COMPONENTS, CONNECTIONS, NS, SYSTEM_NAME, source_files, ssd_text, ssv_name, ssv_text, write_ssp
 
 __all__ = ["SYSTEM_NAME", "COMPONENTS", "CONNECTIONS", "NS", "ssd_text", "ssv_text", "ssv_name", "source_files",
            "write_ssp", "read_ssv", "read_system", "check_system", "require_applied", "require_carcosim_system",
-           "System", "Component"]
+           "require_runnable", "System", "Component"]

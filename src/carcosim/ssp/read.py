@@ -22,8 +22,8 @@ from ..fmu import FMUS
 from ..io.tempdirs import temp_prefix
 from .write import NS
 
-__all__ = ["read_ssv", "read_system", "check_system", "require_applied", "require_carcosim_system", "System",
-           "Component", "COMPONENT_NAME"]
+__all__ = ["read_ssv", "read_system", "check_system", "require_applied", "require_carcosim_system",
+           "require_runnable", "System", "Component", "COMPONENT_NAME"]
 
 COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
@@ -431,6 +431,13 @@ def require_applied(system: System) -> None:
                        "('carcosim validate' lists what it does not apply)")
 
 
+def require_runnable(system: System, ssp_path) -> None:
+    """Refuse a system the commands that run the paper's loop cannot run: not carcosim's
+    (:func:`require_carcosim_system`), or with what the master does not apply (:func:`require_applied`)."""
+    require_carcosim_system(system, ssp_path)
+    require_applied(system)
+
+
 def require_carcosim_system(system: System, ssp_path) -> None:
     """Refuse a system that is not carcosim's (its components must be ``plant`` and ``controller``): a foreign
     .ssp is valid input to ``carcosim validate``, not to the commands that run the paper's loop.
@@ -483,8 +490,7 @@ def check_system(ssp_path) -> None:
     with HeldInterrupt():  # a short read: a signal waits until its folder is gone again
         system = read_system(ssp_path)
         try:
-            require_carcosim_system(system, ssp_path)
-            require_applied(system)
+            require_runnable(system, ssp_path)
         finally:
             system.close()
     if identity is not None and identity == _identity(ssp_path):  # unchanged while it was read
