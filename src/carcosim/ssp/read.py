@@ -433,7 +433,20 @@ def require_applied(system: System) -> None:
 
 def require_runnable(system: System, ssp_path) -> None:
     """Refuse a system the commands that run the paper's loop cannot run: not carcosim's
-    (:func:`require_carcosim_system`), or with what the master does not apply (:func:`require_applied`)."""
+    (:func:`require_carcosim_system`), or with what the master does not apply (:func:`require_applied`).
+
+    Parameters
+    ----------
+    system : System
+        The system read.
+    ssp_path : path
+        Its .ssp, for messages.
+
+    Raises
+    ------
+    SspError
+        As those two do.
+    """
     require_carcosim_system(system, ssp_path)
     require_applied(system)
 
