@@ -41,9 +41,17 @@ def test_the_wheel_builds_validates_and_runs_outside_the_checkout(tmp_path):
     py = env_dir / "bin" / "python"
     # no PYTHONPATH of the caller's: a carcosim found through it would leave pip nothing to install
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    install = subprocess.run([str(py), "-m", "pip", "install", "-q", str(whl)], capture_output=True, text=True,
-                             timeout=900, env=env)
+    _see_the_dependencies_of_this_environment(py)
+    install = subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", str(whl)], capture_output=True,
+                             text=True, timeout=900, env=env)
     assert install.returncode == 0, install.stderr[-3000:]
+    # the wheel's declared dependencies are what the new environment has (pip check reads its Requires-Dist), and
+    # its carcosim is the wheel's, not the checkout's
+    check = subprocess.run([str(py), "-m", "pip", "check"], capture_output=True, text=True, timeout=300, env=env)
+    assert check.returncode == 0, check.stdout[-3000:] + check.stderr[-3000:]
+    where = subprocess.run([str(py), "-c", "import carcosim; print(carcosim.__file__)"], capture_output=True,
+                           text=True, timeout=60, env=env, cwd=tmp_path)
+    assert where.stdout.strip().startswith(str(env_dir)), where.stdout + where.stderr
     work = tmp_path / "elsewhere"  # no checkout here: the FMU sources must come from the installed package
     work.mkdir()
     carcosim = str(env_dir / "bin" / "carcosim")
@@ -58,6 +66,19 @@ def test_the_wheel_builds_validates_and_runs_outside_the_checkout(tmp_path):
         if cmd[1] == "run":  # the installed kernel is the one its sources say (not stale, not missing)
             assert "step loop in C" in proc.stdout and "RuntimeWarning" not in proc.stderr, proc.stdout + proc.stderr
     _readme_ci_snippets_run(work, env, env_dir / "bin")
+
+
+def _see_the_dependencies_of_this_environment(py: Path) -> None:
+    """Let the fresh venv of ``py`` import the dependencies installed here (numpy, scipy, fmpy, ...: a .pth line
+    naming this environment's site-packages, after its own), so that installing the wheel builds and fetches nothing
+    but the wheel (the dependencies' install is what CI's own ``pip install -e .[all]`` proves; downloading them
+    again cost this test half its minute). A path line of a .pth file is not itself a site folder: the .pth files
+    there (this checkout's editable carcosim) are not run, so the wheel's carcosim is the only one."""
+    import site
+
+    lib = next((env_dir for env_dir in py.parent.parent.glob("lib/python*/site-packages")), None)
+    assert lib is not None
+    (lib / "zz-outer-dependencies.pth").write_text("".join(f"{d}\n" for d in site.getsitepackages()))
 
 
 def readme_ci_commands() -> dict:
