@@ -144,6 +144,14 @@ def outputs_on_states_only(md: str) -> str:
     return re.sub(r'<Output valueReference="(\d+)"/>', r'<Output valueReference="\1" dependencies=""/>', md)
 
 
+def gain(md: str) -> str:
+    """An edit for :func:`build` with -DGAIN: x declared to depend on the input u (FMI 2.0: Unknown index 1 on
+    variable 2; FMI 3.0: Output 0 on valueReference 1), the other outputs on nothing."""
+    md = outputs_on_states_only(md)
+    md = md.replace('<Unknown index="1" dependencies=""/>', '<Unknown index="1" dependencies="2"/>')
+    return md.replace('<Output valueReference="0" dependencies=""/>', '<Output valueReference="0" dependencies="1"/>')
+
+
 def ssp(folder, name: str, fmu: Path, connections=(("a", "x", "b", "u"), ("b", "x", "a", "u")),
         extra_connector: str = "", inline: bool = True) -> Path:
     """An SSP 1.0 system of two instances ``a`` and ``b`` of ``fmu`` in a loop (each one's x drives the other's u;

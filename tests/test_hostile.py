@@ -578,15 +578,16 @@ def test_member_names_split_as_pathlib_splits_them():
 _X_TO_X = '<ssd:Connection startElement="plant" startConnector="x" endElement="controller" endConnector="x"/>'
 
 
-@pytest.mark.parametrize("what", ["LinearTransformation", "ParameterMapping", "system bindings"])
+@pytest.mark.parametrize("what", ["MappingTransformation", "ParameterMapping", "system bindings"])
 def test_what_the_master_does_not_apply_is_a_warning_to_validate_and_a_refusal_to_run(built, tmp_path, what):
     # valid SSP 1.0 that carcosim's master would compute otherwise than it describes: the run refuses it naming
-    # what and where, validate passes it with a warning, and nothing is silently dropped
-    if what == "LinearTransformation":
+    # what and where, validate passes it with a warning, and nothing is silently dropped (a LinearTransformation
+    # is applied now: tests/test_anyssp.py)
+    if what == "MappingTransformation":
         def edit(t):
-            return t.replace(_X_TO_X, _X_TO_X[:-2] + '><ssc:LinearTransformation factor="1000" offset="0"/>'
-                             '</ssd:Connection>')
-        culprit = "connection plant.x -> controller.x has a LinearTransformation"
+            return t.replace(_X_TO_X, _X_TO_X[:-2] + '><ssc:IntegerMappingTransformation><ssc:MapEntry source="1" '
+                             'target="2"/></ssc:IntegerMappingTransformation></ssd:Connection>')
+        culprit = "connection plant.x -> controller.x has a IntegerMappingTransformation"
     elif what == "ParameterMapping":
         def edit(t):
             return t.replace('<ssd:ParameterBinding source="resources/paper-ismc.plant.ssv"/>',

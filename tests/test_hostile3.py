@@ -129,18 +129,19 @@ def test_a_study_whose_runs_fail_is_a_failed_study_not_a_loss_of_control(built, 
 
 @pytest.mark.parametrize("command", ["study", "sweep"])
 def test_a_system_the_master_refuses_is_refused_before_the_first_run(built, tmp_path, command):
-    """A valid .ssp with what the master does not apply (a LinearTransformation on a connection): `run` refused it,
+    """A valid .ssp with what the master does not apply (a mapping transformation on a connection): `run` refused it,
     `study` reported 94 losses of control and `sweep` a table of failed runs, both exit 0. Both refuse it now, as
     `run` does, exit 2, before any run and without a folder."""
     x_to_x = '<ssd:Connection startElement="plant" startConnector="x" endElement="controller" endConnector="x"/>'
     ssp = _ssd_edited(built, tmp_path, lambda t: t.replace(
-        x_to_x, x_to_x[:-2] + '><ssc:LinearTransformation factor="1000" offset="0"/></ssd:Connection>'))
+        x_to_x, x_to_x[:-2] + '><ssc:IntegerMappingTransformation><ssc:MapEntry source="1" target="2"/>'
+        '</ssc:IntegerMappingTransformation></ssd:Connection>'))
     (tmp_path / "spec.toml").write_text(SPEC)
     out = tmp_path / "out"
     args = ["study"] if command == "study" else ["sweep", tmp_path / "spec.toml"]
     done = _cli(*args, "--ssp", ssp, "--out", out, cwd=tmp_path)
     assert done.returncode == 2, (done.stdout[-2000:], done.stderr[-2000:])
-    assert "connection plant.x -> controller.x has a LinearTransformation" in done.stderr
+    assert "connection plant.x -> controller.x has a IntegerMappingTransformation" in done.stderr
     assert "does not apply" in done.stderr and "Traceback" not in done.stderr
     assert not out.exists()
 
@@ -406,13 +407,15 @@ _K1 = '<ssd:Connector name="k1" kind="parameter"><ssc:Real/></ssd:Connector>'
 @pytest.mark.parametrize("case", ["m into rad", "a connection into a parameter"])
 def test_what_validate_flags_in_a_connection_the_run_refuses(built, tmp_path, case):
     """`run` ignored connector units that `validate` flags ('m' into 'rad' ran until it lost control), and a
-    connection into a parameter passed `validate` and gave a traceback in `run`. The master applies neither (any-SSP,
-    issue 41, is where they will be applied); both are listed as not applied: `run` refuses them before any step,
-    exit 2, naming the connection, and `validate` says so."""
+    connection into a parameter passed `validate` and gave a traceback in `run`. Both are refused now before any
+    step, exit 2, naming the connector or connection: 'rad' on a connector whose FMU variable is in 'm' converts to
+    nothing (the units the master converts, tests/test_anyssp.py), and `validate` fails its units check by the same
+    judgement; a connection into a parameter is not applied, and `validate` says so."""
     if case == "m into rad":
         def edit(t):
             return t.replace(_CONTROLLER_X, _CONTROLLER_X.replace('unit="m"', 'unit="rad"'))
-        said = "connection plant.x -> controller.x joins unit 'm' to 'rad' (the master converts no unit)"
+        said = ("controller.x: the connector's unit 'rad' and its FMU variable's unit 'm': 'rad' (rad^1) and 'm' "
+                "(m^1) are not of one dimension")
     else:
         def edit(t):
             t = t.replace(_CONTROLLER_X, _CONTROLLER_X + _K1)
@@ -427,8 +430,11 @@ def test_what_validate_flags_in_a_connection_the_run_refuses(built, tmp_path, ca
     assert not out.exists()
     check = _cli("validate", ssp, "--json", "--no-smoke", cwd=tmp_path)
     [checks] = json.loads(check.stdout).values()
-    warned = [c for c in checks if c["check"] == "not applied"]
-    assert len(warned) == 1 and said in warned[0]["detail"], checks
+    judged = [c for c in checks if c["check"] == ("units" if case == "m into rad" else "not applied")]
+    assert len(judged) == 1 and said in judged[0]["detail"], checks
+    assert judged[0]["status"] == ("fail" if case == "m into rad" else "warn"), checks
+    if case == "m into rad":
+        assert check.returncode == 1, checks
 
 
 @pytest.mark.parametrize("start,stop,said", [

@@ -322,10 +322,23 @@ def test_a_broken_foreign_system_names_the_culprit(systems, tmp_path, name, chec
         proc.stdout
 
 
-def test_carcosim_run_refuses_a_foreign_system_clearly(systems, tmp_path):
+def test_carcosim_run_runs_a_foreign_system_and_asks_for_the_step_its_experiment_lacks(systems, tmp_path):
+    """The foreign system (a loop of two instances of foreign.c) was refused as "not a carcosim system"; it runs now,
+    with its own experiment (stop 0.1 s), and the step its DefaultExperiment does not give is asked for by name."""
     proc = subprocess.run(CARCOSIM + ["run", "--ssp", str(systems["inline"]), "--out", str(tmp_path / "o")],
                           cwd=tmp_path, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "not a carcosim system" in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.returncode == 2 and "no communication step" in proc.stderr and "pass --step" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "o").exists()
+    # its FMU declares its outputs' dependencies on nothing in particular: on every input (FMI 2.0, 5.3.2), so the
+    # loop of two instances is an algebraic loop to Gauss-Seidel, and nothing to Jacobi (the previous step's values)
+    run = CARCOSIM + ["run", "--ssp", str(systems["inline"]), "--out", str(tmp_path / "o"), "--step", "0.01",
+                      "--quiet"]
+    proc = subprocess.run(run, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "algebraic loop" in proc.stderr and "a.x -> b.u" in proc.stderr, proc.stderr
+    proc = subprocess.run(run + ["--coupling", "jacobi"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "checks: all 3 passed" in proc.stdout, proc.stdout + proc.stderr
+    with open(tmp_path / "o" / "results.csv") as f:
+        assert f.readline().strip() == "time,a.x,a.u,b.x,b.u"
 
 
 def test_a_source_fmu_fails_without_a_binary_and_passes_once_compiled(tmp_path):

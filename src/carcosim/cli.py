@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .errors import CarcosimError, ResultError, SimulationError, SspError, Terminated
+from .errors import CarcosimError, OverrideError, ResultError, SimulationError, SspError, Terminated
 from .interrupts import STATUS, run_command
 from .options import Coupling, Engine
 
@@ -217,22 +217,21 @@ def _system_ssp(build: Path, native: bool, fmi3: bool = False) -> Path:
 
 
 def cmd_run(args) -> int:
-    from .cosim import RunSettings, run_scenario
-
-    sc = _scenario(args)
-    ssp = _default_ssp(args)
-    out = Path(args.out)
     from .analysis import evaluate_run
-
+    from .cosim import RunSettings, run_scenario
+    from .cosim.anysystem import is_carcosim_system
     from .io.lock import output_lock
-    from .io.results import failed_if_interrupted
+    from .io.results import CHECKS_NAME, failed_if_interrupted
     from .reference import BackgroundReference
-
     from .ssp import read_system, require_runnable
 
-    # read once, and refused before the folder is made: a foreign system, or one with what the master does not apply
-    system = read_system(ssp)
+    ssp = _default_ssp(args)
+    system = read_system(ssp)  # once: what the system is decides the run; refused before the folder is made
     try:
+        if not is_carcosim_system(system):
+            return _run_any_system(args, system, ssp)
+        sc = _scenario(args)
+        out = Path(args.out)
         require_runnable(system, ssp)
         # the check agrees_with_reference needs the monolithic reference: in C on a thread of its own while the FMUs
         # step (in Python in a second process meanwhile when the C kernel is not built)
@@ -246,8 +245,36 @@ def cmd_run(args) -> int:
                                   columns=res.columns, reference=reference.result())
     finally:
         system.close()
-    from .io.results import CHECKS_NAME
+    print(_checks_line(result, out / CHECKS_NAME))
+    return 0 if all(c["pass"] for c in result) else 1
 
+
+def _run_any_system(args, system, ssp) -> int:
+    """``carcosim run --ssp FILE`` on a system that is not CarIsmc: its own experiment, ``--set`` on any component's
+    parameters and inputs, the checks that apply to every system."""
+    from .cosim import RunSettings, run_scenario
+    from .cosim.anysystem import system_checks, system_scenario
+    from .io.lock import output_lock
+    from .io.results import CHECKS_NAME, failed_if_interrupted, write_json_atomic
+    from .scenarios import parse_override
+    from .ssp import require_runnable
+
+    if args.scenario is not None:
+        raise OverrideError(f"{ssp}: the system {system.name!r} has the components "
+                            f"{', '.join(c.name for c in system.components)}; a scenario ({args.scenario!r}) sets the "
+                            "parameters of carcosim's plant and controller: run this system with --set "
+                            "INSTANCE.VARIABLE=VALUE, --step and --stop")
+    require_runnable(system, ssp, carcosim=False)
+    overrides = [parse_override(s) for s in args.set or ()]
+    sc = system_scenario(system, ssp, overrides, step=args.step, stop=args.stop)
+    out = Path(args.out)
+    with output_lock(out), failed_if_interrupted(out):
+        res = run_scenario(sc, system, out, RunSettings(coupling=args.coupling, progress=_bars(args.quiet),
+                                                        engine=args.engine))
+        print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, system {sc.name}, {args.coupling}, "
+              f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
+        result = system_checks(res.columns or {}, sc, res.fmi_calls_ok)
+        write_json_atomic(out / CHECKS_NAME, result)
     print(_checks_line(result, out / CHECKS_NAME))
     return 0 if all(c["pass"] for c in result) else 1
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.params import InvalidParameter
 from ..errors import ResultError
 from ..io.bounded import excerpt, read_json
 from ..io.results import CHECKS_NAME, COLUMNS, METRICS_NAME, RUN_RECORD_NAME, read_results, write_json_atomic
@@ -88,12 +89,41 @@ def _reference_check(cols, scenario, coupling, reference) -> dict:
                   + ("" if same_len else f"; {len(cols['time'])} rows, reference has {ref_rows}"))
 
 
-def _scenario_of(out_dir):
+def _check_system_dir(out_dir: Path, meta: dict) -> list:
+    """The checks of a folder of a system other than CarIsmc (run.json's ``"kind": "system"``), again."""
+    from ..cosim.anysystem import SystemScenario, system_checks
 
+    _failed_run(out_dir, meta)
+    try:
+        sc = SystemScenario(str(meta["scenario"]), {}, meta["start"], meta["step"], meta["stop"])
+    except (KeyError, TypeError, InvalidParameter) as e:
+        raise ResultError(f"{out_dir}/{RUN_RECORD_NAME} is malformed: {e}") from None
+    cols = read_results(out_dir, min_rows=2)
+    return system_checks(cols, sc, meta.get("fmi_calls_ok") is True)
+
+
+def _failed_run(out_dir, meta: dict) -> None:
+    """Refuse the folder of a failed run: nothing complete to check."""
+    if meta.get("status") == "failed":
+        failure = meta.get("failure") or {}
+        error = str(failure.get("error"))
+        when = "" if "at t =" in error else f"at t = {failure.get('time')!r} s: "  # the time once
+        raise ResultError(f"{out_dir}: the run failed ({when}{error}); its rows are in results.incomplete.csv and "
+                          "there is nothing complete to check")
+
+
+def _run_record(out_dir) -> dict:
+    """run.json of a folder, a JSON object."""
     meta = read_json(Path(out_dir) / RUN_RECORD_NAME, "a run record (run.json)", ResultError)
-    where = f"{out_dir}/{RUN_RECORD_NAME}"
     if not isinstance(meta, dict):
-        raise ResultError(f"{where} is not a run record: a JSON object was expected, got {type(meta).__name__}")
+        raise ResultError(f"{out_dir}/{RUN_RECORD_NAME} is not a run record: a JSON object was expected, got "
+                          f"{type(meta).__name__}")
+    return meta
+
+
+def _scenario_of(out_dir):
+    meta = _run_record(out_dir)
+    where = f"{out_dir}/{RUN_RECORD_NAME}"
     missing = [k for k in ("scenario", "step", "stop", "coupling", "parameters") if k not in meta]
     if missing:
         raise ResultError(f"{where} is malformed: no {', '.join(repr(k) for k in missing)}")
@@ -150,13 +180,11 @@ def check_dir(out_dir) -> list:
     out_dir = Path(out_dir)
     if not (out_dir / RUN_RECORD_NAME).is_file():
         raise ResultError(f"{out_dir}: no run.json (not a folder written by 'carcosim run')")
+    meta = _run_record(out_dir)
+    if meta.get("kind") == "system":
+        return _check_system_dir(out_dir, meta)
     sc, meta = _scenario_of(out_dir)
-    if meta.get("status") == "failed":
-        failure = meta.get("failure") or {}
-        error = str(failure.get("error"))
-        when = "" if "at t =" in error else f"at t = {failure.get('time')!r} s: "  # the time once
-        raise ResultError(f"{out_dir}: the run failed ({when}{error}); its rows are in results.incomplete.csv and "
-                          "there is nothing complete to check")
+    _failed_run(out_dir, meta)
     cols = read_results(out_dir, required=COLUMNS, min_rows=2)
     return checks(cols, sc, meta["coupling"], meta.get("fmi_calls_ok", True),
                   of_reference=meta.get("kind") in REFERENCE_KINDS)

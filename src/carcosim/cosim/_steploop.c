@@ -39,9 +39,10 @@ typedef struct {
     int64_t fmi_version; /* 2 or 3 */
 } cc_slave;
 
-enum { CC_COPY = 0, CC_SET = 1, CC_GET = 2, CC_STEP = 3 };
+enum { CC_COPY = 0, CC_SET = 1, CC_GET = 2, CC_STEP = 3, CC_MAP = 4 };
 
-/* one operation: COPY row[a] = row[b]; SET, GET, STEP act on slaves[slave] */
+/* one operation: COPY row[a] = row[b]; MAP row[a] = row[b] * maps[2 slave] + maps[2 slave + 1] (a connection's unit
+ * conversion and linear transformation, slave indexing the run's maps); SET, GET, STEP act on slaves[slave] */
 typedef struct {
     int64_t kind, slave, a, b;
 } cc_op;
@@ -63,6 +64,7 @@ typedef struct {
     int64_t n_steps;
     double *op_time;
     int64_t *op_count;
+    const double *maps; /* (factor, offset) pairs of the MAP operations */
 } cc_run;
 
 /* where a range of steps ended */
@@ -83,13 +85,17 @@ static double now(void)
 }
 
 /* returns 0, or 1 with res->status set */
-static int run_op(const cc_slave *slaves, const cc_op *op, double *row, double t, double h, cc_result *res)
+static int run_op(const cc_slave *slaves, const double *maps, const cc_op *op, double *row, double t, double h,
+                  cc_result *res)
 {
     const cc_slave *s;
     int status;
     switch (op->kind) {
     case CC_COPY:
         row[op->a] = row[op->b];
+        return 0;
+    case CC_MAP:
+        row[op->a] = row[op->b] * maps[2 * op->slave] + maps[2 * op->slave + 1];
         return 0;
     case CC_SET:
         s = slaves + op->slave;
@@ -141,18 +147,18 @@ static int run_op(const cc_slave *slaves, const cc_op *op, double *row, double t
 
 /* Run ops[0 .. n_ops - 1] at t over [t, t + h], each FMI call timed into op_time / op_count when they are given
  * (copies are not timed). Returns the index of the first failed operation, or -1. */
-static int64_t run_ops(const cc_slave *slaves, const cc_op *ops, int64_t n_ops, double *row, double t, double h,
-                       double *op_time, int64_t *op_count, cc_result *res)
+static int64_t run_ops(const cc_slave *slaves, const double *maps, const cc_op *ops, int64_t n_ops, double *row,
+                       double t, double h, double *op_time, int64_t *op_count, cc_result *res)
 {
     for (int64_t i = 0; i < n_ops; i++) {
         int failed;
-        if (op_time != NULL && ops[i].kind != CC_COPY) {
+        if (op_time != NULL && ops[i].kind != CC_COPY && ops[i].kind != CC_MAP) {
             const double t0 = now();
-            failed = run_op(slaves, ops + i, row, t, h, res);
+            failed = run_op(slaves, maps, ops + i, row, t, h, res);
             op_time[i] += now() - t0;
             op_count[i]++;
         } else {
-            failed = run_op(slaves, ops + i, row, t, h, res);
+            failed = run_op(slaves, maps, ops + i, row, t, h, res);
         }
         if (failed) {
             return i;
@@ -170,6 +176,7 @@ static int64_t run_ops(const cc_slave *slaves, const cc_op *ops, int64_t n_ops, 
 int carcosim_run_steps(const cc_run *r, int64_t n_from, int64_t n_to, cc_result *res)
 {
     const cc_slave *slaves = r->slaves;
+    const double *maps = r->maps;
     const cc_op *pre = r->pre, *post = r->post;
     const int64_t n_pre = r->n_pre, n_post = r->n_post, row_len = r->row_len, n_steps = r->n_steps;
     const double start = r->start, step = r->step;
@@ -190,7 +197,7 @@ int carcosim_run_steps(const cc_run *r, int64_t n_from, int64_t n_to, cc_result 
         int64_t failed;
         res->n = n;
         row[0] = t;
-        failed = run_ops(slaves, pre, n_pre, row, t, step, op_time, op_count, res);
+        failed = run_ops(slaves, maps, pre, n_pre, row, t, step, op_time, op_count, res);
         if (failed >= 0) {
             res->op = failed;
             return 1;
@@ -200,7 +207,7 @@ int carcosim_run_steps(const cc_run *r, int64_t n_from, int64_t n_to, cc_result 
         if (n == n_steps) {
             continue;
         }
-        failed = run_ops(slaves, post, n_post, row, t, step, post_time, post_count, res);
+        failed = run_ops(slaves, maps, post, n_post, row, t, step, post_time, post_count, res);
         if (failed >= 0) {
             res->op = n_pre + failed;
             return 1;

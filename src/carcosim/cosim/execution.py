@@ -40,8 +40,9 @@ from ..errors import CarcosimError, OverrideError, SspError
 from ..interrupts import HeldInterrupt as _HeldInterrupt
 from ..options import Coupling, Engine, choice
 from ..ssp.read import require_applied
+from ..ssp.units import IDENTITY, system_connection_map
 from . import kernel as _kernel
-from .kernel import COPY, GET, SET, STEP
+from .kernel import COPY, GET, MAP, SET, STEP
 from .observers import BLOCK_ROWS
 from .slave import Slave
 
@@ -50,6 +51,23 @@ __all__ = ["Execution"]
 _CHUNK = 512  # steps per call of the step loop: progress is reported (and Ctrl-C seen) at least this often
 
 
+
+
+def _algebraic_loop(deps: dict, done: set, through: dict) -> str:
+    """The message of an algebraic loop among the slaves not ``done``: one cycle of feed-through connections,
+    its components and variables in order."""
+    left = {n: {d for d in ds if d not in done} for n, ds in deps.items() if n not in done}
+    node = next(iter(sorted(left)))
+    path: list[str] = []
+    while node not in path:  # every slave left waits for another left: walking back finds a cycle
+        path.append(node)
+        node = sorted(left[node])[0]
+    cycle = path[path.index(node):][::-1]  # sources before their targets
+    hops = [through[(a, b)] for a, b in zip(cycle, cycle[1:] + cycle[:1], strict=True)]
+    return ("the system has an algebraic loop (a cycle of outputs with direct feed-through): components "
+            + ", ".join(cycle) + "; connections " + ", ".join(f"{s}.{sc} -> {e}.{ec}" for s, sc, e, ec in hops)
+            + " (each output depends on the input its component reads); carcosim does not solve algebraic loops: "
+            "break one with a component whose output does not depend on its input at the same time (a delay)")
 
 
 def _finish(observers, complete: bool) -> None:
@@ -79,6 +97,7 @@ class Execution:
         self._failed_rows = None
         self._interrupt: _HeldInterrupt | None = None  # the signal hold of a running run()
         self._op_times: tuple = ((), ())  # the C kernel's (op_time, op_count) in a timed run
+        self.maps: list[tuple[float, float]] = []  # (k, c) of each connection that maps its value: k * x + c
         self.slaves = []
         self.observers = []
         self.fmi_calls_ok = False
@@ -112,10 +131,15 @@ class Execution:
 
     def _bind(self):
         """The row every slave reads and writes (time, then each slave's outputs and inputs: the recorded
-        columns), and the connections as ``(source slave, output index, target slave, input index)``."""
+        columns), and the connections as ``(source slave, output index, target slave, input index, map)``, ``map``
+        the index in :attr:`maps` of what the connection does to the value (a unit conversion, a linear
+        transformation), None for a plain copy."""
         system = self.system
         recorded = {c.name: ([n for n, k, _ in c.connectors if k == "input"],
                              [n for n, k, _ in c.connectors if k == "output"]) for c in system.components}
+        by_name = {s.name: s for s in self.slaves}
+        for name, (ins, outs) in recorded.items():
+            by_name[name].require_real(ins + outs)
         columns = ["time"]
         for s in self.slaves:
             ins, outs = recorded[s.name]
@@ -127,14 +151,19 @@ class Execution:
             at += s.n_out + s.n_in
             if self.timed:
                 s.time_calls()
-        by_name = {s.name: s for s in self.slaves}
         links = []
-        for src, sc, dst, dc in system.connections:
+        for ends in system.connections:
+            src, sc, dst, dc = ends
             a, b = by_name[src], by_name[dst]
-            links.append((a, a.out_names.index(sc), b, b.in_names.index(dc)))
+            k_c = system_connection_map(system, ends, a.md, b.md)
+            m = None
+            if k_c != IDENTITY:
+                m = len(self.maps)
+                self.maps.append(k_c)
+            links.append((a, a.out_names.index(sc), b, b.in_names.index(dc), m))
         # an input no connection drives is set every step all the same (one plan for every input), to the value it
         # started with: its declared start or the value given to it, never a 0 of the row's
-        driven = {(b.name, j) for _a, _i, b, j in links}
+        driven = {(b.name, j) for _a, _i, b, j, _m in links}
         for s in self.slaves:
             for j, name in enumerate(s.in_names):
                 if (s.name, j) not in driven:
@@ -143,14 +172,15 @@ class Execution:
 
     def _initialize(self, order, incoming, start, stop):
         """Initialization mode, the outputs propagated in dependency order, then out of it."""
+        maps = self.maps
         for s in self.slaves:
             s.enter_initialization(start, stop)
         for s in order:
             inc = incoming[s.name]
-            for a in dict.fromkeys(a for a, _i, _j in inc):  # each source read once
+            for a in dict.fromkeys(a for a, _i, _j, _m in inc):  # each source read once
                 a.pull()
-            for a, i, j in inc:
-                s.in_val[j] = a.out_val[i]
+            for a, i, j, m in inc:
+                s.in_val[j] = a.out_val[i] if m is None else a.out_val[i] * maps[m][0] + maps[m][1]
             s.push()
             s.pull()
         for s in self.slaves:
@@ -160,23 +190,30 @@ class Execution:
         self._held().deliver()
 
     def _order(self):
-        """Slaves in evaluation order: a slave after every feed-through slave that feeds it.
+        """Slaves in evaluation order: a slave after every slave that feeds it from an output with direct
+        feed-through (ModelStructure: the output depends on an input).
 
-        The outputs of a slave without direct feed-through are known at t_n once it has stepped; those of a
-        feed-through slave only once its inputs of t_n are set, so its consumers must wait for it.
+        The outputs of a slave without direct feed-through are known at t_n once it has stepped; a feed-through
+        output only once the slave's inputs of t_n are set, so its consumers must wait for it. A cycle of such
+        connections is an algebraic loop: refused under Gauss-Seidel, naming its components and variables; Jacobi
+        needs no order (every input from the previous step), and initializes such a cycle in the system's order.
         """
         by_name = {s.name: s for s in self.slaves}
         deps: dict[str, set[str]] = {s.name: set() for s in self.slaves}
-        for s, _sc, e, _ec in self.system.connections:
-            if by_name[s].feedthrough():
+        through: dict[tuple, tuple] = {}  # (source, target) -> the first feed-through connection between them
+        for s, sc, e, ec in self.system.connections:
+            if by_name[s].feeds_through(sc):
                 deps[e].add(s)
+                through.setdefault((s, e), (s, sc, e, ec))
         order: list[Slave] = []
         done: set[str] = set()
         while len(order) < len(self.slaves):
             ready = [s for s in self.slaves if s.name not in done and deps[s.name] <= done]
+            if not ready and self.coupling is Coupling.JACOBI:  # each step reads the values of the previous one:
+                # no order is needed but initialization's, which goes on in the system's order (as libcosim's)
+                ready = [s for s in self.slaves if s.name not in done][:1]
             if not ready:
-                raise SspError("the system has an algebraic loop through direct feed-through: "
-                               + ", ".join(sorted(set(deps) - done)))
+                raise SspError(_algebraic_loop(deps, done, through))
             for s in ready:
                 order.append(s)
                 done.add(s.name)
@@ -193,21 +230,23 @@ class Execution:
         index = {s.name: k for k, s in enumerate(self.slaves)}
         through = {s.name: s.feedthrough() for s in self.slaves}
 
-        def copy(a, i, b, j):  # output i of a -> input j of b
-            return (COPY, -1, b.in_at + j, a.out_at + i)
+        def copy(a, i, b, j, m):  # output i of a -> input j of b, through map m
+            if m is None:
+                return (COPY, -1, b.in_at + j, a.out_at + i)
+            return (MAP, m, b.in_at + j, a.out_at + i)
 
         pre = []
         if gs:
             for s in order:
                 if incoming[s.name]:
-                    pre += [copy(a, i, s, j) for a, i, j in incoming[s.name]]
+                    pre += [copy(a, i, s, j, m) for a, i, j, m in incoming[s.name]]
                     pre.append((SET, index[s.name], 0, 0))
                     if through[s.name] and s.n_out:
                         pre.append((GET, index[s.name], 0, 0))
         else:
             pre += [copy(*link) for link in links]
             pre += [(SET, index[s.name], 0, 0) for s in self.slaves if s.n_in]
-        read = {k for kind, k, _a, _b in pre if kind == GET}
+        read = {k for kind, k, _a, _b in pre if kind == GET}  # (a map's k indexes the maps: no GET)
         post = [(STEP, k, 0, 0) for k in range(len(self.slaves))]
         post += [(GET, k, 0, 0) for k, s in enumerate(self.slaves) if k not in read and s.n_out]
         return pre, post
@@ -260,7 +299,7 @@ class Execution:
                 self.call_times = {(s.name, c): (s.call_time[c], s.call_count[c]) for s in self.slaves
                                    for c in s.calls}
                 for (kind, i, _a, _b), seconds, count in zip(plan[0] + plan[1], *self._op_times, strict=False):
-                    if kind != COPY:
+                    if kind not in (COPY, MAP):
                         key = (self.slaves[i].name, self.slaves[i].calls[kind - 1])
                         t, c = self.call_times[key]
                         self.call_times[key] = (t + seconds, c + count)
@@ -271,9 +310,11 @@ class Execution:
         rowbytes = ctypes.sizeof(row)
         src = ctypes.addressof(row)
         slaves = self.slaves
-        # the operations as (kind, slave, a, b) with the Slave object; the reads after the step are at t + h
-        pre: list[tuple[int, Any, int, int]] = [(kind, slaves[i] if i >= 0 else None, a, b)
-                                                for kind, i, a, b in plan[0]]
+        # the operations as (kind, slave, a, b) with the Slave object (a map's (k, c) in its place); the reads
+        # after the step are at t + h
+        maps = self.maps
+        pre: list[tuple[int, Any, int, int]] = [(kind, maps[i] if kind == MAP else slaves[i] if i >= 0 else None,
+                                                 a, b) for kind, i, a, b in plan[0]]
         post = [(kind, slaves[i], a, b) for kind, i, a, b in plan[1]]
 
         def run(block, k, n0, n_to):
@@ -286,6 +327,8 @@ class Execution:
                     for kind, s, a, b in pre:
                         if kind == COPY:
                             row[a] = row[b]
+                        elif kind == MAP:
+                            row[a] = row[b] * s[0] + s[1]
                         elif kind == SET:
                             s.push(t)
                         else:
@@ -314,6 +357,7 @@ class Execution:
         pre, post = ((_kernel.COp * max(1, len(ops)))(*[_kernel.COp(*op) for op in ops]) for ops in plan)
         n_pre, n_post = len(plan[0]), len(plan[1])
         ops = plan[0] + plan[1]
+        maps = (ctypes.c_double * max(2, 2 * len(self.maps)))(*[x for k_c in self.maps for x in k_c])
         timers: tuple[int | None, int | None] = (None, None)
         if self.timed:
             op_time, op_count = (ctypes.c_double * len(ops))(), (ctypes.c_int64 * len(ops))()
@@ -325,11 +369,11 @@ class Execution:
         fn = kernel.hold if self.holds_python_lock else kernel.release
         res = _kernel.CResult()
         width = len(row)
-        _kernel.check_plan(c_slaves, ops, width)
+        _kernel.check_plan(c_slaves, ops, width, len(self.maps))
         args = _kernel.CRun(ctypes.addressof(c_slaves), len(slaves), ctypes.addressof(pre), n_pre,
                             ctypes.addressof(post), n_post, ctypes.addressof(row), width, None, 0, start, step,
-                            n_steps, *timers)
-        args._arrays = (c_slaves, pre, post, row)  # the memory args points into, alive as long as args is
+                            n_steps, *timers, ctypes.addressof(maps))
+        args._arrays = (c_slaves, pre, post, row, maps)  # the memory args points into, alive as long as args is
 
         def run(block, k, n, n_to):
             args.block = block.ctypes.data + 8 * k * width
@@ -371,7 +415,7 @@ class Execution:
         self._load(parameters)
         row, columns, links = self._bind()
         order = self._order()
-        incoming = {s.name: [(a, i, j) for a, i, b, j in links if b is s] for s in self.slaves}
+        incoming = {s.name: [(a, i, j, m) for a, i, b, j, m in links if b is s] for s in self.slaves}
         self._initialize(order, incoming, start, stop)
         for obs in self.observers:
             obs.start(columns)

@@ -2,8 +2,9 @@
 through ctypes, and the plan it executes.
 
 A plan is what one communication step does, as two lists of operations ``(kind, slave index, a, b)`` on the
-execution's row (time, then each slave's outputs and inputs): ``pre`` at ``t_n`` (copies ``row[a] = row[b]`` and
-the slaves' fmi2SetReal / fmi2GetReal), then the row is recorded, then ``post`` over ``[t_n, t_n + h]`` (each
+execution's row (time, then each slave's outputs and inputs): ``pre`` at ``t_n`` (copies ``row[a] = row[b]``, maps
+``row[a] = row[b] * k + c`` for a connection that converts units or transforms its value, and the slaves'
+fmi2SetReal / fmi2GetReal), then the row is recorded, then ``post`` over ``[t_n, t_n + h]`` (each
 slave's fmi2DoStep, then the reads). :class:`~carcosim.cosim.Execution` runs a plan either here, in C, or in its
 Python loop; both give the same results to the bit.
 
@@ -19,11 +20,11 @@ import threading
 import warnings
 from pathlib import Path
 
-__all__ = ["COPY", "SET", "GET", "STEP", "ABI", "CSlave", "COp", "CResult", "CRun", "Kernel", "check_plan", "load",
-           "source_digest", "unavailable"]
+__all__ = ["COPY", "SET", "GET", "STEP", "MAP", "ABI", "CSlave", "COp", "CResult", "CRun", "Kernel", "check_plan",
+           "load", "source_digest", "unavailable"]
 
-COPY, SET, GET, STEP = 0, 1, 2, 3
-ABI = 5  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
+COPY, SET, GET, STEP, MAP = 0, 1, 2, 3, 4
+ABI = 6  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
 
 _i64 = ctypes.c_int64
 
@@ -49,10 +50,10 @@ class CRun(ctypes.Structure):
                 ("post", ctypes.c_void_p), ("n_post", _i64), ("row", ctypes.c_void_p), ("row_len", _i64),
                 ("block", ctypes.c_void_p), ("block_rows", _i64), ("start", ctypes.c_double),
                 ("step", ctypes.c_double), ("n_steps", _i64), ("op_time", ctypes.c_void_p),
-                ("op_count", ctypes.c_void_p)]
+                ("op_count", ctypes.c_void_p), ("maps", ctypes.c_void_p)]
 
 
-def check_plan(slaves, ops, row_len: int) -> None:
+def check_plan(slaves, ops, row_len: int, n_maps: int = 0) -> None:
     """Refuse a plan the kernel could not run safely: every slave's inputs and outputs inside the row, every
     operation of a known kind on an existing slave, every copy between cells of the row (the kernel trusts these
     indices, so they are checked once here, before its first call).
@@ -62,9 +63,11 @@ def check_plan(slaves, ops, row_len: int) -> None:
     slaves : sequence
         Per slave: where its inputs and outputs sit in the row.
     ops : sequence
-        ``(kind, slave, a, b)`` of the step's operations.
+        ``(kind, slave, a, b)`` of the step's operations (a map's ``slave`` indexes the maps).
     row_len : int
         The row's length.
+    n_maps : int, optional
+        The number of ``(factor, offset)`` pairs of the maps.
 
     Raises
     ------
@@ -76,11 +79,13 @@ def check_plan(slaves, ops, row_len: int) -> None:
             if not (1 <= at and n >= 0 and at + n <= row_len):
                 raise ValueError(f"step plan: slave {i}'s {what} [{at}, {at + n}) lie outside the row of {row_len}")
     for j, (kind, slave, a, b) in enumerate(ops):
-        if kind not in (COPY, SET, GET, STEP):
+        if kind not in (COPY, SET, GET, STEP, MAP):
             raise ValueError(f"step plan: operation {j} has the unknown kind {kind}")
-        if kind == COPY and not (0 <= a < row_len and 0 <= b < row_len):
+        if kind in (COPY, MAP) and not (0 <= a < row_len and 0 <= b < row_len):
             raise ValueError(f"step plan: copy {j} row[{a}] = row[{b}] lies outside the row of {row_len}")
-        if kind != COPY and not 0 <= slave < len(slaves):
+        if kind == MAP and not 0 <= slave < n_maps:
+            raise ValueError(f"step plan: map {j} names map {slave} of {n_maps}")
+        if kind not in (COPY, MAP) and not 0 <= slave < len(slaves):
             raise ValueError(f"step plan: operation {j} names slave {slave} of {len(slaves)}")
 
 

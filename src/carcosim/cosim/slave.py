@@ -384,6 +384,41 @@ class Slave:
         self.call(call, self.fmu.exitInitializationMode)
         self._initialized = True
 
+    def require_real(self, names) -> None:
+        """Refuse to exchange a variable that is not a Real (Float64): the master's row holds doubles and the step
+        loop calls fmi2SetReal / fmi2GetReal (fmi3SetFloat64 / fmi3GetFloat64) only.
+
+        Parameters
+        ----------
+        names : iterable of str
+            The variables the execution exchanges and records.
+
+        Raises
+        ------
+        SspError
+            Naming the first that is none, and its type.
+        """
+        for name in names:
+            v = self.variables.get(name)
+            if v is None:
+                raise SspError(f"component {self.name!r}: its FMU has no variable {name!r} (a connector of the "
+                               "system names it)")
+            if _KINDS.get(v.type) != "Real":
+                raise SspError(f"{self.name}.{name} is an FMI {v.type}: carcosim's master exchanges Real (Float64) "
+                               "inputs and outputs only so far; remove its connector, or connect a Real")
+
+    def feeds_through(self, output: str) -> bool:
+        """Whether the output ``output`` depends directly on some input (ModelStructure/Outputs: its dependencies,
+        all inputs when it lists none; FMI 3.0 alike)."""
+        inputs = any(v.causality == "input" for v in self.md.modelVariables)
+        for unknown in self.md.outputs:
+            if unknown.variable.name == output:
+                deps = unknown.dependencies
+                if deps is None:  # no attribute: may depend on everything
+                    return inputs
+                return any(d.causality == "input" for d in deps)
+        return inputs  # not listed (an invalid model description): assume the worst
+
     def feedthrough(self) -> bool:
         """True when some output depends directly on an input (ModelStructure/Outputs dependencies)."""
         for unknown in self.md.outputs:

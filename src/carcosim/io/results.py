@@ -204,6 +204,9 @@ def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str 
     reference)."""
     record = {"scenario": scenario.name, "coupling": str(coupling), "step": scenario.step,
               "stop": scenario.stop_time, "parameters": scenario.values(), "fmi_calls_ok": fmi_calls_ok}
+    if getattr(scenario, "any_system", False):  # a system other than CarIsmc: its start, checked as any system
+        record["kind"] = "system"
+        record["start"] = scenario.start
     if kind is not None:
         record["kind"] = kind
     write_json_atomic(Path(out_dir) / RUN_RECORD_NAME, record)

@@ -12,7 +12,7 @@ from ..core.params import (
     controller_params_to_values, plant_params_to_values,
 )
 
-__all__ = ["Scenario", "INSTANCES", "VARIABLE_TYPES", "MAX_STEPS"]
+__all__ = ["Scenario", "INSTANCES", "VARIABLE_TYPES", "MAX_STEPS", "check_clock"]
 
 INSTANCES = ("controller", "plant")
 VARIABLE_TYPES = {
@@ -22,6 +22,45 @@ VARIABLE_TYPES = {
 
 
 MAX_STEPS = 5_000_000  # communication points of one run (results.csv grows by about 300 bytes a step)
+
+
+def check_clock(start: float, stop: float, step: float) -> int:
+    """The number of steps of the run ``[start, stop]`` at ``step``: finite numbers, ``step > 0``, ``stop > start``,
+    whole steps (``start + N step`` lands on ``stop`` to 1e-9 of a step beyond the clock's own rounding), at most
+    :data:`MAX_STEPS`; else :class:`~carcosim.core.params.InvalidParameter` naming ``step`` or ``stop``.
+
+    Parameters
+    ----------
+    start, stop, step : float
+        The clock.
+
+    Returns
+    -------
+    int
+        The steps.
+
+    Raises
+    ------
+    InvalidParameter
+        Naming ``step``, ``stop`` or ``start``.
+    """
+    for name, v in (("step", step), ("stop", stop), ("start", start)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise InvalidParameter(name, v, "must be a finite number")
+    if not step > 0.0:
+        raise InvalidParameter("step", step, "must be > 0")
+    if not stop > start:
+        raise InvalidParameter("stop", stop, f"must be > the start time {start!r}")
+    n = (stop - start) / step
+    if not math.isfinite(n) or n > MAX_STEPS + 0.5:
+        raise InvalidParameter("step", step, f"gives more than {MAX_STEPS} steps over the run [{start!r}, {stop!r}] "
+                               "s; use a larger step or a shorter run")
+    if round(n) < 1:
+        raise InvalidParameter("step", step, f"is longer than the run [{start!r}, {stop!r}] s")
+    tolerance = max(1e-9 * step, 8 * math.ulp(max(abs(start), abs(stop))))
+    if abs(start + round(n) * step - stop) > tolerance:
+        raise InvalidParameter("step", step, f"must divide the run [{start!r}, {stop!r}] s into whole steps")
+    return int(round(n))
 
 
 @record(frozen=True, repr=False, eq=False)
@@ -38,27 +77,7 @@ class Scenario(Record):
     stop: float | None = None
 
     def __post_init__(self):
-        for attr in ("step", "stop"):
-            v = getattr(self, attr)
-            if v is None:
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InvalidParameter(attr, v, "must be a finite number")
-        if not self.step > 0.0:
-            raise InvalidParameter("step", self.step, "must be > 0")
-        if self.stop is not None and not self.stop > self.start:
-            raise InvalidParameter("stop", self.stop, f"must be > the start time {self.start!r}")
-        n = (self.stop_time - self.start) / self.step
-        if not math.isfinite(n) or n > MAX_STEPS + 0.5:
-            raise InvalidParameter("step", self.step, f"gives more than {MAX_STEPS} steps over the run "
-                                   f"[{self.start!r}, {self.stop_time!r}] s; use a larger step or a shorter run")
-        if round(n) < 1:
-            raise InvalidParameter("step", self.step, f"is longer than the run [{self.start!r}, {self.stop_time!r}] s")
-        # whole steps: t0 + N h must land on the stop, to 1e-9 of a step beyond the rounding of the clock itself
-        tolerance = max(1e-9 * self.step, 8 * math.ulp(max(abs(self.start), abs(self.stop_time))))
-        if abs(self.start + round(n) * self.step - self.stop_time) > tolerance:
-            raise InvalidParameter(
-                "step", self.step, f"must divide the run [{self.start!r}, {self.stop_time!r}] s into whole steps")
+        check_clock(self.start, self.stop_time, self.step)
 
     @property
     def start(self) -> float:

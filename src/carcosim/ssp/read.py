@@ -20,6 +20,7 @@ from ..core.params import InvalidParameter, check_parameter
 from ..errors import SspError
 from ..fmu import FMUS
 from ..io.tempdirs import temp_prefix
+from .units import check_connection_units, ssd_units
 from .write import NS
 
 __all__ = ["read_ssv", "read_system", "check_system", "require_applied", "require_carcosim_system",
@@ -133,6 +134,12 @@ class System:
     # what the .ssp asks that carcosim's master does not do, each naming the file and where: a transformation on a
     # connection, a parameter mapping, the system's own bindings (an execution refuses such a system)
     unapplied: list = field(default_factory=list)
+    # (component, connector) -> the unit its SystemStructure.ssd declares; the units the .ssd defines ({name: Unit})
+    connector_units: dict = field(default_factory=dict)
+    unit_defs: dict = field(default_factory=dict)
+    # a connection's ends -> its LinearTransformation (factor, offset); the ends of those that suppress unit conversion
+    linear: dict = field(default_factory=dict)
+    suppressed: set = field(default_factory=set)
 
     def component(self, name) -> Component:
         for c in self.components:
@@ -197,6 +204,22 @@ def read_system(ssp_path) -> System:
         unapplied = []
         if top.find("ssd:ParameterBindings/ssd:ParameterBinding", NS) is not None:
             unapplied.append(f"{ssp_path}: the system's own parameter bindings")
+        all_connections = []
+        transformed = {}  # a connection's ends -> a transformation not applied (a MappingTransformation)
+        linear = {}  # a connection's ends -> its LinearTransformation's (factor, offset)
+        suppressed = set()  # the ends of the connections with suppressUnitConversion="true"
+        for c in top.iterfind("ssd:Connections/ssd:Connection", NS):
+            ends = (c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+            all_connections.append(ends)
+            if c.get("suppressUnitConversion") in ("true", "1"):
+                suppressed.add(ends)
+            for t in c:
+                kind = etree.QName(t).localname
+                if kind == "LinearTransformation":
+                    linear[ends] = _linear(t, ssp_path, ends)
+                elif kind.endswith("Transformation"):
+                    transformed[ends] = kind
+        unit_defs = ssd_units(root, NS, str(ssp_path))
         with HeldInterrupt():  # made and its clean-up registered in one piece
             workdir = tempfile.TemporaryDirectory(prefix=temp_prefix("ssp"))
         components = []
@@ -227,14 +250,6 @@ def read_system(ssp_path) -> System:
         except BaseException:
             workdir.cleanup()
             raise
-    all_connections = []
-    transformed = {}  # a connection's ends -> the transformation it asks for (ssc:LinearTransformation, ...)
-    for c in top.iterfind("ssd:Connections/ssd:Connection", NS):
-        ends = (c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
-        all_connections.append(ends)
-        for t in c:
-            if etree.QName(t).localname.endswith("Transformation"):
-                transformed[ends] = etree.QName(t).localname
     skipped = {name for name, _what in unsupported}
     touches = [c for c in all_connections if c[0] in skipped or c[2] in skipped]
     unapplied += [f"{ssp_path}: connection {_connection_name(c)} has a {kind}" for c, kind in transformed.items()
@@ -248,12 +263,9 @@ def read_system(ssp_path) -> System:
             unapplied.append(f"{ssp_path}: connection {_connection_name(c)} joins a {start_kind} to a {end_kind} (a "
                              "connected parameter takes its value at initialization; the master exchanges outputs "
                              "and inputs at each step only)")
-        a, b = units.get((c[0], c[1])), units.get((c[2], c[3]))
-        if a != b:  # as carcosim validate's units check judges a connection
-            unapplied.append(f"{ssp_path}: connection {_connection_name(c)} joins unit {a!r} to {b!r} (the master "
-                             "converts no unit)")
     system = System(top.get("name") or ssp_path.stem, components, connections, start,
-                    stop if stop is not None else 20.0, step, workdir, boundary, unsupported, unapplied)
+                    stop if stop is not None else 20.0, step, workdir, boundary, unsupported, unapplied,
+                    units, unit_defs, linear, suppressed)
     system_connectors = {n: (k, t) for n, k, t in _connectors(top)}
     try:
         _check_connections(ssp_path, system, system_connectors)
@@ -263,6 +275,18 @@ def read_system(ssp_path) -> System:
         system.close()
         raise
     return system
+
+
+def _linear(element, ssp_path, ends) -> tuple[float, float]:
+    """The ``(factor, offset)`` of a connection's LinearTransformation (SSP 1.0 defaults 1 and 0), finite."""
+    try:
+        factor, offset = float(element.get("factor", "1")), float(element.get("offset", "0"))
+    except ValueError:
+        factor = offset = math.nan
+    if not (math.isfinite(factor) and math.isfinite(offset)):
+        raise SspError(f"{ssp_path}: connection {_connection_name(ends)}: its LinearTransformation's factor "
+                       f"{element.get('factor')!r} and offset {element.get('offset')!r} must be finite numbers")
+    return factor, offset
 
 
 def _valid_xml(data: bytes, schema_name: str, what: str):
@@ -424,16 +448,18 @@ def require_applied(system: System) -> None:
     SspError
         Naming each part not applied, and where.
     """
-    unapplied = system.unapplied
+    unapplied = system.unapplied + [f"element {name!r}, {what}" for name, what in system.unsupported]
     if unapplied:
         raise SspError("; ".join(unapplied) + ": carcosim's master does not apply "
                        f"{'this' if len(unapplied) == 1 else 'these'}, so it does not run the system "
                        "('carcosim validate' lists what it does not apply)")
 
 
-def require_runnable(system: System, ssp_path) -> None:
-    """Refuse a system the commands that run the paper's loop cannot run: not carcosim's
-    (:func:`require_carcosim_system`), or with what the master does not apply (:func:`require_applied`).
+def require_runnable(system: System, ssp_path, carcosim: bool = True) -> None:
+    """Refuse a system the master cannot run as its .ssp describes it, before the first step: not carcosim's
+    (:func:`require_carcosim_system`, for the commands that run the paper's loop), with what the master does not
+    apply (:func:`require_applied`), or a connection whose units do not convert
+    (:func:`~carcosim.ssp.units.check_connection_units`, as ``carcosim validate`` judges them).
 
     Parameters
     ----------
@@ -441,14 +467,20 @@ def require_runnable(system: System, ssp_path) -> None:
         The system read.
     ssp_path : path
         Its .ssp, for messages.
+    carcosim : bool, optional
+        Require CarIsmc's components (the default: the paper's scenarios, sweeps and the study run on it).
 
     Raises
     ------
     SspError
-        As those two do.
+        As those do.
     """
-    require_carcosim_system(system, ssp_path)
+    if carcosim:
+        require_carcosim_system(system, ssp_path)
     require_applied(system)
+    problems = check_connection_units(system)
+    if problems:
+        raise SspError(f"{ssp_path}: " + "; ".join(problems))
 
 
 def require_carcosim_system(system: System, ssp_path) -> None:

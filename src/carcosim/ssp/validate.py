@@ -8,8 +8,8 @@ from pathlib import Path
 from ..errors import SspError
 from ..fmu.validate import Checks, ValidateOptions, check_fmu, failed, fmpy_description
 from ..io.archives import read_member
-from .read import _connector_units, _xml, read_system
-from .write import NS
+from .read import read_system
+from .units import check_connection_units, end_unit, fmu_units
 
 __all__ = ["check_ssp"]
 
@@ -21,13 +21,6 @@ _TYPES = {"Real": {"Real", "Float64", "Float32"},
 _CAUSALITIES = {"input": {"input"}, "output": {"output"}, "parameter": {"parameter", "structuralParameter"},
                 "calculatedParameter": {"calculatedParameter"}, "inout": {"input", "output"}}
 _BINDABLE = {"parameter", "structuralParameter", "input"}  # a binding sets a start value: a parameter or an input
-
-
-def _ssd_units(ssd: bytes) -> dict:
-    """``{(component, connector): unit}`` as SystemStructure.ssd declares them (connectors without a unit left out);
-    the file is read by read_system's parser (no comments, no external entities), read_system having read it."""
-    return {(comp.get("name"), con): unit for comp in _xml(ssd).iterfind(".//ssd:Component", NS)
-            for con, unit in _connector_units(comp).items()}
 
 
 def _connector_problems(component, variables: dict) -> list:
@@ -98,6 +91,7 @@ def check_ssp(path, options: ValidateOptions | None = None) -> Checks:
             out.add("not applied", "warn", "valid SSP, but carcosim's master does not apply it and refuses to run "
                     "the system: " + "; ".join(u.removeprefix(f"{path}: ") for u in system.unapplied))
         variables = {}
+        descriptions = {}
         for c in system.components:
             checks = check_fmu(c.fmu, options)
             bad = failed(checks)
@@ -110,24 +104,27 @@ def check_ssp(path, options: ValidateOptions | None = None) -> Checks:
             else:
                 out.add(f"component {c.name}", "pass", f"{len(checks)} FMU checks passed", log)
             if not bad:
-                variables[c.name] = {v.name: v for v in fmpy_description(c.fmu).modelVariables}
+                descriptions[c.name] = fmpy_description(c.fmu)
+                variables[c.name] = {v.name: v for v in descriptions[c.name].modelVariables}
         connector_problems = [p for c in system.components if c.name in variables
                               for p in _connector_problems(c, variables[c.name])]
         n = sum(len(c.connectors) for c in system.components if c.name in variables)
         out.record("connectors", connector_problems, f"{n} connectors name variables of their FMUs, with their "
                    "causality and type")
-        declared = _ssd_units(ssd)
+        # judged as the master judges them (carcosim.ssp.units): a connector's unit against its FMU variable's
+        # (the same, or convertible), and every connection's ends convertible into one another
+        declared = system.connector_units
         unit_problems = []
         for (comp, con), unit in sorted(declared.items()):
-            var = variables.get(comp, {}).get(con)
-            if var is not None and (var.unit or "") != unit:
-                unit_problems.append(f"{comp}.{con} is declared in {unit!r} but the FMU's variable is in "
-                                     f"{var.unit or 'no unit'!r}")
-        for src, src_con, dst, dst_con in system.connections:
-            a, b = declared.get((src, src_con)), declared.get((dst, dst_con))
-            if a != b:
-                unit_problems.append(f"connection {src}.{src_con} -> {dst}.{dst_con} joins {a!r} to {b!r}")
-        out.record("units", unit_problems, f"{len(declared)} connectors agree with their FMUs and across connections")
+            if comp in descriptions:
+                units = {**system.unit_defs, **fmu_units(descriptions[comp], comp)}
+                try:
+                    end_unit(unit, variables[comp].get(con), units, f"{comp}.{con}")
+                except SspError as e:
+                    unit_problems.append(str(e))
+        unit_problems += check_connection_units(system, descriptions)
+        out.record("units", list(dict.fromkeys(unit_problems)), f"{len(declared)} connectors agree with their FMUs "
+                   "and every connection's units convert")
         binding_problems = []
         for c in system.components:
             known = variables.get(c.name)

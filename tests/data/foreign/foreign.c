@@ -14,6 +14,7 @@
  *   -DRAISE_MEMORY_LIMIT    raises its address-space limits to unlimited, then allocates and touches 700 MiB
  *   -DMANY_OUTPUTS          answers the Real value references from 100 on (x + vr): with many_outputs() below;
  *                           with -DINF_IN_Y12345, y12345 is infinite from the third step on
+ *   -DGAIN                  x = k u at once (direct feed-through; its model description must say so: gain())
  *   -DCALLBACK_MEMORY       (FMI 2.0) allocates its instance, and a buffer at every step, through the importer's
  *                           allocateMemory and frees them through its freeMemory, as FMUs of many tools do
  *                           (an error when the importer passes no allocator; not a misbehaviour)
@@ -143,7 +144,11 @@ static STATUS get_real(Model *m, unsigned vr, double *v) {
     }
 #endif
     switch (vr) {
+#ifdef GAIN
+    case 0: *v = m->k * m->u; return OK; /* a gain: x = k u, read through at once */
+#else
     case 0: *v = m->x; return OK;
+#endif
     case 1: *v = m->u; return OK;
     case 5: *v = m->k; return OK;
     case 6: *v = m->k * m->u; return OK;

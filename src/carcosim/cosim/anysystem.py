@@ -1,0 +1,192 @@
+"""Any SSP system of co-simulation FMUs through carcosim's master: what a run of it is (:class:`SystemScenario`: the
+values given to its components, its clock), made from the .ssp and the command line (:func:`system_scenario`), and
+the checks that apply to every system (:func:`system_checks`: every FMI call returned OK, every recorded value is
+finite, the run reached its stop time).
+
+CarIsmc (components ``plant`` and ``controller`` of carcosim's two FMUs) is the system the paper's scenarios,
+metrics and checks are written for (:func:`is_carcosim_system`); any other system runs here with its own
+experiment and ``--set INSTANCE.VARIABLE=VALUE``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import field, replace
+
+import numpy as np
+
+from ..core.params import InvalidParameter
+from ..core.records import Record, record
+from ..errors import OverrideError, SspError
+from ..scenarios.model import check_clock
+
+__all__ = ["SystemScenario", "system_scenario", "is_carcosim_system", "system_checks", "SYSTEM_CHECK_NAMES"]
+
+SYSTEM_CHECK_NAMES = ("fmi_calls_ok", "all_values_finite", "reached_stop_time")
+_SETTABLE = ("parameter", "input")  # the causalities a value may be given to before the run
+
+
+@record(frozen=True, repr=False, eq=False)
+class SystemScenario(Record):
+    """One run of any system: its name, the values given to its components' variables (``{instance: {variable:
+    value}}``, over the .ssp's bindings), the clock ``[start, stop]`` at ``step``."""
+
+    name: str
+    parameters: dict = field(default_factory=dict)
+    start: float = 0.0
+    step: float = 1e-3
+    stop: float = 1.0
+
+    def __post_init__(self):
+        check_clock(self.start, self.stop, self.step)
+
+    @property
+    def stop_time(self) -> float:
+        return self.stop
+
+    @property
+    def any_system(self) -> bool:
+        """Marks the run record of a system other than CarIsmc (run.json's ``"kind": "system"``)."""
+        return True
+
+    @property
+    def n_steps(self) -> int:
+        return int(round((self.stop - self.start) / self.step))
+
+    def values(self) -> dict:
+        """The values given to the components, ``{instance: {variable: value}}`` (a copy)."""
+        return {inst: dict(vals) for inst, vals in self.parameters.items()}
+
+    def with_settings(self, step=None, stop=None, name=None) -> "SystemScenario":
+        return replace(self, step=self.step if step is None else step, stop=self.stop if stop is None else stop,
+                       name=self.name if name is None else name)
+
+
+def is_carcosim_system(system) -> bool:
+    """Whether ``system`` is CarIsmc's shape: components ``plant`` and ``controller`` and nothing else, the
+    systems the paper's scenarios parametrize (their FMUs are checked as they load)."""
+    return sorted(c.name for c in system.components) == ["controller", "plant"]
+
+
+def _coerce(instance: str, variable, raw):
+    """``raw`` (a string as typed, or a number or bool) as a value of the FMU variable's type."""
+    name = f"{instance}.{variable.name}"
+    kind = variable.type
+    if kind == "Boolean":
+        if isinstance(raw, bool):
+            return raw
+        text = str(raw).strip().lower()
+        if text in ("true", "1", "yes", "on"):
+            return True
+        if text in ("false", "0", "no", "off"):
+            return False
+        raise OverrideError(f"{name} is a Boolean; {raw!r} is not one of true/false")
+    if kind in ("Integer", "Int32", "Int64", "Int16", "Int8", "UInt32", "UInt16", "UInt8", "UInt64"):
+        if isinstance(raw, bool):
+            raise OverrideError(f"{name} is an {kind}; got the Boolean {raw!r}")
+        try:
+            return int(raw) if isinstance(raw, int) else int(str(raw).strip(), 10)
+        except ValueError:
+            raise OverrideError(f"{name} is an {kind}; {raw!r} is not one") from None
+    if kind in ("Real", "Float64", "Float32"):
+        if isinstance(raw, bool):
+            raise OverrideError(f"{name} is a {kind}; got the Boolean {raw!r}")
+        try:
+            value = float(raw)
+        except (TypeError, ValueError):
+            raise OverrideError(f"{name} is a {kind}; {raw!r} is not a number") from None
+        if not math.isfinite(value):
+            raise OverrideError(f"{name} = {raw!r}: a value given to an FMU must be finite")
+        return value
+    raise OverrideError(f"{name} has the type {kind}, to which carcosim gives no value")
+
+
+def system_scenario(system, ssp_path, overrides=(), step=None, stop=None) -> SystemScenario:
+    """The run of ``system`` (read from ``ssp_path``) that the command line asks: ``overrides`` (``(instance,
+    variable, raw value)``, as ``--set`` gives them) checked against the FMUs' model descriptions and converted to
+    their types, the clock from the .ssp's DefaultExperiment (start, stop, the OSP FixedStepAlgorithm's
+    baseStepSize) unless ``step`` or ``stop`` replace it.
+
+    Parameters
+    ----------
+    system : System
+        As :func:`~carcosim.ssp.read_system` returns it.
+    ssp_path : path
+        Its file, for messages.
+    overrides : iterable of (str, str, object), optional
+        The values to give.
+    step, stop : float, optional
+        Replace the experiment's.
+
+    Returns
+    -------
+    SystemScenario
+        Validated.
+
+    Raises
+    ------
+    OverrideError
+        An unknown instance or variable, one that is no parameter or input, a value not of its type.
+    SspError
+        No step (nor stop) in the .ssp and none given.
+    """
+    from ..fmu.validate import fmpy_description  # lazy: start-up time
+
+    by_name = {c.name: c for c in system.components}
+    values: dict = {}
+    variables: dict = {}
+    for inst, param, raw in overrides:
+        comp = by_name.get(inst)
+        if comp is None:
+            raise OverrideError(f"unknown instance {inst!r} in {inst}.{param}: the system {system.name!r} has "
+                                f"{', '.join(sorted(by_name)) or 'no components'}")
+        if inst not in variables:
+            variables[inst] = {v.name: v for v in fmpy_description(comp.fmu).modelVariables}
+        v = variables[inst].get(param)
+        if v is None:
+            raise OverrideError(f"unknown variable {inst}.{param}: the FMU of {inst!r} has no variable {param!r}")
+        if v.causality not in _SETTABLE or v.variability == "constant":
+            raise OverrideError(f"{inst}.{param} is a {v.variability} {v.causality}: a value is given to a "
+                                "parameter or an input before the run")
+        values.setdefault(inst, {})[param] = _coerce(inst, v, raw)
+    step = step if step is not None else system.step
+    if step is None:
+        raise SspError(f"{ssp_path}: no communication step: its DefaultExperiment names no baseStepSize (an OSP "
+                       "FixedStepAlgorithm annotation); pass --step")
+    stop = stop if stop is not None else system.stop
+    try:
+        return SystemScenario(system.name, values, system.start, step, stop)
+    except InvalidParameter as e:
+        raise InvalidParameter(e.name, e.value, f"{e.reason} (the system {system.name!r} starts at "
+                               f"{system.start!r} s)") from None
+
+
+def system_checks(columns: dict, scenario, fmi_calls_ok: bool) -> list:
+    """The checks of any system's run, each ``{"name", "pass", "value", "threshold"}``: every FMI call returned
+    OK (or a warning), every recorded value is finite, the last row is at the stop time.
+
+    Parameters
+    ----------
+    columns : dict
+        ``{column: array}`` of the run (``time`` first).
+    scenario : SystemScenario
+        What was run.
+    fmi_calls_ok : bool
+        What the master saw.
+
+    Returns
+    -------
+    list of dict
+        In :data:`SYSTEM_CHECK_NAMES` order.
+    """
+    t = np.asarray(columns["time"])
+    bad = [name for name, col in columns.items() if not np.all(np.isfinite(col))]
+    last = float(t[-1]) if len(t) else math.nan
+    tolerance = max(1e-9 * scenario.step, 8 * math.ulp(max(abs(scenario.start), abs(scenario.stop))))
+    return [
+        {"name": "fmi_calls_ok", "pass": bool(fmi_calls_ok), "value": bool(fmi_calls_ok), "threshold": True},
+        {"name": "all_values_finite", "pass": not bad, "value": bad[:10] if bad else len(columns) - 1,
+         "threshold": "every recorded column finite"},
+        {"name": "reached_stop_time", "pass": bool(abs(last - scenario.stop) <= tolerance), "value": last,
+         "threshold": scenario.stop},
+    ]

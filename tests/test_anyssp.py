@@ -1,0 +1,223 @@
+"""carcosim's master on SSP systems that are not CarIsmc: FMUs of C written here against fmpy's FMI headers
+(tests/data/foreign/foreign.c: an integrator x' = k u, and with -DGAIN a gain x = k u with direct feed-through), in
+FMI 2.0 and 3.0, in systems written by hand (tests/systems.py). Compared with libcosim where it has the feature, with
+loops written here otherwise; the refusals named, exit 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import foreign_fmus
+from systems import connector, write_ssp
+
+from carcosim.cosim import RunSettings, run_scenario
+from carcosim.cosim.anysystem import system_scenario
+from carcosim.io.results import read_results
+from carcosim.ssp import read_system
+
+XU = [connector("x", "output"), connector("u", "input")]
+
+
+@pytest.fixture(scope="module")
+def blocks(tmp_path_factory):
+    """``{(kind, fmi): fmu}``: the integrator and the gain, FMI 2.0 and 3.0."""
+    folder = tmp_path_factory.mktemp("blocks")
+    out = {}
+    for fmi in (2, 3):
+        out["integrator", fmi] = foreign_fmus.build(folder, f"Integrator{fmi}", fmi=fmi,
+                                                    edit=foreign_fmus.outputs_on_states_only)
+        out["gain", fmi] = foreign_fmus.build(folder, f"Gain{fmi}", fmi=fmi, defines=["GAIN"],
+                                              edit=foreign_fmus.gain)
+    return out
+
+
+def _run(ssp, out=None, coupling="jacobi", engine="auto", overrides=()):
+    system = read_system(ssp)
+    try:
+        sc = system_scenario(system, ssp, overrides)
+        res = run_scenario(sc, system, out, RunSettings(coupling=coupling, engine=engine))
+    finally:
+        system.close()
+    return res.columns
+
+
+def _loop_system(tmp_path, blocks, fmi_integrator=2, fmi_gain=2, transform="", units=None, xu_units=(None, None),
+                 stop=1.0, attributes=""):
+    """dq (integrator, k = 2) and ft (gain, k = -0.5) in a loop: dq.x -> ft.u (with ``transform``), ft.x -> dq.u."""
+    dq_units, ft_units = xu_units
+    components = {
+        "dq": (blocks["integrator", fmi_integrator], [connector("x", "output", dq_units), connector("u", "input")],
+               {"k": 2.0}),
+        "ft": (blocks["gain", fmi_gain], [connector("x", "output"), connector("u", "input", ft_units)], {"k": -0.5}),
+    }
+    connections = [("dq", "x", "ft", "u", transform, attributes), ("ft", "x", "dq", "u")]
+    return write_ssp(tmp_path / "loop.ssp", components, connections, units=units, stop=stop)
+
+
+def _libcosim(ssp, n_steps, variables):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_ssp_file(str(ssp))
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    index = {name: ex.slave_index_from_instance_name(name) for name, _v in variables}
+    refs = {name: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for name, i in index.items()}
+    rows = []
+    for _ in range(n_steps):
+        assert ex.step(1)
+        rows.append([obs.last_real_values(index[name], [refs[name][var]])[0] for name, var in variables])
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("engine", ["c", "python"])
+def test_a_loop_with_a_linear_transformation_gives_libcosims_values(tmp_path, blocks, engine):
+    pytest.importorskip("libcosimpy")
+    ssp = _loop_system(tmp_path, blocks, transform='<ssc:LinearTransformation factor="3" offset="0.25"/>')
+    cols = _run(ssp, engine=engine)
+    assert len(cols["time"]) == 101 and list(cols) == ["time", "dq.x", "dq.u", "ft.x", "ft.u"]
+    theirs = _libcosim(ssp, 100, [("dq", "x"), ("ft", "x")])
+    assert np.max(np.abs(theirs[:, 0] - cols["dq.x"][1:])) <= 1e-12
+    assert np.max(np.abs(theirs[:, 1] - cols["ft.x"][1:])) <= 1e-12
+    assert np.max(np.abs(cols["dq.x"])) > 0.05  # the loop moved (the offset drives it from rest to -1/12)
+
+
+def test_gauss_seidel_gives_the_bits_of_a_loop_written_here(tmp_path, blocks):
+    ssp = _loop_system(tmp_path, blocks, transform='<ssc:LinearTransformation factor="3" offset="0.25"/>')
+    h, x = 0.01, 0.0
+    xs, ys = [], []
+    for _n in range(101):  # at t_n: dq's x is known (no feed-through); ft reads it through the transformation
+        y = -0.5 * (x * 3.0 + 0.25)
+        xs.append(x)
+        ys.append(y)
+        x = x + h * 2.0 * y  # dq steps with u = ft's y of t_n (foreign.c: x += h * k * u)
+    for engine in ("c", "python"):
+        cols = _run(ssp, coupling="gauss-seidel", engine=engine)
+        assert np.array_equal(cols["dq.x"], xs) and np.array_equal(cols["ft.x"], ys), engine
+
+
+@pytest.mark.parametrize("fmi", [(3, 2), (2, 3), (3, 3)], ids=["fmi3-into-fmi2", "fmi2-into-fmi3", "fmi3"])
+def test_units_convert_across_a_connection_with_an_offset_in_any_fmi_mix(tmp_path, blocks, fmi):
+    units = {"degC": {"K": 1, "factor": 1, "offset": 273.15}, "K": {"K": 1}}
+    ssp = _loop_system(tmp_path, blocks, *fmi, units=units, xu_units=("degC", "K"))
+    cols = _run(ssp, coupling="gauss-seidel")
+    # the value ft reads is dq's x converted from degC to K (derived by hand: x + 273.15), every row
+    assert np.array_equal(cols["ft.u"], cols["dq.x"] * 1.0 + 273.15)
+    assert np.array_equal(cols["ft.x"], -0.5 * cols["ft.u"])
+
+
+def test_a_linear_transformation_follows_the_unit_conversion(tmp_path, blocks):
+    units = {"km": {"m": 1, "factor": 1000}, "m": {"m": 1}}
+    ssp = _loop_system(tmp_path, blocks, units=units, xu_units=("km", "m"),
+                       transform='<ssc:LinearTransformation factor="2" offset="1"/>')
+    cols = _run(ssp, coupling="gauss-seidel")
+    # SSP 1.0: target = factor * (source converted to the target's unit) + offset = 2 * (1000 x) + 1
+    assert np.allclose(cols["ft.u"], 2.0 * (1000.0 * cols["dq.x"]) + 1.0, rtol=1e-15, atol=0)
+    suppressed = _loop_system(tmp_path, blocks, units=units, xu_units=("km", "m"), attributes=
+                              ' suppressUnitConversion="true"',
+                              transform='<ssc:LinearTransformation factor="2" offset="1"/>')
+    cols = _run(suppressed, coupling="gauss-seidel")  # the transformation instead of the conversion
+    assert np.array_equal(cols["ft.u"], cols["dq.x"] * 2.0 + 1.0)
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "carcosim.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+def test_carcosim_run_runs_any_system_and_check_checks_it_again(tmp_path, blocks):
+    ssp = _loop_system(tmp_path, blocks, 3, 2, transform='<ssc:LinearTransformation factor="3" offset="0.25"/>')
+    out = tmp_path / "out"
+    proc = _cli("run", "--ssp", str(ssp), "--out", str(out), "--quiet", "--set", "ft.k=-1", "--stop", "0.5")
+    assert proc.returncode == 0, proc.stderr
+    assert "carcosim: checks: all 3 passed" in proc.stdout and "Traceback" not in proc.stderr
+    cols = read_results(out)
+    assert cols["time"][-1] == 0.5 and np.array_equal(cols["ft.x"], -1.0 * cols["ft.u"])  # --set reached ft.k
+    record = json.loads((out / "run.json").read_text())
+    assert record["kind"] == "system" and record["parameters"] == {"ft": {"k": -1.0}}
+    checks = json.loads((out / "checks.json").read_text())
+    assert [c["name"] for c in checks] == ["fmi_calls_ok", "all_values_finite", "reached_stop_time"]
+    again = _cli("check", str(out))
+    assert again.returncode == 0 and again.stdout.count("PASS") == 3, again.stdout + again.stderr
+    cut = tmp_path / "cut"  # a results.csv that stops short of the stop time fails the check again
+    cut.mkdir()
+    (cut / "run.json").write_bytes((out / "run.json").read_bytes())
+    (cut / "results.csv").write_text("".join((out / "results.csv").read_text().splitlines(True)[:20]))
+    short = _cli("check", str(cut))
+    assert short.returncode == 1 and "FAIL reached_stop_time" in short.stdout, short.stdout + short.stderr
+
+
+@pytest.mark.parametrize("case", ["scenario", "instance", "variable", "output", "type"])
+def test_wrong_settings_on_any_system_are_named_before_the_folder(tmp_path, blocks, case):
+    ssp = _loop_system(tmp_path, blocks)
+    args = {"scenario": ["paper-ismc"], "instance": ["--set", "plant.L=1"], "variable": ["--set", "ft.gain=1"],
+            "output": ["--set", "ft.x=1"], "type": ["--set", "ft.k=fast"]}[case]
+    out = tmp_path / "out"
+    proc = _cli("run", *args[:1] if case == "scenario" else (), "--ssp", str(ssp), "--out", str(out),
+                *(args if case != "scenario" else ()))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    expect = {"scenario": "a scenario ('paper-ismc')", "instance": "unknown instance 'plant'",
+              "variable": "unknown variable ft.gain", "output": "ft.x is a", "type": "ft.k is a"}[case]
+    assert expect in proc.stderr, proc.stderr
+    assert not out.exists()
+
+
+def _refusal(tmp_path, components, connections, units=None, extra=""):
+    ssp = write_ssp(tmp_path / "bad.ssp", components, connections, units=units, extra_elements=extra)
+    out = tmp_path / "out"
+    proc = _cli("run", "--ssp", str(ssp), "--out", str(out), "--quiet")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stdout + proc.stderr
+    assert not (out / "results.csv").exists()
+    return proc.stderr
+
+
+def test_an_algebraic_loop_is_refused_naming_its_components_and_variables(tmp_path, blocks):
+    comps = {"g1": (blocks["gain", 2], XU, {"k": 0.5}), "g2": (blocks["gain", 3], XU, {"k": -0.8})}
+    err = _refusal(tmp_path, comps, [("g1", "x", "g2", "u"), ("g2", "x", "g1", "u")])
+    assert "algebraic loop" in err and "g1.x -> g2.u" in err and "g2.x -> g1.u" in err, err
+    # under Jacobi every input is the previous step's output: no loop to solve; each gain's output after a step is
+    # its gain times the other's output one row before (derived by hand)
+    cols = _run(tmp_path / "bad.ssp", coupling="jacobi")
+    assert np.array_equal(cols["g1.x"][2:], 0.5 * cols["g2.x"][1:-1])
+    assert np.array_equal(cols["g2.x"][2:], -0.8 * cols["g1.x"][1:-1])
+
+
+def test_a_gain_between_two_integrators_in_a_loop_is_no_algebraic_loop(tmp_path, blocks):
+    comps = {"i1": (blocks["integrator", 2], XU, {}), "g": (blocks["gain", 2], XU, {"k": -1.0})}
+    ssp = write_ssp(tmp_path / "ok.ssp", comps, [("i1", "x", "g", "u"), ("g", "x", "i1", "u")])
+    cols = _run(ssp, coupling="gauss-seidel")
+    assert np.array_equal(cols["g.x"], -cols["i1.x"])  # the gain read after its input of the same t_n
+
+
+def test_an_unknown_unit_and_units_of_two_dimensions_are_refused_by_name(tmp_path, blocks):
+    ssp = _loop_system(tmp_path, blocks, units={"m": {"m": 1}}, xu_units=("km", "m"))
+    out = tmp_path / "o1"
+    proc = _cli("run", "--ssp", str(ssp), "--out", str(out), "--quiet")
+    assert proc.returncode == 2 and "unknown unit 'km'" in proc.stderr and "dq.x -> ft.u" in proc.stderr, proc.stderr
+    ssp = _loop_system(tmp_path, blocks, units={"m": {"m": 1}, "s": {"s": 1}}, xu_units=("m", "s"))
+    proc = _cli("run", "--ssp", str(ssp), "--out", str(tmp_path / "o2"), "--quiet")
+    assert proc.returncode == 2 and "not of one dimension" in proc.stderr, proc.stderr
+
+
+def test_a_nested_system_and_an_integer_connector_are_refused_by_name(tmp_path, blocks):
+    comps = {"i1": (blocks["integrator", 2], XU, {}), "g": (blocks["gain", 2], XU, {})}
+    err = _refusal(tmp_path, comps, [("i1", "x", "g", "u")], extra='<ssd:System name="inner"/>')
+    assert "'inner'" in err and "nested system" in err, err
+    comps = {"i1": (blocks["integrator", 2], [*XU, connector("count", "output", type_="Integer")], {}),
+             "g": (blocks["gain", 2], XU, {})}
+    err = _refusal(tmp_path, comps, [("i1", "x", "g", "u")])
+    assert "i1.count is an FMI Integer" in err, err
+
+
+def test_a_connection_between_mismatched_types_is_refused(tmp_path, blocks):
+    comps = {"i1": (blocks["integrator", 2], [*XU, connector("count", "output", type_="Integer")], {}),
+             "g": (blocks["gain", 2], XU, {})}
+    err = _refusal(tmp_path, comps, [("i1", "count", "g", "u")])
+    assert "type mismatch (Integer -> Real)" in err and "i1.count -> g.u" in err, err
