@@ -92,15 +92,16 @@ def _stubs(fmi: int, defined: set) -> str:
 
 
 def build(folder, name: str, fmi: int = 2, interfaces=("cs",), defines=(), edit=None, experiment=None,
-          binary: bool = True, sources: bool = False) -> Path:
-    """Build ``folder/NAME.fmu`` (see the module's documentation) and return its path."""
+          binary: bool = True, sources: bool = False, source: Path = SRC, description: str | None = None) -> Path:
+    """Build ``folder/NAME.fmu`` (see the module's documentation) and return its path; ``source`` and
+    ``description`` (the model description's text) build another C file than foreign.c."""
     folder = Path(folder)
     work = folder / f"{name}-work"
     work.mkdir(parents=True, exist_ok=True)
-    text = SRC.read_text()
+    text = source.read_text()
     defined = set(re.findall(rf"^\S.*?\b(fmi{fmi}\w+)\(", text, re.M))
     (work / "stubs.c").write_text(_stubs(fmi, defined))
-    md = model_description(name, fmi, interfaces, experiment)
+    md = description if description is not None else model_description(name, fmi, interfaces, experiment)
     if edit is not None:
         md = edit(md)
     members = {"modelDescription.xml": md.encode()}
@@ -109,11 +110,11 @@ def build(folder, name: str, fmi: int = 2, interfaces=("cs",), defines=(), edit=
         flags = ["-DFMI3"] if fmi == 3 else []
         flags += [f"-D{d}" for d in defines]
         subprocess.run(["cc", "-shared", "-fPIC", "-O1", "-std=c99", f"-I{HEADERS}", *flags, "-o", str(so),
-                        str(SRC), str(work / "stubs.c"), "-lm"], check=True)
+                        str(source), str(work / "stubs.c"), "-lm"], check=True)
         platform = "x86_64-linux" if fmi == 3 else "linux64"
         members[f"binaries/{platform}/{name}.so"] = so.read_bytes()
     if sources:
-        members["sources/foreign.c"] = text.encode()
+        members[f"sources/{source.name}"] = text.encode()
         members["sources/stubs.c"] = (work / "stubs.c").read_bytes()
     fmu = folder / f"{name}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
@@ -192,3 +193,57 @@ def ssp(folder, name: str, fmu: Path, connections=(("a", "x", "b", "u"), ("b", "
         if not inline:
             z.writestr("resources/b.ssv", '<?xml version="1.0" encoding="UTF-8"?>\n' + ssv)
     return path
+
+
+CAR = Path(__file__).parent / "data" / "car" / "car.c"
+
+
+def car_description(name: str, fmi: int = 2) -> str:
+    """The model description of tests/data/car/car.c: its names, its units (degrees), no direct feed-through."""
+    variables = [("px", 0, "output", "m"), ("py", 1, "output", "m"), ("heading", 2, "output", "deg"),
+                 ("steer", 3, "output", "deg"), ("speed", 4, "input", "m/s"), ("steer_rate", 5, "input", "deg/s"),
+                 ("wheelbase", 6, "parameter", "m"), ("px0", 7, "parameter", "m"), ("py0", 8, "parameter", "m"),
+                 ("heading0", 9, "parameter", "deg"), ("steer0", 10, "parameter", "deg")]
+    starts = {"wheelbase": "1", "speed": "0", "steer_rate": "0"}
+    units = {"m": 'm="1"', "deg": 'rad="1" factor="0.017453292519943295"', "m/s": 'm="1" s="-1"',
+             "deg/s": 'rad="1" s="-1" factor="0.017453292519943295"'}
+    unit_defs = "".join(f'<Unit name="{u}"><BaseUnit {b}/></Unit>' for u, b in units.items())
+    guid = f"{{7a3c0e55-0000-4000-8000-{abs(hash(name)) % 10**12:012d}}}"
+    if fmi == 3:
+        rows = []
+        for n, vr, causality, unit in variables:
+            extra = ' variability="fixed"' if causality == "parameter" else ""
+            init = ' initial="calculated"' if causality == "output" else f' start="{starts.get(n, "0")}"'
+            rows.append(f'<Float64 name="{n}" valueReference="{vr}" causality="{causality}"{extra}{init} '
+                        f'unit="{unit}"/>')
+        outputs = "".join(f'<Output valueReference="{vr}" dependencies=""/>' for _n, vr, c, _u in variables
+                          if c == "output")
+        outputs += "".join(f'<InitialUnknown valueReference="{vr}"/>' for _n, vr, c, _u in variables
+                           if c == "output")
+        return (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="3.0" modelName="{name}" '
+                f'instantiationToken="{guid}">\n<CoSimulation modelIdentifier="{name}" '
+                f'canHandleVariableCommunicationStepSize="true"/>\n<UnitDefinitions>{unit_defs}</UnitDefinitions>\n'
+                '<ModelVariables><Float64 name="time" valueReference="999" causality="independent" '
+                f'variability="continuous"/>{"".join(rows)}</ModelVariables>\n<ModelStructure>{outputs}'
+                '</ModelStructure>\n</fmiModelDescription>\n')
+    rows = []
+    for n, vr, causality, unit in variables:
+        extra = ' variability="fixed"' if causality == "parameter" else ""
+        init = ' initial="calculated"' if causality == "output" else ""
+        start = "" if causality == "output" else f' start="{starts.get(n, "0")}"'
+        rows.append(f'<ScalarVariable name="{n}" valueReference="{vr}" causality="{causality}"{extra}{init}>'
+                    f'<Real unit="{unit}"{start}/></ScalarVariable>')
+    outputs = "".join(f'<Unknown index="{k + 1}" dependencies=""/>' for k, (_n, _vr, c, _u) in enumerate(variables)
+                      if c == "output")
+    outputs += "</Outputs><InitialUnknowns>" + "".join(
+        f'<Unknown index="{k + 1}"/>' for k, (_n, _vr, c, _u) in enumerate(variables) if c == "output")
+    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0" modelName="{name}" '
+            f'guid="{guid}" numberOfEventIndicators="0">\n<CoSimulation modelIdentifier="{name}" '
+            f'canHandleVariableCommunicationStepSize="true"/>\n<UnitDefinitions>{unit_defs}</UnitDefinitions>\n'
+            f'<ModelVariables>{"".join(rows)}</ModelVariables>\n<ModelStructure><Outputs>{outputs}'
+            '</InitialUnknowns></ModelStructure>\n</fmiModelDescription>\n')
+
+
+def car(folder, name: str = "Car", fmi: int = 2) -> Path:
+    """tests/data/car/car.c built as ``folder/NAME.fmu``."""
+    return build(folder, name, fmi=fmi, source=CAR, description=car_description(name, fmi))

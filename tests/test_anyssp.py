@@ -221,3 +221,61 @@ def test_a_connection_between_mismatched_types_is_refused(tmp_path, blocks):
              "g": (blocks["gain", 2], XU, {})}
     err = _refusal(tmp_path, comps, [("i1", "count", "g", "u")])
     assert "type mismatch (Integer -> Real)" in err and "i1.count -> g.u" in err, err
+
+
+# --- our FMUs with FMUs of others --------------------------------------------------------------------------------
+
+def _controllers(built):
+    return {"pythonfmu": (built["IsmcController"], 2), "native": (built["native"]["IsmcController"], 2),
+            "native-fmi3": (built["native"]["fmi3"]["IsmcController"], 3)}
+
+
+def _drive(tmp_path, controller, car):
+    """IsmcController.fmu (instance ``ismc``) driving the car of tests/data/car/car.c (instance ``car``: its own
+    names, headings in degrees, Heun's method), started where CarPlant starts (2 m, 2 m, 10 degrees)."""
+    car_connectors = [connector(n, "output") for n in ("px", "py", "heading", "steer")] + [
+        connector("speed", "input"), connector("steer_rate", "input")]
+    ismc_connectors = [connector(n, "input") for n in ("x", "y", "theta", "phi")] + [
+        connector(n, "output") for n in ("u1", "u2", "x_r", "y_r", "e_x", "e_y")]
+    comps = {"car": (car, car_connectors, {"px0": 2.0, "py0": 2.0, "heading0": 10.0}),
+             "ismc": (controller, ismc_connectors, {})}
+    connections = [("car", "px", "ismc", "x"), ("car", "py", "ismc", "y"), ("car", "heading", "ismc", "theta"),
+                   ("car", "steer", "ismc", "phi"), ("ismc", "u1", "car", "speed"), ("ismc", "u2", "car", "steer_rate")]
+    return write_ssp(tmp_path / "drive.ssp", comps, connections, step=0.001, stop=20.0)
+
+
+def test_our_controller_drives_a_car_written_in_c_with_its_own_units_and_integrator(built, tmp_path):
+    """The use the any-system master is for: IsmcController.fmu, in each flavour and FMI version, driving someone
+    else's vehicle model. The car's degrees are converted to the controller's radians (and its rad/s back to deg/s)
+    by the units both FMUs declare; the car reaches the path's end (the controller's x_r, y_r at tf) within a
+    millimetre (it is the nominal car: no perturbation), and every flavour gives the same bits."""
+    runs = {}
+    for name, (controller, fmi) in _controllers(built).items():
+        car = foreign_fmus.car(tmp_path, f"Car{fmi}", fmi)
+        folder = tmp_path / name
+        folder.mkdir()
+        runs[name] = _run(_drive(folder, controller, car), coupling="gauss-seidel")
+    cols = runs["pythonfmu"]
+    assert cols["time"][-1] == 20.0
+    end = np.hypot(cols["car.px"][-1] - cols["ismc.x_r"][-1], cols["car.py"][-1] - cols["ismc.y_r"][-1])
+    assert end < 1e-3, end
+    assert np.max(np.abs(cols["car.heading"] * (np.pi / 180) - cols["ismc.theta"])) < 1e-12  # converted, per row
+    assert np.abs(cols["car.heading"][0] - 10.0) < 1e-12 and abs(cols["ismc.theta"][0] - np.radians(10.0)) < 1e-15
+    for name, other in runs.items():
+        assert all(np.array_equal(other[k], cols[k]) for k in cols), name
+
+
+def test_carcosim_plant_driven_by_a_controller_of_others_runs(built, tmp_path):
+    """CarPlant.fmu driven by two gain FMUs of foreign.c (a constant speed of 1.5 m/s, no steering): with the
+    perturbation off, the car drives the straight line x = 2 + 1.5 t cos(10 deg), y = 2 + 1.5 t sin(10 deg)."""
+    plant_connectors = [connector(n, "output") for n in ("x", "y", "theta", "phi")] + [
+        connector("u1", "input"), connector("u2", "input")]
+    gain = foreign_fmus.build(tmp_path, "Gain", defines=["GAIN"], edit=foreign_fmus.gain)
+    comps = {"plant": (built["CarPlant"], plant_connectors, {"perturbation": False}),
+             "speed": (gain, XU, {"k": 1.5}), "steering": (gain, XU, {"k": 0.0})}
+    ssp = write_ssp(tmp_path / "driven.ssp", comps, [("speed", "x", "plant", "u1"), ("steering", "x", "plant", "u2")],
+                    step=0.01, stop=2.0)
+    cols = _run(ssp, coupling="gauss-seidel")
+    theta0 = 0.17453292519943295
+    assert np.max(np.abs(cols["plant.x"] - (2 + 1.5 * cols["time"] * np.cos(theta0)))) < 1e-12
+    assert np.max(np.abs(cols["plant.y"] - (2 + 1.5 * cols["time"] * np.sin(theta0)))) < 1e-12
