@@ -247,3 +247,43 @@ def car_description(name: str, fmi: int = 2) -> str:
 def car(folder, name: str = "Car", fmi: int = 2) -> Path:
     """tests/data/car/car.c built as ``folder/NAME.fmu``."""
     return build(folder, name, fmi=fmi, source=CAR, description=car_description(name, fmi))
+
+
+TYPED = Path(__file__).parent / "data" / "typed" / "typed.c"
+
+
+def typed_description(name: str, fmi: int = 2) -> str:
+    """The model description of tests/data/typed/typed.c: Integer and Boolean inputs and outputs."""
+    variables = [("ticks", 0, "output", "Integer"), ("tock", 1, "output", "Boolean"), ("total", 2, "output", "Integer"),
+                 ("odd", 3, "output", "Boolean"), ("n", 4, "input", "Integer"), ("enable", 5, "input", "Boolean")]
+    starts = {"n": "1", "enable": "true"}
+    guid = f"{{5b1d2c66-0000-4000-8000-{abs(hash(name)) % 10**12:012d}}}"
+    if fmi == 3:
+        def start3(n, c, t):
+            if c == "input":
+                return f' start="{starts[n]}"'
+            return f' initial="exact" start="{"false" if t == "Boolean" else "0"}"'
+        rows = "".join(f'<{"Int32" if t == "Integer" else t} name="{n}" valueReference="{vr}" causality="{c}" '
+                       f'variability="discrete"{start3(n, c, t)}/>' for n, vr, c, t in variables)
+        structure = "".join(f'<Output valueReference="{vr}" dependencies=""/>' for _n, vr, c, _t in variables
+                            if c == "output")
+        return (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="3.0" modelName="{name}" '
+                f'instantiationToken="{guid}">\n<CoSimulation modelIdentifier="{name}"/>\n<ModelVariables>'
+                '<Float64 name="time" valueReference="999" causality="independent" variability="continuous"/>'
+                f'{rows}</ModelVariables>\n<ModelStructure>{structure}</ModelStructure>\n</fmiModelDescription>\n')
+    rows = "".join(
+        f'<ScalarVariable name="{n}" valueReference="{vr}" causality="{c}" variability="discrete"'
+        f'{" initial=" + chr(34) + "exact" + chr(34) if c == "output" else ""}>'
+        f'<{t} start="{starts.get(n, "false" if t == "Boolean" else "0")}"/></ScalarVariable>'
+        for n, vr, c, t in variables)
+    structure = "".join(f'<Unknown index="{k + 1}" dependencies=""/>' for k, (_n, _vr, c, _t) in enumerate(variables)
+                        if c == "output")
+    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0" modelName="{name}" '
+            f'guid="{guid}" numberOfEventIndicators="0">\n<CoSimulation modelIdentifier="{name}"/>\n'
+            f'<ModelVariables>{rows}</ModelVariables>\n<ModelStructure><Outputs>{structure}</Outputs>'
+            '</ModelStructure>\n</fmiModelDescription>\n')
+
+
+def typed(folder, name: str = "Typed", fmi: int = 2) -> Path:
+    """tests/data/typed/typed.c built as ``folder/NAME.fmu``."""
+    return build(folder, name, fmi=fmi, source=TYPED, description=typed_description(name, fmi))

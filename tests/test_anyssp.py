@@ -206,14 +206,67 @@ def test_an_unknown_unit_and_units_of_two_dimensions_are_refused_by_name(tmp_pat
     assert proc.returncode == 2 and "not of one dimension" in proc.stderr, proc.stderr
 
 
-def test_a_nested_system_and_an_integer_connector_are_refused_by_name(tmp_path, blocks):
+def test_a_nested_system_and_a_string_connector_are_refused_by_name(tmp_path, blocks):
     comps = {"i1": (blocks["integrator", 2], XU, {}), "g": (blocks["gain", 2], XU, {})}
     err = _refusal(tmp_path, comps, [("i1", "x", "g", "u")], extra='<ssd:System name="inner"/>')
     assert "'inner'" in err and "nested system" in err, err
-    comps = {"i1": (blocks["integrator", 2], [*XU, connector("count", "output", type_="Integer")], {}),
+    comps = {"i1": (blocks["integrator", 2], [*XU, connector("label", "output", type_="String")], {}),
              "g": (blocks["gain", 2], XU, {})}
     err = _refusal(tmp_path, comps, [("i1", "x", "g", "u")])
-    assert "i1.count is an FMI Integer" in err, err
+    assert "i1.label is an FMI String" in err, err
+
+
+TYPED = [connector("ticks", "output", type_="Integer"), connector("tock", "output", type_="Boolean"),
+         connector("total", "output", type_="Integer"), connector("odd", "output", type_="Boolean"),
+         connector("n", "input", type_="Integer"), connector("enable", "input", type_="Boolean")]
+
+
+@pytest.mark.parametrize("fmi", [(2, 2), (3, 3), (2, 3), (3, 2)], ids=["fmi2", "fmi3", "fmi2-into-fmi3",
+                                                                       "fmi3-into-fmi2"])
+def test_integer_and_boolean_connections_in_both_engines_and_fmi_versions(tmp_path, fmi):
+    """tests/data/typed/typed.c: a counts its steps (ticks, an Integer) and says whether the count is odd (tock, a
+    Boolean); b adds its Integer input n to its total at each step while its Boolean input enable holds. a.ticks
+    drives b.n, a.tock drives b.enable: b's total after step n is the sum of the odd counts up to n (derived by
+    hand), and every value reaches the row as the double of an Integer, or 0 and 1."""
+    comps = {"a": (foreign_fmus.typed(tmp_path, f"TypedA{fmi[0]}", fmi[0]), TYPED, {}),
+             "b": (foreign_fmus.typed(tmp_path, f"TypedB{fmi[1]}", fmi[1]), TYPED, {})}
+    ssp = write_ssp(tmp_path / "typed.ssp", comps, [("a", "ticks", "b", "n"), ("a", "tock", "b", "enable")],
+                    stop=0.2)
+    ticks = np.arange(21.0)
+    total = np.concatenate([[0.0], np.cumsum(np.where(ticks % 2 == 1, ticks, 0))[:-1]])
+    for engine in ("c", "python"):
+        for coupling in ("gauss-seidel", "jacobi"):
+            cols = _run(ssp, coupling=coupling, engine=engine)
+            assert list(cols) == ["time", "a.ticks", "a.total", "a.tock", "a.odd", "a.n", "a.enable", "b.ticks",
+                                  "b.total", "b.tock", "b.odd", "b.n", "b.enable"]
+            assert np.array_equal(cols["a.ticks"], ticks) and np.array_equal(cols["a.tock"], ticks % 2)
+            assert np.array_equal(cols["b.n"], ticks) and np.array_equal(cols["b.enable"], ticks % 2)
+            assert np.array_equal(cols["b.total"], total), (engine, coupling, cols["b.total"])
+            assert np.array_equal(cols["b.odd"], total % 2)
+            assert np.array_equal(cols["a.n"], np.ones(21)) and np.array_equal(cols["a.enable"], np.ones(21))
+
+
+def test_integer_and_boolean_connections_give_libcosims_values(tmp_path):
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    fmu = foreign_fmus.typed(tmp_path, "Typed", 2)
+    ssp = write_ssp(tmp_path / "typed.ssp", {"a": (fmu, TYPED, {}), "b": (fmu, TYPED, {})},
+                    [("a", "ticks", "b", "n"), ("a", "tock", "b", "enable")], stop=0.2)
+    cols = _run(ssp, coupling="jacobi")
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_ssp_file(str(ssp))
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    b = ex.slave_index_from_instance_name("b")
+    refs = {v.name.decode(): v.reference for v in ex.slave_variables(b)}
+    theirs = []
+    for _ in range(20):
+        assert ex.step(1)
+        theirs.append(obs.last_integer_values(b, [refs["total"]])[0])
+    assert np.array_equal(np.array(theirs, dtype=float), cols["b.total"][1:])
 
 
 def test_a_connection_between_mismatched_types_is_refused(tmp_path, blocks):

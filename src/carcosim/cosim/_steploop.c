@@ -37,6 +37,13 @@ typedef struct {
     int64_t n_in, n_out;
     int64_t in_off, out_off;
     int64_t fmi_version; /* 2 or 3 */
+    /* the Integer and Boolean inputs and outputs: after the Reals in the row and in in_vr / out_vr, Integers first
+     * (the counts below), then Booleans (the rest); their set and get (fmi2SetInteger, fmi2GetInteger,
+     * fmi2SetBoolean, fmi2GetBoolean or FMI 3.0's Int32 and Boolean ones, NULL when none is exchanged), and a
+     * scratch buffer of max(n_in, n_out) 4-byte values the conversions go through */
+    void *set_int, *get_int, *set_bool, *get_bool;
+    int64_t n_in_real, n_in_int, n_out_real, n_out_int;
+    void *scratch;
 } cc_slave;
 
 enum { CC_COPY = 0, CC_SET = 1, CC_GET = 2, CC_STEP = 3, CC_MAP = 4 };
@@ -84,6 +91,82 @@ static double now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+/* The Integer, then the Boolean inputs of s set from the row (an Integer converted from its double exactly, a
+ * Boolean true when non-zero), through the scratch buffer; the first status above warning, else the last. */
+static int set_typed(const cc_slave *s, const double *row)
+{
+    const int64_t n_int = s->n_in_int, n_bool = s->n_in - s->n_in_real - s->n_in_int;
+    const double *in = row + s->in_off + s->n_in_real;
+    int status = 0;
+    if (n_int > 0) {
+        int32_t *v = s->scratch;
+        for (int64_t i = 0; i < n_int; i++)
+            v[i] = (int32_t)in[i];
+        if (s->fmi_version == 3)
+            status = ((fmi3SetInt32TYPE *)s->set_int)(s->component, s->in_vr + s->n_in_real, (size_t)n_int, v,
+                                                      (size_t)n_int);
+        else
+            status = ((fmi2SetIntegerTYPE *)s->set_int)(s->component, s->in_vr + s->n_in_real, (size_t)n_int, v);
+        if (status > 1)
+            return status;
+    }
+    if (n_bool > 0) {
+        const fmi2ValueReference *vr = s->in_vr + s->n_in_real + n_int;
+        if (s->fmi_version == 3) {
+            fmi3Boolean *v = s->scratch;
+            for (int64_t i = 0; i < n_bool; i++)
+                v[i] = in[n_int + i] != 0.0;
+            status = ((fmi3SetBooleanTYPE *)s->set_bool)(s->component, vr, (size_t)n_bool, v, (size_t)n_bool);
+        } else {
+            int32_t *v = s->scratch;
+            for (int64_t i = 0; i < n_bool; i++)
+                v[i] = in[n_int + i] != 0.0;
+            status = ((fmi2SetBooleanTYPE *)s->set_bool)(s->component, vr, (size_t)n_bool, v);
+        }
+    }
+    return status;
+}
+
+/* The Integer, then the Boolean outputs of s read into the row (as doubles: an Integer exactly, a Boolean 0 or 1);
+ * the first status above warning, else the last. */
+static int get_typed(const cc_slave *s, double *row)
+{
+    const int64_t n_int = s->n_out_int, n_bool = s->n_out - s->n_out_real - s->n_out_int;
+    double *out = row + s->out_off + s->n_out_real;
+    int status = 0;
+    if (n_int > 0) {
+        int32_t *v = s->scratch;
+        if (s->fmi_version == 3)
+            status = ((fmi3GetInt32TYPE *)s->get_int)(s->component, s->out_vr + s->n_out_real, (size_t)n_int, v,
+                                                      (size_t)n_int);
+        else
+            status = ((fmi2GetIntegerTYPE *)s->get_int)(s->component, s->out_vr + s->n_out_real, (size_t)n_int, v);
+        if (status > 1)
+            return status;
+        for (int64_t i = 0; i < n_int; i++)
+            out[i] = (double)v[i];
+    }
+    if (n_bool > 0) {
+        const fmi2ValueReference *vr = s->out_vr + s->n_out_real + n_int;
+        if (s->fmi_version == 3) {
+            fmi3Boolean *v = s->scratch;
+            status = ((fmi3GetBooleanTYPE *)s->get_bool)(s->component, vr, (size_t)n_bool, v, (size_t)n_bool);
+            if (status > 1)
+                return status;
+            for (int64_t i = 0; i < n_bool; i++)
+                out[n_int + i] = v[i] ? 1.0 : 0.0;
+        } else {
+            int32_t *v = s->scratch;
+            status = ((fmi2GetBooleanTYPE *)s->get_bool)(s->component, vr, (size_t)n_bool, v);
+            if (status > 1)
+                return status;
+            for (int64_t i = 0; i < n_bool; i++)
+                out[n_int + i] = v[i] ? 1.0 : 0.0;
+        }
+    }
+    return status;
+}
+
 /* returns 0, or 1 with res->status set */
 static int run_op(const cc_slave *slaves, const double *maps, const cc_op *op, double *row, double t, double h,
                   cc_result *res)
@@ -99,27 +182,39 @@ static int run_op(const cc_slave *slaves, const double *maps, const cc_op *op, d
         return 0;
     case CC_SET:
         s = slaves + op->slave;
-        if (s->fmi_version == 3)
-            status = ((fmi3SetFloat64TYPE *)s->set_real)(s->component, s->in_vr, (size_t)s->n_in, row + s->in_off,
-                                                         (size_t)s->n_in);
-        else
-            status = ((fmi2SetRealTYPE *)s->set_real)(s->component, s->in_vr, (size_t)s->n_in, row + s->in_off);
+        status = 0;
+        if (s->n_in_real > 0) {
+            if (s->fmi_version == 3)
+                status = ((fmi3SetFloat64TYPE *)s->set_real)(s->component, s->in_vr, (size_t)s->n_in_real,
+                                                             row + s->in_off, (size_t)s->n_in_real);
+            else
+                status = ((fmi2SetRealTYPE *)s->set_real)(s->component, s->in_vr, (size_t)s->n_in_real,
+                                                          row + s->in_off);
+        }
+        if (status <= 1 && s->n_in > s->n_in_real)
+            status = set_typed(s, row);
         break;
     case CC_GET:
         s = slaves + op->slave;
-        if (s->fmi_version == 3)
-            status = ((fmi3GetFloat64TYPE *)s->get_real)(s->component, s->out_vr, (size_t)s->n_out,
-                                                         row + s->out_off, (size_t)s->n_out);
-        else
-            status = ((fmi2GetRealTYPE *)s->get_real)(s->component, s->out_vr, (size_t)s->n_out, row + s->out_off);
-        if (status <= 1) {
-            for (int64_t i = 0; i < s->n_out; i++) {
-                if (!isfinite(row[s->out_off + i])) {
-                    res->status = -1;
-                    return 1;
+        status = 0;
+        if (s->n_out_real > 0) {
+            if (s->fmi_version == 3)
+                status = ((fmi3GetFloat64TYPE *)s->get_real)(s->component, s->out_vr, (size_t)s->n_out_real,
+                                                             row + s->out_off, (size_t)s->n_out_real);
+            else
+                status = ((fmi2GetRealTYPE *)s->get_real)(s->component, s->out_vr, (size_t)s->n_out_real,
+                                                          row + s->out_off);
+            if (status <= 1) {
+                for (int64_t i = 0; i < s->n_out_real; i++) {
+                    if (!isfinite(row[s->out_off + i])) {
+                        res->status = -1;
+                        return 1;
+                    }
                 }
             }
         }
+        if (status <= 1 && s->n_out > s->n_out_real)
+            status = get_typed(s, row);
         break;
     case CC_STEP:
         s = slaves + op->slave;

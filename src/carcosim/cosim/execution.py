@@ -48,6 +48,7 @@ from .slave import Slave
 
 __all__ = ["Execution"]
 
+_KIND_ORDER = ("Real", "Integer", "Boolean")  # the order of a slave's values in the row
 _CHUNK = 512  # steps per call of the step loop: progress is reported (and Ctrl-C seen) at least this often
 
 
@@ -138,8 +139,10 @@ class Execution:
         recorded = {c.name: ([n for n, k, _ in c.connectors if k == "input"],
                              [n for n, k, _ in c.connectors if k == "output"]) for c in system.components}
         by_name = {s.name: s for s in self.slaves}
-        for name, (ins, outs) in recorded.items():
-            by_name[name].require_real(ins + outs)
+        for name, (ins, outs) in recorded.items():  # each slave's Reals, then Integers, then Booleans (Slave.bind)
+            kind = by_name[name].kind
+            recorded[name] = (sorted(ins, key=lambda n: _KIND_ORDER.index(kind(n))),
+                              sorted(outs, key=lambda n: _KIND_ORDER.index(kind(n))))
         columns = ["time"]
         for s in self.slaves:
             ins, outs = recorded[s.name]
@@ -155,7 +158,14 @@ class Execution:
         for ends in system.connections:
             src, sc, dst, dc = ends
             a, b = by_name[src], by_name[dst]
+            ka, kb = a.kind(sc), b.kind(dc)
+            if ka != kb:
+                raise SspError(f"connection {src}.{sc} -> {dst}.{dc} joins an FMI {a.variables[sc].type} to an FMI "
+                               f"{b.variables[dc].type}: the master connects a variable to one of its own kind")
             k_c = system_connection_map(system, ends, a.md, b.md)
+            if ka != "Real" and k_c != IDENTITY:
+                raise SspError(f"connection {src}.{sc} -> {dst}.{dc} joins two {ka}s through a transformation "
+                               f"target = {k_c[0]!r} * source + {k_c[1]!r}: SSP 1.0 transforms Real values only")
             m = None
             if k_c != IDENTITY:
                 m = len(self.maps)
@@ -353,7 +363,8 @@ class Execution:
         slaves = self.slaves
         c_slaves = (_kernel.CSlave * len(slaves))(*[
             _kernel.CSlave(s.component, *s.functions, ctypes.addressof(s.in_vr), ctypes.addressof(s.out_vr),
-                   s.n_in, s.n_out, s.in_at, s.out_at, s.fmi_version) for s in slaves])
+                           s.n_in, s.n_out, s.in_at, s.out_at, s.fmi_version, *s.typed_functions, *s.in_split,
+                           *s.out_split, ctypes.addressof(s.scratch)) for s in slaves])
         pre, post = ((_kernel.COp * max(1, len(ops)))(*[_kernel.COp(*op) for op in ops]) for ops in plan)
         n_pre, n_post = len(plan[0]), len(plan[1])
         ops = plan[0] + plan[1]

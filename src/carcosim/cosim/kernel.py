@@ -24,7 +24,7 @@ __all__ = ["COPY", "SET", "GET", "STEP", "MAP", "ABI", "CSlave", "COp", "CResult
            "load", "source_digest", "unavailable"]
 
 COPY, SET, GET, STEP, MAP = 0, 1, 2, 3, 4
-ABI = 6  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
+ABI = 7  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
 
 _i64 = ctypes.c_int64
 
@@ -32,7 +32,10 @@ _i64 = ctypes.c_int64
 class CSlave(ctypes.Structure):
     _fields_ = [("component", ctypes.c_void_p), ("set_real", ctypes.c_void_p), ("get_real", ctypes.c_void_p),
                 ("do_step", ctypes.c_void_p), ("in_vr", ctypes.c_void_p), ("out_vr", ctypes.c_void_p),
-                ("n_in", _i64), ("n_out", _i64), ("in_off", _i64), ("out_off", _i64), ("fmi_version", _i64)]
+                ("n_in", _i64), ("n_out", _i64), ("in_off", _i64), ("out_off", _i64), ("fmi_version", _i64),
+                ("set_int", ctypes.c_void_p), ("get_int", ctypes.c_void_p), ("set_bool", ctypes.c_void_p),
+                ("get_bool", ctypes.c_void_p), ("n_in_real", _i64), ("n_in_int", _i64), ("n_out_real", _i64),
+                ("n_out_int", _i64), ("scratch", ctypes.c_void_p)]
 
 
 class COp(ctypes.Structure):

@@ -186,6 +186,10 @@ def _logger_function():
 
 # the FMI 3.0 types carcosim exchanges, as the FMI 2.0 ones they correspond to
 _KINDS = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Float64": "Real", "Int32": "Integer"}
+_TYPE_ORDER = ("Real", "Integer", "Boolean")  # a slave's inputs and outputs in the row: Reals, Integers, Booleans
+# set and get of Integer and of Boolean, per FMI version
+_TYPED_CALLS = {2: ("fmi2SetInteger", "fmi2GetInteger", "fmi2SetBoolean", "fmi2GetBoolean"),
+                3: ("fmi3SetInt32", "fmi3GetInt32", "fmi3SetBoolean", "fmi3GetBoolean")}
 
 
 class Slave:
@@ -237,9 +241,9 @@ class Slave:
         self._pool_key: tuple | None = (digest, name, self.fmi_version)
         pooled = _WRAPPERS.get(self._pool_key)
         if pooled:
-            self.fmu, self._set_real, self._get_real, self._do_step = pooled.pop()
+            self.fmu, self._set_real, self._get_real, self._do_step, self._typed = pooled.pop()
         else:
-            self.fmu, self._set_real, self._get_real, self._do_step = self._load_wrapper(library)
+            self.fmu, self._set_real, self._get_real, self._do_step, self._typed = self._load_wrapper(library)
         self._raw_calls = (self._set_real, self._get_real, self._do_step)  # time_calls() may wrap these
         if self.fmi3:
             # fmi3DoStep's four results: eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime
@@ -247,9 +251,12 @@ class Slave:
             self._last_time = ctypes.c_double()
             self._step_out = tuple(ctypes.addressof(self._step_flags) + k for k in range(3)) + (
                 ctypes.addressof(self._last_time),)
-        # the same three functions as addresses, for the C step kernel
+        # the same three functions as addresses, for the C step kernel, and the typed ones (set and get of Integer
+        # and Boolean: Int32 and Boolean in FMI 3.0; None where the binary does not export one)
         self.functions = tuple(ctypes.cast(fn, ctypes.c_void_p).value
                                for fn in (self._set_real, self._get_real, self._do_step))
+        self.typed_functions = tuple(ctypes.cast(fn, ctypes.c_void_p).value if fn is not None else None
+                                     for fn in self._typed)
         # an FMU whose code runs in this Python (pythonfmu's) needs the Python lock for all its work
         self.runs_python = (self.md.generationTool or "").startswith("PythonFMU")
 
@@ -277,12 +284,18 @@ class Slave:
         set_real, get_real, do_step = (getattr(lib, call) for call in self.calls)
         for fn in (set_real, get_real, do_step):
             fn.restype = ctypes.c_int
+        typed = []  # set and get of Integer, then of Boolean (a binary may lack them: refused once they are needed)
+        for call in _TYPED_CALLS[self.fmi_version]:
+            fn = getattr(lib, call, None)
+            if fn is not None:
+                fn.restype = ctypes.c_int
+            typed.append(fn)
         if self.fmi3:
             do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
                                 *[ctypes.c_void_p] * 4)
         else:
             do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
-        return fmu, set_real, get_real, do_step
+        return fmu, set_real, get_real, do_step, tuple(typed)
 
     # -- checked calls ------------------------------------------------------------------------------------------
     def _fail(self, call, detail="", status=None, time=None):
@@ -366,9 +379,11 @@ class Slave:
         if name in self._inputs_set:
             return self._inputs_set[name]
         start = getattr(self.variables.get(name), "start", None)
+        if isinstance(start, str) and start.strip().lower() in ("true", "false"):  # a Boolean's, as the row holds it
+            return 1.0 if start.strip().lower() == "true" else 0.0
         try:
             return float(start) if start is not None else 0.0
-        except ValueError:  # no number (the master exchanges every connector as a Real): 0, as the row holds
+        except ValueError:  # no number: 0, as the row holds
             return 0.0
 
     def enter_initialization(self, start: float, stop: float):
@@ -384,28 +399,41 @@ class Slave:
         self.call(call, self.fmu.exitInitializationMode)
         self._initialized = True
 
-    def require_real(self, names) -> None:
-        """Refuse to exchange a variable that is not a Real (Float64): the master's row holds doubles and the step
-        loop calls fmi2SetReal / fmi2GetReal (fmi3SetFloat64 / fmi3GetFloat64) only.
+    def kind(self, name: str) -> str:
+        """The exchange type of the variable ``name``: ``Real``, ``Integer`` or ``Boolean`` (FMI 3.0's Float64, Int32
+        and Boolean are those); refuses any other (a String, an Enumeration, FMI 3.0's other sizes).
 
         Parameters
         ----------
-        names : iterable of str
-            The variables the execution exchanges and records.
+        name : str
+            A variable the execution exchanges or records.
+
+        Returns
+        -------
+        str
+            Its kind.
 
         Raises
         ------
         SspError
-            Naming the first that is none, and its type.
+            No such variable, or one of a type the master does not exchange.
         """
-        for name in names:
-            v = self.variables.get(name)
-            if v is None:
-                raise SspError(f"component {self.name!r}: its FMU has no variable {name!r} (a connector of the "
-                               "system names it)")
-            if _KINDS.get(v.type) != "Real":
-                raise SspError(f"{self.name}.{name} is an FMI {v.type}: carcosim's master exchanges Real (Float64) "
-                               "inputs and outputs only so far; remove its connector, or connect a Real")
+        v = self.variables.get(name)
+        if v is None:
+            raise SspError(f"component {self.name!r}: its FMU has no variable {name!r} (a connector of the system "
+                           "names it)")
+        kind = _KINDS.get(v.type)
+        if kind is None:
+            raise SspError(f"{self.name}.{name} is an FMI {v.type}: carcosim's master exchanges Real (Float64), "
+                           "Integer (Int32) and Boolean inputs and outputs; remove its connector")
+        if kind != "Real":
+            at = 2 * (_TYPE_ORDER.index(kind) - 1)
+            calls = _TYPED_CALLS[self.fmi_version][at:at + 2]
+            missing = [c for c, fn in zip(calls, self._typed[at:at + 2], strict=True) if fn is None]
+            if missing:
+                raise SspError(f"{self.name}.{name} is an FMI {v.type}, and the FMU's binary does not export "
+                               f"{' and '.join(missing)}")
+        return kind
 
     def feeds_through(self, output: str) -> bool:
         """Whether the output ``output`` depends directly on some input (ModelStructure/Outputs: its dependencies,
@@ -431,7 +459,9 @@ class Slave:
 
     # -- the hot path: preallocated arrays, raw functions ----------------------------------------------------------
     def bind(self, inputs, outputs, row=None, at=0):
-        """Prepare batched access to the Real inputs and outputs that the execution exchanges and records.
+        """Prepare batched access to the inputs and outputs that the execution exchanges and records, each list
+        Reals first, then Integers, then Booleans (:meth:`kind`; the row holds every value as a double: an Integer
+        exactly, a Boolean as 0 or 1).
 
         With ``row`` (a ctypes double array), ``out_val`` and ``in_val`` are views into it: the outputs at
         ``row[at:]``, the inputs right after them.
@@ -440,6 +470,13 @@ class Slave:
 
         self.in_names, self.out_names = list(inputs), list(outputs)
         self.n_in, self.n_out = len(self.in_names), len(self.out_names)
+        in_kinds, out_kinds = [self.kind(n) for n in self.in_names], [self.kind(n) for n in self.out_names]
+        for kinds, names in ((in_kinds, self.in_names), (out_kinds, self.out_names)):
+            if kinds != sorted(kinds, key=_TYPE_ORDER.index):
+                raise ValueError(f"Slave.bind: {self.name}'s {names} are not in the order Real, Integer, Boolean")
+        # (Reals, Integers) of the inputs and of the outputs; the Booleans are the rest
+        self.in_split = (in_kinds.count("Real"), in_kinds.count("Integer"))
+        self.out_split = (out_kinds.count("Real"), out_kinds.count("Integer"))
         self.in_vr = (fmi2ValueReference * max(1, self.n_in))(*[self.vr(n) for n in self.in_names])
         self.out_vr = (fmi2ValueReference * max(1, self.n_out))(*[self.vr(n) for n in self.out_names])
 
@@ -453,11 +490,32 @@ class Slave:
         self.in_val = view(self.n_in, self.in_at)
         self.component = self.fmu.component
         self._handle = ctypes.c_void_p(self.component)
+        # the Integers' and Booleans' values on their way to or from the FMU (4 bytes each: an fmi2Integer, an
+        # fmi2Boolean, an fmi3Int32 or, in its first byte, an fmi3Boolean)
+        self.scratch = (ctypes.c_int32 * max(1, self.n_in, self.n_out))()
+        n_real_in, n_real_out = self.in_split[0], self.out_split[0]
         # FMI 3.0's set and get take nValues after the values (= the count: all scalars)
-        extra_in = (ctypes.c_size_t(self.n_in),) if self.fmi3 else ()
-        extra_out = (ctypes.c_size_t(self.n_out),) if self.fmi3 else ()
-        self._set_args = (self._handle, self.in_vr, ctypes.c_size_t(self.n_in), self.in_val, *extra_in)
-        self._get_args = (self._handle, self.out_vr, ctypes.c_size_t(self.n_out), self.out_val, *extra_out)
+        extra_in = (ctypes.c_size_t(n_real_in),) if self.fmi3 else ()
+        extra_out = (ctypes.c_size_t(n_real_out),) if self.fmi3 else ()
+        self._set_args = (self._handle, self.in_vr, ctypes.c_size_t(n_real_in), self.in_val, *extra_in)
+        self._get_args = (self._handle, self.out_vr, ctypes.c_size_t(n_real_out), self.out_val, *extra_out)
+        self._typed_in = self._typed_parts(self.in_split, self.n_in, self.in_vr, 0)
+        self._typed_out = self._typed_parts(self.out_split, self.n_out, self.out_vr, 1)
+
+    def _typed_parts(self, split, n, vrs, getter: int) -> list:
+        """``[(first, count, function, converts to Boolean, arguments)]`` of the Integer and Boolean parts of the
+        inputs (``getter`` 0) or outputs (1): the calls :meth:`push` and :meth:`pull` make after the Reals'."""
+        parts = []
+        n_real, n_int = split
+        for k, (first, count) in enumerate(((n_real, n_int), (n_real + n_int, n - n_real - n_int))):
+            if count:
+                fn = self._typed[2 * k + getter]
+                addr = ctypes.addressof(vrs) + 4 * first
+                args = (self._handle, ctypes.c_void_p(addr), ctypes.c_size_t(count), self.scratch)
+                if self.fmi3:
+                    args += (ctypes.c_size_t(count),)
+                parts.append((first, count, fn, k == 1, args))
+        return parts
 
     def time_calls(self):
         """Time every later push, pull and step: ``self.call_time[call]`` (s) and ``self.call_count[call]``."""
@@ -481,18 +539,42 @@ class Slave:
     # The three calls of the step loop. ``t`` is the communication point the values belong to (for a step, its
     # start); a failure raises SimulationError through failed(), which the C kernel's failures go through too.
     def push(self, t=None):
-        if self.n_in:
+        if self.in_split[0]:
             status = self._set_real(*self._set_args)
+            if status > 1:
+                self.failed(SET, status, t)
+        for first, count, fn, boolean, args in self._typed_in:  # as the C kernel converts them
+            scratch, values = self.scratch, self.in_val
+            if boolean and self.fmi3:  # fmi3Boolean: one byte each
+                flags = (ctypes.c_bool * count).from_buffer(scratch)
+                for i in range(count):
+                    flags[i] = values[first + i] != 0.0
+            else:
+                for i in range(count):
+                    scratch[i] = int(values[first + i] != 0.0) if boolean else int(values[first + i])
+            status = fn(*args)
             if status > 1:
                 self.failed(SET, status, t)
 
     def pull(self, t=None):
-        if self.n_out:
+        if self.out_split[0]:
             status = self._get_real(*self._get_args)
             if status > 1:
                 self.failed(GET, status, t)
             if not math.isfinite(sum(self.out_val)):  # a nan or an inf among them (or an overflowing sum)
                 self.failed(GET, -1, t)
+        for first, count, fn, boolean, args in self._typed_out:
+            status = fn(*args)
+            if status > 1:
+                self.failed(GET, status, t)
+            scratch, values = self.scratch, self.out_val
+            if boolean and self.fmi3:
+                flags = (ctypes.c_bool * count).from_buffer(scratch)
+                for i in range(count):
+                    values[first + i] = 1.0 if flags[i] else 0.0
+            else:
+                for i in range(count):
+                    values[first + i] = (1.0 if scratch[i] else 0.0) if boolean else float(scratch[i])
 
     def step(self, t: float, h: float):
         if self.fmi3:
@@ -509,6 +591,13 @@ class Slave:
         non-finite output, ``status == -3`` (an FMI 3.0 step) terminateSimulation; returns if every output is
         finite after all (their sum overflowed)."""
         set_call, get_call, step_call = self.calls
+        typed = _TYPED_CALLS[self.fmi_version]
+        if getattr(self, "_typed_in", None):  # the set of several types: any of its calls
+            set_call = "/".join([set_call] * bool(self.in_split[0]) + [typed[0 if part[3] is False else 2]
+                                                                        for part in self._typed_in])
+        if getattr(self, "_typed_out", None):
+            get_call = "/".join([get_call] * bool(self.out_split[0]) + [typed[1 if part[3] is False else 3]
+                                                                        for part in self._typed_out])
         if kind == SET:
             self._fail(set_call, f"status {status}", status, t)
         if kind == STEP and status == -3:
@@ -541,7 +630,7 @@ class Slave:
         except Exception:
             reusable = False
         if reusable and getattr(self, "_pool_key", None) is not None:
-            _WRAPPERS.setdefault(self._pool_key, []).append((self.fmu, *self._raw_calls))
+            _WRAPPERS.setdefault(self._pool_key, []).append((self.fmu, *self._raw_calls, self._typed))
             self._pool_key = None  # returned once
         self._instantiated = self._initialized = False
         _LOGS.pop(self._log_key, None)
