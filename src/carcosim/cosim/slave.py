@@ -511,7 +511,7 @@ class Slave:
             if count:
                 fn = self._typed[2 * k + getter]
                 addr = ctypes.addressof(vrs) + 4 * first
-                args = (self._handle, ctypes.c_void_p(addr), ctypes.c_size_t(count), self.scratch)
+                args: tuple = (self._handle, ctypes.c_void_p(addr), ctypes.c_size_t(count), self.scratch)
                 if self.fmi3:
                     args += (ctypes.c_size_t(count),)
                 parts.append((first, count, fn, k == 1, args))
