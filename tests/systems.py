@@ -18,8 +18,9 @@ def connector(name: str, kind: str, unit: str | None = None, type_: str = "Real"
     return f'<ssd:Connector name="{name}" kind="{kind}"><ssc:{type_}{unit_attr}/></ssd:Connector>'
 
 
-def binding(values: dict) -> str:
-    """An inline parameter binding of ``{name: value}`` (Real for floats, Integer for ints, Boolean for bools)."""
+def binding(values: dict, prefix: str = "", wrapped: bool = True) -> str:
+    """An inline parameter binding of ``{name: value}`` (Real for floats, Integer for ints, Boolean for bools),
+    wrapped in ssd:ParameterBindings (or not, to list several)."""
     def typed(v):
         if isinstance(v, bool):
             return f'<ssv:Boolean value="{str(v).lower()}"/>'
@@ -27,18 +28,22 @@ def binding(values: dict) -> str:
             return f'<ssv:Integer value="{v}"/>'
         return f'<ssv:Real value="{v!r}"/>'
     params = "".join(f'<ssv:Parameter name="{n}">{typed(v)}</ssv:Parameter>' for n, v in values.items())
-    return (f'<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues><ssv:ParameterSet version="1.0" '
-            f'name="set"><ssv:Parameters>{params}</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>'
-            '</ssd:ParameterBinding></ssd:ParameterBindings>')
+    attr = f' prefix="{prefix}"' if prefix else ""
+    one = (f'<ssd:ParameterBinding{attr}><ssd:ParameterValues><ssv:ParameterSet version="1.0" name="set">'
+           f'<ssv:Parameters>{params}</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>')
+    return f"<ssd:ParameterBindings>{one}</ssd:ParameterBindings>" if wrapped else one
 
 
 def write_ssp(path, components: dict, connections, units: dict | None = None, step: float | None = 0.01,
-              stop: float = 1.0, extra_elements: str = "", name: str = "anysystem") -> Path:
+              stop: float = 1.0, extra_elements: str = "", name: str = "anysystem", system_connectors=(),
+              system_bindings=()) -> Path:
     """Write the .ssp ``path``.
 
     ``components``: ``{instance: (fmu path, [connector xml, ...], {parameter: value})}``; ``connections``:
     ``(start, start connector, end, end connector[, inner xml[, attributes]])`` (a transformation as inner xml);
-    ``units``: ``{name: {"m": 1, ..., "factor": f, "offset": o}}``; ``extra_elements``: more elements as written."""
+    ``units``: ``{name: {"m": 1, ..., "factor": f, "offset": o}}``; ``extra_elements``: more elements as written;
+    ``system_connectors``: the system's own connectors (xml); ``system_bindings``: its bindings
+    (:func:`binding` with ``wrapped=False``)."""
     elements = []
     for inst, (fmu, connectors, params) in components.items():
         bind = binding(params) if params else ""
@@ -61,8 +66,10 @@ def write_ssp(path, components: dict, connections, units: dict | None = None, st
     algorithm = (f'<ssd:Annotations><ssc:Annotation type="com.opensimulationplatform"><osp:Algorithm>'
                  f'<osp:FixedStepAlgorithm baseStepSize="{step!r}"/></osp:Algorithm></ssc:Annotation>'
                  '</ssd:Annotations>' if step is not None else "")
+    own = (f'<ssd:Connectors>{"".join(system_connectors)}</ssd:Connectors>' if system_connectors else "") + (
+        f'<ssd:ParameterBindings>{"".join(system_bindings)}</ssd:ParameterBindings>' if system_bindings else "")
     ssd = (f'<?xml version="1.0" encoding="UTF-8"?>\n<ssd:SystemStructureDescription {NS} version="1.0" '
-           f'name="{name}">\n  <ssd:System name="{name}">\n    <ssd:Elements>{"".join(elements)}{extra_elements}'
+           f'name="{name}">\n  <ssd:System name="{name}">{own}\n    <ssd:Elements>{"".join(elements)}{extra_elements}'
            f'</ssd:Elements>\n    <ssd:Connections>{"".join(lines)}</ssd:Connections>\n  </ssd:System>\n'
            f'  {unit_xml}\n  <ssd:DefaultExperiment startTime="0" stopTime="{stop!r}">{algorithm}'
            '</ssd:DefaultExperiment>\n</ssd:SystemStructureDescription>\n')

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import foreign_fmus
-from systems import connector, write_ssp
+from systems import binding, connector, write_ssp
 
 from carcosim.cosim import RunSettings, run_scenario
 from carcosim.cosim.anysystem import system_scenario
@@ -332,3 +332,28 @@ def test_carcosim_plant_driven_by_a_controller_of_others_runs(built, tmp_path):
     theta0 = 0.17453292519943295
     assert np.max(np.abs(cols["plant.x"] - (2 + 1.5 * cols["time"] * np.cos(theta0)))) < 1e-12
     assert np.max(np.abs(cols["plant.y"] - (2 + 1.5 * cols["time"] * np.sin(theta0)))) < 1e-12
+
+
+def test_the_systems_own_bindings_reach_its_components_over_their_own(tmp_path, blocks):
+    """SSP 1.0: a binding of the system parametrizes its connectors (a system parameter connected to a component's
+    parameter) and, by hierarchical names, its components' variables; a binding's prefix is prepended to the names
+    of its parameter set ("dq." targets dq with bare names). They hold over the component's own binding."""
+    comps = {"dq": (blocks["integrator", 2], XU, {"k": 1.0}),
+             "ft": (blocks["gain", 2], [*XU, connector("k", "parameter")], {"k": 5.0})}
+    ssp = write_ssp(tmp_path / "bound.ssp", comps, [("dq", "x", "ft", "u"), (None, "gain", "ft", "k")],
+                    system_connectors=[connector("gain", "parameter")],
+                    system_bindings=[binding({"gain": -2.0}, wrapped=False),
+                                     binding({"k": 3.0}, prefix="dq.", wrapped=False)])
+    system = read_system(ssp)
+    try:
+        assert system.component("ft").parameters == {"k": -2.0} and system.unapplied == []
+        assert system.component("dq").parameters == {"k": 3.0}
+    finally:
+        system.close()
+    cols = _run(ssp, coupling="gauss-seidel")
+    assert np.array_equal(cols["ft.x"], -2.0 * cols["ft.u"])
+    assert np.array_equal(cols["dq.x"][1:3], [0.01 * 3.0 * 1.0, 0.01 * 3.0 + 0.01 * 3.0 * 1.0])  # x' = 3 u, u = 1
+    bad = write_ssp(tmp_path / "unknown.ssp", comps, [("dq", "x", "ft", "u")],
+                    system_bindings=[binding({"nothing.k": 1.0}, wrapped=False)])
+    proc = _cli("run", "--ssp", str(bad), "--out", str(tmp_path / "o"), "--quiet")
+    assert proc.returncode == 2 and "the system binds 'nothing.k'" in proc.stderr, proc.stderr

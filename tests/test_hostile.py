@@ -578,7 +578,7 @@ def test_member_names_split_as_pathlib_splits_them():
 _X_TO_X = '<ssd:Connection startElement="plant" startConnector="x" endElement="controller" endConnector="x"/>'
 
 
-@pytest.mark.parametrize("what", ["MappingTransformation", "ParameterMapping", "system bindings"])
+@pytest.mark.parametrize("what", ["MappingTransformation", "ParameterMapping"])
 def test_what_the_master_does_not_apply_is_a_warning_to_validate_and_a_refusal_to_run(built, tmp_path, what):
     # valid SSP 1.0 that carcosim's master would compute otherwise than it describes: the run refuses it naming
     # what and where, validate passes it with a warning, and nothing is silently dropped (a LinearTransformation
@@ -594,12 +594,6 @@ def test_what_the_master_does_not_apply_is_a_warning_to_validate_and_a_refusal_t
                              '<ssd:ParameterBinding source="resources/paper-ismc.plant.ssv">'
                              '<ssd:ParameterMapping source="resources/names.ssm"/></ssd:ParameterBinding>')
         culprit = "component 'plant': a ParameterMapping"
-    else:
-        def edit(t):
-            head, sep, tail = t.partition("<ssd:Elements>")
-            return (head + '<ssd:ParameterBindings><ssd:ParameterBinding source="resources/paper-ismc.plant.ssv" '
-                    'prefix="plant."/></ssd:ParameterBindings>' + sep + tail)
-        culprit = "the system's own parameter bindings"
     ssp = _rewrite_ssp(built["ssp"], tmp_path / "unapplied.ssp", edit)
     assert edit(zipfile.ZipFile(built["ssp"]).read("SystemStructure.ssd").decode()) != \
         zipfile.ZipFile(built["ssp"]).read("SystemStructure.ssd").decode()  # the edit took

@@ -131,8 +131,8 @@ class System:
     boundary: list = field(default_factory=list)
     # elements that are no FMU (a nested ssd:System, a nested .ssp, a signal dictionary): (name, what it is)
     unsupported: list = field(default_factory=list)
-    # what the .ssp asks that carcosim's master does not do, each naming the file and where: a transformation on a
-    # connection, a parameter mapping, the system's own bindings (an execution refuses such a system)
+    # what the .ssp asks that carcosim's master does not do, each naming the file and where: a mapping
+    # transformation on a connection, a parameter mapping, a connection into a parameter (an execution refuses it)
     unapplied: list = field(default_factory=list)
     # (component, connector) -> the unit its SystemStructure.ssd declares; the units the .ssd defines ({name: Unit})
     connector_units: dict = field(default_factory=dict)
@@ -201,9 +201,8 @@ def read_system(ssp_path) -> System:
                 raise SspError(f"{ssp_path}: the DefaultExperiment runs from startTime {start!r} to stopTime "
                                f"{stop!r}: its stop must lie after its start (both finite)")
         top = root.find("ssd:System", NS)  # the schema requires it
-        unapplied = []
-        if top.find("ssd:ParameterBindings/ssd:ParameterBinding", NS) is not None:
-            unapplied.append(f"{ssp_path}: the system's own parameter bindings")
+        unapplied: list = []
+        system_values, _set = _bound_values(z, ssp_path, names, top, unapplied, what="system")
         all_connections = []
         transformed = {}  # a connection's ends -> a transformation not applied (a MappingTransformation)
         linear = {}  # a connection's ends -> its LinearTransformation's (factor, offset)
@@ -269,6 +268,7 @@ def read_system(ssp_path) -> System:
     system_connectors = {n: (k, t) for n, k, t in _connectors(top)}
     try:
         _check_connections(ssp_path, system, system_connectors)
+        _apply_system_values(ssp_path, system, system_values, system_connectors)
         for c in system.components:
             _check_bindings(ssp_path, c)
     except BaseException:
@@ -328,9 +328,9 @@ def _connector_units(owner) -> dict:
     return units
 
 
-def _bound_values(z, ssp_path, names: set, el, unapplied: list) -> tuple[dict, str | None]:
-    """The parameter values the bindings of the component ``el`` give (relative to the component: each binding's
-    prefix stripped), from a bound .ssv (validated against the SSP 1.0 schema) or inline, and the name of the last
+def _bound_values(z, ssp_path, names: set, el, unapplied: list, what: str = "component") -> tuple[dict, str | None]:
+    """The parameter values the bindings of the component (or system) ``el`` give (each binding's prefix prepended
+    to its names), from a bound .ssv (validated against the SSP 1.0 schema) or inline, and the name of the last
     parameter set bound."""
     name = el.get("name")
     params: dict = {}
@@ -340,19 +340,39 @@ def _bound_values(z, ssp_path, names: set, el, unapplied: list) -> tuple[dict, s
         ref = b.get("source")
         if ref is not None:
             if ref not in names:
-                raise SspError(f"{ssp_path}: component {name!r}: parameter set {ref!r} is missing")
+                raise SspError(f"{ssp_path}: {what} {name!r}: parameter set {ref!r} is missing")
             origin = f"{ssp_path}!{ref}"
             sets = [_valid_xml(read_member(z, ref, ssp_path), "SystemStructureParameterValues.xsd",
                                f"{origin}: not a valid SSP 1.0 parameter set (.ssv)")]
         else:  # inline: ssd:ParameterValues holding an ssv:ParameterSet
-            origin = f"{ssp_path}: component {name!r}, inline binding"
+            origin = f"{ssp_path}: {what} {name!r}, inline binding"
             sets = b.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
         for ps in sets:
-            params.update(_unprefixed(_ssv_values(ps, origin), prefix, f"{ssp_path}: component {name!r}"))
+            params.update(_prefixed(_ssv_values(ps, origin), prefix))
             set_name = ps.get("name") or set_name
         if b.find("ssd:ParameterMapping", NS) is not None:
-            unapplied.append(f"{ssp_path}: component {name!r}: a ParameterMapping on a parameter binding")
+            unapplied.append(f"{ssp_path}: {what} {name!r}: a ParameterMapping on a parameter binding")
     return params, set_name
+
+
+def _apply_system_values(ssp_path, system: System, values: dict, connectors: dict) -> None:
+    """The values the system's own parameter bindings give, onto its components (over their own bindings: the
+    system that holds a component parametrizes it): a value bound to a connector of the system reaches every
+    component connector it is connected to (a system input or parameter held at that value); a name
+    ``COMPONENT.VARIABLE`` reaches that component's variable."""
+    by_name = {c.name: c for c in system.components}
+    for name, value in values.items():
+        if name in connectors:
+            for s, sc, e, ec in system.boundary:
+                if s is None and sc == name and e in by_name:
+                    by_name[e].parameters[ec] = value
+            continue
+        element, dot, rest = name.partition(".")
+        if not dot or element not in by_name:
+            raise SspError(f"{ssp_path}: the system binds {excerpt(name)}, which is neither one of its connectors "
+                           f"({', '.join(connectors) or 'none'}) nor COMPONENT.VARIABLE of one of its components "
+                           f"({', '.join(by_name) or 'none'})")
+        by_name[element].parameters[rest] = value
 
 
 def _connection_name(ends: tuple) -> str:
@@ -392,16 +412,10 @@ def _unsupported_element(el) -> str | None:
     return None if implementation == "application/x-fmu-sharedlibrary" else f"a component of type {implementation!r}"
 
 
-def _unprefixed(values: dict, prefix: str, origin: str) -> dict:
-    """The names of a binding relative to the component: SSP 1.0 (5.3.3) strips the binding's ``prefix``."""
-    if not prefix:
-        return values
-    out = {}
-    for name, value in values.items():
-        if not name.startswith(prefix):
-            raise SspError(f"{origin}: bound parameter {name!r} does not start with the binding's prefix {prefix!r}")
-        out[name[len(prefix):]] = value
-    return out
+def _prefixed(values: dict, prefix: str) -> dict:
+    """The names of a binding as they resolve: SSP 1.0 prepends the binding's ``prefix`` to every name of its
+    parameter source (a set of bare names bound at system level with ``prefix="element."`` targets that element)."""
+    return {prefix + name: value for name, value in values.items()} if prefix else values
 
 
 _SOURCES = ("output", "calculatedParameter", "parameter", "inout")  # a connection's start (SSP 1.0, 5.3.5)
