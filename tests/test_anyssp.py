@@ -357,3 +357,31 @@ def test_the_systems_own_bindings_reach_its_components_over_their_own(tmp_path, 
                     system_bindings=[binding({"nothing.k": 1.0}, wrapped=False)])
     proc = _cli("run", "--ssp", str(bad), "--out", str(tmp_path / "o"), "--quiet")
     assert proc.returncode == 2 and "the system binds 'nothing.k'" in proc.stderr, proc.stderr
+
+
+def test_integer_and_boolean_mapping_transformations_map_what_they_list(tmp_path):
+    """An IntegerMappingTransformation on a.ticks -> b.n maps 1 to 10 and 3 to 30 (values it does not list pass
+    unchanged), a BooleanMappingTransformation on a.tock -> b.enable inverts it: b adds the even counts, the odd
+    ones 1 and 3 mapped, in both engines and couplings (derived by hand)."""
+    fmu = foreign_fmus.typed(tmp_path, "Typed", 2)
+    fmu3 = foreign_fmus.typed(tmp_path, "Typed3", 3)
+    integer = ('<ssc:IntegerMappingTransformation><ssc:MapEntry source="1" target="10"/>'
+               '<ssc:MapEntry source="3" target="30"/></ssc:IntegerMappingTransformation>')
+    boolean = ('<ssc:BooleanMappingTransformation><ssc:MapEntry source="true" target="false"/>'
+               '<ssc:MapEntry source="false" target="true"/></ssc:BooleanMappingTransformation>')
+    ssp = write_ssp(tmp_path / "mapped.ssp", {"a": (fmu, TYPED, {}), "b": (fmu3, TYPED, {})},
+                    [("a", "ticks", "b", "n", integer), ("a", "tock", "b", "enable", boolean)], stop=0.2)
+    ticks = np.arange(21.0)
+    n = np.where(ticks == 1, 10.0, np.where(ticks == 3, 30.0, ticks))
+    enable = 1.0 - ticks % 2
+    total = np.concatenate([[0.0], np.cumsum(n * enable)[:-1]])
+    for engine in ("c", "python"):
+        for coupling in ("gauss-seidel", "jacobi"):
+            cols = _run(ssp, coupling=coupling, engine=engine)
+            assert np.array_equal(cols["b.n"], n) and np.array_equal(cols["b.enable"], enable)
+            assert np.array_equal(cols["b.total"], total), (engine, coupling)
+    wrong = write_ssp(tmp_path / "wrong.ssp", {"a": (fmu, TYPED, {}), "b": (fmu, TYPED, {})},
+                      [("a", "ticks", "b", "n", boolean)], stop=0.2)
+    proc = _cli("run", "--ssp", str(wrong), "--out", str(tmp_path / "o"), "--quiet")
+    assert proc.returncode == 2 and "joins Integers through a BooleanMappingTransformation" in proc.stderr, proc.stderr
+    assert not (tmp_path / "o").exists()

@@ -585,9 +585,9 @@ def test_what_the_master_does_not_apply_is_a_warning_to_validate_and_a_refusal_t
     # is applied now: tests/test_anyssp.py)
     if what == "MappingTransformation":
         def edit(t):
-            return t.replace(_X_TO_X, _X_TO_X[:-2] + '><ssc:IntegerMappingTransformation><ssc:MapEntry source="1" '
-                             'target="2"/></ssc:IntegerMappingTransformation></ssd:Connection>')
-        culprit = "connection plant.x -> controller.x has a IntegerMappingTransformation"
+            return t.replace(_X_TO_X, _X_TO_X[:-2] + '><ssc:EnumerationMappingTransformation><ssc:MapEntry '
+                             'source="a" target="b"/></ssc:EnumerationMappingTransformation></ssd:Connection>')
+        culprit = "connection plant.x -> controller.x has a EnumerationMappingTransformation"
     elif what == "ParameterMapping":
         def edit(t):
             return t.replace('<ssd:ParameterBinding source="resources/paper-ismc.plant.ssv"/>',

@@ -134,14 +134,14 @@ def test_a_system_the_master_refuses_is_refused_before_the_first_run(built, tmp_
     `run` does, exit 2, before any run and without a folder."""
     x_to_x = '<ssd:Connection startElement="plant" startConnector="x" endElement="controller" endConnector="x"/>'
     ssp = _ssd_edited(built, tmp_path, lambda t: t.replace(
-        x_to_x, x_to_x[:-2] + '><ssc:IntegerMappingTransformation><ssc:MapEntry source="1" target="2"/>'
-        '</ssc:IntegerMappingTransformation></ssd:Connection>'))
+        x_to_x, x_to_x[:-2] + '><ssc:EnumerationMappingTransformation><ssc:MapEntry source="a" target="b"/>'
+        '</ssc:EnumerationMappingTransformation></ssd:Connection>'))
     (tmp_path / "spec.toml").write_text(SPEC)
     out = tmp_path / "out"
     args = ["study"] if command == "study" else ["sweep", tmp_path / "spec.toml"]
     done = _cli(*args, "--ssp", ssp, "--out", out, cwd=tmp_path)
     assert done.returncode == 2, (done.stdout[-2000:], done.stderr[-2000:])
-    assert "connection plant.x -> controller.x has a IntegerMappingTransformation" in done.stderr
+    assert "connection plant.x -> controller.x has a EnumerationMappingTransformation" in done.stderr
     assert "does not apply" in done.stderr and "Traceback" not in done.stderr
     assert not out.exists()
 

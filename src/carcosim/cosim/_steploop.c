@@ -46,10 +46,12 @@ typedef struct {
     void *scratch;
 } cc_slave;
 
-enum { CC_COPY = 0, CC_SET = 1, CC_GET = 2, CC_STEP = 3, CC_MAP = 4 };
+enum { CC_COPY = 0, CC_SET = 1, CC_GET = 2, CC_STEP = 3, CC_MAP = 4, CC_TABLE = 5 };
 
 /* one operation: COPY row[a] = row[b]; MAP row[a] = row[b] * maps[2 slave] + maps[2 slave + 1] (a connection's unit
- * conversion and linear transformation, slave indexing the run's maps); SET, GET, STEP act on slaves[slave] */
+ * conversion and linear transformation, slave indexing the run's maps); TABLE row[a] = the target of row[b] in the
+ * table at tables + slave (its number of entries, then (source, target) pairs; a value it does not list passes
+ * unchanged: an Integer or Boolean mapping transformation); SET, GET, STEP act on slaves[slave] */
 typedef struct {
     int64_t kind, slave, a, b;
 } cc_op;
@@ -72,6 +74,7 @@ typedef struct {
     double *op_time;
     int64_t *op_count;
     const double *maps; /* (factor, offset) pairs of the MAP operations */
+    const double *tables; /* the tables of the TABLE operations */
 } cc_run;
 
 /* where a range of steps ended */
@@ -168,8 +171,8 @@ static int get_typed(const cc_slave *s, double *row)
 }
 
 /* returns 0, or 1 with res->status set */
-static int run_op(const cc_slave *slaves, const double *maps, const cc_op *op, double *row, double t, double h,
-                  cc_result *res)
+static int run_op(const cc_slave *slaves, const double *maps, const double *tables, const cc_op *op, double *row,
+                  double t, double h, cc_result *res)
 {
     const cc_slave *s;
     int status;
@@ -180,6 +183,18 @@ static int run_op(const cc_slave *slaves, const double *maps, const cc_op *op, d
     case CC_MAP:
         row[op->a] = row[op->b] * maps[2 * op->slave] + maps[2 * op->slave + 1];
         return 0;
+    case CC_TABLE: {
+        const double *table = tables + op->slave, x = row[op->b];
+        const int64_t n = (int64_t)table[0];
+        row[op->a] = x;
+        for (int64_t i = 0; i < n; i++) {
+            if (table[1 + 2 * i] == x) {
+                row[op->a] = table[2 + 2 * i];
+                break;
+            }
+        }
+        return 0;
+    }
     case CC_SET:
         s = slaves + op->slave;
         status = 0;
@@ -242,18 +257,19 @@ static int run_op(const cc_slave *slaves, const double *maps, const cc_op *op, d
 
 /* Run ops[0 .. n_ops - 1] at t over [t, t + h], each FMI call timed into op_time / op_count when they are given
  * (copies are not timed). Returns the index of the first failed operation, or -1. */
-static int64_t run_ops(const cc_slave *slaves, const double *maps, const cc_op *ops, int64_t n_ops, double *row,
-                       double t, double h, double *op_time, int64_t *op_count, cc_result *res)
+static int64_t run_ops(const cc_slave *slaves, const double *maps, const double *tables, const cc_op *ops,
+                       int64_t n_ops, double *row, double t, double h, double *op_time, int64_t *op_count,
+                       cc_result *res)
 {
     for (int64_t i = 0; i < n_ops; i++) {
         int failed;
-        if (op_time != NULL && ops[i].kind != CC_COPY && ops[i].kind != CC_MAP) {
+        if (op_time != NULL && ops[i].kind != CC_COPY && ops[i].kind != CC_MAP && ops[i].kind != CC_TABLE) {
             const double t0 = now();
-            failed = run_op(slaves, maps, ops + i, row, t, h, res);
+            failed = run_op(slaves, maps, tables, ops + i, row, t, h, res);
             op_time[i] += now() - t0;
             op_count[i]++;
         } else {
-            failed = run_op(slaves, maps, ops + i, row, t, h, res);
+            failed = run_op(slaves, maps, tables, ops + i, row, t, h, res);
         }
         if (failed) {
             return i;
@@ -271,7 +287,7 @@ static int64_t run_ops(const cc_slave *slaves, const double *maps, const cc_op *
 int carcosim_run_steps(const cc_run *r, int64_t n_from, int64_t n_to, cc_result *res)
 {
     const cc_slave *slaves = r->slaves;
-    const double *maps = r->maps;
+    const double *maps = r->maps, *tables = r->tables;
     const cc_op *pre = r->pre, *post = r->post;
     const int64_t n_pre = r->n_pre, n_post = r->n_post, row_len = r->row_len, n_steps = r->n_steps;
     const double start = r->start, step = r->step;
@@ -292,7 +308,7 @@ int carcosim_run_steps(const cc_run *r, int64_t n_from, int64_t n_to, cc_result 
         int64_t failed;
         res->n = n;
         row[0] = t;
-        failed = run_ops(slaves, maps, pre, n_pre, row, t, step, op_time, op_count, res);
+        failed = run_ops(slaves, maps, tables, pre, n_pre, row, t, step, op_time, op_count, res);
         if (failed >= 0) {
             res->op = failed;
             return 1;
@@ -302,7 +318,7 @@ int carcosim_run_steps(const cc_run *r, int64_t n_from, int64_t n_to, cc_result 
         if (n == n_steps) {
             continue;
         }
-        failed = run_ops(slaves, maps, post, n_post, row, t, step, post_time, post_count, res);
+        failed = run_ops(slaves, maps, tables, post, n_post, row, t, step, post_time, post_count, res);
         if (failed >= 0) {
             res->op = n_pre + failed;
             return 1;

@@ -40,9 +40,9 @@ from ..errors import CarcosimError, OverrideError, SspError
 from ..interrupts import HeldInterrupt as _HeldInterrupt
 from ..options import Coupling, Engine, choice
 from ..ssp.read import require_applied
-from ..ssp.units import IDENTITY, system_connection_map
+from ..ssp.units import IDENTITY, connection_link
 from . import kernel as _kernel
-from .kernel import COPY, GET, MAP, SET, STEP
+from .kernel import COPY, GET, MAP, SET, STEP, TABLE
 from .observers import BLOCK_ROWS
 from .slave import Slave
 
@@ -99,6 +99,8 @@ class Execution:
         self._interrupt: _HeldInterrupt | None = None  # the signal hold of a running run()
         self._op_times: tuple = ((), ())  # the C kernel's (op_time, op_count) in a timed run
         self.maps: list[tuple[float, float]] = []  # (k, c) of each connection that maps its value: k * x + c
+        # the mapping transformations' tables, one after another: the number of entries, then (source, target) pairs
+        self.tables: list[float] = []
         self.slaves = []
         self.observers = []
         self.fmi_calls_ok = False
@@ -133,8 +135,9 @@ class Execution:
     def _bind(self):
         """The row every slave reads and writes (time, then each slave's outputs and inputs: the recorded
         columns), and the connections as ``(source slave, output index, target slave, input index, map)``, ``map``
-        the index in :attr:`maps` of what the connection does to the value (a unit conversion, a linear
-        transformation), None for a plain copy."""
+        ``(MAP, index in maps)`` for what a connection does to a Real (a unit conversion, a linear
+        transformation), ``(TABLE, offset in tables)`` for an Integer or Boolean mapping transformation, None for a
+        plain copy."""
         system = self.system
         recorded = {c.name: ([n for n, k, _ in c.connectors if k == "input"],
                              [n for n, k, _ in c.connectors if k == "output"]) for c in system.components}
@@ -158,18 +161,14 @@ class Execution:
         for ends in system.connections:
             src, sc, dst, dc = ends
             a, b = by_name[src], by_name[dst]
-            ka, kb = a.kind(sc), b.kind(dc)
-            if ka != kb:
-                raise SspError(f"connection {src}.{sc} -> {dst}.{dc} joins an FMI {a.variables[sc].type} to an FMI "
-                               f"{b.variables[dc].type}: the master connects a variable to one of its own kind")
-            k_c = system_connection_map(system, ends, a.md, b.md)
-            if ka != "Real" and k_c != IDENTITY:
-                raise SspError(f"connection {src}.{sc} -> {dst}.{dc} joins two {ka}s through a transformation "
-                               f"target = {k_c[0]!r} * source + {k_c[1]!r}: SSP 1.0 transforms Real values only")
-            m = None
-            if k_c != IDENTITY:
-                m = len(self.maps)
-                self.maps.append(k_c)
+            kind, how = connection_link(system, ends, a.md, b.md)
+            m: tuple | None = None
+            if kind == "Real" and how != IDENTITY:
+                m = (MAP, len(self.maps))
+                self.maps.append(how)
+            elif kind != "Real" and how is not None:
+                m = (TABLE, len(self.tables))
+                self.tables += [float(len(how))] + [float(x) for pair in how.items() for x in pair]
             links.append((a, a.out_names.index(sc), b, b.in_names.index(dc), m))
         # an input no connection drives is set every step all the same (one plan for every input), to the value it
         # started with: its declared start or the value given to it, never a 0 of the row's
@@ -180,9 +179,24 @@ class Execution:
                     s.in_val[j] = s.input_start(name)
         return row, columns, links
 
+    def _mapped(self, m, x: float) -> float:
+        """The value ``x`` through the link's map ``m`` (see :meth:`_bind`), as the step loop computes it."""
+        if m is None:
+            return x
+        kind, i = m
+        if kind == MAP:
+            return x * self.maps[i][0] + self.maps[i][1]
+        return self._table(i).get(x, x)
+
+    def _table(self, offset: int) -> dict:
+        """The table at ``offset`` in :attr:`tables` as ``{source: target}`` (a value it does not list passes
+        unchanged)."""
+        n = int(self.tables[offset])
+        pairs = self.tables[offset + 1:offset + 1 + 2 * n]
+        return dict(zip(pairs[::2], pairs[1::2], strict=True))
+
     def _initialize(self, order, incoming, start, stop):
         """Initialization mode, the outputs propagated in dependency order, then out of it."""
-        maps = self.maps
         for s in self.slaves:
             s.enter_initialization(start, stop)
         for s in order:
@@ -190,7 +204,7 @@ class Execution:
             for a in dict.fromkeys(a for a, _i, _j, _m in inc):  # each source read once
                 a.pull()
             for a, i, j, m in inc:
-                s.in_val[j] = a.out_val[i] if m is None else a.out_val[i] * maps[m][0] + maps[m][1]
+                s.in_val[j] = self._mapped(m, a.out_val[i])
             s.push()
             s.pull()
         for s in self.slaves:
@@ -240,10 +254,10 @@ class Execution:
         index = {s.name: k for k, s in enumerate(self.slaves)}
         through = {s.name: s.feedthrough() for s in self.slaves}
 
-        def copy(a, i, b, j, m):  # output i of a -> input j of b, through map m
+        def copy(a, i, b, j, m):  # output i of a -> input j of b, through m: (MAP or TABLE, index)
             if m is None:
                 return (COPY, -1, b.in_at + j, a.out_at + i)
-            return (MAP, m, b.in_at + j, a.out_at + i)
+            return (m[0], m[1], b.in_at + j, a.out_at + i)
 
         pre = []
         if gs:
@@ -256,7 +270,7 @@ class Execution:
         else:
             pre += [copy(*link) for link in links]
             pre += [(SET, index[s.name], 0, 0) for s in self.slaves if s.n_in]
-        read = {k for kind, k, _a, _b in pre if kind == GET}  # (a map's k indexes the maps: no GET)
+        read = {k for kind, k, _a, _b in pre if kind == GET}  # (a map's k indexes the maps or tables: no GET)
         post = [(STEP, k, 0, 0) for k in range(len(self.slaves))]
         post += [(GET, k, 0, 0) for k, s in enumerate(self.slaves) if k not in read and s.n_out]
         return pre, post
@@ -309,7 +323,7 @@ class Execution:
                 self.call_times = {(s.name, c): (s.call_time[c], s.call_count[c]) for s in self.slaves
                                    for c in s.calls}
                 for (kind, i, _a, _b), seconds, count in zip(plan[0] + plan[1], *self._op_times, strict=False):
-                    if kind not in (COPY, MAP):
+                    if kind not in (COPY, MAP, TABLE):
                         key = (self.slaves[i].name, self.slaves[i].calls[kind - 1])
                         t, c = self.call_times[key]
                         self.call_times[key] = (t + seconds, c + count)
@@ -323,8 +337,15 @@ class Execution:
         # the operations as (kind, slave, a, b) with the Slave object (a map's (k, c) in its place); the reads
         # after the step are at t + h
         maps = self.maps
-        pre: list[tuple[int, Any, int, int]] = [(kind, maps[i] if kind == MAP else slaves[i] if i >= 0 else None,
-                                                 a, b) for kind, i, a, b in plan[0]]
+
+        def operand(kind, i):
+            if kind == MAP:
+                return maps[i]
+            if kind == TABLE:
+                return self._table(i)
+            return slaves[i] if i >= 0 else None
+
+        pre: list[tuple[int, Any, int, int]] = [(kind, operand(kind, i), a, b) for kind, i, a, b in plan[0]]
         post = [(kind, slaves[i], a, b) for kind, i, a, b in plan[1]]
 
         def run(block, k, n0, n_to):
@@ -339,6 +360,8 @@ class Execution:
                             row[a] = row[b]
                         elif kind == MAP:
                             row[a] = row[b] * s[0] + s[1]
+                        elif kind == TABLE:
+                            row[a] = s.get(row[b], row[b])
                         elif kind == SET:
                             s.push(t)
                         else:
@@ -369,6 +392,7 @@ class Execution:
         n_pre, n_post = len(plan[0]), len(plan[1])
         ops = plan[0] + plan[1]
         maps = (ctypes.c_double * max(2, 2 * len(self.maps)))(*[x for k_c in self.maps for x in k_c])
+        tables = (ctypes.c_double * max(1, len(self.tables)))(*self.tables)
         timers: tuple[int | None, int | None] = (None, None)
         if self.timed:
             op_time, op_count = (ctypes.c_double * len(ops))(), (ctypes.c_int64 * len(ops))()
@@ -380,11 +404,11 @@ class Execution:
         fn = kernel.hold if self.holds_python_lock else kernel.release
         res = _kernel.CResult()
         width = len(row)
-        _kernel.check_plan(c_slaves, ops, width, len(self.maps))
+        _kernel.check_plan(c_slaves, ops, width, len(self.maps), self.tables)
         args = _kernel.CRun(ctypes.addressof(c_slaves), len(slaves), ctypes.addressof(pre), n_pre,
                             ctypes.addressof(post), n_post, ctypes.addressof(row), width, None, 0, start, step,
-                            n_steps, *timers, ctypes.addressof(maps))
-        args._arrays = (c_slaves, pre, post, row, maps)  # the memory args points into, alive as long as args is
+                            n_steps, *timers, ctypes.addressof(maps), ctypes.addressof(tables))
+        args._arrays = (c_slaves, pre, post, row, maps, tables)  # the memory args points into, alive with args
 
         def run(block, k, n, n_to):
             args.block = block.ctypes.data + 8 * k * width

@@ -22,6 +22,7 @@ from ..interrupts import HeldInterrupt, arm_exit_guard
 from ..fmu import binary_path, guard_pythonfmu_exit
 from ..fmu.library import platform_folder
 from ..io.tempdirs import temp_prefix
+from ..ssp.units import KINDS
 from .kernel import GET, SET, STEP
 from .kernel import load as load_kernel  # (the module's name is taken by a local)
 
@@ -184,8 +185,7 @@ def _logger_function():
     return _LOGGER[0]
 
 
-# the FMI 3.0 types carcosim exchanges, as the FMI 2.0 ones they correspond to
-_KINDS = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Float64": "Real", "Int32": "Integer"}
+_KINDS = KINDS  # the FMI types carcosim exchanges, by kind (carcosim.ssp.units)
 _TYPE_ORDER = ("Real", "Integer", "Boolean")  # a slave's inputs and outputs in the row: Reals, Integers, Booleans
 # set and get of Integer and of Boolean, per FMI version
 _TYPED_CALLS = {2: ("fmi2SetInteger", "fmi2GetInteger", "fmi2SetBoolean", "fmi2GetBoolean"),

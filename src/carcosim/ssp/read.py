@@ -140,6 +140,8 @@ class System:
     # a connection's ends -> its LinearTransformation (factor, offset); the ends of those that suppress unit conversion
     linear: dict = field(default_factory=dict)
     suppressed: set = field(default_factory=set)
+    # a connection's ends -> its Integer or Boolean MappingTransformation: (kind, {source value: target value})
+    mappings: dict = field(default_factory=dict)
 
     def component(self, name) -> Component:
         for c in self.components:
@@ -206,6 +208,7 @@ def read_system(ssp_path) -> System:
         all_connections = []
         transformed = {}  # a connection's ends -> a transformation not applied (a MappingTransformation)
         linear = {}  # a connection's ends -> its LinearTransformation's (factor, offset)
+        mappings = {}  # a connection's ends -> ("Integer" or "Boolean", {source value: target value})
         suppressed = set()  # the ends of the connections with suppressUnitConversion="true"
         for c in top.iterfind("ssd:Connections/ssd:Connection", NS):
             ends = (c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
@@ -216,6 +219,8 @@ def read_system(ssp_path) -> System:
                 kind = etree.QName(t).localname
                 if kind == "LinearTransformation":
                     linear[ends] = _linear(t, ssp_path, ends)
+                elif kind in ("IntegerMappingTransformation", "BooleanMappingTransformation"):
+                    mappings[ends] = _mapping(t, kind, ssp_path, ends)
                 elif kind.endswith("Transformation"):
                     transformed[ends] = kind
         unit_defs = ssd_units(root, NS, str(ssp_path))
@@ -264,7 +269,7 @@ def read_system(ssp_path) -> System:
                              "and inputs at each step only)")
     system = System(top.get("name") or ssp_path.stem, components, connections, start,
                     stop if stop is not None else 20.0, step, workdir, boundary, unsupported, unapplied,
-                    units, unit_defs, linear, suppressed)
+                    units, unit_defs, linear, suppressed, mappings)
     system_connectors = {n: (k, t) for n, k, t in _connectors(top)}
     try:
         _check_connections(ssp_path, system, system_connectors)
@@ -287,6 +292,24 @@ def _linear(element, ssp_path, ends) -> tuple[float, float]:
         raise SspError(f"{ssp_path}: connection {_connection_name(ends)}: its LinearTransformation's factor "
                        f"{element.get('factor')!r} and offset {element.get('offset')!r} must be finite numbers")
     return factor, offset
+
+
+def _mapping(element, kind: str, ssp_path, ends) -> tuple[str, dict]:
+    """``(kind, {source: target})`` of an Integer or Boolean MappingTransformation: its MapEntry elements (the
+    schema requires at least one), a source mapped once."""
+    typ = "Integer" if kind.startswith("Integer") else "Boolean"
+    table: dict = {}
+    for entry in element.iterfind("ssc:MapEntry", NS):
+        try:
+            src, dst = (_ssv_value(typ, entry.get(k), k, ssp_path) for k in ("source", "target"))
+        except SspError:
+            raise SspError(f"{ssp_path}: connection {_connection_name(ends)}: its {kind} maps "
+                           f"{excerpt(str(entry.get('source')))} to {excerpt(str(entry.get('target')))}: not "
+                           f"{typ} values") from None
+        if src in table:
+            raise SspError(f"{ssp_path}: connection {_connection_name(ends)}: its {kind} maps {src!r} twice")
+        table[src] = dst
+    return typ, table
 
 
 def _valid_xml(data: bytes, schema_name: str, what: str):

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from ..errors import SspError
 
-__all__ = ["Unit", "BASE_UNITS", "ssd_units", "fmu_units", "end_unit", "connection_map", "system_connection_map",
+__all__ = ["Unit", "BASE_UNITS", "KINDS", "ssd_units", "fmu_units", "end_unit", "connection_map", "connection_link",
            "check_connection_units", "IDENTITY"]
 
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -208,11 +208,18 @@ def connection_map(name: str, start_unit: str | None, end_unit_: str | None, uni
     return k, c
 
 
-def system_connection_map(system, ends, start_md, end_md) -> tuple[float, float]:
-    """``(k, c)`` of the connection ``ends`` of ``system`` (:func:`connection_map`), the units of its ends resolved
-    against the .ssd's unit definitions and those of the FMUs at its ends (``start_md``, ``end_md``: fmpy's model
-    descriptions), each end's unit checked against its FMU variable's (:func:`end_unit`). What the master applies
-    and what ``carcosim validate`` reports, by one function.
+# the FMI types the master exchanges, by the kind it exchanges them as (FMI 3.0's Float64 and Int32 are FMI 2.0's
+# Real and Integer)
+KINDS = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Float64": "Real", "Int32": "Integer"}
+
+
+def connection_link(system, ends, start_md, end_md) -> tuple:
+    """What the connection ``ends`` of ``system`` does to a value: ``(kind, how)``, ``kind`` the exchange type of
+    both ends (:data:`KINDS`), ``how`` for a Real ``(k, c)`` of :func:`connection_map` (its units resolved against
+    the .ssd's unit definitions and those of the FMUs at its ends, ``start_md`` and ``end_md``, fmpy's model
+    descriptions; each end's unit checked against its FMU variable's, :func:`end_unit`), for an Integer or a
+    Boolean the ``{source: target}`` of its MappingTransformation, or None. What the master applies and what
+    ``carcosim validate`` reports, by one function.
 
     Parameters
     ----------
@@ -225,27 +232,49 @@ def system_connection_map(system, ends, start_md, end_md) -> tuple[float, float]
 
     Returns
     -------
-    tuple of 2 float
-        ``(k, c)``.
+    tuple
+        ``(kind, how)``.
 
     Raises
     ------
     SspError
-        As :func:`connection_map` and :func:`end_unit`.
+        Ends of two kinds (or one the master does not exchange), a transformation that does not fit the kind, an
+        unknown unit or units of two dimensions; naming the connection.
     """
     src, sc, dst, dc = ends
-    units = {**system.unit_defs, **fmu_units(start_md, src), **fmu_units(end_md, dst)}
+    name = f"{src}.{sc} -> {dst}.{dc}"
     start_vars = {v.name: v for v in start_md.modelVariables}
     end_vars = start_vars if end_md is start_md else {v.name: v for v in end_md.modelVariables}
-    start = end_unit(system.connector_units.get((src, sc)), start_vars.get(sc), units, f"{src}.{sc}")
-    end = end_unit(system.connector_units.get((dst, dc)), end_vars.get(dc), units, f"{dst}.{dc}")
-    return connection_map(f"{src}.{sc} -> {dst}.{dc}", start, end, units, system.linear.get(ends),
-                          ends in system.suppressed)
+    a, b = start_vars.get(sc), end_vars.get(dc)
+    if a is None or b is None:
+        raise SspError(f"connection {name}: the FMU of {src if a is None else dst!r} has no variable "
+                       f"{sc if a is None else dc!r}")
+    ka, kb = KINDS.get(a.type), KINDS.get(b.type)
+    if ka is None or kb is None or ka != kb:
+        raise SspError(f"connection {name} joins an FMI {a.type} to an FMI {b.type}: the master connects a Real "
+                       "(Float64), Integer (Int32) or Boolean to one of its own kind")
+    mapping = system.mappings.get(ends)
+    if ka != "Real":
+        if ends in system.linear:
+            raise SspError(f"connection {name} joins two {ka}s through a LinearTransformation: SSP 1.0 transforms "
+                           "continuous values so")
+        if mapping is not None and mapping[0] != ka:
+            raise SspError(f"connection {name} joins {ka}s through a {mapping[0]}MappingTransformation: a mapping "
+                           "applies to connections of its type")
+        return ka, (mapping[1] if mapping is not None else None)
+    if mapping is not None:
+        raise SspError(f"connection {name} joins Reals through a {mapping[0]}MappingTransformation: a mapping "
+                       "applies to connections of its type")
+    units = {**system.unit_defs, **fmu_units(start_md, src), **fmu_units(end_md, dst)}
+    start = end_unit(system.connector_units.get((src, sc)), a, units, f"{src}.{sc}")
+    end = end_unit(system.connector_units.get((dst, dc)), b, units, f"{dst}.{dc}")
+    return ka, connection_map(name, start, end, units, system.linear.get(ends), ends in system.suppressed)
 
 
 def check_connection_units(system, descriptions=None) -> list:
-    """The problems of every connection's units (:func:`system_connection_map`), each naming the connection:
-    what ``carcosim validate`` lists, and what the commands that run a system refuse before their first step.
+    """The problems of every connection (:func:`connection_link`: kinds, transformations, units), each naming the
+    connection: what ``carcosim validate`` lists, and what the commands that run a system refuse before their
+    first step.
 
     Parameters
     ----------
@@ -267,7 +296,7 @@ def check_connection_units(system, descriptions=None) -> list:
     for ends in system.connections:
         if ends[0] in descriptions and ends[2] in descriptions:
             try:
-                system_connection_map(system, ends, descriptions[ends[0]], descriptions[ends[2]])
+                connection_link(system, ends, descriptions[ends[0]], descriptions[ends[2]])
             except SspError as e:
                 problems.append(str(e))
     return problems
