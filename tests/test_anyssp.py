@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -289,7 +290,7 @@ def _drive(tmp_path, controller, car):
     car_connectors = [connector(n, "output") for n in ("px", "py", "heading", "steer")] + [
         connector("speed", "input"), connector("steer_rate", "input")]
     ismc_connectors = [connector(n, "input") for n in ("x", "y", "theta", "phi")] + [
-        connector(n, "output") for n in ("u1", "u2", "x_r", "y_r", "e_x", "e_y")]
+        connector(n, "output") for n in ("u1", "u2", "x_r", "y_r", "e_x", "e_y", "s1", "s2")]
     comps = {"car": (car, car_connectors, {"px0": 2.0, "py0": 2.0, "heading0": 10.0}),
              "ismc": (controller, ismc_connectors, {})}
     connections = [("car", "px", "ismc", "x"), ("car", "py", "ismc", "y"), ("car", "heading", "ismc", "theta"),
@@ -385,3 +386,30 @@ def test_integer_and_boolean_mapping_transformations_map_what_they_list(tmp_path
     proc = _cli("run", "--ssp", str(wrong), "--out", str(tmp_path / "o"), "--quiet")
     assert proc.returncode == 2 and "joins Integers through a BooleanMappingTransformation" in proc.stderr, proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_run_gives_the_tracking_metrics_of_our_controller_driving_any_plant(built, tmp_path):
+    """carcosim run on the car of C driven by IsmcController.fmu (instances car and ismc): metrics.json holds the
+    paper's tracking metrics, read from the controller's measured position and its outputs, and names the
+    controller; they agree with the run's own columns. Without the controller's outputs among the connectors,
+    the run says which are missing and writes no metrics."""
+    ssp = _drive(tmp_path, built["native"]["IsmcController"], foreign_fmus.car(tmp_path, "Car", 2))
+    out = tmp_path / "out"
+    proc = _cli("run", "--ssp", str(ssp), "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "ismc (IsmcController.fmu) tracking the plant it measures" in proc.stdout, proc.stdout
+    figures = json.loads((out / "metrics.json").read_text())
+    cols = read_results(out)
+    e = np.hypot(cols["ismc.x"] - cols["ismc.x_r"], cols["ismc.y"] - cols["ismc.y_r"])
+    assert figures["controller"] == "ismc" and figures["final_position_error_m"] == float(e[-1])
+    assert figures["peak_position_error_whole_run_m"] == float(np.max(e)) and figures["units"]["rms_position_error_m"]
+    with zipfile.ZipFile(ssp) as z:
+        ssd = z.read("SystemStructure.ssd").decode().replace(
+            '<ssd:Connector name="s1" kind="output"><ssc:Real/></ssd:Connector>', "")
+    fewer = tmp_path / "fewer.ssp"
+    with zipfile.ZipFile(ssp) as z, zipfile.ZipFile(fewer, "w") as w:
+        for item in z.infolist():
+            w.writestr(item, ssd if item.filename == "SystemStructure.ssd" else z.read(item))
+    proc = _cli("run", "--ssp", str(fewer), "--out", str(tmp_path / "fewer"), "--quiet")
+    assert proc.returncode == 0 and "no tracking metrics: the system records no ismc.s1" in proc.stdout, proc.stdout
+    assert not (tmp_path / "fewer" / "metrics.json").exists()

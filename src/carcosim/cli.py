@@ -253,9 +253,10 @@ def _run_any_system(args, system, ssp) -> int:
     """``carcosim run --ssp FILE`` on a system that is not CarIsmc: its own experiment, ``--set`` on any component's
     parameters and inputs, the checks that apply to every system."""
     from .cosim import RunSettings, run_scenario
-    from .cosim.anysystem import system_checks, system_scenario
+    from .analysis.metrics import metrics_record
+    from .cosim.anysystem import system_checks, system_scenario, tracking_metrics
     from .io.lock import output_lock
-    from .io.results import CHECKS_NAME, failed_if_interrupted, write_json_atomic
+    from .io.results import CHECKS_NAME, METRICS_NAME, failed_if_interrupted, write_json_atomic
     from .scenarios import parse_override
     from .ssp import require_runnable
 
@@ -275,6 +276,14 @@ def _run_any_system(args, system, ssp) -> int:
               f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
         result = system_checks(res.columns or {}, sc, res.fmi_calls_ok)
         write_json_atomic(out / CHECKS_NAME, result)
+        controller, figures, note = tracking_metrics(system, res.columns or {})
+        if figures is not None:
+            write_json_atomic(out / METRICS_NAME, {**metrics_record(figures), "controller": controller})
+            print(f"carcosim: {note}: rms position error {figures['rms_position_error_m']:.3g} m from t = "
+                  f"{figures['steady_window_from_s']:g} s, final {figures['final_position_error_m']:.3g} m "
+                  f"({out / METRICS_NAME})")
+        elif controller is not None:
+            print(f"carcosim: no tracking metrics: {note}")
     print(_checks_line(result, out / CHECKS_NAME))
     return 0 if all(c["pass"] for c in result) else 1
 

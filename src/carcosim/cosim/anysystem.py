@@ -20,7 +20,12 @@ from ..core.records import Record, record
 from ..errors import OverrideError, SspError
 from ..scenarios.model import check_clock
 
-__all__ = ["SystemScenario", "system_scenario", "is_carcosim_system", "system_checks", "SYSTEM_CHECK_NAMES"]
+__all__ = ["SystemScenario", "system_scenario", "is_carcosim_system", "system_checks", "SYSTEM_CHECK_NAMES",
+           "tracking_metrics", "TRACKING_COLUMNS"]
+
+# what the paper's tracking metrics read of IsmcController.fmu, whatever drives it: its measured position (its inputs
+# x, y: the plant's, as it sees them) and its outputs
+TRACKING_COLUMNS = ("x", "y", "x_r", "y_r", "u1", "u2", "s1", "s2")
 
 SYSTEM_CHECK_NAMES = ("fmi_calls_ok", "all_values_finite", "reached_stop_time")
 _SETTABLE = ("parameter", "input")  # the causalities a value may be given to before the run
@@ -190,3 +195,40 @@ def system_checks(columns: dict, scenario, fmi_calls_ok: bool) -> list:
         {"name": "reached_stop_time", "pass": bool(abs(last - scenario.stop) <= tolerance), "value": last,
          "threshold": scenario.stop},
     ]
+
+
+def tracking_metrics(system, columns: dict) -> tuple[str | None, dict | None, str]:
+    """The paper's tracking metrics of a run in which IsmcController.fmu drives some plant, whatever the plant is
+    and whatever the instances are named: ``(controller instance, metrics, note)``.
+
+    The metrics (:func:`carcosim.analysis.metrics.metrics`) read the controller's measured position (its inputs
+    ``x``, ``y``: the plant's, in the controller's units once the master converted them) and its outputs; the
+    component is found by its FMU's modelName. ``(None, None, why)`` when no component is the controller, or
+    when the system does not record what the metrics read (its connectors do not name them).
+
+    Parameters
+    ----------
+    system : System
+        As read.
+    columns : dict
+        The run's ``{column: array}``.
+
+    Returns
+    -------
+    tuple
+        ``(instance or None, metrics or None, note)``.
+    """
+    from ..analysis.metrics import metrics
+    from ..ssp.read import model_name
+
+    found = [c.name for c in system.components if model_name(c.fmu) == "IsmcController"]
+    if not found:
+        return None, None, "no component is IsmcController.fmu"
+    name = found[0]
+    missing = [n for n in TRACKING_COLUMNS if f"{name}.{n}" not in columns]
+    if missing:
+        return name, None, (f"the system records no {', '.join(f'{name}.{n}' for n in missing)} (declare them as "
+                            "connectors of the component to get the tracking metrics)")
+    view = {"time": columns["time"], "plant.x": columns[f"{name}.x"], "plant.y": columns[f"{name}.y"]}
+    view.update({f"controller.{n}": columns[f"{name}.{n}"] for n in TRACKING_COLUMNS[2:]})
+    return name, metrics(view), f"{name} (IsmcController.fmu) tracking the plant it measures"

@@ -24,7 +24,7 @@ from .units import check_connection_units, ssd_units
 from .write import NS
 
 __all__ = ["read_ssv", "read_system", "check_system", "require_applied", "require_carcosim_system",
-           "require_runnable", "System", "Component", "COMPONENT_NAME"]
+           "require_runnable", "model_name", "System", "Component", "COMPONENT_NAME"]
 
 COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
@@ -403,8 +403,19 @@ def _connection_name(ends: tuple) -> str:
     return f"{s + '.' if s else ''}{sc} -> {e + '.' if e else ''}{ec}"
 
 
-def _model_name(fmu: Path) -> str | None:
-    """The modelName of an FMU's model description (read with the archive limits), None when unreadable."""
+def model_name(fmu: Path) -> str | None:
+    """The modelName of an FMU's model description (read with the archive limits), None when unreadable.
+
+    Parameters
+    ----------
+    fmu : path
+        The .fmu.
+
+    Returns
+    -------
+    str or None
+        Its modelName.
+    """
     try:
         with open_archive(fmu, "an FMU") as z:
             root = _xml(read_member(z, "modelDescription.xml", fmu))
@@ -415,7 +426,7 @@ def _model_name(fmu: Path) -> str | None:
 
 def _check_bindings(ssp_path, component: Component) -> None:
     """The parameter values an .ssp binds on one of carcosim's FMUs: known names, values in their domains."""
-    spec = FMUS.get(_model_name(component.fmu) or "")
+    spec = FMUS.get(model_name(component.fmu) or "")
     if spec is None or not component.parameters:
         return
     for name, value in component.parameters.items():
