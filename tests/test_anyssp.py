@@ -147,6 +147,10 @@ def test_carcosim_run_runs_any_system_and_check_checks_it_again(tmp_path, blocks
     assert [c["name"] for c in checks] == ["fmi_calls_ok", "all_values_finite", "reached_stop_time"]
     again = _cli("check", str(out))
     assert again.returncode == 0 and again.stdout.count("PASS") == 3, again.stdout + again.stderr
+    assert record["units"] == {"time": "s", "dq.x": None, "dq.u": None, "ft.x": None, "ft.u": None}
+    plotted = _cli("plot", str(out))
+    assert plotted.returncode == 0, plotted.stderr
+    assert sorted(p.name for p in out.glob("*.png")) == ["dq.png", "ft.png"]
     cut = tmp_path / "cut"  # a results.csv that stops short of the stop time fails the check again
     cut.mkdir()
     (cut / "run.json").write_bytes((out / "run.json").read_bytes())

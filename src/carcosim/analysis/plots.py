@@ -6,7 +6,9 @@ from pathlib import Path
 
 from ..interrupts import pyplot
 from ..io.atomic import save_figure
-from ..io.results import COLUMNS, read_results
+from ..errors import ResultError
+from ..io.bounded import read_json
+from ..io.results import COLUMNS, RUN_RECORD_NAME, read_results
 
 DPI = 150  # readable figures; constrained layout: no clipped labels
 
@@ -57,10 +59,14 @@ def compare_runs(path, runs: dict, title: str) -> Path:
 
 
 def plot_dir(out_dir, title=None) -> list:
-    """The equivalents of the paper's Figs. 5-12 from a saved result, as PNG files in ``out_dir``."""
+    """The equivalents of the paper's Figs. 5-12 from a saved result, as PNG files in ``out_dir``; for the run of
+    a system other than CarIsmc, its components' signals (:func:`plot_system_dir`)."""
+    out_dir = Path(out_dir)
+    record = _run_record(out_dir)
+    if record.get("kind") == "system":
+        return plot_system_dir(out_dir, record)
     plt = pyplot()  # lazy: start-up time
 
-    out_dir = Path(out_dir)
     c = read_results(out_dir, required=COLUMNS, min_rows=2)
     name = title or out_dir.name
     t = c["time"]
@@ -113,4 +119,69 @@ def plot_dir(out_dir, title=None) -> list:
 
     two_panels(("u1", "u1", "m/s"), ("u2", "u2", "rad/s"), "control inputs (Fig. 11)", "inputs.png")
     two_panels(("s1", "s1", "1/m"), ("s2", "s2", "1/m"), "sliding variables (Fig. 12)", "sliding.png")
+    return files
+
+
+def _run_record(out_dir: Path) -> dict:
+    """The folder's run.json as a dict ({} without one: a folder of results only)."""
+    path = out_dir / RUN_RECORD_NAME
+    if not path.is_file():
+        return {}
+    record = read_json(path, "a run record (run.json)", ResultError)
+    return record if isinstance(record, dict) else {}
+
+
+MAX_PANELS = 12  # signals in one figure of a system's component: more go to further figures, INSTANCE-2.png, ...
+
+
+def plot_system_dir(out_dir, record: dict) -> list:
+    """The figures of a run of any system (run.json's ``"kind": "system"``): for each component, every recorded
+    column of it (its outputs, then its inputs) against time, one panel each, labelled with its unit (run.json's
+    ``"units"``); as ``INSTANCE.png`` in ``out_dir`` (``INSTANCE-2.png``, ... past :data:`MAX_PANELS` columns).
+
+    Parameters
+    ----------
+    out_dir : path
+        The run's folder.
+    record : dict
+        Its run.json.
+
+    Returns
+    -------
+    list of Path
+        The figures written.
+    """
+    plt = pyplot()  # lazy: start-up time
+
+    out_dir = Path(out_dir)
+    c = read_results(out_dir, min_rows=2)
+    units = record.get("units") if isinstance(record.get("units"), dict) else {}
+    t = c["time"]
+    by_instance: dict = {}
+    for name in c:
+        if name != "time":
+            by_instance.setdefault(name.split(".", 1)[0], []).append(name)
+    files = []
+    for instance, names in by_instance.items():
+        for part, first in enumerate(range(0, len(names), MAX_PANELS)):
+            chunk = names[first:first + MAX_PANELS]
+            cols = 1 if len(chunk) <= 4 else 2
+            rows = -(-len(chunk) // cols)
+            fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 1.9 * rows + 0.8), sharex=True,
+                                     layout="constrained", squeeze=False)
+            for ax, name in zip(axes.flat, chunk, strict=False):
+                ax.plot(t, c[name], "b-", lw=1.2)
+                unit = units.get(name)
+                ax.set_ylabel(f"{name.split('.', 1)[1]}" + (f" [{unit}]" if unit else ""))
+                ax.grid(True, alpha=0.3)
+            for ax in list(axes.flat)[len(chunk):]:
+                ax.set_visible(False)
+            for ax in axes[-1]:
+                ax.set_xlabel("t [s]")
+            suffix = f" ({part + 1})" if len(names) > MAX_PANELS else ""
+            fig.suptitle(f"{record.get('scenario', out_dir.name)}: {instance}{suffix}")
+            path = out_dir / (f"{instance}.png" if part == 0 else f"{instance}-{part + 1}.png")
+            save_figure(fig, path, dpi=DPI)
+            plt.close(fig)
+            files.append(path)
     return files

@@ -40,7 +40,7 @@ from ..errors import CarcosimError, OverrideError, SspError
 from ..interrupts import HeldInterrupt as _HeldInterrupt
 from ..options import Coupling, Engine, choice
 from ..ssp.read import require_applied
-from ..ssp.units import IDENTITY, connection_link
+from ..ssp.units import IDENTITY, connection_link, variable_unit
 from . import kernel as _kernel
 from .kernel import COPY, GET, MAP, SET, STEP, TABLE
 from .observers import BLOCK_ROWS
@@ -101,6 +101,7 @@ class Execution:
         self.maps: list[tuple[float, float]] = []  # (k, c) of each connection that maps its value: k * x + c
         # the mapping transformations' tables, one after another: the number of entries, then (source, target) pairs
         self.tables: list[float] = []
+        self.units: dict[str, str | None] = {"time": "s"}  # the unit of each recorded column, None for none
         self.slaves = []
         self.observers = []
         self.fmi_calls_ok = False
@@ -150,6 +151,9 @@ class Execution:
         for s in self.slaves:
             ins, outs = recorded[s.name]
             columns += [f"{s.name}.{n}" for n in outs] + [f"{s.name}.{n}" for n in ins]
+            for n in outs + ins:  # the unit of each column: its FMU variable's, else its connector's
+                self.units[f"{s.name}.{n}"] = (variable_unit(s.variables[n])
+                                               or system.connector_units.get((s.name, n)))
         row = (ctypes.c_double * len(columns))()
         at = 1
         for s in self.slaves:

@@ -147,7 +147,8 @@ def _run(scenario, ssp_path, out_dir, settings: RunSettings) -> RunResult:
         if owned:
             system.close()
     if out_dir is not None:  # what 'carcosim check' needs to evaluate the folder again, however the run was made
-        write_run_record(out_dir, sc, settings.coupling, ex.fmi_calls_ok)
+        write_run_record(out_dir, sc, settings.coupling, ex.fmi_calls_ok,
+                         units=ex.units if getattr(sc, "any_system", False) else None)
     return RunResult(sc, settings, Path(out_dir) / "results.csv" if out_dir is not None else None, wall,
                      ex.loop_time, ex.steps_done, ex.fmi_calls_ok, ex.call_times,
                      observer.columns(), ex.engine_used)

@@ -198,15 +198,18 @@ def clear_run_files(out_dir) -> None:
         (Path(out_dir) / name).unlink(missing_ok=True)
 
 
-def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str | None = None) -> None:
+def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str | None = None,
+                     units: dict | None = None) -> None:
     """``out_dir/run.json``: what a run was (scenario, coupling, step, stop, every parameter value), so that its
     folder can be checked again (``carcosim check``); ``kind`` marks a folder that is not a co-simulation (the
-    reference)."""
+    reference); ``units`` gives the unit of each column (a run of any system)."""
     record = {"scenario": scenario.name, "coupling": str(coupling), "step": scenario.step,
               "stop": scenario.stop_time, "parameters": scenario.values(), "fmi_calls_ok": fmi_calls_ok}
     if getattr(scenario, "any_system", False):  # a system other than CarIsmc: its start, checked as any system
         record["kind"] = "system"
         record["start"] = scenario.start
+    if units is not None:  # {column: unit or None}
+        record["units"] = units
     if kind is not None:
         record["kind"] = kind
     write_json_atomic(Path(out_dir) / RUN_RECORD_NAME, record)

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 from ..errors import SspError
 
-__all__ = ["Unit", "BASE_UNITS", "KINDS", "ssd_units", "fmu_units", "end_unit", "connection_map", "connection_link",
-           "check_connection_units", "IDENTITY"]
+__all__ = ["Unit", "BASE_UNITS", "KINDS", "ssd_units", "fmu_units", "variable_unit", "end_unit", "connection_map",
+           "connection_link", "check_connection_units", "IDENTITY"]
 
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 IDENTITY = (1.0, 0.0)
@@ -110,7 +110,18 @@ def fmu_units(model_description, where: str) -> dict:
 
 
 def variable_unit(variable) -> str | None:
-    """The unit an fmpy model variable declares (itself, or through its declared type), None without one."""
+    """The unit an fmpy model variable declares (itself, or through its declared type), None without one.
+
+    Parameters
+    ----------
+    variable : fmpy model variable
+        The variable.
+
+    Returns
+    -------
+    str or None
+        Its unit.
+    """
     unit = getattr(variable, "unit", None)
     if not unit and getattr(variable, "declaredType", None) is not None:
         unit = getattr(variable.declaredType, "unit", None)
