@@ -155,7 +155,9 @@ def plot_system_dir(out_dir, record: dict) -> list:
 
     out_dir = Path(out_dir)
     c = read_results(out_dir, min_rows=2)
-    units = record.get("units") if isinstance(record.get("units"), dict) else {}
+    units = record.get("units")
+    if not isinstance(units, dict):
+        units = {}
     t = c["time"]
     by_instance: dict = {}
     for name in c:
