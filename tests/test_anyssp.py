@@ -9,6 +9,7 @@ import json
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -417,3 +418,29 @@ def test_run_gives_the_tracking_metrics_of_our_controller_driving_any_plant(buil
     proc = _cli("run", "--ssp", str(fewer), "--out", str(tmp_path / "fewer"), "--quiet")
     assert proc.returncode == 0 and "no tracking metrics: the system records no ismc.s1" in proc.stdout, proc.stdout
     assert not (tmp_path / "fewer" / "metrics.json").exists()
+
+
+def test_the_readmes_worked_example_runs_as_written(built, tmp_path):
+    """README, "Running your own system": its SystemStructure.ssd, zipped with the car of tests/data/car and our
+    controller, and its commands, as written."""
+    import re
+    import shlex
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Running your own system", 1)[1].split("\n## ", 1)[0]
+    ssd = re.search(r"```xml\n(.*?)```", section, re.S).group(1)
+    commands = [line.split("#")[0].strip() for line in re.search(r"```bash\n(.*?)```", section, re.S).group(1)
+                .splitlines() if line.strip()]
+    with zipfile.ZipFile(tmp_path / "drive.ssp", "w") as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        z.write(foreign_fmus.car(tmp_path, "Car", 2), "resources/Car.fmu")
+        z.write(built["native"]["IsmcController"], "resources/IsmcController.fmu")
+    for command in commands:
+        argv = shlex.split(command)
+        assert argv[0] == "carcosim"
+        proc = _cli(*argv[1:], cwd=tmp_path)
+        assert proc.returncode == 0, (command, proc.stdout, proc.stderr)
+    figures = json.loads((tmp_path / "drive" / "metrics.json").read_text())
+    assert figures["controller"] == "ismc"
+    assert {p.name for p in (tmp_path / "drive").glob("*.png")} == {"car.png", "ismc.png"}
+    assert json.loads((tmp_path / "drive" / "run.json").read_text())["parameters"] == {"car": {"wheelbase": 1.2}}
