@@ -91,15 +91,20 @@ def test_a_loop_with_a_linear_transformation_gives_libcosims_values(tmp_path, bl
     assert np.max(np.abs(cols["dq.x"])) > 0.05  # the loop moved (the offset drives it from rest to -1/12)
 
 
-def test_gauss_seidel_gives_the_bits_of_a_loop_written_here(tmp_path, blocks):
-    ssp = _loop_system(tmp_path, blocks, transform='<ssc:LinearTransformation factor="3" offset="0.25"/>')
-    h, x = 0.01, 0.0
-    xs, ys = [], []
-    for _n in range(101):  # at t_n: dq's x is known (no feed-through); ft reads it through the transformation
+def _gs_loop(steps=101, h=0.01):
+    """The loop system's Gauss-Seidel run, written here: ``(t, dq.x, ft.x)``."""
+    x, xs, ys = 0.0, [], []
+    for _n in range(steps):  # at t_n: dq's x is known (no feed-through); ft reads it through the transformation
         y = -0.5 * (x * 3.0 + 0.25)
         xs.append(x)
         ys.append(y)
         x = x + h * 2.0 * y  # dq steps with u = ft's y of t_n (foreign.c: x += h * k * u)
+    return np.arange(steps) * h, np.array(xs), np.array(ys)
+
+
+def test_gauss_seidel_gives_the_bits_of_a_loop_written_here(tmp_path, blocks):
+    ssp = _loop_system(tmp_path, blocks, transform='<ssc:LinearTransformation factor="3" offset="0.25"/>')
+    _t, xs, ys = _gs_loop()
     for engine in ("c", "python"):
         cols = _run(ssp, coupling="gauss-seidel", engine=engine)
         assert np.array_equal(cols["dq.x"], xs) and np.array_equal(cols["ft.x"], ys), engine
@@ -444,3 +449,63 @@ def test_the_readmes_worked_example_runs_as_written(built, tmp_path):
     assert figures["controller"] == "ismc"
     assert {p.name for p in (tmp_path / "drive").glob("*.png")} == {"car.png", "ismc.png"}
     assert json.loads((tmp_path / "drive" / "run.json").read_text())["parameters"] == {"car": {"wheelbase": 1.2}}
+
+
+
+
+def test_a_scenario_file_of_any_system_declares_checks_on_any_variable(tmp_path, blocks):
+    """A TOML scenario of the loop system: its values ([set]), its clock, and checks on its variables: bounds, a
+    final value within a tolerance, agreement with a reference CSV (the loop written here) within a tolerance.
+    They pass, they fail where they should (naming the first time out and by how much), and 'carcosim check'
+    evaluates them again from run.json."""
+    ssp = _loop_system(tmp_path, blocks, transform='<ssc:LinearTransformation factor="3" offset="0.25"/>')
+    t, x = (a.tolist() for a in _gs_loop()[:2])
+    ref = tmp_path / "ref.csv"
+    ref.write_text("time,dq.x\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(t, x, strict=True)))
+    shifted = tmp_path / "shifted.csv"
+    shifted.write_text("time,x\n" + "".join(f"{a!r},{b + (1e-3 if a > 0.5 else 0)!r}\n"
+                                            for a, b in zip(t, x, strict=True)))
+    scenario = tmp_path / "loop.toml"
+    scenario.write_text(f'''name = "loop"
+step = 0.01
+stop = 1.0
+[set]
+"ft.k" = -0.5
+[[check]]
+variable = "dq.x"
+min = -0.1
+max = 0.0
+[[check]]
+variable = "dq.x"
+final = {x[-1]!r}
+tolerance = 1e-12
+[[check]]
+variable = "dq.x"
+reference = "ref.csv"
+tolerance = 1e-12
+[[check]]
+variable = "dq.x"
+reference = "shifted.csv"
+column = "x"
+tolerance = 1e-6
+[[check]]
+variable = "ft.x"
+min = -0.1
+''')
+    out = tmp_path / "out"
+    proc = _cli("run", str(scenario), "--ssp", str(ssp), "--out", str(out), "--quiet")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "2 of 8 FAILED (reference dq.x, bounds ft.x" in proc.stdout, proc.stdout
+    checks = {(c["name"], i): c for i, c in enumerate(json.loads((out / "checks.json").read_text()))}
+    by_index = [c for _k, c in sorted(checks.items(), key=lambda kv: kv[0][1])]
+    assert [c["pass"] for c in by_index] == [True, True, True, True, True, True, False, False]
+    shifted_check, ft_bounds = by_index[6], by_index[7]
+    assert shifted_check["first_outside_s"] == 0.51 and abs(shifted_check["value"] - 1e-3) < 1e-12
+    assert ft_bounds["first_outside_s"] == 0.0 and ft_bounds["value"][0] == -0.125  # -0.5 (3 x + 0.25) at x = 0
+    again = _cli("check", str(out))
+    assert again.returncode == 1 and again.stdout.count("FAIL") == 2 and again.stdout.count("PASS") == 6, again.stdout
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[check]]\nvariable = "dq.nothing"\nmax = 1\n')
+    proc = _cli("run", str(bad), "--ssp", str(ssp), "--out", str(tmp_path / "o"), "--quiet")
+    assert proc.returncode == 2 and "'dq.nothing' is not recorded" in proc.stderr, proc.stderr
+    assert not (tmp_path / "o").exists()

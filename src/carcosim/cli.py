@@ -254,27 +254,36 @@ def _run_any_system(args, system, ssp) -> int:
     parameters and inputs, the checks that apply to every system."""
     from .cosim import RunSettings, run_scenario
     from .analysis.metrics import metrics_record
-    from .cosim.anysystem import system_checks, system_scenario, tracking_metrics
+    from .cosim.anysystem import (declared_checks, load_system_scenario, system_checks, system_scenario,
+                                  tracking_metrics)
     from .io.lock import output_lock
     from .io.results import CHECKS_NAME, METRICS_NAME, failed_if_interrupted, write_json_atomic
     from .scenarios import parse_override
     from .ssp import require_runnable
 
+    scenario = {"name": None, "step": None, "stop": None, "overrides": [], "checks": []}
     if args.scenario is not None:
-        raise OverrideError(f"{ssp}: the system {system.name!r} has the components "
-                            f"{', '.join(c.name for c in system.components)}; a scenario ({args.scenario!r}) sets the "
-                            "parameters of carcosim's plant and controller: run this system with --set "
-                            "INSTANCE.VARIABLE=VALUE, --step and --stop")
+        if not str(args.scenario).lower().endswith(".toml"):
+            raise OverrideError(f"{ssp}: the system {system.name!r} has the components "
+                                f"{', '.join(c.name for c in system.components)}; a scenario ({args.scenario!r}) "
+                                "sets the parameters of carcosim's plant and controller: run this system with a "
+                                "scenario file of its own (.toml), or --set INSTANCE.VARIABLE=VALUE, --step and "
+                                "--stop")
+        scenario = load_system_scenario(args.scenario, system)
     require_runnable(system, ssp, carcosim=False)
-    overrides = [parse_override(s) for s in args.set or ()]
-    sc = system_scenario(system, ssp, overrides, step=args.step, stop=args.stop)
+    overrides = scenario["overrides"] + [parse_override(s) for s in args.set or ()]
+    step = args.step if args.step is not None else scenario["step"]
+    stop = args.stop if args.stop is not None else scenario["stop"]
+    sc = system_scenario(system, ssp, overrides, step=step, stop=stop, name=scenario["name"],
+                         checks=scenario["checks"])
     out = Path(args.out)
     with output_lock(out), failed_if_interrupted(out):
         res = run_scenario(sc, system, out, RunSettings(coupling=args.coupling, progress=_bars(args.quiet),
                                                         engine=args.engine))
         print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, system {sc.name}, {args.coupling}, "
               f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
-        result = system_checks(res.columns or {}, sc, res.fmi_calls_ok)
+        result = system_checks(res.columns or {}, sc, res.fmi_calls_ok) + declared_checks(res.columns or {},
+                                                                                          sc.checks)
         write_json_atomic(out / CHECKS_NAME, result)
         controller, figures, note = tracking_metrics(system, res.columns or {})
         if figures is not None:

@@ -91,15 +91,22 @@ def _reference_check(cols, scenario, coupling, reference) -> dict:
 
 def _check_system_dir(out_dir: Path, meta: dict) -> list:
     """The checks of a folder of a system other than CarIsmc (run.json's ``"kind": "system"``), again."""
-    from ..cosim.anysystem import SystemScenario, system_checks
+    from ..cosim.anysystem import SystemScenario, declared_checks, system_checks
 
     _failed_run(out_dir, meta)
+    declared = meta.get("declared_checks", [])
     try:
         sc = SystemScenario(str(meta["scenario"]), {}, meta["start"], meta["step"], meta["stop"])
+        if not isinstance(declared, list) or not all(isinstance(c, dict) and c.get("kind") in (
+                "bounds", "final", "reference") and isinstance(c.get("variable"), str) for c in declared):
+            raise TypeError("declared_checks is not a list of checks")
     except (KeyError, TypeError, InvalidParameter) as e:
         raise ResultError(f"{out_dir}/{RUN_RECORD_NAME} is malformed: {e}") from None
     cols = read_results(out_dir, min_rows=2)
-    return system_checks(cols, sc, meta.get("fmi_calls_ok") is True)
+    try:
+        return system_checks(cols, sc, meta.get("fmi_calls_ok") is True) + declared_checks(cols, declared)
+    except (KeyError, TypeError, ValueError) as e:
+        raise ResultError(f"{out_dir}/{RUN_RECORD_NAME}: a declared check is malformed: {e}") from None
 
 
 def _failed_run(out_dir, meta: dict) -> None:

@@ -21,7 +21,7 @@ from ..errors import OverrideError, SspError
 from ..scenarios.model import check_clock
 
 __all__ = ["SystemScenario", "system_scenario", "is_carcosim_system", "system_checks", "SYSTEM_CHECK_NAMES",
-           "tracking_metrics", "TRACKING_COLUMNS"]
+           "tracking_metrics", "TRACKING_COLUMNS", "load_system_scenario", "declared_checks"]
 
 # what the paper's tracking metrics read of IsmcController.fmu, whatever drives it: its measured position (its inputs
 # x, y: the plant's, as it sees them) and its outputs
@@ -41,6 +41,7 @@ class SystemScenario(Record):
     start: float = 0.0
     step: float = 1e-3
     stop: float = 1.0
+    checks: list = field(default_factory=list)  # declared by a scenario file (load_system_scenario)
 
     def __post_init__(self):
         check_clock(self.start, self.stop, self.step)
@@ -106,7 +107,7 @@ def _coerce(instance: str, variable, raw):
     raise OverrideError(f"{name} has the type {kind}, to which carcosim gives no value")
 
 
-def system_scenario(system, ssp_path, overrides=(), step=None, stop=None) -> SystemScenario:
+def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=None, checks=()) -> SystemScenario:
     """The run of ``system`` (read from ``ssp_path``) that the command line asks: ``overrides`` (``(instance,
     variable, raw value)``, as ``--set`` gives them) checked against the FMUs' model descriptions and converted to
     their types, the clock from the .ssp's DefaultExperiment (start, stop, the OSP FixedStepAlgorithm's
@@ -122,6 +123,10 @@ def system_scenario(system, ssp_path, overrides=(), step=None, stop=None) -> Sys
         The values to give.
     step, stop : float, optional
         Replace the experiment's.
+    name : str, optional
+        The run's name (default: the system's).
+    checks : list of dict, optional
+        Declared checks (:func:`load_system_scenario`).
 
     Returns
     -------
@@ -160,7 +165,7 @@ def system_scenario(system, ssp_path, overrides=(), step=None, stop=None) -> Sys
                        "FixedStepAlgorithm annotation); pass --step")
     stop = stop if stop is not None else system.stop
     try:
-        return SystemScenario(system.name, values, system.start, step, stop)
+        return SystemScenario(name or system.name, values, system.start, step, stop, list(checks))
     except InvalidParameter as e:
         raise InvalidParameter(e.name, e.value, f"{e.reason} (the system {system.name!r} starts at "
                                f"{system.start!r} s)") from None
@@ -232,3 +237,141 @@ def tracking_metrics(system, columns: dict) -> tuple[str | None, dict | None, st
     view = {"time": columns["time"], "plant.x": columns[f"{name}.x"], "plant.y": columns[f"{name}.y"]}
     view.update({f"controller.{n}": columns[f"{name}.{n}"] for n in TRACKING_COLUMNS[2:]})
     return name, metrics(view), f"{name} (IsmcController.fmu) tracking the plant it measures"
+
+
+_CHECK_KINDS = {"bounds": ({"variable"}, {"min", "max"}), "final": ({"variable", "final"}, {"tolerance"}),
+                "reference": ({"variable", "reference", "tolerance"}, {"rtol", "column"})}
+
+
+def load_system_scenario(path, system) -> dict:
+    """A scenario file of any system (TOML): ``name``, ``step``, ``stop``, ``[set]`` (``"INSTANCE.VARIABLE" =
+    value``) and ``[[check]]`` tables, each one of: ``variable`` with ``min`` and/or ``max`` (every value within);
+    ``variable``, ``final`` and optional ``tolerance`` (the last value, default 0); ``variable``, ``reference`` (a
+    CSV file with a ``time`` column and one of the variable's name, or ``column``; relative to the scenario file)
+    and ``tolerance`` (absolute; ``rtol`` relative), compared by :func:`carcosim.analysis.compare.compare_signal`.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    system : System
+        The system it is for: the checks' variables must be recorded columns of it.
+
+    Returns
+    -------
+    dict
+        ``{"name", "step", "stop", "overrides": [(instance, variable, value)], "checks": [dict]}``, the
+        references' paths made absolute.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file and the culprit.
+    """
+    from pathlib import Path
+
+    from ..errors import ScenarioError
+    from ..io.bounded import excerpt, read_toml
+    from ..scenarios.names import split_name
+
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+    data = read_toml(path, "a valid TOML scenario file", ScenarioError)
+    unknown = set(data) - {"name", "step", "stop", "set", "check"}
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; a scenario of the system "
+                            f"{system.name!r} has name, step, stop, a [set] table and [[check]] tables")
+    table = data.get("set", {})
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{path}: [set] must be a table of \"INSTANCE.VARIABLE\" = value")
+    try:
+        overrides = [split_name(k) + (v,) for k, v in table.items()]
+    except OverrideError as e:
+        raise ScenarioError(f"{path}: {e}") from None
+    recorded = {f"{c.name}.{n}" for c in system.components for n, k, _t in c.connectors if k in ("input", "output")}
+    checks = []
+    raw = data.get("check", [])
+    if not isinstance(raw, list):
+        raise ScenarioError(f"{path}: check must be an array of tables, [[check]]")
+    for i, spec in enumerate(raw, 1):
+        where = f"{path}: check {i}"
+        if not isinstance(spec, dict):
+            raise ScenarioError(f"{where} must be a table")
+        kind = next((k for k, (need, may) in _CHECK_KINDS.items() if need <= set(spec) <= need | may
+                     and (k != "bounds" or set(spec) & may)), None)
+        if kind is None:
+            raise ScenarioError(f"{where} has the keys {', '.join(sorted(map(str, spec)))}: expected variable with "
+                                "min and/or max; variable, final and tolerance; or variable, reference and "
+                                "tolerance (rtol, column)")
+        variable = spec["variable"]
+        if variable not in recorded:
+            raise ScenarioError(f"{where}: {excerpt(str(variable))} is not recorded: the system records "
+                                f"{', '.join(sorted(recorded)) or 'nothing'}")
+        numbers = {k: v for k, v in spec.items() if k in ("min", "max", "final", "tolerance", "rtol")}
+        for k, v in numbers.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ScenarioError(f"{where}: {k} = {excerpt(str(v))} must be a finite number")
+            if k in ("tolerance", "rtol") and v < 0:
+                raise ScenarioError(f"{where}: {k} = {v!r} must be >= 0")
+        check = {"kind": kind, **spec}
+        if kind == "reference":
+            check["reference"] = str((path.parent / str(spec["reference"])).resolve())
+            check.setdefault("column", variable)
+        checks.append(check)
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(f"{path}: name must be a string")
+    return {"name": name, "step": data.get("step"), "stop": data.get("stop"), "overrides": overrides,
+            "checks": checks}
+
+
+def declared_checks(columns: dict, checks: list) -> list:
+    """The results of a scenario's declared checks (:func:`load_system_scenario`) on a run's columns, each
+    ``{"name", "pass", "value", "threshold"}``; a reference that cannot be read fails its check, saying why.
+
+    Parameters
+    ----------
+    columns : dict
+        The run's ``{column: array}``.
+    checks : list of dict
+        As :func:`load_system_scenario` gives them (run.json keeps them).
+
+    Returns
+    -------
+    list of dict
+        One result per check, in order.
+    """
+    from ..analysis.compare import compare_signal
+    from ..errors import ResultError
+    from ..io.results import read_results
+
+    out = []
+    t = np.asarray(columns["time"])
+    for c in checks:
+        variable = c["variable"]
+        y = np.asarray(columns[variable]) if variable in columns else np.full(len(t), math.nan)
+        if c["kind"] == "bounds":
+            lo, hi = c.get("min", -math.inf), c.get("max", math.inf)
+            inside = (y >= lo) & (y <= hi)
+            first = None if inside.all() else float(t[np.argmin(inside)])
+            out.append({"name": f"bounds {variable}", "pass": first is None,
+                        "value": [float(np.min(y)), float(np.max(y))] if len(y) else None,
+                        "threshold": [lo if math.isfinite(lo) else None, hi if math.isfinite(hi) else None],
+                        **({"first_outside_s": first} if first is not None else {})})
+        elif c["kind"] == "final":
+            last, tol = float(y[-1]), float(c.get("tolerance", 0.0))
+            out.append({"name": f"final {variable}", "pass": bool(abs(last - c["final"]) <= tol), "value": last,
+                        "threshold": [c["final"], tol]})
+        else:
+            try:
+                ref = read_results(c["reference"], required=("time", c["column"]), min_rows=1)
+            except ResultError as e:
+                out.append({"name": f"reference {variable}", "pass": False, "value": None,
+                            "threshold": c["tolerance"], "note": str(e)})
+                continue
+            found = compare_signal(t, y, ref["time"], ref[c["column"]], c["tolerance"], c.get("rtol", 0.0))
+            out.append({"name": f"reference {variable}", "pass": found.passed, "value": found.max_deviation,
+                        "threshold": c["tolerance"], "points": found.points,
+                        **({"first_outside_s": found.first_outside} if found.first_outside is not None else {})})
+    return out

@@ -208,6 +208,8 @@ def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str 
     if getattr(scenario, "any_system", False):  # a system other than CarIsmc: its start, checked as any system
         record["kind"] = "system"
         record["start"] = scenario.start
+        if scenario.checks:  # what its scenario file declares, for 'carcosim check' to evaluate again
+            record["declared_checks"] = scenario.checks
     if units is not None:  # {column: unit or None}
         record["units"] = units
     if kind is not None:
