@@ -18,7 +18,7 @@ from carcosim.core.params import Perturbation, PlantParams
 from carcosim.core.plant import plant_step
 from carcosim.fmu import FMUS, build_fmus, stage_sources, validate_fmu
 from carcosim.errors import SimulationError
-from carcosim.cosim import Slave
+from carcosim.cosim.slave import open_slave
 from carcosim.reference import simulate_sampled
 from carcosim.scenarios import BUILTIN
 
@@ -297,7 +297,7 @@ CROSS = {("IsmcController", "tf", -1.0), ("IsmcController", "x_final", 0.0)}
 @pytest.mark.parametrize("model,name,value", BAD)
 def test_bad_parameter_is_refused_and_named(fmus, model, name, value):
     """fmi2Error (never fmi2Fatal) naming the variable and the value, and the instance stays usable."""
-    s = Slave("bad", Path(fmus[model]))
+    s = open_slave("bad", Path(fmus[model]))
     try:
         s.instantiate()
         good = FMUS[model].defaults[name]
@@ -320,7 +320,7 @@ def test_bad_parameter_is_refused_and_named(fmus, model, name, value):
 
 
 def test_non_finite_input_is_discarded_and_never_passed_on(fmus):
-    s = Slave("ctrl", Path(fmus["IsmcController"]))
+    s = open_slave("ctrl", Path(fmus["IsmcController"]))
     try:
         s.instantiate()
         s.enter_initialization(0.0, 20.0)
@@ -339,7 +339,7 @@ def test_non_finite_input_is_discarded_and_never_passed_on(fmus):
         assert good is not None
     finally:
         s.close()
-    p = Slave("plant", Path(fmus["CarPlant"]))
+    p = open_slave("plant", Path(fmus["CarPlant"]))
     try:
         p.instantiate()
         p.enter_initialization(0.0, 20.0)

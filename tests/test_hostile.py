@@ -174,7 +174,7 @@ def test_a_model_description_over_the_xml_limit_is_refused_and_nothing_extracted
 def test_a_run_extracts_what_running_the_fmu_needs_and_leaves_the_rest(built, tmp_path):
     import fmpy
 
-    from carcosim.cosim.slave import Slave
+    from carcosim.cosim.slave import open_slave
 
     here = {"binaries/linux64/CarPlant.so", "binaries/x86_64-linux/CarPlant.so"}  # fmpy's names of this platform
     assert {f"binaries/{fmpy.platform}/CarPlant.so", f"binaries/{fmpy.platform_tuple}/CarPlant.so"} == here
@@ -190,7 +190,7 @@ def test_a_run_extracts_what_running_the_fmu_needs_and_leaves_the_rest(built, tm
             zout.writestr(name, b"not read by this test")
         members = set(zout.namelist())
     assert {"binaries/win64/CarPlant.dll", "sources/carcosim_core.c", "documentation/index.html"} <= members
-    slave = Slave("plant", fmu)
+    slave = open_slave("plant", fmu)
     try:
         slave.instantiate()  # the library it loaded is the one extracted
         kept = {p.relative_to(slave.unzipdir).as_posix() for p in Path(slave.unzipdir).rglob("*") if p.is_file()}

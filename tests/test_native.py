@@ -498,9 +498,9 @@ def test_libcosim_and_ecos_run_the_native_ssp_with_the_bits_of_the_pythonfmu_one
 
 def _log_lines(flavour_fmus, model, action):
     """The status and the log of ``action(fmu, vr)`` on a fresh instance (carcosim's Slave keeps the log)."""
-    from carcosim.cosim import Slave
+    from carcosim.cosim.slave import open_slave
 
-    s = Slave("same", Path(flavour_fmus[model]))
+    s = open_slave("same", Path(flavour_fmus[model]))
     status = 0
     try:
         s.instantiate()
@@ -581,9 +581,9 @@ def test_a_hostile_serialized_state_is_refused_by_the_native_fmu(built, corrupt)
     """A serialized state is input from outside: its parameters are checked like new values, its layout exactly."""
     import struct
 
-    from carcosim.cosim import Slave
+    from carcosim.cosim.slave import open_slave
 
-    s = Slave("hostile", Path(built["native"]["CarPlant"]))
+    s = open_slave("hostile", Path(built["native"]["CarPlant"]))
     try:
         s.instantiate()
         s.enter_initialization(0.0, 1.0)

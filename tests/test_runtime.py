@@ -55,14 +55,15 @@ from pathlib import Path
 import numpy, scipy.linalg  # libgfortran and OpenBLAS in the process, as in the test suite
 from fmpy import simulate_fmu
 
-from carcosim.cosim import RunSettings, Slave, run_scenario
+from carcosim.cosim import RunSettings, run_scenario
+from carcosim.cosim.slave import open_slave
 from carcosim.scenarios import BUILTIN
 
 plant, ctrl, gain, ssp, out = map(Path, sys.argv[1:6])
 for fmu in (plant, ctrl):
     simulate_fmu(str(fmu), stop_time=0.02, output_interval=1e-3)
 for k in range(3):
-    slaves = [Slave(f"{p.stem}{k}", p) for p in (plant, ctrl, gain)]
+    slaves = [open_slave(f"{p.stem}{k}", p) for p in (plant, ctrl, gain)]
     for s in slaves:
         s.instantiate()
         s.enter_initialization(0.0, 1.0)

@@ -11,13 +11,13 @@ from fmpy.fmi1 import FMICallException
 
 from test_runtime import c_host  # noqa: F401  (a fixture)
 
-from carcosim.cosim import Slave
+from carcosim.cosim.slave import open_slave
 
 HEADER = 16  # the pythonfmu flavour's blob: "CCS1", 4 reserved bytes, the time; then the slave's JSON
 
 
 def _ready(fmu, name="state"):
-    s = Slave(name, Path(fmu))
+    s = open_slave(name, Path(fmu))
     s.instantiate()
     s.enter_initialization(0.0, 1.0)
     s.exit_initialization()

@@ -261,7 +261,7 @@ def _run_any_system(args, system, ssp) -> int:
     from .scenarios import parse_override
     from .ssp import require_runnable
 
-    scenario = {"name": None, "step": None, "stop": None, "overrides": [], "checks": []}
+    scenario: dict = {"name": None, "step": None, "stop": None, "overrides": [], "checks": []}
     if args.scenario is not None:
         if not str(args.scenario).lower().endswith(".toml"):
             raise OverrideError(f"{ssp}: the system {system.name!r} has the components "

@@ -44,7 +44,7 @@ from ..ssp.units import IDENTITY, connection_link, variable_unit
 from . import kernel as _kernel
 from .kernel import COPY, GET, MAP, SET, STEP, TABLE
 from .observers import BLOCK_ROWS
-from .slave import Slave
+from .slave import FmuCache, Slave, open_slave
 
 __all__ = ["Execution"]
 
@@ -86,15 +86,17 @@ def _finish(observers, complete: bool) -> None:
 class Execution:
     """Slaves of an SSP system, their connections and a fixed-step loop with the chosen coupling."""
 
-    def __init__(self, system, coupling=Coupling.GAUSS_SEIDEL, timed=False, engine=Engine.AUTO):
+    def __init__(self, system, coupling=Coupling.GAUSS_SEIDEL, timed=False, engine=Engine.AUTO,
+                 cache: FmuCache | None = None):
         engine = choice(Engine, engine, "engine")
+        self.cache = cache  # where the FMUs are extracted and their wrappers kept (None: the process's)
         require_applied(system)
         self.system = system
         self.coupling = choice(Coupling, coupling, "coupling")
         self.timed = timed
         self.engine = engine
-        self.engine_used = None  # "c" or "python" once the loop has started
-        self.holds_python_lock = None  # with the C kernel: whether it kept the Python lock across its chunks
+        self.engine_used: str | None = None  # "c" or "python" once the loop has started
+        self.holds_python_lock: bool | None = None  # with the C kernel: whether it held the Python lock in chunks
         self._failed_rows = None
         self._interrupt: _HeldInterrupt | None = None  # the signal hold of a running run()
         self._op_times: tuple = ((), ())  # the C kernel's (op_time, op_count) in a timed run
@@ -102,12 +104,12 @@ class Execution:
         # the mapping transformations' tables, one after another: the number of entries, then (source, target) pairs
         self.tables: list[float] = []
         self.units: dict[str, str | None] = {"time": "s"}  # the unit of each recorded column, None for none
-        self.slaves = []
-        self.observers = []
+        self.slaves: list[Slave] = []
+        self.observers: list = []
         self.fmi_calls_ok = False
         self.steps_done = 0
         self.loop_time = 0.0  # wall time of the step loop (s)
-        self.call_times = {}  # with timed=True: {(instance, call): (seconds, count)}
+        self.call_times: dict = {}  # with timed=True: {(instance, call): (seconds, count)}
 
     def _held(self) -> _HeldInterrupt:
         """The signal hold of the running :meth:`run` (loading and stepping happen only inside it)."""
@@ -122,7 +124,7 @@ class Execution:
         """Instantiate every component's FMU and set its parameters: the .ssp's bindings, then ``parameters``."""
         system, interrupt = self.system, self._held()
         for comp in system.components:
-            self.slaves.append(Slave(comp.name, comp.fmu))
+            self.slaves.append(open_slave(comp.name, comp.fmu, self.cache))
         names = [s.name for s in self.slaves]
         for name in parameters:
             if name not in names:

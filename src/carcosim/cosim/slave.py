@@ -1,6 +1,9 @@
-"""One FMU instance of an execution (:class:`Slave`), driven through fmpy's raw FMI 2.0 or FMI 3.0 functions; each
-.fmu is extracted once per process, and the FMUs' messages reach their slave's log through one process-wide logger
-per FMI version."""
+"""One FMU instance of an execution: the interface the master drives (:class:`Slave`) and its two implementations,
+:class:`Fmi2Slave` and :class:`Fmi3Slave`, each speaking its standard's calls through fmpy's raw functions
+(:func:`open_slave` picks one by the FMU's fmiVersion). What an execution loads is kept in a :class:`FmuCache`
+passed in (each .fmu extracted and its model description parsed once, the wrappers of closed slaves lent again; a
+process keeps one, :data:`PROCESS_CACHE`, unless a caller passes its own); the FMUs' messages reach their slave's
+log through one process-wide logger per FMI version (the C callbacks must outlive any slave)."""
 
 from __future__ import annotations
 
@@ -26,54 +29,76 @@ from ..ssp.units import KINDS
 from .kernel import GET, SET, STEP
 from .kernel import load as load_kernel  # (the module's name is taken by a local)
 
-__all__ = ["Slave", "CALLS", "CALLS3"]
+__all__ = ["Slave", "Fmi2Slave", "Fmi3Slave", "FmuCache", "PROCESS_CACHE", "open_slave", "CALLS", "CALLS3"]
 
 CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")  # the step loop's calls, timed per slave (FMI 2.0)
 CALLS3 = ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")  # the same for an FMI 3.0 slave
 
 
 UNUSED_FOLDERS = ("sources", "documentation")  # an FMU's folders a run does not extract
-_EXTRACTED: dict[str, str] = {}
-_DESCRIPTIONS: dict = {}  # digest of an .fmu -> its parsed model description (fmpy ModelDescription)
-_WRAPPERS: dict = {}  # (digest of an .fmu, instance name, FMI version) -> [fmpy wrappers and functions, free]
+class FmuCache:
+    """The FMUs an execution loads, kept across the executions of a process (a sweep worker's runs load the same
+    files): each .fmu, known by its bytes (BLAKE2b-256, computed once per file identity), extracted once into a
+    private folder (removed by :meth:`remove`; the process's own cache at exit) with its model description parsed
+    once; fmpy's wrapper and the step loop's functions of each (FMU, instance name, FMI version), returned by a
+    closed slave and lent to the next (fmpy's wrapper resolves every FMI function: about 8 ms).
 
-
-_DIGESTS: dict = {}  # (path, file_stamp) of an .fmu -> its digest
-
-
-def _digest(fmu_path) -> str:
-    """The BLAKE2b-256 of an .fmu, computed once per file identity (a sweep's runs load the same files)."""
-    with open(fmu_path, "rb") as f:
-        identity = (str(fmu_path), file_stamp(f.fileno()))
-        digest = _DIGESTS.get(identity)
-        if digest is None:
-            h = blake2b()
-            while chunk := f.read(1 << 20):
-                h.update(chunk)
-            digest = _DIGESTS[identity] = h.hexdigest()
-    return digest
-
-
-def _extracted(fmu_path, name: str):
-    """The folder an .fmu is extracted to and its model description, shared by every instance of the same FMU (the
-    same bytes) in this process.
-
-    Loading one library per FMU (not one per run) keeps a long-lived process (a sweep worker) from accumulating
-    hundreds of copies of the same shared library and Python module state; parsing its model description once
-    saves a sweep's run about 10 ms per FMU.
+    Loading one library per FMU (not one per run) keeps a long-lived process from accumulating hundreds of copies of
+    the same shared library and Python module state; parsing its model description once saves a run about 10 ms
+    per FMU.
     """
-    key = _digest(fmu_path)
-    folder = _EXTRACTED.get(key)
-    if folder is None or not Path(folder).is_dir():
-        # a private folder, removed at exit (registered as it is made); the archive is checked member by member and
-        # streamed with limits, and what running the FMU cannot need stays in it (_unused)
-        with HeldInterrupt():
-            folder = _EXTRACTED[key] = tempfile.mkdtemp(prefix=temp_prefix("fmu"))
-        extract_archive(fmu_path, folder, "an FMU", leave_out=_unused)
-    md = _DESCRIPTIONS.get(key)
-    if md is None:
-        md = _DESCRIPTIONS[key] = _model_description(Path(folder), name, fmu_path)
-    return folder, md, key
+
+    def __init__(self):
+        self._extracted: dict[str, str] = {}  # digest -> folder
+        self._descriptions: dict = {}  # digest -> fmpy ModelDescription
+        self._wrappers: dict = {}  # (digest, instance name, FMI version) -> [wrapper and functions, free]
+        self._digests: dict = {}  # (path, file_stamp) -> digest
+
+    def digest(self, fmu_path) -> str:
+        """The BLAKE2b-256 of an .fmu, computed once per file identity."""
+        with open(fmu_path, "rb") as f:
+            identity = (str(fmu_path), file_stamp(f.fileno()))
+            digest = self._digests.get(identity)
+            if digest is None:
+                h = blake2b()
+                while chunk := f.read(1 << 20):
+                    h.update(chunk)
+                digest = self._digests[identity] = h.hexdigest()
+        return digest
+
+    def extracted(self, fmu_path, name: str) -> tuple:
+        """``(folder, model description, digest)`` of an .fmu, shared by every instance of the same bytes."""
+        key = self.digest(fmu_path)
+        folder = self._extracted.get(key)
+        if folder is None or not Path(folder).is_dir():
+            # a private folder, removed with the cache; the archive is checked member by member and streamed with
+            # limits, and what running the FMU cannot need stays in it (_unused)
+            with HeldInterrupt():
+                folder = self._extracted[key] = tempfile.mkdtemp(prefix=temp_prefix("fmu"))
+            extract_archive(fmu_path, folder, "an FMU", leave_out=_unused)
+        md = self._descriptions.get(key)
+        if md is None:
+            md = self._descriptions[key] = _model_description(Path(folder), name, fmu_path)
+        return folder, md, key
+
+    def lend(self, key: tuple):
+        """A wrapper a closed slave returned under ``key``, or None."""
+        pooled = self._wrappers.get(key)
+        return pooled.pop() if pooled else None
+
+    def give_back(self, key: tuple, wrapper: tuple) -> None:
+        """Keep ``wrapper`` (fmpy's wrapper and the step loop's functions) for the next slave of ``key``."""
+        self._wrappers.setdefault(key, []).append(wrapper)
+
+    def remove(self) -> None:
+        """Remove the extracted folders (the libraries loaded from them stay loaded)."""
+        for folder in self._extracted.values():
+            shutil.rmtree(folder, ignore_errors=True)
+        self._extracted.clear()
+
+
+PROCESS_CACHE = FmuCache()  # the cache of a process's executions unless they are given one
+atexit.register(PROCESS_CACHE.remove)
 
 
 def _unused(parts: tuple) -> bool:
@@ -120,12 +145,6 @@ def _model_description(folder: Path, name: str, fmu_path):
     except Exception as e:
         raise SspError(f"component {name!r}: cannot read the FMU {Path(fmu_path).name}: {e}") from None
     return md
-
-
-@atexit.register
-def _remove_extracted():
-    for folder in _EXTRACTED.values():
-        shutil.rmtree(folder, ignore_errors=True)
 
 
 _LOGS: dict[int, list[str]] = {}  # componentEnvironment of a slave's instance -> its log
@@ -187,32 +206,61 @@ def _logger_function():
 
 _KINDS = KINDS  # the FMI types carcosim exchanges, by kind (carcosim.ssp.units)
 _TYPE_ORDER = ("Real", "Integer", "Boolean")  # a slave's inputs and outputs in the row: Reals, Integers, Booleans
-# set and get of Integer and of Boolean, per FMI version
-_TYPED_CALLS = {2: ("fmi2SetInteger", "fmi2GetInteger", "fmi2SetBoolean", "fmi2GetBoolean"),
-                3: ("fmi3SetInt32", "fmi3GetInt32", "fmi3SetBoolean", "fmi3GetBoolean")}
+
+
+
+def open_slave(name: str, fmu_path: Path, cache: FmuCache | None = None) -> "Slave":
+    """The slave of the instance ``name`` of an .fmu: an :class:`Fmi2Slave` or an :class:`Fmi3Slave` by the FMU's
+    fmiVersion, loaded through ``cache`` (default :data:`PROCESS_CACHE`).
+
+    Parameters
+    ----------
+    name : str
+        The instance.
+    fmu_path : path
+        The .fmu.
+    cache : FmuCache, optional
+        Where the FMU is extracted and its wrappers kept.
+
+    Returns
+    -------
+    Slave
+        Not yet instantiated.
+
+    Raises
+    ------
+    SspError
+        No readable model description, no co-simulation interface, no binary for this platform.
+    """
+    cache = cache if cache is not None else PROCESS_CACHE
+    extracted = cache.extracted(fmu_path, name)
+    cls = Fmi3Slave if str(extracted[1].fmiVersion).startswith("3") else Fmi2Slave
+    return cls(name, Path(fmu_path), cache, extracted)
 
 
 class Slave:
-    """One FMU instance of an execution, driven through fmpy's raw FMI 2.0 or FMI 3.0 functions.
+    """One FMU instance of an execution: what the master does with it (parameters, the exchange of its inputs and
+    outputs through the execution's row, steps, failures named), in the calls of its FMI version, which each
+    implementation gives (:class:`Fmi2Slave`, :class:`Fmi3Slave`: instantiation, initialization, a step, the set
+    of start values, freeing, the types of its calls). Made by :func:`open_slave`."""
 
-    An FMI 3.0 co-simulation FMU is driven in the same calls as an FMI 2.0 one: fmi3EnterInitializationMode does
-    what fmi2SetupExperiment and fmi2EnterInitializationMode do, Float64, Int32 and Boolean are Real, Integer and
-    Boolean, and fmi3DoStep's extra results are read after each step (terminateSimulation ends the run as a
-    failed step; no event mode is used).
-    """
+    fmi_version = 0
+    calls: tuple = ()  # the step loop's three calls: set and get of Reals, doStep
+    typed_calls: tuple = ()  # set and get of Integers, then of Booleans
+    boolean_bytes = 4  # the size of the FMI version's Boolean
+    _wrapper_class = ""  # fmpy's wrapper: module and class
+    _step_argtypes: tuple = ()
 
-    def __init__(self, name: str, fmu_path: Path):
+    def __init__(self, name: str, fmu_path: Path, cache: FmuCache, extracted: tuple):
         self.name = name
         self.log: list[str] = []
         self.time = 0.0
-        self.unzipdir, self.md, digest = _extracted(fmu_path, name)
+        self._cache = cache
+        self.unzipdir, self.md, digest = extracted
         if self.md.coSimulation is None:
             raise SspError(f"component {name!r}: {fmu_path.name} is not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
         self._inputs_set: dict[str, float] = {}  # inputs given a value by set_parameters
-        self.fmi3 = str(self.md.fmiVersion).startswith("3")
-        self.fmi_version = 3 if self.fmi3 else 2
-        self.calls = CALLS3 if self.fmi3 else CALLS
         library = binary_path(self.unzipdir, self.md.coSimulation.modelIdentifier, self.md.fmiVersion)
         if isinstance(library, str):
             raise SspError(f"component {name!r}: {fmu_path.name}: {library}")
@@ -223,34 +271,15 @@ class Slave:
         # the FMU's messages reach this slave's log through one process-wide logger (see _logger_function)
         self._log_key = next(_LOG_KEYS)
         _LOGS[self._log_key] = self.log
-        if not self.fmi3:
-            # the C library's calloc and free as fmpy loaded them at its import, argument and result types set
-            # (finding the C library again would run ldconfig in a subprocess: about 3 ms of a run's start)
-            from fmpy import calloc, free
-            from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                                   fmi2CallbackFunctions)  # lazy: start-up time
-
-            self._callbacks = fmi2CallbackFunctions()
-            self._callbacks.logger = _logger_function()
-            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            self._callbacks.componentEnvironment = self._log_key
-        # fmpy's wrapper and the step loop's functions of this FMU and instance name: from the pool of those a
-        # closed Slave returned (fmpy's wrapper resolves every FMI function, about 8 ms), else made now. Each run
-        # still instantiates afresh.
+        self._prepare()
+        # fmpy's wrapper and the step loop's functions of this FMU and instance name: lent by the cache (a closed
+        # slave returned them), else made now. Each run still instantiates afresh.
         self._pool_key: tuple | None = (digest, name, self.fmi_version)
-        pooled = _WRAPPERS.get(self._pool_key)
-        if pooled:
-            self.fmu, self._set_real, self._get_real, self._do_step, self._typed = pooled.pop()
-        else:
-            self.fmu, self._set_real, self._get_real, self._do_step, self._typed = self._load_wrapper(library)
+        pooled = cache.lend(self._pool_key)
+        if pooled is None:
+            pooled = self._load_wrapper(library)
+        self.fmu, self._set_real, self._get_real, self._do_step, self._typed = pooled
         self._raw_calls = (self._set_real, self._get_real, self._do_step)  # time_calls() may wrap these
-        if self.fmi3:
-            # fmi3DoStep's four results: eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime
-            self._step_flags = (ctypes.c_bool * 3)()
-            self._last_time = ctypes.c_double()
-            self._step_out = tuple(ctypes.addressof(self._step_flags) + k for k in range(3)) + (
-                ctypes.addressof(self._last_time),)
         # the same three functions as addresses, for the C step kernel, and the typed ones (set and get of Integer
         # and Boolean: Int32 and Boolean in FMI 3.0; None where the binary does not export one)
         self.functions = tuple(ctypes.cast(fn, ctypes.c_void_p).value
@@ -260,22 +289,45 @@ class Slave:
         # an FMU whose code runs in this Python (pythonfmu's) needs the Python lock for all its work
         self.runs_python = (self.md.generationTool or "").startswith("PythonFMU")
 
+    _exit_call = ""  # fmi2ExitInitializationMode or fmi3ExitInitializationMode
+
+    # -- what each FMI version does in its own calls (Fmi2Slave, Fmi3Slave) ---------------------------------------
+    def _prepare(self) -> None:
+        """What this FMI version's calls need before the wrapper is loaded (FMI 2.0: the callbacks)."""
+
+    def _instantiate(self) -> None:
+        raise NotImplementedError
+
+    def _setters(self) -> tuple:
+        """``((call, fmpy's setter), ...)`` of Reals, Integers and Booleans."""
+        raise NotImplementedError
+
+    def _enter_initialization(self, start: float, stop: float) -> None:
+        raise NotImplementedError
+
+    @staticmethod
+    def _value_counts(n: int) -> tuple:
+        """The arguments a set or get of ``n`` values takes after the values (FMI 3.0: nValues)."""
+        raise NotImplementedError
+
+    def _step(self, t: float, h: float) -> int:
+        """One doStep over ``[t, t + h]``, its status."""
+        raise NotImplementedError
+
+    def _free(self, component) -> None:
+        raise NotImplementedError
+
     def _load_wrapper(self, library) -> tuple:
         """fmpy's wrapper of this FMU for this instance name (its FMI functions typed from the process's table:
         :func:`carcosim._private.fmpy_wrapper_class`), and the step loop's three calls: own function objects from
         the same library (arguments prepared in bind() as ctypes objects, no per-call conversion)."""
-        if self.fmi3:
-            from fmpy.fmi3 import FMU3Slave  # lazy: start-up time
+        import importlib
 
-            fmu: Any = fmpy_wrapper_class(FMU3Slave)(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                                                     modelIdentifier=self.md.coSimulation.modelIdentifier,
-                                                     instanceName=self.name)
-        else:
-            from fmpy.fmi2 import FMU2Slave  # lazy: start-up time
-
-            fmu = fmpy_wrapper_class(FMU2Slave)(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                                                modelIdentifier=self.md.coSimulation.modelIdentifier,
-                                                instanceName=self.name)
+        module, cls = self._wrapper_class.rsplit(".", 1)
+        wrapper = getattr(importlib.import_module(module), cls)  # lazy: start-up time
+        fmu: Any = fmpy_wrapper_class(wrapper)(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                               modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                               instanceName=self.name)
         lib = ctypes.CDLL(str(library))  # the file fmpy loaded: the same library handle
         guard_pythonfmu_exit(lib)
         kernel = load_kernel()
@@ -285,16 +337,12 @@ class Slave:
         for fn in (set_real, get_real, do_step):
             fn.restype = ctypes.c_int
         typed = []  # set and get of Integer, then of Boolean (a binary may lack them: refused once they are needed)
-        for call in _TYPED_CALLS[self.fmi_version]:
+        for call in self.typed_calls:
             fn = getattr(lib, call, None)
             if fn is not None:
                 fn.restype = ctypes.c_int
             typed.append(fn)
-        if self.fmi3:
-            do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
-                                *[ctypes.c_void_p] * 4)
-        else:
-            do_step.argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+        do_step.argtypes = self._step_argtypes
         return fmu, set_real, get_real, do_step, tuple(typed)
 
     # -- checked calls ------------------------------------------------------------------------------------------
@@ -322,22 +370,7 @@ class Slave:
         return v.valueReference
 
     def instantiate(self):
-        if self.fmi3:
-            from fmpy.fmi3 import fmi3IntermediateUpdateCallback, fmi3ValueReference  # lazy: start-up time
-
-            def instantiate3():
-                self.fmu.component = self.fmu.fmi3InstantiateCoSimulation(
-                    self.name.encode("utf-8"), self.md.guid.encode("utf-8"),
-                    (Path(self.unzipdir) / "resources").as_posix().encode("utf-8") + b"/", False, True, False,
-                    False, (fmi3ValueReference * 0)(), 0, ctypes.c_void_p(self._log_key), _logger3_function(),
-                    fmi3IntermediateUpdateCallback())
-                if not self.fmu.component:
-                    raise SimulationError(self.name, "fmi3InstantiateCoSimulation", self.time, "returned NULL",
-                                          self.log)
-
-            self.call("fmi3InstantiateCoSimulation", instantiate3)
-        else:
-            self.call("fmi2Instantiate", self.fmu.instantiate, False, self._callbacks, True)
+        self._instantiate()
         self._instantiated = True
 
     def set_parameters(self, values: dict):
@@ -363,10 +396,7 @@ class Slave:
                 raise OverrideError(f"{self.name}.{name} is a {v.type}; got {value!r}")
             bucket[0].append(v.valueReference)
             bucket[1].append(value)
-        f = self.fmu
-        calls = ((("fmi3SetFloat64", f.setFloat64), ("fmi3SetInt32", f.setInt32), ("fmi3SetBoolean", f.setBoolean))
-                 if self.fmi3 else
-                 (("fmi2SetReal", f.setReal), ("fmi2SetInteger", f.setInteger), ("fmi2SetBoolean", f.setBoolean)))
+        calls = self._setters()
         for (call, fn), (vrs, vals), convert in zip(calls, (reals, ints, bools), (float, int, bool), strict=True):
             if vrs:
                 self.call(call, fn, vrs, [convert(x) for x in vals])
@@ -388,15 +418,10 @@ class Slave:
 
     def enter_initialization(self, start: float, stop: float):
         self.time = start
-        if self.fmi3:
-            self.call("fmi3EnterInitializationMode", self.fmu.enterInitializationMode, None, start, stop)
-        else:
-            self.call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start, stop)
-            self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+        self._enter_initialization(start, stop)
 
     def exit_initialization(self):
-        call = "fmi3ExitInitializationMode" if self.fmi3 else "fmi2ExitInitializationMode"
-        self.call(call, self.fmu.exitInitializationMode)
+        self.call(self._exit_call, self.fmu.exitInitializationMode)
         self._initialized = True
 
     def kind(self, name: str) -> str:
@@ -428,7 +453,7 @@ class Slave:
                            "Integer (Int32) and Boolean inputs and outputs; remove its connector")
         if kind != "Real":
             at = 2 * (_TYPE_ORDER.index(kind) - 1)
-            calls = _TYPED_CALLS[self.fmi_version][at:at + 2]
+            calls = self.typed_calls[at:at + 2]
             missing = [c for c, fn in zip(calls, self._typed[at:at + 2], strict=True) if fn is None]
             if missing:
                 raise SspError(f"{self.name}.{name} is an FMI {v.type}, and the FMU's binary does not export "
@@ -494,11 +519,10 @@ class Slave:
         # fmi2Boolean, an fmi3Int32 or, in its first byte, an fmi3Boolean)
         self.scratch = (ctypes.c_int32 * max(1, self.n_in, self.n_out))()
         n_real_in, n_real_out = self.in_split[0], self.out_split[0]
-        # FMI 3.0's set and get take nValues after the values (= the count: all scalars)
-        extra_in = (ctypes.c_size_t(n_real_in),) if self.fmi3 else ()
-        extra_out = (ctypes.c_size_t(n_real_out),) if self.fmi3 else ()
-        self._set_args = (self._handle, self.in_vr, ctypes.c_size_t(n_real_in), self.in_val, *extra_in)
-        self._get_args = (self._handle, self.out_vr, ctypes.c_size_t(n_real_out), self.out_val, *extra_out)
+        self._set_args = (self._handle, self.in_vr, ctypes.c_size_t(n_real_in), self.in_val,
+                          *self._value_counts(n_real_in))
+        self._get_args = (self._handle, self.out_vr, ctypes.c_size_t(n_real_out), self.out_val,
+                          *self._value_counts(n_real_out))
         self._typed_in = self._typed_parts(self.in_split, self.n_in, self.in_vr, 0)
         self._typed_out = self._typed_parts(self.out_split, self.n_out, self.out_vr, 1)
 
@@ -511,9 +535,8 @@ class Slave:
             if count:
                 fn = self._typed[2 * k + getter]
                 addr = ctypes.addressof(vrs) + 4 * first
-                args: tuple = (self._handle, ctypes.c_void_p(addr), ctypes.c_size_t(count), self.scratch)
-                if self.fmi3:
-                    args += (ctypes.c_size_t(count),)
+                args = (self._handle, ctypes.c_void_p(addr), ctypes.c_size_t(count), self.scratch,
+                        *self._value_counts(count))
                 parts.append((first, count, fn, k == 1, args))
         return parts
 
@@ -545,7 +568,7 @@ class Slave:
                 self.failed(SET, status, t)
         for first, count, fn, boolean, args in self._typed_in:  # as the C kernel converts them
             scratch, values = self.scratch, self.in_val
-            if boolean and self.fmi3:  # fmi3Boolean: one byte each
+            if boolean and self.boolean_bytes == 1:  # fmi3Boolean: one byte each
                 flags = (ctypes.c_bool * count).from_buffer(scratch)
                 for i in range(count):
                     flags[i] = values[first + i] != 0.0
@@ -568,7 +591,7 @@ class Slave:
             if status > 1:
                 self.failed(GET, status, t)
             scratch, values = self.scratch, self.out_val
-            if boolean and self.fmi3:
+            if boolean and self.boolean_bytes == 1:
                 flags = (ctypes.c_bool * count).from_buffer(scratch)
                 for i in range(count):
                     values[first + i] = 1.0 if flags[i] else 0.0
@@ -577,12 +600,7 @@ class Slave:
                     values[first + i] = (1.0 if scratch[i] else 0.0) if boolean else float(scratch[i])
 
     def step(self, t: float, h: float):
-        if self.fmi3:
-            status = self._do_step(self._handle, t, h, True, *self._step_out)
-            if status <= 1 and self._step_flags[1]:  # terminateSimulation: the FMU cannot go on
-                self.failed(STEP, -3, t, h)
-        else:
-            status = self._do_step(self._handle, t, h, 1)
+        status = self._step(t, h)
         if status > 1:
             self.failed(STEP, status, t, h)
 
@@ -591,7 +609,7 @@ class Slave:
         non-finite output, ``status == -3`` (an FMI 3.0 step) terminateSimulation; returns if every output is
         finite after all (their sum overflowed)."""
         set_call, get_call, step_call = self.calls
-        typed = _TYPED_CALLS[self.fmi_version]
+        typed = self.typed_calls
         if getattr(self, "_typed_in", None):  # the set of several types: any of its calls
             set_call = "/".join([set_call] * bool(self.in_split[0]) + [typed[0 if part[3] is False else 2]
                                                                         for part in self._typed_in])
@@ -625,12 +643,116 @@ class Slave:
                         self.fmu.terminate()
                 finally:
                     # fmpy's freeInstance would also unload the library; the wrapper goes back to the pool instead
-                    (self.fmu.fmi3FreeInstance if self.fmi3 else self.fmu.fmi2FreeInstance)(self.fmu.component)
+                    self._free(self.fmu.component)
                     self.fmu.component = None
         except Exception:
             reusable = False
-        if reusable and getattr(self, "_pool_key", None) is not None:
-            _WRAPPERS.setdefault(self._pool_key, []).append((self.fmu, *self._raw_calls, self._typed))
+        key = getattr(self, "_pool_key", None)
+        if reusable and key is not None:
+            self._cache.give_back(key, (self.fmu, *self._raw_calls, self._typed))
             self._pool_key = None  # returned once
         self._instantiated = self._initialized = False
         _LOGS.pop(self._log_key, None)
+
+
+class Fmi2Slave(Slave):
+    """A slave of an FMI 2.0 co-simulation FMU."""
+
+    fmi_version = 2
+    calls = CALLS
+    typed_calls = ("fmi2SetInteger", "fmi2GetInteger", "fmi2SetBoolean", "fmi2GetBoolean")
+    boolean_bytes = 4  # fmi2Boolean is an int
+    _wrapper_class = "fmpy.fmi2.FMU2Slave"
+    _step_argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+    _exit_call = "fmi2ExitInitializationMode"
+
+    def _prepare(self) -> None:
+        # the C library's calloc and free as fmpy loaded them at its import, argument and result types set (finding
+        # the C library again would run ldconfig in a subprocess: about 3 ms of a run's start)
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions)  # lazy: start-up time
+
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = _logger_function()
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks.componentEnvironment = self._log_key
+
+    def _instantiate(self) -> None:
+        self.call("fmi2Instantiate", self.fmu.instantiate, False, self._callbacks, True)
+
+    def _setters(self) -> tuple:
+        f = self.fmu
+        return (("fmi2SetReal", f.setReal), ("fmi2SetInteger", f.setInteger), ("fmi2SetBoolean", f.setBoolean))
+
+    def _enter_initialization(self, start: float, stop: float) -> None:
+        self.call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start, stop)
+        self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+
+    @staticmethod
+    def _value_counts(n: int) -> tuple:
+        return ()
+
+    def _step(self, t: float, h: float) -> int:
+        return self._do_step(self._handle, t, h, 1)
+
+    def _free(self, component) -> None:
+        self.fmu.fmi2FreeInstance(component)
+
+
+class Fmi3Slave(Slave):
+    """A slave of an FMI 3.0 co-simulation FMU, driven in the same calls as an FMI 2.0 one:
+    fmi3EnterInitializationMode does what fmi2SetupExperiment and fmi2EnterInitializationMode do, Float64, Int32 and
+    Boolean are Real, Integer and Boolean, and fmi3DoStep's extra results are read after each step
+    (terminateSimulation ends the run as a failed step; no event mode is used)."""
+
+    fmi_version = 3
+    calls = CALLS3
+    typed_calls = ("fmi3SetInt32", "fmi3GetInt32", "fmi3SetBoolean", "fmi3GetBoolean")
+    boolean_bytes = 1  # fmi3Boolean is a C bool
+    _wrapper_class = "fmpy.fmi3.FMU3Slave"
+    _step_argtypes = (ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool, *[ctypes.c_void_p] * 4)
+    _exit_call = "fmi3ExitInitializationMode"
+
+    def _prepare(self) -> None:
+        # fmi3DoStep's four results: eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime
+        self._step_flags = (ctypes.c_bool * 3)()
+        self._last_time = ctypes.c_double()
+        self._step_out = tuple(ctypes.addressof(self._step_flags) + k for k in range(3)) + (
+            ctypes.addressof(self._last_time),)
+
+    def _instantiate(self) -> None:
+        from fmpy.fmi3 import fmi3IntermediateUpdateCallback, fmi3ValueReference  # lazy: start-up time
+
+        def instantiate3():
+            self.fmu.component = self.fmu.fmi3InstantiateCoSimulation(
+                self.name.encode("utf-8"), self.md.guid.encode("utf-8"),
+                (Path(self.unzipdir) / "resources").as_posix().encode("utf-8") + b"/", False, True, False,
+                False, (fmi3ValueReference * 0)(), 0, ctypes.c_void_p(self._log_key), _logger3_function(),
+                fmi3IntermediateUpdateCallback())
+            if not self.fmu.component:
+                raise SimulationError(self.name, "fmi3InstantiateCoSimulation", self.time, "returned NULL",
+                                      self.log)
+
+        self.call("fmi3InstantiateCoSimulation", instantiate3)
+
+    def _setters(self) -> tuple:
+        f = self.fmu
+        return (("fmi3SetFloat64", f.setFloat64), ("fmi3SetInt32", f.setInt32), ("fmi3SetBoolean", f.setBoolean))
+
+    def _enter_initialization(self, start: float, stop: float) -> None:
+        self.call("fmi3EnterInitializationMode", self.fmu.enterInitializationMode, None, start, stop)
+
+    @staticmethod
+    def _value_counts(n: int) -> tuple:
+        return (ctypes.c_size_t(n),)  # set and get take nValues after the values (= the count: all scalars)
+
+    def _step(self, t: float, h: float) -> int:
+        status = self._do_step(self._handle, t, h, True, *self._step_out)
+        if status <= 1 and self._step_flags[1]:  # terminateSimulation: the FMU cannot go on
+            self.failed(STEP, -3, t, h)
+        return status
+
+    def _free(self, component) -> None:
+        self.fmu.fmi3FreeInstance(component)
