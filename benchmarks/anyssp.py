@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import statistics
 import subprocess
 import sys
@@ -74,23 +73,17 @@ def libcosim_loop(ssp) -> float:
 def ecos_loop(ssp) -> float:
     from ecospy import EcosSimulation
 
-    with tempfile.TemporaryDirectory(prefix="carcosim-bench-ecos-") as scratch:
-        before = os.environ.get("TMPDIR")
-        os.environ["TMPDIR"] = scratch  # ecos extracts the .ssp there and leaves it
-        try:
-            sim = EcosSimulation(step_size=STEP, ssp_path=str(ssp))
-            sim.init()
-            t0 = time.perf_counter()
-            sim.step_until(STEPS * STEP)
-            wall = time.perf_counter() - t0
-            if not math.isfinite(sim.get_real("dq::x")):
-                raise RuntimeError("ecos: non-finite result")
-            sim.terminate()
-        finally:
-            if before is None:
-                del os.environ["TMPDIR"]
-            else:
-                os.environ["TMPDIR"] = before
+    from run import ecos_scratch
+
+    with ecos_scratch():
+        sim = EcosSimulation(step_size=STEP, ssp_path=str(ssp))
+        sim.init()
+        t0 = time.perf_counter()
+        sim.step_until(STEPS * STEP)
+        wall = time.perf_counter() - t0
+        if not math.isfinite(sim.get_real("dq::x")):
+            raise RuntimeError("ecos: non-finite result")
+        sim.terminate()
     return wall
 
 

@@ -16,6 +16,7 @@ timed separately.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -85,28 +86,35 @@ def libcosim_run(ssp):
     return wall
 
 
-def ecos_run(ssp):
-    from ecospy import EcosSimulation
-
-    # ecos extracts the .ssp into the temporary directory and leaves it there: a folder of ours, removed after
+@contextlib.contextmanager
+def ecos_scratch():
+    """TMPDIR pointed at a folder of ours for the block, removed after: ecos extracts an .ssp into the temporary
+    directory and leaves it there."""
     with tempfile.TemporaryDirectory(prefix="carcosim-bench-ecos-") as scratch:
         before = os.environ.get("TMPDIR")
         os.environ["TMPDIR"] = scratch
         try:
-            sim = EcosSimulation(step_size=0.001, ssp_path=str(ssp))
-            sim.init(parameter_set="paper-ismc")
-            t0 = time.perf_counter()
-            sim.step_until(20.0)
-            wall = time.perf_counter() - t0
-            x = sim.get_real("plant::x")
-            if not math.isfinite(x):
-                raise RuntimeError("ecos: non-finite result")
-            sim.terminate()
+            yield
         finally:
             if before is None:
                 del os.environ["TMPDIR"]
             else:
                 os.environ["TMPDIR"] = before
+
+
+def ecos_run(ssp):
+    from ecospy import EcosSimulation
+
+    with ecos_scratch():
+        sim = EcosSimulation(step_size=0.001, ssp_path=str(ssp))
+        sim.init(parameter_set="paper-ismc")
+        t0 = time.perf_counter()
+        sim.step_until(20.0)
+        wall = time.perf_counter() - t0
+        x = sim.get_real("plant::x")
+        if not math.isfinite(x):
+            raise RuntimeError("ecos: non-finite result")
+        sim.terminate()
     return wall
 
 
