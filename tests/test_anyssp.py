@@ -509,3 +509,56 @@ min = -0.1
     proc = _cli("run", str(bad), "--ssp", str(ssp), "--out", str(tmp_path / "o"), "--quiet")
     assert proc.returncode == 2 and "'dq.nothing' is not recorded" in proc.stderr, proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_a_parameter_set_file_binding_gives_libcosims_values(tmp_path, blocks):
+    """The other form of binding: ft's k from an .ssv in the archive (libcosim applies it too)."""
+    pytest.importorskip("libcosimpy")
+    ssp = _loop_system(tmp_path, blocks, transform='<ssc:LinearTransformation factor="3" offset="0.25"/>')
+    ssv = ('<?xml version="1.0" encoding="UTF-8"?>\n<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/'
+           'SystemStructureParameterValues" version="1.0" name="set"><ssv:Parameters><ssv:Parameter name="k">'
+           '<ssv:Real value="-1.5"/></ssv:Parameter></ssv:Parameters></ssv:ParameterSet>\n')
+    filed = tmp_path / "filed.ssp"
+    with zipfile.ZipFile(ssp) as z, zipfile.ZipFile(filed, "w") as w:
+        for item in z.infolist():
+            data = z.read(item)
+            if item.filename == "SystemStructure.ssd":
+                text = data.decode()
+                cut = text.index("<ssd:ParameterBindings>", text.index('name="ft"'))
+                end = text.index("</ssd:ParameterBindings>", cut) + len("</ssd:ParameterBindings>")
+                data = (text[:cut] + '<ssd:ParameterBindings><ssd:ParameterBinding source="resources/ft.ssv"/>'
+                        '</ssd:ParameterBindings>' + text[end:]).encode()
+            w.writestr(item, data)
+        w.writestr("resources/ft.ssv", ssv)
+    system = read_system(filed)
+    try:
+        assert system.component("ft").parameters == {"k": -1.5}
+    finally:
+        system.close()
+    cols = _run(filed)
+    theirs = _libcosim(filed, 100, [("dq", "x"), ("ft", "x")])
+    assert np.max(np.abs(theirs[:, 0] - cols["dq.x"][1:])) <= 1e-12
+    assert np.max(np.abs(theirs[:, 1] - cols["ft.x"][1:])) <= 1e-12
+    assert np.array_equal(cols["ft.x"][1:], -1.5 * cols["ft.u"][:-1])  # Jacobi: k times the input set a step before
+
+
+def test_validate_judges_the_units_as_the_run_does(built, tmp_path):
+    """carcosim validate passes the car of degrees driven by the controller of radians (the units convert), and
+    fails the system whose unit is unknown with the message the run refuses it with."""
+    drive = _drive(tmp_path, built["native"]["IsmcController"], foreign_fmus.car(tmp_path, "Car", 2))
+    proc = _cli("validate", str(drive), "--no-smoke", "--json")
+    [checks] = json.loads(proc.stdout).values()
+    units = next(c for c in checks if c["check"] == "units")
+    assert proc.returncode == 0 and units["status"] == "pass", checks
+    folder = tmp_path / "unknown"
+    folder.mkdir()
+    blocks = {("integrator", 2): foreign_fmus.build(folder, "I", edit=foreign_fmus.outputs_on_states_only),
+              ("gain", 2): foreign_fmus.build(folder, "G", defines=["GAIN"], edit=foreign_fmus.gain)}
+    bad = _loop_system(folder, blocks, units={"m": {"m": 1}}, xu_units=("km", "m"))
+    proc = _cli("validate", str(bad), "--no-smoke", "--json")
+    [checks] = json.loads(proc.stdout).values()
+    units = next(c for c in checks if c["check"] == "units")
+    run = _cli("run", "--ssp", str(bad), "--out", str(tmp_path / "o"), "--quiet")
+    said = "connection dq.x -> ft.u: unknown unit 'km'"
+    assert proc.returncode == 1 and units["status"] == "fail" and said in units["detail"], checks
+    assert run.returncode == 2 and said in run.stderr, run.stderr

@@ -533,7 +533,8 @@ def require_runnable(system: System, ssp_path, carcosim: bool = True) -> None:
 
 def require_carcosim_system(system: System, ssp_path) -> None:
     """Refuse a system that is not carcosim's (its components must be ``plant`` and ``controller``): a foreign
-    .ssp is valid input to ``carcosim validate``, not to the commands that run the paper's loop.
+    .ssp is valid input to ``carcosim run`` and ``carcosim validate``, not to the commands that run the paper's
+    scenarios many times (sweep, study).
 
     Parameters
     ----------
@@ -553,8 +554,9 @@ def require_carcosim_system(system: System, ssp_path) -> None:
     have = sorted(c.name for c in system.components)
     if have != want:
         raise SspError(f"{ssp_path}: not a carcosim system: its components are {', '.join(have) or 'none'}, where "
-                       "carcosim runs " + " and ".join(f"{n!r} ({m})" for n, m in COMPONENTS)
-                       + "; 'carcosim validate' checks any SSP")
+                       "the paper's scenarios, sweeps and study run " + " and ".join(
+                           f"{n!r} ({m})" for n, m in COMPONENTS)
+                       + "; 'carcosim run --ssp FILE' runs any system, 'carcosim validate' checks any SSP")
 
 
 def check_system(ssp_path) -> None:
