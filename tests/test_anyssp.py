@@ -308,6 +308,7 @@ def _drive(tmp_path, controller, car):
     return write_ssp(tmp_path / "drive.ssp", comps, connections, step=0.001, stop=20.0)
 
 
+@pytest.mark.slow
 def test_our_controller_drives_a_car_written_in_c_with_its_own_units_and_integrator(built, tmp_path):
     """The use the any-system master is for: IsmcController.fmu, in each flavour and FMI version, driving someone
     else's vehicle model. The car's degrees are converted to the controller's radians (and its rad/s back to deg/s)
@@ -398,6 +399,7 @@ def test_integer_and_boolean_mapping_transformations_map_what_they_list(tmp_path
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_run_gives_the_tracking_metrics_of_our_controller_driving_any_plant(built, tmp_path):
     """carcosim run on the car of C driven by IsmcController.fmu (instances car and ismc): metrics.json holds the
     paper's tracking metrics, read from the controller's measured position and its outputs, and names the
@@ -425,6 +427,7 @@ def test_run_gives_the_tracking_metrics_of_our_controller_driving_any_plant(buil
     assert not (tmp_path / "fewer" / "metrics.json").exists()
 
 
+@pytest.mark.slow
 def test_the_readmes_worked_example_runs_as_written(built, tmp_path):
     """README, "Running your own system": its SystemStructure.ssd, zipped with the car of tests/data/car and our
     controller, and its commands, as written."""
@@ -542,6 +545,7 @@ def test_a_parameter_set_file_binding_gives_libcosims_values(tmp_path, blocks):
     assert np.array_equal(cols["ft.x"][1:], -1.5 * cols["ft.u"][:-1])  # Jacobi: k times the input set a step before
 
 
+@pytest.mark.slow
 def test_validate_judges_the_units_as_the_run_does(built, tmp_path):
     """carcosim validate passes the car of degrees driven by the controller of radians (the units convert), and
     fails the system whose unit is unknown with the message the run refuses it with."""

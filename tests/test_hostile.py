@@ -501,7 +501,7 @@ def test_validate_lists_every_check_of_good_files(built, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("case,check,culprit", [
     ("dangling connection", "system structure", "no connector 'nope'"),
-    ("unit mismatch", "units", "plant.x is declared in 'rad'"),
+    ("unit mismatch", "units", "plant.x: the connector's unit 'rad' and its FMU variable's unit 'm'"),
     ("unknown parameter", "system structure", "wheelbase"),
     ("missing FMU", "system structure", "resources/CarPlant.fmu"),
     ("broken modelDescription", "model description", "modelDescription.xml is not well-formed XML"),

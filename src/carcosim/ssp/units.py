@@ -292,7 +292,9 @@ def check_connection_units(system, descriptions=None) -> list:
     system : System
         As read.
     descriptions : dict, optional
-        ``{component: fmpy ModelDescription}`` already read (else read here, with the archive limits).
+        ``{component: fmpy ModelDescription}`` already read (else read here, with the archive limits; the
+        connections of a component whose description is unreadable are not judged here: loading it fails, naming
+        the component).
 
     Returns
     -------
@@ -301,8 +303,13 @@ def check_connection_units(system, descriptions=None) -> list:
     """
     from ..fmu.validate import fmpy_description  # lazy: start-up time
 
-    if descriptions is None:
-        descriptions = {c.name: fmpy_description(c.fmu) for c in system.components}
+    if descriptions is None:  # a component whose description cannot be read is left to the run, which names it
+        descriptions = {}
+        for c in system.components:
+            try:
+                descriptions[c.name] = fmpy_description(c.fmu)
+            except SspError:
+                continue
     problems = []
     for ends in system.connections:
         if ends[0] in descriptions and ends[2] in descriptions:
