@@ -3,8 +3,9 @@
  * The master (carcosim/cosim/execution.py) loads the FMUs with fmpy, instantiates and initializes them, and compiles the
  * exchange of one step into a plan: a list of operations on one row of doubles (the time, then each slave's
  * outputs and inputs). This kernel executes that plan for a range of steps, calling the FMUs' own fmi2SetReal,
- * fmi2GetReal and fmi2DoStep (an FMI 3.0 slave's fmi3SetFloat64, fmi3GetFloat64 and fmi3DoStep) through the
- * function pointers fmpy's library handle gives, and copies the row of
+ * fmi2GetReal and fmi2DoStep (an FMI 3.0 slave's fmi3SetFloat64, fmi3GetFloat64 and fmi3DoStep), and for Integer
+ * and Boolean connections their set and get, through the function pointers fmpy's library handle gives, applies
+ * the connections' maps and tables (unit conversions, transformations), and copies the row of
  * every communication point into the caller's block. It allocates nothing, and returns at the first failed call
  * or non-finite output with enough to name the culprit; Python raises the error. cosim/execution.py holds a loop in
  * Python with the same semantics, used when this file could not be compiled.

@@ -12,10 +12,15 @@ them in memory).
   inputs set from the outputs just computed; the feed-through controller is evaluated before the plant, giving the
   zero-delay sampled-data loop. ``jacobi``: every slave gets the values exchanged after the previous step (what
   libcosim and ecos do): a one-step delay through the controller's measurement.
+- Any SSP system of co-simulation FMUs (FMI 2.0 and 3.0 in any mix); Real, Integer and Boolean connections, each
+  judged by :func:`carcosim.ssp.units.connection_link` (the kinds of its ends; a unit conversion and a
+  LinearTransformation become one map ``k x + c`` on a Real, a mapping transformation a table on an Integer or a
+  Boolean). A cycle of direct feed-through is refused under Gauss-Seidel, naming it.
 - Value references are resolved by name; get/set are batched per FMU through the FMU library's own functions
   with preallocated arrays, which are views into the execution's current row (time, then each slave's outputs
-  and inputs). One step is compiled into a plan (:meth:`Execution._plan`: copies within the row, fmi2SetReal,
-  fmi2GetReal, fmi2DoStep), which the C step kernel (:mod:`carcosim.cosim.kernel`, an optional extension built at
+  and inputs: Reals, Integers, Booleans, all as doubles). One step is compiled into a plan
+  (:meth:`Execution._plan`: copies, maps and table look-ups within the row, the sets, the gets, fmi2DoStep),
+  which the C step kernel (:mod:`carcosim.cosim.kernel`, an optional extension built at
   install) runs for chunks of :data:`_CHUNK` steps, calling the FMUs' function pointers directly; without the
   kernel (or with ``engine="python"``) a Python loop runs the same plan, to the same bits. The kernel keeps the
   Python lock across a chunk when every FMU runs Python (pythonfmu's do, and take the lock at every call), and

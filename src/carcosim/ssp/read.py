@@ -160,8 +160,8 @@ def read_system(ssp_path) -> System:
     The archive is opened once and every member it names is read with the limits of
     :mod:`carcosim.io.archives`: SystemStructure.ssd and each .ssv bound by a component are validated against the
     SSP 1.0 schemas (fmpy's copies of the standard's .xsd files, as ``fmpy.ssp.ssd.read_ssd`` validates them, each
-    parsed once per process), then read. What the .ssp asks and carcosim's master does not do (a transformation on
-    a connection, a parameter mapping on a binding, parameter bindings of the system itself) is listed in
+    parsed once per process), then read. What the .ssp asks and carcosim's master does not do (an enumeration
+    mapping on a connection, a parameter mapping on a binding, a connection into a parameter) is listed in
     :attr:`System.unapplied`: ``carcosim validate`` warns of it and an execution refuses to run the system.
 
     Parameters
