@@ -45,7 +45,7 @@ def build(folder: Path) -> Path:
 
 def carcosim_loop(ssp) -> float:
     from carcosim.cosim import RunSettings, run_scenario
-    from carcosim.cosim.anysystem import system_scenario
+    from carcosim.analysis.anysystem import system_scenario
     from carcosim.ssp import read_system
 
     system = read_system(ssp)

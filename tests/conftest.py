@@ -30,12 +30,6 @@ def pytest_configure(config):
     _owned.append(scratch)
 
 
-def pytest_collection_modifyitems(config, items):
-    """The slow tests first, in their order, then the others: with two workers, a test of a minute that starts near
-    the end of the run is the run's tail, one worker idle beside it (xdist hands tests out in this order)."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
-
-
 def pytest_sessionfinish(session, exitstatus):
     if not _owned:
         return

@@ -18,7 +18,7 @@ import foreign_fmus
 from systems import binding, connector, write_ssp
 
 from carcosim.cosim import RunSettings, run_scenario
-from carcosim.cosim.anysystem import system_scenario
+from carcosim.analysis.anysystem import system_scenario
 from carcosim.io.results import read_results
 from carcosim.ssp import read_system
 

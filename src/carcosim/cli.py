@@ -219,7 +219,7 @@ def _system_ssp(build: Path, native: bool, fmi3: bool = False) -> Path:
 def cmd_run(args) -> int:
     from .analysis import evaluate_run
     from .cosim import RunSettings, run_scenario
-    from .cosim.anysystem import is_carcosim_system
+    from .analysis.anysystem import is_carcosim_system
     from .io.lock import output_lock
     from .io.results import CHECKS_NAME, failed_if_interrupted
     from .reference import BackgroundReference
@@ -254,7 +254,7 @@ def _run_any_system(args, system, ssp) -> int:
     parameters and inputs, the checks that apply to every system."""
     from .cosim import RunSettings, run_scenario
     from .analysis.metrics import metrics_record
-    from .cosim.anysystem import (declared_checks, load_system_scenario, system_checks, system_scenario,
+    from .analysis.anysystem import (declared_checks, load_system_scenario, system_checks, system_scenario,
                                   tracking_metrics)
     from .io.lock import output_lock
     from .io.results import CHECKS_NAME, METRICS_NAME, failed_if_interrupted, write_json_atomic

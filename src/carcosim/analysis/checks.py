@@ -91,7 +91,7 @@ def _reference_check(cols, scenario, coupling, reference) -> dict:
 
 def _check_system_dir(out_dir: Path, meta: dict) -> list:
     """The checks of a folder of a system other than CarIsmc (run.json's ``"kind": "system"``), again."""
-    from ..cosim.anysystem import SystemScenario, declared_checks, system_checks
+    from .anysystem import SystemScenario, declared_checks, system_checks
 
     _failed_run(out_dir, meta)
     declared = meta.get("declared_checks", [])

@@ -223,7 +223,7 @@ def tracking_metrics(system, columns: dict) -> tuple[str | None, dict | None, st
     tuple
         ``(instance or None, metrics or None, note)``.
     """
-    from ..analysis.metrics import metrics
+    from .metrics import metrics
     from ..ssp.read import model_name
 
     found = [c.name for c in system.components if model_name(c.fmu) == "IsmcController"]
@@ -272,6 +272,7 @@ def load_system_scenario(path, system) -> dict:
 
     from ..errors import ScenarioError
     from ..io.bounded import excerpt, read_toml
+    from ..scenarios.files import SCENARIO_NAME
     from ..scenarios.names import split_name
 
     path = Path(path)
@@ -320,8 +321,9 @@ def load_system_scenario(path, system) -> dict:
             check.setdefault("column", variable)
         checks.append(check)
     name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name:
-        raise ScenarioError(f"{path}: name must be a string")
+    if "name" in data and (not isinstance(name, str) or not SCENARIO_NAME.fullmatch(name)):
+        raise ScenarioError(f"{path}: name must be 1-100 letters, digits, spaces or '_.+-', starting with a letter or "
+                            f"digit; got {excerpt(str(name))}")
     return {"name": name, "step": data.get("step"), "stop": data.get("stop"), "overrides": overrides,
             "checks": checks}
 
@@ -342,7 +344,7 @@ def declared_checks(columns: dict, checks: list) -> list:
     list of dict
         One result per check, in order.
     """
-    from ..analysis.compare import compare_signal
+    from .compare import compare_signal
     from ..errors import ResultError
     from ..io.results import read_results
 
