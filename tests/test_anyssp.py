@@ -207,6 +207,21 @@ def test_a_gain_between_two_integrators_in_a_loop_is_no_algebraic_loop(tmp_path,
     assert np.array_equal(cols["g.x"], -cols["i1.x"])  # the gain read after its input of the same t_n
 
 
+def test_a_system_without_a_stop_time_asks_for_one(tmp_path, blocks):
+    ssp = _loop_system(tmp_path, blocks)
+    with zipfile.ZipFile(ssp) as z:
+        ssd = z.read("SystemStructure.ssd").decode().replace(' stopTime="1.0"', "")
+    bare = tmp_path / "bare.ssp"
+    with zipfile.ZipFile(ssp) as z, zipfile.ZipFile(bare, "w") as w:
+        for item in z.infolist():
+            w.writestr(item, ssd if item.filename == "SystemStructure.ssd" else z.read(item))
+    proc = _cli("run", "--ssp", str(bare), "--out", str(tmp_path / "o"), "--quiet")
+    assert proc.returncode == 2 and "no stop time" in proc.stderr and "pass --stop" in proc.stderr, proc.stderr
+    assert not (tmp_path / "o").exists()
+    proc = _cli("run", "--ssp", str(bare), "--out", str(tmp_path / "o"), "--quiet", "--stop", "0.5")
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_an_unknown_unit_and_units_of_two_dimensions_are_refused_by_name(tmp_path, blocks):
     ssp = _loop_system(tmp_path, blocks, units={"m": {"m": 1}}, xu_units=("km", "m"))
     out = tmp_path / "o1"

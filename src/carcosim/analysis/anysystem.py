@@ -138,7 +138,7 @@ def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=N
     OverrideError
         An unknown instance or variable, one that is no parameter or input, a value not of its type.
     SspError
-        No step (nor stop) in the .ssp and none given.
+        No step, or no stop, in the .ssp and none given.
     """
     from ..fmu.validate import fmpy_description  # lazy: start-up time
 
@@ -163,6 +163,8 @@ def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=N
     if step is None:
         raise SspError(f"{ssp_path}: no communication step: its DefaultExperiment names no baseStepSize (an OSP "
                        "FixedStepAlgorithm annotation); pass --step")
+    if stop is None and not system.stop_declared:
+        raise SspError(f"{ssp_path}: no stop time: its DefaultExperiment names no stopTime; pass --stop")
     stop = stop if stop is not None else system.stop
     try:
         return SystemScenario(name or system.name, values, system.start, step, stop, list(checks))

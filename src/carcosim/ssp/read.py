@@ -142,6 +142,7 @@ class System:
     suppressed: set = field(default_factory=set)
     # a connection's ends -> its Integer or Boolean MappingTransformation: (kind, {source value: target value})
     mappings: dict = field(default_factory=dict)
+    stop_declared: bool = True  # False: the DefaultExperiment gives no stopTime (stop holds carcosim's 20 s)
 
     def component(self, name) -> Component:
         for c in self.components:
@@ -269,7 +270,7 @@ def read_system(ssp_path) -> System:
                              "and inputs at each step only)")
     system = System(top.get("name") or ssp_path.stem, components, connections, start,
                     stop if stop is not None else 20.0, step, workdir, boundary, unsupported, unapplied,
-                    units, unit_defs, linear, suppressed, mappings)
+                    units, unit_defs, linear, suppressed, mappings, stop is not None)
     system_connectors = {n: (k, t) for n, k, t in _connectors(top)}
     try:
         _check_connections(ssp_path, system, system_connectors)
