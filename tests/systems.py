@@ -79,3 +79,24 @@ def write_ssp(path, components: dict, connections, units: dict | None = None, st
         for fmu, _c, _p in {str(v[0]): v for v in components.values()}.values():
             z.writestr(f"resources/{Path(fmu).name}", Path(fmu).read_bytes())
     return path
+
+
+def libcosim_values(ssp, n_steps: int, variables):
+    """libcosim's values of ``variables`` (``[(instance, variable), ...]``, Reals) after each of ``n_steps`` steps of
+    the .ssp as is (its own step, Jacobi), a row per step."""
+    import numpy as np
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_ssp_file(str(ssp))
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    index = {name: ex.slave_index_from_instance_name(name) for name, _v in variables}
+    refs = {name: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for name, i in index.items()}
+    rows = []
+    for _ in range(n_steps):
+        assert ex.step(1)
+        rows.append([obs.last_real_values(index[name], [refs[name][var]])[0] for name, var in variables])
+    return np.array(rows)

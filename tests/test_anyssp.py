@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import foreign_fmus
-from systems import binding, connector, write_ssp
+from systems import binding, connector, libcosim_values, write_ssp
 
 from carcosim.cosim import RunSettings, run_scenario
 from carcosim.analysis.anysystem import system_scenario
@@ -61,22 +61,7 @@ def _loop_system(tmp_path, blocks, fmi_integrator=2, fmi_gain=2, transform="", u
     return write_ssp(tmp_path / "loop.ssp", components, connections, units=units, stop=stop)
 
 
-def _libcosim(ssp, n_steps, variables):
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-
-    log_output_level(CosimLogLevel.ERROR)
-    ex = CosimExecution.from_ssp_file(str(ssp))
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(obs)
-    index = {name: ex.slave_index_from_instance_name(name) for name, _v in variables}
-    refs = {name: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for name, i in index.items()}
-    rows = []
-    for _ in range(n_steps):
-        assert ex.step(1)
-        rows.append([obs.last_real_values(index[name], [refs[name][var]])[0] for name, var in variables])
-    return np.array(rows)
+_libcosim = libcosim_values  # (tests/systems.py)
 
 
 @pytest.mark.parametrize("engine", ["c", "python"])

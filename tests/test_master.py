@@ -54,21 +54,9 @@ def test_two_runs_write_identical_files(built, tmp_path, gs_run):
 @pytest.mark.slow
 def test_libcosim_runs_the_ssp_as_is_and_agrees_with_jacobi(fmus, tmp_path, gs_run):
     pytest.importorskip("libcosimpy")
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
+    from systems import libcosim_values
 
-    log_output_level(CosimLogLevel.ERROR)
-    ex = CosimExecution.from_ssp_file(str(fmus["ssp"]))
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(obs)
-    pi = ex.slave_index_from_instance_name("plant")
-    vr = {v.name.decode(): v.reference for v in ex.slave_variables(pi)}
-    xy = []
-    for _ in range(20000):
-        assert ex.step(1)
-        xy.append(obs.last_real_values(pi, [vr["x"], vr["y"]]))
-    xy = np.array(xy)
+    xy = libcosim_values(fmus["ssp"], 20000, [("plant", "x"), ("plant", "y")])
     run_scenario(BUILTIN["paper-ismc"], fmus["ssp"], tmp_path, RunSettings(coupling="jacobi"))
     j = read_results(tmp_path)
     assert np.max(np.abs(xy[:, 0] - j["plant.x"][1:])) <= 1e-9
