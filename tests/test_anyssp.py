@@ -392,6 +392,18 @@ def test_integer_and_boolean_mapping_transformations_map_what_they_list(tmp_path
             cols = _run(ssp, coupling=coupling, engine=engine)
             assert np.array_equal(cols["b.n"], n) and np.array_equal(cols["b.enable"], enable)
             assert np.array_equal(cols["b.total"], total), (engine, coupling)
+    huge = ("<ssc:IntegerMappingTransformation>" + "".join(f'<ssc:MapEntry source="{k}" target="0"/>'
+                                                            for k in range(10_001))
+            + "</ssc:IntegerMappingTransformation>")
+    endless = write_ssp(tmp_path / "endless.ssp", {"a": (fmu, TYPED, {}), "b": (fmu, TYPED, {})},
+                        [("a", "ticks", "b", "n", huge)], stop=0.2)
+    proc = _cli("run", "--ssp", str(endless), "--out", str(tmp_path / "o"), "--quiet")
+    assert proc.returncode == 2 and "has more than 10000 entries" in proc.stderr, proc.stderr
+    twice = write_ssp(tmp_path / "twice.ssp", {"a": (fmu, TYPED, {}), "b": (fmu, TYPED, {})},
+                      [("a", "ticks", "b", "n", integer.replace('source="3" target="30"', 'source="1" target="3"'))],
+                      stop=0.2)
+    proc = _cli("run", "--ssp", str(twice), "--out", str(tmp_path / "o"), "--quiet")
+    assert proc.returncode == 2 and "maps 1 twice" in proc.stderr, proc.stderr
     wrong = write_ssp(tmp_path / "wrong.ssp", {"a": (fmu, TYPED, {}), "b": (fmu, TYPED, {})},
                       [("a", "ticks", "b", "n", boolean)], stop=0.2)
     proc = _cli("run", "--ssp", str(wrong), "--out", str(tmp_path / "o"), "--quiet")

@@ -27,6 +27,7 @@ __all__ = ["read_ssv", "read_system", "check_system", "require_applied", "requir
            "require_runnable", "model_name", "System", "Component", "COMPONENT_NAME"]
 
 COMPONENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+MAX_MAP_ENTRIES = 10_000  # entries of a connection's mapping transformation
 
 
 def _xml(data: bytes):
@@ -300,7 +301,10 @@ def _mapping(element, kind: str, ssp_path, ends) -> tuple[str, dict]:
     schema requires at least one), a source mapped once."""
     typ = "Integer" if kind.startswith("Integer") else "Boolean"
     table: dict = {}
-    for entry in element.iterfind("ssc:MapEntry", NS):
+    for k, entry in enumerate(element.iterfind("ssc:MapEntry", NS)):
+        if k == MAX_MAP_ENTRIES:  # the step loop looks a value up in the table at every step
+            raise SspError(f"{ssp_path}: connection {_connection_name(ends)}: its {kind} has more than "
+                           f"{MAX_MAP_ENTRIES} entries")
         try:
             src, dst = (_ssv_value(typ, entry.get(k), k, ssp_path) for k in ("source", "target"))
         except SspError:
