@@ -49,11 +49,10 @@ from ..ssp.units import IDENTITY, connection_link, variable_unit
 from . import kernel as _kernel
 from .kernel import COPY, GET, MAP, SET, STEP, TABLE
 from .observers import BLOCK_ROWS
-from .slave import FmuCache, Slave, open_slave
+from .slave import KIND_ORDER, FmuCache, Slave, open_slave
 
 __all__ = ["Execution"]
 
-_KIND_ORDER = ("Real", "Integer", "Boolean")  # the order of a slave's values in the row
 _CHUNK = 512  # steps per call of the step loop: progress is reported (and Ctrl-C seen) at least this often
 
 
@@ -152,8 +151,8 @@ class Execution:
         by_name = {s.name: s for s in self.slaves}
         for name, (ins, outs) in recorded.items():  # each slave's Reals, then Integers, then Booleans (Slave.bind)
             kind = by_name[name].kind
-            recorded[name] = (sorted(ins, key=lambda n: _KIND_ORDER.index(kind(n))),
-                              sorted(outs, key=lambda n: _KIND_ORDER.index(kind(n))))
+            recorded[name] = (sorted(ins, key=lambda n: KIND_ORDER.index(kind(n))),
+                              sorted(outs, key=lambda n: KIND_ORDER.index(kind(n))))
         columns = ["time"]
         for s in self.slaves:
             ins, outs = recorded[s.name]

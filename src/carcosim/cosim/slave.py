@@ -29,7 +29,8 @@ from ..ssp.units import KINDS
 from .kernel import GET, SET, STEP
 from .kernel import load as load_kernel  # (the module's name is taken by a local)
 
-__all__ = ["Slave", "Fmi2Slave", "Fmi3Slave", "FmuCache", "PROCESS_CACHE", "open_slave", "CALLS", "CALLS3"]
+__all__ = ["Slave", "Fmi2Slave", "Fmi3Slave", "FmuCache", "PROCESS_CACHE", "open_slave", "KIND_ORDER", "CALLS",
+           "CALLS3"]
 
 CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")  # the step loop's calls, timed per slave (FMI 2.0)
 CALLS3 = ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")  # the same for an FMI 3.0 slave
@@ -204,8 +205,7 @@ def _logger_function():
     return _LOGGER[0]
 
 
-_KINDS = KINDS  # the FMI types carcosim exchanges, by kind (carcosim.ssp.units)
-_TYPE_ORDER = ("Real", "Integer", "Boolean")  # a slave's inputs and outputs in the row: Reals, Integers, Booleans
+KIND_ORDER = ("Real", "Integer", "Boolean")  # a slave's inputs and outputs in the row: Reals, Integers, Booleans
 
 
 
@@ -384,7 +384,7 @@ class Slave:
                 raise OverrideError(f"{self.name} has no variable {name!r}")
             if v.causality not in ("parameter", "input"):
                 raise OverrideError(f"{self.name}.{name} is an {v.causality}, not a parameter")
-            kind = _KINDS.get(v.type)
+            kind = KINDS.get(v.type)
             bucket = {"Real": reals, "Integer": ints, "Boolean": bools}.get(kind or "")
             if bucket is None:
                 raise OverrideError(f"{self.name}.{name} has the unsupported type {v.type}")
@@ -447,12 +447,12 @@ class Slave:
         if v is None:
             raise SspError(f"component {self.name!r}: its FMU has no variable {name!r} (a connector of the system "
                            "names it)")
-        kind = _KINDS.get(v.type)
+        kind = KINDS.get(v.type)
         if kind is None:
             raise SspError(f"{self.name}.{name} is an FMI {v.type}: carcosim's master exchanges Real (Float64), "
                            "Integer (Int32) and Boolean inputs and outputs; remove its connector")
         if kind != "Real":
-            at = 2 * (_TYPE_ORDER.index(kind) - 1)
+            at = 2 * (KIND_ORDER.index(kind) - 1)
             calls = self.typed_calls[at:at + 2]
             missing = [c for c, fn in zip(calls, self._typed[at:at + 2], strict=True) if fn is None]
             if missing:
@@ -497,7 +497,7 @@ class Slave:
         self.n_in, self.n_out = len(self.in_names), len(self.out_names)
         in_kinds, out_kinds = [self.kind(n) for n in self.in_names], [self.kind(n) for n in self.out_names]
         for kinds, names in ((in_kinds, self.in_names), (out_kinds, self.out_names)):
-            if kinds != sorted(kinds, key=_TYPE_ORDER.index):
+            if kinds != sorted(kinds, key=KIND_ORDER.index):
                 raise ValueError(f"Slave.bind: {self.name}'s {names} are not in the order Real, Integer, Boolean")
         # (Reals, Integers) of the inputs and of the outputs; the Booleans are the rest
         self.in_split = (in_kinds.count("Real"), in_kinds.count("Integer"))
