@@ -19,6 +19,7 @@ from ..core.params import InvalidParameter
 from ..core.records import Record, record
 from ..errors import OverrideError, SspError
 from ..scenarios.model import check_clock
+from ..scenarios.names import coerce_typed
 
 __all__ = ["SystemScenario", "system_scenario", "is_carcosim_system", "system_checks", "SYSTEM_CHECK_NAMES",
            "tracking_metrics", "TRACKING_COLUMNS", "load_system_scenario", "declared_checks"]
@@ -63,6 +64,14 @@ class SystemScenario(Record):
         """The values given to the components, ``{instance: {variable: value}}`` (a copy)."""
         return {inst: dict(vals) for inst, vals in self.parameters.items()}
 
+    def with_values(self, values) -> "SystemScenario":
+        """This run with ``values`` (``(instance, variable, value)``, each of its variable's type: a sweep's
+        checked values) given over its own."""
+        merged = self.values()
+        for inst, param, value in values:
+            merged.setdefault(inst, {})[param] = value
+        return replace(self, parameters=merged)
+
     def with_settings(self, step=None, stop=None, name=None) -> "SystemScenario":
         return replace(self, step=self.step if step is None else step, stop=self.stop if stop is None else stop,
                        name=self.name if name is None else name)
@@ -74,37 +83,37 @@ def is_carcosim_system(system) -> bool:
     return sorted(c.name for c in system.components) == ["controller", "plant"]
 
 
-def _coerce(instance: str, variable, raw):
-    """``raw`` (a string as typed, or a number or bool) as a value of the FMU variable's type."""
-    name = f"{instance}.{variable.name}"
-    kind = variable.type
-    if kind == "Boolean":
-        if isinstance(raw, bool):
-            return raw
-        text = str(raw).strip().lower()
-        if text in ("true", "1", "yes", "on"):
-            return True
-        if text in ("false", "0", "no", "off"):
-            return False
-        raise OverrideError(f"{name} is a Boolean; {raw!r} is not one of true/false")
-    if kind in ("Integer", "Int32", "Int64", "Int16", "Int8", "UInt32", "UInt16", "UInt8", "UInt64"):
-        if isinstance(raw, bool):
-            raise OverrideError(f"{name} is an {kind}; got the Boolean {raw!r}")
-        try:
-            return int(raw) if isinstance(raw, int) else int(str(raw).strip(), 10)
-        except ValueError:
-            raise OverrideError(f"{name} is an {kind}; {raw!r} is not one") from None
-    if kind in ("Real", "Float64", "Float32"):
-        if isinstance(raw, bool):
-            raise OverrideError(f"{name} is a {kind}; got the Boolean {raw!r}")
-        try:
-            value = float(raw)
-        except (TypeError, ValueError):
-            raise OverrideError(f"{name} is a {kind}; {raw!r} is not a number") from None
-        if not math.isfinite(value):
-            raise OverrideError(f"{name} = {raw!r}: a value given to an FMU must be finite")
-        return value
-    raise OverrideError(f"{name} has the type {kind}, to which carcosim gives no value")
+class SettableVariables:
+    """The variables of a system's components to which a value may be given before a run (parameters and inputs,
+    not constants), each FMU's model description read once, on first use."""
+
+    def __init__(self, system):
+        self.system = system
+        self._by_name = {c.name: c for c in system.components}
+        self._variables: dict = {}
+
+    def variable(self, inst: str, param: str):
+        """The fmpy ModelVariable of ``inst.param``; :class:`OverrideError` naming it when it is unknown or not
+        settable."""
+        from ..fmu.validate import fmpy_description  # lazy: start-up time
+
+        comp = self._by_name.get(inst)
+        if comp is None:
+            raise OverrideError(f"unknown instance {inst!r} in {inst}.{param}: the system {self.system.name!r} has "
+                                f"{', '.join(sorted(self._by_name)) or 'no components'}")
+        if inst not in self._variables:
+            self._variables[inst] = {v.name: v for v in fmpy_description(comp.fmu).modelVariables}
+        v = self._variables[inst].get(param)
+        if v is None:
+            raise OverrideError(f"unknown variable {inst}.{param}: the FMU of {inst!r} has no variable {param!r}")
+        if v.causality not in _SETTABLE or v.variability == "constant":
+            raise OverrideError(f"{inst}.{param} is a {v.variability} {v.causality}: a value is given to a "
+                                "parameter or an input before the run")
+        return v
+
+    def value(self, inst: str, param: str, raw):
+        """``raw`` (a string as typed, or a number or bool) as a value of ``inst.param``'s type."""
+        return coerce_typed(f"{inst}.{param}", self.variable(inst, param).type, raw, finite=True)
 
 
 def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=None, checks=()) -> SystemScenario:
@@ -140,25 +149,10 @@ def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=N
     SspError
         No step, or no stop, in the .ssp and none given.
     """
-    from ..fmu.validate import fmpy_description  # lazy: start-up time
-
-    by_name = {c.name: c for c in system.components}
+    settable = SettableVariables(system)
     values: dict = {}
-    variables: dict = {}
     for inst, param, raw in overrides:
-        comp = by_name.get(inst)
-        if comp is None:
-            raise OverrideError(f"unknown instance {inst!r} in {inst}.{param}: the system {system.name!r} has "
-                                f"{', '.join(sorted(by_name)) or 'no components'}")
-        if inst not in variables:
-            variables[inst] = {v.name: v for v in fmpy_description(comp.fmu).modelVariables}
-        v = variables[inst].get(param)
-        if v is None:
-            raise OverrideError(f"unknown variable {inst}.{param}: the FMU of {inst!r} has no variable {param!r}")
-        if v.causality not in _SETTABLE or v.variability == "constant":
-            raise OverrideError(f"{inst}.{param} is a {v.variability} {v.causality}: a value is given to a "
-                                "parameter or an input before the run")
-        values.setdefault(inst, {})[param] = _coerce(inst, v, raw)
+        values.setdefault(inst, {})[param] = settable.value(inst, param, raw)
     step = step if step is not None else system.step
     if step is None:
         raise SspError(f"{ssp_path}: no communication step: its DefaultExperiment names no baseStepSize (an OSP "

@@ -29,8 +29,8 @@ scenarios), :mod:`~carcosim.scenarios.files` (scenario files, a scenario by name
 from .builtin import BUILTIN, MATCHED_DISTURBANCE
 from .files import get_scenario, load_scenario
 from .model import INSTANCES, MAX_STEPS, VARIABLE_TYPES, Scenario
-from .names import apply_overrides, check_name, coerce_value, parse_override, split_name, user_name
+from .names import apply_overrides, check_name, coerce_typed, coerce_value, parse_override, split_name, user_name
 
 __all__ = ["Scenario", "BUILTIN", "MATCHED_DISTURBANCE", "get_scenario", "load_scenario", "apply_overrides",
-           "parse_override", "split_name", "check_name", "coerce_value", "user_name", "INSTANCES", "VARIABLE_TYPES",
-           "MAX_STEPS"]
+           "parse_override", "split_name", "check_name", "coerce_value", "coerce_typed", "user_name", "INSTANCES",
+           "VARIABLE_TYPES", "MAX_STEPS"]

@@ -3,13 +3,14 @@ sweeps), and overrides applied to a scenario."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 from ..core.params import InvalidParameter, controller_params_from_values, plant_params_from_values
 from ..errors import OverrideError
 from .model import INSTANCES, VARIABLE_TYPES, Scenario
 
-__all__ = ["split_name", "check_name", "parse_override", "coerce_value", "apply_overrides", "user_name"]
+__all__ = ["split_name", "check_name", "parse_override", "coerce_value", "coerce_typed", "apply_overrides", "user_name"]
 
 
 def split_name(name: str, what: str = "parameter") -> tuple[str, str]:
@@ -99,31 +100,66 @@ def coerce_value(instance: str, param: str, value):
     OverrideError
         A value of the wrong type.
     """
-    kind = check_name(instance, param)
-    name = f"{instance}.{param}"
+    return coerce_typed(f"{instance}.{param}", check_name(instance, param), value)
+
+
+_INTEGERS = ("Integer", "Int8", "Int16", "Int32", "Int64", "UInt8", "UInt16", "UInt32", "UInt64")  # FMI 2.0, 3.0
+_REALS = ("Real", "Float32", "Float64")
+
+
+def coerce_typed(name: str, kind: str, value, finite: bool = False):
+    """``value`` (a string as typed, a number or a bool) as a value of the FMI type ``kind`` (FMI 2.0's or 3.0's
+    names): the one conversion of a value given to an FMU variable, carcosim's (:func:`coerce_value`) or any
+    FMU's (``carcosim run --ssp`` on any system, its scenario files and sweeps).
+
+    Parameters
+    ----------
+    name : str
+        ``INSTANCE.VARIABLE``, for the message.
+    kind : str
+        Its type: Boolean, Real / Float64 / Float32, Integer / Int32 / ...
+    value : object
+        What was given.
+    finite : bool, optional
+        Refuse a Real that is not finite (a value for an FMU whose domain carcosim does not know).
+
+    Returns
+    -------
+    bool, int or float
+
+    Raises
+    ------
+    OverrideError
+        A value that is not of the type, or a type to which carcosim gives no value.
+    """
     if kind == "Boolean":
         if isinstance(value, bool):
             return value
-        if isinstance(value, str) and value.lower() in ("true", "1", "yes", "on"):
+        text = value.strip().lower() if isinstance(value, str) else None
+        if text in ("true", "1", "yes", "on"):
             return True
-        if isinstance(value, str) and value.lower() in ("false", "0", "no", "off"):
+        if text in ("false", "0", "no", "off"):
             return False
         raise OverrideError(f"{name} is a Boolean; {value!r} is not one of true/false")
-    if kind == "Integer":
-        if isinstance(value, bool):
-            raise OverrideError(f"{name} is an Integer; got the Boolean {value!r}")
+    article = "an" if kind[0] in "AEIOU" else "a"
+    if isinstance(value, bool):
+        raise OverrideError(f"{name} is {article} {kind}; got the Boolean {value!r}")
+    if kind in _INTEGERS:
         try:
             if isinstance(value, float) and value.is_integer():
                 return int(value)
-            return int(str(value), 10)
+            return value if isinstance(value, int) else int(str(value).strip(), 10)
         except ValueError:
-            raise OverrideError(f"{name} is an Integer; {value!r} is not one") from None
-    if isinstance(value, bool):
-        raise OverrideError(f"{name} is a Real; got the Boolean {value!r}")
+            raise OverrideError(f"{name} is {article} {kind}; {value!r} is not one") from None
+    if kind not in _REALS:
+        raise OverrideError(f"{name} has the type {kind}, to which carcosim gives no value")
     try:
-        return float(value)
+        number = float(value)
     except (TypeError, ValueError):
-        raise OverrideError(f"{name} is a Real; {value!r} is not a number") from None
+        raise OverrideError(f"{name} is {article} {kind}; {value!r} is not a number") from None
+    if finite and not math.isfinite(number):
+        raise OverrideError(f"{name} = {value!r}: a value given to an FMU must be finite")
+    return number
 
 
 def apply_overrides(scenario: Scenario, overrides, name=None) -> Scenario:
