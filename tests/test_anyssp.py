@@ -5,6 +5,7 @@ loops written here otherwise; the refusals named, exit 2."""
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -76,14 +77,14 @@ def test_a_loop_with_a_linear_transformation_gives_libcosims_values(tmp_path, bl
     assert np.max(np.abs(cols["dq.x"])) > 0.05  # the loop moved (the offset drives it from rest to -1/12)
 
 
-def _gs_loop(steps=101, h=0.01):
+def _gs_loop(steps=101, h=0.01, k_dq=2.0, k_ft=-0.5):
     """The loop system's Gauss-Seidel run, written here: ``(t, dq.x, ft.x)``."""
     x, xs, ys = 0.0, [], []
     for _n in range(steps):  # at t_n: dq's x is known (no feed-through); ft reads it through the transformation
-        y = -0.5 * (x * 3.0 + 0.25)
+        y = k_ft * (x * 3.0 + 0.25)
         xs.append(x)
         ys.append(y)
-        x = x + h * 2.0 * y  # dq steps with u = ft's y of t_n (foreign.c: x += h * k * u)
+        x = x + h * k_dq * y  # dq steps with u = ft's y of t_n (foreign.c: x += h * k * u)
     return np.arange(steps) * h, np.array(xs), np.array(ys)
 
 
@@ -427,6 +428,18 @@ def test_run_gives_the_tracking_metrics_of_our_controller_driving_any_plant(buil
     e = np.hypot(cols["ismc.x"] - cols["ismc.x_r"], cols["ismc.y"] - cols["ismc.y_r"])
     assert figures["controller"] == "ismc" and figures["final_position_error_m"] == float(e[-1])
     assert figures["peak_position_error_whole_run_m"] == float(np.max(e)) and figures["units"]["rms_position_error_m"]
+    # a sweep of this system records the same tracking metrics in each row (the car's default wheelbase is 1 m)
+    spec = 'name = "wb"\nmetrics = ["car.px"]\n[vary]\n"car.wheelbase" = { grid = [1, 1.5] }\n'
+    (tmp_path / "spec.toml").write_text(spec)
+    proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "sweep", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rows = list(csv.DictReader((tmp_path / "sweep" / "runs.csv").open()))
+    assert [r["car.wheelbase"] for r in rows] == ["1.0", "1.5"] and all(r["status"] == "ok" for r in rows)
+    for key in ("rms_position_error_m", "final_position_error_m", "chattering_u2_per_s"):
+        assert float(rows[0][key]) == figures[key] and float(rows[1][key]) != figures[key], key
+    assert float(rows[0]["car.px_final"]) == float(cols["car.px"][-1])
+    summary = json.loads((tmp_path / "sweep" / "summary.json").read_text())
+    assert summary["objective"] == "rms_position_error_m" and "car.px_final" in summary["metrics"]
     with zipfile.ZipFile(ssp) as z:
         ssd = z.read("SystemStructure.ssd").decode().replace(
             '<ssd:Connector name="s1" kind="output"><ssc:Real/></ssd:Connector>', "")
@@ -578,3 +591,110 @@ def test_validate_judges_the_units_as_the_run_does(built, tmp_path):
     said = "connection dq.x -> ft.u: unknown unit 'km'"
     assert proc.returncode == 1 and units["status"] == "fail" and said in units["detail"], checks
     assert run.returncode == 2 and said in run.stderr, run.stderr
+
+
+_LOOP_SWEEP = """
+name = "loop"
+samples = 3
+seed = 7
+base = "base.toml"
+[vary]
+"dq.k" = { uniform = [1.0, 3.0] }
+[modes.soft]
+"ft.k" = -0.5
+[modes.hard]
+"ft.k" = -2
+"""
+
+
+def _loop_sweep(tmp_path, blocks, text=_LOOP_SWEEP, base='[[check]]\nvariable = "ft.x"\nmin = -0.2\n'):
+    ssp = _loop_system(tmp_path, blocks, 2, 3, transform='<ssc:LinearTransformation factor="3" offset="0.25"/>')
+    (tmp_path / "spec.toml").write_text(text)
+    (tmp_path / "base.toml").write_text(base)
+    return ssp
+
+
+def test_a_sweep_of_any_system_gives_each_run_the_values_of_a_loop_written_here(tmp_path, blocks):
+    """carcosim sweep --ssp on a system of others' FMUs (an integrator of FMI 2.0 in a loop with a gain of FMI 3.0):
+    every parameter of any component varied (a distribution on dq.k, a mode on ft.k given as a whole number to a
+    Real), a base scenario file of the system declaring a check. Each row's final, smallest and largest values
+    are the bits of the Gauss-Seidel loop written here with the row's values; the declared check passes where
+    ft.x stays above -0.2 (soft) and fails where it does not (hard); the summary measures dq.k's influence on
+    the first metric; a second command resumes."""
+    ssp = _loop_sweep(tmp_path, blocks)
+    out = tmp_path / "out"
+    proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", str(out), "--workers", "2", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stdout + proc.stderr
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    assert [r["run"] for r in rows] == [f"000{i}-{m}" for i in range(3) for m in ("soft", "hard")]
+    assert len({r["dq.k"] for r in rows}) == 3  # a realization's modes share its draw
+    for r in rows:
+        k_ft = {"soft": -0.5, "hard": -2.0}[r["mode"]]
+        _t, xs, ys = _gs_loop(k_dq=float(r["dq.k"]), k_ft=k_ft)
+        assert r["status"] == "ok", r
+        assert (float(r["dq.x_final"]), float(r["dq.x_min"]), float(r["dq.x_max"])) == (xs[-1], xs.min(), xs.max())
+        assert (float(r["ft.x_final"]), float(r["ft.x_min"]), float(r["ft.x_max"])) == (ys[-1], ys.min(), ys.max())
+        assert r["check_bounds_ft.x"] == ("pass" if ys.min() >= -0.2 else "fail") and ys.min() != -0.2
+        assert r["checks_pass"] == ("true" if r["check_bounds_ft.x"] == "pass" else "false")
+        assert r["check_fmi_calls_ok"] == r["check_all_values_finite"] == r["check_reached_stop_time"] == "pass"
+    assert {r["check_bounds_ft.x"] for r in rows} == {"pass", "fail"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["kind"] == "system" and summary["objective"] == "dq.x_final"
+    assert list(summary["metrics"]) == ["dq.x_final", "ft.x_final"] and "dq.k" in summary["influence"]
+    assert summary["modes"]["hard"]["checks_pass"] == 0 and summary["modes"]["soft"]["checks_pass"] == 3
+    assert {p.name for p in out.glob("*.png")} == {"boxplots.png", "scatter.png"}
+    again = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", str(out), "--quiet", cwd=tmp_path)
+    assert again.returncode == 0 and "0 run(s)" in again.stdout and "6 already done" in again.stdout, again.stdout
+
+
+@pytest.mark.slow
+def test_a_sweep_of_any_system_on_a_dask_cluster_writes_the_local_rows(tmp_path, blocks):
+    pytest.importorskip("dask.distributed")
+    ssp = _loop_sweep(tmp_path, blocks)
+    rows = {}
+    for label, where in (("local", ()), ("dask", ("--dask-local", "--workers", "2"))):
+        proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", label, "--quiet", *where, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        rows[label] = [{k: v for k, v in r.items() if k not in ("wall_time_s", "step_loop_s")}
+                       for r in csv.DictReader((tmp_path / label / "runs.csv").open())]
+    assert rows["local"] == rows["dask"] and len(rows["local"]) == 6
+
+
+@pytest.mark.parametrize("case", ["unknown", "output", "paper-base", "reference", "metrics", "paper-spec"])
+def test_a_sweep_spec_wrong_for_the_system_is_refused_by_name_before_the_folder(tmp_path, blocks, case):
+    text = {"unknown": _LOOP_SWEEP.replace('"dq.k" =', '"dq.gain" ='),
+            "output": _LOOP_SWEEP.replace('"dq.k" =', '"dq.x" ='),
+            "paper-base": _LOOP_SWEEP.replace('base = "base.toml"', 'base = "paper-ismc"'),
+            "reference": _LOOP_SWEEP.replace("seed = 7", "seed = 7\nreference_every = 2"),
+            "metrics": _LOOP_SWEEP.replace("seed = 7", 'seed = 7\nmetrics = ["ft.nothing"]'),
+            "paper-spec": 'name = "p"\n[vary]\n"plant.L" = { uniform = [0.9, 1.1] }\n'}[case]
+    ssp = _loop_sweep(tmp_path, blocks, text)
+    proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "out", "--quiet", cwd=tmp_path)
+    expect = {"unknown": "vary: unknown variable dq.gain", "output": "vary: dq.x is a",
+              "paper-base": "starts from a scenario file of that system (.toml)",
+              "reference": "reference_every: the monolithic reference is CarIsmc's",
+              "metrics": "metrics: 'ft.nothing' is not recorded", "paper-spec": "unknown instance 'plant'"}[case]
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and expect in proc.stderr, proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_sweep_grids_integer_and_boolean_inputs_of_any_system(tmp_path):
+    """tests/data/typed/typed.c, a driving b as above: a's unconnected Integer input n and Boolean input enable
+    held at each grid point (a uniform draw of an Integer is refused, naming it). a's total after the 20 steps is
+    20 n while enable holds, 0 otherwise (derived by hand), and its count of steps does not depend on either."""
+    typed = foreign_fmus.typed(tmp_path, "Typed")
+    ssp = write_ssp(tmp_path / "typed.ssp", {"a": (typed, TYPED, {}), "b": (typed, TYPED, {})},
+                    [("a", "ticks", "b", "n"), ("a", "tock", "b", "enable")], stop=0.2)
+    spec = 'name = "typed"\n[vary]\n"a.n" = { grid = [1, 2, 5] }\n"a.enable" = { grid = [false, true] }\n'
+    (tmp_path / "spec.toml").write_text(spec)
+    proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "out", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rows = list(csv.DictReader((tmp_path / "out" / "runs.csv").open()))
+    assert [(r["a.n"], r["a.enable"]) for r in rows] == [(n, e) for n in ("1", "2", "5") for e in ("false", "true")]
+    for r in rows:
+        assert r["status"] == "ok" and r["checks_pass"] == "true", r
+        assert float(r["a.total_final"]) == (20 * int(r["a.n"]) if r["a.enable"] == "true" else 0), r
+        assert float(r["a.ticks_final"]) == 20.0
+    (tmp_path / "spec.toml").write_text(spec.replace("grid = [1, 2, 5]", "uniform = [1, 5]"))
+    proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "out2", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 2 and "a.n is an Integer, which uniform cannot draw" in proc.stderr, proc.stderr

@@ -409,7 +409,8 @@ def _sweep(spec, ssp, out, workers, scheduler=None, dask_local=False, quiet=Fals
     from .ssp import check_system
     from .sweep import run_sweep
 
-    check_system(ssp)  # before saying anything of the sweep: a broken or foreign .ssp is refused first
+    # before saying anything of the sweep: a broken .ssp (or a foreign one for the paper's sweep) is refused first
+    check_system(ssp, carcosim=not spec.any_system)
     where = (f"Dask scheduler {scheduler}" if scheduler else
              f"a Dask LocalCluster of {workers}" if dask_local else f"{workers} local process(es)")
     print(f"carcosim: sweep {spec.name}: {len(spec.modes)} mode(s) x {spec.realizations} realization(s) on {where}, "
@@ -428,8 +429,18 @@ def cmd_sweep(args) -> int:
     from .io.lock import output_lock
     from .sweep import load_spec
 
-    spec = load_spec(args.spec)
-    ssp = _default_ssp(args)
+    if args.ssp:  # a system the user names may be any: its spec names its components' variables
+        from .ssp import read_system
+
+        ssp = _default_ssp(args)
+        system = read_system(ssp)
+        try:
+            spec = load_spec(args.spec, system, ssp)
+        finally:
+            system.close()
+    else:
+        spec = load_spec(args.spec)
+        ssp = _default_ssp(args)
     out = Path(args.out) if args.out else Path("out") / f"sweep-{spec.name}"
     with output_lock(out):
         res = _sweep(spec, ssp, out, args.workers, args.scheduler, args.dask_local, args.quiet)

@@ -22,7 +22,8 @@ from ..scenarios.model import check_clock
 from ..scenarios.names import coerce_typed
 
 __all__ = ["SystemScenario", "system_scenario", "is_carcosim_system", "system_checks", "SYSTEM_CHECK_NAMES",
-           "tracking_metrics", "TRACKING_COLUMNS", "load_system_scenario", "declared_checks"]
+           "tracking_metrics", "TRACKING_COLUMNS", "load_system_scenario", "declared_checks", "check_names",
+           "ComponentVariables", "recorded_variables", "tracking_controller", "STATISTICS", "output_statistics"]
 
 # what the paper's tracking metrics read of IsmcController.fmu, whatever drives it: its measured position (its inputs
 # x, y: the plant's, as it sees them) and its outputs
@@ -83,37 +84,47 @@ def is_carcosim_system(system) -> bool:
     return sorted(c.name for c in system.components) == ["controller", "plant"]
 
 
-class SettableVariables:
-    """The variables of a system's components to which a value may be given before a run (parameters and inputs,
-    not constants), each FMU's model description read once, on first use."""
+class ComponentVariables:
+    """The variables of a system's components, each FMU's model description read once, on first use: which may be
+    given a value before a run (parameters and inputs, not constants), of which type and unit."""
 
     def __init__(self, system):
         self.system = system
         self._by_name = {c.name: c for c in system.components}
         self._variables: dict = {}
 
-    def variable(self, inst: str, param: str):
-        """The fmpy ModelVariable of ``inst.param``; :class:`OverrideError` naming it when it is unknown or not
-        settable."""
+    def variable(self, inst: str, name: str):
+        """The fmpy ModelVariable of ``inst.name``; :class:`OverrideError` naming it when there is none."""
         from ..fmu.validate import fmpy_description  # lazy: start-up time
 
         comp = self._by_name.get(inst)
         if comp is None:
-            raise OverrideError(f"unknown instance {inst!r} in {inst}.{param}: the system {self.system.name!r} has "
+            raise OverrideError(f"unknown instance {inst!r} in {inst}.{name}: the system {self.system.name!r} has "
                                 f"{', '.join(sorted(self._by_name)) or 'no components'}")
         if inst not in self._variables:
             self._variables[inst] = {v.name: v for v in fmpy_description(comp.fmu).modelVariables}
-        v = self._variables[inst].get(param)
+        v = self._variables[inst].get(name)
         if v is None:
-            raise OverrideError(f"unknown variable {inst}.{param}: the FMU of {inst!r} has no variable {param!r}")
+            raise OverrideError(f"unknown variable {inst}.{name}: the FMU of {inst!r} has no variable {name!r}")
+        return v
+
+    def settable(self, inst: str, name: str):
+        """:meth:`variable`, refused (naming it) unless it is a parameter or an input that is no constant."""
+        v = self.variable(inst, name)
         if v.causality not in _SETTABLE or v.variability == "constant":
-            raise OverrideError(f"{inst}.{param} is a {v.variability} {v.causality}: a value is given to a "
+            raise OverrideError(f"{inst}.{name} is a {v.variability} {v.causality}: a value is given to a "
                                 "parameter or an input before the run")
         return v
 
-    def value(self, inst: str, param: str, raw):
-        """``raw`` (a string as typed, or a number or bool) as a value of ``inst.param``'s type."""
-        return coerce_typed(f"{inst}.{param}", self.variable(inst, param).type, raw, finite=True)
+    def value(self, inst: str, name: str, raw):
+        """``raw`` (a string as typed, or a number or bool) as a value of the settable ``inst.name``'s type."""
+        return coerce_typed(f"{inst}.{name}", self.settable(inst, name).type, raw, finite=True)
+
+    def unit(self, inst: str, name: str) -> str | None:
+        """The unit of ``inst.name``: its FMU variable's, else the one its connector declares in the .ssd."""
+        from ..ssp.units import variable_unit
+
+        return variable_unit(self.variable(inst, name)) or self.system.connector_units.get((inst, name))
 
 
 def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=None, checks=()) -> SystemScenario:
@@ -149,10 +160,10 @@ def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=N
     SspError
         No step, or no stop, in the .ssp and none given.
     """
-    settable = SettableVariables(system)
+    variables = ComponentVariables(system)
     values: dict = {}
     for inst, param, raw in overrides:
-        values.setdefault(inst, {})[param] = settable.value(inst, param, raw)
+        values.setdefault(inst, {})[param] = variables.value(inst, param, raw)
     step = step if step is not None else system.step
     if step is None:
         raise SspError(f"{ssp_path}: no communication step: its DefaultExperiment names no baseStepSize (an OSP "
@@ -198,6 +209,53 @@ def system_checks(columns: dict, scenario, fmi_calls_ok: bool) -> list:
     ]
 
 
+def recorded_variables(system) -> list:
+    """The ``INSTANCE.VARIABLE`` columns a run of ``system`` records: every input and output connector of its
+    components, in the .ssd's order."""
+    return [f"{c.name}.{n}" for c in system.components for n, k, _t in c.connectors if k in ("input", "output")]
+
+
+def tracking_controller(system) -> tuple[str | None, list]:
+    """The instance of IsmcController.fmu in ``system`` (the first, found by its FMU's modelName) and the columns
+    its tracking metrics read that the system does not record: ``(None, [])`` without the controller."""
+    from ..ssp.read import model_name
+
+    found = [c.name for c in system.components if model_name(c.fmu) == "IsmcController"]
+    if not found:
+        return None, []
+    recorded = set(recorded_variables(system))
+    return found[0], [n for n in TRACKING_COLUMNS if f"{found[0]}.{n}" not in recorded]
+
+
+STATISTICS = ("final", "min", "max")  # what a sweep records of each variable it summarizes, as VARIABLE_final, ...
+
+
+def output_statistics(columns: dict, variables) -> dict:
+    """``{VARIABLE_final, VARIABLE_min, VARIABLE_max}`` of each of ``variables`` in a run's columns (NaN for a
+    run without rows).
+
+    Parameters
+    ----------
+    columns : dict
+        The run's ``{column: array}``.
+    variables : iterable of str
+        Recorded columns.
+
+    Returns
+    -------
+    dict
+        Floats, :data:`STATISTICS` of each variable in order.
+    """
+    out = {}
+    for v in variables:
+        y = np.asarray(columns[v], dtype=float)
+        empty = not len(y)
+        out[f"{v}_final"] = math.nan if empty else float(y[-1])
+        out[f"{v}_min"] = math.nan if empty else float(np.min(y))
+        out[f"{v}_max"] = math.nan if empty else float(np.max(y))
+    return out
+
+
 def tracking_metrics(system, columns: dict) -> tuple[str | None, dict | None, str]:
     """The paper's tracking metrics of a run in which IsmcController.fmu drives some plant, whatever the plant is
     and whatever the instances are named: ``(controller instance, metrics, note)``.
@@ -220,12 +278,10 @@ def tracking_metrics(system, columns: dict) -> tuple[str | None, dict | None, st
         ``(instance or None, metrics or None, note)``.
     """
     from .metrics import metrics
-    from ..ssp.read import model_name
 
-    found = [c.name for c in system.components if model_name(c.fmu) == "IsmcController"]
-    if not found:
+    name, _missing = tracking_controller(system)
+    if name is None:
         return None, None, "no component is IsmcController.fmu"
-    name = found[0]
     missing = [n for n in TRACKING_COLUMNS if f"{name}.{n}" not in columns]
     if missing:
         return name, None, (f"the system records no {', '.join(f'{name}.{n}' for n in missing)} (declare them as "
@@ -286,7 +342,7 @@ def load_system_scenario(path, system) -> dict:
         overrides = [split_name(k) + (v,) for k, v in table.items()]
     except OverrideError as e:
         raise ScenarioError(f"{path}: {e}") from None
-    recorded = {f"{c.name}.{n}" for c in system.components for n, k, _t in c.connectors if k in ("input", "output")}
+    recorded = recorded_variables(system)
     checks = []
     raw = data.get("check", [])
     if not isinstance(raw, list):
@@ -324,6 +380,18 @@ def load_system_scenario(path, system) -> dict:
             "checks": checks}
 
 
+def check_names(checks: list) -> list:
+    """The name of each declared check (:func:`load_system_scenario`): ``KIND VARIABLE``, a second check of the
+    same kind on the same variable ``KIND VARIABLE (2)``, and so on: names that tell checks apart (a sweep's
+    columns)."""
+    names: list[str] = []
+    for c in checks:
+        name = f"{c['kind']} {c['variable']}"
+        n = sum(1 for x in names if x == name or x.startswith(f"{name} ("))
+        names.append(name if n == 0 else f"{name} ({n + 1})")
+    return names
+
+
 def declared_checks(columns: dict, checks: list) -> list:
     """The results of a scenario's declared checks (:func:`load_system_scenario`) on a run's columns, each
     ``{"name", "pass", "value", "threshold"}``; a reference that cannot be read fails its check, saying why.
@@ -346,30 +414,30 @@ def declared_checks(columns: dict, checks: list) -> list:
 
     out = []
     t = np.asarray(columns["time"])
-    for c in checks:
+    for c, name in zip(checks, check_names(checks), strict=True):
         variable = c["variable"]
         y = np.asarray(columns[variable]) if variable in columns else np.full(len(t), math.nan)
         if c["kind"] == "bounds":
             lo, hi = c.get("min", -math.inf), c.get("max", math.inf)
             inside = (y >= lo) & (y <= hi)
             first = None if inside.all() else float(t[np.argmin(inside)])
-            out.append({"name": f"bounds {variable}", "pass": first is None,
+            out.append({"name": name, "pass": first is None,
                         "value": [float(np.min(y)), float(np.max(y))] if len(y) else None,
                         "threshold": [lo if math.isfinite(lo) else None, hi if math.isfinite(hi) else None],
                         **({"first_outside_s": first} if first is not None else {})})
         elif c["kind"] == "final":
             last, tol = float(y[-1]), float(c.get("tolerance", 0.0))
-            out.append({"name": f"final {variable}", "pass": bool(abs(last - c["final"]) <= tol), "value": last,
+            out.append({"name": name, "pass": bool(abs(last - c["final"]) <= tol), "value": last,
                         "threshold": [c["final"], tol]})
         else:
             try:
                 ref = read_results(c["reference"], required=("time", c["column"]), min_rows=1)
             except ResultError as e:
-                out.append({"name": f"reference {variable}", "pass": False, "value": None,
+                out.append({"name": name, "pass": False, "value": None,
                             "threshold": c["tolerance"], "note": str(e)})
                 continue
             found = compare_signal(t, y, ref["time"], ref[c["column"]], c["tolerance"], c.get("rtol", 0.0))
-            out.append({"name": f"reference {variable}", "pass": found.passed, "value": found.max_deviation,
+            out.append({"name": name, "pass": found.passed, "value": found.max_deviation,
                         "threshold": c["tolerance"], "points": found.points,
                         **({"first_outside_s": found.first_outside} if found.first_outside is not None else {})})
     return out

@@ -214,8 +214,52 @@ def study_blocks(study: dict, prefix: str) -> list:
     return blocks
 
 
+MAX_SUMMARY_COLUMNS = 6  # the metrics of a sweep of any system its summary's table shows (all are in summary.json)
+
+
+def _system_summary_blocks(summary: dict, prefix: str) -> list:
+    """The summary of a sweep of a system other than CarIsmc: per mode, counts and the medians of its metrics."""
+    units = summary["metrics"]
+    keys = list(units)[:MAX_SUMMARY_COLUMNS]
+    more = len(units) - len(keys)
+    blocks: list[Any] = [
+        ("h2", f"Sweep `{summary['sweep']}`: {summary['runs']} runs"),
+        ("table", ["mode", "runs", "ok", "failed", "checks pass",
+                   *(f"`{k}` median [{units[k]}] (p5 to p95)" for k in keys)],
+         [[m, e["runs"], e["ok"], e["failed"], e["checks_pass"],
+           *(f"{_fmt(e[k]['median'])} ({_fmt(e[k]['p5'])} to {_fmt(e[k]['p95'])})" if e.get(k) else "-"
+             for k in keys)] for m, e in summary["modes"].items()]),
+        ("p", "Checks: every run gets the checks of any system (every FMI call OK, every recorded value finite, the "
+              "stop time reached) and the base scenario's declared checks; \"checks pass\" counts the runs that "
+              "passed them all." + (f" {more} more metric(s) in summary.json." if more else ""))]
+    return blocks + _influence_blocks(summary, prefix)
+
+
+def _influence_blocks(summary: dict, prefix: str) -> list:
+    """The influence of each varied parameter on the sweep's first metric, and the figures."""
+    blocks: list[Any] = []
+    objective = summary.get("objective", "rms_position_error_m")
+    what = "the RMS error" if objective == "rms_position_error_m" else f"`{objective}`"
+    if summary["influence"]:
+        n = summary.get("influence_n", 0)
+        caveat = ("" if n >= summary.get("influence_min_n", 20) else
+                  f" With n = {n} (< {summary.get('influence_min_n', 20)}) these correlations mean little.")
+        blocks.append(("p", f"Influence on {what} (|Spearman rank correlation|, n = {n} successful runs per "
+                            f"mode, largest over the modes): "
+                            + ", ".join(f"`{k}` {v:.2f}" for k, v in sorted(summary["influence"].items(),
+                                                                            key=lambda kv: -kv[1])) + "." + caveat))
+    paper = objective == "rms_position_error_m"
+    blocks += [("img", f"{prefix}boxplots.png", "per mode: errors and chattering (log scales), successful runs"
+                if paper else "per mode: the first metrics, successful runs"),
+               ("img", f"{prefix}scatter.png", f"{'RMS error' if paper else objective} against "
+                                               f"{summary['most_influential']}, every mode")]
+    return blocks
+
+
 def summary_blocks(summary: dict, prefix: str = "") -> list:
     """A sweep's summary (:func:`carcosim.sweep.summarize`): per mode, the paired comparison, influence, figures."""
+    if summary.get("kind") == "system":
+        return _system_summary_blocks(summary, prefix)
     blocks: list[Any] = [("h2", f"Sweep `{summary['sweep']}`: {summary['runs']} runs"),
               ("table", ["mode", "runs", "ok", "diverged", "failed", "checks pass",
                          f"RMS error median [{METRIC_UNITS['rms_position_error_m']}]", "RMS p95",
@@ -243,17 +287,7 @@ def summary_blocks(summary: dict, prefix: str = "") -> list:
                       _fmt(p["median_chattering_u2_ratio"])] for p in pairs]),
                    ("p", "Better: a lower steady RMS position error on the same realization. The interval is the "
                          "exact (Clopper-Pearson) one of the sign test.")]
-    if summary["influence"]:
-        n = summary.get("influence_n", 0)
-        caveat = ("" if n >= summary.get("influence_min_n", 20) else
-                  f" With n = {n} (< {summary.get('influence_min_n', 20)}) these correlations mean little.")
-        blocks.append(("p", f"Influence on the RMS error (|Spearman rank correlation|, n = {n} successful runs per "
-                            f"mode, largest over the modes): "
-                            + ", ".join(f"`{k}` {v:.2f}" for k, v in sorted(summary["influence"].items(),
-                                                                            key=lambda kv: -kv[1])) + "." + caveat))
-    blocks += [("img", f"{prefix}boxplots.png", "per mode: errors and chattering (log scales), successful runs"),
-               ("img", f"{prefix}scatter.png", f"RMS error against {summary['most_influential']}, every mode")]
-    return blocks
+    return blocks + _influence_blocks(summary, prefix)
 
 
 def summary_markdown(summary, image_prefix="") -> str:

@@ -564,9 +564,9 @@ def require_carcosim_system(system: System, ssp_path) -> None:
                        + "; 'carcosim run --ssp FILE' runs any system, 'carcosim validate' checks any SSP")
 
 
-def check_system(ssp_path) -> None:
-    """Read the .ssp ``ssp_path`` and check that it is carcosim's system and that the master applies all of it
-    (:func:`require_applied`), then let it go: what a command that
+def check_system(ssp_path, carcosim: bool = True) -> None:
+    """Read the .ssp ``ssp_path`` and check that the master runs it (:func:`require_runnable`: carcosim's system
+    unless ``carcosim`` is false, all of it applied, its units convertible), then let it go: what a command that
     runs it many times (a sweep, the study) does before its first run, so that a broken or foreign file is one
     clear refusal, not a table of failed runs.
 
@@ -574,6 +574,8 @@ def check_system(ssp_path) -> None:
     ----------
     ssp_path : path
         The .ssp.
+    carcosim : bool, optional
+        Require CarIsmc's components (the paper's sweeps and the study; a sweep of another system does not).
 
     Raises
     ------
@@ -585,16 +587,16 @@ def check_system(ssp_path) -> None:
     study again as it starts.
     """
     identity = _identity(ssp_path)
-    if identity is not None and identity in _CHECKED:
+    if identity is not None and (identity, carcosim) in _CHECKED:
         return
     with HeldInterrupt():  # a short read: a signal waits until its folder is gone again
         system = read_system(ssp_path)
         try:
-            require_runnable(system, ssp_path)
+            require_runnable(system, ssp_path, carcosim)
         finally:
             system.close()
     if identity is not None and identity == _identity(ssp_path):  # unchanged while it was read
-        _CHECKED.add(identity)
+        _CHECKED.add((identity, carcosim))
 
 
 _CHECKED: set = set()  # identities of the .ssp files check_system passed in this process

@@ -12,11 +12,11 @@ from ..errors import SweepError
 from ..io.bounded import read_json
 from ..io.lock import output_lock
 from ..io.results import write_json_atomic
-from ..scenarios import BUILTIN, get_scenario
+from ..scenarios import BUILTIN
 from ..ssp import check_system
 from .executors import _dask_results, _local_results, probe_scheduler
 from .runlog import RowLog
-from .runs import columns_of
+from .runs import base_of, columns_of
 from .sampling import run_names, runs_to_do
 from .spec import SweepSpec
 from .summary import summarize, summary_if_current
@@ -70,7 +70,7 @@ def _file_digest(path) -> str:
 def _input_digests(spec: SweepSpec, ssp_path) -> dict:
     """What a sweep's rows depend on besides its spec: the .ssp (the FMUs) and a base scenario file's content."""
     inputs = {"SSP file": _file_digest(ssp_path)}
-    if spec.base not in BUILTIN:
+    if spec.base and spec.base not in BUILTIN:
         inputs["base scenario file"] = _file_digest(spec.base)
     return inputs
 
@@ -108,7 +108,8 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
     ssp_path = Path(ssp_path)
     if not ssp_path.is_file():
         raise SweepError(f"{ssp_path} does not exist: run 'carcosim build' first, or pass --ssp FILE")
-    check_system(ssp_path)  # a broken or foreign .ssp is one refusal here, not a table of failed runs
+    # a broken .ssp (or a foreign one for a sweep of CarIsmc) is one refusal here, not a table of failed runs
+    check_system(ssp_path, carcosim=not spec.any_system)
     if scheduler:  # a scheduler that does not answer as one is refused before the folder is made
         probe_scheduler(scheduler)
     with output_lock(out_dir):  # one writer per folder: a second sweep (or resume) refuses at once
@@ -133,7 +134,7 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
 
         write_json_atomic(record_path, record)
     names = run_names(spec)  # names only: a resume draws the values of the runs still to do
-    base = get_scenario(spec.base).with_settings(step=spec.step, stop=spec.stop)
+    base = base_of(spec)
     settings = RunSettings(coupling=spec.coupling)
     log = RowLog(out_dir, columns_of(spec))
     planned = set(names)

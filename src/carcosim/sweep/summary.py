@@ -24,18 +24,34 @@ def _float(text):
         return math.nan
 
 
-def summarize(out_dir, spec: SweepSpec) -> dict:
-    """Per mode: counts and the distribution of the errors and chattering; the most influential parameter.
+def summary_metrics(spec: SweepSpec) -> dict:
+    """The metrics a sweep's summary describes, ``{runs.csv column: unit}``, the first the one each parameter's
+    influence is measured on: the paper's errors and chattering (CarIsmc, or another system that
+    IsmcController.fmu drives), then, for another system, the final value of each variable of its ``metrics``."""
+    from ..analysis.anysystem import STATISTICS
 
-    Influence of a varied parameter: the largest |Spearman rank correlation| between it and the RMS position
-    error over the successful runs of any mode. Writes summary.json, summary.md, boxplots.png, scatter.png.
+    keys = {k: METRIC_UNITS[k] for k in SUMMARY_METRICS} if not spec.any_system or spec.tracking else {}
+    keys.update({f"{m}_{STATISTICS[0]}": spec.units.get(m) or "-" for m in spec.metrics})
+    return keys
+
+
+def summarize(out_dir, spec: SweepSpec) -> dict:
+    """Per mode: counts and the distribution of each metric (:func:`summary_metrics`); the most influential
+    parameter.
+
+    Influence of a varied parameter: the largest |Spearman rank correlation| between it and the first metric
+    (the RMS position error, where the paper's metrics apply) over the successful runs of any mode. Writes
+    summary.json, summary.md, boxplots.png, scatter.png.
     """
 
     out_dir = Path(out_dir)
     rows_digest = file_stamp(out_dir / RUNS_FILE)
     rows = read_rows(out_dir)
     modes = [m for m, _ in spec.modes]
-    summary: dict = {"sweep": spec.name, "runs": len(rows), "modes": {}, "influence": {}}
+    units = summary_metrics(spec)
+    objective = next(iter(units))
+    summary: dict = {"sweep": spec.name, "runs": len(rows), "modes": {}, "influence": {},
+                     "kind": "system" if spec.any_system else "carcosim", "metrics": units, "objective": objective}
     ok = {m: [r for r in rows if r["mode"] == m and r["status"] == "ok"] for m in modes}
     for m in modes:
         mine = [r for r in rows if r["mode"] == m]
@@ -44,21 +60,21 @@ def summarize(out_dir, spec: SweepSpec) -> dict:
                  "checks_pass": sum(r.get("checks_pass") == "true" for r in ok[m]),
                  "reference_checked": sum(r.get("check_agrees_with_reference") in ("pass", "fail") for r in ok[m]),
                  "reference_pass": sum(r.get("check_agrees_with_reference") == "pass" for r in ok[m])}
-        for key in SUMMARY_METRICS:
+        for key in units:
             x = np.array([_float(r[key]) for r in ok[m]])
             x = x[np.isfinite(x)]
             entry[key] = ({"min": float(x.min()), "p5": float(np.percentile(x, 5)),
                            "median": float(np.median(x)), "mean": float(x.mean()),
                            "p95": float(np.percentile(x, 95)), "max": float(x.max())} if len(x) else None)
         summary["modes"][m] = entry
-    summary["paired"] = _paired(rows, modes)
+    summary["paired"] = _paired(rows, modes) if objective == SUMMARY_METRICS[0] else []
     summary["influence_n"] = min((len(ok[m]) for m in modes), default=0)
     summary["influence_min_n"] = MIN_INFLUENCE_N
     for v in spec.varied:
         best = 0.0
         for m in modes:
             pv = np.array([_float(r[v.name]) for r in ok[m]])
-            ev = np.array([_float(r["rms_position_error_m"]) for r in ok[m]])
+            ev = np.array([_float(r[objective]) for r in ok[m]])
             good = np.isfinite(pv) & np.isfinite(ev)
             if good.sum() >= 3 and np.ptp(pv[good]) > 0 and np.ptp(ev[good]) > 0:
                 best = max(best, abs(_spearman(pv[good], ev[good])))
@@ -142,43 +158,63 @@ def _spearman(a, b) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def _unit(full_name: str) -> str:
-    """The unit of a varied parameter, INSTANCE.PARAM, from the parameter tables ('-' when it has none)."""
+def _unit(full_name: str, spec: SweepSpec) -> str:
+    """The unit of a varied parameter, INSTANCE.PARAM, from the parameter tables, or its FMU's for another system
+    ('-' when it has none)."""
     from ..core.params import CONTROLLER_VARIABLES, PLANT_VARIABLES
 
+    if spec.any_system:
+        unit = spec.units.get(full_name)
+        return unit if unit and unit != "1" else "-"
     instance, _, name = full_name.partition(".")
     table = PLANT_VARIABLES if instance == "plant" else CONTROLLER_VARIABLES
     unit = next((u for n, _k, u, _d in table if n == name), "")
     return unit if unit and unit != "1" else "-"
 
 
+_LABELS = {"rms_position_error_m": "RMS position error", "peak_position_error_m": "peak position error",
+           "chattering_u1_per_s": "chattering u1", "chattering_u2_per_s": "chattering u2"}
+MAX_BOXPLOTS = 4  # the metrics the boxplots draw, in summary_metrics order
+
+
+def _label(key: str) -> str:
+    """A metric's name on a figure: the paper's in words, ``VARIABLE_final`` as "final VARIABLE"."""
+    if key in _LABELS:
+        return _LABELS[key]
+    return f"final {key.removesuffix('_final')}" if key.endswith("_final") else key
+
+
 def _plots(out_dir, spec, ok, summary):
     plt = pyplot()  # lazy: start-up time
 
     modes = list(ok)
-    names = {"rms_position_error_m": "RMS position error", "peak_position_error_m": "peak position error",
-             "chattering_u1_per_s": "chattering u1", "chattering_u2_per_s": "chattering u2"}
-    labels = {k: f"{v} [{METRIC_UNITS[k]}]" for k, v in names.items()}  # units from the one table
-    fig, axes = plt.subplots(1, len(SUMMARY_METRICS), figsize=(4 * len(SUMMARY_METRICS), 4.2), layout="constrained")
-    for ax, key in zip(axes, SUMMARY_METRICS, strict=True):
+    units = summary["metrics"]
+    keys = list(units)[:MAX_BOXPLOTS]
+    labels = {k: f"{_label(k)} [{units[k]}]" for k in keys}  # units from the one table, or the FMU's
+    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 4.2), layout="constrained", squeeze=False)
+    for ax, key in zip(axes[0], keys, strict=True):
+        paper = key in _LABELS  # v_c's chattering is orders of magnitude below ISMC's: log scales
         data = [np.array([_float(r[key]) for r in ok[m]]) for m in modes]
-        data = [d[np.isfinite(d) & (d > 0)] if len(d) else np.array([np.nan]) for d in data]
+        data = [d[np.isfinite(d) & ((d > 0) if paper else True)] if len(d) else np.array([np.nan]) for d in data]
         ax.boxplot([d if len(d) else np.array([np.nan]) for d in data])
-        ax.set_yscale("log")  # v_c's chattering is orders of magnitude below ISMC's
+        if paper:
+            ax.set_yscale("log")
         ax.set_xticks(range(1, len(modes) + 1), modes)
-        ax.set(title=labels[key], ylabel=f"{labels[key]} (log)")
+        ax.set(title=labels[key], ylabel=f"{labels[key]}{' (log)' if paper else ''}")
         ax.grid(True, which="both", alpha=0.3)
-    fig.suptitle(f"sweep {spec.name}: steady window (t >= 8 s), successful runs of each mode")
+    window = " steady window (t >= 8 s)," if keys[0] in _LABELS else ""
+    fig.suptitle(f"sweep {spec.name}:{window} successful runs of each mode")
     save_figure(fig, out_dir / "boxplots.png", dpi=150)
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(6.5, 4.5), layout="constrained")
     p = summary["most_influential"]
+    objective = summary["objective"]
     for m in modes:
         if p is not None:
-            ax.plot([_float(r[p]) for r in ok[m]], [_float(r["rms_position_error_m"]) for r in ok[m]], "o",
-                    ms=3, label=m)
-    ax.set(xlabel=f"{p} [{_unit(p)}]" if p else "(nothing varied) [-]", ylabel="steady RMS position error [m]",
-           title=f"sweep {spec.name}: RMS error against\nthe most influential parameter, every mode")
+            ax.plot([_float(r[p]) for r in ok[m]], [_float(r[objective]) for r in ok[m]], "o", ms=3, label=m)
+    what = "steady RMS position error" if objective == SUMMARY_METRICS[0] else _label(objective)
+    ax.set(xlabel=f"{p} [{_unit(p, spec)}]" if p else "(nothing varied) [-]", ylabel=f"{what} [{units[objective]}]",
+           title=f"sweep {spec.name}: {what} against\nthe most influential parameter, every mode")
     ax.grid(True, alpha=0.3)
     if modes and p is not None:
         ax.legend(title="mode")
