@@ -698,3 +698,34 @@ def test_a_sweep_grids_integer_and_boolean_inputs_of_any_system(tmp_path):
     (tmp_path / "spec.toml").write_text(spec.replace("grid = [1, 2, 5]", "uniform = [1, 5]"))
     proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "out2", "--quiet", cwd=tmp_path)
     assert proc.returncode == 2 and "a.n is an Integer, which uniform cannot draw" in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("engine", ["c", "python"])
+def test_record_keeps_the_columns_it_selects_with_the_bits_of_a_full_run(tmp_path, blocks, engine):
+    """--record PATTERN (repeatable, shell patterns on INSTANCE.VARIABLE): results.csv holds time and the selected
+    columns in the system's order, each with the bits of the run that records everything (the exchange still
+    carries every value); run.json's units and carcosim check follow the selection. A pattern that selects nothing
+    and a declared check on a column left out are refused by name, exit 2, before the folder."""
+    ssp = _loop_system(tmp_path, blocks, 2, 3, transform='<ssc:LinearTransformation factor="3" offset="0.25"/>')
+    full = _run(ssp, coupling="gauss-seidel", engine=engine)
+    out = tmp_path / "out"
+    proc = _cli("run", "--ssp", str(ssp), "--out", str(out), "--quiet", "--engine", engine, "--record", "ft.u",
+                "--record", "dq.*")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    cols = read_results(out)
+    assert list(cols) == ["time", "dq.x", "dq.u", "ft.u"]
+    assert all(np.array_equal(cols[c], full[c]) for c in cols)
+    assert sorted(json.loads((out / "run.json").read_text())["units"]) == ["dq.u", "dq.x", "ft.u", "time"]
+    assert _cli("check", str(out)).returncode == 0
+    (tmp_path / "sc.toml").write_text('record = ["ft.*"]\n[[check]]\nvariable = "dq.x"\nmax = 1.0\n')
+    for args, said in ((["--record", "ft.y*"], "record 'ft.y*' selects nothing: the system 'anysystem' records dq.x"),
+                       (["sc.toml"], "a declared check reads dq.x, which the selection does not record")):
+        proc = _cli("run", *args, "--ssp", str(ssp), "--out", str(tmp_path / "no"), "--quiet", cwd=tmp_path)
+        assert proc.returncode == 2 and said in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+        assert not (tmp_path / "no").exists()
+
+
+def test_record_is_refused_on_the_carismc_system(built, tmp_path):
+    proc = _cli("run", "--ssp", str(built["ssp"]), "--out", str(tmp_path / "no"), "--record", "plant.x", "--quiet")
+    assert proc.returncode == 2 and "--record: the paper's checks and metrics of CarIsmc" in proc.stderr, proc.stderr
+    assert not (tmp_path / "no").exists() and "Traceback" not in proc.stderr

@@ -230,6 +230,9 @@ def cmd_run(args) -> int:
     try:
         if not is_carcosim_system(system):
             return _run_any_system(args, system, ssp)
+        if args.record:
+            raise OverrideError(f"--record: the paper's checks and metrics of CarIsmc ({ssp}) read every column; "
+                                "it selects the columns of another system")
         sc = _scenario(args)
         out = Path(args.out)
         require_runnable(system, ssp)
@@ -254,14 +257,14 @@ def _run_any_system(args, system, ssp) -> int:
     parameters and inputs, the checks that apply to every system."""
     from .cosim import RunSettings, run_scenario
     from .analysis.metrics import metrics_record
-    from .analysis.anysystem import (declared_checks, load_system_scenario, system_checks, system_scenario,
-                                  tracking_metrics)
+    from .analysis.anysystem import (declared_checks, load_system_scenario, select_columns, system_checks,
+                                     system_scenario, tracking_metrics)
     from .io.lock import output_lock
     from .io.results import CHECKS_NAME, METRICS_NAME, failed_if_interrupted, write_json_atomic
     from .scenarios import parse_override
     from .ssp import require_runnable
 
-    scenario: dict = {"name": None, "step": None, "stop": None, "overrides": [], "checks": []}
+    scenario: dict = {"name": None, "step": None, "stop": None, "overrides": [], "checks": [], "record": None}
     if args.scenario is not None:
         if not str(args.scenario).lower().endswith(".toml"):
             raise OverrideError(f"{ssp}: the system {system.name!r} has the components "
@@ -276,10 +279,15 @@ def _run_any_system(args, system, ssp) -> int:
     stop = args.stop if args.stop is not None else scenario["stop"]
     sc = system_scenario(system, ssp, overrides, step=step, stop=stop, name=scenario["name"],
                          checks=scenario["checks"])
+    patterns = (scenario["record"] or []) + (args.record or [])
+    record = tuple(select_columns(system, patterns)) if patterns else None
+    unrecorded = [c["variable"] for c in sc.checks if record is not None and c["variable"] not in record]
+    if unrecorded:
+        raise OverrideError(f"record: a declared check reads {unrecorded[0]}, which the selection does not record")
     out = Path(args.out)
     with output_lock(out), failed_if_interrupted(out):
         res = run_scenario(sc, system, out, RunSettings(coupling=args.coupling, progress=_bars(args.quiet),
-                                                        engine=args.engine))
+                                                        engine=args.engine, record=record))
         print(f"carcosim: wrote {res.results_path} ({res.steps + 1} rows, system {sc.name}, {args.coupling}, "
               f"{res.wall_time:.2f} s, step loop in {'C' if res.engine == 'c' else 'Python'})")
         result = system_checks(res.columns or {}, sc, res.fmi_calls_ok) + declared_checks(res.columns or {},
@@ -525,6 +533,9 @@ def _run_args(sp):
     sp.add_argument("--engine", choices=[e.value for e in Engine], default=Engine.AUTO.value,
                     help="the C kernel (auto: when built) or Python, for the step loop and the monolithic reference "
                          "of the checks; same results")
+    sp.add_argument("--record", action="append", metavar="PATTERN",
+                    help="another system than CarIsmc: record only these INSTANCE.VARIABLE columns (besides time), "
+                         "a name or a shell pattern such as 'car.*' (repeatable; default every input and output)")
     _quiet_arg(sp)
 
 

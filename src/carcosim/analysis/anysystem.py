@@ -23,7 +23,8 @@ from ..scenarios.names import coerce_typed
 
 __all__ = ["SystemScenario", "system_scenario", "is_carcosim_system", "system_checks", "SYSTEM_CHECK_NAMES",
            "tracking_metrics", "TRACKING_COLUMNS", "load_system_scenario", "declared_checks", "check_names",
-           "ComponentVariables", "recorded_variables", "tracking_controller", "STATISTICS", "output_statistics"]
+           "ComponentVariables", "recorded_variables", "tracking_controller", "STATISTICS", "output_statistics",
+           "select_columns"]
 
 # what the paper's tracking metrics read of IsmcController.fmu, whatever drives it: its measured position (its inputs
 # x, y: the plant's, as it sees them) and its outputs
@@ -215,6 +216,43 @@ def recorded_variables(system) -> list:
     return [f"{c.name}.{n}" for c in system.components for n, k, _t in c.connectors if k in ("input", "output")]
 
 
+def select_columns(system, patterns) -> list:
+    """The recorded columns of ``system`` (:func:`recorded_variables`) that ``patterns`` select: each a name or a
+    shell-style pattern (``car.*``, ``ismc.u?``), matched case-sensitively; the selection in the system's order.
+
+    Parameters
+    ----------
+    system : System
+        As read.
+    patterns : iterable of str
+        What ``--record`` (or a scenario file's ``record``) gives.
+
+    Returns
+    -------
+    list of str
+        ``INSTANCE.VARIABLE`` names.
+
+    Raises
+    ------
+    OverrideError
+        A pattern that selects nothing, naming it and what the system records.
+    """
+    from fnmatch import fnmatchcase
+
+    from ..io.bounded import excerpt
+
+    recorded = recorded_variables(system)
+    chosen: set[str] = set()
+    for pattern in patterns:
+        hits = {c for c in recorded if fnmatchcase(c, str(pattern))}
+        if not hits:
+            listed = ", ".join(recorded[:20]) + (f" and {len(recorded) - 20} more" if len(recorded) > 20 else "")
+            raise OverrideError(f"record {excerpt(str(pattern))} selects nothing: the system {system.name!r} records "
+                                f"{listed or 'nothing'}")
+        chosen |= hits
+    return [c for c in recorded if c in chosen]
+
+
 def tracking_controller(system) -> tuple[str | None, list]:
     """The instance of IsmcController.fmu in ``system`` (the first, found by its FMU's modelName) and the columns
     its tracking metrics read that the system does not record: ``(None, [])`` without the controller."""
@@ -296,7 +334,8 @@ _CHECK_KINDS = {"bounds": ({"variable"}, {"min", "max"}), "final": ({"variable",
 
 
 def load_system_scenario(path, system) -> dict:
-    """A scenario file of any system (TOML): ``name``, ``step``, ``stop``, ``[set]`` (``"INSTANCE.VARIABLE" =
+    """A scenario file of any system (TOML): ``name``, ``step``, ``stop``, ``record`` (the columns to record, as
+    ``--record`` takes them: :func:`select_columns`), ``[set]`` (``"INSTANCE.VARIABLE" =
     value``) and ``[[check]]`` tables, each one of: ``variable`` with ``min`` and/or ``max`` (every value within);
     ``variable``, ``final`` and optional ``tolerance`` (the last value, default 0); ``variable``, ``reference`` (a
     CSV file with a ``time`` column and one of the variable's name, or ``column``; relative to the scenario file)
@@ -312,8 +351,8 @@ def load_system_scenario(path, system) -> dict:
     Returns
     -------
     dict
-        ``{"name", "step", "stop", "overrides": [(instance, variable, value)], "checks": [dict]}``, the
-        references' paths made absolute.
+        ``{"name", "step", "stop", "overrides": [(instance, variable, value)], "checks": [dict], "record":
+        [pattern] or None}``, the references' paths made absolute.
 
     Raises
     ------
@@ -331,10 +370,14 @@ def load_system_scenario(path, system) -> dict:
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     data = read_toml(path, "a valid TOML scenario file", ScenarioError)
-    unknown = set(data) - {"name", "step", "stop", "set", "check"}
+    unknown = set(data) - {"name", "step", "stop", "set", "check", "record"}
     if unknown:
         raise ScenarioError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; a scenario of the system "
-                            f"{system.name!r} has name, step, stop, a [set] table and [[check]] tables")
+                            f"{system.name!r} has name, step, stop, record, a [set] table and [[check]] tables")
+    record = data.get("record")
+    if record is not None and (not isinstance(record, list) or not all(isinstance(r, str) for r in record)):
+        raise ScenarioError(f"{path}: record must be a list of \"INSTANCE.VARIABLE\" names or patterns, got "
+                            f"{excerpt(str(record))}")
     table = data.get("set", {})
     if not isinstance(table, dict):
         raise ScenarioError(f"{path}: [set] must be a table of \"INSTANCE.VARIABLE\" = value")
@@ -377,7 +420,7 @@ def load_system_scenario(path, system) -> dict:
         raise ScenarioError(f"{path}: name must be 1-100 letters, digits, spaces or '_.+-', starting with a letter or "
                             f"digit; got {excerpt(str(name))}")
     return {"name": name, "step": data.get("step"), "stop": data.get("stop"), "overrides": overrides,
-            "checks": checks}
+            "checks": checks, "record": record}
 
 
 def check_names(checks: list) -> list:

@@ -91,9 +91,12 @@ class Execution:
     """Slaves of an SSP system, their connections and a fixed-step loop with the chosen coupling."""
 
     def __init__(self, system, coupling=Coupling.GAUSS_SEIDEL, timed=False, engine=Engine.AUTO,
-                 cache: FmuCache | None = None):
+                 cache: FmuCache | None = None, record=None):
         engine = choice(Engine, engine, "engine")
         self.cache = cache  # where the FMUs are extracted and their wrappers kept (None: the process's)
+        # the columns the observers get besides time (None: every one); the row holds them all, as the exchange needs
+        self.record = None if record is None else tuple(record)
+        self._keep: list[int] | None = None  # their indices in the row, time first (None: every one)
         require_applied(system)
         self.system = system
         self.coupling = choice(Coupling, coupling, "coupling")
@@ -294,7 +297,8 @@ class Execution:
         self.engine_used = "c" if kernel is not None else "python"
         # the rows go straight into the array an observer keeps (MemoryObserver.reserve), a block of it at a time;
         # without one, into a block of their own that the observers copy
-        keeper = next((obs for obs in self.observers if hasattr(obs, "reserve")), None)
+        keep = self._keep  # fewer columns recorded: the observers get a copy of those of each block
+        keeper = next((obs for obs in self.observers if hasattr(obs, "reserve")), None) if keep is None else None
         store = keeper.reserve(n_steps + 1, len(row)) if keeper is not None else None
         at = 0  # the store's row the block starts at
         block = store[:BLOCK_ROWS] if store is not None else np.zeros((BLOCK_ROWS, len(row)))
@@ -315,8 +319,9 @@ class Execution:
                     progress(self.steps_done - min(n, n_steps))
                 n = n_to
                 if k == len(block):
+                    kept = block if keep is None else block[:, keep]
                     for obs in observers:
-                        obs.record(block)
+                        obs.record(kept)
                     k = 0
                     if store is not None:
                         at += len(block)
@@ -327,8 +332,9 @@ class Execution:
             if self._failed_rows is not None:
                 k, self._failed_rows = self._failed_rows, None
             if k:
+                kept = block[:k] if keep is None else block[:k, keep]
                 for obs in observers:
-                    obs.record(block[:k])
+                    obs.record(kept)
             if self.timed:
                 self.call_times = {(s.name, c): (s.call_time[c], s.call_count[c]) for s in self.slaves
                                    for c in s.calls}
@@ -462,7 +468,23 @@ class Execution:
         order = self._order()
         incoming = {s.name: [(a, i, j, m) for a, i, b, j, m in links if b is s] for s in self.slaves}
         self._initialize(order, incoming, start, stop)
+        columns = self._recorded(columns)
         for obs in self.observers:
             obs.start(columns)
         self._loop(row, self._plan(order, links, incoming), start, step, n_steps, progress)
         self.fmi_calls_ok = True
+
+    def _recorded(self, columns: list) -> list:
+        """The columns the observers get (time, then :attr:`record` in the row's order), their indices kept in
+        ``_keep``; :attr:`units` narrowed to them. A name the row does not hold is refused, naming it."""
+        if self.record is None:
+            return columns
+        unknown = [c for c in self.record if c not in columns]
+        if unknown:
+            raise OverrideError(f"record: the system has no recorded column {unknown[0]!r}; it records "
+                                f"{', '.join(columns[1:])}")
+        chosen = set(self.record)
+        self._keep = [0] + [i for i, c in enumerate(columns) if i and c in chosen]
+        kept = [columns[i] for i in self._keep]
+        self.units = {c: self.units[c] for c in kept}
+        return kept

@@ -29,6 +29,7 @@ class RunSettings(Record):
     progress: bool = False
     timed: bool = False  # time every FMI call of the step loop (RunResult.call_times)
     engine: Engine = Engine.AUTO  # the step loop in C ("c", the default when built) or in Python ("python")
+    record: tuple | None = None  # the INSTANCE.VARIABLE columns recorded besides time (None: every one)
 
     def __post_init__(self):
         object.__setattr__(self, "coupling", choice(Coupling, self.coupling, "coupling"))
@@ -112,7 +113,8 @@ def _run(scenario, ssp_path, out_dir, settings: RunSettings) -> RunResult:
 
     abandon = abandoned_with(abandoned).__enter__()
     try:
-        ex = Execution(system, settings.coupling, timed=settings.timed, engine=settings.engine)
+        ex = Execution(system, settings.coupling, timed=settings.timed, engine=settings.engine,
+                       record=settings.record)
         observer = MemoryObserver()  # the columns, also when results.csv is written: the analysis reads no file back
         if out_dir is not None:
             ex.add_observer(CsvObserver(out_dir))
