@@ -523,7 +523,7 @@ min = -0.1
     out = tmp_path / "out"
     proc = _cli("run", str(scenario), "--ssp", str(ssp), "--out", str(out), "--quiet")
     assert proc.returncode == 1, proc.stdout + proc.stderr
-    assert "2 of 8 FAILED (reference dq.x, bounds ft.x" in proc.stdout, proc.stdout
+    assert "2 of 8 FAILED (reference dq.x (2), bounds ft.x" in proc.stdout, proc.stdout  # the second of its kind
     checks = {(c["name"], i): c for i, c in enumerate(json.loads((out / "checks.json").read_text()))}
     by_index = [c for _k, c in sorted(checks.items(), key=lambda kv: kv[0][1])]
     assert [c["pass"] for c in by_index] == [True, True, True, True, True, True, False, False]
@@ -729,3 +729,87 @@ def test_record_is_refused_on_the_carismc_system(built, tmp_path):
     proc = _cli("run", "--ssp", str(built["ssp"]), "--out", str(tmp_path / "no"), "--record", "plant.x", "--quiet")
     assert proc.returncode == 2 and "--record: the paper's checks and metrics of CarIsmc" in proc.stderr, proc.stderr
     assert not (tmp_path / "no").exists() and "Traceback" not in proc.stderr
+
+
+def _u_by_hand(t):
+    """The input table of the tests below, sampled at t as its rules say (written here, not carcosim's code): 1 held
+    before its first row (t = 0.1), linear to 3 at t = 0.5, an event there (two rows: -2 from t = 0.5 on), linear to 0
+    at t = 1, held after."""
+    if t <= 0.1:
+        return 1.0
+    if t < 0.5:
+        return 1.0 + ((t - 0.1) / (0.5 - 0.1)) * (3.0 - 1.0)
+    if t < 1.0:
+        return -2.0 + ((t - 0.5) / (1.0 - 0.5)) * (0.0 - -2.0)
+    return 0.0
+
+
+_U_TABLE = "time,{name}\n0.1,1\n0.5,3\n0.5,-2\n1.0,0\n"
+
+
+@pytest.mark.parametrize("engine", ["c", "python"])
+@pytest.mark.parametrize("given", ["component", "system"])
+def test_an_input_table_drives_an_input_nothing_else_drives(tmp_path, blocks, engine, given):
+    """--input CSV: an integrator's free input u (named dq.u, or through an input connector of the system, drive ->
+    dq.u) takes the table's values at each communication point, interpolated linearly, right-continuous at the event;
+    dq.x is then the Euler sum written here (foreign.c: x += h k u) to the bit, and the gain fed by it follows in the
+    same step (Gauss-Seidel). run.json names the table and what it drives."""
+    comps = {"dq": (blocks["integrator", 2], XU, {"k": 2.0}), "ft": (blocks["gain", 3], XU, {"k": -0.5})}
+    own = [connector("drive", "input")] if given == "system" else []
+    links = [("dq", "x", "ft", "u")] + ([(None, "drive", "dq", "u")] if given == "system" else [])
+    ssp = write_ssp(tmp_path / "in.ssp", comps, links, system_connectors=own, step=0.01, stop=1.2)
+    table = tmp_path / "u.csv"
+    table.write_text(_U_TABLE.format(name="drive" if given == "system" else "dq.u"))
+    out = tmp_path / "out"
+    proc = _cli("run", "--ssp", str(ssp), "--out", str(out), "--input", str(table), "--engine", engine, "--quiet")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    cols = read_results(out)
+    u = np.array([_u_by_hand(0.0 + n * 0.01) for n in range(121)])
+    x = [0.0]
+    for n in range(120):
+        x.append(x[-1] + 0.01 * 2.0 * u[n])
+    assert np.array_equal(cols["dq.u"], u) and np.array_equal(cols["dq.x"], np.array(x))
+    assert np.array_equal(cols["ft.x"], -0.5 * cols["dq.x"])
+    record = json.loads((out / "run.json").read_text())["input_table"]
+    assert record["file"] == str(table) and record["drives"] == [f"{'drive' if given == 'system' else 'dq.u'} -> dq.u"]
+
+
+def test_an_input_table_holds_integer_and_boolean_inputs(tmp_path):
+    """typed.c's free inputs n (an Integer) and enable (a Boolean) from a table: each holds the value of the last row
+    at or before t_n, so the total after step N is the sum of n over the enabled steps before N (derived here)."""
+    typed = foreign_fmus.typed(tmp_path, "Typed")
+    ssp = write_ssp(tmp_path / "typed.ssp", {"a": (typed, TYPED, {}), "b": (typed, TYPED, {})},
+                    [("a", "ticks", "b", "n"), ("a", "tock", "b", "enable")], stop=0.2)
+    table = tmp_path / "in.csv"
+    table.write_text("time,a.n,a.enable\n0,2,1\n0.055,-3,1\n0.1,7,0\n0.15,1,1\n")
+    proc = _cli("run", "--ssp", str(ssp), "--out", str(tmp_path / "out"), "--input", str(table), "--quiet")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    cols = read_results(tmp_path / "out")
+    n = [2 if t < 0.055 else -3 if t < 0.1 else 7 if t < 0.15 else 1 for t in (k * 0.01 for k in range(21))]
+    enable = [0 if 0.1 <= k * 0.01 < 0.15 else 1 for k in range(21)]
+    total = np.concatenate([[0.0], np.cumsum(np.array(n) * np.array(enable))[:-1]])
+    assert np.array_equal(cols["a.n"], n) and np.array_equal(cols["a.enable"], enable)
+    assert np.array_equal(cols["a.total"], total)
+
+
+@pytest.mark.parametrize("case", ["driven", "unknown", "back", "nan", "boolean", "twice", "carcosim"])
+def test_a_wrong_input_table_is_refused_by_name_before_the_folder(tmp_path, blocks, built, case):
+    comps = {"dq": (blocks["integrator", 2], XU, {"k": 2.0}), "ft": (blocks["gain", 3], XU, {"k": -0.5})}
+    ssp = write_ssp(tmp_path / "in.ssp", comps, [("dq", "x", "ft", "u")],
+                    system_connectors=[connector("drive", "input")])
+    text, said = {"driven": ("time,ft.u\n0,1\n", "ft.u is driven by the connection dq.x -> ft.u"),
+                  "unknown": ("time,dq.v\n0,1\n", "column 'dq.v' is neither an input of the system"),
+                  "back": ("time,dq.u\n0,1\n0.5,2\n0.4,3\n", "time goes back in data row 3"),
+                  "nan": ("time,dq.u\n0,1\n0.5,nan\n", "dq.u is not finite in data row 2"),
+                  "boolean": ("time,a.enable\n0,1\n0.1,2\n", "a.enable = 2.0 in data row 2 is not 0 or 1 (a Boolean)"),
+                  "twice": ("time,dq.u,dq.u\n0,1,2\n", "the column 'dq.u' is named twice in the header"),
+                  "carcosim": ("time,plant.v\n0,1\n", "--input: CarIsmc")}[case]
+    if case == "boolean":  # typed.c's Boolean input enable given 2
+        typed = foreign_fmus.typed(tmp_path, "Typed")
+        ssp = write_ssp(tmp_path / "typed.ssp", {"a": (typed, TYPED, {}), "b": (typed, TYPED, {})},
+                        [("a", "ticks", "b", "n"), ("a", "tock", "b", "enable")], stop=0.2)
+    (tmp_path / "in.csv").write_text(text)
+    target = built["ssp"] if case == "carcosim" else ssp
+    proc = _cli("run", "--ssp", str(target), "--out", str(tmp_path / "no"), "--input", str(tmp_path / "in.csv"))
+    assert proc.returncode == 2 and said in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert not (tmp_path / "no").exists()

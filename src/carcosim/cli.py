@@ -233,6 +233,9 @@ def cmd_run(args) -> int:
         if args.record:
             raise OverrideError(f"--record: the paper's checks and metrics of CarIsmc ({ssp}) read every column; "
                                 "it selects the columns of another system")
+        if args.input:
+            raise OverrideError(f"--input: CarIsmc ({ssp}) has no input that no connection drives; an input table "
+                                "gives the inputs of another system")
         sc = _scenario(args)
         out = Path(args.out)
         require_runnable(system, ssp)
@@ -257,14 +260,14 @@ def _run_any_system(args, system, ssp) -> int:
     parameters and inputs, the checks that apply to every system."""
     from .cosim import RunSettings, run_scenario
     from .analysis.metrics import metrics_record
-    from .analysis.anysystem import (declared_checks, load_system_scenario, select_columns, system_checks,
-                                     system_scenario, tracking_metrics)
+    from .analysis.anysystem import (declared_checks, load_system_scenario, no_system_scenario, select_columns,
+                                     system_checks, system_scenario, tracking_metrics)
     from .io.lock import output_lock
     from .io.results import CHECKS_NAME, METRICS_NAME, failed_if_interrupted, write_json_atomic
     from .scenarios import parse_override
     from .ssp import require_runnable
 
-    scenario: dict = {"name": None, "step": None, "stop": None, "overrides": [], "checks": [], "record": None}
+    scenario = no_system_scenario()
     if args.scenario is not None:
         if not str(args.scenario).lower().endswith(".toml"):
             raise OverrideError(f"{ssp}: the system {system.name!r} has the components "
@@ -278,7 +281,7 @@ def _run_any_system(args, system, ssp) -> int:
     step = args.step if args.step is not None else scenario["step"]
     stop = args.stop if args.stop is not None else scenario["stop"]
     sc = system_scenario(system, ssp, overrides, step=step, stop=stop, name=scenario["name"],
-                         checks=scenario["checks"])
+                         checks=scenario["checks"], inputs=args.input or scenario["input"])
     patterns = (scenario["record"] or []) + (args.record or [])
     record = tuple(select_columns(system, patterns)) if patterns else None
     unrecorded = [c["variable"] for c in sc.checks if record is not None and c["variable"] not in record]
@@ -533,6 +536,10 @@ def _run_args(sp):
     sp.add_argument("--engine", choices=[e.value for e in Engine], default=Engine.AUTO.value,
                     help="the C kernel (auto: when built) or Python, for the step loop and the monolithic reference "
                          "of the checks; same results")
+    sp.add_argument("--input", metavar="CSV",
+                    help="another system than CarIsmc: an input table (time, then a column per input of the system, "
+                         "or INSTANCE.VARIABLE of an input nothing drives): Reals interpolated linearly, Integers and "
+                         "Booleans held")
     sp.add_argument("--record", action="append", metavar="PATTERN",
                     help="another system than CarIsmc: record only these INSTANCE.VARIABLE columns (besides time), "
                          "a name or a shell pattern such as 'car.*' (repeatable; default every input and output)")

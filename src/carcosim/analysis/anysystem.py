@@ -24,7 +24,7 @@ from ..scenarios.names import coerce_typed
 __all__ = ["SystemScenario", "system_scenario", "is_carcosim_system", "system_checks", "SYSTEM_CHECK_NAMES",
            "tracking_metrics", "TRACKING_COLUMNS", "load_system_scenario", "declared_checks", "check_names",
            "ComponentVariables", "recorded_variables", "tracking_controller", "STATISTICS", "output_statistics",
-           "select_columns"]
+           "select_columns", "value_kind", "input_targets", "no_system_scenario"]
 
 # what the paper's tracking metrics read of IsmcController.fmu, whatever drives it: its measured position (its inputs
 # x, y: the plant's, as it sees them) and its outputs
@@ -45,6 +45,9 @@ class SystemScenario(Record):
     step: float = 1e-3
     stop: float = 1.0
     checks: list = field(default_factory=list)  # declared by a scenario file (load_system_scenario)
+    # an input table (carcosim.cosim.inputs) and what it drives: ((column, instance, input, kind), ...)
+    input_table: object = None
+    input_targets: tuple = ()
 
     def __post_init__(self):
         check_clock(self.start, self.stop, self.step)
@@ -128,7 +131,85 @@ class ComponentVariables:
         return variable_unit(self.variable(inst, name)) or self.system.connector_units.get((inst, name))
 
 
-def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=None, checks=()) -> SystemScenario:
+def value_kind(fmi_type: str) -> str | None:
+    """What carcosim exchanges a variable of ``fmi_type`` (FMI 2.0's or 3.0's names) as: Real, Integer or Boolean,
+    None for a type it gives no value (String, Enumeration, ...)."""
+    if fmi_type in ("Real", "Float64", "Float32"):
+        return "Real"
+    if fmi_type == "Boolean":
+        return "Boolean"
+    if fmi_type == "Integer" or fmi_type.startswith(("Int", "UInt")):
+        return "Integer"
+    return None
+
+
+def input_targets(system, table, variables: ComponentVariables) -> tuple[tuple[str, str, str, str], ...]:
+    """What each column of the input ``table`` drives: an input connector of the system (every component input it
+    is connected to), or ``INSTANCE.VARIABLE``, an input connector of a component that no connection drives.
+
+    Parameters
+    ----------
+    system : System
+        As read.
+    table : InputTable
+        As :func:`carcosim.cosim.inputs.read_input_table` reads it.
+    variables : ComponentVariables
+        The system's variables (their types).
+
+    Returns
+    -------
+    tuple
+        ``((column, instance, input, kind), ...)``, kind Real, Integer or Boolean.
+
+    Raises
+    ------
+    OverrideError
+        A column that names neither, an input some connection drives, an input two columns give, a type
+        carcosim gives no value.
+    """
+    from ..io.bounded import excerpt
+
+    driven = {(e, ec): f"{s}.{sc}" for s, sc, e, ec in system.connections}
+    system_inputs: dict[str, list] = {}
+    for s, sc, e, ec in system.boundary:
+        if s is None and e is not None:
+            system_inputs.setdefault(sc, []).append((e, ec))
+    free = [f"{c.name}.{n}" for c in system.components for n, k, _t in c.connectors
+            if k == "input" and (c.name, n) not in driven]
+    by_name = {c.name: c for c in system.components}
+    seen: dict[tuple, str] = {}
+    targets = []
+    where = f"input table {table.path!r}"
+    for column in table.columns:
+        if column in system_inputs:
+            ends = system_inputs[column]
+        else:
+            inst, _dot, var = column.partition(".")
+            comp = by_name.get(inst)
+            if comp is None or not any(n == var and k == "input" for n, k, _t in comp.connectors):
+                known = sorted(system_inputs) + free
+                raise OverrideError(f"{where}: column {excerpt(column)} is neither an input of the system connected to "
+                                    "its components nor INSTANCE.VARIABLE of a component's input connector; it may "
+                                    f"give {', '.join(known[:20]) or 'nothing'}")
+            if (inst, var) in driven:
+                raise OverrideError(f"{where}: {column} is driven by the connection {driven[inst, var]} -> {column}; "
+                                    "the table gives inputs that nothing else drives")
+            ends = [(inst, var)]
+        for end in ends:
+            if end in seen:
+                raise OverrideError(f"{where}: {end[0]}.{end[1]} is given twice, by the columns {seen[end]} and "
+                                    f"{column}")
+            seen[end] = column
+            fmi_type = variables.variable(*end).type
+            kind = value_kind(fmi_type)
+            if kind is None:
+                raise OverrideError(f"{where}: {end[0]}.{end[1]} is a {fmi_type}, to which carcosim gives no value")
+            targets.append((column, end[0], end[1], kind))
+    return tuple(targets)
+
+
+def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=None, checks=(),
+                    inputs=None) -> SystemScenario:
     """The run of ``system`` (read from ``ssp_path``) that the command line asks: ``overrides`` (``(instance,
     variable, raw value)``, as ``--set`` gives them) checked against the FMUs' model descriptions and converted to
     their types, the clock from the .ssp's DefaultExperiment (start, stop, the OSP FixedStepAlgorithm's
@@ -148,6 +229,8 @@ def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=N
         The run's name (default: the system's).
     checks : list of dict, optional
         Declared checks (:func:`load_system_scenario`).
+    inputs : path, optional
+        An input table (:mod:`carcosim.cosim.inputs`): values over time for inputs no connection drives.
 
     Returns
     -------
@@ -172,11 +255,24 @@ def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=N
     if stop is None and not system.stop_declared:
         raise SspError(f"{ssp_path}: no stop time: its DefaultExperiment names no stopTime; pass --stop")
     stop = stop if stop is not None else system.stop
+    table = None
+    targets: tuple[tuple[str, str, str, str], ...] = ()
+    if inputs is not None:
+        from ..cosim.inputs import read_input_table  # lazy: start-up time
+
+        table = read_input_table(inputs)
+        targets = input_targets(system, table, variables)
     try:
-        return SystemScenario(name or system.name, values, system.start, step, stop, list(checks))
+        sc = SystemScenario(name or system.name, values, system.start, step, stop, list(checks), table, targets)
     except InvalidParameter as e:
         raise InvalidParameter(e.name, e.value, f"{e.reason} (the system {system.name!r} starts at "
                                f"{system.start!r} s)") from None
+    if table is not None:  # its values fit the inputs they drive, its samples the memory: refused before the run
+        from ..cosim.inputs import check_input_table
+
+        for column, _inst, _variable, kind in targets:
+            check_input_table(table, {column: kind}, sc.n_steps)
+    return sc
 
 
 def system_checks(columns: dict, scenario, fmi_calls_ok: bool) -> list:
@@ -333,10 +429,17 @@ _CHECK_KINDS = {"bounds": ({"variable"}, {"min", "max"}), "final": ({"variable",
                 "reference": ({"variable", "reference", "tolerance"}, {"rtol", "column"})}
 
 
+def no_system_scenario() -> dict:
+    """What :func:`load_system_scenario` gives without a file: nothing set, declared or selected (the .ssp's own
+    experiment)."""
+    return {"name": None, "step": None, "stop": None, "overrides": [], "checks": [], "record": None, "input": None}
+
+
 def load_system_scenario(path, system) -> dict:
     """A scenario file of any system (TOML): ``name``, ``step``, ``stop``, ``record`` (the columns to record, as
-    ``--record`` takes them: :func:`select_columns`), ``[set]`` (``"INSTANCE.VARIABLE" =
-    value``) and ``[[check]]`` tables, each one of: ``variable`` with ``min`` and/or ``max`` (every value within);
+    ``--record`` takes them: :func:`select_columns`), ``input`` (an input table, relative to the file), ``[set]``
+    (``"INSTANCE.VARIABLE" = value``) and ``[[check]]`` tables, each one of: ``variable`` with ``min`` and/or
+    ``max`` (every value within);
     ``variable``, ``final`` and optional ``tolerance`` (the last value, default 0); ``variable``, ``reference`` (a
     CSV file with a ``time`` column and one of the variable's name, or ``column``; relative to the scenario file)
     and ``tolerance`` (absolute; ``rtol`` relative), compared by :func:`carcosim.analysis.compare.compare_signal`.
@@ -352,7 +455,7 @@ def load_system_scenario(path, system) -> dict:
     -------
     dict
         ``{"name", "step", "stop", "overrides": [(instance, variable, value)], "checks": [dict], "record":
-        [pattern] or None}``, the references' paths made absolute.
+        [pattern] or None, "input": path or None}``, the references' and the input table's paths made absolute.
 
     Raises
     ------
@@ -370,10 +473,15 @@ def load_system_scenario(path, system) -> dict:
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     data = read_toml(path, "a valid TOML scenario file", ScenarioError)
-    unknown = set(data) - {"name", "step", "stop", "set", "check", "record"}
+    unknown = set(data) - {"name", "step", "stop", "set", "check", "record", "input"}
     if unknown:
         raise ScenarioError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; a scenario of the system "
-                            f"{system.name!r} has name, step, stop, record, a [set] table and [[check]] tables")
+                            f"{system.name!r} has name, step, stop, record, input, a [set] table and [[check]] "
+                            "tables")
+    input_table = data.get("input")
+    if input_table is not None and not isinstance(input_table, str):
+        raise ScenarioError(f"{path}: input must be the path of an input table (CSV), got "
+                            f"{excerpt(str(input_table))}")
     record = data.get("record")
     if record is not None and (not isinstance(record, list) or not all(isinstance(r, str) for r in record)):
         raise ScenarioError(f"{path}: record must be a list of \"INSTANCE.VARIABLE\" names or patterns, got "
@@ -420,7 +528,8 @@ def load_system_scenario(path, system) -> dict:
         raise ScenarioError(f"{path}: name must be 1-100 letters, digits, spaces or '_.+-', starting with a letter or "
                             f"digit; got {excerpt(str(name))}")
     return {"name": name, "step": data.get("step"), "stop": data.get("stop"), "overrides": overrides,
-            "checks": checks, "record": record}
+            "checks": checks, "record": record,
+            "input": str((path.parent / input_table).resolve()) if input_table is not None else None}
 
 
 def check_names(checks: list) -> list:

@@ -5,7 +5,7 @@
  * outputs and inputs). This kernel executes that plan for a range of steps, calling the FMUs' own fmi2SetReal,
  * fmi2GetReal and fmi2DoStep (an FMI 3.0 slave's fmi3SetFloat64, fmi3GetFloat64 and fmi3DoStep), and for Integer
  * and Boolean connections their set and get, through the function pointers fmpy's library handle gives, applies
- * the connections' maps and tables (unit conversions, transformations), and copies the row of
+ * the connections' maps and tables (unit conversions, transformations), the system's input table, and copies the row of
  * every communication point into the caller's block. It allocates nothing, and returns at the first failed call
  * or non-finite output with enough to name the culprit; Python raises the error. cosim/execution.py holds a loop in
  * Python with the same semantics, used when this file could not be compiled.
@@ -47,12 +47,14 @@ typedef struct {
     void *scratch;
 } cc_slave;
 
-enum { CC_COPY = 0, CC_SET = 1, CC_GET = 2, CC_STEP = 3, CC_MAP = 4, CC_TABLE = 5 };
+enum { CC_COPY = 0, CC_SET = 1, CC_GET = 2, CC_STEP = 3, CC_MAP = 4, CC_TABLE = 5, CC_INPUT = 6 };
 
 /* one operation: COPY row[a] = row[b]; MAP row[a] = row[b] * maps[2 slave] + maps[2 slave + 1] (a connection's unit
  * conversion and linear transformation, slave indexing the run's maps); TABLE row[a] = the target of row[b] in the
  * table at tables + slave (its number of entries, then (source, target) pairs; a value it does not list passes
- * unchanged: an Integer or Boolean mapping transformation); SET, GET, STEP act on slaves[slave] */
+ * unchanged: an Integer or Boolean mapping transformation); INPUT row[a] = column slave of the input table's row
+ * of this step (the system's inputs, sampled at each communication point by the caller); SET, GET, STEP act on
+ * slaves[slave] */
 typedef struct {
     int64_t kind, slave, a, b;
 } cc_op;
@@ -76,6 +78,8 @@ typedef struct {
     int64_t *op_count;
     const double *maps; /* (factor, offset) pairs of the MAP operations */
     const double *tables; /* the tables of the TABLE operations */
+    const double *inputs; /* the input table: n_inputs values for each step 0 .. n_steps, row after row */
+    int64_t n_inputs;
 } cc_run;
 
 /* where a range of steps ended */
@@ -172,8 +176,8 @@ static int get_typed(const cc_slave *s, double *row)
 }
 
 /* returns 0, or 1 with res->status set */
-static int run_op(const cc_slave *slaves, const double *maps, const double *tables, const cc_op *op, double *row,
-                  double t, double h, cc_result *res)
+static int run_op(const cc_slave *slaves, const double *maps, const double *tables, const double *inputs,
+                  const cc_op *op, double *row, double t, double h, cc_result *res)
 {
     const cc_slave *s;
     int status;
@@ -183,6 +187,9 @@ static int run_op(const cc_slave *slaves, const double *maps, const double *tabl
         return 0;
     case CC_MAP:
         row[op->a] = row[op->b] * maps[2 * op->slave] + maps[2 * op->slave + 1];
+        return 0;
+    case CC_INPUT:
+        row[op->a] = inputs[op->slave];
         return 0;
     case CC_TABLE: {
         const double *table = tables + op->slave, x = row[op->b];
@@ -258,19 +265,20 @@ static int run_op(const cc_slave *slaves, const double *maps, const double *tabl
 
 /* Run ops[0 .. n_ops - 1] at t over [t, t + h], each FMI call timed into op_time / op_count when they are given
  * (copies are not timed). Returns the index of the first failed operation, or -1. */
-static int64_t run_ops(const cc_slave *slaves, const double *maps, const double *tables, const cc_op *ops,
-                       int64_t n_ops, double *row, double t, double h, double *op_time, int64_t *op_count,
-                       cc_result *res)
+static int64_t run_ops(const cc_slave *slaves, const double *maps, const double *tables, const double *inputs,
+                       const cc_op *ops, int64_t n_ops, double *row, double t, double h, double *op_time,
+                       int64_t *op_count, cc_result *res)
 {
     for (int64_t i = 0; i < n_ops; i++) {
         int failed;
-        if (op_time != NULL && ops[i].kind != CC_COPY && ops[i].kind != CC_MAP && ops[i].kind != CC_TABLE) {
+        const int64_t kind = ops[i].kind;
+        if (op_time != NULL && kind != CC_COPY && kind != CC_MAP && kind != CC_TABLE && kind != CC_INPUT) {
             const double t0 = now();
-            failed = run_op(slaves, maps, tables, ops + i, row, t, h, res);
+            failed = run_op(slaves, maps, tables, inputs, ops + i, row, t, h, res);
             op_time[i] += now() - t0;
             op_count[i]++;
         } else {
-            failed = run_op(slaves, maps, tables, ops + i, row, t, h, res);
+            failed = run_op(slaves, maps, tables, inputs, ops + i, row, t, h, res);
         }
         if (failed) {
             return i;
@@ -309,7 +317,9 @@ int carcosim_run_steps(const cc_run *r, int64_t n_from, int64_t n_to, cc_result 
         int64_t failed;
         res->n = n;
         row[0] = t;
-        failed = run_ops(slaves, maps, tables, pre, n_pre, row, t, step, op_time, op_count, res);
+        /* the input table's row of step n (INPUT operations run in pre only) */
+        const double *inputs = r->inputs != NULL ? r->inputs + n * r->n_inputs : NULL;
+        failed = run_ops(slaves, maps, tables, inputs, pre, n_pre, row, t, step, op_time, op_count, res);
         if (failed >= 0) {
             res->op = failed;
             return 1;
@@ -319,7 +329,7 @@ int carcosim_run_steps(const cc_run *r, int64_t n_from, int64_t n_to, cc_result 
         if (n == n_steps) {
             continue;
         }
-        failed = run_ops(slaves, maps, tables, post, n_post, row, t, step, post_time, post_count, res);
+        failed = run_ops(slaves, maps, tables, NULL, post, n_post, row, t, step, post_time, post_count, res);
         if (failed >= 0) {
             res->op = n_pre + failed;
             return 1;

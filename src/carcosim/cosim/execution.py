@@ -47,7 +47,7 @@ from ..options import Coupling, Engine, choice
 from ..ssp.read import require_applied
 from ..ssp.units import IDENTITY, connection_link, variable_unit
 from . import kernel as _kernel
-from .kernel import COPY, GET, MAP, SET, STEP, TABLE
+from .kernel import COPY, GET, INPUT, MAP, SET, STEP, TABLE, VALUES
 from .observers import BLOCK_ROWS
 from .slave import KIND_ORDER, FmuCache, Slave, open_slave
 
@@ -91,12 +91,16 @@ class Execution:
     """Slaves of an SSP system, their connections and a fixed-step loop with the chosen coupling."""
 
     def __init__(self, system, coupling=Coupling.GAUSS_SEIDEL, timed=False, engine=Engine.AUTO,
-                 cache: FmuCache | None = None, record=None):
+                 cache: FmuCache | None = None, record=None, inputs=None):
         engine = choice(Engine, engine, "engine")
         self.cache = cache  # where the FMUs are extracted and their wrappers kept (None: the process's)
         # the columns the observers get besides time (None: every one); the row holds them all, as the exchange needs
         self.record = None if record is None else tuple(record)
         self._keep: list[int] | None = None  # their indices in the row, time first (None: every one)
+        # {(instance, input): its value at each step 0 .. n_steps} (an input table, sampled), set at every step
+        self.inputs = dict(inputs or {})
+        self._input_values = np.zeros((1, 1))  # their (n_steps + 1, inputs) array once bound, C-contiguous
+        self._input_ops: dict[str, list] = {}  # slave name -> [(column, input index)] of the inputs it takes
         require_applied(system)
         self.system = system
         self.coupling = choice(Coupling, coupling, "coupling")
@@ -190,7 +194,26 @@ class Execution:
             for j, name in enumerate(s.in_names):
                 if (s.name, j) not in driven:
                     s.in_val[j] = s.input_start(name)
+        self._bind_inputs(by_name, driven)
         return row, columns, links
+
+    def _bind_inputs(self, by_name: dict, driven: set) -> None:
+        """The inputs an input table gives (:attr:`inputs`): each an input of a slave that no connection drives,
+        started at its value of step 0; their values in one array, a column each."""
+        if not self.inputs:
+            return
+        names = list(self.inputs)
+        for column, (inst, variable) in enumerate(names):
+            s = by_name.get(inst)
+            if s is None or variable not in s.in_names:
+                raise OverrideError(f"input table: {inst}.{variable} is no input connector of the system")
+            j = s.in_names.index(variable)
+            if (inst, j) in driven:
+                raise OverrideError(f"input table: {inst}.{variable} is driven by a connection; the table gives "
+                                    "inputs that nothing else drives")
+            s.in_val[j] = float(self.inputs[inst, variable][0])
+            self._input_ops.setdefault(inst, []).append((column, j))
+        self._input_values = np.ascontiguousarray(np.column_stack([self.inputs[k] for k in names]), dtype=float)
 
     def _mapped(self, m, x: float) -> float:
         """The value ``x`` through the link's map ``m`` (see :meth:`_bind`), as the step loop computes it."""
@@ -272,18 +295,21 @@ class Execution:
                 return (COPY, -1, b.in_at + j, a.out_at + i)
             return (m[0], m[1], b.in_at + j, a.out_at + i)
 
+        def given(s):  # the input table's values of this step into the slave's inputs
+            return [(INPUT, column, s.in_at + j, 0) for column, j in self._input_ops.get(s.name, ())]
+
         pre = []
         if gs:
             for s in order:
-                if incoming[s.name]:
-                    pre += [copy(a, i, s, j, m) for a, i, j, m in incoming[s.name]]
+                if incoming[s.name] or s.name in self._input_ops:
+                    pre += [copy(a, i, s, j, m) for a, i, j, m in incoming[s.name]] + given(s)
                     pre.append((SET, index[s.name], 0, 0))
                     if through[s.name] and s.n_out:
                         pre.append((GET, index[s.name], 0, 0))
         else:
-            pre += [copy(*link) for link in links]
+            pre += [copy(*link) for link in links] + [op for s in self.slaves for op in given(s)]
             pre += [(SET, index[s.name], 0, 0) for s in self.slaves if s.n_in]
-        read = {k for kind, k, _a, _b in pre if kind == GET}  # (a map's k indexes the maps or tables: no GET)
+        read = {k for kind, k, _a, _b in pre if kind == GET}  # (a map's k indexes its maps or tables: no GET)
         post = [(STEP, k, 0, 0) for k in range(len(self.slaves))]
         post += [(GET, k, 0, 0) for k, s in enumerate(self.slaves) if k not in read and s.n_out]
         return pre, post
@@ -339,7 +365,7 @@ class Execution:
                 self.call_times = {(s.name, c): (s.call_time[c], s.call_count[c]) for s in self.slaves
                                    for c in s.calls}
                 for (kind, i, _a, _b), seconds, count in zip(plan[0] + plan[1], *self._op_times, strict=False):
-                    if kind not in (COPY, MAP, TABLE):
+                    if kind not in VALUES:
                         key = (self.slaves[i].name, self.slaves[i].calls[kind - 1])
                         t, c = self.call_times[key]
                         self.call_times[key] = (t + seconds, c + count)
@@ -359,6 +385,8 @@ class Execution:
                 return maps[i]
             if kind == TABLE:
                 return self._table(i)
+            if kind == INPUT:
+                return self._input_values[:, i]
             return slaves[i] if i >= 0 else None
 
         pre: list[tuple[int, Any, int, int]] = [(kind, operand(kind, i), a, b) for kind, i, a, b in plan[0]]
@@ -378,6 +406,8 @@ class Execution:
                             row[a] = row[b] * s[0] + s[1]
                         elif kind == TABLE:
                             row[a] = s.get(row[b], row[b])
+                        elif kind == INPUT:
+                            row[a] = s[n]
                         elif kind == SET:
                             s.push(t)
                         else:
@@ -420,11 +450,14 @@ class Execution:
         fn = kernel.hold if self.holds_python_lock else kernel.release
         res = _kernel.CResult()
         width = len(row)
-        _kernel.check_plan(c_slaves, ops, width, len(self.maps), self.tables)
+        values = self._input_values
+        n_inputs = values.shape[1] if self._input_ops else 0  # (its rows: one per step, checked by _run)
+        _kernel.check_plan(c_slaves, ops, width, len(self.maps), self.tables, n_inputs)
         args = _kernel.CRun(ctypes.addressof(c_slaves), len(slaves), ctypes.addressof(pre), n_pre,
                             ctypes.addressof(post), n_post, ctypes.addressof(row), width, None, 0, start, step,
-                            n_steps, *timers, ctypes.addressof(maps), ctypes.addressof(tables))
-        args._arrays = (c_slaves, pre, post, row, maps, tables)  # the memory args points into, alive with args
+                            n_steps, *timers, ctypes.addressof(maps), ctypes.addressof(tables),
+                            values.ctypes.data if n_inputs else None, n_inputs)
+        args._arrays = (c_slaves, pre, post, row, maps, tables, values)  # what args points into, alive with it
 
         def run(block, k, n, n_to):
             args.block = block.ctypes.data + 8 * k * width
@@ -465,6 +498,8 @@ class Execution:
         """:meth:`run` under its signal hold: load, bind, initialize, then the step loop."""
         self._load(parameters)
         row, columns, links = self._bind()
+        if self._input_ops and self._input_values.shape[0] != n_steps + 1:  # the loop reads a row at each step
+            raise ValueError(f"input table: {self._input_values.shape[0]} values for {n_steps + 1} steps")
         order = self._order()
         incoming = {s.name: [(a, i, j, m) for a, i, b, j, m in links if b is s] for s in self.slaves}
         self._initialize(order, incoming, start, stop)

@@ -20,11 +20,12 @@ import threading
 import warnings
 from pathlib import Path
 
-__all__ = ["COPY", "SET", "GET", "STEP", "MAP", "TABLE", "ABI", "CSlave", "COp", "CResult", "CRun", "Kernel",
+__all__ = ["COPY", "SET", "GET", "STEP", "MAP", "TABLE", "INPUT", "ABI", "CSlave", "COp", "CResult", "CRun", "Kernel",
            "check_plan", "load", "source_digest", "unavailable"]
 
-COPY, SET, GET, STEP, MAP, TABLE = 0, 1, 2, 3, 4, 5
-ABI = 8  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
+COPY, SET, GET, STEP, MAP, TABLE, INPUT = 0, 1, 2, 3, 4, 5, 6
+VALUES = (COPY, MAP, TABLE, INPUT)  # the operations on the row alone, no FMI call (not timed)
+ABI = 9  # the layout of the structures below, shared with _steploop.c (setup.py passes it to the compiler)
 
 _i64 = ctypes.c_int64
 
@@ -53,10 +54,11 @@ class CRun(ctypes.Structure):
                 ("post", ctypes.c_void_p), ("n_post", _i64), ("row", ctypes.c_void_p), ("row_len", _i64),
                 ("block", ctypes.c_void_p), ("block_rows", _i64), ("start", ctypes.c_double),
                 ("step", ctypes.c_double), ("n_steps", _i64), ("op_time", ctypes.c_void_p),
-                ("op_count", ctypes.c_void_p), ("maps", ctypes.c_void_p), ("tables", ctypes.c_void_p)]
+                ("op_count", ctypes.c_void_p), ("maps", ctypes.c_void_p), ("tables", ctypes.c_void_p),
+                ("inputs", ctypes.c_void_p), ("n_inputs", _i64)]
 
 
-def check_plan(slaves, ops, row_len: int, n_maps: int = 0, tables=()) -> None:
+def check_plan(slaves, ops, row_len: int, n_maps: int = 0, tables=(), n_inputs: int = 0) -> None:
     """Refuse a plan the kernel could not run safely: every slave's inputs and outputs inside the row, every
     operation of a known kind on an existing slave, every copy between cells of the row (the kernel trusts these
     indices, so they are checked once here, before its first call).
@@ -73,6 +75,8 @@ def check_plan(slaves, ops, row_len: int, n_maps: int = 0, tables=()) -> None:
         The number of ``(factor, offset)`` pairs of the maps.
     tables : sequence of float, optional
         The tables of the TABLE operations (at each one's offset: its number of entries, then its pairs).
+    n_inputs : int, optional
+        The columns of the input table (its rows, one per step, are the caller's to size).
 
     Raises
     ------
@@ -84,16 +88,19 @@ def check_plan(slaves, ops, row_len: int, n_maps: int = 0, tables=()) -> None:
             if not (1 <= at and n >= 0 and at + n <= row_len):
                 raise ValueError(f"step plan: slave {i}'s {what} [{at}, {at + n}) lie outside the row of {row_len}")
     for j, (kind, slave, a, b) in enumerate(ops):
-        if kind not in (COPY, SET, GET, STEP, MAP, TABLE):
+        if kind not in (COPY, SET, GET, STEP, MAP, TABLE, INPUT):
             raise ValueError(f"step plan: operation {j} has the unknown kind {kind}")
         if kind in (COPY, MAP, TABLE) and not (0 <= a < row_len and 0 <= b < row_len):
             raise ValueError(f"step plan: copy {j} row[{a}] = row[{b}] lies outside the row of {row_len}")
+        if kind == INPUT and not (0 <= a < row_len and 0 <= slave < n_inputs):
+            raise ValueError(f"step plan: input {j} row[{a}] = column {slave} lies outside the row of {row_len} or "
+                             f"the input table's {n_inputs} columns")
         if kind == MAP and not 0 <= slave < n_maps:
             raise ValueError(f"step plan: map {j} names map {slave} of {n_maps}")
         if kind == TABLE and not (0 <= slave < len(tables)
                                   and slave + 1 + 2 * int(tables[slave]) <= len(tables)):
             raise ValueError(f"step plan: table {j} at {slave} lies outside the tables of {len(tables)}")
-        if kind not in (COPY, MAP, TABLE) and not 0 <= slave < len(slaves):
+        if kind not in VALUES and not 0 <= slave < len(slaves):
             raise ValueError(f"step plan: operation {j} names slave {slave} of {len(slaves)}")
 
 

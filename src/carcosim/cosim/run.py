@@ -14,6 +14,7 @@ from ..io.lock import output_lock
 from ..options import Coupling, Engine, choice
 from ..ssp import System, read_system
 from .execution import Execution
+from .inputs import sample_inputs
 from .observers import CsvObserver, MemoryObserver
 
 __all__ = ["RunSettings", "RunResult", "run_scenario"]
@@ -97,6 +98,21 @@ def run_scenario(scenario, ssp_path, out_dir=None, settings: RunSettings = RunSe
         return _run(scenario, ssp_path, out_dir, settings)
 
 
+def _sampled_inputs(sc) -> dict:
+    """``{(instance, input): values at each step}`` of the scenario's input table (a run of any system that has
+    one), each column sampled once per kind of input it drives (:func:`~carcosim.cosim.inputs.sample_inputs`)."""
+    table = getattr(sc, "input_table", None)
+    if table is None:
+        return {}
+    sampled: dict = {}
+    out = {}
+    for column, inst, variable, kind in sc.input_targets:
+        if (column, kind) not in sampled:
+            sampled[column, kind] = sample_inputs(table, {column: kind}, sc.start, sc.step, sc.n_steps)[column]
+        out[inst, variable] = sampled[column, kind]
+    return out
+
+
 def _run(scenario, ssp_path, out_dir, settings: RunSettings) -> RunResult:
     sc = scenario.with_settings(step=settings.step, stop=settings.stop)
     owned = not isinstance(ssp_path, System)
@@ -114,7 +130,7 @@ def _run(scenario, ssp_path, out_dir, settings: RunSettings) -> RunResult:
     abandon = abandoned_with(abandoned).__enter__()
     try:
         ex = Execution(system, settings.coupling, timed=settings.timed, engine=settings.engine,
-                       record=settings.record)
+                       record=settings.record, inputs=_sampled_inputs(sc))
         observer = MemoryObserver()  # the columns, also when results.csv is written: the analysis reads no file back
         if out_dir is not None:
             ex.add_observer(CsvObserver(out_dir))

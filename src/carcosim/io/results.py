@@ -155,6 +155,9 @@ def read_results(path, required=(), min_rows: int = 0) -> dict:
             raise ResultError(f"{path}: the header line is not ASCII: not a results file") from None
         if not header or header[0] != "time":
             raise ResultError(f"{path}: the first column must be 'time', got {excerpt(header[0])}")
+        twice = next((c for i, c in enumerate(header) if c in header[:i]), None)
+        if twice is not None:  # a dict of columns would keep the last one alone
+            raise ResultError(f"{path}: the column {excerpt(twice)} is named twice in the header")
         width = len(header) * _MAX_VALUE_CHARS
 
         def rows():
@@ -210,6 +213,10 @@ def write_run_record(out_dir, scenario, coupling, fmi_calls_ok: bool, kind: str 
         record["start"] = scenario.start
         if scenario.checks:  # what its scenario file declares, for 'carcosim check' to evaluate again
             record["declared_checks"] = scenario.checks
+        if scenario.input_table is not None:  # the input table and what each of its columns drives
+            record["input_table"] = {"file": scenario.input_table.path,
+                                     "drives": [f"{column} -> {inst}.{variable}"
+                                                for column, inst, variable, _kind in scenario.input_targets]}
     if units is not None:  # {column: unit or None}
         record["units"] = units
     if kind is not None:

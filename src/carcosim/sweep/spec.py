@@ -226,8 +226,8 @@ class _SystemTarget:
 
     def __init__(self, system, ssp_path, data: dict, bad):
         from ..analysis.anysystem import (SYSTEM_CHECK_NAMES, ComponentVariables, check_names,
-                                          load_system_scenario, recorded_variables, system_scenario,
-                                          tracking_controller)
+                                          load_system_scenario, no_system_scenario, recorded_variables,
+                                          system_scenario, tracking_controller)
 
         self.variables = ComponentVariables(system)
         where = f"the system {system.name!r}"
@@ -235,7 +235,7 @@ class _SystemTarget:
             raise bad(f"reference_every: the monolithic reference is CarIsmc's; {where} has none (every run gets the "
                       "checks of any system and its base scenario's declared checks)")
         base = data.get("base")
-        scenario: dict = {"name": None, "step": None, "stop": None, "overrides": [], "checks": []}
+        scenario = no_system_scenario()
         if base is not None:
             if not isinstance(base, str) or not base.lower().endswith(".toml"):
                 raise bad(f"base = {excerpt(base)}: a sweep of {where} starts from a scenario file of that system "
@@ -253,7 +253,8 @@ class _SystemTarget:
             raise bad(f"no stop: {where}'s DefaultExperiment names no stopTime; give stop = SECONDS")
         try:
             self.scenario = system_scenario(system, ssp_path, scenario["overrides"], step=step, stop=stop,
-                                            name=scenario["name"], checks=scenario["checks"])
+                                            name=scenario["name"], checks=scenario["checks"],
+                                            inputs=scenario["input"])
         except CarcosimError as e:
             raise bad(f"base: {e}") from None
         recorded = recorded_variables(system)
@@ -281,15 +282,14 @@ class _SystemTarget:
         self.units = {m: self.variables.unit(*split_name(m)) for m in self.metrics}
 
     def type_of(self, inst: str, param: str) -> str:
-        kind = self.variables.settable(inst, param).type
+        from ..analysis.anysystem import value_kind
+
+        fmi_type = self.variables.settable(inst, param).type
         self.units[f"{inst}.{param}"] = self.variables.unit(inst, param)
-        if kind in ("Real", "Float64", "Float32"):
-            return "Real"
-        if kind == "Boolean":
-            return kind
-        if kind.startswith(("Int", "UInt")) or kind == "Integer":
-            return "Integer"
-        raise OverrideError(f"{inst}.{param} is a {kind}, which a sweep does not vary")
+        kind = value_kind(fmi_type)
+        if kind is None:
+            raise OverrideError(f"{inst}.{param} is a {fmi_type}, which a sweep does not vary")
+        return kind
 
     def mode_values(self, overrides: list) -> tuple:
         """The mode's values, each converted to its variable's type."""
