@@ -813,3 +813,26 @@ def test_a_wrong_input_table_is_refused_by_name_before_the_folder(tmp_path, bloc
     proc = _cli("run", "--ssp", str(target), "--out", str(tmp_path / "no"), "--input", str(tmp_path / "in.csv"))
     assert proc.returncode == 2 and said in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     assert not (tmp_path / "no").exists()
+
+
+def test_a_sweeps_base_scenario_gives_an_input_table_and_its_rows_depend_on_it(tmp_path, blocks):
+    """A sweep of any system whose base scenario names an input table: each run's integrator sums the table's
+    values (the Euler sum written here, with the run's k); a changed table is another model, so the folder
+    refuses to resume into it, naming it."""
+    comps = {"dq": (blocks["integrator", 2], XU, {"k": 2.0}), "ft": (blocks["gain", 3], XU, {"k": -0.5})}
+    ssp = write_ssp(tmp_path / "in.ssp", comps, [("dq", "x", "ft", "u")], step=0.01, stop=1.2)
+    (tmp_path / "u.csv").write_text(_U_TABLE.format(name="dq.u"))
+    (tmp_path / "base.toml").write_text('input = "u.csv"\n')
+    (tmp_path / "spec.toml").write_text('name = "in"\nbase = "base.toml"\nmetrics = ["dq.x"]\n'
+                                        '[vary]\n"dq.k" = { grid = [1, 3] }\n')
+    proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "out", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    u = [_u_by_hand(0.0 + n * 0.01) for n in range(121)]
+    for r in csv.DictReader((tmp_path / "out" / "runs.csv").open()):
+        x = 0.0
+        for n in range(120):
+            x = x + 0.01 * float(r["dq.k"]) * u[n]
+        assert float(r["dq.x_final"]) == x, r
+    (tmp_path / "u.csv").write_text(_U_TABLE.format(name="dq.u").replace("0.5,3", "0.5,4"))
+    proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "out", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 2 and "made with another input table" in proc.stderr, proc.stderr

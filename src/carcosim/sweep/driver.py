@@ -68,10 +68,14 @@ def _file_digest(path) -> str:
 
 
 def _input_digests(spec: SweepSpec, ssp_path) -> dict:
-    """What a sweep's rows depend on besides its spec: the .ssp (the FMUs) and a base scenario file's content."""
+    """What a sweep's rows depend on besides its spec: the .ssp (the FMUs), a base scenario file's content and the
+    input table it names."""
     inputs = {"SSP file": _file_digest(ssp_path)}
     if spec.base and spec.base not in BUILTIN:
         inputs["base scenario file"] = _file_digest(spec.base)
+    table = getattr(spec.base_run, "input_table", None)
+    if table is not None:  # the values it gives each run
+        inputs["input table"] = _file_digest(table.path)
     return inputs
 
 
