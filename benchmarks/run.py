@@ -429,7 +429,8 @@ def native_sweeps(native_ssp, repeats=1):
 
 def resume_time(native_ssp, rows=100_000):
     """Whole process, start to exit: `carcosim sweep` resuming a sweep whose runs.csv holds ``rows`` finished runs
-    (generated: the rows' content does not matter to a resume), the summary of those rows made once before."""
+    (generated: their sampled values the spec's, the rest random), the summary of those rows made once before (the
+    first resume checks every row's values against the spec's draws; the later ones find the file unchanged)."""
     import random
     import subprocess
 
@@ -449,10 +450,10 @@ def resume_time(native_ssp, rows=100_000):
         rng = random.Random(1)
         with open(out / "runs.csv", "w", encoding="utf-8", newline="\n") as f:
             f.write(",".join(cols) + "\n")
-            for r in plan_runs(spec, sampled=False):  # (names, realizations and modes: no values needed)
+            for r in plan_runs(spec):  # each with the values its realization draws (a resume checks them)
                 row = {c: rng.random() for c in cols}
                 row.update(run=r.run, realization=r.realization, mode=r.mode, status="ok", error="",
-                           checks_pass=True)
+                           checks_pass=True, **dict(r.values))
                 f.write(_line(cols, row))
         write_json_atomic(out / "sweep.json", {"spec": spec.source, "fingerprint": spec.fingerprint(),
                                                "name": spec.name, "inputs": _input_digests(spec, native_ssp)})

@@ -836,3 +836,21 @@ def test_a_sweeps_base_scenario_gives_an_input_table_and_its_rows_depend_on_it(t
     (tmp_path / "u.csv").write_text(_U_TABLE.format(name="dq.u").replace("0.5,3", "0.5,4"))
     proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "out", "--quiet", cwd=tmp_path)
     assert proc.returncode == 2 and "made with another input table" in proc.stderr, proc.stderr
+
+
+def test_a_resume_refuses_rows_whose_sampled_values_were_edited(tmp_path, blocks):
+    """Issue 40 (low): a resumed runs.csv whose line holds another value than the spec draws for its realization (a
+    hand edit, or rows of another sweep under this one's record) is refused, naming the line, the run and the value;
+    before, the sweep resumed and summarized them as its own."""
+    ssp = _loop_sweep(tmp_path, blocks)
+    assert _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "out", "--quiet", cwd=tmp_path).returncode == 0
+    runs = tmp_path / "out" / "runs.csv"
+    lines = runs.read_text().splitlines(True)
+    cells = lines[3].split(",")  # 0001-soft
+    at = lines[0].split(",").index("dq.k")
+    drawn = cells[at]
+    cells[at] = repr(float(drawn) + 0.5)
+    runs.write_text("".join(lines[:3] + [",".join(cells)] + lines[4:]))
+    proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "out", "--quiet", cwd=tmp_path)
+    said = f"runs.csv line 4: run 0001-soft has dq.k = {cells[at]} where this sweep draws {drawn} for realization 1"
+    assert proc.returncode == 2 and said in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

@@ -9,16 +9,17 @@ from pathlib import Path
 
 from ..cosim import RunSettings
 from ..errors import SweepError
+from ..io.atomic import file_stamp
 from ..io.bounded import read_json
 from ..io.lock import output_lock
 from ..io.results import write_json_atomic
 from ..scenarios import BUILTIN
 from ..ssp import check_system
 from .executors import _dask_results, _local_results, probe_scheduler
-from .runlog import RowLog
+from .runlog import RowLog, value_texts
 from .runs import base_of, columns_of
 from .sampling import run_names, runs_to_do
-from .spec import SweepSpec
+from .spec import RUNS_FILE, SweepSpec
 from .summary import summarize, summary_if_current
 
 
@@ -120,6 +121,19 @@ def run_sweep(spec: SweepSpec, ssp_path, out_dir, workers: int = 1, scheduler: s
         return _run_sweep(spec, ssp_path, Path(out_dir), workers, scheduler, dask_local, progress)
 
 
+def _summarized_as_is(out_dir: Path) -> bool:
+    """Whether runs.csv is, to its stamp, the file this sweep's summary.json was made from (the rows it wrote, or
+    resumed and checked, and nothing changed since)."""
+    runs, record = out_dir / RUNS_FILE, out_dir / "summary.json"
+    if not runs.is_file() or not record.is_file():
+        return False
+    try:
+        summary = read_json(record, "a sweep summary (summary.json)", SweepError)
+    except SweepError:
+        return False
+    return isinstance(summary, dict) and summary.get("runs_csv") == file_stamp(runs)
+
+
 def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress) -> SweepResult:
     inputs = _input_digests(spec, ssp_path)
     record = {"spec": spec.source, "fingerprint": spec.fingerprint(), "name": spec.name, "inputs": inputs}
@@ -140,7 +154,12 @@ def _run_sweep(spec, ssp_path, out_dir, workers, scheduler, dask_local, progress
     names = run_names(spec)  # names only: a resume draws the values of the runs still to do
     base = base_of(spec)
     settings = RunSettings(coupling=spec.coupling)
-    log = RowLog(out_dir, columns_of(spec))
+    # a resumed line holds the values this spec draws for its realization (edited rows, or another spec's, are
+    # refused), unless runs.csv is the file this sweep last summarized, unchanged (its stamp in summary.json): drawing
+    # them again costs about 0.1 ms a realization, 6 s for 100 000 runs
+    trusted = _summarized_as_is(out_dir)
+    log = RowLog(out_dir, columns_of(spec),
+                 None if trusted else (tuple(v.name for v in spec.varied), lambda r: value_texts(spec, r)))
     planned = set(names)
     todo = runs_to_do(spec, log.done)
     skipped = len(names) - len(todo)

@@ -7,7 +7,7 @@ import mmap
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from ..errors import SweepError
 from ..io.atomic import atomic_file, file_stamp, write_text_atomic
@@ -24,6 +24,16 @@ def _text(value) -> str:
     if isinstance(value, float):
         return repr(value)
     return str(value).replace("\r", " ").replace("\n", " ")
+
+
+def value_texts(spec, realization: int) -> list:
+    """The texts runs.csv holds for the values a sweep draws for ``realization`` (:func:`~.sampling.sample_values`),
+    as :meth:`RowLog.write` writes them (unquoted), in [vary] order."""
+    from .sampling import sample_values
+
+    if not 0 <= realization < spec.realizations:
+        return [None] * len(spec.varied)  # no such realization: no text matches (the run is not planned either)
+    return [_text(v) for _name, v in sample_values(spec, realization)]
 
 
 def _quote(text: str) -> str:
@@ -70,11 +80,17 @@ class RowLog:
     ``done`` maps each finished run to where its line lies in the file (a byte range: a resumed sweep keeps no
     row in memory), from which :meth:`rewrite_in_order` writes the file in run order without formatting anything
     again, and nothing at all when the file already is in that order. ``digest`` identifies the file as read
-    (:func:`~carcosim.io.atomic.file_stamp`), while nothing has been written or rewritten since (None after)."""
+    (:func:`~carcosim.io.atomic.file_stamp`), while nothing has been written or rewritten since (None after).
 
-    def __init__(self, out_dir: Path, columns: tuple):
+    ``values``: the names of the sampled columns and ``expected(realization)``, the texts of the values the sweep
+    draws for a realization: a finished line whose cells differ (edited, or of another spec) is refused, naming
+    it, not resumed."""
+
+    def __init__(self, out_dir: Path, columns: tuple,
+                 values: tuple[tuple, Callable[[int], list]] | None = None):
         self.path = out_dir / RUNS_FILE
         self.columns = columns
+        self._values = values
         header = (",".join(columns) + "\n").encode("utf-8")
         self.done: dict[str, tuple[int, int]] = {}
         self._in_order: list[str] | None = []  # the file's runs while it holds each once, whole; None once not
@@ -133,8 +149,26 @@ class RowLog:
         n_commas = len(columns) - 1
         at_run, at_status, at_real, at_wall = (columns.index(c) for c in ("run", "status", "realization",
                                                                           "wall_time_s"))
-        first = max(at_run, at_status, at_real, at_wall) + 1
+        names, expected = self._values if self._values is not None else ((), None)
+        if not names:
+            expected = None  # nothing varied: nothing to compare
+        at_values = [columns.index(c) for c in names]
+        first = max(at_run, at_status, at_real, at_wall, *at_values) + 1
         done = self.done
+        drawn: dict[int, list] = {}  # the last realization's expected texts (its modes' lines come together)
+
+        def check_values(cells, line_no: int, run: str) -> None:
+            r = int(cells[at_real])
+            assert expected is not None  # called only with one
+            if r not in drawn:
+                drawn.clear()
+                drawn[r] = expected(r)
+            for name, at, want in zip(names, at_values, drawn[r], strict=True):
+                got = cells[at] if isinstance(cells[at], str) else cells[at].decode("ascii")
+                if got != want:
+                    raise SweepError(f"{path} line {line_no}: run {run} has {name} = {got[:40]} where this sweep "
+                                     f"draws {want} for realization {r}: its rows were edited or belong to another "
+                                     "sweep; use another --out folder (or remove the line: its run is done again)")
 
         def csv_cells(line: str):
             """A line with a double quote, as CSV (or None when it is not a whole record)."""
@@ -181,6 +215,8 @@ class RowLog:
                     if run in done:  # the first line of a run counts, as a resume finds it
                         in_order = None
                     else:
+                        if expected is not None:
+                            check_values(cells, line_no, run)
                         done[run] = (pos, end)
                         if in_order is not None:
                             in_order.append(run)
