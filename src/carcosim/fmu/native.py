@@ -12,6 +12,7 @@ tested bit for bit against it. The build is reproducible like the Python one.
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -403,7 +404,18 @@ def build_native_fmus(python_fmus: dict, out_dir) -> dict:
     CarcosimError
         No C compiler, or the sources did not compile (the compiler's message included).
     """
-    return {name: build_native_fmu(spec, python_fmus[name], Path(out_dir)) for name, spec in FMUS.items()}
+    return _each_model(lambda name, spec: build_native_fmu(spec, python_fmus[name], Path(out_dir)))
+
+
+def _each_model(build) -> dict:
+    """``{model: build(model, spec)}`` for both FMUs, built side by side on threads (each build's compilers are
+    processes: the threads only wait on them; a build took 11 s of compiling one target after another), in the
+    order of FMUS; the first failure raised once both are done."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=max(1, min(len(FMUS), os.cpu_count() or 1))) as pool:
+        futures = {name: pool.submit(build, name, spec) for name, spec in FMUS.items()}
+        return {name: future.result() for name, future in futures.items()}
 
 
 # --- FMI 3.0 -------------------------------------------------------------------------------------------------------
@@ -623,4 +635,4 @@ def build_native_fmus3(native_fmus: dict, out_dir) -> dict:
     dict
         ``{model: path}``.
     """
-    return {name: build_native_fmu3(spec, native_fmus[name], Path(out_dir)) for name, spec in FMUS.items()}
+    return _each_model(lambda name, spec: build_native_fmu3(spec, native_fmus[name], Path(out_dir)))
