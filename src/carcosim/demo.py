@@ -67,32 +67,36 @@ def run_demo(out, ssp, native_ssp, sweep_spec=None, run_sweep_folder: Callable |
 
     out = Path(out)
     runs, all_ok = {}, True
-    for name in DEMO_SCENARIOS:
-        folder = out / name
-        with output_lock(folder), BackgroundReference(BUILTIN[name]) as reference:  # the reference, meanwhile
-            res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=progress))
-            ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok,
-                                                     columns=res.columns, reference=reference.result()))
-            plot_dir(folder, title=name)
-        all_ok &= ok
-        runs[name] = folder
-        say(f"carcosim: {name}: {res.wall_time:.1f} s, checks {'pass' if ok else 'FAIL'}, files in {folder}/")
-    sweep = None
-    if sweep_spec is not None:
-        folder = out / f"sweep-{sweep_spec.name}"
-        if run_sweep_folder is None:
-            from .sweep import run_sweep
+    with _Figures() as figures:  # drawn in a process of their own while the runs go on, where a core is free
+        for name in DEMO_SCENARIOS:
+            folder = out / name
+            with output_lock(folder), BackgroundReference(BUILTIN[name]) as reference:  # the reference, meanwhile
+                res = run_scenario(BUILTIN[name], ssp, folder, RunSettings(progress=progress))
+                ok = all(c["pass"] for c in evaluate_run(folder, BUILTIN[name], fmi_calls_ok=res.fmi_calls_ok,
+                                                         columns=res.columns, reference=reference.result()))
+            figures.draw(plot_dir, folder, title=name)
+            all_ok &= ok
+            runs[name] = folder
+            say(f"carcosim: {name}: {res.wall_time:.1f} s, checks {'pass' if ok else 'FAIL'}, files in {folder}/")
+        sweep = None
+        if sweep_spec is not None:
+            folder = out / f"sweep-{sweep_spec.name}"
+            if run_sweep_folder is None:
+                from .sweep import run_sweep
 
-            result = run_sweep(sweep_spec, ssp, folder, workers=1, progress=progress)
-        else:
-            result = run_sweep_folder(sweep_spec, ssp, folder)
-        sweep = (folder, result.summary)
-    comparisons = [compare_runs(out / f"compare-{what}.png", {"v_c alone": runs[f"{what}-vc"],
-                                                             "ISMC": runs[f"{what}-ismc"]},
-                                f"{what}: v_c alone against ISMC, with the reference")
-                   for what in ("paper", "matched")]
-    say(f"carcosim: study: each disturbance channel and the boundary layer, on {native_ssp}")
-    study = run_study(native_ssp, out / "study", progress=progress)
+                result = run_sweep(sweep_spec, ssp, folder, workers=1, progress=progress)
+            else:
+                result = run_sweep_folder(sweep_spec, ssp, folder)
+            sweep = (folder, result.summary)
+        comparisons = []
+        for what in ("paper", "matched"):
+            comparisons.append(out / f"compare-{what}.png")
+            figures.draw(compare_runs, comparisons[-1], {"v_c alone": runs[f"{what}-vc"],
+                                                         "ISMC": runs[f"{what}-ismc"]},
+                         f"{what}: v_c alone against ISMC, with the reference")
+        say(f"carcosim: study: each disturbance channel and the boundary layer, on {native_ssp}")
+        study = run_study(native_ssp, out / "study", progress=progress)
+        figures.wait()  # every figure written before the report names them
     for line in study_lines(study, out / "study"):
         say(line)
     md, html_path, rows = write_report(out, runs, sweep=sweep, study=(out / "study", study), comparisons=comparisons)
@@ -100,6 +104,47 @@ def run_demo(out, ssp, native_ssp, sweep_spec=None, run_sweep_folder: Callable |
         say(f"  {verdict:>15}  {claim}")
     say(f"carcosim: wrote {md} and {html_path}")
     return DemoResult(runs, all_ok, rows, md, html_path)
+
+
+class _Figures:
+    """Where the demo's figures are drawn: in one spawned process of their own while the runs and the study go on
+    (drawing them took 27 of the demo's 44 s here, one after another in its own process), or in this process on a
+    machine with one core. A figure that fails raises here (:meth:`wait`)."""
+
+    def __init__(self):
+        from .sweep.executors import SpawnedPool, spare_core
+
+        self.pool = SpawnedPool(1) if spare_core(1) else None
+        self.futures: list = []
+
+    def __enter__(self) -> "_Figures":
+        if self.pool is not None:
+            self.pool.__enter__()
+        return self
+
+    def draw(self, fn, *args, **kwargs) -> None:
+        """``fn(*args, **kwargs)``, a figure function of :mod:`carcosim.analysis`, now or in the drawing process."""
+        if self.pool is None:
+            fn(*args, **kwargs)
+        else:
+            self.futures.append(self.pool.submit(fn, *args, **kwargs))
+
+    def wait(self) -> None:
+        """Every figure drawn (the first failure raised; a drawing process that died is a CarcosimError)."""
+        from concurrent.futures.process import BrokenProcessPool
+
+        from .errors import CarcosimError
+
+        for future in self.futures:
+            try:
+                future.result()
+            except BrokenProcessPool:
+                raise CarcosimError("the process drawing the demo's figures died (killed, or out of memory)") from None
+        self.futures.clear()
+
+    def __exit__(self, *exc) -> None:
+        if self.pool is not None:
+            self.pool.__exit__(*exc)
 
 
 def study_lines(result: dict, out: Path) -> list:

@@ -38,24 +38,13 @@ def _local_results(todo, args, workers):
             yield run_one(run, base, settings, ssp_path, overlap=overlap)
         return
 
-    # spawn: a worker starts clean (no FMU, thread or lock inherited from the parent)
-    scratch, pool, finished = None, None, False
-    try:
-        scratch = tempfile.mkdtemp(prefix=temp_prefix("workers"))  # the workers' temporary files, removed at the end
-        # (the pool's queues start multiprocessing's resource tracker, whose launch unblocks SIGINT and SIGTERM:
-        # before the block below)
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_worker_init, initargs=(scratch,))
-        # the workers are spawned by the submissions: a signal meanwhile would interrupt a worker's start-up (a
-        # Ctrl-C reaches the whole process group) or leave it without its start-up data, and it would print a
-        # traceback; the workers start with the signals blocked, until _worker_init
-        # in batches (a task pickles its arguments, the base scenario included, and passes two queues: measured,
-        # paper-robustness on 2 workers, 63 runs/s steady with a task a run, 80 with these batches), of whole
-        # realizations: a realization's modes run one after another in one worker, whose references share the
-        # disturbance terms of the realization's perturbation (Kernel.share_terms)
-        with starting_children():
-            futures = [pool.submit(run_many, batch, base, settings, ssp_path, None, overlap)
-                       for batch in realization_batches(todo, workers)]
+    # in batches (a task pickles its arguments, the base scenario included, and passes two queues: measured,
+    # paper-robustness on 2 workers, 63 runs/s steady with a task a run, 80 with these batches), of whole
+    # realizations: a realization's modes run one after another in one worker, whose references share the
+    # disturbance terms of the realization's perturbation (Kernel.share_terms)
+    with SpawnedPool(workers) as pool:
+        futures = [pool.submit(run_many, batch, base, settings, ssp_path, None, overlap)
+                   for batch in realization_batches(todo, workers)]
         for fut in as_completed(futures):
             try:
                 rows = fut.result()
@@ -63,19 +52,53 @@ def _local_results(todo, args, workers):
                 raise WorkerDied("a worker process died (killed, or out of memory) while running a run; the "
                                  "finished runs are kept: run the same command again to resume") from None
             yield from rows
-        finished = True
-    finally:
-        # the queued runs are cancelled by shutdown(cancel_futures=True), in the pool's own thread: a future
+
+
+class SpawnedPool:
+    """Local worker processes, spawned (a worker starts clean: no FMU, thread or lock inherited from the parent),
+    with a private folder for their temporary files: a sweep's workers, the demo's figure drawer.
+
+    The workers are spawned by the submissions: a signal meanwhile would interrupt a worker's start-up (a Ctrl-C
+    reaches the whole process group) or leave it without its start-up data, and it would print a traceback; so
+    they start with the signals blocked (:func:`~carcosim.interrupts.starting_children`) until
+    :func:`_worker_init`, which leaves Ctrl-C to the parent and has them die with it. A block left by an exception
+    (interrupted, terminated, a worker's failure, a generator closed) kills the workers now rather than after their
+    tasks; either way the folder is removed."""
+
+    def __init__(self, workers: int):
+        self.workers = workers
+        self.pool: ProcessPoolExecutor | None = None
+        self.scratch: str | None = None
+
+    def __enter__(self) -> "SpawnedPool":
+        self.scratch = tempfile.mkdtemp(prefix=temp_prefix("workers"))
+        try:  # (the pool's queues start multiprocessing's resource tracker, whose launch unblocks SIGINT and SIGTERM:
+            # before any block of starting_children)
+            self.pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                            initializer=_worker_init, initargs=(self.scratch,))
+        except BaseException:
+            shutil.rmtree(self.scratch, ignore_errors=True)
+            raise
+        return self
+
+    def submit(self, fn, *args, **kwargs):
+        """``fn(*args, **kwargs)`` in a worker: its future."""
+        assert self.pool is not None, "SpawnedPool.submit outside its with block"
+        with starting_children():
+            return self.pool.submit(fn, *args, **kwargs)
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        # the queued tasks are cancelled by shutdown(cancel_futures=True), in the pool's own thread: a future
         # cancelled from here could be one that thread is marking failed after the kill below (Python 3.11 then
         # prints an InvalidStateError traceback from that thread)
         try:
-            if pool is not None:
-                if not finished:  # interrupted, terminated or broken: the workers stop now, not after their runs
-                    kill_pool_workers(pool)
-                pool.shutdown(wait=True, cancel_futures=True)
+            if self.pool is not None:
+                if exc_type is not None:  # interrupted, terminated or broken: the workers stop now
+                    kill_pool_workers(self.pool)
+                self.pool.shutdown(wait=True, cancel_futures=True)
         finally:
-            if scratch is not None:
-                shutil.rmtree(scratch, ignore_errors=True)
+            if self.scratch is not None:
+                shutil.rmtree(self.scratch, ignore_errors=True)
 
 
 def _worker_init(scratch):
