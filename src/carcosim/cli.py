@@ -74,6 +74,13 @@ def _scheduler_address(text: str) -> str:
     return text
 
 
+def _non_negative_float(text: str) -> float:
+    value = _finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return value
+
+
 def _finite_float(text: str) -> float:
     try:
         v = float(text)
@@ -142,12 +149,35 @@ def _leaves(tree: dict) -> list:
     return [p for v in tree.values() for p in (_leaves(v) if isinstance(v, dict) else [v])]
 
 
+def _crosscheck_args(args):
+    """The reference check the command line asks (None: the files beside each FMU, if any)."""
+    from .fmu.crosscheck import DEFAULT_ATOL, DEFAULT_RTOL, CrossCheck
+
+    given = {k: v for k, v in (("StartTime", args.start), ("StopTime", args.stop), ("StepSize", args.step))
+             if v is not None}
+    files = [args.reference, args.input, args.ref_opt]
+    if not any(files) and not given and args.rtol is None and args.atol is None and args.plot is None:
+        return None
+    fmus = [f for f in args.files if not str(f).lower().endswith(".ssp")]
+    if any(files) and (len(fmus) != 1 or len(args.files) != 1):
+        raise OverrideError("--reference, --input and --ref-opt name the files of one FMU: validate it alone")
+    if args.write_reference and args.reference:
+        raise OverrideError("--write-reference writes NAME_ref.csv beside the FMU: it takes no --reference")
+    return CrossCheck(reference=Path(args.reference) if args.reference else None,
+                      inputs=Path(args.input) if args.input else None,
+                      opt=Path(args.ref_opt) if args.ref_opt else None,
+                      rtol=DEFAULT_RTOL if args.rtol is None else args.rtol,
+                      atol=DEFAULT_ATOL if args.atol is None else args.atol,
+                      plot_dir=Path(args.plot) if args.plot else None, given=given)
+
+
 def cmd_validate(args) -> int:
     from .fmu.validate import ValidateOptions, check_fmu, failed
     from .ssp.validate import check_ssp
 
     options = ValidateOptions(smoke=not args.no_smoke, timeout=args.timeout, memory_mib=args.memory,
-                              compile_sources=args.compile)
+                              compile_sources=args.compile, crosscheck=_crosscheck_args(args),
+                              write_reference=args.write_reference)
     report = {}
     for f in args.files:
         path = Path(f)
@@ -525,6 +555,23 @@ def _validate_args(sp):
     sp.add_argument("--compile", action="store_true",
                     help="compile a source FMU without a binary for this platform (fmpy's build, needs cmake), "
                          "then smoke-run it")
+    ref = sp.add_argument_group("results against a reference (the FMI cross-check files; automatic when "
+                                "NAME_ref.csv, NAME_in.csv, NAME_ref.opt sit beside NAME.fmu)")
+    ref.add_argument("--reference", metavar="CSV", help="the reference results (time, then one column per variable)")
+    ref.add_argument("--input", metavar="CSV", help="the inputs applied during the reference run")
+    ref.add_argument("--ref-opt", metavar="OPT", help="the run's options: StartTime, StopTime, StepSize, RelTol")
+    ref.add_argument("--start", type=_finite_float, help="StartTime of the reference run (s)")
+    ref.add_argument("--stop", type=_finite_float, help="StopTime of the reference run (s)")
+    ref.add_argument("--step", type=_positive_float, help="StepSize of the reference run (s): the communication "
+                                                          "step, and the interval of the results")
+    ref.add_argument("--rtol", type=_non_negative_float, default=None,
+                     help="the tube's relative tolerance, of each signal's largest magnitude (default 1e-3)")
+    ref.add_argument("--atol", type=_non_negative_float, default=None,
+                     help="the tube's absolute tolerance (default 1e-9)")
+    ref.add_argument("--plot", metavar="DIR", type=_folder, help="draw each signal outside its tube, with the tube")
+    ref.add_argument("--write-reference", action="store_true",
+                     help="simulate the FMU (known to be right) and write NAME_ref.csv (every output) and "
+                          "NAME_ref.opt beside it, for its reference check from then on")
 
 
 def _run_args(sp):

@@ -442,7 +442,7 @@ def load_system_scenario(path, system) -> dict:
     ``max`` (every value within);
     ``variable``, ``final`` and optional ``tolerance`` (the last value, default 0); ``variable``, ``reference`` (a
     CSV file with a ``time`` column and one of the variable's name, or ``column``; relative to the scenario file)
-    and ``tolerance`` (absolute; ``rtol`` relative), compared by :func:`carcosim.analysis.compare.compare_signal`.
+    and ``tolerance`` (absolute; ``rtol`` relative), compared by :func:`carcosim.fmu.crosscheck.compare_signal`.
 
     Parameters
     ----------
@@ -560,7 +560,7 @@ def declared_checks(columns: dict, checks: list) -> list:
     list of dict
         One result per check, in order.
     """
-    from .compare import compare_signal
+    from ..fmu.crosscheck import compare_signal
     from ..errors import ResultError
     from ..io.results import read_results
 

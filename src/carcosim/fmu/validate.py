@@ -21,16 +21,20 @@ What fails an FMU, and what is a warning:
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 from pathlib import Path, PurePosixPath
 from xml.etree import ElementTree as ET
+
+import numpy as np
 
 from .._private import fmpy_model_view, without_comments
 from ..errors import SspError
 from ..interrupts import HeldInterrupt
 from ..io.archives import extract_archive, open_archive, read_member
 from ..io.tempdirs import temp_prefix
+from .crosscheck import CrossCheck
 from .isolation import DEFAULT_MEMORY, DEFAULT_TIMEOUT, Outcome, run_isolated
 from .library import identifier_problem, platform_folder
 
@@ -43,14 +47,20 @@ _SUFFIX = {"linux": ".so", "darwin": ".dylib", "windows": ".dll"}
 
 class ValidateOptions:
     """How :func:`check_fmu` checks: ``smoke`` runs the FMU, ``timeout`` (s) and ``memory_mib`` bound that run,
-    ``compile_sources`` builds a binary for this platform from a source FMU's C sources."""
+    ``compile_sources`` builds a binary for this platform from a source FMU's C sources; ``crosscheck`` its results
+    against a reference (:mod:`~carcosim.fmu.crosscheck`: the files given, or with ``find_references`` those beside
+    the FMU), ``write_reference`` writes them instead."""
 
     def __init__(self, smoke: bool = True, timeout: float = DEFAULT_TIMEOUT, memory_mib: int = DEFAULT_MEMORY,
-                 compile_sources: bool = False):
+                 compile_sources: bool = False, crosscheck: CrossCheck | None = None, find_references: bool = True,
+                 write_reference: bool = False):
         self.smoke = smoke
         self.timeout = timeout
         self.memory_mib = memory_mib
         self.compile_sources = compile_sources
+        self.crosscheck = crosscheck
+        self.find_references = find_references
+        self.write_reference = write_reference
 
 
 class Checks(list):
@@ -310,7 +320,11 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
         if key == "scheduledExecution":
             out.add("smoke run (scheduled execution)", "skip", "scheduled execution is driven by a scheduler "
                     "carcosim does not have: static checks only")
+    cross = _crosscheck_of(path, options)
     if not options.smoke or not runnable:
+        if cross is not None or options.write_reference:
+            out.add("reference", "skip", "the reference check simulates the FMU: nothing runs here (--no-smoke, or no "
+                                         "co-simulation or model-exchange interface)")
         return out
     work = Path(tempfile.mkdtemp(prefix=temp_prefix("validate")))  # private; the FMU and the children's logs
     try:
@@ -345,10 +359,192 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
             else:
                 status, detail = "fail", _describe(outcome, "the smoke run")
             out.add(f"smoke run ({label})", status, detail, outcome.log)
+        if cross is not None or options.write_reference:
+            if any(c["status"] == "fail" for c in out):
+                out.add("reference", "skip", "not simulated against a reference: a check above failed")
+            else:
+                _reference_checks(out, path, md, str(unzipdir), work, runnable, cross, options)
     finally:
         with HeldInterrupt():  # a signal delivered inside rmtree would leave the folder half removed
             shutil.rmtree(work, ignore_errors=True)
     return out
+
+
+def _crosscheck_of(path: Path, options: ValidateOptions) -> CrossCheck | None:
+    """The reference check of the FMU ``path``: the files given, else (``find_references``) those beside it, else
+    None; the files given replace those found one by one."""
+    from dataclasses import replace
+
+    from .crosscheck import crosscheck_files
+
+    given = options.crosscheck
+    found = crosscheck_files(path) if options.find_references else {}
+    if options.write_reference:  # the reference is what gets written; the inputs and options beside it are used
+        found.pop("reference", None)
+    elif given is None and "reference" not in found:
+        return None
+    cross = given or CrossCheck()
+    cross = replace(cross, reference=cross.reference or found.get("reference"),
+                    inputs=cross.inputs or found.get("inputs"), opt=cross.opt or found.get("opt"))
+    return cross if cross.reference is not None or options.write_reference else None
+
+
+MAX_REFERENCE_ROWS = 10_000_000  # results the reference run may make (StopTime - StartTime) / StepSize + 1
+
+
+def _run_options(md, times, cross: CrossCheck) -> dict:
+    """StartTime, StopTime, StepSize, RelTol of the reference run: the command line's, else the .opt file's, else
+    the DefaultExperiment's, else the reference's span and its smallest step (to 12 digits; 1e-3 s without a
+    reference), RelTol 1e-6."""
+    from .crosscheck import CrossCheckError, read_opt
+
+    de = md.defaultExperiment
+    steps = np.diff(times)[np.diff(times) > 0] if times is not None and len(times) > 1 else np.array([])
+
+    def declared(name):
+        try:
+            value = float(getattr(de, name)) if de is not None and getattr(de, name, None) is not None else None
+        except (TypeError, ValueError):
+            return None
+        return value if value is not None and math.isfinite(value) else None
+
+    opts = {"StartTime": declared("startTime") if declared("startTime") is not None else
+            (float(times[0]) if times is not None else 0.0),
+            "StopTime": declared("stopTime") if declared("stopTime") is not None else
+            (float(times[-1]) if times is not None else 1.0),
+            # (the reference's smallest step, to 12 digits: its times are sums of a step, 0.30000000000000004)
+            "StepSize": declared("stepSize") or (float(f"{np.min(steps):.12g}") if len(steps) else 1e-3),
+            "RelTol": declared("tolerance") or 1e-6}
+    if cross.opt is not None:
+        opts.update(read_opt(cross.opt))
+    opts.update(cross.given)
+    if opts["StopTime"] <= opts["StartTime"] or opts["StepSize"] <= 0:
+        raise CrossCheckError(f"the reference run from {opts['StartTime']!r} to {opts['StopTime']!r} s at a step of "
+                              f"{opts['StepSize']!r} s is empty")
+    if (opts["StopTime"] - opts["StartTime"]) / opts["StepSize"] + 1 > MAX_REFERENCE_ROWS:
+        raise CrossCheckError(f"the reference run from {opts['StartTime']!r} to {opts['StopTime']!r} s at "
+                              f"{opts['StepSize']!r} s makes more than {MAX_REFERENCE_ROWS} rows")
+    return opts
+
+
+def _reference_checks(out: Checks, path: Path, md, unzipdir: str, work: Path, runnable, cross, options) -> None:
+    """The checks ``reference`` (the files and the run) and ``reference VARIABLE`` (one per variable the reference
+    names, inside the tolerance tube), or ``write reference``."""
+    from .crosscheck import CrossCheckError, compare_signal, read_table, simulate, write_reference
+
+    variables = {v.name: v for v in md.modelVariables}
+    text: list[str] = []  # the reference's columns of text (String, Binary): not compared
+    interface = "coSimulation" if any(k == "coSimulation" for k, _l, _m in runnable) else "modelExchange"
+    try:
+        if options.write_reference:
+            target = path.with_name(f"{path.stem}_ref.csv")
+            if target.exists():
+                raise CrossCheckError(f"{target.name} exists beside the FMU: remove it to write a new reference")
+            names = [v.name for v in md.modelVariables if v.causality == "output" and not v.shape
+                     and v.type in ("Real", "Float64", "Float32", "Integer", "Int32", "Boolean")]
+            times, ref = None, None
+        else:
+            names, ref, text = read_table(cross.reference, "the reference")
+            times = ref[:, 0]
+            numeric = [n for n in text if n in variables and variables[n].type not in ("String", "Binary")]
+            if numeric:
+                raise CrossCheckError(f"the reference {cross.reference.name}: {', '.join(numeric[:5])} "
+                                      f"({variables[numeric[0]].type}) holds text, not numbers")
+            if not names:
+                raise CrossCheckError(f"the reference {cross.reference.name} has no column of numbers to compare")
+        cross = cross or CrossCheck()
+        opts = _run_options(md, times, cross)
+        inputs = None
+        if cross.inputs is not None:
+            in_names, in_data, in_text = read_table(cross.inputs, "the inputs")
+            if in_text:
+                raise CrossCheckError(f"the inputs {cross.inputs.name}: {', '.join(in_text[:5])} holds text; "
+                                      "inputs are numbers (and true/false)")
+            not_inputs = [n for n in in_names if getattr(variables.get(n), "causality", None) != "input"]
+            if not_inputs:
+                raise CrossCheckError(f"the inputs {cross.inputs.name} name {', '.join(not_inputs[:5])}, which "
+                                      "are no inputs of the FMU")
+            inputs = np.zeros(len(in_data), dtype=[("time", float)] + [(n, float) for n in in_names])
+            for k, column in enumerate(["time", *in_names]):  # fmpy's Input takes a structured array
+                inputs[column] = in_data[:, k]
+    except CrossCheckError as e:
+        out.add("write reference" if options.write_reference else "reference", "fail", str(e))
+        return
+    unknown = [n for n in names if n not in variables]
+    known = [n for n in names if n in variables]
+    results = work / "reference-run.npy"
+    outcome = run_isolated(simulate, unzipdir, md, interface, opts, known, inputs, str(results), scratch=work,
+                           timeout=options.timeout, memory_mib=options.memory_mib)
+    table = None
+    if outcome.ok:
+        try:
+            table = np.load(results, allow_pickle=False)
+        except (OSError, ValueError) as e:
+            outcome.error = f"its results could not be read: {e}"
+    if table is None or table.ndim != 2 or table.shape[1] != len(known) + 1:
+        out.add("write reference" if options.write_reference else "reference", "fail",
+                _describe(outcome, "the reference run") if table is None else "the reference run's results have "
+                "another shape than asked", outcome.log)
+        return
+    how = (f"{'co-simulation' if interface == 'coSimulation' else 'model exchange'} from t = "
+           f"{opts['StartTime']!r} to {opts['StopTime']!r} s, step {opts['StepSize']!r} s"
+           + (f", inputs from {cross.inputs.name}" if cross.inputs is not None else ""))
+    if options.write_reference:
+        target = path.with_name(f"{path.stem}_ref.csv")
+        write_reference(target, known, table)
+        opt = path.with_name(f"{path.stem}_ref.opt")
+        if not opt.exists():
+            opt.write_text("".join(f"{k}, {opts[k]!r}\n" for k in ("StartTime", "StopTime", "StepSize", "RelTol")))
+        out.add("write reference", "pass", f"wrote {target.name} ({len(table)} rows of {len(known)} outputs; "
+                                          f"{how}) and {opt.name}")
+        return
+    out.add("reference", "fail" if unknown else "pass",
+            (f"the reference {cross.reference.name} names {', '.join(unknown[:10])}, which the FMU has no variable "
+             "of; " if unknown else "") + f"{len(known)} variable(s) compared with {cross.reference.name}: {how}; "
+            f"tolerance {cross.atol:g} + {cross.rtol:g} x the signal's largest magnitude"
+            + (f"; not compared (text): {', '.join(text[:10])}" if text else ""), outcome.log)
+    assert ref is not None and times is not None  # read above when not writing
+    for i, name in enumerate(known):
+        y_ref = ref[:, 1 + names.index(name)]
+        scale = float(np.max(np.abs(y_ref))) if len(y_ref) else 0.0
+        found = compare_signal(table[:, 0], table[:, 1 + i], times, y_ref, cross.atol, cross.rtol, scale=scale)
+        skipped = f"; {found.skipped} point(s) beside events not compared" if found.skipped else ""
+        if found.passed:
+            out.add(f"reference {name}", "pass", f"inside the tube at {found.points} reference times (largest "
+                                                 f"deviation {found.max_deviation:.3g}){skipped}")
+            continue
+        if found.points == 0:
+            detail = "no reference time lies inside the run"
+        else:
+            detail = (f"leaves the tube at t = {found.first_outside!r} s by {found.deviation_there:.3g} (tolerance "
+                      f"{found.tolerance_there:.3g}); the largest deviation {found.max_deviation:.3g} over "
+                      f"{found.points} reference times{skipped}")
+        out.add(f"reference {name}", "fail", detail)
+        if cross.plot_dir is not None:
+            _plot_failure(cross.plot_dir, path.stem, name, table[:, 0], table[:, 1 + i], times, y_ref,
+                          cross.atol + cross.rtol * scale, found)
+
+
+def _plot_failure(folder: Path, stem: str, name: str, t, y, t_ref, y_ref, tol: float, found) -> None:
+    """``folder/STEM.NAME.png``: the reference with its tube, the FMU's signal, where it first leaves the tube."""
+    from ..interrupts import pyplot
+    from ..io.atomic import save_figure
+
+    plt = pyplot()
+    folder.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    ax.fill_between(t_ref, y_ref - tol, y_ref + tol, color="C0", alpha=0.25, lw=0, label=f"tube (+/- {tol:.3g})")
+    ax.plot(t_ref, y_ref, color="C0", lw=1.0, label="reference")
+    ax.plot(t, y, color="C3", lw=1.0, ls="--", label="FMU")
+    if found.first_outside is not None:
+        ax.axvline(found.first_outside, color="k", lw=0.8, ls=":",
+                   label=f"first outside, t = {found.first_outside:.6g} s")
+    ax.set(xlabel="time [s]", ylabel=name, title=f"{stem}: {name} against its reference")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    safe = "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in name)[:100]
+    save_figure(fig, folder / f"{stem}.{safe}.png", dpi=120)
+    plt.close(fig)
 
 
 def _describe(outcome: Outcome, what: str) -> str:

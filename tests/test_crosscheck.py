@@ -1,0 +1,185 @@
+"""carcosim validate against reference results (issue 43, item 1): the FMI cross-check layout (Model_ref.csv,
+Model_in.csv, Model_ref.opt beside Model.fmu), the tolerance tube with events, findings per variable, JUnit, plots,
+writing a reference. The FMUs are foreign.c (tests/data/foreign), compiled here: an integrator x' = k u (explicit
+Euler, x += h k u) and a gain x = k u (-DGAIN)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+
+import foreign_fmus
+
+from carcosim.fmu.crosscheck import compare_signal
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("crosscheck")
+    return {"integrator": foreign_fmus.build(folder, "Integ", edit=foreign_fmus.outputs_on_states_only),
+            "gain": foreign_fmus.build(folder, "Gain", fmi=3, defines=["GAIN"], edit=foreign_fmus.gain)}
+
+
+def _validate(*args, cwd=None):
+    proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", *map(str, args), "--json"],
+                          capture_output=True, text=True, timeout=300, cwd=cwd)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    report = json.loads(proc.stdout) if proc.stdout.strip() else {}
+    checks = {c["check"]: c for file_checks in report.values() for c in file_checks}
+    return proc.returncode, checks, proc.stderr
+
+
+def _copy(fmu, folder, name):
+    target = folder / f"{name}.fmu"
+    target.write_bytes(fmu.read_bytes())
+    return target
+
+
+def test_a_written_reference_passes_and_one_signal_shifted_after_some_time_fails_naming_it(fmus, tmp_path):
+    """--write-reference on the integrator driven by a ramp (Model_in.csv beside it) writes Model_ref.csv and
+    Model_ref.opt; validating it again finds them and passes, every variable within the tube. The same reference
+    with x 3 % higher from t = 0.5 s fails, naming x, the first time it leaves the tube and by how much; the other
+    signals still pass; JUnit holds one case per compared variable; --plot draws the failing signal."""
+    fmu = _copy(fmus["integrator"], tmp_path, "Model")
+    (tmp_path / "Model_in.csv").write_text("time,u\n0,1\n0.5,3\n1,0\n")
+    (tmp_path / "Model_ref.opt").write_text("StartTime, 0.0\nStopTime, 1.0\nStepSize, 0.01\n")
+    status, checks, err = _validate(fmu, "--write-reference")
+    assert status == 0 and checks["write reference"]["status"] == "pass", checks
+    assert "101 rows of 3 outputs" in checks["write reference"]["detail"]
+    status, checks, err = _validate(fmu)
+    assert status == 0, checks
+    assert {k for k in checks if k.startswith("reference ")} == {"reference x", "reference count", "reference positive"}
+    ref = (tmp_path / "Model_ref.csv").read_text().splitlines()
+    header, rows = ref[0], [line.split(",") for line in ref[1:]]
+    x_at = header.split(",").index('"x"')
+    for row in rows:
+        if float(row[0]) >= 0.5:
+            row[x_at] = repr(float(row[x_at]) * 1.03)
+    (tmp_path / "Model_ref.csv").write_text("\n".join([header] + [",".join(r) for r in rows]) + "\n")
+    status, checks, err = _validate(fmu, "--junit", tmp_path / "junit.xml", "--plot", tmp_path / "plots")
+    assert status == 1, checks
+    x = checks["reference x"]
+    assert x["status"] == "fail" and x["detail"].startswith("leaves the tube at t = 0.5 s by "), x
+    assert checks["reference count"]["status"] == "pass" and checks["reference positive"]["status"] == "pass"
+    cases = {c.get("name"): c for c in ET.parse(tmp_path / "junit.xml").getroot().iter("testcase")}
+    assert {"reference x", "reference count", "reference positive"} <= set(cases)
+    assert cases["reference x"].find("failure") is not None and cases["reference count"].find("failure") is None
+    assert [p.name for p in (tmp_path / "plots").iterdir()] == ["Model.x.png"]
+
+
+def test_an_explicit_euler_fmu_against_an_exact_reference_fails_saying_by_how_much(fmus, tmp_path):
+    """The integrator steps x += h k u (explicit Euler) with u = t from the inputs; the exact solution, x = t^2 / 2,
+    written here, is off by h t / 2 at t: 0.5 % at t = 1 with h = 0.01, outside the default tube (0.1 % of the
+    signal's magnitude), and the finding says how far; a tube of 1 % passes it."""
+    fmu = _copy(fmus["integrator"], tmp_path, "Ramp")
+    (tmp_path / "Ramp_in.csv").write_text("time,u\n0,0\n1,1\n")
+    t = np.round(np.arange(101) * 0.01, 10)
+    (tmp_path / "Ramp_ref.csv").write_text("time,x\n" + "".join(f"{a!r},{a * a / 2!r}\n" for a in map(float, t)))
+    (tmp_path / "Ramp_ref.opt").write_text("StartTime, 0\nStopTime, 1\nStepSize, 0.01\nRelTol, 1e-6\n")
+    status, checks, _ = _validate(fmu)
+    x = checks["reference x"]
+    assert status == 1 and x["status"] == "fail", checks
+    deviation = float(x["detail"].split(" by ")[1].split(" ")[0])
+    h = 0.01
+    t_out = float(x["detail"].split("t = ")[1].split(" s")[0])
+    assert abs(deviation - h * t_out / 2) < 1e-9, x  # Euler's error of the ramp, x_n = h^2 n (n - 1) / 2
+    status, checks, _ = _validate(fmu, "--rtol", "0.01")
+    assert status == 0 and checks["reference x"]["status"] == "pass", checks
+
+
+def _gain_case(folder, fmus, event_in, reference_rows):
+    fmu = _copy(fmus["gain"], folder, "Step")
+    (folder / "Step_in.csv").write_text(f"time,u\n0,0\n{event_in},0\n{event_in},1\n0.1,1\n")
+    (folder / "Step_ref.opt").write_text("StartTime, 0\nStopTime, 0.1\nStepSize, 0.01\n")
+    (folder / "Step_ref.csv").write_text("time,x\n" + "".join(f"{t},{x}\n" for t, x in reference_rows))
+    return fmu
+
+
+def test_an_event_one_step_late_fails_and_a_reference_of_events_passes_the_same_events(fmus, tmp_path):
+    """The gain x = u with a step of u at 0.05 s: its co-simulation results (written with --write-reference: no
+    duplicate rows) fail the gain whose step comes one communication step later, at the step's time. A reference
+    with the event as two rows of one time passes the FMU with that event, on the communication grid or off it
+    (fmpy then makes a communication point of the input's event: the run shows one side there); the same reference
+    with the event at another time fails."""
+    right = tmp_path / "right"
+    right.mkdir()
+    fmu = _gain_case(right, fmus, 0.05, [])
+    (right / "Step_ref.csv").unlink()
+    assert _validate(fmu, "--write-reference")[0] == 0
+    written = (right / "Step_ref.csv").read_text()
+    late = tmp_path / "late"
+    late.mkdir()
+    fmu = _gain_case(late, fmus, 0.06, [])
+    (late / "Step_ref.csv").write_text(written)
+    status, checks, _ = _validate(fmu)
+    assert status == 1 and checks["reference x"]["detail"].startswith("leaves the tube at t = 0.06 s by 1"), checks
+    rows_at = {0.05: [(0.0, 0), (0.04, 0), (0.05, 0), (0.05, 1), (0.06, 1), (0.1, 1)],
+               0.055: [(0.0, 0), (0.05, 0), (0.055, 0), (0.055, 1), (0.06, 1), (0.1, 1)],
+               0.03: [(0.0, 0), (0.03, 0), (0.03, 1), (0.04, 1), (0.1, 1)]}
+    for event, rows in rows_at.items():
+        folder = tmp_path / f"event-{event}"
+        folder.mkdir()
+        fmu = _gain_case(folder, fmus, event if event != 0.03 else 0.05, rows)
+        status, checks, _ = _validate(fmu)
+        if event == 0.03:  # the FMU's step is at 0.05: at 0.04 it still says 0
+            assert status == 1 and checks["reference x"]["detail"].startswith("leaves the tube at t = 0.04 s"), checks
+        else:
+            assert status == 0 and checks["reference x"]["status"] == "pass", (event, checks)
+
+
+@pytest.mark.parametrize("case", ["back", "unknown", "garbage", "cell", "header", "not-input", "opt"])
+def test_a_bad_reference_is_a_finding_never_a_traceback(fmus, tmp_path, case):
+    fmu = _copy(fmus["integrator"], tmp_path, "Bad")
+    (tmp_path / "Bad_ref.csv").write_text({
+        "back": "time,x\n0,0\n0.5,1\n0.4,1\n", "unknown": '"time","x","nothing"\n0,0,0\n0.1,0.1,0\n',
+        "garbage": "time,x\n0,zero\n", "header": "t,x\n0,0\n", "cell": "time,x\n0,0\n0.1,zero\n"}.get(
+            case, "time,x\n0,0\n0.01,0.01\n"))
+    if case == "not-input":
+        (tmp_path / "Bad_in.csv").write_text("time,x\n0,1\n")
+    if case == "opt":
+        (tmp_path / "Bad_ref.opt").write_text("StartTime, 0\nStopTime, 0\n")
+    status, checks, _ = _validate(fmu)
+    said = {"back": "time goes back in data row 3", "unknown": "names nothing, which the FMU has no variable of",
+            "garbage": "x (Real) holds text, not numbers", "header": "the first column must be time",
+            "cell": "not a table of numbers: x is 'zero' in data row 2",
+            "not-input": "name x, which are no inputs of the FMU", "opt": "StopTime 0.0 is not after StartTime"}[case]
+    assert status == 1 and said in checks["reference"]["detail"], checks
+    if case == "unknown":  # the known columns are compared all the same
+        assert checks["reference x"]["status"] == "pass", checks
+
+
+def test_the_tube_passes_a_run_on_the_reference_and_fails_one_a_little_off():
+    """compare_signal alone: within atol + rtol x scale passes; a value just outside fails at its time."""
+    t = np.linspace(0, 1, 11)
+    y = np.sin(t)
+    assert compare_signal(t, y, t, y, 1e-12, 0.0).passed
+    off = y.copy()
+    off[7] += 2e-3
+    found = compare_signal(t, off, t, y, 0.0, 1e-3, scale=1.0)
+    assert not found.passed and found.first_outside == t[7] and abs(found.deviation_there - 2e-3) < 1e-15
+    assert compare_signal(t, off, t, y, 0.0, 3e-3, scale=1.0).passed
+
+
+def test_reference_times_inside_the_runs_step_across_an_event_are_not_compared():
+    """An event of the reference (two rows of one time) between two points of the run: the run has no value in
+    that step (its interpolation crosses the jump), so the reference times inside it are left out, and said; the
+    same reference without the duplicate row (no event declared) fails there; at an event on a point of the run,
+    either side's value passes, and a value of neither fails."""
+    t = np.round(np.arange(11) * 0.01, 10)
+    y = (t >= 0.06).astype(float)  # the run: 0 up to 0.05, 1 from 0.06
+    t_ref = np.array([0.0, 0.05, 0.055, 0.055, 0.06, 0.1])
+    y_ref = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
+    found = compare_signal(t, y, t_ref, y_ref, 1e-9, 0.0)
+    assert found.passed and found.skipped == 2 and found.points == 4, found
+    assert not compare_signal(t, y, t_ref[[0, 1, 2, 4, 5]], y_ref[[0, 1, 2, 4, 5]], 1e-9, 0.0).passed
+    on_grid = np.array([0.0, 0.05, 0.06, 0.06, 0.1])
+    for at_event, passes in ((0.0, True), (1.0, True), (0.5, False)):
+        run = np.where(t < 0.06, 0.0, 1.0)
+        run[6] = at_event
+        found = compare_signal(t, run, on_grid, np.array([0.0, 0.0, 0.0, 1.0, 1.0]), 1e-9, 0.0)
+        assert found.passed == passes and found.skipped == 0, (at_event, found)
