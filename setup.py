@@ -31,7 +31,7 @@ DIGEST = hashlib.blake2b(b"".join([(KERNEL / name).read_bytes() for name in SOUR
                                   + [(HERE / "fmu_src" / name).read_bytes() for name in SHARED]),
                          digest_size=32).hexdigest()  # as carcosim._private.blake2b
 ABI = re.search(r"^ABI = (\d+)", KERNEL_PY, re.M).group(1)
-FMU_SOURCES = ("*.py", "*.c", "*.h", "*.md")
+FMU_SOURCES = ("*.py", "*.c", "*.h", "*.md", "*_in.csv", "*_ref.csv", "*_ref.opt")
 
 
 class BuildPyWithFmuSources(build_py):

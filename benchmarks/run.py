@@ -35,7 +35,8 @@ TARGETS = {"vs_libcosim": 0.25, "vs_ecos": 0.25, "overhead_us": 5.0, "vs_floor":
            "native_plant_us": 0.5, "native_controller_us": 1.5, "native_speedup": 50.0,
            "whole_vs_loop": 1.5, "whole_vs_libcosim": 0.25, "validate_vs_fmpy": 1.5,
            "whole_native_vs_libcosim": 0.7, "whole_native_vs_floor": 1.3, "c_reference_speedup": 20.0,
-           "sweep_vs_limit": 0.6, "dask_vs_local": 0.8, "resume_s": 2.0}
+           "sweep_vs_limit": 0.6, "dask_vs_local": 0.8, "resume_s": 2.0,
+           "validate_references_vs_without": 2.0}
 
 
 def machine() -> str:
@@ -279,28 +280,37 @@ def whole_processes(ssp, native_ssp, repeats, beside=None):
 
 def validation_times(build, repeats):
     """`carcosim validate` (every check, smoke runs isolated) against `fmpy validate` (its static checks; one FMU
-    per process, as its command line takes one) on the same four FMUs, both flavours: whole processes, min of
-    ``repeats``. Returns ``{label: seconds}``."""
+    per process, as its command line takes one) on the same four FMUs, both flavours, copied without their
+    cross-check files; and carcosim's on the built FMUs, whose shipped references it checks too: whole processes,
+    min of ``repeats``. Returns ``{label: seconds}``."""
+    import shutil
     import subprocess
 
     fmus = [build / "CarPlant.fmu", build / "IsmcController.fmu", build / "native" / "CarPlant.fmu",
             build / "native" / "IsmcController.fmu"]
-    runs = {"carcosim validate, the 4 FMUs in one call": [[sys.executable, "-m", "carcosim.cli", "validate",
-                                                           *map(str, fmus)]],
-            "fmpy validate, each of the 4 FMUs": [[sys.executable, "-m", "fmpy.cli", "validate", str(f)]
-                                                  for f in fmus],
-            "carcosim validate, the 2 .ssp files (their 4 FMUs included)": [
-                [sys.executable, "-m", "carcosim.cli", "validate", str(build / "CarIsmc.ssp"),
-                 str(build / "native" / "CarIsmc.ssp")]]}
     best = {}
-    for _ in range(repeats):
-        for label, commands in runs.items():
-            t0 = time.perf_counter()
-            ok = all(subprocess.run(c, capture_output=True).returncode == 0 for c in commands)
-            wall = time.perf_counter() - t0
-            if ok:
-                best[label] = min(best.get(label, wall), wall)
-            print(f"  {label}: {wall:.3f} s" + ("" if ok else " (failed)"), flush=True)
+    with tempfile.TemporaryDirectory() as d:
+        bare = []
+        for i, f in enumerate(fmus):  # the FMUs alone, in folders of their own (nothing beside them)
+            (Path(d) / str(i)).mkdir()
+            bare.append(Path(shutil.copy(f, Path(d) / str(i) / f.name)))
+        runs = {"carcosim validate, the 4 FMUs in one call": [[sys.executable, "-m", "carcosim.cli", "validate",
+                                                               *map(str, bare)]],
+                "fmpy validate, each of the 4 FMUs": [[sys.executable, "-m", "fmpy.cli", "validate", str(f)]
+                                                      for f in bare],
+                "carcosim validate, the 4 FMUs and their shipped references": [
+                    [sys.executable, "-m", "carcosim.cli", "validate", *map(str, fmus)]],
+                "carcosim validate, the 2 .ssp files (their 4 FMUs included)": [
+                    [sys.executable, "-m", "carcosim.cli", "validate", str(build / "CarIsmc.ssp"),
+                     str(build / "native" / "CarIsmc.ssp")]]}
+        for _ in range(repeats):
+            for label, commands in runs.items():
+                t0 = time.perf_counter()
+                ok = all(subprocess.run(c, capture_output=True).returncode == 0 for c in commands)
+                wall = time.perf_counter() - t0
+                if ok:
+                    best[label] = min(best.get(label, wall), wall)
+                print(f"  {label}: {wall:.3f} s" + ("" if ok else " (failed)"), flush=True)
     return best
 
 
@@ -639,6 +649,10 @@ def validation_lines(validation, target, checks, starts=None) -> list:
     if ours and theirs:
         del checks[:]
         target("carcosim validate / fmpy validate, the same 4 FMUs", ours / theirs, TARGETS["validate_vs_fmpy"], "x")
+        with_refs = validation.get("carcosim validate, the 4 FMUs and their shipped references")
+        if with_refs:
+            target("carcosim validate with the shipped references / without them", with_refs / ours,
+                   TARGETS["validate_references_vs_without"], "x")
         lines += ["", "| figure | measured | target | |", "|---|---|---|---|"] + checks
     lines += ["", "fmpy validates the model description only; carcosim validate also runs each FMU (10 000 steps "
               "of 1 ms from the DefaultExperiment) in a child process with a time and a memory limit."]

@@ -183,3 +183,29 @@ def test_reference_times_inside_the_runs_step_across_an_event_are_not_compared()
         run[6] = at_event
         found = compare_signal(t, run, on_grid, np.array([0.0, 0.0, 0.0, 1.0, 1.0]), 1e-9, 0.0)
         assert found.passed == passes and found.skipped == 0, (at_event, found)
+
+
+def test_the_built_fmus_pass_their_shipped_references_and_a_moved_trajectory_fails(built, tmp_path):
+    """carcosim build places each FMU's cross-check files beside it (fmu_src/<folder>/NAME_in.csv, _ref.csv,
+    _ref.opt); every flavour, pythonfmu, native and native FMI 3.0, gives their bits (largest deviation 0). The
+    CarPlant driven 1 % faster than its reference's inputs fails, naming the position and the first time out."""
+    fmus = [built["CarPlant"], built["IsmcController"], built["native"]["CarPlant"],
+            built["native"]["IsmcController"], built["native"]["fmi3"]["CarPlant"],
+            built["native"]["fmi3"]["IsmcController"]]
+    proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", *map(str, fmus), "--json"],
+                          capture_output=True, text=True, timeout=300)
+    report = json.loads(proc.stdout)
+    assert proc.returncode == 0, report
+    for fmu, checks in report.items():
+        compared = [c for c in checks if c["check"].startswith("reference ")]
+        assert len(compared) == (4 if "CarPlant" in fmu else 10), (fmu, checks)
+        assert all(c["status"] == "pass" and "(largest deviation 0)" in c["detail"] for c in compared), fmu
+    plant = _copy(built["CarPlant"], tmp_path, "CarPlant")
+    for suffix in ("_ref.csv", "_ref.opt"):
+        (tmp_path / f"CarPlant{suffix}").write_bytes(built["CarPlant"].with_name(f"CarPlant{suffix}").read_bytes())
+    rows = built["CarPlant"].with_name("CarPlant_in.csv").read_text().splitlines()
+    faster = [rows[0]] + [",".join([t, repr(float(u1) * 1.01), u2]) for t, u1, u2 in (r.split(",") for r in rows[1:])]
+    (tmp_path / "CarPlant_in.csv").write_text("\n".join(faster) + "\n")
+    status, checks, _ = _validate(plant)
+    assert status == 1 and checks["reference x"]["status"] == "fail", checks
+    assert checks["reference x"]["detail"].startswith("leaves the tube at t = "), checks

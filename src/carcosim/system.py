@@ -41,6 +41,7 @@ def build_system(out_dir, native: bool = False) -> dict:
     """
     paths = build_fmus(out_dir)
     paths["ssp"] = write_ssp(Path(out_dir) / f"{SYSTEM_NAME}.ssp", paths, parameter_sets())
+    place_references(paths)
     if native:
         folder = Path(out_dir) / NATIVE_FOLDER
         nat = build_native_fmus(paths, folder)
@@ -49,7 +50,46 @@ def build_system(out_dir, native: bool = False) -> dict:
         fmi3["ssp"] = write_ssp(folder / FMI3_FOLDER / f"{SYSTEM_NAME}.ssp", fmi3, parameter_sets())
         nat["fmi3"] = fmi3
         paths["native"] = nat
+        place_references(nat)
+        place_references(fmi3)
     return paths
+
+
+REFERENCE_FILES = ("_in.csv", "_ref.csv", "_ref.opt")  # the FMI cross-check files of each FMU (fmu_src/<folder>/)
+
+
+def place_references(paths: dict) -> list:
+    """Copy each FMU's cross-check files (``fmu_src/<folder>/<Model>_in.csv``, ``_ref.csv``, ``_ref.opt``: its
+    regression references, every flavour held to the same bits) beside it, so that ``carcosim validate
+    FMU`` checks its trajectory too.
+
+    Parameters
+    ----------
+    paths : dict
+        ``{model: the .fmu}`` as a build returns them (other keys ignored).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import shutil
+
+    from .fmu import FMUS, find_fmu_src
+
+    src = find_fmu_src()
+    written = []
+    for model, spec in FMUS.items():
+        fmu = paths.get(model)
+        if fmu is None:
+            continue
+        for suffix in REFERENCE_FILES:
+            source = src / spec.folder / f"{model}{suffix}"
+            if source.is_file():
+                target = Path(fmu).with_name(f"{model}{suffix}")
+                shutil.copyfile(source, target)
+                written.append(target)
+    return written
 
 
 def write_sources(folder) -> list:
