@@ -92,15 +92,17 @@ def _stubs(fmi: int, defined: set) -> str:
 
 
 def build(folder, name: str, fmi: int = 2, interfaces=("cs",), defines=(), edit=None, experiment=None,
-          binary: bool = True, sources: bool = False, source: Path = SRC, description: str | None = None) -> Path:
+          binary: bool = True, sources: bool = False, source: Path = SRC, description: str | None = None,
+          omit=()) -> Path:
     """Build ``folder/NAME.fmu`` (see the module's documentation) and return its path; ``source`` and
-    ``description`` (the model description's text) build another C file than foreign.c."""
+    ``description`` (the model description's text) build another C file than foreign.c; ``omit`` names functions
+    the binary does not export (no stub for them)."""
     folder = Path(folder)
     work = folder / f"{name}-work"
     work.mkdir(parents=True, exist_ok=True)
     text = source.read_text()
     defined = set(re.findall(rf"^\S.*?\b(fmi{fmi}\w+)\(", text, re.M))
-    (work / "stubs.c").write_text(_stubs(fmi, defined))
+    (work / "stubs.c").write_text(_stubs(fmi, defined | set(omit)))
     md = description if description is not None else model_description(name, fmi, interfaces, experiment)
     if edit is not None:
         md = edit(md)

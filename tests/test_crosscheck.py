@@ -209,3 +209,35 @@ def test_the_built_fmus_pass_their_shipped_references_and_a_moved_trajectory_fai
     status, checks, _ = _validate(plant)
     assert status == 1 and checks["reference x"]["status"] == "fail", checks
     assert checks["reference x"]["detail"].startswith("leaves the tube at t = "), checks
+
+
+def test_the_api_lists_are_the_headers_functions():
+    """carcosim.fmu.api's lists, by interface, are together exactly the functions each standard's header declares,
+    in its order (fmu_src's copies, fmpy's headers)."""
+    import re
+    from pathlib import Path
+
+    from carcosim.fmu.api import FUNCTIONS, required_functions
+
+    for version in (2, 3):
+        header = (Path(__file__).parents[1] / "fmu_src" / f"fmi{version}_headers" / f"fmi{version}Functions.h")
+        declared = re.findall(rf"FMI{version}_Export\s+fmi{version}\w+TYPE\s+(fmi{version}\w+);", header.read_text())
+        listed = [f for group in FUNCTIONS[version].values() for f in group]
+        assert listed == declared, version
+    cs = required_functions(3, ["coSimulation"])
+    assert "fmi3InstantiateCoSimulation" in cs and "fmi3InstantiateModelExchange" not in cs and "fmi3DoStep" in cs
+    assert "fmi2GetDerivatives" not in required_functions(2, ["coSimulation"])
+
+
+@pytest.mark.parametrize("fmi, missing", [(2, "fmi2GetDirectionalDerivative"), (3, "fmi3GetAdjointDerivative")])
+def test_a_binary_missing_a_required_export_fails_naming_it(tmp_path, fmi, missing):
+    """FMI 2.0 and 3.0 require every function of a declared interface to be exported (returning an error where a
+    capability is not supported): a binary without one fails the exports check, naming it; the same FMU with
+    every function passes."""
+    bad = foreign_fmus.build(tmp_path, f"Short{fmi}", fmi=fmi, omit=[missing])
+    good = foreign_fmus.build(tmp_path, f"Whole{fmi}", fmi=fmi)
+    status, checks, _ = _validate(bad)
+    assert status == 1 and checks["exports"]["status"] == "fail", checks
+    assert f"does not export {missing}, which FMI {fmi}.0 requires" in checks["exports"]["detail"], checks
+    status, checks, _ = _validate(good)
+    assert checks["exports"]["status"] == "pass", checks

@@ -349,6 +349,7 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
                     outcome.log if not ok else None)
             if not ok:
                 return out
+        _export_checks(out, md, version, interfaces, unzipdir, folder, suffix, work, options)
         from .smoke import smoke_run
 
         for key, label, _mid in runnable:
@@ -368,6 +369,36 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
         with HeldInterrupt():  # a signal delivered inside rmtree would leave the folder half removed
             shutil.rmtree(work, ignore_errors=True)
     return out
+
+
+def _export_checks(out: Checks, md, version: str, interfaces, unzipdir: Path, folder: str, suffix: str, work: Path,
+                   options: ValidateOptions) -> None:
+    """The check ``exports``: each binary for this platform exports every function the interfaces it serves
+    require (:mod:`~carcosim.fmu.api`), looked up in the isolated child."""
+    from .api import missing_exports, required_functions
+
+    major = 3 if version.startswith("3") else 2
+    served: dict[str, set] = {}  # the binary of each modelIdentifier, and the interfaces it serves
+    for key, _label, mid in interfaces:
+        served.setdefault(mid, set()).add(key)
+    problems, counted = [], 0
+    for mid, keys in served.items():
+        names = required_functions(major, keys)
+        counted += len(names)
+        lib = unzipdir / "binaries" / folder / f"{mid}{suffix}"
+        outcome = run_isolated(missing_exports, str(lib), names, scratch=work, timeout=options.timeout,
+                               memory_mib=options.memory_mib)
+        if not (outcome.ok and isinstance(outcome.result, dict)):
+            problems.append(f"{mid}{suffix}: {_describe(outcome, 'loading it')}")
+            continue
+        missing = outcome.result.get("missing") or []
+        if missing:
+            what = " and ".join(k for k in ("modelExchange", "coSimulation", "scheduledExecution") if k in keys)
+            problems.append(f"{mid}{suffix} does not export {', '.join(missing[:10])}"
+                            f"{f' and {len(missing) - 10} more' if len(missing) > 10 else ''}, which FMI {major}.0 "
+                            f"requires of a binary that serves {what} (every function, also where a capability "
+                            "flag says it is not supported: it returns an error then)")
+    out.record("exports", problems, f"every function of the FMI {major}.0 API for the interfaces declared ({counted})")
 
 
 def _crosscheck_of(path: Path, options: ValidateOptions) -> CrossCheck | None:
