@@ -147,6 +147,15 @@ def outputs_on_states_only(md: str) -> str:
     return re.sub(r'<Output valueReference="(\d+)"/>', r'<Output valueReference="\1" dependencies=""/>', md)
 
 
+def with_states(md: str) -> str:
+    """An edit for :func:`build` with -DSTATES: the co-simulation interface declares that it gets, sets and
+    serializes its state (FMI 2.0's attribute names, or FMI 3.0's)."""
+    fmi3 = 'fmiVersion="3.0"' in md
+    attrs = ('canGetAndSetFMUState="true" canSerializeFMUState="true"' if fmi3 else
+             'canGetAndSetFMUstate="true" canSerializeFMUstate="true"')
+    return md.replace("<CoSimulation ", f"<CoSimulation {attrs} ", 1)
+
+
 def gain(md: str) -> str:
     """An edit for :func:`build` with -DGAIN: x declared to depend on the input u (FMI 2.0: Unknown index 1 on
     variable 2; FMI 3.0: Output 0 on valueReference 1), the other outputs on nothing."""

@@ -241,3 +241,25 @@ def test_a_binary_missing_a_required_export_fails_naming_it(tmp_path, fmi, missi
     assert f"does not export {missing}, which FMI {fmi}.0 requires" in checks["exports"]["detail"], checks
     status, checks, _ = _validate(good)
     assert checks["exports"]["status"] == "pass", checks
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_declared_fmu_state_must_restore_the_run_and_survive_serialization(tmp_path, fmi):
+    """Issue 43, item 2: foreign.c with -DSTATES (its state: x, u, k, time, count) passes the state check, set back
+    and through serialization into a new instance; with -DBROKEN_SET_STATE (set returns OK, restores nothing) it
+    fails, naming the output, the time and both values; without FMU states declared the check is a skip."""
+    good = foreign_fmus.build(tmp_path, f"States{fmi}", fmi=fmi, defines=["STATES"], edit=foreign_fmus.with_states)
+    broken = foreign_fmus.build(tmp_path, f"Broken{fmi}", fmi=fmi, defines=["STATES", "BROKEN_SET_STATE"],
+                                edit=foreign_fmus.with_states)
+    plain = foreign_fmus.build(tmp_path, f"Plain{fmi}", fmi=fmi)
+    status, checks, _ = _validate(good)
+    state = checks["FMU state"]
+    assert status == 0 and state["status"] == "pass" and "through serialization" in state["detail"], checks
+    status, checks, _ = _validate(broken)
+    state = checks["FMU state"]
+    assert status == 1 and state["status"] == "fail", checks
+    set_call = "fmi3SetFMUState" if fmi == 3 else "fmi2SetFMUstate"
+    assert state["detail"].startswith(f"after {set_call} back, x at t = 0.06 s is ") and "not restored" in \
+        state["detail"], state
+    status, checks, _ = _validate(plain)
+    assert status == 0 and checks["FMU state"]["status"] == "skip", checks

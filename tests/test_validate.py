@@ -78,11 +78,19 @@ def pythonfmu_typed(tmp_path_factory):
 
 # --- valid FMUs pass, whatever their types, FMI version or interface ---------------------------------------------
 
+def _passed_but_states(checks, co_simulation: bool = True) -> bool:
+    """Every check passed, but the FMU state check of a co-simulation FMU that declares no FMU state: a skip."""
+    states = [c for c in checks if c["check"] == "FMU state"]
+    if [c["status"] for c in states] != (["skip"] if co_simulation else []):
+        return False
+    return all(c["status"] == "pass" for c in checks if c["check"] != "FMU state")
+
+
 @pytest.mark.parametrize("name,interface", [("typed2", "co-simulation"), ("typed3", "co-simulation"),
                                             ("me2", "model exchange")])
 def test_valid_foreign_fmus_pass_with_every_output_read_by_its_type(zoo, name, interface):
     checks = check_fmu(zoo[name])
-    assert all(c["status"] == "pass" for c in checks), checks
+    assert _passed_but_states(checks, interface == "co-simulation"), checks
     smoke = _by_name(checks)[f"smoke run ({interface})"]
     if interface == "co-simulation":  # the DefaultExperiment: 0 to 0.1 s in steps of 0.01 s
         assert "10 step(s) of 0.01 s" in smoke["detail"], smoke
@@ -99,7 +107,7 @@ def test_an_fmi3_fmu_is_looked_for_in_its_own_platform_folder(zoo):
 
 def test_a_pythonfmu_stock_fmu_with_every_type_passes(pythonfmu_typed):
     checks = check_fmu(pythonfmu_typed)
-    assert all(c["status"] == "pass" for c in checks), checks
+    assert _passed_but_states(checks), checks
     assert "1 Boolean, 1 Integer, 1 Real, 1 String" in _by_name(checks)["smoke run (co-simulation)"]["detail"]
 
 
@@ -351,7 +359,7 @@ def test_a_source_fmu_fails_without_a_binary_and_passes_once_compiled(tmp_path):
     assert binary["status"] == "fail" and "the FMU has: sources" in binary["detail"]
     assert "'--compile' builds a binary for this platform" in binary["detail"]
     checks = check_fmu(fmu, ValidateOptions(compile_sources=True))
-    assert all(c["status"] == "pass" for c in checks), checks
+    assert _passed_but_states(checks), checks
     assert _by_name(checks)["binary"]["detail"].startswith("compiled for this platform from its sources")
     assert "10 step(s)" in _by_name(checks)["smoke run (co-simulation)"]["detail"]
 

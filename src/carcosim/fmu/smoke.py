@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["smoke_run", "MAX_STEPS", "ME_SPAN", "DEFAULT_SPAN", "DEFAULT_STEP"]
+__all__ = ["smoke_run", "state_run", "MAX_STEPS", "ME_SPAN", "DEFAULT_SPAN", "DEFAULT_STEP", "STATE_STEPS"]
 
 MAX_STEPS = 10_000  # communication steps of a co-simulation smoke run
 DEFAULT_SPAN = 1.0  # s, without a DefaultExperiment stopTime
@@ -312,3 +312,147 @@ def _model_exchange(marker, unzipdir, md) -> dict:
     if skipped:
         return {"status": "warn", "detail": f"{detail}; not recorded: {', '.join(skipped)}"}
     return {"status": "pass", "detail": detail}
+
+
+STATE_STEPS = 200  # communication steps of the state check at most: half before the state is taken, half after
+
+
+def _numeric_outputs(md) -> list:
+    """``[(getter, [variables])]`` of the scalar Real, Integer and Boolean outputs (their FMI 2.0 or 3.0 getter)."""
+    fmi3 = md.fmiVersion.startswith("3")
+    getters = ({"Float64": "getFloat64", "Float32": "getFloat32", "Int32": "getInt32", "Boolean": "getBoolean"}
+               if fmi3 else {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean"})
+    groups: dict = {}
+    for v in md.modelVariables:
+        if v.causality == "output" and not v.shape and v.type in getters:
+            groups.setdefault(getters[v.type], []).append(v)
+    return list(groups.items())
+
+
+def state_run(marker, unzipdir: str, md) -> dict:
+    """In the isolated child: the FMU state of a co-simulation FMU that declares it (canGetAndSetFMUstate, and
+    canSerializeFMUstate), tried as a master that rolls back uses it. Steps to half the run, gets the state, steps on
+    recording every Real, Integer and Boolean output; sets the state back and steps again: the outputs must be the
+    same bits. With serialization: the state serialized, the instance freed, a new one instantiated and initialized,
+    the state deserialized and set, the same steps: the same bits again.
+
+    Parameters
+    ----------
+    marker : callable
+        Announces each FMI call (:class:`~carcosim.fmu.isolation.Marker`).
+    unzipdir : str
+        The extracted FMU.
+    md : fmpy.model_description.ModelDescription
+        Its model description.
+
+    Returns
+    -------
+    dict
+        ``{"status": "pass" | "fail" | "skip", "detail": text}``.
+    """
+    from fmpy.fmi1 import FMICallException  # lazy: only in the child
+
+    cs = md.coSimulation
+    if not cs.canGetAndSetFMUstate:
+        return {"status": "skip", "detail": "the FMU declares no FMU state (canGetAndSetFMUstate is false)"}
+    start, _stop, step, n, _capped = experiment(md)
+    n = max(2, min(n, STATE_STEPS))
+    k = n // 2
+    groups = _numeric_outputs(md)
+    prefix = "fmi3" if md.fmiVersion.startswith("3") else "fmi2"
+    state_name = "FMUState" if prefix == "fmi3" else "FMUstate"
+
+    def begin(fmu):
+        marker(f"{prefix}Instantiate")
+        fmu.instantiate()
+        if prefix == "fmi2":
+            marker("fmi2SetupExperiment, fmi2EnterInitializationMode")
+            fmu.setupExperiment(startTime=start)
+            fmu.enterInitializationMode()
+        else:
+            marker("fmi3EnterInitializationMode")
+            fmu.enterInitializationMode(startTime=start)
+        marker(f"{prefix}ExitInitializationMode")
+        fmu.exitInitializationMode()
+
+    def steps(fmu, first: int, count: int) -> list:
+        rows = []
+        for j in range(first, first + count):
+            t = start + j * step
+            marker(f"{prefix}DoStep at t = {t!r} s")
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+            row = []
+            for getter, variables in groups:
+                marker(f"{prefix}{getter[0].upper()}{getter[1:]} at t = {t + step!r} s")
+                row += [float(x) for x in getattr(fmu, getter)([v.valueReference for v in variables])]
+            rows.append(row)
+        return rows
+
+    names = [v.name for _g, variables in groups for v in variables]
+
+    def differ(a: list, b: list, how: str) -> dict | None:
+        for j, (ra, rb) in enumerate(zip(a, b, strict=True)):
+            for name, x, y in zip(names, ra, rb, strict=True):
+                if not (x == y or (x != x and y != y)):
+                    t = start + (k + j + 1) * step
+                    return {"status": "fail", "detail": f"{how}, {name} at t = {t!r} s is {y!r} where the run from "
+                                                        f"the state taken at t = {start + k * step!r} s gave {x!r}: "
+                                                        "the state was not restored"}
+        return None
+
+    fmu, _prefix = _instance(md, unzipdir, marker)
+    state = None
+    try:
+        try:
+            begin(fmu)
+            steps(fmu, 0, k)
+            marker(f"{prefix}Get{state_name} at t = {start + k * step!r} s")
+            state = fmu.getFMUState()
+            first = steps(fmu, k, n - k)
+            marker(f"{prefix}Set{state_name} back to t = {start + k * step!r} s")
+            fmu.setFMUState(state)
+            again = steps(fmu, k, n - k)
+            found = differ(first, again, f"after {prefix}Set{state_name} back")
+            if found is not None:
+                return found
+            if not cs.canSerializeFMUstate:
+                return {"status": "pass", "detail": f"set back to t = {start + k * step!r} s, {n - k} steps gave the "
+                                                    f"same bits in {len(names)} output(s); no serialization declared"}
+            marker(f"{prefix}Serialize{state_name}")
+            blob = fmu.serializeFMUState(state)
+            marker(f"{prefix}Free{state_name}")
+            fmu.freeFMUState(state)
+            state = None
+        except FMICallException as e:
+            return {"status": "fail", "detail": f"{e.function if hasattr(e, 'function') else 'an FMI call'} "
+                                                f"failed although the FMU declares FMU states: {e}"}
+    finally:
+        if state is not None:
+            try:
+                fmu.freeFMUState(state)
+            except Exception:  # noqa: BLE001 - the finding that got here matters more
+                pass
+        marker(f"{prefix}FreeInstance")
+        fmu.freeInstance()
+    second, _prefix = _instance(md, unzipdir, marker)
+    try:
+        try:
+            begin(second)
+            marker(f"{prefix}Deserialize{state_name} ({len(blob)} bytes) into a new instance")
+            restored = second.deserializeFMUState(blob)
+            marker(f"{prefix}Set{state_name}")
+            second.setFMUState(restored)
+            third = steps(second, k, n - k)
+            marker(f"{prefix}Free{state_name}")
+            second.freeFMUState(restored)
+        except FMICallException as e:
+            return {"status": "fail", "detail": f"{getattr(e, 'function', 'an FMI call')} failed although the FMU "
+                                                f"declares serializable FMU states: {e}"}
+    finally:
+        marker(f"{prefix}FreeInstance")
+        second.freeInstance()
+    found = differ(first, third, f"through {prefix}Serialize{state_name}, a new instance and "
+                                 f"{prefix}Deserialize{state_name}")
+    return found or {"status": "pass", "detail": f"set back to t = {start + k * step!r} s, and through "
+                                                 f"serialization ({len(blob)} bytes) into a new instance: {n - k} "
+                                                 f"steps gave the same bits in {len(names)} output(s) both times"}

@@ -360,6 +360,15 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
             else:
                 status, detail = "fail", _describe(outcome, "the smoke run")
             out.add(f"smoke run ({label})", status, detail, outcome.log)
+            if key == "coSimulation" and status != "fail":
+                from .smoke import state_run
+
+                outcome = run_isolated(state_run, str(unzipdir), md, scratch=work, timeout=options.timeout,
+                                       memory_mib=options.memory_mib)
+                result = outcome.result if outcome.ok and isinstance(outcome.result, dict) else None
+                out.add("FMU state", result.get("status", "fail") if result else "fail",
+                        result.get("detail", "") if result else _describe(outcome, "the state check"),
+                        outcome.log if not result or result.get("status") == "fail" else None)
         if cross is not None or options.write_reference:
             if any(c["status"] == "fail" for c in out):
                 out.add("reference", "skip", "not simulated against a reference: a check above failed")

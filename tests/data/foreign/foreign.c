@@ -15,6 +15,9 @@
  *   -DMANY_OUTPUTS          answers the Real value references from 100 on (x + vr): with many_outputs() below;
  *                           with -DINF_IN_Y12345, y12345 is infinite from the third step on
  *   -DGAIN                  x = k u at once (direct feed-through; its model description must say so: gain())
+ *   -DSTATES                gets, sets and (de)serializes its state (x, u, k, time, count); without it those
+ *                           functions return an error (its model description must declare it: with_states())
+ *   -DBROKEN_SET_STATE      with -DSTATES, setting a state returns OK and restores nothing
  *   -DCALLBACK_MEMORY       (FMI 2.0) allocates its instance, and a buffer at every step, through the importer's
  *                           allocateMemory and frees them through its freeMemory, as FMUs of many tools do
  *                           (an error when the importer passes no allocator; not a misbehaviour)
@@ -163,8 +166,81 @@ static STATUS set_real(Model *m, unsigned vr, double v) {
     return ERR;
 }
 
+/* an FMU state: what a step changes or the importer sets */
+typedef struct { double x, u, k, time; int count; } State;
+
+static STATUS get_state(const Model *m, void **st) {
+#ifndef STATES
+    (void)m; (void)st; return ERR;
+#else
+    State *s = *st ? *st : malloc(sizeof(State));
+    if (!s) return ERR;
+    s->x = m->x; s->u = m->u; s->k = m->k; s->time = m->time; s->count = m->count;
+    *st = s;
+    return OK;
+#endif
+}
+
+static STATUS set_state(Model *m, const State *s) {
+#ifndef STATES
+    (void)m; (void)s; return ERR;
+#else
+    if (!s) return ERR;
+#ifndef BROKEN_SET_STATE
+    m->x = s->x; m->u = s->u; m->k = s->k; m->time = s->time; m->count = s->count;
+#else
+    (void)m;
+#endif
+    return OK;
+#endif
+}
+
+static STATUS free_state(void **st) {
+#ifndef STATES
+    (void)st; return ERR;
+#else
+    if (st) { free(*st); *st = NULL; }
+    return OK;
+#endif
+}
+
+static STATUS serialize(const State *s, unsigned char *b, size_t n) {
+#ifndef STATES
+    (void)s; (void)b; (void)n; return ERR;
+#else
+    if (!s || n < sizeof(State)) return ERR;
+    memcpy(b, s, sizeof(State));
+    return OK;
+#endif
+}
+
+static STATUS deserialize(const unsigned char *b, size_t n, void **st) {
+#ifndef STATES
+    (void)b; (void)n; (void)st; return ERR;
+#else
+    if (n != sizeof(State)) return ERR;
+    State *s = malloc(sizeof(State));
+    if (!s) return ERR;
+    memcpy(s, b, sizeof(State));
+    *st = s;
+    return OK;
+#endif
+}
+
 #ifdef FMI3
 /* ---------------------------------------------------------------- FMI 3.0 co-simulation */
+fmi3Status fmi3GetFMUState(fmi3Instance i, fmi3FMUState *st) { return get_state(i, st); }
+fmi3Status fmi3SetFMUState(fmi3Instance i, fmi3FMUState st) { return set_state(i, st); }
+fmi3Status fmi3FreeFMUState(fmi3Instance i, fmi3FMUState *st) { (void)i; return free_state(st); }
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance i, fmi3FMUState st, size_t *n) {
+    (void)i; (void)st; *n = sizeof(State); return fmi3OK;
+}
+fmi3Status fmi3SerializeFMUState(fmi3Instance i, fmi3FMUState st, fmi3Byte b[], size_t n) {
+    (void)i; return serialize(st, b, n);
+}
+fmi3Status fmi3DeserializeFMUState(fmi3Instance i, const fmi3Byte b[], size_t n, fmi3FMUState *st) {
+    (void)i; return deserialize(b, n, st);
+}
 const char *fmi3GetVersion(void) { return fmi3Version; }
 fmi3Status fmi3SetDebugLogging(fmi3Instance i, fmi3Boolean on, size_t n, const fmi3String c[]) {
     (void)i; (void)on; (void)n; (void)c; return fmi3OK;
@@ -221,6 +297,18 @@ fmi3Status fmi3GetString(fmi3Instance i, const fmi3ValueReference vr[], size_t n
 }
 #else
 /* ---------------------------------------------------------------- FMI 2.0 */
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *st) { return get_state(c, st); }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate st) { return set_state(c, st); }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *st) { (void)c; return free_state(st); }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate st, size_t *n) {
+    (void)c; (void)st; *n = sizeof(State); return fmi2OK;
+}
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t n) {
+    (void)c; return serialize(st, (unsigned char *)b, n);
+}
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *st) {
+    (void)c; return deserialize((const unsigned char *)b, n, st);
+}
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
