@@ -263,3 +263,23 @@ def test_a_declared_fmu_state_must_restore_the_run_and_survive_serialization(tmp
         state["detail"], state
     status, checks, _ = _validate(plain)
     assert status == 0 and checks["FMU state"]["status"] == "skip", checks
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_calls_out_of_their_state_are_answered_with_an_error_and_instances_leave_nothing(tmp_path, fmi):
+    """Issue 43, item 3: foreign.c refuses a step before initialization and after termination and a value
+    reference no variable has (each answered with an error status: pass), and 200 instantiate/free cycles leave
+    the process as it was; built with -DLAX_STATES it steps in any state, which is a warning naming the calls
+    (exit 0, a finding under --strict)."""
+    strict = foreign_fmus.build(tmp_path, f"Strict{fmi}", fmi=fmi)
+    lax = foreign_fmus.build(tmp_path, f"Lax{fmi}", fmi=fmi, defines=["LAX_STATES"])
+    status, checks, _ = _validate(strict)
+    assert status == 0 and checks["calls out of their state"]["status"] == "pass", checks
+    assert checks["instantiate and free"]["status"] == "pass", checks
+    status, checks, _ = _validate(lax)
+    calls = checks["calls out of their state"]
+    assert status == 0 and calls["status"] == "warn", checks
+    step = "fmi3DoStep" if fmi == 3 else "fmi2DoStep"
+    assert f"{step} before initialization" in calls["detail"] and f"{step} after" in calls["detail"], calls
+    assert "value reference" not in calls["detail"]  # that one it refuses
+    assert _validate(lax, "--strict")[0] == 1

@@ -107,7 +107,10 @@ def test_an_fmi3_fmu_is_looked_for_in_its_own_platform_folder(zoo):
 
 def test_a_pythonfmu_stock_fmu_with_every_type_passes(pythonfmu_typed):
     checks = check_fmu(pythonfmu_typed)
-    assert _passed_but_states(checks), checks
+    # pythonfmu's own wrapper steps before initialization and after termination (returns OK): a warning, said
+    calls = _by_name(checks)["calls out of their state"]
+    assert calls["status"] == "warn" and "fmi2DoStep before initialization" in calls["detail"], calls
+    assert _passed_but_states([c for c in checks if c is not calls]), checks
     assert "1 Boolean, 1 Integer, 1 Real, 1 String" in _by_name(checks)["smoke run (co-simulation)"]["detail"]
 
 

@@ -12,7 +12,8 @@ order (``tests/test_crosscheck.py`` holds them to fmpy's copies of the headers).
 
 from __future__ import annotations
 
-__all__ = ["FUNCTIONS", "required_functions", "missing_exports"]
+__all__ = ["FUNCTIONS", "required_functions", "missing_exports", "misuse_run", "deep_run", "CYCLES",
+           "LEAK_PER_CYCLE"]
 
 _FMI2_COMMON = (
     "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate", "fmi2FreeInstance",
@@ -100,3 +101,148 @@ def missing_exports(marker, library: str, names: list) -> dict:
     marker(f"loading {library.rsplit('/', 1)[-1]} to look up its {len(names)} functions")
     lib = ctypes.CDLL(library)
     return {"missing": [n for n in names if not hasattr(lib, n)]}
+
+
+CYCLES = 200  # instantiate/free cycles measured (after WARM_UP ones)
+WARM_UP = 20
+LEAK_PER_CYCLE = 64 << 10  # bytes of resident memory an instance may leave behind, on average, before it is a finding
+
+
+def _rss() -> int:
+    """This process's resident memory in bytes (Linux /proc; 0 elsewhere: nothing measured)."""
+    import os
+
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def misuse_run(marker, unzipdir: str, md) -> dict:
+    """In the isolated child: what a co-simulation FMU answers to calls out of their state and to an illegal value
+    reference, and whether instantiating and freeing it again and again grows the process.
+
+    Each misuse runs on an instance of its own: fmi2DoStep (fmi3DoStep) before initialization, fmi2GetReal
+    (fmi3GetFloat64) of a value reference no variable has, fmi2DoStep after fmi2Terminate. The standard's state
+    machine does not allow them: an error status is the answer (a crash or a hang is the caller's finding, named
+    by the marker). Then :data:`WARM_UP` and :data:`CYCLES` instantiate/free cycles, the resident memory measured
+    around the latter.
+
+    Parameters
+    ----------
+    marker : callable
+        Announces each FMI call.
+    unzipdir : str
+        The extracted FMU.
+    md : fmpy.model_description.ModelDescription
+        Its model description.
+
+    Returns
+    -------
+    dict
+        ``{"accepted": [misuses answered with OK], "answered": n, "growth": bytes over CYCLES, "cycles": n}``.
+    """
+    from fmpy.fmi1 import FMICallException
+
+    from .smoke import _instance, experiment
+
+    fmi3 = md.fmiVersion.startswith("3")
+    prefix = "fmi3" if fmi3 else "fmi2"
+    start, _stop, step, _n, _capped = experiment(md)
+    bad_vr = max([v.valueReference for v in md.modelVariables] or [0]) + 1000
+
+    def initialize(fmu):
+        if fmi3:
+            fmu.enterInitializationMode(startTime=start)
+        else:
+            fmu.setupExperiment(startTime=start)
+            fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+
+    def do_step(fmu):
+        fmu.doStep(currentCommunicationPoint=start, communicationStepSize=step)
+
+    def get_bad(fmu):
+        (fmu.getFloat64 if fmi3 else fmu.getReal)([bad_vr])
+
+    misuses = [(f"{prefix}DoStep before initialization", lambda f: None, do_step),
+               (f"{prefix}{'GetFloat64' if fmi3 else 'GetReal'} of the value reference {bad_vr}, which no variable "
+                "has", initialize, get_bad),
+               (f"{prefix}DoStep after {prefix}Terminate", lambda f: (initialize(f), f.terminate()), do_step)]
+    accepted = []
+    for what, prepare, call in misuses:
+        fmu, _prefix = _instance(md, unzipdir, marker)
+        marker(f"{prefix}Instantiate, for: {what}")
+        fmu.instantiate()
+        try:
+            prepare(fmu)
+            marker(what)
+            try:
+                call(fmu)
+                accepted.append(what)
+            except FMICallException:
+                pass  # the error status the standard asks for
+        finally:
+            marker(f"{prefix}FreeInstance after: {what}")
+            fmu.freeInstance()
+    fmu, _prefix = _instance(md, unzipdir, marker)
+    free = getattr(fmu, f"{prefix}FreeInstance")  # (fmpy's freeInstance also unloads the library)
+    for _ in range(WARM_UP):
+        marker(f"{prefix}Instantiate and {prefix}FreeInstance, warming up")
+        fmu.instantiate()
+        free(fmu.component)
+    before = _rss()
+    for i in range(CYCLES):
+        marker(f"{prefix}Instantiate and {prefix}FreeInstance, cycle {i + 1} of {CYCLES}")
+        fmu.instantiate()
+        free(fmu.component)
+    return {"accepted": accepted, "answered": len(misuses), "growth": max(0, _rss() - before) if before else 0,
+            "cycles": CYCLES}
+
+
+def deep_run(marker, unzipdir: str, md, results: str, reference=None) -> dict:
+    """In the isolated child, one after another: the co-simulation smoke run (:func:`~carcosim.fmu.smoke.smoke_run`),
+    and after a smoke run that did not fail, the FMU state check (:func:`~carcosim.fmu.smoke.state_run`), the calls
+    out of their state and the instantiate/free cycles (:func:`misuse_run`). Each result is appended to
+    ``results`` (a JSON line) as soon as it is known, so that a crash in a later one leaves the earlier answers to
+    the parent; one child for all of them (a pythonfmu FMU's interpreter costs about 0.3 s a start). With
+    ``reference`` (``(options, names, inputs, out)`` of :func:`~carcosim.fmu.crosscheck.simulate`), the reference
+    run comes last.
+
+    Parameters
+    ----------
+    marker : callable
+        Announces each FMI call.
+    unzipdir : str
+        The extracted FMU.
+    md : fmpy.model_description.ModelDescription
+        Its model description.
+    results : str
+        The file of the results (the caller's private folder).
+    reference : tuple, optional
+        The reference run's arguments.
+
+    Returns
+    -------
+    dict
+        ``{"smoke": ..., "state": ..., "misuse": ..., "reference": ...}``, those that ran.
+    """
+    import json
+
+    from .smoke import smoke_run, state_run
+
+    out = {}
+    from .crosscheck import simulate
+
+    phases = [("smoke", lambda: smoke_run(marker, unzipdir, md, "coSimulation")),
+              ("state", lambda: state_run(marker, unzipdir, md)), ("misuse", lambda: misuse_run(marker, unzipdir, md))]
+    if reference is not None:
+        phases.append(("reference", lambda: simulate(marker, unzipdir, md, "coSimulation", *reference)))
+    for key, run in phases:
+        out[key] = run()
+        with open(results, "a", encoding="utf-8") as f:
+            f.write(json.dumps({key: out[key]}) + "\n")
+        if key == "smoke" and out[key].get("status") == "fail":
+            break
+    return out

@@ -352,7 +352,14 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
         _export_checks(out, md, version, interfaces, unzipdir, folder, suffix, work, options)
         from .smoke import smoke_run
 
+        job = (_reference_job(Checks(), path, md, work, runnable, cross, options)
+               if cross is not None or options.write_reference else None)
+        ran_reference = None  # the outcome of the child that ran the reference run too
         for key, label, _mid in runnable:
+            if key == "coSimulation":  # the smoke run, the state and misuse checks, the reference run: one child
+                ran_reference = _co_simulation_checks(out, md, str(unzipdir), work, options,
+                                                      job if job and job["interface"] == key else None)
+                continue
             outcome = run_isolated(smoke_run, str(unzipdir), md, key, scratch=work, timeout=options.timeout,
                                    memory_mib=options.memory_mib)
             if outcome.ok and isinstance(outcome.result, dict):
@@ -360,24 +367,83 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
             else:
                 status, detail = "fail", _describe(outcome, "the smoke run")
             out.add(f"smoke run ({label})", status, detail, outcome.log)
-            if key == "coSimulation" and status != "fail":
-                from .smoke import state_run
-
-                outcome = run_isolated(state_run, str(unzipdir), md, scratch=work, timeout=options.timeout,
-                                       memory_mib=options.memory_mib)
-                result = outcome.result if outcome.ok and isinstance(outcome.result, dict) else None
-                out.add("FMU state", result.get("status", "fail") if result else "fail",
-                        result.get("detail", "") if result else _describe(outcome, "the state check"),
-                        outcome.log if not result or result.get("status") == "fail" else None)
         if cross is not None or options.write_reference:
             if any(c["status"] == "fail" for c in out):
                 out.add("reference", "skip", "not simulated against a reference: a check above failed")
+            elif job is None:  # a file was wrong: said by the same check, now in its place
+                _reference_job(out, path, md, work, runnable, cross, options)
             else:
-                _reference_checks(out, path, md, str(unzipdir), work, runnable, cross, options)
+                _reference_checks(out, path, md, str(unzipdir), work, job, options, ran_reference)
     finally:
         with HeldInterrupt():  # a signal delivered inside rmtree would leave the folder half removed
             shutil.rmtree(work, ignore_errors=True)
     return out
+
+
+def _co_simulation_checks(out: Checks, md, unzipdir: str, work: Path, options: ValidateOptions,
+                          job: dict | None = None) -> Outcome | None:
+    """The checks ``smoke run (co-simulation)``, then (unless it failed) ``FMU state``
+    (:func:`~carcosim.fmu.smoke.state_run`), ``calls out of their state`` (each answered with an error; one
+    answered OK is a warning: the standard's state machine allows no such call, and an importer relies on the
+    error) and ``instantiate and free`` (the process does not grow with the instances), from one isolated child
+    (:func:`~carcosim.fmu.api.deep_run`): a crash or a hang fails the check it came in, named with the call; the
+    checks after it are not made. With ``job`` (:func:`_reference_job`), the child also makes the reference run, last:
+    its outcome is returned for :func:`_reference_checks` (None without a job)."""
+    import json
+
+    from .api import CYCLES, LEAK_PER_CYCLE, deep_run
+
+    results = work / "deep.jsonl"
+    results.unlink(missing_ok=True)
+    reference = None
+    if job is not None:
+        job["results"].unlink(missing_ok=True)
+        reference = (job["options"], job["known"], job["inputs"], str(job["results"]))
+    outcome = run_isolated(deep_run, unzipdir, md, str(results), reference, scratch=work, timeout=options.timeout,
+                           memory_mib=options.memory_mib)
+    got: dict = {}
+    try:
+        for line in results.read_text(encoding="utf-8").splitlines()[:3]:
+            entry = json.loads(line)
+            if isinstance(entry, dict):
+                got.update({k: v for k, v in entry.items() if k in ("smoke", "state", "misuse")
+                            and isinstance(v, dict)})
+    except (OSError, ValueError, UnicodeDecodeError):
+        pass
+    failed = None if outcome.ok else _describe(outcome, "the smoke run")
+    smoke = got.get("smoke")
+    if smoke is None:
+        out.add("smoke run (co-simulation)", "fail", failed or "the smoke run gave no answer", outcome.log)
+        return None
+    out.add("smoke run (co-simulation)", str(smoke.get("status", "fail")), str(smoke.get("detail", "")),
+            outcome.log)
+    if smoke.get("status") == "fail":
+        return None
+    failed = None if outcome.ok else _describe(outcome, "the check")
+    state = got.get("state")
+    if state is None:
+        out.add("FMU state", "fail", failed or "the state check gave no answer", outcome.log)
+        return None
+    out.add("FMU state", str(state.get("status", "fail")), str(state.get("detail", "")))
+    misuse = got.get("misuse")
+    if misuse is None:
+        out.add("calls out of their state", "fail", failed or "the calls out of their state gave no answer",
+                outcome.log)
+        return None
+    accepted = [str(a) for a in misuse.get("accepted") or []]
+    if accepted:
+        out.add("calls out of their state", "warn", "answered OK where the state machine allows no such call: "
+                + "; ".join(accepted) + " (an importer that relies on the error status computes on)")
+    else:
+        out.add("calls out of their state", "pass", f"each of {misuse.get('answered', 0)} answered with an error "
+                "status: a step before initialization and after termination, a value reference no variable has")
+    growth = int(misuse.get("growth") or 0)
+    cycles = int(misuse.get("cycles") or CYCLES)
+    leaks = growth > LEAK_PER_CYCLE * cycles
+    out.add("instantiate and free", "fail" if leaks else "pass",
+            f"{cycles} instantiate/free cycles grew the process by {growth >> 10} KiB"
+            + (f", more than {LEAK_PER_CYCLE >> 10} KiB an instance: each leaves memory behind" if leaks else ""))
+    return outcome if job is not None else None
 
 
 def _export_checks(out: Checks, md, version: str, interfaces, unzipdir: Path, folder: str, suffix: str, work: Path,
@@ -467,10 +533,11 @@ def _run_options(md, times, cross: CrossCheck) -> dict:
     return opts
 
 
-def _reference_checks(out: Checks, path: Path, md, unzipdir: str, work: Path, runnable, cross, options) -> None:
-    """The checks ``reference`` (the files and the run) and ``reference VARIABLE`` (one per variable the reference
-    names, inside the tolerance tube), or ``write reference``."""
-    from .crosscheck import CrossCheckError, compare_signal, read_table, simulate, write_reference
+def _reference_job(out: Checks, path: Path, md, work: Path, runnable, cross, options) -> dict | None:
+    """What the reference run needs, read and checked in this process: ``{"interface", "options", "names",
+    "known", "inputs", "results", "cross", "ref", "times", "text"}``; None (and a failed check said) when a file is
+    wrong."""
+    from .crosscheck import CrossCheckError, read_table
 
     variables = {v.name: v for v in md.modelVariables}
     text: list[str] = []  # the reference's columns of text (String, Binary): not compared
@@ -509,14 +576,29 @@ def _reference_checks(out: Checks, path: Path, md, unzipdir: str, work: Path, ru
                 inputs[column] = in_data[:, k]
     except CrossCheckError as e:
         out.add("write reference" if options.write_reference else "reference", "fail", str(e))
-        return
+        return None
+    return {"interface": interface, "options": opts, "names": names, "known": [n for n in names if n in variables],
+            "inputs": inputs, "results": work / "reference-run.npy", "cross": cross, "ref": ref, "times": times,
+            "text": text}
+
+
+def _reference_checks(out: Checks, path: Path, md, unzipdir: str, work: Path, job: dict, options,
+                      outcome: Outcome | None = None) -> None:
+    """The checks ``reference`` (the files and the run) and ``reference VARIABLE`` (one per variable the reference
+    names, inside the tolerance tube), or ``write reference``, of the reference run of ``job`` (:func:`_reference_job`):
+    its ``outcome`` when the co-simulation child ran it (:func:`_co_simulation_checks`), else run here in a child
+    of its own."""
+    from .crosscheck import compare_signal, simulate, write_reference
+
+    variables = {v.name: v for v in md.modelVariables}
+    interface, opts, names, known = job["interface"], job["options"], job["names"], job["known"]
+    cross, ref, times, text, results = job["cross"], job["ref"], job["times"], job["text"], job["results"]
     unknown = [n for n in names if n not in variables]
-    known = [n for n in names if n in variables]
-    results = work / "reference-run.npy"
-    outcome = run_isolated(simulate, unzipdir, md, interface, opts, known, inputs, str(results), scratch=work,
-                           timeout=options.timeout, memory_mib=options.memory_mib)
+    if outcome is None:
+        outcome = run_isolated(simulate, unzipdir, md, interface, opts, known, job["inputs"], str(results),
+                               scratch=work, timeout=options.timeout, memory_mib=options.memory_mib)
     table = None
-    if outcome.ok:
+    if results.is_file():
         try:
             table = np.load(results, allow_pickle=False)
         except (OSError, ValueError) as e:

@@ -18,6 +18,8 @@
  *   -DSTATES                gets, sets and (de)serializes its state (x, u, k, time, count); without it those
  *                           functions return an error (its model description must declare it: with_states())
  *   -DBROKEN_SET_STATE      with -DSTATES, setting a state returns OK and restores nothing
+ *   -DLAX_STATES            steps in any state of the FMI state machine (before initialization, after termination)
+ *                           instead of returning an error
  *   -DCALLBACK_MEMORY       (FMI 2.0) allocates its instance, and a buffer at every step, through the importer's
  *                           allocateMemory and frees them through its freeMemory, as FMUs of many tools do
  *                           (an error when the importer passes no allocator; not a misbehaviour)
@@ -46,6 +48,7 @@
 typedef struct {
     double x, u, k, time;
     int count;
+    int stepping; /* between the end of initialization and termination: where a step is allowed */
 #ifdef FMI3
     fmi3LogMessageCallback log;
     fmi3InstanceEnvironment env;
@@ -80,6 +83,9 @@ static Model *create(const char *name) {
 }
 
 static STATUS step(Model *m, double h) {
+#ifndef LAX_STATES
+    if (!m->stepping) return ERR;
+#endif
 #ifdef FORK_HELPER
     if (m->count == 0 && fork() == 0) { sleep(60); _exit(0); }
 #endif
@@ -258,10 +264,10 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance i, fmi3Boolean tolDef, fmi3F
         fmi3Boolean stopDef, fmi3Float64 stop) {
     (void)tolDef; (void)tol; (void)stopDef; (void)stop; ((Model *)i)->time = start; return fmi3OK;
 }
-fmi3Status fmi3ExitInitializationMode(fmi3Instance i) { (void)i; return fmi3OK; }
+fmi3Status fmi3ExitInitializationMode(fmi3Instance i) { ((Model *)i)->stepping = 1; return fmi3OK; }
 fmi3Status fmi3EnterStepMode(fmi3Instance i) { (void)i; return fmi3OK; }
-fmi3Status fmi3Terminate(fmi3Instance i) { (void)i; return fmi3OK; }
-fmi3Status fmi3Reset(fmi3Instance i) { Model *m = i; m->x = 0; m->count = 0; return fmi3OK; }
+fmi3Status fmi3Terminate(fmi3Instance i) { ((Model *)i)->stepping = 0; return fmi3OK; }
+fmi3Status fmi3Reset(fmi3Instance i) { Model *m = i; m->x = 0; m->count = 0; m->stepping = 0; return fmi3OK; }
 fmi3Status fmi3DoStep(fmi3Instance i, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSet, fmi3Boolean *event,
         fmi3Boolean *terminate, fmi3Boolean *early, fmi3Float64 *last) {
     (void)t; (void)noSet;
@@ -343,9 +349,9 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
     (void)tolDef; (void)tol; (void)stopDef; (void)stop; ((Model *)c)->time = start; return fmi2OK;
 }
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
-fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
-fmi2Status fmi2Reset(fmi2Component c) { Model *m = c; m->x = 0; m->count = 0; return fmi2OK; }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { ((Model *)c)->stepping = 1; return fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c) { ((Model *)c)->stepping = 0; return fmi2OK; }
+fmi2Status fmi2Reset(fmi2Component c) { Model *m = c; m->x = 0; m->count = 0; m->stepping = 0; return fmi2OK; }
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
     for (size_t k = 0; k < n; k++) if (get_real(c, vr[k], &v[k]) != fmi2OK) return fmi2Error;
     return fmi2OK;
