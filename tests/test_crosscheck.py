@@ -283,3 +283,49 @@ def test_calls_out_of_their_state_are_answered_with_an_error_and_instances_leave
     assert f"{step} before initialization" in calls["detail"] and f"{step} after" in calls["detail"], calls
     assert "value reference" not in calls["detail"]  # that one it refuses
     assert _validate(lax, "--strict")[0] == 1
+
+
+def test_every_check_names_a_rule_of_the_catalogue_which_the_readme_lists(built, tmp_path):
+    """Issue 43, item 4: --rules prints every rule with what it enforces; every check of a real validation (our
+    FMUs with their references, the .ssp) names a rule of the catalogue, in text, JSON and JUnit; the README lists
+    the rules and what is not checked, as the catalogue says."""
+    from pathlib import Path
+
+    from carcosim.fmu.rules import NOT_CHECKED, RULES
+
+    proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", "--rules"], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0
+    for rule in RULES:
+        assert f"  {rule.id:<18} {rule.statement}" in proc.stdout and f"({rule.source})" in proc.stdout, rule.id
+    files = [built["CarPlant"], built["native"]["fmi3"]["IsmcController"], built["ssp"]]
+    proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", *map(str, files), "--json", "--junit",
+                           str(tmp_path / "j.xml")], capture_output=True, text=True, timeout=300)
+    ids = {r.id for r in RULES}
+    checks = [c for cs in json.loads(proc.stdout).values() for c in cs]
+    assert proc.returncode == 0 and all(c["rule"] in ids for c in checks), [c for c in checks if c["rule"] not in ids]
+    junit = [(case.get("name"), case.find("properties/property").get("value"))
+             for case in ET.parse(tmp_path / "j.xml").getroot().iter("testcase")]
+    assert [r for _n, r in junit] == [c["rule"] for c in checks]
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    for rule in RULES:
+        assert f"| `{rule.id}` | {rule.statement} | {rule.source} |" in readme, rule.id
+    for line in NOT_CHECKED:
+        assert f"- {line}\n" in readme, line
+
+
+def test_a_waived_rule_is_reported_as_waived_and_an_unknown_one_refused(tmp_path):
+    broken = foreign_fmus.build(tmp_path, "Broken", defines=["STATES", "BROKEN_SET_STATE"],
+                                edit=foreign_fmus.with_states)
+    status, checks, _ = _validate(broken, "--ignore", "fmu-state", "--junit", tmp_path / "j.xml")
+    state = checks["FMU state"]
+    assert status == 0 and state["status"] == "waived" and state["detail"].startswith(
+        "waived (--ignore fmu-state), it was fail: after fmi2SetFMUstate back"), state
+    case = next(c for c in ET.parse(tmp_path / "j.xml").getroot().iter("testcase") if c.get("name") == "FMU state")
+    assert case.find("skipped").get("message").startswith("waived (--ignore fmu-state)")
+    text = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", str(broken), "--ignore", "fmu-state"],
+                          capture_output=True, text=True, timeout=120).stdout
+    assert "1 waived)" in text and "WAIVED FMU state [fmu-state]" in text, text
+    proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", str(broken), "--ignore", "states"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "--ignore states: no such rule" in proc.stderr and "Traceback" not in proc.stderr

@@ -171,23 +171,47 @@ def _crosscheck_args(args):
                       plot_dir=Path(args.plot) if args.plot else None, given=given)
 
 
+def _print_rules() -> None:
+    from .fmu.rules import NOT_CHECKED, RULES
+
+    print("carcosim validate: the rules (ID, what it checks, what it enforces); --ignore ID waives one")
+    for r in RULES:
+        print(f"  {r.id:<18} {r.statement}\n  {'':<18} ({r.source})")
+    print("not checked:")
+    for line in NOT_CHECKED:
+        print(f"  - {line}")
+
+
 def cmd_validate(args) -> int:
+    from .fmu.rules import RULES
     from .fmu.validate import ValidateOptions, check_fmu, failed
     from .ssp.validate import check_ssp
+
+    if args.rules:
+        _print_rules()
+        return 0
+    if not args.files:
+        raise OverrideError("validate: name the .fmu or .ssp files to check (or --rules for what it checks)")
+    unknown = [r for r in args.ignore or () if r not in {x.id for x in RULES}]
+    if unknown:
+        raise OverrideError(f"--ignore {unknown[0]}: no such rule; the rules are "
+                            f"{', '.join(x.id for x in RULES)} ('carcosim validate --rules')")
 
     options = ValidateOptions(smoke=not args.no_smoke, timeout=args.timeout, memory_mib=args.memory,
                               compile_sources=args.compile, crosscheck=_crosscheck_args(args),
                               write_reference=args.write_reference)
+    from .fmu.rules import waive
+
     report = {}
     for f in args.files:
         path = Path(f)
         if not path.is_file():
-            checks = [{"check": "file", "status": "fail", "pass": False, "detail": "no such file"}]
+            checks = [{"check": "file", "status": "fail", "pass": False, "detail": "no such file", "rule": "file"}]
         elif path.suffix.lower() == ".ssp":
             checks = check_ssp(path, options)
         else:
             checks = check_fmu(path, options)
-        report[f] = checks
+        report[f] = waive(checks, args.ignore or ())
         if not args.json:
             _print_checks(f, checks, args.strict)
     if args.junit:
@@ -207,10 +231,12 @@ def _print_checks(file: str, checks: list, strict: bool) -> None:
 
     bad = failed(checks, strict)
     warnings = sum(c["status"] == "warn" for c in checks)
+    waived = sum(c["status"] == "waived" for c in checks)
     print(f"{file}: {'FAILED' if bad else 'OK'} ({len(checks) - len(bad)} of {len(checks)} checks passed"
-          f"{f', {warnings} warning(s)' if warnings else ''})")
+          f"{f', {warnings} warning(s)' if warnings else ''}{f', {waived} waived' if waived else ''})")
     for c in checks:
-        print(f"  {c['status'].upper()} {c['check']}: {c['detail']}")
+        rule = f" [{c['rule']}]" if c.get("rule") else ""
+        print(f"  {c['status'].upper()} {c['check']}{rule}: {c['detail']}")
         log = c.get("log") or []
         if c["status"] != "pass" and log:
             last = f", the last {_LOG_LINES}" if len(log) > _LOG_LINES else ""
@@ -540,7 +566,12 @@ def _build_args(sp):
 
 
 def _validate_args(sp):
-    sp.add_argument("files", nargs="+", metavar="FILE", help="an .fmu or an .ssp (its FMUs are checked too)")
+    sp.add_argument("files", nargs="*", metavar="FILE", help="an .fmu or an .ssp (its FMUs are checked too)")
+    sp.add_argument("--rules", action="store_true", help="print the rules it checks (IDs, sections), and what it "
+                                                         "does not check")
+    sp.add_argument("--ignore", action="append", metavar="RULE",
+                    help="waive the findings of a rule (repeatable; reported as waived), e.g. for a vendor's FMU you "
+                         "cannot fix")
     sp.add_argument("--no-smoke", action="store_true",
                     help="no smoke run (static checks only; an FMU without a binary for this platform then warns)")
     sp.add_argument("--json", action="store_true",

@@ -67,8 +67,11 @@ class Checks(list):
     """The checks of a file, in order (see the module's documentation)."""
 
     def add(self, name: str, status: str, detail: str, log: list | None = None) -> bool:
-        """Add the check ``name`` with ``status``; returns whether it did not fail."""
-        entry = {"check": name, "status": status, "pass": status != "fail", "detail": detail}
+        """Add the check ``name`` with ``status`` (and its rule, :func:`~carcosim.fmu.rules.rule_for`); returns
+        whether it did not fail."""
+        from .rules import rule_for
+
+        entry = {"check": name, "status": status, "pass": status != "fail", "detail": detail, "rule": rule_for(name)}
         if log:
             entry["log"] = list(log)
         self.append(entry)
@@ -110,7 +113,7 @@ def failed(checks, strict: bool = False) -> list:
     list of dict
         Those checks.
     """
-    bad = {"fail", "warn"} if strict else {"fail"}
+    bad = {"fail", "warn"} if strict else {"fail"}  # (a waived check is neither)
     return [c for c in checks if c.get("status", "pass" if c["pass"] else "fail") in bad]
 
 

@@ -43,13 +43,15 @@ def junit_xml(report: dict, name: str = "carcosim validate", strict: bool = Fals
         for c in checks:
             status = c.get("status", "pass" if c.get("pass") else "fail")
             case = ET.SubElement(suite, "testcase", name=_clean(c["check"]), classname=_clean(str(file)))
+            if c.get("rule"):  # the rule it enforces (carcosim validate --rules)
+                ET.SubElement(ET.SubElement(case, "properties"), "property", name="rule", value=_clean(c["rule"]))
             counts["tests"] += 1
             detail = _clean(str(c.get("detail", "")))
             if status == "fail" or (strict and status == "warn"):
                 counts["failures"] += 1
                 failure = ET.SubElement(case, "failure", message=detail[:1000], type=status)
                 failure.text = detail
-            elif status == "skip":
+            elif status in ("skip", "waived"):
                 counts["skipped"] += 1
                 ET.SubElement(case, "skipped", message=detail[:1000])
             else:
