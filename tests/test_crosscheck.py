@@ -325,7 +325,7 @@ def test_a_waived_rule_is_reported_as_waived_and_an_unknown_one_refused(tmp_path
     assert case.find("skipped").get("message").startswith("waived (--ignore fmu-state)")
     text = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", str(broken), "--ignore", "fmu-state"],
                           capture_output=True, text=True, timeout=120).stdout
-    assert "1 waived)" in text and "WAIVED FMU state [fmu-state]" in text, text
+    assert "1 waived)" in text and "WAIVED FMU state: waived" in text and "[rule fmu-state]" in text, text
     proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", str(broken), "--ignore", "states"],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "--ignore states: no such rule" in proc.stderr and "Traceback" not in proc.stderr

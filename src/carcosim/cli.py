@@ -235,8 +235,8 @@ def _print_checks(file: str, checks: list, strict: bool) -> None:
     print(f"{file}: {'FAILED' if bad else 'OK'} ({len(checks) - len(bad)} of {len(checks)} checks passed"
           f"{f', {warnings} warning(s)' if warnings else ''}{f', {waived} waived' if waived else ''})")
     for c in checks:
-        rule = f" [{c['rule']}]" if c.get("rule") else ""
-        print(f"  {c['status'].upper()} {c['check']}{rule}: {c['detail']}")
+        rule = f" [rule {c['rule']}]" if c.get("rule") else ""
+        print(f"  {c['status'].upper()} {c['check']}: {c['detail']}{rule}")
         log = c.get("log") or []
         if c["status"] != "pass" and log:
             last = f", the last {_LOG_LINES}" if len(log) > _LOG_LINES else ""
