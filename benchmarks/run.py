@@ -36,7 +36,10 @@ TARGETS = {"vs_libcosim": 0.25, "vs_ecos": 0.25, "overhead_us": 5.0, "vs_floor":
            "whole_vs_loop": 1.5, "whole_vs_libcosim": 0.25, "validate_vs_fmpy": 1.5,
            "whole_native_vs_libcosim": 0.7, "whole_native_vs_floor": 1.3, "c_reference_speedup": 20.0,
            "sweep_vs_limit": 0.6, "dask_vs_local": 0.8, "resume_s": 2.0,
-           "validate_references_vs_without": 2.0}
+           "validate_references_vs_before": 2.0}
+# carcosim validate on the four built FMUs before the reference, state and API checks (issue 43): benchmarks/results.md
+# as recorded on 2026-12-24 on this machine (AMD EPYC, 2 cores), the time "today" that issue's target is a ratio of
+VALIDATE_BEFORE_S = 2.240
 
 
 def machine() -> str:
@@ -651,8 +654,9 @@ def validation_lines(validation, target, checks, starts=None) -> list:
         target("carcosim validate / fmpy validate, the same 4 FMUs", ours / theirs, TARGETS["validate_vs_fmpy"], "x")
         with_refs = validation.get("carcosim validate, the 4 FMUs and their shipped references")
         if with_refs:
-            target("carcosim validate with the shipped references / without them", with_refs / ours,
-                   TARGETS["validate_references_vs_without"], "x")
+            target(f"carcosim validate with the shipped references / before the reference checks "
+                   f"({VALIDATE_BEFORE_S} s)", with_refs / VALIDATE_BEFORE_S,
+                   TARGETS["validate_references_vs_before"], "x")
         lines += ["", "| figure | measured | target | |", "|---|---|---|---|"] + checks
     lines += ["", "fmpy validates the model description only; carcosim validate also runs each FMU (10 000 steps "
               "of 1 ms from the DefaultExperiment) in a child process with a time and a memory limit."]

@@ -185,6 +185,7 @@ def test_reference_times_inside_the_runs_step_across_an_event_are_not_compared()
         assert found.passed == passes and found.skipped == 0, (at_event, found)
 
 
+@pytest.mark.slow
 def test_the_built_fmus_pass_their_shipped_references_and_a_moved_trajectory_fails(built, tmp_path):
     """carcosim build places each FMU's cross-check files beside it (fmu_src/<folder>/NAME_in.csv, _ref.csv,
     _ref.opt); every flavour, pythonfmu, native and native FMI 3.0, gives their bits (largest deviation 0). The
@@ -298,7 +299,7 @@ def test_every_check_names_a_rule_of_the_catalogue_which_the_readme_lists(built,
     assert proc.returncode == 0
     for rule in RULES:
         assert f"  {rule.id:<18} {rule.statement}" in proc.stdout and f"({rule.source})" in proc.stdout, rule.id
-    files = [built["CarPlant"], built["native"]["fmi3"]["IsmcController"], built["ssp"]]
+    files = [built["native"]["CarPlant"], built["native"]["fmi3"]["IsmcController"], built["native"]["ssp"]]
     proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", *map(str, files), "--json", "--junit",
                            str(tmp_path / "j.xml")], capture_output=True, text=True, timeout=300)
     ids = {r.id for r in RULES}
