@@ -38,7 +38,7 @@ TARGETS = {"vs_libcosim": 0.25, "vs_ecos": 0.25, "overhead_us": 5.0, "vs_floor":
            "sweep_vs_limit": 0.6, "dask_vs_local": 0.8, "resume_s": 2.0,
            "validate_references_vs_before": 2.0}
 # carcosim validate on the four built FMUs before the reference, state and API checks (issue 43): benchmarks/results.md
-# as recorded on 2026-12-24 on this machine (AMD EPYC, 2 cores), the time "today" that issue's target is a ratio of
+# as recorded on 2026-12-18 on this machine (AMD EPYC, 2 cores), the time "today" that issue's target is a ratio of
 VALIDATE_BEFORE_S = 2.240
 
 

@@ -79,28 +79,29 @@ def required_functions(version: int, interfaces) -> list:
                      for f in table.get(i, ())]
 
 
-def missing_exports(marker, library: str, names: list) -> dict:
-    """In the isolated child: load ``library`` and say which of ``names`` it does not export.
+def missing_exports(marker, lookups: list) -> dict:
+    """In the isolated child: load each library and say which of its functions it does not export.
 
     Parameters
     ----------
     marker : callable
-        Announces the load (a crash in the library's constructors is reported with it).
-    library : str
-        The shared library.
-    names : list of str
-        The functions it must export.
+        Announces each load (a crash in a library's constructors is reported with it).
+    lookups : list
+        ``[(binary name, library path, [functions])]``.
 
     Returns
     -------
     dict
-        ``{"missing": [names]}``.
+        ``{binary name: [missing functions]}``.
     """
     import ctypes
 
-    marker(f"loading {library.rsplit('/', 1)[-1]} to look up its {len(names)} functions")
-    lib = ctypes.CDLL(library)
-    return {"missing": [n for n in names if not hasattr(lib, n)]}
+    out = {}
+    for binary, library, names in lookups:
+        marker(f"loading {binary} to look up its {len(names)} functions")
+        lib = ctypes.CDLL(library)
+        out[binary] = [n for n in names if not hasattr(lib, n)]
+    return out
 
 
 CYCLES = 200  # instantiate/free cycles measured (after WARM_UP ones)
@@ -201,14 +202,14 @@ def misuse_run(marker, unzipdir: str, md) -> dict:
             "cycles": CYCLES}
 
 
-def deep_run(marker, unzipdir: str, md, results: str, reference=None) -> dict:
+def deep_run(marker, unzipdir: str, md, results: str, reference=None, exports=()) -> dict:
     """In the isolated child, one after another: the co-simulation smoke run (:func:`~carcosim.fmu.smoke.smoke_run`),
     and after a smoke run that did not fail, the FMU state check (:func:`~carcosim.fmu.smoke.state_run`), the calls
     out of their state and the instantiate/free cycles (:func:`misuse_run`). Each result is appended to
     ``results`` (a JSON line) as soon as it is known, so that a crash in a later one leaves the earlier answers to
     the parent; one child for all of them (a pythonfmu FMU's interpreter costs about 0.3 s a start). With
     ``reference`` (``(options, names, inputs, out)`` of :func:`~carcosim.fmu.crosscheck.simulate`), the reference
-    run comes last.
+    run comes last; with ``exports`` (:func:`missing_exports`' lookups), the lookups come first.
 
     Parameters
     ----------
@@ -222,11 +223,13 @@ def deep_run(marker, unzipdir: str, md, results: str, reference=None) -> dict:
         The file of the results (the caller's private folder).
     reference : tuple, optional
         The reference run's arguments.
+    exports : list, optional
+        The binaries' functions to look up.
 
     Returns
     -------
     dict
-        ``{"smoke": ..., "state": ..., "misuse": ..., "reference": ...}``, those that ran.
+        ``{"exports": ..., "smoke": ..., "state": ..., "misuse": ..., "reference": ...}``, those that ran.
     """
     import json
 
@@ -235,7 +238,8 @@ def deep_run(marker, unzipdir: str, md, results: str, reference=None) -> dict:
     out = {}
     from .crosscheck import simulate
 
-    phases = [("smoke", lambda: smoke_run(marker, unzipdir, md, "coSimulation")),
+    phases = [("exports", lambda: missing_exports(marker, list(exports)))] if exports else []
+    phases += [("smoke", lambda: smoke_run(marker, unzipdir, md, "coSimulation")),
               ("state", lambda: state_run(marker, unzipdir, md)), ("misuse", lambda: misuse_run(marker, unzipdir, md))]
     if reference is not None:
         phases.append(("reference", lambda: simulate(marker, unzipdir, md, "coSimulation", *reference)))

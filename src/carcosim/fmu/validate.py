@@ -352,7 +352,14 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
                     outcome.log if not ok else None)
             if not ok:
                 return out
-        _export_checks(out, md, version, interfaces, unzipdir, folder, suffix, work, options)
+        exports = _export_jobs(md, version, interfaces, unzipdir, folder, suffix)
+        if not any(key == "coSimulation" for key, _l, _m in runnable):  # else looked up in the co-simulation's child
+            from .api import missing_exports
+
+            outcome = run_isolated(missing_exports, [(b, lib, names) for b, _k, lib, names in exports], scratch=work,
+                                   timeout=options.timeout, memory_mib=options.memory_mib)
+            _export_check(out, version, exports, outcome.result if outcome.ok and isinstance(outcome.result, dict)
+                          else None, outcome)
         from .smoke import smoke_run
 
         job = (_reference_job(Checks(), path, md, work, runnable, cross, options)
@@ -361,7 +368,8 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
         for key, label, _mid in runnable:
             if key == "coSimulation":  # the smoke run, the state and misuse checks, the reference run: one child
                 ran_reference = _co_simulation_checks(out, md, str(unzipdir), work, options,
-                                                      job if job and job["interface"] == key else None)
+                                                      job if job and job["interface"] == key else None,
+                                                      version, exports)
                 continue
             outcome = run_isolated(smoke_run, str(unzipdir), md, key, scratch=work, timeout=options.timeout,
                                    memory_mib=options.memory_mib)
@@ -384,7 +392,7 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
 
 
 def _co_simulation_checks(out: Checks, md, unzipdir: str, work: Path, options: ValidateOptions,
-                          job: dict | None = None) -> Outcome | None:
+                          job: dict | None = None, version: str = "2.0", exports=()) -> Outcome | None:
     """The checks ``smoke run (co-simulation)``, then (unless it failed) ``FMU state``
     (:func:`~carcosim.fmu.smoke.state_run`), ``calls out of their state`` (each answered with an error; one
     answered OK is a warning: the standard's state machine allows no such call, and an importer relies on the
@@ -402,17 +410,20 @@ def _co_simulation_checks(out: Checks, md, unzipdir: str, work: Path, options: V
     if job is not None:
         job["results"].unlink(missing_ok=True)
         reference = (job["options"], job["known"], job["inputs"], str(job["results"]))
-    outcome = run_isolated(deep_run, unzipdir, md, str(results), reference, scratch=work, timeout=options.timeout,
-                           memory_mib=options.memory_mib)
+    lookups = [(b, lib, names) for b, _k, lib, names in exports]
+    outcome = run_isolated(deep_run, unzipdir, md, str(results), reference, lookups, scratch=work,
+                           timeout=options.timeout, memory_mib=options.memory_mib)
     got: dict = {}
     try:
-        for line in results.read_text(encoding="utf-8").splitlines()[:3]:
+        for line in results.read_text(encoding="utf-8").splitlines()[:4]:
             entry = json.loads(line)
             if isinstance(entry, dict):
-                got.update({k: v for k, v in entry.items() if k in ("smoke", "state", "misuse")
+                got.update({k: v for k, v in entry.items() if k in ("exports", "smoke", "state", "misuse")
                             and isinstance(v, dict)})
     except (OSError, ValueError, UnicodeDecodeError):
         pass
+    if exports:
+        _export_check(out, version, list(exports), got.get("exports"), outcome)
     failed = None if outcome.ok else _describe(outcome, "the smoke run")
     smoke = got.get("smoke")
     if smoke is None:
@@ -449,33 +460,36 @@ def _co_simulation_checks(out: Checks, md, unzipdir: str, work: Path, options: V
     return outcome if job is not None else None
 
 
-def _export_checks(out: Checks, md, version: str, interfaces, unzipdir: Path, folder: str, suffix: str, work: Path,
-                   options: ValidateOptions) -> None:
-    """The check ``exports``: each binary for this platform exports every function the interfaces it serves
-    require (:mod:`~carcosim.fmu.api`), looked up in the isolated child."""
-    from .api import missing_exports, required_functions
+def _export_jobs(md, version: str, interfaces, unzipdir: Path, folder: str, suffix: str) -> list:
+    """``[(binary, the interfaces it serves, its library's path, the functions it must export)]``, one per
+    modelIdentifier (:mod:`~carcosim.fmu.api`)."""
+    from .api import required_functions
 
     major = 3 if version.startswith("3") else 2
     served: dict[str, set] = {}  # the binary of each modelIdentifier, and the interfaces it serves
     for key, _label, mid in interfaces:
         served.setdefault(mid, set()).add(key)
-    problems, counted = [], 0
-    for mid, keys in served.items():
-        names = required_functions(major, keys)
-        counted += len(names)
-        lib = unzipdir / "binaries" / folder / f"{mid}{suffix}"
-        outcome = run_isolated(missing_exports, str(lib), names, scratch=work, timeout=options.timeout,
-                               memory_mib=options.memory_mib)
-        if not (outcome.ok and isinstance(outcome.result, dict)):
-            problems.append(f"{mid}{suffix}: {_describe(outcome, 'loading it')}")
+    return [(f"{mid}{suffix}", keys, str(unzipdir / "binaries" / folder / f"{mid}{suffix}"),
+             required_functions(major, keys)) for mid, keys in served.items()]
+
+
+def _export_check(out: Checks, version: str, jobs: list, missing: dict | None, outcome: Outcome | None) -> None:
+    """The check ``exports`` from the lookups' answer ``missing`` (``{library: [functions]}``; None: the child
+    gave none, ``outcome`` says why)."""
+    major = 3 if version.startswith("3") else 2
+    problems = []
+    for binary, keys, _lib, _names in jobs:
+        if missing is None or not isinstance(missing.get(binary), list):
+            problems.append(f"{binary}: {_describe(outcome, 'loading it') if outcome else 'no answer'}")
             continue
-        missing = outcome.result.get("missing") or []
-        if missing:
+        gone = [str(n) for n in missing[binary]]
+        if gone:
             what = " and ".join(k for k in ("modelExchange", "coSimulation", "scheduledExecution") if k in keys)
-            problems.append(f"{mid}{suffix} does not export {', '.join(missing[:10])}"
-                            f"{f' and {len(missing) - 10} more' if len(missing) > 10 else ''}, which FMI {major}.0 "
+            problems.append(f"{binary} does not export {', '.join(gone[:10])}"
+                            f"{f' and {len(gone) - 10} more' if len(gone) > 10 else ''}, which FMI {major}.0 "
                             f"requires of a binary that serves {what} (every function, also where a capability "
                             "flag says it is not supported: it returns an error then)")
+    counted = sum(len(names) for *_rest, names in jobs)
     out.record("exports", problems, f"every function of the FMI {major}.0 API for the interfaces declared ({counted})")
 
 
