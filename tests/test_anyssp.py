@@ -802,7 +802,7 @@ def test_a_wrong_input_table_is_refused_by_name_before_the_folder(tmp_path, bloc
                   "back": ("time,dq.u\n0,1\n0.5,2\n0.4,3\n", "time goes back in data row 3"),
                   "nan": ("time,dq.u\n0,1\n0.5,nan\n", "dq.u is not finite in data row 2"),
                   "boolean": ("time,a.enable\n0,1\n0.1,2\n", "a.enable = 2.0 in data row 2 is not 0 or 1 (a Boolean)"),
-                  "twice": ("time,dq.u,dq.u\n0,1,2\n", "the column 'dq.u' is named twice in the header"),
+                  "twice": ("time,dq.u,dq.u\n0,1,2\n", "the column 'dq.u' is named twice"),
                   "carcosim": ("time,plant.v\n0,1\n", "--input: CarIsmc")}[case]
     if case == "boolean":  # typed.c's Boolean input enable given 2
         typed = foreign_fmus.typed(tmp_path, "Typed")

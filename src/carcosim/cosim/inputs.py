@@ -15,8 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import OverrideError, ResultError
-from ..io.results import read_results
+from ..errors import OverrideError
 
 __all__ = ["InputTable", "read_input_table", "check_input_table", "sample_inputs", "MAX_INPUT_VALUES"]
 
@@ -33,7 +32,9 @@ class InputTable:
 
 
 def read_input_table(path) -> InputTable:
-    """Read and check an input table (CSV, read with the limits of :func:`~carcosim.io.results.read_results`).
+    """Read and check an input table: the CSV reader of the validator's cross-check files
+    (:func:`~carcosim.fmu.crosscheck.read_table`: a header of names, quoted or not, the time first; numbers and
+    true/false; within its size limit).
 
     Parameters
     ----------
@@ -48,26 +49,21 @@ def read_input_table(path) -> InputTable:
     Raises
     ------
     OverrideError
-        Naming the file and what is wrong: missing or malformed, no ``time`` column or no row or no input
-        column, a time or a value that is not finite, times that go back.
+        Naming the file and what is wrong: missing or malformed, no ``time`` column first, a name twice, no row or
+        no input column, a column of text, a time or a value that is not finite, times that go back.
     """
-    path = Path(path)
+    from ..fmu.crosscheck import CrossCheckError, read_table
+
     try:
-        cols = read_results(path, required=("time",), min_rows=1)
-    except ResultError as e:
-        raise OverrideError(f"input table: {e}") from None
-    time = np.asarray(cols.pop("time"), dtype=float)
-    if not cols:
-        raise OverrideError(f"input table {str(path)!r} has no column besides time: name the inputs it gives")
-    for name, values in {"time": time, **cols}.items():
-        bad = np.flatnonzero(~np.isfinite(values))
-        if len(bad):
-            raise OverrideError(f"input table {str(path)!r}: {name} is not finite in data row {bad[0] + 1}")
-    back = np.flatnonzero(np.diff(time) < 0)
-    if len(back):
-        raise OverrideError(f"input table {str(path)!r}: time goes back in data row {back[0] + 2} ({time[back[0]]!r} "
-                            f"then {time[back[0] + 1]!r}); rows are in time order (two rows of one time: an event)")
-    return InputTable(str(path), time, {k: np.asarray(v, dtype=float) for k, v in cols.items()})
+        names, data, text = read_table(path, "input table")
+    except CrossCheckError as e:
+        raise OverrideError(str(e)) from None
+    where = f"input table {Path(path).name}"
+    if text:
+        raise OverrideError(f"{where}: {', '.join(text[:5])} holds text; inputs are numbers (and true/false)")
+    if not names:
+        raise OverrideError(f"{where} has no column besides time: name the inputs it gives")
+    return InputTable(str(path), data[:, 0].copy(), {n: data[:, 1 + k].copy() for k, n in enumerate(names)})
 
 
 def check_input_table(table: InputTable, kinds: dict, n_steps: int) -> None:

@@ -146,20 +146,15 @@ def misuse_run(marker, unzipdir: str, md) -> dict:
     """
     from fmpy.fmi1 import FMICallException
 
-    from .smoke import _instance, experiment
+    from .smoke import _instance, experiment, initialize
 
     fmi3 = md.fmiVersion.startswith("3")
     prefix = "fmi3" if fmi3 else "fmi2"
     start, _stop, step, _n, _capped = experiment(md)
     bad_vr = max([v.valueReference for v in md.modelVariables] or [0]) + 1000
 
-    def initialize(fmu):
-        if fmi3:
-            fmu.enterInitializationMode(startTime=start)
-        else:
-            fmu.setupExperiment(startTime=start)
-            fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
+    def begin(fmu):
+        initialize(fmu, prefix, start, marker)
 
     def do_step(fmu):
         fmu.doStep(currentCommunicationPoint=start, communicationStepSize=step)
@@ -169,8 +164,8 @@ def misuse_run(marker, unzipdir: str, md) -> dict:
 
     misuses = [(f"{prefix}DoStep before initialization", lambda f: None, do_step),
                (f"{prefix}{'GetFloat64' if fmi3 else 'GetReal'} of the value reference {bad_vr}, which no variable "
-                "has", initialize, get_bad),
-               (f"{prefix}DoStep after {prefix}Terminate", lambda f: (initialize(f), f.terminate()), do_step)]
+                "has", begin, get_bad),
+               (f"{prefix}DoStep after {prefix}Terminate", lambda f: (begin(f), f.terminate()), do_step)]
     accepted = []
     for what, prepare, call in misuses:
         fmu, _prefix = _instance(md, unzipdir, marker)

@@ -212,6 +212,21 @@ def _instance(md, unzipdir, marker):
     return fmu, prefix
 
 
+def initialize(fmu, prefix: str, start: float, marker) -> None:
+    """Set up and initialize an instantiated co-simulation slave (fmpy's FMU2Slave or FMU3Slave), each call
+    announced: FMI 2.0's fmi2SetupExperiment and initialization mode, or FMI 3.0's initialization mode."""
+    if prefix == "fmi2":
+        marker("fmi2SetupExperiment")
+        fmu.setupExperiment(startTime=start)
+        marker("fmi2EnterInitializationMode")
+        fmu.enterInitializationMode()
+    else:
+        marker("fmi3EnterInitializationMode")
+        fmu.enterInitializationMode(startTime=start)
+    marker(f"{prefix}ExitInitializationMode")
+    fmu.exitInitializationMode()
+
+
 def _co_simulation(marker, unzipdir, md) -> dict:
     from fmpy.fmi1 import FMICallException  # lazy: only in the child
 
@@ -231,16 +246,7 @@ def _co_simulation(marker, unzipdir, md) -> dict:
         except Exception as e:  # fmpy: "Failed to instantiate FMU" for a NULL instance
             raise _Finding("fail", f"{prefix}Instantiate returned no instance ({e})") from None
         try:
-            if prefix == "fmi2":
-                marker("fmi2SetupExperiment")
-                fmu.setupExperiment(startTime=start)
-                marker("fmi2EnterInitializationMode")
-                fmu.enterInitializationMode()
-            else:
-                marker("fmi3EnterInitializationMode")
-                fmu.enterInitializationMode(startTime=start)
-            marker(f"{prefix}ExitInitializationMode")
-            fmu.exitInitializationMode()
+            initialize(fmu, prefix, start, marker)
             readers = _readers(fmu, groups, getters, prefix)
             for k in range(n):
                 t = start + k * step
@@ -365,15 +371,7 @@ def state_run(marker, unzipdir: str, md) -> dict:
     def begin(fmu):
         marker(f"{prefix}Instantiate")
         fmu.instantiate()
-        if prefix == "fmi2":
-            marker("fmi2SetupExperiment, fmi2EnterInitializationMode")
-            fmu.setupExperiment(startTime=start)
-            fmu.enterInitializationMode()
-        else:
-            marker("fmi3EnterInitializationMode")
-            fmu.enterInitializationMode(startTime=start)
-        marker(f"{prefix}ExitInitializationMode")
-        fmu.exitInitializationMode()
+        initialize(fmu, prefix, start, marker)
 
     def steps(fmu, first: int, count: int) -> list:
         rows = []
