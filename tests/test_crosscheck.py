@@ -330,3 +330,16 @@ def test_a_waived_rule_is_reported_as_waived_and_an_unknown_one_refused(tmp_path
     proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "validate", str(broken), "--ignore", "states"],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "--ignore states: no such rule" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_crash_in_the_state_check_keeps_the_smoke_runs_answer_and_names_the_call(tmp_path):
+    """The smoke run, the state and the misuse checks share one isolated child, each answer streamed to the parent
+    as soon as it is known: an FMU that crashes when asked for its state keeps its passed smoke run, fails the
+    state check naming the signal and the call, and the checks after it are not made."""
+    fmu = foreign_fmus.build(tmp_path, "CrashState", defines=["STATES", "CRASH_IN_GET_STATE"],
+                             edit=foreign_fmus.with_states)
+    status, checks, _ = _validate(fmu)
+    assert status == 1 and checks["smoke run (co-simulation)"]["status"] == "pass", checks
+    state = checks["FMU state"]
+    assert state["status"] == "fail" and "crashed the process (SIGSEGV) in fmi2GetFMUstate" in state["detail"], state
+    assert "calls out of their state" not in checks and "instantiate and free" not in checks

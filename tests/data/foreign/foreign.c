@@ -18,6 +18,7 @@
  *   -DSTATES                gets, sets and (de)serializes its state (x, u, k, time, count); without it those
  *                           functions return an error (its model description must declare it: with_states())
  *   -DBROKEN_SET_STATE      with -DSTATES, setting a state returns OK and restores nothing
+ *   -DCRASH_IN_GET_STATE    with -DSTATES, dereferences NULL when asked for its state
  *   -DLAX_STATES            steps in any state of the FMI state machine (before initialization, after termination)
  *                           instead of returning an error
  *   -DCALLBACK_MEMORY       (FMI 2.0) allocates its instance, and a buffer at every step, through the importer's
@@ -179,6 +180,9 @@ static STATUS get_state(const Model *m, void **st) {
 #ifndef STATES
     (void)m; (void)st; return ERR;
 #else
+#ifdef CRASH_IN_GET_STATE
+    *(volatile int *)0 = 1;
+#endif
     State *s = *st ? *st : malloc(sizeof(State));
     if (!s) return ERR;
     s->x = m->x; s->u = m->u; s->k = m->k; s->time = m->time; s->count = m->count;
