@@ -854,3 +854,20 @@ def test_a_resume_refuses_rows_whose_sampled_values_were_edited(tmp_path, blocks
     proc = _cli("sweep", "spec.toml", "--ssp", str(ssp), "--out", "out", "--quiet", cwd=tmp_path)
     said = f"runs.csv line 4: run 0001-soft has dq.k = {cells[at]} where this sweep draws {drawn} for realization 1"
     assert proc.returncode == 2 and said in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_the_input_tables_bound_counts_every_column_it_samples(monkeypatch):
+    """MAX_INPUT_VALUES bounds the values a run samples over all of a table's columns (each column within it alone
+    is not enough), and a column counts once per kind of input it drives."""
+    from carcosim.cosim import inputs
+    from carcosim.errors import OverrideError
+
+    table = inputs.InputTable("t.csv", np.array([0.0, 1.0]), {"a": np.array([0.0, 1.0]), "b": np.array([1.0, 0.0])})
+    monkeypatch.setattr(inputs, "MAX_INPUT_VALUES", 150)
+    inputs.check_input_table(table, [("a", "Real")], 99)  # 100 values
+    inputs.check_input_table(table, [("a", "Real"), ("a", "Real")], 99)  # the same pair once
+    for pairs in ([("a", "Real"), ("b", "Real")], [("a", "Real"), ("a", "Integer")]):
+        with pytest.raises(OverrideError, match="2 inputs x 100 steps are more than the 150"):
+            inputs.check_input_table(table, pairs, 99)
+    sampled = inputs.sample_inputs(table, [("a", "Real"), ("b", "Boolean")], 0.0, 0.5, 2)
+    assert np.array_equal(sampled["a", "Real"], [0.0, 0.5, 1.0]) and np.array_equal(sampled["b", "Boolean"], [1, 1, 0])

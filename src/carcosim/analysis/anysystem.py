@@ -270,8 +270,7 @@ def system_scenario(system, ssp_path, overrides=(), step=None, stop=None, name=N
     if table is not None:  # its values fit the inputs they drive, its samples the memory: refused before the run
         from ..cosim.inputs import check_input_table
 
-        for column, _inst, _variable, kind in targets:
-            check_input_table(table, {column: kind}, sc.n_steps)
+        check_input_table(table, [(column, kind) for column, _inst, _variable, kind in targets], sc.n_steps)
     return sc
 
 
@@ -390,7 +389,7 @@ def output_statistics(columns: dict, variables) -> dict:
     return out
 
 
-def tracking_metrics(system, columns: dict) -> tuple[str | None, dict | None, str]:
+def tracking_metrics(system, columns: dict, controller: str | None = None) -> tuple[str | None, dict | None, str]:
     """The paper's tracking metrics of a run in which IsmcController.fmu drives some plant, whatever the plant is
     and whatever the instances are named: ``(controller instance, metrics, note)``.
 
@@ -405,6 +404,8 @@ def tracking_metrics(system, columns: dict) -> tuple[str | None, dict | None, st
         As read.
     columns : dict
         The run's ``{column: array}``.
+    controller : str, optional
+        The controller's instance, when the caller knows it (a sweep found it once): its FMU is not looked up again.
 
     Returns
     -------
@@ -413,7 +414,7 @@ def tracking_metrics(system, columns: dict) -> tuple[str | None, dict | None, st
     """
     from .metrics import metrics
 
-    name, _missing = tracking_controller(system)
+    name = controller if controller is not None else tracking_controller(system)[0]
     if name is None:
         return None, None, "no component is IsmcController.fmu"
     missing = [n for n in TRACKING_COLUMNS if f"{name}.{n}" not in columns]

@@ -66,7 +66,7 @@ def read_input_table(path) -> InputTable:
     return InputTable(str(path), data[:, 0].copy(), {n: data[:, 1 + k].copy() for k, n in enumerate(names)})
 
 
-def check_input_table(table: InputTable, kinds: dict, n_steps: int) -> None:
+def check_input_table(table: InputTable, pairs, n_steps: int) -> None:
     """Refuse a table whose values do not fit the inputs they drive, or that a run could not hold: before the run
     (what :func:`sample_inputs` samples).
 
@@ -74,8 +74,9 @@ def check_input_table(table: InputTable, kinds: dict, n_steps: int) -> None:
     ----------
     table : InputTable
         As read.
-    kinds : dict
-        ``{column: "Real" | "Integer" | "Boolean"}``, the type of the inputs each column gives.
+    pairs : iterable of (str, str)
+        ``(column, "Real" | "Integer" | "Boolean")``: each column and the type of the inputs it gives (a column
+        that drives inputs of two types is sampled once for each).
     n_steps : int
         The run's steps.
 
@@ -83,12 +84,13 @@ def check_input_table(table: InputTable, kinds: dict, n_steps: int) -> None:
     ------
     OverrideError
         An Integer column with a value that is not a whole number of 32 bits, a Boolean one with a value other
-        than 0 and 1, or more values than :data:`MAX_INPUT_VALUES`.
+        than 0 and 1, or more values, over every pair, than :data:`MAX_INPUT_VALUES`.
     """
-    if (n_steps + 1) * len(kinds) > MAX_INPUT_VALUES:
-        raise OverrideError(f"input table {table.path!r}: {len(kinds)} inputs x {n_steps + 1} steps are more than the "
+    pairs = list(dict.fromkeys(pairs))
+    if (n_steps + 1) * len(pairs) > MAX_INPUT_VALUES:
+        raise OverrideError(f"input table {table.path!r}: {len(pairs)} inputs x {n_steps + 1} steps are more than the "
                             f"{MAX_INPUT_VALUES} values a run samples")
-    for name, kind in kinds.items():
+    for name, kind in pairs:
         _check_kind(table, name, kind)
 
 
@@ -107,15 +109,15 @@ def _check_kind(table: InputTable, name: str, kind: str) -> None:
                             f"is not {what}")
 
 
-def sample_inputs(table: InputTable, kinds: dict, start: float, step: float, n_steps: int) -> dict:
-    """The values of each column of ``table`` at the communication points ``start + n * step``, n = 0 .. n_steps.
+def sample_inputs(table: InputTable, pairs, start: float, step: float, n_steps: int) -> dict:
+    """The values of columns of ``table`` at the communication points ``start + n * step``, n = 0 .. n_steps.
 
     Parameters
     ----------
     table : InputTable
         As read.
-    kinds : dict
-        ``{column: "Real" | "Integer" | "Boolean"}``, the type of the inputs each column gives.
+    pairs : iterable of (str, str)
+        ``(column, "Real" | "Integer" | "Boolean")``, as :func:`check_input_table` takes them.
     start, step : float
         The clock.
     n_steps : int
@@ -124,14 +126,15 @@ def sample_inputs(table: InputTable, kinds: dict, start: float, step: float, n_s
     Returns
     -------
     dict
-        ``{column: array of n_steps + 1 doubles}``.
+        ``{(column, kind): array of n_steps + 1 doubles}``.
 
     Raises
     ------
     OverrideError
         As :func:`check_input_table`, which the caller has run before (a refusal before the run's folder).
     """
-    check_input_table(table, kinds, n_steps)
+    pairs = list(dict.fromkeys(pairs))
+    check_input_table(table, pairs, n_steps)
     t = start + np.arange(n_steps + 1, dtype=float) * step  # as the step loop computes t_n
     time = table.time
     last = np.searchsorted(time, t, side="right") - 1  # the last row at or before t_n (-1: before the first)
@@ -141,7 +144,7 @@ def sample_inputs(table: InputTable, kinds: dict, start: float, step: float, n_s
     span = np.where(inside, time[nxt] - time[held], 1.0)  # > 0 inside: time[last + 1] > t_n >= time[last]
     w = np.where(inside, (t - time[held]) / span, 0.0)
     out = {}
-    for name, kind in kinds.items():
+    for name, kind in pairs:
         v = table.columns[name]
-        out[name] = v[held] + w * (v[nxt] - v[held]) if kind == "Real" else v[held].copy()
+        out[name, kind] = v[held] + w * (v[nxt] - v[held]) if kind == "Real" else v[held].copy()
     return out

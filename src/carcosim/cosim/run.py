@@ -104,13 +104,9 @@ def _sampled_inputs(sc) -> dict:
     table = getattr(sc, "input_table", None)
     if table is None:
         return {}
-    sampled: dict = {}
-    out = {}
-    for column, inst, variable, kind in sc.input_targets:
-        if (column, kind) not in sampled:
-            sampled[column, kind] = sample_inputs(table, {column: kind}, sc.start, sc.step, sc.n_steps)[column]
-        out[inst, variable] = sampled[column, kind]
-    return out
+    sampled = sample_inputs(table, [(column, kind) for column, _i, _v, kind in sc.input_targets], sc.start, sc.step,
+                            sc.n_steps)
+    return {(inst, variable): sampled[column, kind] for column, inst, variable, kind in sc.input_targets}
 
 
 def _run(scenario, ssp_path, out_dir, settings: RunSettings) -> RunResult:
