@@ -228,11 +228,10 @@ def deep_run(marker, unzipdir: str, md, results: str, reference=None, exports=()
     """
     import json
 
+    from .crosscheck import simulate
     from .smoke import smoke_run, state_run
 
     out = {}
-    from .crosscheck import simulate
-
     phases = [("exports", lambda: missing_exports(marker, list(exports)))] if exports else []
     phases += [("smoke", lambda: smoke_run(marker, unzipdir, md, "coSimulation")),
               ("state", lambda: state_run(marker, unzipdir, md)), ("misuse", lambda: misuse_run(marker, unzipdir, md))]

@@ -422,8 +422,8 @@ def state_run(marker, unzipdir: str, md) -> dict:
             fmu.freeFMUState(state)
             state = None
         except FMICallException as e:
-            return {"status": "fail", "detail": f"{e.function if hasattr(e, 'function') else 'an FMI call'} "
-                                                f"failed although the FMU declares FMU states: {e}"}
+            return {"status": "fail", "detail": f"{getattr(e, 'function', 'an FMI call')} failed although the FMU "
+                                                f"declares FMU states: {e}"}
     finally:
         if state is not None:
             try:

@@ -362,7 +362,8 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
                           else None, outcome)
         from .smoke import smoke_run
 
-        job = (_reference_job(Checks(), path, md, work, runnable, cross, options)
+        prepared = Checks()  # what reading the reference files found wrong, said in its place below
+        job = (_reference_job(prepared, path, md, work, runnable, cross, options)
                if cross is not None or options.write_reference else None)
         ran_reference = None  # the outcome of the child that ran the reference run too
         for key, label, _mid in runnable:
@@ -381,8 +382,8 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
         if cross is not None or options.write_reference:
             if any(c["status"] == "fail" for c in out):
                 out.add("reference", "skip", "not simulated against a reference: a check above failed")
-            elif job is None:  # a file was wrong: said by the same check, now in its place
-                _reference_job(out, path, md, work, runnable, cross, options)
+            elif job is None:  # a file was wrong
+                out.extend(prepared)
             else:
                 _reference_checks(out, path, md, str(unzipdir), work, job, options, ran_reference)
     finally:
@@ -522,7 +523,8 @@ def _run_options(md, times, cross: CrossCheck) -> dict:
     from .crosscheck import CrossCheckError, read_opt
 
     de = md.defaultExperiment
-    steps = np.diff(times)[np.diff(times) > 0] if times is not None and len(times) > 1 else np.array([])
+    steps = np.diff(times) if times is not None and len(times) > 1 else np.array([])
+    steps = steps[steps > 0]
 
     def declared(name):
         try:
@@ -531,10 +533,9 @@ def _run_options(md, times, cross: CrossCheck) -> dict:
             return None
         return value if value is not None and math.isfinite(value) else None
 
-    opts = {"StartTime": declared("startTime") if declared("startTime") is not None else
-            (float(times[0]) if times is not None else 0.0),
-            "StopTime": declared("stopTime") if declared("stopTime") is not None else
-            (float(times[-1]) if times is not None else 1.0),
+    start, stop = declared("startTime"), declared("stopTime")
+    opts = {"StartTime": start if start is not None else (float(times[0]) if times is not None else 0.0),
+            "StopTime": stop if stop is not None else (float(times[-1]) if times is not None else 1.0),
             # (the reference's smallest step, to 12 digits: its times are sums of a step, 0.30000000000000004)
             "StepSize": declared("stepSize") or (float(f"{np.min(steps):.12g}") if len(steps) else 1e-3),
             "RelTol": declared("tolerance") or 1e-6}

@@ -141,7 +141,7 @@ def _system_row(row: dict, base: SystemBase, overrides: list, settings, system) 
     cols = res.columns or {}
     row.update(output_statistics(cols, base.metrics))
     if base.tracking is not None:
-        _controller, figures, _note = tracking_metrics(system, cols)
+        _controller, figures, _note = tracking_metrics(system, cols, base.tracking)
         if figures is not None:
             _put_metrics(row, figures)
     _put_checks(row, system_checks(cols, sc, res.fmi_calls_ok) + declared_checks(cols, sc.checks))
