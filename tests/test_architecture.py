@@ -178,3 +178,78 @@ def test_signal_handling_lives_in_interrupts_alone():
                     and isinstance(node.ctx, ast.Store):
                 offenders.append(f"{name}:{node.lineno} sys.{node.attr} =")
     assert offenders == []
+
+
+# --- the FMU side: two FMI layers side by side over one contract ----------------------------------------------------
+
+FMU_SRC = SRC.parent.parent / "fmu_src"
+LAYERS = {"2": FMU_SRC / "contract" / "fmi2_layer.c", "3": FMU_SRC / "contract" / "fmi3_layer.c"}
+# below the layers: no FMI version's calls, types or words (the layer passes its call's name and its dialect)
+NEUTRAL = [FMU_SRC / "contract" / "cc_contract.h", FMU_SRC / "contract" / "cc_core.c",
+           FMU_SRC / "native" / "native_model.h", FMU_SRC / "native" / "native_model.c",
+           FMU_SRC / "python_runtime" / "python_model.c", *sorted(FMU_SRC.glob("native/*/model.[ch]"))]
+
+
+def _c_code(path: Path) -> str:
+    """A C file without its comments (string literals kept)."""
+    import re
+
+    return re.sub(r"/\*.*?\*/|//[^\n]*", " ", path.read_text(encoding="utf-8"), flags=re.S)
+
+
+def _includes(path: Path) -> list:
+    import re
+
+    return re.findall(r'^\s*#\s*include\s*[<"]([^>"]+)[>"]', _c_code(path), flags=re.M)
+
+
+def _strings(path: Path) -> list:
+    import re
+
+    return re.findall(r'"((?:[^"\\\n]|\\.)*)"', _c_code(path))
+
+
+def _standard_words(text: str, version: str) -> list:
+    """The names and words of FMI ``version`` ("2" or "3") in ``text``: its calls and types (fmi2..., fmi3...) and
+    the standard's name ("FMI 2.0")."""
+    import re
+
+    return re.findall(rf"\bfmi{version}\w*|FMI {version}\.0", text)
+
+
+def test_each_fmi_layer_includes_its_own_standard_and_the_contract_only():
+    """A layer stands beside the other, never over it: no layer includes another layer, an implementation or the
+    other standard's headers (the FMI 3.0 layer once included the FMI 2.0 one whole)."""
+    for version, layer in LAYERS.items():
+        own = {f"fmi{version}Functions.h", "cc_contract.h"}
+        local = [h for h in _includes(layer) if h.endswith((".h", ".c")) and "/" not in h and h[0].islower()
+                 and h not in {"stdarg.h", "stdbool.h", "stdio.h", "stdlib.h", "string.h", "stdint.h", "math.h"}]
+        assert set(local) <= own, (layer.name, local)
+    for path in [*LAYERS.values(), *NEUTRAL]:
+        assert not [h for h in _includes(path) if h.endswith(".c")], path  # no implementation included anywhere
+
+
+def test_no_layer_names_the_other_standard_and_nothing_below_them_names_either():
+    """Every message a layer logs is in its own standard's words (no FMI 2.0 call named in an FMI 3.0 message, and the
+    other way round: nothing is rewritten on the way), and the core, the implementations and the models name no FMI
+    call, type or version at all."""
+    for version, layer in LAYERS.items():
+        other = "3" if version == "2" else "2"
+        leaked = [s for s in _strings(layer) if _standard_words(s, other)]
+        assert not leaked, (layer.name, leaked)
+        assert not _standard_words(_c_code(layer).replace(f"fmi{version}", ""), other), layer.name
+    for path in NEUTRAL:
+        # the Python slave protocol's attribute of a refusal is named fmi2_status (pythonfmu's, the slaves'): a name
+        # of that protocol, not of an FMI call
+        code = _c_code(path).replace('"fmi2_status"', '""').replace("s_fmi2_status", "s_status")
+        found = _standard_words(code, "2") + _standard_words(code, "3")
+        assert not found, (path.relative_to(FMU_SRC), sorted(set(found)))
+
+
+def test_the_layer_checks_would_catch_a_leak(tmp_path):
+    """The two checks above fail on the shapes they forbid: a layer that includes the other, a message in the other
+    standard's words."""
+    bad = tmp_path / "fmi3_layer.c"
+    bad.write_text('#include "fmi2_layer.c"\nstatic const char *m = "fmi2DoStep: refused";\n')
+    assert "fmi2_layer.c" in _includes(bad)
+    assert _standard_words(_strings(bad)[-1], "2") == ["fmi2DoStep"]

@@ -1,7 +1,8 @@
-"""The native FMUs as FMI 3.0 co-simulation FMUs (build/native/fmi3/): the model description generated from the same
-tables, every binary run (x86_64-linux here, x86_64-windows under wine64, aarch64-linux under qemu-user), the bits of
-the FMI 2.0 FMUs, carcosim's master running them in both engines and couplings, fmpy and carcosim validating them,
-the FMI 3.0 calls checked as FMI 3.0 says, and a reproducible build."""
+"""The FMI 3.0 co-simulation FMUs of both flavours: the native ones (build/native/fmi3/) and the pythonfmu ones
+(build/fmi3/), each the FMI 3.0 layer over the same FMU contract as its FMI 2.0 twin. The model description generated
+from the same tables, every binary run (x86_64-linux here; the native ones also x86_64-windows under wine64 and
+aarch64-linux under qemu-user), the bits of the FMI 2.0 FMUs, carcosim's master running them in both engines and
+couplings, fmpy and carcosim validating them, the FMI 3.0 calls checked as FMI 3.0 says, and a reproducible build."""
 
 import ctypes
 import re
@@ -37,6 +38,18 @@ def _fmi3(built):
     return built["native"]["fmi3"]
 
 
+@pytest.fixture(params=["native", "python"])
+def fmi3(request, built):
+    """The FMI 3.0 FMUs and .ssp of one flavour, native (``build/native/fmi3``) or pythonfmu (``build/fmi3``): a test
+    that takes this fixture runs on both, and asserts the same of each."""
+    return built["native"]["fmi3"] if request.param == "native" else built["fmi3"]
+
+
+def _twin2(built, fmi3):
+    """The FMI 2.0 FMUs of the flavour of ``fmi3``."""
+    return built["native"] if fmi3 == built["native"]["fmi3"] else built
+
+
 def _header_functions() -> set:
     text = (FMI3_HEADERS / "fmi3Functions.h").read_text()
     return set(re.findall(r"FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+);", text))
@@ -57,18 +70,18 @@ def test_the_fmi3_fmus_carry_three_platforms_sources_and_a_build_description(bui
         for platform in carried:
             assert f"binaries/{platform}/{model}{PLATFORMS[platform]}" in names, (model, platform)
         listed = re.findall(r'<SourceFile name="([^"]+)"/>', build_description)
-        assert listed == ["carcosim_core.c", "fmi3_native.c", "model.c"]
+        assert listed == ["carcosim_core.c", "cc_core.c", "native_model.c", "model.c", "fmi3_layer.c"]
         assert all(f"sources/{n}" in names for n in listed)
         assert f'modelIdentifier="{model}"' in build_description
 
 
-def test_the_fmi3_model_description_declares_what_the_fmi2_one_does(built):
+def test_the_fmi3_model_description_declares_what_the_fmi2_one_does(built, fmi3):
     """Every variable with its value reference, causality, variability, unit, start and bounds, typed as FMI 3.0
     types it; the ModelStructure's dependencies the same variables; time the one independent variable."""
     types = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
     for model in MODELS:
-        md2 = read_model_description(str(built["native"][model]))
-        md3 = read_model_description(str(_fmi3(built)[model]))
+        md2 = read_model_description(str(_twin2(built, fmi3)[model]))
+        md3 = read_model_description(str(fmi3[model]))
         assert md3.fmiVersion == "3.0" and md3.coSimulation.modelIdentifier == model
         v3 = {v.name: v for v in md3.modelVariables}
         independent = [v for v in md3.modelVariables if v.causality == "independent"]
@@ -84,12 +97,12 @@ def test_the_fmi3_model_description_declares_what_the_fmi2_one_does(built):
         assert len(md3.initialUnknowns) == len(md2.initialUnknowns)
 
 
-def test_fmpy_and_carcosim_validate_the_fmi3_fmus_and_their_ssp(built):
+def test_fmpy_and_carcosim_validate_the_fmi3_fmus_and_their_ssp(built, fmi3):
     for model in MODELS:
-        assert validate_fmu(str(_fmi3(built)[model])) == []
-        failed = [c for c in check_fmu(_fmi3(built)[model]) if not c["pass"]]
+        assert validate_fmu(str(fmi3[model])) == []
+        failed = [c for c in check_fmu(fmi3[model]) if not c["pass"]]
         assert not failed, failed
-    failed = [c for c in check_ssp(_fmi3(built)["ssp"]) if not c["pass"]]
+    failed = [c for c in check_ssp(fmi3["ssp"]) if not c["pass"]]
     assert not failed, failed
 
 
@@ -104,9 +117,9 @@ def test_the_fmi3_build_is_reproducible(built, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
-def test_carcosim_run_through_the_fmi3_ssp_writes_the_fmi2_bytes(built, tmp_path, coupling):
+def test_carcosim_run_through_the_fmi3_ssp_writes_the_fmi2_bytes(built, fmi3, tmp_path, coupling):
     outs = {}
-    for flavour, ssp in (("fmi2", built["native"]["ssp"]), ("fmi3", _fmi3(built)["ssp"])):
+    for flavour, ssp in (("fmi2", built["native"]["ssp"]), ("fmi3", fmi3["ssp"])):
         outs[flavour] = tmp_path / flavour
         proc = subprocess.run([sys.executable, "-m", "carcosim.cli", "run", "paper-ismc", "--ssp", str(ssp),
                                "--coupling", coupling, "--out", str(outs[flavour]), "--quiet"],
@@ -117,27 +130,27 @@ def test_carcosim_run_through_the_fmi3_ssp_writes_the_fmi2_bytes(built, tmp_path
 
 
 @pytest.mark.parametrize("engine", ["c", "python"])
-def test_both_engines_drive_the_fmi3_fmus_to_the_fmi2_bits(built, engine):
+def test_both_engines_drive_the_fmi3_fmus_to_the_fmi2_bits(built, fmi3, engine):
     sc = BUILTIN["paper-vc"].with_settings(stop=2.0)
     runs = {f: run_scenario(sc, ssp, None, RunSettings(engine=engine))
-            for f, ssp in (("fmi2", built["native"]["ssp"]), ("fmi3", _fmi3(built)["ssp"]))}
+            for f, ssp in (("fmi2", built["native"]["ssp"]), ("fmi3", fmi3["ssp"]))}
     assert runs["fmi3"].engine == engine
     for name, col in runs["fmi2"].columns.items():
         assert np.array_equal(col, runs["fmi3"].columns[name]), name
 
 
-def test_a_timed_fmi3_run_names_the_fmi3_calls(built):
-    res = run_scenario(BUILTIN["paper-ismc"].with_settings(stop=0.1), _fmi3(built)["ssp"], None,
+def test_a_timed_fmi3_run_names_the_fmi3_calls(built, fmi3):
+    res = run_scenario(BUILTIN["paper-ismc"].with_settings(stop=0.1), fmi3["ssp"], None,
                        RunSettings(timed=True))
     assert {c for _i, c in res.call_times} == {"fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep"}
     assert res.call_times[("plant", "fmi3DoStep")][1] == 100
 
 
 @pytest.mark.parametrize("engine", ["c", "python"])
-def test_a_refused_fmi3_step_stops_the_run_naming_fmi3DoStep(built, engine):
+def test_a_refused_fmi3_step_stops_the_run_naming_fmi3DoStep(built, fmi3, engine):
     sc = apply_overrides(BUILTIN["paper-ismc"], [("plant", "a1", 1e250), ("plant", "f1", 1.0)])
     with pytest.raises(SimulationError) as err:
-        run_scenario(sc.with_settings(stop=1.0), _fmi3(built)["ssp"], None, RunSettings(engine=engine))
+        run_scenario(sc.with_settings(stop=1.0), fmi3["ssp"], None, RunSettings(engine=engine))
     assert err.value.call in ("fmi3DoStep", "fmi3GetFloat64"), err.value
     assert "fmi2" not in str(err.value), err.value
 
@@ -161,7 +174,7 @@ def test_fmpy_simulates_the_fmi3_fmus_in_a_python_without_carcosim_with_the_fmi2
     script = tmp_path / "bare.py"
     script.write_text(BARE)
     lines = {}
-    for flavour, fmus in (("fmi2", built["native"]), ("fmi3", _fmi3(built))):
+    for flavour, fmus in (("fmi2", built["native"]), ("fmi3", _fmi3(built)), ("python fmi3", built["fmi3"])):
         for model in MODELS:
             proc = subprocess.run([sys.executable, "-S", "-I", str(script), str(fmus[model]), site],
                                   capture_output=True, text=True, timeout=300, cwd=tmp_path)
@@ -170,6 +183,7 @@ def test_fmpy_simulates_the_fmi3_fmus_in_a_python_without_carcosim_with_the_fmi2
     for model in MODELS:
         assert len(lines["fmi3", model]) == 2001
         assert lines["fmi3", model] == lines["fmi2", model], model
+        assert lines["python fmi3", model] == lines["fmi2", model], model
 
 
 # --- the FMI 3.0 calls ----------------------------------------------------------------------------------------------
@@ -198,8 +212,8 @@ class Fmu3:
         return self.log[-1][1] if self.log else ""
 
 
-def test_the_fmi3_layer_checks_types_counts_and_states_in_fmi3_words(built, tmp_path):
-    p = Fmu3(_fmi3(built)["CarPlant"], tmp_path)
+def test_the_fmi3_layer_checks_types_counts_and_states_in_fmi3_words(built, fmi3, tmp_path):
+    p = Fmu3(fmi3["CarPlant"], tmp_path)
     values = (ctypes.c_double * 2)()
     # a get before initialization: the state machine's refusal, naming the FMI 3.0 call and state
     assert p.raw("fmi3GetFloat64", p.vrs("x"), 1, values, 1) == 3
@@ -243,8 +257,8 @@ def test_the_fmi3_layer_checks_types_counts_and_states_in_fmi3_words(built, tmp_
     p.fmu.freeInstance()
 
 
-def test_fmi3_states_round_trip_through_serialization(built, tmp_path):
-    p = Fmu3(_fmi3(built)["CarPlant"], tmp_path)
+def test_fmi3_states_round_trip_through_serialization(built, fmi3, tmp_path):
+    p = Fmu3(fmi3["CarPlant"], tmp_path)
     p.fmu.setFloat64([p.vr["u1"], p.vr["u2"]], [1.0, 0.2])
     p.fmu.enterInitializationMode(startTime=0.0)
     p.fmu.exitInitializationMode()
@@ -271,11 +285,11 @@ def test_fmi3_states_round_trip_through_serialization(built, tmp_path):
     p.fmu.freeInstance()
 
 
-def test_an_fmi3_instance_refuses_what_it_does_not_offer_at_instantiation(built, tmp_path):
+def test_an_fmi3_instance_refuses_what_it_does_not_offer_at_instantiation(built, fmi3, tmp_path):
     with pytest.raises(Exception, match="Failed to instantiate"):
-        Fmu3(_fmi3(built)["CarPlant"], tmp_path, eventModeUsed=True)
-    md = read_model_description(str(_fmi3(built)["CarPlant"]))
-    slave = FMU3Slave(guid="{not-this-one}", unzipDirectory=extract(str(_fmi3(built)["CarPlant"]),
+        Fmu3(fmi3["CarPlant"], tmp_path, eventModeUsed=True)
+    md = read_model_description(str(fmi3["CarPlant"]))
+    slave = FMU3Slave(guid="{not-this-one}", unzipDirectory=extract(str(fmi3["CarPlant"]),
                                                                      str(tmp_path / "other")),
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
     log = []
@@ -287,8 +301,9 @@ def test_an_fmi3_instance_refuses_what_it_does_not_offer_at_instantiation(built,
 
 # --- every platform's binary ----------------------------------------------------------------------------------------
 
-def _extract3(built, tmp_path):
-    return {m: Path(extract(str(_fmi3(built)[m]), str(tmp_path / f"{m}3"))) for m in MODELS}
+def _extract3(fmus, tmp_path):
+    """The FMI 3.0 FMUs ``fmus`` (``{model: path}``) extracted into ``tmp_path``."""
+    return {m: Path(extract(str(fmus[m]), str(tmp_path / f"{m}3"))) for m in MODELS}
 
 
 def _loop3_args(folders, platform):
@@ -306,25 +321,27 @@ def _host(cc, dest, *extra):
 
 
 @pytest.mark.slow
-def test_the_closed_loop_in_a_c_host_on_x86_64_linux_gives_carcosims_bits(built, tmp_path):
-    folders = _extract3(built, tmp_path)
+def test_the_closed_loop_in_a_c_host_on_x86_64_linux_gives_carcosims_bits(built, fmi3, tmp_path):
+    folders = _extract3(fmi3, tmp_path)
     host = _host("cc", tmp_path / "closed_loop3", "-ldl")
+    # a C host with a scrubbed environment (no PYTHONHOME, PYTHONPATH, LD_*): the pythonfmu flavour's runtime starts
+    # the Python it was built for by itself
     proc = subprocess.run([str(host), *_loop3_args(folders, "x86_64-linux")], capture_output=True, text=True,
-                          timeout=600)
+                          timeout=600, env={"PATH": "/usr/bin:/bin"})
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert [float.fromhex(v) for v in proc.stdout.split()] == _reference_final(built, tmp_path)
 
 
 @needs_wine
 def test_the_fmi3_dll_exports_the_fmi3_functions_and_imports_only_windows(built, tmp_path):
-    for model, folder in _extract3(built, tmp_path).items():
+    for model, folder in _extract3(_fmi3(built), tmp_path).items():
         req = dll_requirements(folder / "binaries" / "x86_64-windows" / f"{model}.dll")
         assert set(req["exports"]) == _header_functions(), set(req["exports"]) ^ _header_functions()
         assert set(req["dlls"]) <= {"KERNEL32.dll", "msvcrt.dll", "api-ms-win-crt-runtime-l1-1-0.dll"}, req
 
 
-def test_the_fmi3_linux_library_exports_the_fmi3_functions(built, tmp_path):
-    for model, folder in _extract3(built, tmp_path).items():
+def test_the_fmi3_linux_library_exports_the_fmi3_functions(built, fmi3, tmp_path):
+    for model, folder in _extract3(fmi3, tmp_path).items():
         out = subprocess.run(["nm", "-D", "--defined-only", str(folder / "binaries" / "x86_64-linux" / f"{model}.so")],
                              capture_output=True, text=True, check=True).stdout
         exported = {line.split()[-1] for line in out.splitlines()}
@@ -334,7 +351,7 @@ def test_the_fmi3_linux_library_exports_the_fmi3_functions(built, tmp_path):
 @pytest.mark.slow
 @needs_wine
 def test_the_fmi3_closed_loop_on_x86_64_windows_under_wine_gives_the_linux_bits(built, tmp_path, wine_env):  # noqa: F811
-    folders = _extract3(built, tmp_path)
+    folders = _extract3(_fmi3(built), tmp_path)
     exe = _host(mingw_compiler(), tmp_path / "closed_loop3.exe", "-D__USE_MINGW_ANSI_STDIO=1")
     proc = subprocess.run([WINE, str(exe), *_loop3_args(folders, "x86_64-windows")], capture_output=True, text=True,
                           env=wine_env, timeout=600)
@@ -347,7 +364,7 @@ def test_the_fmi3_closed_loop_on_x86_64_windows_under_wine_gives_the_linux_bits(
 def test_the_fmi3_closed_loop_on_aarch64_linux_under_qemu_gives_the_linux_bits(built, tmp_path):
     from test_platforms import AARCH64_CC
 
-    folders = _extract3(built, tmp_path)
+    folders = _extract3(_fmi3(built), tmp_path)
     host = _host(AARCH64_CC, tmp_path / "closed_loop3-aarch64", "-ldl")
     proc = subprocess.run([QEMU, "-L", str(AARCH64_SYSROOT), str(host), *_loop3_args(folders, "aarch64-linux")],
                           capture_output=True, text=True, timeout=600)
@@ -363,7 +380,7 @@ def test_the_fmi3_closed_loop_is_clean_under_valgrind(built, tmp_path):
     valgrind = shutil.which("valgrind")
     if valgrind is None:
         pytest.fail("valgrind is not installed (.ci/run installs it)")
-    folders = _extract3(built, tmp_path)
+    folders = _extract3(_fmi3(built), tmp_path)
     host = _host("cc", tmp_path / "closed_loop3", "-ldl")
     args = _loop3_args(folders, "x86_64-linux")
     args[6] = "2000"
@@ -387,10 +404,10 @@ FMI3_SCRIPTS = [
 ]
 
 
-def _script_runs(built, tmp_path, platform, host, wrapper=(), env=None):
+def _script_runs(fmus, tmp_path, platform, host, wrapper=(), env=None):
     from test_fmi_contract import _OUTPUTS
 
-    for model, folder in _extract3(built, tmp_path).items():
+    for model, folder in _extract3(fmus, tmp_path).items():
         md = read_model_description(str(folder))
         vr = {v.name: v.valueReference for v in md.modelVariables}
         lib = folder / "binaries" / platform / f"{model}{PLATFORMS[platform]}"
@@ -411,18 +428,18 @@ def _script_host(cc, dest, *extra):
     return dest
 
 
-def test_the_fmi3_state_machine_holds_on_x86_64_linux(built, tmp_path):
-    _script_runs(built, tmp_path, "x86_64-linux", _script_host("cc", tmp_path / "fmi3_host", "-ldl"))
+def test_the_fmi3_state_machine_holds_on_x86_64_linux(built, fmi3, tmp_path):
+    _script_runs(fmi3, tmp_path, "x86_64-linux", _script_host("cc", tmp_path / "fmi3_host", "-ldl"))
 
 
 @pytest.mark.slow
-def test_the_fmi3_misuses_are_clean_under_valgrind(built, tmp_path):
+def test_the_fmi3_misuses_are_clean_under_valgrind(built, fmi3, tmp_path):
     import shutil
 
     valgrind = shutil.which("valgrind")
     if valgrind is None:
         pytest.fail("valgrind is not installed (.ci/run installs it)")
-    _script_runs(built, tmp_path, "x86_64-linux", _script_host("cc", tmp_path / "fmi3_host", "-ldl"),
+    _script_runs(fmi3, tmp_path, "x86_64-linux", _script_host("cc", tmp_path / "fmi3_host", "-ldl"),
                  wrapper=(valgrind, "--error-exitcode=99", "--leak-check=full",
                           "--errors-for-leak-kinds=definite,indirect", "-q"))
 
@@ -431,7 +448,7 @@ def test_the_fmi3_misuses_are_clean_under_valgrind(built, tmp_path):
 @needs_wine
 def test_the_fmi3_state_machine_holds_on_x86_64_windows_under_wine(built, tmp_path, wine_env):  # noqa: F811
     host = _script_host(mingw_compiler(), tmp_path / "fmi3_host.exe", "-D__USE_MINGW_ANSI_STDIO=1")
-    _script_runs(built, tmp_path, "x86_64-windows", host, wrapper=(WINE,), env=wine_env)
+    _script_runs(_fmi3(built), tmp_path, "x86_64-windows", host, wrapper=(WINE,), env=wine_env)
 
 
 @pytest.mark.slow
@@ -440,7 +457,7 @@ def test_the_fmi3_state_machine_holds_on_aarch64_linux_under_qemu(built, tmp_pat
     from test_platforms import AARCH64_CC
 
     host = _script_host(AARCH64_CC, tmp_path / "fmi3_host-aarch64", "-ldl")
-    _script_runs(built, tmp_path, "aarch64-linux", host, wrapper=(QEMU, "-L", str(AARCH64_SYSROOT)))
+    _script_runs(_fmi3(built), tmp_path, "aarch64-linux", host, wrapper=(QEMU, "-L", str(AARCH64_SYSROOT)))
 
 
 @pytest.mark.parametrize("engine", ["c", "python"])
@@ -462,3 +479,57 @@ def test_an_fmi3_fmu_that_asks_to_terminate_stops_the_run_in_both_engines(tmp_pa
         system.close()
     assert err.value.call == "fmi3DoStep" and "terminateSimulation" in str(err.value), err.value
     assert abs(err.value.time - 4e-3) < 1e-12, err.value.time  # the 5th step, from t = 4 ms
+
+
+# --- one contract: the pythonfmu flavour's FMI 3.0 FMUs answer as the native ones -------------------------------
+
+def _f64(*values):
+    return (ctypes.c_double * len(values))(*values)
+
+
+FMI3_ACTIONS = {  # FMI 3.0 calls on a fresh CarPlant or IsmcController instance: (model, action(Fmu3) -> statuses)
+    "L = 0": ("CarPlant", lambda p: [p.raw("fmi3SetFloat64", p.vrs("L"), 1, _f64(0.0), 1)]),
+    "x0 = nan": ("CarPlant", lambda p: [p.raw("fmi3SetFloat64", p.vrs("x0"), 1, _f64(float("nan")), 1)]),
+    "substeps = 0": ("CarPlant", lambda p: [p.raw("fmi3SetInt32", p.vrs("substeps"), 1, (ctypes.c_int32 * 1)(0), 1)]),
+    "k3 not Hurwitz": ("IsmcController", lambda p: [p.raw("fmi3SetFloat64", p.vrs("k3"), 1, _f64(1e4), 1),
+                                                    p.raw("fmi3EnterInitializationMode", False, ctypes.c_double(0.0),
+                                                          ctypes.c_double(0.0), False, ctypes.c_double(0.0))]),
+    "a step before initialization": ("IsmcController", lambda p: [p.raw(
+        "fmi3DoStep", ctypes.c_double(0.0), ctypes.c_double(1e-3), True, ctypes.byref(ctypes.c_bool()),
+        ctypes.byref(ctypes.c_bool()), ctypes.byref(ctypes.c_bool()), ctypes.byref(ctypes.c_double()))]),
+    "a nan pose, then a step": ("IsmcController", lambda p: [
+        p.raw("fmi3EnterInitializationMode", False, ctypes.c_double(0.0), ctypes.c_double(0.0), False,
+              ctypes.c_double(0.0)),
+        p.raw("fmi3ExitInitializationMode"), p.raw("fmi3SetFloat64", p.vrs("x"), 1, _f64(float("nan")), 1),
+        p.raw("fmi3GetFloat64", p.vrs("u1"), 1, _f64(0.0), 1),
+        p.raw("fmi3DoStep", ctypes.c_double(0.0), ctypes.c_double(1e-3), True, ctypes.byref(ctypes.c_bool()),
+              ctypes.byref(ctypes.c_bool()), ctypes.byref(ctypes.c_bool()), ctypes.byref(ctypes.c_double()))]),
+    "a fixed parameter after initialization": ("CarPlant", lambda p: [
+        p.raw("fmi3EnterInitializationMode", False, ctypes.c_double(0.0), ctypes.c_double(0.0), False,
+              ctypes.c_double(0.0)),
+        p.raw("fmi3ExitInitializationMode"), p.raw("fmi3SetFloat64", p.vrs("L"), 1, _f64(2.0), 1)]),
+    "a Float64 read as Int32": ("CarPlant", lambda p: [p.raw("fmi3GetInt32", p.vrs("x"), 1,
+                                                             (ctypes.c_int32 * 1)(), 1)]),
+    "bytes that are no state": ("CarPlant", lambda p: [p.raw(
+        "fmi3DeserializeFMUState", (ctypes.c_ubyte * 44).from_buffer_copy(b"CCS1" + bytes(40)), ctypes.c_size_t(44),
+        ctypes.byref(ctypes.c_void_p()))]),
+}
+
+
+@pytest.mark.parametrize("case", list(FMI3_ACTIONS))
+def test_each_fmi3_refusal_gives_the_same_status_and_message_in_both_flavours(built, tmp_path, case):
+    """The pythonfmu flavour's FMI 3.0 FMU is the Python implementation under the same FMI 3.0 layer: every refusal
+    the same status and the same message as the native FMI 3.0 FMU's, in FMI 3.0's words."""
+    model, action = FMI3_ACTIONS[case]
+    said = {}
+    for flavour, fmus in (("native", _fmi3(built)), ("python", built["fmi3"])):
+        p = Fmu3(fmus[model], tmp_path / flavour)
+        try:
+            statuses = action(p)
+        finally:
+            p.fmu.freeInstance()
+        said[flavour] = (statuses, [m for st, m in p.log if st > 0])
+    assert said["python"] == said["native"], said
+    statuses, messages = said["native"]
+    assert statuses[-1] in (2, 3) and messages, said  # discard or error, never fatal; and said so
+    assert not [m for m in messages if "fmi2" in m or "FMI 2.0" in m], messages

@@ -589,8 +589,8 @@ def test_a_hostile_serialized_state_is_refused_by_the_native_fmu(built, corrupt)
         s.enter_initialization(0.0, 1.0)
         s.exit_initialization()
         blob = bytearray(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
-        if corrupt == "nan parameter":  # header (8), tag and padding (8), time (8), then real[0] = L
-            blob[24:32] = struct.pack("<d", math.nan)
+        if corrupt == "nan parameter":  # header (16: magic, word, time), then real[0] = L
+            blob[16:24] = struct.pack("<d", math.nan)
         elif corrupt == "wrong size":
             blob = blob[:-1]
         else:

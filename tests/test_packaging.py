@@ -28,7 +28,8 @@ def test_the_wheel_builds_validates_and_runs_outside_the_checkout(tmp_path):
     assert wheel.returncode == 0, wheel.stderr[-3000:]
     (whl,) = dist.glob("carcosim-*.whl")
     names = zipfile.ZipFile(whl).namelist()
-    assert "carcosim/fmu_src/python_runtime/fmi2_python.c" in names
+    assert {"carcosim/fmu_src/python_runtime/python_model.c", "carcosim/fmu_src/contract/cc_core.c",
+            "carcosim/fmu_src/contract/fmi2_layer.c", "carcosim/fmu_src/contract/fmi3_layer.c"} <= set(names)
     assert "carcosim/fmu_src/car_plant/CarPlant.py" in names and "carcosim/fmu_src/ismc_controller/readme.md" in names
     assert {"carcosim/fmu_src/native/carcosim_core.h", "carcosim/fmu_src/native/ismc_controller/model.h",
             "carcosim/fmu_src/native/car_plant/model.c"} <= set(names)

@@ -363,7 +363,7 @@ def test_runtime_is_carcosims_not_pythonfmus(built):
     for model in FMUS:
         with zipfile.ZipFile(built[model]) as z:
             binary = z.read(f"binaries/linux64/{model}.so")
-        assert b"carcosim FMI 2.0 Python runtime" in binary
+        assert b"carcosim Python model runtime" in binary
         assert b"finalizePythonInterpreter" not in binary
 
 

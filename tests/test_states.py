@@ -40,10 +40,10 @@ def _payload(text):
 
 
 def _native_real(name_index, value):
-    # the native blob: header (8), tag and padding (8), time (8), then real[0], real[1], ...
+    # the native blob: header (16: magic, word, time), then real[0], real[1], ...
     def doctor(blob, other):
         blob = bytearray(blob)
-        blob[24 + 8 * name_index:32 + 8 * name_index] = struct.pack("<d", value)
+        blob[16 + 8 * name_index:24 + 8 * name_index] = struct.pack("<d", value)
         return bytes(blob)
     return doctor
 

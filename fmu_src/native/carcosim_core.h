@@ -128,7 +128,7 @@ CC_API int cc_loss_of_control(const double q[4], double w1, const CcEvaluation *
 /* ---- validation of whole parameter sets (the dataclasses' __post_init__) -------------------------------------- *
  * 0 when valid; else 1, with the parameter's flat name in name (as the FMUs name it) and the message of Python's
  * SlaveError in msg: "invalid parameter <name> = <value>: <InvalidParameter>". Kinds and domains of single values
- * are checked where they are set (fmi2_native.c); these are the conditions between parameters. */
+ * are checked where they are set (native_model.c); these are the conditions between parameters. */
 CC_API int cc_check_plant(const CcPlantParams *p, char *msg, size_t n);
 CC_API int cc_check_controller(const CcControllerParams *p, char *msg, size_t n);
 

@@ -667,7 +667,8 @@ def _demo_args(sp):
 # (name, its line in the command list, its arguments, the command; extra argparse settings)
 _COMMANDS: tuple = (
     ("reference", "run the monolithic reference simulation (no FMU)", _reference_args, "cmd_reference", {}),
-    ("build", "build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp", _build_args, "cmd_build", {}),
+    ("build", "build CarPlant.fmu, IsmcController.fmu and CarIsmc.ssp (and their FMI 3.0 twins in OUT/fmi3/)",
+     _build_args, "cmd_build", {}),
     ("validate", "validate FMUs (FMI 2.0, 3.0) and SSP 1.0 systems, printing each check", _validate_args,
      "cmd_validate", {
          "description": "Check FMUs and .ssp files: the archive, the model description (fmpy's validation and "

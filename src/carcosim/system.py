@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .errors import SspError
-from .fmu import build_fmus
+from .fmu.build import build_fmus, build_fmus3
 from .fmu.native import FMI3_FOLDER, NATIVE_FOLDER, build_native_fmus, build_native_fmus3
 from .scenarios import BUILTIN, Scenario, apply_overrides
 from .ssp import SYSTEM_NAME, read_system, require_carcosim_system, source_files, write_ssp
@@ -28,7 +28,8 @@ def build_system(out_dir, native: bool = False) -> dict:
     Parameters
     ----------
     out_dir : path
-        The folder to write ``CarPlant.fmu``, ``IsmcController.fmu`` and ``CarIsmc.ssp`` to.
+        The folder to write ``CarPlant.fmu``, ``IsmcController.fmu`` and ``CarIsmc.ssp`` to, and their FMI 3.0
+        twins with theirs to ``out_dir/fmi3/``.
     native : bool, optional
         Also build the native FMUs and their ``CarIsmc.ssp`` into ``out_dir/native/``, and their FMI 3.0 twins
         with theirs into ``out_dir/native/fmi3/``.
@@ -36,12 +37,16 @@ def build_system(out_dir, native: bool = False) -> dict:
     Returns
     -------
     dict
-        ``{"CarPlant": path, "IsmcController": path, "ssp": path}``, with ``"native"``: the same for the native
-        flavour when it was built, with ``"fmi3"``: the same for its FMI 3.0 FMUs.
+        ``{"CarPlant": path, "IsmcController": path, "ssp": path}``, with ``"fmi3"``: the same for their FMI 3.0
+        twins, and ``"native"``: the same for the native flavour when it was built, with its own ``"fmi3"``.
     """
     paths = build_fmus(out_dir)
     paths["ssp"] = write_ssp(Path(out_dir) / f"{SYSTEM_NAME}.ssp", paths, parameter_sets())
     place_references(paths)
+    fmi3 = build_fmus3(paths, Path(out_dir) / FMI3_FOLDER)
+    fmi3["ssp"] = write_ssp(Path(out_dir) / FMI3_FOLDER / f"{SYSTEM_NAME}.ssp", fmi3, parameter_sets())
+    place_references(fmi3)
+    paths["fmi3"] = fmi3
     if native:
         folder = Path(out_dir) / NATIVE_FOLDER
         nat = build_native_fmus(paths, folder)

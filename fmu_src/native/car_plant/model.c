@@ -1,23 +1,23 @@
-/* CarPlant: the perturbed kinematic car-like robot (4), (36) as a native FMI 2.0 co-simulation FMU.
- * The adapter of fmu_src/car_plant/CarPlant.py, call for call: the FMI layer is fmi2_native.c, the equations
- * carcosim_core.c. */
+/* CarPlant: the perturbed kinematic car-like robot (4), (36) as a native co-simulation model (FMI 2.0 and 3.0).
+ * The adapter of fmu_src/car_plant/CarPlant.py, call for call: the contract's implementation is native_model.c,
+ * the equations carcosim_core.c. */
 #include <math.h>
 #include <stdio.h>
 
-#include "fmi2_native.h"
+#include "native_model.h"
 
-static const fmi2ValueReference INPUT_VRS[6] = {VR_u1, VR_u2, VR_d_x, VR_d_y, VR_d_theta, VR_d_phi};
+static const CcRef INPUT_VRS[6] = {VR_u1, VR_u2, VR_d_x, VR_d_y, VR_d_theta, VR_d_phi};
 
-static void params_of(const Instance *c, CcPlantParams *p) { /* carcosim_params_of: generated in variables.h */
+static void params_of(const NativeInstance *c, CcPlantParams *p) { /* carcosim_params_of: generated in variables.h */
     carcosim_params_of(c->real, c->integer, c->boolean, p);
 }
 
-void model_reset(Instance *c) { c->m.built = 0; }
-void model_parameter_changed(Instance *c) { c->m.built = 0; }
-void model_input_changed(Instance *c) { (void)c; }
-void model_setup_experiment(Instance *c, double start) { (void)c, (void)start; }
+void model_reset(NativeInstance *c) { c->m.built = 0; }
+void model_parameter_changed(NativeInstance *c) { c->m.built = 0; }
+void model_input_changed(NativeInstance *c) { (void)c; }
+void model_setup_experiment(NativeInstance *c, double start) { (void)c, (void)start; }
 
-int model_ensure(Instance *c, char *msg) {
+int model_ensure(NativeInstance *c, char *msg) {
     ModelState *m = &c->m;
     if (m->built) return 0;
     params_of(c, &m->p);
@@ -27,14 +27,14 @@ int model_ensure(Instance *c, char *msg) {
     return 0;
 }
 
-int model_get_output(Instance *c, fmi2ValueReference vr, double *value, char *msg) {
+int model_get_output(NativeInstance *c, CcRef vr, double *value, char *msg) {
     if (model_ensure(c, msg) != 0) return 1;
     *value = c->m.q[vr == VR_x ? 0 : vr == VR_y ? 1 : vr == VR_theta ? 2 : 3];
     return 0;
 }
 
-fmi2Status model_do_step(Instance *c, double t, double h, char *msg) {
-    if (model_ensure(c, msg) != 0) return fmi2Error;
+CcStatus model_do_step(NativeInstance *c, double t, double h, char *msg) {
+    if (model_ensure(c, msg) != 0) return ST_ERROR;
     ModelState *m = &c->m;
     const double *r = c->real;
     double u[2] = {r[VR_u1], r[VR_u2]};
@@ -46,7 +46,7 @@ fmi2Status model_do_step(Instance *c, double t, double h, char *msg) {
                 char a[32], b[32];
                 snprintf(msg, MESSAGE_SIZE, "input %s = %s is not finite at t = %s; step refused",
                          VARIABLES[INPUT_VRS[i]].name, cc_repr(x, a), cc_repr(t, b));
-                return fmi2Discard;
+                return ST_DISCARD;
             }
         }
     }
@@ -57,13 +57,13 @@ fmi2Status model_do_step(Instance *c, double t, double h, char *msg) {
         char a[32], b[32];
         snprintf(msg, MESSAGE_SIZE, "the state became non-finite over [%s, %s]; step refused", cc_repr(t, a),
                  cc_repr(t + h, b));
-        return fmi2Discard;
+        return ST_DISCARD;
     }
     m->q[0] = q[0], m->q[1] = q[1], m->q[2] = q[2], m->q[3] = q[3];
-    return fmi2OK;
+    return ST_OK;
 }
 
-int model_restored(Instance *c, char *msg) {
+int model_restored(NativeInstance *c, char *msg) {
     ModelState *m = &c->m;
     if (m->built != 0 && m->built != 1) m->built = 0;
     if (!m->built) return 0;

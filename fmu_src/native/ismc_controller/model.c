@@ -1,34 +1,35 @@
-/* IsmcController: flatness planner, dynamic feedback linearization and ISMC as a native FMI 2.0 co-simulation
- * FMU. The adapter of fmu_src/ismc_controller/IsmcController.py, call for call (the outputs at a communication
- * point, the refusals and their messages); the FMI layer is fmi2_native.c, the equations carcosim_core.c. */
+/* IsmcController: flatness planner, dynamic feedback linearization and ISMC as a native co-simulation model (FMI
+ * 2.0 and 3.0). The adapter of fmu_src/ismc_controller/IsmcController.py, call for call (the outputs at a
+ * communication point, the refusals and their messages); the contract's implementation is native_model.c, the
+ * equations carcosim_core.c. */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
-#include "fmi2_native.h"
+#include "native_model.h"
 
-static const fmi2ValueReference INPUT_VRS[4] = {VR_x, VR_y, VR_theta, VR_phi};
-static const fmi2ValueReference OUTPUT_VRS[10] = {VR_u1, VR_u2, VR_x_r, VR_y_r, VR_theta_r, VR_phi_r, VR_e_x,
+static const CcRef INPUT_VRS[4] = {VR_x, VR_y, VR_theta, VR_phi};
+static const CcRef OUTPUT_VRS[10] = {VR_u1, VR_u2, VR_x_r, VR_y_r, VR_theta_r, VR_phi_r, VR_e_x,
                                                    VR_e_y, VR_s1, VR_s2};
 
-static void params_of(const Instance *c, CcControllerParams *p) { /* carcosim_params_of: generated in variables.h */
+static void params_of(const NativeInstance *c, CcControllerParams *p) { /* carcosim_params_of: generated in variables.h */
     carcosim_params_of(c->real, c->integer, c->boolean, p);
 }
 
-void model_reset(Instance *c) {
+void model_reset(NativeInstance *c) {
     memset(&c->m, 0, sizeof c->m);
     c->m.start_time = VARIABLES[VR_t0].start;
 }
 
-void model_parameter_changed(Instance *c) { c->m.built = 0; }
-void model_input_changed(Instance *c) { c->m.fresh = 0; }
+void model_parameter_changed(NativeInstance *c) { c->m.built = 0; }
+void model_input_changed(NativeInstance *c) { c->m.fresh = 0; }
 
-void model_setup_experiment(Instance *c, double start) {
+void model_setup_experiment(NativeInstance *c, double start) {
     c->m.start_time = start;
     c->m.built = 0;
 }
 
-int model_ensure(Instance *c, char *msg) { /* _ensure_model: IsmcControllerModel(params, t0=start_time) */
+int model_ensure(NativeInstance *c, char *msg) { /* _ensure_model: IsmcControllerModel(params, t0=start_time) */
     ModelState *m = &c->m;
     if (m->built) return 0;
     m->fresh = 0;
@@ -55,7 +56,7 @@ static int evaluation(ModelState *m) {
 
 /* _outputs(): the outputs for the current inputs; on a non-finite input or a law that cannot be evaluated, the
  * last finite outputs, and the reason kept for the next doStep. 0, or 1 when the parameters are refused. */
-static int outputs(Instance *c, char *msg) {
+static int outputs(NativeInstance *c, char *msg) {
     if (model_ensure(c, msg) != 0) return 1;
     ModelState *m = &c->m;
     if (m->fresh) return 0;
@@ -101,30 +102,30 @@ static int outputs(Instance *c, char *msg) {
     return 0;
 }
 
-int model_get_output(Instance *c, fmi2ValueReference vr, double *value, char *msg) {
+int model_get_output(NativeInstance *c, CcRef vr, double *value, char *msg) {
     if (outputs(c, msg) != 0) return 1;
     for (int i = 0; i < 10; i++)
         if (OUTPUT_VRS[i] == vr) *value = c->m.last[i];
     return 0;
 }
 
-fmi2Status model_do_step(Instance *c, double t, double h, char *msg) {
+CcStatus model_do_step(NativeInstance *c, double t, double h, char *msg) {
     ModelState *m = &c->m;
-    if (model_ensure(c, msg) != 0) return fmi2Error;
-    if (!m->fresh && outputs(c, msg) != 0) return fmi2Error;
+    if (model_ensure(c, msg) != 0) return ST_ERROR;
+    if (!m->fresh && outputs(c, msg) != 0) return ST_ERROR;
     if (m->has_error) {
         snprintf(msg, MESSAGE_SIZE, "%s; step refused", m->error);
-        return fmi2Discard;
+        return ST_DISCARD;
     }
     if (evaluation(m) != CC_OK) { /* never: fresh outputs come from a valid evaluation */
         snprintf(msg, MESSAGE_SIZE, "the control law cannot be evaluated; step refused");
-        return fmi2Discard;
+        return ST_DISCARD;
     }
     char lost[400];
     if (cc_loss_of_control(m->q, m->w1, &m->ev, &m->p, lost, sizeof lost)) {
         char tt[32];
         snprintf(msg, MESSAGE_SIZE, "loss of control at t = %s: %s; step refused", cc_repr(m->time, tt), lost);
-        return fmi2Discard;
+        return ST_DISCARD;
     }
     /* IsmcControllerModel.step */
     double t_end = t + h;
@@ -136,10 +137,10 @@ fmi2Status model_do_step(Instance *c, double t, double h, char *msg) {
     m->time = t_end;
     m->ev_valid = 0;
     m->fresh = 0;
-    return fmi2OK;
+    return ST_OK;
 }
 
-int model_restored(Instance *c, char *msg) {
+int model_restored(NativeInstance *c, char *msg) {
     ModelState *m = &c->m;
     m->error[sizeof m->error - 1] = '\0';
     m->fresh = 0; /* as the Python slave: the outputs are evaluated again */

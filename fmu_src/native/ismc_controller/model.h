@@ -7,7 +7,7 @@
 
 typedef struct {
     /* the slave */
-    double start_time;   /* from fmi2SetupExperiment; the model starts there */
+    double start_time;   /* from the setup of the experiment; the model starts there */
     double last[10];     /* the last finite outputs */
     int fresh;           /* last belongs to the current inputs and model state */
     int has_error;       /* input_error: the reason the outputs are stale, refused at the next doStep */

@@ -7,9 +7,11 @@ units, ``ModelStructure`` (Outputs and InitialUnknowns with their dependencies),
 domain is an interval, exact start values, a GUID derived from the content, and a reproducible zip (sorted
 entries, fixed timestamps). Building twice gives the same bytes.
 
-The linux64 binary is not pythonfmu's C++ wrapper but carcosim's runtime (fmu_src/python_runtime/fmi2_python.c),
-compiled here with the machine's C compiler against the FMI 2.0 headers of fmu_src/fmi2_headers and this Python's
-headers: it links this Python's libpython by name and path and starts that Python itself in a host without one (see the
+The linux64 binary is not pythonfmu's C++ wrapper but carcosim's runtime (fmu_src/python_runtime/python_model.c, the
+Python implementation of the FMU contract of fmu_src/contract, with its FMI 2.0 layer), compiled here with the
+machine's C compiler against the FMI 2.0 headers of fmu_src/fmi2_headers and this Python's headers; the same with the
+FMI 3.0 layer is the binary of their FMI 3.0 twins (:func:`~carcosim.fmu.build.build_fmus3`, ``build/fmi3``). It
+links this Python's libpython by name and path and starts that Python itself in a host without one (see the
 runtime's readme). pythonfmu bundles its own package under ``resources/``, so the FMUs need no pythonfmu
 installed where they run. The requirements of the binary (glibc symbol versions, libraries) are measured from it
 and written into the FMU's documentation.

@@ -17,11 +17,12 @@ from .. import __version__
 from ..errors import CarcosimError
 from ..io.archives import write_zip
 from ..io.tempdirs import temp_prefix
+from .descriptions import GUID_PLACEHOLDER, fmi3_model_description
 from .runtime import PythonRuntime, binary_requirements, compile_python_runtime
 from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, fmi_text, stage_sources
 
-__all__ = ["build_fmu", "build_fmus", "write_fmu_archive", "readme_html", "fmu_guid", "GUID_PLACEHOLDER",
-           "GUID_FILES"]
+__all__ = ["build_fmu", "build_fmus", "build_fmu3", "build_fmus3", "write_fmu_archive", "readme_html", "fmu_guid",
+           "GUID_PLACEHOLDER", "GUID_FILES"]
 
 def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -> bytes:
     root = ET.fromstring(xml_bytes)
@@ -108,8 +109,8 @@ def readme_html(md_text: str, title: str) -> str:
 def _requirements_text(spec: FmuSpec, entries: dict, python: PythonRuntime, req: dict) -> str:
     lines = [
         "", "## Run-time requirements (measured from the binaries at build time)", "",
-        f"- `binaries/linux64/{spec.model}.so`: carcosim's FMI 2.0 runtime {__version__} (not pythonfmu's C++ "
-        "wrapper): no exit handler, the FMI state machine enforced, refused values as fmi2Error.",
+        f"- `binaries/linux64/{spec.model}.so`: carcosim's runtime {__version__} for Python slaves (not pythonfmu's "
+        "C++ wrapper): no exit handler, the FMI state machine enforced, refused values as fmi2Error.",
         f"- Python {python.version}, installed at `{python.home}`: the binary links "
         + (f"`{python.library.name}` from `{req['rpath']}` (found by the binary itself: nothing to preload, no "
            "environment variable); a C host needs that Python installed there, and no Python of its own in the "
@@ -171,7 +172,6 @@ def _bytecode(entries: dict) -> dict:
         return {path.relative_to(tmp).as_posix(): path.read_bytes() for path in sorted(root.rglob("*.pyc"))}
 
 
-GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
 # the members that carry the GUID to the binary, which compares it with the importer's at fmi2Instantiate: the
 # pythonfmu flavour's runtime reads resources/guid.txt, the native flavour compiles sources/guid.h in
 GUID_FILES = ("resources/guid.txt", "sources/guid.h")
@@ -259,6 +259,69 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
         binary = compile_python_runtime(Path(tmp) / f"{spec.model}.so", python)
         _rezip(built, dest, spec, binary, python)
     return dest
+
+
+def build_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
+    """Build the FMI 3.0 twin of the pythonfmu FMU ``fmi2_fmu`` into ``out_dir``: the same slave, core and pythonfmu
+    under ``resources/``, carcosim's runtime for Python slaves compiled with the FMI 3.0 layer as
+    ``binaries/x86_64-linux``, and the FMI 3.0 model description of the same variables (typed Float64, Int32,
+    Boolean; the independent variable ``time`` after them).
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU (:data:`FMUS`).
+    fmi2_fmu : path
+        Its FMI 2.0 pythonfmu FMU (:func:`build_fmu`).
+    out_dir : path
+        The folder to write ``<model>.fmu`` to.
+
+    Returns
+    -------
+    Path
+        The FMU.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    python = PythonRuntime.current()
+    with zipfile.ZipFile(fmi2_fmu) as z:
+        entries = {i.filename: z.read(i) for i in z.infolist()
+                   if not i.filename.startswith(("binaries/", "documentation/")) and i.filename not in GUID_FILES}
+    entries["modelDescription.xml"] = fmi3_model_description(entries["modelDescription.xml"])
+    with tempfile.TemporaryDirectory(prefix=temp_prefix("build")) as tmp:
+        binary = compile_python_runtime(Path(tmp) / f"{spec.model}.so", python, fmi_version="3.0")
+        entries[f"binaries/x86_64-linux/{spec.model}.so"] = binary.read_bytes()
+        readme = (find_fmu_src() / spec.folder / "readme.md").read_text(encoding="utf-8")
+        readme += _requirements_text(spec, entries, python, binary_requirements(binary)).replace(
+            "binaries/linux64/", "binaries/x86_64-linux/")
+        readme += ("\n## This is the FMI 3.0 flavour\n\n- The same slave, core and runtime as the FMI 2.0 FMU, "
+                   "under the FMI 3.0 layer (`fmi3_layer.c`, beside the FMI 2.0 one over carcosim's FMU contract): "
+                   "the same variables (Float64, Int32, Boolean), defaults, refusals, messages and bits; no event "
+                   "mode, clocks or intermediate updates.\n")
+    entries["documentation/readme.md"] = readme.encode("utf-8")
+    entries["documentation/index.html"] = readme_html(readme, f"{spec.model} (FMI 3.0)").encode("utf-8")
+    entries["resources/guid.txt"] = (fmu_guid(entries) + "\n").encode()  # the instantiation token, compared
+    dest = out_dir / f"{spec.model}.fmu"
+    write_fmu_archive(dest, entries)
+    return dest
+
+
+def build_fmus3(fmus: dict, out_dir) -> dict:
+    """Build both FMI 3.0 pythonfmu FMUs into ``out_dir`` (``build/fmi3`` in carcosim's layout).
+
+    Parameters
+    ----------
+    fmus : dict
+        ``{model: path}`` of the FMI 2.0 pythonfmu FMUs (:func:`build_fmus`).
+    out_dir : path
+        Where to write them.
+
+    Returns
+    -------
+    dict
+        ``{model: path}``.
+    """
+    return {name: build_fmu3(spec, Path(fmus[name]), Path(out_dir)) for name, spec in FMUS.items()}
 
 
 def build_fmus(out_dir="build") -> dict:

@@ -28,6 +28,7 @@ from ..io.tempdirs import temp_prefix
 from .cparams import params_header, params_of_source
 from . import FMI3_FOLDER, NATIVE_FOLDER
 from .build import GUID_PLACEHOLDER, fmu_guid, readme_html, write_fmu_archive
+from .descriptions import fmi3_model_description
 from .runtime import binary_requirements, c_compiler, fmi3_headers, fmi_headers
 from .specs import FMUS, FmuSpec, find_fmu_src
 
@@ -36,9 +37,10 @@ __all__ = ["NATIVE_FOLDER", "FMI3_FOLDER", "SOURCE_FILES", "SOURCE_FILES_FMI3", 
            "cross_compile", "variables_header", "native_sources", "compile_native", "guid_header",
            "build_native_fmu", "build_native_fmus", "COMPILE_FLAGS"]
 
-SOURCE_FILES = ("carcosim_core.c", "fmi2_native.c", "model.c")  # compiled, in this order (<SourceFiles>)
-# the FMI 3.0 FMU: fmi3_native.c includes fmi2_native.c (the FMI 2.0 layer, internal there) under the FMI 3.0 calls
-SOURCE_FILES_FMI3 = ("carcosim_core.c", "fmi3_native.c", "model.c")
+# compiled, in this order (<SourceFiles>): the equations, the contract's core, the native implementation, the model,
+# and one FMI layer over the contract (fmu_src/contract), beside the other: fmi2_layer.c or fmi3_layer.c
+SOURCE_FILES = ("carcosim_core.c", "cc_core.c", "native_model.c", "model.c", "fmi2_layer.c")
+SOURCE_FILES_FMI3 = ("carcosim_core.c", "cc_core.c", "native_model.c", "model.c", "fmi3_layer.c")
 # -ffp-contract=off: no fused multiply-add (Python rounds a * b + c twice); -fvisibility=hidden: only fmi2* exported
 COMPILE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra",
                  "-Werror")
@@ -126,8 +128,9 @@ def variables_header(spec: FmuSpec, model_description: bytes) -> str:
 
 
 def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
-    """``{file name: text}`` of the native FMU's ``sources/``: the shared layer and equations, the FMI state machine
-    shared with the Python runtime (``fmi2_common.h``), the model's own files, and the generated ``variables.h``.
+    """``{file name: text}`` of the native FMI 2.0 FMU's ``sources/``: the equations, the FMU contract and its core
+    (``cc_contract.h``, ``cc_core.c``: the state machine shared with the Python implementation), the native
+    implementation, the model's own files, the FMI 2.0 layer and the generated ``variables.h``.
 
     Parameters
     ----------
@@ -143,10 +146,11 @@ def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
     """
     src = find_fmu_src() / "native"
     files = {}
-    for name in ("carcosim_core.h", "carcosim_core.c", "repr_layout.h", "fmi2_native.h", "fmi2_native.c"):
+    for name in ("carcosim_core.h", "carcosim_core.c", "repr_layout.h", "native_model.h", "native_model.c"):
         files[name] = (src / name).read_text(encoding="utf-8")
     files["carcosim_params.h"] = params_header()  # generated, as the committed copy (a test keeps them equal)
-    files["fmi2_common.h"] = (find_fmu_src() / "fmi2_common" / "fmi2_common.h").read_text(encoding="utf-8")
+    for name in ("cc_contract.h", "cc_core.c", "fmi2_layer.c"):
+        files[name] = (find_fmu_src() / "contract" / name).read_text(encoding="utf-8")
     for name in ("model.h", "model.c"):
         files[name] = (src / spec.folder / name).read_text(encoding="utf-8")
     files["variables.h"] = variables_header(spec, model_description)
@@ -198,8 +202,8 @@ def compile_native(sources: dict, dest: Path, model: str) -> Path:
 def _compile(sources: dict, dest: Path, what: str, cc: str, flags: list, libraries: list) -> Path:
     """Compile ``sources`` in a private folder with relative names (no temporary path ends up in the binary, so
     builds are reproducible) into ``dest``; any diagnostic is an error naming ``what``. The FMI 3.0 sources
-    (those with ``fmi3_native.c``) compile :data:`SOURCE_FILES_FMI3` against the FMI 3.0 headers as well."""
-    files = SOURCE_FILES_FMI3 if "fmi3_native.c" in sources else SOURCE_FILES
+    (those with ``fmi3_layer.c``) compile :data:`SOURCE_FILES_FMI3` against the FMI 3.0 headers as well."""
+    files = SOURCE_FILES_FMI3 if "fmi3_layer.c" in sources else SOURCE_FILES
     with tempfile.TemporaryDirectory(prefix=temp_prefix("native")) as tmp:
         for name, text in sources.items():
             (Path(tmp) / name).write_text(text, encoding="utf-8")
@@ -422,7 +426,6 @@ def _each_model(build) -> dict:
 # aarch64 Linux, cross-compiled where gcc-aarch64-linux-gnu is installed: the Linux flags (C99, which keeps GCC from
 # fusing multiplies and adds, as -ffp-contract=off says again)
 AARCH64_COMPILERS = ("aarch64-linux-gnu-gcc",)
-_FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 # the FMI 3.0 platform tuples the FMUs carry, each with its library's suffix
 FMI3_PLATFORMS = {"x86_64-linux": ".so", "x86_64-windows": ".dll", "aarch64-linux": ".so"}
 
@@ -430,91 +433,6 @@ FMI3_PLATFORMS = {"x86_64-linux": ".so", "x86_64-windows": ".dll", "aarch64-linu
 def aarch64_compiler() -> str | None:
     """The cross compiler for aarch64 Linux on PATH, or None."""
     return next((c for c in AARCH64_COMPILERS if shutil.which(c)), None)
-
-
-def _copy_attributes(src, dest, keys) -> None:
-    for key in keys:
-        value = src.get(key)
-        if value is not None:
-            dest.set(key, value)
-
-
-def fmi3_model_description(fmi2_md: bytes) -> bytes:
-    """The FMI 3.0 model description of a native FMU, from its FMI 2.0 one (itself its pythonfmu twin's): the same
-    variables, value references, causalities, variabilities, units, descriptions, start values and min/max, typed
-    Float64, Int32 and Boolean, and the independent variable ``time`` after them; the ModelStructure's indices
-    turned into value references; the instantiation token
-    :data:`GUID_PLACEHOLDER`. No event mode, clocks or intermediate updates.
-
-    Parameters
-    ----------
-    fmi2_md : bytes
-        The native FMU's FMI 2.0 modelDescription.xml.
-
-    Returns
-    -------
-    bytes
-        The FMI 3.0 modelDescription.xml.
-
-    Raises
-    ------
-    CarcosimError
-        A variable of a type the native layer does not have.
-    """
-    src = ET.fromstring(fmi2_md)
-    root = ET.Element("fmiModelDescription")
-    root.set("fmiVersion", "3.0")
-    _copy_attributes(src, root, ("modelName", "description", "author", "version", "generationTool",
-                                 "variableNamingConvention"))
-    root.set("instantiationToken", GUID_PLACEHOLDER)
-    cs2 = src.find("CoSimulation")
-    if cs2 is None:
-        raise CarcosimError("the model description has no CoSimulation element")
-    ET.SubElement(root, "CoSimulation", modelIdentifier=cs2.get("modelIdentifier", ""), needsExecutionTool="false",
-                  canBeInstantiatedOnlyOncePerProcess="false", canGetAndSetFMUState="true",
-                  canSerializeFMUState="true", canHandleVariableCommunicationStepSize="true",
-                  hasEventMode="false", providesIntermediateUpdate="false",
-                  canReturnEarlyAfterIntermediateUpdate="false")
-    units = src.find("UnitDefinitions")
-    if units is None:
-        units = ET.Element("UnitDefinitions")
-    if not any(u.get("name") == "s" for u in units):  # the unit of time, the independent variable below
-        second = ET.Element("Unit", name="s")
-        ET.SubElement(second, "BaseUnit", s="1")
-        units.append(second)
-        units[:] = sorted(units, key=lambda u: u.get("name", ""))
-    root.append(units)
-    for tag in ("LogCategories", "DefaultExperiment"):
-        element = src.find(tag)
-        if element is not None:
-            root.append(element)
-    for category in root.iter("Category"):
-        category.set("description", category.get("description", "").replace("fmi2", "fmi3"))
-    variables = ET.SubElement(root, "ModelVariables")
-    vr_of_index = {}
-    for i, sv in enumerate(src.findall("ModelVariables/*"), start=1):  # (an element's truth is its children's)
-        typed = sv[0]
-        if typed.tag not in _FMI3_TYPES:
-            raise CarcosimError(f"variable {sv.get('name')}: FMI 2.0 type {typed.tag} has no FMI 3.0 counterpart here")
-        v = ET.SubElement(variables, _FMI3_TYPES[typed.tag])
-        _copy_attributes(sv, v, ("name", "valueReference", "description", "causality", "variability", "initial"))
-        _copy_attributes(typed, v, ("unit", "min", "max", "start"))
-        vr_of_index[str(i)] = sv.get("valueReference", "")
-    # FMI 3.0 declares the independent variable; its value reference follows the others' (0 .. n-1), as the layer
-    # answers it (fmi3_native.c, VR_TIME)
-    ET.SubElement(variables, "Float64", name="time", valueReference=str(len(vr_of_index)),
-                  description="simulation time", causality="independent", variability="continuous", unit="s")
-    structure = ET.SubElement(root, "ModelStructure")
-    for group, tag in (("Outputs", "Output"), ("InitialUnknowns", "InitialUnknown")):
-        for unknown in src.findall(f"ModelStructure/{group}/*"):
-            entry = ET.SubElement(structure, tag, valueReference=vr_of_index[unknown.get("index", "")])
-            deps = unknown.get("dependencies")
-            if deps is not None:
-                entry.set("dependencies", " ".join(vr_of_index[d] for d in deps.split()))
-            _copy_attributes(unknown, entry, ("dependenciesKind",))
-    ET.indent(root, space="  ")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="UTF-8",
-                                                                      xml_declaration=False) + b"\n"
 
 
 def build_description(model: str) -> str:
@@ -544,17 +462,16 @@ def _fmi3_readme(spec: FmuSpec, binaries: dict) -> str:
     missing = [p for p in FMI3_PLATFORMS if p not in binaries]
     return text + "\n".join([
         "", "## This is the native FMI 3.0 flavour", "",
-        "- The native FMU's model (`model.c`, `carcosim_core.c`) and its FMI 2.0 layer (`fmi2_native.c`, internal "
-        "here), under the FMI 3.0 co-simulation calls (`fmi3_native.c`): the same variables (Float64, Int32, "
-        "Boolean), defaults, refusals, messages and bits as the FMI 2.0 FMUs; no event mode, clocks or intermediate "
-        "updates.",
+        "- The native FMU's model (`model.c`, `carcosim_core.c`, `native_model.c`) and the contract's core "
+        "(`cc_core.c`) under the FMI 3.0 layer (`fmi3_layer.c`, which stands beside the FMI 2.0 one, never over "
+        "it): the same variables (Float64, Int32, Boolean), defaults, refusals, messages and bits as the FMI 2.0 "
+        "FMUs; no event mode, clocks or intermediate updates.",
         *[f"- `binaries/{platform}/{spec.model}{FMI3_PLATFORMS[platform]}`: {what}" for platform, what in
           binaries.items()],
         *([f"- No binaries for {', '.join(missing)}: the machine that built it had no cross compiler for them "
            "(Debian: gcc-mingw-w64-x86-64, gcc-aarch64-linux-gnu); compile `sources/` there."] if missing else []),
         "- `sources/buildDescription.xml` lists the files to compile (C99, with the FMI 3.0 headers of the "
-        "importer; the two FMI 2.0 type headers the internal layer needs are in `sources/`). Keep fused "
-        "multiply-add off (`-ffp-contract=off`) for the same bits.",
+        "importer). Keep fused multiply-add off (`-ffp-contract=off`) for the same bits.",
         "",
     ])
 
@@ -585,9 +502,8 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
         fmi2_md = z.read("modelDescription.xml")
         sources = {name[len("sources/"):]: z.read(name).decode("utf-8") for name in z.namelist()
                    if name.startswith("sources/") and name != "sources/guid.h"}
-    sources["fmi3_native.c"] = (find_fmu_src() / "native" / "fmi3_native.c").read_text(encoding="utf-8")
-    for name in ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):  # the importer brings the FMI 3.0 headers only
-        sources[name] = (fmi_headers() / name).read_text(encoding="utf-8")
+    del sources["fmi2_layer.c"]  # the FMI 3.0 layer in its place, beside it in fmu_src/contract
+    sources["fmi3_layer.c"] = (find_fmu_src() / "contract" / "fmi3_layer.c").read_text(encoding="utf-8")
     sources["buildDescription.xml"] = build_description(spec.model)
     entries = {f"sources/{name}": text.encode("utf-8") for name, text in sources.items()}
     entries["modelDescription.xml"] = fmi3_model_description(fmi2_md)

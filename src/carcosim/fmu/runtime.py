@@ -1,5 +1,6 @@
-"""carcosim's FMI runtime for the Python slaves (fmu_src/python_runtime/fmi2_python.c): the Python it is compiled
-for, compiling it, and what a compiled binary needs (measured from it)."""
+"""carcosim's FMI runtime for the Python slaves (fmu_src/python_runtime/python_model.c, the Python implementation of
+the FMU contract, under the FMI 2.0 or the FMI 3.0 layer of fmu_src/contract): the Python it is compiled for,
+compiling it, and what a compiled binary needs (measured from it)."""
 
 from __future__ import annotations
 
@@ -67,8 +68,9 @@ def fmi3_headers() -> Path:
     return find_fmu_src() / "fmi3_headers"
 
 
-def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> Path:
-    """Compile carcosim's FMI runtime (fmu_src/python_runtime/fmi2_python.c) into the shared library ``dest``.
+def compile_python_runtime(dest: Path, python: PythonRuntime | None = None, fmi_version: str = "2.0") -> Path:
+    """Compile carcosim's FMI runtime for Python slaves (fmu_src/python_runtime/python_model.c with the contract's
+    core and the layer of ``fmi_version``) into the shared library ``dest``.
 
     It links the building Python's libpython by name (DT_NEEDED) and folder (DT_RPATH), so that a C host loads it
     with nothing preloaded; with a Python built without a shared library it links none and loads only in Python
@@ -80,6 +82,8 @@ def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> P
         The library to write.
     python : PythonRuntime, optional
         The Python to compile for (default: this one).
+    fmi_version : str, optional
+        "2.0" (fmi2_layer.c, against fmu_src/fmi2_headers) or "3.0" (fmi3_layer.c, fmu_src/fmi3_headers).
 
     Returns
     -------
@@ -96,15 +100,17 @@ def compile_python_runtime(dest: Path, python: PythonRuntime | None = None) -> P
     if not (Path(python.include) / "Python.h").is_file():
         raise CarcosimError(f"building the FMUs needs the Python headers (no Python.h in {python.include}; install "
                             "the python3-dev package of this Python)")
-    source = find_fmu_src() / "python_runtime" / "fmi2_python.c"
+    src = find_fmu_src()
+    layer, headers = {"2.0": ("fmi2_layer.c", fmi_headers()), "3.0": ("fmi3_layer.c", fmi3_headers())}[fmi_version]
+    sources = [src / "contract" / "cc_core.c", src / "python_runtime" / "python_model.c", src / "contract" / layer]
     library = str(python.library) if python.library else "none (symbols resolved against the host)"
     cmd = [cc, "-shared", "-fPIC", "-O2", "-std=gnu11", "-fvisibility=hidden", "-Wall", "-Wextra", "-s",
-           f"-I{fmi_headers()}", f"-I{find_fmu_src() / 'fmi2_common'}", f"-I{python.include}",
+           f"-I{headers}", f"-I{src / 'contract'}", f"-I{python.include}",
            f"-DCARCOSIM_PYTHON_HOME={_c_string(python.home)}", f"-DCARCOSIM_PYTHON_LIBRARY={_c_string(library)}",
            f"-DCARCOSIM_RUNTIME_VERSION={_c_string(__version__)}",
            # the source's path as fmu_src/..., not this checkout's: builds from any folder give the same bytes
            f"-ffile-prefix-map={find_fmu_src()}=fmu_src",
-           str(source), "-o", str(dest), "-Wl,-z,nodelete", "-lpthread", "-lm"]
+           *map(str, sources), "-o", str(dest), "-Wl,-z,nodelete", "-lpthread", "-lm"]
     if python.library is not None:
         cmd += [f"-L{python.library.parent}", f"-l:{python.library.name}", "-Wl,--disable-new-dtags",
                 f"-Wl,-rpath,{python.library.parent}", "-Wl,--no-undefined"]

@@ -1,4 +1,5 @@
-/* carcosim's FMI 2.0 co-simulation runtime for Python slaves (the binary of CarPlant.fmu and IsmcController.fmu).
+/* carcosim's Python model implementation of the FMU contract (cc_contract.h): the binary of the pythonfmu flavour of
+ * CarPlant.fmu and IsmcController.fmu, under either FMI layer (fmi2_layer.c: FMI 2.0, fmi3_layer.c: FMI 3.0).
  *
  * It takes the place of pythonfmu's C++ wrapper and drives the same Python slave protocol (a subclass of
  * pythonfmu's Fmi2Slave, found in resources/ through slavemodule.txt), with what that wrapper lacked:
@@ -10,13 +11,9 @@
  *   host has no interpreter running it starts that Python from the home compiled in (CARCOSIM_PYTHON_HOME),
  *   isolated from the environment and from whatever python3 is first on PATH, without site-packages and without
  *   taking over the host's signal handlers. The interpreter is never finalized (FMUs of one process share it).
- * - The FMI 2.0 co-simulation state machine and the variability rules, checked before any Python runs: a call in
- *   the wrong state, an unknown value reference, a variable of the wrong type, a fixed parameter set after
- *   initialization, a doStep whose time is not the FMU's time, a non-positive step: fmi2Error with a message
- *   naming the call, and the instance stays as it was.
+ * - The state machine and the variability rules are the core's (cc_core.c), checked before any Python runs.
  * - A Python exception carrying an ``fmi2_status`` attribute (the slaves' refused values) returns that status and
- *   logs its message; any other exception is a defect and returns fmi2Fatal with the traceback in the log.
- * - Messages of status warning and above always reach the logger; fmi2OK messages only with logging on.
+ *   logs its message; any other exception is a defect and returns a fatal status with the traceback in the log.
  *
  * Compile-time definitions (set by carcosim's build): CARCOSIM_PYTHON_HOME (sys.base_prefix of the building
  * Python), CARCOSIM_PYTHON_LIBRARY (its libpython, for messages), CARCOSIM_RUNTIME_VERSION.
@@ -33,12 +30,8 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "fmi2Functions.h"
+#include "cc_contract.h" /* the contract; the state machine is the core's */
 
-#define FMI2_COMMON_IMPLEMENTATION
-#define INSTANCE_MAGIC 0x63617263u /* "carc" */
-#define STATE_MAGIC 0x73746174u /* "stat" */
-#include "fmi2_common.h" /* the state machine, logging and the calls shared with the native FMUs */
 
 #ifndef CARCOSIM_PYTHON_HOME
 #error "define CARCOSIM_PYTHON_HOME: the prefix of the Python this FMU runs on"
@@ -56,21 +49,23 @@
 
 /* the version of this runtime, readable in the binary (strings, or dlsym from a host) */
 __attribute__((visibility("default"))) const char carcosim_runtime_info[] =
-    "carcosim FMI 2.0 Python runtime " CARCOSIM_RUNTIME_VERSION "; Python " PY_VERSION " at " CARCOSIM_PYTHON_HOME
+    "carcosim Python model runtime " CARCOSIM_RUNTIME_VERSION "; Python " PY_VERSION " at " CARCOSIM_PYTHON_HOME
     " (" CARCOSIM_PYTHON_LIBRARY ")";
 
-/* T_*, C_* and V_* and their names: pythonfmu's enumerations (pythonfmu/enums.py), in fmi2_common.h */
+const unsigned cc_instance_tag = 0x63617263u; /* "carc" */
+const char cc_blob_magic[4] = {'C', 'C', 'S', '1'}; /* then 4 reserved bytes, the time, the slave's bytes */
+const uint32_t cc_blob_word = 0;
+
+/* T_*, C_* and V_*: pythonfmu's enumerations (pythonfmu/enums.py), the contract's */
+static const char *TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String", "other"}; /* pythonfmu's class names */
 
 typedef struct {
     char *name;
     int type, causality, variability;
 } Variable;
 
-#define BLOB_MAGIC "CCS1"          /* serialized FMU state: magic, 4 reserved bytes, time, the slave's bytes */
-#define BLOB_HEADER 16
-
 typedef struct {
-    FMI2_COMMON_FIELDS /* magic, name, logger, env, logging_on, state, time: fmi2_common.h */
+    CcInstance *cc; /* the core's instance: name, logging */
     int visible;
     char *resources; /* a file system path */
     PyObject *cls, *slave, *log_queue, *strings;
@@ -79,10 +74,8 @@ typedef struct {
 } Instance;
 
 typedef struct {
-    unsigned magic;
     PyObject *py, *blob; /* the slave's state, and its serialization once asked for */
-    double time;
-} SavedState;
+} Payload;
 
 /* interned method names, created under the lock once the interpreter runs */
 static PyObject *s_get_real, *s_get_integer, *s_get_boolean, *s_get_string, *s_set_real, *s_set_integer,
@@ -220,6 +213,9 @@ static char *exception_text(int full, PyObject **value_out) {
 }
 
 /* ---- instances --------------------------------------------------------------------------------------------- */
+static Instance *py(const CcInstance *c) { return (Instance *)c->impl; }
+
+/* The slave's log records, handed to the core's logger under their own categories (with the GIL held). */
 static void flush_log(Instance *c) {
     if (c->log_queue == NULL || !PyList_Check(c->log_queue)) return;
     Py_ssize_t n = PyList_GET_SIZE(c->log_queue);
@@ -230,12 +226,12 @@ static void flush_log(Instance *c) {
         PyObject *category = PyObject_GetAttrString(item, "category");
         PyObject *msg = PyObject_GetAttrString(item, "msg");
         PyObject *msg_text = msg ? PyObject_Str(msg) : NULL;
-        long st = status ? PyLong_AsLong(status) : fmi2OK;
+        long st = status ? PyLong_AsLong(status) : ST_OK;
         const char *cat = (category && PyUnicode_Check(category)) ? PyUnicode_AsUTF8(category) : NULL;
         const char *text = msg_text ? PyUnicode_AsUTF8(msg_text) : NULL;
-        if (st < fmi2OK || st > fmi2Pending) st = fmi2OK;
+        if (st < ST_OK || st > ST_FATAL) st = ST_OK;
         PyErr_Clear();
-        if (text != NULL) emit(c->logger, c->env, c->name, c->logging_on, (fmi2Status)st, cat, text);
+        if (text != NULL) cc_emit(c->cc, (CcStatus)st, cat, text);
         Py_XDECREF(status);
         Py_XDECREF(category);
         Py_XDECREF(msg);
@@ -255,42 +251,40 @@ static int has_status_attribute(void) {
     return has;
 }
 
-/* The pending Python exception of `call` as an FMI status: its fmi2_status attribute, else fmi2Fatal. */
-static fmi2Status python_failure(Instance *c, const char *call) {
+
+/* The pending Python exception of `call` as a status: its fmi2_status attribute, else fatal. */
+static CcStatus python_failure(Instance *c, const char *call) {
     int interrupted = PyErr_ExceptionMatches(PyExc_KeyboardInterrupt);
     PyObject *value = NULL;
     /* peek at the status before formatting: a fatal error gets its traceback */
     PyObject *type, *val, *tb;
     PyErr_Fetch(&type, &val, &tb);
     PyErr_NormalizeException(&type, &val, &tb);
-    long status = fmi2Fatal;
+    long status = ST_FATAL;
     if (val != NULL && PyObject_HasAttr(val, s_fmi2_status)) {
         PyObject *st = PyObject_GetAttr(val, s_fmi2_status);
         if (st != NULL) status = PyLong_AsLong(st);
         Py_XDECREF(st);
         PyErr_Clear();
-        if (status < fmi2Warning || status > fmi2Fatal) status = fmi2Fatal;
+        if (status < ST_WARNING || status > ST_FATAL) status = ST_FATAL;
     } else if (interrupted) {
-        status = fmi2Error;
+        status = ST_ERROR;
     }
     PyErr_Restore(type, val, tb);
-    char *text = exception_text(status == fmi2Fatal, &value);
+    char *text = exception_text(status == ST_FATAL, &value);
     Py_XDECREF(value);
     flush_log(c);
     if (interrupted)
-        logf_(c, fmi2Error, "%s: interrupted (KeyboardInterrupt); the call was abandoned", call);
-    else if (status == fmi2Fatal)
-        logf_(c, fmi2Fatal, "%s: unexpected error in the FMU's Python code; this instance can no longer be used:\n%s",
-              call, text);
+        cc_log(c->cc, ST_ERROR, "%s: interrupted (KeyboardInterrupt); the call was abandoned", call);
+    else if (status == ST_FATAL)
+        cc_log(c->cc, ST_FATAL, "%s: unexpected error in the FMU's Python code; this instance can no longer be "
+               "used:\n%s", call, text);
     else
-        logf_(c, (fmi2Status)status, "%s: %s", call, text);
+        cc_log(c->cc, (CcStatus)status, "%s: %s", call, text);
     free(text);
     if (interrupted) PyErr_SetInterrupt(); /* hand Ctrl-C back to a Python host */
-    if (status == fmi2Fatal) c->state = S_FATAL;
-    return (fmi2Status)status;
+    return (CcStatus)status;
 }
-
-#define checked(comp, call, mask) ((Instance *)fmi2_checked(comp, call, mask))
 
 static int read_variables(Instance *c) {
     PyObject *vars = PyObject_GetAttrString(c->slave, "vars");
@@ -356,7 +350,7 @@ static void free_variables(Instance *c) {
 
 /* A new Python slave for c (at instantiation and reset); 0 on success, else the exception is pending. */
 static int make_slave(Instance *c) {
-    PyObject *kwargs = Py_BuildValue("{s:s,s:s,s:O}", "instance_name", c->name, "resources", c->resources,
+    PyObject *kwargs = Py_BuildValue("{s:s,s:s,s:O}", "instance_name", c->cc->name, "resources", c->resources,
                                      "visible", c->visible ? Py_True : Py_False);
     if (kwargs == NULL) return -1;
     PyObject *args = PyTuple_New(0);
@@ -375,34 +369,6 @@ static int make_slave(Instance *c) {
     c->log_queue = queue;
     free_variables(c);
     return read_variables(c);
-}
-
-static char *uri_to_path(const char *uri) {
-    if (uri == NULL) return NULL;
-    const char *p = uri;
-    if (strncmp(p, "file://localhost/", 17) == 0) p += 16;
-    else if (strncmp(p, "file:///", 8) == 0) p += 7;
-    else if (strncmp(p, "file:/", 6) == 0) p += 5;
-    else if (p[0] != '/') return NULL;
-    size_t n = strlen(p);
-    char *out = malloc(n + 1), *o = out;
-    if (out == NULL) return NULL;
-    for (size_t i = 0; i < n; i++) {
-        if (p[i] == '%' && i + 2 < n) {
-            char hex[3] = {p[i + 1], p[i + 2], 0};
-            char *end;
-            long v = strtol(hex, &end, 16);
-            if (*end == '\0' && v > 0) {
-                *o++ = (char)v;
-                i += 2;
-                continue;
-            }
-        }
-        *o++ = p[i];
-    }
-    *o = '\0';
-    while (o > out + 1 && o[-1] == '/') *--o = '\0';
-    return out;
 }
 
 /* The first line of the resource `file`, without its line end and trailing blanks; 0 when read, -1 when not. */
@@ -447,56 +413,54 @@ static int extend_sys_path(const char *resources) {
     return (present < 0 || rc != 0) ? -1 : 0;
 }
 
-fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
-                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
-                              fmi2Boolean visible, fmi2Boolean loggingOn) {
-    const char *name = instanceName ? instanceName : "";
-    if (fmuType != fmi2CoSimulation) {
-        log_raw(functions, name, fmi2Error, "fmi2Instantiate: this FMU supports co-simulation only");
-        return NULL;
-    }
-    char *resources = uri_to_path(fmuResourceLocation);
+
+/* ---- the contract's hooks: instances -------------------------------------------------------------------------- */
+const char *cc_impl_variable(const CcInstance *cc, CcRef vr, int *type, int *causality, int *variability) {
+    const Instance *c = py(cc);
+    if (vr >= c->n_vars || c->vars[vr].type < 0) return NULL; /* a gap in the numbering has type -1 */
+    const Variable *v = &c->vars[vr];
+    *type = v->type, *causality = v->causality, *variability = v->variability;
+    return v->name;
+}
+
+CcRef cc_impl_variable_count(const CcInstance *c) { return (CcRef)py(c)->n_vars; }
+
+static void free_instance(Instance *c) {
+    free_variables(c);
+    free(c->resources);
+    free(c);
+}
+
+CcStatus cc_impl_instantiate(CcInstance *cc, const char *call, const char *token, const char *resources,
+                             const char *resources_text, int visible) {
     char module[256];
     if (resources == NULL || read_module_name(resources, module, sizeof module) != 0) {
-        log_raw(functions, name, fmi2Error, "fmi2Instantiate: fmuResourceLocation %s is not the FMU's resources "
-                "folder (no valid slavemodule.txt in it)", fmuResourceLocation ? fmuResourceLocation : "(null)");
-        free(resources);
-        return NULL;
+        cc_log(cc, ST_ERROR, "%s: %s %s is not the FMU's resources folder (no valid slavemodule.txt in it)", call,
+               cc->dialect->resource_argument, resources_text ? resources_text : "(null)");
+        return ST_ERROR;
     }
     char guid[64];
     if (read_guid(resources, guid, sizeof guid) != 0) {
-        log_raw(functions, name, fmi2Error, "fmi2Instantiate: the FMU's resources folder %s has no valid guid.txt",
-                resources);
-        free(resources);
-        return NULL;
+        cc_log(cc, ST_ERROR, "%s: the FMU's resources folder %s has no valid guid.txt", call, resources);
+        return ST_ERROR;
     }
-    if (fmuGUID == NULL || strcmp(fmuGUID, guid) != 0) {
-        log_raw(functions, name, fmi2Error, "fmi2Instantiate: the GUID %s is not this FMU's (%s): the model "
-                "description and the binary belong to different FMUs", fmuGUID ? fmuGUID : "(null)", guid);
-        free(resources);
-        return NULL;
+    if (token == NULL || strcmp(token, guid) != 0) {
+        cc_log(cc, ST_ERROR, "%s: the GUID %s is not this FMU's (%s): the model description and the binary belong "
+               "to different FMUs", call, token ? token : "(null)", guid);
+        return ST_ERROR;
     }
     char err[8192];
     if (python_ready(err, sizeof err) != 0) {
-        log_raw(functions, name, fmi2Error, "fmi2Instantiate: %s", err);
-        free(resources);
-        return NULL;
+        cc_log(cc, ST_ERROR, "%s: %s", call, err);
+        return ST_ERROR;
     }
     Instance *c = calloc(1, sizeof *c);
-    if (c == NULL || fmi2_register_instance(c) != 0) {
+    if (c == NULL || (c->resources = strdup(resources)) == NULL) {
         free(c);
-        free(resources);
-        return NULL;
+        return ST_ERROR;
     }
-    c->magic = INSTANCE_MAGIC;
-    c->name = strdup(name);
-    c->logger = functions ? functions->logger : NULL;
-    c->env = functions ? functions->componentEnvironment : NULL;
-    c->logging_on = loggingOn ? 1 : 0;
+    c->cc = cc;
     c->visible = visible ? 1 : 0;
-    c->state = S_INSTANTIATED;
-    c->resources = resources;
-
     PyGILState_STATE g = PyGILState_Ensure();
     int ok = 0;
     if (extend_sys_path(resources) == 0) {
@@ -507,8 +471,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
             if (c->cls != NULL && make_slave(c) == 0) ok = 1;
         }
     }
+    CcStatus st = ST_OK;
     if (!ok) {
-        python_failure(c, "fmi2Instantiate");
+        st = python_failure(c, call);
+        if (st < ST_ERROR) st = ST_ERROR;
         Py_CLEAR(c->slave);
         Py_CLEAR(c->log_queue);
         Py_CLEAR(c->cls);
@@ -517,125 +483,108 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     PyGILState_Release(g);
     if (!ok) {
-        fmi2_unregister_instance(c);
-        free_variables(c);
-        free(c->name);
-        free(c->resources);
-        fmi2_clear_tag(&c->magic);
-        free(c);
-        return NULL;
+        free_instance(c);
+        return st;
     }
-    return c;
+    cc->impl = c;
+    return ST_OK;
 }
 
-/* What a saved state holds (its Python objects), released before the state is freed; with the GIL held. */
-static void release_state(void *s) {
-    SavedState *state = (SavedState *)s;
-    Py_CLEAR(state->py);
-    Py_CLEAR(state->blob);
-}
-
-void fmi2FreeInstance(fmi2Component comp) {
-    Instance *c = (Instance *)comp;
-    if (!fmi2_unregister_instance(c)) return; /* NULL, freed already, or not an instance of this FMU */
-    fmi2_clear_tag(&c->magic);
+void cc_impl_release(CcInstance *cc, void *data) {
+    (void)cc;
+    Payload *p = (Payload *)data;
+    if (p == NULL) return;
     if (Py_IsInitialized()) {
         PyGILState_STATE g = PyGILState_Ensure();
-        fmi2_free_all_states(c, release_state); /* the states it still holds go with it */
+        Py_CLEAR(p->py);
+        Py_CLEAR(p->blob);
+        PyGILState_Release(g);
+    }
+    free(p);
+}
+
+void cc_impl_free(CcInstance *cc) {
+    Instance *c = py(cc);
+    if (c == NULL) return;
+    if (Py_IsInitialized()) {
+        PyGILState_STATE g = PyGILState_Ensure();
         Py_CLEAR(c->slave);
         Py_CLEAR(c->log_queue);
         Py_CLEAR(c->strings);
         Py_CLEAR(c->cls);
         PyGILState_Release(g);
-    } else {
-        fmi2_free_all_states(c, NULL);
     }
-    free_variables(c);
-    free(c->name);
-    free(c->resources);
-    free(c);
+    free_instance(c);
+    cc->impl = NULL;
 }
 
 /* Call a method of the slave with the given arguments (a tuple built by the caller, stolen); result discarded. */
-static fmi2Status call_slave(Instance *c, const char *call, const char *method, PyObject *args) {
-    if (args == NULL) return python_failure(c, call);
-    PyObject *fn = PyObject_GetAttrString(c->slave, method);
-    PyObject *r = fn ? PyObject_Call(fn, args, NULL) : NULL;
-    Py_XDECREF(fn);
-    Py_DECREF(args);
-    if (r == NULL) return python_failure(c, call);
-    Py_DECREF(r);
-    flush_log(c);
-    return fmi2OK;
+static CcStatus call_slave(Instance *c, const char *call, const char *method, PyObject *args) {
+    PyGILState_STATE g = PyGILState_Ensure();
+    CcStatus st = ST_OK;
+    if (args == NULL) {
+        st = python_failure(c, call);
+    } else {
+        PyObject *fn = PyObject_GetAttrString(c->slave, method);
+        PyObject *r = fn ? PyObject_Call(fn, args, NULL) : NULL;
+        Py_XDECREF(fn);
+        Py_DECREF(args);
+        if (r == NULL) {
+            st = python_failure(c, call);
+        } else {
+            Py_DECREF(r);
+            flush_log(c);
+        }
+    }
+    PyGILState_Release(g);
+    return st;
 }
 
-fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance,
-                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    Instance *c = checked(comp, "fmi2SetupExperiment", M_SETUP_EXPERIMENT);
-    if (c == NULL) return fmi2Error;
-    if (fmi2_check_setup((Fmi2Common *)c, startTime, stopTimeDefined, stopTime) != 0) return fmi2Error;
+CcStatus cc_impl_setup(CcInstance *cc, const char *call, int tolerance_defined, double tolerance, double start,
+                       int stop_defined, double stop) {
+    Instance *c = py(cc);
     PyGILState_STATE g = PyGILState_Ensure();
-    PyObject *stop = stopTimeDefined ? PyFloat_FromDouble(stopTime) : (Py_INCREF(Py_None), Py_None);
-    PyObject *tol = toleranceDefined ? PyFloat_FromDouble(tolerance) : (Py_INCREF(Py_None), Py_None);
-    PyObject *args = (stop && tol) ? Py_BuildValue("(dOO)", startTime, stop, tol) : NULL;
-    Py_XDECREF(stop);
+    PyObject *stop_o = stop_defined ? PyFloat_FromDouble(stop) : (Py_INCREF(Py_None), Py_None);
+    PyObject *tol = tolerance_defined ? PyFloat_FromDouble(tolerance) : (Py_INCREF(Py_None), Py_None);
+    PyObject *args = (stop_o && tol) ? Py_BuildValue("(dOO)", start, stop_o, tol) : NULL;
+    Py_XDECREF(stop_o);
     Py_XDECREF(tol);
-    fmi2Status st = call_slave(c, "fmi2SetupExperiment", "setup_experiment", args);
+    CcStatus st = call_slave(c, call, "setup_experiment", args);
     PyGILState_Release(g);
-    if (st == fmi2OK) c->time = startTime;
     return st;
 }
 
-static fmi2Status transition(fmi2Component comp, const char *call, int mask, const char *method, int next) {
-    Instance *c = checked(comp, call, mask);
-    if (c == NULL) return fmi2Error;
+static PyObject *no_arguments(void) {
     PyGILState_STATE g = PyGILState_Ensure();
-    fmi2Status st = call_slave(c, call, method, PyTuple_New(0));
+    PyObject *args = PyTuple_New(0);
     PyGILState_Release(g);
-    if (st <= fmi2Warning) c->state = next;
-    return st;
+    return args;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    return transition(c, "fmi2EnterInitializationMode", M_ENTER_INITIALIZATION, "enter_initialization_mode",
-                      S_INITIALIZATION);
+CcStatus cc_impl_enter_initialization(CcInstance *c, const char *call) {
+    return call_slave(py(c), call, "enter_initialization_mode", no_arguments());
 }
 
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    return transition(c, "fmi2ExitInitializationMode", M_EXIT_INITIALIZATION, "exit_initialization_mode",
-                      S_STEP_COMPLETE);
+CcStatus cc_impl_exit_initialization(CcInstance *c, const char *call) {
+    return call_slave(py(c), call, "exit_initialization_mode", no_arguments());
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) {
-    return transition(c, "fmi2Terminate", M_TERMINATE, "terminate", S_TERMINATED);
+CcStatus cc_impl_terminate(CcInstance *c, const char *call) {
+    return call_slave(py(c), call, "terminate", no_arguments());
 }
 
-fmi2Status fmi2Reset(fmi2Component comp) {
-    Instance *c = checked(comp, "fmi2Reset", M_RESET);
-    if (c == NULL) return fmi2Error;
+CcStatus cc_impl_reset(CcInstance *cc, const char *call) {
+    Instance *c = py(cc);
     PyGILState_STATE g = PyGILState_Ensure();
-    fmi2Status st = fmi2OK;
-    if (make_slave(c) != 0) st = python_failure(c, "fmi2Reset");
+    CcStatus st = ST_OK;
+    if (make_slave(c) != 0) st = python_failure(c, call);
     else flush_log(c);
     PyGILState_Release(g);
-    if (st <= fmi2Warning) {
-        c->state = S_INSTANTIATED;
-        c->time = 0.0;
-    }
     return st;
 }
 
-/* ---- get and set ------------------------------------------------------------------------------------------- */
-/* fmi2_check_refs's view of the slave's variables (by value reference; a gap in the numbering has type -1) */
-static const char *lookup(void *instance, fmi2ValueReference vr, int *type, int *causality, int *variability) {
-    Instance *c = (Instance *)instance;
-    if (vr >= c->n_vars || c->vars[vr].type < 0) return NULL;
-    const Variable *v = &c->vars[vr];
-    *type = v->type, *causality = v->causality, *variability = v->variability;
-    return v->name;
-}
-
-static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr) {
+/* ---- get and set -------------------------------------------------------------------------------------------- */
+static PyObject *vr_list(const CcRef vr[], size_t nvr) {
     PyObject *list = PyList_New((Py_ssize_t)nvr);
     if (list == NULL) return NULL;
     for (size_t i = 0; i < nvr; i++) {
@@ -656,7 +605,7 @@ static int store_real(Instance *c, PyObject *item, void *values, size_t i) {
     (void)c;
     double x = PyFloat_AsDouble(item);
     if (x == -1.0 && PyErr_Occurred()) return -1;
-    ((fmi2Real *)values)[i] = x;
+    ((double *)values)[i] = x;
     return 0;
 }
 
@@ -665,10 +614,10 @@ static int store_integer(Instance *c, PyObject *item, void *values, size_t i) {
     long x = PyLong_AsLong(item);
     if (x == -1 && PyErr_Occurred()) return -1;
     if (x < INT32_MIN || x > INT32_MAX) {
-        PyErr_Format(PyExc_OverflowError, "integer value %ld does not fit fmi2Integer", x);
+        PyErr_Format(PyExc_OverflowError, "integer value %ld does not fit a 32-bit integer", x);
         return -1;
     }
-    ((fmi2Integer *)values)[i] = (fmi2Integer)x;
+    ((int32_t *)values)[i] = (int32_t)x;
     return 0;
 }
 
@@ -676,52 +625,49 @@ static int store_boolean(Instance *c, PyObject *item, void *values, size_t i) {
     (void)c;
     int x = PyObject_IsTrue(item);
     if (x < 0) return -1;
-    ((fmi2Boolean *)values)[i] = x ? fmi2True : fmi2False;
+    ((int *)values)[i] = x ? 1 : 0;
     return 0;
 }
 
 static int store_string(Instance *c, PyObject *item, void *values, size_t i) {
     PyObject *bytes = PyUnicode_AsUTF8String(item);
     if (bytes == NULL) return -1;
-    int rc = PyList_Append(c->strings, bytes); /* the strings live until the next fmi2GetString */
-    ((fmi2String *)values)[i] = PyBytes_AS_STRING(bytes);
+    int rc = PyList_Append(c->strings, bytes); /* the strings live until the next get of strings */
+    ((const char **)values)[i] = PyBytes_AS_STRING(bytes);
     Py_DECREF(bytes);
     return rc;
 }
 
-static fmi2Status get_values(fmi2Component comp, const char *call, PyObject *method, int type,
-                             const fmi2ValueReference vr[], size_t nvr, void *values, Store store) {
-    Instance *c = checked(comp, call, M_GET);
-    if (c == NULL) return fmi2Error;
-    if (fmi2_check_refs(c, call, vr, nvr, values, type, 0, lookup) != 0) return fmi2Error;
-    if (nvr == 0) return fmi2OK;
+CcStatus cc_impl_get(CcInstance *cc, const char *call, int type, const CcRef vr[], size_t nvr, void *values) {
+    static PyObject **const METHODS[] = {&s_get_real, &s_get_integer, &s_get_boolean, &s_get_string};
+    static const Store STORES[] = {store_real, store_integer, store_boolean, store_string};
+    Instance *c = py(cc);
     PyGILState_STATE g = PyGILState_Ensure();
-    fmi2Status st = fmi2OK;
+    CcStatus st = ST_OK;
     if (type == T_STRING) {
         Py_XDECREF(c->strings);
         c->strings = PyList_New(0);
         if (c->strings == NULL) {
-            fmi2Status failed = python_failure(c, call);
+            CcStatus failed = python_failure(c, call);
             PyGILState_Release(g);
             return failed;
         }
     }
     PyObject *list = vr_list(vr, nvr);
-    PyObject *r = list ? PyObject_CallMethodOneArg(c->slave, method, list) : NULL;
+    PyObject *r = list ? PyObject_CallMethodOneArg(c->slave, *METHODS[type], list) : NULL;
     Py_XDECREF(list);
     PyObject *seq = r ? PySequence_Fast(r, "the slave's values are not a sequence") : NULL;
     if (seq == NULL) {
         st = python_failure(c, call);
     } else if ((size_t)PySequence_Fast_GET_SIZE(seq) != nvr) {
-        logf_(c, fmi2Fatal, "%s: the slave returned %zd values for %zu value references", call,
-              PySequence_Fast_GET_SIZE(seq), nvr);
-        c->state = S_FATAL;
-        st = fmi2Fatal;
+        cc_log(cc, ST_FATAL, "%s: the slave returned %zd values for %zu value references", call,
+               PySequence_Fast_GET_SIZE(seq), nvr);
+        st = ST_FATAL;
     } else {
-        for (size_t i = 0; i < nvr && st == fmi2OK; i++)
-            if (store(c, PySequence_Fast_GET_ITEM(seq, (Py_ssize_t)i), values, i) != 0)
+        for (size_t i = 0; i < nvr && st == ST_OK; i++)
+            if (STORES[type](c, PySequence_Fast_GET_ITEM(seq, (Py_ssize_t)i), values, i) != 0)
                 st = python_failure(c, call);
-        if (st == fmi2OK) flush_log(c);
+        if (st == ST_OK) flush_log(c);
     }
     Py_XDECREF(seq);
     Py_XDECREF(r);
@@ -729,34 +675,14 @@ static fmi2Status get_values(fmi2Component comp, const char *call, PyObject *met
     return st;
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    return get_values(c, "fmi2GetReal", s_get_real, T_REAL, vr, nvr, value, store_real);
-}
-
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    return get_values(c, "fmi2GetInteger", s_get_integer, T_INTEGER, vr, nvr, value, store_integer);
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    return get_values(c, "fmi2GetBoolean", s_get_boolean, T_BOOLEAN, vr, nvr, value, store_boolean);
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    return get_values(c, "fmi2GetString", s_get_string, T_STRING, vr, nvr, value, store_string);
-}
-
 /* set_*: the caller's values as a Python list, made by `make` */
 typedef PyObject *(*Make)(const void *values, size_t i);
 
-static PyObject *make_real(const void *values, size_t i) { return PyFloat_FromDouble(((const fmi2Real *)values)[i]); }
-static PyObject *make_integer(const void *values, size_t i) {
-    return PyLong_FromLong(((const fmi2Integer *)values)[i]);
-}
-static PyObject *make_boolean(const void *values, size_t i) {
-    return PyBool_FromLong(((const fmi2Boolean *)values)[i] != fmi2False);
-}
+static PyObject *make_real(const void *values, size_t i) { return PyFloat_FromDouble(((const double *)values)[i]); }
+static PyObject *make_integer(const void *values, size_t i) { return PyLong_FromLong(((const int32_t *)values)[i]); }
+static PyObject *make_boolean(const void *values, size_t i) { return PyBool_FromLong(((const int *)values)[i] != 0); }
 static PyObject *make_string(const void *values, size_t i) {
-    const char *s = ((const fmi2String *)values)[i];
+    const char *s = ((const char *const *)values)[i];
     if (s == NULL) {
         PyErr_SetString(PyExc_ValueError, "a NULL string");
         return NULL;
@@ -764,25 +690,23 @@ static PyObject *make_string(const void *values, size_t i) {
     return PyUnicode_FromString(s);
 }
 
-static fmi2Status set_values(fmi2Component comp, const char *call, PyObject *method, int type,
-                             const fmi2ValueReference vr[], size_t nvr, const void *values, Make make) {
-    Instance *c = checked(comp, call, M_SET);
-    if (c == NULL) return fmi2Error;
-    if (fmi2_check_refs(c, call, vr, nvr, values, type, 1, lookup) != 0) return fmi2Error;
-    if (nvr == 0) return fmi2OK;
+CcStatus cc_impl_set(CcInstance *cc, const char *call, int type, const CcRef vr[], size_t nvr, const void *values) {
+    static PyObject **const METHODS[] = {&s_set_real, &s_set_integer, &s_set_boolean, &s_set_string};
+    static const Make MAKES[] = {make_real, make_integer, make_boolean, make_string};
+    Instance *c = py(cc);
     PyGILState_STATE g = PyGILState_Ensure();
-    fmi2Status st = fmi2OK;
+    CcStatus st = ST_OK;
     PyObject *list = vr_list(vr, nvr);
     PyObject *vals = PyList_New((Py_ssize_t)nvr);
     for (size_t i = 0; list && vals && i < nvr; i++) {
-        PyObject *x = make(values, i);
+        PyObject *x = MAKES[type](values, i);
         if (x == NULL) {
             Py_CLEAR(vals);
             break;
         }
         PyList_SET_ITEM(vals, (Py_ssize_t)i, x);
     }
-    PyObject *r = (list && vals) ? PyObject_CallMethodObjArgs(c->slave, method, list, vals, NULL) : NULL;
+    PyObject *r = (list && vals) ? PyObject_CallMethodObjArgs(c->slave, *METHODS[type], list, vals, NULL) : NULL;
     if (r == NULL) st = python_failure(c, call);
     else flush_log(c);
     Py_XDECREF(r);
@@ -792,194 +716,118 @@ static fmi2Status set_values(fmi2Component comp, const char *call, PyObject *met
     return st;
 }
 
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    return set_values(c, "fmi2SetReal", s_set_real, T_REAL, vr, nvr, value, make_real);
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    return set_values(c, "fmi2SetInteger", s_set_integer, T_INTEGER, vr, nvr, value, make_integer);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
-    return set_values(c, "fmi2SetBoolean", s_set_boolean, T_BOOLEAN, vr, nvr, value, make_boolean);
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
-    return set_values(c, "fmi2SetString", s_set_string, T_STRING, vr, nvr, value, make_string);
-}
-
-/* ---- stepping ---------------------------------------------------------------------------------------------- */
-fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
-                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    (void)noSetFMUStatePriorToCurrentPoint;
-    Instance *c = checked(comp, "fmi2DoStep", M_DO_STEP);
-    if (c == NULL) return fmi2Error;
-    double t = currentCommunicationPoint, h = communicationStepSize;
-    if (fmi2_check_step((Fmi2Common *)c, t, h) != 0) return fmi2Error;
+/* ---- stepping ------------------------------------------------------------------------------------------------ */
+CcStatus cc_impl_do_step(CcInstance *cc, const char *call, double t, double h) {
+    Instance *c = py(cc);
     PyGILState_STATE g = PyGILState_Ensure();
-    fmi2Status st;
+    CcStatus st;
     PyObject *ta = PyFloat_FromDouble(t), *ha = PyFloat_FromDouble(h);
     PyObject *r = (ta && ha) ? PyObject_CallMethodObjArgs(c->slave, s_do_step, ta, ha, NULL) : NULL;
     Py_XDECREF(ta);
     Py_XDECREF(ha);
     if (r == NULL) {
-        st = python_failure(c, "fmi2DoStep");
+        st = python_failure(c, call);
     } else {
         int ok = PyObject_IsTrue(r);
         Py_DECREF(r);
         if (ok < 0) {
-            st = python_failure(c, "fmi2DoStep");
+            st = python_failure(c, call);
         } else {
             flush_log(c);
-            st = ok ? fmi2OK : fmi2Discard;
+            st = ok ? ST_OK : ST_DISCARD;
         }
     }
     PyGILState_Release(g);
-    if (st == fmi2OK) c->time = t + h;
-    else if (st == fmi2Discard) c->state = S_STEP_FAILED;
     return st;
 }
 
-/* ---- FMU state --------------------------------------------------------------------------------------------- */
-#define saved(c, call, s) ((SavedState *)fmi2_saved(c, call, s))
-
-fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
-    Instance *c = checked(comp, "fmi2GetFMUstate", M_FMU_STATE);
-    if (c == NULL) return fmi2Error;
-    SavedState *state = fmi2_state_to_fill(c, FMUstate, sizeof *state);
-    if (state == NULL) return fmi2Error;
+/* ---- FMU state: the slave's state object, and its bytes once asked for --------------------------------------- */
+CcStatus cc_impl_save(CcInstance *cc, const char *call, void **data) {
+    Instance *c = py(cc);
     PyGILState_STATE g = PyGILState_Ensure();
-    fmi2Status st = fmi2OK;
-    PyObject *py = PyObject_CallMethod(c->slave, "_get_fmu_state", NULL);
-    if (py == NULL) {
-        st = python_failure(c, "fmi2GetFMUstate");
-        if (*FMUstate == NULL) fmi2_discard_state(c, state);
+    CcStatus st = ST_OK;
+    PyObject *state = PyObject_CallMethod(c->slave, "_get_fmu_state", NULL);
+    Payload *p = state != NULL ? (*data != NULL ? (Payload *)*data : calloc(1, sizeof *p)) : NULL;
+    if (state == NULL) {
+        st = python_failure(c, call);
+    } else if (p == NULL) {
+        Py_DECREF(state);
+        st = ST_ERROR;
     } else {
-        Py_XDECREF(state->py);
-        Py_CLEAR(state->blob);
-        state->py = py;
-        state->time = c->time;
-        state->magic = STATE_MAGIC;
-        *FMUstate = state;
+        Py_XDECREF(p->py);
+        Py_CLEAR(p->blob);
+        p->py = state;
+        *data = p;
         flush_log(c);
     }
     PyGILState_Release(g);
     return st;
 }
 
-fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
-    Instance *c = checked(comp, "fmi2SetFMUstate", M_FMU_STATE);
-    if (c == NULL) return fmi2Error;
-    SavedState *state = saved(c, "fmi2SetFMUstate", FMUstate);
-    if (state == NULL) return fmi2Error;
+CcStatus cc_impl_restore(CcInstance *cc, const char *call, const void *data) {
+    const Payload *p = (const Payload *)data;
     PyGILState_STATE g = PyGILState_Ensure();
-    fmi2Status st = call_slave(c, "fmi2SetFMUstate", "_set_fmu_state", Py_BuildValue("(O)", state->py));
+    CcStatus st = call_slave(py(cc), call, "_set_fmu_state", Py_BuildValue("(O)", p->py));
     PyGILState_Release(g);
-    if (st <= fmi2Warning) {
-        c->time = state->time;
-        if (c->state == S_STEP_FAILED) c->state = S_STEP_COMPLETE;
-    }
     return st;
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
-    Instance *c = checked(comp, "fmi2FreeFMUstate", M_FMU_STATE);
-    if (c == NULL) return fmi2Error;
-    if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
-    SavedState *state = saved(c, "fmi2FreeFMUstate", *FMUstate);
-    if (state == NULL) return fmi2Error;
-    PyGILState_STATE g = PyGILState_Ensure();
-    release_state(state);
-    PyGILState_Release(g);
-    return fmi2_free_state(c, state, FMUstate);
 }
 
 /* The serialization of a state (made once, kept with it); NULL with a pending exception on failure. */
-static PyObject *blob_of(Instance *c, SavedState *state) {
-    if (state->blob == NULL) state->blob = PyObject_CallMethod(c->cls, "_fmu_state_to_bytes", "(O)", state->py);
-    if (state->blob != NULL && !PyBytes_Check(state->blob)) {
-        Py_CLEAR(state->blob);
+static PyObject *blob_of(Instance *c, Payload *p) {
+    if (p->blob == NULL) p->blob = PyObject_CallMethod(c->cls, "_fmu_state_to_bytes", "(O)", p->py);
+    if (p->blob != NULL && !PyBytes_Check(p->blob)) {
+        Py_CLEAR(p->blob);
         PyErr_SetString(PyExc_TypeError, "_fmu_state_to_bytes did not return bytes");
     }
-    return state->blob;
+    return p->blob;
 }
 
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
-    Instance *c = checked(comp, "fmi2SerializedFMUstateSize", M_FMU_STATE);
-    if (c == NULL) return fmi2Error;
-    SavedState *state = saved(c, "fmi2SerializedFMUstateSize", FMUstate);
-    if (state == NULL || size == NULL) return fmi2Error;
+CcStatus cc_impl_payload_size(CcInstance *cc, const char *call, void *data, size_t *size) {
+    Instance *c = py(cc);
     PyGILState_STATE g = PyGILState_Ensure();
-    fmi2Status st = fmi2OK;
-    PyObject *blob = blob_of(c, state);
-    if (blob == NULL) st = python_failure(c, "fmi2SerializedFMUstateSize");
-    else *size = BLOB_HEADER + (size_t)PyBytes_GET_SIZE(blob);
+    CcStatus st = ST_OK;
+    PyObject *blob = blob_of(c, (Payload *)data);
+    if (blob == NULL) st = python_failure(c, call);
+    else *size = (size_t)PyBytes_GET_SIZE(blob);
     PyGILState_Release(g);
     return st;
 }
 
-fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
-                                 size_t size) {
-    Instance *c = checked(comp, "fmi2SerializeFMUstate", M_FMU_STATE);
-    if (c == NULL) return fmi2Error;
-    SavedState *state = saved(c, "fmi2SerializeFMUstate", FMUstate);
-    if (state == NULL || serializedState == NULL) return fmi2Error;
+CcStatus cc_impl_write_payload(CcInstance *cc, const char *call, void *data, unsigned char *out, size_t size) {
+    Instance *c = py(cc);
     PyGILState_STATE g = PyGILState_Ensure();
-    fmi2Status st = fmi2OK;
-    PyObject *blob = blob_of(c, state);
-    if (blob == NULL) {
-        st = python_failure(c, "fmi2SerializeFMUstate");
-    } else if (size != BLOB_HEADER + (size_t)PyBytes_GET_SIZE(blob)) {
-        logf_(c, fmi2Error, "fmi2SerializeFMUstate: size %zu is not the one fmi2SerializedFMUstateSize gave (%zu)",
-              size, BLOB_HEADER + (size_t)PyBytes_GET_SIZE(blob));
-        st = fmi2Error;
-    } else {
-        memset(serializedState, 0, BLOB_HEADER);
-        memcpy(serializedState, BLOB_MAGIC, 4);
-        memcpy(serializedState + 8, &state->time, sizeof(double));
-        memcpy(serializedState + BLOB_HEADER, PyBytes_AS_STRING(blob), (size_t)PyBytes_GET_SIZE(blob));
-    }
+    CcStatus st = ST_OK;
+    PyObject *blob = blob_of(c, (Payload *)data);
+    if (blob == NULL) st = python_failure(c, call);
+    else memcpy(out, PyBytes_AS_STRING(blob), size);
     PyGILState_Release(g);
     return st;
 }
 
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[], size_t size,
-                                   fmi2FMUstate *FMUstate) {
-    Instance *c = checked(comp, "fmi2DeSerializeFMUstate", M_FMU_STATE);
-    if (c == NULL) return fmi2Error;
-    if (serializedState == NULL || FMUstate == NULL || size < BLOB_HEADER ||
-        memcmp(serializedState, BLOB_MAGIC, 4) != 0) {
-        logf_(c, fmi2Error, "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%zu bytes)", size);
-        return fmi2Error;
-    }
-    double time;
-    memcpy(&time, serializedState + 8, sizeof(double));
-    if (!isfinite(time)) {
-        logf_(c, fmi2Error, "fmi2DeSerializeFMUstate: the serialized state has a non-finite time");
-        return fmi2Error;
-    }
+CcStatus cc_impl_read_payload(CcInstance *cc, const char *call, uint32_t word, const unsigned char *bytes,
+                              size_t size, void **data) {
+    (void)word; /* reserved */
+    Instance *c = py(cc);
     PyGILState_STATE g = PyGILState_Ensure();
-    fmi2Status st = fmi2OK;
-    PyObject *bytes = PyBytes_FromStringAndSize(serializedState + BLOB_HEADER, (Py_ssize_t)(size - BLOB_HEADER));
-    PyObject *py = bytes ? PyObject_CallMethod(c->cls, "_fmu_state_from_bytes", "(O)", bytes) : NULL;
-    Py_XDECREF(bytes);
-    SavedState *state = py ? fmi2_new_state(c, sizeof *state) : NULL;
-    if (state == NULL) {
-        if (py == NULL && has_status_attribute()) {
-            st = python_failure(c, "fmi2DeSerializeFMUstate"); /* the slave's refusal, naming the culprit */
-        } else if (py == NULL && !PyErr_ExceptionMatches(PyExc_KeyboardInterrupt)) {
+    CcStatus st = ST_OK;
+    PyObject *b = PyBytes_FromStringAndSize((const char *)bytes, (Py_ssize_t)size);
+    PyObject *state = b ? PyObject_CallMethod(c->cls, "_fmu_state_from_bytes", "(O)", b) : NULL;
+    Py_XDECREF(b);
+    Payload *p = state ? calloc(1, sizeof *p) : NULL;
+    if (p == NULL) {
+        if (state == NULL && has_status_attribute()) {
+            st = python_failure(c, call); /* the slave's refusal, naming the culprit */
+        } else if (state == NULL && !PyErr_ExceptionMatches(PyExc_KeyboardInterrupt)) {
             PyErr_Clear(); /* bytes that are no state of this slave: bad input, not a defect of the FMU */
-            logf_(c, fmi2Error, "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%zu bytes)", size);
-            st = fmi2Error;
+            cc_log(cc, ST_ERROR, "%s: not a serialized state of this FMU (%zu bytes)", call, CC_BLOB_HEADER + size);
+            st = ST_ERROR;
         } else {
-            st = py == NULL ? python_failure(c, "fmi2DeSerializeFMUstate") : fmi2Error;
+            st = state == NULL ? python_failure(c, call) : ST_ERROR;
         }
-        Py_XDECREF(py);
+        Py_XDECREF(state);
     } else {
-        state->magic = STATE_MAGIC;
-        state->py = py;
-        state->time = time;
-        *FMUstate = state;
+        p->py = state;
+        *data = p;
         flush_log(c);
     }
     PyGILState_Release(g);

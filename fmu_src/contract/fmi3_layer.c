@@ -1,158 +1,111 @@
-/* carcosim's native FMI 3.0 co-simulation layer: the FMI 2.0 layer (fmi2_native.c, included below with its
- * functions internal to the library) under the FMI 3.0 calls, so that one model (model.c, carcosim_core.c) has one
- * state machine, one set of checks and one set of messages whichever standard the importer speaks.
+/* carcosim's FMI 3.0 co-simulation layer: the FMI 3.0 calls over the FMU contract (cc_contract.h), in FMI 3.0's
+ * names and words. Beside fmi2_layer.c, never inside it: each hands its calls to the core (cc_core.c), which calls
+ * the model implementation, so one model has one state machine, one set of checks and one set of messages
+ * whichever standard the importer speaks.
  *
- * Each FMI 3.0 call checks what FMI 3.0 adds (the types Float64, Int32 and Boolean of the variables, nValues,
- * the arguments of fmi3DoStep, the modes this FMU does not have) and hands the rest to the FMI 2.0 call of the
- * same meaning: fmi3EnterInitializationMode is fmi2SetupExperiment and fmi2EnterInitializationMode, Step Mode is
- * FMI 2.0's step complete. The inner layer's messages reach the importer's logMessage through relay(), which
- * names the FMI 3.0 call in progress in place of the inner one. What FMI 3.0 offers and this FMU does not (event
- * mode, clocks, configuration mode, derivatives, model exchange, scheduled execution) is refused with fmi3Error
- * and a message; the model description says so (hasEventMode = false, no clocks, no structural parameters).
- *
- * The instance handed to the importer is the inner instance itself: every pointer from the importer is checked
- * against the library's list of live instances before it is read (fmi2_common.h). */
-#define CARCOSIM_FMI2_INTERNAL
-#include "fmi2_native.c" /* the FMI 2.0 layer, internal here: fmi3Functions.h alone marks what is exported */
-
+ * What FMI 3.0 asks beyond the contract lives here: the types Float64, Int32 and Boolean (one byte) of the
+ * variables, nValues, the independent variable time (value reference: after the model's variables), the arguments
+ * of fmi3DoStep, and the modes this FMU does not have. What FMI 3.0 offers and this FMU does not (event mode,
+ * clocks, configuration mode, derivatives, model exchange, scheduled execution) is refused with fmi3Error and a
+ * message; the model description says so (hasEventMode = false, no clocks, no structural parameters). */
 #include <stdbool.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 
 #include "fmi3Functions.h"
+#include "cc_contract.h"
 
-/* what an instance's FMI 3.0 side needs, passed to the inner instance as its componentEnvironment */
-typedef struct {
-    fmi3InstanceEnvironment env;
-    fmi3LogMessageCallback log;
-    const char *call; /* the FMI 3.0 call in progress, named in the inner layer's messages */
-} Fmi3Side;
+_Static_assert(sizeof(fmi3Int32) == sizeof(int32_t), "fmi3Int32 is the contract's int32_t");
+_Static_assert(sizeof(fmi3ValueReference) == sizeof(CcRef), "fmi3ValueReference is the contract's CcRef");
 
-static const char *TYPE3_NAMES[] = {"Float64", "Int32", "Boolean", "String"};
+static const CcDialect FMI3 = {
+    "FMI 3.0",
+    {"instantiated", "initialization mode", "step mode", "step failed", "terminated", "error", "fatal"},
+    {"Float64", "Int32", "Boolean", "String", "other"},
+    "fmi3Fatal",
+    "fmi3FreeInstance",
+    "fmi3SerializedFMUStateSize",
+    "resourcePath",
+};
 
-/* the independent variable of the FMI 3.0 model description, after the model's variables (0 .. N_VARIABLES - 1):
- * its value is the instance's time, changed only by the calls that move time */
-#define VR_TIME N_VARIABLES
-
-static void log3(Fmi3Side *s, fmi3Status status, const char *category, const char *message) {
-    if (s->log != NULL) s->log(s->env, status, category, message);
+/* the importer's logMessage, as FMI 3.0 calls it (no instance name: the environment identifies the instance) */
+static void sink(const CcInstance *c, CcStatus status, const char *category, const char *message) {
+    fmi3LogMessageCallback log = (fmi3LogMessageCallback)c->host_logger;
+    if (log != NULL) log((fmi3InstanceEnvironment)c->host_env, (fmi3Status)status, category, message);
 }
 
-/* Replace every `from` in text (at most n bytes with its NUL) by `to`. */
-static void replace_all(char *text, size_t n, const char *from, const char *to) {
-    size_t lf = strlen(from), lt = strlen(to);
-    for (char *p = strstr(text, from); p != NULL; p = strstr(p + lt, from)) {
-        size_t tail = strlen(p + lf);
-        if ((size_t)(p - text) + lt + tail + 1 > n) return; /* no room: the rest keeps its FMI 2.0 words */
-        memmove(p + lt, p + lf, tail + 1);
-        memcpy(p, to, lt);
-    }
-}
+static fmi3Status st3(CcStatus st) { return (fmi3Status)st; }
 
-/* The inner layer's logger: its message with the FMI 3.0 call in progress in place of the FMI 2.0 one that begins
- * it ("fmi2SetReal: ..." from fmi3SetFloat64 reads "fmi3SetFloat64: ..."), and FMI 3.0's words for the rest. */
-static void relay(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
-                  fmi2String format, ...) {
-    (void)instance;
-    Fmi3Side *s = (Fmi3Side *)env;
-    if (s == NULL || s->log == NULL) return;
-    char text[2048];
-    va_list ap;
-    va_start(ap, format);
-    vsnprintf(text, sizeof text - 64, format, ap);
-    va_end(ap);
-    size_t head = strncmp(text, "fmi2", 4) == 0 ? strcspn(text, ": ") : 0;
-    char out[sizeof text + 64];
-    if (head > 0 && text[head] == ':') snprintf(out, sizeof out, "%s%s", s->call, text + head);
-    else snprintf(out, sizeof out, "%s", text);
-    replace_all(out, sizeof out, "FMI 2.0", "FMI 3.0");
-    replace_all(out, sizeof out, "step complete", "step mode");
-    replace_all(out, sizeof out, "fmi2Fatal", "fmi3Fatal");
-    replace_all(out, sizeof out, "fmi2FreeInstance", "fmi3FreeInstance");
-    replace_all(out, sizeof out, "fmi2SerializedFMUstateSize", "fmi3SerializedFMUStateSize");
-    log3(s, (fmi3Status)status, category, out);
-}
-
-/* The FMI 3.0 side of instance, now in `call`; NULL when instance is not a live instance of this library. */
-static Fmi3Side *enter(fmi3Instance instance, const char *call) {
-    Fmi3Side *s = carcosim_instance_environment(instance);
-    if (s != NULL) s->call = call;
-    return s;
-}
-
-static fmi3Status status3(fmi2Status st) { return (fmi3Status)st; } /* the same numbers, fmi2Pending aside */
-
-static void logf3(Fmi3Side *s, fmi3Status status, const char *fmt, ...) __attribute__((format(FMI2_PRINTF, 3, 4)));
-static void logf3(Fmi3Side *s, fmi3Status status, const char *fmt, ...) {
-    char text[1024];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(text, sizeof text, fmt, ap);
-    va_end(ap);
-    log3(s, status, category_of((fmi2Status)status), text);
-}
-
-/* The variable value reference vr names, the model's or time: its name and type, or NULL. */
-static const char *variable_of(fmi3ValueReference vr, int *type) {
-    if (vr == VR_TIME) {
+/* The variable value reference vr names, the model's or time (after them): its name and type, or NULL. */
+static const char *variable_of(const CcInstance *c, fmi3ValueReference vr, int *type) {
+    if (vr == cc_impl_variable_count(c)) {
         *type = T_REAL;
         return "time";
     }
-    if (vr >= N_VARIABLES) return NULL;
-    *type = VARIABLES[vr].type;
-    return VARIABLES[vr].name;
+    int causality, variability;
+    return cc_impl_variable(c, vr, type, &causality, &variability);
 }
 
 /* The refusal of variable `name` (value reference vr, of type `is`) in a call for `wanted`, with a note. */
-static void refuse_type(Fmi3Side *s, fmi3ValueReference vr, const char *name, const char *is, const char *wanted,
-                        const char *note) {
-    logf3(s, fmi3Error, "%s: %s (value reference %u) is a %s variable, not a%s %s one%s", s->call, name,
-          (unsigned)vr, is, strchr("AEIOU", wanted[0]) ? "n" : "", wanted, note);
+static void refuse_type(const CcInstance *c, const char *call, fmi3ValueReference vr, const char *name, int is,
+                        const char *wanted, const char *note) {
+    cc_log(c, ST_ERROR, "%s: %s (value reference %u) is a %s variable, not a%s %s one%s", call, name, (unsigned)vr,
+           FMI3.type_names[is], strchr("AEIOU", wanted[0]) ? "n" : "", wanted, note);
 }
 
-/* What FMI 3.0 asks of a get or set call beyond FMI 2.0: nValues = nValueReferences (all variables are scalars),
- * and each variable of the call's type. 0 when usable, else -1 and the message. Unknown value references are the
- * inner layer's to refuse. */
-static int check_typed(Fmi3Side *s, const fmi3ValueReference vr[], size_t nvr, size_t nValues, int type) {
+/* What FMI 3.0 asks of a get or set call beyond the contract: nValues = nValueReferences (all variables are
+ * scalars), and each variable of the call's type. The instance, or NULL and the message. Unknown value references
+ * are the core's to refuse. */
+static CcInstance *typed(fmi3Instance instance, const char *call, const fmi3ValueReference vr[], size_t nvr,
+                         size_t nValues, int type) {
+    CcInstance *c = cc_instance(instance);
+    if (c == NULL) return NULL;
     if (nValues != nvr) {
-        logf3(s, fmi3Error, "%s: nValues = %zu, but the %zu variables are scalars (nValues must be %zu)", s->call,
-              nValues, nvr, nvr);
-        return -1;
+        cc_log(c, ST_ERROR, "%s: nValues = %zu, but the %zu variables are scalars (nValues must be %zu)", call,
+               nValues, nvr, nvr);
+        return NULL;
     }
-    if (nvr > 0 && vr == NULL) return 0; /* the inner layer refuses it */
-    for (size_t i = 0; i < nvr; i++) {
+    for (size_t i = 0; vr != NULL && i < nvr; i++) {
         int is = type;
-        const char *name = variable_of(vr[i], &is);
+        const char *name = variable_of(c, vr[i], &is);
         if (name != NULL && is != type) {
-            refuse_type(s, vr[i], name, TYPE3_NAMES[is], TYPE3_NAMES[type], "");
-            return -1;
+            refuse_type(c, call, vr[i], name, is, FMI3.type_names[type], "");
+            return NULL;
         }
     }
+    return c;
+}
+
+/* Whether time (the independent variable) is among vr. */
+static int has_time(const CcInstance *c, const fmi3ValueReference vr[], size_t nvr) {
+    for (size_t i = 0; vr != NULL && i < nvr; i++)
+        if (vr[i] == cc_impl_variable_count(c)) return 1;
     return 0;
 }
 
 /* A call of a type no variable of this FMU has (Float32, Int8, ..., Binary, Clock): nothing to get or set, so any
- * value reference given is refused, as the inner layer refuses one of the wrong type. */
+ * value reference given is refused, as the core refuses one of the wrong type. */
 static fmi3Status no_such_type(fmi3Instance instance, const char *call, const fmi3ValueReference vr[], size_t nvr,
                                const char *type) {
-    Fmi3Side *s = enter(instance, call);
-    if (s == NULL) return fmi3Error;
+    CcInstance *c = cc_instance(instance);
+    if (c == NULL) return fmi3Error;
     if (nvr == 0) return fmi3OK;
     if (vr == NULL) {
-        logf3(s, fmi3Error, "%s: %zu value references but a NULL array", call, nvr);
+        cc_log(c, ST_ERROR, "%s: %zu value references but a NULL array", call, nvr);
         return fmi3Error;
     }
     int is = T_REAL;
-    const char *name = variable_of(vr[0], &is);
+    const char *name = variable_of(c, vr[0], &is);
     char note[96];
     snprintf(note, sizeof note, " (this FMU has no %s variables)", type);
-    if (name == NULL) logf3(s, fmi3Error, "%s: no variable has the value reference %u", call, (unsigned)vr[0]);
-    else refuse_type(s, vr[0], name, TYPE3_NAMES[is], type, note);
+    if (name == NULL) cc_log(c, ST_ERROR, "%s: no variable has the value reference %u", call, (unsigned)vr[0]);
+    else refuse_type(c, call, vr[0], name, is, type, note);
     return fmi3Error;
 }
 
 static fmi3Status unsupported(fmi3Instance instance, const char *call, const char *why) {
-    Fmi3Side *s = enter(instance, call);
-    if (s != NULL) logf3(s, fmi3Error, "%s: not supported (%s)", call, why);
-    return fmi3Error;
+    return st3(cc_unsupported(instance, call, why));
 }
 
 /* ---- inquire the version, set debug logging ---------------------------------------------------------------- */
@@ -160,8 +113,8 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    if (enter(instance, "fmi3SetDebugLogging") == NULL) return fmi3Error;
-    return status3(fmi2SetDebugLogging(instance, loggingOn ? fmi2True : fmi2False, nCategories, categories));
+    (void)nCategories, (void)categories;
+    return st3(cc_set_debug_logging(instance, "fmi3SetDebugLogging", loggingOn));
 }
 
 /* ---- instances --------------------------------------------------------------------------------------------- */
@@ -174,22 +127,28 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     (void)earlyReturnAllowed, (void)requiredIntermediateVariables, (void)intermediateUpdate; /* never returns early */
-    Fmi3Side *s = calloc(1, sizeof *s);
-    if (s == NULL) return NULL;
-    s->env = instanceEnvironment;
-    s->log = logMessage;
-    s->call = "fmi3InstantiateCoSimulation";
     if (eventModeUsed || nRequiredIntermediateVariables > 0) {
-        logf3(s, fmi3Error, "fmi3InstantiateCoSimulation: %s", eventModeUsed
-              ? "eventModeUsed = true, but this FMU has no event mode (hasEventMode = false)"
-              : "this FMU provides no intermediate updates (providesIntermediateUpdate = false)");
-        free(s);
+        if (logMessage != NULL)
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError", eventModeUsed
+                       ? "fmi3InstantiateCoSimulation: eventModeUsed = true, but this FMU has no event mode "
+                         "(hasEventMode = false)"
+                       : "fmi3InstantiateCoSimulation: this FMU provides no intermediate updates "
+                         "(providesIntermediateUpdate = false)");
         return NULL;
     }
-    fmi2CallbackFunctions functions = {relay, NULL, NULL, NULL, s};
-    fmi2Component c = fmi2Instantiate(instanceName, fmi2CoSimulation, instantiationToken, resourcePath, &functions,
-                                      visible ? fmi2True : fmi2False, loggingOn ? fmi2True : fmi2False);
-    if (c == NULL) free(s);
+    /* resourcePath is a path already (with a trailing separator); the implementation gets it without one */
+    char *resources = NULL;
+    if (resourcePath != NULL && resourcePath[0] != '\0') {
+        size_t n = strlen(resourcePath);
+        resources = malloc(n + 1);
+        if (resources == NULL) return NULL;
+        memcpy(resources, resourcePath, n + 1);
+        while (n > 1 && (resources[n - 1] == '/' || resources[n - 1] == '\\')) resources[--n] = '\0';
+    }
+    fmi3Instance c = cc_instantiate("fmi3InstantiateCoSimulation", instanceName ? instanceName : "", &FMI3, sink,
+                                    (void (*)(void))logMessage, instanceEnvironment, loggingOn, instantiationToken,
+                                    resources, resourcePath, visible);
+    free(resources);
     return c;
 }
 
@@ -218,112 +177,98 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance instance) {
-    Fmi3Side *s = enter(instance, "fmi3FreeInstance");
-    if (s == NULL) return; /* NULL, freed already, or not an instance of this FMU */
-    fmi2FreeInstance(instance);
-    free(s);
-}
+void fmi3FreeInstance(fmi3Instance instance) { cc_free_instance(instance); }
 
 /* ---- initialization, termination, reset ---------------------------------------------------------------------- */
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
-    if (enter(instance, "fmi3EnterInitializationMode") == NULL) return fmi3Error;
-    fmi2Status st = fmi2SetupExperiment(instance, toleranceDefined ? fmi2True : fmi2False, tolerance, startTime,
-                                        stopTimeDefined ? fmi2True : fmi2False, stopTime);
-    if (st != fmi2OK) return status3(st);
-    return status3(fmi2EnterInitializationMode(instance)); /* refused: still instantiated, nothing changed */
+    const char *call = "fmi3EnterInitializationMode";
+    CcStatus st = cc_setup(instance, call, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime);
+    if (st != ST_OK) return st3(st);
+    return st3(cc_enter_initialization(instance, call)); /* refused: still instantiated, nothing changed */
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
-    if (enter(instance, "fmi3ExitInitializationMode") == NULL) return fmi3Error;
-    return status3(fmi2ExitInitializationMode(instance));
+    return st3(cc_exit_initialization(instance, "fmi3ExitInitializationMode"));
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     return unsupported(instance, "fmi3EnterEventMode", "this FMU has no event mode: hasEventMode = false");
 }
 
-fmi3Status fmi3Terminate(fmi3Instance instance) {
-    if (enter(instance, "fmi3Terminate") == NULL) return fmi3Error;
-    return status3(fmi2Terminate(instance));
-}
+fmi3Status fmi3Terminate(fmi3Instance instance) { return st3(cc_terminate(instance, "fmi3Terminate")); }
+fmi3Status fmi3Reset(fmi3Instance instance) { return st3(cc_reset(instance, "fmi3Reset")); }
 
-fmi3Status fmi3Reset(fmi3Instance instance) {
-    if (enter(instance, "fmi3Reset") == NULL) return fmi3Error;
-    return status3(fmi2Reset(instance));
-}
-
-/* ---- get and set: Float64 (FMI 2.0's Real), Int32 (Integer), Boolean (bool here, int there) ------------------ */
+/* ---- get and set: Float64, Int32, Boolean (one byte here, an int across the contract) ------------------------ */
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
                           size_t nValues) {
-    Fmi3Side *s = enter(instance, "fmi3GetFloat64");
-    if (s == NULL || check_typed(s, vr, nvr, nValues, T_REAL) != 0) return fmi3Error;
-    size_t i = 0;
-    while (vr != NULL && values != NULL && i < nvr && vr[i] != VR_TIME) i++;
-    if (i == nvr || vr == NULL || values == NULL) return status3(fmi2GetReal(instance, vr, nvr, values));
+    const char *call = "fmi3GetFloat64";
+    CcInstance *c = typed(instance, call, vr, nvr, nValues, T_REAL);
+    if (c == NULL) return fmi3Error;
+    if (values == NULL || !has_time(c, vr, nvr)) return st3(cc_get(c, call, T_REAL, vr, nvr, values));
     /* time among them: one at a time, time from the instance (allowed where the others are) */
-    for (i = 0; i < nvr; i++) {
-        fmi2Status st = vr[i] == VR_TIME ? fmi2GetReal(instance, NULL, 0, NULL)
-                                         : fmi2GetReal(instance, vr + i, 1, values + i);
-        if (st > fmi2Warning) return status3(st);
-        if (vr[i] == VR_TIME) values[i] = ((Instance *)instance)->time;
+    for (size_t i = 0; i < nvr; i++) {
+        int is_time = vr[i] == cc_impl_variable_count(c);
+        CcStatus st = is_time ? cc_get(c, call, T_REAL, NULL, 0, NULL) : cc_get(c, call, T_REAL, vr + i, 1, values + i);
+        if (st > ST_WARNING) return st3(st);
+        if (is_time) values[i] = c->time;
     }
     return fmi3OK;
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nValues) {
-    Fmi3Side *s = enter(instance, "fmi3SetFloat64");
-    if (s == NULL || check_typed(s, vr, nvr, nValues, T_REAL) != 0) return fmi3Error;
+    const char *call = "fmi3SetFloat64";
+    CcInstance *c = typed(instance, call, vr, nvr, nValues, T_REAL);
+    if (c == NULL) return fmi3Error;
     for (size_t i = 0; vr != NULL && i < nvr; i++)
-        if (vr[i] == VR_TIME) {
-            logf3(s, fmi3Error, "fmi3SetFloat64: time (value reference %u) is the independent variable; it "
-                  "cannot be set (fmi3EnterInitializationMode and fmi3DoStep move it)", (unsigned)vr[i]);
+        if (vr[i] == cc_impl_variable_count(c)) {
+            cc_log(c, ST_ERROR, "fmi3SetFloat64: time (value reference %u) is the independent variable; it cannot "
+                   "be set (fmi3EnterInitializationMode and fmi3DoStep move it)", (unsigned)vr[i]);
             return fmi3Error;
         }
-    return status3(fmi2SetReal(instance, vr, nvr, values));
+    return st3(cc_set(c, call, T_REAL, vr, nvr, values));
 }
 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
                         size_t nValues) {
-    Fmi3Side *s = enter(instance, "fmi3GetInt32");
-    if (s == NULL || check_typed(s, vr, nvr, nValues, T_INTEGER) != 0) return fmi3Error;
-    return status3(fmi2GetInteger(instance, vr, nvr, values)); /* fmi2Integer is int, fmi3Int32 int32_t */
+    CcInstance *c = typed(instance, "fmi3GetInt32", vr, nvr, nValues, T_INTEGER);
+    return c == NULL ? fmi3Error : st3(cc_get(c, "fmi3GetInt32", T_INTEGER, vr, nvr, values));
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
                         size_t nValues) {
-    Fmi3Side *s = enter(instance, "fmi3SetInt32");
-    if (s == NULL || check_typed(s, vr, nvr, nValues, T_INTEGER) != 0) return fmi3Error;
-    return status3(fmi2SetInteger(instance, vr, nvr, values));
+    CcInstance *c = typed(instance, "fmi3SetInt32", vr, nvr, nValues, T_INTEGER);
+    return c == NULL ? fmi3Error : st3(cc_set(c, "fmi3SetInt32", T_INTEGER, vr, nvr, values));
 }
 
-/* Booleans one at a time (fmi3Boolean is one byte, fmi2Boolean an int): a refused value stops the call, the ones
- * before it are set, as in the inner layer */
+/* Booleans one at a time (fmi3Boolean is one byte, the contract's an int): a refused value stops the call, the
+ * ones before it are set */
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
                           size_t nValues) {
-    Fmi3Side *s = enter(instance, "fmi3GetBoolean");
-    if (s == NULL || check_typed(s, vr, nvr, nValues, T_BOOLEAN) != 0) return fmi3Error;
-    if (nvr > 0 && values == NULL) return status3(fmi2GetBoolean(instance, vr, nvr, NULL)); /* refused there */
+    const char *call = "fmi3GetBoolean";
+    CcInstance *c = typed(instance, call, vr, nvr, nValues, T_BOOLEAN);
+    if (c == NULL) return fmi3Error;
+    if (nvr > 0 && values == NULL) return st3(cc_get(c, call, T_BOOLEAN, vr, nvr, NULL)); /* refused there */
     for (size_t i = 0; i < nvr; i++) {
-        fmi2Boolean b = fmi2False;
-        fmi2Status st = fmi2GetBoolean(instance, vr + i, 1, &b);
-        if (st > fmi2Warning) return status3(st);
-        values[i] = b != fmi2False;
+        int b = 0;
+        CcStatus st = cc_get(c, call, T_BOOLEAN, vr + i, 1, &b);
+        if (st > ST_WARNING) return st3(st);
+        values[i] = b != 0;
     }
     return fmi3OK;
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Boolean values[], size_t nValues) {
-    Fmi3Side *s = enter(instance, "fmi3SetBoolean");
-    if (s == NULL || check_typed(s, vr, nvr, nValues, T_BOOLEAN) != 0) return fmi3Error;
-    if (nvr > 0 && values == NULL) return status3(fmi2SetBoolean(instance, vr, nvr, NULL)); /* refused there */
+    const char *call = "fmi3SetBoolean";
+    CcInstance *c = typed(instance, call, vr, nvr, nValues, T_BOOLEAN);
+    if (c == NULL) return fmi3Error;
+    if (nvr > 0 && values == NULL) return st3(cc_set(c, call, T_BOOLEAN, vr, nvr, NULL)); /* refused there */
     for (size_t i = 0; i < nvr; i++) {
-        fmi2Boolean b = values[i] ? fmi2True : fmi2False;
-        fmi2Status st = fmi2SetBoolean(instance, vr + i, 1, &b);
-        if (st > fmi2Warning) return status3(st);
+        int b = values[i] ? 1 : 0;
+        CcStatus st = cc_set(c, call, T_BOOLEAN, vr + i, 1, &b);
+        if (st > ST_WARNING) return st3(st);
     }
     return fmi3OK;
 }
@@ -377,19 +322,19 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
                       fmi3Float64 *lastSuccessfulTime) {
-    Fmi3Side *s = enter(instance, "fmi3DoStep");
-    if (s == NULL) return fmi3Error;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    CcInstance *c = cc_instance(instance);
+    if (c == NULL) return fmi3Error;
     if (eventHandlingNeeded == NULL || terminateSimulation == NULL || earlyReturn == NULL ||
         lastSuccessfulTime == NULL) {
-        logf3(s, fmi3Error, "fmi3DoStep: eventHandlingNeeded, terminateSimulation, earlyReturn and "
-              "lastSuccessfulTime must point at the importer's variables (one is NULL)");
+        cc_log(c, ST_ERROR, "fmi3DoStep: eventHandlingNeeded, terminateSimulation, earlyReturn and "
+               "lastSuccessfulTime must point at the importer's variables (one is NULL)");
         return fmi3Error;
     }
-    fmi2Status st = fmi2DoStep(instance, currentCommunicationPoint, communicationStepSize,
-                               noSetFMUStatePriorToCurrentPoint ? fmi2True : fmi2False);
+    CcStatus st = cc_do_step(c, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);
     *eventHandlingNeeded = false, *terminateSimulation = false, *earlyReturn = false;
-    *lastSuccessfulTime = ((Instance *)instance)->time; /* t + h, or t for a refused step (no progress) */
-    return status3(st);
+    *lastSuccessfulTime = c->time; /* t + h, or t for a refused step (no progress) */
+    return st3(st);
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
@@ -404,35 +349,29 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
 
 /* ---- FMU state ---------------------------------------------------------------------------------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    if (enter(instance, "fmi3GetFMUState") == NULL) return fmi3Error;
-    return status3(fmi2GetFMUstate(instance, FMUState));
+    return st3(cc_get_state(instance, "fmi3GetFMUState", FMUState));
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    if (enter(instance, "fmi3SetFMUState") == NULL) return fmi3Error;
-    return status3(fmi2SetFMUstate(instance, FMUState));
+    return st3(cc_set_state(instance, "fmi3SetFMUState", FMUState));
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    if (enter(instance, "fmi3FreeFMUState") == NULL) return fmi3Error;
-    return status3(fmi2FreeFMUstate(instance, FMUState));
+    return st3(cc_free_state(instance, "fmi3FreeFMUState", FMUState));
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
-    if (enter(instance, "fmi3SerializedFMUStateSize") == NULL) return fmi3Error;
-    return status3(fmi2SerializedFMUstateSize(instance, FMUState, size));
+    return st3(cc_serialized_size(instance, "fmi3SerializedFMUStateSize", FMUState, size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
-    if (enter(instance, "fmi3SerializeFMUState") == NULL) return fmi3Error;
-    return status3(fmi2SerializeFMUstate(instance, FMUState, (fmi2Byte *)serializedState, size));
+    return st3(cc_serialize(instance, "fmi3SerializeFMUState", FMUState, serializedState, size));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    if (enter(instance, "fmi3DeserializeFMUState") == NULL) return fmi3Error;
-    return status3(fmi2DeSerializeFMUstate(instance, (const fmi2Byte *)serializedState, size, FMUState));
+    return st3(cc_deserialize(instance, "fmi3DeserializeFMUState", serializedState, size, FMUState));
 }
 
 /* ---- what FMI 3.0 offers and this FMU does not --------------------------------------------------------------- */
