@@ -25,8 +25,8 @@ from setuptools.command.build_py import build_py
 HERE = Path(__file__).parent
 KERNEL = HERE / "src/carcosim/cosim"
 KERNEL_PY = (KERNEL / "kernel.py").read_text()
-SOURCES = ast.literal_eval(re.search(r"^SOURCES = (\(.*?\))", KERNEL_PY, re.M).group(1))
-SHARED = ast.literal_eval(re.search(r"^SHARED = (\(.*?\))", KERNEL_PY, re.M).group(1))
+SOURCES = ast.literal_eval(re.search(r"^SOURCES = (\(.*?\))", KERNEL_PY, re.M | re.S).group(1))
+SHARED = ast.literal_eval(re.search(r"^SHARED = (\(.*?\))", KERNEL_PY, re.M | re.S).group(1))
 DIGEST = hashlib.blake2b(b"".join([(KERNEL / name).read_bytes() for name in SOURCES]
                                   + [(HERE / "fmu_src" / name).read_bytes() for name in SHARED]),
                          digest_size=32).hexdigest()  # as carcosim._private.blake2b

@@ -108,7 +108,7 @@ def test_fmpy_and_carcosim_validate_the_fmi3_fmus_and_their_ssp(built, fmi3):
 
 @pytest.mark.slow
 def test_the_fmi3_build_is_reproducible(built, tmp_path):
-    again = build_native_fmus3({m: built["native"][m] for m in MODELS}, tmp_path)
+    again = build_native_fmus3(tmp_path)
     for model, path in again.items():
         assert path.read_bytes() == _fmi3(built)[model].read_bytes(), model
 

@@ -376,3 +376,42 @@ def test_the_pythonfmu_fmus_claim_no_platform_nothing_here_runs(built):
             readme = z.read("documentation/readme.md").decode()
         assert binaries == [f"binaries/linux64/{model}.so"], binaries
         assert "Windows hosts use the native FMUs" in readme
+
+
+@pytest.mark.parametrize("model", ["CarPlant", "IsmcController"])
+def test_pythonfmus_own_model_description_says_what_the_generated_one_says(built, model, tmp_path):
+    """carcosim writes the model description from its declarations (fmu/descriptions.py) instead of patching
+    pythonfmu's; what pythonfmu writes from the slave itself must agree with it wherever pythonfmu says anything:
+    the FMU's name, author, description, experiment and capabilities, each variable's value reference, causality,
+    variability, initial, type, description and start, and the log categories the slave declares. (pythonfmu says
+    nothing of units, bounds or the model structure, and writes a Real's start to 16 digits only: those are why
+    carcosim generates it.)"""
+    import xml.etree.ElementTree as ET
+
+    from carcosim.fmu.build import pythonfmu_archive
+
+    with zipfile.ZipFile(pythonfmu_archive(FMUS[model], tmp_path)) as z:
+        theirs = ET.fromstring(z.read("modelDescription.xml"))
+    with zipfile.ZipFile(built[model]) as z:
+        ours = ET.fromstring(z.read("modelDescription.xml"))
+    for key in ("fmiVersion", "modelName", "author", "description", "variableNamingConvention"):
+        assert theirs.get(key) == ours.get(key), key
+    assert ours.get("generationTool").startswith("carcosim ") and "pythonfmu" in ours.get("generationTool")
+    cs_theirs, cs_ours = theirs.find("CoSimulation"), ours.find("CoSimulation")
+    assert dict(cs_theirs.attrib) == dict(cs_ours.attrib)
+    assert theirs.find("DefaultExperiment").attrib == ours.find("DefaultExperiment").attrib
+    assert [c.attrib for c in theirs.iter("Category")] == [c.attrib for c in ours.iter("Category")]
+    their_vars = theirs.findall("ModelVariables/ScalarVariable")
+    our_vars = ours.findall("ModelVariables/ScalarVariable")
+    assert [v.get("name") for v in their_vars] == [v.get("name") for v in our_vars]
+    for t, o in zip(their_vars, our_vars, strict=True):
+        name = t.get("name")
+        for key in ("valueReference", "causality", "variability", "initial", "description"):
+            assert t.get(key) == o.get(key), (name, key)
+        assert t[0].tag == o[0].tag, name
+        if t[0].get("start") is not None:  # pythonfmu writes the attribute's value: the default as the slave has it
+            theirs_start, ours_start = t[0].get("start"), o[0].get("start")
+            if t[0].tag == "Real":  # to 16 significant digits (a double needs 17: why carcosim writes its own)
+                assert float(theirs_start) == float(f"{float(ours_start):.16g}"), name
+            else:
+                assert theirs_start == ours_start, name

@@ -46,6 +46,13 @@ def test_the_committed_parameter_header_is_the_generated_one():
     assert committed == params_header(), "regenerate: python -m carcosim.fmu.cparams"
 
 
+def test_the_committed_message_header_is_the_generated_one():
+    from carcosim.fmu.cparams import messages_header
+
+    committed = (NATIVE_SRC / "carcosim_messages.h").read_text(encoding="utf-8")
+    assert committed == messages_header(), "regenerate: python -m carcosim.fmu.cparams"
+
+
 LAYOUT_PROBE = """
 #include <stddef.h>
 #include <stdio.h>
@@ -363,7 +370,7 @@ def test_carcosim_validate_passes_the_native_fmus_and_ssp(built):
 
 @pytest.mark.slow
 def test_the_native_build_is_reproducible(built, tmp_path):
-    again = build_native_fmus({m: built[m] for m in ("CarPlant", "IsmcController")}, tmp_path)
+    again = build_native_fmus(tmp_path)
     for model, path in again.items():
         assert path.read_bytes() == built["native"][model].read_bytes(), model
 

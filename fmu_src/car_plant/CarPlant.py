@@ -11,12 +11,14 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from carplant_core.params import (
-    PLANT_DOMAINS, PLANT_INPUT_VARIABLES as INPUTS, PLANT_OUTPUT_VARIABLES as OUTPUTS, PLANT_VARIABLES, PlantParams,
-    plant_params_from_values, plant_params_to_values,
+    FMU_AUTHOR, FMU_DEFAULT_EXPERIMENT, PLANT_DOMAINS, PLANT_FMU_DESCRIPTION, PLANT_INPUT_VARIABLES as INPUTS,
+    PLANT_OUTPUT_VARIABLES as OUTPUTS, PLANT_VARIABLES, PlantParams, plant_params_from_values, plant_params_to_values,
 )
 from carplant_core.plant import CarPlantModel
+from carplant_core.messages import INPUT_NOT_FINITE, STATE_NOT_FINITE
 from carplant_core.slave_support import (
-    SlaveBase, check_state, ensure_model, register_parameters, restore_state, save_state, state_reader,
+    SlaveBase, check_state, ensure_model, refuse_step, register_parameters, restore_state, save_state, state_reader,
+    with_catalogue,
 )
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
@@ -24,9 +26,10 @@ INPUT_NAMES = tuple(n for n, *_ in INPUTS)
 
 
 class CarPlant(SlaveBase, Fmi2Slave):
-    author = "carcosim"
-    description = "Perturbed kinematic car-like robot (3)-(4) with the perturbation (36); RK4, input held over a step"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.001)
+    author = FMU_AUTHOR  # what the model description says of the FMU: declared in the core (params.py)
+    description = PLANT_FMU_DESCRIPTION
+    default_experiment = DefaultExperiment(*FMU_DEFAULT_EXPERIMENT)
+    log_categories = with_catalogue(Fmi2Slave.log_categories)  # the message catalogue's categories declared too
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -70,9 +73,8 @@ class CarPlant(SlaveBase, Fmi2Slave):
         if not math.isfinite(u[0] + u[1] + ext[0] + ext[1] + ext[2] + ext[3]):  # a nan, an inf (or an overflow)
             for name, value in zip(INPUT_NAMES, u + ext, strict=True):
                 if not math.isfinite(value):
-                    self.log(f"input {name} = {value!r} is not finite at t = {current_time!r}; step refused",
-                             Fmi2Status.discard)
-                    return False
+                    return refuse_step(self, INPUT_NOT_FINITE, Fmi2Status.discard, name=name, value=repr(value),
+                                       t=repr(current_time))
         previous = model.q
         model.u, model.ext = u, ext
         try:
@@ -81,9 +83,8 @@ class CarPlant(SlaveBase, Fmi2Slave):
             q = (math.nan,) * 4
         if not (math.isfinite(q[0]) and math.isfinite(q[1]) and math.isfinite(q[2]) and math.isfinite(q[3])):
             model.q = previous
-            self.log(f"the state became non-finite over [{current_time!r}, {current_time + step_size!r}]; "
-                     "step refused", Fmi2Status.discard)
-            return False
+            return refuse_step(self, STATE_NOT_FINITE, Fmi2Status.discard, t=repr(current_time),
+                               t_end=repr(current_time + step_size))
         return True
 
     # FMU state: parameters, inputs and the hidden integrator state

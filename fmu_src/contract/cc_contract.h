@@ -143,6 +143,9 @@ extern const uint32_t cc_blob_word;      /* the word after the magic (native: it
 /* ==== the core: what a layer calls (cc_core.c) ================================================================= */
 /* Messages of status warning and above always reach the sink, ST_OK ones with logging on. */
 void cc_log(const CcInstance *c, CcStatus status, const char *fmt, ...) __attribute__((format(CC_PRINTF, 3, 4)));
+/* The same under a category of the model's (the message catalogue's; NULL: the status's). */
+void cc_logc(const CcInstance *c, CcStatus status, const char *category, const char *fmt, ...)
+    __attribute__((format(CC_PRINTF, 4, 5)));
 /* A message as it is, under its own category (NULL: the status's). */
 void cc_emit(const CcInstance *c, CcStatus status, const char *category, const char *message);
 

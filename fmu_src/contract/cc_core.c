@@ -120,8 +120,9 @@ void cc_emit(const CcInstance *c, CcStatus status, const char *category, const c
     c->sink(c, status, category ? category : cc_category(status), message);
 }
 
-static void vlog(const CcInstance *c, CcStatus status, const char *fmt, va_list ap) {
+static void vlog(const CcInstance *c, CcStatus status, const char *category, const char *fmt, va_list ap) {
     if (c->sink == NULL || (status == ST_OK && !c->logging_on)) return;
+    if (category == NULL) category = cc_category(status);
     char small[512];
     va_list copy;
     va_copy(copy, ap);
@@ -129,20 +130,27 @@ static void vlog(const CcInstance *c, CcStatus status, const char *fmt, va_list 
     va_end(copy);
     if (n < 0) return;
     if ((size_t)n < sizeof small) {
-        c->sink(c, status, cc_category(status), small);
+        c->sink(c, status, category, small);
         return;
     }
     char *big = malloc((size_t)n + 1);
     if (big == NULL) return;
     vsnprintf(big, (size_t)n + 1, fmt, ap);
-    c->sink(c, status, cc_category(status), big);
+    c->sink(c, status, category, big);
     free(big);
 }
 
 void cc_log(const CcInstance *c, CcStatus status, const char *fmt, ...) {
     va_list ap;
     va_start(ap, fmt);
-    vlog(c, status, fmt, ap);
+    vlog(c, status, NULL, fmt, ap);
+    va_end(ap);
+}
+
+void cc_logc(const CcInstance *c, CcStatus status, const char *category, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(c, status, category, fmt, ap);
     va_end(ap);
 }
 

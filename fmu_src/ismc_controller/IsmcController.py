@@ -18,11 +18,14 @@ from pythonfmu.enums import Fmi2Status
 
 from ismccontroller_core.control import IsmcControllerModel, SingularControl, controller_outputs, loss_of_control
 from ismccontroller_core.params import (
-    CONTROLLER_DOMAINS, CONTROLLER_INPUT_VARIABLES as INPUTS, CONTROLLER_OUTPUT_VARIABLES as OUTPUTS,
-    CONTROLLER_VARIABLES, ControllerParams, controller_params_from_values, controller_params_to_values,
+    CONTROLLER_DOMAINS, CONTROLLER_FMU_DESCRIPTION, CONTROLLER_INPUT_VARIABLES as INPUTS,
+    CONTROLLER_OUTPUT_VARIABLES as OUTPUTS, CONTROLLER_VARIABLES, FMU_AUTHOR, FMU_DEFAULT_EXPERIMENT, ControllerParams,
+    controller_params_from_values, controller_params_to_values,
 )
+from ismccontroller_core.messages import LAW_NOT_EVALUABLE, LOSS_OF_CONTROL, OUTPUT_NOT_FINITE, POSE_NOT_FINITE
 from ismccontroller_core.slave_support import (
-    SlaveBase, check_state, ensure_model, real_list, register_parameters, restore_state, save_state, state_reader,
+    SlaveBase, check_state, ensure_model, real_list, refuse_step, register_parameters, restore_state, save_state,
+    state_reader, with_catalogue,
 )
 
 _KINDS = {"Real": Real, "Boolean": Boolean}
@@ -30,10 +33,10 @@ INPUT_NAMES = tuple(n for n, *_ in INPUTS)
 
 
 class IsmcController(SlaveBase, Fmi2Slave):
-    author = "carcosim"
-    description = ("Flatness-based trajectory planning (10)-(11), dynamic feedback linearization (18) and integral "
-                   "sliding mode control (22)-(28) of a car-like robot; sampled-data, output held over a step")
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.001)
+    author = FMU_AUTHOR  # what the model description says of the FMU: declared in the core (params.py)
+    description = CONTROLLER_FMU_DESCRIPTION
+    default_experiment = DefaultExperiment(*FMU_DEFAULT_EXPERIMENT)
+    log_categories = with_catalogue(Fmi2Slave.log_categories)  # the message catalogue's categories declared too
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -53,7 +56,7 @@ class IsmcController(SlaveBase, Fmi2Slave):
         self._input_vrs = self.value_references(INPUT_NAMES)
         self.start_time = defaults["t0"]
         self.last_outputs = (0.0,) * len(OUTPUTS)
-        self.input_error = None
+        self.input_error = None  # (the catalogue's message, its fields): why the outputs are stale
         self.fresh = False  # last_outputs belong to the current inputs and model state
 
     def _input_setter(self, name):
@@ -93,16 +96,16 @@ class IsmcController(SlaveBase, Fmi2Slave):
             if not math.isfinite(q[0] + q[1] + q[2] + q[3]):  # a nan or an inf among them (or an overflowing sum)
                 bad = [f"{n} = {v!r}" for n, v in zip(INPUT_NAMES, q, strict=True) if not math.isfinite(v)]
                 if bad:
-                    self.input_error = f"non-finite input {', '.join(bad)} at t = {model.time!r}"
+                    self.input_error = (POSE_NOT_FINITE, {"inputs": ", ".join(bad), "t": repr(model.time)})
                     return self.last_outputs
             model.set_pose(q)
             try:
                 out = controller_outputs(model.evaluation(), q)
             except (SingularControl, ZeroDivisionError, OverflowError, ValueError) as e:
-                self.input_error = f"the control law cannot be evaluated at t = {model.time!r}: {e}"
+                self.input_error = (LAW_NOT_EVALUABLE, {"t": repr(model.time), "why": str(e)})
                 return self.last_outputs
             if not math.isfinite(sum(out)) and not all(math.isfinite(v) for v in out):
-                self.input_error = f"the control law gave a non-finite output at t = {model.time!r}"
+                self.input_error = (OUTPUT_NOT_FINITE, {"t": repr(model.time)})
                 return self.last_outputs
             self.input_error = None
             self.last_outputs = out
@@ -119,12 +122,11 @@ class IsmcController(SlaveBase, Fmi2Slave):
         if not self.fresh:
             self._outputs()
         if self.input_error is not None:
-            self.log(self.input_error + "; step refused", Fmi2Status.discard)
-            return False
+            message, fields = self.input_error
+            return refuse_step(self, message, Fmi2Status.discard, **fields)
         lost = loss_of_control(model.q, model.w1, model.evaluation(), model.params)
         if lost is not None:
-            self.log(f"loss of control at t = {model.time!r}: {lost}; step refused", Fmi2Status.discard)
-            return False
+            return refuse_step(self, LOSS_OF_CONTROL, Fmi2Status.discard, t=repr(model.time), reason=lost)
         model.step(current_time, step_size)
         self.fresh = False
         return True

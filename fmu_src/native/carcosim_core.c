@@ -1,5 +1,6 @@
 /* carcosim's equations in C, operation for operation as in src/carcosim/core (see carcosim_core.h). */
 #include "carcosim_core.h"
+#include "carcosim_messages.h"
 #include "repr_layout.h"
 
 #include <math.h>
@@ -421,7 +422,9 @@ int cc_loss_of_control(const double q[4], double w1, const CcEvaluation *ev, con
 /* ---- params.py: the conditions between parameters, with InvalidParameter's messages ------------------------- */
 static int invalid(char *msg, size_t n, const char *flat, const char *value, const char *qualified,
                    const char *reason) {
-    snprintf(msg, n, "invalid parameter %s = %s: %s %s, got %s", flat, value, qualified, reason, value);
+    char why[1024];
+    snprintf(why, sizeof why, "%s %s, got %s", qualified, reason, value);
+    snprintf(msg, n, CC_MSG_INVALID_PARAMETER, flat, value, why); /* the catalogue's INVALID_PARAMETER */
     return 1;
 }
 

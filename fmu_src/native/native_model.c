@@ -61,21 +61,18 @@ static void repr_value(int type, double x, char buf[32]) {
     else strcpy(buf, x != 0.0 ? "True" : "False");
 }
 
-/* check_kind and Domain.check of core.params for one parameter value: 0, or 1 with SlaveError's message */
+/* check_kind and Domain.check of core.params for one parameter value: 0, or 1 with SlaveError's message (the
+ * catalogue's INVALID_PARAMETER) */
 static int refuse_parameter(const VariableInfo *v, double x, char *msg) {
-    char r[32];
+    char r[32], reason[MESSAGE_SIZE / 2];
     repr_value(v->type, x, r);
-    if (v->type == T_REAL && !isfinite(x)) {
-        snprintf(msg, MESSAGE_SIZE, "invalid parameter %s = %s: %s must be finite, got %s", v->name, r, v->name, r);
-        return 1;
-    }
     int ok = (!v->has_lo || (v->lo_open ? x > v->lo : x >= v->lo)) &&
              (!v->has_hi || (v->hi_open ? x < v->hi : x <= v->hi));
-    if (!ok) {
-        snprintf(msg, MESSAGE_SIZE, "invalid parameter %s = %s: %s %s, got %s", v->name, r, v->name, v->reason, r);
-        return 1;
-    }
-    return 0;
+    if (v->type == T_REAL && !isfinite(x)) snprintf(reason, sizeof reason, "%s must be finite, got %s", v->name, r);
+    else if (!ok) snprintf(reason, sizeof reason, "%s %s, got %s", v->name, v->reason, r);
+    else return 0;
+    snprintf(msg, MESSAGE_SIZE, CC_MSG_INVALID_PARAMETER, v->name, r, reason);
+    return 1;
 }
 
 /* the generated table: a value reference is its index */
@@ -130,8 +127,8 @@ CcStatus cc_impl_setup(CcInstance *c, const char *call, int tolerance_defined, d
 
 static CcStatus ensure(CcInstance *c, const char *call) {
     char msg[MESSAGE_SIZE];
-    if (model_ensure(native(c), msg) != 0) {
-        cc_log(c, ST_ERROR, "%s: %s", call, msg);
+    if (model_ensure(native(c), msg) != 0) { /* a set of parameters that is not valid as a whole */
+        cc_logc(c, ST_ERROR, CC_MSG_INVALID_PARAMETER_CATEGORY, "%s: %s", call, msg);
         return ST_ERROR;
     }
     return ST_OK;
@@ -153,8 +150,8 @@ CcStatus cc_impl_get(CcInstance *cc, const char *call, int type, const CcRef vr[
         CcRef r = vr[i];
         if (type == T_REAL) {
             double x = c->real[r];
-            if (VARIABLES[r].causality == C_OUTPUT && model_get_output(c, r, &x, msg) != 0) {
-                cc_log(cc, ST_ERROR, "%s: %s", call, msg);
+            if (VARIABLES[r].causality == C_OUTPUT && model_get_output(c, r, &x, msg) != 0) { /* the set refused */
+                cc_logc(cc, ST_ERROR, CC_MSG_INVALID_PARAMETER_CATEGORY, "%s: %s", call, msg);
                 return ST_ERROR;
             }
             ((double *)values)[i] = x;
@@ -178,7 +175,7 @@ CcStatus cc_impl_set(CcInstance *cc, const char *call, int type, const CcRef vr[
                  : type == T_INTEGER ? (double)((const int32_t *)values)[i]
                  : (double)(((const int *)values)[i] != 0);
         if (v->causality == C_PARAMETER && refuse_parameter(v, x, msg)) {
-            cc_log(cc, ST_ERROR, "%s: %s", call, msg);
+            cc_logc(cc, ST_ERROR, CC_MSG_INVALID_PARAMETER_CATEGORY, "%s: %s", call, msg);
             return ST_ERROR;
         }
         if (type == T_REAL) c->real[r] = x;
@@ -193,11 +190,12 @@ CcStatus cc_impl_set(CcInstance *cc, const char *call, int type, const CcRef vr[
 /* ---- stepping ---------------------------------------------------------------------------------------------- */
 CcStatus cc_impl_do_step(CcInstance *c, const char *call, double t, double h) {
     char msg[MESSAGE_SIZE];
+    native(c)->category = NULL;
     CcStatus st = model_do_step(native(c), t, h, msg);
     if (st == ST_DISCARD) {
-        cc_log(c, ST_DISCARD, "%s", msg);
-    } else if (st != ST_OK) {
-        cc_log(c, ST_ERROR, "%s: %s", call, msg);
+        cc_emit(c, ST_DISCARD, native(c)->category, msg); /* the catalogue's message, under its category */
+    } else if (st != ST_OK) { /* the parameters, refused as a set */
+        cc_logc(c, ST_ERROR, CC_MSG_INVALID_PARAMETER_CATEGORY, "%s: %s", call, msg);
         st = ST_ERROR;
     }
     return st;
@@ -236,7 +234,7 @@ static CcStatus restore(CcInstance *cc, NativeInstance *c, const char *call, con
     c->m = p->m;
     if (model_restored(c, msg) != 0) {
         *c = backup;
-        cc_log(cc, ST_ERROR, "%s: %s", call, msg);
+        cc_logc(cc, ST_ERROR, CC_MSG_INVALID_PARAMETER_CATEGORY, "%s: %s", call, msg);
         return ST_ERROR;
     }
     return ST_OK;

@@ -11,6 +11,7 @@
 #include <stddef.h>
 
 #include "carcosim_core.h"
+#include "carcosim_messages.h"
 #include "cc_contract.h"
 
 /* T_*, C_* and V_* (a variable's type, causality and variability): the contract's */
@@ -37,12 +38,15 @@ typedef struct NativeInstance {
     int integer[N_VARIABLES];
     int boolean[N_VARIABLES];
     ModelState m;
+    const char *category; /* the catalogue's category of the model's last refusal (carcosim_messages.h), or NULL */
 } NativeInstance;
 
 #define MESSAGE_SIZE 1024
 
 /* ---- the model's hooks ---------------------------------------------------------------------------------------- *
- * Messages are written into msg (MESSAGE_SIZE bytes); the implementation logs them prefixed with the call. */
+ * Messages are written into msg (MESSAGE_SIZE bytes); the implementation logs them prefixed with the call. A
+ * refused step's message is one of the catalogue's (carcosim_messages.h): the model sets c->category to its
+ * category, the FMI log category it is logged under. */
 void model_reset(NativeInstance *c);                         /* values are the defaults, nothing built yet */
 void model_parameter_changed(NativeInstance *c);             /* rebuild before the next use */
 void model_input_changed(NativeInstance *c);

@@ -261,12 +261,18 @@ static CcStatus python_failure(Instance *c, const char *call) {
     PyErr_Fetch(&type, &val, &tb);
     PyErr_NormalizeException(&type, &val, &tb);
     long status = ST_FATAL;
+    char category[64] = ""; /* a refusal's category of the message catalogue (SlaveError.category), if any */
     if (val != NULL && PyObject_HasAttr(val, s_fmi2_status)) {
         PyObject *st = PyObject_GetAttr(val, s_fmi2_status);
         if (st != NULL) status = PyLong_AsLong(st);
         Py_XDECREF(st);
         PyErr_Clear();
         if (status < ST_WARNING || status > ST_FATAL) status = ST_FATAL;
+        PyObject *cat = PyObject_GetAttrString(val, "category");
+        const char *text = cat != NULL && PyUnicode_Check(cat) ? PyUnicode_AsUTF8(cat) : NULL;
+        if (text != NULL && strlen(text) < sizeof category) strcpy(category, text);
+        Py_XDECREF(cat);
+        PyErr_Clear();
     } else if (interrupted) {
         status = ST_ERROR;
     }
@@ -280,7 +286,7 @@ static CcStatus python_failure(Instance *c, const char *call) {
         cc_log(c->cc, ST_FATAL, "%s: unexpected error in the FMU's Python code; this instance can no longer be "
                "used:\n%s", call, text);
     else
-        cc_log(c->cc, (CcStatus)status, "%s: %s", call, text);
+        cc_logc(c->cc, (CcStatus)status, category[0] ? category : NULL, "%s: %s", call, text);
     free(text);
     if (interrupted) PyErr_SetInterrupt(); /* hand Ctrl-C back to a Python host */
     return (CcStatus)status;

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import re
-
 from .core.errors import CarcosimError, InvalidParameter, SingularControl
+from .core.messages import LOSS_OF_CONTROL
 
 __all__ = [
     "CarcosimError",
@@ -44,14 +43,16 @@ class SimulationError(CarcosimError):
     """An FMU call failed during a co-simulation.
 
     Attributes: ``instance`` (the component), ``call`` (the FMI function), ``time`` (the communication point),
-    ``log`` (the messages the FMU logged, oldest first).
+    ``log`` (the messages the FMU logged, oldest first), ``codes`` (those of them it logged under a category of
+    carcosim's message catalogue, :mod:`carcosim.core.messages`: ``(category, message)`` pairs).
     """
 
-    def __init__(self, instance: str, call: str, time: float, detail: str = "", log=()):
+    def __init__(self, instance: str, call: str, time: float, detail: str = "", log=(), codes=()):
         self.instance = instance
         self.call = call
         self.time = time
         self.log = list(log)
+        self.codes = list(codes)
         msg = f"{instance}: {call} failed at t = {time!r} s"
         if detail:
             msg += f": {detail}"
@@ -77,23 +78,20 @@ class Diverged(SimulationError):
         CarcosimError.__init__(self, f"the loop lost control at t = {time!r} s: {reason} (the {failed.instance} "
                                      "refused its step; the run stops before any value overflows)")
         self.instance, self.call, self.time, self.log = failed.instance, failed.call, time, failed.log
+        self.codes = failed.codes
         self.reason = reason
-
-    _PATTERN = re.compile(r"loss of control at t = (\S+): (.*); step refused")
 
     @classmethod
     def of(cls, e: SimulationError) -> "Diverged | None":
-        """The loss of control behind ``e``, read from its FMU's log, or None. Its time is the master's: the
-        communication point of the refused step (``t0 + n h``, as the rows and the reference count it), not the time
-        the FMU wrote, which its own arithmetic (``t + h``, step after step) can put a bit off the clock."""
-        for line in reversed(e.log):
-            m = cls._PATTERN.search(line)
-            if m:
-                try:
-                    float(m.group(1))
-                except ValueError:
-                    return None
-                return cls(e, e.time, m.group(2))
+        """The loss of control behind ``e``: the FMU's last message logged under the catalogue's category of a loss
+        of control (:data:`~carcosim.core.messages.LOSS_OF_CONTROL`), its reason read back by the catalogue's
+        template; None when there is none. Its time is the master's: the communication point of the refused step
+        (``t0 + n h``, as the rows and the reference count it), not the time the FMU wrote, which its own arithmetic
+        (``t + h``, step after step) can put a bit off the clock."""
+        for category, message in reversed(getattr(e, "codes", ())):
+            if category == LOSS_OF_CONTROL.category:
+                fields = LOSS_OF_CONTROL.parse(message)
+                return cls(e, e.time, fields["reason"]) if fields is not None else None
         return None
 
 

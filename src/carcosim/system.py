@@ -49,9 +49,9 @@ def build_system(out_dir, native: bool = False) -> dict:
     paths["fmi3"] = fmi3
     if native:
         folder = Path(out_dir) / NATIVE_FOLDER
-        nat = build_native_fmus(paths, folder)
+        nat = build_native_fmus(folder)
         nat["ssp"] = write_ssp(folder / f"{SYSTEM_NAME}.ssp", nat, parameter_sets())
-        fmi3 = build_native_fmus3(nat, folder / FMI3_FOLDER)
+        fmi3 = build_native_fmus3(folder / FMI3_FOLDER)
         fmi3["ssp"] = write_ssp(folder / FMI3_FOLDER / f"{SYSTEM_NAME}.ssp", fmi3, parameter_sets())
         nat["fmi3"] = fmi3
         paths["native"] = nat

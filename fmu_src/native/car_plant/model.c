@@ -44,8 +44,9 @@ CcStatus model_do_step(NativeInstance *c, double t, double h, char *msg) {
             double x = r[INPUT_VRS[i]];
             if (!isfinite(x)) {
                 char a[32], b[32];
-                snprintf(msg, MESSAGE_SIZE, "input %s = %s is not finite at t = %s; step refused",
-                         VARIABLES[INPUT_VRS[i]].name, cc_repr(x, a), cc_repr(t, b));
+                snprintf(msg, MESSAGE_SIZE, CC_MSG_INPUT_NOT_FINITE, VARIABLES[INPUT_VRS[i]].name, cc_repr(x, a),
+                         cc_repr(t, b));
+                c->category = CC_MSG_INPUT_NOT_FINITE_CATEGORY;
                 return ST_DISCARD;
             }
         }
@@ -55,8 +56,8 @@ CcStatus model_do_step(NativeInstance *c, double t, double h, char *msg) {
     cc_plant_step(t, h, m->q, u, p->L, &p->perturbation, p->substeps, ext, &p->actuator, p->phi_max, q);
     if (!(isfinite(q[0]) && isfinite(q[1]) && isfinite(q[2]) && isfinite(q[3]))) {
         char a[32], b[32];
-        snprintf(msg, MESSAGE_SIZE, "the state became non-finite over [%s, %s]; step refused", cc_repr(t, a),
-                 cc_repr(t + h, b));
+        snprintf(msg, MESSAGE_SIZE, CC_MSG_STATE_NOT_FINITE, cc_repr(t, a), cc_repr(t + h, b));
+        c->category = CC_MSG_STATE_NOT_FINITE_CATEGORY;
         return ST_DISCARD;
     }
     m->q[0] = q[0], m->q[1] = q[1], m->q[2] = q[2], m->q[3] = q[3];

@@ -8,6 +8,11 @@
 
 #include "native_model.h"
 
+/* why the outputs are stale (ModelState.has_error), each a message of the catalogue (carcosim_messages.h) */
+enum { ERROR_NONE = 0, ERROR_POSE = 1, ERROR_LAW = 2, ERROR_OUTPUT = 3 };
+static const char *const ERROR_CATEGORIES[] = {NULL, CC_MSG_POSE_NOT_FINITE_CATEGORY, CC_MSG_LAW_NOT_EVALUABLE_CATEGORY,
+                                               CC_MSG_OUTPUT_NOT_FINITE_CATEGORY};
+
 static const CcRef INPUT_VRS[4] = {VR_x, VR_y, VR_theta, VR_phi};
 static const CcRef OUTPUT_VRS[10] = {VR_u1, VR_u2, VR_x_r, VR_y_r, VR_theta_r, VR_phi_r, VR_e_x,
                                                    VR_e_y, VR_s1, VR_s2};
@@ -72,8 +77,8 @@ static int outputs(NativeInstance *c, char *msg) {
                      cc_repr(q[i], r));
         }
         if (bad[0]) {
-            snprintf(m->error, sizeof m->error, "non-finite input %s at t = %s", bad, cc_repr(m->time, t));
-            m->has_error = 1;
+            snprintf(m->error, sizeof m->error, CC_MSG_POSE_NOT_FINITE, bad, cc_repr(m->time, t));
+            m->has_error = ERROR_POSE;
             return 0;
         }
     }
@@ -81,18 +86,17 @@ static int outputs(NativeInstance *c, char *msg) {
     m->ev_valid = 0;
     int rc = evaluation(m);
     if (rc != CC_OK) {
-        snprintf(m->error, sizeof m->error, "the control law cannot be evaluated at t = %s: %s", cc_repr(m->time, t),
+        snprintf(m->error, sizeof m->error, CC_MSG_LAW_NOT_EVALUABLE, cc_repr(m->time, t),
                  rc == CC_SINGULAR ? "the linearizing feedback (18) is singular at w1 = 0" : "float division by zero");
-        m->has_error = 1;
+        m->has_error = ERROR_LAW;
         return 0;
     }
     double out[10];
     cc_controller_outputs(&m->ev, q, out);
     for (int i = 0; i < 10; i++) {
         if (!isfinite(out[i])) {
-            snprintf(m->error, sizeof m->error, "the control law gave a non-finite output at t = %s",
-                     cc_repr(m->time, t));
-            m->has_error = 1;
+            snprintf(m->error, sizeof m->error, CC_MSG_OUTPUT_NOT_FINITE, cc_repr(m->time, t));
+            m->has_error = ERROR_OUTPUT;
             return 0;
         }
     }
@@ -114,7 +118,8 @@ CcStatus model_do_step(NativeInstance *c, double t, double h, char *msg) {
     if (model_ensure(c, msg) != 0) return ST_ERROR;
     if (!m->fresh && outputs(c, msg) != 0) return ST_ERROR;
     if (m->has_error) {
-        snprintf(msg, MESSAGE_SIZE, "%s; step refused", m->error);
+        snprintf(msg, MESSAGE_SIZE, "%s", m->error);
+        c->category = ERROR_CATEGORIES[m->has_error];
         return ST_DISCARD;
     }
     if (evaluation(m) != CC_OK) { /* never: fresh outputs come from a valid evaluation */
@@ -124,7 +129,8 @@ CcStatus model_do_step(NativeInstance *c, double t, double h, char *msg) {
     char lost[400];
     if (cc_loss_of_control(m->q, m->w1, &m->ev, &m->p, lost, sizeof lost)) {
         char tt[32];
-        snprintf(msg, MESSAGE_SIZE, "loss of control at t = %s: %s; step refused", cc_repr(m->time, tt), lost);
+        snprintf(msg, MESSAGE_SIZE, CC_MSG_LOSS_OF_CONTROL, cc_repr(m->time, tt), lost);
+        c->category = CC_MSG_LOSS_OF_CONTROL_CATEGORY;
         return ST_DISCARD;
     }
     /* IsmcControllerModel.step */
@@ -147,7 +153,7 @@ int model_restored(NativeInstance *c, char *msg) {
     m->ev_valid = 0;
     m->built = m->built ? 1 : 0;
     m->started = m->started ? 1 : 0;
-    m->has_error = m->has_error ? 1 : 0;
+    if (m->has_error < 0 || m->has_error > ERROR_OUTPUT) m->has_error = ERROR_POSE;
     if (!isfinite(m->start_time)) m->start_time = VARIABLES[VR_t0].start;
     if (!m->built) return 0;
     params_of(c, &m->p); /* the parameters from the restored values, never from the state's copy */

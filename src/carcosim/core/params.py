@@ -32,6 +32,10 @@ __all__ = [
     "check_parameter",
     "PLANT_DOMAINS",
     "PLANT_INITIAL_DEPENDENCIES",
+    "FMU_AUTHOR",
+    "PLANT_FMU_DESCRIPTION",
+    "CONTROLLER_FMU_DESCRIPTION",
+    "FMU_DEFAULT_EXPERIMENT",
     "CONTROLLER_DOMAINS",
     "Perturbation",
     "ActuatorDisturbance",
@@ -572,6 +576,16 @@ CONTROLLER_OUTPUT_VARIABLES = (
     ("s1", "1/m", "sliding variable s1 = s0_1 + Z1 (22)"),
     ("s2", "1/m", "sliding variable s2 = s0_2 + Z2 (22)"),
 )
+
+# What each FMU says of itself in its model description (the slaves declare these to pythonfmu, carcosim's own
+# generators of the model descriptions read them: carcosim.fmu.descriptions), and the experiment both propose.
+FMU_AUTHOR = "carcosim"
+PLANT_FMU_DESCRIPTION = ("Perturbed kinematic car-like robot (3)-(4) with the perturbation (36); RK4, input held over "
+                         "a step")
+CONTROLLER_FMU_DESCRIPTION = ("Flatness-based trajectory planning (10)-(11), dynamic feedback linearization (18) and "
+                              "integral sliding mode control (22)-(28) of a car-like robot; sampled-data, output held "
+                              "over a step")
+FMU_DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # start, stop and step of the DefaultExperiment, in s
 
 def plant_params_from_values(values) -> PlantParams:
     """Build (and validate) :class:`PlantParams` from a mapping of the flat names of ``PLANT_VARIABLES``."""

@@ -15,18 +15,70 @@ from __future__ import annotations
 import math
 
 from .errors import CarcosimError, InvalidParameter
+from .messages import CATALOGUE, INVALID_PARAMETER, Message
 from .params import check_parameter
 
 __all__ = ["SlaveError", "SlaveBase", "register_parameters", "ensure_model", "save_state", "restore_state",
-           "check_state", "real_list", "state_reader"]
+           "check_state", "real_list", "state_reader", "refuse_step", "with_catalogue"]
 
 FMI2_ERROR = 3
 
 
 class SlaveError(CarcosimError, ValueError):
-    """A refused call or value; the FMU returns ``fmi2_status`` (fmi2Error), logs the message, stays usable."""
+    """A refused call or value; the FMU returns ``fmi2_status`` (fmi2Error), logs the message (under ``category``,
+    a category of the message catalogue, when it is one of its messages), stays usable."""
 
     fmi2_status = FMI2_ERROR
+
+    def __init__(self, message: str, category: str | None = None):
+        super().__init__(message)
+        self.category = category
+
+
+def _invalid(name, value, reason) -> SlaveError:
+    """The catalogue's INVALID_PARAMETER as a refusal."""
+    return SlaveError(INVALID_PARAMETER.text(name=name, value=repr(value), reason=reason), INVALID_PARAMETER.category)
+
+
+def refuse_step(slave, message: Message, status, **fields) -> bool:
+    """Log the catalogued ``message`` with its ``fields`` as the refusal of a step, under its category, and return
+    False (what ``do_step`` returns for a refused step).
+
+    Parameters
+    ----------
+    slave : Fmi2Slave
+        The slave.
+    message : Message
+        Its entry in :mod:`.messages`.
+    status : Fmi2Status
+        pythonfmu's discard status.
+    **fields
+        The template's fields.
+
+    Returns
+    -------
+    bool
+        False.
+    """
+    slave.log(message.text(**fields), status, category=message.category)
+    return False
+
+
+def with_catalogue(categories: dict) -> dict:
+    """A slave's ``log_categories``: ``categories`` (pythonfmu's) and each message of the catalogue's, so that the
+    model description declares every category the FMU logs under.
+
+    Parameters
+    ----------
+    categories : dict
+        ``{name: description}``.
+
+    Returns
+    -------
+    dict
+        The same with the catalogue's.
+    """
+    return {**categories, **{m.category: f"{m.code}: {m.description}" for m in CATALOGUE}}
 
 
 class SlaveBase:
@@ -95,7 +147,7 @@ def _validating_setter(slave, table, domains, name):
         try:
             check_parameter(table, domains, name, value)
         except InvalidParameter as e:
-            raise SlaveError(f"invalid parameter {name} = {value!r}: {e}") from None
+            raise _invalid(name, value, str(e)) from None
         setattr(slave, name, value)
         slave.model = None
     return setter
@@ -132,7 +184,7 @@ def ensure_model(slave, names, make_params, make_model):
         try:
             params = make_params({n: getattr(slave, n) for n in names})
         except InvalidParameter as e:
-            raise SlaveError(f"invalid parameter {e.name.split('.')[-1]} = {e.value!r}: {e}") from None
+            raise _invalid(e.name.split('.')[-1], e.value, str(e)) from None
         slave.model = make_model(params)
     return slave.model
 

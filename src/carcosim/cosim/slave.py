@@ -149,6 +149,10 @@ def _model_description(folder: Path, name: str, fmu_path):
 
 
 _LOGS: dict[int, list[str]] = {}  # componentEnvironment of a slave's instance -> its log
+# ... -> the (category, message) pairs it logged under a category of carcosim's message catalogue (core.messages):
+# how a refused step is classified, by its code, not by matching its text
+_CODES: dict[int, list[tuple[str, str]]] = {}
+CATALOGUE_PREFIX = "carcosim."
 _LOG_KEYS = itertools.count(1)
 _LOGGER: list = []  # [the logger function pointer for fmi2CallbackFunctions], made once
 _LOGGER3: list = []  # [the fmi3LogMessageCallback], made once
@@ -158,10 +162,20 @@ def _status_label(status) -> str:
     return ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"][status] if 0 <= status <= 5 else "?"
 
 
+def _keep_code(env, category, text: str) -> None:
+    """A message logged under a category of carcosim's catalogue, kept with its category."""
+    if category and category.startswith(CATALOGUE_PREFIX.encode()):
+        codes = _CODES.get(env or 0)
+        if codes is not None:
+            codes.append((category.decode("utf-8", "replace"), text))
+
+
 def _dispatch_log3(env, status, category, message):
     log = _LOGS.get(env or 0)
     if log is not None:
-        log.append(f"[{_status_label(status)}] {(message or b'').decode('utf-8', 'replace')}")
+        text = (message or b"").decode("utf-8", "replace")
+        log.append(f"[{_status_label(status)}] {text}")
+        _keep_code(env, category, text)
 
 
 def _logger3_function():
@@ -178,7 +192,9 @@ def _dispatch_log(env, instance, status, category, message):
     label = _status_label(status)
     log = _LOGS.get(env or 0)
     if log is not None:
-        log.append(f"[{label}] {message.decode('utf-8', 'replace')}")
+        text = message.decode("utf-8", "replace")
+        log.append(f"[{label}] {text}")
+        _keep_code(env, category, text)
     else:  # an instance that is not a slave's (fmpy's own default callbacks route here too): print, as fmpy does
         from fmpy.fmi2 import printLogMessage  # lazy: start-up time
 
@@ -254,6 +270,7 @@ class Slave:
     def __init__(self, name: str, fmu_path: Path, cache: FmuCache, extracted: tuple):
         self.name = name
         self.log: list[str] = []
+        self.codes: list[tuple[str, str]] = []  # (category, message) of the catalogue's messages it logged
         self.time = 0.0
         self._cache = cache
         self.unzipdir, self.md, digest = extracted
@@ -271,6 +288,7 @@ class Slave:
         # the FMU's messages reach this slave's log through one process-wide logger (see _logger_function)
         self._log_key = next(_LOG_KEYS)
         _LOGS[self._log_key] = self.log
+        _CODES[self._log_key] = self.codes
         self._prepare()
         # fmpy's wrapper and the step loop's functions of this FMU and instance name: lent by the cache (a closed
         # slave returned them), else made now. Each run still instantiates afresh.
@@ -349,7 +367,7 @@ class Slave:
     def _fail(self, call, detail="", status=None, time=None):
         if status == 4:  # fmi2Fatal: the FMU may no longer be called, not even to free it
             self._fatal = True
-        raise SimulationError(self.name, call, self.time if time is None else time, detail, self.log)
+        raise SimulationError(self.name, call, self.time if time is None else time, detail, self.log, self.codes)
 
     def call(self, call: str, fn, *args):
         from fmpy.fmi1 import FMICallException  # lazy: start-up time
@@ -653,6 +671,7 @@ class Slave:
             self._pool_key = None  # returned once
         self._instantiated = self._initialized = False
         _LOGS.pop(self._log_key, None)
+        _CODES.pop(self._log_key, None)
 
 
 class Fmi2Slave(Slave):

@@ -1,5 +1,7 @@
-"""Building CarPlant.fmu and IsmcController.fmu: pythonfmu, then the post-processing where it falls short, and a
-reproducible archive (sorted entries, fixed timestamps, a GUID derived from the content)."""
+"""Building CarPlant.fmu and IsmcController.fmu: pythonfmu for the slave's archive (its resources, its bundled
+copy of itself), carcosim's runtime as the binary, carcosim's generated model description (:mod:`.descriptions`) in
+place of pythonfmu's, and a reproducible archive (sorted entries, fixed timestamps, a GUID derived from the
+content); their FMI 3.0 twins from the same."""
 
 from __future__ import annotations
 
@@ -11,81 +13,19 @@ import sys
 import tempfile
 import zipfile
 from pathlib import Path
-from xml.etree import ElementTree as ET
 
 from .. import __version__
 from ..errors import CarcosimError
 from ..io.archives import write_zip
 from ..io.tempdirs import temp_prefix
-from .descriptions import GUID_PLACEHOLDER, fmi3_model_description
+from .descriptions import GUID_PLACEHOLDER, fmi2_model_description, fmi3_model_description
 from .runtime import PythonRuntime, binary_requirements, compile_python_runtime
-from .specs import FMUS, UNITS, FmuSpec, find_fmu_src, fmi_text, stage_sources
+from .specs import FMUS, FmuSpec, find_fmu_src, stage_sources
 
 __all__ = ["build_fmu", "build_fmus", "build_fmu3", "build_fmus3", "write_fmu_archive", "readme_html", "fmu_guid",
-           "GUID_PLACEHOLDER", "GUID_FILES"]
+           "GUID_PLACEHOLDER", "GUID_FILES", "GENERATION_TOOL"]
 
-def _postprocess_model_description(xml_bytes: bytes, spec: FmuSpec, guid: str) -> bytes:
-    root = ET.fromstring(xml_bytes)
-    root.set("guid", guid)
-    root.attrib.pop("generationDateAndTime", None)
-    root.set("version", __version__)
-
-    units_used = set()
-    param_units = {n: u for n, _k, u, _d in spec.parameters}
-    param_kinds = {n: k for n, k, _u, _d in spec.parameters}
-    io_units = {n: u for n, u, *_ in spec.inputs + spec.outputs}
-    index = {}
-    variables = root.find("ModelVariables")
-    if variables is None:
-        raise CarcosimError(f"{spec.model}: pythonfmu wrote no ModelVariables")
-    for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
-        name = sv.get("name")
-        index[name] = i
-        causality = sv.get("causality")
-        unit = param_units.get(name) if causality == "parameter" else io_units.get(name)
-        typ = sv[0]
-        if typ.tag == "Real" and unit:
-            typ.set("unit", unit)
-            units_used.add(unit)
-        if causality == "parameter":
-            typ.set("start", fmi_text(param_kinds[name], spec.defaults[name]))
-            domain = spec.domains.get(name)
-            for attr, bound in (("min", domain.fmi_min), ("max", domain.fmi_max)) if domain else ():
-                if bound is not None:
-                    typ.set(attr, fmi_text(param_kinds[name], bound))
-        elif causality == "input":
-            typ.set("start", "0.0")
-        elif causality == "output":
-            sv.set("initial", "calculated")
-            typ.attrib.pop("start", None)
-    # UnitDefinitions go before LogCategories/DefaultExperiment/ModelVariables (schema order)
-    unit_defs = ET.Element("UnitDefinitions")
-    for u in sorted(units_used):
-        ue = ET.SubElement(unit_defs, "Unit", name=u)
-        ET.SubElement(ue, "BaseUnit", UNITS[u])
-    children = list(root)
-    pos = next(i for i, c in enumerate(children) if c.tag not in ("CoSimulation", "ModelExchange"))
-    root.insert(pos, unit_defs)
-
-    structure = root.find("ModelStructure")
-    if structure is None:
-        structure = ET.SubElement(root, "ModelStructure")
-    for child in list(structure):
-        structure.remove(child)
-    outputs = ET.SubElement(structure, "Outputs")
-    deps = " ".join(str(index[n]) for n, *_ in spec.inputs) if spec.feedthrough else ""
-    for name, *_ in spec.outputs:
-        ET.SubElement(outputs, "Unknown", {"index": str(index[name]), "dependencies": deps})
-    init = ET.SubElement(structure, "InitialUnknowns")
-    everything = [n for n, *_ in spec.inputs] + [n for n, *_ in spec.parameters]
-    for name, *_ in spec.outputs:
-        knowns = spec.initial_dependencies[name] if spec.initial_dependencies is not None else everything
-        deps = " ".join(str(i) for i in sorted(index[k] for k in knowns))
-        ET.SubElement(init, "Unknown", {"index": str(index[name]), "dependencies": deps})
-    ET.indent(root, space="  ")
-    body = ET.tostring(root, encoding="UTF-8", xml_declaration=False)
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + body + b"\n"
-
+GENERATION_TOOL = f"carcosim {__version__} (pythonfmu slave)"  # the pythonfmu flavour's generationTool
 
 def readme_html(md_text: str, title: str) -> str:
     """An FMU's documentation/index.html.
@@ -131,8 +71,8 @@ def _requirements_text(spec: FmuSpec, entries: dict, python: PythonRuntime, req:
 
 
 def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonRuntime) -> None:
-    """Rewrite pythonfmu's archive reproducibly, with carcosim's runtime as the linux64 binary, the post-processed
-    model description and the documentation."""
+    """Rewrite pythonfmu's archive reproducibly, with carcosim's runtime as the linux64 binary, carcosim's model
+    description and the documentation."""
     with zipfile.ZipFile(built) as zin:
         entries = {i.filename: zin.read(i) for i in zin.infolist()
                    if not i.is_dir() and "__pycache__" not in i.filename
@@ -144,7 +84,9 @@ def _rezip(built: Path, dest: Path, spec: FmuSpec, binary: Path, python: PythonR
     readme += _requirements_text(spec, entries, python, binary_requirements(binary))
     entries["documentation/readme.md"] = readme.encode("utf-8")
     entries["documentation/index.html"] = readme_html(readme, spec.model).encode("utf-8")
-    entries[md_name] = _postprocess_model_description(entries[md_name], spec, GUID_PLACEHOLDER)
+    # carcosim's own model description, generated from the declarations (pythonfmu's is compared with it by the
+    # tests: tests/test_fmus.py), never pythonfmu's patched
+    entries[md_name] = fmi2_model_description(spec, GENERATION_TOOL)
     entries["resources/guid.txt"] = (fmu_guid(entries) + "\n").encode()  # compared by the runtime at instantiation
     write_fmu_archive(dest, entries)
 
@@ -219,8 +161,45 @@ def write_fmu_archive(dest: Path, entries: dict) -> None:
                      for name in sorted(entries)])
 
 
+def pythonfmu_archive(spec: FmuSpec, tmp: Path) -> Path:
+    """pythonfmu's own archive of the slave ``spec.model`` (its resources, its bundled copy of itself, its model
+    description), built in the private folder ``tmp`` by ``pythonfmu build`` in a subprocess (this process never
+    imports the staged modules).
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU.
+    tmp : Path
+        A private, empty folder.
+
+    Returns
+    -------
+    Path
+        pythonfmu's .fmu, inside ``tmp``.
+
+    Raises
+    ------
+    CarcosimError
+        pythonfmu failed (its output included).
+    """
+    stage = Path(tmp) / "stage"
+    script = stage_sources(spec, stage)
+    built_dir = Path(tmp) / "out"
+    built_dir.mkdir()
+    cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(built_dir),
+           "--handle-state", "--serialize-state", "--no-external-tool", str(stage / spec.core_name)]
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    proc = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True)
+    built = built_dir / f"{spec.model}.fmu"
+    if proc.returncode != 0 or not built.is_file():
+        raise CarcosimError(f"pythonfmu could not build {spec.model}.fmu:\n{proc.stdout}{proc.stderr}")
+    return built
+
+
 def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
-    """Build one FMU: pythonfmu, carcosim's runtime as its binary, the post-processed model description.
+    """Build one FMU: pythonfmu, carcosim's runtime as its binary, carcosim's model description.
 
     Parameters
     ----------
@@ -244,18 +223,7 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
     dest = out_dir / f"{spec.model}.fmu"
     python = PythonRuntime.current()
     with tempfile.TemporaryDirectory(prefix=temp_prefix("build")) as tmp:
-        stage = Path(tmp) / "stage"
-        script = stage_sources(spec, stage)
-        built_dir = Path(tmp) / "out"
-        built_dir.mkdir()
-        cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(built_dir),
-               "--handle-state", "--serialize-state", "--no-external-tool", str(stage / spec.core_name)]
-        env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-        env["PYTHONDONTWRITEBYTECODE"] = "1"
-        proc = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True)
-        built = built_dir / f"{spec.model}.fmu"
-        if proc.returncode != 0 or not built.is_file():
-            raise CarcosimError(f"pythonfmu could not build {spec.model}.fmu:\n{proc.stdout}{proc.stderr}")
+        built = pythonfmu_archive(spec, Path(tmp))
         binary = compile_python_runtime(Path(tmp) / f"{spec.model}.so", python)
         _rezip(built, dest, spec, binary, python)
     return dest
@@ -287,7 +255,7 @@ def build_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
     with zipfile.ZipFile(fmi2_fmu) as z:
         entries = {i.filename: z.read(i) for i in z.infolist()
                    if not i.filename.startswith(("binaries/", "documentation/")) and i.filename not in GUID_FILES}
-    entries["modelDescription.xml"] = fmi3_model_description(entries["modelDescription.xml"])
+    entries["modelDescription.xml"] = fmi3_model_description(spec, GENERATION_TOOL)
     with tempfile.TemporaryDirectory(prefix=temp_prefix("build")) as tmp:
         binary = compile_python_runtime(Path(tmp) / f"{spec.model}.so", python, fmi_version="3.0")
         entries[f"binaries/x86_64-linux/{spec.model}.so"] = binary.read_bytes()

@@ -1,11 +1,14 @@
-"""The native FMUs' parameter structures in C, generated from the declarations of :mod:`carcosim.core.params`.
+"""The native FMUs' parameter structures and message catalogue in C, generated from the declarations of
+:mod:`carcosim.core.params` and :mod:`carcosim.core.messages`.
 
 Each dataclass of parameters becomes a C struct of the same name with ``Cc`` before it (``PlantParams`` becomes
 ``CcPlantParams``), one member per field in declaration order (float as double, int and bool as int, a group as
 its own struct): ``fmu_src/native/carcosim_params.h``, committed so that the C core compiles on its own, and checked
 against this generator by tests/test_native.py (``python -m carcosim.fmu.cparams`` rewrites it). Each native FMU's
 generated ``variables.h`` gets the converter from its values by value reference to its struct
-(:func:`params_of_source`), the C twin of ``params_from_values``.
+(:func:`params_of_source`), the C twin of ``params_from_values``. ``fmu_src/native/carcosim_messages.h``
+(:func:`messages_header`) holds each catalogued message's category and printf format, committed and checked the
+same way.
 """
 
 from __future__ import annotations
@@ -14,10 +17,11 @@ import ctypes
 import sys
 from pathlib import Path
 
+from ..core.messages import CATALOGUE
 from ..core.params import ControllerParams, PlantParams, declared_fields
 
 __all__ = ["STRUCTS", "c_struct_name", "ctypes_struct", "ctypes_params", "params_header", "params_of_source",
-           "write_params_header"]
+           "write_params_header", "messages_header"]
 
 STRUCTS = (PlantParams, ControllerParams)  # the top structures; their groups come before them
 _C_TYPES = {"Real": "double", "Integer": "int", "Boolean": "int"}
@@ -152,9 +156,38 @@ def write_params_header(path: Path) -> None:
     path.write_text(params_header(), encoding="utf-8")
 
 
-if __name__ == "__main__":  # python -m carcosim.fmu.cparams: rewrite the committed header
+def _c_string(text: str) -> str:
+    if any(ch in text for ch in '"\\') or not text.isprintable():
+        raise ValueError(f"a message unfit for C: {text!r}")
+    return f'"{text}"'
+
+
+def messages_header() -> str:
+    """The text of ``carcosim_messages.h``: for each message of :data:`~carcosim.core.messages.CATALOGUE`, its
+    category (``CC_MSG_<NAME>_CATEGORY``, the FMI log category it is logged under) and its format
+    (``CC_MSG_<NAME>``, every field ``%s``, in the template's order).
+
+    Returns
+    -------
+    str
+    """
+    lines = ["/* carcosim's message catalogue for the native FMUs, generated from src/carcosim/core/messages.py by",
+             " * carcosim.fmu.cparams (python -m carcosim.fmu.cparams); do not edit. Each message: its FMI log",
+             " * category, and its printf format (every field %s, numbers as cc_repr writes them). */",
+             "#ifndef CARCOSIM_MESSAGES_H", "#define CARCOSIM_MESSAGES_H", ""]
+    for m in CATALOGUE:
+        lines += [f"/* {m.code}, {m.status}: {m.description}; fields {', '.join(m.fields)} */",
+                  f"#define CC_MSG_{m.name}_CATEGORY {_c_string(m.category)}",
+                  f"#define CC_MSG_{m.name} {_c_string(m.c_format())}", ""]
+    lines += ["#endif", ""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # python -m carcosim.fmu.cparams: rewrite the committed headers
     from .specs import find_fmu_src
 
     target = find_fmu_src() / "native" / "carcosim_params.h"
     write_params_header(target)
-    print(f"wrote {target}", file=sys.stderr)
+    messages = find_fmu_src() / "native" / "carcosim_messages.h"
+    messages.write_text(messages_header(), encoding="utf-8")
+    print(f"wrote {target} and {messages}", file=sys.stderr)

@@ -1,8 +1,9 @@
 """The native FMUs: CarPlant and IsmcController compiled from C (fmu_src/native), no Python where they run.
 
-Each native FMU has the model description of its pythonfmu twin (the same variables, value references,
-causalities, variabilities, units, descriptions, start values and min/max; only the GUID, the generation tool and
-``<SourceFiles>`` differ), a ``binaries/linux64`` library compiled here with the machine's C compiler against the
+Each native FMU has the model description of its pythonfmu twin, generated from the same declarations
+(:mod:`.descriptions`: the same variables, value references, causalities, variabilities, units, descriptions, start
+values and min/max; only the GUID, the generation tool and ``<SourceFiles>`` differ; neither the pythonfmu build
+nor a libpython is needed), a ``binaries/linux64`` library compiled here with the machine's C compiler against the
 FMI 2.0 headers of fmu_src/fmi2_headers (it needs libc and libm only), and its C sources under ``sources/`` so that
 another platform can compile it (fmpy's ``fmpy.build.build_platform_binary`` does). ``sources/variables.h`` is generated
 from :mod:`carcosim.core.params` (names, kinds, defaults, domains and their messages), so the tables live once, in
@@ -18,17 +19,16 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .. import __version__
 from ..errors import CarcosimError
 from ..io.tempdirs import temp_prefix
-from .cparams import params_header, params_of_source
+from .cparams import messages_header, params_header, params_of_source
 from . import FMI3_FOLDER, NATIVE_FOLDER
-from .build import GUID_PLACEHOLDER, fmu_guid, readme_html, write_fmu_archive
-from .descriptions import fmi3_model_description
+from .build import fmu_guid, readme_html, write_fmu_archive
+from .descriptions import fmi2_model_description, fmi3_model_description
 from .runtime import binary_requirements, c_compiler, fmi3_headers, fmi_headers
 from .specs import FMUS, FmuSpec, find_fmu_src
 
@@ -66,15 +66,16 @@ def _c_double(value) -> str:
 
 
 def variables_header(spec: FmuSpec, model_description: bytes) -> str:
-    """``variables.h`` of the native ``spec.model``: its variables in value-reference order, as the model
-    description of the pythonfmu FMU declares them, with the defaults and domains of :mod:`carcosim.core.params`.
+    """``variables.h`` of the native ``spec.model``: its variables in value-reference order, as its generated model
+    description declares them, with the defaults and domains of :mod:`carcosim.core.params`.
 
     Parameters
     ----------
     spec : FmuSpec
         The FMU.
     model_description : bytes
-        Its pythonfmu twin's modelDescription.xml (value references, causalities).
+        Its FMI 2.0 modelDescription.xml (:func:`~carcosim.fmu.descriptions.fmi2_model_description`: value
+        references, causalities).
 
     Returns
     -------
@@ -137,7 +138,7 @@ def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
     spec : FmuSpec
         The FMU.
     model_description : bytes
-        Its pythonfmu twin's modelDescription.xml.
+        Its FMI 2.0 modelDescription.xml.
 
     Returns
     -------
@@ -149,6 +150,7 @@ def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
     for name in ("carcosim_core.h", "carcosim_core.c", "repr_layout.h", "native_model.h", "native_model.c"):
         files[name] = (src / name).read_text(encoding="utf-8")
     files["carcosim_params.h"] = params_header()  # generated, as the committed copy (a test keeps them equal)
+    files["carcosim_messages.h"] = messages_header()  # the same, of core/messages.py's catalogue
     for name in ("cc_contract.h", "cc_core.c", "fmi2_layer.c"):
         files[name] = (find_fmu_src() / "contract" / name).read_text(encoding="utf-8")
     for name in ("model.h", "model.c"):
@@ -285,21 +287,7 @@ def dll_requirements(path: Path) -> dict:
     return {"dlls": dlls, "exports": exports}
 
 
-def _native_model_description(python_md: bytes) -> bytes:
-    root = ET.fromstring(python_md)
-    root.set("guid", GUID_PLACEHOLDER)
-    root.set("generationTool", f"carcosim {__version__} (native C)")
-    cs = root.find("CoSimulation")
-    if cs is None:
-        raise CarcosimError("the model description has no CoSimulation element")
-    for child in list(cs):
-        cs.remove(child)
-    files = ET.SubElement(cs, "SourceFiles")
-    for name in SOURCE_FILES:
-        ET.SubElement(files, "File", name=name)
-    ET.indent(root, space="  ")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="UTF-8",
-                                                                      xml_declaration=False) + b"\n"
+NATIVE_TOOL = f"carcosim {__version__} (native C)"  # the native flavour's generationTool
 
 
 _NOTED: set = set()  # the notes about a missing cross compiler given so far: each once per process
@@ -334,15 +322,15 @@ def _readme(spec: FmuSpec, req: dict, windows: dict | None) -> str:
     ])
 
 
-def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
-    """Build the native ``spec.model`` into ``out_dir``.
+def build_native_fmu(spec: FmuSpec, out_dir: Path) -> Path:
+    """Build the native ``spec.model`` into ``out_dir``: its model description generated from the declarations, as
+    the pythonfmu flavour's (:func:`~carcosim.fmu.descriptions.fmi2_model_description`; the generation tool and
+    ``<SourceFiles>`` aside). Neither the pythonfmu build nor a libpython is needed.
 
     Parameters
     ----------
     spec : FmuSpec
         The FMU (:data:`~carcosim.fmu.FMUS`).
-    python_fmu : path
-        Its pythonfmu twin, whose model description it takes (GUID, generation tool and ``<SourceFiles>`` aside).
     out_dir : path
         The folder to write ``<model>.fmu`` to.
 
@@ -353,10 +341,8 @@ def build_native_fmu(spec: FmuSpec, python_fmu: Path, out_dir: Path) -> Path:
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(python_fmu) as z:
-        python_md = z.read("modelDescription.xml")
-    sources = native_sources(spec, python_md)
-    md = _native_model_description(python_md)
+    md = fmi2_model_description(spec, NATIVE_TOOL, SOURCE_FILES)
+    sources = native_sources(spec, md)
     entries = {f"sources/{name}": text.encode("utf-8") for name, text in sources.items()}
     entries["modelDescription.xml"] = md
     guid = fmu_guid(entries)  # of the definition: known before the binary, which compiles it in
@@ -387,14 +373,11 @@ def _write_native_fmu(dest: Path, entries: dict, readme: str, title: str) -> Pat
     return dest
 
 
-def build_native_fmus(python_fmus: dict, out_dir) -> dict:
+def build_native_fmus(out_dir) -> dict:
     """Build both native FMUs into ``out_dir``.
 
     Parameters
     ----------
-    python_fmus : dict
-        ``{model: path}`` of the pythonfmu FMUs (:func:`~carcosim.fmu.build_fmus`), whose model descriptions the
-        native ones take.
     out_dir : path
         Where to write ``CarPlant.fmu`` and ``IsmcController.fmu`` (``build/native`` in carcosim's layout).
 
@@ -408,7 +391,7 @@ def build_native_fmus(python_fmus: dict, out_dir) -> dict:
     CarcosimError
         No C compiler, or the sources did not compile (the compiler's message included).
     """
-    return _each_model(lambda name, spec: build_native_fmu(spec, python_fmus[name], Path(out_dir)))
+    return _each_model(lambda name, spec: build_native_fmu(spec, Path(out_dir)))
 
 
 def _each_model(build) -> dict:
@@ -476,8 +459,10 @@ def _fmi3_readme(spec: FmuSpec, binaries: dict) -> str:
     ])
 
 
-def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
-    """Build the native FMI 3.0 ``spec.model`` into ``out_dir``, from the native FMI 2.0 FMU ``fmi2_fmu``.
+def build_native_fmu3(spec: FmuSpec, out_dir: Path) -> Path:
+    """Build the native FMI 3.0 ``spec.model`` into ``out_dir``: the native FMI 2.0 FMU's model and
+    implementation under the FMI 3.0 layer, its model description generated from the declarations
+    (:func:`~carcosim.fmu.descriptions.fmi3_model_description`).
 
     Binaries for x86_64-linux (this machine's compiler), x86_64-windows (mingw-w64) and aarch64-linux
     (gcc-aarch64-linux-gnu), each where its compiler is installed.
@@ -486,8 +471,6 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
     ----------
     spec : FmuSpec
         The FMU (:data:`~carcosim.fmu.FMUS`).
-    fmi2_fmu : path
-        The native FMI 2.0 FMU (:func:`build_native_fmu`), whose model description and sources it takes.
     out_dir : path
         The folder to write ``<model>.fmu`` to.
 
@@ -498,15 +481,12 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(fmi2_fmu) as z:
-        fmi2_md = z.read("modelDescription.xml")
-        sources = {name[len("sources/"):]: z.read(name).decode("utf-8") for name in z.namelist()
-                   if name.startswith("sources/") and name != "sources/guid.h"}
+    sources = native_sources(spec, fmi2_model_description(spec, NATIVE_TOOL, SOURCE_FILES))
     del sources["fmi2_layer.c"]  # the FMI 3.0 layer in its place, beside it in fmu_src/contract
     sources["fmi3_layer.c"] = (find_fmu_src() / "contract" / "fmi3_layer.c").read_text(encoding="utf-8")
     sources["buildDescription.xml"] = build_description(spec.model)
     entries = {f"sources/{name}": text.encode("utf-8") for name, text in sources.items()}
-    entries["modelDescription.xml"] = fmi3_model_description(fmi2_md)
+    entries["modelDescription.xml"] = fmi3_model_description(spec, NATIVE_TOOL)
     guid = fmu_guid(entries)
     sources["guid.h"] = guid_header(guid, spec.model)
     entries["sources/guid.h"] = sources["guid.h"].encode("utf-8")
@@ -536,13 +516,11 @@ def build_native_fmu3(spec: FmuSpec, fmi2_fmu: Path, out_dir: Path) -> Path:
                              f"{spec.model} (native, FMI 3.0)")
 
 
-def build_native_fmus3(native_fmus: dict, out_dir) -> dict:
-    """Build both native FMI 3.0 FMUs into ``out_dir`` from the native FMI 2.0 ones.
+def build_native_fmus3(out_dir) -> dict:
+    """Build both native FMI 3.0 FMUs into ``out_dir``.
 
     Parameters
     ----------
-    native_fmus : dict
-        ``{model: path}`` of the native FMI 2.0 FMUs (:func:`build_native_fmus`).
     out_dir : path
         Where to write them (``build/native/fmi3`` in carcosim's layout).
 
@@ -551,4 +529,4 @@ def build_native_fmus3(native_fmus: dict, out_dir) -> dict:
     dict
         ``{model: path}``.
     """
-    return _each_model(lambda name, spec: build_native_fmu3(spec, native_fmus[name], Path(out_dir)))
+    return _each_model(lambda name, spec: build_native_fmu3(spec, Path(out_dir)))

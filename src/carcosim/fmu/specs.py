@@ -7,9 +7,10 @@ from pathlib import Path
 
 from ..core.records import Record, record
 from ..core.params import (
-    CONTROLLER_DOMAINS, CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, CONTROLLER_VARIABLES, PLANT_DOMAINS,
-    PLANT_INITIAL_DEPENDENCIES, PLANT_INPUT_VARIABLES, PLANT_OUTPUT_VARIABLES, PLANT_VARIABLES, ControllerParams,
-    PlantParams, controller_params_to_values, plant_params_to_values,
+    CONTROLLER_DOMAINS, CONTROLLER_FMU_DESCRIPTION, CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES,
+    CONTROLLER_VARIABLES, PLANT_DOMAINS, PLANT_FMU_DESCRIPTION, PLANT_INITIAL_DEPENDENCIES, PLANT_INPUT_VARIABLES,
+    PLANT_OUTPUT_VARIABLES, PLANT_VARIABLES, ControllerParams, PlantParams, controller_params_to_values,
+    plant_params_to_values,
 )
 from ..errors import CarcosimError
 
@@ -38,6 +39,7 @@ class FmuSpec(Record):
     ``feedthrough``: every output depends directly on every input (else on none). ``domains``: the parameters'
     intervals (min/max). ``initial_dependencies``: what each output depends on at initialization (None: with
     feed-through, on every input and parameter). ``params_type``: the dataclass its parameters make.
+    ``description``: what its model description says it is (declared in :mod:`carcosim.core.params`).
     """
 
     folder: str
@@ -51,17 +53,18 @@ class FmuSpec(Record):
     domains: dict
     initial_dependencies: dict | None = None
     params_type: type | None = None  # the dataclass its parameters build (carcosim.core.params)
+    description: str = ""
 
 
 def _specs():
     return {
         "CarPlant": FmuSpec("car_plant", "CarPlant", "carplant_core", PLANT_VARIABLES, PLANT_INPUT_VARIABLES,
                             PLANT_OUTPUT_VARIABLES, False, plant_params_to_values(PlantParams()), PLANT_DOMAINS,
-                            PLANT_INITIAL_DEPENDENCIES, PlantParams),
+                            PLANT_INITIAL_DEPENDENCIES, PlantParams, PLANT_FMU_DESCRIPTION),
         "IsmcController": FmuSpec("ismc_controller", "IsmcController", "ismccontroller_core",
                                   CONTROLLER_VARIABLES, CONTROLLER_INPUT_VARIABLES, CONTROLLER_OUTPUT_VARIABLES, True,
                                   controller_params_to_values(ControllerParams()), CONTROLLER_DOMAINS,
-                                  params_type=ControllerParams),
+                                  params_type=ControllerParams, description=CONTROLLER_FMU_DESCRIPTION),
     }
 
 

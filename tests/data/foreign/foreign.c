@@ -7,6 +7,8 @@
  *   -DNAN_AFTER=N           x becomes NaN after N steps
  *   -DEAT_MEMORY            allocates and touches memory in doStep until malloc fails, then aborts
  *   -DLOG_EVERY_STEP        logs a line at every step (an FMU that prints)
+ *   -DREFUSE_AT=N           refuses step N (discard), logging carcosim's words of a loss of control under the
+ *                           category REFUSE_CATEGORY (a string; default "logStatusDiscard")
  *   -DTERMINATE_AFTER=N     (FMI 3.0) asks the importer to terminate (terminateSimulation) from step N on
  *   -DFORK_HELPER           forks a helper in the first doStep that sleeps 60 s holding the descriptors it inherits
  *   -DSTART_DAEMON          starts `sleep 61 &` through system() in the first doStep
@@ -39,11 +41,13 @@
 #define STATUS fmi3Status
 #define OK fmi3OK
 #define ERR fmi3Error
+#define DISCARD fmi3Discard
 #else
 #include "fmi2Functions.h"
 #define STATUS fmi2Status
 #define OK fmi2OK
 #define ERR fmi2Error
+#define DISCARD fmi2Discard
 #endif
 
 typedef struct {
@@ -66,6 +70,20 @@ static void say(Model *m, const char *text) {
     if (m->cb.logger) m->cb.logger(m->cb.componentEnvironment, m->name, fmi2OK, "logAll", text);
 #endif
 }
+
+#ifdef REFUSE_AT
+#ifndef REFUSE_CATEGORY
+#define REFUSE_CATEGORY "logStatusDiscard"
+#endif
+static void refuse(Model *m) {
+    const char *text = "loss of control at t = 0.004: |phi| = 2.0 rad reached max_steering = 1.57 rad; step refused";
+#ifdef FMI3
+    if (m->log) m->log(m->env, fmi3Discard, REFUSE_CATEGORY, text);
+#else
+    if (m->cb.logger) m->cb.logger(m->cb.componentEnvironment, m->name, fmi2Discard, REFUSE_CATEGORY, text);
+#endif
+}
+#endif
 
 static void init(Model *m, const char *name) {
     m->u = 1.0;
@@ -115,6 +133,12 @@ static STATUS step(Model *m, double h) {
 #endif
 #ifdef HANG_IN_DOSTEP
     if (m->count == 2) for (volatile int spin = 1; spin;) { }
+#endif
+#ifdef REFUSE_AT
+    if (m->count + 1 == REFUSE_AT) {
+        refuse(m);
+        return DISCARD;
+    }
 #endif
 #ifdef EAT_MEMORY
     for (;;) {
