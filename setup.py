@@ -67,6 +67,7 @@ setup(cmdclass={"build_py": BuildPyWithFmuSources, "build_ext": BuildExtExactFlo
                              + [f"fmu_src/{n}" for n in SHARED if n.endswith(".c")],
                              depends=[f"fmu_src/{n}" for n in SHARED if not n.endswith(".c")], optional=True,
                              language="c++",
-                             include_dirs=["fmu_src/fmi2_headers", "fmu_src/fmi3_headers", "fmu_src/native"],
+                             include_dirs=["fmu_src/fmi2_headers", "fmu_src/fmi3_headers", "fmu_src/native",
+                                           "fmu_src/contract"],
                              define_macros=[("CARCOSIM_KERNEL_SOURCE", f'"{DIGEST}"'),
                                             ("CARCOSIM_KERNEL_ABI", ABI)])])

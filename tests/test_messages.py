@@ -22,27 +22,36 @@ def test_the_catalogue_has_one_code_one_category_and_one_c_name_per_message():
     assert len({m.code for m in CATALOGUE}) == len({m.category for m in CATALOGUE}) == \
         len({m.name for m in CATALOGUE}) == len(CATALOGUE)
     for m in CATALOGUE:
-        assert re.fullmatch(r"CC[123]\d\d", m.code) and m.status in ("error", "discard"), m
+        assert re.fullmatch(r"CC[0123]\d\d", m.code) and m.status in ("error", "discard"), m
         assert by_category(m.category) is m
-        # a refused step says so, and only a refused step
-        assert m.template.endswith(STEP_REFUSED) == (m.status == "discard"), m
+        # a refused step says so, and only a refused step; the contract's own refusals begin with the call
+        assert m.template.endswith(STEP_REFUSED) == (m.status == "discard") == (m.code[2] in "23"), m
+        assert m.template.startswith("{call}: ") == (m.code[2] == "0"), m
     assert by_category("logStatusDiscard") is None and by_category(None) is None
 
 
 @pytest.mark.parametrize("message", CATALOGUE, ids=lambda m: m.code)
 def test_a_message_reads_back_its_fields_and_its_c_format_has_one_s_per_field(message):
     for k, value in enumerate(AWKWARD):
-        # the other fields plain numbers, the last the awkward text: read back exactly
-        fields = {f: repr(1.5 * i - k) for i, f in enumerate(message.fields)}
-        fields[message.fields[-1]] = value
+        # the other fields plain numbers, the last text field the awkward text: read back exactly (as text)
+        typed = {f: spec for _t, f, spec, _c in __import__("string").Formatter().parse(message.template) if f}
+        fields = {f: (k + i if typed[f] == "d" else 1.5 * i - k) if typed[f] else repr(1.5 * i - k)
+                  for i, f in enumerate(message.fields)}
+        texts = [f for f in message.fields if not typed[f]]
+        if texts:
+            fields[texts[-1]] = value
         text = message.text(**fields)
-        assert message.parse(text) == fields, (text, message.parse(text))
-        # any fields at all: what is read back writes the same text
-        every = {f: AWKWARD[(k + i) % len(AWKWARD)] for i, f in enumerate(message.fields)}
+        expected = {f: format(v, typed[f]) if typed[f] else v for f, v in fields.items()}
+        assert message.parse(text) == expected, (text, message.parse(text))
+        # any text fields at all: what is read back writes the same text
+        every = {f: fields[f] if typed[f] else AWKWARD[(k + i) % len(AWKWARD)] for i, f in enumerate(message.fields)}
         text = message.text(**every)
-        assert message.text(**message.parse(text)) == text
+        back = {f: (int(v) if typed[f] == "d" else float(v)) if typed[f] else v
+                for f, v in message.parse(text).items()}
+        assert message.text(**back) == text
     c = message.c_format()
-    assert c.count("%s") == len(message.fields) and "%" not in c.replace("%s", "").replace("%%", "")
+    conversions = re.findall(r"%(?:s|\.17g|llu)", c)
+    assert len(conversions) == len(message.fields) and "%" not in re.sub(r"%(?:s|\.17g|llu)|%%", "", c)
     assert message.parse("something else entirely") is None
     with pytest.raises(KeyError):
         message.text()
@@ -98,3 +107,30 @@ def test_the_master_classifies_a_refused_step_by_its_category_not_by_its_words(t
     assert outcomes["logStatusDiscard"] is None
     coded = outcomes[LOSS_OF_CONTROL.category]
     assert coded is not None and coded.reason == "|phi| = 2.0 rad reached max_steering = 1.57 rad", coded
+
+
+@pytest.mark.parametrize("kind", ["pythonfmu FMI 2.0", "pythonfmu FMI 3.0", "native FMI 2.0", "native FMI 3.0"])
+def test_the_contracts_refusals_come_under_their_categories_in_each_standards_words(built, kind):
+    """A step before initialization is the contract's CC001 in every kind of FMU: the same category, the template's
+    fields read back, and the standard's own names of the call and of the states."""
+    from carcosim.core.messages import NOT_ALLOWED
+    from carcosim.cosim.slave import open_slave
+
+    fmus = {"pythonfmu FMI 2.0": built, "pythonfmu FMI 3.0": built["fmi3"], "native FMI 2.0": built["native"],
+            "native FMI 3.0": built["native"]["fmi3"]}[kind]
+    s = open_slave("early", fmus["CarPlant"])
+    try:
+        from fmpy.fmi1 import FMICallException
+
+        s.instantiate()
+        with pytest.raises(FMICallException):
+            s.fmu.doStep(0.0, 1e-3)
+        (category, message), = s.codes
+    finally:
+        s.close()
+    fields = NOT_ALLOWED.parse(message)
+    assert category == NOT_ALLOWED.category and fields is not None, (category, message)
+    version = "3" if "3.0" in kind else "2"
+    assert fields["call"] == f"fmi{version}DoStep" and fields["state"] == "instantiated"
+    assert fields["standard"] == f"FMI {version}.0"
+    assert fields["allowed"] == ("step mode" if version == "3" else "step complete")

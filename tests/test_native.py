@@ -49,7 +49,7 @@ def test_the_committed_parameter_header_is_the_generated_one():
 def test_the_committed_message_header_is_the_generated_one():
     from carcosim.fmu.cparams import messages_header
 
-    committed = (NATIVE_SRC / "carcosim_messages.h").read_text(encoding="utf-8")
+    committed = (NATIVE_SRC.parent / "contract" / "carcosim_messages.h").read_text(encoding="utf-8")
     assert committed == messages_header(), "regenerate: python -m carcosim.fmu.cparams"
 
 
@@ -114,8 +114,8 @@ def core(tmp_path_factory):
     """carcosim_core.c as a shared library of its own, compiled with the native FMUs' flags."""
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     lib = tmp_path_factory.mktemp("core") / "libcarcosim_core.so"
-    cmd = [cc, *COMPILE_FLAGS, "-shared", "-DCARCOSIM_CORE_EXPORT", str(NATIVE_SRC / "carcosim_core.c"), "-o",
-           str(lib), "-lm"]
+    cmd = [cc, *COMPILE_FLAGS, "-shared", "-DCARCOSIM_CORE_EXPORT", f"-I{NATIVE_SRC.parent / 'contract'}",
+           str(NATIVE_SRC / "carcosim_core.c"), "-o", str(lib), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     return ctypes.CDLL(str(lib))
@@ -621,3 +621,33 @@ def test_the_native_switch_and_the_study_refuse_bad_input_in_one_line(built, tmp
     assert missing.returncode == 2 and "build/native/CarIsmc.ssp does not exist" in missing.stderr
     assert "carcosim build --native" in missing.stderr and "Traceback" not in missing.stderr
     assert not (tmp_path / "o").exists()
+
+
+NATIVE_ALONE = '''
+import sys
+sys.modules["pythonfmu"] = None  # pythonfmu cannot be imported in this process
+from carcosim.fmu import runtime
+def refuse(*args, **kwargs):
+    raise SystemExit("the native build compiled the Python runtime")
+runtime.compile_python_runtime = refuse
+from carcosim.fmu.native import build_native_fmus, build_native_fmus3
+fmus = build_native_fmus(sys.argv[1])
+fmus3 = build_native_fmus3(sys.argv[1] + "/fmi3")
+print(fmus["CarPlant"], fmus3["CarPlant"])
+'''
+
+
+@pytest.mark.slow
+def test_the_native_build_needs_neither_pythonfmu_nor_the_python_build(built, tmp_path):
+    """The native FMUs' model descriptions are generated from the declarations, as the pythonfmu ones: a process in
+    which pythonfmu cannot be imported and the Python runtime is never compiled builds the same native FMUs, byte for
+    byte, as carcosim's full build."""
+    script = tmp_path / "alone.py"
+    script.write_text(NATIVE_ALONE)
+    proc = subprocess.run([sys.executable, str(script), str(tmp_path / "out")], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for model in ("CarPlant", "IsmcController"):
+        assert (tmp_path / "out" / f"{model}.fmu").read_bytes() == built["native"][model].read_bytes(), model
+        assert (tmp_path / "out" / "fmi3" / f"{model}.fmu").read_bytes() == \
+            built["native"]["fmi3"][model].read_bytes(), model

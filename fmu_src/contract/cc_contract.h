@@ -182,6 +182,15 @@ CcStatus cc_deserialize(void *pointer, const char *call, const unsigned char *by
 /* a call the FMU does not offer: ST_ERROR and "<call>: not supported (<why>)", for a live instance in any state
  * but fatal */
 CcStatus cc_unsupported(void *pointer, const char *call, const char *why);
+/* Refusals of the catalogue's that a layer or an implementation gives too: a variable of another type than the
+ * call's (`is` and `wanted` in the layer's type names, `note` appended), and bytes that are no serialized state. */
+void cc_refuse_type(const CcInstance *c, const char *call, CcRef vr, const char *name, const char *is,
+                    const char *wanted, const char *note);
+void cc_not_serialized(const CcInstance *c, const char *call, size_t size);
+/* ... and a value reference no variable has, an array missing for n values, a call this FMU does not offer */
+void cc_unknown_reference(const CcInstance *c, const char *call, CcRef vr);
+void cc_null_array(const CcInstance *c, const char *call, size_t n);
+void cc_not_supported(const CcInstance *c, const char *call, const char *why);
 /* The category a message of `status` is logged under ("logStatusError", ...; "logAll" for ST_OK). */
 const char *cc_category(CcStatus status);
 

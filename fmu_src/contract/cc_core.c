@@ -13,6 +13,7 @@
  * Nothing but libc and libm.
  */
 #include "cc_contract.h"
+#include "carcosim_messages.h" /* the message catalogue (carcosim's core/messages.py): each refusal's category, format */
 
 #include <math.h>
 #include <stdarg.h>
@@ -177,11 +178,11 @@ CcInstance *cc_checked(void *pointer, const char *call, int mask) {
     if (!(c->state & mask)) {
         char allowed[256];
         if (c->state == S_FATAL)
-            cc_log(c, ST_ERROR, "%s: not allowed after %s; only %s may be called", call, c->dialect->fatal_status,
-                   c->dialect->free_instance);
+            cc_logc(c, ST_ERROR, CC_MSG_AFTER_FATAL_CATEGORY, CC_MSG_AFTER_FATAL, call, c->dialect->fatal_status,
+                    c->dialect->free_instance);
         else
-            cc_log(c, ST_ERROR, "%s: not allowed in state '%s' (%s allows it in: %s)", call, state_name(c, c->state),
-                   c->dialect->standard, mask_text(c, mask, allowed, sizeof allowed));
+            cc_logc(c, ST_ERROR, CC_MSG_NOT_ALLOWED_CATEGORY, CC_MSG_NOT_ALLOWED, call, state_name(c, c->state),
+                    c->dialect->standard, mask_text(c, mask, allowed, sizeof allowed));
         return NULL;
     }
     return c;
@@ -254,8 +255,7 @@ CcStatus cc_setup(void *pointer, const char *call, int tolerance_defined, double
     CcInstance *c = cc_checked(pointer, call, M_SETUP_EXPERIMENT);
     if (c == NULL) return ST_ERROR;
     if (!isfinite(start) || (stop_defined && !(stop >= start))) {
-        cc_log(c, ST_ERROR, "%s: startTime = %.17g, stopTime = %.17g: the start must be finite and the stop (when "
-               "defined) not before it", call, start, stop);
+        cc_logc(c, ST_ERROR, CC_MSG_BAD_EXPERIMENT_CATEGORY, CC_MSG_BAD_EXPERIMENT, call, start, stop);
         return ST_ERROR;
     }
     CcStatus st = settle(c, cc_impl_setup(c, call, tolerance_defined, tolerance, start, stop_defined, stop));
@@ -313,27 +313,24 @@ static int settable(int causality, int variability, int state) {
 static int check_refs(CcInstance *c, const char *call, const CcRef vr[], size_t n, const void *values, int type,
                       int setting) {
     if (n > 0 && (vr == NULL || values == NULL)) {
-        cc_log(c, ST_ERROR, "%s: %zu value references but a NULL array", call, n);
+        cc_null_array(c, call, n);
         return -1;
     }
     for (size_t i = 0; i < n; i++) {
         int t = T_OTHER, causality = C_LOCAL, variability = V_CONTINUOUS;
         const char *name = cc_impl_variable(c, vr[i], &t, &causality, &variability);
         if (name == NULL) {
-            cc_log(c, ST_ERROR, "%s: no variable has the value reference %u", call, (unsigned)vr[i]);
+            cc_unknown_reference(c, call, vr[i]);
             return -1;
         }
         if (t != type) {
-            const char *wanted = c->dialect->type_names[type];
-            cc_log(c, ST_ERROR, "%s: %s (value reference %u) is a %s variable, not a%s %s one", call, name,
-                   (unsigned)vr[i], c->dialect->type_names[t], strchr("AEIOU", wanted[0]) ? "n" : "", wanted);
+            cc_refuse_type(c, call, vr[i], name, c->dialect->type_names[t], c->dialect->type_names[type], "");
             return -1;
         }
         if (setting && !settable(causality, variability, c->state)) {
-            cc_log(c, ST_ERROR, "%s: %s (value reference %u) is a %s %s; it cannot be set in state '%s' (%s sets "
-                   "inputs, and parameters before initialization ends, tunable ones after)", call, name,
-                   (unsigned)vr[i], VARIABILITY_NAMES[variability], CAUSALITY_NAMES[causality],
-                   state_name(c, c->state), c->dialect->standard);
+            cc_logc(c, ST_ERROR, CC_MSG_NOT_SETTABLE_CATEGORY, CC_MSG_NOT_SETTABLE, call, name,
+                    (unsigned long long)vr[i], VARIABILITY_NAMES[variability], CAUSALITY_NAMES[causality],
+                    state_name(c, c->state), c->dialect->standard);
             return -1;
         }
     }
@@ -361,13 +358,12 @@ CcStatus cc_do_step(void *pointer, const char *call, double t, double h) {
     CcInstance *c = cc_checked(pointer, call, M_DO_STEP);
     if (c == NULL) return ST_ERROR;
     if (!(h > 0.0) || !isfinite(h) || !isfinite(t)) {
-        cc_log(c, ST_ERROR, "%s: communicationStepSize = %.17g at t = %.17g; it must be finite and > 0", call, h, t);
+        cc_logc(c, ST_ERROR, CC_MSG_BAD_STEP_SIZE_CATEGORY, CC_MSG_BAD_STEP_SIZE, call, h, t);
         return ST_ERROR;
     }
     double tolerance = 1e-9 * fmax(1.0, fabs(c->time));
     if (fabs(t - c->time) > tolerance) {
-        cc_log(c, ST_ERROR, "%s: currentCommunicationPoint = %.17g, but this FMU is at t = %.17g (a step must "
-               "start where the last one ended; restore an FMU state to go back)", call, t, c->time);
+        cc_logc(c, ST_ERROR, CC_MSG_STEP_NOT_FROM_HERE_CATEGORY, CC_MSG_STEP_NOT_FROM_HERE, call, t, c->time);
         return ST_ERROR;
     }
     CcStatus st = settle(c, cc_impl_do_step(c, call, t, h));
@@ -381,8 +377,7 @@ CcStatus cc_do_step(void *pointer, const char *call, double t, double h) {
  * already freed, or another instance's or FMU's (checked against the instance's list before it is read). */
 static Saved *saved(CcInstance *c, const char *call, void *s) {
     if (s == NULL || !ptr_list_has(&c->states, s) || *(const unsigned *)s != STATE_TAG) {
-        cc_log(c, ST_ERROR, "%s: not an FMU state of this instance (NULL, already freed, or another instance's)",
-               call);
+        cc_logc(c, ST_ERROR, CC_MSG_NOT_A_STATE_CATEGORY, CC_MSG_NOT_A_STATE, call);
         return NULL;
     }
     return (Saved *)s;
@@ -408,7 +403,7 @@ CcStatus cc_get_state(void *pointer, const char *call, void **state) {
     CcInstance *c = cc_checked(pointer, call, M_FMU_STATE);
     if (c == NULL) return ST_ERROR;
     if (state == NULL) {
-        cc_log(c, ST_ERROR, "%s: FMUstate is NULL", call);
+        cc_logc(c, ST_ERROR, CC_MSG_NULL_STATE_POINTER_CATEGORY, CC_MSG_NULL_STATE_POINTER, call);
         return ST_ERROR;
     }
     Saved *s = *state ? saved(c, call, *state) : new_saved(c);
@@ -468,8 +463,8 @@ CcStatus cc_serialize(void *pointer, const char *call, void *state, unsigned cha
     CcStatus st = settle(c, cc_impl_payload_size(c, call, s->data, &payload));
     if (st > ST_WARNING) return st;
     if (size != BLOB_HEADER + payload) {
-        cc_log(c, ST_ERROR, "%s: size %zu is not the one %s gave (%zu)", call, size, c->dialect->state_size_call,
-               BLOB_HEADER + payload);
+        cc_logc(c, ST_ERROR, CC_MSG_WRONG_SIZE_CATEGORY, CC_MSG_WRONG_SIZE, call, (unsigned long long)size,
+                c->dialect->state_size_call, (unsigned long long)(BLOB_HEADER + payload));
         return ST_ERROR;
     }
     memcpy(out, cc_blob_magic, 4);
@@ -482,7 +477,7 @@ CcStatus cc_deserialize(void *pointer, const char *call, const unsigned char *by
     CcInstance *c = cc_checked(pointer, call, M_FMU_STATE);
     if (c == NULL) return ST_ERROR;
     if (bytes == NULL || state == NULL || size < BLOB_HEADER || memcmp(bytes, cc_blob_magic, 4) != 0) {
-        cc_log(c, ST_ERROR, "%s: not a serialized state of this FMU (%zu bytes)", call, size);
+        cc_not_serialized(c, call, size);
         return ST_ERROR;
     }
     uint32_t word;
@@ -490,7 +485,7 @@ CcStatus cc_deserialize(void *pointer, const char *call, const unsigned char *by
     memcpy(&word, bytes + 4, 4);
     memcpy(&time, bytes + 8, sizeof(double));
     if (!isfinite(time)) {
-        cc_log(c, ST_ERROR, "%s: the serialized state has a non-finite time", call);
+        cc_logc(c, ST_ERROR, CC_MSG_NON_FINITE_TIME_CATEGORY, CC_MSG_NON_FINITE_TIME, call);
         return ST_ERROR;
     }
     void *data = NULL;
@@ -509,6 +504,28 @@ CcStatus cc_deserialize(void *pointer, const char *call, const unsigned char *by
 
 CcStatus cc_unsupported(void *pointer, const char *call, const char *why) {
     CcInstance *c = cc_instance(pointer);
-    if (c != NULL) cc_log(c, ST_ERROR, "%s: not supported (%s)", call, why);
+    if (c != NULL) cc_not_supported(c, call, why);
     return ST_ERROR;
+}
+
+void cc_refuse_type(const CcInstance *c, const char *call, CcRef vr, const char *name, const char *is,
+                    const char *wanted, const char *note) {
+    cc_logc(c, ST_ERROR, CC_MSG_WRONG_TYPE_CATEGORY, CC_MSG_WRONG_TYPE, call, name, (unsigned long long)vr, is,
+            strchr("AEIOU", wanted[0]) ? "an" : "a", wanted, note);
+}
+
+void cc_unknown_reference(const CcInstance *c, const char *call, CcRef vr) {
+    cc_logc(c, ST_ERROR, CC_MSG_UNKNOWN_REFERENCE_CATEGORY, CC_MSG_UNKNOWN_REFERENCE, call, (unsigned long long)vr);
+}
+
+void cc_null_array(const CcInstance *c, const char *call, size_t n) {
+    cc_logc(c, ST_ERROR, CC_MSG_NULL_ARRAY_CATEGORY, CC_MSG_NULL_ARRAY, call, (unsigned long long)n);
+}
+
+void cc_not_supported(const CcInstance *c, const char *call, const char *why) {
+    cc_logc(c, ST_ERROR, CC_MSG_NOT_SUPPORTED_CATEGORY, CC_MSG_NOT_SUPPORTED, call, why);
+}
+
+void cc_not_serialized(const CcInstance *c, const char *call, size_t size) {
+    cc_logc(c, ST_ERROR, CC_MSG_NOT_SERIALIZED_CATEGORY, CC_MSG_NOT_SERIALIZED, call, (unsigned long long)size);
 }

@@ -190,7 +190,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 /* ---- what FMI 2.0 offers and this FMU does not ------------------------------------------------------------------ */
 static fmi2Status not_offered(fmi2Component c, const char *call, const char *why) {
     CcInstance *i = cc_checked(c, call, CC_ANY_BUT_FATAL);
-    if (i != NULL) cc_log(i, ST_ERROR, "%s: not supported (%s)", call, why);
+    if (i != NULL) cc_not_supported(i, call, why);
     return fmi2Error;
 }
 

@@ -50,8 +50,7 @@ static const char *variable_of(const CcInstance *c, fmi3ValueReference vr, int *
 /* The refusal of variable `name` (value reference vr, of type `is`) in a call for `wanted`, with a note. */
 static void refuse_type(const CcInstance *c, const char *call, fmi3ValueReference vr, const char *name, int is,
                         const char *wanted, const char *note) {
-    cc_log(c, ST_ERROR, "%s: %s (value reference %u) is a %s variable, not a%s %s one%s", call, name, (unsigned)vr,
-           FMI3.type_names[is], strchr("AEIOU", wanted[0]) ? "n" : "", wanted, note);
+    cc_refuse_type(c, call, vr, name, FMI3.type_names[is], wanted, note);
 }
 
 /* What FMI 3.0 asks of a get or set call beyond the contract: nValues = nValueReferences (all variables are
@@ -92,14 +91,14 @@ static fmi3Status no_such_type(fmi3Instance instance, const char *call, const fm
     if (c == NULL) return fmi3Error;
     if (nvr == 0) return fmi3OK;
     if (vr == NULL) {
-        cc_log(c, ST_ERROR, "%s: %zu value references but a NULL array", call, nvr);
+        cc_null_array(c, call, nvr);
         return fmi3Error;
     }
     int is = T_REAL;
     const char *name = variable_of(c, vr[0], &is);
     char note[96];
     snprintf(note, sizeof note, " (this FMU has no %s variables)", type);
-    if (name == NULL) cc_log(c, ST_ERROR, "%s: no variable has the value reference %u", call, (unsigned)vr[0]);
+    if (name == NULL) cc_unknown_reference(c, call, vr[0]);
     else refuse_type(c, call, vr[0], name, is, type, note);
     return fmi3Error;
 }

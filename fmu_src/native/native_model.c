@@ -94,8 +94,8 @@ CcStatus cc_impl_instantiate(CcInstance *c, const char *call, const char *token,
                              const char *resources_text, int visible) {
     (void)resources, (void)resources_text, (void)visible; /* no resources needed */
     if (token == NULL || strcmp(token, MODEL_GUID) != 0) {
-        cc_log(c, ST_ERROR, "%s: the GUID %s is not this FMU's (%s): the model description and the binary belong "
-               "to different FMUs", call, token ? token : "(null)", MODEL_GUID);
+        cc_logc(c, ST_ERROR, CC_MSG_WRONG_GUID_CATEGORY, CC_MSG_WRONG_GUID, call, token ? token : "(null)",
+                MODEL_GUID);
         return ST_ERROR;
     }
     NativeInstance *n = calloc(1, sizeof *n);
@@ -223,7 +223,8 @@ static CcStatus restore(CcInstance *cc, NativeInstance *c, const char *call, con
         if (v->causality != C_PARAMETER) continue;
         double x = v->type == T_REAL ? p->real[i] : v->type == T_INTEGER ? (double)p->integer[i] : p->boolean[i];
         if ((v->type == T_BOOLEAN && p->boolean[i] != 0 && p->boolean[i] != 1) || refuse_parameter(v, x, msg)) {
-            cc_log(cc, ST_ERROR, "%s: the state holds an invalid value of %s", call, v->name);
+            cc_logc(cc, ST_ERROR, CC_MSG_INVALID_STATE_VALUE_CATEGORY, "%s: " CC_MSG_INVALID_STATE_VALUE, call,
+                    v->name);
             return ST_ERROR;
         }
     }
@@ -264,7 +265,7 @@ CcStatus cc_impl_write_payload(CcInstance *c, const char *call, void *data, unsi
 CcStatus cc_impl_read_payload(CcInstance *c, const char *call, uint32_t word, const unsigned char *bytes,
                               size_t size, void **data) {
     if (word != N_VARIABLES || size != sizeof(Payload)) {
-        cc_log(c, ST_ERROR, "%s: not a serialized state of this FMU (%zu bytes)", call, CC_BLOB_HEADER + size);
+        cc_not_serialized(c, call, CC_BLOB_HEADER + size);
         return ST_ERROR;
     }
     Payload *p = malloc(sizeof *p);

@@ -30,7 +30,8 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "cc_contract.h" /* the contract; the state machine is the core's */
+#include "carcosim_messages.h" /* the message catalogue */
+#include "cc_contract.h"       /* the contract; the state machine is the core's */
 
 
 #ifndef CARCOSIM_PYTHON_HOME
@@ -451,8 +452,7 @@ CcStatus cc_impl_instantiate(CcInstance *cc, const char *call, const char *token
         return ST_ERROR;
     }
     if (token == NULL || strcmp(token, guid) != 0) {
-        cc_log(cc, ST_ERROR, "%s: the GUID %s is not this FMU's (%s): the model description and the binary belong "
-               "to different FMUs", call, token ? token : "(null)", guid);
+        cc_logc(cc, ST_ERROR, CC_MSG_WRONG_GUID_CATEGORY, CC_MSG_WRONG_GUID, call, token ? token : "(null)", guid);
         return ST_ERROR;
     }
     char err[8192];
@@ -825,7 +825,7 @@ CcStatus cc_impl_read_payload(CcInstance *cc, const char *call, uint32_t word, c
             st = python_failure(c, call); /* the slave's refusal, naming the culprit */
         } else if (state == NULL && !PyErr_ExceptionMatches(PyExc_KeyboardInterrupt)) {
             PyErr_Clear(); /* bytes that are no state of this slave: bad input, not a defect of the FMU */
-            cc_log(cc, ST_ERROR, "%s: not a serialized state of this FMU (%zu bytes)", call, CC_BLOB_HEADER + size);
+            cc_not_serialized(cc, call, CC_BLOB_HEADER + size);
             st = ST_ERROR;
         } else {
             st = state == NULL ? python_failure(c, call) : ST_ERROR;

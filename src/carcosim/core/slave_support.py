@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 from .errors import CarcosimError, InvalidParameter
-from .messages import CATALOGUE, INVALID_PARAMETER, Message
+from .messages import CATALOGUE, INVALID_PARAMETER, INVALID_STATE_VALUE, Message
 from .params import check_parameter
 
 __all__ = ["SlaveError", "SlaveBase", "register_parameters", "ensure_model", "save_state", "restore_state",
@@ -38,6 +38,11 @@ class SlaveError(CarcosimError, ValueError):
 def _invalid(name, value, reason) -> SlaveError:
     """The catalogue's INVALID_PARAMETER as a refusal."""
     return SlaveError(INVALID_PARAMETER.text(name=name, value=repr(value), reason=reason), INVALID_PARAMETER.category)
+
+
+def _invalid_state(name) -> SlaveError:
+    """The catalogue's INVALID_STATE_VALUE as a refusal."""
+    return SlaveError(INVALID_STATE_VALUE.text(name=name), INVALID_STATE_VALUE.category)
 
 
 def refuse_step(slave, message: Message, status, **fields) -> bool:
@@ -264,14 +269,14 @@ def check_state(state, table, domains, input_names, make_params, model_state_pro
         try:
             check_parameter(table, domains, name, state[name])
         except InvalidParameter:
-            raise SlaveError(f"the state holds an invalid value of {name}") from None
+            raise _invalid_state(name) from None
     for name in input_names:
         v = state[name]
         if not isinstance(v, (int, float)) or isinstance(v, bool):
-            raise SlaveError(f"the state holds an invalid value of {name}")
+            raise _invalid_state(name)
     for key, problem in extra.items():
         if problem(state[key]):
-            raise SlaveError(f"the state holds an invalid value of {key}")
+            raise _invalid_state(key)
     try:
         make_params({n: state[n] for n in names})
     except InvalidParameter as e:

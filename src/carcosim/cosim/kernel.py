@@ -344,7 +344,7 @@ def load() -> Kernel | None:
 SOURCES = ("_steploop.c", "_rowformat.cpp", "_reference.c")  # what the extension is compiled from, beside this module
 # and what it shares with the native FMUs, in fmu_src/: their equations and headers (setup.py compiles the .c)
 SHARED = ("native/carcosim_core.c", "native/carcosim_core.h", "native/carcosim_params.h",
-          "native/carcosim_messages.h", "native/repr_layout.h")
+          "contract/carcosim_messages.h", "native/repr_layout.h")
 
 
 def source_digest() -> str | None:

@@ -304,8 +304,10 @@ class Slave:
                                for fn in (self._set_real, self._get_real, self._do_step))
         self.typed_functions = tuple(ctypes.cast(fn, ctypes.c_void_p).value if fn is not None else None
                                      for fn in self._typed)
-        # an FMU whose code runs in this Python (pythonfmu's) needs the Python lock for all its work
-        self.runs_python = (self.md.generationTool or "").startswith("PythonFMU")
+        # an FMU whose code runs in this Python needs the Python lock for all its work: one of pythonfmu's slave
+        # protocol (its resources name the slave's module: pythonfmu's own wrapper, and carcosim's runtime for
+        # Python slaves, whatever the model description's generationTool says)
+        self.runs_python = (Path(self.unzipdir) / "resources" / "slavemodule.txt").is_file()
 
     _exit_call = ""  # fmi2ExitInitializationMode or fmi3ExitInitializationMode
 

@@ -6,7 +6,7 @@ Each dataclass of parameters becomes a C struct of the same name with ``Cc`` bef
 its own struct): ``fmu_src/native/carcosim_params.h``, committed so that the C core compiles on its own, and checked
 against this generator by tests/test_native.py (``python -m carcosim.fmu.cparams`` rewrites it). Each native FMU's
 generated ``variables.h`` gets the converter from its values by value reference to its struct
-(:func:`params_of_source`), the C twin of ``params_from_values``. ``fmu_src/native/carcosim_messages.h``
+(:func:`params_of_source`), the C twin of ``params_from_values``. ``fmu_src/contract/carcosim_messages.h``
 (:func:`messages_header`) holds each catalogued message's category and printf format, committed and checked the
 same way.
 """
@@ -164,16 +164,17 @@ def _c_string(text: str) -> str:
 
 def messages_header() -> str:
     """The text of ``carcosim_messages.h``: for each message of :data:`~carcosim.core.messages.CATALOGUE`, its
-    category (``CC_MSG_<NAME>_CATEGORY``, the FMI log category it is logged under) and its format
-    (``CC_MSG_<NAME>``, every field ``%s``, in the template's order).
+    category (``CC_MSG_<NAME>_CATEGORY``, the FMI log category it is logged under) and its printf format
+    (``CC_MSG_<NAME>``, the template's fields in order: text ``%s``, doubles ``%.17g``, counts ``%llu``).
 
     Returns
     -------
     str
     """
-    lines = ["/* carcosim's message catalogue for the native FMUs, generated from src/carcosim/core/messages.py by",
+    lines = ["/* carcosim's message catalogue for the FMUs' C parts, generated from src/carcosim/core/messages.py by",
              " * carcosim.fmu.cparams (python -m carcosim.fmu.cparams); do not edit. Each message: its FMI log",
-             " * category, and its printf format (every field %s, numbers as cc_repr writes them). */",
+             " * category, and its printf format (text fields %s: a model's numbers as cc_repr writes them;",
+             " * doubles %.17g; counts %llu of an unsigned long long). */",
              "#ifndef CARCOSIM_MESSAGES_H", "#define CARCOSIM_MESSAGES_H", ""]
     for m in CATALOGUE:
         lines += [f"/* {m.code}, {m.status}: {m.description}; fields {', '.join(m.fields)} */",
@@ -188,6 +189,6 @@ if __name__ == "__main__":  # python -m carcosim.fmu.cparams: rewrite the commit
 
     target = find_fmu_src() / "native" / "carcosim_params.h"
     write_params_header(target)
-    messages = find_fmu_src() / "native" / "carcosim_messages.h"
+    messages = find_fmu_src() / "contract" / "carcosim_messages.h"
     messages.write_text(messages_header(), encoding="utf-8")
     print(f"wrote {target} and {messages}", file=sys.stderr)

@@ -150,7 +150,7 @@ def native_sources(spec: FmuSpec, model_description: bytes) -> dict:
     for name in ("carcosim_core.h", "carcosim_core.c", "repr_layout.h", "native_model.h", "native_model.c"):
         files[name] = (src / name).read_text(encoding="utf-8")
     files["carcosim_params.h"] = params_header()  # generated, as the committed copy (a test keeps them equal)
-    files["carcosim_messages.h"] = messages_header()  # the same, of core/messages.py's catalogue
+    files["carcosim_messages.h"] = messages_header()  # the catalogue (fmu_src/contract), generated the same way
     for name in ("cc_contract.h", "cc_core.c", "fmi2_layer.c"):
         files[name] = (find_fmu_src() / "contract" / name).read_text(encoding="utf-8")
     for name in ("model.h", "model.c"):
