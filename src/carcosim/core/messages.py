@@ -110,7 +110,7 @@ class Message(Record):
             pattern.append(re.escape(text))
             if field:
                 names.append(field)
-                pattern.append(f"(?P<{field}>{_PATTERNS[spec]})")
+                pattern.append(f"(?P<{field}>{_PATTERNS[spec or '']})")
         m = re.fullmatch("".join(pattern), message, flags=re.S)
         return {n: m.group(n) for n in names} if m else None
 
@@ -182,8 +182,8 @@ INVALID_STATE_VALUE = _m("CC102", "INVALID_STATE_VALUE", "error", "the state hol
 
 CATALOGUE = (NOT_ALLOWED, AFTER_FATAL, BAD_EXPERIMENT, NULL_ARRAY, UNKNOWN_REFERENCE, WRONG_TYPE, NOT_SETTABLE,
              BAD_STEP_SIZE, STEP_NOT_FROM_HERE, NOT_A_STATE, NULL_STATE_POINTER, WRONG_SIZE, NOT_SERIALIZED,
-             NON_FINITE_TIME, NOT_SUPPORTED, WRONG_GUID, INVALID_PARAMETER, INVALID_STATE_VALUE, INPUT_NOT_FINITE, STATE_NOT_FINITE, LOSS_OF_CONTROL, POSE_NOT_FINITE,
-             LAW_NOT_EVALUABLE, OUTPUT_NOT_FINITE)
+             NON_FINITE_TIME, NOT_SUPPORTED, WRONG_GUID, INVALID_PARAMETER, INVALID_STATE_VALUE, INPUT_NOT_FINITE,
+             STATE_NOT_FINITE, LOSS_OF_CONTROL, POSE_NOT_FINITE, LAW_NOT_EVALUABLE, OUTPUT_NOT_FINITE)
 
 
 def by_category(category: str | None) -> Message | None:
