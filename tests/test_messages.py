@@ -134,3 +134,44 @@ def test_the_contracts_refusals_come_under_their_categories_in_each_standards_wo
     assert fields["call"] == f"fmi{version}DoStep" and fields["state"] == "instantiated"
     assert fields["standard"] == f"FMI {version}.0"
     assert fields["allowed"] == ("step mode" if version == "3" else "step complete")
+
+
+@pytest.mark.parametrize("kind", ["pythonfmu FMI 2.0", "pythonfmu FMI 3.0", "native FMI 2.0", "native FMI 3.0"])
+def test_no_step_goes_past_the_stop_time_the_experiment_declared(built, kind):
+    """FMI says an FMU computes no further than a declared stopTime: ten steps of 1 ms reach a stopTime of 10 ms
+    (the last one by the sum of the steps, a hair off 0.01), the eleventh is refused as the catalogue's CC017, and
+    an experiment without a stopTime steps on."""
+    from fmpy.fmi1 import FMICallException
+
+    from carcosim.core.messages import PAST_STOP
+    from carcosim.cosim.slave import open_slave
+
+    fmus = {"pythonfmu FMI 2.0": built, "pythonfmu FMI 3.0": built["fmi3"], "native FMI 2.0": built["native"],
+            "native FMI 3.0": built["native"]["fmi3"]}[kind]
+    for stop in (0.01, None):
+        s = open_slave("stops", fmus["CarPlant"])
+        try:
+            s.instantiate()
+            if "3.0" in kind:
+                s.fmu.enterInitializationMode(startTime=0.0, stopTime=stop)
+            else:
+                s.fmu.setupExperiment(startTime=0.0, stopTime=stop)
+                s.fmu.enterInitializationMode()
+            s.fmu.exitInitializationMode()
+            t = 0.0
+            for _ in range(10):
+                s.fmu.doStep(t, 1e-3)
+                t += 1e-3
+            assert t != 0.01  # the sum of the steps is not the stop's double: the tolerance matters
+            if stop is None:
+                s.fmu.doStep(t, 1e-3)
+                assert not s.codes
+                continue
+            with pytest.raises(FMICallException):
+                s.fmu.doStep(t, 1e-3)
+            (category, message), = s.codes
+        finally:
+            s.close()
+        fields = PAST_STOP.parse(message)
+        assert category == PAST_STOP.category and fields is not None, message
+        assert float(fields["stop"]) == 0.01 and float(fields["t_end"]) == t + 1e-3

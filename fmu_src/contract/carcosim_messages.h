@@ -41,6 +41,10 @@
 #define CC_MSG_STEP_NOT_FROM_HERE_CATEGORY "carcosim.CC009"
 #define CC_MSG_STEP_NOT_FROM_HERE "%s: currentCommunicationPoint = %.17g, but this FMU is at t = %.17g (a step must start where the last one ended; restore an FMU state to go back)"
 
+/* CC017, error: a step beyond the stopTime the experiment declared (FMI 2.0 and 3.0: the FMU reports an error); fields call, t_end, stop */
+#define CC_MSG_PAST_STOP_CATEGORY "carcosim.CC017"
+#define CC_MSG_PAST_STOP "%s: a step to t = %.17g goes past stopTime = %.17g, which the experiment declared (the FMU computes no further)"
+
 /* CC010, error: an FMU state pointer this instance did not hand out, or freed; fields call */
 #define CC_MSG_NOT_A_STATE_CATEGORY "carcosim.CC010"
 #define CC_MSG_NOT_A_STATE "%s: not an FMU state of this instance (NULL, already freed, or another instance's)"

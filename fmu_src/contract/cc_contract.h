@@ -100,6 +100,8 @@ struct CcInstance {
     int logging_on;
     int state;
     double time;
+    int stop_defined;        /* the experiment's stopTime, when it declared one: no step goes past it */
+    double stop;
     void *impl;              /* the implementation's instance */
 };
 
@@ -171,7 +173,8 @@ CcStatus cc_reset(void *pointer, const char *call);
 /* checks the state, the arrays and each reference (known, of this type, settable now), then the implementation */
 CcStatus cc_get(void *pointer, const char *call, int type, const CcRef vr[], size_t n, void *values);
 CcStatus cc_set(void *pointer, const char *call, int type, const CcRef vr[], size_t n, const void *values);
-/* checks the state and the step (finite, > 0, from the instance's time); the time advances on ST_OK */
+/* checks the state and the step (finite, > 0, from the instance's time, not past a declared stopTime); the time
+ * advances on ST_OK */
 CcStatus cc_do_step(void *pointer, const char *call, double t, double h);
 CcStatus cc_get_state(void *pointer, const char *call, void **state);
 CcStatus cc_set_state(void *pointer, const char *call, void *state);

@@ -259,7 +259,11 @@ CcStatus cc_setup(void *pointer, const char *call, int tolerance_defined, double
         return ST_ERROR;
     }
     CcStatus st = settle(c, cc_impl_setup(c, call, tolerance_defined, tolerance, start, stop_defined, stop));
-    if (st <= ST_WARNING) c->time = start;
+    if (st <= ST_WARNING) {
+        c->time = start;
+        c->stop_defined = stop_defined ? 1 : 0;
+        c->stop = stop_defined ? stop : 0.0;
+    }
     return st;
 }
 
@@ -291,6 +295,7 @@ CcStatus cc_reset(void *pointer, const char *call) {
     if (st <= ST_WARNING) {
         c->state = S_INSTANTIATED;
         c->time = 0.0;
+        c->stop_defined = 0;
     }
     return st;
 }
@@ -364,6 +369,11 @@ CcStatus cc_do_step(void *pointer, const char *call, double t, double h) {
     double tolerance = 1e-9 * fmax(1.0, fabs(c->time));
     if (fabs(t - c->time) > tolerance) {
         cc_logc(c, ST_ERROR, CC_MSG_STEP_NOT_FROM_HERE_CATEGORY, CC_MSG_STEP_NOT_FROM_HERE, call, t, c->time);
+        return ST_ERROR;
+    }
+    /* the same tolerance for the end: a master's t0 + n h and the FMU's sum of steps differ in the last bits */
+    if (c->stop_defined && t + h > c->stop + 1e-9 * fmax(1.0, fabs(c->stop))) {
+        cc_logc(c, ST_ERROR, CC_MSG_PAST_STOP_CATEGORY, CC_MSG_PAST_STOP, call, t + h, c->stop);
         return ST_ERROR;
     }
     CcStatus st = settle(c, cc_impl_do_step(c, call, t, h));

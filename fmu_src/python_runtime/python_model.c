@@ -102,6 +102,17 @@ static int intern_names(void) {
     return 0;
 }
 
+/* The interned names, once (with the interpreter's lock held): 0, or -1 and a message in err. */
+static int prepare_names(char *err, size_t n) {
+    if (intern_names() != 0) {
+        PyErr_Clear();
+        snprintf(err, n, "cannot prepare the Python interpreter");
+        return -1;
+    }
+    names_ready = 1;
+    return 0;
+}
+
 /* Make sure an interpreter of the right version runs in this process; 0 on success, else a message in err. */
 static int python_ready(char *err, size_t n) {
     int rc = 0;
@@ -144,13 +155,7 @@ static int python_ready(char *err, size_t n) {
             rc = -1;
             goto done;
         }
-        if (intern_names() != 0) {
-            PyErr_Clear();
-            snprintf(err, n, "cannot prepare the Python interpreter");
-            rc = -1;
-        } else {
-            names_ready = 1;
-        }
+        rc = prepare_names(err, n);
         PyEval_SaveThread(); /* let any thread take the interpreter; it is never finalized */
         goto done;
     }
@@ -162,13 +167,7 @@ static int python_ready(char *err, size_t n) {
     }
     if (!names_ready) {
         PyGILState_STATE g = PyGILState_Ensure();
-        if (intern_names() != 0) {
-            PyErr_Clear();
-            snprintf(err, n, "cannot prepare the Python interpreter");
-            rc = -1;
-        } else {
-            names_ready = 1;
-        }
+        rc = prepare_names(err, n);
         PyGILState_Release(g);
     }
 done:

@@ -28,7 +28,7 @@ from .records import Record, record
 
 __all__ = ["Message", "CATALOGUE", "STEP_REFUSED", "by_category", "INVALID_PARAMETER", "INVALID_STATE_VALUE",
            "NOT_ALLOWED", "AFTER_FATAL", "BAD_EXPERIMENT", "NULL_ARRAY", "UNKNOWN_REFERENCE", "WRONG_TYPE",
-           "NOT_SETTABLE", "BAD_STEP_SIZE", "STEP_NOT_FROM_HERE", "NOT_A_STATE", "NULL_STATE_POINTER", "WRONG_SIZE",
+           "NOT_SETTABLE", "BAD_STEP_SIZE", "STEP_NOT_FROM_HERE", "PAST_STOP", "NOT_A_STATE", "NULL_STATE_POINTER", "WRONG_SIZE",
            "NOT_SERIALIZED", "NON_FINITE_TIME", "NOT_SUPPORTED", "WRONG_GUID", "INPUT_NOT_FINITE",
            "STATE_NOT_FINITE", "LOSS_OF_CONTROL", "POSE_NOT_FINITE", "LAW_NOT_EVALUABLE", "OUTPUT_NOT_FINITE",
            "CATEGORY_PREFIX"]
@@ -142,6 +142,9 @@ BAD_STEP_SIZE = _m("CC008", "BAD_STEP_SIZE", "error", "{call}: communicationStep
 STEP_NOT_FROM_HERE = _m("CC009", "STEP_NOT_FROM_HERE", "error", "{call}: currentCommunicationPoint = {t:.17g}, but "
                         "this FMU is at t = {time:.17g} (a step must start where the last one ended; restore an FMU "
                         "state to go back)", "a step that does not start at the instance's time")
+PAST_STOP = _m("CC017", "PAST_STOP", "error", "{call}: a step to t = {t_end:.17g} goes past stopTime = {stop:.17g}, "
+               "which the experiment declared (the FMU computes no further)",
+               "a step beyond the stopTime the experiment declared (FMI 2.0 and 3.0: the FMU reports an error)")
 NOT_A_STATE = _m("CC010", "NOT_A_STATE", "error", "{call}: not an FMU state of this instance (NULL, already freed, or "
                  "another instance's)", "an FMU state pointer this instance did not hand out, or freed")
 NULL_STATE_POINTER = _m("CC011", "NULL_STATE_POINTER", "error", "{call}: FMUstate is NULL",
@@ -181,7 +184,7 @@ INVALID_STATE_VALUE = _m("CC102", "INVALID_STATE_VALUE", "error", "the state hol
                          "an FMU state (restored, or deserialized from outside) with a value outside its domain")
 
 CATALOGUE = (NOT_ALLOWED, AFTER_FATAL, BAD_EXPERIMENT, NULL_ARRAY, UNKNOWN_REFERENCE, WRONG_TYPE, NOT_SETTABLE,
-             BAD_STEP_SIZE, STEP_NOT_FROM_HERE, NOT_A_STATE, NULL_STATE_POINTER, WRONG_SIZE, NOT_SERIALIZED,
+             BAD_STEP_SIZE, STEP_NOT_FROM_HERE, PAST_STOP, NOT_A_STATE, NULL_STATE_POINTER, WRONG_SIZE, NOT_SERIALIZED,
              NON_FINITE_TIME, NOT_SUPPORTED, WRONG_GUID, INVALID_PARAMETER, INVALID_STATE_VALUE, INPUT_NOT_FINITE,
              STATE_NOT_FINITE, LOSS_OF_CONTROL, POSE_NOT_FINITE, LAW_NOT_EVALUABLE, OUTPUT_NOT_FINITE)
 
