@@ -2,10 +2,11 @@
 
 :func:`build_fmus` stages each slave of ``fmu_src/`` next to a copy of :mod:`carcosim.core` renamed to a package
 unique to that FMU (``carplant_core``, ``ismccontroller_core``), runs ``pythonfmu build`` in a subprocess (so
-this process never imports the staged modules), then post-processes the archive where pythonfmu falls short:
-units, ``ModelStructure`` (Outputs and InitialUnknowns with their dependencies), min/max of the parameters whose
-domain is an interval, exact start values, a GUID derived from the content, and a reproducible zip (sorted
-entries, fixed timestamps). Building twice gives the same bytes.
+this process never imports the staged modules) for the slave's archive, then replaces pythonfmu's model description
+by carcosim's own, generated from the declarations (:mod:`~carcosim.fmu.descriptions`: units, ``ModelStructure``
+with its dependencies, min/max of the parameters whose domain is an interval, exact start values, the message
+catalogue's log categories), with a GUID derived from the content and a reproducible zip (sorted entries, fixed
+timestamps). Building twice gives the same bytes.
 
 The linux64 binary is not pythonfmu's C++ wrapper but carcosim's runtime (fmu_src/python_runtime/python_model.c, the
 Python implementation of the FMU contract of fmu_src/contract, with its FMI 2.0 layer), compiled here with the
@@ -16,8 +17,9 @@ runtime's readme). pythonfmu bundles its own package under ``resources/``, so th
 installed where they run. The requirements of the binary (glibc symbol versions, libraries) are measured from it
 and written into the FMU's documentation.
 
-Modules: :mod:`~carcosim.fmu.specs` (what each FMU is: model, variable tables, sources), :mod:`~carcosim.fmu.build`
-(pythonfmu, post-processing, reproducible archive), :mod:`~carcosim.fmu.runtime` (compiling and measuring the
+Modules: :mod:`~carcosim.fmu.specs` (what each FMU is: model, variable tables, sources),
+:mod:`~carcosim.fmu.descriptions` (the model descriptions, one generator per FMI version), :mod:`~carcosim.fmu.build`
+(pythonfmu, the runtime, reproducible archive; the FMI 3.0 twins), :mod:`~carcosim.fmu.runtime` (compiling and measuring the
 FMI runtime binary), :mod:`~carcosim.fmu.library` (loading an FMU's library safely), :mod:`~carcosim.fmu.validate`.
 """
 
