@@ -18,9 +18,10 @@ installed where they run. The requirements of the binary (glibc symbol versions,
 and written into the FMU's documentation.
 
 Modules: :mod:`~carcosim.fmu.specs` (what each FMU is: model, variable tables, sources),
-:mod:`~carcosim.fmu.descriptions` (the model descriptions, one generator per FMI version), :mod:`~carcosim.fmu.build`
-(pythonfmu, the runtime, reproducible archive; the FMI 3.0 twins), :mod:`~carcosim.fmu.runtime` (compiling and measuring the
-FMI runtime binary), :mod:`~carcosim.fmu.library` (loading an FMU's library safely), :mod:`~carcosim.fmu.validate`.
+:mod:`~carcosim.fmu.descriptions` (the model descriptions, one generator per FMI version),
+:mod:`~carcosim.fmu.build` (pythonfmu, the runtime, reproducible archive; the FMI 3.0 twins),
+:mod:`~carcosim.fmu.runtime` (compiling and measuring the FMI runtime binary), :mod:`~carcosim.fmu.library`
+(loading an FMU's library safely), :mod:`~carcosim.fmu.validate`.
 """
 
 from typing import TYPE_CHECKING
