@@ -404,10 +404,12 @@ FMI3_SCRIPTS = [
 ]
 
 
-def _script_runs(fmus, tmp_path, platform, host, wrapper=(), env=None):
+def _script_runs(fmus, tmp_path, platform, host, wrapper=(), env=None, models=MODELS):
     from test_fmi_contract import _OUTPUTS
 
     for model, folder in _extract3(fmus, tmp_path).items():
+        if model not in models:
+            continue
         md = read_model_description(str(folder))
         vr = {v.name: v.valueReference for v in md.modelVariables}
         lib = folder / "binaries" / platform / f"{model}{PLATFORMS[platform]}"
@@ -439,9 +441,12 @@ def test_the_fmi3_misuses_are_clean_under_valgrind(built, fmi3, tmp_path):
     valgrind = shutil.which("valgrind")
     if valgrind is None:
         pytest.fail("valgrind is not installed (.ci/run installs it)")
+    # the pythonfmu flavour: one model (its C, the core, the Python implementation and the FMI 3.0 layer, is the
+    # same for both; only the slave's Python differs): an interpreter under valgrind takes 6 s a script
+    models = MODELS if fmi3 == built["native"]["fmi3"] else ("IsmcController",)
     _script_runs(fmi3, tmp_path, "x86_64-linux", _script_host("cc", tmp_path / "fmi3_host", "-ldl"),
                  wrapper=(valgrind, "--error-exitcode=99", "--leak-check=full",
-                          "--errors-for-leak-kinds=definite,indirect", "-q"))
+                          "--errors-for-leak-kinds=definite,indirect", "-q"), models=models)
 
 
 @pytest.mark.slow
