@@ -47,6 +47,8 @@ def zoo(tmp_path_factory):
         "eat": foreign.build(d, "Eat", defines=["EAT_MEMORY"]),
         "logs": foreign.build(d, "Logs", defines=["LOG_EVERY_STEP"]),
         "fork": foreign.build(d, "Forks", defines=["FORK_HELPER"]),
+        "closer": foreign.build(d, "Closer", defines=["CLOSE_FDS_IN_DOSTEP"]),
+        "closer3": foreign.build(d, "Closer3", fmi=3, defines=["CLOSE_FDS_IN_DOSTEP"]),
         "daemon": foreign.build(d, "Daemon", defines=["START_DAEMON"]),
         "flood": foreign.build(d, "Flood", defines=["FLOOD_OUTPUT=200"]),
         "raise": foreign.build(d, "Raise", defines=["RAISE_MEMORY_LIMIT"]),
@@ -190,6 +192,24 @@ def test_what_the_fmu_leaves_running_ends_with_its_smoke_run(zoo, kind):
         time.sleep(0.1)
         left = [p for p in left if p.is_running() and p.status() != "zombie"]
     assert not left, left
+
+
+@pytest.mark.parametrize("kind,call", [("closer", "fmi2DoStep"), ("closer3", "fmi3DoStep")])
+def test_an_fmu_that_closes_the_hosts_descriptors_is_named_with_the_call(zoo, kind, call):
+    """An FMU that closes every descriptor from 3 up in its second step took the validator's answer pipe with it:
+    every check passed (the phases' answers come through a file) and nothing said so. The child now checks its
+    answer pipe before each call it announces: the validator fails the FMU naming the step that did it, keeps the
+    checks before it, and never writes its answer into a file that took the pipe's number."""
+    checks = _by_name(check_fmu(zoo[kind], ValidateOptions(timeout=30.0)))
+    found = checks["host descriptors"]
+    assert found["status"] == "fail" and f"in {call} at t = 0.01 s" in found["detail"], found
+    assert found["rule"] == "descriptors"
+    assert checks["smoke run (co-simulation)"]["status"] == "pass"
+
+
+def test_an_fmu_that_leaves_the_descriptors_alone_passes_that_check(zoo):
+    checks = _by_name(check_fmu(zoo["logs"], ValidateOptions(timeout=30.0)))
+    assert checks["host descriptors"]["status"] == "pass", checks["host descriptors"]
 
 
 def test_a_flood_of_output_is_kept_bounded_and_written_nowhere(zoo, tmp_path):

@@ -11,7 +11,10 @@ an :class:`Outcome`:
 - ``error``: the Python exception that ended ``fn`` (``MemoryError`` included: the limit was reached);
 - ``signal``: the signal that killed the child (SIGSEGV, SIGABRT, ...);
 - ``hung``: the child did not finish within ``timeout`` and was killed;
-- ``call``: the marker's last text; ``log``: the child's output, bounded; ``peak_rss``: its peak memory.
+- ``call``: the marker's last text; ``log``: the child's output, bounded; ``peak_rss``: its peak memory;
+- ``lost_descriptor_in``: the call in which the code under test closed (or replaced) the child's answer pipe, a
+  descriptor it never opened (the marker checks it before each call it announces; the answer is then not written
+  into whatever file took the number), or "".
 
 A signal to the parent (SIGINT, SIGTERM) while it waits kills the child at once and goes on unwinding the
 parent, so ``carcosim validate`` stops within a fraction of a second even while an FMU hangs in a C call (the
@@ -46,13 +49,14 @@ from dataclasses import dataclass, field
 
 from ..interrupts import set_up_child, starting_children
 
-__all__ = ["Outcome", "Marker", "run_isolated", "MAX_LOG_BYTES", "DEFAULT_TIMEOUT", "DEFAULT_MEMORY"]
+__all__ = ["Outcome", "Marker", "run_isolated", "MAX_LOG_BYTES", "DEFAULT_TIMEOUT", "DEFAULT_MEMORY", "LOST"]
 
 MAX_LOG_BYTES = 64 << 10  # of an FMU's own output kept for the report (its last part beyond that)
 MAX_RESULT_BYTES = 16 << 20  # the child's answer
 DEFAULT_TIMEOUT = 60.0  # s, for one FMU's smoke run
 DEFAULT_MEMORY = 2048  # MiB the child may allocate beyond what it had at the start
 _MARKER_BYTES = 4096
+LOST = "[answer pipe lost] "  # the marker's text once the code under test closed the child's answer pipe
 
 
 # the child's file descriptors: its task on standard input, its output on 1 and 2, then these
@@ -79,9 +83,37 @@ class Marker:
             os.ftruncate(fd, _MARKER_BYTES)
         self.fd = fd
         self.page = mmap.mmap(fd, _MARKER_BYTES)  # shared: what one process writes, the other reads
+        self._watched: tuple | None = None  # (fd, device, inode) of the child's answer pipe
+        self.lost = False  # the watched descriptor was closed or replaced: the text stays on the call that did it
+
+    def watch(self, fd: int) -> None:
+        """In the child: check before each announced call that ``fd`` is still the descriptor it is now."""
+        st = os.fstat(fd)
+        self._watched = (fd, st.st_dev, st.st_ino)
+
+    def intact(self) -> bool:
+        """Whether the watched descriptor is still the one :meth:`watch` saw (True when nothing is watched); the
+        first time it is not, the marker's text becomes :data:`LOST` and the last call announced, for good."""
+        if self.lost:
+            return False
+        if self._watched is not None:
+            fd, dev, ino = self._watched
+            try:
+                st = os.fstat(fd)
+                same = (st.st_dev, st.st_ino) == (dev, ino)
+            except OSError:
+                same = False
+            if not same:
+                self._write(LOST + self.read())
+                self.lost = True
+        return not self.lost
 
     def __call__(self, text: str) -> None:
         """Say which call the child is about to make (``"fmi2DoStep at t = 0.01 s"``)."""
+        if self.intact():
+            self._write(text)
+
+    def _write(self, text: str) -> None:
         data = text.encode("utf-8", "replace")[: _MARKER_BYTES - 2]
         self.page[0:len(data) + 1] = data + b"\0"
 
@@ -108,6 +140,7 @@ class Outcome:
     peak_rss: int = 0  # bytes
     wall_time: float = 0.0
     memory_limit: int = 0  # bytes beyond the child's start, 0: none
+    lost_descriptor_in: str = ""  # the call that closed or replaced the child's answer pipe
 
     @property
     def ok(self) -> bool:
@@ -165,6 +198,7 @@ def _spawned() -> None:
         with os.fdopen(0, "rb", closefd=False) as task_file:
             task = pickle.load(task_file)  # our own parent's task, through a file nobody else can name
         marker = Marker(fd=_MARKER_FD)
+        marker.watch(_ANSWER_FD)  # an FMU that closes it (it never opened it) is named, its number never written to
         # the parent decides (its handlers could not run in C anyway); the child dies with it
         set_up_child({signal.SIGINT: signal.SIG_DFL, signal.SIGTERM: signal.SIG_DFL}, parent=task["parent"])
         faulthandler.disable()  # a crash of the FMU is the parent's to report; no Python stack dump of ours
@@ -183,7 +217,7 @@ def _spawned() -> None:
         except BaseException as e:  # noqa: BLE001 - handed to the parent as the outcome
             answer = {"error": f"{type(e).__name__}: {e}"}
         data = json.dumps(answer, allow_nan=True).encode()
-        view = memoryview(data)
+        view = memoryview(data) if marker.intact() else memoryview(b"")  # not into a file the FMU opened since
         while view:
             view = view[os.write(_ANSWER_FD, view[:1 << 16]):]
     except BaseException:  # noqa: BLE001 - nothing may escape the child
@@ -357,6 +391,9 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
             if fd >= 0:
                 os.close(fd)
         out.call = marker.read()
+        if out.call.startswith(LOST):
+            out.call = out.call[len(LOST):]
+            out.lost_descriptor_in = out.call or "a call it did not announce"
         marker.close()
         out.log = log.lines()
     return out

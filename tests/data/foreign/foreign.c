@@ -7,6 +7,7 @@
  *   -DNAN_AFTER=N           x becomes NaN after N steps
  *   -DEAT_MEMORY            allocates and touches memory in doStep until malloc fails, then aborts
  *   -DLOG_EVERY_STEP        logs a line at every step (an FMU that prints)
+ *   -DCLOSE_FDS_IN_DOSTEP   closes every file descriptor from 3 to 1023 in the second doStep (what it inherited)
  *   -DREFUSE_AT=N           refuses step N (discard), logging carcosim's words of a loss of control under the
  *                           category REFUSE_CATEGORY (a string; default "logStatusDiscard")
  *   -DTERMINATE_AFTER=N     (FMI 3.0) asks the importer to terminate (terminateSimulation) from step N on
@@ -27,7 +28,8 @@
  *                           allocateMemory and frees them through its freeMemory, as FMUs of many tools do
  *                           (an error when the importer passes no allocator; not a misbehaviour)
  * Functions this file does not define are generated as stubs returning an error (the test builder does it). */
-#if defined(FORK_HELPER) || defined(START_DAEMON) || defined(FLOOD_OUTPUT) || defined(RAISE_MEMORY_LIMIT)
+#if defined(FORK_HELPER) || defined(START_DAEMON) || defined(FLOOD_OUTPUT) || defined(RAISE_MEMORY_LIMIT) || \
+    defined(CLOSE_FDS_IN_DOSTEP)
 #define _DEFAULT_SOURCE
 #include <stdio.h>
 #include <sys/resource.h>
@@ -133,6 +135,9 @@ static STATUS step(Model *m, double h) {
 #endif
 #ifdef HANG_IN_DOSTEP
     if (m->count == 2) for (volatile int spin = 1; spin;) { }
+#endif
+#ifdef CLOSE_FDS_IN_DOSTEP
+    if (m->count == 1) for (int fd = 3; fd < 1024; fd++) close(fd);
 #endif
 #ifdef REFUSE_AT
     if (m->count + 1 == REFUSE_AT) {
