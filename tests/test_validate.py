@@ -201,15 +201,15 @@ def test_an_fmu_that_closes_the_hosts_descriptors_is_named_with_the_call(zoo, ki
     answer pipe before each call it announces: the validator fails the FMU naming the step that did it, keeps the
     checks before it, and never writes its answer into a file that took the pipe's number."""
     checks = _by_name(check_fmu(zoo[kind], ValidateOptions(timeout=30.0)))
-    found = checks["host descriptors"]
-    assert found["status"] == "fail" and f"in {call} at t = 0.01 s" in found["detail"], found
-    assert found["rule"] == "descriptors"
+    found = checks["host process"]
+    assert found["status"] == "fail" and f"answer pipe) in {call} at t = 0.01 s" in found["detail"], found
+    assert found["rule"] == "host"
     assert checks["smoke run (co-simulation)"]["status"] == "pass"
 
 
-def test_an_fmu_that_leaves_the_descriptors_alone_passes_that_check(zoo):
+def test_an_fmu_that_leaves_its_host_alone_passes_that_check(zoo):
     checks = _by_name(check_fmu(zoo["logs"], ValidateOptions(timeout=30.0)))
-    assert checks["host descriptors"]["status"] == "pass", checks["host descriptors"]
+    assert checks["host process"]["status"] == "pass", checks["host process"]
 
 
 def test_a_flood_of_output_is_kept_bounded_and_written_nowhere(zoo, tmp_path):

@@ -48,8 +48,8 @@ RULES = (
     Rule("state-machine", "calls out of their state", "A call the state machine does not allow (a step before "
          "initialization or after termination) and a value reference no variable has are answered with an error "
          "(OK is a warning; a crash a finding).", "FMI 2.0 §2.1, §4.2; FMI 3.0 §2.3"),
-    Rule("descriptors", "host descriptors", "The FMU leaves the host's file descriptors alone: none it did not "
-         "open is closed or replaced by any of its calls.", "carcosim"),
+    Rule("host", "host process", "The FMU leaves its host process alone: none of its calls closes or replaces a "
+         "file descriptor it did not open.", "carcosim"),
     Rule("instances", "instantiate and free", "Instantiating and freeing the FMU again and again does not grow the "
          "process (at most 64 KiB an instance).", "carcosim"),
     Rule("reference-files", "reference", "The reference results (and inputs, options) are readable, name variables "

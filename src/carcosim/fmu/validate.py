@@ -458,19 +458,19 @@ def _co_simulation_checks(out: Checks, md, unzipdir: str, work: Path, options: V
     out.add("instantiate and free", "fail" if leaks else "pass",
             f"{cycles} instantiate/free cycles grew the process by {growth >> 10} KiB"
             + (f", more than {LEAK_PER_CYCLE >> 10} KiB an instance: each leaves memory behind" if leaks else ""))
-    _descriptor_check(out, outcome)
+    _host_check(out, outcome)
     return outcome if job is not None else None
 
 
-def _descriptor_check(out, outcome: Outcome) -> None:
-    """Whether the FMU left the host's file descriptors alone through every call of the isolated child."""
+def _host_check(out, outcome: Outcome) -> None:
+    """Whether the FMU left its host process's file descriptors alone through every call of the isolated child."""
     if outcome.lost_descriptor_in:
-        out.add("host descriptors", "fail", f"the FMU closed or replaced a file descriptor it never opened (the "
-                f"validator's answer pipe) in {outcome.lost_descriptor_in}: in a host process it would take the "
-                "host's own files; the checks before it stand")
+        out.add("host process", "fail", f"it closed or replaced a file descriptor it never opened (the validator's "
+                f"answer pipe) in {outcome.lost_descriptor_in}: in a host process it would take the host's own "
+                "files; the checks before it stand")
     else:
-        out.add("host descriptors", "pass", "every file descriptor the FMU did not open was still the host's after "
-                "each of its calls")
+        out.add("host process", "pass", "every file descriptor the FMU did not open was still the host's after each "
+                "of its calls")
 
 
 def _export_jobs(md, version: str, interfaces, unzipdir: Path, folder: str, suffix: str) -> list:
