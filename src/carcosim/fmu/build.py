@@ -50,7 +50,7 @@ def _requirements_text(spec: FmuSpec, entries: dict, python: PythonRuntime, req:
     lines = [
         "", "## Run-time requirements (measured from the binaries at build time)", "",
         f"- `binaries/linux64/{spec.model}.so`: carcosim's runtime {__version__} for Python slaves (not pythonfmu's "
-        "C++ wrapper): no exit handler, the FMI state machine enforced, refused values as fmi2Error.",
+        "C++ wrapper): no exit handler, the FMI state machine enforced, refused values as an error status.",
         f"- Python {python.version}, installed at `{python.home}`: the binary links "
         + (f"`{python.library.name}` from `{req['rpath']}` (found by the binary itself: nothing to preload, no "
            "environment variable); a C host needs that Python installed there, and no Python of its own in the "
