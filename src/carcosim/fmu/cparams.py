@@ -18,10 +18,11 @@ import sys
 from pathlib import Path
 
 from ..core.messages import CATALOGUE
+from ..errors import CarcosimError
 from ..core.params import ControllerParams, PlantParams, declared_fields
 
 __all__ = ["STRUCTS", "c_struct_name", "ctypes_struct", "ctypes_params", "params_header", "params_of_source",
-           "write_params_header", "messages_header"]
+           "write_params_header", "messages_header", "c_literal"]
 
 STRUCTS = (PlantParams, ControllerParams)  # the top structures; their groups come before them
 _C_TYPES = {"Real": "double", "Integer": "int", "Boolean": "int"}
@@ -156,9 +157,27 @@ def write_params_header(path: Path) -> None:
     path.write_text(params_header(), encoding="utf-8")
 
 
-def _c_string(text: str) -> str:
+def c_literal(text: str) -> str:
+    """``text`` as a C string literal, for the generated headers; only printable text without quotes or
+    backslashes (the tables' names and messages have none; anything else is refused, never escaped).
+
+    Parameters
+    ----------
+    text : str
+        A name or a message.
+
+    Returns
+    -------
+    str
+        The literal.
+
+    Raises
+    ------
+    CarcosimError
+        Text that is not fit for it.
+    """
     if any(ch in text for ch in '"\\') or not text.isprintable():
-        raise ValueError(f"a message unfit for C: {text!r}")
+        raise CarcosimError(f"a name or message unfit for C: {text!r}")
     return f'"{text}"'
 
 
@@ -178,8 +197,8 @@ def messages_header() -> str:
              "#ifndef CARCOSIM_MESSAGES_H", "#define CARCOSIM_MESSAGES_H", ""]
     for m in CATALOGUE:
         lines += [f"/* {m.code}, {m.status}: {m.description}; fields {', '.join(m.fields)} */",
-                  f"#define CC_MSG_{m.name}_CATEGORY {_c_string(m.category)}",
-                  f"#define CC_MSG_{m.name} {_c_string(m.c_format())}", ""]
+                  f"#define CC_MSG_{m.name}_CATEGORY {c_literal(m.category)}",
+                  f"#define CC_MSG_{m.name} {c_literal(m.c_format())}", ""]
     lines += ["#endif", ""]
     return "\n".join(lines)
 

@@ -25,7 +25,7 @@ from xml.etree import ElementTree as ET
 from .. import __version__
 from ..errors import CarcosimError
 from ..io.tempdirs import temp_prefix
-from .cparams import messages_header, params_header, params_of_source
+from .cparams import c_literal, messages_header, params_header, params_of_source
 from . import FMI3_FOLDER, NATIVE_FOLDER
 from .build import fmu_guid, readme_html, write_fmu_archive
 from .descriptions import fmi2_model_description, fmi3_model_description
@@ -47,12 +47,6 @@ COMPILE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=
 
 _C_TYPES = {"Real": "T_REAL", "Integer": "T_INTEGER", "Boolean": "T_BOOLEAN"}
 _C_CAUSALITY = {"parameter": "C_PARAMETER", "input": "C_INPUT", "output": "C_OUTPUT"}
-
-
-def _c_literal(text: str) -> str:
-    if any(ch in text for ch in '"\\') or not text.isprintable():
-        raise CarcosimError(f"a name or message unfit for C: {text!r}")
-    return f'"{text}"'
 
 
 def _model_tag(model: str) -> str:
@@ -117,8 +111,8 @@ def variables_header(spec: FmuSpec, model_description: bytes) -> str:
         d = spec.domains.get(name) if causality == "parameter" else None
         lo = (1, int(d.lo_open), _c_double(d.lo)) if d is not None and d.lo is not None else (0, 0, "0.0")
         hi = (1, int(d.hi_open), _c_double(d.hi)) if d is not None and d.hi is not None else (0, 0, "0.0")
-        reason = _c_literal(d.reason) if d is not None else '""'
-        lines.append(f"    {{{_c_literal(name)}, {_C_TYPES[tag]}, {_C_CAUSALITY[causality]}, "
+        reason = c_literal(d.reason) if d is not None else '""'
+        lines.append(f"    {{{c_literal(name)}, {_C_TYPES[tag]}, {_C_CAUSALITY[causality]}, "
                      f"{'V_FIXED' if variability == 'fixed' else 'V_CONTINUOUS'}, {_c_double(start)}, "
                      f"{lo[0]}, {lo[1]}, {lo[2]}, {hi[0]}, {hi[1]}, {hi[2]}, {reason}}},")
     lines += ["};", "#endif", ""]
