@@ -493,8 +493,8 @@ def test_validate_lists_every_check_of_good_files(built, tmp_path):
     fmu, ssp = report[str(built["CarPlant"])], report[str(built["ssp"])]
     assert [c["check"] for c in fmu] == ["archive", "model description", "fmpy validation", "interfaces", "binary",
                                          "exports", "smoke run (co-simulation)", "FMU state",
-                                         "calls out of their state", "instantiate and free", "reference",
-                                         "reference x", "reference y", "reference theta", "reference phi"]
+                                         "calls out of their state", "instantiate and free", "host process",
+                                         "reference", "reference x", "reference y", "reference theta", "reference phi"]
     assert [c["check"] for c in ssp] == ["archive", "system structure", "component plant", "component controller",
                                          "connectors", "units", "parameter bindings"]
     assert all(c["status"] == "pass" for c in fmu + ssp)
