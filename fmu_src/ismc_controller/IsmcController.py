@@ -12,7 +12,7 @@ the pose of the previous communication point (a one-step delay in the measuremen
 
 import math
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
@@ -28,7 +28,7 @@ from ismccontroller_core.slave_support import (
     state_reader, with_catalogue,
 )
 
-_KINDS = {"Real": Real, "Boolean": Boolean}
+_KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 INPUT_NAMES = tuple(n for n, *_ in INPUTS)
 
 

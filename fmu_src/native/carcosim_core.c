@@ -210,6 +210,30 @@ void cc_time_scaling(double t, const CcPathParams *path, double out[3]) { /* tim
     out[2] = dx * s[2] / (T * T);
 }
 
+void cc_blended_time_scaling(double t, const CcPathParams *path, double beta, double out[3]) {
+    double T = path->tf - path->t0; /* blended_time_scaling */
+    double dx = path->x_final - path->x_start;
+    double tau = (t - path->t0) / T;
+    if (tau < 0.0) {
+        out[0] = path->x_start, out[1] = 0.0, out[2] = 0.0;
+        return;
+    }
+    if (tau > 1.0) {
+        out[0] = path->x_final, out[1] = 0.0, out[2] = 0.0;
+        return;
+    }
+    double s[4];
+    cc_quintic(tau, s);
+    double a = 1.0 - beta;
+    out[0] = path->x_start + dx * (a * s[0] + beta * tau);
+    out[1] = dx * (a * s[1] + beta) / T;
+    out[2] = dx * (a * s[2]) / (T * T);
+}
+
+double cc_peak_sigma_dot(const CcPathParams *path) { /* peak_sigma_dot */
+    return fabs(path->x_final - path->x_start) * 1.875 / (path->tf - path->t0);
+}
+
 void cc_flat_output(double sigma, const CcPathParams *path, double out[4]) { /* flat_output */
     double dx = path->x_final - path->x_start;
     double dy = path->y_final - path->y_start;
@@ -298,6 +322,18 @@ void cc_integral_rate(const double zeta[6], const double vc[2], double lambda1, 
     out[1] = -(lambda1 * zeta[4] + lambda2 * zeta[5] + vc[1]);
 }
 
+void cc_controller_time_scaling(double t, const CcControllerParams *p, double out[3]) { /* controller_time_scaling */
+    if (p->remedy & CC_TIMING_LAW) cc_blended_time_scaling(t, &p->path, p->timing_blend, out);
+    else cc_time_scaling(t, &p->path, out);
+}
+
+double cc_gain_schedule(double sigma_dot, const CcControllerParams *p) { /* gain_schedule */
+    double ref = cc_peak_sigma_dot(&p->path);
+    double floor_ = ref / p->gain_cap;
+    double a = fabs(sigma_dot);
+    return ref / (a > floor_ ? a : floor_);
+}
+
 void cc_discontinuous_control(double s1, double s2, double M1, double M2, double boundary_layer, double out[2]) {
     double a, b; /* discontinuous_control */
     if (boundary_layer > 0.0) {
@@ -319,7 +355,7 @@ int cc_evaluate_control_trig(double t, const double q[4], double w1, double dw1,
     const CcPathParams *path = &p->path;
     double L = p->L;
     double sc[3];
-    if (scaling == NULL) cc_time_scaling(t, path, sc);
+    if (scaling == NULL) cc_controller_time_scaling(t, p, sc);
     else sc[0] = scaling[0], sc[1] = scaling[1], sc[2] = scaling[2];
     double sigma = sc[0], sigma_dot = sc[1];
     double f[4];
@@ -340,7 +376,13 @@ int cc_evaluate_control_trig(double t, const double q[4], double w1, double dw1,
     double v1 = vc[0], v2 = vc[1];
     if (p->ismc) {
         double d[2];
-        cc_discontinuous_control(s1, s2, p->M1, p->M2, p->boundary_layer, d);
+        double M1 = p->M1, M2 = p->M2;
+        if (p->remedy & CC_SCHEDULED_GAIN) {
+            double rho = cc_gain_schedule(sigma_dot, p);
+            M1 = M1 * rho;
+            M2 = M2 * rho;
+        }
+        cc_discontinuous_control(s1, s2, M1, M2, p->boundary_layer, d);
         v1 += d[0];
         v2 += d[1];
     }
@@ -385,7 +427,7 @@ void cc_advance_controller_state(double w1, double dw1, const CcEvaluation *ev, 
 
 void cc_initial_controller_state(const CcControllerParams *p, double out[2]) { /* initial_controller_state */
     double sc[3], f[4];
-    cc_time_scaling(p->path.t0, &p->path, sc);
+    cc_controller_time_scaling(p->path.t0, p, sc);
     cc_flat_output(sc[0], &p->path, f);
     double w1 = sqrt(1.0 + f[1] * f[1]);
     out[0] = w1;

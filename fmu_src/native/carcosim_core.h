@@ -84,6 +84,8 @@ CC_API void cc_plant_step_memo(double t, double h, const double q[4], const doub
 /* ---- the planner (core/planner.py) --------------------------------------------------------------------------- */
 CC_API void cc_quintic(double tau, double out[4]);
 CC_API void cc_time_scaling(double t, const CcPathParams *path, double out[3]);
+CC_API void cc_blended_time_scaling(double t, const CcPathParams *path, double beta, double out[3]);
+CC_API double cc_peak_sigma_dot(const CcPathParams *path);
 CC_API void cc_flat_output(double sigma, const CcPathParams *path, double out[4]);
 CC_API void cc_curvature(double dp, double d2p, double d3p, double out[2]);
 /* reference_state's theta_r and phi_r */
@@ -107,6 +109,10 @@ CC_API void cc_sliding_surface(const double zeta[6], const double Z[2], double l
                                double out[4]);
 CC_API void cc_integral_rate(const double zeta[6], const double vc[2], double lambda1, double lambda2,
                              double out[2]);
+/* the remedy bits of ControllerParams.remedy (control.py's SCHEDULED_GAIN, TIMING_LAW) */
+enum { CC_SCHEDULED_GAIN = 1, CC_TIMING_LAW = 2 };
+CC_API void cc_controller_time_scaling(double t, const CcControllerParams *p, double out[3]);
+CC_API double cc_gain_schedule(double sigma_dot, const CcControllerParams *p);
 CC_API void cc_discontinuous_control(double s1, double s2, double M1, double M2, double boundary_layer,
                                      double out[2]);
 /* evaluate_control; scaling may be NULL. Returns CC_OK, CC_SINGULAR (w1 == 0) or CC_ZERO_DIVISION. */

@@ -69,6 +69,9 @@ typedef struct { /* ControllerParams */
     double max_steering; /* rad: loss of control when the measured |phi| reaches this (the law is singular at pi/2) */
     double max_heading_error; /* rad: loss of control when |theta - theta_r| exceeds this */
     double min_w1; /* 1: loss of control when the speed in sigma-time w1 falls below this (the law divides by w1^2) */
+    int remedy; /* 0 = the paper's law; 1 = switching gain scheduled in time; 2 = timing law bounded away from rest; 3 = both */
+    double gain_cap; /* 1: remedy 1: bound of the gain factor rho = sigma_dot_ref / |sigma_dot| */
+    double timing_blend; /* 1: remedy 2: share beta of the constant-speed law in sigma(t); sigma_dot >= beta (x_final - x_start) / (tf - t0) */
 } CcControllerParams;
 
 #endif

@@ -136,7 +136,7 @@ CcStatus model_do_step(NativeInstance *c, double t, double h, char *msg) {
     /* IsmcControllerModel.step */
     double t_end = t + h;
     double scaling[3], next[4];
-    cc_time_scaling(t_end, &m->p.path, scaling);
+    cc_controller_time_scaling(t_end, &m->p, scaling);
     cc_advance_controller_state(m->w1, m->dw1, &m->ev, scaling[0] - m->ev.sigma, next);
     m->w1 = next[0], m->dw1 = next[1], m->Z[0] = next[2], m->Z[1] = next[3];
     m->started = 1;

@@ -17,9 +17,13 @@ from __future__ import annotations
 import math
 
 from .errors import SingularControl
-from .planner import flat_output, time_scaling
+from .planner import blended_time_scaling, flat_output, peak_sigma_dot, time_scaling
 
 __all__ = [
+    "SCHEDULED_GAIN",
+    "TIMING_LAW",
+    "controller_time_scaling",
+    "gain_schedule",
     "error_state",
     "controller_outputs",
     "drift",
@@ -37,6 +41,44 @@ __all__ = [
     "SingularControl",
     "loss_of_control",
 ]
+
+
+SCHEDULED_GAIN = 1  # remedy bit: the switching gain scheduled in time (gain_schedule)
+TIMING_LAW = 2  # remedy bit: the timing law bounded away from rest (planner.blended_time_scaling)
+
+
+def controller_time_scaling(t: float, params):
+    """The controller's timing law at time t: the quintic (10), or with the remedy bit TIMING_LAW the blended law
+    of :func:`~.planner.blended_time_scaling`. Returns ``(sigma, sigma_dot, sigma_ddot)``."""
+    if params.remedy & TIMING_LAW:
+        return blended_time_scaling(t, params.path, params.timing_blend)
+    return time_scaling(t, params.path)
+
+
+def gain_schedule(sigma_dot: float, params) -> float:
+    """Remedy 1's factor of the switching gains: ``rho = sigma_dot_ref / max(|sigma_dot|, sigma_dot_ref /
+    gain_cap)``, ``sigma_dot_ref`` the quintic's peak speed (:func:`~.planner.peak_sigma_dot`).
+
+    The law (27) switches in sigma-time, so its authority in time is ``M |sigma_dot|``, which vanishes at the ends
+    of the quintic; ``M rho`` keeps it at ``M sigma_dot_ref`` (the paper's law's at its fastest) wherever
+    ``|sigma_dot| >= sigma_dot_ref / gain_cap``, and bounds the gain by ``M gain_cap`` where it is slower.
+
+    Parameters
+    ----------
+    sigma_dot : float
+        The timing law's speed in m/s.
+    params : ControllerParams
+        The path and ``gain_cap``.
+
+    Returns
+    -------
+    float
+        ``rho >= 1`` wherever ``|sigma_dot| <= sigma_dot_ref``.
+    """
+    ref = peak_sigma_dot(params.path)
+    floor = ref / params.gain_cap
+    a = abs(sigma_dot)
+    return ref / (a if a > floor else floor)
 
 
 def error_state(q, w1: float, dw1: float, sigma: float, p: float, dp: float, d2p: float, L: float):
@@ -303,7 +345,7 @@ def evaluate_control(t: float, q, w1: float, dw1: float, Z, params, initialize: 
     initialize : bool, optional
         The first sample: set ``Z`` from (25).
     scaling : tuple, optional
-        ``time_scaling(t, params.path)`` when the caller already has it.
+        ``controller_time_scaling(t, params)`` when the caller already has it.
 
     Returns
     -------
@@ -312,7 +354,7 @@ def evaluate_control(t: float, q, w1: float, dw1: float, Z, params, initialize: 
     """
     path = params.path
     L = params.L
-    sigma, sigma_dot, _ = time_scaling(t, path) if scaling is None else scaling
+    sigma, sigma_dot, _ = controller_time_scaling(t, params) if scaling is None else scaling
     p, dp, d2p, d3p = flat_output(sigma, path)
     zeta = error_state(q, w1, dw1, sigma, p, dp, d2p, L)
     vc = continuous_control(zeta, params.k1, params.k2, params.k3)
@@ -323,7 +365,12 @@ def evaluate_control(t: float, q, w1: float, dw1: float, Z, params, initialize: 
         s2 = s02 + Z[1]
     v1, v2 = vc
     if params.ismc:
-        d1, d2 = discontinuous_control(s1, s2, params.M1, params.M2, params.boundary_layer)
+        M1, M2 = params.M1, params.M2
+        if params.remedy & SCHEDULED_GAIN:
+            rho = gain_schedule(sigma_dot, params)
+            M1 = M1 * rho
+            M2 = M2 * rho
+        d1, d2 = discontinuous_control(s1, s2, M1, M2, params.boundary_layer)
         v1 += d1
         v2 += d2
     if params.feedforward:
@@ -385,7 +432,7 @@ def initial_controller_state(params):
 
     (Z is then set to ``-s0(zeta(t0))`` at the first evaluation.)
     """
-    sigma, _, _ = time_scaling(params.path.t0, params.path)
+    sigma, _, _ = controller_time_scaling(params.path.t0, params)
     _, dp, d2p, _ = flat_output(sigma, params.path)
     w1 = math.sqrt(1.0 + dp * dp)
     return w1, dp * d2p / w1, (0.0, 0.0)
@@ -409,7 +456,7 @@ class IsmcControllerModel:
         self.w1, self.dw1, self.Z = initial_controller_state(params)
         self.started = False
         self._ev = None
-        self._scaling = None  # (time, time_scaling(time)) kept from the last step
+        self._scaling = None  # (time, controller_time_scaling(time)) kept from the last step
 
     def set_pose(self, q):
         self.q = q
@@ -428,7 +475,7 @@ class IsmcControllerModel:
     def step(self, t: float, h: float):
         ev = self.evaluation()
         t_end = t + h
-        scaling = time_scaling(t_end, self.params.path)
+        scaling = controller_time_scaling(t_end, self.params)
         self.w1, self.dw1, self.Z = advance_controller_state(self.w1, self.dw1, ev, scaling[0] - ev.sigma)
         self._scaling = (t_end, scaling)
         self.started = True

@@ -138,6 +138,10 @@ SUBSTEPS = Domain(1, MAX_SUBSTEPS, reason=f"must lie in [1, {MAX_SUBSTEPS}]")
 STEERING_STOP = Domain(0.0, HALF_PI, False, True, "must lie in [0, pi/2) rad (0: no steering stop)")
 STEERING_BOUND = Domain(0.0, HALF_PI, True, False, "must lie in (0, pi/2] rad")
 HEADING_BOUND = Domain(0.0, math.pi, True, False, "must lie in (0, pi] rad")
+REMEDIES = Domain(0, 3, reason="must be 0 (the paper's law), 1 (gain scheduled in time), 2 (timing law bounded away "
+                  "from rest) or 3 (both)")
+GAIN_CAP = Domain(lo=1.0, reason="must be >= 1")
+BLEND = Domain(0.0, 1.0, True, False, "must lie in (0, 1]")
 
 
 # --- the declaration of a parameter ---------------------------------------------------------------------------
@@ -456,6 +460,10 @@ class ControllerParams(Record):
     (0 means sign, the paper's law); ``feedforward``: add the reference's third derivative to v.
     ``max_steering``, ``max_heading_error``, ``min_w1``: the domain where the law is defined, as declared bounds;
     a sample outside it is a loss of control (:func:`~carcosim.core.control.loss_of_control`) and stops the run.
+    ``remedy``: 0 is the paper's law; bit 1 schedules the switching gain in time (``M rho``, ``rho = sigma_dot_ref /
+    max(|sigma_dot|, sigma_dot_ref / gain_cap)``, :func:`~carcosim.core.control.gain_schedule`), bit 2 replaces the
+    quintic timing law by one whose ``sigma_dot`` stays at least ``timing_blend`` times the mean speed
+    (:func:`~carcosim.core.planner.blended_time_scaling`); 3 is both (docs/equations.md, "Remedies at the ends").
     """
 
     L: float = param(1.0, "m", "wheelbase assumed by the controller and the planner", POSITIVE)
@@ -479,6 +487,12 @@ class ControllerParams(Record):
                                      HEADING_BOUND)
     min_w1: float = param(0.01, "1", "loss of control when the speed in sigma-time w1 falls below this (the law "
                           "divides by w1^2)", NONNEGATIVE)
+    remedy: int = param(0, "", "0 = the paper's law; 1 = switching gain scheduled in time; 2 = timing law bounded "
+                        "away from rest; 3 = both", REMEDIES)
+    gain_cap: float = param(1e4, "1", "remedy 1: bound of the gain factor rho = sigma_dot_ref / |sigma_dot|",
+                            GAIN_CAP)
+    timing_blend: float = param(0.5, "1", "remedy 2: share beta of the constant-speed law in sigma(t); sigma_dot >= "
+                                "beta (x_final - x_start) / (tf - t0)", BLEND)
 
     def __post_init__(self):
         _validate_fields("controller.", self)

@@ -15,6 +15,8 @@ from .errors import InvalidParameter
 __all__ = [
     "quintic",
     "time_scaling",
+    "blended_time_scaling",
+    "peak_sigma_dot",
     "flat_output",
     "curvature",
     "reference_state",
@@ -61,6 +63,48 @@ def time_scaling(t: float, path):
     dx = path.x_final - path.x_start
     s, ds, d2s, _ = quintic((t - path.t0) / T)
     return path.x_start + dx * s, dx * ds / T, dx * d2s / (T * T)
+
+
+def blended_time_scaling(t: float, path, beta: float):
+    """Remedy 2's timing law: ``sigma(t) = x_start + (x_final - x_start) ((1 - beta) s(tau) + beta tau)``.
+
+    A blend of the quintic (10) and the constant-speed law, on the same geometric path: ``sigma_dot >= beta
+    (x_final - x_start) / (tf - t0)`` over the whole of [t0, tf], ends included, so that the inputs ``u = w
+    sigma_dot`` (12) keep their authority there. What it costs: the car is no longer brought from and to rest
+    smoothly; ``sigma_dot`` steps from 0 to ``beta`` times the mean speed at t0 and back to 0 after tf (the
+    kinematic car (4) takes its speed as an input, so the step is one the model allows; a real car's would be an
+    acceleration limit). Before t0 and after tf the reference is at rest, as the quintic's is.
+
+    Parameters
+    ----------
+    t : float
+        Time in s.
+    path : PathParams
+        The planned path.
+    beta : float
+        The share of the constant-speed law, in (0, 1] (1: constant speed).
+
+    Returns
+    -------
+    tuple of 3 floats
+        ``(sigma, sigma_dot, sigma_ddot)`` in m, m/s, m/s^2.
+    """
+    T = path.tf - path.t0
+    dx = path.x_final - path.x_start
+    tau = (t - path.t0) / T
+    if tau < 0.0:
+        return path.x_start, 0.0, 0.0
+    if tau > 1.0:
+        return path.x_final, 0.0, 0.0
+    s, ds, d2s, _ = quintic(tau)
+    a = 1.0 - beta
+    return path.x_start + dx * (a * s + beta * tau), dx * (a * ds + beta) / T, dx * (a * d2s) / (T * T)
+
+
+def peak_sigma_dot(path) -> float:
+    """The largest ``|sigma_dot|`` of the quintic timing law (10): ``1.875 |x_final - x_start| / (tf - t0)`` (the
+    peak of ``30 tau^2 (1 - tau)^2``, at tau = 1/2)."""
+    return abs(path.x_final - path.x_start) * 1.875 / (path.tf - path.t0)
 
 
 def flat_output(sigma: float, path):

@@ -125,7 +125,7 @@ static int reference_loop(const CcPlantParams *pp, const CcControllerParams *cp,
         /* IsmcControllerModel.step */
         const double t_end = t + h;
         double next[4];
-        cc_time_scaling(t_end, &cp->path, c.scaling); /* the next evaluation's, at t_end */
+        cc_controller_time_scaling(t_end, cp, c.scaling); /* the next evaluation's, at t_end */
         cc_advance_controller_state(c.w1, c.dw1, &c.ev, c.scaling[0] - c.ev.sigma, next);
         c.w1 = next[0], c.dw1 = next[1], c.Z[0] = next[2], c.Z[1] = next[3];
         c.started = 1;
