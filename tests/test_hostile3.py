@@ -117,7 +117,7 @@ def test_a_study_whose_runs_fail_is_a_failed_study_not_a_loss_of_control(built, 
     out = tmp_path / "study"
     done = _cli("study", "--ssp", ssp, "--out", out, "--quiet", cwd=tmp_path)
     assert done.returncode == 1, (done.stdout[-2000:], done.stderr[-2000:])
-    assert "94 of 94 study runs failed (not a loss of control)" in done.stderr, done.stderr
+    assert "140 of 140 study runs and searches failed (not a loss of control)" in done.stderr, done.stderr
     assert "plant: fmi2DoStep failed at t = 0.011 s" in done.stderr  # the first failure: instance, call, time
     assert "Traceback" not in done.stderr and "Warning" not in done.stderr, done.stderr
     assert "lost control" not in done.stdout and "nan" not in done.stdout, done.stdout

@@ -402,7 +402,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from .analysis.study import failed_runs, run_study
+    from .analysis.study import failed_runs, run_study, study_runs
 
     ssp = _default_ssp(args)
     out = Path(args.out)
@@ -410,7 +410,7 @@ def cmd_study(args) -> int:
     _print_study(result, out)
     failed = failed_runs(result)
     if failed:  # the predictions stand on runs that did not run: the study failed
-        print(f"carcosim: error: {len(failed)} of {len(result['grid']) + len(result['widths'])} study runs failed "
+        print(f"carcosim: error: {len(failed)} of {study_runs(result)} study runs and searches failed "
               f"(not a loss of control): {_shortened(failed[0].get('reason', ''))}", file=sys.stderr)
         return 1
     return 0

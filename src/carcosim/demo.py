@@ -163,9 +163,13 @@ def study_lines(result: dict, out: Path) -> list:
         The lines.
     """
     lines = [f"  {'holds' if holds else 'FAILS':>5}  prediction {name}: {statement}: {measured}"
-             for name, statement, measured, holds in result["predictions"]]
+             for name, statement, measured, holds in result["predictions"] + result.get("endpoint_predictions", [])]
     if result["width"] is not None:
-        lines.append(f"  boundary layer recommended by the declared rule: {result['width']:g} 1/m")
-    lines.append(f"carcosim: wrote {out / 'study.json'}, channels.csv, boundary_layer.csv, channels.png, "
-                 "boundary_layer.png")
+        knees = ", ".join(f"{p} {b:g}" for p, b in result.get("knees", {}).items())
+        lines.append(f"  boundary layer recommended by the declared rule (the narrower knee; knees: {knees}): "
+                     f"{result['width']:g} 1/m")
+    lines += [f"  {'met' if met else 'MISSED':>6}  target: {target}: {measured}"
+              for target, measured, met in result.get("targets", [])]
+    lines.append(f"carcosim: wrote {out / 'study.json'}, channels.csv, boundary_layer.csv, held.csv, ends.csv, "
+                 "channels.png, boundary_layer.png, held.png, ends.png")
     return lines

@@ -170,7 +170,7 @@ def metrics_blocks(m: dict, names) -> list:
 
 def study_blocks(study: dict, prefix: str) -> list:
     """Which disturbances ISMC rejects, and the boundary layer's trade-off, from :func:`~.study.run_study`."""
-    from .study import CHANNELS, WIDTH_TOLERANCE
+    from .study import CHANNELS
 
     b = study["bound"]
     blocks: list[Any] = [("h2", "Which disturbances ISMC rejects"),
@@ -198,20 +198,152 @@ def study_blocks(study: dict, prefix: str) -> list:
                             + "; ".join(f"{r['channel']} x{r['factor']:g} {r['controller']} at t = "
                                         f"{_fmt(r.get('diverged_at_s', float('nan')))} s" for r in lost) + "."))
     w, why = study["width"], study["width_numbers"]
+    knees = study.get("knees", {})
     blocks += [("h2", "Chattering against accuracy: the boundary layer"),
                ("table", ["perturbation", "controller", "boundary layer [1/m]", "steady RMS error [m]",
                           "chattering u2 [rad/s^2]"],
                 [[r["perturbation"], r["controller"], "-" if r["controller"] == "v_c" else _fmt(r["boundary_layer"]),
                   _fmt(r.get("rms_position_error_m", r["status"])), _fmt(r.get("chattering_u2_per_s", "-"))]
                  for r in study["widths"]]),
-               ("p", (f"Declared rule: the widest width whose steady RMS error stays within "
-                      f"{WIDTH_TOLERANCE:.2f} x the sign law's on both perturbations. It gives b = {_fmt(w)}: "
-                      + "; ".join(f"{p}: RMS {v[0]:.4g} m against {v[2]:.4g} m at b = 0, chattering of u2 "
-                                  f"{v[1]:.3g} against {v[3]:.3g} rad/s^2" for p, v in why.items()) + ".")
-                if w is not None else "No width met the declared rule."),
+               ("p", "Declared rule (weighs accuracy and chattering both): on each perturbation's trade-off curve "
+                     "(log chattering of u2 against log steady RMS error, each axis normalised over the curve) the "
+                     "knee is the point farthest from the chord joining the sign law and the widest layer, on the "
+                     "side of the ideal corner; the recommended width is the narrower of the two knees. "
+                     + ("Knees: " + ", ".join(f"{p} b = {_fmt(b)}" for p, b in knees.items()) + ". " if knees else "")
+                     + (f"It gives b = {_fmt(w)}: "
+                        + "; ".join(f"{p}: RMS {v[0]:.4g} m against {v[2]:.4g} m at b = 0 ({v[0] / v[2]:.3g}x), "
+                                    f"chattering of u2 {v[1]:.3g} against {v[3]:.3g} rad/s^2" for p, v in why.items())
+                        + "." if w is not None else "No width met the declared rule.")),
                ("img", f"{prefix}boundary_layer.png", "steady RMS error against chattering of u2, one point per "
-                                                      "boundary layer, v_c alone as a star")]
+                                                      "boundary layer, each curve's knee and chord, v_c alone as a "
+                                                      "star")]
+    if "held" in study:
+        blocks += endpoint_blocks(study, prefix)
     return blocks
+
+
+REMEDIES = (  # (remedy, what, where it comes from, what it costs, what it changes in the declared bound)
+    ("0", "the paper's law", "the paper, (12)-(28)", "-", "prediction 2's bound, sigma_dot_max the quintic's peak"),
+    ("1", "switching gain scheduled in time: `M rho`, `rho = sigma_dot_ref / max(|sigma_dot|, sigma_dot_ref / "
+          "gain_cap)`", "time-varying switching gains of sliding mode control (Utkin, Guldner and Shi, Sliding "
+          "Mode Control in Electro-Mechanical Systems, ch. 3), applied to the paper's time scaling (12): the gain "
+          "the sigma-time law needs for a constant authority in time", "the gain near the ends (up to `M gain_cap`),"
+          " more chattering of u2 mid-path where `rho > 1`", "the same: one step moves s by at most `M "
+          "sigma_dot_ref h`"),
+    ("2", "timing law bounded away from rest: `sigma = x0 + dx ((1 - beta) s(tau) + beta tau)`, beta = "
+          "`timing_blend`", "time scaling of flat trajectories (Fliess, Levine, Martin and Rouchon 1995; the "
+          "paper's own (10) with a constant-speed share): the same path, `sigma_dot >= beta dx / T`", "no smooth start"
+          " or stop: the speed steps from 0 to `beta dx / T` at t0 and back to 0 after tf (the kinematic car takes "
+          "its speed as an input)", "sigma_dot_max of the blended law, `((1 - beta) 1.875 + beta) dx / T`"),
+    ("3", "both", "1 and 2", "both costs", "as 1"),
+)
+
+
+def endpoint_blocks(study: dict, prefix: str) -> list:
+    """Where the paper's ISMC loses control near the ends of the path, and what the remedies buy (issue 44):
+    from :func:`~.study.run_study`'s ``held``, ``ends``, ``endpoint_predictions`` and ``targets``."""
+    from .endpoints import CONTROLLERS
+
+    names = [n for n, _c in CONTROLLERS]
+    channels = list(dict.fromkeys(r["channel"] for r in study["held"]))
+    by = {(r["channel"], r["controller"]): r for r in study["held"]}
+
+    def held(r):
+        return f"{'>= ' if r['capped'] else ''}{_fmt(r['held'])}"
+
+    def lost(r):
+        if r["capped"]:
+            return "held at the search's top"
+        if r.get("lost_status") != "diverged":
+            return f"failed ({r.get('lost_reason')})"
+        return (f"at {_fmt(r['lost_amplitude'])}: t = {_fmt(r['lost_at_s'])} s, sigma_dot = "
+                f"{_fmt(r['sigma_dot_at_loss_mps'])} m/s, {r['lost_reason']}")
+
+    ends = study["ends"]
+
+    def outcome(r):
+        if r["status"] == "ok":
+            return "held"
+        return f"lost control at t = {_fmt(r['diverged_at_s'])} s" if r["status"] == "diverged" else "failed"
+
+    def near(r, end):
+        def get(k):
+            return _fmt(r.get(f"{k}_near_{end}", "-"))
+        return (", ".join(get(k) for k in ("peak_abs_u1_mps", "peak_abs_u2_radps", "peak_abs_phi_rad")),
+                f"{get('min_margin2')}, {get('share_sliding2')}")
+
+    return [
+        ("h2", "Near the ends of the path: the paper's ISMC and its remedies (`controller.remedy`)"),
+        ("p", "The law (12)-(28) runs in sigma-time and applies `u = w sigma_dot`; the quintic timing law makes "
+              "`sigma_dot` vanish at t0 and tf, so the switching term's authority in time, `M rho |sigma_dot|`, "
+              "vanishes there, and a disturbance seen in sigma-time, `d / sigma_dot`, is unbounded. The remedies, "
+              "each an option of IsmcController.fmu (`remedy`, `gain_cap`, `timing_blend`; remedy 0, the default, "
+              "keeps every bit of the paper's law):"),
+        ("table", ["remedy", "what", "from", "what it costs", "the declared bound"], [list(r) for r in REMEDIES]),
+        ("p", f"Switching authority in time of remedies 1 and 3 on s2: `M2 sigma_dot_ref` = "
+              f"{_fmt(study['authority_radps'])} rad/s. Bounds of the matched channels (prediction 2, re-derived): "
+              + ", ".join(f"{n} {_fmt(b)} m" for n, b in study["bounds"].items()) + "."),
+        ("p", "The largest amplitude of each channel held through the whole run (a search from a bracket of "
+              "amplitudes 3x apart, then 5 geometric bisections: to 3.5 %; held at every amplitude of the search "
+              "below it), and where the next amplitude lost control:"),
+        ("table", ["channel", *(f"{n} held" for n in names)],
+         [[f"{c} [{by[c, names[0]]['unit']}]", *(held(by[c, n]) for n in names)] for c in channels]),
+        ("table", ["channel", "controller", "lost"],
+         [[c, n, lost(by[c, n])] for c in channels for n in names]),
+        ("img", f"{prefix}held.png", "the largest held amplitude of each channel, per controller"),
+        ("table", ["prediction", "statement", "measured", "holds"],
+         [[n, st, me, "**yes**" if ok else "**no**"] for n, st, me, ok in study["endpoint_predictions"]]),
+        ("table", ["target (issue 44)", "measured", "met"],
+         [[t, me, "**yes**" if ok else "**no**"] for t, me, ok in study["targets"]]),
+        ("p", "Near the ends (the first and last tenth of [t0, tf]): peaks and the sliding margin of s2, `M2 rho - "
+              "|d2|` in sigma-time, `d2` estimated from the run's own samples (positive: sliding):"),
+        ("table", ["case", "controller", "outcome", "near t0: peak u1 [m/s], u2 [rad/s], phi [rad]",
+                   "near t0: min margin, share sliding", "near tf: peak u1, u2, phi", "near tf: min margin, share"],
+         [[r["case"], r["controller"], outcome(r), *(part for e in ("t0", "tf") for part in near(r, e))]
+          for r in ends]),
+        ("img", f"{prefix}ends.png", "near t0 and tf: sigma_dot, the switching authority in time, the sliding "
+                                     "margin of s2 and the steering, the paper's ISMC against the remedies"),
+        ("p", endpoint_verdict(study)),
+    ]
+
+
+def endpoint_verdict(study: dict) -> str:
+    """What the paper's design can and cannot do near the ends, and what the remedies buy, in numbers (each from
+    the study's rows; nothing here is a number written in advance)."""
+    by = {(r["channel"], r["controller"]): r for r in study["held"]}
+    need = [by.get((c, n)) for c in ("delta2", "P4") for n in ("v_c", "ISMC", "remedy 1", "remedy 2", "remedy 3")]
+    if any(r is None for r in need) or any(r["held"] <= 0 for r in need):
+        return "Verdict: the searches did not hold any amplitude of delta2 or P4 under some controller; no verdict."
+    d2, p4 = by["delta2", "ISMC"], by["P4", "ISMC"]
+    best = max((by["delta2", n] for n in ("remedy 1", "remedy 2", "remedy 3")), key=lambda r: r["held"])
+    best4 = max((by["P4", n] for n in ("remedy 1", "remedy 2", "remedy 3")), key=lambda r: r["held"])
+    authority = study["authority_radps"]
+    where = ""
+    if d2.get("lost_status") == "diverged":
+        where = (f"; the next amplitude lost control at t = {_fmt(d2['lost_at_s'])} s, where sigma_dot is "
+                 f"{_fmt(d2['sigma_dot_at_loss_mps'])} m/s")
+    text = (f"Verdict. The paper's design holds delta2 up to {_fmt(d2['held'])} rad/s and P4 up to "
+            f"{_fmt(p4['held'])} rad/s, {d2['held'] / by['delta2', 'v_c']['held']:.3g}x and "
+            f"{p4['held'] / by['P4', 'v_c']['held']:.3g}x what v_c alone holds{where}: its switching authority in "
+            f"time, `M2 |sigma_dot|`, vanishes at the ends. Keeping that authority bounded away from zero buys "
+            f"{best['held'] / d2['held']:.3g}x on delta2 ({best['controller']}: {_fmt(best['held'])} rad/s) and "
+            f"{best4['held'] / p4['held']:.3g}x on P4 ({best4['controller']}: {_fmt(best4['held'])} rad/s), "
+            f"amplitudes of {best['held'] / authority:.3g} and {best4['held'] / authority:.3g} times the authority "
+            f"`M2 sigma_dot_ref` = {_fmt(authority)} rad/s: with a remedy the gains, not the ends, set the limit.")
+    tg = [(t, ok) for t, _m, ok in study["targets"] if "x)" in t and "at delta2" in t]
+    if tg:
+        text += (f" At 10x the paper's law's delta2, {sum(ok for _t, ok in tg)} of {len(tg)} remedies hold with the "
+                 "error inside the declared bound.")
+    paper = {r["controller"]: r for r in study["ends"] if r["case"] == "paper (36)"}
+    if "ISMC" in paper and all(r["status"] == "ok" for r in paper.values()):
+        base = paper["ISMC"]["rms_position_error_m"]
+        text += (" On the paper's perturbation (36) the remedies' steady RMS error is " + ", ".join(
+            f"{n} {paper[n]['rms_position_error_m'] / base:.3g}x" for n in ("remedy 1", "remedy 2", "remedy 3")
+            if n in paper) + " the paper's law's; the authority is paid for near t0, where the initial error is "
+            "corrected: peak |u2| " + ", ".join(f"{n} {_fmt(paper[n].get('peak_abs_u2_radps_near_t0', '-'))}"
+                                               for n in ("ISMC", "remedy 1", "remedy 2", "remedy 3") if n in paper)
+            + " rad/s.")
+    return text
 
 
 MAX_SUMMARY_COLUMNS = 6  # the metrics of a sweep of any system its summary's table shows (all are in summary.json)
@@ -311,9 +443,13 @@ def verdict_paragraph(rows, study=None) -> str:
                  f"alone's error grows with the amplitude; {len(held)} of {len(study['predictions'])} declared "
                  "predictions hold. Both loops lose control when a disturbance outgrows the control authority "
                  "near t0, where `u = w sigma_dot` vanishes.")
-        if study["width"] is not None:
-            text += (f" A boundary layer of {study['width']:g} 1/m keeps the accuracy of the sign law (within 10 %) "
-                     "and reduces the chattering of u2.")
+        if study["width"] is not None and study["width_numbers"]:
+            text += (f" The boundary layer's declared rule (the knee of accuracy against chattering) picks "
+                     f"{study['width']:g} 1/m: " + "; ".join(
+                         f"{p}: {v[0] / v[2]:.3g}x the sign law's RMS error for {v[1] / v[3]:.2g}x its chattering"
+                         for p, v in study["width_numbers"].items()) + ".")
+        if "held" in study:
+            text += " " + endpoint_verdict(study).removeprefix("Verdict. ")
     return text
 
 

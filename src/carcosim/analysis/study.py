@@ -21,8 +21,14 @@ Declared before any result of it was looked at (docs/equations.md, "Which distur
   position error stays below ``||g||_1 sqrt(S1^2 + S2^2)`` at every amplitude where it keeps control.
 - **Prediction 3** (matched): v_c alone has no such bound: its error grows with the amplitude, and at the
   matched-* scenarios' amplitude it exceeds ISMC's bound.
-- **The boundary layer's width**: recommend the widest width whose steady RMS error stays within 10 % of the sign
-  law's (b = 0) on both the paper's perturbation and the matched one.
+- **The boundary layer's width** (issue 44, declared before it ran; it replaces the first study's rule, the widest
+  width within 10 % of the sign law's error on both perturbations, which chose by accuracy alone and picked 0.03
+  1/m where u2 still chattered at 2.6e4 rad/s^2): on each perturbation's trade-off curve (log chattering of u2
+  against log steady RMS error, one point per width, each axis normalised over the curve) the knee is the point
+  farthest from the chord joining the sign law and the widest layer, on the side of the ideal corner; the
+  recommended width is the narrower of the two knees.
+
+The endpoints and the remedies (``controller.remedy``) are declared in :mod:`carcosim.analysis.endpoints`.
 """
 
 from __future__ import annotations
@@ -37,13 +43,14 @@ import numpy as np
 
 from ..interrupts import pyplot
 from ..core.params import ActuatorDisturbance, Perturbation
+from ..core.planner import peak_sigma_dot
 from ..cosim import RunSettings, run_scenario
 from ..errors import CarcosimError, Diverged
 from ..io.atomic import atomic_file, save_figure
 from ..io.lock import output_lock
 from ..io.results import write_json_atomic
 from ..scenarios import BUILTIN, MATCHED_DISTURBANCE, Scenario
-from ..ssp import check_system
+from ..ssp import check_system, read_system
 from .metrics import METRIC_UNITS, metrics
 
 __all__ = ["CHANNELS", "FACTORS", "WIDTHS", "Channel", "run_study", "matched_bound", "error_gain"]
@@ -83,7 +90,6 @@ CHANNELS = (
 )
 FACTORS = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0)  # amplitudes: these times each channel's reference value
 WIDTHS = (0.0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0)  # boundary layers, in 1/m (0: sign)
-WIDTH_TOLERANCE = 1.10  # the recommended width keeps the steady RMS error within 10 % of the sign law's
 
 
 def error_gain(k1: float, k2: float, k3: float) -> float:
@@ -115,11 +121,13 @@ def error_gain(k1: float, k2: float, k3: float) -> float:
     return float(np.sum(np.abs(g[:-1]) + np.abs(g[1:])) * 0.5 * (sigma[1] - sigma[0]))
 
 
-def matched_bound(scenario: Scenario) -> dict:
+def matched_bound(scenario: Scenario, sigma_dot_max: float | None = None) -> dict:
     """Prediction 2's bound for ``scenario``'s gains, boundary layer, path and step: ``||g||_1``, ``S1``, ``S2``
-    and the bound on the position error in m."""
+    and the bound on the position error in m. ``sigma_dot_max`` is the largest speed ``|sigma_dot| rho`` at which
+    the switching term moves s (default: the quintic's peak; :func:`~.endpoints.remedy_bound` gives a remedy's)."""
     c = scenario.controller
-    sigma_dot_max = abs(c.path.x_final - c.path.x_start) * 1.875 / (c.path.tf - c.path.t0)  # max of 30 t^2 (1-t)^2
+    if sigma_dot_max is None:
+        sigma_dot_max = peak_sigma_dot(c.path)  # max of 30 t^2 (1-t)^2
     gain = error_gain(c.k1, c.k2, c.k3)
     s1 = c.boundary_layer + 2.0 * c.M1 * sigma_dot_max * scenario.step
     s2 = c.boundary_layer + 2.0 * c.M2 * sigma_dot_max * scenario.step
@@ -230,27 +238,67 @@ def _outcome(row: dict) -> str:
 
 
 def failed_runs(result: dict) -> list:
-    """The study's runs that failed (an error, not a loss of control): their rows."""
-    return [r for r in result["grid"] + result["widths"] if r["status"] == "failed"]
+    """The study's runs that failed (an error, not a loss of control): their rows (a search of the endpoints whose
+    bracket ended on a failed run counts as one)."""
+    return ([r for r in result["grid"] + result["widths"] + result.get("ends", []) if r["status"] == "failed"]
+            + [{**r, "status": "failed", "reason": r["lost_reason"]} for r in result.get("held", [])
+               if r.get("lost_status") == "failed"])
+
+
+def study_runs(result: dict) -> int:
+    """How many entries :func:`failed_runs` counts among: the grid's, the widths', the ends' runs and the
+    searches."""
+    return sum(len(result.get(k, [])) for k in ("grid", "widths", "ends", "held"))
+
+
+def knee(points: list) -> float | None:
+    """The knee of one trade-off curve: ``points`` are ``(width, chattering, rms)`` in order of width.
+
+    On log-log axes (chattering of u2, steady RMS error), each normalised to [0, 1] over the curve, the knee is the
+    point farthest from the chord joining the first (b = 0) and the last (widest) point, on the side of the ideal
+    corner (least chattering, least error): where a wider layer stops buying much less chattering for a little more
+    error. None for fewer than 3 points."""
+    if len(points) < 3:
+        return None
+    xs = [math.log10(max(c, 1e-12)) for _b, c, _r in points]
+    ys = [math.log10(max(r, 1e-300)) for _b, _c, r in points]
+
+    def norm(v):
+        lo, hi = min(v), max(v)
+        return [(x - lo) / (hi - lo) if hi > lo else 0.0 for x in v]
+
+    X, Y = norm(xs), norm(ys)
+    ax, ay, bx, by = X[0], Y[0], X[-1], Y[-1]
+    length = math.hypot(bx - ax, by - ay)
+    if length == 0.0:
+        return None
+
+    def side(px, py):  # signed distance from the chord
+        return ((bx - ax) * (py - ay) - (by - ay) * (px - ax)) / length
+
+    corner = 1.0 if side(0.0, 0.0) > 0 else -1.0
+    scores = [side(x, y) * corner for x, y in zip(X, Y, strict=True)]
+    best = max(range(len(points)), key=lambda i: (scores[i], -i))  # a tie: the narrower width
+    return points[best][0]
 
 
 def recommend_width(widths: list):
-    """The declared rule: the widest width whose steady RMS error is within WIDTH_TOLERANCE of b = 0's on both
-    perturbations. Returns (width, {perturbation: (rms, chattering, rms at b = 0, chattering at b = 0)})."""
-    best, why = None, {}
+    """The declared rule: the knee (:func:`knee`) of each perturbation's trade-off curve of ISMC, and of the two
+    the narrower (the one that keeps the accuracy where it costs more). Returns (width, {perturbation: (rms,
+    chattering, rms at b = 0, chattering at b = 0)}, {perturbation: its knee})."""
     labels = sorted({r["perturbation"] for r in widths})
     ismc = {(r["perturbation"], r["boundary_layer"]): r for r in widths if r["controller"] == "ISMC"}
-    for b in WIDTHS:
-        rows: list[Any] = [ismc.get((p, b)) for p in labels]
-        sign: list[Any] = [ismc.get((p, 0.0)) for p in labels]
-        if any(r is None or r["status"] != "ok" for r in rows + sign):
-            continue
-        if all(r["rms_position_error_m"] <= WIDTH_TOLERANCE * s["rms_position_error_m"]
-               for r, s in zip(rows, sign, strict=True)):
-            best = b
-            why = {p: (r["rms_position_error_m"], r["chattering_u2_per_s"], s["rms_position_error_m"],
-                       s["chattering_u2_per_s"]) for p, r, s in zip(labels, rows, sign, strict=True)}
-    return best, why
+    knees: dict[str, Any] = {}
+    for p in labels:
+        pts = [(b, ismc[p, b]["chattering_u2_per_s"], ismc[p, b]["rms_position_error_m"]) for b in WIDTHS
+               if (p, b) in ismc and ismc[p, b]["status"] == "ok"]
+        knees[p] = knee(pts) if pts and pts[0][0] == 0.0 else None  # the curve starts at the sign law
+    if not knees or any(k is None for k in knees.values()):
+        return None, {}, knees
+    best = min(knees.values())
+    why = {p: (ismc[p, best]["rms_position_error_m"], ismc[p, best]["chattering_u2_per_s"],
+               ismc[p, 0.0]["rms_position_error_m"], ismc[p, 0.0]["chattering_u2_per_s"]) for p in labels}
+    return best, why, knees
 
 
 def _write_csv(path: Path, rows: list) -> None:
@@ -261,8 +309,9 @@ def _write_csv(path: Path, rows: list) -> None:
         w.writerows(rows)
 
 
-def _plots(out: Path, grid: list, widths: list, bound: dict, width=None) -> list:
-    """channels.png and boundary_layer.png; ``width``, the boundary layer the declared rule recommends, is marked."""
+def _plots(out: Path, grid: list, widths: list, bound: dict, width=None, knees=None) -> list:
+    """channels.png and boundary_layer.png; ``width``, the boundary layer the declared rule recommends, is marked,
+    and so is each curve's knee (``knees``: {perturbation: width}) with the chord that defines it."""
     plt = pyplot()  # lazy: start-up time
     from matplotlib.ticker import FuncFormatter
 
@@ -307,9 +356,15 @@ def _plots(out: Path, grid: list, widths: list, bound: dict, width=None) -> list
         for k, r in enumerate(sm):  # one marker and legend entry per width: labels that cannot overlap
             ax.loglog([xs[k]], [r["rms_position_error_m"]], "o", ms=6, color=colors(k / max(1, len(sm) - 1)),
                       label=f"ISMC, b = {r['boundary_layer']:g} 1/m", zorder=2)
+            if knees and knees.get(label) == r["boundary_layer"] and r["boundary_layer"] != width:
+                ax.loglog([xs[k]], [r["rms_position_error_m"]], "s", ms=14, mfc="none", mec="0.3", mew=1.5,
+                          label=f"this curve's knee: b = {r['boundary_layer']:g} 1/m", zorder=3)
             if width is not None and r["boundary_layer"] == width:
                 ax.loglog([xs[k]], [r["rms_position_error_m"]], "o", ms=14, mfc="none", mec="red", mew=2,
-                          label=f"recommended: b = {width:g} 1/m (declared rule)", zorder=3)
+                          label=f"recommended: b = {width:g} 1/m (the narrower knee)", zorder=3)
+        if len(sm) >= 2:  # the chord the knee is measured from
+            ax.loglog([xs[0], xs[-1]], [sm[0]["rms_position_error_m"], sm[-1]["rms_position_error_m"]], ":",
+                      color="0.5", lw=1, label="chord: sign law to widest layer", zorder=1)
         for r in (r for r in rs if r["controller"] == "v_c"):
             ax.loglog([max(r["chattering_u2_per_s"], 1e-12)], [r["rms_position_error_m"]], "*", ms=14,
                       color="k", label="v_c alone")
@@ -331,13 +386,14 @@ def _plots(out: Path, grid: list, widths: list, bound: dict, width=None) -> list
 
 
 def run_study(ssp, out_dir, progress=True) -> dict:
-    """Run the channel grid and the boundary-layer sweep on the FMUs of ``ssp``; write ``channels.csv``,
-    ``boundary_layer.csv``, ``study.json``, ``channels.png`` and ``boundary_layer.png`` into ``out_dir``.
+    """Run the channel grid, the boundary-layer sweep and the endpoints study on the FMUs of ``ssp``; write
+    ``channels.csv``, ``boundary_layer.csv``, ``held.csv``, ``ends.csv``, ``study.json``, ``channels.png``,
+    ``boundary_layer.png``, ``held.png`` and ``ends.png`` into ``out_dir``.
 
     Parameters
     ----------
     ssp : path
-        The system to co-simulate (the native .ssp runs the 94 runs in seconds).
+        The system to co-simulate (the native .ssp runs the study's few hundred runs in seconds).
     out_dir : path
         The study's folder.
     progress : bool, optional
@@ -347,34 +403,68 @@ def run_study(ssp, out_dir, progress=True) -> dict:
     -------
     dict
         ``grid`` and ``widths`` (the rows), ``bound`` (prediction 2's), ``predictions`` (name, statement,
-        measured, holds), ``width`` (the recommended boundary layer) and ``width_numbers``.
+        measured, holds), ``width`` (the recommended boundary layer), ``width_numbers`` and ``knees``; the
+        endpoints: ``held`` (the largest held amplitude of each channel under each controller), ``ends`` (peaks and
+        sliding margins near t0 and tf), ``bounds`` (each controller's matched bound), ``endpoint_predictions`` and
+        ``targets`` (target, measured, met).
     """
     check_system(ssp)  # a broken or foreign .ssp is one refusal here, not a study of failed runs
     with output_lock(out_dir):  # one writer per folder
-        return _run_study(ssp, Path(out_dir), progress)
+        system = read_system(ssp)  # read once: the study's runs share it
+        try:
+            return _run_study(system, Path(out_dir), progress)
+        finally:
+            system.close()
 
 
 def _run_study(ssp, out: Path, progress) -> dict:
+    from . import endpoints as ep
+
     bar = None
     if progress:
         from tqdm import tqdm  # lazy: start-up time
 
         bar = tqdm(total=len(CHANNELS) * len(FACTORS) * 2 + 2 * (len(WIDTHS) + 1), unit="run", desc="study",
                    leave=False)
+    tick = bar.update if bar else None
     try:
-        grid = channel_grid(ssp, progress=bar.update if bar else None)
-        widths = width_sweep(ssp, progress=bar.update if bar else None)
+        grid = channel_grid(ssp, progress=tick)
+        widths = width_sweep(ssp, progress=tick)
+        if bar is not None:
+            bar.set_description("endpoints")
+        held = ep.held_amplitudes(ssp, grid, CHANNELS, progress=tick)
+        channel = {c.name: c for c in CHANNELS}
+        d2 = channel["delta2"]
+        ten = ep.TARGET_FACTOR * next(r["held"] for r in held if r["channel"] == "delta2" and r["controller"] == "ISMC")
+        case, amp = ep.ENDS_CASE
+        ends, traces = ep.ends_table(ssp, [
+            (f"{case} at {amp:g} {channel[case].unit}", channel[case].plant(amp)),
+            ("matched-ismc", BUILTIN["matched-ismc"].plant),
+            (f"delta2 at {ten:.3g} rad/s ({ep.TARGET_FACTOR:g}x)", d2.plant(ten)),
+            ("paper (36)", BUILTIN["paper-ismc"].plant)], progress=tick)
     finally:
         if bar is not None:
             bar.close()
     bound = matched_bound(BUILTIN["matched-ismc"])
     preds = predictions(grid, bound)
-    width, why = recommend_width(widths)
+    width, why, knees = recommend_width(widths)
+    base = BUILTIN["matched-ismc"]
+    bounds = {name: ep.remedy_bound(replace(base, controller=ep.controller(name)), matched_bound)["bound_m"]
+              for name, _c in ep.CONTROLLERS[1:]}
+    authority = BUILTIN["nominal"].controller.M2 * peak_sigma_dot(BUILTIN["nominal"].controller.path)
+    rows_of = {label: [r for r in ends if r["case"] == label] for label in dict.fromkeys(r["case"] for r in ends)}
+    labels = list(rows_of)
+    at_ten = [r for r in rows_of[labels[2]] if r["controller"] != "ISMC"]
+    eps = ep.endpoint_predictions(held, authority, bounds, rows_of["matched-ismc"], at_ten)
+    tg = ep.targets(held, at_ten, rows_of["paper (36)"], bounds, BUILTIN["nominal"].controller.max_steering)
     result = {"grid": grid, "widths": widths, "bound": bound, "predictions": preds, "width": width,
-              "width_numbers": why}
+              "width_numbers": why, "knees": knees, "held": held, "ends": ends, "bounds": bounds,
+              "authority_radps": authority, "endpoint_predictions": eps, "targets": tg}
     _write_csv(out / "channels.csv", grid)
     _write_csv(out / "boundary_layer.csv", widths)
+    _write_csv(out / "held.csv", held)
+    _write_csv(out / "ends.csv", ends)
     write_json_atomic(out / "study.json", result)
-    _plots(out, grid, widths, bound, width)
+    _plots(out, grid, widths, bound, width, knees)
+    ep.plots(out, held, traces, labels[0], BUILTIN["nominal"].controller, CHANNELS, authority)
     return result
-
