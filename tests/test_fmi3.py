@@ -496,6 +496,8 @@ FMI3_ACTIONS = {  # FMI 3.0 calls on a fresh CarPlant or IsmcController instance
     "L = 0": ("CarPlant", lambda p: [p.raw("fmi3SetFloat64", p.vrs("L"), 1, _f64(0.0), 1)]),
     "x0 = nan": ("CarPlant", lambda p: [p.raw("fmi3SetFloat64", p.vrs("x0"), 1, _f64(float("nan")), 1)]),
     "substeps = 0": ("CarPlant", lambda p: [p.raw("fmi3SetInt32", p.vrs("substeps"), 1, (ctypes.c_int32 * 1)(0), 1)]),
+    "remedy = 4": ("IsmcController", lambda p: [p.raw("fmi3SetInt32", p.vrs("remedy"), 1, (ctypes.c_int32 * 1)(4),
+                                                      1)]),
     "k3 not Hurwitz": ("IsmcController", lambda p: [p.raw("fmi3SetFloat64", p.vrs("k3"), 1, _f64(1e4), 1),
                                                     p.raw("fmi3EnterInitializationMode", False, ctypes.c_double(0.0),
                                                           ctypes.c_double(0.0), False, ctypes.c_double(0.0))]),

@@ -118,7 +118,9 @@ def core(tmp_path_factory):
            str(NATIVE_SRC / "carcosim_core.c"), "-o", str(lib), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    return ctypes.CDLL(str(lib))
+    lib = ctypes.CDLL(str(lib))
+    lib.cc_peak_sigma_dot.restype = lib.cc_gain_schedule.restype = ctypes.c_double
+    return lib
 
 
 def _arr(values):
@@ -142,7 +144,9 @@ def _random_controller(rng) -> ControllerParams:
                 L=rng.uniform(0.3, 3.0), k1=k1, k2=k2, k3=rng.uniform(0.1, 0.99) * k1 * k2,
                 lambda1=rng.uniform(0.5, 50), lambda2=rng.uniform(0.5, 20), M1=rng.uniform(0, 80),
                 M2=rng.uniform(0, 20), ismc=rng.random() < 0.7, boundary_layer=rng.choice([0.0, rng.uniform(0, 1)]),
-                feedforward=rng.random() < 0.5,
+                feedforward=rng.random() < 0.5, remedy=rng.randrange(4),
+                gain_cap=rng.choice([1.0, rng.uniform(1, 10), 10 ** rng.uniform(1, 6)]),
+                timing_blend=rng.choice([1.0, rng.uniform(1e-3, 1.0)]),
                 path=PathParams(t0=rng.uniform(-1, 1), tf=rng.uniform(5, 40), x_start=rng.uniform(-5, 5),
                                 y_start=rng.uniform(-5, 5), x_final=rng.uniform(10, 30), y_final=rng.uniform(-10, 15)))
         except InvalidParameter:
@@ -227,8 +231,18 @@ def test_planner_and_control_law_give_the_bits_of_the_python_core(core):
         c = _ctrl(params := _random_controller(rng))
         path = params.path
         t = rng.uniform(path.t0 - 2, path.tf + 2)
+        if rng.random() < 0.2:  # the ends of the path, where the remedies act
+            t = rng.choice([path.t0, path.tf, path.t0 + rng.uniform(0, 1e-3), path.tf - rng.uniform(0, 1e-3)])
         core.cc_time_scaling(ctypes.c_double(t), ctypes.byref(c.path), sc3)
         assert tuple(sc3) == planner.time_scaling(t, path)
+        core.cc_blended_time_scaling(ctypes.c_double(t), ctypes.byref(c.path), ctypes.c_double(params.timing_blend),
+                                     sc3)
+        assert tuple(sc3) == planner.blended_time_scaling(t, path, params.timing_blend)
+        core.cc_controller_time_scaling(ctypes.c_double(t), ctypes.byref(c), sc3)
+        assert tuple(sc3) == control.controller_time_scaling(t, params)
+        assert core.cc_peak_sigma_dot(ctypes.byref(c.path)) == planner.peak_sigma_dot(path)
+        sd = rng.choice([0.0, -0.0, sc3[1], rng.uniform(-3, 3), 10 ** rng.uniform(-9, 0)])
+        assert core.cc_gain_schedule(ctypes.c_double(sd), ctypes.byref(c)) == control.gain_schedule(sd, params)
         sigma = rng.uniform(path.x_start - 1, path.x_final + 1)
         core.cc_flat_output(ctypes.c_double(sigma), ctypes.byref(c.path), fo4)
         assert tuple(fo4) == planner.flat_output(sigma, path)
@@ -537,6 +551,9 @@ ACTIONS = {
                                                            f.setupExperiment(startTime=0.0),
                                                            f.enterInitializationMode())),
     "M1 < 0": ("IsmcController", lambda f, vr: f.setReal([vr["M1"]], [-5.0])),
+    "remedy = 4": ("IsmcController", lambda f, vr: f.setInteger([vr["remedy"]], [4])),
+    "gain_cap = 0.5": ("IsmcController", lambda f, vr: f.setReal([vr["gain_cap"]], [0.5])),
+    "timing_blend = 0": ("IsmcController", lambda f, vr: f.setReal([vr["timing_blend"]], [0.0])),
     "doStep before init": ("IsmcController", lambda f, vr: f.doStep(0.0, 1e-3)),
     "nan pose": ("IsmcController", lambda f, vr: (f.setupExperiment(startTime=0.0), f.enterInitializationMode(),
                                                   f.exitInitializationMode(), f.setReal([vr["x"]], [math.nan]),

@@ -257,7 +257,8 @@ def knee(points: list) -> float | None:
     On log-log axes (chattering of u2, steady RMS error), each normalised to [0, 1] over the curve, the knee is the
     point farthest from the chord joining the first (b = 0) and the last (widest) point, on the side of the ideal
     corner (least chattering, least error): where a wider layer stops buying much less chattering for a little more
-    error. None for fewer than 3 points."""
+    error. A curve with no point off the chord (a straight trade-off) has no knee: the sign law, the narrowest, is
+    returned. None for fewer than 3 points."""
     if len(points) < 3:
         return None
     xs = [math.log10(max(c, 1e-12)) for _b, c, _r in points]
@@ -277,7 +278,8 @@ def knee(points: list) -> float | None:
         return ((bx - ax) * (py - ay) - (by - ay) * (px - ax)) / length
 
     corner = 1.0 if side(0.0, 0.0) > 0 else -1.0
-    scores = [side(x, y) * corner for x, y in zip(X, Y, strict=True)]
+    scores = [max(side(x, y) * corner, 0.0) for x, y in zip(X, Y, strict=True)]
+    scores = [v if v > 1e-9 else 0.0 for v in scores]  # on the chord (to rounding): no knee there
     best = max(range(len(points)), key=lambda i: (scores[i], -i))  # a tie: the narrower width
     return points[best][0]
 
