@@ -81,9 +81,12 @@ def captured(monkeypatch):
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("demo")  # one demo per test run (conftest.demo_run)
-def test_every_figure_reads_at_a_glance(demo_run, captured, tmp_path):
-    from carcosim.analysis import compare_runs, plot_dir
+def test_every_figure_reads_at_a_glance(demo_run, captured, tmp_path, built):
+    from carcosim.analysis import compare_runs, endpoints, plot_dir
+    from carcosim.analysis.study import CHANNELS
     from carcosim.analysis.study import _plots as study_plots
+    from carcosim.scenarios import BUILTIN
+    from carcosim.ssp import read_system
     from carcosim.sweep import load_spec
     from carcosim.sweep.summary import summarize
 
@@ -94,11 +97,22 @@ def test_every_figure_reads_at_a_glance(demo_run, captured, tmp_path):
         compare_runs(tmp_path / f"compare-{what}.png", {"v_c alone": out / f"{what}-vc", "ISMC": out / f"{what}-ismc"},
                      f"{what}: v_c alone against ISMC, with the reference")
     data = json.loads((out / "study" / "study.json").read_text())
-    study_plots(tmp_path, data["grid"], data["widths"], data["bound"], data["width"])
+    study_plots(tmp_path, data["grid"], data["widths"], data["bound"], data["width"], data["knees"])
+    case, amp = endpoints.ENDS_CASE
+    channel = next(c for c in CHANNELS if c.name == case)
+    system = read_system(built["native"]["ssp"])
+    try:
+        label = f"{case} at {amp:g} {channel.unit}"
+        _rows, traces = endpoints.ends_table(system, [(label, channel.plant(amp))])
+    finally:
+        system.close()
+    endpoints.plots(tmp_path, data["held"], traces, label, BUILTIN["nominal"].controller, CHANNELS,
+                    data["authority_radps"])
     sweep = out / "sweep-tiny"
     summarize(sweep, load_spec(json_spec(sweep, tmp_path)))
     names = [n for n, _ in captured]
-    assert {"compare-paper.png", "channels.png", "boundary_layer.png", "boxplots.png", "scatter.png"} <= set(names)
+    assert {"compare-paper.png", "channels.png", "boundary_layer.png", "held.png", "ends.png", "boxplots.png",
+            "scatter.png"} <= set(names)
     problems = [p for name, fig in captured for p in figure_problems(fig, name)]
     assert problems == [], "\n".join(problems)
 

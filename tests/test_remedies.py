@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from carcosim.analysis import metrics
 from carcosim.analysis.endpoints import _search, sliding_margin
 from carcosim.analysis.study import CHANNELS, knee
 from carcosim.core import control, planner
@@ -209,3 +210,32 @@ def test_the_knee_is_the_corner_of_an_l_shaped_curve():
     line = [(b, 10 ** (4 - k), 10 ** (k / 3)) for k, b in enumerate((0.0, 0.1, 1.0, 10.0))]
     assert knee(line) == 0.0
     assert knee(pts[:2]) is None
+
+
+def test_a_scenario_file_and_a_sweep_set_the_remedy(built, tmp_path):
+    """remedy like any other parameter: in a scenario file's [set], and as a sweep's mode (each row the run of its
+    values, with the agreement check against the reference computed with the same remedy passing)."""
+    import csv
+
+    ssp = built["native"]["ssp"]
+    (tmp_path / "r.toml").write_text('base = "matched-ismc"\nstop = 2.0\n[set]\n"controller.remedy" = 3\n')
+    done = _cli("run", "r.toml", "--ssp", ssp, "--out", "file", "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    sc = BUILTIN["matched-ismc"]
+    lib = run_scenario(replace(sc, controller=replace(sc.controller, remedy=3)), ssp, tmp_path / "lib",
+                       RunSettings(stop=2.0))
+    assert (tmp_path / "file" / "results.csv").read_bytes() == lib.results_path.read_bytes()
+    (tmp_path / "spec.toml").write_text(
+        'name = "rem"\nbase = "matched-ismc"\nsamples = 2\nseed = 1\nstop = 2.0\n[vary]\n'
+        '"plant.a_u2" = { uniform = [0.5, 1.0] }\n[modes.paper]\n"controller.remedy" = 0\n'
+        '[modes.r1]\n"controller.remedy" = 1\n')
+    done = _cli("sweep", "spec.toml", "--ssp", ssp, "--out", "sweep", "--quiet", "--workers", "1", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    rows = list(csv.DictReader((tmp_path / "sweep" / "runs.csv").open()))
+    assert len(rows) == 4 and all(r["checks_pass"] == "True" for r in rows), rows
+    for r in rows:
+        a = float(r["plant.a_u2"])
+        c = replace(sc.controller, remedy=1 if r["mode"] == "r1" else 0)
+        res = run_scenario(replace(sc, plant=replace(sc.plant, actuator=replace(sc.plant.actuator, a_u2=a)),
+                                   controller=c), ssp, None, RunSettings(stop=2.0))
+        assert float(r["rms_position_error_m"]) == metrics(res.columns)["rms_position_error_m"], r["mode"]

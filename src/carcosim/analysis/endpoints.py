@@ -48,8 +48,9 @@ __all__ = ["CONTROLLERS", "SEARCH_FACTORS", "ENDS_CASE", "held_amplitudes", "sli
            "remedy_bound", "endpoint_predictions", "targets"]
 
 # The controllers compared: the name and what it changes of the Table 1 controller
-CONTROLLERS = (("v_c", {"ismc": False}), ("ISMC", {}), ("remedy 1", {"remedy": 1}), ("remedy 2", {"remedy": 2}),
-               ("remedy 3", {"remedy": 3}))
+CONTROLLERS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("v_c", {"ismc": False}), ("ISMC", {}), ("remedy 1", {"remedy": 1}), ("remedy 2", {"remedy": 2}),
+    ("remedy 3", {"remedy": 3}))
 SEARCH_FACTORS = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0)  # brackets: x a channel's reference
 BISECTIONS = 5  # geometric halvings of a bracket of 3: the held amplitude to within 3^(1/32), 3.5 %
 ENDS_CASE = ("delta2", 10.0)  # the case of the ends figure: delta2 at 10 rad/s (the paper's law lost it in the grid)
@@ -133,7 +134,26 @@ def held_amplitudes(system, grid: list, channels, progress=None) -> list:
     each, with where and why the next amplitude of the search lost control.
 
     ``grid`` is the study's channel grid (v_c and ISMC at the study's factors, reused here); a remedy's search
-    starts at the largest factor the paper's ISMC held in it."""
+    starts at the largest factor the paper's ISMC held in it.
+
+    Parameters
+    ----------
+    system : System or path
+        The system the runs go through (read once by the caller).
+    grid : list of dict
+        The study's channel grid (:func:`~.study.channel_grid`).
+    channels : sequence of Channel
+        The channels to search.
+    progress : callable, optional
+        Called once per run.
+
+    Returns
+    -------
+    list of dict
+        Per channel and controller: ``held`` (amplitude, the channel's unit), ``held_factor``, ``lost_amplitude``,
+        ``capped`` (held at the search's top), ``lost_at_s``, ``lost_reason``, ``lost_status``,
+        ``sigma_dot_at_loss_mps`` and ``runs`` (the runs this search added).
+    """
     out = []
     for ch in channels:
         by = {(r["controller"], r["factor"]): r for r in grid if r["channel"] == ch.name}
@@ -169,8 +189,23 @@ def sliding_margin(cols, params, lo: float | None = None, hi: float | None = Non
 
     ``d_i`` is estimated from the run's own samples as what the switching term does not explain of the sliding
     variable's rate: ``d_i = (s_i(t_n+1) - s_i(t_n)) / (sigma(t_n+1) - sigma(t_n)) - v_disc_i(t_n)``, with ``v_disc =
-    -M rho sign(s)`` (the sign law). Returns ``{"time", "sigma_dot", "rho", "margin1", "margin2"}`` arrays at each
-    step's start (NaN where the step does not advance sigma)."""
+    -M rho sign(s)`` (the sign law).
+
+    Parameters
+    ----------
+    cols : dict
+        A run's columns (``time``, ``controller.s1``, ``controller.s2``).
+    params : ControllerParams
+        The controller the run had (its gains, remedy and timing law).
+    lo, hi : float, optional
+        Only the samples in [lo, hi] s.
+
+    Returns
+    -------
+    dict
+        ``time``, ``sigma_dot``, ``rho``, ``margin1``, ``margin2``: arrays at each step's start (NaN where the step
+        does not advance sigma), the margins in 1/m^2.
+    """
     time = np.asarray(cols["time"])
     keep = np.ones(len(time), dtype=bool)
     if lo is not None:
@@ -211,8 +246,23 @@ def _window_peaks(cols, margin: dict, lo: float, hi: float) -> dict:
 def ends_table(system, cases, progress=None) -> tuple:
     """For each case ``(label, plant)`` and each of :data:`CONTROLLERS` with ISMC: the outcome, and near t0 and
     near tf (the first and last :data:`ENDS_WINDOW` of [t0, tf]) the peaks of |u1|, |u2|, |phi|, the smallest
-    sliding margin of s2 and the share of steps it is positive. Returns ``(rows, traces)``, ``traces`` the margins
-    and steering of each run (the ends figure's)."""
+    sliding margin of s2 and the share of steps it is positive, and that share over the whole run.
+
+    Parameters
+    ----------
+    system : System or path
+        The system the runs go through.
+    cases : sequence of (str, PlantParams)
+        Each case's label and plant.
+    progress : callable, optional
+        Called once per run.
+
+    Returns
+    -------
+    tuple
+        ``(rows, traces)``: one row per case and controller, and ``{(label, controller): {"time", "phi",
+        "margin": {"t0": ..., "tf": ...}}}`` (:func:`sliding_margin` near each end), the ends figure's data.
+    """
     rows, traces = [], {}
     for label, plant in cases:
         for name, _change in CONTROLLERS[1:]:
@@ -227,6 +277,9 @@ def ends_table(system, cases, progress=None) -> tuple:
             for end, lo, hi in (("t0", p.t0, p.t0 + span), ("tf", p.tf - span, p.tf)):
                 margins[end] = sliding_margin(cols, params, lo, hi)
                 row.update({f"{k}_near_{end}": v for k, v in _window_peaks(cols, margins[end], lo, hi).items()})
+            whole = sliding_margin(cols, params)["margin2"]
+            whole = whole[np.isfinite(whole)]
+            row["share_sliding2_whole_run"] = float(np.mean(whole > 0.0)) if whole.size else float("nan")
             rows.append(row)
             traces[label, name] = {"time": np.asarray(cols["time"]), "phi": np.asarray(cols["plant.phi"]),
                                    "margin": margins}
@@ -236,8 +289,20 @@ def ends_table(system, cases, progress=None) -> tuple:
 def remedy_bound(scenario, bound_of) -> dict:
     """Prediction 2's bound for ``scenario``'s controller, re-derived for its remedy (E5): the switching term moves
     ``s_i`` by at most ``M_i sigma_dot_ref h`` a step under remedies 1 and 3, ``M_i sigma_dot_max h`` under the
-    paper's law and remedy 2, ``sigma_dot_max`` the peak of the timing law in use. ``bound_of(scenario,
-    sigma_dot_max)`` is the study's :func:`~.study.matched_bound`."""
+    paper's law and remedy 2, ``sigma_dot_max`` the peak of the timing law in use.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its controller (gains, remedy, timing law), path and step.
+    bound_of : callable
+        ``bound_of(scenario, sigma_dot_max)``: the study's :func:`~.study.matched_bound`.
+
+    Returns
+    -------
+    dict
+        What ``bound_of`` returns (``bound_m`` the bound on the position error in m).
+    """
     c = scenario.controller
     if c.remedy & SCHEDULED_GAIN:
         top = peak_sigma_dot(c.path)
@@ -276,9 +341,24 @@ def _amp(r: dict) -> str:
 def endpoint_predictions(held: list, authority: float, bounds: dict, matched: list, at_ten: list) -> list:
     """E1-E5 with what the numbers say: (name, statement, measured, holds).
 
-    ``authority`` is ``M2 sigma_dot_ref``; ``bounds`` each controller's bound in m (:func:`remedy_bound`);
-    ``matched`` the rows of matched-ismc under each controller; ``at_ten`` the runs of each remedy at 10 x the
-    paper's law's delta2."""
+    Parameters
+    ----------
+    held : list of dict
+        :func:`held_amplitudes`' rows.
+    authority : float
+        ``M2 sigma_dot_ref`` in rad/s.
+    bounds : dict
+        Each controller's bound in m (:func:`remedy_bound`).
+    matched : list of dict
+        :func:`ends_table`'s rows of matched-ismc, one per controller.
+    at_ten : list of dict
+        Its rows of each remedy at 10 x the paper's law's largest held delta2.
+
+    Returns
+    -------
+    list of tuple
+        ``(name, statement, measured, holds)``.
+    """
     out = []
     remedies = ("remedy 1", "remedy 2", "remedy 3")
     for ch, name in (("delta2", "E1 delta2"), ("P4", "E2 P4")):
@@ -330,7 +410,26 @@ def endpoint_predictions(held: list, authority: float, bounds: dict, matched: li
 
 
 def targets(held: list, at_ten: list, paper: list, bounds: dict, max_steering: float) -> list:
-    """The issue's targets, each ``(target, measured, met)``."""
+    """The issue's targets, each ``(target, measured, met)``.
+
+    Parameters
+    ----------
+    held : list of dict
+        :func:`held_amplitudes`' rows.
+    at_ten : list of dict
+        :func:`ends_table`'s rows of each remedy at 10 x the paper's law's largest held delta2.
+    paper : list of dict
+        Its rows of the paper's perturbation (36), one per controller.
+    bounds : dict
+        Each controller's bound in m.
+    max_steering : float
+        The steering bound in rad.
+
+    Returns
+    -------
+    list of tuple
+        ``(target, measured, met)``.
+    """
     out = []
     for ch in ("delta2", "P4"):
         paper_held = _held(held, ch, "ISMC")["held"]
@@ -398,7 +497,7 @@ def plots(out, held: list, traces: dict, case: str, base, channels, authority: f
                   [f"{c.name} ({'matched' if c.matched else 'unmatched'})\nreference {c.base:g} {c.unit}"
                    for c in channels])
     ax.invert_yaxis()
-    ax.set_xlabel("largest amplitude held through the whole run / the channel's reference amplitude\n(below the "
+    ax.set_xlabel("largest amplitude held through the whole run / the channel's reference amplitude [1]\n(below the "
                   "first loss of the search, bisected; hatched: held at the search's top, a lower bound)")
     ax.set_title("Each disturbance channel alone: how large it may be before the loop loses control")
     ax.grid(True, axis="x", which="both", alpha=0.3)

@@ -298,9 +298,10 @@ def endpoint_blocks(study: dict, prefix: str) -> list:
         ("p", "Near the ends (the first and last tenth of [t0, tf]): peaks and the sliding margin of s2, `M2 rho - "
               "|d2|` in sigma-time, `d2` estimated from the run's own samples (positive: sliding):"),
         ("table", ["case", "controller", "outcome", "near t0: peak u1 [m/s], u2 [rad/s], phi [rad]",
-                   "near t0: min margin, share sliding", "near tf: peak u1, u2, phi", "near tf: min margin, share"],
-         [[r["case"], r["controller"], outcome(r), *(part for e in ("t0", "tf") for part in near(r, e))]
-          for r in ends]),
+                   "near t0: min margin, share sliding", "near tf: peak u1, u2, phi", "near tf: min margin, share",
+                   "share sliding, whole run"],
+         [[r["case"], r["controller"], outcome(r), *(part for e in ("t0", "tf") for part in near(r, e)),
+           _fmt(r.get("share_sliding2_whole_run", "-"))] for r in ends]),
         ("img", f"{prefix}ends.png", "near t0 and tf: sigma_dot, the switching authority in time, the sliding "
                                      "margin of s2 and the steering, the paper's ISMC against the remedies"),
         ("p", endpoint_verdict(study)),
@@ -311,8 +312,8 @@ def endpoint_verdict(study: dict) -> str:
     """What the paper's design can and cannot do near the ends, and what the remedies buy, in numbers (each from
     the study's rows; nothing here is a number written in advance)."""
     by = {(r["channel"], r["controller"]): r for r in study["held"]}
-    need = [by.get((c, n)) for c in ("delta2", "P4") for n in ("v_c", "ISMC", "remedy 1", "remedy 2", "remedy 3")]
-    if any(r is None for r in need) or any(r["held"] <= 0 for r in need):
+    need = [(c, n) for c in ("delta2", "P4") for n in ("v_c", "ISMC", "remedy 1", "remedy 2", "remedy 3")]
+    if any(k not in by or by[k]["held"] <= 0 for k in need):
         return "Verdict: the searches did not hold any amplitude of delta2 or P4 under some controller; no verdict."
     d2, p4 = by["delta2", "ISMC"], by["P4", "ISMC"]
     best = max((by["delta2", n] for n in ("remedy 1", "remedy 2", "remedy 3")), key=lambda r: r["held"])

@@ -122,9 +122,22 @@ def error_gain(k1: float, k2: float, k3: float) -> float:
 
 
 def matched_bound(scenario: Scenario, sigma_dot_max: float | None = None) -> dict:
-    """Prediction 2's bound for ``scenario``'s gains, boundary layer, path and step: ``||g||_1``, ``S1``, ``S2``
-    and the bound on the position error in m. ``sigma_dot_max`` is the largest speed ``|sigma_dot| rho`` at which
-    the switching term moves s (default: the quintic's peak; :func:`~.endpoints.remedy_bound` gives a remedy's)."""
+    """Prediction 2's bound for ``scenario``'s gains, boundary layer, path and step.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The controller's gains and boundary layer, its path, the communication step.
+    sigma_dot_max : float, optional
+        The largest speed ``|sigma_dot| rho`` at which the switching term moves s (default: the quintic's peak;
+        :func:`~.endpoints.remedy_bound` gives a remedy's).
+
+    Returns
+    -------
+    dict
+        ``error_gain`` (``||g||_1``), ``S1``, ``S2``, ``bound_m`` (the bound on the position error in m) and
+        ``sigma_dot_max``.
+    """
     c = scenario.controller
     if sigma_dot_max is None:
         sigma_dot_max = peak_sigma_dot(c.path)  # max of 30 t^2 (1-t)^2

@@ -49,7 +49,20 @@ TIMING_LAW = 2  # remedy bit: the timing law bounded away from rest (planner.ble
 
 def controller_time_scaling(t: float, params):
     """The controller's timing law at time t: the quintic (10), or with the remedy bit TIMING_LAW the blended law
-    of :func:`~.planner.blended_time_scaling`. Returns ``(sigma, sigma_dot, sigma_ddot)``."""
+    of :func:`~.planner.blended_time_scaling`.
+
+    Parameters
+    ----------
+    t : float
+        Time in s.
+    params : ControllerParams
+        The path, ``remedy`` and ``timing_blend``.
+
+    Returns
+    -------
+    tuple of 3 floats
+        ``(sigma, sigma_dot, sigma_ddot)`` in m, m/s, m/s^2.
+    """
     if params.remedy & TIMING_LAW:
         return blended_time_scaling(t, params.path, params.timing_blend)
     return time_scaling(t, params.path)
