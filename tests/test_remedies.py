@@ -232,7 +232,8 @@ def test_a_scenario_file_and_a_sweep_set_the_remedy(built, tmp_path):
     done = _cli("sweep", "spec.toml", "--ssp", ssp, "--out", "sweep", "--quiet", "--workers", "1", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader((tmp_path / "sweep" / "runs.csv").open()))
-    assert len(rows) == 4 and all(r["checks_pass"] == "True" for r in rows), rows
+    assert len(rows) == 4 and all(r["checks_pass"] == "true" and r["check_agrees_with_reference"] == "pass"
+                                  for r in rows), rows
     for r in rows:
         a = float(r["plant.a_u2"])
         c = replace(sc.controller, remedy=1 if r["mode"] == "r1" else 0)

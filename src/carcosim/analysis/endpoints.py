@@ -56,6 +56,7 @@ BISECTIONS = 5  # geometric halvings of a bracket of 3: the held amplitude to wi
 ENDS_CASE = ("delta2", 10.0)  # the case of the ends figure: delta2 at 10 rad/s (the paper's law lost it in the grid)
 ENDS_WINDOW = 0.1  # "near the ends": the first and the last tenth of [t0, tf]
 TARGET_FACTOR = 10.0
+MARGIN_SHOWN = 1e4  # the ends figure draws the sliding margin clipped to +-this (1/m^2)
 ERROR_TOLERANCE = 1.10  # the paper's perturbation: a remedy's steady RMS error at most 1.1 x the paper's law's
 
 
@@ -467,6 +468,8 @@ def plots(out, held: list, traces: dict, case: str, base, channels, authority: f
     from ..io.atomic import save_figure
 
     plt = pyplot()
+    from matplotlib.ticker import SymmetricalLogLocator
+
     names = [n for n, _c in CONTROLLERS]
     colors = {n: plt.get_cmap("tab10")(i) for i, n in enumerate(names)}
     styles = {"ISMC": "-", "remedy 1": "--", "remedy 2": "-", "remedy 3": "--"}  # pairs that share a timing law
@@ -522,7 +525,8 @@ def plots(out, held: list, traces: dict, case: str, base, channels, authority: f
             c = colors[n]
             axes[0, col].plot(t[w], m["sigma_dot"][w], color=c, label=n, ls=styles[n])
             axes[1, col].plot(t[w], params.M2 * m["rho"][w] * np.abs(m["sigma_dot"][w]), color=c, label=n, ls=styles[n])
-            axes[2, col].plot(t[w], m["margin2"][w], color=c, lw=0.8, label=n)
+            axes[2, col].plot(t[w], np.clip(m["margin2"][w], -MARGIN_SHOWN, MARGIN_SHOWN), color=c, lw=0.8,
+                              label=n)
             tt = np.asarray(tr["time"])
             wp = (tt >= lo) & (tt <= hi)
             axes[3, col].plot(tt[wp], tr["phi"][wp], color=c, label=n, ls=styles[n])
@@ -535,13 +539,15 @@ def plots(out, held: list, traces: dict, case: str, base, channels, authority: f
                                                                         "rad/s)")
         axes[2, col].axhline(0.0, color="k", lw=0.8)
         axes[2, col].set_yscale("symlog", linthresh=1.0)
+        axes[2, col].yaxis.set_major_locator(SymmetricalLogLocator(base=100.0, linthresh=1.0))
+        axes[2, col].set_ylim(-2 * MARGIN_SHOWN, 2 * MARGIN_SHOWN)
         for sgn in (1, -1):
             axes[3, col].axhline(sgn * base.max_steering, color="r", ls="--", lw=1,
                                  label="max_steering (loss of control)" if sgn == 1 else None)
         axes[0, col].set_title(f"{case}: {where}")
         axes[0, col].set_ylabel("sigma_dot [m/s]")
         axes[1, col].set_ylabel("switching authority in time\nM2 rho |sigma_dot| [rad/s]")
-        axes[2, col].set_ylabel("sliding margin of s2\nM2 rho - |d2| [1/m^2] (symlog)")
+        axes[2, col].set_ylabel(f"sliding margin of s2, M2 rho - |d2|\n[1/m^2] (symlog, clipped at +-{MARGIN_SHOWN:g})")
         axes[3, col].set_ylabel("steering phi [rad]")
         axes[3, col].set_xlabel("t [s]")
         for ax in axes[:, col]:
