@@ -84,11 +84,11 @@ def run_columns(scenario, system) -> tuple:
     return obs.columns(), outcome
 
 
-def _summary(cols, outcome: dict, params) -> dict:
-    """A run's outcome with its steady metrics (a run that held) and, for one that lost control, ``sigma_dot`` of
-    the controller's timing law at the time it lost it."""
+def _summary(cols, outcome: dict, params, with_metrics: bool = True) -> dict:
+    """A run's outcome with its steady metrics (a run that held; a search needs only that it held) and, for one
+    that lost control, ``sigma_dot`` of the controller's timing law at the time it lost it."""
     row = dict(outcome)
-    if outcome["status"] == "ok":
+    if outcome["status"] == "ok" and with_metrics:
         m = metrics(cols)
         row.update({k: m[k] for k in ("rms_position_error_m", "peak_position_error_m", "chattering_u2_per_s")})
         row["peak_abs_phi_rad"] = float(np.max(np.abs(cols["plant.phi"])))
@@ -166,7 +166,7 @@ def held_amplitudes(system, grid: list, channels, progress=None) -> list:
                 if progress:
                     progress()
                 cols, outcome = run_columns(Scenario(f"{ch.name} x{f:g}", ch.plant(f * ch.base), params), system)
-                return _summary(cols, outcome, params)
+                return _summary(cols, outcome, params, with_metrics=False)
 
             known = {f: r for (c, f), r in by.items() if c == name}
             start = SEARCH_FACTORS[0] if name in ("v_c", "ISMC") or not ismc_held else max(ismc_held)
@@ -473,7 +473,8 @@ def plots(out, held: list, traces: dict, case: str, base, channels, authority: f
     names = [n for n, _c in CONTROLLERS]
     colors = {n: plt.get_cmap("tab10")(i) for i, n in enumerate(names)}
     styles = {"ISMC": "-", "remedy 1": "--", "remedy 2": "-", "remedy 3": "--"}  # pairs that share a timing law
-    fig, ax = plt.subplots(figsize=(12, 7.5), layout="constrained")
+    fig, ax = plt.subplots(figsize=(12, 7.5))  # a fixed layout: constrained layout costs a second a figure here
+    fig.subplots_adjust(left=0.15, right=0.98, top=0.95, bottom=0.11)
     bar = 0.16
     top, bottom = 1.0, 1.0
     for i, ch in enumerate(channels):
@@ -511,7 +512,8 @@ def plots(out, held: list, traces: dict, case: str, base, channels, authority: f
 
     p = base.path
     span = ENDS_WINDOW * (p.tf - p.t0)
-    fig, axes = plt.subplots(4, 2, figsize=(13, 12), layout="constrained", sharex="col")
+    fig, axes = plt.subplots(4, 2, figsize=(13, 12), sharex="col")
+    fig.subplots_adjust(left=0.09, right=0.985, top=0.93, bottom=0.05, hspace=0.12, wspace=0.2)
     amplitude = next((float(w) for w in case.split() if _is_number(w)), None)
     for col, (lo, hi, where) in enumerate(((p.t0, p.t0 + span, "near t0"), (p.tf - span, p.tf, "near tf"))):
         for n in names[1:]:
