@@ -49,6 +49,8 @@ def zoo(tmp_path_factory):
         "fork": foreign.build(d, "Forks", defines=["FORK_HELPER"]),
         "closer": foreign.build(d, "Closer", defines=["CLOSE_FDS_IN_DOSTEP"]),
         "closer3": foreign.build(d, "Closer3", fmi=3, defines=["CLOSE_FDS_IN_DOSTEP"]),
+        "signaller": foreign.build(d, "Signaller", defines=["SIGNAL_PARENT=SIGTERM"]),
+        "signaller3": foreign.build(d, "Signaller3", fmi=3, defines=["SIGNAL_PARENT=SIGINT"]),
         "daemon": foreign.build(d, "Daemon", defines=["START_DAEMON"]),
         "flood": foreign.build(d, "Flood", defines=["FLOOD_OUTPUT=200"]),
         "raise": foreign.build(d, "Raise", defines=["RAISE_MEMORY_LIMIT"]),
@@ -205,6 +207,26 @@ def test_an_fmu_that_closes_the_hosts_descriptors_is_named_with_the_call(zoo, ki
     assert found["status"] == "fail" and f"answer pipe) in {call} at t = 0.01 s" in found["detail"], found
     assert found["rule"] == "host"
     assert checks["smoke run (co-simulation)"]["status"] == "pass"
+
+
+@pytest.mark.parametrize("kind,signame,call", [("signaller", "SIGTERM", "fmi2DoStep"),
+                                               ("signaller3", "SIGINT", "fmi3DoStep")])
+def test_an_fmu_that_signals_its_host_is_named_and_the_validator_answers(zoo, tmp_path, kind, signame, call):
+    """An FMU that sends its parent SIGTERM (or SIGINT) in its second step stopped `carcosim validate` itself (exit
+    143 or 130, no answer). The isolated child is now a warden and its worker: the FMU's parent is the warden, which
+    notes the signal; the validator answers, every check made, and fails the host process check naming the signal
+    and the call; the CLI says so with exit status 1 and its JSON report."""
+    checks = _by_name(check_fmu(zoo[kind], ValidateOptions(timeout=30.0)))
+    found = checks["host process"]
+    assert found["status"] == "fail" and f"{signame} (taken while it was in {call} at t = 0.01 s)" in found["detail"]
+    assert checks["smoke run (co-simulation)"]["status"] == "pass"
+    assert checks["instantiate and free"]["status"] == "pass"
+    done = _validate(str(zoo[kind]), "--json", cwd=tmp_path)
+    assert done.returncode == 1, (done.returncode, done.stderr[-2000:])
+    assert "Traceback" not in done.stderr
+    (got,) = json.loads(done.stdout).values()
+    host = _by_name(got)["host process"]
+    assert host["status"] == "fail" and f"{signame} (taken while it was in {call}" in host["detail"], host
 
 
 def test_an_fmu_that_leaves_its_host_alone_passes_that_check(zoo):

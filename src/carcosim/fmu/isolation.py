@@ -14,7 +14,14 @@ an :class:`Outcome`:
 - ``call``: the marker's last text; ``log``: the child's output, bounded; ``peak_rss``: its peak memory;
 - ``lost_descriptor_in``: the call in which the code under test closed (or replaced) the child's answer pipe, a
   descriptor it never opened (the marker checks it before each call it announces; the answer is then not written
-  into whatever file took the number), or "".
+  into whatever file took the number), or "";
+- ``signalled``: the signals the code under test sent its host process (``kill(getppid(), SIGTERM)``), each with
+  the call it was in when the signal was taken: ``["SIGTERM (taken while it was in fmi2DoStep at t = 0.01 s)"]``.
+
+The child forks first thing into a warden and a worker: the worker runs ``fn``, the warden waits for it, takes
+every signal sent to it (those whose default would end it) and ends as the worker ended. The code under test's
+parent is therefore the warden: a signal it sends its host reaches the warden, which notes it and carries on, never
+the caller (which an FMU that signalled its parent used to stop, with no answer).
 
 A signal to the parent (SIGINT, SIGTERM) while it waits kills the child at once and goes on unwinding the
 parent, so ``carcosim validate`` stops within a fraction of a second even while an FMU hangs in a C call (the
@@ -56,6 +63,10 @@ MAX_RESULT_BYTES = 16 << 20  # the child's answer
 DEFAULT_TIMEOUT = 60.0  # s, for one FMU's smoke run
 DEFAULT_MEMORY = 2048  # MiB the child may allocate beyond what it had at the start
 _MARKER_BYTES = 4096
+_NOTES_AT = 2048  # the marker's page: the call first, from here the warden's notes
+# the signals the warden takes for its worker: those whose default ends a process (SIGCHLD: its worker ended)
+_WARDEN_SIGNALS = (signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2,
+                   signal.SIGALRM, signal.SIGPIPE, signal.SIGCHLD)
 LOST = "[answer pipe lost] "  # the marker's text once the code under test closed the child's answer pipe
 
 
@@ -114,13 +125,27 @@ class Marker:
             self._write(text)
 
     def _write(self, text: str) -> None:
-        data = text.encode("utf-8", "replace")[: _MARKER_BYTES - 2]
+        data = text.encode("utf-8", "replace")[: _NOTES_AT - 2]
         self.page[0:len(data) + 1] = data + b"\0"
 
     def read(self) -> str:
         """The last text written."""
-        raw = self.page[:]
+        raw = self.page[:_NOTES_AT]
         return raw[: raw.find(b"\0") if b"\0" in raw else len(raw)].decode("utf-8", "replace")
+
+    def note(self, text: str) -> None:
+        """In the warden: add a line to the notes (the second half of the page; what does not fit is left out)."""
+        notes = self.notes()
+        if text in notes:
+            return
+        data = "\n".join(notes + [text]).encode("utf-8", "replace")[: _MARKER_BYTES - _NOTES_AT - 1]
+        self.page[_NOTES_AT:_NOTES_AT + len(data) + 1] = data + b"\0"
+
+    def notes(self) -> list:
+        """The warden's notes, one a line."""
+        raw = self.page[_NOTES_AT:]
+        text = raw[: raw.find(b"\0") if b"\0" in raw else len(raw)].decode("utf-8", "replace")
+        return text.splitlines()
 
     def close(self) -> None:
         self.page.close()
@@ -141,6 +166,7 @@ class Outcome:
     wall_time: float = 0.0
     memory_limit: int = 0  # bytes beyond the child's start, 0: none
     lost_descriptor_in: str = ""  # the call that closed or replaced the child's answer pipe
+    signalled: list = field(default_factory=list)  # the signals the code under test sent its host, with the call
 
     @property
     def ok(self) -> bool:
@@ -192,15 +218,24 @@ def _no_raising_limits() -> None:
 
 def _spawned() -> None:
     """The child, in the fresh interpreter :func:`run_isolated` started: its task from standard input, its answer
-    to :data:`_ANSWER_FD`. Never returns (``os._exit``)."""
+    to :data:`_ANSWER_FD`. It forks at once (one thread, nothing of the FMU's loaded yet) into the warden, which
+    stays, and the worker, which runs the task: the code under test's parent is the warden, not the validator.
+    Never returns (``os._exit``)."""
     status = 0
     try:
         with os.fdopen(0, "rb", closefd=False) as task_file:
             task = pickle.load(task_file)  # our own parent's task, through a file nobody else can name
         marker = Marker(fd=_MARKER_FD)
-        marker.watch(_ANSWER_FD)  # an FMU that closes it (it never opened it) is named, its number never written to
-        # the parent decides (its handlers could not run in C anyway); the child dies with it
         set_up_child({signal.SIGINT: signal.SIG_DFL, signal.SIGTERM: signal.SIG_DFL}, parent=task["parent"])
+        signal.pthread_sigmask(signal.SIG_BLOCK, _WARDEN_SIGNALS)  # the warden's, taken with sigtimedwait
+        warden = os.getpid()
+        worker = os.fork()
+        if worker:
+            _ward(worker, marker)  # never returns
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _WARDEN_SIGNALS)
+        marker.watch(_ANSWER_FD)  # an FMU that closes it (it never opened it) is named, its number never written to
+        # the parent decides (its handlers could not run in C anyway); the worker dies with the warden
+        set_up_child({signal.SIGINT: signal.SIG_DFL, signal.SIGTERM: signal.SIG_DFL}, parent=warden)
         faulthandler.disable()  # a crash of the FMU is the parent's to report; no Python stack dump of ours
         memory = task["memory"]
         if memory > 0:
@@ -224,6 +259,52 @@ def _spawned() -> None:
         status = 70
     finally:
         os._exit(status)
+
+
+def _ward(worker: int, marker: Marker) -> None:
+    """The warden: wait for the worker, take every signal sent to this process, and end as the worker ended (its
+    exit status, or killed by its signal), so that the parent sees the worker's end as its child's.
+
+    A signal from the worker, or from a process it started (its process group), is the code under test signalling
+    its host: a note on the marker (``SIGTERM (taken while it was in fmi2DoStep at t = 0.01 s)``: the call the
+    worker is in when the warden takes the signal, a moment after it was sent; on a busy machine a later call than
+    the one that sent it), and nothing else happens. One from anyone else stops the warden and its worker as it
+    would have stopped the child. Never returns."""
+    group = os.getpgid(0)
+    while True:
+        try:
+            info = signal.sigtimedwait(_WARDEN_SIGNALS, 0.1)
+        except InterruptedError:
+            info = None
+        if info is not None and info.si_signo != signal.SIGCHLD:
+            try:
+                theirs = info.si_pid == worker or os.getpgid(info.si_pid) == group
+            except OSError:  # the sender is gone already: it was the worker's (the group dies with the worker)
+                theirs = info.si_pid == worker
+            if theirs:
+                where = marker.read()
+                name = signal.Signals(info.si_signo).name
+                marker.note(f"{name} (taken while it was in {where})" if where else name)
+            else:
+                os.kill(worker, signal.SIGKILL)
+                os.waitpid(worker, 0)
+                _end_as(info.si_signo)
+        done, status = os.waitpid(worker, os.WNOHANG)
+        if done:
+            if os.WIFSIGNALED(status):
+                _end_as(os.WTERMSIG(status))
+            os._exit(os.WEXITSTATUS(status) if os.WIFEXITED(status) else 70)
+
+
+def _end_as(signum: int) -> None:
+    """End this process killed by ``signum`` (no core file: the worker's crash is the parent's to report)."""
+    try:
+        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+        signal.signal(signum, signal.SIG_DFL)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, (signum,))
+        os.kill(os.getpid(), signum)
+    finally:
+        os._exit(128 + signum)
 
 
 def _spawn(fn, args, marker: Marker, answer_fd: int, log_fd: int, memory: int, scratch) -> int:
@@ -391,6 +472,7 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
             if fd >= 0:
                 os.close(fd)
         out.call = marker.read()
+        out.signalled = marker.notes()
         if out.call.startswith(LOST):
             out.call = out.call[len(LOST):]
             out.lost_descriptor_in = out.call or "a call it did not announce"

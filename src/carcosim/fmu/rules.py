@@ -49,7 +49,7 @@ RULES = (
          "initialization or after termination) and a value reference no variable has are answered with an error "
          "(OK is a warning; a crash a finding).", "FMI 2.0 §2.1, §4.2; FMI 3.0 §2.3"),
     Rule("host", "host process", "The FMU leaves its host process alone: none of its calls closes or replaces a "
-         "file descriptor it did not open.", "carcosim"),
+         "file descriptor it did not open, or sends its host a signal.", "carcosim"),
     Rule("instances", "instantiate and free", "Instantiating and freeing the FMU again and again does not grow the "
          "process (at most 64 KiB an instance).", "carcosim"),
     Rule("reference-files", "reference", "The reference results (and inputs, options) are readable, name variables "

@@ -463,14 +463,20 @@ def _co_simulation_checks(out: Checks, md, unzipdir: str, work: Path, options: V
 
 
 def _host_check(out, outcome: Outcome) -> None:
-    """Whether the FMU left its host process's file descriptors alone through every call of the isolated child."""
+    """Whether the FMU left its host process alone through every call of the isolated child: the file descriptors
+    it did not open, and no signal sent to its parent (which, in the child, is the warden that notes it)."""
+    problems = []
     if outcome.lost_descriptor_in:
-        out.add("host process", "fail", f"it closed or replaced a file descriptor it never opened (the validator's "
-                f"answer pipe) in {outcome.lost_descriptor_in}: in a host process it would take the host's own "
-                "files; the checks before it stand")
+        problems.append(f"it closed or replaced a file descriptor it never opened (the validator's answer pipe) in "
+                        f"{outcome.lost_descriptor_in}: in a host process it would take the host's own files")
+    if outcome.signalled:
+        problems.append("it sent its host process " + "; ".join(outcome.signalled) + ": a host would have been "
+                        "stopped by it")
+    if problems:
+        out.add("host process", "fail", "; ".join(problems) + "; the checks before it stand")
     else:
         out.add("host process", "pass", "every file descriptor the FMU did not open was still the host's after each "
-                "of its calls")
+                "of its calls, and it sent its host no signal")
 
 
 def _export_jobs(md, version: str, interfaces, unzipdir: Path, folder: str, suffix: str) -> list:

@@ -8,6 +8,8 @@
  *   -DEAT_MEMORY            allocates and touches memory in doStep until malloc fails, then aborts
  *   -DLOG_EVERY_STEP        logs a line at every step (an FMU that prints)
  *   -DCLOSE_FDS_IN_DOSTEP   closes every file descriptor from 3 to 1023 in the second doStep (what it inherited)
+ *   -DSIGNAL_PARENT=SIG     sends its parent process the signal SIG (SIGTERM, SIGINT, ...) in the second doStep,
+ *                           then sleeps 0.5 s in it
  *   -DREFUSE_AT=N           refuses step N (discard), logging carcosim's words of a loss of control under the
  *                           category REFUSE_CATEGORY (a string; default "logStatusDiscard")
  *   -DTERMINATE_AFTER=N     (FMI 3.0) asks the importer to terminate (terminateSimulation) from step N on
@@ -29,8 +31,9 @@
  *                           (an error when the importer passes no allocator; not a misbehaviour)
  * Functions this file does not define are generated as stubs returning an error (the test builder does it). */
 #if defined(FORK_HELPER) || defined(START_DAEMON) || defined(FLOOD_OUTPUT) || defined(RAISE_MEMORY_LIMIT) || \
-    defined(CLOSE_FDS_IN_DOSTEP)
+    defined(CLOSE_FDS_IN_DOSTEP) || defined(SIGNAL_PARENT)
 #define _DEFAULT_SOURCE
+#include <signal.h>
 #include <stdio.h>
 #include <sys/resource.h>
 #include <unistd.h>
@@ -138,6 +141,12 @@ static STATUS step(Model *m, double h) {
 #endif
 #ifdef CLOSE_FDS_IN_DOSTEP
     if (m->count == 1) for (int fd = 3; fd < 1024; fd++) close(fd);
+#endif
+#ifdef SIGNAL_PARENT
+    if (m->count == 1) {
+        kill(getppid(), SIGNAL_PARENT);
+        usleep(500000); /* still in this call when its parent looks at where it is */
+    }
 #endif
 #ifdef REFUSE_AT
     if (m->count + 1 == REFUSE_AT) {
