@@ -66,7 +66,8 @@ from typing import Callable
 from .errors import Interrupted, Terminated
 
 __all__ = ["HeldInterrupt", "abandoned_with", "arm_exit_guard", "import_held", "multiprocessing_parent", "pyplot",
-           "run_command", "set_up_child", "starting_children"]
+           "run_command", "set_up_child", "starting_children", "WARDEN_SIGNALS", "hold_for_warden",
+           "release_in_worker", "take_signal", "end_by_signal"]
 
 _HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}  # a command stopped by the signal exits with these
@@ -208,6 +209,56 @@ def set_up_child(dispositions: dict, parent: int | None) -> None:
             os._exit(1)
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD_SIGNALS)
+
+
+# the signals a warden (carcosim.fmu.isolation) takes for its worker: those whose default ends a process, and
+# SIGCHLD (its worker ended)
+WARDEN_SIGNALS = (signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2,
+                  signal.SIGALRM, signal.SIGPIPE, signal.SIGCHLD)
+
+
+def hold_for_warden() -> None:
+    """In a single-threaded child about to fork into a warden and a worker: block :data:`WARDEN_SIGNALS` (the
+    warden takes them with :func:`take_signal`; the worker releases them with :func:`release_in_worker`)."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, WARDEN_SIGNALS)
+
+
+def release_in_worker() -> None:
+    """In the worker, just forked: unblock :data:`WARDEN_SIGNALS` again."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, WARDEN_SIGNALS)
+
+
+def take_signal(timeout: float):
+    """In the warden: the next of :data:`WARDEN_SIGNALS` sent to it (a ``struct_siginfo``: ``si_signo``,
+    ``si_pid``), or None after ``timeout`` seconds.
+
+    Parameters
+    ----------
+    timeout : float
+        Seconds to wait.
+
+    Returns
+    -------
+    signal.struct_siginfo or None
+    """
+    try:
+        return signal.sigtimedwait(WARDEN_SIGNALS, timeout)
+    except InterruptedError:
+        return None
+
+
+def end_by_signal(signum: int) -> None:
+    """End this process killed by ``signum``, as its worker was (no core file: the worker's crash is its parent's to
+    report). Never returns."""
+    import resource
+
+    try:
+        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+        signal.signal(signum, signal.SIG_DFL)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, (signum,))
+        os.kill(os.getpid(), signum)
+    finally:
+        os._exit(128 + signum)
 
 
 def result_complete() -> None:

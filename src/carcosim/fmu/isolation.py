@@ -54,7 +54,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 
-from ..interrupts import set_up_child, starting_children
+from ..interrupts import end_by_signal, hold_for_warden, release_in_worker, set_up_child, starting_children, take_signal
 
 __all__ = ["Outcome", "Marker", "run_isolated", "MAX_LOG_BYTES", "DEFAULT_TIMEOUT", "DEFAULT_MEMORY", "LOST"]
 
@@ -64,9 +64,6 @@ DEFAULT_TIMEOUT = 60.0  # s, for one FMU's smoke run
 DEFAULT_MEMORY = 2048  # MiB the child may allocate beyond what it had at the start
 _MARKER_BYTES = 4096
 _NOTES_AT = 2048  # the marker's page: the call first, from here the warden's notes
-# the signals the warden takes for its worker: those whose default ends a process (SIGCHLD: its worker ended)
-_WARDEN_SIGNALS = (signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2,
-                   signal.SIGALRM, signal.SIGPIPE, signal.SIGCHLD)
 LOST = "[answer pipe lost] "  # the marker's text once the code under test closed the child's answer pipe
 
 
@@ -227,12 +224,12 @@ def _spawned() -> None:
             task = pickle.load(task_file)  # our own parent's task, through a file nobody else can name
         marker = Marker(fd=_MARKER_FD)
         set_up_child({signal.SIGINT: signal.SIG_DFL, signal.SIGTERM: signal.SIG_DFL}, parent=task["parent"])
-        signal.pthread_sigmask(signal.SIG_BLOCK, _WARDEN_SIGNALS)  # the warden's, taken with sigtimedwait
+        hold_for_warden()  # the warden takes them (take_signal)
         warden = os.getpid()
         worker = os.fork()
         if worker:
             _ward(worker, marker)  # never returns
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _WARDEN_SIGNALS)
+        release_in_worker()
         marker.watch(_ANSWER_FD)  # an FMU that closes it (it never opened it) is named, its number never written to
         # the parent decides (its handlers could not run in C anyway); the worker dies with the warden
         set_up_child({signal.SIGINT: signal.SIG_DFL, signal.SIGTERM: signal.SIG_DFL}, parent=warden)
@@ -272,10 +269,7 @@ def _ward(worker: int, marker: Marker) -> None:
     would have stopped the child. Never returns."""
     group = os.getpgid(0)
     while True:
-        try:
-            info = signal.sigtimedwait(_WARDEN_SIGNALS, 0.1)
-        except InterruptedError:
-            info = None
+        info = take_signal(0.1)
         if info is not None and info.si_signo != signal.SIGCHLD:
             try:
                 theirs = info.si_pid == worker or os.getpgid(info.si_pid) == group
@@ -288,23 +282,12 @@ def _ward(worker: int, marker: Marker) -> None:
             else:
                 os.kill(worker, signal.SIGKILL)
                 os.waitpid(worker, 0)
-                _end_as(info.si_signo)
+                end_by_signal(info.si_signo)
         done, status = os.waitpid(worker, os.WNOHANG)
         if done:
             if os.WIFSIGNALED(status):
-                _end_as(os.WTERMSIG(status))
+                end_by_signal(os.WTERMSIG(status))
             os._exit(os.WEXITSTATUS(status) if os.WIFEXITED(status) else 70)
-
-
-def _end_as(signum: int) -> None:
-    """End this process killed by ``signum`` (no core file: the worker's crash is the parent's to report)."""
-    try:
-        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
-        signal.signal(signum, signal.SIG_DFL)
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, (signum,))
-        os.kill(os.getpid(), signum)
-    finally:
-        os._exit(128 + signum)
 
 
 def _spawn(fn, args, marker: Marker, answer_fd: int, log_fd: int, memory: int, scratch) -> int:
