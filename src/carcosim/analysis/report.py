@@ -226,7 +226,7 @@ REMEDIES = (  # (remedy, what, where it comes from, what it costs, what it chang
     ("0", "the paper's law", "the paper, (12)-(28)", "-", "prediction 2's bound, sigma_dot_max the quintic's peak"),
     ("1", "switching gain scheduled in time: `M rho`, `rho = sigma_dot_ref / max(|sigma_dot|, sigma_dot_ref / "
           "gain_cap)`", "time-varying switching gains of sliding mode control (Utkin, Guldner and Shi, Sliding "
-          "Mode Control in Electro-Mechanical Systems, ch. 3), applied to the paper's time scaling (12): the gain "
+          "Mode Control in Electro-Mechanical Systems), applied to the paper's time scaling (12): the gain "
           "the sigma-time law needs for a constant authority in time", "the gain near the ends (up to `M gain_cap`),"
           " more chattering of u2 mid-path where `rho > 1`", "the same: one step moves s by at most `M "
           "sigma_dot_ref h`"),
