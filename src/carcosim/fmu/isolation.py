@@ -273,8 +273,8 @@ def _ward(worker: int, marker: Marker) -> None:
         if info is not None and info.si_signo != signal.SIGCHLD:
             try:
                 theirs = info.si_pid == worker or os.getpgid(info.si_pid) == group
-            except OSError:  # the sender is gone already: it was the worker's (the group dies with the worker)
-                theirs = info.si_pid == worker
+            except OSError:  # the sender is gone already: a helper of the worker's that signalled and ended (no one
+                theirs = True  # else knows the warden's pid but the validator, which sends it SIGKILL alone)
             if theirs:
                 where = marker.read()
                 name = signal.Signals(info.si_signo).name
