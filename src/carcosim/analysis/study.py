@@ -445,7 +445,8 @@ def _run_study(ssp, out: Path, progress) -> dict:
     try:
         grid = channel_grid(ssp, progress=tick)
         widths = width_sweep(ssp, progress=tick)
-        if bar is not None:
+        if bar is not None:  # the searches' run count is not known ahead: a count, not a share
+            bar.reset(total=None)
             bar.set_description("endpoints")
         held = ep.held_amplitudes(ssp, grid, CHANNELS, progress=tick)
         channel = {c.name: c for c in CHANNELS}
