@@ -106,7 +106,7 @@ def test_every_figure_reads_at_a_glance(demo_run, captured, tmp_path, built):
         _rows, traces = endpoints.ends_table(system, [(label, channel.plant(amp))])
     finally:
         system.close()
-    endpoints.plots(tmp_path, data["held"], traces, label, BUILTIN["nominal"].controller, CHANNELS,
+    endpoints.plots(tmp_path, data["held"], traces, label, amp, BUILTIN["nominal"].controller, CHANNELS,
                     data["authority_radps"])
     sweep = out / "sweep-tiny"
     summarize(sweep, load_spec(json_spec(sweep, tmp_path)))

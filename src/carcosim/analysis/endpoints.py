@@ -460,7 +460,8 @@ def targets(held: list, at_ten: list, paper: list, bounds: dict, max_steering: f
     return out
 
 
-def plots(out, held: list, traces: dict, case: str, base, channels, authority: float | None = None) -> list:
+def plots(out, held: list, traces: dict, case: str, amplitude: float, base, channels,
+          authority: float | None = None) -> list:
     """held.png (the largest held amplitude of each channel under each controller) and ends.png (for ``case``:
     the timing law's speed, the switching authority in time, the sliding margin of s2 and the steering near t0 and
     near tf, under the paper's ISMC and each remedy)."""
@@ -514,7 +515,6 @@ def plots(out, held: list, traces: dict, case: str, base, channels, authority: f
     span = ENDS_WINDOW * (p.tf - p.t0)
     fig, axes = plt.subplots(4, 2, figsize=(13, 12), sharex="col")
     fig.subplots_adjust(left=0.09, right=0.985, top=0.93, bottom=0.05, hspace=0.12, wspace=0.2)
-    amplitude = next((float(w) for w in case.split() if _is_number(w)), None)
     for col, (lo, hi, where) in enumerate(((p.t0, p.t0 + span, "near t0"), (p.tf - span, p.tf, "near tf"))):
         for n in names[1:]:
             tr = traces.get((case, n))
@@ -536,9 +536,7 @@ def plots(out, held: list, traces: dict, case: str, base, channels, authority: f
                 for row, v in ((3, tr["phi"][-1]),):
                     axes[row, col].plot([tt[-1]], [v], "x", ms=10, mew=2, color=c,
                                         label=f"{n}: lost control at t = {tt[-1]:.3g} s")
-        if amplitude is not None:
-            axes[1, col].axhline(amplitude, color="k", ls=":", label=f"the disturbance's amplitude ({amplitude:g} "
-                                                                        "rad/s)")
+        axes[1, col].axhline(amplitude, color="k", ls=":", label=f"the disturbance's amplitude ({amplitude:g} rad/s)")
         axes[2, col].axhline(0.0, color="k", lw=0.8)
         axes[2, col].set_yscale("symlog", linthresh=1.0)
         axes[2, col].yaxis.set_major_locator(SymmetricalLogLocator(base=100.0, linthresh=1.0))
@@ -561,11 +559,3 @@ def plots(out, held: list, traces: dict, case: str, base, channels, authority: f
     save_figure(fig, files[1], dpi=130)
     plt.close(fig)
     return files
-
-
-def _is_number(w: str) -> bool:
-    try:
-        float(w)
-    except ValueError:
-        return False
-    return True

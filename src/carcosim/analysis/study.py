@@ -482,5 +482,5 @@ def _run_study(ssp, out: Path, progress) -> dict:
     _write_csv(out / "ends.csv", ends)
     write_json_atomic(out / "study.json", result)
     _plots(out, grid, widths, bound, width, knees)
-    ep.plots(out, held, traces, labels[0], BUILTIN["nominal"].controller, CHANNELS, authority)
+    ep.plots(out, held, traces, labels[0], amp, BUILTIN["nominal"].controller, CHANNELS, authority)
     return result
