@@ -449,6 +449,91 @@ def test_an_ambiguous_archive_is_a_finding_and_the_other_files_are_checked(zoo, 
     assert all(c["status"] != "fail" for c in report[str(zoo["typed2"])])
 
 
+_OWN_MEMORY = """
+import json, sys
+from carcosim.fmu.validate import ValidateOptions, check_fmu
+import fmpy.model_description, fmpy.validation, lxml.etree, numpy  # what any validation imports: the baseline
+
+def high_water():
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) << 10 for line in f if line.startswith("VmHWM:"))
+
+before = high_water()
+checks = check_fmu(sys.argv[1], ValidateOptions(smoke=False))
+print(json.dumps({"growth": high_water() - before, "checks": checks}))
+"""
+
+
+@pytest.fixture(scope="module")
+def large_description(tmp_path_factory):
+    """An FMU of 100 000 Real outputs: a model description of 17 MB."""
+    return foreign.build(tmp_path_factory.mktemp("large"), "Large", defines=["MANY_OUTPUTS"],
+                         edit=foreign.many_outputs(100_000),
+                         experiment='<DefaultExperiment startTime="0" stopTime="0.01" stepSize="0.001"/>')
+
+
+def _description_bytes(fmu) -> int:
+    with zipfile.ZipFile(fmu) as z:
+        return z.getinfo("modelDescription.xml").file_size
+
+
+@pytest.mark.slow
+def test_a_large_model_description_stays_out_of_the_validators_own_memory(large_description):
+    """200 000 variables once took 950 MB of the validator's own process, which has no memory limit: an
+    ElementTree of the file, fmpy's validation and fmpy's description of it, at once (about 28 times the file).
+    The validator's process now streams the file and holds its bytes; fmpy reads it in the isolated child, under
+    the limit. Measured in a process of its own (its high-water mark), after the imports every validation makes."""
+    size = _description_bytes(large_description)
+    assert size > 16 << 20
+    proc = subprocess.run([sys.executable, "-c", _OWN_MEMORY, str(large_description)], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    assert all(c["status"] == "pass" for c in got["checks"]), got["checks"]
+    assert [c["check"] for c in got["checks"]] == ["archive", "model description", "fmpy validation", "interfaces",
+                                                   "binary"]
+    assert got["growth"] < 4 * size, f"the validator's own process grew by {got['growth'] >> 20} MiB"
+
+
+@pytest.mark.slow
+def test_a_model_description_beyond_the_memory_limit_is_a_finding(tmp_path, large_description, zoo):
+    """Reading a description takes memory the validator gives the isolated child (``--memory``): one beyond it
+    fails fmpy's validation saying so, and the other files are still checked."""
+    proc = _validate(large_description, zoo["typed2"], "--no-smoke", "--memory", "100", "--json", cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    report = json.loads(proc.stdout)
+    fmpy_check = _by_name(report[str(large_description)])["fmpy validation"]
+    assert fmpy_check["status"] == "fail"
+    assert "reading it takes more than the 100 MiB the validator gives it (--memory)" in fmpy_check["detail"]
+    assert all(c["status"] != "fail" for c in report[str(zoo["typed2"])])
+
+
+def test_model_structure_problems_beyond_a_hundred_are_counted(tmp_path):
+    """A ModelStructure of 250 entries that point at no variable: the first 100 said, the others counted (one
+    detail of every problem once made lines of megabytes)."""
+    fmu = foreign.build(tmp_path, "Dangles", edit=lambda t: t.replace(
+        "</Outputs>", "".join(f'<Unknown index="{9000 + k}"/>' for k in range(250)) + "</Outputs>"))
+    check = _by_name(check_fmu(fmu, ValidateOptions(smoke=False)))["model description"]
+    assert check["status"] == "fail"
+    assert "index '9000' is no variable" in check["detail"] and "index '9099' is no variable" in check["detail"]
+    assert "'9100'" not in check["detail"] and check["detail"].endswith("; and 150 more"), check["detail"][-200:]
+
+
+def test_model_structure_before_its_variables_is_judged_on_all_of_them(tmp_path):
+    """The file is read as a stream: a ModelStructure written before ModelVariables (out of the schema's order,
+    which fmpy's validation then refuses) is judged once every variable is known, not against those read so far."""
+    def swap(text):
+        structure = text[text.index("<ModelStructure>"):text.index("</ModelStructure>") + len("</ModelStructure>")]
+        text = text.replace(structure, "")
+        return text.replace("<ModelVariables>", structure + "<ModelVariables>")
+
+    fmu = foreign.build(tmp_path, "Swapped", edit=swap)
+    checks = _by_name(check_fmu(fmu, ValidateOptions(smoke=False)))
+    assert checks["model description"]["status"] == "pass", checks["model description"]
+    assert checks["fmpy validation"]["status"] == "fail", checks["fmpy validation"]
+
+
 @pytest.mark.parametrize("inf", [False, True], ids=["finite", "y12345 infinite"])
 def test_twenty_thousand_outputs_are_read_in_seconds(tmp_path, inf):
     """20 000 Real outputs over 10 000 steps took 59 of the 60 s default in per-value Python, and read as "hung in

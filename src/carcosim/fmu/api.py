@@ -212,8 +212,8 @@ def deep_run(marker, unzipdir: str, md, results: str, reference=None, exports=()
         Announces each FMI call.
     unzipdir : str
         The extracted FMU.
-    md : fmpy.model_description.ModelDescription
-        Its model description.
+    md : fmpy.model_description.ModelDescription or Description
+        Its model description (a :class:`~carcosim.fmu.description.Description` is read here).
     results : str
         The file of the results (the caller's private folder).
     reference : tuple, optional
@@ -231,6 +231,9 @@ def deep_run(marker, unzipdir: str, md, results: str, reference=None, exports=()
     from .crosscheck import simulate
     from .smoke import smoke_run, state_run
 
+    from .description import loaded
+
+    md = loaded(md, marker)
     out = {}
     phases = [("exports", lambda: missing_exports(marker, list(exports)))] if exports else []
     phases += [("smoke", lambda: smoke_run(marker, unzipdir, md, "coSimulation")),

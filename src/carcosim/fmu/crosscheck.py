@@ -303,8 +303,8 @@ def simulate(marker, unzipdir: str, md, interface: str, options: dict, names: li
         Announces what runs (a crash or a hang is reported with it).
     unzipdir : str
         The extracted FMU.
-    md : fmpy.model_description.ModelDescription
-        Its model description.
+    md : fmpy.model_description.ModelDescription or Description
+        Its model description (a :class:`~carcosim.fmu.description.Description` is read here).
     interface : str
         ``"coSimulation"`` or ``"modelExchange"``.
     options : dict
@@ -324,6 +324,9 @@ def simulate(marker, unzipdir: str, md, interface: str, options: dict, names: li
     """
     from fmpy import simulate_fmu
 
+    from .description import loaded
+
+    md = loaded(md, marker)
     marker(f"fmpy's {'co-simulation' if interface == 'coSimulation' else 'model-exchange'} run of the FMU from "
            f"t = {options['StartTime']!r} to {options['StopTime']!r} s")
     result = simulate_fmu(unzipdir, validate=False, model_description=md,

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import faulthandler
 import fcntl
+import importlib
 import json
 import mmap
 import os
@@ -234,6 +235,8 @@ def _spawned() -> None:
         # the parent decides (its handlers could not run in C anyway); the worker dies with the warden
         set_up_child({signal.SIGINT: signal.SIG_DFL, signal.SIGTERM: signal.SIG_DFL}, parent=warden)
         faulthandler.disable()  # a crash of the FMU is the parent's to report; no Python stack dump of ours
+        for name in task["imports"]:
+            importlib.import_module(name)
         memory = task["memory"]
         if memory > 0:
             limit = _vm_size() + memory
@@ -290,13 +293,13 @@ def _ward(worker: int, marker: Marker) -> None:
             os._exit(os.WEXITSTATUS(status) if os.WIFEXITED(status) else 70)
 
 
-def _spawn(fn, args, marker: Marker, answer_fd: int, log_fd: int, memory: int, scratch) -> int:
+def _spawn(fn, args, marker: Marker, answer_fd: int, log_fd: int, memory: int, scratch, imports: tuple = ()) -> int:
     """Start the child (see the module's documentation), leader of a process group of its own; its pid."""
     task_fd = _anonymous_file(scratch)
     fds = [task_fd]
     try:
         with os.fdopen(os.dup(task_fd), "wb") as f:
-            pickle.dump({"fn": fn, "args": args, "memory": memory, "parent": os.getpid()}, f,
+            pickle.dump({"fn": fn, "args": args, "memory": memory, "parent": os.getpid(), "imports": tuple(imports)}, f,
                         protocol=pickle.HIGHEST_PROTOCOL)
         os.lseek(task_fd, 0, os.SEEK_SET)
         # copies above the targets, so that no dup2 below overwrites a source not yet copied
@@ -346,7 +349,8 @@ def _drain(fd: int, sink) -> bool:
         sink(chunk)
 
 
-def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mib: int = DEFAULT_MEMORY) -> Outcome:
+def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mib: int = DEFAULT_MEMORY,
+                 imports: tuple = ()) -> Outcome:
     """Run ``fn(marker, *args)`` in a child process with a time and a memory limit.
 
     The child leads a process group of its own: when it has ended (or was killed), whatever it left in that group
@@ -370,6 +374,9 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
     memory_mib : int, optional
         MiB of address space the child may add to what it has when it starts (0: no limit); its soft and its hard
         limit, which it cannot raise again.
+    imports : tuple of str, optional
+        Modules the child imports before its memory limit is set, so that the limit is what ``fn`` itself adds
+        (numpy's OpenBLAS reserves its buffers on import, and ends the process when it cannot).
 
     Returns
     -------
@@ -397,7 +404,7 @@ def run_isolated(fn, *args, scratch, timeout: float = DEFAULT_TIMEOUT, memory_mi
 
     try:
         with starting_children():  # the child starts with SIGINT and SIGTERM blocked until it set its own
-            pid = group = _spawn(fn, args, marker, answer_write, log_write, memory, scratch)
+            pid = group = _spawn(fn, args, marker, answer_write, log_write, memory, scratch, imports)
         os.close(answer_write)
         os.close(log_write)
         answer_write = log_write = -1

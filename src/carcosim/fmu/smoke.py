@@ -168,8 +168,8 @@ def smoke_run(marker, unzipdir: str, md, interface: str) -> dict:
         ``marker(text)`` before each FMI call (:class:`~carcosim.fmu.isolation.Marker`).
     unzipdir : str
         The extracted FMU.
-    md : fmpy.model_description.ModelDescription
-        Its model description.
+    md : fmpy.model_description.ModelDescription or Description
+        Its model description (a :class:`~carcosim.fmu.description.Description` is read here).
     interface : str
         ``"coSimulation"`` or ``"modelExchange"``.
 
@@ -178,6 +178,9 @@ def smoke_run(marker, unzipdir: str, md, interface: str) -> dict:
     dict
         ``{"status": "pass" | "warn" | "fail", "detail": text}``.
     """
+    from .description import loaded
+
+    md = loaded(md, marker)
     try:
         if interface == "modelExchange":
             return _model_exchange(marker, unzipdir, md)

@@ -1,5 +1,7 @@
 """Validating any FMU (FMI 2.0 or 3.0; co-simulation, model exchange, scheduled execution): static checks in this
-process, then a smoke run per interface in an isolated child that the FMU cannot take down.
+process, then a smoke run per interface in an isolated child that the FMU cannot take down. The model
+description is streamed here, and read by fmpy in an isolated child too when it is large
+(:mod:`~carcosim.fmu.description`): this process holds its bytes, never fmpy's objects of a large one.
 
 Each check is ``{"check": name, "status": "pass" | "warn" | "fail" | "skip", "pass": bool, "detail": text}``
 (``pass`` is ``status != "fail"``), plus ``"log"``, the lines the FMU printed during that check, when it printed any.
@@ -8,7 +10,8 @@ A warning does not fail the FMU (``strict`` makes it): it says what could not be
 What fails an FMU, and what is a warning:
 
 - the archive beyond carcosim's limits, a model description that fmpy's validation refuses (schema, names,
-  ModelStructure, start values, units) or whose ModelStructure points at no variable: fail;
+  ModelStructure, start values, units), whose ModelStructure points at no variable, or whose reading needs more
+  than the memory limit: fail (the first 100 problems of a check said, the rest counted);
 - a modelIdentifier that is no C identifier, or no binary under it for this platform: fail, naming the platforms
   the FMU has; with ``smoke=False`` (static checks only, for an FMU built for another platform) a warning;
   a source FMU (C sources under ``sources/``) can be compiled for this platform with ``compile_sources``
@@ -21,27 +24,26 @@ What fails an FMU, and what is a warning:
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 import tempfile
 from pathlib import Path, PurePosixPath
-from xml.etree import ElementTree as ET
 
 import numpy as np
 
-from .._private import fmpy_model_view, without_comments
+from .._private import fmpy_model_view
 from ..errors import SspError
 from ..interrupts import HeldInterrupt
-from ..io.archives import extract_archive, open_archive, read_member
+from ..io.archives import extract_archive, open_archive
 from ..io.tempdirs import temp_prefix
 from .crosscheck import CrossCheck
+from .description import IN_PROCESS_BYTES, Description, fmpy_reading, read_description
 from .isolation import DEFAULT_MEMORY, DEFAULT_TIMEOUT, Outcome, run_isolated
 from .library import identifier_problem, platform_folder
 
 __all__ = ["Checks", "ValidateOptions", "check_fmu", "validate_fmu", "platform_folder", "failed"]
 
-_INTERFACES = (("coSimulation", "CoSimulation", "co-simulation"), ("modelExchange", "ModelExchange", "model exchange"),
-               ("scheduledExecution", "ScheduledExecution", "scheduled execution"))
 _SUFFIX = {"linux": ".so", "darwin": ".dylib", "windows": ".dll"}
 
 
@@ -123,86 +125,7 @@ def _suffix() -> str:
     return _SUFFIX.get(fmpy.system, ".so")
 
 
-# --- the model description, before fmpy reads it ---------------------------------------------------------------
-
-def _structure_problems(root) -> list:
-    """ModelStructure entries that point at no variable (fmpy would stop on them with "list index out of range").
-
-    FMI 2.0 (section 2.2.8): ``index`` and ``dependencies`` are 1-based positions in ModelVariables. FMI 3.0
-    (section 2.4.8): ``valueReference`` and ``dependencies`` are value references of declared variables."""
-    problems: list[str] = []
-    structure = root.find("ModelStructure")
-    if structure is None:
-        return problems
-    version = root.get("fmiVersion", "")
-    if version.startswith("2"):
-        n = len(root.findall("ModelVariables/ScalarVariable"))
-        for kind in ("Outputs", "Derivatives", "InitialUnknowns"):
-            for u in structure.findall(f"{kind}/Unknown"):
-                for attr, many in (("index", False), ("dependencies", True)):
-                    problems += [f"ModelStructure/{kind}/Unknown index={u.get('index')!r}: {attr} {token!r} is no "
-                                 f"variable (the model has {n} ScalarVariables, numbered from 1; FMI 2.0, 2.2.8)"
-                                 for token in _bad_references(u, attr, range(1, n + 1), many)]
-                deps, kinds = (u.get("dependencies") or "").split(), u.get("dependenciesKind")
-                if kinds is not None and len(kinds.split()) != len(deps):
-                    problems.append(f"ModelStructure/{kind}/Unknown index={u.get('index')!r}: {len(deps)} "
-                                    f"dependencies but {len(kinds.split())} dependenciesKind (FMI 2.0, 2.2.8: one "
-                                    "kind per dependency)")
-    elif version.startswith("3"):
-        variables = root.find("ModelVariables")
-        refs = set()
-        for v in variables if variables is not None else ():
-            try:
-                refs.add(int(v.get("valueReference", "")))
-            except ValueError:
-                pass
-        for u in structure:
-            for attr, many in (("valueReference", False), ("dependencies", True)):
-                problems += [f"ModelStructure/{u.tag} valueReference={u.get('valueReference')!r}: {attr} {token!r} "
-                             "is the value reference of no variable (FMI 3.0, 2.4.8)"
-                             for token in _bad_references(u, attr, refs, many)]
-    return problems
-
-
-def _bad_references(u, attr: str, valid, many: bool) -> list:
-    """The tokens of ``u``'s attribute ``attr`` (one, or with ``many`` a list) that are no integer in ``valid``."""
-    text = u.get(attr)
-    if text is None:
-        return []
-    bad = []
-    for token in text.split() if many else [text]:
-        try:
-            ok = int(token) in valid
-        except ValueError:
-            ok = False
-        if not ok:
-            bad.append(token)
-    return bad
-
-
-def _read_description(path: Path):
-    """``(root element, problems, view)`` of the archive's modelDescription.xml, read within the limits; ``view``
-    is the file (without its comments when it holds a hostile number of them), which fmpy reads instead of the
-    archive (:func:`carcosim._private.fmpy_model_view`)."""
-    try:
-        with open_archive(path, "an FMU") as z:
-            if "modelDescription.xml" not in z.namelist():
-                return None, ["no modelDescription.xml at the root of the archive"], None
-            data = read_member(z, "modelDescription.xml", path)
-    except SspError as e:
-        return None, [str(e)], None
-    data = without_comments(data)  # expat would call Python for every comment (4 s for 9 million of them)
-    try:
-        root = ET.fromstring(data)
-    except ET.ParseError as e:
-        return None, [f"modelDescription.xml is not well-formed XML: {e}"], None
-    if root.tag != "fmiModelDescription":
-        return None, [f"modelDescription.xml: the root element is <{root.tag}>, not <fmiModelDescription>"], None
-    version = root.get("fmiVersion", "")
-    if not (version in ("1.0", "2.0") or version.startswith("3.")):
-        return None, [f"modelDescription.xml: fmiVersion {version!r} is none of 1.0, 2.0, 3.x"], None
-    return root, _structure_problems(root), data
-
+# --- the model description ------------------------------------------------------------------------------------
 
 def fmpy_description(path):
     """fmpy's ModelDescription of the FMU ``path``, read as :func:`check_fmu` reads it: within the archive limits,
@@ -215,10 +138,48 @@ def fmpy_description(path):
     """
     from fmpy import read_model_description  # lazy: start-up time
 
-    _root, problems, view = _read_description(Path(path))
-    if view is None:
+    _version, problems, data = read_description(Path(path))
+    if data is None or problems:
         raise SspError(f"{path}: {'; '.join(problems)}")
-    return read_model_description(fmpy_model_view(view), validate=False)
+    return read_model_description(fmpy_model_view(data), validate=False)
+
+
+def _fmpy_check(data: bytes, options: ValidateOptions, variables: bool) -> tuple:
+    """``(problems, Description or None)``: fmpy's validation and reading of the model description ``data``
+    (:func:`~carcosim.fmu.description.fmpy_reading`), in this process when it is small, else in an isolated child
+    under ``options``' time and memory limits (its objects, about 20 times the file's size, are never made in the
+    validator's own process: :mod:`~carcosim.fmu.description`)."""
+    got: dict | None
+    if len(data) <= IN_PROCESS_BYTES:
+        got = fmpy_reading(lambda _text: None, data, variables)
+    else:
+        work = Path(tempfile.mkdtemp(prefix=temp_prefix("validate")))  # private; the child's answer
+        try:
+            answer = work / "description.json"
+            outcome = run_isolated(fmpy_reading, data, variables, str(answer), scratch=work, timeout=options.timeout,
+                                   memory_mib=options.memory_mib, imports=("numpy", "fmpy.model_description"))
+            try:
+                got = json.loads(answer.read_text(encoding="utf-8")) if outcome.ok else None
+                got = got if isinstance(got, dict) else None
+            except (OSError, ValueError, UnicodeDecodeError):
+                got = None
+            if got is None:
+                if outcome.ok:
+                    why = "fmpy's reading gave no answer"
+                elif outcome.error == "MemoryError":
+                    why = (f"reading it takes more than the {outcome.memory_limit >> 20} MiB the validator gives it "
+                           f"(--memory): a model description of {len(data) >> 20} MiB")
+                else:
+                    why = _describe(outcome, "fmpy's reading").replace("the FMU crashed", "fmpy's reading crashed")
+                return [why], None
+        finally:
+            with HeldInterrupt():
+                shutil.rmtree(work, ignore_errors=True)
+    assert got is not None
+    problems = [str(p) for p in got.get("problems") or []]
+    if problems or not isinstance(got.get("description"), dict):
+        return problems or ["fmpy's reading gave no description"], None
+    return [], Description.from_json(data, got["description"])
 
 
 # --- binaries ---------------------------------------------------------------------------------------------------
@@ -272,24 +233,18 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
                                  lambda names: f"zip archive, {len(names)} members within the limits")
     if not opened:
         return out
-    root, problems, view = _read_description(path)
-    version = root.get("fmiVersion", "") if root is not None else ""
+    version, problems, data = read_description(path)
     if not out.record("model description", problems, f"FMI {version}, well-formed, ModelStructure points at "
                                                       "declared variables"):
         return out
-    from fmpy import read_model_description  # lazy: start-up time
-    from fmpy.validation import validate_fmu as fmpy_validate
-
-    try:
-        fmpy_problems = list(fmpy_validate(fmpy_model_view(view)))
-    except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions on unreadable model descriptions
-        fmpy_problems = [f"fmpy could not read it: {e}"]
+    assert data is not None  # (read, or a problem said)
+    cross = _crosscheck_of(path, options)
+    fmpy_problems, md = _fmpy_check(data, options, variables=cross is not None or options.write_reference)
     if not out.record("fmpy validation", fmpy_problems, "schema, variable names, ModelStructure, start values and "
                                                         "units valid"):
         return out
-    md = read_model_description(fmpy_model_view(view), validate=False)
-    interfaces = [(key, label, getattr(md, key).modelIdentifier) for key, _tag, label in _INTERFACES
-                  if getattr(md, key, None) is not None]
+    assert md is not None  # (read, or a problem said)
+    interfaces = md.interfaces
     id_problems = [f"{label}: {p}" for _key, label, mid in interfaces if (p := identifier_problem(mid))]
     if not interfaces:
         id_problems.append("the model description declares no interface (CoSimulation, ModelExchange or "
@@ -323,7 +278,6 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
         if key == "scheduledExecution":
             out.add("smoke run (scheduled execution)", "skip", "scheduled execution is driven by a scheduler "
                     "carcosim does not have: static checks only")
-    cross = _crosscheck_of(path, options)
     if not options.smoke or not runnable:
         if cross is not None or options.write_reference:
             out.add("reference", "skip", "the reference check simulates the FMU: nothing runs here (--no-smoke, or no "
@@ -401,8 +355,6 @@ def _co_simulation_checks(out: Checks, md, unzipdir: str, work: Path, options: V
     (:func:`~carcosim.fmu.api.deep_run`): a crash or a hang fails the check it came in, named with the call; the
     checks after it are not made. With ``job`` (:func:`_reference_job`), the child also makes the reference run, last:
     its outcome is returned for :func:`_reference_checks` (None without a job)."""
-    import json
-
     from .api import CYCLES, LEAK_PER_CYCLE, deep_run
 
     results = work / "deep.jsonl"
@@ -540,13 +492,13 @@ def _run_options(md, times, cross: CrossCheck) -> dict:
     reference), RelTol 1e-6."""
     from .crosscheck import CrossCheckError, read_opt
 
-    de = md.defaultExperiment
+    de = md.experiment
     steps = np.diff(times) if times is not None and len(times) > 1 else np.array([])
     steps = steps[steps > 0]
 
     def declared(name):
         try:
-            value = float(getattr(de, name)) if de is not None and getattr(de, name, None) is not None else None
+            value = float(de[name]) if de.get(name) is not None else None
         except (TypeError, ValueError):
             return None
         return value if value is not None and math.isfinite(value) else None
@@ -575,7 +527,7 @@ def _reference_job(out: Checks, path: Path, md, work: Path, runnable, cross, opt
     wrong."""
     from .crosscheck import CrossCheckError, read_table
 
-    variables = {v.name: v for v in md.modelVariables}
+    variables = {v.name: v for v in md.variables}
     text: list[str] = []  # the reference's columns of text (String, Binary): not compared
     interface = "coSimulation" if any(k == "coSimulation" for k, _l, _m in runnable) else "modelExchange"
     try:
@@ -583,7 +535,7 @@ def _reference_job(out: Checks, path: Path, md, work: Path, runnable, cross, opt
             target = path.with_name(f"{path.stem}_ref.csv")
             if target.exists():
                 raise CrossCheckError(f"{target.name} exists beside the FMU: remove it to write a new reference")
-            names = [v.name for v in md.modelVariables if v.causality == "output" and not v.shape
+            names = [v.name for v in md.variables if v.causality == "output" and not v.shaped
                      and v.type in ("Real", "Float64", "Float32", "Integer", "Int32", "Boolean")]
             times, ref = None, None
         else:
@@ -626,7 +578,7 @@ def _reference_checks(out: Checks, path: Path, md, unzipdir: str, work: Path, jo
     of its own."""
     from .crosscheck import compare_signal, simulate, write_reference
 
-    variables = {v.name: v for v in md.modelVariables}
+    variables = {v.name: v for v in md.variables}
     interface, opts, names, known = job["interface"], job["options"], job["names"], job["known"]
     cross, ref, times, text, results = job["cross"], job["ref"], job["times"], job["text"], job["results"]
     unknown = [n for n in names if n not in variables]

@@ -1,0 +1,347 @@
+"""An FMU's model description as the validator reads it: with its own process's memory bounded.
+
+A model description is the largest hostile input the validator reads: up to
+:data:`~carcosim.io.archives.MAX_XML_BYTES` of XML, which fmpy turns into an lxml tree and an object per variable,
+about 20 times its size (200 000 variables, 34 MB of XML: 950 MB of the validator's own process once, holding
+an ElementTree of it, fmpy's validation and fmpy's description at the same time, with no limit). Now:
+
+- the validator's own process streams the file for its own checks (:func:`read_description`: well-formed, an
+  FMI version, ModelStructure pointing at declared variables), holding its bytes and no tree;
+- fmpy's validation and fmpy's reading (:func:`fmpy_reading`), and with them the little the validator's own
+  process needs (a :class:`Description`: the interfaces, the default experiment and, for a reference check, each
+  variable's name, type and causality), run in an isolated child under the smoke run's time and memory limits
+  (``--timeout``, ``--memory``) when the file is larger than :data:`IN_PROCESS_BYTES`, in this process when it is
+  smaller (a child costs a fresh interpreter, about 0.3 s; a file that small costs this process about 30 MB);
+- each isolated child that runs the FMU reads fmpy's description itself from the bytes
+  (:meth:`Description.load`), so none of fmpy's objects is made in, or pickled from, the validator's process.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .._private import fmpy_model_view
+from ..errors import SspError
+from ..io.archives import open_archive, read_member
+
+__all__ = ["Description", "Variable", "read_description", "fmpy_reading", "loaded", "IN_PROCESS_BYTES",
+           "MAX_PROBLEMS"]
+
+IN_PROCESS_BYTES = 1 << 20  # a model description up to this size is read by fmpy in the validator's process
+MAX_PROBLEMS = 100  # of one check, said one by one; the rest counted
+
+
+def _capped(problems: list, total: int) -> list:
+    """``problems`` (the first :data:`MAX_PROBLEMS` of ``total``), and a last line counting the others."""
+    return problems + ([f"and {total - len(problems)} more"] if total > len(problems) else [])
+
+
+# --- this process: the file streamed -------------------------------------------------------------------------------
+
+def read_description(path: Path):
+    """``(version, problems, data)`` of the archive ``path``'s modelDescription.xml, read within the archive limits
+    and streamed (no tree is kept): ``version`` its fmiVersion ("" when it has none), ``problems`` what the check
+    ``model description`` finds (not well-formed, no ``fmiModelDescription``, an unknown FMI version, ModelStructure
+    entries that point at no variable), ``data`` its bytes (None when it could not be read).
+
+    Parameters
+    ----------
+    path : Path
+        The .fmu.
+
+    Returns
+    -------
+    tuple
+        ``(str, list of str, bytes or None)``.
+    """
+    try:
+        with open_archive(path, "an FMU") as z:
+            if "modelDescription.xml" not in z.namelist():
+                return "", ["no modelDescription.xml at the root of the archive"], None
+            data = read_member(z, "modelDescription.xml", path)
+    except SspError as e:
+        return "", [str(e)], None
+    version, problems = _scan(data)
+    return version, problems, data
+
+
+def _scan(data: bytes) -> tuple:
+    """``(version, problems)`` of the model description ``data``, parsed as a stream (lxml; comments, processing
+    instructions and entities left out) with each element dropped once read.
+
+    ModelStructure (FMI 2.0, section 2.2.8: ``index`` and ``dependencies`` are 1-based positions in
+    ModelVariables; FMI 3.0, 2.4.8: ``valueReference`` and ``dependencies`` are value references of declared
+    variables): entries that point at no variable, on which fmpy would stop with "list index out of range"."""
+    from lxml import etree
+
+    root_tag, version = None, ""
+    count = 0  # FMI 2.0: the ScalarVariables so far
+    refs: set = set()  # FMI 3.0: the value references of the variables
+    variables_done = False  # the first ModelVariables has ended (a valid file declares it before ModelStructure)
+    in_variables = seen_variables = in_structure = seen_structure = False
+    deferred: list = []  # ModelStructure entries met before the variables were all read (a file out of order)
+    problems: list = []
+    total = [0]
+
+    def judge(kind: str, attrib: dict) -> None:
+        for p in _entry_problems(version, kind, attrib, count, refs):
+            total[0] += 1
+            if len(problems) < MAX_PROBLEMS:
+                problems.append(p)
+
+    depth = 0
+    tags: list = []
+    try:
+        for event, elem in etree.iterparse(io.BytesIO(data), events=("start", "end"), remove_comments=True,
+                                           remove_pis=True, resolve_entities=False, no_network=True):
+            if event == "start":
+                depth += 1
+                tags.append(elem.tag)
+                if depth == 1:
+                    root_tag, version = elem.tag, elem.get("fmiVersion", "")
+                elif depth == 2 and elem.tag == "ModelVariables":
+                    in_variables, seen_variables = not seen_variables, True
+                elif depth == 2 and elem.tag == "ModelStructure":
+                    in_structure, seen_structure = not seen_structure, True
+                continue
+            if depth == 3 and tags[1] == "ModelVariables":
+                if elem.tag == "ScalarVariable":  # every ModelVariables (as ElementTree's findall counts them)
+                    count += 1
+                if in_variables:
+                    try:
+                        refs.add(int(elem.get("valueReference", "")))
+                    except ValueError:
+                        pass
+            elif depth == 2 and elem.tag == "ModelVariables" and in_variables:
+                in_variables, variables_done = False, True
+            elif in_structure and ((version.startswith("2") and depth == 4 and elem.tag == "Unknown"
+                                    and tags[2] in ("Outputs", "Derivatives", "InitialUnknowns"))
+                                   or (version.startswith("3") and depth == 3)):
+                kind = tags[2] if depth == 4 else elem.tag
+                if variables_done:
+                    judge(kind, dict(elem.attrib))
+                else:
+                    deferred.append((kind, dict(elem.attrib)))
+            elif depth == 2 and elem.tag == "ModelStructure":
+                in_structure = False
+            depth -= 1
+            tags.pop()
+            if depth >= 1:  # read: dropped, with the siblings before it
+                elem.clear(keep_tail=False)
+                parent = elem.getparent()
+                while parent is not None and elem.getprevious() is not None:
+                    del parent[0]
+    except etree.XMLSyntaxError as e:
+        return version, [f"modelDescription.xml is not well-formed XML: {e}"]
+    if root_tag != "fmiModelDescription":
+        return version, [f"modelDescription.xml: the root element is <{root_tag}>, not <fmiModelDescription>"]
+    if not (version in ("1.0", "2.0") or version.startswith("3.")):
+        return version, [f"modelDescription.xml: fmiVersion {version!r} is none of 1.0, 2.0, 3.x"]
+    for kind, attrib in deferred:
+        judge(kind, attrib)
+    return version, _capped(problems, total[0])
+
+
+def _entry_problems(version: str, kind: str, attrib: dict, count: int, refs: set) -> list:
+    """What is wrong with one ModelStructure entry (its tag's ``kind``, its attributes), given the variables
+    declared (FMI 2.0: ``count`` of them, numbered from 1; FMI 3.0: their value references ``refs``)."""
+    if version.startswith("2"):
+        problems = [f"ModelStructure/{kind}/Unknown index={attrib.get('index')!r}: {attr} {token!r} is no variable "
+                    f"(the model has {count} ScalarVariables, numbered from 1; FMI 2.0, 2.2.8)"
+                    for attr, many in (("index", False), ("dependencies", True))
+                    for token in _bad_references(attrib, attr, range(1, count + 1), many)]
+        deps, kinds = (attrib.get("dependencies") or "").split(), attrib.get("dependenciesKind")
+        if kinds is not None and len(kinds.split()) != len(deps):
+            problems.append(f"ModelStructure/{kind}/Unknown index={attrib.get('index')!r}: {len(deps)} dependencies "
+                            f"but {len(kinds.split())} dependenciesKind (FMI 2.0, 2.2.8: one kind per dependency)")
+        return problems
+    return [f"ModelStructure/{kind} valueReference={attrib.get('valueReference')!r}: {attr} {token!r} is the value "
+            "reference of no variable (FMI 3.0, 2.4.8)"
+            for attr, many in (("valueReference", False), ("dependencies", True))
+            for token in _bad_references(attrib, attr, refs, many)]
+
+
+def _bad_references(attrib: dict, attr: str, valid, many: bool) -> list:
+    """The tokens of the attribute ``attr`` (one, or with ``many`` a list) that are no integer in ``valid``."""
+    text = attrib.get(attr)
+    if text is None:
+        return []
+    bad = []
+    for token in text.split() if many else [text]:
+        try:
+            ok = int(token) in valid
+        except ValueError:
+            ok = False
+        if not ok:
+            bad.append(token)
+    return bad
+
+
+# --- fmpy's validation and reading, here or in the isolated child --------------------------------------------------
+
+_INTERFACES = (("coSimulation", "co-simulation"), ("modelExchange", "model exchange"),
+               ("scheduledExecution", "scheduled execution"))
+
+
+@dataclass(frozen=True)
+class Variable:
+    """What the validator's own process knows of a variable (for the reference check): its ``name``, fmpy's
+    ``type`` name (Real, Float64, ...), its ``causality``, and whether it is an array (``shaped``)."""
+
+    name: str
+    type: str
+    causality: str
+    shaped: bool
+
+
+@dataclass
+class Description:
+    """What the validator's own process keeps of a model description: its ``data`` (the file's bytes, which each
+    isolated child reads with fmpy: :meth:`load`), ``fmiVersion``, ``interfaces`` (``(key, label,
+    modelIdentifier)`` of each interface declared, ``key`` fmpy's attribute name), ``experiment`` (the
+    DefaultExperiment's startTime, stopTime, stepSize, tolerance as written, or None) and ``variables`` (read only
+    for a reference check, else None)."""
+
+    data: bytes = field(repr=False)
+    fmiVersion: str
+    interfaces: list
+    experiment: dict
+    variables: list | None = None
+
+    @classmethod
+    def from_fmpy(cls, data: bytes, md, variables: bool) -> Description:
+        """The description of fmpy's ``md`` read from ``data`` (with its ``variables`` when asked)."""
+        de = md.defaultExperiment
+        return cls(data=data, fmiVersion=str(md.fmiVersion),
+                   interfaces=[(key, label, getattr(md, key).modelIdentifier) for key, label in _INTERFACES
+                               if getattr(md, key, None) is not None],
+                   experiment={k: (None if de is None or getattr(de, k, None) is None else str(getattr(de, k)))
+                               for k in ("startTime", "stopTime", "stepSize", "tolerance")},
+                   variables=[Variable(str(v.name), str(v.type), str(v.causality), bool(v.shape))
+                              for v in md.modelVariables] if variables else None)
+
+    def to_json(self) -> dict:
+        """All but the bytes, JSON-able (:meth:`from_json` with the bytes gives it back)."""
+        return {"fmiVersion": self.fmiVersion, "interfaces": [list(i) for i in self.interfaces],
+                "experiment": self.experiment,
+                "variables": None if self.variables is None else
+                [[v.name, v.type, v.causality, v.shaped] for v in self.variables]}
+
+    @classmethod
+    def from_json(cls, data: bytes, obj: dict) -> Description:
+        """The description :meth:`to_json` gave ``obj`` of, with its bytes ``data``."""
+        variables = obj.get("variables")
+        return cls(data=data, fmiVersion=str(obj["fmiVersion"]),
+                   interfaces=[(str(k), str(label), str(mid)) for k, label, mid in obj["interfaces"]],
+                   experiment={k: (None if v is None else str(v)) for k, v in obj["experiment"].items()},
+                   variables=None if variables is None else
+                   [Variable(str(n), str(t), str(c), bool(s)) for n, t, c, s in variables])
+
+    def load(self):
+        """fmpy's ModelDescription of the bytes (in the isolated child that runs the FMU)."""
+        from fmpy import read_model_description  # lazy: start-up time
+
+        return read_model_description(fmpy_model_view(self.data), validate=False)
+
+    def __getstate__(self):  # to a child: the bytes and the little it is (never the variables)
+        return {**self.__dict__, "variables": None}
+
+    def __setstate__(self, state):
+        # unpickled in the child before its memory limit is set: fmpy's reader (lxml, numpy) is imported now, as
+        # unpickling fmpy's own description imported it, so that the limit is what the FMU may add
+        import fmpy.model_description  # noqa: F401
+        import numpy  # noqa: F401
+
+        self.__dict__.update(state)
+
+
+def loaded(md, marker=None):
+    """fmpy's ModelDescription of ``md``: read from its bytes when it is a :class:`Description` (in the isolated
+    child that runs the FMU), ``md`` itself when it is fmpy's already.
+
+    Parameters
+    ----------
+    md : Description or fmpy.model_description.ModelDescription
+        The model description.
+    marker : callable, optional
+        Told that the description is being read.
+
+    Returns
+    -------
+    fmpy.model_description.ModelDescription
+    """
+    if not isinstance(md, Description):
+        return md
+    if marker is not None:
+        marker("reading the model description (fmpy)")
+    return md.load()
+
+
+def fmpy_reading(marker, data: bytes, variables: bool, out: str | None = None) -> dict:
+    """fmpy's validation of the model description ``data`` (its schema, variable names, ModelStructure, start
+    values, units: ``read_model_description`` with every validation on, as ``fmpy.validation.validate_fmu`` calls it
+    on a file object), and the :class:`Description` of fmpy's reading of it.
+
+    Run in this process (``marker`` may be any callable then) or in the isolated child, where the answer goes to
+    the file ``out`` (it can be larger than the child's answer pipe takes).
+
+    Parameters
+    ----------
+    marker : callable
+        Says what is being done.
+    data : bytes
+        The file.
+    variables : bool
+        Read each variable's name, type and causality too.
+    out : str, optional
+        The file of the answer (JSON); None: returned.
+
+    Returns
+    -------
+    dict
+        ``{"problems": [...]}`` (at most :data:`MAX_PROBLEMS` of them, and a line counting the rest), with
+        ``"description"`` (:meth:`Description.to_json`) when there are none; ``{"written": out}`` with ``out``.
+    """
+    from fmpy import read_model_description  # lazy: start-up time
+    from fmpy.model_description import ValidationError
+
+    marker("fmpy's validation and reading of the model description")
+    answer: dict
+    try:
+        md = read_model_description(fmpy_model_view(data), validate=True, validate_variable_names=True,
+                                    validate_model_structure=True)
+    except MemoryError:
+        raise  # the child's limit: said as such by the caller
+    except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions on unreadable model descriptions
+        if _out_of_memory(e):  # libxml2 says "unknown error" when its malloc fails
+            raise MemoryError from None
+        problems = [str(p) for p in e.problems] if isinstance(e, ValidationError) else [str(e)[:2000] or
+                                                                                         type(e).__name__]
+        answer = {"problems": _capped(problems[:MAX_PROBLEMS], len(problems))}
+    else:
+        answer = {"problems": [], "description": Description.from_fmpy(data, md, variables).to_json()}
+    if out is None:
+        return answer
+    Path(out).write_text(json.dumps(answer), encoding="utf-8")
+    return {"written": out}
+
+
+def _out_of_memory(e: Exception) -> bool:
+    """Whether ``e`` came of an allocation that failed: libxml2 logged ERR_NO_MEMORY, or this process's address
+    space reached its limit (RLIMIT_AS, the isolated child's ``--memory``)."""
+    import resource
+
+    if any(getattr(entry, "type_name", "") == "ERR_NO_MEMORY" for entry in getattr(e, "error_log", None) or ()):
+        return True
+    limit, _hard = resource.getrlimit(resource.RLIMIT_AS)
+    if limit == resource.RLIM_INFINITY:
+        return False
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            peak = next(int(line.split()[1]) << 10 for line in f if line.startswith("VmPeak:"))
+    except (OSError, StopIteration, ValueError):
+        return False
+    return peak >= limit - (16 << 20)
