@@ -509,6 +509,73 @@ def test_a_model_description_beyond_the_memory_limit_is_a_finding(tmp_path, larg
     assert all(c["status"] != "fail" for c in report[str(zoo["typed2"])])
 
 
+@pytest.mark.slow
+def test_a_system_of_large_descriptions_stays_out_of_the_validators_own_memory(tmp_path, large_description):
+    """An .ssp of two instances of the 100 000-output FMU: its connectors, units and bindings are judged against
+    fmpy's descriptions of both, read in the isolated child; the validator's own process grows by less than four
+    times one file, where it held fmpy's description of each component."""
+    system = foreign.ssp(tmp_path, "large", large_description)
+    size = _description_bytes(large_description)
+    script = _OWN_MEMORY.replace("from carcosim.fmu.validate import ValidateOptions, check_fmu",
+                                 "from carcosim.fmu.validate import ValidateOptions\n"
+                                 "from carcosim.ssp.validate import check_ssp as check_fmu")
+    proc = subprocess.run([sys.executable, "-c", script, str(system)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    checks = _by_name(got["checks"])
+    assert all(c["status"] == "pass" for c in got["checks"]), got["checks"]
+    assert checks["connectors"]["detail"].startswith("4 connectors name variables"), checks["connectors"]
+    assert checks["parameter bindings"]["detail"].startswith("1 bound values"), checks["parameter bindings"]
+    assert got["growth"] < 4 * size, f"the validator's own process grew by {got['growth'] >> 20} MiB"
+
+
+@pytest.mark.slow
+def test_a_system_whose_descriptions_exceed_the_memory_limit_says_so(tmp_path, large_description, monkeypatch):
+    """The child that judges the connectors reads every component's description under ``--memory``: beyond it,
+    the check ``connectors`` fails saying so (the FMU checks made here, in this process, for the test)."""
+    import carcosim.fmu.validate as fmu_validate
+    from carcosim.ssp.validate import check_ssp
+
+    monkeypatch.setattr(fmu_validate, "IN_PROCESS_BYTES", 64 << 20)
+    checks = _by_name(check_ssp(foreign.ssp(tmp_path, "large", large_description),
+                                ValidateOptions(smoke=False, memory_mib=50)))
+    assert checks["component a"]["status"] == checks["component b"]["status"] == "pass"
+    assert checks["connectors"]["status"] == "fail"
+    assert checks["connectors"]["detail"] == (
+        "reading the FMUs' model descriptions takes more than the 50 MiB the validator gives it (--memory); "
+        "connectors, units and parameter bindings not checked"), checks["connectors"]
+
+
+@pytest.mark.parametrize("case", ["fmu", "fmu with a dangling ModelStructure", "fmu that fmpy refuses",
+                                  "system", "system with a missing connector", "system binding an input"])
+def test_a_description_read_in_the_child_gives_the_checks_read_here(zoo, systems, monkeypatch, tmp_path, case):
+    """Which process reads a description depends on its size alone: every check and its words are the same read
+    in the isolated child (the limit set to 0 bytes) as read in the validator's own process."""
+    import carcosim.fmu.validate as fmu_validate
+    import carcosim.ssp.validate as ssp_validate
+
+    path = {"fmu": zoo["typed3"], "fmu with a dangling ModelStructure": zoo["dangling"],
+            "fmu that fmpy refuses": foreign.build(tmp_path, "Swapped", edit=_structure_first) if "refuses" in case
+            else None, "system": systems["file"],
+            "system with a missing connector": systems["missing"], "system binding an input": systems["wrong_kind"]
+            }[case]
+    check = ssp_validate.check_ssp if case.startswith("system") else check_fmu
+    here = check(path, ValidateOptions(smoke=False))
+    monkeypatch.setattr(fmu_validate, "IN_PROCESS_BYTES", 0)
+    monkeypatch.setattr(ssp_validate, "IN_PROCESS_BYTES", 0)
+    there = check(path, ValidateOptions(smoke=False))
+    assert there == here
+    if case not in ("fmu", "system"):
+        assert any(c["status"] == "fail" for c in here), here
+
+
+def _structure_first(text: str) -> str:
+    """An edit of a model description: ModelStructure moved before ModelVariables (out of the schema's order)."""
+    structure = text[text.index("<ModelStructure>"):text.index("</ModelStructure>") + len("</ModelStructure>")]
+    text = text.replace(structure, "")
+    return text.replace("<ModelVariables>", structure + "<ModelVariables>")
+
+
 def test_model_structure_problems_beyond_a_hundred_are_counted(tmp_path):
     """A ModelStructure of 250 entries that point at no variable: the first 100 said, the others counted (one
     detail of every problem once made lines of megabytes)."""
@@ -523,12 +590,7 @@ def test_model_structure_problems_beyond_a_hundred_are_counted(tmp_path):
 def test_model_structure_before_its_variables_is_judged_on_all_of_them(tmp_path):
     """The file is read as a stream: a ModelStructure written before ModelVariables (out of the schema's order,
     which fmpy's validation then refuses) is judged once every variable is known, not against those read so far."""
-    def swap(text):
-        structure = text[text.index("<ModelStructure>"):text.index("</ModelStructure>") + len("</ModelStructure>")]
-        text = text.replace(structure, "")
-        return text.replace("<ModelVariables>", structure + "<ModelVariables>")
-
-    fmu = foreign.build(tmp_path, "Swapped", edit=swap)
+    fmu = foreign.build(tmp_path, "Swapped", edit=_structure_first)
     checks = _by_name(check_fmu(fmu, ValidateOptions(smoke=False)))
     assert checks["model description"]["status"] == "pass", checks["model description"]
     assert checks["fmpy validation"]["status"] == "fail", checks["fmpy validation"]

@@ -27,16 +27,33 @@ from .._private import fmpy_model_view
 from ..errors import SspError
 from ..io.archives import open_archive, read_member
 
-__all__ = ["Description", "Variable", "read_description", "fmpy_reading", "loaded", "IN_PROCESS_BYTES",
-           "MAX_PROBLEMS"]
+__all__ = ["Description", "Variable", "read_description", "read_fmpy", "fmpy_reading", "loaded", "capped",
+           "description_size",
+           "IN_PROCESS_BYTES", "MAX_PROBLEMS", "FMPY_IMPORTS"]
 
 IN_PROCESS_BYTES = 1 << 20  # a model description up to this size is read by fmpy in the validator's process
 MAX_PROBLEMS = 100  # of one check, said one by one; the rest counted
+FMPY_IMPORTS = ("numpy", "fmpy.model_description")  # what a child reading descriptions imports before its limit
 
 
-def _capped(problems: list, total: int) -> list:
-    """``problems`` (the first :data:`MAX_PROBLEMS` of ``total``), and a last line counting the others."""
-    return problems + ([f"and {total - len(problems)} more"] if total > len(problems) else [])
+def capped(problems: list, total: int | None = None) -> list:
+    """The first :data:`MAX_PROBLEMS` of ``problems`` (of ``total`` found, by default as many as there are), and a
+    last line counting the others.
+
+    Parameters
+    ----------
+    problems : list of str
+        What a check found (or its first ones).
+    total : int, optional
+        How many it found.
+
+    Returns
+    -------
+    list of str
+    """
+    total = len(problems) if total is None else total
+    kept = problems[:MAX_PROBLEMS]
+    return kept + ([f"and {total - len(kept)} more"] if total > len(kept) else [])
 
 
 # --- this process: the file streamed -------------------------------------------------------------------------------
@@ -66,6 +83,23 @@ def read_description(path: Path):
         return "", [str(e)], None
     version, problems = _scan(data)
     return version, problems, data
+
+
+def description_size(fmu) -> int:
+    """The size of the archive ``fmu``'s modelDescription.xml, as its zip directory says (0 without one).
+
+    Parameters
+    ----------
+    fmu : path
+        The .fmu.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
+    with open_archive(Path(fmu), "an FMU") as z:
+        return next((i.file_size for i in z.infolist() if i.filename == "modelDescription.xml"), 0)
 
 
 def _scan(data: bytes) -> tuple:
@@ -142,7 +176,7 @@ def _scan(data: bytes) -> tuple:
         return version, [f"modelDescription.xml: fmiVersion {version!r} is none of 1.0, 2.0, 3.x"]
     for kind, attrib in deferred:
         judge(kind, attrib)
-    return version, _capped(problems, total[0])
+    return version, capped(problems, total[0])
 
 
 def _entry_problems(version: str, kind: str, attrib: dict, count: int, refs: set) -> list:
@@ -241,10 +275,8 @@ class Description:
                    [Variable(str(n), str(t), str(c), bool(s)) for n, t, c, s in variables])
 
     def load(self):
-        """fmpy's ModelDescription of the bytes (in the isolated child that runs the FMU)."""
-        from fmpy import read_model_description  # lazy: start-up time
-
-        return read_model_description(fmpy_model_view(self.data), validate=False)
+        """fmpy's ModelDescription of the bytes (in the isolated child that runs the FMU): :func:`read_fmpy`."""
+        return read_fmpy(self.data)
 
     def __getstate__(self):  # to a child: the bytes and the little it is (never the variables)
         return {**self.__dict__, "variables": None}
@@ -305,28 +337,61 @@ def fmpy_reading(marker, data: bytes, variables: bool, out: str | None = None) -
         ``{"problems": [...]}`` (at most :data:`MAX_PROBLEMS` of them, and a line counting the rest), with
         ``"description"`` (:meth:`Description.to_json`) when there are none; ``{"written": out}`` with ``out``.
     """
-    from fmpy import read_model_description  # lazy: start-up time
     from fmpy.model_description import ValidationError
 
     marker("fmpy's validation and reading of the model description")
     answer: dict
     try:
-        md = read_model_description(fmpy_model_view(data), validate=True, validate_variable_names=True,
-                                    validate_model_structure=True)
+        md = read_fmpy(data, validate=True)
     except MemoryError:
         raise  # the child's limit: said as such by the caller
     except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions on unreadable model descriptions
-        if _out_of_memory(e):  # libxml2 says "unknown error" when its malloc fails
-            raise MemoryError from None
         problems = [str(p) for p in e.problems] if isinstance(e, ValidationError) else [str(e)[:2000] or
                                                                                          type(e).__name__]
-        answer = {"problems": _capped(problems[:MAX_PROBLEMS], len(problems))}
+        answer = {"problems": capped(problems)}
     else:
         answer = {"problems": [], "description": Description.from_fmpy(data, md, variables).to_json()}
     if out is None:
         return answer
     Path(out).write_text(json.dumps(answer), encoding="utf-8")
     return {"written": out}
+
+
+def read_fmpy(data: bytes, validate: bool = False):
+    """fmpy's ModelDescription of the model description ``data`` (:func:`~carcosim._private.fmpy_model_view`: a
+    copy without a hostile number of comments), with fmpy's validation of its schema, variable names and
+    ModelStructure when ``validate``. An allocation that failed is a ``MemoryError`` (libxml2 reports one as an
+    XMLSyntaxError "unknown error").
+
+    Parameters
+    ----------
+    data : bytes
+        The file.
+    validate : bool, optional
+        fmpy's validation too.
+
+    Returns
+    -------
+    fmpy.model_description.ModelDescription
+
+    Raises
+    ------
+    MemoryError
+        Out of memory (the isolated child's limit).
+    fmpy.model_description.ValidationError, Exception
+        What fmpy raises for a description it refuses.
+    """
+    from fmpy import read_model_description  # lazy: start-up time
+
+    try:
+        return read_model_description(fmpy_model_view(data), validate=validate, validate_variable_names=validate,
+                                      validate_model_structure=validate)
+    except MemoryError:
+        raise
+    except Exception as e:
+        if _out_of_memory(e):
+            raise MemoryError from None
+        raise
 
 
 def _out_of_memory(e: Exception) -> bool:

@@ -32,13 +32,12 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
-from .._private import fmpy_model_view
 from ..errors import SspError
 from ..interrupts import HeldInterrupt
 from ..io.archives import extract_archive, open_archive
 from ..io.tempdirs import temp_prefix
 from .crosscheck import CrossCheck
-from .description import IN_PROCESS_BYTES, Description, fmpy_reading, read_description
+from .description import FMPY_IMPORTS, IN_PROCESS_BYTES, Description, fmpy_reading, read_description, read_fmpy
 from .isolation import DEFAULT_MEMORY, DEFAULT_TIMEOUT, Outcome, run_isolated
 from .library import identifier_problem, platform_folder
 
@@ -136,12 +135,10 @@ def fmpy_description(path):
     SspError
         The FMU has no readable model description (:func:`check_fmu` says why).
     """
-    from fmpy import read_model_description  # lazy: start-up time
-
     _version, problems, data = read_description(Path(path))
     if data is None or problems:
         raise SspError(f"{path}: {'; '.join(problems)}")
-    return read_model_description(fmpy_model_view(data), validate=False)
+    return read_fmpy(data)
 
 
 def _fmpy_check(data: bytes, options: ValidateOptions, variables: bool) -> tuple:
@@ -157,7 +154,7 @@ def _fmpy_check(data: bytes, options: ValidateOptions, variables: bool) -> tuple
         try:
             answer = work / "description.json"
             outcome = run_isolated(fmpy_reading, data, variables, str(answer), scratch=work, timeout=options.timeout,
-                                   memory_mib=options.memory_mib, imports=("numpy", "fmpy.model_description"))
+                                   memory_mib=options.memory_mib, imports=FMPY_IMPORTS)
             try:
                 got = json.loads(answer.read_text(encoding="utf-8")) if outcome.ok else None
                 got = got if isinstance(got, dict) else None

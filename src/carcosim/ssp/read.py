@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import re
 import tempfile
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -409,7 +410,9 @@ def _connection_name(ends: tuple) -> str:
 
 
 def model_name(fmu: Path) -> str | None:
-    """The modelName of an FMU's model description (read with the archive limits), None when unreadable.
+    """The modelName of an FMU's model description, None when unreadable: read from its root element's start tag
+    alone (the archive opened within its limits, the member read as a stream up to that tag; a description of
+    200 000 variables made a tree of 200 MB for this one attribute).
 
     Parameters
     ----------
@@ -422,11 +425,13 @@ def model_name(fmu: Path) -> str | None:
         Its modelName.
     """
     try:
-        with open_archive(fmu, "an FMU") as z:
-            root = _xml(read_member(z, "modelDescription.xml", fmu))
-    except (SspError, etree.XMLSyntaxError):
+        with open_archive(fmu, "an FMU") as z, z.open("modelDescription.xml") as f:
+            for _event, root in etree.iterparse(f, events=("start",), remove_comments=True, remove_pis=True,
+                                                resolve_entities=False, no_network=True):
+                return root.get("modelName")
+    except (SspError, KeyError, OSError, zipfile.BadZipFile, etree.XMLSyntaxError):
         return None
-    return root.get("modelName")
+    return None
 
 
 def _check_bindings(ssp_path, component: Component) -> None:

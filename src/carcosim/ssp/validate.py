@@ -1,17 +1,25 @@
 """Validating any SSP 1.0 system check by check: the archive, the system structure, every FMU (isolated), every
-connector against its FMU's variable, every connection, units, parameter bindings."""
+connector against its FMU's variable, every connection, units, parameter bindings (the last three against fmpy's
+descriptions of the FMUs, read in an isolated child when one is large: :mod:`~carcosim.fmu.description`)."""
 
 from __future__ import annotations
 
+import shutil
+import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 from ..errors import SspError
+from ..fmu.description import FMPY_IMPORTS, IN_PROCESS_BYTES, capped, description_size
+from ..fmu.isolation import run_isolated
 from ..fmu.validate import Checks, ValidateOptions, check_fmu, failed, fmpy_description
+from ..interrupts import HeldInterrupt
 from ..io.archives import read_member
+from ..io.tempdirs import temp_prefix
 from .read import read_system
 from .units import check_connection_units, end_unit, fmu_units
 
-__all__ = ["check_ssp"]
+__all__ = ["check_ssp", "judge_descriptions"]
 
 # an SSP connector type and the FMI types that it may stand for (SSP 1.0, 5.3.4)
 _TYPES = {"Real": {"Real", "Float64", "Float32"},
@@ -90,8 +98,7 @@ def check_ssp(path, options: ValidateOptions | None = None) -> Checks:
         if system.unapplied:  # valid SSP 1.0, which carcosim's master would not compute as described
             out.add("not applied", "warn", "valid SSP, but carcosim's master does not apply it and refuses to run "
                     "the system: " + "; ".join(u.removeprefix(f"{path}: ") for u in system.unapplied))
-        variables = {}
-        descriptions = {}
+        passed = []
         for c in system.components:
             checks = check_fmu(c.fmu, options)
             bad = failed(checks)
@@ -104,42 +111,100 @@ def check_ssp(path, options: ValidateOptions | None = None) -> Checks:
             else:
                 out.add(f"component {c.name}", "pass", f"{len(checks)} FMU checks passed", log)
             if not bad:
-                descriptions[c.name] = fmpy_description(c.fmu)
-                variables[c.name] = {v.name: v for v in descriptions[c.name].modelVariables}
-        connector_problems = [p for c in system.components if c.name in variables
-                              for p in _connector_problems(c, variables[c.name])]
-        n = sum(len(c.connectors) for c in system.components if c.name in variables)
-        out.record("connectors", connector_problems, f"{n} connectors name variables of their FMUs, with their "
-                   "causality and type")
-        # judged as the master judges them (carcosim.ssp.units): a connector's unit against its FMU variable's
-        # (the same, or convertible), and every connection's ends convertible into one another
-        declared = system.connector_units
-        unit_problems = []
-        for (comp, con), unit in sorted(declared.items()):
-            if comp in descriptions:
-                units = {**system.unit_defs, **fmu_units(descriptions[comp], comp)}
-                try:
-                    end_unit(unit, variables[comp].get(con), units, f"{comp}.{con}")
-                except SspError as e:
-                    unit_problems.append(str(e))
-        unit_problems += check_connection_units(system, descriptions)
-        out.record("units", list(dict.fromkeys(unit_problems)), f"{len(declared)} connectors agree with their FMUs "
-                   "and every connection's units convert")
-        binding_problems = []
-        for c in system.components:
-            known = variables.get(c.name)
-            if known is None:
-                continue
-            for name in sorted(c.parameters):
-                v = known.get(name)
-                if v is None:
-                    binding_problems.append(f"{c.name} binds {name!r}, which its FMU does not have")
-                elif v.causality not in _BINDABLE or v.variability == "constant":
-                    binding_problems.append(f"{c.name} binds {name!r} (valueReference {v.valueReference}), a "
-                                            f"{v.variability} {v.causality} of its FMU: a binding sets the start "
-                                            "value of a parameter or an input")
-        n = sum(len(c.parameters) for c in system.components)
-        out.record("parameter bindings", binding_problems, f"{n} bound values name parameters of their FMUs")
+                passed.append(c.name)
+        out.extend(_against_descriptions(system, passed, options))
     finally:
         system.close()
+    return out
+
+
+def _against_descriptions(system, passed: list, options: ValidateOptions) -> list:
+    """The checks ``connectors``, ``units`` and ``parameter bindings`` of ``system``, which read the model
+    descriptions of the components ``passed`` (their FMU checks did not fail) with fmpy: in this process when each
+    is small, else in an isolated child under ``options``' time and memory limits, so that fmpy's objects of a large
+    description are never made in the validator's own process (:mod:`~carcosim.fmu.description`)."""
+    if all(description_size(c.fmu) <= IN_PROCESS_BYTES for c in system.components if c.name in passed):
+        return judge_descriptions(lambda _text: None, system, passed)
+    work = Path(tempfile.mkdtemp(prefix=temp_prefix("validate")))  # private; the child's marker where no memfd
+    try:
+        outcome = run_isolated(judge_descriptions, replace(system, workdir=None), passed, scratch=work,
+                               timeout=options.timeout, memory_mib=options.memory_mib, imports=FMPY_IMPORTS)
+    finally:
+        with HeldInterrupt():
+            shutil.rmtree(work, ignore_errors=True)
+    if outcome.ok and isinstance(outcome.result, list) and all(isinstance(c, dict) for c in outcome.result):
+        return outcome.result
+    if outcome.error == "MemoryError":
+        why = (f"reading the FMUs' model descriptions takes more than the {outcome.memory_limit >> 20} MiB the "
+               "validator gives it (--memory)")
+    elif outcome.hung:
+        why = f"reading the FMUs' model descriptions did not finish within its time limit ({outcome.wall_time:.1f} s)"
+    else:
+        why = f"reading the FMUs' model descriptions failed: {outcome.error or outcome.signal}"
+    out = Checks()
+    out.add("connectors", "fail", f"{why}; connectors, units and parameter bindings not checked")
+    return out
+
+
+def judge_descriptions(marker, system, passed: list) -> Checks:
+    """The checks ``connectors``, ``units`` and ``parameter bindings`` of ``system`` against the model descriptions
+    of its components named in ``passed``, each read here with fmpy (in the isolated child for large ones:
+    :func:`check_ssp`).
+
+    Parameters
+    ----------
+    marker : callable
+        Says what is being read.
+    system : System
+        As :func:`~carcosim.ssp.read_system` gave it (its FMUs extracted).
+    passed : list of str
+        The components whose FMU checks did not fail.
+
+    Returns
+    -------
+    Checks
+        The three checks.
+    """
+    out = Checks()
+    variables = {}
+    descriptions = {}
+    for c in system.components:
+        if c.name in passed:
+            marker(f"reading the model description of {c.name}")
+            descriptions[c.name] = fmpy_description(c.fmu)
+            variables[c.name] = {v.name: v for v in descriptions[c.name].modelVariables}
+    connector_problems = [p for c in system.components if c.name in variables
+                          for p in _connector_problems(c, variables[c.name])]
+    n = sum(len(c.connectors) for c in system.components if c.name in variables)
+    out.record("connectors", capped(connector_problems), f"{n} connectors name variables of their FMUs, with their "
+               "causality and type")
+    # judged as the master judges them (carcosim.ssp.units): a connector's unit against its FMU variable's
+    # (the same, or convertible), and every connection's ends convertible into one another
+    declared = system.connector_units
+    unit_problems = []
+    for (comp, con), unit in sorted(declared.items()):
+        if comp in descriptions:
+            units = {**system.unit_defs, **fmu_units(descriptions[comp], comp)}
+            try:
+                end_unit(unit, variables[comp].get(con), units, f"{comp}.{con}")
+            except SspError as e:
+                unit_problems.append(str(e))
+    unit_problems += check_connection_units(system, descriptions)
+    out.record("units", capped(list(dict.fromkeys(unit_problems))), f"{len(declared)} connectors agree with their FMUs "
+               "and every connection's units convert")
+    binding_problems = []
+    for c in system.components:
+        known = variables.get(c.name)
+        if known is None:
+            continue
+        for name in sorted(c.parameters):
+            v = known.get(name)
+            if v is None:
+                binding_problems.append(f"{c.name} binds {name!r}, which its FMU does not have")
+            elif v.causality not in _BINDABLE or v.variability == "constant":
+                binding_problems.append(f"{c.name} binds {name!r} (valueReference {v.valueReference}), a "
+                                        f"{v.variability} {v.causality} of its FMU: a binding sets the start "
+                                        "value of a parameter or an input")
+    n = sum(len(c.parameters) for c in system.components)
+    out.record("parameter bindings", capped(binding_problems), f"{n} bound values name parameters of their FMUs")
     return out
