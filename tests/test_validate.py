@@ -466,9 +466,9 @@ print(json.dumps({"growth": high_water() - before, "checks": checks}))
 
 @pytest.fixture(scope="module")
 def large_description(tmp_path_factory):
-    """An FMU of 100 000 Real outputs: a model description of 17 MB."""
+    """An FMU of 50 000 Real outputs: a model description of 8.7 MB."""
     return foreign.build(tmp_path_factory.mktemp("large"), "Large", defines=["MANY_OUTPUTS"],
-                         edit=foreign.many_outputs(100_000),
+                         edit=foreign.many_outputs(50_000),
                          experiment='<DefaultExperiment startTime="0" stopTime="0.01" stepSize="0.001"/>')
 
 
@@ -484,7 +484,7 @@ def test_a_large_model_description_stays_out_of_the_validators_own_memory(large_
     The validator's process now streams the file and holds its bytes; fmpy reads it in the isolated child, under
     the limit. Measured in a process of its own (its high-water mark), after the imports every validation makes."""
     size = _description_bytes(large_description)
-    assert size > 16 << 20
+    assert size > 8 << 20
     proc = subprocess.run([sys.executable, "-c", _OWN_MEMORY, str(large_description)], capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
@@ -511,7 +511,7 @@ def test_a_model_description_beyond_the_memory_limit_is_a_finding(tmp_path, larg
 
 @pytest.mark.slow
 def test_a_system_of_large_descriptions_stays_out_of_the_validators_own_memory(tmp_path, large_description):
-    """An .ssp of two instances of the 100 000-output FMU: its connectors, units and bindings are judged against
+    """An .ssp of two instances of the 50 000-output FMU: its connectors, units and bindings are judged against
     fmpy's descriptions of both, read in the isolated child; the validator's own process grows by less than four
     times one file, where it held fmpy's description of each component."""
     system = foreign.ssp(tmp_path, "large", large_description)

@@ -229,9 +229,8 @@ def deep_run(marker, unzipdir: str, md, results: str, reference=None, exports=()
     import json
 
     from .crosscheck import simulate
-    from .smoke import smoke_run, state_run
-
     from .description import loaded
+    from .smoke import smoke_run, state_run
 
     md = loaded(md, marker)
     out = {}
