@@ -53,6 +53,9 @@ def test_the_blended_timing_law_is_bounded_away_from_rest_on_the_same_path():
     assert np.all(law[:, 1] >= beta * DX / T * (1 - 1e-15))  # bounded away from zero, the ends included
     assert law[0, 1] == law[-1, 1] == beta * DX / T
     assert np.max(law[:, 1]) == pytest.approx(((1 - beta) * 1.875 + beta) * DX / T, rel=1e-6)
+    peak = planner.peak_sigma_dot(PATH, beta)  # the bound E5 uses: the law's own speed at its middle
+    assert peak == pytest.approx(planner.blended_time_scaling(PATH.t0 + T / 2, PATH, beta)[1], rel=1e-15)
+    assert peak >= np.max(law[:, 1]) * (1 - 1e-15)
     # its derivatives are those of sigma (central differences)
     h = ts[1] - ts[0]
     assert np.allclose((law[2:, 0] - law[:-2, 0]) / (2 * h), law[1:-1, 1], atol=1e-6)

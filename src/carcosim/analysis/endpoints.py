@@ -308,8 +308,7 @@ def remedy_bound(scenario, bound_of) -> dict:
     if c.remedy & SCHEDULED_GAIN:
         top = peak_sigma_dot(c.path)
     elif c.remedy & TIMING_LAW:
-        top = abs(c.path.x_final - c.path.x_start) * ((1.0 - c.timing_blend) * 1.875 + c.timing_blend) / (
-            c.path.tf - c.path.t0)
+        top = peak_sigma_dot(c.path, c.timing_blend)
     else:
         top = peak_sigma_dot(c.path)
     return bound_of(scenario, top)

@@ -101,10 +101,14 @@ def blended_time_scaling(t: float, path, beta: float):
     return path.x_start + dx * (a * s + beta * tau), dx * (a * ds + beta) / T, dx * (a * d2s) / (T * T)
 
 
-def peak_sigma_dot(path) -> float:
+def peak_sigma_dot(path, blend: float = 0.0) -> float:
     """The largest ``|sigma_dot|`` of the quintic timing law (10): ``1.875 |x_final - x_start| / (tf - t0)`` (the
-    peak of ``30 tau^2 (1 - tau)^2``, at tau = 1/2)."""
-    return abs(path.x_final - path.x_start) * 1.875 / (path.tf - path.t0)
+    peak of ``30 tau^2 (1 - tau)^2``, at tau = 1/2); with ``blend`` (beta > 0), of the blended law of
+    :func:`blended_time_scaling`: ``((1 - beta) 1.875 + beta) |x_final - x_start| / (tf - t0)``, also at tau = 1/2
+    (the linear part's speed is constant). ``blend = 0`` gives the quintic's to the bit (the C core's
+    ``cc_peak_sigma_dot``)."""
+    factor = 1.875 if blend == 0.0 else (1.0 - blend) * 1.875 + blend
+    return abs(path.x_final - path.x_start) * factor / (path.tf - path.t0)
 
 
 def flat_output(sigma: float, path):
