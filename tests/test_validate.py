@@ -587,6 +587,24 @@ def test_model_structure_problems_beyond_a_hundred_are_counted(tmp_path):
     assert "'9100'" not in check["detail"] and check["detail"].endswith("; and 150 more"), check["detail"][-200:]
 
 
+def test_a_million_dangling_dependencies_are_counted_in_bounded_memory(tmp_path):
+    """One Unknown whose dependencies name a million variables that do not exist (a 2 MB attribute): each is
+    judged as it is read and the first 100 are said; the validator's own process does not keep a million
+    problems (it once made one string of each, and joined them into one detail)."""
+    n = 1_000_000
+    fmu = foreign.build(tmp_path, "Deps", edit=lambda t: t.replace(
+        '<Unknown index="3"/>', '<Unknown index="3" dependencies="' + " ".join(["0"] * n) + '"/>'))
+    proc = subprocess.run([sys.executable, "-c", _OWN_MEMORY, str(fmu)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    check = _by_name(got["checks"])["model description"]
+    assert check["status"] == "fail"
+    assert check["detail"].count("dependencies '0' is no variable") == 100
+    assert check["detail"].endswith(f"; and {n - 100} more"), check["detail"][-100:]
+    assert len(check["detail"]) < 30_000
+    assert got["growth"] < 32 << 20, f"the validator's own process grew by {got['growth'] >> 20} MiB"
+
+
 def test_model_structure_before_its_variables_is_judged_on_all_of_them(tmp_path):
     """The file is read as a stream: a ModelStructure written before ModelVariables (out of the schema's order,
     which fmpy's validation then refuses) is judged once every variable is known, not against those read so far."""

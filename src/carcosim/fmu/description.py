@@ -18,14 +18,15 @@ an ElementTree of it, fmpy's validation and fmpy's description at the same time,
 
 from __future__ import annotations
 
-import io
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._private import fmpy_model_view
 from ..errors import SspError
 from ..io.archives import open_archive, read_member
+from ..io.bounded import excerpt
 
 __all__ = ["Description", "Variable", "read_description", "read_fmpy", "fmpy_reading", "loaded", "capped",
            "description_size",
@@ -103,115 +104,144 @@ def description_size(fmu) -> int:
 
 
 def _scan(data: bytes) -> tuple:
-    """``(version, problems)`` of the model description ``data``, parsed as a stream (lxml; comments, processing
-    instructions and entities left out) with each element dropped once read.
+    """``(version, problems)`` of the model description ``data``, parsed as a stream (lxml with a parser target:
+    no tree is made; comments, processing instructions and entities left out).
 
     ModelStructure (FMI 2.0, section 2.2.8: ``index`` and ``dependencies`` are 1-based positions in
     ModelVariables; FMI 3.0, 2.4.8: ``valueReference`` and ``dependencies`` are value references of declared
-    variables): entries that point at no variable, on which fmpy would stop with "list index out of range"."""
+    variables): entries that point at no variable, on which fmpy would stop with "list index out of range". Each
+    entry is judged as it is read, once every variable is known; a file that declares ModelStructure before its
+    variables (out of the schema's order) is read a second time for them."""
     from lxml import etree
 
-    root_tag, version = None, ""
-    count = 0  # FMI 2.0: the ScalarVariables so far
-    refs: set = set()  # FMI 3.0: the value references of the variables
-    variables_done = False  # the first ModelVariables has ended (a valid file declares it before ModelStructure)
-    in_variables = seen_variables = in_structure = seen_structure = False
-    deferred: list = []  # ModelStructure entries met before the variables were all read (a file out of order)
-    problems: list = []
-    total = [0]
-
-    def judge(kind: str, attrib: dict) -> None:
-        for p in _entry_problems(version, kind, attrib, count, refs):
-            total[0] += 1
-            if len(problems) < MAX_PROBLEMS:
-                problems.append(p)
-
-    depth = 0
-    tags: list = []
+    first = _Scanner()
     try:
-        for event, elem in etree.iterparse(io.BytesIO(data), events=("start", "end"), remove_comments=True,
-                                           remove_pis=True, resolve_entities=False, no_network=True):
-            if event == "start":
-                depth += 1
-                tags.append(elem.tag)
-                if depth == 1:
-                    root_tag, version = elem.tag, elem.get("fmiVersion", "")
-                elif depth == 2 and elem.tag == "ModelVariables":
-                    in_variables, seen_variables = not seen_variables, True
-                elif depth == 2 and elem.tag == "ModelStructure":
-                    in_structure, seen_structure = not seen_structure, True
-                continue
-            if depth == 3 and tags[1] == "ModelVariables":
-                if elem.tag == "ScalarVariable":  # every ModelVariables (as ElementTree's findall counts them)
-                    count += 1
-                if in_variables:
-                    try:
-                        refs.add(int(elem.get("valueReference", "")))
-                    except ValueError:
-                        pass
-            elif depth == 2 and elem.tag == "ModelVariables" and in_variables:
-                in_variables, variables_done = False, True
-            elif in_structure and ((version.startswith("2") and depth == 4 and elem.tag == "Unknown"
-                                    and tags[2] in ("Outputs", "Derivatives", "InitialUnknowns"))
-                                   or (version.startswith("3") and depth == 3)):
-                kind = tags[2] if depth == 4 else elem.tag
-                if variables_done:
-                    judge(kind, dict(elem.attrib))
-                else:
-                    deferred.append((kind, dict(elem.attrib)))
-            elif depth == 2 and elem.tag == "ModelStructure":
-                in_structure = False
-            depth -= 1
-            tags.pop()
-            if depth >= 1:  # read: dropped, with the siblings before it
-                elem.clear(keep_tail=False)
-                parent = elem.getparent()
-                while parent is not None and elem.getprevious() is not None:
-                    del parent[0]
+        etree.fromstring(data, etree.XMLParser(target=first, remove_comments=True, remove_pis=True,
+                                               resolve_entities=False, no_network=True))
+        if first.early:
+            second = _Scanner(first.count, first.refs)
+            etree.fromstring(data, etree.XMLParser(target=second, remove_comments=True, remove_pis=True,
+                                                   resolve_entities=False, no_network=True))
+            first.problems, first.total = second.problems, second.total
     except etree.XMLSyntaxError as e:
-        return version, [f"modelDescription.xml is not well-formed XML: {e}"]
-    if root_tag != "fmiModelDescription":
-        return version, [f"modelDescription.xml: the root element is <{root_tag}>, not <fmiModelDescription>"]
+        return first.version, [f"modelDescription.xml is not well-formed XML: {e}"]
+    version = first.version
+    if first.root_tag != "fmiModelDescription":
+        return version, [f"modelDescription.xml: the root element is <{first.root_tag}>, not <fmiModelDescription>"]
     if not (version in ("1.0", "2.0") or version.startswith("3.")):
         return version, [f"modelDescription.xml: fmiVersion {version!r} is none of 1.0, 2.0, 3.x"]
-    for kind, attrib in deferred:
-        judge(kind, attrib)
-    return version, capped(problems, total[0])
+    return version, capped(first.problems, first.total)
 
 
-def _entry_problems(version: str, kind: str, attrib: dict, count: int, refs: set) -> list:
+class _Scanner:
+    """The parser target of :func:`_scan`: the root's tag and fmiVersion, the variables declared (FMI 2.0: how many
+    ScalarVariables, in every ModelVariables as ElementTree's findall counts them; FMI 3.0: the value references
+    of the first ModelVariables' children) and the first ModelStructure's entries judged against them. Given
+    ``count`` and ``refs`` (a first reading's), it judges every entry against those."""
+
+    def __init__(self, count: int | None = None, refs: set | None = None):
+        self.known = count is not None
+        self.count, self.refs = (count or 0), (refs if refs is not None else set())
+        self.root_tag, self.version = None, ""
+        self.tags: list = []
+        self.variables_done = self.known  # the first ModelVariables has ended
+        self.in_variables = self.seen_variables = self.in_structure = self.seen_structure = False
+        self.early = False  # a ModelStructure entry came before the variables were all read
+        self.problems: list = []
+        self.total = 0
+
+    def start(self, tag, attrib):
+        self.tags.append(tag)
+        depth, tags = len(self.tags), self.tags
+        if depth == 1:
+            self.root_tag, self.version = tag, attrib.get("fmiVersion", "")
+        elif depth == 2 and tag == "ModelVariables":
+            self.in_variables, self.seen_variables = not self.seen_variables, True
+        elif depth == 2 and tag == "ModelStructure":
+            self.in_structure, self.seen_structure = not self.seen_structure, True
+        elif depth == 3 and tags[1] == "ModelVariables":
+            if self.known:
+                return
+            if tag == "ScalarVariable":
+                self.count += 1
+            if self.in_variables:
+                try:
+                    self.refs.add(int(attrib.get("valueReference", "")))
+                except ValueError:
+                    pass
+        elif self.in_structure and ((self.version.startswith("2") and depth == 4 and tag == "Unknown"
+                                     and tags[2] in ("Outputs", "Derivatives", "InitialUnknowns"))
+                                    or (self.version.startswith("3") and depth == 3)):
+            if not self.variables_done:
+                self.early = True
+                return
+            for p in _entry_problems(self.version, tags[2] if depth == 4 else tag, attrib, self.count, self.refs):
+                self.total += 1
+                if len(self.problems) < MAX_PROBLEMS:
+                    self.problems.append(p)
+
+    def end(self, tag):
+        if len(self.tags) == 2 and tag == "ModelVariables" and self.in_variables:
+            self.in_variables, self.variables_done = False, True
+        elif len(self.tags) == 2 and tag == "ModelStructure":
+            self.in_structure = False
+        self.tags.pop()
+
+    def data(self, _text):
+        pass
+
+    def close(self):
+        return None
+
+
+def _entry_problems(version: str, kind: str, attrib: dict, count: int, refs: set):
     """What is wrong with one ModelStructure entry (its tag's ``kind``, its attributes), given the variables
-    declared (FMI 2.0: ``count`` of them, numbered from 1; FMI 3.0: their value references ``refs``)."""
+    declared (FMI 2.0: ``count`` of them, numbered from 1; FMI 3.0: their value references ``refs``), one problem
+    at a time (an attribute of millions of tokens is read token by token, none of them kept)."""
     if version.startswith("2"):
-        problems = [f"ModelStructure/{kind}/Unknown index={attrib.get('index')!r}: {attr} {token!r} is no variable "
-                    f"(the model has {count} ScalarVariables, numbered from 1; FMI 2.0, 2.2.8)"
-                    for attr, many in (("index", False), ("dependencies", True))
-                    for token in _bad_references(attrib, attr, range(1, count + 1), many)]
-        deps, kinds = (attrib.get("dependencies") or "").split(), attrib.get("dependenciesKind")
-        if kinds is not None and len(kinds.split()) != len(deps):
-            problems.append(f"ModelStructure/{kind}/Unknown index={attrib.get('index')!r}: {len(deps)} dependencies "
-                            f"but {len(kinds.split())} dependenciesKind (FMI 2.0, 2.2.8: one kind per dependency)")
-        return problems
-    return [f"ModelStructure/{kind} valueReference={attrib.get('valueReference')!r}: {attr} {token!r} is the value "
-            "reference of no variable (FMI 3.0, 2.4.8)"
-            for attr, many in (("valueReference", False), ("dependencies", True))
-            for token in _bad_references(attrib, attr, refs, many)]
+        entry = f"ModelStructure/{kind}/Unknown index={_quote(attrib.get('index'))}"
+        for attr, many in (("index", False), ("dependencies", True)):
+            for token in _bad_references(attrib, attr, range(1, count + 1), many):
+                yield (f"{entry}: {attr} {_quote(token)} is no variable (the model has {count} ScalarVariables, "
+                       "numbered from 1; FMI 2.0, 2.2.8)")
+        kinds = attrib.get("dependenciesKind")
+        if kinds is not None:
+            n_deps, n_kinds = _count_tokens(attrib.get("dependencies") or ""), _count_tokens(kinds)
+            if n_kinds != n_deps:
+                yield (f"{entry}: {n_deps} dependencies but {n_kinds} dependenciesKind (FMI 2.0, 2.2.8: one kind "
+                       "per dependency)")
+        return
+    entry = f"ModelStructure/{kind} valueReference={_quote(attrib.get('valueReference'))}"
+    for attr, many in (("valueReference", False), ("dependencies", True)):
+        for token in _bad_references(attrib, attr, refs, many):
+            yield f"{entry}: {attr} {_quote(token)} is the value reference of no variable (FMI 3.0, 2.4.8)"
 
 
-def _bad_references(attrib: dict, attr: str, valid, many: bool) -> list:
-    """The tokens of the attribute ``attr`` (one, or with ``many`` a list) that are no integer in ``valid``."""
+_TOKEN = re.compile(r"\S+")
+
+
+def _quote(value) -> str:
+    """``repr`` of an attribute's value (None as None), a long one shortened (:func:`~carcosim.io.bounded.excerpt`)."""
+    return "None" if value is None else excerpt(value)
+
+
+def _count_tokens(text: str) -> int:
+    return sum(1 for _ in _TOKEN.finditer(text))
+
+
+def _bad_references(attrib: dict, attr: str, valid, many: bool):
+    """The tokens of the attribute ``attr`` (one, or with ``many`` a list) that are no integer in ``valid``, one at
+    a time."""
     text = attrib.get(attr)
     if text is None:
-        return []
-    bad = []
-    for token in text.split() if many else [text]:
+        return
+    for token in (m.group() for m in _TOKEN.finditer(text)) if many else (text,):
         try:
             ok = int(token) in valid
         except ValueError:
             ok = False
         if not ok:
-            bad.append(token)
-    return bad
+            yield token
 
 
 # --- fmpy's validation and reading, here or in the isolated child --------------------------------------------------
