@@ -2,8 +2,9 @@
 
 A model description is the largest hostile input the validator reads: up to
 :data:`~carcosim.io.archives.MAX_XML_BYTES` of XML, which fmpy turns into an lxml tree and an object per variable,
-about 20 times its size (200 000 variables, 34 MB of XML: 950 MB of the validator's own process once, holding
-an ElementTree of it, fmpy's validation and fmpy's description at the same time, with no limit). Now:
+about 20 times its size (200 000 variables, 34 MB of XML: the validator's own process grew by 1044 MiB once,
+holding an ElementTree of it, fmpy's validation and fmpy's description at the same time, with no limit). Now (70
+MiB for that file):
 
 - the validator's own process streams the file for its own checks (:func:`read_description`: well-formed, an
   FMI version, ModelStructure pointing at declared variables), holding its bytes and no tree;
