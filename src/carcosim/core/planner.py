@@ -106,7 +106,20 @@ def peak_sigma_dot(path, blend: float = 0.0) -> float:
     peak of ``30 tau^2 (1 - tau)^2``, at tau = 1/2); with ``blend`` (beta > 0), of the blended law of
     :func:`blended_time_scaling`: ``((1 - beta) 1.875 + beta) |x_final - x_start| / (tf - t0)``, also at tau = 1/2
     (the linear part's speed is constant). ``blend = 0`` gives the quintic's to the bit (the C core's
-    ``cc_peak_sigma_dot``)."""
+    ``cc_peak_sigma_dot``).
+
+    Parameters
+    ----------
+    path : PathParams
+        The planned path.
+    blend : float, optional
+        The blended law's share of constant speed, beta in [0, 1] (0: the quintic).
+
+    Returns
+    -------
+    float
+        The peak speed in m/s.
+    """
     factor = 1.875 if blend == 0.0 else (1.0 - blend) * 1.875 + blend
     return abs(path.x_final - path.x_start) * factor / (path.tf - path.t0)
 
