@@ -29,9 +29,8 @@ from ..errors import SspError
 from ..io.archives import open_archive, read_member
 from ..io.bounded import excerpt
 
-__all__ = ["Description", "Variable", "read_description", "read_fmpy", "fmpy_reading", "loaded", "capped",
-           "description_size",
-           "IN_PROCESS_BYTES", "MAX_PROBLEMS", "FMPY_IMPORTS"]
+__all__ = ["Description", "Variable", "read_description", "description_size", "read_fmpy", "fmpy_reading", "loaded",
+           "read_isolated", "capped", "IN_PROCESS_BYTES", "MAX_PROBLEMS", "FMPY_IMPORTS"]
 
 IN_PROCESS_BYTES = 1 << 20  # a model description up to this size is read by fmpy in the validator's process
 MAX_PROBLEMS = 100  # of one check, said one by one; the rest counted
@@ -386,6 +385,60 @@ def fmpy_reading(marker, data: bytes, variables: bool, out: str | None = None) -
         return answer
     Path(out).write_text(json.dumps(answer), encoding="utf-8")
     return {"written": out}
+
+
+def read_isolated(fn, *args, what: str, timeout: float, memory_mib: int) -> tuple:
+    """Run the reading ``fn(marker, *args, out)`` in an isolated child (:func:`~carcosim.fmu.isolation.run_isolated`,
+    fmpy's reader imported before its memory limit: :data:`FMPY_IMPORTS`); ``fn`` writes its JSON answer to the
+    file ``out`` in a private folder, removed afterwards.
+
+    Parameters
+    ----------
+    fn : callable
+        The reading (a module's function).
+    *args
+        Its arguments before ``out``.
+    what : str
+        What it does, for the messages ("reading it").
+    timeout : float
+        Seconds it may take.
+    memory_mib : int
+        MiB it may allocate (0: no limit).
+
+    Returns
+    -------
+    tuple
+        ``(answer, None)``, or ``(None, why)`` when it gave none: ``why`` names the memory limit it needed more
+        than, its time limit, the signal it died of or its error.
+    """
+    import shutil
+    import tempfile
+
+    from ..interrupts import HeldInterrupt
+    from ..io.tempdirs import temp_prefix
+    from .isolation import run_isolated
+
+    work = Path(tempfile.mkdtemp(prefix=temp_prefix("validate")))  # private: the child's answer
+    try:
+        answer = work / "answer.json"
+        outcome = run_isolated(fn, *args, str(answer), scratch=work, timeout=timeout, memory_mib=memory_mib,
+                               imports=FMPY_IMPORTS)
+        try:
+            got = json.loads(answer.read_text(encoding="utf-8")) if outcome.ok else None
+        except (OSError, ValueError, UnicodeDecodeError):
+            got = None
+    finally:
+        with HeldInterrupt():  # a signal delivered inside rmtree would leave the folder half removed
+            shutil.rmtree(work, ignore_errors=True)
+    if got is not None:
+        return got, None
+    if outcome.error == "MemoryError":
+        return None, f"{what} takes more than the {outcome.memory_limit >> 20} MiB the validator gives it (--memory)"
+    if outcome.hung:
+        return None, f"{what} did not finish within its time limit ({outcome.wall_time:.1f} s)"
+    if outcome.signal:
+        return None, f"{what} crashed the process ({outcome.signal})"
+    return None, f"{what} failed: {outcome.error or 'no answer'}"
 
 
 def read_fmpy(data: bytes, validate: bool = False):

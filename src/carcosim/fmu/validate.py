@@ -37,7 +37,7 @@ from ..interrupts import HeldInterrupt
 from ..io.archives import extract_archive, open_archive
 from ..io.tempdirs import temp_prefix
 from .crosscheck import CrossCheck
-from .description import FMPY_IMPORTS, IN_PROCESS_BYTES, Description, fmpy_reading, read_description, read_fmpy
+from .description import IN_PROCESS_BYTES, Description, fmpy_reading, read_description, read_fmpy, read_isolated
 from .isolation import DEFAULT_MEMORY, DEFAULT_TIMEOUT, Outcome, run_isolated
 from .library import identifier_problem, platform_folder
 
@@ -146,33 +146,13 @@ def _fmpy_check(data: bytes, options: ValidateOptions, variables: bool) -> tuple
     (:func:`~carcosim.fmu.description.fmpy_reading`), in this process when it is small, else in an isolated child
     under ``options``' time and memory limits (its objects, about 20 times the file's size, are never made in the
     validator's own process: :mod:`~carcosim.fmu.description`)."""
-    got: dict | None
     if len(data) <= IN_PROCESS_BYTES:
         got = fmpy_reading(lambda _text: None, data, variables)
     else:
-        work = Path(tempfile.mkdtemp(prefix=temp_prefix("validate")))  # private; the child's answer
-        try:
-            answer = work / "description.json"
-            outcome = run_isolated(fmpy_reading, data, variables, str(answer), scratch=work, timeout=options.timeout,
-                                   memory_mib=options.memory_mib, imports=FMPY_IMPORTS)
-            try:
-                got = json.loads(answer.read_text(encoding="utf-8")) if outcome.ok else None
-                got = got if isinstance(got, dict) else None
-            except (OSError, ValueError, UnicodeDecodeError):
-                got = None
-            if got is None:
-                if outcome.ok:
-                    why = "fmpy's reading gave no answer"
-                elif outcome.error == "MemoryError":
-                    why = (f"reading it takes more than the {outcome.memory_limit >> 20} MiB the validator gives it "
-                           f"(--memory): a model description of {len(data) >> 20} MiB")
-                else:
-                    why = _describe(outcome, "fmpy's reading").replace("the FMU crashed", "fmpy's reading crashed")
-                return [why], None
-        finally:
-            with HeldInterrupt():
-                shutil.rmtree(work, ignore_errors=True)
-    assert got is not None
+        got, why = read_isolated(fmpy_reading, data, variables, what="reading it", timeout=options.timeout,
+                                 memory_mib=options.memory_mib)
+        if not isinstance(got, dict):
+            return [f"{why or 'fmpy gave no answer'}: a model description of {len(data) >> 20} MiB"], None
     problems = [str(p) for p in got.get("problems") or []]
     if problems or not isinstance(got.get("description"), dict):
         return problems or ["fmpy's reading gave no description"], None

@@ -4,18 +4,14 @@ descriptions of the FMUs, read in an isolated child when one is large: :mod:`~ca
 
 from __future__ import annotations
 
-import shutil
-import tempfile
+import json
 from dataclasses import replace
 from pathlib import Path
 
 from ..errors import SspError
-from ..fmu.description import FMPY_IMPORTS, IN_PROCESS_BYTES, capped, description_size
-from ..fmu.isolation import run_isolated
+from ..fmu.description import IN_PROCESS_BYTES, capped, description_size, read_isolated
 from ..fmu.validate import Checks, ValidateOptions, check_fmu, failed, fmpy_description
-from ..interrupts import HeldInterrupt
 from ..io.archives import read_member
-from ..io.tempdirs import temp_prefix
 from .read import read_system
 from .units import check_connection_units, end_unit, fmu_units
 
@@ -125,22 +121,11 @@ def _against_descriptions(system, passed: list, options: ValidateOptions) -> lis
     description are never made in the validator's own process (:mod:`~carcosim.fmu.description`)."""
     if all(description_size(c.fmu) <= IN_PROCESS_BYTES for c in system.components if c.name in passed):
         return judge_descriptions(lambda _text: None, system, passed)
-    work = Path(tempfile.mkdtemp(prefix=temp_prefix("validate")))  # private; the child's marker where no memfd
-    try:
-        outcome = run_isolated(judge_descriptions, replace(system, workdir=None), passed, scratch=work,
-                               timeout=options.timeout, memory_mib=options.memory_mib, imports=FMPY_IMPORTS)
-    finally:
-        with HeldInterrupt():
-            shutil.rmtree(work, ignore_errors=True)
-    if outcome.ok and isinstance(outcome.result, list) and all(isinstance(c, dict) for c in outcome.result):
-        return outcome.result
-    if outcome.error == "MemoryError":
-        why = (f"reading the FMUs' model descriptions takes more than the {outcome.memory_limit >> 20} MiB the "
-               "validator gives it (--memory)")
-    elif outcome.hung:
-        why = f"reading the FMUs' model descriptions did not finish within its time limit ({outcome.wall_time:.1f} s)"
-    else:
-        why = f"reading the FMUs' model descriptions failed: {outcome.error or outcome.signal}"
+    got, why = read_isolated(_judged_into, replace(system, workdir=None), passed,
+                             what="reading the FMUs' model descriptions", timeout=options.timeout,
+                             memory_mib=options.memory_mib)
+    if isinstance(got, list) and all(isinstance(c, dict) for c in got):
+        return got
     out = Checks()
     out.add("connectors", "fail", f"{why}; connectors, units and parameter bindings not checked")
     return out
@@ -165,7 +150,7 @@ def judge_descriptions(marker, system, passed: list) -> Checks:
     Checks
         The three checks.
     """
-    out = Checks()
+    checks = Checks()
     variables = {}
     descriptions = {}
     for c in system.components:
@@ -176,8 +161,8 @@ def judge_descriptions(marker, system, passed: list) -> Checks:
     connector_problems = [p for c in system.components if c.name in variables
                           for p in _connector_problems(c, variables[c.name])]
     n = sum(len(c.connectors) for c in system.components if c.name in variables)
-    out.record("connectors", capped(connector_problems), f"{n} connectors name variables of their FMUs, with their "
-               "causality and type")
+    checks.record("connectors", capped(connector_problems), f"{n} connectors name variables of their FMUs, with "
+                  "their causality and type")
     # judged as the master judges them (carcosim.ssp.units): a connector's unit against its FMU variable's
     # (the same, or convertible), and every connection's ends convertible into one another
     declared = system.connector_units
@@ -190,8 +175,8 @@ def judge_descriptions(marker, system, passed: list) -> Checks:
             except SspError as e:
                 unit_problems.append(str(e))
     unit_problems += check_connection_units(system, descriptions)
-    out.record("units", capped(list(dict.fromkeys(unit_problems))), f"{len(declared)} connectors agree with their FMUs "
-               "and every connection's units convert")
+    checks.record("units", capped(list(dict.fromkeys(unit_problems))), f"{len(declared)} connectors agree with "
+                  "their FMUs and every connection's units convert")
     binding_problems = []
     for c in system.components:
         known = variables.get(c.name)
@@ -206,5 +191,11 @@ def judge_descriptions(marker, system, passed: list) -> Checks:
                                         f"{v.variability} {v.causality} of its FMU: a binding sets the start "
                                         "value of a parameter or an input")
     n = sum(len(c.parameters) for c in system.components)
-    out.record("parameter bindings", capped(binding_problems), f"{n} bound values name parameters of their FMUs")
-    return out
+    checks.record("parameter bindings", capped(binding_problems), f"{n} bound values name parameters of their FMUs")
+    return checks
+
+
+def _judged_into(marker, system, passed: list, out: str) -> dict:
+    """In the isolated child: :func:`judge_descriptions`, written to the file ``out`` (JSON)."""
+    Path(out).write_text(json.dumps(judge_descriptions(marker, system, passed)), encoding="utf-8")
+    return {"written": out}
