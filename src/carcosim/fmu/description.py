@@ -34,7 +34,9 @@ __all__ = ["Description", "Variable", "read_description", "description_size", "r
 
 IN_PROCESS_BYTES = 1 << 20  # a model description up to this size is read by fmpy in the validator's process
 MAX_PROBLEMS = 100  # of one check, said one by one; the rest counted
-FMPY_IMPORTS = ("numpy", "fmpy.model_description")  # what a child reading descriptions imports before its limit
+# what a child that reads a description imports before its memory limit is set (run_isolated's imports), so that
+# the limit is what the reading and the FMU add (numpy's OpenBLAS ends a process that cannot reserve its buffers)
+FMPY_IMPORTS = ("numpy", "fmpy.model_description")
 
 
 def capped(problems: list, total: int | None = None) -> list:
@@ -310,14 +312,6 @@ class Description:
 
     def __getstate__(self):  # to a child: the bytes and the little it is (never the variables)
         return {**self.__dict__, "variables": None}
-
-    def __setstate__(self, state):
-        # unpickled in the child before its memory limit is set: fmpy's reader (lxml, numpy) is imported now, as
-        # unpickling fmpy's own description imported it, so that the limit is what the FMU may add
-        import fmpy.model_description  # noqa: F401
-        import numpy  # noqa: F401
-
-        self.__dict__.update(state)
 
 
 def loaded(md, marker=None):

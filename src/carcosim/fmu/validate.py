@@ -37,7 +37,8 @@ from ..interrupts import HeldInterrupt
 from ..io.archives import extract_archive, open_archive
 from ..io.tempdirs import temp_prefix
 from .crosscheck import CrossCheck
-from .description import IN_PROCESS_BYTES, Description, fmpy_reading, read_description, read_fmpy, read_isolated
+from .description import (FMPY_IMPORTS, IN_PROCESS_BYTES, Description, fmpy_reading, read_description, read_fmpy,
+                          read_isolated)
 from .isolation import DEFAULT_MEMORY, DEFAULT_TIMEOUT, Outcome, run_isolated
 from .library import identifier_problem, platform_folder
 
@@ -304,7 +305,7 @@ def check_fmu(path, options: ValidateOptions | None = None) -> Checks:
                                                       version, exports)
                 continue
             outcome = run_isolated(smoke_run, str(unzipdir), md, key, scratch=work, timeout=options.timeout,
-                                   memory_mib=options.memory_mib)
+                                   memory_mib=options.memory_mib, imports=FMPY_IMPORTS)
             if outcome.ok and isinstance(outcome.result, dict):
                 status, detail = outcome.result.get("status", "fail"), outcome.result.get("detail", "")
             else:
@@ -342,7 +343,7 @@ def _co_simulation_checks(out: Checks, md, unzipdir: str, work: Path, options: V
         reference = (job["options"], job["known"], job["inputs"], str(job["results"]))
     lookups = [(b, lib, names) for b, _k, lib, names in exports]
     outcome = run_isolated(deep_run, unzipdir, md, str(results), reference, lookups, scratch=work,
-                           timeout=options.timeout, memory_mib=options.memory_mib)
+                           timeout=options.timeout, memory_mib=options.memory_mib, imports=FMPY_IMPORTS)
     got: dict = {}
     try:
         for line in results.read_text(encoding="utf-8").splitlines()[:4]:
@@ -561,7 +562,8 @@ def _reference_checks(out: Checks, path: Path, md, unzipdir: str, work: Path, jo
     unknown = [n for n in names if n not in variables]
     if outcome is None:
         outcome = run_isolated(simulate, unzipdir, md, interface, opts, known, job["inputs"], str(results),
-                               scratch=work, timeout=options.timeout, memory_mib=options.memory_mib)
+                               scratch=work, timeout=options.timeout, memory_mib=options.memory_mib,
+                               imports=FMPY_IMPORTS)
     table = None
     if results.is_file():
         try:
