@@ -305,13 +305,8 @@ def remedy_bound(scenario, bound_of) -> dict:
         What ``bound_of`` returns (``bound_m`` the bound on the position error in m).
     """
     c = scenario.controller
-    if c.remedy & SCHEDULED_GAIN:
-        top = peak_sigma_dot(c.path)
-    elif c.remedy & TIMING_LAW:
-        top = peak_sigma_dot(c.path, c.timing_blend)
-    else:
-        top = peak_sigma_dot(c.path)
-    return bound_of(scenario, top)
+    blended_alone = bool(c.remedy & TIMING_LAW) and not c.remedy & SCHEDULED_GAIN  # remedy 2: its law's own peak
+    return bound_of(scenario, peak_sigma_dot(c.path, c.timing_blend if blended_alone else 0.0))
 
 
 def _held(held: list, channel: str, name: str) -> dict:
